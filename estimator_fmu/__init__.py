@@ -1,0 +1,1 @@
+"""Fourier-series EKF, phase estimation and step synchronizer for HeartLander: plain numpy."""

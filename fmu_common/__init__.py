@@ -1,0 +1,1 @@
+"""Parameter declarations and the FMI slave base shared by the HeartLander FMUs."""

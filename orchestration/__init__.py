@@ -1,0 +1,1 @@
+"""Co-simulation master, scenarios, metrics, reports and the heartlander command line."""

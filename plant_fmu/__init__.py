@@ -1,0 +1,1 @@
+"""HeartLander physiological motion phantom, robot, tracker and operator: plain numpy models."""

@@ -1,0 +1,77 @@
+"""Physiological cycle clocks and their phase conventions.
+
+Both cycles are driven by a clock that accumulates the fraction of the current
+cycle, psi in [0, 1), at the cycle's own frequency. The motion of the phantom is
+generated from these phases, so the phases reported as ground truth are exact.
+
+Phase conventions (Shechter et al., IEEE TMI 2006, as used in the paper's
+section II-E):
+
+* Respiration, theta_r in [-1, 1): 0 at end-expiration, 0..1 inspiration,
+  -1..0 expiration. psi = 0 is end-expiration; inspiration takes the fraction
+  ie / (1 + ie) of the cycle, where ie is the inspiration:expiration time ratio.
+* Cardiac, theta_c in [0, 1): 0 at end-diastole, systole 0..0.42,
+  diastole 0.42..1. theta_c = psi (the beat is traversed at a uniform rate).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+SYSTOLE_END = 0.42
+
+
+class CycleClock:
+    """Accumulated phase of one cycle, with optional cycle-to-cycle rate variability.
+
+    At each cycle boundary a new frequency f0 * (1 + variability * N(0, 1)) is drawn
+    (clipped to [0.5 f0, 1.5 f0]); the time left over in the step is carried into
+    the new cycle at the new rate.
+    """
+
+    def __init__(self, frequency: float, variability: float, rng: np.random.Generator,
+                 start_fraction: float = 0.0) -> None:
+        self.base_frequency = frequency
+        self.variability = variability
+        self.rng = rng
+        self.frequency = frequency
+        self.fraction = start_fraction % 1.0
+        self.cycles = 0
+
+    def advance(self, dt: float) -> None:
+        remaining = dt
+        while remaining > 0.0:
+            to_boundary = (1.0 - self.fraction) / self.frequency
+            if remaining < to_boundary:
+                self.fraction += remaining * self.frequency
+                return
+            remaining -= to_boundary
+            self.fraction = 0.0
+            self.cycles += 1
+            self.frequency = self._draw_frequency()
+
+    def _draw_frequency(self) -> float:
+        if self.variability <= 0.0:
+            return self.base_frequency
+        factor = 1.0 + self.variability * self.rng.standard_normal()
+        return self.base_frequency * min(max(factor, 0.5), 1.5)
+
+
+def respiration_phase(fraction: float, ie_ratio: float) -> float:
+    """Shechter respiration phase theta_r from the cycle fraction psi (0 = end-expiration)."""
+    inspiration = ie_ratio / (1.0 + ie_ratio)
+    if fraction < inspiration:
+        return fraction / inspiration
+    return (fraction - inspiration) / (1.0 - inspiration) - 1.0
+
+
+def respiration_displacement(theta_r: float, peak_to_peak: float) -> float:
+    """Slide displacement along +y (superior) for respiration phase theta_r.
+
+    (A/2) cos(pi theta_r): +A/2 at end-expiration (theta_r = 0), -A/2 at
+    end-inspiration (theta_r = +-1): inspiration moves the heart inferior. With a 1:1
+    ratio this is the single harmonic (A/2) cos(2 pi psi); its mean over a cycle is
+    zero for every ratio, so E is the mean position.
+    """
+    return 0.5 * peak_to_peak * math.cos(math.pi * theta_r)

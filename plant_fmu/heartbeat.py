@@ -1,0 +1,68 @@
+"""Cardiac motion of the phantom's surface: five harmonics per axis, varying with location.
+
+The motion of a surface point at cardiac phase theta_c is
+
+    C_j(theta_c, u) = g_j(u) * A * sum_h  w_jh * cos(2 pi h theta_c + phi_jh)
+
+for axis j in (x, y, z), where A is half the peak-to-peak amplitude set for y at the
+reference (anterior) point, w and phi are fixed waveform shapes (the second harmonic
+carries 45 to 55 % of the first on every axis) and g_j(u) > 0 is a smooth gain of the
+point's normalized position u on the heart ellipsoid. Because the gains differ per
+axis, both the amplitude and the direction of the motion change as the robot moves
+(the paper's Discussion).
+
+Phase convention: on y (the axis the paper reads the cardiac phase from) the
+fundamental has zero phase, so the fundamental of C_y peaks at end-diastole,
+theta_c = 0, everywhere on the surface.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+HARMONICS = np.arange(1, 6)
+
+# Relative harmonic weights and phases [rad] per axis (rows x, y, z).
+WEIGHTS = np.array([
+    [0.60, 0.33, 0.20, 0.12, 0.07],
+    [1.00, 0.45, 0.30, 0.20, 0.12],
+    [0.80, 0.40, 0.22, 0.14, 0.08],
+])
+PHASES = np.array([
+    [0.9, 0.2, -0.8, -1.7, -2.6],
+    [0.0, -0.6, -1.4, -2.2, -3.0],
+    [-0.7, -1.5, -2.4, -3.1, -4.0],
+])
+
+# Gain sensitivity to the normalized position, g = exp(GAIN_MATRIX @ (u - u_ref)).
+GAIN_MATRIX = np.array([
+    [0.0, 0.9, 0.4],
+    [0.7, 0.0, 0.5],
+    [0.5, 0.6, 0.0],
+])
+REFERENCE_POINT = np.array([0.0, 0.0, 1.0])
+
+
+def _peak_to_peak_y() -> float:
+    theta = np.linspace(0.0, 1.0, 4001)
+    wave = WEIGHTS[1] @ np.cos(2 * np.pi * np.outer(HARMONICS, theta) + PHASES[1][:, None])
+    return float(wave.max() - wave.min())
+
+
+_Y_SPAN = _peak_to_peak_y()
+_TWO_PI_H = 2 * np.pi * HARMONICS
+
+
+class Heartbeat:
+    """Cardiac displacement C(theta_c, u) of the surface point at normalized position u."""
+
+    def __init__(self, peak_to_peak: float) -> None:
+        # Scale so that the y waveform at the reference point has the set peak-to-peak.
+        self.coefficients = WEIGHTS * (peak_to_peak / _Y_SPAN)
+
+    def gains(self, u: np.ndarray) -> np.ndarray:
+        return np.exp(GAIN_MATRIX @ (u - REFERENCE_POINT))
+
+    def displacement(self, theta_c: float, gains: np.ndarray) -> np.ndarray:
+        """C at phase theta_c for a location whose `gains` are given."""
+        waves = np.cos(_TWO_PI_H * theta_c + PHASES)
+        return gains * (self.coefficients * waves).sum(axis=1)

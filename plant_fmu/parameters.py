@@ -1,0 +1,102 @@
+"""The plant's settings, with the paper's phantom (section II-A) as defaults."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from fmu_common.parameters import check_ranges, parameter
+
+# Drive wires cannot extend the front foot further than this from the back foot.
+MAX_EXTENSION = 20.0
+
+
+@dataclass
+class PlantParameters:
+    seed: int = parameter("seed", 1, "", "Seed of every random generator of the plant (noise, variability, jitter)", low=0)
+
+    respiration_frequency: float = parameter(
+        "respiration.frequency", 0.25, "Hz", "Ventilation rate of the respiration slide", low=0.0, high=2.0, low_open=True)
+    respiration_amplitude: float = parameter(
+        "respiration.amplitude", 4.0, "mm", "Peak-to-peak travel of the respiration slide along y", low=0.0, high=50.0)
+    respiration_ie_ratio: float = parameter(
+        "respiration.ie_ratio", 1.0, "1", "Inspiration:expiration time ratio (1 = 1:1, 0.5 = 1:2)", low=0.1, high=10.0)
+    respiration_variability: float = parameter(
+        "respiration.variability", 0.0, "1", "Relative standard deviation of the rate from cycle to cycle", low=0.0, high=0.3)
+    respiration_start_phase: float = parameter(
+        "respiration.start_phase", 0.0, "1", "Fraction of the respiration cycle at the start time (0 = end-expiration)", low=0.0, high=1.0)
+
+    cardiac_frequency: float = parameter(
+        "cardiac.frequency", 1.16, "Hz", "Heart rate of the phantom", low=0.0, high=5.0, low_open=True)
+    cardiac_amplitude: float = parameter(
+        "cardiac.amplitude", 2.0, "mm", "Peak-to-peak cardiac motion along y at the anterior reference point", low=0.0, high=30.0)
+    cardiac_variability: float = parameter(
+        "cardiac.variability", 0.0, "1", "Relative standard deviation of the heart rate from beat to beat", low=0.0, high=0.3)
+    cardiac_start_phase: float = parameter(
+        "cardiac.start_phase", 0.0, "1", "Cardiac phase at the start time (0 = end-diastole)", low=0.0, high=1.0)
+
+    heart_center_x: float = parameter("heart.center.x", 10.0, "mm", "Centre of the heart ellipsoid, x", low=-1000.0, high=1000.0)
+    heart_center_y: float = parameter("heart.center.y", -20.0, "mm", "Centre of the heart ellipsoid, y", low=-1000.0, high=1000.0)
+    heart_center_z: float = parameter("heart.center.z", 80.0, "mm", "Centre of the heart ellipsoid, z", low=-1000.0, high=1000.0)
+    heart_radius_x: float = parameter("heart.radius.x", 35.0, "mm", "Semi-axis of the heart ellipsoid along x", low=20.0, high=200.0)
+    heart_radius_y: float = parameter("heart.radius.y", 45.0, "mm", "Semi-axis of the heart ellipsoid along y", low=20.0, high=200.0)
+    heart_radius_z: float = parameter("heart.radius.z", 30.0, "mm", "Semi-axis of the heart ellipsoid along z", low=20.0, high=200.0)
+
+    robot_azimuth: float = parameter(
+        "robot.azimuth", 0.0, "deg", "Start location: azimuth about y from the anterior point toward +x", low=-180.0, high=180.0)
+    robot_elevation: float = parameter(
+        "robot.elevation", 0.0, "deg", "Start location: elevation from the anterior point toward +y", low=-80.0, high=80.0)
+    robot_heading: float = parameter(
+        "robot.heading", 30.0, "deg", "Start heading in the tangent plane, from the +x direction toward +y", low=-180.0, high=180.0)
+    robot_step_length: float = parameter(
+        "robot.step_length", 8.0, "mm", "Front-foot extension per step", low=0.0, high=1e6, low_open=True)
+    robot_step_duration: float = parameter(
+        "robot.step_duration", 0.5, "s", "Duration of the front-foot extension", low=0.01, high=10.0)
+    robot_turn_angle: float = parameter(
+        "robot.turn_angle", 0.0, "deg", "Heading change per step from unequal wire extension (positive = left)", low=-45.0, high=45.0)
+    robot_wire_spacing: float = parameter(
+        "robot.wire_spacing", 6.0, "mm", "Distance between the left and right drive wires", low=1.0, high=20.0)
+    robot_release_time: float = parameter(
+        "robot.release_time", 0.1, "s", "Time from the step command until the front suction lets go (step onset)", low=0.0, high=2.0)
+    robot_attach_time: float = parameter(
+        "robot.attach_time", 0.1, "s", "Time for a foot's suction to attach or release", low=0.0, high=2.0)
+    robot_retract_duration: float = parameter(
+        "robot.retract_duration", 0.5, "s", "Duration of the back-foot retraction", low=0.01, high=10.0)
+
+    slip_time: float = parameter(
+        "slip.time", -1.0, "s", "Start time of a scripted front-foot slip (negative = none)", low=-1e9, high=1e9)
+    slip_distance: float = parameter(
+        "slip.distance", 3.0, "mm", "Distance the front foot slides during the slip", low=0.0, high=MAX_EXTENSION)
+    slip_duration: float = parameter(
+        "slip.duration", 0.25, "s", "Duration of the slip", low=0.0, high=5.0, low_open=True)
+    slip_direction: float = parameter(
+        "slip.direction", 180.0, "deg", "Direction of the slip relative to the heading (180 = backward)", low=-360.0, high=360.0)
+
+    operator_step_interval: float = parameter(
+        "operator.step_interval", 0.0, "s", "Time from one step onset to the operator's next request (0 = no requests)", low=0.0, high=1e6)
+    operator_start_time: float = parameter(
+        "operator.start_time", 5.0, "s", "Time of the operator's first step request", low=0.0, high=1e9)
+    operator_jitter: float = parameter(
+        "operator.jitter", 0.0, "s", "Standard deviation of the request interval", low=0.0, high=100.0)
+
+    tracker_position_noise: float = parameter(
+        "tracker.position_noise", 1.4, "mm", "Standard deviation of the tracker's position noise, per axis", low=0.0, high=100.0)
+    tracker_orientation_noise: float = parameter(
+        "tracker.orientation_noise", 0.5, "deg", "Standard deviation of the tracker's orientation noise, per axis", low=0.0, high=45.0)
+
+    ventilator_rate_noise: float = parameter(
+        "ventilator.rate_noise", 0.002, "Hz", "Standard deviation of the ventilator's rate readout", low=0.0, high=1.0)
+    ecg_rate_noise: float = parameter(
+        "ecg.rate_noise", 0.01, "Hz", "Standard deviation of the ECG heart-rate readout", low=0.0, high=1.0)
+
+    def validate(self) -> None:
+        """Raise ValueError naming the parameter when a setting is out of range."""
+        check_ranges(self)
+        reach = min(MAX_EXTENSION, 0.5 * min(self.heart_radius_x, self.heart_radius_y, self.heart_radius_z))
+        if self.robot_step_length > reach:
+            raise ValueError(
+                f"parameter 'robot.step_length' = {self.robot_step_length:g} mm leaves the heart surface: "
+                f"the drive wires reach at most {reach:g} mm on this heart")
+        half_turn_extension = 0.5 * self.robot_wire_spacing * abs(self.robot_turn_angle) * 3.141592653589793 / 180.0
+        if half_turn_extension >= self.robot_step_length:
+            raise ValueError(
+                f"parameter 'robot.turn_angle' = {self.robot_turn_angle:g} deg needs a wire to retract during "
+                f"the extension; it must be below {self.robot_step_length / (0.5 * self.robot_wire_spacing) * 57.29577951308232:.3g} deg")

@@ -1,0 +1,135 @@
+"""The physiological motion phantom with HeartLander on it, as one stepped model.
+
+The tracked position is (section II-B, eq. 1-3 of the paper)
+
+    F(t) = E(t) + R(t) + C(t)
+
+with E the front foot's location on the stationary heart, R the respiration slide's
+displacement along y and C the cardiac motion of the surface at E. Every output is
+kept in `outputs`, under the names of the FMU interface.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .cycles import CycleClock, respiration_displacement, respiration_phase
+from .heartbeat import Heartbeat
+from .operator import Joystick
+from .parameters import PlantParameters
+from .robot import GaitPhase, Robot
+from .sensors import RateReadout, Tracker
+from .surface import Ellipsoid, cross, frame_matrix, matrix_to_quaternion
+
+OUTPUT_NAMES = (
+    "tracker.x", "tracker.y", "tracker.z", "tracker.qw", "tracker.qx", "tracker.qy", "tracker.qz",
+    "resp_rate", "heart_rate", "drive.vL", "drive.vR", "suction.front", "suction.back", "step_request",
+    "truth.E.x", "truth.E.y", "truth.E.z", "truth.F.x", "truth.F.y", "truth.F.z",
+    "truth.R.x", "truth.R.y", "truth.R.z", "truth.C.x", "truth.C.y", "truth.C.z",
+    "truth.qw", "truth.qx", "truth.qy", "truth.qz",
+    "truth.resp_phase", "truth.cardiac_phase", "truth.resp_rate", "truth.heart_rate",
+    "truth.stepping", "truth.slipping", "truth.step_count", "truth.gait_phase",
+)
+_XYZ = ("x", "y", "z")
+_WXYZ = ("qw", "qx", "qy", "qz")
+
+
+class Plant:
+    """Advance with `step(dt, step_command)`; read `outputs` (values at the current time)."""
+
+    def __init__(self, params: PlantParameters, start_time: float = 0.0) -> None:
+        params.validate()
+        self.params = params
+        self.time = start_time
+        streams = [np.random.default_rng(s) for s in np.random.SeedSequence(params.seed).spawn(6)]
+        self.respiration = CycleClock(params.respiration_frequency, params.respiration_variability,
+                                      streams[0], params.respiration_start_phase)
+        self.cardiac = CycleClock(params.cardiac_frequency, params.cardiac_variability,
+                                  streams[1], params.cardiac_start_phase)
+        self.heartbeat = Heartbeat(params.cardiac_amplitude)
+        self.surface = Ellipsoid(
+            np.array([params.heart_center_x, params.heart_center_y, params.heart_center_z]),
+            np.array([params.heart_radius_x, params.heart_radius_y, params.heart_radius_z]))
+        self.robot = self._make_robot(params)
+        self.joystick = Joystick(params.operator_step_interval, params.operator_start_time,
+                                 params.operator_jitter, streams[2])
+        self.tracker = Tracker(params.tracker_position_noise, params.tracker_orientation_noise, streams[3])
+        self.ventilator = RateReadout(params.ventilator_rate_noise, streams[4])
+        self.ecg = RateReadout(params.ecg_rate_noise, streams[5])
+        self.last_command = False
+        self.outputs: dict[str, float | bool | int] = dict.fromkeys(OUTPUT_NAMES, 0.0)
+        self._pose_moves = -1
+        self.joystick.update(self.time)
+        self._sample()
+
+    def _make_robot(self, p: PlantParameters) -> Robot:
+        azimuth, elevation = math.radians(p.robot_azimuth), math.radians(p.robot_elevation)
+        location = self.surface.point(azimuth, elevation)
+        normal = self.surface.normal(location)
+        # Heading angle measured in the tangent plane from the projected +x toward +y.
+        east = np.array([math.cos(azimuth), 0.0, -math.sin(azimuth)])
+        north = cross(normal, east)
+        heading = math.radians(p.robot_heading)
+        durations = {
+            GaitPhase.RELEASE_FRONT: p.robot_release_time,
+            GaitPhase.EXTEND: p.robot_step_duration,
+            GaitPhase.ATTACH_FRONT: p.robot_attach_time,
+            GaitPhase.RELEASE_BACK: p.robot_attach_time,
+            GaitPhase.RETRACT: p.robot_retract_duration,
+            GaitPhase.ATTACH_BACK: p.robot_attach_time,
+        }
+        return Robot(self.surface, location, math.cos(heading) * east + math.sin(heading) * north,
+                     p.robot_step_length, math.radians(p.robot_turn_angle), p.robot_wire_spacing,
+                     durations, (p.slip_time, p.slip_distance, p.slip_duration, p.slip_direction))
+
+    def step(self, dt: float, step_command: bool) -> None:
+        """Advance from the current time by dt with the step command held over the interval."""
+        if step_command and not self.last_command and self.robot.command():
+            self.joystick.served(self.time)
+        self.last_command = step_command
+        self.robot.advance(self.time, dt)
+        self.respiration.advance(dt)
+        self.cardiac.advance(dt)
+        self.time += dt
+        self.joystick.update(self.time)
+        self._sample()
+
+    def _sample(self) -> None:
+        """Compute every output at the current time."""
+        p, out, robot = self.params, self.outputs, self.robot
+        theta_r = respiration_phase(self.respiration.fraction, p.respiration_ie_ratio)
+        theta_c = self.cardiac.fraction
+        resp = np.array([0.0, respiration_displacement(theta_r, p.respiration_amplitude), 0.0])
+        if self._pose_moves != robot.moves:  # the pose changes only while the front foot moves
+            self._pose_moves = robot.moves
+            self._quaternion = matrix_to_quaternion(frame_matrix(robot.heading, robot.normal))
+            self._gains = self.heartbeat.gains(self.surface.normalized(robot.location))
+        quaternion = self._quaternion
+        cardiac = self.heartbeat.displacement(theta_c, self._gains)
+        position = robot.location + resp + cardiac
+        measured_position, measured_q = self.tracker.measure(position, quaternion)
+        v_left, v_right = robot.wire_velocities()
+        for i, axis in enumerate(_XYZ):
+            out["tracker." + axis] = float(measured_position[i])
+            out["truth.E." + axis] = float(robot.location[i])
+            out["truth.F." + axis] = float(position[i])
+            out["truth.R." + axis] = float(resp[i])
+            out["truth.C." + axis] = float(cardiac[i])
+        for i, name in enumerate(_WXYZ):
+            out["tracker." + name] = float(measured_q[i])
+            out["truth." + name] = float(quaternion[i])
+        out["resp_rate"] = self.ventilator.measure(self.respiration.frequency)
+        out["heart_rate"] = self.ecg.measure(self.cardiac.frequency)
+        out["drive.vL"], out["drive.vR"] = v_left, v_right
+        out["suction.front"] = robot.front_attached
+        out["suction.back"] = robot.back_attached
+        out["step_request"] = self.joystick.pending
+        out["truth.resp_phase"] = theta_r
+        out["truth.cardiac_phase"] = theta_c
+        out["truth.resp_rate"] = self.respiration.frequency
+        out["truth.heart_rate"] = self.cardiac.frequency
+        out["truth.stepping"] = not robot.idle
+        out["truth.slipping"] = robot.slipping
+        out["truth.step_count"] = robot.step_count
+        out["truth.gait_phase"] = int(robot.phase)

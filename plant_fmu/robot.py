@@ -1,0 +1,148 @@
+"""HeartLander's inchworm gait: two suction feet and two drive wires.
+
+A step, started by a rising edge of the step command while the robot is idle, runs
+through these gait phases (`GaitPhase`):
+
+  RELEASE_FRONT  front suction off; the vacuum vents for `release_time`.
+  EXTEND         wires extend the front foot for `step_duration` (the step onset is its start).
+  ATTACH_FRONT   front suction on, attached after `attach_time`.
+  RELEASE_BACK   back suction off, released after `attach_time`.
+  RETRACT        wires retract, pulling the back foot after the front for `retract_duration`.
+  ATTACH_BACK    back suction on, attached after `attach_time`; then the step is done.
+
+The tracker coil sits on the front foot, so only EXTEND (and a slip) moves the tracked
+location E. Unequal left/right wire extension yaws the front foot by
+(d_R - d_L) / wire_spacing. `suction.front`/`suction.back` are true while the foot is
+attached.
+"""
+from __future__ import annotations
+
+import math
+from enum import IntEnum
+
+import numpy as np
+
+from .surface import Ellipsoid, rotate_about, tangent_heading
+
+_EPS = 1e-9
+
+
+class GaitPhase(IntEnum):
+    IDLE = 0
+    RELEASE_FRONT = 1
+    EXTEND = 2
+    ATTACH_FRONT = 3
+    RELEASE_BACK = 4
+    RETRACT = 5
+    ATTACH_BACK = 6
+
+
+class Robot:
+    """Front-foot location and heading on the surface, the gait and a scripted slip."""
+
+    def __init__(self, surface: Ellipsoid, location: np.ndarray, heading: np.ndarray,
+                 step_length: float, turn_angle: float, wire_spacing: float,
+                 durations: dict[GaitPhase, float], slip: tuple[float, float, float, float]) -> None:
+        self.surface = surface
+        self.location = location
+        self.normal = surface.normal(location)
+        self.heading = tangent_heading(self.normal, heading)
+        half = 0.5 * wire_spacing * turn_angle
+        self.extension = (step_length - half, step_length + half)  # left, right wires
+        self.wire_spacing = wire_spacing
+        self.durations = durations
+        self.slip_time, self.slip_distance, self.slip_duration, self.slip_direction = slip
+        self.phase = GaitPhase.IDLE
+        self.phase_left = 0.0
+        self.step_count = 0
+        self.onsets = 0  # steps whose extension has begun
+        self.slipping = False
+        self.moves = 0  # counts changes of location or heading
+
+    @property
+    def idle(self) -> bool:
+        return self.phase == GaitPhase.IDLE
+
+    @property
+    def front_attached(self) -> bool:
+        return self.phase in (GaitPhase.IDLE, GaitPhase.RELEASE_BACK, GaitPhase.RETRACT, GaitPhase.ATTACH_BACK)
+
+    @property
+    def back_attached(self) -> bool:
+        return self.phase in (GaitPhase.IDLE, GaitPhase.RELEASE_FRONT, GaitPhase.EXTEND,
+                              GaitPhase.ATTACH_FRONT, GaitPhase.RELEASE_BACK)
+
+    def wire_velocities(self) -> tuple[float, float]:
+        """Drive-wire velocities (vL, vR) [mm/s] of the current gait phase."""
+        if self.phase == GaitPhase.EXTEND:
+            t = self.durations[GaitPhase.EXTEND]
+            return self.extension[0] / t, self.extension[1] / t
+        if self.phase == GaitPhase.RETRACT:
+            t = self.durations[GaitPhase.RETRACT]
+            return -self.extension[0] / t, -self.extension[1] / t
+        return 0.0, 0.0
+
+    def command(self) -> bool:
+        """Start a step if none is under way; returns whether one started."""
+        if not self.idle:
+            return False
+        self._enter(GaitPhase.RELEASE_FRONT)
+        return True
+
+    def advance(self, t: float, dt: float) -> None:
+        """Move the gait and the front foot from t to t + dt, splitting at phase changes."""
+        end = t + dt
+        while t < end - _EPS:
+            segment = end - t
+            if not self.idle:
+                segment = min(segment, self.phase_left)
+            segment = self._slip_segment(t, segment)
+            self._move(t, segment)
+            t += segment
+            if not self.idle:
+                self.phase_left -= segment
+                if self.phase_left <= _EPS:
+                    self._next_phase()
+        self.slipping = self.slip_time >= 0.0 and self.slip_time <= t < self.slip_time + self.slip_duration - _EPS
+
+    def _slip_segment(self, t: float, segment: float) -> float:
+        """Shorten a segment so that it does not straddle the slip's start or end."""
+        if self.slip_time < 0.0:
+            return segment
+        for edge in (self.slip_time, self.slip_time + self.slip_duration):
+            if t < edge - _EPS < t + segment:
+                segment = edge - t
+        return segment
+
+    def _move(self, t: float, segment: float) -> None:
+        forward = 0.0
+        yaw = 0.0
+        if self.phase == GaitPhase.EXTEND:
+            v_left, v_right = self.wire_velocities()
+            forward = 0.5 * (v_left + v_right) * segment
+            yaw = (v_right - v_left) / self.wire_spacing * segment
+        displacement = forward * self.heading
+        if self.slip_time >= 0.0 and self.slip_time - _EPS <= t < self.slip_time + self.slip_duration - _EPS:
+            direction = rotate_about(self.heading, self.normal, math.radians(self.slip_direction))
+            displacement = displacement + direction * (self.slip_distance * segment / self.slip_duration)
+        if forward == 0.0 and yaw == 0.0 and not displacement.any():
+            return
+        self.moves += 1
+        self.location = self.surface.project(self.location + displacement)
+        self.normal = self.surface.normal(self.location)
+        self.heading = tangent_heading(self.normal, rotate_about(self.heading, self.normal, yaw))
+
+    def _enter(self, phase: GaitPhase) -> None:
+        self.phase = phase
+        self.phase_left = self.durations.get(phase, 0.0)
+        if phase == GaitPhase.EXTEND:
+            self.onsets += 1
+
+    def _next_phase(self) -> None:
+        if self.phase == GaitPhase.ATTACH_BACK:
+            self.phase = GaitPhase.IDLE
+            self.step_count += 1
+            return
+        self._enter(GaitPhase(self.phase + 1))
+        if self.phase_left <= _EPS:  # zero-length phases pass at once
+            self._next_phase()
