@@ -16,7 +16,7 @@ import numpy as np
 
 from .cycles import CycleClock, respiration_displacement, respiration_phase
 from .heartbeat import Heartbeat
-from .operator import Joystick
+from .joystick import Joystick
 from .parameters import PlantParameters
 from .robot import GaitPhase, Robot
 from .sensors import RateReadout, Tracker

@@ -1,0 +1,158 @@
+"""A pythonfmu slave base that declares each variable once, with its unit and description.
+
+pythonfmu 0.7 writes neither units nor type definitions nor InitialUnknowns; `to_xml`
+adds them to the model description it builds (the guid is untouched), so that the
+FMUs follow the Modelica Reference FMUs' conventions and `fmpy validate` is clean.
+Get/set calls go through per-type tables of getters and setters: the FMI hot path
+is a list comprehension, not an isinstance chain.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Callable
+from xml.etree.ElementTree import Element, SubElement
+
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
+from pythonfmu.enums import Fmi2Initial, Fmi2Status
+from pythonfmu.variables import Boolean, Integer, Real
+
+from .parameters import declared
+
+# unit -> (SimpleType name, quantity, SI factor, base-unit exponents)
+UNITS: dict[str, tuple[str, str, float, dict[str, int]]] = {
+    "mm": ("Length", "Length", 1e-3, {"m": 1}),
+    "mm/s": ("Velocity", "Velocity", 1e-3, {"m": 1, "s": -1}),
+    "mm2": ("LengthVariance", "LengthVariance", 1e-6, {"m": 2}),
+    "s": ("Time", "Time", 1.0, {"s": 1}),
+    "Hz": ("Frequency", "Frequency", 1.0, {"s": -1}),
+    "Hz2": ("FrequencyVariance", "FrequencyVariance", 1.0, {"s": -2}),
+    "rad/s": ("AngularVelocity", "AngularVelocity", 1.0, {"rad": 1, "s": -1}),
+    "deg": ("Angle", "Angle", math.pi / 180.0, {"rad": 1}),
+    "1": ("Dimensionless", "Dimensionless", 1.0, {}),
+}
+
+_KINDS = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
+
+
+class DeclaredSlave(Fmi2Slave):
+    """Fmi2Slave whose variables carry units; subclasses call `declare` in __init__."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self._units: dict[str, str] = {}
+        self._getters: dict[str, dict[int, Callable[[], Any]]] = {k: {} for k in _KINDS}
+        self._setters: dict[str, dict[int, Callable[[Any], None]]] = {k: {} for k in _KINDS}
+
+    def declare(self, name: str, kind: str, causality: str, description: str,
+                getter: Callable[[], Any], setter: Callable[[Any], None] | None = None,
+                unit: str = "", variability: str | None = None) -> None:
+        """Register one variable; inputs and parameters need a setter."""
+        causality_enum = Fmi2Causality[causality]
+        if variability is None:
+            if causality == "parameter":
+                variability = "fixed"
+            else:
+                variability = "continuous" if kind == "Real" else "discrete"
+        initial = {"parameter": Fmi2Initial.exact, "output": Fmi2Initial.calculated}.get(causality)
+        var = _KINDS[kind](name, causality=causality_enum, description=description,
+                           variability=Fmi2Variability[variability], initial=initial,
+                           getter=getter, setter=setter)
+        self.register_variable(var)
+        self._getters[kind][var.value_reference] = getter
+        if setter is not None:
+            self._setters[kind][var.value_reference] = setter
+        if unit:
+            if unit not in UNITS:
+                raise ValueError(f"variable '{name}': unit '{unit}' has no definition")
+            self._units[name] = unit
+
+    def declare_parameters(self, params: Any) -> None:
+        """Register every declared field of a parameter dataclass under its dotted name."""
+        for f, meta in declared(params):
+            kind = "Boolean" if f.type in ("bool", bool) else "Integer" if f.type in ("int", int) else "Real"
+            cast = {"Boolean": bool, "Integer": int, "Real": float}[kind]
+            self.declare(meta["name"], kind, "parameter", meta["description"],
+                         getter=lambda f=f: getattr(params, f.name),
+                         setter=lambda v, f=f, cast=cast: setattr(params, f.name, cast(v)),
+                         unit="" if kind != "Real" else meta["unit"] or "1",
+                         variability="tunable" if meta["tunable"] else "fixed")
+
+    # --- FMI get/set through the per-type tables -------------------------------------------
+    def _get(self, kind: str, vrs: list[int]) -> list[Any]:
+        try:
+            getters = self._getters[kind]
+            return [getters[vr]() for vr in vrs]
+        except KeyError as missing:
+            raise TypeError(f"value reference {missing} is not a {kind} variable") from None
+
+    def _set(self, kind: str, vrs: list[int], values: list[Any]) -> None:
+        setters = self._setters[kind]
+        for vr, value in zip(vrs, values):
+            if vr not in setters:
+                raise TypeError(f"value reference {vr} is not a settable {kind} variable")
+            setters[vr](value)
+
+    def get_real(self, vrs: list[int]) -> list[float]:
+        return self._get("Real", vrs)
+
+    def get_integer(self, vrs: list[int]) -> list[int]:
+        return self._get("Integer", vrs)
+
+    def get_boolean(self, vrs: list[int]) -> list[bool]:
+        return self._get("Boolean", vrs)
+
+    def set_real(self, vrs: list[int], values: list[float]) -> None:
+        self._set("Real", vrs, values)
+
+    def set_integer(self, vrs: list[int], values: list[int]) -> None:
+        self._set("Integer", vrs, values)
+
+    def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
+        self._set("Boolean", vrs, values)
+
+    def log_error(self, message: str) -> None:
+        self.log(message, Fmi2Status.error)
+
+    # --- model description ------------------------------------------------------------------
+    def to_xml(self, model_options: dict[str, str] = dict()) -> Element:
+        root = super().to_xml(model_options)
+        self._add_unit_definitions(root)
+        self._add_units_to_variables(root)
+        self._add_initial_unknowns(root)
+        return root
+
+    def _add_unit_definitions(self, root: Element) -> None:
+        used = sorted(set(self._units.values()), key=list(UNITS).index)
+        if not used:
+            return
+        position = list(root).index(root.find("CoSimulation")) + 1
+        unit_defs = Element("UnitDefinitions")
+        type_defs = Element("TypeDefinitions")
+        for unit in used:
+            type_name, quantity, factor, exponents = UNITS[unit]
+            unit_node = SubElement(unit_defs, "Unit", name=unit)
+            base = {k: str(v) for k, v in exponents.items()}
+            if factor != 1.0:
+                base["factor"] = repr(factor)
+            SubElement(unit_node, "BaseUnit", base)
+            simple = SubElement(type_defs, "SimpleType", name=type_name)
+            SubElement(simple, "Real", quantity=quantity, unit=unit)
+        root.insert(position, unit_defs)
+        root.insert(position + 1, type_defs)
+
+    def _add_units_to_variables(self, root: Element) -> None:
+        for node in root.find("ModelVariables"):
+            unit = self._units.get(node.get("name"))
+            real = node.find("Real")
+            if unit and real is not None:
+                real.set("declaredType", UNITS[unit][0])
+                real.set("unit", unit)
+
+    def _add_initial_unknowns(self, root: Element) -> None:
+        structure = root.find("ModelStructure")
+        outputs = [str(i + 1) for i, v in enumerate(self.vars.values())
+                   if v.causality == Fmi2Causality.output]
+        if outputs:
+            initial = SubElement(structure, "InitialUnknowns")
+            for index in outputs:
+                SubElement(initial, "Unknown", index=index)

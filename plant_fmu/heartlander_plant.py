@@ -1,0 +1,96 @@
+"""FMI 2.0 co-simulation adapter of the plant: HeartLander on the physiological motion phantom.
+
+Bad parameters raise at exitInitializationMode with a logged message naming the
+parameter (pythonfmu reports an exception there as fmi2Fatal; the host survives it and
+can free the instance). A non-positive or non-finite step size makes doStep return
+fmi2Discard with a logged message.
+"""
+from __future__ import annotations
+
+import math
+
+from pythonfmu.default_experiment import DefaultExperiment
+
+from fmu_common.slave import DeclaredSlave
+from plant_fmu.parameters import PlantParameters
+from plant_fmu.plant import OUTPUT_NAMES, Plant
+
+_AXIS = {"x": "x (patient's left)", "y": "y (superior)", "z": "z (anterior)"}
+
+OUTPUTS: dict[str, tuple[str, str, str]] = {}
+for _a, _label in _AXIS.items():
+    OUTPUTS[f"tracker.{_a}"] = ("Real", "mm", f"Measured sensor position along {_label}, with noise")
+for _c in ("w", "x", "y", "z"):
+    OUTPUTS[f"tracker.q{_c}"] = ("Real", "1", f"Measured orientation quaternion, {_c} component (scalar first, robot to tracker frame, qw >= 0)")
+OUTPUTS.update({
+    "resp_rate": ("Real", "Hz", "Respiration rate read from the ventilator"),
+    "heart_rate": ("Real", "Hz", "Heart rate read from the ECG"),
+    "drive.vL": ("Real", "mm/s", "Left drive-wire velocity (positive = extending)"),
+    "drive.vR": ("Real", "mm/s", "Right drive-wire velocity (positive = extending)"),
+    "suction.front": ("Boolean", "", "Front foot attached by suction"),
+    "suction.back": ("Boolean", "", "Back foot attached by suction"),
+    "step_request": ("Boolean", "", "The operator's step request, pending until a step starts"),
+})
+for _a, _label in _AXIS.items():
+    OUTPUTS[f"truth.E.{_a}"] = ("Real", "mm", f"True front-foot location on the stationary heart, {_label}")
+for _a, _label in _AXIS.items():
+    OUTPUTS[f"truth.F.{_a}"] = ("Real", "mm", f"True (noiseless) sensor position, {_label}")
+for _a, _label in _AXIS.items():
+    OUTPUTS[f"truth.R.{_a}"] = ("Real", "mm", f"True respiratory displacement, {_label}")
+for _a, _label in _AXIS.items():
+    OUTPUTS[f"truth.C.{_a}"] = ("Real", "mm", f"True cardiac displacement, {_label}")
+for _c in ("w", "x", "y", "z"):
+    OUTPUTS[f"truth.q{_c}"] = ("Real", "1", f"True orientation quaternion, {_c} component")
+OUTPUTS.update({
+    "truth.resp_phase": ("Real", "1", "True respiration phase: -1..0 expiration, 0..1 inspiration, 0 = end-expiration"),
+    "truth.cardiac_phase": ("Real", "1", "True cardiac phase: 0 = end-diastole, systole 0..0.42, diastole 0.42..1"),
+    "truth.resp_rate": ("Real", "Hz", "True respiration rate of the current cycle"),
+    "truth.heart_rate": ("Real", "Hz", "True heart rate of the current beat"),
+    "truth.stepping": ("Boolean", "", "A step is under way (from the accepted command until the back foot is attached)"),
+    "truth.slipping": ("Boolean", "", "The front foot is slipping"),
+    "truth.step_count": ("Integer", "", "Number of steps completed"),
+    "truth.gait_phase": ("Integer", "", "Gait phase: 0 idle, 1 release front, 2 extend, 3 attach front, 4 release back, 5 retract, 6 attach back"),
+})
+assert tuple(OUTPUTS) == OUTPUT_NAMES, "the FMU interface must list every plant output in order"
+
+
+class HeartLanderPlant(DeclaredSlave):
+    author = "HeartLander project"
+    description = ("Physiological motion phantom (beating heart on a respiration slide) with the HeartLander "
+                   "inchworm robot, its magnetic tracker, ventilator/ECG rate readouts and the operator's joystick, "
+                   "with ground truth")
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=30.0, step_size=0.01)
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.params = PlantParameters()
+        self.plant: Plant | None = None
+        self.start_time = 0.0
+        self.step_command = False
+        self.outputs = dict.fromkeys(OUTPUT_NAMES, 0.0)
+        self.declare_parameters(self.params)
+        self.declare("step_command", "Boolean", "input", "Step command: a rising edge starts a step if none is under way",
+                     getter=lambda: self.step_command, setter=self._set_command)
+        for name, (kind, unit, text) in OUTPUTS.items():
+            self.declare(name, kind, "output", text, getter=lambda n=name: self.outputs[n], unit=unit)
+
+    def _set_command(self, value: bool) -> None:
+        self.step_command = bool(value)
+
+    def setup_experiment(self, start_time: float, stop_time, tolerance) -> None:
+        self.start_time = start_time
+
+    def exit_initialization_mode(self) -> None:
+        try:
+            self.plant = Plant(self.params, self.start_time)
+        except ValueError as error:
+            self.log_error(str(error))
+            raise
+        self.outputs = self.plant.outputs
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        if not (math.isfinite(step_size) and step_size > 0.0):
+            self.log_error(f"step size must be positive and finite, got {step_size}")
+            return False
+        self.plant.step(step_size, self.step_command)
+        return True
