@@ -1,0 +1,113 @@
+"""The three independent blocks of the EKF's covariance: axes, frequencies, quaternion.
+
+Each block is a Kalman filter in its own right; together they are the EKF of eq. (4)-(8)
+with a block-diagonal covariance (see `layout` for why the blocks decouple).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .layout import E_SLOT, EDOT_SLOT
+
+
+class AxisBlocks:
+    """Batched filter over the per-axis blocks [E, Edot, a, b, c, d] of x, y and z.
+
+    Prediction (eq. 5, 7): Edot <- u (the drive-wire velocity in the world frame),
+    E <- E + dt u, the coefficients are random walks. Update (eq. 8): one scalar
+    position measurement per axis, z_j = H_j s_j + v_j, with the Joseph form
+    P <- (I - K H) P (I - K H)^T + r K K^T, which keeps P symmetric positive-definite.
+    """
+
+    def __init__(self, x: np.ndarray, P: np.ndarray) -> None:
+        self.x = x  # (3, n)
+        self.P = P  # (3, n, n)
+        n = x.shape[1]
+        self._diagonal = np.arange(n) * (n + 1)
+
+    def predict(self, dt: float, velocity: np.ndarray, process: np.ndarray) -> None:
+        """Advance by dt with world-frame velocity (3,) and per-slot process variances (3, n)."""
+        self.x[:, E_SLOT] += dt * velocity
+        self.x[:, EDOT_SLOT] = velocity
+        # F = I except for the Edot row, which is reset from the input: its row and column vanish.
+        self.P[:, EDOT_SLOT, :] = 0.0
+        self.P[:, :, EDOT_SLOT] = 0.0
+        self.P.reshape(3, -1)[:, self._diagonal] += process
+
+    def innovation(self, z: np.ndarray, H: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Innovation nu (3,), its variance S (3,) and P H^T (3, n)."""
+        PHt = np.einsum("aij,aj->ai", self.P, H)
+        S = np.einsum("ai,ai->a", H, PHt) + r
+        nu = z - np.einsum("ai,ai->a", H, self.x)
+        return nu, S, PHt
+
+    def update(self, nu: np.ndarray, S: np.ndarray, PHt: np.ndarray) -> None:
+        """Joseph-form update, expanded for a scalar measurement per axis.
+
+        With b = P H^T and S = H P H^T + r, (I - K H) P (I - K H)^T + r K K^T equals
+        P - K b^T - b K^T + S K K^T for any gain K: three outer products instead of two
+        matrix products, and exactly symmetric in floating point.
+        """
+        K = PHt / S[:, None]
+        self.x += K * nu[:, None]
+        Kb = K[:, :, None] * PHt[:, None, :]
+        self.P = self.P - (Kb + Kb.transpose(0, 2, 1)) + S[:, None, None] * (K[:, :, None] * K[:, None, :])
+
+    def inflate_position(self, variance: np.ndarray) -> None:
+        """Add variance (3,) to E: lets the filter absorb unmodelled motion quickly."""
+        self.P[:, E_SLOT, E_SLOT] += variance
+
+
+class FrequencyBlock:
+    """w_r, w_c [rad/s]: random walks measured by the ventilator and the ECG (eq. 8).
+
+    The two frequencies are uncorrelated, so each is a scalar filter (plain floats: cheaper
+    than numpy at this size).
+    """
+
+    def __init__(self, omega: list[float], variance: list[float]) -> None:
+        self.omega = list(omega)
+        self.P = list(variance)
+
+    def predict(self, process: list[float]) -> None:
+        self.P = [p + q for p, q in zip(self.P, process)]
+
+    def update(self, z: list[float], r: list[float]) -> None:
+        for i in (0, 1):
+            p = self.P[i]
+            k = p / (p + r[i])
+            self.omega[i] += k * (z[i] - self.omega[i])
+            self.P[i] = (1.0 - k) ** 2 * p + k * k * r[i]  # Joseph form, scalar
+
+
+class QuaternionBlock:
+    """q = (w, x, y, z): a random walk measured directly, H = I (eq. 8).
+
+    With H = I, R = r I and an isotropic start, the covariance stays p I: the block is a
+    scalar-gain filter. The measurement is first taken to the hemisphere of the state
+    (q and -q are the same rotation), and the state is renormalized after each update.
+    """
+
+    def __init__(self, q: list[float], variance: float) -> None:
+        norm = math.sqrt(sum(c * c for c in q))
+        self.q = [c / norm for c in q]
+        self.p = variance
+
+    def predict(self, process: float) -> None:
+        self.p += process
+
+    def update(self, z: list[float], r: float) -> None:
+        q = self.q
+        sign = 1.0 if z[0] * q[0] + z[1] * q[1] + z[2] * q[2] + z[3] * q[3] >= 0.0 else -1.0
+        k = self.p / (self.p + r)
+        updated = [qi + k * (sign * zi - qi) for qi, zi in zip(q, z)]
+        norm = math.sqrt(sum(c * c for c in updated))
+        self.q = [c / norm for c in updated]
+        self.p = (1.0 - k) ** 2 * self.p + k * k * r
+
+    def forward_axis(self) -> tuple[float, float, float]:
+        """The robot's x axis in the world frame: the first column of R(q) (eq. 5)."""
+        w, x, y, z = self.q
+        return 1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y + w * z), 2.0 * (x * z - w * y)

@@ -1,0 +1,188 @@
+"""The Fourier-series EKF of the paper (section II-D) with HeartLander's motion model.
+
+State (eq. 6): respiration and cardiac Fourier coefficients per axis, the robot's
+location E on the stationary heart and its velocity Edot, the frequencies w_r, w_c and
+the sensor quaternion q. The tracked position is (eq. 1-3)
+
+    F = E + R + C,  R_j = sum_h a_jh sin(h phi_r) + b_jh cos(h phi_r),
+                    C_j = sum_h c_jh sin(h phi_c) + d_jh cos(h phi_c),
+
+with the accumulated phases phi = sum_i w(i) dt (eq. 2-3). Prediction (eq. 4, 5, 7):
+Edot = U R(q) e_x with U = (vL + vR)/2 while the front foot is free, else 0;
+E <- E + dt Edot; every other state is a random walk. Update (eq. 8): tracker position,
+quaternion and the two measured rates.
+
+Two choices keep the filter well conditioned and cheap, without changing its model:
+* q enters the prediction of E as a known input, not through a Jacobian: a position
+  residual therefore cannot rotate q (the coupled form lets it, and q drifts tens of
+  degrees while the robot steps).
+* F depends on w only through the phase increment of the current step; that Jacobian,
+  of order dt, is dropped, so w is estimated from the rate readouts.
+The covariance is then block-diagonal: one block per axis, one for w, one for q.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .blocks import AxisBlocks, FrequencyBlock, QuaternionBlock
+from .layout import E_SLOT, EDOT_SLOT, Layout, Regressor
+from .parameters import PAPER_PRESET, EstimatorParameters
+
+TWO_PI = 2.0 * math.pi
+
+
+class FourierEKF:
+    """Initialize from the first measurement, then call update_* and predict each step."""
+
+    def __init__(self, params: EstimatorParameters, position: np.ndarray, quaternion: np.ndarray,
+                 rates_hz: np.ndarray) -> None:
+        respiration, cardiac = params.harmonics()
+        self.params = params
+        self.layout = Layout(respiration, cardiac)
+        self.regressor = Regressor(self.layout)
+        self.phi = [0.0, 0.0]  # accumulated phases phi_r, phi_c [rad]
+        self.axes = AxisBlocks(*self._initial_axes(position))
+        self._process_unit = self._process_groups(self.layout)
+        self._process_dt = -1.0
+        self._process: tuple[np.ndarray, list[float], float] | None = None
+        s = self.layout.slices()
+        self._fundamentals = {"respiration": (s["a"].start, s["b"].start), "cardiac": (s["c"].start, s["d"].start)}
+        frequency_var = (TWO_PI * params.init_frequency_std) ** 2
+        self.frequencies = FrequencyBlock([TWO_PI * float(f) for f in rates_hz], [frequency_var] * 2)
+        self.quaternion = QuaternionBlock([float(c) for c in quaternion], params.init_quaternion_std ** 2)
+        self.H = self.regressor(*self.phi)
+
+    def _initial_axes(self, position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """E at the first tracker position, coefficients zero (section III-A), with prior variances."""
+        p, layout = self.params, self.layout
+        n = layout.block_size
+        x = np.zeros((3, n))
+        x[:, E_SLOT] = position
+        variance = np.zeros(n)
+        variance[E_SLOT] = p.init_position_std ** 2
+        h = layout.harmonic_numbers()
+        s = layout.slices()
+        for group in ("a", "b"):
+            variance[s[group]] = p.init_respiration_std ** 2
+        for group in ("c", "d"):
+            variance[s[group]] = (p.init_cardiac_std / h[s[group]]) ** 2
+        variance = variance * layout.mask()
+        variance[:, EDOT_SLOT] = 0.0
+        P = np.zeros((3, n, n))
+        P[:, np.arange(n), np.arange(n)] = variance
+        return x, P
+
+    def _process_groups(self, layout: Layout) -> dict[str, np.ndarray]:
+        """Per-slot masks of the process-noise groups."""
+        s = layout.slices()
+        mask = layout.mask()
+        groups = {}
+        for name, slots in (("position", [E_SLOT]), ("velocity", [EDOT_SLOT]),
+                            ("respiration", list(range(s["a"].start, s["b"].stop))),
+                            ("cardiac", list(range(s["c"].start, s["d"].stop)))):
+            g = np.zeros_like(mask, dtype=float)
+            g[:, slots] = 1.0
+            groups[name] = g * mask
+        return groups
+
+    # --- prediction (eq. 4, 5, 7) ---------------------------------------------------------------
+    def velocity(self, wire_speed: float, front_free: bool) -> np.ndarray:
+        """Edot of eq. (5): U along the robot's x axis in the world frame, while the front foot is free."""
+        if not front_free:
+            return np.zeros(3)
+        return wire_speed * np.array(self.quaternion.forward_axis())
+
+    def predict(self, dt: float, wire_speed: float, front_free: bool) -> None:
+        velocity = self.velocity(wire_speed, front_free)
+        if dt != self._process_dt:
+            self._process_dt = dt
+            self._process = self._process_noise(dt)
+        process, frequency, quaternion = self._process
+        if front_free and wire_speed != 0.0:
+            # Moving changes the local cardiac motion and the orientation: more process noise.
+            travel = abs(wire_speed) * dt
+            process = process + self.params.process_cardiac_travel * travel * self._process_unit["cardiac"]
+            quaternion = quaternion + self.params.process_quaternion_travel * travel
+        self.axes.predict(dt, velocity, process)
+        self.frequencies.predict(frequency)
+        self.quaternion.predict(quaternion)
+        self.phi = [(phi + omega * dt) % TWO_PI for phi, omega in zip(self.phi, self.frequencies.omega)]
+        self.H = self.regressor(*self.phi)
+
+    def _process_noise(self, dt: float) -> tuple[np.ndarray, list[float], float]:
+        """Process variances of one step: axis blocks (3, n), frequencies (2,), quaternion."""
+        p, g = self.params, self._process_unit
+        if p.noise_preset == 1:
+            pre = PAPER_PRESET
+            process = (pre["position"] * g["position"] + pre["velocity"] * g["velocity"]
+                       + pre["respiration"] * g["respiration"] + pre["cardiac"] * g["cardiac"])
+            frequency = [pre["frequency"]] * 2
+            quaternion = pre["quaternion"]
+        else:
+            process = (p.process_position * dt * g["position"] + p.process_velocity * g["velocity"]
+                       + p.process_respiration * dt * g["respiration"] + p.process_cardiac * dt * g["cardiac"])
+            frequency = [TWO_PI**2 * p.process_frequency * dt] * 2
+            quaternion = p.process_quaternion * dt
+        return process, frequency, quaternion
+
+    # --- update (eq. 8) -------------------------------------------------------------------------
+    @property
+    def position_variance(self) -> float:
+        return PAPER_PRESET["measurement_position"] if self.params.noise_preset == 1 else self.params.measurement_position
+
+    def position_innovation(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.axes.innovation(z, self.H, self.position_variance)
+
+    def update_position(self, nu: np.ndarray, S: np.ndarray, PHt: np.ndarray) -> None:
+        self.axes.update(nu, S, PHt)
+
+    def update_quaternion(self, z: list[float]) -> None:
+        r = PAPER_PRESET["measurement_quaternion"] if self.params.noise_preset == 1 else self.params.measurement_quaternion
+        self.quaternion.update(z, r)
+
+    def update_rates(self, rates_hz: list[float]) -> None:
+        p = self.params
+        if p.noise_preset == 1:
+            r = [PAPER_PRESET["measurement_frequency"]] * 2
+        else:
+            r = [TWO_PI**2 * p.measurement_resp_rate, TWO_PI**2 * p.measurement_heart_rate]
+        self.frequencies.update([TWO_PI * rates_hz[0], TWO_PI * rates_hz[1]], r)
+
+    # --- derived quantities ---------------------------------------------------------------------
+    @property
+    def E(self) -> np.ndarray:
+        return self.axes.x[:, E_SLOT]
+
+    @property
+    def Edot(self) -> np.ndarray:
+        return self.axes.x[:, EDOT_SLOT]
+
+    def components(self) -> tuple[np.ndarray, np.ndarray]:
+        """(R, C) of eq. (2)-(3) at the current phases, per axis."""
+        terms = self.H * self.axes.x
+        return (terms[:, self.layout.respiration_slots].sum(axis=1),
+                terms[:, self.layout.cardiac_slots].sum(axis=1))
+
+    def fundamental(self, cycle: str, axis: int) -> tuple[float, float]:
+        """(sine, cosine) coefficients of a cycle's first harmonic on one axis."""
+        sine, cosine = self._fundamentals[cycle]
+        return float(self.axes.x[axis, sine]), float(self.axes.x[axis, cosine])
+
+    def state_vector(self) -> np.ndarray:
+        """The full state of eq. (6), in the order documented in `layout`."""
+        axes, slots, omega, q = self.layout.full_indices()
+        return np.concatenate((self.axes.x[axes, slots], self.frequencies.omega, self.quaternion.q))
+
+    def covariance(self) -> np.ndarray:
+        """The full (block-diagonal) covariance of eq. (6)'s state."""
+        axes, slots, omega, q = self.layout.full_indices()
+        n = self.layout.state_size
+        P = np.zeros((n, n))
+        same_axis = axes[:, None] == axes[None, :]
+        block = self.axes.P[axes[:, None], slots[:, None], slots[None, :]]
+        P[:omega, :omega] = np.where(same_axis, block, 0.0)
+        P[omega, omega], P[omega + 1, omega + 1] = self.frequencies.P
+        P[q:, q:] = self.quaternion.p * np.eye(4)
+        return P

@@ -1,0 +1,120 @@
+"""The estimator component: EKF, phases, synchronizer and status, stepped with named signals."""
+from __future__ import annotations
+
+from enum import IntEnum
+
+import numpy as np
+
+from .disturbance import DisturbanceDetector
+from .ekf import TWO_PI, FourierEKF
+from .parameters import EstimatorParameters
+from .phase import cycle_fraction, respiration_phase
+from .synchronizer import Synchronizer, cardiac_arc, respiration_arc
+
+INPUT_NAMES = (
+    "tracker.x", "tracker.y", "tracker.z", "tracker.qw", "tracker.qx", "tracker.qy", "tracker.qz",
+    "resp_rate", "heart_rate", "drive.vL", "drive.vR", "suction.front", "suction.back", "step_request",
+)
+OUTPUT_NAMES = (
+    "E.x", "E.y", "E.z", "F.x", "F.y", "F.z", "R.x", "R.y", "R.z", "C.x", "C.y", "C.z",
+    "Edot.x", "Edot.y", "Edot.z", "q.w", "q.x", "q.y", "q.z",
+    "resp_phase", "cardiac_phase", "resp_rate_est", "heart_rate_est",
+    "step_permitted", "step_command", "status",
+)
+
+_VECTOR_OUTPUTS = OUTPUT_NAMES[:19]
+
+# E is taken as converged once its largest standard deviation falls below this [mm].
+CONVERGED_STD = 0.5
+
+
+class Status(IntEnum):
+    """The `status` output; when several apply, the highest number is reported."""
+    CONVERGING = 0   # E not yet within CONVERGED_STD
+    TRACKING = 1     # converged, robot still
+    STEPPING = 2     # front foot free: the motion model moves E
+    DISTURBANCE = 3  # unmodelled motion detected this step: E's variance inflated
+    REJECTED = 4     # the tracker position failed the innovation gate and was not used
+
+
+class Estimator:
+    """Initialize with the inputs at the start time; `step(inputs, dt)` uses inputs at t
+    and leaves `outputs` at t + dt (the filter's prediction given measurements up to t)."""
+
+    def __init__(self, params: EstimatorParameters, inputs: dict) -> None:
+        params.validate()
+        self.params = params
+        position, quaternion, rates = _measurements(inputs)
+        self.ekf = FourierEKF(params, position, quaternion, rates)
+        self.synchronizer = Synchronizer(
+            respiration_arc(params.window_resp_lower, params.window_resp_upper, params.respiration_ie_ratio),
+            cardiac_arc(params.window_cardiac_lower, params.window_cardiac_upper),
+            params.onset_delay, params.window_margin, params.synchronize)
+        self.detector = DisturbanceDetector(params.disturbance_time_constant, params.disturbance_threshold,
+                                            params.disturbance_inflation)
+        self.converged = False
+        self.status = Status.CONVERGING
+        self.outputs: dict[str, float | bool | int] = dict.fromkeys(OUTPUT_NAMES, 0.0)
+        self._write_outputs(False, False, self._fractions())
+
+    def step(self, inputs: dict, dt: float) -> None:
+        position, quaternion, rates = _measurements(inputs)
+        status = self._update_position(position, dt)
+        self.ekf.update_quaternion(quaternion)
+        self.ekf.update_rates(rates)
+        front_free = not inputs["suction.front"]
+        wire_speed = 0.5 * (inputs["drive.vL"] + inputs["drive.vR"])
+        self.ekf.predict(dt, wire_speed, front_free)
+        if front_free:
+            status = max(status, Status.STEPPING)
+        fractions = self._fractions()
+        omega = self.ekf.frequencies.omega
+        permitted = self.synchronizer.permitted(*fractions, omega[0] / TWO_PI, omega[1] / TWO_PI)
+        idle = bool(inputs["suction.front"]) and bool(inputs["suction.back"])
+        command = self.synchronizer.command(bool(inputs["step_request"]), idle, permitted)
+        self.status = status
+        self._write_outputs(permitted, command, fractions)
+
+    def _update_position(self, position: np.ndarray, dt: float) -> Status:
+        ekf = self.ekf
+        nu, S, PHt = ekf.position_innovation(position)
+        nu_list, S_list = nu.tolist(), S.tolist()
+        if sum(n * n / s for n, s in zip(nu_list, S_list)) > self.params.gate_position:
+            return Status.REJECTED
+        ekf.update_position(nu, S, PHt)
+        if not self.converged:
+            self.converged = float(ekf.axes.P[:, 0, 0].max()) < CONVERGED_STD**2
+        inflation = self.detector.check(nu_list, S_list, dt)
+        if inflation is not None:
+            ekf.axes.inflate_position(inflation)
+            return Status.DISTURBANCE
+        return Status.TRACKING if self.converged else Status.CONVERGING
+
+    def _fractions(self) -> tuple[float, float]:
+        """Cycle fractions psi_r, psi_c from the fundamentals on the phase axes (eq. 9-10)."""
+        p, ekf = self.params, self.ekf
+        resp = cycle_fraction(ekf.phi[0], *ekf.fundamental("respiration", p.phase_axis_respiration))
+        cardiac = cycle_fraction(ekf.phi[1], *ekf.fundamental("cardiac", p.phase_axis_cardiac))
+        return resp, cardiac
+
+    def _write_outputs(self, permitted: bool, command: bool, fractions: tuple[float, float]) -> None:
+        out, ekf = self.outputs, self.ekf
+        respiration, cardiac = ekf.components()
+        E = ekf.E
+        values = np.concatenate((E, E + respiration + cardiac, respiration, cardiac, ekf.Edot, ekf.quaternion.q))
+        out.update(zip(_VECTOR_OUTPUTS, values.tolist()))
+        resp, cardiac_fraction = fractions
+        out["resp_phase"] = respiration_phase(resp, self.params.respiration_ie_ratio)
+        out["cardiac_phase"] = cardiac_fraction
+        out["resp_rate_est"] = float(ekf.frequencies.omega[0] / TWO_PI)
+        out["heart_rate_est"] = float(ekf.frequencies.omega[1] / TWO_PI)
+        out["step_permitted"] = permitted
+        out["step_command"] = command
+        out["status"] = int(self.status)
+
+
+def _measurements(inputs: dict) -> tuple[np.ndarray, list[float], list[float]]:
+    position = np.array([inputs["tracker.x"], inputs["tracker.y"], inputs["tracker.z"]], dtype=float)
+    quaternion = [float(inputs[n]) for n in ("tracker.qw", "tracker.qx", "tracker.qy", "tracker.qz")]
+    rates = [float(inputs["resp_rate"]), float(inputs["heart_rate"])]
+    return position, quaternion, rates

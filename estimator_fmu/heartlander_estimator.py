@@ -1,0 +1,103 @@
+"""FMI 2.0 co-simulation adapter of the estimator: Fourier-series EKF, phases and step synchronizer.
+
+The filter starts from the inputs present at exitInitializationMode; where a host has
+not set them by then (a zero quaternion), it starts from those of the first doStep.
+Bad parameters raise at exitInitializationMode with a logged message naming the
+parameter (pythonfmu reports it as fmi2Fatal; the host survives and can free the
+instance). A non-positive or non-finite step size gives fmi2Discard with a logged message.
+"""
+from __future__ import annotations
+
+import math
+
+from pythonfmu.default_experiment import DefaultExperiment
+
+from estimator_fmu.estimator import INPUT_NAMES, OUTPUT_NAMES, Estimator
+from estimator_fmu.parameters import EstimatorParameters
+from fmu_common.slave import DeclaredSlave
+
+_AXIS = {"x": "x", "y": "y (superior)", "z": "z (anterior)"}
+
+INPUTS: dict[str, tuple[str, str, object, str]] = {}
+for _a, _label in _AXIS.items():
+    INPUTS[f"tracker.{_a}"] = ("Real", "mm", 0.0, f"Tracker position along {_label}")
+for _c, _start in zip("wxyz", (1.0, 0.0, 0.0, 0.0)):
+    INPUTS[f"tracker.q{_c}"] = ("Real", "1", _start, f"Tracker orientation quaternion, {_c} component (scalar first, robot to tracker frame)")
+INPUTS.update({
+    "resp_rate": ("Real", "Hz", 0.25, "Respiration rate from the ventilator"),
+    "heart_rate": ("Real", "Hz", 1.16, "Heart rate from the ECG"),
+    "drive.vL": ("Real", "mm/s", 0.0, "Left drive-wire velocity"),
+    "drive.vR": ("Real", "mm/s", 0.0, "Right drive-wire velocity"),
+    "suction.front": ("Boolean", "", True, "Front foot attached: while false the drive wires move E (eq. 5)"),
+    "suction.back": ("Boolean", "", True, "Back foot attached"),
+    "step_request": ("Boolean", "", False, "The operator's step request"),
+})
+
+OUTPUTS: dict[str, tuple[str, str, str]] = {}
+for _prefix, _what, _unit in (("E", "Robot position on the stationary heart", "mm"),
+                              ("F", "Estimated current position E + R + C", "mm"),
+                              ("R", "Reconstructed respiratory motion (eq. 2)", "mm"),
+                              ("C", "Reconstructed cardiac motion (eq. 3)", "mm"),
+                              ("Edot", "Robot velocity from the drive wires (eq. 5)", "mm/s")):
+    for _a, _label in _AXIS.items():
+        OUTPUTS[f"{_prefix}.{_a}"] = ("Real", _unit, f"{_what}, {_label}")
+for _c in "wxyz":
+    OUTPUTS[f"q.{_c}"] = ("Real", "1", f"Estimated orientation quaternion, {_c} component")
+OUTPUTS.update({
+    "resp_phase": ("Real", "1", "Estimated respiration phase: -1..0 expiration, 0..1 inspiration, 0 = end-expiration"),
+    "cardiac_phase": ("Real", "1", "Estimated cardiac phase: 0 = end-diastole, systole 0..0.42, diastole 0.42..1"),
+    "resp_rate_est": ("Real", "Hz", "Estimated respiration rate"),
+    "heart_rate_est": ("Real", "Hz", "Estimated heart rate"),
+    "step_permitted": ("Boolean", "", "A step commanded now would start inside both phase windows"),
+    "step_command": ("Boolean", "", "Step command to the robot: the request, passed once permitted"),
+    "status": ("Integer", "", "0 converging, 1 tracking, 2 stepping, 3 disturbance (slip) detected, 4 position rejected by the gate"),
+})
+assert tuple(INPUTS) == INPUT_NAMES and tuple(OUTPUTS) == OUTPUT_NAMES, "the FMU interface must match the estimator"
+
+
+class HeartLanderEstimator(DeclaredSlave):
+    author = "HeartLander project"
+    description = ("Fourier-series Extended Kalman Filter of respiratory and cardiac motion with HeartLander's "
+                   "motion model, phase estimation and a step synchronizer")
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=30.0, step_size=0.01)
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.params = EstimatorParameters()
+        self.estimator: Estimator | None = None
+        self.inputs = {name: start for name, (_, _, start, _) in INPUTS.items()}
+        self.outputs = dict.fromkeys(OUTPUT_NAMES, 0.0)
+        self.outputs.update({"q.w": 1.0, "step_permitted": False, "step_command": False, "status": 0})
+        self.declare_parameters(self.params)
+        for name, (kind, unit, _, text) in INPUTS.items():
+            cast = float if kind == "Real" else bool
+            self.declare(name, kind, "input", text, getter=lambda n=name: self.inputs[n],
+                         setter=lambda v, n=name, c=cast: self.inputs.__setitem__(n, c(v)), unit=unit)
+        for name, (kind, unit, text) in OUTPUTS.items():
+            self.declare(name, kind, "output", text, getter=lambda n=name: self.outputs[n], unit=unit)
+
+    def exit_initialization_mode(self) -> None:
+        try:
+            self.params.validate()
+        except ValueError as error:
+            self.log_error(str(error))
+            raise
+        self._start()
+
+    def _start(self) -> None:
+        q = [self.inputs[n] for n in ("tracker.qw", "tracker.qx", "tracker.qy", "tracker.qz")]
+        if math.fsum(c * c for c in q) > 0.25:
+            self.estimator = Estimator(self.params, self.inputs)
+            self.outputs = self.estimator.outputs
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        if not (math.isfinite(step_size) and step_size > 0.0):
+            self.log_error(f"step size must be positive and finite, got {step_size}")
+            return False
+        if self.estimator is None:
+            self._start()
+            if self.estimator is None:
+                self.log_error("input 'tracker.q*': the quaternion is zero, the filter cannot start")
+                return False
+        self.estimator.step(self.inputs, step_size)
+        return True

@@ -1,0 +1,131 @@
+"""Where each state of eq. (6) lives, and the Fourier regressors of eq. (1)-(3).
+
+The full state of eq. (6) is
+
+    x = [a_x b_x a_y b_y a_z b_z | c_x d_x c_y d_y c_z d_z | E (3) | Edot (3) | w_r w_c | q (4)]
+
+with a, b the Hr respiration and c, d the Hc cardiac Fourier coefficients of each axis.
+The position measurement of one axis depends only on that axis's E and coefficients
+(eq. 1-3), the velocity is reset from the drive wires (eq. 5) and q and the frequencies
+are measured directly, so the filter keeps one block per axis,
+
+    s_j = [E_j, Edot_j, a_j (Hr max), b_j (Hr max), c_j (Hc max), d_j (Hc max)],
+
+padded to a common length across axes (padded slots have zero regressor, covariance
+and process noise, and stay zero), plus a frequency block and a quaternion block.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+E_SLOT, EDOT_SLOT = 0, 1
+
+
+@dataclass(frozen=True)
+class Layout:
+    respiration: tuple[int, int, int]  # Hr per axis
+    cardiac: tuple[int, int, int]      # Hc per axis
+
+    @cached_property
+    def hr(self) -> int:
+        return max(self.respiration)
+
+    @cached_property
+    def hc(self) -> int:
+        return max(self.cardiac)
+
+    @cached_property
+    def block_size(self) -> int:
+        return 2 + 2 * self.hr + 2 * self.hc
+
+    @cached_property
+    def respiration_slots(self) -> slice:
+        return slice(2, 2 + 2 * self.hr)
+
+    @cached_property
+    def cardiac_slots(self) -> slice:
+        return slice(2 + 2 * self.hr, self.block_size)
+
+    def slices(self) -> dict[str, slice]:
+        """Slots of the a, b, c, d coefficient groups inside an axis block."""
+        a = 2
+        return {"a": slice(a, a + self.hr), "b": slice(a + self.hr, a + 2 * self.hr),
+                "c": slice(a + 2 * self.hr, a + 2 * self.hr + self.hc),
+                "d": slice(a + 2 * self.hr + self.hc, a + 2 * self.hr + 2 * self.hc)}
+
+    def mask(self) -> np.ndarray:
+        """(3, n) True where a slot is a modelled state of that axis."""
+        m = np.zeros((3, self.block_size), dtype=bool)
+        m[:, E_SLOT] = m[:, EDOT_SLOT] = True
+        s = self.slices()
+        for j in range(3):
+            for group, count in (("a", self.respiration[j]), ("b", self.respiration[j]),
+                                 ("c", self.cardiac[j]), ("d", self.cardiac[j])):
+                m[j, s[group].start:s[group].start + count] = True
+        return m
+
+    def harmonic_numbers(self) -> np.ndarray:
+        """Harmonic number h of every slot (0 for E and Edot)."""
+        h = np.zeros(self.block_size)
+        s = self.slices()
+        for group, count in (("a", self.hr), ("b", self.hr), ("c", self.hc), ("d", self.hc)):
+            h[s[group]] = np.arange(1, count + 1)
+        return h
+
+    # --- the full state vector of eq. (6) ------------------------------------------------------
+    @property
+    def state_size(self) -> int:
+        return 2 * sum(self.respiration) + 2 * sum(self.cardiac) + 3 + 3 + 2 + 4
+
+    def full_indices(self) -> tuple[np.ndarray, np.ndarray, int, int]:
+        """(axis, slot) of each axis-block state in the full vector, and the offsets of w and q.
+
+        Returns block_axis, block_slot (arrays over the full-vector positions that belong to
+        axis blocks, in full-vector order), then the index of w_r and of q_w.
+        """
+        s = self.slices()
+        axes, slots = [], []
+        for cycle, groups, counts in (("r", ("a", "b"), self.respiration), ("c", ("c", "d"), self.cardiac)):
+            for j in range(3):
+                for group in groups:
+                    for k in range(counts[j]):
+                        axes.append(j)
+                        slots.append(s[group].start + k)
+        for slot in (E_SLOT, EDOT_SLOT):
+            for j in range(3):
+                axes.append(j)
+                slots.append(slot)
+        omega = len(axes)
+        return np.array(axes), np.array(slots), omega, omega + 2
+
+
+class Regressor:
+    """Row of the measurement Jacobian of eq. (1)-(3) for one axis block, batched over axes.
+
+    h(s_j) = E_j + sum_h a_jh sin(h phi_r) + b_jh cos(h phi_r) + c_jh sin(h phi_c) + d_jh cos(h phi_c),
+    where phi_r, phi_c are the accumulated phases sum_i w(i) dt (not w t).
+    """
+
+    def __init__(self, layout: Layout) -> None:
+        self.mask = layout.mask().astype(float)
+        s = layout.slices()
+        h = layout.harmonic_numbers()
+        n = layout.block_size
+        # angle = h_r phi_r + h_c phi_c puts each slot's own harmonic of its own cycle.
+        self.h_r = np.zeros(n)
+        self.h_r[s["a"]] = self.h_r[s["b"]] = h[s["a"]]
+        self.h_c = np.zeros(n)
+        self.h_c[s["c"]] = self.h_c[s["d"]] = h[s["c"]]
+        self.sine = np.zeros(n)
+        self.sine[s["a"]] = self.sine[s["c"]] = 1.0
+        self.cosine = np.zeros(n)
+        self.cosine[s["b"]] = self.cosine[s["d"]] = 1.0
+        self.cosine[E_SLOT] = 1.0  # E's regressor: cos(0) = 1
+
+    def __call__(self, phi_r: float, phi_c: float) -> np.ndarray:
+        """(3, n) regressor rows H_j at the given accumulated phases."""
+        angle = self.h_r * phi_r + self.h_c * phi_c
+        return self.mask * (self.sine * np.sin(angle) + self.cosine * np.cos(angle))

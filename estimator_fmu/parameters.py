@@ -1,0 +1,112 @@
+"""The estimator's settings.
+
+Process noise is given as a variance rate (per second), so that the filter behaves the
+same at 100 Hz and at 68 Hz; `noise_preset = 1` instead applies the paper's values of
+section III-A per filter step, as the paper did.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from fmu_common.parameters import check_ranges, parameter
+
+AXES = ("x", "y", "z")
+
+
+@dataclass
+class EstimatorParameters:
+    harmonics_cardiac_x: int = parameter("harmonics.cardiac.x", 5, "", "Cardiac harmonics Hc modelled on x", low=0, high=10)
+    harmonics_cardiac_y: int = parameter("harmonics.cardiac.y", 5, "", "Cardiac harmonics Hc modelled on y", low=0, high=10)
+    harmonics_cardiac_z: int = parameter("harmonics.cardiac.z", 5, "", "Cardiac harmonics Hc modelled on z", low=0, high=10)
+    harmonics_respiration_x: int = parameter("harmonics.respiration.x", 0, "", "Respiration harmonics Hr modelled on x", low=0, high=10)
+    harmonics_respiration_y: int = parameter("harmonics.respiration.y", 1, "", "Respiration harmonics Hr modelled on y", low=0, high=10)
+    harmonics_respiration_z: int = parameter("harmonics.respiration.z", 0, "", "Respiration harmonics Hr modelled on z", low=0, high=10)
+
+    noise_preset: int = parameter(
+        "noise_preset", 0, "", "0: the process and measurement variances below; 1: the paper's section III-A values, per filter step", low=0, high=1)
+    process_position: float = parameter(
+        "process.position", 1e-4, "mm2/s", "Random-walk rate of the robot position E", low=0.0, high=1e6)
+    process_velocity: float = parameter(
+        "process.velocity", 1e-6, "mm2/s2", "Variance of the robot velocity Edot about its drive-wire value", low=0.0, high=1e6)
+    process_respiration: float = parameter(
+        "process.respiration", 2e-5, "mm2/s", "Random-walk rate of each respiration coefficient a, b", low=0.0, high=1e6)
+    process_cardiac: float = parameter(
+        "process.cardiac", 2e-5, "mm2/s", "Random-walk rate of each cardiac coefficient c, d", low=0.0, high=1e6)
+    process_cardiac_travel: float = parameter(
+        "process.cardiac_travel", 0.01, "mm", "Added cardiac-coefficient variance per mm of front-foot travel [mm2/mm]", low=0.0, high=1e6)
+    process_frequency: float = parameter(
+        "process.frequency", 1e-8, "Hz2/s", "Random-walk rate of each cycle frequency", low=0.0, high=1e6)
+    process_quaternion: float = parameter(
+        "process.quaternion", 1e-6, "1/s", "Random-walk rate of each quaternion component, robot still", low=0.0, high=1e6)
+    process_quaternion_travel: float = parameter(
+        "process.quaternion_travel", 1e-3, "1/mm", "Added quaternion-component variance per mm of front-foot travel", low=0.0, high=1e6)
+    measurement_position: float = parameter(
+        "measurement.position", 1.96, "mm2", "Variance of each tracker position axis", low=0.0, high=1e6, low_open=True)
+    measurement_quaternion: float = parameter(
+        "measurement.quaternion", 2e-5, "1", "Variance of each tracker quaternion component", low=0.0, high=1.0, low_open=True)
+    measurement_resp_rate: float = parameter(
+        "measurement.resp_rate", 4e-6, "Hz2", "Variance of the ventilator's rate readout", low=0.0, high=1.0, low_open=True)
+    measurement_heart_rate: float = parameter(
+        "measurement.heart_rate", 1e-4, "Hz2", "Variance of the ECG's heart-rate readout", low=0.0, high=1.0, low_open=True)
+
+    init_position_std: float = parameter(
+        "init.position_std", 10.0, "mm", "Initial standard deviation of E (initialized to the first tracker position)", low=0.0, high=1e3, low_open=True)
+    init_respiration_std: float = parameter(
+        "init.respiration_std", 2.5, "mm", "Initial standard deviation of each respiration coefficient (zero mean)", low=0.0, high=1e3, low_open=True)
+    init_cardiac_std: float = parameter(
+        "init.cardiac_std", 1.5, "mm", "Initial standard deviation of the first cardiac harmonic's coefficients; harmonic h gets 1/h of it", low=0.0, high=1e3, low_open=True)
+    init_frequency_std: float = parameter(
+        "init.frequency_std", 0.02, "Hz", "Initial standard deviation of each cycle frequency", low=0.0, high=10.0, low_open=True)
+    init_quaternion_std: float = parameter(
+        "init.quaternion_std", 0.05, "1", "Initial standard deviation of each quaternion component", low=0.0, high=1.0, low_open=True)
+
+    gate_position: float = parameter(
+        "gate.position", 40.0, "1", "Innovation gate: a tracker position whose squared Mahalanobis distance exceeds this is rejected", low=0.0, high=1e9, low_open=True)
+    disturbance_threshold: float = parameter(
+        "disturbance.threshold", 25.0, "1", "Statistic of the averaged innovation above which unmodelled motion (a slip) is declared", low=0.0, high=1e9, low_open=True)
+    disturbance_time_constant: float = parameter(
+        "disturbance.time_constant", 0.08, "s", "Time constant of the innovation average that detects unmodelled motion", low=0.0, high=10.0, low_open=True)
+    disturbance_inflation: float = parameter(
+        "disturbance.inflation", 2.0, "1", "Variance added to E on a detected disturbance, in units of the averaged innovation squared", low=0.0, high=1e3)
+
+    window_resp_lower: float = parameter("window.resp.lower", -0.75, "1", "Lower edge of the respiration window (Shechter phase)", low=-1.0, high=1.0)
+    window_resp_upper: float = parameter("window.resp.upper", 0.0, "1", "Upper edge of the respiration window (Shechter phase)", low=-1.0, high=1.0)
+    window_cardiac_lower: float = parameter("window.cardiac.lower", 0.17, "1", "Lower edge of the cardiac window (Shechter phase)", low=0.0, high=1.0)
+    window_cardiac_upper: float = parameter("window.cardiac.upper", 0.67, "1", "Upper edge of the cardiac window (Shechter phase)", low=0.0, high=1.0)
+    synchronize: bool = parameter("synchronize", True, "", "Pass step requests only inside both phase windows (false: at once)")
+    onset_delay: float = parameter(
+        "synchronizer.onset_delay", 0.1, "s", "Delay from the step command to the step onset; the windows are judged at the predicted onset", low=0.0, high=5.0)
+    window_margin: float = parameter(
+        "synchronizer.margin", 0.02, "1", "Margin kept inside each window, as a fraction of its cycle", low=0.0, high=0.25)
+
+    phase_axis_respiration: int = parameter("phase_axis.respiration", 1, "", "Axis whose respiration fundamental gives the phase (0 x, 1 y, 2 z)", low=0, high=2)
+    phase_axis_cardiac: int = parameter("phase_axis.cardiac", 1, "", "Axis whose cardiac fundamental gives the phase (0 x, 1 y, 2 z)", low=0, high=2)
+    respiration_ie_ratio: float = parameter(
+        "respiration.ie_ratio", 1.0, "1", "Inspiration:expiration time ratio used to map the respiration phase", low=0.1, high=10.0)
+
+    def harmonics(self) -> tuple[tuple[int, int, int], tuple[int, int, int]]:
+        """(respiration, cardiac) harmonic counts per axis."""
+        return ((self.harmonics_respiration_x, self.harmonics_respiration_y, self.harmonics_respiration_z),
+                (self.harmonics_cardiac_x, self.harmonics_cardiac_y, self.harmonics_cardiac_z))
+
+    def validate(self) -> None:
+        """Raise ValueError naming the parameter when a setting is out of range or inconsistent."""
+        check_ranges(self)
+        respiration, cardiac = self.harmonics()
+        if not any(respiration) and not any(cardiac):
+            raise ValueError("parameters 'harmonics.*': at least one harmonic must be modelled")
+        for name, lower, upper in (("window.resp", self.window_resp_lower, self.window_resp_upper),
+                                   ("window.cardiac", self.window_cardiac_lower, self.window_cardiac_upper)):
+            if lower > upper:
+                raise ValueError(f"parameter '{name}.lower' = {lower:g} is above '{name}.upper' = {upper:g}")
+        for cycle, counts, axis in (("respiration", respiration, self.phase_axis_respiration),
+                                    ("cardiac", cardiac, self.phase_axis_cardiac)):
+            if counts[axis] < 1:
+                raise ValueError(f"parameter 'phase_axis.{cycle}' = {axis} names an axis with no {cycle} harmonic")
+
+
+# The paper's section III-A variances, applied per filter step (noise_preset = 1).
+PAPER_PRESET = dict(
+    position=1e-6, velocity=1e-6, respiration=1e-6, cardiac=1e-6, frequency=1e-9, quaternion=1e-2,
+    measurement_position=1e-2, measurement_quaternion=1e-2, measurement_frequency=1e-3,
+)
