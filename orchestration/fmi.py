@@ -1,0 +1,148 @@
+"""One FMU instance through fmpy: batched get/set on preallocated buffers, and its log.
+
+Each type's values are read or written with one FMI call per step on ctypes arrays that
+are allocated once, which keeps the master's cost per step to a few FMI calls.
+"""
+from __future__ import annotations
+
+import ctypes
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable
+
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Integer, fmi2Real, fmi2ValueReference)
+from fmpy import calloc, free
+
+_CTYPE = {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean}
+_STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+
+
+class FmuError(RuntimeError):
+    """An FMI call failed; the message carries the FMU's own logged messages."""
+
+
+@dataclass
+class Signals:
+    """Named variables of one type, with a buffer for batched get/set."""
+    kind: str
+    names: list[str]
+    vrs: ctypes.Array = field(init=False)
+    values: ctypes.Array = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.vrs = (fmi2ValueReference * len(self.names))()
+        self.values = (_CTYPE[self.kind] * len(self.names))()
+
+    def bind(self, references: dict[str, int]) -> None:
+        for i, name in enumerate(self.names):
+            self.vrs[i] = references[name]
+
+
+class Component:
+    """An instantiated FMU in initialization mode with its start values applied;
+    `exit_initialization` makes it ready to step."""
+
+    def __init__(self, path: Path, instance_name: str, start_values: dict[str, object] | None = None,
+                 start_time: float = 0.0) -> None:
+        self.path = Path(path)
+        self.name = instance_name
+        if not self.path.exists():
+            raise FmuError(f"{instance_name}: FMU not found: {self.path} (run 'heartlander build')")
+        self.description = read_model_description(str(self.path))
+        self.variables = {v.name: v for v in self.description.modelVariables}
+        self.messages: list[str] = []
+        self._unzipped = extract(str(self.path))
+        self.fmu = FMU2Slave(guid=self.description.guid, unzipDirectory=self._unzipped,
+                             modelIdentifier=self.description.coSimulation.modelIdentifier,
+                             instanceName=instance_name)
+        self._callbacks = self._make_callbacks()
+        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
+        self._functions = self.fmu._functions
+        self.call("fmi2SetupExperiment", self.fmu.component, 0, 0.0, start_time, 0, 0.0)
+        self.call("fmi2EnterInitializationMode", self.fmu.component)
+        self.set_values(start_values or {})
+
+    def exit_initialization(self) -> None:
+        self.call("fmi2ExitInitializationMode", self.fmu.component)
+
+    def _make_callbacks(self) -> fmi2CallbackFunctions:
+        def logger(env, instance, status, category, message):
+            text = message.decode("utf-8", "replace") if message else ""
+            self.messages.append(f"[{_STATUS[status] if 0 <= status < 6 else status}] {text}")
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        return callbacks
+
+    def call(self, function: str, *args) -> None:
+        status = self._functions[function](*args)
+        if status > 1:  # worse than fmi2Warning
+            raise FmuError(f"{self.name}: {function} returned fmi2{_STATUS[min(status, 5)]}{self._last_messages()}")
+
+    def _last_messages(self) -> str:
+        relevant = [m for m in self.messages if not m.startswith("[OK]")][-3:]
+        return (": " + " | ".join(relevant)) if relevant else ""
+
+    def kind_of(self, name: str) -> str:
+        if name not in self.variables:
+            raise FmuError(f"{self.name}: no variable named '{name}'")
+        return self.variables[name].type
+
+    def names(self, causality: str) -> list[str]:
+        return [v.name for v in self.description.modelVariables if v.causality == causality]
+
+    def signals(self, names: Iterable[str]) -> list[Signals]:
+        """Group names by FMI type into bound buffers (Real, Integer, Boolean order)."""
+        names = list(names)
+        groups = []
+        for kind in ("Real", "Integer", "Boolean"):
+            selected = [n for n in names if self.kind_of(n) == kind]
+            if selected:
+                group = Signals(kind, selected)
+                group.bind({n: self.variables[n].valueReference for n in selected})
+                groups.append(group)
+        return groups
+
+    def get(self, group: Signals) -> ctypes.Array:
+        self.call(f"fmi2Get{group.kind}", self.fmu.component, group.vrs, len(group.names), group.values)
+        return group.values
+
+    def set(self, group: Signals) -> None:
+        self.call(f"fmi2Set{group.kind}", self.fmu.component, group.vrs, len(group.names), group.values)
+
+    def set_values(self, values: dict[str, object]) -> None:
+        for group in self.signals(values):
+            for i, name in enumerate(group.names):
+                group.values[i] = _convert(group.kind, name, values[name])
+            self.set(group)
+
+    def do_step(self, time: float, step: float) -> None:
+        self.call("fmi2DoStep", self.fmu.component, time, step, 1)
+
+    def close(self) -> None:
+        if self.fmu.component is not None:
+            try:
+                self._functions["fmi2Terminate"](self.fmu.component)
+            finally:
+                self.fmu.freeInstance()
+                self.fmu.component = None
+
+
+def _convert(kind: str, name: str, value: object) -> object:
+    try:
+        if kind == "Real":
+            return float(value)
+        if kind == "Integer":
+            if float(value) != int(float(value)):
+                raise ValueError
+            return int(float(value))
+        if isinstance(value, str):
+            if value.lower() not in ("true", "false", "1", "0"):
+                raise ValueError
+            return value.lower() in ("true", "1")
+        return bool(value)
+    except (TypeError, ValueError):
+        raise FmuError(f"'{name}' takes a {kind} value, got {value!r}") from None
