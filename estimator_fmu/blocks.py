@@ -55,6 +55,12 @@ class AxisBlocks:
         Kb = K[:, :, None] * PHt[:, None, :]
         self.P = self.P - (Kb + Kb.transpose(0, 2, 1)) + S[:, None, None] * (K[:, :, None] * K[:, None, :])
 
+    def inflate_gain(self, slots: slice, relative_variance: float) -> None:
+        """Add relative_variance * s s^T over a group of slots of each axis: an uncertain
+        change of that group's amplitude per axis that keeps its harmonics' phases."""
+        s = self.x[:, slots]
+        self.P[:, slots, slots] += relative_variance * (s[:, :, None] * s[:, None, :])
+
     def inflate_position(self, variance: np.ndarray) -> None:
         """Add variance (3,) to E: lets the filter absorb unmodelled motion quickly."""
         self.P[:, E_SLOT, E_SLOT] += variance

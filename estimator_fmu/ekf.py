@@ -100,12 +100,15 @@ class FourierEKF:
             self._process_dt = dt
             self._process = self._process_noise(dt)
         process, frequency, quaternion = self._process
-        if front_free and wire_speed != 0.0:
-            # Moving changes the local cardiac motion and the orientation: more process noise.
-            travel = abs(wire_speed) * dt
+        travel = abs(wire_speed) * dt if front_free else 0.0
+        if travel:
+            # Moving changes the local cardiac motion (above all its amplitude per axis, the
+            # paper's Discussion) and the orientation: more process noise.
             process = process + self.params.process_cardiac_travel * travel * self._process_unit["cardiac"]
             quaternion = quaternion + self.params.process_quaternion_travel * travel
         self.axes.predict(dt, velocity, process)
+        if travel:
+            self.axes.inflate_gain(self.layout.cardiac_slots, self.params.process_cardiac_gain_travel * travel)
         self.frequencies.predict(frequency)
         self.quaternion.predict(quaternion)
         self.phi = [(phi + omega * dt) % TWO_PI for phi, omega in zip(self.phi, self.frequencies.omega)]

@@ -35,11 +35,19 @@ class Status(IntEnum):
     STEPPING = 2     # front foot free: the motion model moves E
     DISTURBANCE = 3  # unmodelled motion detected this step: E's variance inflated
     REJECTED = 4     # the tracker position failed the innovation gate and was not used
+    RESTARTED = 5    # positions were rejected for gate.reinit_time: the filter restarted from the measurements
 
 
 class Estimator:
     """Initialize with the inputs at the start time; `step(inputs, dt)` uses inputs at t
-    and leaves `outputs` at t + dt (the filter's prediction given measurements up to t)."""
+    and leaves `outputs` at t + dt (the filter's prediction given measurements up to t).
+
+    While converging, E and respiration are barely separable (over the first second the
+    filter's own standard deviation of E is about 2 mm), so the E output holds the first
+    tracker position, moved by the drive wires, until the filter's standard deviation of
+    E is below CONVERGED_STD on every axis; then it reports the filter's E. F, R and C are
+    the filter's throughout.
+    """
 
     def __init__(self, params: EstimatorParameters, inputs: dict) -> None:
         params.validate()
@@ -53,6 +61,8 @@ class Estimator:
         self.detector = DisturbanceDetector(params.disturbance_time_constant, params.disturbance_threshold,
                                             params.disturbance_inflation)
         self.converged = False
+        self.held_E = self.ekf.E.copy()  # the E reported while converging
+        self.rejected_for = 0.0  # time since the last accepted position [s]
         self.status = Status.CONVERGING
         self.outputs: dict[str, float | bool | int] = dict.fromkeys(OUTPUT_NAMES, 0.0)
         self._write_outputs(False, False, self._fractions())
@@ -60,11 +70,17 @@ class Estimator:
     def step(self, inputs: dict, dt: float) -> None:
         position, quaternion, rates = _measurements(inputs)
         status = self._update_position(position, dt)
+        if status == Status.REJECTED and self.rejected_for >= self.params.gate_reinit_time:
+            self.ekf = FourierEKF(self.params, position, quaternion, rates)
+            self.converged, self.rejected_for = False, 0.0
+            self.held_E = self.ekf.E.copy()
+            status = Status.RESTARTED
         self.ekf.update_quaternion(quaternion)
         self.ekf.update_rates(rates)
         front_free = not inputs["suction.front"]
         wire_speed = 0.5 * (inputs["drive.vL"] + inputs["drive.vR"])
         self.ekf.predict(dt, wire_speed, front_free)
+        self.held_E += dt * self.ekf.Edot
         if front_free:
             status = max(status, Status.STEPPING)
         fractions = self._fractions()
@@ -80,13 +96,18 @@ class Estimator:
         nu, S, PHt = ekf.position_innovation(position)
         nu_list, S_list = nu.tolist(), S.tolist()
         if sum(n * n / s for n, s in zip(nu_list, S_list)) > self.params.gate_position:
+            self.rejected_for += dt
             return Status.REJECTED
+        self.rejected_for = 0.0
         ekf.update_position(nu, S, PHt)
         if not self.converged:
             self.converged = float(ekf.axes.P[:, 0, 0].max()) < CONVERGED_STD**2
         inflation = self.detector.check(nu_list, S_list, dt)
         if inflation is not None:
             ekf.axes.inflate_position(inflation)
+            # Unmodelled motion over the curved surface also turns the robot.
+            displacement_sq = float(inflation.sum()) / self.params.disturbance_inflation if self.params.disturbance_inflation else 0.0
+            ekf.quaternion.p += self.params.disturbance_quaternion * displacement_sq
             return Status.DISTURBANCE
         return Status.TRACKING if self.converged else Status.CONVERGING
 
@@ -100,8 +121,8 @@ class Estimator:
     def _write_outputs(self, permitted: bool, command: bool, fractions: tuple[float, float]) -> None:
         out, ekf = self.outputs, self.ekf
         respiration, cardiac = ekf.components()
-        E = ekf.E
-        values = np.concatenate((E, E + respiration + cardiac, respiration, cardiac, ekf.Edot, ekf.quaternion.q))
+        E = ekf.E if self.converged else self.held_E
+        values = np.concatenate((E, ekf.E + respiration + cardiac, respiration, cardiac, ekf.Edot, ekf.quaternion.q))
         out.update(zip(_VECTOR_OUTPUTS, values.tolist()))
         resp, cardiac_fraction = fractions
         out["resp_phase"] = respiration_phase(resp, self.params.respiration_ie_ratio)

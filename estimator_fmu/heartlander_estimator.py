@@ -1,7 +1,8 @@
 """FMI 2.0 co-simulation adapter of the estimator: Fourier-series EKF, phases and step synchronizer.
 
 The filter starts from the inputs present at exitInitializationMode; where a host has
-not set them by then (a zero quaternion), it starts from those of the first doStep.
+not set them by then (the quaternion is still its zero start value), it starts from
+those of the first doStep.
 Bad parameters raise at exitInitializationMode with a logged message naming the
 parameter (pythonfmu reports it as fmi2Fatal; the host survives and can free the
 instance). A non-positive or non-finite step size gives fmi2Discard with a logged message.
@@ -21,7 +22,7 @@ _AXIS = {"x": "x", "y": "y (superior)", "z": "z (anterior)"}
 INPUTS: dict[str, tuple[str, str, object, str]] = {}
 for _a, _label in _AXIS.items():
     INPUTS[f"tracker.{_a}"] = ("Real", "mm", 0.0, f"Tracker position along {_label}")
-for _c, _start in zip("wxyz", (1.0, 0.0, 0.0, 0.0)):
+for _c, _start in zip("wxyz", (0.0, 0.0, 0.0, 0.0)):  # zero: "not yet measured"
     INPUTS[f"tracker.q{_c}"] = ("Real", "1", _start, f"Tracker orientation quaternion, {_c} component (scalar first, robot to tracker frame)")
 INPUTS.update({
     "resp_rate": ("Real", "Hz", 0.25, "Respiration rate from the ventilator"),
@@ -50,7 +51,7 @@ OUTPUTS.update({
     "heart_rate_est": ("Real", "Hz", "Estimated heart rate"),
     "step_permitted": ("Boolean", "", "A step commanded now would start inside both phase windows"),
     "step_command": ("Boolean", "", "Step command to the robot: the request, passed once permitted"),
-    "status": ("Integer", "", "0 converging, 1 tracking, 2 stepping, 3 disturbance (slip) detected, 4 position rejected by the gate"),
+    "status": ("Integer", "", "0 converging, 1 tracking, 2 stepping, 3 disturbance (slip) detected, 4 position rejected by the gate, 5 restarted after a run of rejections"),
 })
 assert tuple(INPUTS) == INPUT_NAMES and tuple(OUTPUTS) == OUTPUT_NAMES, "the FMU interface must match the estimator"
 

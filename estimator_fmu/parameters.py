@@ -33,13 +33,15 @@ class EstimatorParameters:
     process_cardiac: float = parameter(
         "process.cardiac", 2e-5, "mm2/s", "Random-walk rate of each cardiac coefficient c, d", low=0.0, high=1e6)
     process_cardiac_travel: float = parameter(
-        "process.cardiac_travel", 0.01, "mm", "Added cardiac-coefficient variance per mm of front-foot travel [mm2/mm]", low=0.0, high=1e6)
+        "process.cardiac_travel", 0.001, "mm", "Added variance of each cardiac coefficient per mm of front-foot travel [mm2/mm]", low=0.0, high=1e6)
+    process_cardiac_gain_travel: float = parameter(
+        "process.cardiac_gain_travel", 0.01, "1/mm", "Added relative variance of each axis's cardiac amplitude per mm of front-foot travel", low=0.0, high=1e6)
     process_frequency: float = parameter(
         "process.frequency", 1e-8, "Hz2/s", "Random-walk rate of each cycle frequency", low=0.0, high=1e6)
     process_quaternion: float = parameter(
         "process.quaternion", 1e-6, "1/s", "Random-walk rate of each quaternion component, robot still", low=0.0, high=1e6)
     process_quaternion_travel: float = parameter(
-        "process.quaternion_travel", 1e-3, "1/mm", "Added quaternion-component variance per mm of front-foot travel", low=0.0, high=1e6)
+        "process.quaternion_travel", 5e-5, "1/mm", "Added quaternion-component variance per mm of front-foot travel", low=0.0, high=1e6)
     measurement_position: float = parameter(
         "measurement.position", 1.96, "mm2", "Variance of each tracker position axis", low=0.0, high=1e6, low_open=True)
     measurement_quaternion: float = parameter(
@@ -62,12 +64,16 @@ class EstimatorParameters:
 
     gate_position: float = parameter(
         "gate.position", 40.0, "1", "Innovation gate: a tracker position whose squared Mahalanobis distance exceeds this is rejected", low=0.0, high=1e9, low_open=True)
+    gate_reinit_time: float = parameter(
+        "gate.reinit_time", 0.25, "s", "After this long with every position rejected, the filter restarts from the measurements", low=0.0, high=1e6, low_open=True)
     disturbance_threshold: float = parameter(
         "disturbance.threshold", 25.0, "1", "Statistic of the averaged innovation above which unmodelled motion (a slip) is declared", low=0.0, high=1e9, low_open=True)
     disturbance_time_constant: float = parameter(
         "disturbance.time_constant", 0.08, "s", "Time constant of the innovation average that detects unmodelled motion", low=0.0, high=10.0, low_open=True)
     disturbance_inflation: float = parameter(
         "disturbance.inflation", 2.0, "1", "Variance added to E on a detected disturbance, in units of the averaged innovation squared", low=0.0, high=1e3)
+    disturbance_quaternion: float = parameter(
+        "disturbance.quaternion", 1e-4, "1/mm2", "Quaternion-component variance added per mm2 of detected unmodelled displacement (the surface turns the robot)", low=0.0, high=1e3)
 
     window_resp_lower: float = parameter("window.resp.lower", -0.75, "1", "Lower edge of the respiration window (Shechter phase)", low=-1.0, high=1.0)
     window_resp_upper: float = parameter("window.resp.upper", 0.0, "1", "Upper edge of the respiration window (Shechter phase)", low=-1.0, high=1.0)

@@ -26,6 +26,7 @@ UNITS: dict[str, tuple[str, str, float, dict[str, int]]] = {
     "mm2/s": ("LengthVarianceRate", "LengthVarianceRate", 1e-6, {"m": 2, "s": -1}),
     "mm2/s2": ("VelocityVariance", "VelocityVariance", 1e-6, {"m": 2, "s": -2}),
     "1/mm": ("PerLength", "PerLength", 1e3, {"m": -1}),
+    "1/mm2": ("PerArea", "PerArea", 1e6, {"m": -2}),
     "1/s": ("Rate", "Rate", 1.0, {"s": -1}),
     "s": ("Time", "Time", 1.0, {"s": 1}),
     "Hz": ("Frequency", "Frequency", 1.0, {"s": -1}),
