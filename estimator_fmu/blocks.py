@@ -23,22 +23,32 @@ class AxisBlocks:
 
     def __init__(self, x: np.ndarray, P: np.ndarray) -> None:
         self.x = x  # (3, n)
-        self.P = P  # (3, n, n)
+        self.P = P  # (3, n, n), Edot's row and column zero
+        self.moving = bool(np.any(x[:, EDOT_SLOT]))
         n = x.shape[1]
         self._diagonal = np.arange(n) * (n + 1)
 
-    def predict(self, dt: float, velocity: np.ndarray, process: np.ndarray) -> None:
-        """Advance by dt with world-frame velocity (3,) and per-slot process variances (3, n)."""
-        self.x[:, E_SLOT] += dt * velocity
-        self.x[:, EDOT_SLOT] = velocity
-        # F = I except for the Edot row, which is reset from the input: its row and column vanish.
-        self.P[:, EDOT_SLOT, :] = 0.0
-        self.P[:, :, EDOT_SLOT] = 0.0
-        self.P.reshape(3, -1)[:, self._diagonal] += process
+    def predict(self, dt: float, velocity: np.ndarray | None, process: np.ndarray) -> None:
+        """Advance by dt with world-frame velocity (3,), None when still, and per-slot process variances (3, n).
+
+        F = I except for Edot's row, which is reset from the input: Edot's row and column of
+        F P F^T vanish, and its variance is its process noise alone. Edot has no regressor,
+        so no update gives it a covariance with anything: its row and column stay zero apart
+        from that diagonal, and the prediction only has to reset the diagonal.
+        """
+        if velocity is not None:
+            self.x[:, E_SLOT] += dt * velocity
+            self.x[:, EDOT_SLOT] = velocity
+        elif self.moving:
+            self.x[:, EDOT_SLOT] = 0.0
+        self.moving = velocity is not None
+        diagonal = self.P.reshape(3, -1)
+        diagonal[:, self._diagonal] += process
+        diagonal[:, self._diagonal[EDOT_SLOT]] = process[:, EDOT_SLOT]
 
     def innovation(self, z: np.ndarray, H: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Innovation nu (3,), its variance S (3,) and P H^T (3, n)."""
-        PHt = np.einsum("aij,aj->ai", self.P, H)
+        PHt = (self.P @ H[:, :, None])[:, :, 0]
         S = np.einsum("ai,ai->a", H, PHt) + r
         nu = z - np.einsum("ai,ai->a", H, self.x)
         return nu, S, PHt
@@ -46,14 +56,16 @@ class AxisBlocks:
     def update(self, nu: np.ndarray, S: np.ndarray, PHt: np.ndarray) -> None:
         """Joseph-form update, expanded for a scalar measurement per axis.
 
-        With b = P H^T and S = H P H^T + r, (I - K H) P (I - K H)^T + r K K^T equals
-        P - K b^T - b K^T + S K K^T for any gain K: three outer products instead of two
-        matrix products, and exactly symmetric in floating point.
+        With b = P H^T and S = H P H^T + r, the Joseph form
+        (I - K H) P (I - K H)^T + r K K^T equals P - K b^T - b K^T + S K K^T for any gain K,
+        which is P + M + M^T with M = K w^T, w = S K / 2 - b: one outer product instead
+        of two matrix products, and exactly symmetric in floating point.
         """
         K = PHt / S[:, None]
         self.x += K * nu[:, None]
-        Kb = K[:, :, None] * PHt[:, None, :]
-        self.P = self.P - (Kb + Kb.transpose(0, 2, 1)) + S[:, None, None] * (K[:, :, None] * K[:, None, :])
+        w = 0.5 * S[:, None] * K - PHt
+        M = K[:, :, None] * w[:, None, :]
+        self.P = self.P + M + M.transpose(0, 2, 1)
 
     def inflate_gain(self, slots: slice, relative_variance: float) -> None:
         """Add relative_variance * s s^T over a group of slots of each axis: an uncertain

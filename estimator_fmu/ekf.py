@@ -88,31 +88,39 @@ class FourierEKF:
         return groups
 
     # --- prediction (eq. 4, 5, 7) ---------------------------------------------------------------
-    def velocity(self, wire_speed: float, front_free: bool) -> np.ndarray:
-        """Edot of eq. (5): U along the robot's x axis in the world frame, while the front foot is free."""
+    def velocity(self, wire_speed: float, front_free: bool) -> np.ndarray | None:
+        """Edot of eq. (5): U along the robot's x axis in the world frame while the front foot
+        is free; None (zero) while it is attached."""
         if not front_free:
-            return np.zeros(3)
+            return None
         return wire_speed * np.array(self.quaternion.forward_axis())
 
     def predict(self, dt: float, wire_speed: float, front_free: bool) -> None:
         velocity = self.velocity(wire_speed, front_free)
+        process, gain, frequency, quaternion = self.process_terms(dt, wire_speed, front_free)
+        self.axes.predict(dt, velocity, process)
+        if gain:
+            self.axes.inflate_gain(self.layout.cardiac_slots, gain)
+        self.frequencies.predict(frequency)
+        self.quaternion.predict(quaternion)
+        self.phi = [(phi + omega * dt) % TWO_PI for phi, omega in zip(self.phi, self.frequencies.omega)]
+        self.H = self.regressor(*self.phi)
+
+    def process_terms(self, dt: float, wire_speed: float, front_free: bool) -> tuple[np.ndarray, float, list[float], float]:
+        """Process noise of one step: per-slot variances of the axis blocks (3, n), the relative
+        variance of each axis's cardiac amplitude, the frequencies' (2) and each quaternion component's."""
         if dt != self._process_dt:
             self._process_dt = dt
             self._process = self._process_noise(dt)
         process, frequency, quaternion = self._process
         travel = abs(wire_speed) * dt if front_free else 0.0
-        if travel:
-            # Moving changes the local cardiac motion (above all its amplitude per axis, the
-            # paper's Discussion) and the orientation: more process noise.
-            process = process + self.params.process_cardiac_travel * travel * self._process_unit["cardiac"]
-            quaternion = quaternion + self.params.process_quaternion_travel * travel
-        self.axes.predict(dt, velocity, process)
-        if travel:
-            self.axes.inflate_gain(self.layout.cardiac_slots, self.params.process_cardiac_gain_travel * travel)
-        self.frequencies.predict(frequency)
-        self.quaternion.predict(quaternion)
-        self.phi = [(phi + omega * dt) % TWO_PI for phi, omega in zip(self.phi, self.frequencies.omega)]
-        self.H = self.regressor(*self.phi)
+        if not travel:
+            return process, 0.0, frequency, quaternion
+        # Moving changes the local cardiac motion (above all its amplitude on each axis, the
+        # paper's Discussion) and the orientation: more process noise.
+        p = self.params
+        return (process + p.process_cardiac_travel * travel * self._process_unit["cardiac"],
+                p.process_cardiac_gain_travel * travel, frequency, quaternion + p.process_quaternion_travel * travel)
 
     def _process_noise(self, dt: float) -> tuple[np.ndarray, list[float], float]:
         """Process variances of one step: axis blocks (3, n), frequencies (2,), quaternion."""
@@ -180,12 +188,4 @@ class FourierEKF:
 
     def covariance(self) -> np.ndarray:
         """The full (block-diagonal) covariance of eq. (6)'s state."""
-        axes, slots, omega, q = self.layout.full_indices()
-        n = self.layout.state_size
-        P = np.zeros((n, n))
-        same_axis = axes[:, None] == axes[None, :]
-        block = self.axes.P[axes[:, None], slots[:, None], slots[None, :]]
-        P[:omega, :omega] = np.where(same_axis, block, 0.0)
-        P[omega, omega], P[omega + 1, omega + 1] = self.frequencies.P
-        P[q:, q:] = self.quaternion.p * np.eye(4)
-        return P
+        return self.layout.embed(self.axes.P, self.frequencies.P, self.quaternion.p)

@@ -16,6 +16,7 @@ and process noise, and stay zero), plus a frequency block and a quaternion block
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -102,6 +103,19 @@ class Layout:
         return np.array(axes), np.array(slots), omega, omega + 2
 
 
+    def embed(self, axis_blocks: np.ndarray, frequency: list[float], quaternion: float) -> np.ndarray:
+        """A full covariance-shaped matrix from per-axis blocks (3, n, n), the frequencies'
+        variances and the quaternion's isotropic variance."""
+        axes, slots, omega, q = self.full_indices()
+        P = np.zeros((self.state_size, self.state_size))
+        same_axis = axes[:, None] == axes[None, :]
+        block = axis_blocks[axes[:, None], slots[:, None], slots[None, :]]
+        P[:omega, :omega] = np.where(same_axis, block, 0.0)
+        P[omega, omega], P[omega + 1, omega + 1] = frequency
+        P[q:, q:] = quaternion * np.eye(4)
+        return P
+
+
 class Regressor:
     """Row of the measurement Jacobian of eq. (1)-(3) for one axis block, batched over axes.
 
@@ -111,21 +125,13 @@ class Regressor:
 
     def __init__(self, layout: Layout) -> None:
         self.mask = layout.mask().astype(float)
-        s = layout.slices()
-        h = layout.harmonic_numbers()
-        n = layout.block_size
-        # angle = h_r phi_r + h_c phi_c puts each slot's own harmonic of its own cycle.
-        self.h_r = np.zeros(n)
-        self.h_r[s["a"]] = self.h_r[s["b"]] = h[s["a"]]
-        self.h_c = np.zeros(n)
-        self.h_c[s["c"]] = self.h_c[s["d"]] = h[s["c"]]
-        self.sine = np.zeros(n)
-        self.sine[s["a"]] = self.sine[s["c"]] = 1.0
-        self.cosine = np.zeros(n)
-        self.cosine[s["b"]] = self.cosine[s["d"]] = 1.0
-        self.cosine[E_SLOT] = 1.0  # E's regressor: cos(0) = 1
+        self.hr, self.hc = layout.hr, layout.hc
 
     def __call__(self, phi_r: float, phi_c: float) -> np.ndarray:
-        """(3, n) regressor rows H_j at the given accumulated phases."""
-        angle = self.h_r * phi_r + self.h_c * phi_c
-        return self.mask * (self.sine * np.sin(angle) + self.cosine * np.cos(angle))
+        """(3, n) regressor rows H_j at the given accumulated phases, laid out as the axis blocks:
+        [1 (E), 0 (Edot), sin(h phi_r), cos(h phi_r), sin(h phi_c), cos(h phi_c)]."""
+        r = [h * phi_r for h in range(1, self.hr + 1)]
+        c = [h * phi_c for h in range(1, self.hc + 1)]
+        row = ([1.0, 0.0] + [math.sin(a) for a in r] + [math.cos(a) for a in r]
+               + [math.sin(a) for a in c] + [math.cos(a) for a in c])
+        return self.mask * np.array(row)

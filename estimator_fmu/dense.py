@@ -1,0 +1,110 @@
+"""The same EKF in textbook form, with full matrices over the state of eq. (6).
+
+    predict:  x <- F x + B u,            P <- F P F^T + Q
+    update:   S = H P H^T + R,  K = P H^T S^-1,  x <- x + K (z - H x),
+              P <- (I - K H) P (I - K H)^T + K R K^T,  then q <- q / |q|
+
+with z = [tracker position (3), quaternion (4), rates (2, in rad/s)]. It is the
+reference that the block filter (`ekf.FourierEKF`) must reproduce, and the "naive
+dense" line of the cost benchmark. Model matrices come from `dense_model`, which the
+benchmark also hands to FilterPy.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .ekf import TWO_PI, FourierEKF
+from .layout import E_SLOT, EDOT_SLOT
+
+
+class DenseModel:
+    """F, B, H, R and Q of a FourierEKF's model, as full matrices over eq. (6)'s state."""
+
+    def __init__(self, ekf: FourierEKF) -> None:
+        self.ekf = ekf
+        layout = ekf.layout
+        self.n = layout.state_size
+        self.axes, self.slots, self.omega, self.q = layout.full_indices()
+        position = {(int(a), int(s)): i for i, (a, s) in enumerate(zip(self.axes, self.slots))}
+        self.E = np.array([position[(j, E_SLOT)] for j in range(3)])
+        self.Edot = np.array([position[(j, EDOT_SLOT)] for j in range(3)])
+        self.cardiac = [np.array([position[(j, s)] for s in range(layout.cardiac_slots.start, layout.cardiac_slots.stop)
+                                  if (j, s) in position]) for j in range(3)]
+        self.F = np.eye(self.n)
+        self.F[self.Edot, self.Edot] = 0.0  # Edot is reset from the drive wires (eq. 5)
+        p = ekf.params
+        position_var = ekf.position_variance
+        quaternion_var = 1e-2 if p.noise_preset == 1 else p.measurement_quaternion
+        rate_var = [1e-3] * 2 if p.noise_preset == 1 else [TWO_PI**2 * p.measurement_resp_rate,
+                                                             TWO_PI**2 * p.measurement_heart_rate]
+        self.R = np.diag([position_var] * 3 + [quaternion_var] * 4 + rate_var)
+
+    def B(self, dt: float) -> np.ndarray:
+        """Input matrix of the world-frame velocity u (3): E += dt u, Edot = u."""
+        B = np.zeros((self.n, 3))
+        B[self.E, np.arange(3)] = dt
+        B[self.Edot, np.arange(3)] = 1.0
+        return B
+
+    def Q(self, x: np.ndarray, dt: float, wire_speed: float, front_free: bool) -> np.ndarray:
+        process, gain, frequency, quaternion = self.ekf.process_terms(dt, wire_speed, front_free)
+        n = process.shape[1]
+        blocks = np.zeros((3, n, n))
+        blocks[:, np.arange(n), np.arange(n)] = process
+        Q = self.ekf.layout.embed(blocks, frequency, quaternion)
+        if gain:
+            for idx in self.cardiac:
+                s = x[idx]
+                Q[np.ix_(idx, idx)] += gain * np.outer(s, s)
+        return Q
+
+    def H(self, phi: list[float]) -> np.ndarray:
+        rows = self.ekf.regressor(*phi)
+        H = np.zeros((9, self.n))
+        for i, (a, s) in enumerate(zip(self.axes, self.slots)):
+            H[a, i] = rows[a, s]
+        H[3:7, self.q:self.q + 4] = np.eye(4)
+        H[7, self.omega], H[8, self.omega + 1] = 1.0, 1.0
+        return H
+
+    def velocity(self, x: np.ndarray, wire_speed: float, front_free: bool) -> np.ndarray:
+        if not front_free:
+            return np.zeros(3)
+        w, qx, qy, qz = x[self.q:self.q + 4]
+        return wire_speed * np.array([1.0 - 2.0 * (qy * qy + qz * qz), 2.0 * (qx * qy + w * qz), 2.0 * (qx * qz - w * qy)])
+
+    def measurement(self, x: np.ndarray, position: np.ndarray, quaternion: np.ndarray, rates_hz: np.ndarray) -> np.ndarray:
+        q = np.asarray(quaternion, dtype=float)
+        if q @ x[self.q:self.q + 4] < 0.0:  # q and -q are the same rotation
+            q = -q
+        return np.concatenate((position, q, TWO_PI * np.asarray(rates_hz, dtype=float)))
+
+
+class DenseEKF:
+    """Full-matrix EKF started from a FourierEKF's state and covariance."""
+
+    def __init__(self, ekf: FourierEKF) -> None:
+        self.model = DenseModel(ekf)
+        self.x = ekf.state_vector()
+        self.P = ekf.covariance()
+        self.phi = list(ekf.phi)
+
+    def predict(self, dt: float, wire_speed: float, front_free: bool) -> None:
+        m = self.model
+        u = m.velocity(self.x, wire_speed, front_free)
+        self.x = m.F @ self.x + m.B(dt) @ u
+        self.P = m.F @ self.P @ m.F.T + m.Q(self.x, dt, wire_speed, front_free)
+        omega = self.x[m.omega:m.omega + 2]
+        self.phi = [(phi + w * dt) % TWO_PI for phi, w in zip(self.phi, omega)]
+
+    def update(self, position: np.ndarray, quaternion: np.ndarray, rates_hz: np.ndarray) -> None:
+        m = self.model
+        H = m.H(self.phi)
+        z = m.measurement(self.x, position, quaternion, rates_hz)
+        S = H @ self.P @ H.T + m.R
+        K = self.P @ H.T @ np.linalg.inv(S)
+        self.x = self.x + K @ (z - H @ self.x)
+        A = np.eye(m.n) - K @ H
+        self.P = A @ self.P @ A.T + K @ m.R @ K.T
+        q = self.x[m.q:m.q + 4]
+        self.x[m.q:m.q + 4] = q / np.linalg.norm(q)
