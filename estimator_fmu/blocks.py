@@ -65,7 +65,7 @@ class AxisBlocks:
         self.x += K * nu[:, None]
         w = 0.5 * S[:, None] * K - PHt
         M = K[:, :, None] * w[:, None, :]
-        self.P = self.P + M + M.transpose(0, 2, 1)
+        self.P = self.P + (M + M.transpose(0, 2, 1))  # grouped so that the sum stays symmetric
 
     def inflate_gain(self, slots: slice, relative_variance: float) -> None:
         """Add relative_variance * s s^T over a group of slots of each axis: an uncertain

@@ -1,0 +1,44 @@
+"""The recorded tracker run shipped in orchestration/data: a closed loop of the two FMUs whose
+estimator inputs (and the plant's truth, for scoring) drive the estimator FMU alone:
+
+    fmpy simulate fmus/HeartLanderEstimator.fmu --input-file orchestration/data/stepping_tracker.csv \\
+        --stop-time 20 --output-interval 0.01
+
+Regenerate it with `python -m orchestration.recording` (after `heartlander build`).
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .master import Result, simulate
+
+DATA = Path(__file__).parent / "data" / "stepping_tracker.csv"
+INPUTS = ("tracker.x", "tracker.y", "tracker.z", "tracker.qw", "tracker.qx", "tracker.qy", "tracker.qz",
+          "resp_rate", "heart_rate", "drive.vL", "drive.vR", "suction.front", "suction.back", "step_request")
+TRUTH = ("truth.E.x", "truth.E.y", "truth.E.z", "truth.F.x", "truth.F.y", "truth.F.z",
+         "truth.qw", "truth.qx", "truth.qy", "truth.qz", "truth.resp_phase", "truth.cardiac_phase", "truth.gait_phase")
+PLANT_START = {"operator.start_time": 8.0, "operator.step_interval": 6.0}
+
+
+def record(fmu_dir: Path, stop_time: float = 20.0) -> Result:
+    return simulate(fmu_dir / "HeartLanderPlant.fmu", fmu_dir / "HeartLanderEstimator.fmu", stop_time,
+                    plant_start=PLANT_START)
+
+
+def write_inputs(result: Result, path: Path) -> None:
+    """CSV with `time` and the estimator's inputs (fmpy's input-file format), then the truth."""
+    columns = ("time",) + INPUTS + TRUTH
+    table = np.column_stack([result[c] for c in columns])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    boolean = {"suction.front", "suction.back", "step_request"}
+    formats = ["%.2f"] + ["%d" if c in boolean or c == "truth.gait_phase" else "%.5f" for c in columns[1:]]
+    np.savetxt(path, table, delimiter=",", header=",".join(columns), comments="", fmt=formats)
+
+
+if __name__ == "__main__":
+    out = Path(sys.argv[1]) if len(sys.argv) > 1 else DATA
+    write_inputs(record(Path("fmus")), out)
+    print(f"wrote {out}")
