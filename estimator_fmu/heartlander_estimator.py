@@ -2,10 +2,8 @@
 
 The filter starts from the inputs present at exitInitializationMode; where a host has
 not set them by then (the quaternion is still its zero start value), it starts from
-those of the first doStep.
-Bad parameters raise at exitInitializationMode with a logged message naming the
-parameter (pythonfmu reports it as fmi2Fatal; the host survives and can free the
-instance). A non-positive or non-finite step size gives fmi2Discard with a logged message.
+those of the first doStep. A bad parameter is logged at exitInitializationMode as an
+error naming it, and every doStep then returns fmi2Discard (see fmu_common.slave).
 """
 from __future__ import annotations
 
@@ -15,7 +13,7 @@ from pythonfmu.default_experiment import DefaultExperiment
 
 from estimator_fmu.estimator import INPUT_NAMES, OUTPUT_NAMES, Estimator
 from estimator_fmu.parameters import EstimatorParameters
-from fmu_common.slave import DeclaredSlave
+from fmu_common.slave import DeclaredSlave, zeros
 
 _AXIS = {"x": "x", "y": "y (superior)", "z": "z (anterior)"}
 
@@ -67,8 +65,8 @@ class HeartLanderEstimator(DeclaredSlave):
         self.params = EstimatorParameters()
         self.estimator: Estimator | None = None
         self.inputs = {name: start for name, (_, _, start, _) in INPUTS.items()}
-        self.outputs = dict.fromkeys(OUTPUT_NAMES, 0.0)
-        self.outputs.update({"q.w": 1.0, "step_permitted": False, "step_command": False, "status": 0})
+        self.outputs = zeros({name: spec[0] for name, spec in OUTPUTS.items()})
+        self.outputs["q.w"] = 1.0
         self.declare_parameters(self.params)
         for name, (kind, unit, _, text) in INPUTS.items():
             cast = float if kind == "Real" else bool
@@ -77,26 +75,19 @@ class HeartLanderEstimator(DeclaredSlave):
         for name, (kind, unit, text) in OUTPUTS.items():
             self.declare(name, kind, "output", text, getter=lambda n=name: self.outputs[n], unit=unit)
 
-    def exit_initialization_mode(self) -> None:
-        try:
-            self.params.validate()
-        except ValueError as error:
-            self.log_error(str(error))
-            raise
-        self._start()
+    def start(self) -> None:
+        self.params.validate()
+        self._start_filter()
 
-    def _start(self) -> None:
+    def _start_filter(self) -> None:
         q = [self.inputs[n] for n in ("tracker.qw", "tracker.qx", "tracker.qy", "tracker.qz")]
         if math.fsum(c * c for c in q) > 0.25:
             self.estimator = Estimator(self.params, self.inputs)
             self.outputs = self.estimator.outputs
 
-    def do_step(self, current_time: float, step_size: float) -> bool:
-        if not (math.isfinite(step_size) and step_size > 0.0):
-            self.log_error(f"step size must be positive and finite, got {step_size}")
-            return False
+    def step(self, current_time: float, step_size: float) -> bool:
         if self.estimator is None:
-            self._start()
+            self._start_filter()
             if self.estimator is None:
                 self.log_error("input 'tracker.q*': the quaternion is zero, the filter cannot start")
                 return False

@@ -38,13 +38,30 @@ UNITS: dict[str, tuple[str, str, float, dict[str, int]]] = {
 }
 
 _KINDS = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
+_ZERO = {"Real": 0.0, "Integer": 0, "Boolean": False}
+
+
+def zeros(kinds: dict[str, str]) -> dict[str, Any]:
+    """A zero of the right FMI type for each name: the outputs before the model exists."""
+    return {name: _ZERO[kind] for name, kind in kinds.items()}
 
 
 class DeclaredSlave(Fmi2Slave):
-    """Fmi2Slave whose variables carry units; subclasses call `declare` in __init__."""
+    """Fmi2Slave whose variables carry units; subclasses call `declare` in __init__ and
+    implement `start` (build the model at exitInitializationMode) and `step`.
+
+    No exception leaves a slave method: pythonfmu turns one into fmi2Fatal and releases
+    the Python instance, and the host's fmi2FreeInstance then releases it again and
+    crashes the host. Instead, a ValueError from `start` (a bad parameter) is logged as an
+    error naming it, and every doStep then returns fmi2Discard with that message; any
+    other failure in a step is logged and returns fmi2Discard; a bad get/set is logged and
+    ignored. A non-positive or non-finite step size is refused with fmi2Discard, too.
+    """
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
+        self.start_time = 0.0
+        self.failure: str | None = None
         self._units: dict[str, str] = {}
         self._getters: dict[str, dict[int, Callable[[], Any]]] = {k: {} for k in _KINDS}
         self._setters: dict[str, dict[int, Callable[[Any], None]]] = {k: {} for k in _KINDS}
@@ -85,17 +102,19 @@ class DeclaredSlave(Fmi2Slave):
 
     # --- FMI get/set through the per-type tables -------------------------------------------
     def _get(self, kind: str, vrs: list[int]) -> list[Any]:
+        getters = self._getters[kind]
         try:
-            getters = self._getters[kind]
             return [getters[vr]() for vr in vrs]
         except KeyError as missing:
-            raise TypeError(f"value reference {missing} is not a {kind} variable") from None
+            self.log_error(f"value reference {missing} is not a {kind} variable")
+            return [getters[vr]() if vr in getters else _ZERO[kind] for vr in vrs]
 
     def _set(self, kind: str, vrs: list[int], values: list[Any]) -> None:
         setters = self._setters[kind]
         for vr, value in zip(vrs, values):
             if vr not in setters:
-                raise TypeError(f"value reference {vr} is not a settable {kind} variable")
+                self.log_error(f"value reference {vr} is not a settable {kind} variable")
+                continue
             setters[vr](value)
 
     def get_real(self, vrs: list[int]) -> list[float]:
@@ -118,6 +137,41 @@ class DeclaredSlave(Fmi2Slave):
 
     def log_error(self, message: str) -> None:
         self.log(message, Fmi2Status.error)
+
+    # --- life cycle ---------------------------------------------------------------------------
+    def start(self) -> None:
+        """Build the model from the parameters; raise ValueError naming a bad one."""
+        raise NotImplementedError
+
+    def step(self, current_time: float, step_size: float) -> bool:
+        raise NotImplementedError
+
+    def setup_experiment(self, start_time: float, stop_time: float | None, tolerance: float | None) -> None:
+        self.start_time = start_time
+
+    def exit_initialization_mode(self) -> None:
+        try:
+            self.start()
+            self.failure = None
+        except ValueError as error:
+            self.failure = str(error)
+            self.log_error(self.failure)
+        except Exception as error:  # noqa: BLE001 - see the class docstring
+            self.failure = f"initialization failed: {type(error).__name__}: {error}"
+            self.log_error(self.failure)
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        if self.failure is not None:
+            self.log_error(f"not initialized: {self.failure}")
+            return False
+        if not (math.isfinite(step_size) and step_size > 0.0):
+            self.log_error(f"step size must be positive and finite, got {step_size}")
+            return False
+        try:
+            return self.step(current_time, step_size)
+        except Exception as error:  # noqa: BLE001 - see the class docstring
+            self.log_error(f"step at t = {current_time:g} failed: {type(error).__name__}: {error}")
+            return False
 
     # --- model description ------------------------------------------------------------------
     def to_xml(self, model_options: dict[str, str] = dict()) -> Element:

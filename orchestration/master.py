@@ -5,6 +5,10 @@ input with an estimator output of the same name (the step command). Each communi
 step reads both FMUs' outputs at time t, sets the connected inputs, then steps both from
 t to t + h (Jacobi): the estimator's command at t reaches the plant at t, its estimate at
 t + h is its prediction given measurements up to t.
+
+With the estimator driving the plant's step_command, the plant's `operator.direct`
+(requests start steps by themselves, for the plant alone) is turned off unless the
+start values set it.
 """
 from __future__ import annotations
 
@@ -71,6 +75,10 @@ class CoSimulation:
             self.close()
             raise
         self.connections = find_connections(self.components)
+        plant = self.components[PLANT]
+        driven = any(c.target == PLANT and "step_command" in c.names for c in self.connections)
+        if driven and "operator.direct" in plant.variables and "operator.direct" not in (plant_start or {}):
+            plant.set_values({"operator.direct": False})
         self._recorded = {name: comp.signals(comp.names("output")) for name, comp in self.components.items()}
         self.columns = ["time"] + [n for groups in self._recorded.values() for g in groups for n in g.names]
         # Inputs are filled from the recorded row of the same time: no second read of the outputs.

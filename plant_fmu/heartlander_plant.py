@@ -1,17 +1,13 @@
 """FMI 2.0 co-simulation adapter of the plant: HeartLander on the physiological motion phantom.
 
-Bad parameters raise at exitInitializationMode with a logged message naming the
-parameter (pythonfmu reports an exception there as fmi2Fatal; the host survives it and
-can free the instance). A non-positive or non-finite step size makes doStep return
-fmi2Discard with a logged message.
+A bad parameter is logged at exitInitializationMode as an error naming it, and every
+doStep then returns fmi2Discard (see fmu_common.slave).
 """
 from __future__ import annotations
 
-import math
-
 from pythonfmu.default_experiment import DefaultExperiment
 
-from fmu_common.slave import DeclaredSlave
+from fmu_common.slave import DeclaredSlave, zeros
 from plant_fmu.parameters import PlantParameters
 from plant_fmu.plant import OUTPUT_NAMES, Plant
 
@@ -29,7 +25,7 @@ OUTPUTS.update({
     "drive.vR": ("Real", "mm/s", "Right drive-wire velocity (positive = extending)"),
     "suction.front": ("Boolean", "", "Front foot attached by suction"),
     "suction.back": ("Boolean", "", "Back foot attached by suction"),
-    "step_request": ("Boolean", "", "The operator's step request, pending until a step starts"),
+    "step_request": ("Boolean", "", "The operator's step request, pending until the robot accepts a step command"),
 })
 for _a, _label in _AXIS.items():
     OUTPUTS[f"truth.E.{_a}"] = ("Real", "mm", f"True front-foot location on the stationary heart, {_label}")
@@ -65,9 +61,8 @@ class HeartLanderPlant(DeclaredSlave):
         super().__init__(**kwargs)
         self.params = PlantParameters()
         self.plant: Plant | None = None
-        self.start_time = 0.0
         self.step_command = False
-        self.outputs = dict.fromkeys(OUTPUT_NAMES, 0.0)
+        self.outputs = zeros({name: spec[0] for name, spec in OUTPUTS.items()})
         self.declare_parameters(self.params)
         self.declare("step_command", "Boolean", "input", "Step command: a rising edge starts a step if none is under way",
                      getter=lambda: self.step_command, setter=self._set_command)
@@ -77,20 +72,10 @@ class HeartLanderPlant(DeclaredSlave):
     def _set_command(self, value: bool) -> None:
         self.step_command = bool(value)
 
-    def setup_experiment(self, start_time: float, stop_time, tolerance) -> None:
-        self.start_time = start_time
-
-    def exit_initialization_mode(self) -> None:
-        try:
-            self.plant = Plant(self.params, self.start_time)
-        except ValueError as error:
-            self.log_error(str(error))
-            raise
+    def start(self) -> None:
+        self.plant = Plant(self.params, self.start_time)
         self.outputs = self.plant.outputs
 
-    def do_step(self, current_time: float, step_size: float) -> bool:
-        if not (math.isfinite(step_size) and step_size > 0.0):
-            self.log_error(f"step size must be positive and finite, got {step_size}")
-            return False
+    def step(self, current_time: float, step_size: float) -> bool:
         self.plant.step(step_size, self.step_command)
         return True

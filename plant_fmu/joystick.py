@@ -7,7 +7,7 @@ import numpy as np
 class Joystick:
     """Raises a request at `start_time`, then `interval` (+ jitter) after each step onset.
 
-    A request stays pending until a step starts (the step command was accepted);
+    A request stays pending until the robot accepts a step command;
     `interval = 0` means the operator never asks for a step.
     """
 
@@ -24,8 +24,11 @@ class Joystick:
             self.pending = True
             self.requests += 1
 
-    def served(self, t: float) -> None:
-        """A step started at time t: clear the request and schedule the next one."""
+    def served(self, onset: float) -> None:
+        """A step was commanded, with its onset at `onset`: clear the request and schedule the next."""
         self.pending = False
+        if self.interval <= 0.0:
+            self.next_request = float("inf")
+            return
         gap = self.interval + (self.jitter * self.rng.standard_normal() if self.jitter > 0.0 else 0.0)
-        self.next_request = t + max(gap, 0.0)
+        self.next_request = onset + max(gap, 0.0)

@@ -84,9 +84,15 @@ class Plant:
                      durations, (p.slip_time, p.slip_distance, p.slip_duration, p.slip_direction))
 
     def step(self, dt: float, step_command: bool) -> None:
-        """Advance from the current time by dt with the step command held over the interval."""
-        if step_command and not self.last_command and self.robot.command():
-            self.joystick.served(self.time)
+        """Advance from the current time by dt with the step command held over the interval.
+
+        A rising edge of the command starts a step if none is under way; with
+        `operator.direct` a pending request starts one, too (no synchronizer in the loop).
+        """
+        edge = step_command and not self.last_command
+        direct = self.params.operator_direct and self.joystick.pending
+        if (edge or direct) and self.robot.command():
+            self.joystick.served(self.time + self.params.robot_release_time)  # the interval runs from the onset
         self.last_command = step_command
         self.robot.advance(self.time, dt)
         self.respiration.advance(dt)

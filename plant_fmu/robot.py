@@ -13,7 +13,7 @@ through these gait phases (`GaitPhase`):
 The tracker coil sits on the front foot, so only EXTEND (and a slip) moves the tracked
 location E. Unequal left/right wire extension yaws the front foot by
 (d_R - d_L) / wire_spacing. `suction.front`/`suction.back` are true while the foot is
-attached.
+attached: false from the start of its release until its attachment is complete.
 """
 from __future__ import annotations
 
@@ -69,8 +69,7 @@ class Robot:
 
     @property
     def back_attached(self) -> bool:
-        return self.phase in (GaitPhase.IDLE, GaitPhase.RELEASE_FRONT, GaitPhase.EXTEND,
-                              GaitPhase.ATTACH_FRONT, GaitPhase.RELEASE_BACK)
+        return self.phase in (GaitPhase.IDLE, GaitPhase.RELEASE_FRONT, GaitPhase.EXTEND, GaitPhase.ATTACH_FRONT)
 
     def wire_velocities(self) -> tuple[float, float]:
         """Drive-wire velocities (vL, vR) [mm/s] of the current gait phase."""

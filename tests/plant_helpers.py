@@ -1,7 +1,6 @@
 """Helpers shared by the plant tests: running the plant FMU with fmpy, and signal analysis."""
 from __future__ import annotations
 
-import math
 from functools import lru_cache
 from pathlib import Path
 
@@ -47,7 +46,8 @@ def set_parameters(slave: FMU2Slave, fmu: Path, values: dict) -> None:
 
 
 def new_slave(fmu: Path, instance_name: str = "plant", logger=None) -> FMU2Slave:
-    """An instantiated FMU2Slave; `logger(status, message)` receives the FMU's log when given."""
+    """An instantiated FMU2Slave; `logger(status, message)` receives the FMU's log when given.
+    Its ctypes callbacks live on the returned object: keep it alive while the instance is."""
     description, unzipped = _unpacked(str(fmu))
     slave = FMU2Slave(guid=description.guid, unzipDirectory=unzipped,
                       modelIdentifier=description.coSimulation.modelIdentifier, instanceName=instance_name)
@@ -66,9 +66,11 @@ def new_slave(fmu: Path, instance_name: str = "plant", logger=None) -> FMU2Slave
 
 def run_with_operator(fmu: Path, stop_time: float, start_values: dict | None = None) -> np.ndarray:
     """A hand-written master in which the operator presses the step button whenever the
-    plant's joystick has a request pending (step_command = step_request of the last sample),
-    i.e. the unsynchronized trial. Returns a structured array like fmpy's, with
-    `step_command` recorded as the command applied over the step that starts at each time.
+    plant's joystick has a request pending (the unsynchronized trial): step_command is
+    true over a step when step_request is pending and the button was up over the last
+    step, so a request that the robot cannot serve yet is pressed again every other step.
+    Returns a structured array like fmpy's, with `step_command` recorded as the command
+    applied over the step that starts at each time.
     """
     table = variables(fmu)
     outputs = [v for v in table.values() if v.causality == "output"]
@@ -81,14 +83,14 @@ def run_with_operator(fmu: Path, stop_time: float, start_values: dict | None = N
     try:
         slave.setupExperiment(startTime=0.0)
         slave.enterInitializationMode()
-        set_parameters(slave, fmu, start_values or {})
+        set_parameters(slave, fmu, {"operator.direct": False, **(start_values or {})})  # the button drives the steps
         slave.exitInitializationMode()
         n = int(round(stop_time / DT))
         rows = []
-        time = 0.0
+        time, command = 0.0, False
         for i in range(n + 1):
             booleans = slave.getBoolean(refs["Boolean"])
-            command = booleans[request_index]
+            command = booleans[request_index] and not command
             rows.append((time, *slave.getReal(refs["Real"]), *slave.getInteger(refs["Integer"]),
                          *booleans, command))
             if i == n:

@@ -417,7 +417,7 @@ def test_default_parameters_are_valid():
     PlantParameters().validate()
 
 
-@pytest.mark.parametrize("changes, name", [
+BAD_VALUES = [
     (dict(respiration_frequency=-0.25), "respiration.frequency"),
     (dict(respiration_frequency=0.0), "respiration.frequency"),    # open lower bound
     (dict(cardiac_frequency=9.0), "cardiac.frequency"),
@@ -429,7 +429,11 @@ def test_default_parameters_are_valid():
     (dict(robot_step_length=2.0, robot_turn_angle=40.0), "robot.turn_angle"),  # a wire would have to retract
     (dict(slip_duration=0.0), "slip.duration"),
     (dict(seed=-1), "seed"),
-])
+]
+
+
+@pytest.mark.parametrize("changes, name", BAD_VALUES,
+                         ids=[",".join(f"{k}={v}" for k, v in c.items()) for c, _ in BAD_VALUES])
 def test_validate_rejects_bad_values_naming_the_parameter(changes, name):
     params = dataclasses.replace(PlantParameters(), **changes)
     with pytest.raises(ValueError, match=f"'{name}'"):
@@ -441,3 +445,11 @@ def test_step_length_reach_follows_the_heart_size():
     small = dataclasses.replace(PlantParameters(), heart_radius_x=20.0, robot_step_length=12.0)
     with pytest.raises(ValueError, match="'robot.step_length'.*10 mm"):
         small.validate()
+
+
+def test_joystick_without_an_interval_never_requests_again_after_a_served_step():
+    stick = Joystick(0.0, 1.0, 0.0, np.random.default_rng(0))
+    stick.served(2.0)  # a step commanded from outside
+    for t in np.arange(2.0, 20.0, 0.5):
+        stick.update(t)
+    assert not stick.pending and stick.requests == 0

@@ -37,7 +37,7 @@ def custom_run(plant_fmu):
 
 
 @pytest.fixture(scope="module")
-def low_noise_run(plant_fmu):
+def other_noise_run(plant_fmu):
     return simulate(plant_fmu, 30.0, {"tracker.position_noise": 0.7, "tracker.orientation_noise": 1.5})
 
 
@@ -116,7 +116,7 @@ def orientation_errors_deg(result) -> np.ndarray:
     return np.degrees(rotation_vectors(relative))
 
 
-@pytest.mark.parametrize("run, sigma", [("default_run", 1.4), ("low_noise_run", 0.7)])
+@pytest.mark.parametrize("run, sigma", [("default_run", 1.4), ("other_noise_run", 0.7)])
 def test_tracker_position_noise_has_the_set_std_and_zero_mean(run, sigma, request):
     result = request.getfixturevalue(run)
     error = vector(result, "tracker.") - vector(result, "truth.F.")
@@ -128,7 +128,7 @@ def test_tracker_position_noise_has_the_set_std_and_zero_mean(run, sigma, reques
     assert np.all(np.abs(corr) < 0.06), f"axes correlated: {corr}"
 
 
-@pytest.mark.parametrize("run, sigma", [("default_run", 0.5), ("low_noise_run", 1.5)])
+@pytest.mark.parametrize("run, sigma", [("default_run", 0.5), ("other_noise_run", 1.5)])
 def test_tracker_orientation_noise_has_the_set_std_per_axis(run, sigma, request):
     result = request.getfixturevalue(run)
     errors = orientation_errors_deg(result)
@@ -227,7 +227,8 @@ def test_step_count_increments_once_per_step(stepping_run):
     assert np.all(np.diff(count) >= 0) and np.all(np.diff(count) <= 1)
     for n, (begin, end) in enumerate(steps):
         assert count[begin] == n and count[end] == n + 1, f"step {n}"
-        assert (end - begin) * DT == pytest.approx(0.1 + 0.5 + 0.1 + 0.1 + 0.5 + 0.1), "step duration"
+        # the command goes in over the step from t[begin - 1]; the back foot is attached at t[end]
+        assert (end - begin + 1) * DT == pytest.approx(0.1 + 0.5 + 0.1 + 0.1 + 0.5 + 0.1), "step duration"
 
 
 def test_front_suction_is_released_during_the_extension(stepping_run):
@@ -242,15 +243,17 @@ def test_front_suction_is_released_during_the_extension(stepping_run):
     assert stepping_run["suction.front"][idle].all() and stepping_run["suction.back"][idle].all()
 
 
-def test_a_foot_stays_attached_until_its_release_phase_ends(stepping_run):
-    # release phases vent the suction: the foot counts as attached until released, as
-    # suction.back does during RELEASE_BACK; the attach phases end attached
+def test_a_foot_is_detached_from_its_release_until_its_attachment_completes(stepping_run):
+    # suction.* is true only while the foot holds: false through its release, its motion
+    # and its attachment, the same for both feet
     gait, front, back = (stepping_run[n] for n in ("truth.gait_phase", "suction.front", "suction.back"))
-    attached = {"front during RELEASE_FRONT (1)": front[gait == 1].all(),
-                "back during RELEASE_BACK (4)": back[gait == 4].all(),
-                "front not during ATTACH_FRONT (3)": not front[gait == 3].any(),
-                "back not during ATTACH_BACK (6)": not back[gait == 6].any()}
-    assert all(attached.values()), f"suction conventions: {attached}"
+    detached = {"front during RELEASE_FRONT (1)": not front[gait == 1].any(),
+                "front during ATTACH_FRONT (3)": not front[gait == 3].any(),
+                "back during RELEASE_BACK (4)": not back[gait == 4].any(),
+                "back during ATTACH_BACK (6)": not back[gait == 6].any(),
+                "front otherwise": front[(gait == 0) | (gait >= 4)].all(),
+                "back otherwise": back[gait <= 3].all()}
+    assert all(detached.values()), f"suction conventions: {detached}"
 
 
 def test_step_request_clears_when_the_step_starts(stepping_run):
@@ -273,11 +276,20 @@ def test_next_request_comes_step_interval_after_the_step_onset(stepping_run):
         f"onsets {np.round(onsets, 2)} s, requests {np.round(requests, 2)} s"
 
 
-def test_the_step_command_is_ignored_while_stepping(plant_fmu):
-    # an operator that keeps toggling the button mid-step does not start extra steps
-    result = run_with_operator(plant_fmu, 4.0, {"operator.step_interval": 0.2, "operator.start_time": 1.0})
-    assert result["truth.step_count"][-1] == 1 + (result["truth.gait_phase"][-1] == 0)
-    assert len(runs(result["truth.gait_phase"] == EXTEND)) == 2
+def test_a_command_during_a_step_neither_restarts_nor_queues_a_step(plant_fmu):
+    # requests every 0.2 s: the operator presses again and again while the robot is busy
+    result = run_with_operator(plant_fmu, 6.0, {"operator.step_interval": 0.2, "operator.start_time": 1.0})
+    gait, t = result["truth.gait_phase"], result["time"]
+    pressed_mid_step = result["step_command"] & result["truth.stepping"]
+    assert pressed_mid_step.sum() > 20
+    steps = runs(result["truth.stepping"])
+    assert len(steps) >= 3
+    for begin, end in steps[:-1]:
+        assert (end - begin + 1) * DT == pytest.approx(1.4), f"step at {t[begin]:.2f} s was disturbed"
+        phases = gait[begin:end]
+        order = [int(p) for i, p in enumerate(phases) if i == 0 or p != phases[i - 1]]
+        assert order == [1, 2, 3, 4, 5, 6], f"gait phases {order} in the step at {t[begin]:.2f} s"
+    assert result["truth.step_count"][-1] == len(steps) - int(result["truth.stepping"][-1])
 
 
 # --- 5. slip -----------------------------------------------------------------------------------
@@ -369,39 +381,89 @@ def test_start_phases_set_the_initial_phases(plant_fmu):
 
 # --- 7. bad parameters -------------------------------------------------------------------------
 
-@pytest.mark.parametrize("name, value", [("respiration.frequency", -0.25), ("tracker.position_noise", -0.5),
-                                         ("robot.step_length", 30.0)])
-def test_bad_parameter_fails_initialization_naming_it(plant_fmu, name, value):
-    messages = []
-    slave = new_slave(plant_fmu, "bad", logger=lambda status, text: messages.append((status, text)))
+BAD_PARAMETERS = [("respiration.frequency", -0.25), ("tracker.position_noise", -0.5), ("robot.step_length", 30.0)]
+
+
+def start_with(fmu: Path, values: dict, logger=None):
+    """Instantiate and initialize with parameter values; returns the slave and the first
+    doStep's error, if any."""
+    slave = new_slave(fmu, "plant", logger=logger)
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    set_parameters(slave, fmu, values)
+    slave.exitInitializationMode()
     try:
-        slave.setupExperiment(startTime=0.0)
-        slave.enterInitializationMode()
-        set_parameters(slave, plant_fmu, {name: value})
-        with pytest.raises(FMICallException) as failure:
-            slave.exitInitializationMode()
-        assert failure.value.status == 4, "pythonfmu reports an exception here as fmi2Fatal"
-        assert any(name in text and status >= 3 for status, text in messages), f"log: {messages}"
+        slave.doStep(currentCommunicationPoint=0.0, communicationStepSize=DT)
+    except FMICallException as error:
+        return slave, error
+    return slave, None
+
+
+def run_good_instance(fmu: Path) -> list[float]:
+    slave, error = start_with(fmu, {})
+    assert error is None, error
+    try:
+        for i in range(1, 10):
+            slave.doStep(currentCommunicationPoint=i * DT, communicationStepSize=DT)
+        table = {v.name: v.valueReference for v in fmpy.read_model_description(str(fmu)).modelVariables}
+        values = slave.getReal([table["tracker.y"], table["truth.F.y"]])
+        slave.terminate()
     finally:
         slave.freeInstance()
-    good = new_slave(plant_fmu, "good")
+    return values
+
+
+@pytest.mark.parametrize("name, value", BAD_PARAMETERS)
+def test_bad_parameter_is_logged_naming_it_and_every_step_is_discarded(plant_fmu, name, value):
+    # pythonfmu cannot return fmi2Error from initialization; an exception there would be
+    # fmi2Fatal and crash the host on freeInstance, so the error surfaces as fmi2Discard
+    messages = []
+    slave, error = start_with(plant_fmu, {name: value}, logger=lambda status, text: messages.append((status, text)))
     try:
-        good.setupExperiment(startTime=0.0)
-        good.enterInitializationMode()
-        good.exitInitializationMode()
-        for i in range(10):
-            good.doStep(currentCommunicationPoint=i * DT, communicationStepSize=DT)
-        refs = [v.valueReference for v in fmpy.read_model_description(str(plant_fmu)).modelVariables
-                if v.name in ("tracker.y", "truth.F.y")]
-        assert all(math.isfinite(v) for v in good.getReal(refs))
-        good.terminate()
+        assert error is not None, f"{name} = {value} was accepted"
+        assert error.function == "fmi2DoStep" and error.status == 2, "fmi2Discard"
+        assert any(name in text and status == 3 for status, text in messages), f"log: {messages}"
+        with pytest.raises(FMICallException):
+            slave.doStep(currentCommunicationPoint=0.0, communicationStepSize=DT)
     finally:
-        good.freeInstance()
+        slave.freeInstance()
+    # the host goes on: another instance with good parameters runs
+    assert all(math.isfinite(v) for v in run_good_instance(plant_fmu))
 
 
-def test_bad_parameter_fails_fmpy_simulate(plant_fmu):
-    with pytest.raises(FMICallException):
-        simulate(plant_fmu, 1.0, {"tracker.position_noise": -1.0})
+FREE_AFTER_FAILURE = """
+import gc, sys
+from pathlib import Path
+fmu, tests, name, value = Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[3], float(sys.argv[4])
+sys.path.insert(0, str(tests))
+from test_plant_fmu import run_good_instance, start_with
+slave, error = start_with(fmu, {name: value})
+assert error is not None and error.status == 2, error
+slave.freeInstance()
+source = (tests / "test_plant_fmu.py").read_text()
+for _ in range(50):  # the host goes on with its own work ...
+    gc.collect()
+    compile(source, "test_plant_fmu.py", "exec")
+print(run_good_instance(fmu))  # ... and runs another instance
+"""
+
+
+@pytest.mark.parametrize("name, value", BAD_PARAMETERS)
+def test_host_survives_freeing_an_instance_with_a_bad_parameter(plant_fmu, name, value):
+    tests = Path(__file__).parent
+    done = subprocess.run([sys.executable, "-c", FREE_AFTER_FAILURE, str(plant_fmu), str(tests), name, str(value)],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, (f"the host died with exit code {done.returncode} after freeInstance of the failed "
+                                  f"instance: {done.stderr[-1500:]}")
+    assert done.stdout.strip().startswith("[")
+
+
+def test_bad_parameter_stops_fmpy_simulate_at_the_start(plant_fmu):
+    messages = []
+    result = simulate(plant_fmu, 1.0, {"tracker.position_noise": -1.0}, debug_logging=True,
+                      logger=lambda *args: messages.append(args[-1].decode() if isinstance(args[-1], bytes) else str(args[-1])))
+    assert len(result) <= 2, "fmpy stops at the first discarded step"
+    assert any("tracker.position_noise" in m for m in messages), messages
     assert len(simulate(plant_fmu, 0.1)) == 11, "the host can simulate again"
 
 
@@ -451,7 +513,11 @@ def test_parameters_match_the_core_declarations(model_description):
     for field, meta in declared(defaults):
         v = table.get(meta["name"])
         assert v is not None and v.causality == "parameter", meta["name"]
-        assert float(v.start) == pytest.approx(float(getattr(defaults, field.name))), meta["name"]
+        default = getattr(defaults, field.name)
+        if v.type == "Boolean":
+            assert v.start.lower() == str(default).lower(), meta["name"]
+        else:
+            assert float(v.start) == pytest.approx(float(default)), meta["name"]
         if v.type == "Real":
             assert v.unit == (meta["unit"] or "1"), meta["name"]
     outputs = {v.name for v in model_description.modelVariables if v.causality == "output"}
