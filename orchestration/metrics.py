@@ -1,0 +1,123 @@
+"""Scores of an estimate against the plant's truth, from recorded columns only.
+
+Phases are compared on the circle: respiration phases span two units per cycle
+(-1..1), cardiac phases one (0..1); errors are reported as fractions of a cycle.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+EXTEND = 2  # the plant's gait phase in which the front foot moves
+
+
+def vectors(table, prefix: str, names: str = "xyz") -> np.ndarray:
+    """Stack the columns prefix+x, prefix+y, prefix+z of a result (or any name -> array table)."""
+    return np.column_stack([np.asarray(table[prefix + n], dtype=float) for n in names])
+
+
+def distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(a - b, axis=1)
+
+
+def settling_time(t: np.ndarray, error: np.ndarray, threshold: float) -> float:
+    """The first time after which the error stays at or below the threshold (inf if never)."""
+    above = np.nonzero(error > threshold)[0]
+    if len(above) == 0:
+        return float(t[0])
+    if above[-1] == len(t) - 1:
+        return float("inf")
+    return float(t[above[-1] + 1])
+
+
+def rms(values: np.ndarray) -> float:
+    values = np.asarray(values, dtype=float)
+    if values.ndim == 2:
+        return float(np.sqrt(np.mean(np.sum(values**2, axis=1))))
+    return float(np.sqrt(np.mean(values**2)))
+
+
+def respiration_phase_error(estimate: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """Signed error in fractions of a cycle, for phases in -1..1 (two units per cycle)."""
+    return (((np.asarray(estimate) - truth + 1.0) % 2.0) - 1.0) / 2.0
+
+
+def cardiac_phase_error(estimate: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """Signed error in fractions of a cycle, for phases in 0..1."""
+    return ((np.asarray(estimate) - truth + 0.5) % 1.0) - 0.5
+
+
+def quaternion_angle(q: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Angle [deg] of the rotation between unit quaternions (rows), q and -q alike."""
+    dot = np.abs(np.sum(q * p, axis=1) / (np.linalg.norm(q, axis=1) * np.linalg.norm(p, axis=1)))
+    return np.degrees(2.0 * np.arccos(np.clip(dot, 0.0, 1.0)))
+
+
+def runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(start, stop) index pairs of the runs of True in a boolean array (stop exclusive)."""
+    mask = np.asarray(mask, dtype=bool)
+    edges = np.diff(np.concatenate(([0], mask.astype(int), [0])))
+    return list(zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]))
+
+
+def half_crossing(t: np.ndarray, progress: np.ndarray, half: float) -> float:
+    """Interpolated time at which a progress signal first reaches `half` (nan if never)."""
+    reached = np.nonzero(progress >= half)[0]
+    if len(reached) == 0:
+        return float("nan")
+    i = reached[0]
+    if i == 0:
+        return float(t[0])
+    return float(t[i - 1] + (half - progress[i - 1]) / (progress[i] - progress[i - 1]) * (t[i] - t[i - 1]))
+
+
+def step_lags(t: np.ndarray, estimate: np.ndarray, truth: np.ndarray, gait_phase: np.ndarray,
+              after: float = 1.0) -> list[float]:
+    """Per step: the time at which the estimate reaches half of the step, minus the truth's.
+
+    A step is a run of the extension phase; its displacement is the truth's from just
+    before to just after the run, and progress is measured along it. Signals are read
+    up to `after` seconds past the extension, so that a lagging estimate is still seen.
+    """
+    lags = []
+    dt = float(np.median(np.diff(t)))
+    for start, stop in runs(np.asarray(gait_phase) == EXTEND):
+        if start == 0 or stop >= len(t):
+            continue
+        begin, end = truth[start - 1], truth[stop]
+        length = float(np.linalg.norm(end - begin))
+        if length == 0.0:
+            continue
+        direction = (end - begin) / length
+        window = slice(start - 1, min(len(t), stop + int(after / dt)))
+        along_truth = (truth[window] - begin) @ direction
+        along_estimate = (estimate[window] - estimate[start - 1]) @ direction
+        lags.append(half_crossing(t[window], along_estimate, length / 2)
+                    - half_crossing(t[window], along_truth, length / 2))
+    return lags
+
+
+def recovery_time(t: np.ndarray, error: np.ndarray, slipping: np.ndarray, threshold: float = 1.0) -> float:
+    """Time from the end of the last slip until the error stays within the threshold."""
+    slips = runs(slipping)
+    if not slips:
+        return float("nan")
+    end = slips[-1][1]
+    if end >= len(t):
+        return float("nan")
+    return settling_time(t[end:], error[end:], threshold) - float(t[end])
+
+
+def onsets(gait_phase: np.ndarray) -> np.ndarray:
+    """Indices of step onsets: the first sample of each extension."""
+    return np.array([start for start, _ in runs(np.asarray(gait_phase) == EXTEND)], dtype=int)
+
+
+def in_window(phase: np.ndarray, lower: float, upper: float) -> np.ndarray:
+    phase = np.asarray(phase)
+    return (phase >= lower) & (phase <= upper)
+
+
+def window_share(phase: np.ndarray, lower: float, upper: float) -> float:
+    """The share of phase values inside [lower, upper] (nan for no values)."""
+    phase = np.asarray(phase)
+    return float(np.mean(in_window(phase, lower, upper))) if len(phase) else float("nan")
