@@ -23,10 +23,9 @@ class AxisBlocks:
 
     def __init__(self, x: np.ndarray, P: np.ndarray) -> None:
         self.x = x  # (3, n)
-        self.P = P  # (3, n, n), Edot's row and column zero
+        self.P = P  # (3, n, n), Edot's row and column zero; updated in place
         self.moving = bool(np.any(x[:, EDOT_SLOT]))
-        n = x.shape[1]
-        self._diagonal = np.arange(n) * (n + 1)
+        self._diagonal = np.einsum("aii->ai", self.P)  # a writeable view of the diagonals
 
     def predict(self, dt: float, velocity: np.ndarray | None, process: np.ndarray) -> None:
         """Advance by dt with world-frame velocity (3,), None when still, and per-slot process variances (3, n).
@@ -42,15 +41,14 @@ class AxisBlocks:
         elif self.moving:
             self.x[:, EDOT_SLOT] = 0.0
         self.moving = velocity is not None
-        diagonal = self.P.reshape(3, -1)
-        diagonal[:, self._diagonal] += process
-        diagonal[:, self._diagonal[EDOT_SLOT]] = process[:, EDOT_SLOT]
+        self._diagonal += process
+        self._diagonal[:, EDOT_SLOT] = process[:, EDOT_SLOT]
 
     def innovation(self, z: np.ndarray, H: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Innovation nu (3,), its variance S (3,) and P H^T (3, n)."""
-        PHt = (self.P @ H[:, :, None])[:, :, 0]
-        S = np.einsum("ai,ai->a", H, PHt) + r
-        nu = z - np.einsum("ai,ai->a", H, self.x)
+        PHt = np.matvec(self.P, H)
+        S = np.vecdot(H, PHt) + r
+        nu = z - np.vecdot(H, self.x)
         return nu, S, PHt
 
     def update(self, nu: np.ndarray, S: np.ndarray, PHt: np.ndarray) -> None:
@@ -65,7 +63,7 @@ class AxisBlocks:
         self.x += K * nu[:, None]
         w = 0.5 * S[:, None] * K - PHt
         M = K[:, :, None] * w[:, None, :]
-        self.P = self.P + (M + M.transpose(0, 2, 1))  # grouped so that the sum stays symmetric
+        self.P += M + M.transpose(0, 2, 1)  # M + M^T first, so that the sum stays symmetric
 
     def inflate_gain(self, slots: slice, relative_variance: float) -> None:
         """Add relative_variance * s s^T over a group of slots of each axis: an uncertain

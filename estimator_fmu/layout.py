@@ -125,13 +125,18 @@ class Regressor:
 
     def __init__(self, layout: Layout) -> None:
         self.mask = layout.mask().astype(float)
-        self.hr, self.hc = layout.hr, layout.hc
+        s = layout.slices()
+        h = layout.harmonic_numbers()
+        n = layout.block_size
+        # Every slot is sin(h_r phi_r + h_c phi_c + offset): a cosine is a sine a quarter
+        # turn on, and E's constant regressor is sin(pi / 2) = 1 (Edot's is sin(0) = 0).
+        self.harmonics = np.zeros((n, 2))
+        self.harmonics[s["a"], 0] = self.harmonics[s["b"], 0] = h[s["a"]]
+        self.harmonics[s["c"], 1] = self.harmonics[s["d"], 1] = h[s["c"]]
+        self.offset = np.zeros(n)
+        self.offset[s["b"]] = self.offset[s["d"]] = self.offset[E_SLOT] = 0.5 * math.pi
 
     def __call__(self, phi_r: float, phi_c: float) -> np.ndarray:
         """(3, n) regressor rows H_j at the given accumulated phases, laid out as the axis blocks:
         [1 (E), 0 (Edot), sin(h phi_r), cos(h phi_r), sin(h phi_c), cos(h phi_c)]."""
-        r = [h * phi_r for h in range(1, self.hr + 1)]
-        c = [h * phi_c for h in range(1, self.hc + 1)]
-        row = ([1.0, 0.0] + [math.sin(a) for a in r] + [math.cos(a) for a in r]
-               + [math.sin(a) for a in c] + [math.cos(a) for a in c])
-        return self.mask * np.array(row)
+        return self.mask * np.sin(self.harmonics @ (phi_r, phi_c) + self.offset)
