@@ -33,7 +33,7 @@ class EstimatorParameters:
     process_cardiac: float = parameter(
         "process.cardiac", 2e-5, "mm2/s", "Random-walk rate of each cardiac coefficient c, d", low=0.0, high=1e6)
     process_cardiac_travel: float = parameter(
-        "process.cardiac_travel", 0.001, "mm", "Added variance of each cardiac coefficient per mm of front-foot travel [mm2/mm]", low=0.0, high=1e6)
+        "process.cardiac_travel", 1e-4, "mm", "Added variance of each cardiac coefficient per mm of front-foot travel [mm2/mm]", low=0.0, high=1e6)
     process_cardiac_gain_travel: float = parameter(
         "process.cardiac_gain_travel", 0.01, "1/mm", "Added relative variance of each axis's cardiac amplitude per mm of front-foot travel", low=0.0, high=1e6)
     process_frequency: float = parameter(
@@ -83,7 +83,7 @@ class EstimatorParameters:
     onset_delay: float = parameter(
         "synchronizer.onset_delay", 0.1, "s", "Delay from the step command to the step onset; the windows are judged at the predicted onset", low=0.0, high=5.0)
     window_margin: float = parameter(
-        "synchronizer.margin", 0.02, "1", "Margin kept inside each window, as a fraction of its cycle", low=0.0, high=0.25)
+        "synchronizer.margin", 0.03, "1", "Margin kept inside each window, as a fraction of its cycle", low=0.0, high=0.25)
 
     phase_axis_respiration: int = parameter("phase_axis.respiration", 1, "", "Axis whose respiration fundamental gives the phase (0 x, 1 y, 2 z)", low=0, high=2)
     phase_axis_cardiac: int = parameter("phase_axis.cardiac", 1, "", "Axis whose cardiac fundamental gives the phase (0 x, 1 y, 2 z)", low=0, high=2)
