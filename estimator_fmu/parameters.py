@@ -67,7 +67,7 @@ class EstimatorParameters:
     gate_reinit_time: float = parameter(
         "gate.reinit_time", 0.25, "s", "After this long with every position rejected, the filter restarts from the measurements", low=0.0, high=1e6, low_open=True)
     disturbance_threshold: float = parameter(
-        "disturbance.threshold", 25.0, "1", "Statistic of the averaged innovation above which unmodelled motion (a slip) is declared", low=0.0, high=1e9, low_open=True)
+        "disturbance.threshold", 35.0, "1", "Statistic of the averaged innovation above which unmodelled motion (a slip) is declared", low=0.0, high=1e9, low_open=True)
     disturbance_time_constant: float = parameter(
         "disturbance.time_constant", 0.08, "s", "Time constant of the innovation average that detects unmodelled motion", low=0.0, high=10.0, low_open=True)
     disturbance_inflation: float = parameter(

@@ -8,11 +8,13 @@ class Joystick:
     """Raises a request at `start_time`, then `interval` (+ jitter) after each step onset.
 
     A request stays pending until the robot accepts a step command;
-    `interval = 0` means the operator never asks for a step.
+    `interval = 0` means the operator never asks for a step; `limit` caps the number of requests.
     """
 
-    def __init__(self, interval: float, start_time: float, jitter: float, rng: np.random.Generator) -> None:
+    def __init__(self, interval: float, start_time: float, jitter: float, rng: np.random.Generator,
+                 limit: int = 0) -> None:
         self.interval = interval
+        self.limit = limit  # the number of requests to make, 0 = no limit
         self.jitter = jitter
         self.rng = rng
         self.next_request = start_time if interval > 0.0 else float("inf")
@@ -20,6 +22,8 @@ class Joystick:
         self.requests = 0
 
     def update(self, t: float) -> None:
+        if self.limit and self.requests >= self.limit:
+            return
         if not self.pending and t >= self.next_request - 1e-9:
             self.pending = True
             self.requests += 1

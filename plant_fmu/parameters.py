@@ -74,6 +74,8 @@ class PlantParameters:
         "operator.step_interval", 0.0, "s", "Time from one step onset to the operator's next request (0 = no requests)", low=0.0, high=1e6)
     operator_start_time: float = parameter(
         "operator.start_time", 5.0, "s", "Time of the operator's first step request", low=0.0, high=1e9)
+    operator_steps: int = parameter(
+        "operator.steps", 0, "", "Number of step requests the operator makes (0 = no limit)", low=0, high=1000000)
     operator_direct: bool = parameter(
         "operator.direct", True, "", "Requests start steps directly; set false when a synchronizer drives step_command")
     operator_jitter: float = parameter(

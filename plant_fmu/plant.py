@@ -53,7 +53,7 @@ class Plant:
             np.array([params.heart_radius_x, params.heart_radius_y, params.heart_radius_z]))
         self.robot = self._make_robot(params)
         self.joystick = Joystick(params.operator_step_interval, params.operator_start_time,
-                                 params.operator_jitter, streams[2])
+                                 params.operator_jitter, streams[2], params.operator_steps)
         self.tracker = Tracker(params.tracker_position_noise, params.tracker_orientation_noise, streams[3])
         self.ventilator = RateReadout(params.ventilator_rate_noise, streams[4])
         self.ecg = RateReadout(params.ecg_rate_noise, streams[5])

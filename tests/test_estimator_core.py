@@ -131,10 +131,11 @@ def test_quaternion_accepts_q_and_minus_q_and_stays_unit():
 
 
 def test_position_residuals_do_not_rotate_the_quaternion():
-    # Biased positions while stepping: the coupled EKF would turn q to explain them.
+    # Biased positions while stepping: the coupled EKF would turn q to explain them. (A
+    # detected disturbance may widen q's variance; that is switched off here.)
     def run(bias):
         plant = Plant(PlantParameters(operator_step_interval=1.5, operator_start_time=0.5))
-        estimator = Estimator(EstimatorParameters(), dict(plant.outputs))
+        estimator = Estimator(EstimatorParameters(disturbance_quaternion=0.0), dict(plant.outputs))
         for k in range(400):
             inputs = dict(plant.outputs)
             if k > 100:

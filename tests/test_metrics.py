@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy import signal
 
 from orchestration import metrics as m
 
@@ -56,3 +57,29 @@ def test_runs_and_onsets():
     gait = np.array([0, 2, 2, 0, 5, 2, 0, 2])
     assert m.runs(gait == 2) == [(1, 3), (5, 6), (7, 8)]
     assert list(m.onsets(gait)) == [1, 5, 7]
+
+
+def test_baseline_is_the_papers_cascade():
+    from orchestration import baseline
+    fs = 100.0
+    (b, a), notch1, notch2 = baseline.design(fs)
+    w, h = signal.freqz(b, a, worN=[0.0, 0.5, 1.0, 2.0], fs=fs)
+    gain = 20 * np.log10(np.abs(h))
+    assert gain[0] == pytest.approx(0.0, abs=1e-9) and gain[2] <= -20.0 + 1e-6 and gain[3] <= -20.0 + 1e-6
+    for (bn, an), f in ((notch1, 0.25), (notch2, 0.5)):
+        _, hn = signal.freqz(bn, an, worN=[f, 0.0], fs=fs)
+        assert abs(hn[0]) < 1e-6 and abs(hn[1]) == pytest.approx(1.0)
+
+
+def test_baseline_lags_a_step_by_more_than_half_a_second_and_is_causal():
+    from orchestration import baseline
+    t = np.arange(0.0, 12.0, 0.01)
+    step = np.column_stack([ramp_step(t, 2.0, 0.5, 8.0)] * 3)
+    filtered = baseline.apply(step, 100.0)
+    gait = np.where((t >= 2.0) & (t < 2.5), m.EXTEND, 0)
+    lag = m.step_lags(t, filtered, step, gait, after=5.0)
+    assert lag[0] >= 0.5
+    # causal: changing the future does not change the past
+    later = step.copy()
+    later[t > 6.0] += 5.0
+    np.testing.assert_array_equal(baseline.apply(later, 100.0)[t <= 6.0], filtered[t <= 6.0])

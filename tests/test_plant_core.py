@@ -453,3 +453,12 @@ def test_joystick_without_an_interval_never_requests_again_after_a_served_step()
     for t in np.arange(2.0, 20.0, 0.5):
         stick.update(t)
     assert not stick.pending and stick.requests == 0
+
+
+def test_joystick_stops_after_its_number_of_requests():
+    stick = Joystick(1.0, 0.0, 0.0, np.random.default_rng(0), limit=3)
+    for t in np.arange(0.0, 20.0, 0.01):
+        stick.update(t)
+        if stick.pending:
+            stick.served(t)
+    assert stick.requests == 3

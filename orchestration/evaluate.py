@@ -1,0 +1,90 @@
+"""A run's metrics against the plant's truth, with the paper's numbers beside them."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import baseline
+from . import metrics as m
+
+STEADY_AFTER = 10.0  # s: steady-state metrics start here
+
+# The paper's results (section III) that our metrics reproduce; None where it gives none.
+PAPER = {
+    "E_settling_1mm_s": 2.0,         # "E requires approximately two seconds to converge"
+    "ekf_max_step_lag_s": 0.0,       # "no noticeable lag"
+    "baseline_min_step_lag_s": 0.6,  # "a lag of approximately 0.6 seconds"
+    "resp_window_share": {"sync-trial": 0.94, "unsync-trial": 0.35},
+    "cardiac_window_share": {"sync-trial": 0.77, "unsync-trial": 0.63},
+}
+
+DEFAULT_WINDOWS = {"window.resp.lower": -0.75, "window.resp.upper": 0.0,
+                   "window.cardiac.lower": 0.17, "window.cardiac.upper": 0.67}
+
+
+def finite_or_none(value):
+    if isinstance(value, (float, np.floating)) and not math.isfinite(value):
+        return None
+    if isinstance(value, list):
+        return [finite_or_none(v) for v in value]
+    return value
+
+
+def evaluate(table, windows: dict[str, float] | None = None) -> dict[str, object]:
+    """Metrics of one recorded run (a name -> column mapping with a `time` column)."""
+    windows = {**DEFAULT_WINDOWS, **(windows or {})}
+    t = np.asarray(table["time"])
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else float("nan")
+    E, E_true = m.vectors(table, "E."), m.vectors(table, "truth.E.")
+    F, F_true = m.vectors(table, "F."), m.vectors(table, "truth.F.")
+    tracker = m.vectors(table, "tracker.")
+    error = m.distance(E, E_true)
+    late = t > STEADY_AFTER
+    gait = np.asarray(table["truth.gait_phase"])
+    stepping = np.asarray(table["truth.stepping"]) > 0.5
+    # the initial convergence, judged until the robot first moves (a step onset or a slip)
+    moves = np.nonzero((gait == m.EXTEND) | (np.asarray(table["truth.slipping"]) > 0.5))[0]
+    still = slice(0, moves[0] if len(moves) else len(t))
+    out: dict[str, object] = {
+        "duration_s": float(t[-1]) if len(t) else 0.0,
+        "E_settling_1mm_s": m.settling_time(t[still], error[still], 1.0),
+        "E_settling_05mm_s": m.settling_time(t[still], error[still], 0.5),
+        "E_rms_mm": m.rms((E - E_true)[late]) if late.any() else float("nan"),
+        "F_rms_mm": m.rms((F - F_true)[late]) if late.any() else float("nan"),
+        "tracker_noise_rms_mm": m.rms((tracker - F_true)[late]) if late.any() else float("nan"),
+        "resp_phase_error": _mean_abs(m.respiration_phase_error(table["resp_phase"], table["truth.resp_phase"])[late]),
+        "cardiac_phase_error": _mean_abs(m.cardiac_phase_error(table["cardiac_phase"], table["truth.cardiac_phase"])[late]),
+        "steps": int(np.asarray(table["truth.step_count"])[-1]) if len(t) else 0,
+    }
+    lags = m.step_lags(t, E, E_true, gait)
+    if lags:
+        base = baseline.apply(tracker, 1.0 / dt)
+        baseline_lags = m.step_lags(t, base, E_true, gait, after=5.0)
+        out.update(ekf_step_lags_s=lags, ekf_max_step_lag_s=max(abs(v) for v in lags),
+                   baseline_step_lags_s=baseline_lags, baseline_min_step_lag_s=min(baseline_lags),
+                   lag_ratio=min(baseline_lags) / max(max(abs(v) for v in lags), dt))
+    if stepping.any():
+        angle = m.quaternion_angle(m.vectors(table, "q.", "wxyz"), m.vectors(table, "truth.q", "wxyz"))
+        out["quaternion_max_error_stepping_deg"] = float(angle[stepping].max())
+    slipping = np.asarray(table["truth.slipping"]) > 0.5
+    if slipping.any():
+        out["slip_recovery_s"] = m.recovery_time(t, error, slipping, 1.0)
+    onsets = m.onsets(gait)
+    out["onsets"] = int(len(onsets))
+    if len(onsets):
+        resp = np.asarray(table["truth.resp_phase"])[onsets]
+        cardiac = np.asarray(table["truth.cardiac_phase"])[onsets]
+        out["resp_window_share"] = m.window_share(resp, windows["window.resp.lower"], windows["window.resp.upper"])
+        out["cardiac_window_share"] = m.window_share(cardiac, windows["window.cardiac.lower"],
+                                                     windows["window.cardiac.upper"])
+    return {k: finite_or_none(float(v) if isinstance(v, (np.floating, np.integer)) else v) for k, v in out.items()}
+
+
+def _mean_abs(values: np.ndarray) -> float:
+    return float(np.mean(np.abs(values))) if len(values) else float("nan")
+
+
+def paper_value(metric: str, scenario: str):
+    value = PAPER.get(metric)
+    return value.get(scenario) if isinstance(value, dict) else value
