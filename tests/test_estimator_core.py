@@ -135,7 +135,7 @@ def test_position_residuals_do_not_rotate_the_quaternion():
     # detected disturbance may widen q's variance; that is switched off here.)
     def run(bias):
         plant = Plant(PlantParameters(operator_step_interval=1.5, operator_start_time=0.5))
-        estimator = Estimator(EstimatorParameters(disturbance_quaternion=0.0), dict(plant.outputs))
+        estimator = Estimator(EstimatorParameters(disturbance_quaternion=0.0, synchronize=False), dict(plant.outputs))
         for k in range(400):
             inputs = dict(plant.outputs)
             if k > 100:
