@@ -52,6 +52,19 @@ def build_all(out_dir: Path) -> list[Path]:
     return [build_fmu(recipe, out_dir) for recipe in recipes()]
 
 
+def stale(out_dir: Path) -> bool:
+    """Whether an FMU in out_dir is missing or older than a source file it is built from."""
+    for recipe in recipes():
+        fmu = Path(out_dir) / f"{recipe.name}.fmu"
+        if not fmu.exists():
+            return True
+        built = fmu.stat().st_mtime
+        sources = [recipe.script, *(f for package in recipe.packages for f in package.rglob("*.py"))]
+        if any(f.stat().st_mtime > built for f in sources):
+            return True
+    return False
+
+
 def _child(script: str, out_dir: str, *packages: str) -> None:
     from pythonfmu.builder import FmuBuilder
 

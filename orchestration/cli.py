@@ -1,35 +1,126 @@
-"""The `heartlander` command line."""
+"""The `heartlander` command line: build the FMUs, run scenarios, write reports.
+
+    heartlander build [--out fmus]
+    heartlander run SCENARIO [--out DIR] [--set plant.NAME=VALUE ...] [--fmus DIR]
+    heartlander report DIR
+    heartlander demo [--out DIR] [--fmus DIR]
+
+Errors are reported in one line on stderr, with a non-zero exit status.
+"""
 from __future__ import annotations
 
 import argparse
 import sys
 from pathlib import Path
 
-from .build import build_all
+from .build import build_all, stale
+from .fmi import FmuError
+from .runner import fmu_paths, run_scenario
+from .scenarios import ScenarioError, apply_override, check_start_values, load, shipped
+
+DEMO_SCENARIOS = ("stationary", "stepping", "sync-trial", "unsync-trial")
 
 
-def _build(args: argparse.Namespace) -> None:
+def _build(args: argparse.Namespace) -> int:
     for path in build_all(Path(args.out)):
         print(f"wrote {path}")
+    return 0
+
+
+def ensure_fmus(fmu_dir: Path) -> None:
+    """Build the FMUs when one is missing or older than its sources."""
+    if stale(fmu_dir):
+        print(f"building the FMUs into {fmu_dir} ...", file=sys.stderr)
+        build_all(fmu_dir)
+
+
+def _run(args: argparse.Namespace) -> int:
+    fmu_dir = Path(args.fmus)
+    ensure_fmus(fmu_dir)
+    scenario = load(args.scenario)
+    for assignment in args.set or []:
+        apply_override(scenario, assignment)
+    scenario = _checked(scenario, fmu_dir)
+    summary = run_scenario(scenario, fmu_dir, Path(args.out))
+    print(f"wrote {Path(args.out) / (scenario.name + '.csv')} and {scenario.name}.json "
+          f"({summary['real_time_factor']:.0f}x real time)")
+    for name, value in summary["metrics"].items():
+        if not isinstance(value, list):
+            print(f"  {name:34s} {_format(value)}")
+    if summary["error"]:
+        raise FmuError(summary["error"])
+    return 0
+
+
+def _checked(scenario, fmu_dir: Path):
+    for component, path in fmu_paths(fmu_dir).items():
+        check_start_values(scenario.name, component, getattr(scenario, component), path)
+    return scenario
+
+
+def _report(args: argparse.Namespace) -> int:
+    run_dir = Path(args.dir)
+    if not any(run_dir.glob("*.json")):
+        raise ScenarioError(f"no run summaries (*.json) in {run_dir}")
+    from .report import write_report  # matplotlib is loaded only when a report is made
+    print(f"wrote {write_report(run_dir)}")
+    return 0
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from .report import format_table, summary_rows, write_report
+    fmu_dir, out = Path(args.fmus), Path(args.out)
+    ensure_fmus(fmu_dir)
+    failed = []
+    for name in DEMO_SCENARIOS:
+        summary = run_scenario(load(name, fmu_paths(fmu_dir)), fmu_dir, out)
+        print(f"ran {name}: {summary['duration_s']:.0f} s simulated, {summary['real_time_factor']:.0f}x real time",
+              file=sys.stderr)
+        if summary["error"]:
+            failed.append(f"{name}: {summary['error']}")
+    report = write_report(out)
+    print(format_table(summary_rows(out)))
+    print(f"\nreport: {report}")
+    if failed:
+        raise FmuError("; ".join(failed))
+    return 0
+
+
+def _format(value) -> str:
+    return f"{value:.4g}" if isinstance(value, float) else str(value)
 
 
 def make_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="heartlander", description=__doc__)
+    parser = argparse.ArgumentParser(prog="heartlander", description="HeartLander co-simulation: FMUs, runs, reports")
     commands = parser.add_subparsers(dest="command", required=True)
-    build = commands.add_parser("build", help="build the FMUs into a folder")
+    build = commands.add_parser("build", help="build the FMUs")
     build.add_argument("--out", default="fmus", help="destination folder (default: fmus)")
     build.set_defaults(run=_build)
+    run = commands.add_parser("run", help="run one scenario through the FMUs")
+    run.add_argument("scenario", help=f"a shipped scenario ({', '.join(shipped())}) or a TOML file")
+    run.add_argument("--out", default="out", help="folder for <scenario>.csv and .json (default: out)")
+    run.add_argument("--set", action="append", metavar="FMU.NAME=VALUE",
+                     help="override a start value, e.g. plant.seed=3 or estimator.synchronize=false")
+    run.add_argument("--fmus", default="fmus", help="folder of the FMUs (default: fmus)")
+    run.set_defaults(run=_run)
+    report = commands.add_parser("report", help="write report.html for a folder of runs")
+    report.add_argument("dir")
+    report.set_defaults(run=_report)
+    demo = commands.add_parser("demo", help="build, run the paper's scenarios, write the report")
+    demo.add_argument("--out", default="out/demo", help="folder for the runs and the report (default: out/demo)")
+    demo.add_argument("--fmus", default="fmus", help="folder of the FMUs (default: fmus)")
+    demo.set_defaults(run=_demo)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = make_parser().parse_args(argv)
     try:
-        args.run(args)
-    except (RuntimeError, ValueError, OSError) as error:
-        print(f"heartlander {args.command}: {error}", file=sys.stderr)
+        return args.run(args)
+    except (ScenarioError, FmuError, RuntimeError, ValueError, OSError) as error:
+        message = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+        print(f"heartlander {args.command}: {message}", file=sys.stderr)
         return 1
-    return 0
 
 
 if __name__ == "__main__":

@@ -1,0 +1,133 @@
+"""The shipped scenarios through the FMUs, scored as the paper scores them; scenario checks."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from orchestration.runner import fmu_paths, run_scenario
+from orchestration.scenarios import Scenario, ScenarioError, apply_override, load, shipped
+
+
+@pytest.fixture(scope="module")
+def shipped_runs(fmu_dir, tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs")
+    runs = {name: run_scenario(load(name, fmu_paths(fmu_dir)), fmu_dir, out, show_progress=False)
+            for name in ("stationary", "stepping", "sync-trial", "unsync-trial")}
+    for summary in runs.values():
+        assert summary["error"] is None, summary["error"]
+    return runs
+
+
+def test_the_paper_scenarios_are_shipped():
+    assert {"stationary", "stepping", "sync-trial", "unsync-trial"} <= set(shipped())
+
+
+def test_stationary_run_converges_like_the_paper_and_better(shipped_runs):
+    metrics = shipped_runs["stationary"]["metrics"]
+    assert metrics["E_settling_1mm_s"] <= 2.0 and metrics["E_settling_05mm_s"] <= 3.0
+    assert metrics["E_rms_mm"] <= 0.1 and metrics["F_rms_mm"] <= 0.3
+    assert metrics["resp_phase_error"] <= 0.01 and metrics["cardiac_phase_error"] <= 0.02
+    assert metrics["onsets"] == 0
+
+
+def test_stepping_run_has_two_steps_and_a_slip(shipped_runs):
+    metrics = shipped_runs["stepping"]["metrics"]
+    assert metrics["steps"] == 2 and metrics["onsets"] == 2
+    assert metrics["slip_recovery_s"] <= 1.0
+    assert metrics["quaternion_max_error_stepping_deg"] <= 2.0
+
+
+def test_ekf_has_no_lag_at_the_steps_and_the_baseline_lags_half_a_second(shipped_runs):
+    metrics = shipped_runs["stepping"]["metrics"]
+    assert len(metrics["ekf_step_lags_s"]) == 2
+    assert metrics["ekf_max_step_lag_s"] <= 0.02
+    assert metrics["baseline_min_step_lag_s"] >= 0.5
+    assert metrics["lag_ratio"] >= 25
+
+
+def test_synchronized_trial_steps_inside_the_windows(shipped_runs):
+    metrics = shipped_runs["sync-trial"]["metrics"]
+    assert metrics["onsets"] == 150
+    assert metrics["resp_window_share"] >= 0.98  # the paper: 0.94
+    assert metrics["cardiac_window_share"] >= 0.95  # the paper: 0.77
+
+
+def test_unsynchronized_trial_steps_at_chance(shipped_runs):
+    # chance: the windows cover 0.375 of the respiration cycle and 0.5 of the cardiac;
+    # with 150 steps the share's standard deviation is about 0.04
+    metrics = shipped_runs["unsync-trial"]["metrics"]
+    assert metrics["onsets"] == 150
+    assert abs(metrics["resp_window_share"] - 0.375) <= 0.12
+    assert abs(metrics["cardiac_window_share"] - 0.5) <= 0.12
+
+
+def test_runs_write_csv_with_units_and_a_json_summary(shipped_runs, tmp_path_factory):
+    summary = shipped_runs["stationary"]
+    assert summary["start_values"]["plant"]["seed"] == 1
+    assert summary["real_time_factor"] > 1.0
+
+
+# --- scenario files ------------------------------------------------------------------------------
+
+def write(tmp_path: Path, text: str) -> str:
+    path = tmp_path / "case.toml"
+    path.write_text(text)
+    return str(path)
+
+
+@pytest.mark.parametrize("text, message", [
+    ('duration = 10\nfoo = 1\n', "unknown key 'foo'"),
+    ('duration = "long"\n', "'duration' must be a float"),
+    ('duration = -1.0\n', "'duration' must be positive"),
+    ('step_size = 0.5\nduration = 0.1\n', "exceeds 'duration'"),
+    ('[plant]\nnosuch = 1\n', "[plant] has no parameter 'nosuch'"),
+    ('[estimator]\nsynchronize = 3\n', "'synchronize' must be Boolean"),
+    ('[plant]\n"operator.steps" = 1.5\n', "'operator.steps' must be Integer"),
+    ('duration = [\n', "not valid TOML"),
+])
+def test_bad_scenarios_fail_with_one_clear_message(fmu_dir, tmp_path, text, message):
+    with pytest.raises(ScenarioError, match=message.replace("[", r"\[").replace("]", r"\]")):
+        load(write(tmp_path, text), fmu_paths(fmu_dir))
+
+
+def test_missing_fmus_are_named(tmp_path):
+    with pytest.raises(ScenarioError, match="plant FMU is missing"):
+        load("stationary", fmu_paths(tmp_path))
+
+
+def test_overrides_are_parsed_as_toml_values():
+    scenario = Scenario(name="x")
+    apply_override(scenario, "plant.seed=3")
+    apply_override(scenario, "estimator.synchronize=false")
+    apply_override(scenario, "plant.respiration.frequency=0.2")
+    assert scenario.plant == {"seed": 3, "respiration.frequency": 0.2} and scenario.estimator == {"synchronize": False}
+    with pytest.raises(ScenarioError, match="expected plant.NAME=VALUE"):
+        apply_override(scenario, "seed=3")
+
+
+def heartlander(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "orchestration.cli", *args], capture_output=True, text=True, cwd=cwd)
+
+
+@pytest.mark.parametrize("args, message", [
+    (("run", "nosuch"), "unknown scenario 'nosuch'"),
+    (("run", "stationary", "--set", "plant.nosuch=1"), "has no parameter 'nosuch'"),
+    (("report", "."), "no run summaries"),
+])
+def test_command_line_errors_are_one_line_with_a_non_zero_exit(fmu_dir, tmp_path, args, message):
+    done = heartlander(*args, "--fmus", str(fmu_dir), cwd=tmp_path) if args[0] == "run" else heartlander(*args, cwd=tmp_path)
+    assert done.returncode == 1
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], done.stderr
+
+
+def test_command_line_run_writes_the_run_files(fmu_dir, tmp_path):
+    done = heartlander("run", "stationary", "--fmus", str(fmu_dir), "--out", str(tmp_path), "--set", "plant.seed=2",
+                       cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    header = (tmp_path / "stationary.csv").read_text().splitlines()[0].split(",")
+    assert header[0] == "time [s]" and "tracker.x [mm]" in header and "E.x [mm]" in header and "status" in header
+    assert '"seed": 2' in (tmp_path / "stationary.json").read_text()
