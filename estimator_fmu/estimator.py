@@ -94,14 +94,17 @@ class Estimator:
     def _update_position(self, position: np.ndarray, dt: float) -> Status:
         ekf = self.ekf
         nu, S, PHt = ekf.position_innovation(position)
+        if self.params.noise_preset == 1:  # the paper's filter: no gate, no disturbance detection
+            ekf.update_position(nu, S, PHt)
+            self._check_convergence()
+            return Status.TRACKING if self.converged else Status.CONVERGING
         nu_list, S_list = nu.tolist(), S.tolist()
         if sum(n * n / s for n, s in zip(nu_list, S_list)) > self.params.gate_position:
             self.rejected_for += dt
             return Status.REJECTED
         self.rejected_for = 0.0
         ekf.update_position(nu, S, PHt)
-        if not self.converged:
-            self.converged = float(ekf.axes.P[:, 0, 0].max()) < CONVERGED_STD**2
+        self._check_convergence()
         inflation = self.detector.check(nu_list, S_list, dt)
         if inflation is not None:
             ekf.axes.inflate_position(inflation)
@@ -110,6 +113,10 @@ class Estimator:
             ekf.quaternion.p += self.params.disturbance_quaternion * displacement_sq
             return Status.DISTURBANCE
         return Status.TRACKING if self.converged else Status.CONVERGING
+
+    def _check_convergence(self) -> None:
+        if not self.converged:
+            self.converged = float(self.ekf.axes.P[:, 0, 0].max()) < CONVERGED_STD**2
 
     def _fractions(self) -> tuple[float, float]:
         """Cycle fractions psi_r, psi_c from the fundamentals on the phase axes (eq. 9-10)."""

@@ -23,7 +23,7 @@ class EstimatorParameters:
     harmonics_respiration_z: int = parameter("harmonics.respiration.z", 0, "", "Respiration harmonics Hr modelled on z", low=0, high=10)
 
     noise_preset: int = parameter(
-        "noise_preset", 0, "", "0: the process and measurement variances below; 1: the paper's section III-A values, per filter step", low=0, high=1)
+        "noise_preset", 0, "", "0: the variances below; 1: the paper's filter: its section III-A variances per step, no gate, no disturbance detection", low=0, high=1)
     process_position: float = parameter(
         "process.position", 1e-4, "mm2/s", "Random-walk rate of the robot position E", low=0.0, high=1e6)
     process_velocity: float = parameter(

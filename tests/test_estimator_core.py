@@ -238,3 +238,23 @@ def test_gate_rejects_a_jump_and_a_run_of_rejections_restarts_the_filter():
 def test_bad_parameters_name_the_parameter(change, message):
     with pytest.raises(ValueError, match=message.replace(".", r"\.")):
         EstimatorParameters(**change).validate()
+
+
+def test_the_papers_settings_keep_q_on_track_while_stepping():
+    # the plain coupled filter with these settings turns q 20 to 30 degrees off while stepping
+    plant = Plant(PlantParameters(operator_step_interval=3.0, operator_start_time=5.0, operator_direct=False))
+    estimator = Estimator(EstimatorParameters(noise_preset=1, synchronize=False), dict(plant.outputs))
+    worst, E_error = 0.0, []
+    for k in range(3000):
+        command = estimator.outputs["step_command"]
+        estimator.step(dict(plant.outputs), 0.01)
+        plant.step(0.01, command)
+        q = np.array([estimator.outputs[f"q.{c}"] for c in "wxyz"])
+        truth = np.array([plant.outputs[f"truth.q{c}"] for c in "wxyz"])
+        if plant.outputs["truth.stepping"]:
+            worst = max(worst, math.degrees(2 * math.acos(min(1.0, abs(q @ truth)))))
+        if k > 1000:
+            E_error.append(np.linalg.norm([estimator.outputs[f"E.{a}"] - plant.outputs[f"truth.E.{a}"] for a in "xyz"]))
+    assert plant.outputs["truth.step_count"] >= 7
+    assert worst <= 2.0
+    assert max(E_error) <= 1.0 and Status(estimator.outputs["status"]) != Status.RESTARTED
