@@ -1,0 +1,121 @@
+"""The HTML report and its summary table, built from short real runs."""
+from __future__ import annotations
+
+import json
+import re
+import shutil
+from pathlib import Path
+
+import pytest
+
+from orchestration import report
+from orchestration.results import read_summary
+from orchestration.runner import run_scenario
+from orchestration.scenarios import Scenario
+
+TRIAL = {"operator.step_interval": 2.0, "operator.steps": 15, "operator.start_time": 3.0, "robot.turn_angle": 20.0}
+SCENARIOS = [
+    Scenario(name="stationary", description="still robot", duration=12.0),
+    Scenario(name="stepping", description="two steps and a slip", duration=20.0,
+             plant={"operator.start_time": 10.0, "operator.step_interval": 6.0, "operator.steps": 2, "slip.time": 15.0},
+             estimator={"synchronize": False}),
+    Scenario(name="sync-trial", description="synchronized steps", duration=60.0, plant=TRIAL,
+             estimator={"synchronize": True}),
+    Scenario(name="unsync-trial", description="unsynchronized steps", duration=60.0, plant=TRIAL,
+             estimator={"synchronize": False}),
+]
+FIGURES = 6  # Figs. 2 and 3 (stationary), 4-6 (stepping), 7 (both trials)
+PNG = "data:image/png;base64,"
+
+
+@pytest.fixture(scope="module")
+def run_dir(fmu_dir, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("run")
+    for scenario in SCENARIOS:
+        run_scenario(scenario, fmu_dir, out, show_progress=False)
+    return out
+
+
+@pytest.fixture(scope="module")
+def page(run_dir) -> str:
+    return report.write_report(run_dir).read_text(encoding="utf-8")
+
+
+def summary_table(page: str) -> dict[str, tuple[str, str]]:
+    """The first table's rows: label -> (ours, paper)."""
+    table = page.split("<table>", 1)[1].split("</table>", 1)[0]
+    cells = re.findall(r"<tr><td>(.*?)</td><td class=\"number\">(.*?)</td><td class=\"number\">(.*?)</td></tr>", table)
+    return {label: (ours, paper) for label, ours, paper in cells}
+
+
+def test_the_report_embeds_every_figure_and_writes_the_pngs(run_dir, page):
+    assert (run_dir / "report.html").exists()
+    assert page.count(PNG) == FIGURES
+    assert len(list((run_dir / "figures").glob("*.png"))) == FIGURES
+
+
+def test_the_report_is_self_contained(page):
+    assert not re.search(r"https?://", page)
+    assert "<link" not in page and "<script" not in page
+    assert all(src.startswith(PNG) for src in re.findall(r'src="([^"]*)"', page))
+
+
+def test_the_summary_table_shows_the_run_metrics_and_the_papers(run_dir, page):
+    rows = summary_table(page)
+    for label, scenario, metric, scale in report.SUMMARY:
+        value = read_summary(run_dir / f"{scenario}.json")["metrics"][metric]
+        ours, _ = rows[f"{label} ({scenario})"]
+        assert float(ours) == pytest.approx(value * scale, rel=0.01, abs=1e-9), label
+    for scenario in ("stationary", "stepping", "sync-trial", "unsync-trial"):
+        factor = read_summary(run_dir / f"{scenario}.json")["real_time_factor"]
+        assert float(rows[f"real-time factor ({scenario})"][0]) == pytest.approx(factor, rel=0.01)
+    assert rows["respiration window share at onset [%] (sync-trial)"][1] == "94"
+    assert rows["cardiac window share at onset [%] (sync-trial)"][1] == "77"
+    assert rows["respiration window share at onset [%] (unsync-trial)"][1] == "35"
+    assert rows["baseline min step lag [s] (stepping)"][1] == "0.6"
+    assert rows["E settling to 1 mm [s] (stationary)"][1] == "2"
+    assert rows["E RMS after 10 s [mm] (stationary)"][1] == "–"
+
+
+def test_each_scenario_has_its_section_with_its_description(page):
+    for scenario in SCENARIOS:
+        assert f'<h2 id="{scenario.name}">' in page
+        assert scenario.description in page
+    assert 'class="error"' not in page
+
+
+def test_a_run_error_is_shown_in_red(run_dir, tmp_path):
+    for suffix in (".csv", ".json"):
+        shutil.copy(run_dir / f"stationary{suffix}", tmp_path / f"stationary{suffix}")
+    summary = read_summary(tmp_path / "stationary.json")
+    summary["error"] = "fmi2DoStep failed at t = 3.2 s <plant>"
+    (tmp_path / "stationary.json").write_text(json.dumps(summary))
+    page = report.write_report(tmp_path).read_text(encoding="utf-8")
+    assert '<p class="error">Run error: fmi2DoStep failed at t = 3.2 s &lt;plant&gt;</p>' in page
+    assert page.count(PNG) == 2  # Figs. 2 and 3 only
+
+
+def test_summary_rows_of_hand_written_summaries(tmp_path):
+    def write(name, metrics, factor):
+        (tmp_path / f"{name}.json").write_text(json.dumps({"scenario": name, "real_time_factor": factor,
+                                                           "error": None, "metrics": metrics}))
+    write("stepping", {"ekf_max_step_lag_s": 0.0, "baseline_min_step_lag_s": 0.6866, "lag_ratio": 68.65,
+                       "slip_recovery_s": None}, 47.78)
+    write("unsync-trial", {"resp_window_share": 0.40667, "cardiac_window_share": 0.5}, 1234.4)
+    assert report.summary_rows(tmp_path) == [
+        ("EKF max step lag [s] (stepping)", "0", "0"),
+        ("baseline min step lag [s] (stepping)", "0.687", "0.6"),
+        ("baseline / EKF lag ratio (stepping)", "68.7", "–"),
+        ("slip recovery to 1 mm [s] (stepping)", "–", "–"),
+        ("respiration window share at onset [%] (unsync-trial)", "40.7", "35"),
+        ("cardiac window share at onset [%] (unsync-trial)", "50", "63"),
+        ("real-time factor (stepping)", "47.8", "–"),
+        ("real-time factor (unsync-trial)", "1234", "–"),
+    ]
+
+
+def test_format_table_aligns_the_columns():
+    lines = report.format_table([("a metric", "1.5", "2"), ("a longer metric", "100", "–")]).splitlines()
+    assert lines[0].split() == ["metric", "ours", "paper"]
+    assert len({len(line) for line in lines}) == 1
+    assert lines[3].startswith("a longer metric") and lines[3].endswith("100      –")
