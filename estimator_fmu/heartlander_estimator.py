@@ -68,12 +68,12 @@ class HeartLanderEstimator(DeclaredSlave):
         self.outputs = zeros({name: spec[0] for name, spec in OUTPUTS.items()})
         self.outputs["q.w"] = 1.0
         self.declare_parameters(self.params)
+        # Inputs and outputs by FMI name, read and written directly by the batched get/set
+        # (see DeclaredSlave); a set casts to the FMI type.
         for name, (kind, unit, _, text) in INPUTS.items():
-            cast = float if kind == "Real" else bool
-            self.declare(name, kind, "input", text, getter=lambda n=name: self.inputs[n],
-                         setter=lambda v, n=name, c=cast: self.inputs.__setitem__(n, c(v)), unit=unit)
+            self.declare(name, kind, "input", text, unit=unit, store="inputs")
         for name, (kind, unit, text) in OUTPUTS.items():
-            self.declare(name, kind, "output", text, getter=lambda n=name: self.outputs[n], unit=unit)
+            self.declare(name, kind, "output", text, unit=unit, store="outputs")
 
     def start(self) -> None:
         self.params.validate()
@@ -83,7 +83,7 @@ class HeartLanderEstimator(DeclaredSlave):
         q = [self.inputs[n] for n in ("tracker.qw", "tracker.qx", "tracker.qy", "tracker.qz")]
         if math.fsum(c * c for c in q) > 0.25:
             self.estimator = Estimator(self.params, self.inputs)
-            self.outputs = self.estimator.outputs
+            self.outputs = self.estimator.outputs  # the core's own dict: the getters read it in place
 
     def step(self, current_time: float, step_size: float) -> bool:
         if self.estimator is None:

@@ -3,12 +3,14 @@
 pythonfmu 0.7 writes neither units nor type definitions nor InitialUnknowns; `to_xml`
 adds them to the model description it builds (the guid is untouched), so that the
 FMUs follow the Modelica Reference FMUs' conventions and `fmpy validate` is clean.
-Get/set calls go through per-type tables of getters and setters: the FMI hot path
-is a list comprehension, not an isinstance chain.
+Get/set calls, pythonfmu's hot path, go through accessors compiled once per tuple of
+value references (an `operator.itemgetter` over the dict that holds the values), else
+through per-type tables of getters and setters: never an isinstance chain.
 """
 from __future__ import annotations
 
 import math
+from operator import attrgetter, itemgetter
 from typing import Any, Callable
 from xml.etree.ElementTree import Element, SubElement
 
@@ -39,6 +41,7 @@ UNITS: dict[str, tuple[str, str, float, dict[str, int]]] = {
 
 _KINDS = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 _ZERO = {"Real": 0.0, "Integer": 0, "Boolean": False}
+_CAST = {"Real": float, "Integer": int, "Boolean": bool}
 
 
 def zeros(kinds: dict[str, str]) -> dict[str, Any]:
@@ -56,7 +59,19 @@ class DeclaredSlave(Fmi2Slave):
     error naming it, and every doStep then returns fmi2Discard with that message; any
     other failure in a step is logged and returns fmi2Discard; a bad get/set is logged and
     ignored. A non-positive or non-finite step size is refused with fmi2Discard, too.
+
+    The get/set handlers are pythonfmu's hot path: its C++ side calls `get_real(vrs)` etc.
+    by name, with a fresh list of value references, once per FMI call. A variable declared
+    with `store` keeps its value in a dict attribute of the slave (`self.outputs[name]`,
+    `self.inputs[name]`); for each distinct tuple of value references the handlers compile,
+    once, one accessor: `operator.itemgetter` over that dict for a get, a `dict.update` for a
+    set, so that a batched get or set costs a few C calls whatever its length. Tuples that
+    mix stores or name a variable without one take the per-variable getters and setters.
     """
+
+    # Compiled accessors kept per FMI type; a host that asks for ever new combinations of
+    # value references falls back to the per-variable path beyond this many.
+    MAX_COMPILED = 256
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
@@ -65,11 +80,29 @@ class DeclaredSlave(Fmi2Slave):
         self._units: dict[str, str] = {}
         self._getters: dict[str, dict[int, Callable[[], Any]]] = {k: {} for k in _KINDS}
         self._setters: dict[str, dict[int, Callable[[Any], None]]] = {k: {} for k in _KINDS}
+        self._stores: dict[int, tuple[str, str]] = {}  # value reference -> (dict attribute, key)
+        self._compiled_get: dict[str, dict[tuple[int, ...], Callable[[], list]]] = {k: {} for k in _KINDS}
+        self._compiled_set: dict[str, dict[tuple[int, ...], Callable[[list], None]]] = {k: {} for k in _KINDS}
 
     def declare(self, name: str, kind: str, causality: str, description: str,
-                getter: Callable[[], Any], setter: Callable[[Any], None] | None = None,
-                unit: str = "", variability: str | None = None) -> None:
-        """Register one variable; inputs and parameters need a setter."""
+                getter: Callable[[], Any] | None = None, setter: Callable[[Any], None] | None = None,
+                unit: str = "", variability: str | None = None, store: str | None = None) -> None:
+        """Register one variable; inputs and parameters need a setter.
+
+        With `store` instead of a getter and setter, the value lives in the slave's dict
+        attribute of that name, under `name`: the getter (and, for an input or parameter, a
+        setter casting to the FMI type) read and write it there, and so do batched get/set,
+        directly.
+        """
+        if store is not None:
+            if getter is not None or setter is not None:
+                raise ValueError(f"variable '{name}': give a store or a getter and setter, not both")
+            getter = lambda: getattr(self, store)[name]  # noqa: E731
+            if causality in ("input", "parameter"):
+                cast = _CAST[kind]
+                setter = lambda v: getattr(self, store).__setitem__(name, cast(v))  # noqa: E731
+        if getter is None:
+            raise ValueError(f"variable '{name}': needs a getter or a store")
         causality_enum = Fmi2Causality[causality]
         if variability is None:
             if causality == "parameter":
@@ -84,6 +117,8 @@ class DeclaredSlave(Fmi2Slave):
         self._getters[kind][var.value_reference] = getter
         if setter is not None:
             self._setters[kind][var.value_reference] = setter
+        if store is not None:
+            self._stores[var.value_reference] = (store, name)
         if unit:
             if unit not in UNITS:
                 raise ValueError(f"variable '{name}': unit '{unit}' has no definition")
@@ -93,47 +128,149 @@ class DeclaredSlave(Fmi2Slave):
         """Register every declared field of a parameter dataclass under its dotted name."""
         for f, meta in declared(params):
             kind = "Boolean" if f.type in ("bool", bool) else "Integer" if f.type in ("int", int) else "Real"
-            cast = {"Boolean": bool, "Integer": int, "Real": float}[kind]
+            cast = _CAST[kind]
             self.declare(meta["name"], kind, "parameter", meta["description"],
                          getter=lambda f=f: getattr(params, f.name),
                          setter=lambda v, f=f, cast=cast: setattr(params, f.name, cast(v)),
                          unit="" if kind != "Real" else meta["unit"] or "1",
                          variability="tunable" if meta["tunable"] else "fixed")
 
-    # --- FMI get/set through the per-type tables -------------------------------------------
-    def _get(self, kind: str, vrs: list[int]) -> list[Any]:
-        getters = self._getters[kind]
-        try:
-            return [getters[vr]() for vr in vrs]
-        except KeyError as missing:
-            self.log_error(f"value reference {missing} is not a {kind} variable")
-            return [getters[vr]() if vr in getters else _ZERO[kind] for vr in vrs]
-
-    def _set(self, kind: str, vrs: list[int], values: list[Any]) -> None:
-        setters = self._setters[kind]
-        for vr, value in zip(vrs, values):
-            if vr not in setters:
-                self.log_error(f"value reference {vr} is not a settable {kind} variable")
-                continue
-            setters[vr](value)
-
+    # --- FMI get/set: compiled accessors, else the per-variable tables ----------------------
+    # Each handler returns a list as long as vrs (pythonfmu's C++ side reads it with
+    # PyList_GetItem) and lets no exception out.
     def get_real(self, vrs: list[int]) -> list[float]:
-        return self._get("Real", vrs)
+        try:
+            return self._compiled_get["Real"][tuple(vrs)]()
+        except Exception:  # noqa: BLE001 - not compiled yet, or a getter failed
+            return self._get("Real", vrs)
 
     def get_integer(self, vrs: list[int]) -> list[int]:
-        return self._get("Integer", vrs)
+        try:
+            return self._compiled_get["Integer"][tuple(vrs)]()
+        except Exception:  # noqa: BLE001
+            return self._get("Integer", vrs)
 
     def get_boolean(self, vrs: list[int]) -> list[bool]:
-        return self._get("Boolean", vrs)
+        try:
+            return self._compiled_get["Boolean"][tuple(vrs)]()
+        except Exception:  # noqa: BLE001
+            return self._get("Boolean", vrs)
 
     def set_real(self, vrs: list[int], values: list[float]) -> None:
-        self._set("Real", vrs, values)
+        try:
+            self._compiled_set["Real"][tuple(vrs)](values)
+        except Exception:  # noqa: BLE001
+            self._set("Real", vrs, values)
 
     def set_integer(self, vrs: list[int], values: list[int]) -> None:
-        self._set("Integer", vrs, values)
+        try:
+            self._compiled_set["Integer"][tuple(vrs)](values)
+        except Exception:  # noqa: BLE001
+            self._set("Integer", vrs, values)
 
     def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
-        self._set("Boolean", vrs, values)
+        try:
+            self._compiled_set["Boolean"][tuple(vrs)](values)
+        except Exception:  # noqa: BLE001
+            self._set("Boolean", vrs, values)
+
+    def get_string(self, vrs: list[int]) -> list[str]:
+        for vr in vrs:
+            self.log_error(f"value reference {vr} is not a String variable")
+        return [""] * len(vrs)
+
+    def set_string(self, vrs: list[int], values: list[str]) -> None:
+        for vr in vrs:
+            self.log_error(f"value reference {vr} is not a settable String variable")
+
+    def _get(self, kind: str, vrs: list[int]) -> list[Any]:
+        """Per-variable get: compiles an accessor for next time; logs a bad reference or a
+        failing getter and gives a zero in its place."""
+        try:
+            getters = self._getters[kind]
+            values = []
+            for vr in vrs:
+                getter = getters.get(vr)
+                if getter is None:
+                    self.log_error(f"value reference {vr} is not a {kind} variable")
+                    values.append(_ZERO[kind])
+                    continue
+                try:
+                    values.append(getter())
+                except Exception as error:  # noqa: BLE001 - see the class docstring
+                    self.log_error(f"getting value reference {vr} ({kind}) failed: {type(error).__name__}: {error}")
+                    values.append(_ZERO[kind])
+            self._compile_get(kind, tuple(vrs))
+            return values
+        except Exception as error:  # noqa: BLE001
+            self.log_error(f"get {kind} failed: {type(error).__name__}: {error}")
+            return [_ZERO[kind]] * len(vrs)
+
+    def _set(self, kind: str, vrs: list[int], values: list[Any]) -> None:
+        """Per-variable set: compiles an accessor for next time; logs a bad reference or a
+        failing setter and skips it."""
+        try:
+            setters = self._setters[kind]
+            for vr, value in zip(vrs, values):
+                setter = setters.get(vr)
+                if setter is None:
+                    self.log_error(f"value reference {vr} is not a settable {kind} variable")
+                    continue
+                try:
+                    setter(value)
+                except Exception as error:  # noqa: BLE001 - see the class docstring
+                    self.log_error(f"setting value reference {vr} ({kind}) to {value!r} failed: "
+                                   f"{type(error).__name__}: {error}")
+            self._compile_set(kind, tuple(vrs))
+        except Exception as error:  # noqa: BLE001
+            self.log_error(f"set {kind} failed: {type(error).__name__}: {error}")
+
+    def _compile_get(self, kind: str, key: tuple[int, ...]) -> None:
+        """One accessor for this tuple of value references, when all are of this kind."""
+        compiled = self._compiled_get[kind]
+        getters = self._getters[kind]
+        if key in compiled or len(compiled) >= self.MAX_COMPILED or not all(vr in getters for vr in key):
+            return
+        stores = {self._stores.get(vr, (None, None))[0] for vr in key}
+        if len(stores) == 1 and None not in stores:
+            source = attrgetter(stores.pop())
+            names = [self._stores[vr][1] for vr in key]
+            if len(names) == 1:
+                name = names[0]
+                accessor = lambda: [source(self)[name]]  # noqa: E731
+            else:
+                pick = itemgetter(*names)
+                accessor = lambda: list(pick(source(self)))  # noqa: E731
+        elif not key:
+            accessor = list
+        else:
+            chosen = [getters[vr] for vr in key]
+            accessor = lambda: [g() for g in chosen]  # noqa: E731
+        compiled[key] = accessor
+
+    def _compile_set(self, kind: str, key: tuple[int, ...]) -> None:
+        """One accessor for this tuple of value references, when all are settable of this kind."""
+        compiled = self._compiled_set[kind]
+        setters = self._setters[kind]
+        if key in compiled or len(compiled) >= self.MAX_COMPILED or not all(vr in setters for vr in key):
+            return
+        stores = {self._stores.get(vr, (None, None))[0] for vr in key}
+        cast = _CAST[kind]
+        if len(stores) == 1 and None not in stores:
+            target = attrgetter(stores.pop())
+            names = [self._stores[vr][1] for vr in key]
+            if len(names) == 1:
+                name = names[0]
+                accessor = lambda values: target(self).__setitem__(name, cast(values[0]))  # noqa: E731
+            else:
+                accessor = lambda values: target(self).update(zip(names, map(cast, values)))  # noqa: E731
+        else:
+            chosen = [setters[vr] for vr in key]
+
+            def accessor(values: list) -> None:
+                for setter, value in zip(chosen, values):
+                    setter(value)
+        compiled[key] = accessor
 
     def log_error(self, message: str) -> None:
         self.log(message, Fmi2Status.error)

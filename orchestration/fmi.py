@@ -1,19 +1,24 @@
 """One FMU instance through fmpy: batched get/set on preallocated buffers, and its log.
 
 Each type's values are read or written with one FMI call per step on ctypes arrays that
-are allocated once, which keeps the master's cost per step to a few FMI calls.
+are allocated once, which keeps the master's cost per step to a few FMI calls. For the
+stepping loop, `bind_get`, `bind_set` and `bind_do_step` give each of those calls as a
+ready-made callable: a fresh ctypes function pointer without argtypes (fmpy's own carry
+argtypes, whose conversions cost more than the call) with its arguments already converted,
+so that one FMI call costs one Python call.
 """
 from __future__ import annotations
 
 import ctypes
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
-from typing import Iterable
+from typing import Callable, Iterable
 
-from fmpy import extract, read_model_description
+import numpy as np
+from fmpy import calloc, extract, free, read_model_description
 from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Integer, fmi2Real, fmi2ValueReference)
-from fmpy import calloc, free
 
 _CTYPE = {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean}
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
@@ -25,15 +30,23 @@ class FmuError(RuntimeError):
 
 @dataclass
 class Signals:
-    """Named variables of one type, with a buffer for batched get/set."""
+    """Named variables of one type, with a buffer for batched get/set (`array` is a numpy
+    view of `values`: the same memory)."""
     kind: str
     names: list[str]
     vrs: ctypes.Array = field(init=False)
     values: ctypes.Array = field(init=False)
+    array: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
         self.vrs = (fmi2ValueReference * len(self.names))()
         self.values = (_CTYPE[self.kind] * len(self.names))()
+        self.array = np.ctypeslib.as_array(self.values) if self.names else np.empty(0)
+
+    @property
+    def dtype(self) -> np.dtype:
+        """The numpy type of the FMI type's C type (float64, int32)."""
+        return np.dtype(_CTYPE[self.kind])
 
     def bind(self, references: dict[str, int]) -> None:
         for i, name in enumerate(self.names):
@@ -80,7 +93,11 @@ class Component:
     def call(self, function: str, *args) -> None:
         status = self._functions[function](*args)
         if status > 1:  # worse than fmi2Warning
-            raise FmuError(f"{self.name}: {function} returned fmi2{_STATUS[min(status, 5)]}{self._last_messages()}")
+            self.fail(function, status)
+
+    def fail(self, function: str, status: int) -> None:
+        """Raise the FmuError of a call that returned `status`, with the FMU's last messages."""
+        raise FmuError(f"{self.name}: {function} returned fmi2{_STATUS[min(max(status, 0), 5)]}{self._last_messages()}")
 
     def _last_messages(self) -> str:
         relevant = [m for m in self.messages if not m.startswith("[OK]")][-3:]
@@ -121,6 +138,30 @@ class Component:
 
     def do_step(self, time: float, step: float) -> None:
         self.call("fmi2DoStep", self.fmu.component, time, step, 1)
+
+    # --- bound calls for the stepping loop: each returns the FMI status -----------------------
+    def _raw(self, function: str):
+        """A ctypes pointer to the FMU's function, apart from fmpy's: no argtypes, int status."""
+        raw = self.fmu.dll[function]  # item access makes a new function object each time
+        raw.restype = ctypes.c_int
+        return raw
+
+    def bind_get(self, group: Signals, into: ctypes._SimpleCData | None = None) -> Callable[[], int]:
+        """fmi2Get<kind> of the group into its buffer, or into the memory `into` (a c_void_p,
+        read at each call: move it to move the destination)."""
+        return partial(self._raw(f"fmi2Get{group.kind}"), ctypes.c_void_p(self.fmu.component),
+                       group.vrs, ctypes.c_size_t(len(group.names)), group.values if into is None else into)
+
+    def bind_set(self, group: Signals, source: ctypes._SimpleCData | None = None) -> Callable[[], int]:
+        """fmi2Set<kind> of the group from its buffer, or from the memory `source` (a c_void_p
+        to len(group.names) values of the group's type, read at each call)."""
+        return partial(self._raw(f"fmi2Set{group.kind}"), ctypes.c_void_p(self.fmu.component),
+                       group.vrs, ctypes.c_size_t(len(group.names)), group.values if source is None else source)
+
+    def bind_do_step(self, time: ctypes.c_double, step: float) -> Callable[[], int]:
+        """fmi2DoStep from the current value of `time` over `step` (no set of prior state)."""
+        return partial(self._raw("fmi2DoStep"), ctypes.c_void_p(self.fmu.component), time,
+                       ctypes.c_double(step), ctypes.c_int(1))
 
     def close(self) -> None:
         if self.fmu.component is not None:

@@ -12,13 +12,14 @@ start values set it.
 """
 from __future__ import annotations
 
+import ctypes
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
-from .fmi import Component, FmuError
+from .fmi import Component, FmuError, Signals
 
 PLANT, ESTIMATOR = "plant", "estimator"
 
@@ -60,7 +61,17 @@ def find_connections(components: dict[str, Component]) -> list[Connection]:
 
 
 class CoSimulation:
-    """Instantiate, connect and step the plant and estimator FMUs."""
+    """Instantiate, connect and step the plant and estimator FMUs.
+
+    A step costs one FMI call per type and FMU for the outputs, one per type and connection
+    for the inputs (an Integer or Boolean input only when its source changed: FMI inputs
+    keep their values) and one doStep per FMU. Each call is bound once (see
+    `Component.bind_get`); the outputs go straight into the run's record, one block of
+    rows per FMU and type in the FMI type's own C type, whose row pointer moves on each
+    step; an input whose source outputs lie side by side in order, with the same type, is
+    set straight from the record's row, any other is gathered into a buffer first. The
+    blocks become the float columns of the Result at the end.
+    """
 
     def __init__(self, plant_fmu: Path, estimator_fmu: Path, plant_start: dict | None = None,
                  estimator_start: dict | None = None, step_size: float = 0.01) -> None:
@@ -71,28 +82,37 @@ class CoSimulation:
         try:
             self.components[PLANT] = Component(plant_fmu, PLANT, plant_start)
             self.components[ESTIMATOR] = Component(estimator_fmu, ESTIMATOR, estimator_start)
+            self.connections = find_connections(self.components)
+            plant = self.components[PLANT]
+            driven = any(c.target == PLANT and "step_command" in c.names for c in self.connections)
+            if driven and "operator.direct" in plant.variables and "operator.direct" not in (plant_start or {}):
+                plant.set_values({"operator.direct": False})
+            self._outputs = {name: comp.signals(comp.names("output")) for name, comp in self.components.items()}
+            self.columns = ["time"] + [n for groups in self._outputs.values() for g in groups for n in g.names]
+            self._inputs = self._input_groups()
+            self._initialize()
         except Exception:
             self.close()
             raise
-        self.connections = find_connections(self.components)
-        plant = self.components[PLANT]
-        driven = any(c.target == PLANT and "step_command" in c.names for c in self.connections)
-        if driven and "operator.direct" in plant.variables and "operator.direct" not in (plant_start or {}):
-            plant.set_values({"operator.direct": False})
-        self._recorded = {name: comp.signals(comp.names("output")) for name, comp in self.components.items()}
-        self.columns = ["time"] + [n for groups in self._recorded.values() for g in groups for n in g.names]
-        # Inputs are filled from the recorded row of the same time: no second read of the outputs.
-        index = {name: i for i, name in enumerate(self.columns)}
-        self._inputs = [(self.components[c.target], group, np.array([index[n] for n in group.names]))
-                        for c in self.connections for group in self.components[c.target].signals(c.names)]
-        self._initialize()
+
+    def _input_groups(self) -> list[tuple[str, Signals, list[tuple[Signals, int]]]]:
+        """(target, input group, the source output group and index of each input) per connection and type."""
+        inputs = []
+        for connection in self.connections:
+            where = {n: (g, i) for g in self._outputs[connection.source] for i, n in enumerate(g.names)}
+            for group in self.components[connection.target].signals(connection.names):
+                inputs.append((connection.target, group, [where[n] for n in group.names]))
+        return inputs
 
     def _initialize(self) -> None:
         """Leave initialization plant first, so that the estimator starts from the plant's outputs at t0."""
-        row = np.empty(len(self.columns))
         self.components[PLANT].exit_initialization()
-        self._record(row, 0.0, only=PLANT)
-        self._exchange(row, only=ESTIMATOR)
+        plan = _Plan(self, rows=1, gets_of=(PLANT,), sets_of=(ESTIMATOR,))
+        plan.move(0)
+        _check(plan.gets)
+        for gather in plan.gathers:
+            gather(0)
+        _check((call, comp, function) for call, comp, function, _ in plan.sets)
         self.components[ESTIMATOR].exit_initialization()
 
     def units(self) -> dict[str, str]:
@@ -104,46 +124,47 @@ class CoSimulation:
 
     def run(self, stop_time: float, progress: Callable[[float], None] | None = None) -> Result:
         """Step to stop_time; on an FMU error, stop and return what was recorded with the error."""
+        if not self.components:
+            raise RuntimeError("the co-simulation is closed")
         steps = int(round(stop_time / self.step_size))
-        data = np.empty((steps + 1, len(self.columns)))
+        h = self.step_size
+        plan = _Plan(self, rows=steps + 1)
+        pointers, gets, gathers, sets = plan.pointers, plan.gets, plan.gathers, plan.sets
+        time = ctypes.c_double(0.0)
+        do_steps = [(comp.bind_do_step(time, h), comp, "fmi2DoStep") for comp in self.components.values()]
         error = None
         done = 0
         try:
             for k in range(steps + 1):
-                t = k * self.step_size
-                self._record(data[k], t)
+                t = k * h
+                for pointer, base, stride in pointers:  # the record's row k
+                    pointer.value = base + k * stride
+                for call, comp, function in gets:
+                    status = call()
+                    if status > 1:  # worse than fmi2Warning
+                        comp.fail(function, status)
                 done = k + 1
                 if k == steps:
                     break
-                self._exchange(data[k])
-                for comp in self.components.values():
-                    comp.do_step(t, self.step_size)
+                # Jacobi: every input from the outputs at t, then every FMU from t to t + h.
+                for gather in gathers:
+                    gather(k)
+                for call, comp, function, changed in sets:
+                    if k == 0 or changed is None or changed(k):
+                        status = call()
+                        if status > 1:
+                            comp.fail(function, status)
+                time.value = t
+                for call, comp, function in do_steps:
+                    status = call()
+                    if status > 1:
+                        comp.fail(function, status)
                 if progress is not None and k % 100 == 0:
                     progress(t)
         except FmuError as failure:
             error = str(failure)
-        return Result(self.columns, self.units(), data[:done], error,
+        return Result(self.columns, self.units(), plan.table(done, h), error,
                       {n: list(c.messages) for n, c in self.components.items()})
-
-    def _record(self, row: np.ndarray, t: float, only: str | None = None) -> None:
-        row[0] = t
-        i = 1
-        for name, groups in self._recorded.items():
-            comp = self.components[name]
-            for group in groups:
-                n = len(group.names)
-                if only in (None, name):
-                    row[i:i + n] = comp.get(group)
-                i += n
-
-    def _exchange(self, row: np.ndarray, only: str | None = None) -> None:
-        """Set every connected input to its source output at t, taken from the recorded row."""
-        for target, group, columns in self._inputs:
-            if only is not None and target.name != only:
-                continue
-            values = row[columns]
-            group.values[:] = values.tolist() if group.kind == "Real" else values.astype(int).tolist()
-            target.set(group)
 
     def close(self) -> None:
         for comp in self.components.values():
@@ -155,6 +176,111 @@ class CoSimulation:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+class _Plan:
+    """The bound FMI calls of a run over `rows` communication points, and its record: one
+    block of rows per output group, in the group's C type.
+
+    `move(k)` points every get at row k of its block and every side-by-side set at row k
+    of its source's block (`pointers`: (c_void_p, base address, row stride)).
+    """
+
+    def __init__(self, cosim: CoSimulation, rows: int, gets_of: tuple[str, ...] | None = None,
+                 sets_of: tuple[str, ...] | None = None) -> None:
+        self.blocks: dict[int, np.ndarray] = {}
+        self.pointers: list[tuple[ctypes.c_void_p, int, int]] = []
+        self.gets: list[tuple[Callable[[], int], Component, str]] = []
+        self.gathers: list[Callable[[int], None]] = []
+        self.sets: list[tuple[Callable[[], int], Component, str, Callable[[int], bool] | None]] = []
+        self._groups: list[Signals] = []
+        for name, groups in cosim._outputs.items():
+            comp = cosim.components[name]
+            for group in groups:
+                block = np.zeros((rows, len(group.names)), group.dtype)
+                self.blocks[id(group)] = block
+                self._groups.append(group)
+                if gets_of is None or name in gets_of:
+                    self.gets.append((comp.bind_get(group, self._pointer(block, 0)), comp, f"fmi2Get{group.kind}"))
+        for target, group, sources in cosim._inputs:
+            if sets_of is not None and target not in sets_of:
+                continue
+            comp = cosim.components[target]
+            first, offset = sources[0]
+            changed = None
+            if _side_by_side(group, sources):
+                block = self.blocks[id(first)]
+                call = comp.bind_set(group, self._pointer(block, offset))
+                if group.kind != "Real":
+                    changed = _changed(block[:, offset:offset + len(group.names)])
+            else:
+                self.gathers.append(_gather(group, [(self.blocks[id(g)], i) for g, i in sources]))
+                call = comp.bind_set(group)
+            self.sets.append((call, comp, f"fmi2Set{group.kind}", changed))
+
+    def _pointer(self, block: np.ndarray, column: int) -> ctypes.c_void_p:
+        """A pointer to block[k, column] that `move(k)` moves; calls reading or writing the
+        same place share one (a get and the set straight from its buffer)."""
+        base = block.ctypes.data + column * block.itemsize
+        for pointer, known, _ in self.pointers:
+            if known == base:
+                return pointer
+        pointer = ctypes.c_void_p(base)
+        self.pointers.append((pointer, base, block.strides[0]))
+        return pointer
+
+    def move(self, k: int) -> None:
+        for pointer, base, stride in self.pointers:
+            pointer.value = base + k * stride
+
+    def table(self, rows: int, step_size: float) -> np.ndarray:
+        """The first `rows` rows as float columns: time, then each group's outputs."""
+        data = np.empty((rows, 1 + sum(len(g.names) for g in self._groups)))
+        data[:, 0] = np.arange(rows) * step_size  # k * h, as the loop computes t
+        column = 1
+        for group in self._groups:
+            n = len(group.names)
+            data[:, column:column + n] = self.blocks[id(group)][:rows]
+            column += n
+        return data
+
+
+def _side_by_side(group: Signals, sources: list[tuple[Signals, int]]) -> bool:
+    """Whether the group's sources are consecutive values of one output group of its type."""
+    first, offset = sources[0]
+    return first.kind == group.kind and all(g is first and i == offset + j for j, (g, i) in enumerate(sources))
+
+
+def _check(calls) -> None:
+    for call, comp, function in calls:
+        status = call()
+        if status > 1:
+            comp.fail(function, status)
+
+
+def _changed(source: np.ndarray) -> Callable[[int], bool]:
+    """Whether row k of a (rows, n) block differs from row k - 1."""
+    def changed(k: int) -> bool:
+        return source[k].tobytes() != source[k - 1].tobytes()
+    return changed
+
+
+def _gather(group: Signals, sources: list[tuple[np.ndarray, int]]) -> Callable[[int], None]:
+    """Copy each input's source output at row k into the group's buffer, converted as the
+    FMI types take them (Real as is, Integer and Boolean truncated to int)."""
+    by_block: dict[int, tuple[np.ndarray, list[int], list[int]]] = {}
+    for j, (block, i) in enumerate(sources):
+        entry = by_block.setdefault(id(block), (block, [], []))
+        entry[1].append(i)
+        entry[2].append(j)
+    moves = [(block, np.array(columns), np.array(targets)) for block, columns, targets in by_block.values()]
+    destination, real = group.array, group.kind == "Real"
+
+    def gather(k: int) -> None:
+        for block, columns, targets in moves:
+            picked = block[k, columns]
+            destination[targets] = picked if real else picked.astype(int)
+    return gather
 
 
 def simulate(plant_fmu: Path, estimator_fmu: Path, stop_time: float, step_size: float = 0.01,

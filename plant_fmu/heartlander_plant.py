@@ -61,21 +61,19 @@ class HeartLanderPlant(DeclaredSlave):
         super().__init__(**kwargs)
         self.params = PlantParameters()
         self.plant: Plant | None = None
-        self.step_command = False
+        # Values by FMI name, read and written directly by the batched get/set (see DeclaredSlave).
+        self.inputs = {"step_command": False}
         self.outputs = zeros({name: spec[0] for name, spec in OUTPUTS.items()})
         self.declare_parameters(self.params)
         self.declare("step_command", "Boolean", "input", "Step command: a rising edge starts a step if none is under way",
-                     getter=lambda: self.step_command, setter=self._set_command)
+                     store="inputs")
         for name, (kind, unit, text) in OUTPUTS.items():
-            self.declare(name, kind, "output", text, getter=lambda n=name: self.outputs[n], unit=unit)
-
-    def _set_command(self, value: bool) -> None:
-        self.step_command = bool(value)
+            self.declare(name, kind, "output", text, unit=unit, store="outputs")
 
     def start(self) -> None:
         self.plant = Plant(self.params, self.start_time)
-        self.outputs = self.plant.outputs
+        self.outputs = self.plant.outputs  # the core's own dict: the getters read it in place
 
     def step(self, current_time: float, step_size: float) -> bool:
-        self.plant.step(step_size, self.step_command)
+        self.plant.step(step_size, self.inputs["step_command"])
         return True
