@@ -172,9 +172,9 @@ class FourierEKF:
 
     def components(self) -> tuple[np.ndarray, np.ndarray]:
         """(R, C) of eq. (2)-(3) at the current phases, per axis."""
-        terms = self.H * self.axes.x
-        return (terms[:, self.layout.respiration_slots].sum(axis=1),
-                terms[:, self.layout.cardiac_slots].sum(axis=1))
+        H, x = self.H, self.axes.x
+        r, c = self.layout.respiration_slots, self.layout.cardiac_slots
+        return np.vecdot(H[:, r], x[:, r]), np.vecdot(H[:, c], x[:, c])
 
     def fundamental(self, cycle: str, axis: int) -> tuple[float, float]:
         """(sine, cosine) coefficients of a cycle's first harmonic on one axis."""

@@ -80,8 +80,9 @@ class Estimator:
         front_free = not inputs["suction.front"]
         wire_speed = 0.5 * (inputs["drive.vL"] + inputs["drive.vR"])
         self.ekf.predict(dt, wire_speed, front_free)
-        self.held_E += dt * self.ekf.Edot
         if front_free:
+            if not self.converged:
+                self.held_E += dt * self.ekf.Edot
             status = max(status, Status.STEPPING)
         fractions = self._fractions()
         omega = self.ekf.frequencies.omega
@@ -129,8 +130,9 @@ class Estimator:
         out, ekf = self.outputs, self.ekf
         respiration, cardiac = ekf.components()
         E = ekf.E if self.converged else self.held_E
-        values = np.concatenate((E, ekf.E + respiration + cardiac, respiration, cardiac, ekf.Edot, ekf.quaternion.q))
-        out.update(zip(_VECTOR_OUTPUTS, values.tolist()))
+        F = ekf.E + respiration + cardiac
+        values = np.concatenate((E, F, respiration, cardiac, ekf.Edot)).tolist() + ekf.quaternion.q
+        out.update(zip(_VECTOR_OUTPUTS, values))
         resp, cardiac_fraction = fractions
         out["resp_phase"] = respiration_phase(resp, self.params.respiration_ie_ratio)
         out["cardiac_phase"] = cardiac_fraction

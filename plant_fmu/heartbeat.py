@@ -65,4 +65,4 @@ class Heartbeat:
     def displacement(self, theta_c: float, gains: np.ndarray) -> np.ndarray:
         """C at phase theta_c for a location whose `gains` are given."""
         waves = np.cos(_TWO_PI_H * theta_c + PHASES)
-        return gains * (self.coefficients * waves).sum(axis=1)
+        return gains * np.vecdot(self.coefficients, waves)

@@ -31,8 +31,11 @@ OUTPUT_NAMES = (
     "truth.resp_phase", "truth.cardiac_phase", "truth.resp_rate", "truth.heart_rate",
     "truth.stepping", "truth.slipping", "truth.step_count", "truth.gait_phase",
 )
-_XYZ = ("x", "y", "z")
-_WXYZ = ("qw", "qx", "qy", "qz")
+_TRACKER = ("tracker.x", "tracker.y", "tracker.z", "tracker.qw", "tracker.qx", "tracker.qy", "tracker.qz")
+_TRUTH_E = ("truth.E.x", "truth.E.y", "truth.E.z")
+_TRUTH_F = ("truth.F.x", "truth.F.y", "truth.F.z")
+_TRUTH_C = ("truth.C.x", "truth.C.y", "truth.C.z")
+_TRUTH_Q = ("truth.qw", "truth.qx", "truth.qy", "truth.qz")
 
 
 class Plant:
@@ -106,28 +109,27 @@ class Plant:
         p, out, robot = self.params, self.outputs, self.robot
         theta_r = respiration_phase(self.respiration.fraction, p.respiration_ie_ratio)
         theta_c = self.cardiac.fraction
-        resp = np.array([0.0, respiration_displacement(theta_r, p.respiration_amplitude), 0.0])
         if self._pose_moves != robot.moves:  # the pose changes only while the front foot moves
             self._pose_moves = robot.moves
-            self._quaternion = matrix_to_quaternion(frame_matrix(robot.heading, robot.normal))
+            self._pose = robot.location.tolist()
+            self._quaternion = matrix_to_quaternion(frame_matrix(robot.heading, robot.normal)).tolist()
             self._gains = self.heartbeat.gains(self.surface.normalized(robot.location))
-        quaternion = self._quaternion
-        cardiac = self.heartbeat.displacement(theta_c, self._gains)
-        position = robot.location + resp + cardiac
-        measured_position, measured_q = self.tracker.measure(position, quaternion)
-        v_left, v_right = robot.wire_velocities()
-        for i, axis in enumerate(_XYZ):
-            out["tracker." + axis] = float(measured_position[i])
-            out["truth.E." + axis] = float(robot.location[i])
-            out["truth.F." + axis] = float(position[i])
-            out["truth.R." + axis] = float(resp[i])
-            out["truth.C." + axis] = float(cardiac[i])
-        for i, name in enumerate(_WXYZ):
-            out["tracker." + name] = float(measured_q[i])
-            out["truth." + name] = float(quaternion[i])
+            for name, value in zip(_TRUTH_E, self._pose):
+                out[name] = value
+            for name, value in zip(_TRUTH_Q, self._quaternion):
+                out[name] = value
+        resp_y = respiration_displacement(theta_r, p.respiration_amplitude)
+        cardiac = self.heartbeat.displacement(theta_c, self._gains).tolist()
+        E = self._pose
+        position = [E[0] + cardiac[0], E[1] + resp_y + cardiac[1], E[2] + cardiac[2]]
+        measured_position, measured_q = self.tracker.measure(position, self._quaternion)
+        out.update(zip(_TRACKER, measured_position + measured_q))
+        out.update(zip(_TRUTH_F, position))
+        out.update(zip(_TRUTH_C, cardiac))
+        out["truth.R.y"] = resp_y
         out["resp_rate"] = self.ventilator.measure(self.respiration.frequency)
         out["heart_rate"] = self.ecg.measure(self.cardiac.frequency)
-        out["drive.vL"], out["drive.vR"] = v_left, v_right
+        out["drive.vL"], out["drive.vR"] = robot.wire_velocities()
         out["suction.front"] = robot.front_attached
         out["suction.back"] = robot.back_attached
         out["step_request"] = self.joystick.pending

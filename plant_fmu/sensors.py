@@ -5,7 +5,24 @@ import math
 
 import numpy as np
 
-from .surface import quaternion_multiply, rotation_vector_quaternion
+BLOCK = 1024  # noise samples drawn at a time: one generator call per block, not per step
+
+
+class NoiseStream:
+    """Standard normal samples of a fixed width, drawn from one generator in blocks."""
+
+    def __init__(self, rng: np.random.Generator, width: int) -> None:
+        self.rng = rng
+        self.width = width
+        self._block: list[list[float]] = []
+        self._next = 0
+
+    def draw(self) -> list[float]:
+        if self._next == len(self._block):
+            self._block = self.rng.standard_normal((BLOCK, self.width)).tolist()
+            self._next = 0
+        self._next += 1
+        return self._block[self._next - 1]
 
 
 class Tracker:
@@ -20,24 +37,40 @@ class Tracker:
     def __init__(self, position_noise: float, orientation_noise_deg: float, rng: np.random.Generator) -> None:
         self.position_noise = position_noise
         self.orientation_noise = math.radians(orientation_noise_deg)
-        self.rng = rng
+        self.noise = NoiseStream(rng, 6)
 
-    def measure(self, position: np.ndarray, quaternion: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        noise = self.rng.standard_normal(6)
-        measured_position = position + self.position_noise * noise[:3]
-        q = quaternion_multiply(quaternion, rotation_vector_quaternion(self.orientation_noise * noise[3:]))
-        q /= math.sqrt(q @ q)
-        return measured_position, (q if q[0] >= 0.0 else -q)
+    def measure(self, position: list[float], quaternion: list[float]) -> tuple[list[float], list[float]]:
+        n = self.noise.draw()
+        s = self.position_noise
+        measured = [position[0] + s * n[0], position[1] + s * n[1], position[2] + s * n[2]]
+        return measured, perturb(quaternion, [self.orientation_noise * v for v in n[3:]])
+
+
+def perturb(q: list[float], rotation: list[float]) -> list[float]:
+    """q * exp(rotation / 2), normalized, with w >= 0 (plain floats: four numbers)."""
+    rx, ry, rz = rotation
+    angle = math.sqrt(rx * rx + ry * ry + rz * rz)
+    if angle < 1e-12:
+        dw, dx, dy, dz = 1.0, 0.5 * rx, 0.5 * ry, 0.5 * rz
+    else:
+        scale = math.sin(0.5 * angle) / angle
+        dw, dx, dy, dz = math.cos(0.5 * angle), rx * scale, ry * scale, rz * scale
+    w, x, y, z = q
+    out = [w * dw - x * dx - y * dy - z * dz, w * dx + x * dw + y * dz - z * dy,
+           w * dy - x * dz + y * dw + z * dx, w * dz + x * dy - y * dx + z * dw]
+    norm = math.sqrt(sum(c * c for c in out))
+    sign = 1.0 / norm if out[0] >= 0.0 else -1.0 / norm
+    return [c * sign for c in out]
 
 
 class RateReadout:
     """A measured rate [Hz]: the current cycle's true rate plus Gaussian noise."""
 
     def __init__(self, noise: float, rng: np.random.Generator) -> None:
-        self.noise = noise
-        self.rng = rng
+        self.noise_std = noise
+        self.noise = NoiseStream(rng, 1)
 
     def measure(self, rate: float) -> float:
-        if self.noise <= 0.0:
+        if self.noise_std <= 0.0:
             return rate
-        return rate + self.noise * self.rng.standard_normal()
+        return rate + self.noise_std * self.noise.draw()[0]

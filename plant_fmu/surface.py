@@ -81,21 +81,3 @@ def matrix_to_quaternion(r: np.ndarray) -> np.ndarray:
         q = np.array([(r[1, 0] - r[0, 1]) / s, (r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, 0.25 * s])
     q /= math.sqrt(q @ q)
     return q if q[0] >= 0.0 else -q
-
-
-def quaternion_multiply(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    pw, px, py, pz = p
-    qw, qx, qy, qz = q
-    return np.array([pw * qw - px * qx - py * qy - pz * qz,
-                     pw * qx + px * qw + py * qz - pz * qy,
-                     pw * qy - px * qz + py * qw + pz * qx,
-                     pw * qz + px * qy - py * qx + pz * qw])
-
-
-def rotation_vector_quaternion(v: np.ndarray) -> np.ndarray:
-    """Quaternion of a rotation vector (axis times angle)."""
-    angle = math.sqrt(v @ v)
-    if angle < 1e-12:
-        return np.array([1.0, 0.5 * v[0], 0.5 * v[1], 0.5 * v[2]])
-    half = 0.5 * angle
-    return np.concatenate(([math.cos(half)], v * (math.sin(half) / angle)))
