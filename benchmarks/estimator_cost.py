@@ -25,7 +25,7 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from estimator_fmu.dense import DenseEKF, DenseModel
-from estimator_fmu.ekf import TWO_PI, FourierEKF
+from estimator_fmu.ekf import TWO_PI, FourierEKF, TurnModel
 from estimator_fmu.parameters import EstimatorParameters
 from plant_fmu.parameters import PlantParameters
 from plant_fmu.plant import Plant
@@ -77,7 +77,9 @@ def run_filterpy(inputs) -> np.ndarray:
     kf.x, kf.P, kf.F, kf.R = block.state_vector(), block.covariance(), model.F, model.R
     kf.B = model.B(DT)
     phi = list(block.phi)
+    turn = TurnModel()
     for position, quaternion, rates, speed, free in inputs[1:]:
+        kf.F = model.transition(turn.rotation(list(kf.x[model.q:model.q + 4]), speed * DT if free else 0.0))
         u = model.velocity(kf.x, speed, free)
         kf.Q = model.Q(kf.F @ kf.x + kf.B @ u, DT, speed, free)
         omega = kf.x[model.omega:model.omega + 2]

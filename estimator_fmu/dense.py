@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .ekf import TWO_PI, FourierEKF
+from .blocks import exp_map
+from .ekf import TWO_PI, ZERO_ROTATION, FourierEKF, TurnModel
 from .layout import E_SLOT, EDOT_SLOT
 
 
@@ -38,6 +39,14 @@ class DenseModel:
         rate_var = [1e-3] * 2 if p.noise_preset == 1 else [TWO_PI**2 * p.measurement_resp_rate,
                                                              TWO_PI**2 * p.measurement_heart_rate]
         self.R = np.diag([position_var] * 3 + [quaternion_var] * 4 + rate_var)
+
+    def transition(self, rotation: list[float]) -> np.ndarray:
+        """F with q's block turned by a known rotation (the TurnModel's)."""
+        if rotation is ZERO_ROTATION:
+            return self.F
+        F = self.F.copy()
+        F[self.q:self.q + 4, self.q:self.q + 4] = right_multiplication(exp_map(rotation))
+        return F
 
     def B(self, dt: float) -> np.ndarray:
         """Input matrix of the world-frame velocity u (3): E += dt u, Edot = u."""
@@ -88,12 +97,14 @@ class DenseEKF:
         self.x = ekf.state_vector()
         self.P = ekf.covariance()
         self.phi = list(ekf.phi)
+        self.turn = TurnModel()
 
     def predict(self, dt: float, wire_speed: float, front_free: bool) -> None:
         m = self.model
         u = m.velocity(self.x, wire_speed, front_free)
-        self.x = m.F @ self.x + m.B(dt) @ u
-        self.P = m.F @ self.P @ m.F.T + m.Q(self.x, dt, wire_speed, front_free)
+        F = m.transition(self.turn.rotation(list(self.x[m.q:m.q + 4]), wire_speed * dt if front_free else 0.0))
+        self.x = F @ self.x + m.B(dt) @ u
+        self.P = F @ self.P @ F.T + m.Q(self.x, dt, wire_speed, front_free)
         omega = self.x[m.omega:m.omega + 2]
         self.phi = [(phi + w * dt) % TWO_PI for phi, w in zip(self.phi, omega)]
 
@@ -108,3 +119,9 @@ class DenseEKF:
         self.P = A @ self.P @ A.T + K @ m.R @ K.T
         q = self.x[m.q:m.q + 4]
         self.x[m.q:m.q + 4] = q / np.linalg.norm(q)
+
+
+def right_multiplication(d: list[float]) -> np.ndarray:
+    """The 4x4 matrix M with M q = q * d."""
+    w, x, y, z = d
+    return np.array([[w, -x, -y, -z], [x, w, z, -y], [y, -z, w, x], [z, y, -x, w]])

@@ -9,7 +9,9 @@ the sensor quaternion q. The tracked position is (eq. 1-3)
 
 with the accumulated phases phi = sum_i w(i) dt (eq. 2-3). Prediction (eq. 4, 5, 7):
 Edot = U R(q) e_x with U = (vL + vR)/2 while the front foot is free, else 0;
-E <- E + dt Edot; every other state is a random walk. Update (eq. 8): tracker position,
+E <- E + dt Edot; every other state is a random walk, except that while the front foot
+moves, q turns by the orientation change per mm that the previous step showed (the
+surface's curvature and the steering vary slowly along the path). Update (eq. 8): tracker position,
 quaternion and the two measured rates.
 
 Two choices keep the filter well conditioned and cheap, without changing its model:
@@ -26,11 +28,49 @@ import math
 
 import numpy as np
 
-from .blocks import AxisBlocks, FrequencyBlock, QuaternionBlock
+from .blocks import AxisBlocks, FrequencyBlock, QuaternionBlock, conjugate, log_map, multiply
 from .layout import E_SLOT, EDOT_SLOT, Layout, Regressor
 from .parameters import PAPER_PRESET, EstimatorParameters
 
 TWO_PI = 2.0 * math.pi
+MIN_LEARNING_TRAVEL = 1.0  # mm: shorter motions teach nothing about the turn per mm
+ZERO_ROTATION = [0.0, 0.0, 0.0]
+
+
+class TurnModel:
+    """The robot's orientation change per mm of front-foot travel (robot frame, rad/mm).
+
+    While the front foot moves, q turns by this rate times the travel; when a motion ends,
+    the rate is relearned from the orientation change it made (the surface's curvature and
+    the wires' steering vary slowly along the path). It starts at zero; during the first
+    motion it is taken from the orientation change so far.
+    """
+
+    def __init__(self) -> None:
+        self.per_mm = [0.0, 0.0, 0.0]
+        self.learned = False
+        self._start: list[float] | None = None
+        self._travel = 0.0
+
+    def rotation(self, q: list[float], travel: float) -> list[float]:
+        """The rotation vector to apply over a step with this travel [mm] (ZERO_ROTATION if none)."""
+        if travel:
+            if self._start is None:
+                self._start, self._travel = list(q), 0.0
+            elif not self.learned and abs(self._travel) > MIN_LEARNING_TRAVEL:
+                self.per_mm = self._rate(q)  # the first motion teaches itself as it goes
+            self._travel += travel
+            return [k * travel for k in self.per_mm]
+        if self._start is not None:
+            if abs(self._travel) > MIN_LEARNING_TRAVEL:
+                self.per_mm = self._rate(q)
+                self.learned = True
+            self._start = None
+        return ZERO_ROTATION
+
+    def _rate(self, q: list[float]) -> list[float]:
+        change = log_map(multiply(conjugate(self._start), list(q)))
+        return [c / self._travel for c in change]
 
 
 class FourierEKF:
@@ -52,6 +92,8 @@ class FourierEKF:
         frequency_var = (TWO_PI * params.init_frequency_std) ** 2
         self.frequencies = FrequencyBlock([TWO_PI * float(f) for f in rates_hz], [frequency_var] * 2)
         self.quaternion = QuaternionBlock([float(c) for c in quaternion], params.init_quaternion_std ** 2)
+        self.turn = TurnModel()
+        self.last_rotation = [0.0, 0.0, 0.0]
         self.H = self.regressor(*self.phi)
 
     def _initial_axes(self, position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -102,6 +144,9 @@ class FourierEKF:
         if gain:
             self.axes.inflate_gain(self.layout.cardiac_slots, gain)
         self.frequencies.predict(frequency)
+        self.last_rotation = self.turn.rotation(self.quaternion.q, wire_speed * dt if front_free else 0.0)
+        if self.last_rotation is not ZERO_ROTATION:
+            self.quaternion.rotate(self.last_rotation)
         self.quaternion.predict(quaternion)
         self.phi = [(phi + omega * dt) % TWO_PI for phi, omega in zip(self.phi, self.frequencies.omega)]
         self.H = self.regressor(*self.phi)
@@ -119,8 +164,9 @@ class FourierEKF:
         # Moving changes the local cardiac motion (above all its amplitude on each axis, the
         # paper's Discussion) and the orientation: more process noise.
         p = self.params
+        turn_noise = p.process_quaternion_travel_learned if self.turn.learned else p.process_quaternion_travel
         return (process + p.process_cardiac_travel * travel * self._process_unit["cardiac"],
-                p.process_cardiac_gain_travel * travel, frequency, quaternion + p.process_quaternion_travel * travel)
+                p.process_cardiac_gain_travel * travel, frequency, quaternion + turn_noise * travel)
 
     def _process_noise(self, dt: float) -> tuple[np.ndarray, list[float], float]:
         """Process variances of one step: axis blocks (3, n), frequencies (2,), quaternion."""

@@ -41,7 +41,9 @@ class EstimatorParameters:
     process_quaternion: float = parameter(
         "process.quaternion", 1e-6, "1/s", "Random-walk rate of each quaternion component, robot still", low=0.0, high=1e6)
     process_quaternion_travel: float = parameter(
-        "process.quaternion_travel", 5e-5, "1/mm", "Added quaternion-component variance per mm of front-foot travel", low=0.0, high=1e6)
+        "process.quaternion_travel", 1e-4, "1/mm", "Added quaternion-component variance per mm of front-foot travel, before a step has taught the turn per mm", low=0.0, high=1e6)
+    process_quaternion_travel_learned: float = parameter(
+        "process.quaternion_travel_learned", 2e-5, "1/mm", "The same once the turn per mm is learned from a step", low=0.0, high=1e6)
     measurement_position: float = parameter(
         "measurement.position", 1.96, "mm2", "Variance of each tracker position axis", low=0.0, high=1e6, low_open=True)
     measurement_quaternion: float = parameter(
