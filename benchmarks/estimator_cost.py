@@ -81,7 +81,7 @@ def run_filterpy(inputs) -> np.ndarray:
     for position, quaternion, rates, speed, free in inputs[1:]:
         kf.F = model.transition(turn.rotation(list(kf.x[model.q:model.q + 4]), speed * DT if free else 0.0))
         u = model.velocity(kf.x, speed, free)
-        kf.Q = model.Q(kf.F @ kf.x + kf.B @ u, DT, speed, free)
+        kf.Q = model.Q(kf.F @ kf.x + kf.B @ u, DT, speed, free, turn)
         omega = kf.x[model.omega:model.omega + 2]
         phi = [(p + w * DT) % TWO_PI for p, w in zip(phi, omega)]
         H = model.H(phi)

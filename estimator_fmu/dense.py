@@ -55,8 +55,8 @@ class DenseModel:
         B[self.Edot, np.arange(3)] = 1.0
         return B
 
-    def Q(self, x: np.ndarray, dt: float, wire_speed: float, front_free: bool) -> np.ndarray:
-        process, gain, frequency, quaternion = self.ekf.process_terms(dt, wire_speed, front_free)
+    def Q(self, x: np.ndarray, dt: float, wire_speed: float, front_free: bool, turn: TurnModel) -> np.ndarray:
+        process, gain, frequency, quaternion = self.ekf.process_terms(dt, wire_speed, front_free, turn)
         n = process.shape[1]
         blocks = np.zeros((3, n, n))
         blocks[:, np.arange(n), np.arange(n)] = process
@@ -104,7 +104,7 @@ class DenseEKF:
         u = m.velocity(self.x, wire_speed, front_free)
         F = m.transition(self.turn.rotation(list(self.x[m.q:m.q + 4]), wire_speed * dt if front_free else 0.0))
         self.x = F @ self.x + m.B(dt) @ u
-        self.P = F @ self.P @ F.T + m.Q(self.x, dt, wire_speed, front_free)
+        self.P = F @ self.P @ F.T + m.Q(self.x, dt, wire_speed, front_free, self.turn)
         omega = self.x[m.omega:m.omega + 2]
         self.phi = [(phi + w * dt) % TWO_PI for phi, w in zip(self.phi, omega)]
 

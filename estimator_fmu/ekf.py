@@ -151,9 +151,11 @@ class FourierEKF:
         self.phi = [(phi + omega * dt) % TWO_PI for phi, omega in zip(self.phi, self.frequencies.omega)]
         self.H = self.regressor(*self.phi)
 
-    def process_terms(self, dt: float, wire_speed: float, front_free: bool) -> tuple[np.ndarray, float, list[float], float]:
+    def process_terms(self, dt: float, wire_speed: float, front_free: bool,
+                      turn: TurnModel | None = None) -> tuple[np.ndarray, float, list[float], float]:
         """Process noise of one step: per-slot variances of the axis blocks (3, n), the relative
-        variance of each axis's cardiac amplitude, the frequencies' (2) and each quaternion component's."""
+        variance of each axis's cardiac amplitude, the frequencies' (2) and each quaternion component's.
+        `turn`: whose learned state sets q's travel noise (default: this filter's)."""
         if dt != self._process_dt:
             self._process_dt = dt
             self._process = self._process_noise(dt)
@@ -164,7 +166,8 @@ class FourierEKF:
         # Moving changes the local cardiac motion (above all its amplitude on each axis, the
         # paper's Discussion) and the orientation: more process noise.
         p = self.params
-        turn_noise = p.process_quaternion_travel_learned if self.turn.learned else p.process_quaternion_travel
+        learned = (turn or self.turn).learned
+        turn_noise = p.process_quaternion_travel_learned if learned else p.process_quaternion_travel
         return (process + p.process_cardiac_travel * travel * self._process_unit["cardiac"],
                 p.process_cardiac_gain_travel * travel, frequency, quaternion + turn_noise * travel)
 

@@ -84,9 +84,9 @@ def test_block_filter_is_the_dense_ekf_while_the_robot_steps():
     plant = Plant(PlantParameters(operator_step_interval=1.5, operator_start_time=0.5, robot_turn_angle=10.0))
     o = plant.outputs
     ekf = FourierEKF(EstimatorParameters(), *measurements(o))
-    dense = DenseEKF(ekf)
+    dense = DenseEKF(FourierEKF(EstimatorParameters(), *measurements(o)))  # its own model instance
     worst = 0.0
-    for _ in range(500):
+    for _ in range(800):
         position, quaternion, rates = measurements(o)
         ekf.update_position(*ekf.position_innovation(position))
         ekf.update_quaternion(quaternion)
@@ -97,7 +97,7 @@ def test_block_filter_is_the_dense_ekf_while_the_robot_steps():
         dense.predict(0.01, speed, free)
         plant.step(0.01, o["step_request"])
         worst = max(worst, np.abs(ekf.state_vector() - dense.x).max(), np.abs(ekf.covariance() - dense.P).max())
-    assert o["truth.step_count"] >= 2
+    assert o["truth.step_count"] >= 4 and ekf.turn.learned
     assert worst < 1e-9
 
 
