@@ -27,6 +27,15 @@ class AxisBlocks:
         self.moving = bool(np.any(x[:, EDOT_SLOT]))
         self._diagonal = np.einsum("aii->ai", self.P)  # a writeable view of the diagonals
 
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        del state["_diagonal"]  # a view of P: rebuilt on the restored P
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._diagonal = np.einsum("aii->ai", self.P)
+
     def predict(self, dt: float, velocity: np.ndarray | None, process: np.ndarray) -> None:
         """Advance by dt with world-frame velocity (3,), None when still, and per-slot process variances (3, n).
 

@@ -59,6 +59,7 @@ class HeartLanderEstimator(DeclaredSlave):
     description = ("Fourier-series Extended Kalman Filter of respiratory and cardiac motion with HeartLander's "
                    "motion model, phase estimation and a step synchronizer")
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=30.0, step_size=0.01)
+    STATE_ATTRIBUTES = DeclaredSlave.STATE_ATTRIBUTES + ("estimator",)
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
@@ -67,7 +68,7 @@ class HeartLanderEstimator(DeclaredSlave):
         self.inputs = {name: start for name, (_, _, start, _) in INPUTS.items()}
         self.outputs = zeros({name: spec[0] for name, spec in OUTPUTS.items()})
         self.outputs["q.w"] = 1.0
-        self.declare_parameters(self.params)
+        self.declare_parameters("params")
         # Inputs and outputs by FMI name, read and written directly by the batched get/set
         # (see DeclaredSlave); a set casts to the FMI type.
         for name, (kind, unit, _, text) in INPUTS.items():

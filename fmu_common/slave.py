@@ -9,7 +9,9 @@ through per-type tables of getters and setters: never an isinstance chain.
 """
 from __future__ import annotations
 
+import copy
 import math
+import pickle
 from operator import attrgetter, itemgetter
 from typing import Any, Callable
 from xml.etree.ElementTree import Element, SubElement
@@ -124,14 +126,15 @@ class DeclaredSlave(Fmi2Slave):
                 raise ValueError(f"variable '{name}': unit '{unit}' has no definition")
             self._units[name] = unit
 
-    def declare_parameters(self, params: Any) -> None:
-        """Register every declared field of a parameter dataclass under its dotted name."""
-        for f, meta in declared(params):
+    def declare_parameters(self, attribute: str = "params") -> None:
+        """Register every declared field of the parameter dataclass held in `attribute` under
+        its dotted name (looked up on each access, so that a restored state takes effect)."""
+        for f, meta in declared(getattr(self, attribute)):
             kind = "Boolean" if f.type in ("bool", bool) else "Integer" if f.type in ("int", int) else "Real"
             cast = _CAST[kind]
             self.declare(meta["name"], kind, "parameter", meta["description"],
-                         getter=lambda f=f: getattr(params, f.name),
-                         setter=lambda v, f=f, cast=cast: setattr(params, f.name, cast(v)),
+                         getter=lambda f=f: getattr(getattr(self, attribute), f.name),
+                         setter=lambda v, f=f, cast=cast: setattr(getattr(self, attribute), f.name, cast(v)),
                          unit="" if kind != "Real" else meta["unit"] or "1",
                          variability="tunable" if meta["tunable"] else "fixed")
 
@@ -309,6 +312,46 @@ class DeclaredSlave(Fmi2Slave):
         except Exception as error:  # noqa: BLE001 - see the class docstring
             self.log_error(f"step at t = {current_time:g} failed: {type(error).__name__}: {error}")
             return False
+
+    # --- FMU state: get/set and serialize ----------------------------------------------------
+    # The whole model is saved: the cores' arrays, random generators, gait and filter state.
+    # Subclasses name the attributes that hold it; copies are deep, so that a state can be
+    # restored again and again, and a running instance never shares objects with a saved one.
+    STATE_ATTRIBUTES: tuple[str, ...] = ("params", "inputs", "outputs", "start_time", "failure")
+    STATE_MAGIC = b"HeartLander FMU state 1\n"
+
+    def _get_fmu_state(self) -> dict[str, Any]:
+        try:
+            return copy.deepcopy({name: getattr(self, name) for name in self.STATE_ATTRIBUTES}
+                                 | {"class": type(self).__name__})
+        except Exception as error:  # noqa: BLE001 - see the class docstring
+            self.log_error(f"cannot save the FMU state: {type(error).__name__}: {error}")
+            return {"class": None}
+
+    def _set_fmu_state(self, state: dict[str, Any]) -> None:
+        if not isinstance(state, dict) or state.get("class") != type(self).__name__:
+            self.log_error(f"not a {type(self).__name__} state; the instance is unchanged")
+            return
+        restored = copy.deepcopy(state)
+        for name in self.STATE_ATTRIBUTES:
+            setattr(self, name, restored[name])
+
+    @staticmethod
+    def _fmu_state_to_bytes(state: dict[str, Any]) -> bytes:
+        """Serialized state: a header, then a pickle. Restore only states this FMU wrote."""
+        try:
+            return DeclaredSlave.STATE_MAGIC + pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+        except Exception:  # noqa: BLE001 - see the class docstring; an empty state restores nothing
+            return b""
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes) -> dict[str, Any]:
+        if not data.startswith(DeclaredSlave.STATE_MAGIC):
+            return {"class": None}
+        try:
+            return pickle.loads(data[len(DeclaredSlave.STATE_MAGIC):])
+        except Exception:  # noqa: BLE001 - see the class docstring
+            return {"class": None}
 
     # --- model description ------------------------------------------------------------------
     def to_xml(self, model_options: dict[str, str] = dict()) -> Element:

@@ -68,7 +68,8 @@ def stale(out_dir: Path) -> bool:
 def _child(script: str, out_dir: str, *packages: str) -> None:
     from pythonfmu.builder import FmuBuilder
 
-    FmuBuilder.build_FMU(script, dest=out_dir, project_files=list(packages))
+    FmuBuilder.build_FMU(script, dest=out_dir, project_files=list(packages),
+                         canGetAndSetFMUstate=True, canSerializeFMUstate=True)
 
 
 if __name__ == "__main__":

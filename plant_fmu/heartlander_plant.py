@@ -56,6 +56,7 @@ class HeartLanderPlant(DeclaredSlave):
                    "inchworm robot, its magnetic tracker, ventilator/ECG rate readouts and the operator's joystick, "
                    "with ground truth")
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=30.0, step_size=0.01)
+    STATE_ATTRIBUTES = DeclaredSlave.STATE_ATTRIBUTES + ("plant",)
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
@@ -64,7 +65,7 @@ class HeartLanderPlant(DeclaredSlave):
         # Values by FMI name, read and written directly by the batched get/set (see DeclaredSlave).
         self.inputs = {"step_command": False}
         self.outputs = zeros({name: spec[0] for name, spec in OUTPUTS.items()})
-        self.declare_parameters(self.params)
+        self.declare_parameters("params")
         self.declare("step_command", "Boolean", "input", "Step command: a rising edge starts a step if none is under way",
                      store="inputs")
         for name, (kind, unit, text) in OUTPUTS.items():
