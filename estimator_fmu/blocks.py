@@ -99,8 +99,10 @@ class FrequencyBlock:
     def predict(self, process: list[float]) -> None:
         self.P = [p + q for p, q in zip(self.P, process)]
 
-    def update(self, z: list[float], r: list[float]) -> None:
+    def update(self, z: list[float], r: list[float], usable: list[bool] = (True, True)) -> None:
         for i in (0, 1):
+            if not usable[i]:
+                continue
             p = self.P[i]
             k = p / (p + r[i])
             self.omega[i] += k * (z[i] - self.omega[i])
@@ -130,6 +132,8 @@ class QuaternionBlock:
 
     def update(self, z: list[float], r: float) -> None:
         q = self.q
+        norm = math.sqrt(sum(c * c for c in z))  # a measurement off the unit sphere is renormalized
+        z = [c / norm for c in z]
         sign = 1.0 if z[0] * q[0] + z[1] * q[1] + z[2] * q[2] + z[3] * q[3] >= 0.0 else -1.0
         k = self.p / (self.p + r)
         updated = [qi + k * (sign * zi - qi) for qi, zi in zip(q, z)]

@@ -202,13 +202,20 @@ class FourierEKF:
         r = PAPER_PRESET["measurement_quaternion"] if self.params.noise_preset == 1 else self.params.measurement_quaternion
         self.quaternion.update(z, r)
 
-    def update_rates(self, rates_hz: list[float]) -> None:
+    def update_rates(self, rates_hz: list[float], valid: list[bool] = (True, True)) -> None:
+        """Update with the measured rates; a rate that is invalid or not a positive number is skipped."""
         p = self.params
         if p.noise_preset == 1:
             r = [PAPER_PRESET["measurement_frequency"]] * 2
         else:
             r = [TWO_PI**2 * p.measurement_resp_rate, TWO_PI**2 * p.measurement_heart_rate]
-        self.frequencies.update([TWO_PI * rates_hz[0], TWO_PI * rates_hz[1]], r)
+        usable = [ok and math.isfinite(f) and f > 0.0 for ok, f in zip(valid, rates_hz)]
+        self.frequencies.update([TWO_PI * rates_hz[0], TWO_PI * rates_hz[1]], r, usable)
+
+    def finite(self) -> bool:
+        """Whether the state and covariance are all finite numbers."""
+        return bool(np.isfinite(self.axes.x).all() and np.isfinite(self.axes.P).all()
+                    and all(map(math.isfinite, self.quaternion.q + self.frequencies.omega + [self.quaternion.p])))
 
     # --- derived quantities ---------------------------------------------------------------------
     @property

@@ -5,6 +5,8 @@ from enum import IntEnum
 
 import numpy as np
 
+import math
+
 from .disturbance import DisturbanceDetector
 from .ekf import TWO_PI, FourierEKF
 from .parameters import EstimatorParameters
@@ -14,6 +16,7 @@ from .synchronizer import Synchronizer, cardiac_arc, respiration_arc
 INPUT_NAMES = (
     "tracker.x", "tracker.y", "tracker.z", "tracker.qw", "tracker.qx", "tracker.qy", "tracker.qz",
     "resp_rate", "heart_rate", "drive.vL", "drive.vR", "suction.front", "suction.back", "step_request",
+    "tracker.valid", "ventilator.valid", "ecg.valid",
 )
 OUTPUT_NAMES = (
     "E.x", "E.y", "E.z", "F.x", "F.y", "F.z", "R.x", "R.y", "R.z", "C.x", "C.y", "C.z",
@@ -35,7 +38,9 @@ class Status(IntEnum):
     STEPPING = 2     # front foot free: the motion model moves E
     DISTURBANCE = 3  # unmodelled motion detected this step: E's variance inflated
     REJECTED = 4     # the tracker position failed the innovation gate and was not used
-    RESTARTED = 5    # positions were rejected for gate.reinit_time: the filter restarted from the measurements
+    RESTARTED = 5    # positions were rejected for gate.reinit_time, or the state turned non-finite:
+                     # the filter restarted from the measurements
+    COASTING = 6     # no valid tracker position (a dropout): the filter runs on its model
 
 
 class Estimator:
@@ -69,14 +74,15 @@ class Estimator:
 
     def step(self, inputs: dict, dt: float) -> None:
         position, quaternion, rates = _measurements(inputs)
-        status = self._update_position(position, dt)
+        position_ok = bool(inputs.get("tracker.valid", True)) and all(map(math.isfinite, position))
+        quaternion_ok = bool(inputs.get("tracker.valid", True)) and _usable_quaternion(quaternion)
+        status = self._update_position(position, dt) if position_ok else Status.COASTING
         if status == Status.REJECTED and self.rejected_for >= self.params.gate_reinit_time:
-            self.ekf = FourierEKF(self.params, position, quaternion, rates)
-            self.converged, self.rejected_for = False, 0.0
-            self.held_E = self.ekf.E.copy()
+            self._restart(position, quaternion, rates)
             status = Status.RESTARTED
-        self.ekf.update_quaternion(quaternion)
-        self.ekf.update_rates(rates)
+        if quaternion_ok:
+            self.ekf.update_quaternion(quaternion)
+        self.ekf.update_rates(rates, [bool(inputs.get("ventilator.valid", True)), bool(inputs.get("ecg.valid", True))])
         front_free = not inputs["suction.front"]
         wire_speed = 0.5 * (inputs["drive.vL"] + inputs["drive.vR"])
         self.ekf.predict(dt, wire_speed, front_free)
@@ -84,6 +90,9 @@ class Estimator:
             if not self.converged:
                 self.held_E += dt * self.ekf.Edot
             status = max(status, Status.STEPPING)
+        if not self.ekf.finite():
+            self._restart(position, quaternion, rates)  # from the next good measurements
+            status = Status.RESTARTED
         fractions = self._fractions()
         omega = self.ekf.frequencies.omega
         permitted = self.synchronizer.permitted(*fractions, omega[0] / TWO_PI, omega[1] / TWO_PI)
@@ -115,6 +124,19 @@ class Estimator:
             return Status.DISTURBANCE
         return Status.TRACKING if self.converged else Status.CONVERGING
 
+    def _restart(self, position: np.ndarray, quaternion: list[float], rates: list[float]) -> None:
+        """Start the filter afresh from measurements (kept state where a measurement is unusable)."""
+        old = self.ekf
+        if not all(map(math.isfinite, position)):
+            position = old.E if np.all(np.isfinite(old.E)) else self.held_E
+        if not _usable_quaternion(quaternion):
+            quaternion = old.quaternion.q if all(map(math.isfinite, old.quaternion.q)) else [1.0, 0.0, 0.0, 0.0]
+        rates = [r if math.isfinite(r) and r > 0.0 else (w / TWO_PI if math.isfinite(w) else default)
+                 for r, w, default in zip(rates, old.frequencies.omega, (0.25, 1.16))]
+        self.ekf = FourierEKF(self.params, np.asarray(position, dtype=float), quaternion, rates)
+        self.converged, self.rejected_for = False, 0.0
+        self.held_E = self.ekf.E.copy()
+
     def _check_convergence(self) -> None:
         if not self.converged:
             self.converged = float(self.ekf.axes.P[:, 0, 0].max()) < CONVERGED_STD**2
@@ -141,6 +163,13 @@ class Estimator:
         out["step_permitted"] = permitted
         out["step_command"] = command
         out["status"] = int(self.status)
+
+
+def _usable_quaternion(q: list[float]) -> bool:
+    """Finite and not far from the unit sphere (q and -q alike; a scaled q is renormalized)."""
+    if not all(map(math.isfinite, q)):
+        return False
+    return 0.25 < q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3] < 4.0
 
 
 def _measurements(inputs: dict) -> tuple[np.ndarray, list[float], list[float]]:

@@ -30,6 +30,9 @@ INPUTS.update({
     "suction.front": ("Boolean", "", True, "Front foot attached: while false the drive wires move E (eq. 5)"),
     "suction.back": ("Boolean", "", True, "Back foot attached"),
     "step_request": ("Boolean", "", False, "The operator's step request"),
+    "tracker.valid": ("Boolean", "", True, "The tracker sample is new and usable (false: the filter coasts)"),
+    "ventilator.valid": ("Boolean", "", True, "The respiration-rate readout is live (false: it is not used)"),
+    "ecg.valid": ("Boolean", "", True, "The heart-rate readout is live (false: it is not used)"),
 })
 
 OUTPUTS: dict[str, tuple[str, str, str]] = {}
@@ -49,7 +52,7 @@ OUTPUTS.update({
     "heart_rate_est": ("Real", "Hz", "Estimated heart rate"),
     "step_permitted": ("Boolean", "", "A step commanded now would start inside both phase windows"),
     "step_command": ("Boolean", "", "Step command to the robot: the request, passed once permitted"),
-    "status": ("Integer", "", "0 converging, 1 tracking, 2 stepping, 3 disturbance (slip) detected, 4 position rejected by the gate, 5 restarted after a run of rejections"),
+    "status": ("Integer", "", "0 converging, 1 tracking, 2 stepping, 3 disturbance (slip) detected, 4 position rejected by the gate, 5 restarted (after a run of rejections or a non-finite state), 6 coasting (no valid tracker sample)"),
 })
 assert tuple(INPUTS) == INPUT_NAMES and tuple(OUTPUTS) == OUTPUT_NAMES, "the FMU interface must match the estimator"
 

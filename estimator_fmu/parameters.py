@@ -65,7 +65,7 @@ class EstimatorParameters:
         "init.quaternion_std", 0.05, "1", "Initial standard deviation of each quaternion component", low=0.0, high=1.0, low_open=True)
 
     gate_position: float = parameter(
-        "gate.position", 40.0, "1", "Innovation gate: a tracker position whose squared Mahalanobis distance exceeds this is rejected", low=0.0, high=1e9, low_open=True)
+        "gate.position", 12.0, "1", "Innovation gate: a tracker position whose squared Mahalanobis distance exceeds this is rejected", low=0.0, high=1e9, low_open=True)
     gate_reinit_time: float = parameter(
         "gate.reinit_time", 0.25, "s", "After this long with every position rejected, the filter restarts from the measurements", low=0.0, high=1e6, low_open=True)
     disturbance_threshold: float = parameter(

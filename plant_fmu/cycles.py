@@ -35,6 +35,7 @@ class CycleClock:
         self.base_frequency = frequency
         self.variability = variability
         self.rng = rng
+        self.factor = 1.0  # a scheduled change of the rate (plant_fmu.faults.rate_factor)
         self.frequency = frequency
         self.fraction = start_fraction % 1.0
         self.cycles = 0
@@ -51,11 +52,17 @@ class CycleClock:
             self.cycles += 1
             self.frequency = self._draw_frequency()
 
+    def set_factor(self, factor: float) -> None:
+        """Scale the rate, from now on, by `factor` relative to its base."""
+        if factor != self.factor:
+            self.frequency *= factor / self.factor
+            self.factor = factor
+
     def _draw_frequency(self) -> float:
         if self.variability <= 0.0:
-            return self.base_frequency
+            return self.base_frequency * self.factor
         factor = 1.0 + self.variability * self.rng.standard_normal()
-        return self.base_frequency * min(max(factor, 0.5), 1.5)
+        return self.base_frequency * self.factor * min(max(factor, 0.5), 1.5)
 
 
 def respiration_phase(fraction: float, ie_ratio: float) -> float:

@@ -47,6 +47,16 @@ OUTPUTS.update({
     "truth.step_count": ("Integer", "", "Number of steps completed"),
     "truth.gait_phase": ("Integer", "", "Gait phase: 0 idle, 1 release front, 2 extend, 3 attach front, 4 release back, 5 retract, 6 attach back"),
 })
+OUTPUTS.update({
+    "tracker.valid": ("Boolean", "", "The tracker sample is new; false in a dropout, when the outputs hold the last sample"),
+    "ventilator.valid": ("Boolean", "", "The ventilator's readout is live; false once it stopped (resp_rate then holds)"),
+    "ecg.valid": ("Boolean", "", "The ECG's readout is live; false once it stopped (heart_rate then holds)"),
+    "truth.dropout": ("Boolean", "", "A tracker dropout is under way"),
+    "truth.outlier": ("Boolean", "", "The tracker position is an injected outlier"),
+    "truth.q_glitch": ("Boolean", "", "The tracker quaternion is an injected glitch (sign-flipped or non-unit)"),
+})
+for _a, _label in _AXIS.items():
+    OUTPUTS[f"truth.distortion.{_a}"] = ("Real", "mm", f"Injected magnetic distortion of the tracker position, {_label}")
 assert tuple(OUTPUTS) == OUTPUT_NAMES, "the FMU interface must list every plant output in order"
 
 

@@ -69,6 +69,8 @@ class PlantParameters:
         "slip.duration", 0.25, "s", "Duration of the slip", low=0.0, high=5.0, low_open=True)
     slip_direction: float = parameter(
         "slip.direction", 180.0, "deg", "Direction of the slip relative to the heading (180 = backward)", low=-360.0, high=360.0)
+    slip_count: int = parameter("slip.count", 1, "", "Number of slips, from slip.time", low=0, high=10000)
+    slip_interval: float = parameter("slip.interval", 5.0, "s", "Time between the starts of successive slips", low=0.0, high=1e9, low_open=True)
 
     operator_step_interval: float = parameter(
         "operator.step_interval", 0.0, "s", "Time from one step onset to the operator's next request (0 = no requests)", low=0.0, high=1e6)
@@ -90,6 +92,45 @@ class PlantParameters:
         "ventilator.rate_noise", 0.002, "Hz", "Standard deviation of the ventilator's rate readout", low=0.0, high=1.0)
     ecg_rate_noise: float = parameter(
         "ecg.rate_noise", 0.01, "Hz", "Standard deviation of the ECG heart-rate readout", low=0.0, high=1.0)
+
+    # --- faults (plant_fmu.faults) ---------------------------------------------------------------
+    dropout_time: float = parameter("dropout.time", -1.0, "s", "Start of a tracker dropout (negative = none)", low=-1e9, high=1e9)
+    dropout_duration: float = parameter("dropout.duration", 2.0, "s", "Duration of the tracker dropout", low=0.0, high=1e6)
+    dropout_probability: float = parameter(
+        "dropout.probability", 0.0, "1", "Probability that a tracker sample is missing", low=0.0, high=1.0)
+    outlier_probability: float = parameter(
+        "outlier.probability", 0.0, "1", "Probability that a tracker position jumps", low=0.0, high=1.0)
+    outlier_magnitude: float = parameter("outlier.magnitude", 10.0, "mm", "Size of an outlier jump", low=0.0, high=1000.0)
+    distortion_time: float = parameter(
+        "distortion.time", -1.0, "s", "Start of a magnetic distortion drift (negative = none)", low=-1e9, high=1e9)
+    distortion_rate: float = parameter(
+        "distortion.rate", 0.1, "mm/s", "Drift rate of the distortion, along (1, 1, 0)/sqrt(2)", low=-100.0, high=100.0)
+    quaternion_glitch_probability: float = parameter(
+        "quaternion.glitch_probability", 0.0, "1", "Probability that a quaternion sample is sign-flipped or non-unit",
+        low=0.0, high=1.0)
+    respiration_step_time: float = parameter(
+        "respiration.step_time", -1.0, "s", "Time of a step change of the respiration rate (negative = none)", low=-1e9, high=1e9)
+    respiration_step_factor: float = parameter(
+        "respiration.step_factor", 1.2, "1", "Factor of the respiration-rate step", low=0.2, high=5.0)
+    respiration_ramp_time: float = parameter(
+        "respiration.ramp_time", -1.0, "s", "Start of a ramp of the respiration rate (negative = none)", low=-1e9, high=1e9)
+    respiration_ramp_duration: float = parameter(
+        "respiration.ramp_duration", 10.0, "s", "Duration of the respiration-rate ramp", low=0.0, high=1e6, low_open=True)
+    respiration_ramp_factor: float = parameter(
+        "respiration.ramp_factor", 1.2, "1", "Factor reached at the end of the respiration-rate ramp", low=0.2, high=5.0)
+    cardiac_step_time: float = parameter(
+        "cardiac.step_time", -1.0, "s", "Time of a step change of the heart rate (negative = none)", low=-1e9, high=1e9)
+    cardiac_step_factor: float = parameter("cardiac.step_factor", 1.2, "1", "Factor of the heart-rate step", low=0.2, high=5.0)
+    cardiac_ramp_time: float = parameter(
+        "cardiac.ramp_time", -1.0, "s", "Start of a ramp of the heart rate (negative = none)", low=-1e9, high=1e9)
+    cardiac_ramp_duration: float = parameter(
+        "cardiac.ramp_duration", 10.0, "s", "Duration of the heart-rate ramp", low=0.0, high=1e6, low_open=True)
+    cardiac_ramp_factor: float = parameter(
+        "cardiac.ramp_factor", 1.2, "1", "Factor reached at the end of the heart-rate ramp", low=0.2, high=5.0)
+    ventilator_stop_time: float = parameter(
+        "ventilator.stop_time", -1.0, "s", "Time the ventilator's rate readout stops (negative = never)", low=-1e9, high=1e9)
+    ecg_stop_time: float = parameter(
+        "ecg.stop_time", -1.0, "s", "Time the ECG's heart-rate readout stops (negative = never)", low=-1e9, high=1e9)
 
     def validate(self) -> None:
         """Raise ValueError naming the parameter when a setting is out of range."""

@@ -15,6 +15,7 @@ import math
 import numpy as np
 
 from .cycles import CycleClock, respiration_displacement, respiration_phase
+from .faults import TrackerFaults, rate_factor
 from .heartbeat import Heartbeat
 from .joystick import Joystick
 from .parameters import PlantParameters
@@ -30,12 +31,22 @@ OUTPUT_NAMES = (
     "truth.qw", "truth.qx", "truth.qy", "truth.qz",
     "truth.resp_phase", "truth.cardiac_phase", "truth.resp_rate", "truth.heart_rate",
     "truth.stepping", "truth.slipping", "truth.step_count", "truth.gait_phase",
+    "tracker.valid", "ventilator.valid", "ecg.valid",
+    "truth.dropout", "truth.outlier", "truth.q_glitch", "truth.distortion.x", "truth.distortion.y", "truth.distortion.z",
 )
 _TRACKER = ("tracker.x", "tracker.y", "tracker.z", "tracker.qw", "tracker.qx", "tracker.qy", "tracker.qz")
 _TRUTH_E = ("truth.E.x", "truth.E.y", "truth.E.z")
 _TRUTH_F = ("truth.F.x", "truth.F.y", "truth.F.z")
 _TRUTH_C = ("truth.C.x", "truth.C.y", "truth.C.z")
 _TRUTH_Q = ("truth.qw", "truth.qx", "truth.qy", "truth.qz")
+_TRUTH_DISTORTION = ("truth.distortion.x", "truth.distortion.y", "truth.distortion.z")
+
+
+def slip_times(p: PlantParameters) -> tuple[float, ...]:
+    """`slip.count` slips from `slip.time`, `slip.interval` apart (none for a negative time)."""
+    if p.slip_time < 0.0:
+        return ()
+    return tuple(p.slip_time + k * p.slip_interval for k in range(p.slip_count))
 
 
 class Plant:
@@ -45,7 +56,7 @@ class Plant:
         params.validate()
         self.params = params
         self.time = start_time
-        streams = [np.random.default_rng(s) for s in np.random.SeedSequence(params.seed).spawn(6)]
+        streams = [np.random.default_rng(s) for s in np.random.SeedSequence(params.seed).spawn(7)]
         self.respiration = CycleClock(params.respiration_frequency, params.respiration_variability,
                                       streams[0], params.respiration_start_phase)
         self.cardiac = CycleClock(params.cardiac_frequency, params.cardiac_variability,
@@ -58,8 +69,9 @@ class Plant:
         self.joystick = Joystick(params.operator_step_interval, params.operator_start_time,
                                  params.operator_jitter, streams[2], params.operator_steps)
         self.tracker = Tracker(params.tracker_position_noise, params.tracker_orientation_noise, streams[3])
-        self.ventilator = RateReadout(params.ventilator_rate_noise, streams[4])
-        self.ecg = RateReadout(params.ecg_rate_noise, streams[5])
+        self.ventilator = RateReadout(params.ventilator_rate_noise, streams[4], params.ventilator_stop_time)
+        self.ecg = RateReadout(params.ecg_rate_noise, streams[5], params.ecg_stop_time)
+        self.faults = TrackerFaults(params, streams[6])
         self.last_command = False
         self.outputs: dict[str, float | bool | int] = dict.fromkeys(OUTPUT_NAMES, 0.0)
         self._pose_moves = -1
@@ -84,7 +96,7 @@ class Plant:
         }
         return Robot(self.surface, location, math.cos(heading) * east + math.sin(heading) * north,
                      p.robot_step_length, math.radians(p.robot_turn_angle), p.robot_wire_spacing,
-                     durations, (p.slip_time, p.slip_distance, p.slip_duration, p.slip_direction))
+                     durations, (slip_times(p), p.slip_distance, p.slip_duration, p.slip_direction))
 
     def step(self, dt: float, step_command: bool) -> None:
         """Advance from the current time by dt with the step command held over the interval.
@@ -101,6 +113,12 @@ class Plant:
         self.respiration.advance(dt)
         self.cardiac.advance(dt)
         self.time += dt
+        p = self.params
+        self.respiration.set_factor(rate_factor(self.time, p.respiration_step_time, p.respiration_step_factor,
+                                                p.respiration_ramp_time, p.respiration_ramp_duration,
+                                                p.respiration_ramp_factor))
+        self.cardiac.set_factor(rate_factor(self.time, p.cardiac_step_time, p.cardiac_step_factor,
+                                            p.cardiac_ramp_time, p.cardiac_ramp_duration, p.cardiac_ramp_factor))
         self.joystick.update(self.time)
         self._sample()
 
@@ -123,12 +141,18 @@ class Plant:
         E = self._pose
         position = [E[0] + cardiac[0], E[1] + resp_y + cardiac[1], E[2] + cardiac[2]]
         measured_position, measured_q = self.tracker.measure(position, self._quaternion)
+        measured_position, measured_q, valid = self.faults.apply(self.time, measured_position, measured_q)
         out.update(zip(_TRACKER, measured_position + measured_q))
+        out["tracker.valid"] = valid
+        out["truth.dropout"], out["truth.outlier"], out["truth.q_glitch"] = (
+            self.faults.dropout, self.faults.outlier, self.faults.glitch)
+        out.update(zip(_TRUTH_DISTORTION, self.faults.distortion))
         out.update(zip(_TRUTH_F, position))
         out.update(zip(_TRUTH_C, cardiac))
         out["truth.R.y"] = resp_y
-        out["resp_rate"] = self.ventilator.measure(self.respiration.frequency)
-        out["heart_rate"] = self.ecg.measure(self.cardiac.frequency)
+        out["resp_rate"] = self.ventilator.measure(self.time, self.respiration.frequency)
+        out["heart_rate"] = self.ecg.measure(self.time, self.cardiac.frequency)
+        out["ventilator.valid"], out["ecg.valid"] = self.ventilator.valid, self.ecg.valid
         out["drive.vL"], out["drive.vR"] = robot.wire_velocities()
         out["suction.front"] = robot.front_attached
         out["suction.back"] = robot.back_attached

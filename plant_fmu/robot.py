@@ -38,11 +38,15 @@ class GaitPhase(IntEnum):
 
 
 class Robot:
-    """Front-foot location and heading on the surface, the gait and a scripted slip."""
+    """Front-foot location and heading on the surface, the gait and scripted slips.
+
+    `slip` is (start times, distance, duration, direction): each slip slides the front foot
+    `distance` over `duration` in `direction` (degrees from the heading), with no wire motion.
+    """
 
     def __init__(self, surface: Ellipsoid, location: np.ndarray, heading: np.ndarray,
                  step_length: float, turn_angle: float, wire_spacing: float,
-                 durations: dict[GaitPhase, float], slip: tuple[float, float, float, float]) -> None:
+                 durations: dict[GaitPhase, float], slip: tuple[tuple[float, ...], float, float, float]) -> None:
         self.surface = surface
         self.location = location
         self.normal = surface.normal(location)
@@ -51,7 +55,7 @@ class Robot:
         self.extension = (step_length - half, step_length + half)  # left, right wires
         self.wire_spacing = wire_spacing
         self.durations = durations
-        self.slip_time, self.slip_distance, self.slip_duration, self.slip_direction = slip
+        self.slip_times, self.slip_distance, self.slip_duration, self.slip_direction = slip
         self.phase = GaitPhase.IDLE
         self.phase_left = 0.0
         self.step_count = 0
@@ -102,15 +106,18 @@ class Robot:
                 self.phase_left -= segment
                 if self.phase_left <= _EPS:
                     self._next_phase()
-        self.slipping = self.slip_time >= 0.0 and self.slip_time <= t < self.slip_time + self.slip_duration - _EPS
+        self.slipping = self._slip_at(t + _EPS)
+
+    def _slip_at(self, t: float) -> bool:
+        """Whether a slip is under way at time t."""
+        return any(start - _EPS <= t < start + self.slip_duration - _EPS for start in self.slip_times)
 
     def _slip_segment(self, t: float, segment: float) -> float:
-        """Shorten a segment so that it does not straddle the slip's start or end."""
-        if self.slip_time < 0.0:
-            return segment
-        for edge in (self.slip_time, self.slip_time + self.slip_duration):
-            if t < edge - _EPS < t + segment:
-                segment = edge - t
+        """Shorten a segment so that it does not straddle a slip's start or end."""
+        for start in self.slip_times:
+            for edge in (start, start + self.slip_duration):
+                if t < edge - _EPS < t + segment:
+                    segment = edge - t
         return segment
 
     def _move(self, t: float, segment: float) -> None:
@@ -121,7 +128,7 @@ class Robot:
             forward = 0.5 * (v_left + v_right) * segment
             yaw = (v_right - v_left) / self.wire_spacing * segment
         displacement = forward * self.heading
-        if self.slip_time >= 0.0 and self.slip_time - _EPS <= t < self.slip_time + self.slip_duration - _EPS:
+        if self._slip_at(t):
             direction = rotate_about(self.heading, self.normal, math.radians(self.slip_direction))
             displacement = displacement + direction * (self.slip_distance * segment / self.slip_duration)
         if forward == 0.0 and yaw == 0.0 and not displacement.any():

@@ -64,13 +64,19 @@ def perturb(q: list[float], rotation: list[float]) -> list[float]:
 
 
 class RateReadout:
-    """A measured rate [Hz]: the current cycle's true rate plus Gaussian noise."""
+    """A measured rate [Hz]: the current cycle's true rate plus Gaussian noise. From
+    `stop_time` (if not negative) it holds its last value and reports itself invalid."""
 
-    def __init__(self, noise: float, rng: np.random.Generator) -> None:
+    def __init__(self, noise: float, rng: np.random.Generator, stop_time: float = -1.0) -> None:
         self.noise_std = noise
         self.noise = NoiseStream(rng, 1)
+        self.stop_time = stop_time
+        self.value = float("nan")
+        self.valid = True
 
-    def measure(self, rate: float) -> float:
-        if self.noise_std <= 0.0:
-            return rate
-        return rate + self.noise_std * self.noise.draw()[0]
+    def measure(self, t: float, rate: float) -> float:
+        stopped = 0.0 <= self.stop_time <= t + 1e-9  # times accumulate in floats
+        if not stopped or self.value != self.value:  # a stopped readout still has a first value
+            self.value = rate + (self.noise_std * self.noise.draw()[0] if self.noise_std > 0.0 else 0.0)
+        self.valid = not stopped
+        return self.value

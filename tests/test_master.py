@@ -84,10 +84,11 @@ def test_batched_sets_and_gets_round_trip_through_the_fmu(fmus):
     comp = Component(estimator_fmu, "estimator")
     try:
         reals, booleans = comp.signals(INPUT_NAMES)
-        assert (reals.kind, booleans.kind) == ("Real", "Boolean") and len(reals.names) + len(booleans.names) == 14
+        assert (reals.kind, booleans.kind) == ("Real", "Boolean") and len(reals.names) + len(booleans.names) == len(INPUT_NAMES)
+        pattern = [1, 0, 1, 0, 0, 1][:len(booleans.names)]
         for offset in (0.5, 7.25):  # the first call of a tuple of references compiles its accessor, the next uses it
             reals.array[:] = np.arange(len(reals.names)) + offset
-            booleans.array[:] = [1, 0, 1]
+            booleans.array[:] = pattern
             comp.set(reals)
             comp.set(booleans)
             reals.array[:] = 0.0
@@ -95,7 +96,7 @@ def test_batched_sets_and_gets_round_trip_through_the_fmu(fmus):
             comp.get(reals)
             comp.get(booleans)
             np.testing.assert_array_equal(reals.array, np.arange(len(reals.names)) + offset)
-            np.testing.assert_array_equal(booleans.array, [1, 0, 1])
+            np.testing.assert_array_equal(booleans.array, pattern)
         assert not [m for m in comp.messages if not m.startswith("[OK]")]
     finally:
         comp.close()

@@ -236,7 +236,7 @@ def test_frame_matrix_is_right_handed_with_x_heading_and_z_normal():
 
 DURATIONS = {GaitPhase.RELEASE_FRONT: 0.1, GaitPhase.EXTEND: 0.5, GaitPhase.ATTACH_FRONT: 0.2,
              GaitPhase.RELEASE_BACK: 0.3, GaitPhase.RETRACT: 0.4, GaitPhase.ATTACH_BACK: 0.15}
-NO_SLIP = (-1.0, 3.0, 0.25, 180.0)
+NO_SLIP = ((), 3.0, 0.25, 180.0)
 
 
 def make_robot(radius: float = 30.0, step_length: float = 8.0, turn_angle: float = 0.0,
@@ -359,7 +359,7 @@ def test_turn_angle_changes_the_heading_by_the_set_angle_per_step(turn_deg):
 
 
 def test_scripted_slip_moves_the_foot_backward_by_the_slip_distance():
-    robot = make_robot(radius=30.0, slip=(1.0, 3.0, 0.25, 180.0))
+    robot = make_robot(radius=30.0, slip=((1.0,), 3.0, 0.25, 180.0))
     start, t, slipping = robot.location.copy(), 0.0, []
     for i in range(200):
         robot.advance(t, 0.01)
@@ -462,3 +462,13 @@ def test_joystick_stops_after_its_number_of_requests():
         if stick.pending:
             stick.served(t)
     assert stick.requests == 3
+
+
+def test_a_series_of_slips_each_slides_the_foot_by_the_slip_distance():
+    robot = make_robot(radius=1000.0, slip=((1.0, 3.0, 5.0), 2.0, 0.25, 180.0))
+    start, slipping = robot.location.copy(), []
+    for k in range(7000):
+        robot.advance(k * 0.001, 0.001)
+        slipping.append(robot.slipping)
+    assert np.linalg.norm(robot.location - start) == pytest.approx(6.0, abs=0.01)
+    assert sum(np.diff(np.array(slipping, dtype=int)) == 1) == 3

@@ -1,0 +1,92 @@
+"""Faults injected by the plant and what the estimator does about them, through the FMUs."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from orchestration import metrics as m
+from orchestration.master import simulate
+
+COASTING, REJECTED = 6, 4
+
+
+def closed_loop(fmu_dir, stop, plant=None, estimator=None, dt=0.01):
+    result = simulate(fmu_dir / "HeartLanderPlant.fmu", fmu_dir / "HeartLanderEstimator.fmu", stop, dt,
+                      plant_start=plant, estimator_start=estimator)
+    assert result.error is None, result.error
+    return result
+
+
+def outputs_are_finite(result) -> bool:
+    return bool(np.isfinite(result.data).all())
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_a_2s_dropout_while_still_keeps_E_within_half_a_mm_and_the_phases_within_3_percent(fmu_dir, seed):
+    result = closed_loop(fmu_dir, 20.0, {"seed": seed, "dropout.time": 10.0, "dropout.duration": 2.0})
+    dropout = result["truth.dropout"] > 0.5
+    assert dropout.sum() == 200 and not result["tracker.valid"][dropout].any()
+    after = result.time >= 5.0  # converged before the dropout
+    error = m.distance(m.vectors(result, "E."), m.vectors(result, "truth.E."))
+    assert error[after].max() <= 0.5
+    window = (result.time >= 10.01) & (result.time <= 12.0)
+    assert (result["status"][window] == COASTING).all()  # the status says so
+    resp = m.respiration_phase_error(result["resp_phase"], result["truth.resp_phase"])
+    cardiac = m.cardiac_phase_error(result["cardiac_phase"], result["truth.cardiac_phase"])
+    assert np.abs(resp[window]).max() <= 0.03 and np.abs(cardiac[window]).max() <= 0.03
+    assert outputs_are_finite(result)
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_outlier_bursts_are_gated_and_cost_little_accuracy(fmu_dir, seed):
+    clean = closed_loop(fmu_dir, 40.0, {"seed": seed})
+    dirty = closed_loop(fmu_dir, 40.0, {"seed": seed, "outlier.probability": 0.05, "outlier.magnitude": 10.0})
+    late = dirty.time > 10.0
+
+    def E_rms(result):
+        return m.rms((m.vectors(result, "E.") - m.vectors(result, "truth.E."))[late])
+    assert E_rms(dirty) <= 1.5 * E_rms(clean)
+    outliers = dirty["truth.outlier"] > 0.5
+    assert outliers.sum() > 150
+    # a sample at t is judged in the step to t + h: its status is the next row's
+    assert (dirty["status"][1:][outliers[:-1]] == REJECTED).all(), "an outlier passed the gate unflagged"
+
+
+def test_quaternion_glitches_do_not_turn_the_estimate(fmu_dir):
+    plant = {"quaternion.glitch_probability": 0.05, "operator.step_interval": 3.0, "operator.start_time": 5.0}
+    result = closed_loop(fmu_dir, 30.0, plant)
+    glitches = result["truth.q_glitch"] > 0.5
+    assert glitches.sum() > 50
+    measured = m.vectors(result, "tracker.q", "wxyz")
+    norms = np.linalg.norm(measured, axis=1)
+    assert (np.abs(norms[glitches] - 1.0) > 0.1).any() and (measured[glitches][:, 0] < 0).any()
+    angle = m.quaternion_angle(m.vectors(result, "q.", "wxyz"), m.vectors(result, "truth.q", "wxyz"))
+    assert angle[result.time > 1.0].max() <= 2.0
+    assert np.allclose(np.linalg.norm(m.vectors(result, "q.", "wxyz"), axis=1), 1.0)
+
+
+def test_stopped_readouts_hold_their_value_and_the_rates_are_kept(fmu_dir):
+    result = closed_loop(fmu_dir, 20.0, {"ecg.stop_time": 5.0, "ventilator.stop_time": 5.0})
+    stopped = result.time >= 5.0
+    assert not result["ecg.valid"][stopped].any() and result["ecg.valid"][~stopped].all()
+    assert np.ptp(result["heart_rate"][stopped]) == 0.0 and np.ptp(result["resp_rate"][stopped]) == 0.0
+    assert result["heart_rate_est"][-1] == pytest.approx(1.16, rel=0.005)
+    assert result["resp_rate_est"][-1] == pytest.approx(0.25, rel=0.005)
+    assert outputs_are_finite(result)
+
+
+def test_several_slips_are_each_recovered(fmu_dir):
+    result = closed_loop(fmu_dir, 30.0, {"slip.time": 8.0, "slip.count": 3, "slip.interval": 6.0, "slip.distance": 3.0})
+    error = m.distance(m.vectors(result, "E."), m.vectors(result, "truth.E."))
+    slips = m.runs(result["truth.slipping"] > 0.5)
+    assert len(slips) == 3
+    for start, stop in slips:
+        settle = m.settling_time(result.time[stop:start + 500], error[stop:start + 500], 1.0)
+        assert settle - result.time[stop] <= 1.0
+
+
+def test_a_distortion_drift_moves_the_measurement_and_is_reported_in_truth(fmu_dir):
+    result = closed_loop(fmu_dir, 20.0, {"distortion.time": 5.0, "distortion.rate": 0.2})
+    drift = m.vectors(result, "truth.distortion.")
+    assert np.linalg.norm(drift[-1]) == pytest.approx(0.2 * 15.0, rel=1e-6)
+    assert outputs_are_finite(result)
