@@ -89,23 +89,36 @@ class FrequencyBlock:
     """w_r, w_c [rad/s]: random walks measured by the ventilator and the ECG (eq. 8).
 
     The two frequencies are uncorrelated, so each is a scalar filter (plain floats: cheaper
-    than numpy at this size).
+    than numpy at this size). A rate that changes (a step or a fast ramp) is caught as the
+    slips are: an exponential average of the normalized innovations beyond `threshold`
+    widens that frequency's variance by the averaged innovation squared, so the estimate
+    follows within a few samples instead of the random walk's minutes.
     """
 
-    def __init__(self, omega: list[float], variance: list[float]) -> None:
+    def __init__(self, omega: list[float], variance: list[float], time_constant: float = 0.08,
+                 threshold: float = 35.0) -> None:
         self.omega = list(omega)
         self.P = list(variance)
+        self.time_constant = time_constant
+        self.threshold = threshold
+        self.mean = [0.0, 0.0]  # averaged innovations [rad/s]
 
     def predict(self, process: list[float]) -> None:
         self.P = [p + q for p, q in zip(self.P, process)]
 
-    def update(self, z: list[float], r: list[float], usable: list[bool] = (True, True)) -> None:
+    def update(self, z: list[float], r: list[float], usable: list[bool] = (True, True), dt: float = 0.01) -> None:
+        a = min(1.0, dt / self.time_constant)
         for i in (0, 1):
             if not usable[i]:
                 continue
+            nu = z[i] - self.omega[i]
+            self.mean[i] = (1.0 - a) * self.mean[i] + a * nu
+            if self.mean[i] ** 2 * (2.0 - a) / (a * (self.P[i] + r[i])) > self.threshold:
+                self.P[i] += self.mean[i] ** 2  # the rate changed
+                self.mean[i] = 0.0
             p = self.P[i]
             k = p / (p + r[i])
-            self.omega[i] += k * (z[i] - self.omega[i])
+            self.omega[i] += k * nu
             self.P[i] = (1.0 - k) ** 2 * p + k * k * r[i]  # Joseph form, scalar
 
 

@@ -90,7 +90,8 @@ class FourierEKF:
         s = self.layout.slices()
         self._fundamentals = {"respiration": (s["a"].start, s["b"].start), "cardiac": (s["c"].start, s["d"].start)}
         frequency_var = (TWO_PI * params.init_frequency_std) ** 2
-        self.frequencies = FrequencyBlock([TWO_PI * float(f) for f in rates_hz], [frequency_var] * 2)
+        self.frequencies = FrequencyBlock([TWO_PI * float(f) for f in rates_hz], [frequency_var] * 2,
+                                          params.disturbance_time_constant, params.disturbance_threshold)
         self.quaternion = QuaternionBlock([float(c) for c in quaternion], params.init_quaternion_std ** 2)
         self.turn = TurnModel()
         self.last_rotation = [0.0, 0.0, 0.0]
@@ -202,7 +203,7 @@ class FourierEKF:
         r = PAPER_PRESET["measurement_quaternion"] if self.params.noise_preset == 1 else self.params.measurement_quaternion
         self.quaternion.update(z, r)
 
-    def update_rates(self, rates_hz: list[float], valid: list[bool] = (True, True)) -> None:
+    def update_rates(self, rates_hz: list[float], valid: list[bool] = (True, True), dt: float = 0.01) -> None:
         """Update with the measured rates; a rate that is invalid or not a positive number is skipped."""
         p = self.params
         if p.noise_preset == 1:
@@ -210,7 +211,7 @@ class FourierEKF:
         else:
             r = [TWO_PI**2 * p.measurement_resp_rate, TWO_PI**2 * p.measurement_heart_rate]
         usable = [ok and math.isfinite(f) and f > 0.0 for ok, f in zip(valid, rates_hz)]
-        self.frequencies.update([TWO_PI * rates_hz[0], TWO_PI * rates_hz[1]], r, usable)
+        self.frequencies.update([TWO_PI * rates_hz[0], TWO_PI * rates_hz[1]], r, usable, dt)
 
     def finite(self) -> bool:
         """Whether the state and covariance are all finite numbers."""

@@ -82,7 +82,7 @@ class Estimator:
             status = Status.RESTARTED
         if quaternion_ok:
             self.ekf.update_quaternion(quaternion)
-        self.ekf.update_rates(rates, [bool(inputs.get("ventilator.valid", True)), bool(inputs.get("ecg.valid", True))])
+        self.ekf.update_rates(rates, [bool(inputs.get("ventilator.valid", True)), bool(inputs.get("ecg.valid", True))], dt)
         front_free = not inputs["suction.front"]
         wire_speed = 0.5 * (inputs["drive.vL"] + inputs["drive.vR"])
         self.ekf.predict(dt, wire_speed, front_free)

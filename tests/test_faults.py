@@ -90,3 +90,12 @@ def test_a_distortion_drift_moves_the_measurement_and_is_reported_in_truth(fmu_d
     drift = m.vectors(result, "truth.distortion.")
     assert np.linalg.norm(drift[-1]) == pytest.approx(0.2 * 15.0, rel=1e-6)
     assert outputs_are_finite(result)
+
+
+@pytest.mark.parametrize("factor", [1.2, 0.8])
+def test_a_heart_rate_step_with_the_ecg_running_is_followed_at_once(fmu_dir, factor):
+    result = closed_loop(fmu_dir, 25.0, {"cardiac.step_time": 15.0, "cardiac.step_factor": factor})
+    after = result.time >= 15.5
+    assert result["heart_rate_est"][after] == pytest.approx(1.16 * factor, rel=0.02)
+    cardiac = m.cardiac_phase_error(result["cardiac_phase"], result["truth.cardiac_phase"])
+    assert np.mean(np.abs(cardiac[result.time > 18.0])) <= 0.02
