@@ -17,7 +17,8 @@ from .master import Result, simulate
 
 DATA = Path(__file__).parent / "data" / "stepping_tracker.csv"
 INPUTS = ("tracker.x", "tracker.y", "tracker.z", "tracker.qw", "tracker.qx", "tracker.qy", "tracker.qz",
-          "resp_rate", "heart_rate", "drive.vL", "drive.vR", "suction.front", "suction.back", "step_request")
+          "resp_rate", "heart_rate", "drive.vL", "drive.vR", "suction.front", "suction.back", "step_request",
+          "tracker.valid", "ventilator.valid", "ecg.valid")
 TRUTH = ("truth.E.x", "truth.E.y", "truth.E.z", "truth.F.x", "truth.F.y", "truth.F.z",
          "truth.qw", "truth.qx", "truth.qy", "truth.qz", "truth.resp_phase", "truth.cardiac_phase", "truth.gait_phase")
 PLANT_START = {"operator.start_time": 8.0, "operator.step_interval": 6.0}
@@ -33,7 +34,7 @@ def write_inputs(result: Result, path: Path) -> None:
     columns = ("time",) + INPUTS + TRUTH
     table = np.column_stack([result[c] for c in columns])
     path.parent.mkdir(parents=True, exist_ok=True)
-    boolean = {"suction.front", "suction.back", "step_request"}
+    boolean = {"suction.front", "suction.back", "step_request", "tracker.valid", "ventilator.valid", "ecg.valid"}
     formats = ["%.2f"] + ["%d" if c in boolean or c == "truth.gait_phase" else "%.5f" for c in columns[1:]]
     np.savetxt(path, table, delimiter=",", header=",".join(columns), comments="", fmt=formats)
 
