@@ -1,8 +1,8 @@
 """FMI 2.0 co-simulation adapter of the estimator: Fourier-series EKF, phases and step synchronizer.
 
 The filter starts from the inputs present at exitInitializationMode; where a host has
-not set them by then (the quaternion is still its zero start value), it starts from
-those of the first doStep. A bad parameter is logged at exitInitializationMode as an
+not set them by then (the quaternion is still its zero start value), it starts at the
+first doStep whose inputs carry a tracker sample, and waits until then. A bad parameter is logged at exitInitializationMode as an
 error naming it, and every doStep then returns fmi2Discard (see fmu_common.slave).
 """
 from __future__ import annotations
@@ -68,6 +68,7 @@ class HeartLanderEstimator(DeclaredSlave):
         super().__init__(**kwargs)
         self.params = EstimatorParameters()
         self.estimator: Estimator | None = None
+        self.waiting = False  # logged once that no tracker sample has come yet
         self.inputs = {name: start for name, (_, _, start, _) in INPUTS.items()}
         self.outputs = zeros({name: spec[0] for name, spec in OUTPUTS.items()})
         self.outputs["q.w"] = 1.0
@@ -92,8 +93,10 @@ class HeartLanderEstimator(DeclaredSlave):
     def step(self, current_time: float, step_size: float) -> bool:
         if self.estimator is None:
             self._start_filter()
-            if self.estimator is None:
-                self.log_error("input 'tracker.q*': the quaternion is zero, the filter cannot start")
-                return False
+            if self.estimator is None:  # no tracker sample yet: wait for one (status stays 0)
+                if not self.waiting:
+                    self.log(f"t = {current_time:g}: waiting for a tracker sample (the quaternion inputs are zero)")
+                    self.waiting = True
+                return True
         self.estimator.step(self.inputs, step_size)
         return True

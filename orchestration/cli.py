@@ -1,6 +1,7 @@
 """The `heartlander` command line: build the FMUs, run scenarios, write reports.
 
-    heartlander build [--out fmus]
+    heartlander build [--out fmus]             (the FMUs and HeartLander.ssp)
+    heartlander host-env                       (shell exports for a native host such as `ecos`)
     heartlander run SCENARIO [--out DIR] [--set plant.NAME=VALUE ...] [--fmus DIR]
     heartlander report DIR
     heartlander demo [--out DIR] [--fmus DIR]
@@ -10,6 +11,8 @@ Errors are reported in one line on stderr, with a non-zero exit status.
 from __future__ import annotations
 
 import argparse
+import os
+import shlex
 import sys
 from pathlib import Path
 
@@ -22,8 +25,28 @@ DEMO_SCENARIOS = ("stationary", "stepping", "sync-trial", "unsync-trial")
 
 
 def _build(args: argparse.Namespace) -> int:
+    from .ssp import write_ssp
     for path in build_all(Path(args.out)):
         print(f"wrote {path}")
+    print(f"wrote {write_ssp(Path(args.out))}")
+    return 0
+
+
+def _host_env(args: argparse.Namespace) -> int:
+    from .hosts import ecos_executable, host_env
+    env = host_env()
+    print(f"export LD_PRELOAD={shlex.quote(env['LD_PRELOAD'])}")
+    for name in ("PYTHONPATH", "LD_LIBRARY_PATH"):
+        if name in env:  # ahead of what the caller has
+            print(f"export {name}={shlex.quote(env[name])}${{{name}:+:${name}}}")
+    if "PYTHONHOME" in os.environ:  # pointing at a venv, it hides the standard library
+        print("unset PYTHONHOME")
+    try:
+        ecos = ecos_executable()
+        note = "" if os.access(ecos, os.X_OK) else " (pip leaves it without its execute bit: chmod +x it)"
+        print(f"# the Ecos command line: {shlex.quote(str(ecos))}{note}")
+    except RuntimeError:
+        pass
     return 0
 
 
@@ -93,9 +116,11 @@ def _format(value) -> str:
 def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="heartlander", description="HeartLander co-simulation: FMUs, runs, reports")
     commands = parser.add_subparsers(dest="command", required=True)
-    build = commands.add_parser("build", help="build the FMUs")
+    build = commands.add_parser("build", help="build the FMUs and HeartLander.ssp")
     build.add_argument("--out", default="fmus", help="destination folder (default: fmus)")
     build.set_defaults(run=_build)
+    host_env = commands.add_parser("host-env", help="print the environment a native host needs for our FMUs")
+    host_env.set_defaults(run=_host_env)
     run = commands.add_parser("run", help="run one scenario through the FMUs")
     run.add_argument("scenario", help=f"a shipped scenario ({', '.join(shipped())}) or a TOML file")
     run.add_argument("--out", default="out", help="folder for <scenario>.csv and .json (default: out)")

@@ -1,0 +1,344 @@
+"""Run `HeartLander.ssp` in other co-simulation hosts and record the same variables.
+
+Each runner takes the SSP, a stop time and step [s] and the name of one of its parameter
+sets, and returns {"time": ..., output name: ...} as float arrays: every output of both
+FMUs, named as in the FMUs (`truth.E.x`, `E.x`, `step_command`, ...; no two outputs share
+a name), one row per communication point the host reports, `time` being the point the
+row's values belong to. A host that cannot load raises HostError with one line saying why.
+
+| runner | host | rows | against the master (Jacobi too) |
+| --- | --- | --- | --- |
+| `run_fmpy_ssp` | fmpy `simulate_ssp` | h, 2h, ..., stop | the same doubles, with its connectors seeded at t0 (see there) |
+| `run_libcosim` | libcosim (libcosimpy) | h, 2h, ..., stop | within ~1e-11: its times are integer nanoseconds |
+| `run_ecospy` | Ecos, Python API | 0, h, ..., stop | the same doubles from t = h; at t = 0 the estimator's outputs come from its own input start values (Ecos passes no connection before initializing it) |
+| `run_ecos_cli` | Ecos, command line `ecos` | 0, h, ..., stop | as ecospy, within its CSV's 6 decimals |
+
+Our FMUs run Python inside the host process. In the Python hosts they find it there;
+ecospy's library also needs libtbb.so.12, which `run_ecospy` loads from the `tbb` wheel (or
+the system). The command line needs `host_env()`: libpython preloaded, this environment's
+site-packages on PYTHONPATH, the wheel's libtbb on the library path.
+"""
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import importlib.metadata
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+import tempfile
+import zipfile
+from pathlib import Path
+from unittest import mock
+
+import numpy as np
+from lxml import etree
+
+from .ssp import NS, SSD_NAME, read_parameter_set, read_ssd
+
+Record = dict[str, np.ndarray]
+
+
+class HostError(RuntimeError):
+    """A host that cannot load or run the SSP; the message says which and why, in one line."""
+
+
+# --- what the SSP declares -------------------------------------------------------------------
+
+def outputs(ssp: Path) -> list[tuple[str, str, str]]:
+    """(component, connector, type) of every output connector in the SSD, in document order."""
+    found = []
+    for component in read_ssd(ssp).iterfind("ssd:System/ssd:Elements/ssd:Component", NS):
+        for connector in component.iterfind("ssd:Connectors/ssd:Connector", NS):
+            if connector.get("kind") == "output":
+                found.append((component.get("name"), connector.get("name"), etree.QName(connector[0]).localname))
+    return found
+
+
+def _steps(stop: float, step: float) -> int:
+    if not (step > 0.0 and stop > 0.0):
+        raise ValueError(f"stop time and step must be positive, got {stop} and {step}")
+    return int(round(stop / step))
+
+
+def _one_line(error: BaseException) -> str:
+    text = str(error).strip()
+    return text.splitlines()[0] if text else type(error).__name__
+
+
+# --- the environment a native host needs ------------------------------------------------------
+
+def libpython() -> Path:
+    """This interpreter's shared libpython; HostError if it was built without one."""
+    if not sysconfig.get_config_var("Py_ENABLE_SHARED"):
+        raise HostError(f"{sys.executable} was built without a shared libpython (Py_ENABLE_SHARED=0): "
+                        "a native host cannot run our FMUs with it")
+    name = sysconfig.get_config_var("INSTSONAME") or sysconfig.get_config_var("LDLIBRARY")
+    for folder in (sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("LIBPL")):
+        if folder and name and (Path(folder) / name).exists():
+            return Path(folder) / name
+    raise HostError(f"the shared libpython {name} of {sys.executable} is not in {sysconfig.get_config_var('LIBDIR')}")
+
+
+def site_packages() -> list[Path]:
+    """This environment's site-packages folders (where numpy and the hosts' packages are)."""
+    paths = {sysconfig.get_paths()[key] for key in ("purelib", "platlib")}
+    return sorted(Path(p) for p in paths if Path(p).is_dir())
+
+
+def libtbb_dir() -> Path | None:
+    """The folder of libtbb.so.12 from the PyPI `tbb` wheel, if installed (None: rely on the system's)."""
+    try:
+        files = importlib.metadata.files("tbb") or []
+    except importlib.metadata.PackageNotFoundError:
+        return None
+    for file in files:
+        if file.name == "libtbb.so.12":
+            return Path(file.locate()).resolve().parent
+    return None
+
+
+def host_env() -> dict[str, str]:
+    """LD_PRELOAD, PYTHONPATH and (with the tbb wheel) LD_LIBRARY_PATH for a native host."""
+    env = {"LD_PRELOAD": str(libpython()), "PYTHONPATH": os.pathsep.join(map(str, site_packages()))}
+    tbb = libtbb_dir()
+    if tbb is not None:
+        env["LD_LIBRARY_PATH"] = str(tbb)
+    return env
+
+
+def _load_libtbb() -> None:
+    """Make libtbb.so.12 loadable for ecospy's library (the tbb wheel's, else the system's)."""
+    tbb = libtbb_dir()
+    try:
+        ctypes.CDLL(str(tbb / "libtbb.so.12") if tbb else "libtbb.so.12", mode=ctypes.RTLD_GLOBAL)
+    except OSError as error:
+        raise HostError(f"libtbb.so.12 not found (pip install tbb, or apt-get install libtbb12): {error}") from None
+
+
+# --- fmpy simulate_ssp --------------------------------------------------------------------------
+
+def run_fmpy_ssp(ssp: Path, stop: float, step: float, parameter_set: str, seed_connectors: bool = True) -> Record:
+    """fmpy's simulate_ssp with the named parameter set (it applies none by itself).
+
+    simulate_ssp starts every connector at 0.0, so the estimator's first step would get a zero
+    quaternion, which it refuses (fmi2Discard, as for any bad input). With seed_connectors,
+    each FMU's outputs at t0 are read right after its initialization and passed along the
+    connections, and an FMU initialized later gets those inputs before its initialization:
+    the master's start (plant first, the estimator from the plant's outputs at t0).
+    """
+    _steps(stop, step)
+    try:
+        from fmpy.ssp import simulation
+        from fmpy.ssp.ssd import Parameter, ParameterSet
+    except ImportError as error:
+        raise HostError(f"fmpy simulate_ssp cannot load: {_one_line(error)}") from None
+    chosen = read_parameter_set(ssp, parameter_set)
+    # Values typed already: simulate_ssp sets a Boolean as `value != 0.0`, which "false" would pass.
+    parameters = ParameterSet(name=parameter_set, parameters=[
+        Parameter(name=f"{component}.{name}", type=kind, value=value)
+        for component, values in chosen.items() for name, (kind, value) in values.items()])
+    try:
+        with _seeded_connectors(simulation) if seed_connectors else contextlib.nullcontext():
+            rows = simulation.simulate_ssp(str(ssp), stop_time=stop, step_size=step, parameter_set=parameters)
+    except Exception as error:
+        raise HostError(f"fmpy simulate_ssp failed: {_one_line(error)}") from None
+    record = {"time": rows["time"] + step}  # a row holds the outputs after the step from its time
+    for component, name, _ in outputs(ssp):
+        record[name] = rows[f"{component}.{name}"].astype(float)
+    return record
+
+
+@contextlib.contextmanager
+def _seeded_connectors(simulation):
+    """Within: simulate_ssp passes each FMU's outputs at t0 to the inputs they connect to (see run_fmpy_ssp)."""
+    instantiate_fmu, set_parameters = simulation.instantiate_fmu, simulation.set_parameters
+    seeded: set[int] = set()  # ids of input connectors holding a source's value at t0
+
+    def set_parameters_and_inputs(component, parameter_set):  # runs before the FMU's initialization
+        set_parameters(component, parameter_set)
+        for connector in component.connectors:
+            if connector.kind == "input" and id(connector) in seeded:
+                simulation.set_value(component, connector.name, connector.value)
+
+    def instantiate_and_publish(component, *args, **kwargs):
+        instantiate_fmu(component, *args, **kwargs)
+        system = component.parent
+        values = {c.name: simulation.get_value(component, c.name) for c in component.connectors if c.kind == "output"}
+        for connection in system.connections:
+            if connection.startElement == component.name and connection.startConnector in values:
+                target = next(e for e in system.elements if e.name == connection.endElement)
+                connector = next(c for c in target.connectors if c.name == connection.endConnector)
+                connector.value = values[connection.startConnector]
+                seeded.add(id(connector))
+
+    with mock.patch.object(simulation, "instantiate_fmu", instantiate_and_publish), \
+            mock.patch.object(simulation, "set_parameters", set_parameters_and_inputs):
+        yield
+
+
+# --- libcosim -----------------------------------------------------------------------------------
+
+def _parameter_set_first(ssd: Path, name: str) -> None:
+    """Move each component's binding of parameter set `name` first (libcosim applies the first)."""
+    tree = etree.parse(str(ssd))
+    for bindings in tree.iterfind(".//ssd:Component/ssd:ParameterBindings", NS):
+        for binding in bindings.iterfind("ssd:ParameterBinding", NS):
+            names = [s.get("name") for s in binding.iterfind("ssd:ParameterValues/ssv:ParameterSet", NS)]
+            if name in names:
+                bindings.remove(binding)
+                bindings.insert(0, binding)
+    tree.write(str(ssd), xml_declaration=True, encoding="UTF-8")
+
+
+def run_libcosim(ssp: Path, stop: float, step: float, parameter_set: str) -> Record:
+    """libcosim through libcosimpy: `from_ssp_file` on the unpacked SSP, the named set moved first."""
+    n = _steps(stop, step)
+    read_parameter_set(ssp, parameter_set)  # KeyError if there is none of that name
+    try:
+        from libcosimpy.CosimExecution import CosimExecution
+        from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+        from libcosimpy.CosimObserver import CosimObserver
+        from libcosimpy._internal import get_last_error_message
+    except (ImportError, OSError) as error:
+        raise HostError(f"libcosim cannot load (pip install libcosimpy): {_one_line(error)}") from None
+    log_output_level(CosimLogLevel.ERROR)
+    declared = outputs(ssp)
+    with tempfile.TemporaryDirectory(prefix="heartlander-libcosim-") as folder:
+        with zipfile.ZipFile(ssp) as archive:
+            archive.extractall(folder)
+        _parameter_set_first(Path(folder) / SSD_NAME, parameter_set)
+        try:
+            execution = CosimExecution.from_ssp_file(folder, step_size=int(round(step * 1e9)))
+        except AssertionError:
+            raise HostError(f"libcosim cannot load {ssp}: {get_last_error_message()}") from None
+        try:
+            observer = CosimObserver.create_last_value()
+            execution.add_observer(observer)
+            reads = []  # (slave index, getter, references, names)
+            for component in dict.fromkeys(c for c, _, _ in declared):
+                index = execution.slave_index_from_instance_name(component)
+                references = {v.name.decode(): v.reference for v in execution.slave_variables(index)}
+                for kind, getter in (("Real", observer.last_real_values), ("Integer", observer.last_integer_values),
+                                     ("Boolean", observer.last_boolean_values)):
+                    names = [name for c, name, k in declared if c == component and k == kind]
+                    if names:
+                        reads.append((index, getter, [references[name] for name in names], names))
+            data = {name: np.empty(n) for _, name, _ in declared}
+            for k in range(n):
+                if not execution.step(1):
+                    raise HostError(f"libcosim step {k + 1} failed: {get_last_error_message()}")
+                for index, getter, references, names in reads:
+                    for name, value in zip(names, getter(index, references)):
+                        data[name][k] = value
+        finally:
+            del execution
+    return {"time": np.arange(1, n + 1) * step, **data}
+
+
+# --- Ecos: Python API ---------------------------------------------------------------------------
+
+def run_ecospy(ssp: Path, stop: float, step: float, parameter_set: str) -> Record:
+    """Ecos through ecospy's EcosSimulation, initialized with the named parameter set."""
+    n = _steps(stop, step)
+    read_parameter_set(ssp, parameter_set)  # KeyError if there is none of that name
+    _load_libtbb()
+    try:
+        from ecospy import EcosLib, EcosSimulation
+    except (ImportError, OSError) as error:
+        raise HostError(f"ecospy cannot load (pip install ecospy tbb): {_one_line(error)}") from None
+    EcosLib.set_log_level("err")
+    declared = outputs(ssp)
+    try:
+        sim = EcosSimulation(step_size=step, ssp_path=str(ssp))
+    except Exception as error:
+        raise HostError(f"Ecos cannot load {ssp}: {_one_line(error)}") from None
+    try:
+        getters = {"Real": sim.get_real, "Integer": sim.get_integer, "Boolean": sim.get_bool}
+        reads = [(name, getters[kind], f"{component}::{name}") for component, name, kind in declared]
+        data = {name: np.empty(n + 1) for _, name, _ in declared}
+        if not sim.init(0, parameter_set):
+            raise HostError(f"Ecos could not initialize with parameter set '{parameter_set}': {EcosLib.get_last_error()}")
+        for k in range(n + 1):
+            if k:
+                sim.step(1)
+            for name, get, identifier in reads:
+                data[name][k] = get(identifier)
+        sim.terminate()
+    except HostError:
+        raise
+    except Exception as error:
+        raise HostError(f"Ecos failed: {_one_line(error)}") from None
+    finally:
+        sim.free()
+    return {"time": np.arange(n + 1) * step, **data}
+
+
+# --- Ecos: the native command line --------------------------------------------------------------
+
+def ecos_executable() -> Path:
+    """The `ecos` command line shipped in the ecospy wheel (pip leaves it without its execute bit)."""
+    try:
+        files = importlib.metadata.files("ecospy") or []
+    except importlib.metadata.PackageNotFoundError:
+        raise HostError("the ecos command line comes with ecospy: pip install ecospy") from None
+    for file in files:
+        if file.name == "ecos" and file.parent.name == "binaries":
+            return Path(file.locate()).resolve()
+    raise HostError("the ecospy package has no binaries/ecos")
+
+
+def run_ecos_cli(ssp: Path, stop: float, step: float, parameter_set: str, timeout: float = 300.0) -> Record:
+    """`ecos simulate --path SSP --parameterSet NAME` in a child process with `host_env()`; reads its CSV.
+
+    Ecos stops when the next step would pass the stop time in float arithmetic (30 s at
+    0.01 s takes 2999 steps): it is asked for n steps and half a step more.
+    """
+    n = _steps(stop, step)
+    read_parameter_set(ssp, parameter_set)  # KeyError if there is none of that name
+    needed = host_env()
+    env = {**os.environ, **needed}
+    env.pop("PYTHONHOME", None)  # pointing at a venv, it hides the standard library
+    for name in ("PYTHONPATH", "LD_LIBRARY_PATH"):
+        if name in needed and os.environ.get(name):
+            env[name] = needed[name] + os.pathsep + os.environ[name]
+    system = read_ssd(ssp).find("ssd:System", NS).get("name")
+    with tempfile.TemporaryDirectory(prefix="heartlander-ecos-") as folder:
+        executable = Path(folder) / "ecos"
+        shutil.copy(ecos_executable(), executable)
+        executable.chmod(0o755)
+        command = [str(executable), "simulate", "--path", str(Path(ssp).resolve()), "--stopTime", repr(n * step + step / 2),
+                   "--stepSize", repr(float(step)), "--parameterSet", parameter_set, "--logLevel", "err"]
+        try:
+            done = subprocess.run(command, cwd=folder, env=env, capture_output=True, text=True, timeout=timeout)
+        except subprocess.TimeoutExpired:
+            raise HostError(f"ecos simulate did not finish in {timeout:g} s") from None
+        csv = Path(folder) / f"{system}.csv"
+        if done.returncode != 0 or not csv.exists():
+            lines = (done.stderr.strip() or done.stdout.strip()).splitlines()
+            detail = lines[-1] if lines else ("killed by a signal (segfault?)" if done.returncode < 0 or
+                                              done.returncode > 128 else "no output")
+            raise HostError(f"ecos simulate exited {done.returncode}: {detail}")
+        record = _read_ecos_csv(csv, ssp, step)
+    if len(record["time"]) != n + 1:
+        raise HostError(f"ecos simulate wrote {len(record['time'])} rows, expected {n + 1}")
+    return record
+
+
+def _read_ecos_csv(csv: Path, ssp: Path, step: float) -> Record:
+    with csv.open() as lines:
+        header = [h.strip() for h in lines.readline().split(",")]
+    table = np.loadtxt(csv, delimiter=",", skiprows=1, ndmin=2)
+    column = {h.rsplit("[", 1)[0]: i for i, h in enumerate(header)}  # "plant::truth.E.x[REAL]"
+    record = {"time": table[:, column["iterations"]] * step}
+    for component, name, _ in outputs(ssp):
+        record[name] = table[:, column[f"{component}::{name}"]]
+    return record
+
+
+HOSTS = {"fmpy_ssp": run_fmpy_ssp, "libcosim": run_libcosim, "ecospy": run_ecospy, "ecos_cli": run_ecos_cli}
+
+__all__ = ["HOSTS", "HostError", "host_env", "libpython", "outputs", "run_ecos_cli", "run_ecospy",
+           "run_fmpy_ssp", "run_libcosim", "site_packages"]

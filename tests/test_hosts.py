@@ -1,0 +1,223 @@
+"""The `stepping` scenario in every host, against our master; and `heartlander host-env`.
+
+Every host runs HeartLander.ssp (30 s at 0.01 s, parameter set `stepping`) and is compared
+with the master (orchestration.master.simulate with the scenario's start values), row by
+row at the same communication point k*h, on every output of both FMUs (truth.E.*, E.*,
+F.*, truth.step_count, step_command, ...). All four hosts step Jacobi, as the master does,
+so they take the same steps; what differs, and the tolerance that implies:
+
+* fmpy simulate_ssp (connectors seeded with the outputs at t0, see hosts.run_fmpy_ssp):
+  the master's doubles exactly; it reports no row at t = 0. Tolerance 1e-9.
+* libcosim: its times are integer nanoseconds, so the t and h the FMUs get differ from
+  k*0.01 in the last bits (measured: about 4e-12 on positions in mm). Tolerance 1e-9.
+* Ecos (Python API and command line): it initializes the estimator without passing the
+  plant's outputs at t0 first, so the estimator's outputs in the t = 0 row come from its
+  own input start values (E = 0 where the master holds the first tracker position); from
+  the first step on it gets the same inputs as in the master. At t = 0 the plant's outputs
+  are compared, from t = h on everything, to 1e-9.
+* Phases are compared modulo their period (a cycle's end reads +1 or -1 depending on the
+  last bit of t).
+* Ecos command line: its CSV writes Reals with 6 decimals (std::to_string), so Reals agree
+  to 5e-7 (half the last decimal); Integers and Booleans exactly.
+
+A host that cannot load here is skipped with its reason; with HEARTLANDER_REQUIRE_HOSTS=1
+it fails instead, so that CI can make sure that every host ran.
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from orchestration import hosts
+from orchestration.cli import main
+from orchestration.master import simulate
+from orchestration.scenarios import load
+from orchestration.ssp import write_ssp
+
+SCENARIO, STOP, STEP = "stepping", 30.0, 0.01
+REQUIRE = os.environ.get("HEARTLANDER_REQUIRE_HOSTS") == "1"
+CSV_DECIMALS = 5e-7  # half of the 6th decimal
+# Phases wrap (respiration -1..1, cardiac 0..1): a point exactly at a cycle's end may read +1 in
+# one host and -1 in another, the same phase. They are compared modulo their period.
+PERIODS = {"truth.resp_phase": 2.0, "resp_phase": 2.0, "truth.cardiac_phase": 1.0, "cardiac_phase": 1.0}
+
+
+@pytest.fixture(scope="module")
+def ssp(fmu_dir, tmp_path_factory) -> Path:
+    return write_ssp(fmu_dir, tmp_path_factory.mktemp("hosts") / "HeartLander.ssp")
+
+
+@pytest.fixture(scope="module")
+def reference(plant_fmu, estimator_fmu) -> dict[str, np.ndarray]:
+    scenario = load(SCENARIO)
+    assert (scenario.duration, scenario.step_size) == (STOP, STEP)
+    result = simulate(plant_fmu, estimator_fmu, STOP, STEP, scenario.start_values("plant"),
+                      scenario.start_values("estimator"))
+    assert result.error is None
+    return {name: result[name] for name in result.columns}
+
+
+_runs: dict[str, dict[str, np.ndarray] | str] = {}
+
+
+def run_host(name: str, ssp: Path) -> dict[str, np.ndarray]:
+    """The host's record (run once per session), or skip (fail when REQUIRE) with its reason."""
+    if name not in _runs:
+        try:
+            _runs[name] = hosts.HOSTS[name](ssp, STOP, STEP, SCENARIO)
+        except hosts.HostError as error:
+            _runs[name] = f"{name} cannot run here: {error}"
+    if isinstance(_runs[name], str):
+        (pytest.fail if REQUIRE else pytest.skip)(_runs[name])
+    return _runs[name]
+
+
+def rows(record: dict[str, np.ndarray]) -> np.ndarray:
+    k = np.round(record["time"] / STEP).astype(int)
+    assert np.allclose(record["time"], k * STEP, rtol=0, atol=1e-9)
+    return k
+
+
+def compare(ssp, reference, record, from_step: dict[str, int], real_tolerance: float) -> dict[str, float]:
+    """Max |host - master| per output over the rows both have (from row from_step[name], default 0):
+    Reals within real_tolerance, Integers and Booleans equal."""
+    types = {name: kind for _, name, kind in hosts.outputs(ssp)}
+    k_ref, k_host = rows(reference), rows(record)
+    assert set(record) == set(reference)
+    differences = {}
+    for name in reference:
+        if name == "time":
+            continue
+        common = np.intersect1d(k_ref, k_host[k_host >= from_step.get(name, 0)])
+        a = reference[name][np.searchsorted(k_ref, common)]
+        b = record[name][np.searchsorted(k_host, common)]
+        period = PERIODS.get(name)
+        difference = np.abs(a - b) if period is None else np.abs((a - b + period / 2) % period - period / 2)
+        differences[name] = float(np.max(difference))
+        tolerance = real_tolerance if types[name] == "Real" else 0.0
+        assert differences[name] <= tolerance, (name, differences[name], tolerance)
+    return differences
+
+
+def estimator_outputs(ssp: Path) -> dict[str, int]:
+    return {name: 1 for component, name, _ in hosts.outputs(ssp) if component == "estimator"}
+
+
+def test_master_runs_the_scenario(reference):
+    assert len(reference["time"]) == int(STOP / STEP) + 1
+    assert reference["truth.step_count"][-1] == 2  # the scenario's two steps (and a slip)
+
+
+def test_fmpy_simulate_ssp_matches_the_master(ssp, reference):
+    record = run_host("fmpy_ssp", ssp)
+    assert rows(record)[0] == 1 and rows(record)[-1] == 3000  # no row at t = 0
+    compare(ssp, reference, record, {}, 1e-9)
+
+
+def test_fmpy_simulate_ssp_as_is_starts_the_filter_one_step_late(ssp, reference):
+    # Its connectors start at 0.0: the estimator waits for a tracker sample, which arrives
+    # with the first step's inputs; so its filter starts one step later than the master's.
+    record = hosts.run_fmpy_ssp(ssp, 30.0, STEP, SCENARIO, seed_connectors=False)
+    n = len(record["time"])
+    late = record["time"] > 5.0
+    for axis in "xyz":  # after convergence the one step hardly matters
+        difference = record[f"E.{axis}"] - reference[f"E.{axis}"][-n:]
+        assert np.abs(difference[late]).max() < 0.05
+    for axis in "xyz":  # the plant's run is the same: only the filter's start differs
+        assert record[f"truth.E.{axis}"][-1] == pytest.approx(reference[f"truth.E.{axis}"][-1], abs=1e-9)
+
+
+def test_libcosim_matches_the_master(ssp, reference):
+    record = run_host("libcosim", ssp)
+    assert rows(record)[0] == 1 and rows(record)[-1] == 3000
+    compare(ssp, reference, record, {}, 1e-9)
+
+
+def test_ecospy_matches_the_master_after_t0(ssp, reference):
+    record = run_host("ecospy", ssp)
+    assert rows(record)[0] == 0 and rows(record)[-1] == 3000
+    compare(ssp, reference, record, estimator_outputs(ssp), 1e-9)
+    assert record["E.x"][0] != reference["E.x"][0]  # the stated t = 0 difference, still there
+
+
+def test_ecos_command_line_matches_the_master_to_its_csv_decimals(ssp, reference):
+    record = run_host("ecos_cli", ssp)
+    assert rows(record)[0] == 0 and rows(record)[-1] == 3000
+    compare(ssp, reference, record, estimator_outputs(ssp), CSV_DECIMALS + 1e-9)
+
+
+def test_libcosim_and_ecospy_agree_with_each_other(ssp):
+    # The two native engines, each on its own parameter-set mechanism, from t = h on.
+    libcosim, ecos = run_host("libcosim", ssp), run_host("ecospy", ssp)
+    assert set(libcosim) == set(ecos)
+    k = rows(libcosim)
+    for name in ("truth.E.x", "truth.E.y", "truth.E.z", "E.x", "E.y", "E.z", "F.x", "F.y", "F.z",
+                 "truth.step_count", "step_command"):
+        assert np.max(np.abs(libcosim[name] - ecos[name][k])) <= 1e-9, name
+
+
+@pytest.mark.parametrize("require", [False, True])
+def test_a_host_that_cannot_load_is_skipped_or_with_require_fails(monkeypatch, require):
+    def cannot_load(*args):
+        raise hosts.HostError("no such engine")
+    monkeypatch.setitem(hosts.HOSTS, "absent", cannot_load)
+    monkeypatch.setattr(sys.modules[__name__], "REQUIRE", require)
+    monkeypatch.delitem(_runs, "absent", raising=False)
+    outcome = pytest.fail.Exception if require else pytest.skip.Exception
+    with pytest.raises(outcome, match="absent cannot run here: no such engine"):
+        run_host("absent", Path("unused.ssp"))
+    _runs.pop("absent", None)
+
+
+@pytest.mark.parametrize("host", sorted(hosts.HOSTS))
+def test_a_missing_parameter_set_is_refused_before_the_host_runs(ssp, host):
+    with pytest.raises(KeyError, match="no parameter set named 'no-such-set'"):
+        hosts.HOSTS[host](ssp, STEP, STEP, "no-such-set")
+
+
+def test_ecos_command_line_without_libpython_preloaded_is_a_clear_error(ssp, monkeypatch):
+    run_host("ecos_cli", ssp)  # skips where the command line cannot run at all
+    needed = {k: v for k, v in hosts.host_env().items() if k != "LD_PRELOAD"}
+    monkeypatch.setattr(hosts, "host_env", lambda: needed)
+    monkeypatch.delenv("LD_PRELOAD", raising=False)
+    with pytest.raises(hosts.HostError, match=r"ecos simulate exited -?\d+: killed by a signal"):
+        hosts.run_ecos_cli(ssp, 0.05, STEP, SCENARIO)
+
+
+# --- heartlander host-env ----------------------------------------------------------------------
+
+def test_host_env_prints_exports_for_libpython_and_site_packages(capsys):
+    assert main(["host-env"]) == 0
+    lines = [line for line in capsys.readouterr().out.splitlines() if line and not line.startswith("#")]
+    exports = dict(line.removeprefix("export ").split("=", 1) for line in lines if line.startswith("export "))
+    assert Path(exports["LD_PRELOAD"]).name.startswith("libpython3") and Path(exports["LD_PRELOAD"]).exists()
+    assert exports["PYTHONPATH"].endswith("${PYTHONPATH:+:$PYTHONPATH}")
+    import numpy
+    folders = exports["PYTHONPATH"].split("$")[0].split(os.pathsep)
+    assert any(Path(numpy.__file__).is_relative_to(f) for f in folders)
+
+
+def test_host_env_is_shell_that_sets_the_environment():
+    script = f'eval "$({sys.executable} -m orchestration.cli host-env)" && echo "$LD_PRELOAD" && echo "$PYTHONPATH"'
+    done = subprocess.run(["bash", "-c", script], capture_output=True, text=True, env={**os.environ, "PYTHONPATH": "/x"},
+                          cwd=Path(__file__).parent.parent)
+    assert done.returncode == 0, done.stderr
+    preload, path = done.stdout.splitlines()
+    assert preload == str(hosts.libpython())
+    assert path.split(os.pathsep) == [*map(str, hosts.site_packages()), "/x"]
+
+
+def test_host_env_fails_in_one_line_without_a_shared_libpython(monkeypatch, capsys):
+    real = hosts.sysconfig.get_config_var
+    monkeypatch.setattr(hosts.sysconfig, "get_config_var",
+                        lambda name: 0 if name == "Py_ENABLE_SHARED" else real(name))
+    assert main(["host-env"]) == 1
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert len(captured.err.strip().splitlines()) == 1
+    assert captured.err.startswith("heartlander host-env: ") and "shared libpython" in captured.err
