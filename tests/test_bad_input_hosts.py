@@ -1,0 +1,110 @@
+"""Bad input at the FMI interface, in fmpy and in libcosim: the host survives and frees the instance.
+
+Each case runs in a child process, so that a crash of the host would show as its exit code.
+"""
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+import fmpy
+from fmpy.fmi2 import FMU2Slave
+
+LIBCOSIM_CASE = textwrap.dedent("""
+    import math, sys
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimManipulator import CosimManipulator
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+    fmu, case = sys.argv[1], sys.argv[2]
+    log_output_level(CosimLogLevel.ERROR)
+    execution = CosimExecution.from_step_size(step_size=10_000_000)
+    index = execution.add_local_slave(CosimLocalSlave(fmu_path=fmu, instance_name="x"))
+    refs = {v.name.decode(): v.reference for v in execution.slave_variables(index)}
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    manipulator = CosimManipulator.create_override()
+    execution.add_manipulator(manipulator)
+    if case == "bad-parameter":
+        execution.real_initial_value(index, refs["tracker.position_noise"], -1.0)
+    elif case == "bad-window":
+        execution.real_initial_value(index, refs["window.cardiac.lower"], 0.9)
+    elif case == "nan-input":
+        execution.real_initial_value(index, refs["tracker.qw"], 1.0)
+    ok = execution.step(1)
+    if case == "nan-input":
+        manipulator.slave_real_values(index, [refs["tracker.x"], refs["heart_rate"]], [math.nan, math.inf])
+        ok = all(execution.step(1) for _ in range(50))
+        values = observer.last_real_values(index, [refs["E.x"], refs["F.x"], refs["heart_rate_est"]])
+        print("RESULT", "finite" if all(math.isfinite(v) for v in values) else "NON-FINITE")
+    print("RESULT", "stepped" if ok else "refused")
+    del execution  # frees the instance
+    print("RESULT", "freed")
+""")
+
+
+def run_child(code: str, *args: str) -> list[str]:
+    """The child's RESULT lines; fails the test when the child dies."""
+    done = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, f"the host died ({done.returncode}): {done.stderr[-1500:]}"
+    return [line.split()[1] for line in done.stdout.splitlines() if line.startswith("RESULT ")]
+
+
+@pytest.fixture(scope="module")
+def libcosim_available():
+    try:
+        import libcosimpy.CosimExecution  # noqa: F401
+    except (ImportError, OSError) as error:
+        if os.environ.get("HEARTLANDER_REQUIRE_HOSTS") == "1":
+            pytest.fail(f"libcosim cannot load: {error}")
+        pytest.skip(f"libcosim cannot load: {error}")
+
+
+@pytest.mark.parametrize("fmu, case", [("HeartLanderPlant", "bad-parameter"), ("HeartLanderEstimator", "bad-window")])
+def test_libcosim_survives_a_bad_parameter(fmu_dir, libcosim_available, fmu, case):
+    assert run_child(LIBCOSIM_CASE, str(fmu_dir / f"{fmu}.fmu"), case) == ["refused", "freed"]  # discarded, freed
+
+
+def test_libcosim_survives_non_finite_inputs_and_the_outputs_stay_finite(fmu_dir, libcosim_available):
+    assert run_child(LIBCOSIM_CASE, str(fmu_dir / "HeartLanderEstimator.fmu"), "nan-input") == ["finite", "stepped", "freed"]
+
+
+def estimator(fmu_dir) -> tuple[FMU2Slave, dict]:
+    description = fmpy.read_model_description(str(fmu_dir / "HeartLanderEstimator.fmu"))
+    slave = FMU2Slave(guid=description.guid, unzipDirectory=fmpy.extract(str(fmu_dir / "HeartLanderEstimator.fmu")),
+                      modelIdentifier=description.coSimulation.modelIdentifier, instanceName="e")
+    slave.instantiate()
+    return slave, {v.name: v.valueReference for v in description.modelVariables}
+
+
+def test_fmpy_host_survives_non_finite_inputs_and_a_step_size_that_changes(fmu_dir):
+    slave, vr = estimator(fmu_dir)
+    try:
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        slave.setReal([vr["tracker.x"], vr["tracker.qw"], vr["resp_rate"], vr["heart_rate"]], [3.0, 1.0, 0.25, 1.16])
+        slave.exitInitializationMode()
+        t = 0.0
+        for k in range(300):
+            h = (0.01, 0.02, 0.005)[k % 3]  # a step size that changes from step to step
+            bad = [math.nan if k % 7 == 0 else 3.0, math.inf if k % 11 == 0 else 1.16]
+            slave.setReal([vr["tracker.x"], vr["heart_rate"]], bad)
+            slave.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+            t += h
+        values = slave.getReal([vr["E.x"], vr["F.x"], vr["heart_rate_est"]])
+        assert all(np.isfinite(values)) and values[0] == pytest.approx(3.0, abs=0.5)
+        with pytest.raises(fmpy.fmi1.FMICallException):  # a negative step is refused, fmi2Discard
+            slave.doStep(currentCommunicationPoint=t, communicationStepSize=-0.01)
+        slave.doStep(currentCommunicationPoint=t, communicationStepSize=0.01)  # and the instance goes on
+        slave.terminate()
+    finally:
+        slave.freeInstance()
+
+
+
