@@ -39,8 +39,3 @@ def check_ranges(params: Any) -> None:
             raise ValueError(f"parameter '{meta['name']}' must be {relation} {low:g}, got {value:g}")
         if high is not None and value > high:
             raise ValueError(f"parameter '{meta['name']}' must be <= {high:g}, got {value:g}")
-
-
-def by_name(params: Any) -> dict[str, str]:
-    """Map each dotted parameter name to its dataclass attribute."""
-    return {meta["name"]: f.name for f, meta in declared(params)}
