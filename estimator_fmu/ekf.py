@@ -213,11 +213,6 @@ class FourierEKF:
         usable = [ok and math.isfinite(f) and f > 0.0 for ok, f in zip(valid, rates_hz)]
         self.frequencies.update([TWO_PI * rates_hz[0], TWO_PI * rates_hz[1]], r, usable, dt)
 
-    def finite(self) -> bool:
-        """Whether the state and covariance are all finite numbers."""
-        return bool(np.isfinite(self.axes.x).all() and np.isfinite(self.axes.P).all()
-                    and all(map(math.isfinite, self.quaternion.q + self.frequencies.omega + [self.quaternion.p])))
-
     # --- derived quantities ---------------------------------------------------------------------
     @property
     def E(self) -> np.ndarray:

@@ -74,8 +74,9 @@ class Estimator:
 
     def step(self, inputs: dict, dt: float) -> None:
         position, quaternion, rates = _measurements(inputs)
-        position_ok = bool(inputs.get("tracker.valid", True)) and all(map(math.isfinite, position))
-        quaternion_ok = bool(inputs.get("tracker.valid", True)) and _usable_quaternion(quaternion)
+        valid = bool(inputs.get("tracker.valid", True))
+        position_ok = valid and math.isfinite(inputs["tracker.x"] + inputs["tracker.y"] + inputs["tracker.z"])
+        quaternion_ok = valid and _usable_quaternion(quaternion)
         status = self._update_position(position, dt) if position_ok else Status.COASTING
         if status == Status.REJECTED and self.rejected_for >= self.params.gate_reinit_time:
             self._restart(position, quaternion, rates)
@@ -90,16 +91,17 @@ class Estimator:
             if not self.converged:
                 self.held_E += dt * self.ekf.Edot
             status = max(status, Status.STEPPING)
-        if not self.ekf.finite():
-            self._restart(position, quaternion, rates)  # from the next good measurements
-            status = Status.RESTARTED
         fractions = self._fractions()
         omega = self.ekf.frequencies.omega
         permitted = self.synchronizer.permitted(*fractions, omega[0] / TWO_PI, omega[1] / TWO_PI)
         idle = bool(inputs["suction.front"]) and bool(inputs["suction.back"])
         command = self.synchronizer.command(bool(inputs["step_request"]), idle, permitted)
         self.status = status
-        self._write_outputs(permitted, command, fractions)
+        if not self._write_outputs(permitted, command, fractions):
+            # A NaN or inf in the state or the covariance shows in the outputs within one step.
+            self._restart(position, quaternion, rates)  # from these measurements where usable
+            self.status = Status.RESTARTED
+            self._write_outputs(False, False, self._fractions())
 
     def _update_position(self, position: np.ndarray, dt: float) -> Status:
         ekf = self.ekf
@@ -148,13 +150,16 @@ class Estimator:
         cardiac = cycle_fraction(ekf.phi[1], *ekf.fundamental("cardiac", p.phase_axis_cardiac))
         return resp, cardiac
 
-    def _write_outputs(self, permitted: bool, command: bool, fractions: tuple[float, float]) -> None:
+    def _write_outputs(self, permitted: bool, command: bool, fractions: tuple[float, float]) -> bool:
+        """Write every output; returns whether they are all finite."""
         out, ekf = self.outputs, self.ekf
         respiration, cardiac = ekf.components()
         E = ekf.E if self.converged else self.held_E
         F = ekf.E + respiration + cardiac
         values = np.concatenate((E, F, respiration, cardiac, ekf.Edot)).tolist() + ekf.quaternion.q
         out.update(zip(_VECTOR_OUTPUTS, values))
+        finite = math.isfinite(sum(values) + fractions[0] + fractions[1] + sum(ekf.frequencies.omega)
+                               + float(ekf.axes.P[:, 0, 0].sum()))
         resp, cardiac_fraction = fractions
         out["resp_phase"] = respiration_phase(resp, self.params.respiration_ie_ratio)
         out["cardiac_phase"] = cardiac_fraction
@@ -163,6 +168,7 @@ class Estimator:
         out["step_permitted"] = permitted
         out["step_command"] = command
         out["status"] = int(self.status)
+        return finite
 
 
 def _usable_quaternion(q: list[float]) -> bool:

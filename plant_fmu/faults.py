@@ -43,6 +43,8 @@ class TrackerFaults:
 
     def __init__(self, p: PlantParameters, rng: np.random.Generator) -> None:
         self.p = p
+        self.active = (p.dropout_time >= 0.0 or p.distortion_time >= 0.0 or p.dropout_probability > 0.0
+                       or p.outlier_probability > 0.0 or p.quaternion_glitch_probability > 0.0)
         self.draws = NoiseStream(rng, 6)  # uniforms for the events, normals for the jump direction
         self.glitches = 0
         self.held: tuple[list[float], list[float]] | None = None
@@ -51,6 +53,8 @@ class TrackerFaults:
 
     def apply(self, t: float, position: list[float], q: list[float]) -> tuple[list[float], list[float], bool]:
         """(position, quaternion, valid) as the tracker reports them at time t."""
+        if not self.active:
+            return position, q, True
         p = self.p
         t += EPS
         random = p.outlier_probability or p.quaternion_glitch_probability or p.dropout_probability

@@ -72,6 +72,8 @@ class Plant:
         self.ventilator = RateReadout(params.ventilator_rate_noise, streams[4], params.ventilator_stop_time)
         self.ecg = RateReadout(params.ecg_rate_noise, streams[5], params.ecg_stop_time)
         self.faults = TrackerFaults(params, streams[6])
+        self._rates_change = max(params.respiration_step_time, params.respiration_ramp_time,
+                                 params.cardiac_step_time, params.cardiac_ramp_time) >= 0.0
         self.last_command = False
         self.outputs: dict[str, float | bool | int] = dict.fromkeys(OUTPUT_NAMES, 0.0)
         self._pose_moves = -1
@@ -113,14 +115,17 @@ class Plant:
         self.respiration.advance(dt)
         self.cardiac.advance(dt)
         self.time += dt
-        p = self.params
+        if self._rates_change:
+            self._change_rates(self.params)
+        self.joystick.update(self.time)
+        self._sample()
+
+    def _change_rates(self, p: PlantParameters) -> None:
         self.respiration.set_factor(rate_factor(self.time, p.respiration_step_time, p.respiration_step_factor,
                                                 p.respiration_ramp_time, p.respiration_ramp_duration,
                                                 p.respiration_ramp_factor))
         self.cardiac.set_factor(rate_factor(self.time, p.cardiac_step_time, p.cardiac_step_factor,
                                             p.cardiac_ramp_time, p.cardiac_ramp_duration, p.cardiac_ramp_factor))
-        self.joystick.update(self.time)
-        self._sample()
 
     def _sample(self) -> None:
         """Compute every output at the current time."""

@@ -258,3 +258,16 @@ def test_the_papers_settings_keep_q_on_track_while_stepping():
     assert plant.outputs["truth.step_count"] >= 7
     assert worst <= 2.0
     assert max(E_error) <= 1.0 and Status(estimator.outputs["status"]) != Status.RESTARTED
+
+
+def test_a_non_finite_state_restarts_the_filter_and_no_output_is_nan():
+    plant = Plant(PlantParameters())
+    estimator = Estimator(EstimatorParameters(), dict(plant.outputs))
+    for _ in range(300):
+        estimator.step(dict(plant.outputs), 0.01)
+        plant.step(0.01, False)
+    estimator.ekf.axes.P[1, 3, 3] = float("nan")  # the covariance turns non-finite
+    estimator.step(dict(plant.outputs), 0.01)
+    assert Status(estimator.outputs["status"]) == Status.RESTARTED
+    assert all(math.isfinite(v) for v in estimator.outputs.values() if isinstance(v, float))
+    assert estimator.outputs["E.x"] == pytest.approx(plant.outputs["tracker.x"])  # from the measurement
