@@ -222,11 +222,11 @@ class FourierEKF:
     def Edot(self) -> np.ndarray:
         return self.axes.x[:, EDOT_SLOT]
 
-    def components(self) -> tuple[np.ndarray, np.ndarray]:
-        """(R, C) of eq. (2)-(3) at the current phases, per axis."""
+    def position_and_respiration(self) -> tuple[np.ndarray, np.ndarray]:
+        """(F, R) per axis at the current phases: F = H s = E + R + C (eq. 1)."""
         H, x = self.H, self.axes.x
-        r, c = self.layout.respiration_slots, self.layout.cardiac_slots
-        return np.vecdot(H[:, r], x[:, r]), np.vecdot(H[:, c], x[:, c])
+        r = self.layout.respiration_slots
+        return np.vecdot(H, x), np.vecdot(H[:, r], x[:, r])
 
     def fundamental(self, cycle: str, axis: int) -> tuple[float, float]:
         """(sine, cosine) coefficients of a cycle's first harmonic on one axis."""

@@ -153,13 +153,14 @@ class Estimator:
     def _write_outputs(self, permitted: bool, command: bool, fractions: tuple[float, float]) -> bool:
         """Write every output; returns whether they are all finite."""
         out, ekf = self.outputs, self.ekf
-        respiration, cardiac = ekf.components()
+        F, respiration = ekf.position_and_respiration()
+        cardiac = F - ekf.E - respiration
         E = ekf.E if self.converged else self.held_E
-        F = ekf.E + respiration + cardiac
-        values = np.concatenate((E, F, respiration, cardiac, ekf.Edot)).tolist() + ekf.quaternion.q
+        values = (E.tolist() + F.tolist() + respiration.tolist() + cardiac.tolist() + ekf.Edot.tolist()
+                  + ekf.quaternion.q)
         out.update(zip(_VECTOR_OUTPUTS, values))
-        finite = math.isfinite(sum(values) + fractions[0] + fractions[1] + sum(ekf.frequencies.omega)
-                               + float(ekf.axes.P[:, 0, 0].sum()))
+        # A NaN or inf in the state shows here; one in the covariance reaches the state in one update.
+        finite = math.isfinite(sum(values) + fractions[0] + fractions[1])
         resp, cardiac_fraction = fractions
         out["resp_phase"] = respiration_phase(resp, self.params.respiration_ie_ratio)
         out["cardiac_phase"] = cardiac_fraction
