@@ -111,20 +111,31 @@ class Estimator:
             self._check_convergence()
             return Status.TRACKING if self.converged else Status.CONVERGING
         nu_list, S_list = nu.tolist(), S.tolist()
-        if sum(n * n / s for n, s in zip(nu_list, S_list)) > self.params.gate_position:
+        distance = sum(n * n / s for n, s in zip(nu_list, S_list))
+        if distance > self.params.gate_position:
             self.rejected_for += dt
+            # A rejected position still counts toward unmodelled motion, clipped to the gate: a
+            # slip that the gate keeps out shows as a run of same-sided innovations.
+            scale = math.sqrt(self.params.gate_position / distance)
+            inflation = self.detector.check([n * scale for n in nu_list], S_list, dt)
+            if inflation is not None:
+                self._absorb(inflation)
             return Status.REJECTED
         self.rejected_for = 0.0
         ekf.update_position(nu, S, PHt)
         self._check_convergence()
         inflation = self.detector.check(nu_list, S_list, dt)
         if inflation is not None:
-            ekf.axes.inflate_position(inflation)
-            # Unmodelled motion over the curved surface also turns the robot.
-            displacement_sq = float(inflation.sum()) / self.params.disturbance_inflation if self.params.disturbance_inflation else 0.0
-            ekf.quaternion.p += self.params.disturbance_quaternion * displacement_sq
+            self._absorb(inflation)
             return Status.DISTURBANCE
         return Status.TRACKING if self.converged else Status.CONVERGING
+
+    def _absorb(self, inflation: np.ndarray) -> None:
+        """Widen E's variance (and q's: moving over the curved surface turns the robot)."""
+        ekf = self.ekf
+        ekf.axes.inflate_position(inflation)
+        displacement_sq = float(inflation.sum()) / self.params.disturbance_inflation if self.params.disturbance_inflation else 0.0
+        ekf.quaternion.p += self.params.disturbance_quaternion * displacement_sq
 
     def _restart(self, position: np.ndarray, quaternion: list[float], rates: list[float]) -> None:
         """Start the filter afresh from measurements (kept state where a measurement is unusable)."""

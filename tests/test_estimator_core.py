@@ -210,15 +210,32 @@ def test_disturbance_detector_fires_on_a_bias_not_on_noise():
     assert any(f is not None for f in fired)
 
 
-def test_gate_rejects_a_jump_and_a_run_of_rejections_restarts_the_filter():
+def converged_estimator(**settings):
     plant = Plant(PlantParameters())
-    estimator = Estimator(EstimatorParameters(), dict(plant.outputs))
+    estimator = Estimator(EstimatorParameters(**settings), dict(plant.outputs))
     for _ in range(500):
         estimator.step(dict(plant.outputs), 0.01)
         plant.step(0.01, False)
+    return plant, estimator
+
+
+def test_a_jump_is_rejected_and_a_lasting_one_is_followed_as_unmodelled_motion():
+    plant, estimator = converged_estimator()
     jumped = dict(plant.outputs, **{"tracker.x": plant.outputs["tracker.x"] + 40.0})
     estimator.step(jumped, 0.01)
     assert estimator.status == Status.REJECTED
+    statuses = []
+    for _ in range(30):
+        estimator.step(jumped, 0.01)
+        statuses.append(Status(estimator.outputs["status"]))
+    assert Status.DISTURBANCE in statuses and Status.RESTARTED not in statuses
+    assert estimator.outputs["E.x"] == pytest.approx(jumped["tracker.x"], abs=1.0)  # within 0.3 s
+
+
+def test_a_run_of_rejections_restarts_the_filter():
+    plant, estimator = converged_estimator(disturbance_threshold=1e9)  # no disturbance detection
+    jumped = dict(plant.outputs, **{"tracker.x": plant.outputs["tracker.x"] + 40.0})
+    estimator.step(jumped, 0.01)
     statuses = []
     for _ in range(30):
         estimator.step(jumped, 0.01)
@@ -271,3 +288,19 @@ def test_a_non_finite_state_restarts_the_filter_and_no_output_is_nan():
     assert Status(estimator.outputs["status"]) == Status.RESTARTED
     assert all(math.isfinite(v) for v in estimator.outputs.values() if isinstance(v, float))
     assert estimator.outputs["E.x"] == pytest.approx(plant.outputs["tracker.x"])  # from the measurement
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_a_slip_too_fast_for_the_gate_is_absorbed_without_a_restart(seed):
+    # 8 mm in 0.1 s: its first positions are beyond the gate, and they still count as evidence
+    plant = Plant(PlantParameters(seed=seed, slip_time=10.0, slip_distance=8.0, slip_duration=0.1))
+    estimator = Estimator(EstimatorParameters(), dict(plant.outputs))
+    statuses, errors = [], []
+    for _ in range(1300):
+        estimator.step(dict(plant.outputs), 0.01)
+        plant.step(0.01, False)
+        statuses.append(estimator.outputs["status"])
+        errors.append(math.dist([estimator.outputs[f"E.{a}"] for a in "xyz"],
+                                [plant.outputs[f"truth.E.{a}"] for a in "xyz"]))
+    assert Status.RESTARTED not in statuses and Status.REJECTED in statuses[1000:1020]
+    assert max(errors[1030:]) <= 1.0  # within 1 mm by 0.2 s after the slip ends (a restart takes 1.7 s)
