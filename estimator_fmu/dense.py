@@ -33,12 +33,7 @@ class DenseModel:
                                   if (j, s) in position]) for j in range(3)]
         self.F = np.eye(self.n)
         self.F[self.Edot, self.Edot] = 0.0  # Edot is reset from the drive wires (eq. 5)
-        p = ekf.params
-        position_var = ekf.position_variance
-        quaternion_var = 1e-2 if p.noise_preset == 1 else p.measurement_quaternion
-        rate_var = [1e-3] * 2 if p.noise_preset == 1 else [TWO_PI**2 * p.measurement_resp_rate,
-                                                             TWO_PI**2 * p.measurement_heart_rate]
-        self.R = np.diag([position_var] * 3 + [quaternion_var] * 4 + rate_var)
+        self.R = np.diag([ekf.position_variance] * 3 + [ekf.quaternion_variance] * 4 + ekf.rate_variances)
 
     def transition(self, rotation: list[float]) -> np.ndarray:
         """F with q's block turned by a known rotation (the TurnModel's)."""

@@ -96,6 +96,8 @@ class FourierEKF:
         self.turn = TurnModel()
         self.last_rotation = [0.0, 0.0, 0.0]
         self.H = self.regressor(*self.phi)
+        # Fixed parameters: the measurement variances of eq. (8), computed once.
+        self.position_variance, self.quaternion_variance, self.rate_variances = self._measurement_variances()
 
     def _initial_axes(self, position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """E at the first tracker position, coefficients zero (section III-A), with prior variances."""
@@ -189,9 +191,14 @@ class FourierEKF:
         return process, frequency, quaternion
 
     # --- update (eq. 8) -------------------------------------------------------------------------
-    @property
-    def position_variance(self) -> float:
-        return PAPER_PRESET["measurement_position"] if self.params.noise_preset == 1 else self.params.measurement_position
+    def _measurement_variances(self) -> tuple[float, float, list[float]]:
+        """Variances of a tracker position axis, a quaternion component and the two rates [rad2/s2]."""
+        p = self.params
+        if p.noise_preset == 1:
+            pre = PAPER_PRESET
+            return pre["measurement_position"], pre["measurement_quaternion"], [pre["measurement_frequency"]] * 2
+        return (p.measurement_position, p.measurement_quaternion,
+                [TWO_PI**2 * p.measurement_resp_rate, TWO_PI**2 * p.measurement_heart_rate])
 
     def position_innovation(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return self.axes.innovation(z, self.H, self.position_variance)
@@ -200,18 +207,12 @@ class FourierEKF:
         self.axes.update(nu, S, PHt)
 
     def update_quaternion(self, z: list[float]) -> None:
-        r = PAPER_PRESET["measurement_quaternion"] if self.params.noise_preset == 1 else self.params.measurement_quaternion
-        self.quaternion.update(z, r)
+        self.quaternion.update(z, self.quaternion_variance)
 
     def update_rates(self, rates_hz: list[float], valid: list[bool] = (True, True), dt: float = 0.01) -> None:
         """Update with the measured rates; a rate that is invalid or not a positive number is skipped."""
-        p = self.params
-        if p.noise_preset == 1:
-            r = [PAPER_PRESET["measurement_frequency"]] * 2
-        else:
-            r = [TWO_PI**2 * p.measurement_resp_rate, TWO_PI**2 * p.measurement_heart_rate]
         usable = [ok and math.isfinite(f) and f > 0.0 for ok, f in zip(valid, rates_hz)]
-        self.frequencies.update([TWO_PI * rates_hz[0], TWO_PI * rates_hz[1]], r, usable, dt)
+        self.frequencies.update([TWO_PI * rates_hz[0], TWO_PI * rates_hz[1]], self.rate_variances, usable, dt)
 
     # --- derived quantities ---------------------------------------------------------------------
     @property
