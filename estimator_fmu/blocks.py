@@ -80,6 +80,15 @@ class AxisBlocks:
         s = self.x[:, slots]
         self.P[:, slots, slots] += relative_variance * (s[:, :, None] * s[:, None, :])
 
+    def inflate_phase(self, sines: slice, cosines: slice, harmonics: np.ndarray, variance: float) -> None:
+        """Add variance * J J^T over a cycle's coefficients of each axis, J the change of
+        (sines, cosines) with the cycle's phase: c sin(h phi) + d cos(h phi) shifted by delta
+        moves c by -h d delta and d by h c delta. An uncertain shift of the phase [rad2]
+        that keeps the waveform; `sines` and `cosines` must be adjacent, in that order."""
+        J = np.concatenate((-harmonics * self.x[:, cosines], harmonics * self.x[:, sines]), axis=1)
+        group = slice(sines.start, cosines.stop)
+        self.P[:, group, group] += variance * (J[:, :, None] * J[:, None, :])
+
     def inflate_position(self, variance: np.ndarray) -> None:
         """Add variance (3,) to E: lets the filter absorb unmodelled motion quickly."""
         self.P[:, E_SLOT, E_SLOT] += variance

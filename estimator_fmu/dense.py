@@ -26,7 +26,7 @@ class DenseModel:
         layout = ekf.layout
         self.n = layout.state_size
         self.axes, self.slots, self.omega, self.q = layout.full_indices()
-        position = {(int(a), int(s)): i for i, (a, s) in enumerate(zip(self.axes, self.slots))}
+        self.position = position = {(int(a), int(s)): i for i, (a, s) in enumerate(zip(self.axes, self.slots))}
         self.E = np.array([position[(j, E_SLOT)] for j in range(3)])
         self.Edot = np.array([position[(j, EDOT_SLOT)] for j in range(3)])
         self.cardiac = [np.array([position[(j, s)] for s in range(layout.cardiac_slots.start, layout.cardiac_slots.stop)
@@ -60,6 +60,16 @@ class DenseModel:
             for idx in self.cardiac:
                 s = x[idx]
                 Q[np.ix_(idx, idx)] += gain * np.outer(s, s)
+        for sines, cosines, harmonics, rate in self.ekf._phase_noise:
+            for j in range(3):
+                pairs = [(self.position[(j, c)], self.position[(j, d)], h) for c, d, h in
+                         zip(range(sines.start, sines.stop), range(cosines.start, cosines.stop), harmonics)
+                         if (j, c) in self.position]
+                if pairs:
+                    c, d, h = (np.array(v) for v in zip(*pairs))
+                    J = np.concatenate((-h * x[d], h * x[c]))
+                    idx = np.concatenate((c, d))
+                    Q[np.ix_(idx, idx)] += rate * dt * np.outer(J, J)
         return Q
 
     def H(self, phi: list[float]) -> np.ndarray:

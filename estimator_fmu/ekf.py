@@ -96,6 +96,7 @@ class FourierEKF:
         self.turn = TurnModel()
         self.last_rotation = [0.0, 0.0, 0.0]
         self.H = self.regressor(*self.phi)
+        self._phase_noise = self._phase_diffusion()
         # Fixed parameters: the measurement variances of eq. (8), computed once.
         self.position_variance, self.quaternion_variance, self.rate_variances = self._measurement_variances()
 
@@ -118,6 +119,15 @@ class FourierEKF:
         P = np.zeros((3, n, n))
         P[:, np.arange(n), np.arange(n)] = variance
         return x, P
+
+    def _phase_diffusion(self) -> list[tuple[slice, slice, np.ndarray, float]]:
+        """(sine slots, cosine slots, harmonic numbers, rad2/s) of each cycle with phase diffusion."""
+        p, s, h = self.params, self.layout.slices(), self.layout.harmonic_numbers()
+        if p.noise_preset == 1:
+            return []
+        cycles = (("a", "b", p.process_respiration_phase), ("c", "d", p.process_cardiac_phase))
+        return [(s[sine], s[cosine], h[s[sine]], rate) for sine, cosine, rate in cycles
+                if rate > 0.0 and s[sine].stop > s[sine].start]
 
     def _process_groups(self, layout: Layout) -> dict[str, np.ndarray]:
         """Per-slot masks of the process-noise groups."""
@@ -146,6 +156,8 @@ class FourierEKF:
         self.axes.predict(dt, velocity, process)
         if gain:
             self.axes.inflate_gain(self.layout.cardiac_slots, gain)
+        for sines, cosines, harmonics, rate in self._phase_noise:
+            self.axes.inflate_phase(sines, cosines, harmonics, rate * dt)
         self.frequencies.predict(frequency)
         self.last_rotation = self.turn.rotation(self.quaternion.q, wire_speed * dt if front_free else 0.0)
         if self.last_rotation is not ZERO_ROTATION:

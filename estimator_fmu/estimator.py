@@ -10,7 +10,7 @@ import math
 from .disturbance import DisturbanceDetector
 from .ekf import TWO_PI, FourierEKF
 from .parameters import EstimatorParameters
-from .phase import cycle_fraction, respiration_phase
+from .phase import cycle_fraction, fundamental_peak, respiration_phase
 from .synchronizer import Synchronizer, cardiac_arc, respiration_arc
 
 INPUT_NAMES = (
@@ -65,6 +65,7 @@ class Estimator:
             params.onset_delay, params.window_margin, params.synchronize)
         self.detector = DisturbanceDetector(params.disturbance_time_constant, params.disturbance_threshold,
                                             params.disturbance_inflation)
+        self._resp_offset = fundamental_peak(params.respiration_ie_ratio)
         self.converged = False
         self.held_E = self.ekf.E.copy()  # the E reported while converging
         self.rejected_for = 0.0  # time since the last accepted position [s]
@@ -155,9 +156,12 @@ class Estimator:
             self.converged = float(self.ekf.axes.P[:, 0, 0].max()) < CONVERGED_STD**2
 
     def _fractions(self) -> tuple[float, float]:
-        """Cycle fractions psi_r, psi_c from the fundamentals on the phase axes (eq. 9-10)."""
+        """Cycle fractions psi_r, psi_c from the fundamentals on the phase axes (eq. 9-10); psi_r
+        counts from end-expiration, which the fundamental's peak precedes or follows with an
+        unequal I:E ratio (phase.fundamental_peak)."""
         p, ekf = self.params, self.ekf
-        resp = cycle_fraction(ekf.phi[0], *ekf.fundamental("respiration", p.phase_axis_respiration))
+        resp = (cycle_fraction(ekf.phi[0], *ekf.fundamental("respiration", p.phase_axis_respiration))
+                + self._resp_offset) % 1.0
         cardiac = cycle_fraction(ekf.phi[1], *ekf.fundamental("cardiac", p.phase_axis_cardiac))
         return resp, cardiac
 

@@ -36,6 +36,10 @@ class EstimatorParameters:
         "process.cardiac_travel", 1e-4, "mm", "Added variance of each cardiac coefficient per mm of front-foot travel [mm2/mm]", low=0.0, high=1e6)
     process_cardiac_gain_travel: float = parameter(
         "process.cardiac_gain_travel", 0.01, "1/mm", "Added relative variance of each axis's cardiac amplitude per mm of front-foot travel", low=0.0, high=1e6)
+    process_respiration_phase: float = parameter(
+        "process.respiration_phase", 0.0, "rad2/s", "Phase diffusion of the respiration cycle: variance rate of a shift of its phase that keeps the waveform (breath-to-breath variability)", low=0.0, high=1e3)
+    process_cardiac_phase: float = parameter(
+        "process.cardiac_phase", 0.0, "rad2/s", "Phase diffusion of the heartbeat: variance rate of a shift of its phase that keeps the waveform (beat-to-beat variability)", low=0.0, high=1e3)
     process_frequency: float = parameter(
         "process.frequency", 1e-8, "Hz2/s", "Random-walk rate of each cycle frequency", low=0.0, high=1e6)
     process_quaternion: float = parameter(

@@ -37,6 +37,7 @@ UNITS: dict[str, tuple[str, str, float, dict[str, int]]] = {
     "Hz2": ("FrequencyVariance", "FrequencyVariance", 1.0, {"s": -2}),
     "Hz2/s": ("FrequencyVarianceRate", "FrequencyVarianceRate", 1.0, {"s": -3}),
     "rad/s": ("AngularVelocity", "AngularVelocity", 1.0, {"rad": 1, "s": -1}),
+    "rad2/s": ("PhaseVarianceRate", "PhaseVarianceRate", 1.0, {"rad": 2, "s": -1}),
     "deg": ("Angle", "Angle", math.pi / 180.0, {"rad": 1}),
     "1": ("Dimensionless", "Dimensionless", 1.0, {}),
 }

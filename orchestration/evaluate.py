@@ -37,6 +37,10 @@ def evaluate(table, windows: dict[str, float] | None = None) -> dict[str, object
     t = np.asarray(table["time"])
     dt = float(np.median(np.diff(t))) if len(t) > 1 else float("nan")
     E, E_true = m.vectors(table, "E."), m.vectors(table, "truth.E.")
+    if "truth.drift.x" in table:
+        # A slow drift of the whole heart is indistinguishable from the robot's own position:
+        # the filter's E is where the robot is on the drifting heart.
+        E_true = E_true + m.vectors(table, "truth.drift.")
     F, F_true = m.vectors(table, "F."), m.vectors(table, "truth.F.")
     tracker = m.vectors(table, "tracker.")
     error = m.distance(E, E_true)

@@ -22,23 +22,41 @@ import numpy as np
 SYSTOLE_END = 0.42
 
 
+# An ectopic (premature) beat lasts this fraction of a normal one; the compensatory
+# pause after it makes up the rest, so the rhythm resumes on time (a full compensatory
+# pause, as after a premature ventricular contraction).
+PREMATURE_LENGTH = 0.65
+PAUSE_LENGTH = 2.0 - PREMATURE_LENGTH
+
+
 class CycleClock:
     """Accumulated phase of one cycle, with optional cycle-to-cycle rate variability.
 
-    At each cycle boundary a new frequency f0 * (1 + variability * N(0, 1)) is drawn
-    (clipped to [0.5 f0, 1.5 f0]); the time left over in the step is carried into
-    the new cycle at the new rate.
+    At each cycle boundary a new frequency f0 * (1 + variability * x_k) is drawn
+    (clipped to [0.5 f0, 1.5 f0]), with x_k standard normal and correlated from cycle to
+    cycle, x_k = rho x_(k-1) + sqrt(1 - rho^2) n_k (rho = `correlation`: successive R-R
+    intervals of a real heart differ far less than their spread over a minute); the
+    time left over in the step is carried into the new cycle at the new rate. With
+    `ectopic_probability`, a cycle is premature with that probability and the next
+    one a compensatory pause.
     """
 
     def __init__(self, frequency: float, variability: float, rng: np.random.Generator,
-                 start_fraction: float = 0.0) -> None:
+                 start_fraction: float = 0.0, ectopic_probability: float = 0.0, correlation: float = 0.0) -> None:
         self.base_frequency = frequency
         self.variability = variability
+        self.correlation = correlation
+        self._deviation = 0.0  # x_k
+        self.ectopic_probability = ectopic_probability
+        self.ectopic = False  # the current cycle is premature
+        self._pause = False   # the next cycle is the pause after a premature one
         self.rng = rng
         self.factor = 1.0  # a scheduled change of the rate (plant_fmu.faults.rate_factor)
         self.frequency = frequency
         self.fraction = start_fraction % 1.0
         self.cycles = 0
+        self.last_rate = frequency  # 1 / length of the last completed cycle (its R-R rate)
+        self._elapsed = start_fraction % 1.0 / frequency  # time into the current cycle
 
     def advance(self, dt: float) -> None:
         remaining = dt
@@ -46,8 +64,11 @@ class CycleClock:
             to_boundary = (1.0 - self.fraction) / self.frequency
             if remaining < to_boundary:
                 self.fraction += remaining * self.frequency
+                self._elapsed += remaining
                 return
             remaining -= to_boundary
+            self.last_rate = 1.0 / (self._elapsed + to_boundary)
+            self._elapsed = 0.0
             self.fraction = 0.0
             self.cycles += 1
             self.frequency = self._draw_frequency()
@@ -60,9 +81,24 @@ class CycleClock:
 
     def _draw_frequency(self) -> float:
         if self.variability <= 0.0:
-            return self.base_frequency * self.factor
-        factor = 1.0 + self.variability * self.rng.standard_normal()
-        return self.base_frequency * self.factor * min(max(factor, 0.5), 1.5)
+            frequency = self.base_frequency * self.factor
+        else:
+            rho = self.correlation
+            self._deviation = rho * self._deviation + math.sqrt(1.0 - rho * rho) * self.rng.standard_normal()
+            factor = 1.0 + self.variability * self._deviation
+            frequency = self.base_frequency * self.factor * min(max(factor, 0.5), 1.5)
+        if self.ectopic_probability > 0.0:
+            frequency /= self._ectopic_length()
+        return frequency
+
+    def _ectopic_length(self) -> float:
+        """Length of the new cycle relative to a normal one (premature, pause or 1)."""
+        if self._pause:
+            self._pause, self.ectopic = False, False
+            return PAUSE_LENGTH
+        self.ectopic = self.rng.random() < self.ectopic_probability
+        self._pause = self.ectopic
+        return PREMATURE_LENGTH if self.ectopic else 1.0
 
 
 def respiration_phase(fraction: float, ie_ratio: float) -> float:

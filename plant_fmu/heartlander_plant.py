@@ -57,6 +57,9 @@ OUTPUTS.update({
 })
 for _a, _label in _AXIS.items():
     OUTPUTS[f"truth.distortion.{_a}"] = ("Real", "mm", f"Injected magnetic distortion of the tracker position, {_label}")
+for _a, _label in _AXIS.items():
+    OUTPUTS[f"truth.drift.{_a}"] = ("Real", "mm", f"Slow non-periodic drift of the whole heart (part of the tracked position), {_label}")
+OUTPUTS["truth.ectopic"] = ("Boolean", "", "The current heartbeat is premature (ectopic)")
 assert tuple(OUTPUTS) == OUTPUT_NAMES, "the FMU interface must list every plant output in order"
 
 

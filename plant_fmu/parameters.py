@@ -30,8 +30,25 @@ class PlantParameters:
         "cardiac.amplitude", 2.0, "mm", "Peak-to-peak cardiac motion along y at the anterior reference point", low=0.0, high=30.0)
     cardiac_variability: float = parameter(
         "cardiac.variability", 0.0, "1", "Relative standard deviation of the heart rate from beat to beat", low=0.0, high=0.3)
+    cardiac_variability_correlation: float = parameter(
+        "cardiac.variability_correlation", 0.0, "1", "Correlation of the heart-rate deviation from one beat to the next (0 = independent beats)", low=0.0, high=0.99)
     cardiac_start_phase: float = parameter(
         "cardiac.start_phase", 0.0, "1", "Cardiac phase at the start time (0 = end-diastole)", low=0.0, high=1.0)
+
+    respiration_travel_x: float = parameter(
+        "respiration.travel.x", 0.0, "mm", "Respiratory travel of the heart along x from end-expiration to end-inspiration (signed)", low=-50.0, high=50.0)
+    respiration_travel_z: float = parameter(
+        "respiration.travel.z", 0.0, "mm", "Respiratory travel of the heart along z (anterior) from end-expiration to end-inspiration (signed)", low=-50.0, high=50.0)
+    respiration_rotation: float = parameter(
+        "respiration.rotation", 0.0, "deg", "Peak-to-peak respiratory rotation of the heart about x through its centre (inspiration turns the anterior surface caudally)", low=0.0, high=20.0)
+    cardiac_rsa: float = parameter(
+        "cardiac.rsa", 0.0, "1", "Respiratory sinus arrhythmia: relative heart-rate modulation, rate * (1 + rsa sin(2 pi psi_r))", low=0.0, high=0.3)
+    cardiac_ectopic_probability: float = parameter(
+        "cardiac.ectopic_probability", 0.0, "1", "Probability that a beat is premature (0.65 of its length), followed by a compensatory pause", low=0.0, high=0.5)
+    drift_amplitude: float = parameter(
+        "drift.amplitude", 0.0, "mm", "Standard deviation of the heart's slow non-periodic drift, per axis", low=0.0, high=50.0)
+    drift_time_constant: float = parameter(
+        "drift.time_constant", 20.0, "s", "Time constant of the drift (Ornstein-Uhlenbeck)", low=0.1, high=1e6)
 
     heart_center_x: float = parameter("heart.center.x", 10.0, "mm", "Centre of the heart ellipsoid, x", low=-1000.0, high=1000.0)
     heart_center_y: float = parameter("heart.center.y", -20.0, "mm", "Centre of the heart ellipsoid, y", low=-1000.0, high=1000.0)
@@ -92,6 +109,8 @@ class PlantParameters:
         "ventilator.rate_noise", 0.002, "Hz", "Standard deviation of the ventilator's rate readout", low=0.0, high=1.0)
     ecg_rate_noise: float = parameter(
         "ecg.rate_noise", 0.01, "Hz", "Standard deviation of the ECG heart-rate readout", low=0.0, high=1.0)
+    ecg_rr_interval: bool = parameter(
+        "ecg.rr_interval", False, "", "The ECG reads the rate of the last completed beat (1 / R-R interval), as a monitor derives it; false: the current beat's rate, as the phantom's controller sets it")
 
     # --- faults (plant_fmu.faults) ---------------------------------------------------------------
     dropout_time: float = parameter("dropout.time", -1.0, "s", "Start of a tracker dropout (negative = none)", low=-1e9, high=1e9)

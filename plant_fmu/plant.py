@@ -2,11 +2,14 @@
 
 The tracked position is (section II-B, eq. 1-3 of the paper)
 
-    F(t) = E(t) + R(t) + C(t)
+    F(t) = E(t) + R(t) + C(t) (+ D(t))
 
 with E the front foot's location on the stationary heart, R the respiration slide's
-displacement along y and C the cardiac motion of the surface at E. Every output is
-kept in `outputs`, under the names of the FMU interface.
+displacement along y and C the cardiac motion of the surface at E. Beyond the phantom
+(the porcine preset), R also holds travel along x and z and the displacement of E by
+the heart's respiratory rotation, which turns C and the sensor too (plant_fmu.
+respiration), and D is a slow drift of the whole heart (plant_fmu.drift). Every output
+is kept in `outputs`, under the names of the FMU interface.
 """
 from __future__ import annotations
 
@@ -15,10 +18,12 @@ import math
 import numpy as np
 
 from .cycles import CycleClock, respiration_displacement, respiration_phase
+from .drift import Drift
 from .faults import TrackerFaults, rate_factor
 from .heartbeat import Heartbeat
 from .joystick import Joystick
 from .parameters import PlantParameters
+from .respiration import RespiratoryMotion, rotate_vector, turn_quaternion
 from .robot import GaitPhase, Robot
 from .sensors import RateReadout, Tracker
 from .surface import Ellipsoid, cross, frame_matrix, matrix_to_quaternion
@@ -33,6 +38,7 @@ OUTPUT_NAMES = (
     "truth.stepping", "truth.slipping", "truth.step_count", "truth.gait_phase",
     "tracker.valid", "ventilator.valid", "ecg.valid",
     "truth.dropout", "truth.outlier", "truth.q_glitch", "truth.distortion.x", "truth.distortion.y", "truth.distortion.z",
+    "truth.drift.x", "truth.drift.y", "truth.drift.z", "truth.ectopic",
 )
 _TRACKER = ("tracker.x", "tracker.y", "tracker.z", "tracker.qw", "tracker.qx", "tracker.qy", "tracker.qz")
 _TRUTH_E = ("truth.E.x", "truth.E.y", "truth.E.z")
@@ -40,6 +46,8 @@ _TRUTH_F = ("truth.F.x", "truth.F.y", "truth.F.z")
 _TRUTH_C = ("truth.C.x", "truth.C.y", "truth.C.z")
 _TRUTH_Q = ("truth.qw", "truth.qx", "truth.qy", "truth.qz")
 _TRUTH_DISTORTION = ("truth.distortion.x", "truth.distortion.y", "truth.distortion.z")
+_TRUTH_R = ("truth.R.x", "truth.R.y", "truth.R.z")
+_TRUTH_DRIFT = ("truth.drift.x", "truth.drift.y", "truth.drift.z")
 
 
 def slip_times(p: PlantParameters) -> tuple[float, ...]:
@@ -56,15 +64,21 @@ class Plant:
         params.validate()
         self.params = params
         self.time = start_time
-        streams = [np.random.default_rng(s) for s in np.random.SeedSequence(params.seed).spawn(7)]
+        streams = [np.random.default_rng(s) for s in np.random.SeedSequence(params.seed).spawn(8)]
         self.respiration = CycleClock(params.respiration_frequency, params.respiration_variability,
                                       streams[0], params.respiration_start_phase)
         self.cardiac = CycleClock(params.cardiac_frequency, params.cardiac_variability,
-                                  streams[1], params.cardiac_start_phase)
+                                  streams[1], params.cardiac_start_phase, params.cardiac_ectopic_probability,
+                                  params.cardiac_variability_correlation)
         self.heartbeat = Heartbeat(params.cardiac_amplitude)
-        self.surface = Ellipsoid(
-            np.array([params.heart_center_x, params.heart_center_y, params.heart_center_z]),
-            np.array([params.heart_radius_x, params.heart_radius_y, params.heart_radius_z]))
+        center = [params.heart_center_x, params.heart_center_y, params.heart_center_z]
+        self.surface = Ellipsoid(np.array(center), np.array([params.heart_radius_x, params.heart_radius_y,
+                                                             params.heart_radius_z]))
+        self.motion = RespiratoryMotion(params.respiration_amplitude, params.respiration_travel_x,
+                                        params.respiration_travel_z, params.respiration_rotation, center)
+        self.drift = Drift(params.drift_amplitude, params.drift_time_constant, streams[7]) \
+            if params.drift_amplitude > 0.0 else None
+        self._moving_heart = self.drift is not None or not self.motion.planar
         self.robot = self._make_robot(params)
         self.joystick = Joystick(params.operator_step_interval, params.operator_start_time,
                                  params.operator_jitter, streams[2], params.operator_steps)
@@ -73,7 +87,7 @@ class Plant:
         self.ecg = RateReadout(params.ecg_rate_noise, streams[5], params.ecg_stop_time)
         self.faults = TrackerFaults(params, streams[6])
         self._rates_change = max(params.respiration_step_time, params.respiration_ramp_time,
-                                 params.cardiac_step_time, params.cardiac_ramp_time) >= 0.0
+                                 params.cardiac_step_time, params.cardiac_ramp_time) >= 0.0 or params.cardiac_rsa > 0.0
         self.last_command = False
         self.outputs: dict[str, float | bool | int] = dict.fromkeys(OUTPUT_NAMES, 0.0)
         self._pose_moves = -1
@@ -114,6 +128,8 @@ class Plant:
         self.robot.advance(self.time, dt)
         self.respiration.advance(dt)
         self.cardiac.advance(dt)
+        if self.drift is not None:
+            self.drift.advance(dt)
         self.time += dt
         if self._rates_change:
             self._change_rates(self.params)
@@ -124,8 +140,10 @@ class Plant:
         self.respiration.set_factor(rate_factor(self.time, p.respiration_step_time, p.respiration_step_factor,
                                                 p.respiration_ramp_time, p.respiration_ramp_duration,
                                                 p.respiration_ramp_factor))
-        self.cardiac.set_factor(rate_factor(self.time, p.cardiac_step_time, p.cardiac_step_factor,
-                                            p.cardiac_ramp_time, p.cardiac_ramp_duration, p.cardiac_ramp_factor))
+        sinus_arrhythmia = 1.0 + p.cardiac_rsa * math.sin(2.0 * math.pi * self.respiration.fraction)
+        self.cardiac.set_factor(sinus_arrhythmia * rate_factor(
+            self.time, p.cardiac_step_time, p.cardiac_step_factor, p.cardiac_ramp_time, p.cardiac_ramp_duration,
+            p.cardiac_ramp_factor))
 
     def _sample(self) -> None:
         """Compute every output at the current time."""
@@ -141,11 +159,15 @@ class Plant:
                 out[name] = value
             for name, value in zip(_TRUTH_Q, self._quaternion):
                 out[name] = value
-        resp_y = respiration_displacement(theta_r, p.respiration_amplitude)
         cardiac = self.heartbeat.displacement(theta_c, self._gains).tolist()
         E = self._pose
-        position = [E[0] + cardiac[0], E[1] + resp_y + cardiac[1], E[2] + cardiac[2]]
-        measured_position, measured_q = self.tracker.measure(position, self._quaternion)
+        if self._moving_heart:
+            position, respiration, cardiac, quaternion = self._moved_heart(theta_r, E, cardiac)
+        else:
+            resp_y = respiration_displacement(theta_r, p.respiration_amplitude)
+            position = [E[0] + cardiac[0], E[1] + resp_y + cardiac[1], E[2] + cardiac[2]]
+            respiration, quaternion = (0.0, resp_y, 0.0), self._quaternion
+        measured_position, measured_q = self.tracker.measure(position, quaternion)
         measured_position, measured_q, valid = self.faults.apply(self.time, measured_position, measured_q)
         out.update(zip(_TRACKER, measured_position + measured_q))
         out["tracker.valid"] = valid
@@ -154,9 +176,10 @@ class Plant:
         out.update(zip(_TRUTH_DISTORTION, self.faults.distortion))
         out.update(zip(_TRUTH_F, position))
         out.update(zip(_TRUTH_C, cardiac))
-        out["truth.R.y"] = resp_y
+        out.update(zip(_TRUTH_R, respiration))
         out["resp_rate"] = self.ventilator.measure(self.time, self.respiration.frequency)
-        out["heart_rate"] = self.ecg.measure(self.time, self.cardiac.frequency)
+        out["heart_rate"] = self.ecg.measure(
+            self.time, self.cardiac.last_rate if p.ecg_rr_interval else self.cardiac.frequency)
         out["ventilator.valid"], out["ecg.valid"] = self.ventilator.valid, self.ecg.valid
         out["drive.vL"], out["drive.vR"] = robot.wire_velocities()
         out["suction.front"] = robot.front_attached
@@ -170,3 +193,21 @@ class Plant:
         out["truth.slipping"] = robot.slipping
         out["truth.step_count"] = robot.step_count
         out["truth.gait_phase"] = int(robot.phase)
+        out["truth.ectopic"] = self.cardiac.ectopic
+
+    def _moved_heart(self, theta_r: float, E: list[float], cardiac: list[float]):
+        """F, R, C and the sensor's q on a heart that translates on three axes, turns and drifts."""
+        motion = self.motion
+        translation = motion.translation(theta_r)
+        alpha = motion.angle(theta_r)
+        quaternion = self._quaternion
+        if alpha != 0.0:
+            turned = motion.rotate(E, alpha)
+            translation = [t + a - e for t, a, e in zip(translation, turned, E)]
+            cardiac = rotate_vector(cardiac, alpha)
+            quaternion = turn_quaternion(quaternion, alpha)
+            self.outputs.update(zip(_TRUTH_Q, quaternion))
+        drift = self.drift.value if self.drift is not None else (0.0, 0.0, 0.0)
+        self.outputs.update(zip(_TRUTH_DRIFT, drift))
+        position = [e + r + c + d for e, r, c, d in zip(E, translation, cardiac, drift)]
+        return position, translation, cardiac, quaternion

@@ -80,11 +80,17 @@ def test_scalar_update_matches_the_textbook_kalman_update():
     assert np.array_equal(blocks.P, blocks.P.transpose(0, 2, 1))  # exactly symmetric
 
 
-def test_block_filter_is_the_dense_ekf_while_the_robot_steps():
+PHASE_DIFFUSION = dict(process_cardiac_phase=0.3, process_respiration_phase=0.05, harmonics_respiration_x=2,
+                       harmonics_respiration_y=3, harmonics_respiration_z=1, harmonics_cardiac_y=4)
+
+
+@pytest.mark.parametrize("settings", [{}, PHASE_DIFFUSION], ids=["defaults", "phase-diffusion"])
+def test_block_filter_is_the_dense_ekf_while_the_robot_steps(settings):
     plant = Plant(PlantParameters(operator_step_interval=1.5, operator_start_time=0.5, robot_turn_angle=10.0))
     o = plant.outputs
-    ekf = FourierEKF(EstimatorParameters(), *measurements(o))
-    dense = DenseEKF(FourierEKF(EstimatorParameters(), *measurements(o)))  # its own model instance
+    ekf = FourierEKF(EstimatorParameters(**settings), *measurements(o))
+    dense = DenseEKF(FourierEKF(EstimatorParameters(**settings), *measurements(o)))  # its own model instance
+    assert bool(ekf._phase_noise) == bool(settings)
     worst = 0.0
     for _ in range(800):
         position, quaternion, rates = measurements(o)

@@ -1,0 +1,35 @@
+"""Slow non-periodic drift of the heart (the paper's Discussion: "physiological motion
+may include non-periodic components").
+
+Each axis follows an Ornstein-Uhlenbeck process with standard deviation sigma and time
+constant tau, exactly discretized over a step dt:
+
+    D(t + dt) = D(t) exp(-dt / tau) + sigma sqrt(1 - exp(-2 dt / tau)) n,   n ~ N(0, 1)
+
+It starts at zero, so a run begins on the undisturbed heart.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .sensors import NoiseStream
+
+
+class Drift:
+    def __init__(self, sigma: float, time_constant: float, rng: np.random.Generator) -> None:
+        self.sigma = sigma
+        self.time_constant = time_constant
+        self.noise = NoiseStream(rng, 3)
+        self.value = [0.0, 0.0, 0.0]
+        self._dt = None
+
+    def advance(self, dt: float) -> None:
+        if dt != self._dt:
+            self._dt = dt
+            self._decay = math.exp(-dt / self.time_constant)
+            self._spread = self.sigma * math.sqrt(1.0 - self._decay * self._decay)
+        n = self.noise.draw()
+        decay, spread = self._decay, self._spread
+        self.value = [decay * d + spread * e for d, e in zip(self.value, n)]
