@@ -73,9 +73,26 @@ class Component:
         self._callbacks = self._make_callbacks()
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         self._functions = self.fmu._functions
+        self._enter_initialization(start_values, start_time)
+
+    def _enter_initialization(self, start_values: dict[str, object] | None, start_time: float) -> None:
         self.call("fmi2SetupExperiment", self.fmu.component, 0, 0.0, start_time, 0, 0.0)
         self.call("fmi2EnterInitializationMode", self.fmu.component)
         self.set_values(start_values or {})
+
+    def reset(self, start_values: dict[str, object] | None = None, start_time: float = 0.0) -> None:
+        """Back to initialization mode with new start values, reusing the loaded instance.
+
+        fmi2Reset returns the instance to its state after instantiation (pythonfmu makes a
+        new slave object, so the previous run's start values do not carry over); the
+        model description, the extracted FMU and the loaded library are kept, which is
+        what makes a run after a reset cheaper than a fresh instance.
+        """
+        if self.fmu.component is None:
+            raise FmuError(f"{self.name}: the instance is freed")
+        self.messages.clear()
+        self.call("fmi2Reset", self.fmu.component)
+        self._enter_initialization(start_values, start_time)
 
     def exit_initialization(self) -> None:
         self.call("fmi2ExitInitializationMode", self.fmu.component)

@@ -83,10 +83,7 @@ class CoSimulation:
             self.components[PLANT] = Component(plant_fmu, PLANT, plant_start)
             self.components[ESTIMATOR] = Component(estimator_fmu, ESTIMATOR, estimator_start)
             self.connections = find_connections(self.components)
-            plant = self.components[PLANT]
-            driven = any(c.target == PLANT and "step_command" in c.names for c in self.connections)
-            if driven and "operator.direct" in plant.variables and "operator.direct" not in (plant_start or {}):
-                plant.set_values({"operator.direct": False})
+            self._direct_off(plant_start)
             self._outputs = {name: comp.signals(comp.names("output")) for name, comp in self.components.items()}
             self.columns = ["time"] + [n for groups in self._outputs.values() for g in groups for n in g.names]
             self._inputs = self._input_groups()
@@ -94,6 +91,32 @@ class CoSimulation:
         except Exception:
             self.close()
             raise
+
+    def reset(self, plant_start: dict | None = None, estimator_start: dict | None = None) -> None:
+        """Make the same instances ready for a new run from t = 0 with new start values.
+
+        Each FMU is reset (fmi2Reset), set up and given its start values again, then the
+        loop is initialized as a fresh one is: a run after a reset equals a run of new
+        instances with the same start values, bit for bit, and skips loading the FMUs.
+        On failure the instances are freed.
+        """
+        if not self.components:
+            raise RuntimeError("the co-simulation is closed")
+        try:
+            self.components[PLANT].reset(plant_start)
+            self.components[ESTIMATOR].reset(estimator_start)
+            self._direct_off(plant_start)
+            self._initialize()
+        except Exception:
+            self.close()
+            raise
+
+    def _direct_off(self, plant_start: dict | None) -> None:
+        """With the estimator driving step_command, the operator's requests no longer start steps."""
+        plant = self.components[PLANT]
+        driven = any(c.target == PLANT and "step_command" in c.names for c in self.connections)
+        if driven and "operator.direct" in plant.variables and "operator.direct" not in (plant_start or {}):
+            plant.set_values({"operator.direct": False})
 
     def _input_groups(self) -> list[tuple[str, Signals, list[tuple[Signals, int]]]]:
         """(target, input group, the source output group and index of each input) per connection and type."""
