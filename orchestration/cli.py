@@ -5,6 +5,9 @@
     heartlander run SCENARIO [--out DIR] [--set plant.NAME=VALUE ...] [--fmus DIR]
     heartlander report DIR
     heartlander demo [--out DIR] [--fmus DIR]
+    heartlander sweep SCENARIO --n N --vary plant.NAME=DIST ... [--out DIR] [--scheduler ADDRESS]
+                      [--workers W] [--seed S] [--duration D] [--spec SPEC] [--fmus DIR]
+    heartlander robustness [--n 1000] [--out DIR] [--spec SPEC ...] [--scheduler ADDRESS] [--workers W]
 
 Errors are reported in one line on stderr, with a non-zero exit status.
 """
@@ -109,6 +112,69 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep_of(args: argparse.Namespace, spec_name: str | None):
+    """The checked sweep the arguments describe: a spec file's, with the options over it."""
+    from .sweep import SweepError, SweepSpec, load_spec, parse_vary, prepare
+    fmu_dir = Path(args.fmus)
+    variations = [parse_vary(text) for text in args.vary or []]  # syntax first: no build for a typo
+    if spec_name is not None:
+        spec = load_spec(spec_name)
+        if args.scenario is not None:
+            spec.scenario = args.scenario
+    elif args.scenario is None:
+        raise SweepError("name a scenario (heartlander sweep SCENARIO ...) or a sweep spec (--spec NAME)")
+    else:
+        spec = SweepSpec(Path(args.scenario).stem, args.scenario)
+    spec.with_vary(variations)
+    for option in ("n", "seed", "duration"):
+        if getattr(args, option, None) is not None:
+            setattr(spec, option, getattr(args, option))
+    ensure_fmus(fmu_dir)
+    return prepare(spec, fmu_paths(fmu_dir))
+
+
+def _run_sweep(sweep, out: Path, args: argparse.Namespace):
+    from .sweep_dask import finished_runs, run_sweep
+    from .sweep_report import write_sweep_report
+    try:
+        table = run_sweep(sweep, out, scheduler=args.scheduler, workers=args.workers)
+    except KeyboardInterrupt:
+        kept = len(finished_runs(out, sweep.spec.n))
+        raise Interrupted(f"interrupted: {kept} of {sweep.spec.n} runs kept in {out / 'runs'}; "
+                          "the same command resumes") from None
+    report = write_sweep_report(out, table, sweep.spec.name, sweep.spec.description or sweep.scenario.description,
+                                {v.key: v.distribution.text for v in sweep.variations})
+    return table, report
+
+
+class Interrupted(RuntimeError):
+    """Ctrl-C during a sweep: what was kept, reported in one line (exit status 130)."""
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from .sweep_report import failed, markdown_table
+    sweep = _sweep_of(args, args.spec)
+    out = Path(args.out) if args.out else Path("out") / "sweeps" / sweep.spec.name
+    table, report = _run_sweep(sweep, out, args)
+    print(markdown_table({sweep.spec.name: table}))
+    print(f"\nwrote {out / 'sweep.parquet'} ({table.num_rows} runs, {failed(table)} failed) and {report}")
+    return 0
+
+
+def _robustness(args: argparse.Namespace) -> int:
+    from .sweep import shipped_specs
+    from .sweep_report import markdown_table
+    tables = {}
+    args.scenario, args.vary, args.seed, args.duration = None, [], None, None
+    for name in args.spec or shipped_specs():
+        sweep = _sweep_of(args, name)
+        out = Path(args.out) / sweep.spec.name
+        tables[sweep.spec.name], report = _run_sweep(sweep, out, args)
+        print(f"ran {sweep.spec.name}: {out / 'sweep.parquet'}, {report}", file=sys.stderr)
+    print(markdown_table(tables))
+    return 0
+
+
 def _format(value) -> str:
     return f"{value:.4g}" if isinstance(value, float) else str(value)
 
@@ -135,7 +201,32 @@ def make_parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", default="out/demo", help="folder for the runs and the report (default: out/demo)")
     demo.add_argument("--fmus", default="fmus", help="folder of the FMUs (default: fmus)")
     demo.set_defaults(run=_demo)
+    sweep = commands.add_parser("sweep", help="run a scenario N times with varied start values, on Dask")
+    sweep.add_argument("scenario", nargs="?", help="a shipped scenario or a TOML file (default: the --spec's)")
+    sweep.add_argument("--spec", help="a sweep spec: shipped (orchestration/sweeps/) or a TOML file")
+    sweep.add_argument("--n", type=int, help="number of runs (default: the spec's, else 100)")
+    sweep.add_argument("--vary", action="append", metavar="FMU.NAME=DIST",
+                       help="e.g. plant.cardiac.frequency=uniform(1.0,1.4), plant.seed=randint(0,100000), "
+                            "estimator.gate.position=choice(8,12,16), normal(m,s), loguniform(a,b) or a constant")
+    sweep.add_argument("--seed", type=int, help="the sweep seed (default: the spec's, else 1)")
+    sweep.add_argument("--duration", type=float, help="simulated seconds per run (default: the scenario's)")
+    sweep.add_argument("--out", help="folder for runs/, sweep.parquet, report.html (default: out/sweeps/NAME)")
+    _cluster_options(sweep)
+    sweep.set_defaults(run=_sweep)
+    robustness = commands.add_parser("robustness", help="run the shipped sweep specs, print the robustness table")
+    robustness.add_argument("--n", type=int, default=1000, help="runs per spec (default: 1000)")
+    robustness.add_argument("--out", default="out/robustness", help="folder of one folder per spec (default: out/robustness)")
+    robustness.add_argument("--spec", action="append", help="only these specs (default: all shipped)")
+    _cluster_options(robustness)
+    robustness.set_defaults(run=_robustness)
     return parser
+
+
+def _cluster_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scheduler", help="address (tcp://host:port) or scheduler file of a running Dask cluster "
+                                            "(default: an embedded LocalCluster)")
+    parser.add_argument("--workers", type=int, help="worker processes of the embedded cluster (default: CPU count)")
+    parser.add_argument("--fmus", default="fmus", help="folder of the FMUs (default: fmus)")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -145,7 +236,7 @@ def main(argv: list[str] | None = None) -> int:
     except (ScenarioError, FmuError, RuntimeError, ValueError, OSError) as error:
         message = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
         print(f"heartlander {args.command}: {message}", file=sys.stderr)
-        return 1
+        return 130 if isinstance(error, Interrupted) else 1
 
 
 if __name__ == "__main__":

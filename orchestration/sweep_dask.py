@@ -1,0 +1,225 @@
+"""Sweeps on Dask: each worker keeps its loaded FMUs and resets them between runs.
+
+A run is a task that takes its start values and returns its row: the worker simulates,
+computes the metrics and sends back a few hundred bytes, never the recorded outputs.
+Loading the two FMUs (model descriptions, extraction, instantiation: ~0.1 s) happens
+once per worker process and FMU pair; every later run on that worker resets the same
+instances (`CoSimulation.reset`, ~5 ms), which gives the same results bit for bit.
+
+The client writes each finished row to `DIR/runs/<index>.json` as it arrives, so an
+interrupted sweep loses only the runs in flight: run it again with the same folder and
+settings and it does only the missing runs, then writes `DIR/sweep.parquet`. A folder
+holding a sweep with other settings (`DIR/spec.json`) is refused. Workers must see the
+FMUs at the client's paths (a shared file system, or this machine).
+"""
+from __future__ import annotations
+
+import json
+import logging
+import os
+import time
+import uuid
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+from .evaluate import evaluate
+from .master import CoSimulation
+from .progress import ProgressBar
+from .results import as_table
+from .sweep import Sweep, SweepError, arrow_table, row_of
+
+SPEC_FILE, RUNS_DIR, TABLE_FILE = "spec.json", "runs", "sweep.parquet"
+
+
+# --- the worker side ----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class RunJob:
+    """Everything one run needs, small enough to ship per task."""
+    index: int
+    values: dict
+    plant_fmu: str
+    estimator_fmu: str
+    step_size: float
+    duration: float
+    plant_start: dict
+    estimator_start: dict
+    windows: dict
+
+
+# (plant path, its mtime, estimator path, its mtime, step size) -> the loop this process reuses
+_LOOPS: dict[tuple, CoSimulation] = {}
+
+
+def _key(job: RunJob) -> tuple:
+    return (job.plant_fmu, os.stat(job.plant_fmu).st_mtime_ns, job.estimator_fmu,
+            os.stat(job.estimator_fmu).st_mtime_ns, job.step_size)
+
+
+def _forget(key: tuple) -> None:
+    cosim = _LOOPS.pop(key, None)
+    if cosim is not None:
+        cosim.close()
+
+
+def run_job(job: RunJob) -> dict:
+    """Simulate one run on this process's cached instances and return its row; any
+    failure becomes the row's error (a failed run's instances are not reused)."""
+    started = time.perf_counter()
+    metrics, error, key = None, None, None
+    try:
+        key = _key(job)
+        cosim = _LOOPS.get(key)
+        if cosim is None:
+            for stale in [k for k in _LOOPS if k[0] == job.plant_fmu or k[2] == job.estimator_fmu]:
+                _forget(stale)  # rebuilt FMUs or another step: free the old instances
+            cosim = CoSimulation(Path(job.plant_fmu), Path(job.estimator_fmu), job.plant_start,
+                                 job.estimator_start, job.step_size)
+            _LOOPS[key] = cosim
+        else:
+            cosim.reset(job.plant_start, job.estimator_start)
+        result = cosim.run(job.duration)
+        error = result.error
+        if error is None:
+            metrics = evaluate(as_table(result), job.windows)
+    except Exception as failure:  # noqa: BLE001 - a failed run is recorded, the sweep goes on
+        error = f"{type(failure).__name__}: {failure}"
+    if error is not None and key is not None:
+        _forget(key)
+    return row_of(job.index, job.values, metrics, time.perf_counter() - started, error)
+
+
+# --- the client side ----------------------------------------------------------------------------
+def jobs(sweep: Sweep, indices: list[int]) -> list[RunJob]:
+    scenario = sweep.scenario
+    made = []
+    for index in indices:
+        values = sweep.values(index)
+        starts = sweep.start_values(values)
+        made.append(RunJob(index, values, str(sweep.fmus["plant"]), str(sweep.fmus["estimator"]),
+                           scenario.step_size, scenario.duration, starts["plant"], starts["estimator"],
+                           sweep.windows(starts["estimator"])))
+    return made
+
+
+@contextmanager
+def client_for(scheduler: str | None = None, workers: int | None = None) -> Iterator:
+    """A dask Client: on the cluster at `scheduler` (an address or a scheduler file), or on
+    an embedded LocalCluster of `workers` processes (default: the CPU count), 1 thread each."""
+    from distributed import Client, LocalCluster
+    if scheduler is not None:
+        if workers is not None:
+            raise SweepError("--workers applies to the embedded cluster only, not with --scheduler")
+        try:
+            client = (Client(scheduler_file=scheduler, timeout="20s") if Path(scheduler).is_file()
+                      else Client(scheduler, timeout="20s"))
+        except (OSError, TimeoutError, ValueError) as error:
+            raise SweepError(f"cannot connect to the scheduler at {scheduler}: {error}") from None
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    n_workers = workers if workers is not None else (os.cpu_count() or 1)
+    if n_workers < 1:
+        raise SweepError(f"--workers must be at least 1, got {n_workers}")
+    # dashboard_address ":0": the scheduler serves HTTP anyway; a free port, never a clash on 8787
+    with LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=":0",
+                      silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
+        yield client
+
+
+def finished_runs(out_dir: Path, n: int) -> dict[int, dict]:
+    """The rows already written to `out_dir/runs/`, by index, for indices below n."""
+    rows = {}
+    for path in (Path(out_dir) / RUNS_DIR).glob("*.json"):
+        try:
+            row = json.loads(path.read_text())
+        except (OSError, ValueError):
+            continue  # unreadable: the run is done again
+        if isinstance(row, dict) and isinstance(row.get("run"), int) and 0 <= row["run"] < n:
+            rows[row["run"]] = row
+    return rows
+
+
+def claim(out_dir: Path, sweep: Sweep) -> None:
+    """Make `out_dir` this sweep's folder, or check that it already is."""
+    out_dir = Path(out_dir)
+    fingerprint = json.loads(json.dumps(sweep.fingerprint()))
+    path = out_dir / SPEC_FILE
+    if path.exists():
+        try:
+            held = json.loads(path.read_text())
+        except ValueError:
+            raise SweepError(f"{path} is not a sweep spec; use another --out") from None
+        if held != fingerprint:
+            differs = sorted(k for k in set(held) | set(fingerprint) if held.get(k) != fingerprint.get(k))
+            raise SweepError(f"{out_dir} holds a sweep with other settings (differing: {', '.join(differs)}); "
+                             "use another --out or remove it")
+        return
+    if (out_dir / RUNS_DIR).exists() and any((out_dir / RUNS_DIR).iterdir()):
+        raise SweepError(f"{out_dir / RUNS_DIR} holds runs of an unknown sweep; use another --out or remove it")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    _write_atomically(path, json.dumps(fingerprint, indent=2, sort_keys=True) + "\n")
+
+
+def _write_atomically(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    partial.write_text(text)
+    os.replace(partial, path)
+
+
+def run_sweep(sweep: Sweep, out_dir: Path, scheduler: str | None = None, workers: int | None = None,
+              show_progress: bool = True, client=None):
+    """Run the sweep's missing runs on Dask, writing each row as it arrives; then write
+    and return the run table (`out_dir/sweep.parquet`). With `client`, use that one."""
+    out_dir = Path(out_dir)
+    claim(out_dir, sweep)
+    n = sweep.spec.n
+    done = finished_runs(out_dir, n)
+    pending = [i for i in range(n) if i not in done]
+    if pending:
+        bar = ProgressBar(f"sweep {sweep.spec.name}", n) if show_progress else None
+        try:
+            if client is not None:
+                _submit_all(client, sweep, pending, out_dir, done, bar)
+            else:
+                with client_for(scheduler, workers) as made:
+                    _submit_all(made, sweep, pending, out_dir, done, bar)
+        finally:
+            if bar:
+                bar.close()
+    return consolidate(sweep, out_dir)
+
+
+def _submit_all(client, sweep: Sweep, pending: list[int], out_dir: Path, done: dict, bar) -> None:
+    from distributed import as_completed
+    tag = uuid.uuid4().hex[:8]
+    todo = jobs(sweep, pending)
+    futures = {client.submit(run_job, job, key=f"heartlander-run-{tag}-{job.index}", pure=False): job
+               for job in todo}
+    for future in as_completed(futures):
+        job = futures[future]
+        try:
+            row = future.result()
+        except Exception as failure:  # noqa: BLE001 - e.g. the worker died (KilledWorker): recorded
+            row = row_of(job.index, job.values, None, float("nan"), f"{type(failure).__name__}: {failure}")
+        future.release()
+        _write_atomically(Path(out_dir) / RUNS_DIR / f"{job.index:06d}.json", json.dumps(row) + "\n")
+        done[job.index] = row
+        if bar:
+            bar(len(done))
+
+
+def consolidate(sweep: Sweep, out_dir: Path):
+    """Write `out_dir/sweep.parquet` from the rows in `out_dir/runs/` and return the table."""
+    import pyarrow.parquet as pq
+    rows = finished_runs(out_dir, sweep.spec.n)
+    missing = [i for i in range(sweep.spec.n) if i not in rows]
+    if missing:
+        raise SweepError(f"{len(missing)} runs have no row in {Path(out_dir) / RUNS_DIR} (first: {missing[0]})")
+    table = arrow_table(sweep, list(rows.values()))
+    pq.write_table(table, Path(out_dir) / TABLE_FILE)
+    return table
