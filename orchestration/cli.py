@@ -112,23 +112,23 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
-def _sweep_of(args: argparse.Namespace, spec_name: str | None):
-    """The checked sweep the arguments describe: a spec file's, with the options over it."""
+def _sweep_of(fmu_dir: Path, spec_name: str | None, scenario: str | None = None, vary: list[str] | None = None,
+              **options):
+    """The checked sweep to run: a spec file's (or the scenario's alone) with the options over it."""
     from .sweep import SweepError, SweepSpec, load_spec, parse_vary, prepare
-    fmu_dir = Path(args.fmus)
-    variations = [parse_vary(text) for text in args.vary or []]  # syntax first: no build for a typo
+    variations = [parse_vary(text) for text in vary or []]  # syntax first: no build for a typo
     if spec_name is not None:
         spec = load_spec(spec_name)
-        if args.scenario is not None:
-            spec.scenario = args.scenario
-    elif args.scenario is None:
+        if scenario is not None:
+            spec.scenario = scenario
+    elif scenario is None:
         raise SweepError("name a scenario (heartlander sweep SCENARIO ...) or a sweep spec (--spec NAME)")
     else:
-        spec = SweepSpec(Path(args.scenario).stem, args.scenario)
+        spec = SweepSpec(Path(scenario).stem, scenario)
     spec.with_vary(variations)
-    for option in ("n", "seed", "duration"):
-        if getattr(args, option, None) is not None:
-            setattr(spec, option, getattr(args, option))
+    for option, value in options.items():  # n, seed, duration
+        if value is not None:
+            setattr(spec, option, value)
     ensure_fmus(fmu_dir)
     return prepare(spec, fmu_paths(fmu_dir))
 
@@ -153,7 +153,8 @@ class Interrupted(RuntimeError):
 
 def _sweep(args: argparse.Namespace) -> int:
     from .sweep_report import failed, markdown_table
-    sweep = _sweep_of(args, args.spec)
+    sweep = _sweep_of(Path(args.fmus), args.spec, args.scenario, args.vary, n=args.n, seed=args.seed,
+                      duration=args.duration)
     out = Path(args.out) if args.out else Path("out") / "sweeps" / sweep.spec.name
     table, report = _run_sweep(sweep, out, args)
     print(markdown_table({sweep.spec.name: table}))
@@ -165,9 +166,8 @@ def _robustness(args: argparse.Namespace) -> int:
     from .sweep import shipped_specs
     from .sweep_report import markdown_table
     tables = {}
-    args.scenario, args.vary, args.seed, args.duration = None, [], None, None
     for name in args.spec or shipped_specs():
-        sweep = _sweep_of(args, name)
+        sweep = _sweep_of(Path(args.fmus), name, n=args.n)
         out = Path(args.out) / sweep.spec.name
         tables[sweep.spec.name], report = _run_sweep(sweep, out, args)
         print(f"ran {sweep.spec.name}: {out / 'sweep.parquet'}, {report}", file=sys.stderr)

@@ -146,8 +146,8 @@ def test_shipped_specs_load_and_check_against_the_fmus(fmus):
     assert "phantom" in shipped_specs()
     for name in shipped_specs():
         spec = load_spec(name)
-        prepare(spec, fmus)
-        assert spec.n >= 100 and "plant.seed" in {v.key for v in spec.vary}, name
+        sweep = prepare(spec, fmus)
+        assert spec.n >= 100 and "plant.seed" in sweep.types, name
     phantom = load_spec("phantom")
     assert prepare(phantom, fmus).scenario.duration == 30.0 and phantom.n == 1000
     ranges = {v.key: v.distribution.args for v in phantom.vary}
@@ -387,8 +387,10 @@ def test_the_report_and_the_markdown_table_give_median_and_95th_percentile(local
 ])
 def test_a_bad_vary_on_the_command_line_is_one_line_and_exit_1(fmu_dir, capsys, vary, message):
     status = cli.main(["sweep", "crawl", "--n", "3", "--vary", vary, "--fmus", str(fmu_dir)])
-    err = capsys.readouterr().err
-    assert status == 1 and err.strip() == message
+    lines = capsys.readouterr().err.strip().splitlines()
+    # (a "building the FMUs" notice may come first, should the sources change under a session)
+    assert status == 1 and lines[-1] == message
+    assert all(line.startswith("building the FMUs") for line in lines[:-1]), lines
 
 
 def test_the_robustness_command_prints_the_table_of_a_shipped_spec(fmu_dir, tmp_path, capsys):
