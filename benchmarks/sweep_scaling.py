@@ -29,7 +29,6 @@ import tempfile
 import time
 from pathlib import Path
 
-from orchestration.build import build_all
 from orchestration.runner import fmu_paths
 from orchestration.sweep import load_spec, prepare
 from orchestration.sweep_dask import client_for, run_sweep
@@ -58,6 +57,9 @@ def main() -> None:
         scratch = Path(scratch)
         fmu_dir = args.fmus
         if fmu_dir is None:
+            # imported here: the workers import this script again, and the builder imports the
+            # FMUs' source packages, which would then run instead of the code inside the FMUs
+            from orchestration.build import build_all
             fmu_dir = scratch / "fmus"
             build_all(fmu_dir)
         fmus = fmu_paths(fmu_dir)

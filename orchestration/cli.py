@@ -19,7 +19,6 @@ import shlex
 import sys
 from pathlib import Path
 
-from .build import build_all, stale
 from .fmi import FmuError
 from .runner import fmu_paths, run_scenario
 from .scenarios import ScenarioError, apply_override, check_start_values, load, shipped
@@ -28,6 +27,7 @@ DEMO_SCENARIOS = ("stationary", "stepping", "sync-trial", "unsync-trial")
 
 
 def _build(args: argparse.Namespace) -> int:
+    from .build import build_all
     from .ssp import write_ssp
     for path in build_all(Path(args.out)):
         print(f"wrote {path}")
@@ -54,7 +54,13 @@ def _host_env(args: argparse.Namespace) -> int:
 
 
 def ensure_fmus(fmu_dir: Path) -> None:
-    """Build the FMUs when one is missing or older than its sources."""
+    """Build the FMUs when one is missing or older than its sources.
+
+    The builder imports the FMUs' source packages, so it is imported here and not at the
+    top: a sweep's worker processes import this module again, and a source package
+    imported there would run instead of the code inside the FMU.
+    """
+    from .build import build_all, stale
     if stale(fmu_dir):
         print(f"building the FMUs into {fmu_dir} ...", file=sys.stderr)
         build_all(fmu_dir)

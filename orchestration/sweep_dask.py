@@ -11,12 +11,20 @@ interrupted sweep loses only the runs in flight: run it again with the same fold
 settings and it does only the missing runs, then writes `DIR/sweep.parquet`. A folder
 holding a sweep with other settings (`DIR/spec.json`) is refused. Workers must see the
 FMUs at the client's paths (a shared file system, or this machine).
+
+pythonfmu FMUs run their Python code in the worker's own interpreter, through its one
+sys.modules: a worker that has imported the FMUs' source packages (plant_fmu, ...) would
+run those instead of the code built into the FMUs, and one that loaded an FMU keeps its
+code after a rebuild. Both are refused as the runs' errors: start workers from a script
+that does not import the sources (a LocalCluster's workers import the client's main
+module again), and restart them after `heartlander build`.
 """
 from __future__ import annotations
 
 import json
 import logging
 import os
+import sys
 import time
 import uuid
 from contextlib import contextmanager
@@ -48,13 +56,35 @@ class RunJob:
     windows: dict
 
 
-# (plant path, its mtime, estimator path, its mtime, step size) -> the loop this process reuses
+# (plant path, estimator path, step size) -> the loop this process reuses
 _LOOPS: dict[tuple, CoSimulation] = {}
+# every FMU this process loaded, with its modification time then, and the folders its code came from
+_LOADED: dict[str, int] = {}
+_RESOURCES: set[Path] = set()
 
 
-def _key(job: RunJob) -> tuple:
-    return (job.plant_fmu, os.stat(job.plant_fmu).st_mtime_ns, job.estimator_fmu,
-            os.stat(job.estimator_fmu).st_mtime_ns, job.step_size)
+def _check_unchanged(path: str) -> None:
+    """A pythonfmu FMU's Python modules stay loaded in the process: a rebuilt FMU would run old code."""
+    mtime = os.stat(path).st_mtime_ns
+    if _LOADED.setdefault(path, mtime) != mtime:
+        raise RuntimeError(f"{path} was rebuilt after this worker loaded it; restart the workers")
+
+
+def foreign_modules() -> list[str]:
+    """The FMUs' Python packages that this process imported from elsewhere than the FMUs.
+
+    A pythonfmu FMU imports the packages in its resources/ through the process's one
+    sys.modules: one already imported (from a source tree, say) runs instead of the code
+    the FMU was built with, and its variables no longer match the model description.
+    """
+    foreign = set()
+    for folder in _RESOURCES:
+        for entry in folder.iterdir():
+            name = entry.stem if entry.suffix == ".py" else entry.name if (entry / "__init__.py").exists() else None
+            origin = getattr(sys.modules.get(name), "__file__", None) if name else None
+            if origin and not any(Path(origin).resolve().is_relative_to(r) for r in _RESOURCES):
+                foreign.add(f"{name} ({origin})")
+    return sorted(foreign)
 
 
 def _forget(key: tuple) -> None:
@@ -67,16 +97,22 @@ def run_job(job: RunJob) -> dict:
     """Simulate one run on this process's cached instances and return its row; any
     failure becomes the row's error (a failed run's instances are not reused)."""
     started = time.perf_counter()
-    metrics, error, key = None, None, None
+    metrics, error = None, None
+    key = (job.plant_fmu, job.estimator_fmu, job.step_size)
     try:
-        key = _key(job)
+        _check_unchanged(job.plant_fmu)
+        _check_unchanged(job.estimator_fmu)
         cosim = _LOOPS.get(key)
         if cosim is None:
-            for stale in [k for k in _LOOPS if k[0] == job.plant_fmu or k[2] == job.estimator_fmu]:
-                _forget(stale)  # rebuilt FMUs or another step: free the old instances
             cosim = CoSimulation(Path(job.plant_fmu), Path(job.estimator_fmu), job.plant_start,
                                  job.estimator_start, job.step_size)
             _LOOPS[key] = cosim
+            _RESOURCES.update((Path(c._unzipped) / "resources").resolve() for c in cosim.components.values())
+            foreign = foreign_modules()
+            if foreign:
+                raise RuntimeError("this worker imported the FMUs' packages from outside the FMUs, whose code would "
+                                   f"run instead of the FMUs' own: {', '.join(foreign)}; start workers from a "
+                                   "script that does not import them")
         else:
             cosim.reset(job.plant_start, job.estimator_start)
         result = cosim.run(job.duration)
@@ -85,7 +121,7 @@ def run_job(job: RunJob) -> dict:
             metrics = evaluate(as_table(result), job.windows)
     except Exception as failure:  # noqa: BLE001 - a failed run is recorded, the sweep goes on
         error = f"{type(failure).__name__}: {failure}"
-    if error is not None and key is not None:
+    if error is not None:
         _forget(key)
     return row_of(job.index, job.values, metrics, time.perf_counter() - started, error)
 

@@ -16,7 +16,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from orchestration import cli
+from orchestration import cli, sweep_dask
 from orchestration.master import CoSimulation
 from orchestration.runner import fmu_paths, run_scenario
 from orchestration.scenarios import apply_override, load
@@ -210,6 +210,18 @@ def test_a_reset_after_a_failed_run_runs_clean(fmus):
     assert result.error is None
     assert not any(m.startswith("[Error]") for m in result.messages["plant"]), "the failure's messages are gone"
     assert np.array_equal(result.data, expected.data)
+
+
+def test_a_worker_that_imported_the_fmus_sources_refuses_to_run(fmus):
+    # this test process imported plant_fmu and estimator_fmu from the tree (conftest builds the
+    # FMUs, test_master imports the cores): an FMU loaded here would run that code, not its own
+    import estimator_fmu
+    sweep = make_sweep(fmus, n=1, duration=1.0)
+    row = sweep_dask.run_job(sweep_dask.jobs(sweep, [0])[0])
+    assert row["error"].startswith("RuntimeError: this worker imported the FMUs' packages from outside the FMUs")
+    assert f"estimator_fmu ({estimator_fmu.__file__})" in row["error"]
+    assert "E_settling_1mm_s" not in row, "no metrics for a refused run"
+    assert not sweep_dask._LOOPS, "the refused instances are freed"
 
 
 # --- sweeps on clusters -----------------------------------------------------------------------
