@@ -115,6 +115,17 @@ class FrequencyBlock:
     def predict(self, process: list[float]) -> None:
         self.P = [p + q for p, q in zip(self.P, process)]
 
+    def measure(self, i: int, z: float, r: float) -> None:
+        """A scalar update of frequency i with a measurement z [rad/s] of variance r."""
+        p = self.P[i]
+        k = p / (p + r)
+        self.omega[i] += k * (z - self.omega[i])
+        self.P[i] = (1.0 - k) ** 2 * p + k * k * r
+
+    def reset(self, i: int, omega: float, variance: float) -> None:
+        """Set frequency i afresh (a rate change found by other means than its readout)."""
+        self.omega[i], self.P[i], self.mean[i] = omega, variance, 0.0
+
     def update(self, z: list[float], r: list[float], usable: list[bool] = (True, True), dt: float = 0.01) -> None:
         a = min(1.0, dt / self.time_constant)
         for i in (0, 1):

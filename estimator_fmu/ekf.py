@@ -83,7 +83,9 @@ class FourierEKF:
         self.layout = Layout(respiration, cardiac)
         self.regressor = Regressor(self.layout)
         self.phi = [0.0, 0.0]  # accumulated phases phi_r, phi_c [rad]
-        self.axes = AxisBlocks(*self._initial_axes(position))
+        x0, P0 = self._initial_axes(position)
+        self._prior_variance = np.diagonal(P0, axis1=1, axis2=2).copy()  # (3, n)
+        self.axes = AxisBlocks(x0, P0)
         self._process_unit = self._process_groups(self.layout)
         self._process_dt = -1.0
         self._process: tuple[np.ndarray, list[float], float] | None = None
@@ -221,10 +223,12 @@ class FourierEKF:
     def update_quaternion(self, z: list[float]) -> None:
         self.quaternion.update(z, self.quaternion_variance)
 
-    def update_rates(self, rates_hz: list[float], valid: list[bool] = (True, True), dt: float = 0.01) -> None:
-        """Update with the measured rates; a rate that is invalid or not a positive number is skipped."""
+    def update_rates(self, rates_hz: list[float], valid: list[bool] = (True, True), dt: float = 0.01) -> list[bool]:
+        """Update with the measured rates; a rate that is invalid or not a positive number is
+        skipped. Returns which were used."""
         usable = [ok and math.isfinite(f) and f > 0.0 for ok, f in zip(valid, rates_hz)]
         self.frequencies.update([TWO_PI * rates_hz[0], TWO_PI * rates_hz[1]], self.rate_variances, usable, dt)
+        return usable
 
     # --- derived quantities ---------------------------------------------------------------------
     @property
@@ -240,6 +244,23 @@ class FourierEKF:
         H, x = self.H, self.axes.x
         r = self.layout.respiration_slots
         return np.vecdot(H, x), np.vecdot(H[:, r], x[:, r])
+
+    def harmonic_amplitudes(self, cycle: str) -> np.ndarray:
+        """(3, H) complex amplitudes b - i a (or d - i c) of a cycle's harmonics per axis: the
+        displacement is sum_h Re(A_h e^(i h phi))."""
+        s = self.layout.slices()
+        sines, cosines = (s["a"], s["b"]) if cycle == "respiration" else (s["c"], s["d"])
+        x = self.axes.x
+        return x[:, cosines] - 1j * x[:, sines]
+
+    def relearn(self, cycle: str) -> None:
+        """Give a cycle's coefficients their prior variance again, uncorrelated with the rest,
+        keeping their values: after a rate change found late, the phase must be learned anew."""
+        slots = self.layout.respiration_slots if cycle == "respiration" else self.layout.cardiac_slots
+        P = self.axes.P
+        P[:, slots, :] = 0.0
+        P[:, :, slots] = 0.0
+        self.axes._diagonal[:, slots] = self._prior_variance[:, slots]
 
     def fundamental(self, cycle: str, axis: int) -> tuple[float, float]:
         """(sine, cosine) coefficients of a cycle's first harmonic on one axis."""

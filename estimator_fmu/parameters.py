@@ -91,6 +91,9 @@ class EstimatorParameters:
     window_margin: float = parameter(
         "synchronizer.margin", 0.03, "1", "Margin kept inside each window, as a fraction of its cycle", low=0.0, high=0.25)
 
+    rate_search: bool = parameter(
+        "rate_search", True, "", "While a rate readout is stopped, search that cycle's rate in the tracked motion (estimator_fmu.rate_search)")
+
     phase_axis_respiration: int = parameter("phase_axis.respiration", 1, "", "Axis whose respiration fundamental gives the phase (0 x, 1 y, 2 z)", low=0, high=2)
     phase_axis_cardiac: int = parameter("phase_axis.cardiac", 1, "", "Axis whose cardiac fundamental gives the phase (0 x, 1 y, 2 z)", low=0, high=2)
     respiration_ie_ratio: float = parameter(

@@ -75,6 +75,28 @@ def test_stopped_readouts_hold_their_value_and_the_rates_are_kept(fmu_dir):
     assert outputs_are_finite(result)
 
 
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_a_20_percent_heart_rate_step_with_the_ecg_stopped_is_followed_within_2_percent_in_5_s(fmu_dir, seed):
+    plant = {"seed": seed, "ecg.stop_time": 10.0, "cardiac.step_time": 15.0, "cardiac.step_factor": 1.2}
+    result = closed_loop(fmu_dir, 30.0, plant)
+    assert not result["ecg.valid"][result.time >= 10.0].any()
+    error = result["heart_rate_est"] / result["truth.heart_rate"] - 1.0
+    assert np.abs(error[(result.time > 10.0) & (result.time < 15.0)]).max() <= 0.005  # no change: none found
+    assert np.abs(error[result.time >= 20.0]).max() <= 0.02
+    phase = m.cardiac_phase_error(result["cardiac_phase"], result["truth.cardiac_phase"])
+    assert np.abs(phase[result.time >= 25.0]).mean() <= 0.03  # the phase is locked on again
+    assert outputs_are_finite(result)
+
+
+def test_a_respiration_rate_step_with_the_ventilator_stopped_is_followed(fmu_dir):
+    plant = {"ventilator.stop_time": 10.0, "respiration.step_time": 20.0, "respiration.step_factor": 1.2}
+    result = closed_loop(fmu_dir, 60.0, plant)
+    error = result["resp_rate_est"] / result["truth.resp_rate"] - 1.0
+    assert np.abs(error[result.time >= 40.0]).max() <= 0.02  # four breaths' window, then confirmed
+    phase = m.respiration_phase_error(result["resp_phase"], result["truth.resp_phase"])
+    assert np.abs(phase[result.time >= 45.0]).mean() <= 0.03
+
+
 def test_several_slips_are_each_recovered(fmu_dir):
     result = closed_loop(fmu_dir, 30.0, {"slip.time": 8.0, "slip.count": 3, "slip.interval": 6.0, "slip.distance": 3.0})
     error = m.distance(m.vectors(result, "E."), m.vectors(result, "truth.E."))
