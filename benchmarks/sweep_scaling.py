@@ -1,10 +1,11 @@
 """Sweep throughput on Dask: one worker against two on the same runs, then a full sweep.
 
   scaling  the same K runs of the phantom spec (30 s each) on an embedded LocalCluster of
-           1 worker, then of 2 workers, in rounds (1, 2, 1, 2, ...) so that machine noise
-           hits both alike; each timing runs from submitting the first run to writing
-           the table, on a cluster already started (started and stopped apart, timed
-           apart). The two tables are checked to be identical (wall times aside).
+           1 worker and on one of 2 workers, both started first (their start timed apart),
+           in alternating rounds (1, 2, 1, 2, ...) so that machine noise hits both alike;
+           each timing runs from submitting the first run to writing the table. The
+           speedup is the median of the rounds' ratios. The tables are checked to be
+           identical (wall times aside).
   full     `heartlander sweep --spec phantom` as a user runs it: N runs (default 1000) on
            the default embedded cluster (one worker per CPU), cluster start included.
 
@@ -13,7 +14,10 @@ this 2-core machine; 2 workers at least 1.8 times faster than 1 (median of the r
 ratios). Prints a table, writes JSON (default benchmarks/results/sweep_scaling.json) and
 exits 1, printing FAIL, when a requirement is missed.
 
-    python benchmarks/sweep_scaling.py [--runs 1000] [--scaling-runs 40] [--rounds 2] [--fmus DIR] [--json PATH]
+    python benchmarks/sweep_scaling.py [--runs 1000] [--scaling-runs 20] [--rounds 5] [--fmus DIR] [--out DIR] [--json PATH]
+
+With --out the full sweep's folder is kept (runs/, sweep.parquet): `heartlander robustness
+--out X` with X/phantom as that folder then prints its table without running anything.
 
 Without --fmus the FMUs are built from the current sources into a temporary folder.
 """
@@ -27,6 +31,7 @@ import statistics
 import sys
 import tempfile
 import time
+from contextlib import ExitStack
 from pathlib import Path
 
 from orchestration.runner import fmu_paths
@@ -47,12 +52,15 @@ def timed_sweep(sweep, out: Path, client) -> tuple[float, object]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=FULL_RUNS, help="runs of the full sweep (default 1000)")
-    parser.add_argument("--scaling-runs", type=int, default=40, help="runs of each scaling timing (default 40)")
-    parser.add_argument("--rounds", type=int, default=2, help="scaling rounds (default 2)")
+    parser.add_argument("--scaling-runs", type=int, default=20, help="runs of each scaling timing (default 20)")
+    parser.add_argument("--rounds", type=int, default=5, help="scaling rounds (default 5)")
+    parser.add_argument("--out", type=Path, help="keep the full sweep in this new folder (default: a temporary one)")
     parser.add_argument("--fmus", type=Path, help="folder of built FMUs (default: build into a temporary folder)")
     parser.add_argument("--json", type=Path, default=Path(__file__).parent / "results" / "sweep_scaling.json")
     args = parser.parse_args()
 
+    if args.out is not None and args.out.exists() and any(args.out.iterdir()):
+        raise SystemExit(f"--out {args.out} is not empty: a resumed sweep would not be timed")
     with tempfile.TemporaryDirectory() as scratch:
         scratch = Path(scratch)
         fmu_dir = args.fmus
@@ -70,28 +78,32 @@ def main() -> None:
         spec.n = args.scaling_runs
         sweep = prepare(spec, fmus)
         samples = {1: [], 2: []}
-        startup = {1: [], 2: []}
+        startup = {}
         tables = {}
-        for round_ in range(args.rounds):
+        with ExitStack() as stack:
+            clients = {}
             for workers in (1, 2):
                 started = time.perf_counter()
-                with client_for(workers=workers) as client:
-                    client.wait_for_workers(workers)
-                    startup[workers].append(time.perf_counter() - started)
-                    seconds, tables[workers] = timed_sweep(sweep, scratch / f"scaling-{round_}-{workers}", client)
-                samples[workers].append(seconds)
-                print(f"  round {round_ + 1}: {workers} worker(s), {args.scaling_runs} runs: {seconds:.1f} s",
-                      file=sys.stderr)
+                clients[workers] = stack.enter_context(client_for(workers=workers))
+                clients[workers].wait_for_workers(workers)
+                startup[workers] = time.perf_counter() - started
+            for round_ in range(args.rounds):
+                for workers in (1, 2):
+                    seconds, tables[workers] = timed_sweep(sweep, scratch / f"scaling-{round_}-{workers}", clients[workers])
+                    samples[workers].append(seconds)
+                    print(f"  round {round_ + 1}: {workers} worker(s), {args.scaling_runs} runs: {seconds:.1f} s",
+                          file=sys.stderr)
         same = tables[1].drop_columns(["wall_time_s"]).equals(tables[2].drop_columns(["wall_time_s"]))
         failed_scaling = sum(e is not None for e in tables[2].column("error").to_pylist())
         ratios = [one / two for one, two in zip(samples[1], samples[2])]
         speedup = statistics.median(ratios)
 
         # --- the full sweep, as `heartlander sweep --spec phantom` runs it ---------------------
+        full_dir = args.out or scratch / "full"
         spec.n = args.runs
         sweep = prepare(spec, fmus)
         started = time.perf_counter()
-        full = run_sweep(sweep, scratch / "full", show_progress=False)
+        full = run_sweep(sweep, full_dir, show_progress=False)
         full_s = time.perf_counter() - started
         walls = full.column("wall_time_s").to_pylist()
         failed_full = sum(e is not None for e in full.column("error").to_pylist())
@@ -103,7 +115,7 @@ def main() -> None:
     for workers in (1, 2):
         seconds = statistics.median(samples[workers])
         print(f"{f'{workers} worker(s)':<22}{args.scaling_runs:>6}{seconds:>10.1f}{per_run[workers]:>11.3f}"
-              f"{60 * args.scaling_runs / seconds:>10.0f}{statistics.median(startup[workers]):>11.1f}")
+              f"{60 * args.scaling_runs / seconds:>10.0f}{startup[workers]:>11.1f}")
     print(f"{f'full ({cpus} workers)':<22}{args.runs:>6}{full_s:>10.1f}{full_s / args.runs:>11.3f}"
           f"{60 * args.runs / full_s:>10.0f}{'incl.':>11}")
     print(f"speedup 2 vs 1 worker: {speedup:.2f} (rounds: {', '.join(f'{r:.2f}' for r in ratios)}); "
