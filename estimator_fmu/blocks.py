@@ -72,7 +72,8 @@ class AxisBlocks:
         self.x += K * nu[:, None]
         w = 0.5 * S[:, None] * K - PHt
         M = K[:, :, None] * w[:, None, :]
-        self.P += M + M.transpose(0, 2, 1)  # M + M^T first, so that the sum stays symmetric
+        M += M.transpose(0, 2, 1).copy()  # M + M^T first, so that the sum stays symmetric
+        self.P += M
 
     def inflate_gain(self, slots: slice, relative_variance: float) -> None:
         """Add relative_variance * s s^T over a group of slots of each axis: an uncertain
@@ -164,15 +165,18 @@ class QuaternionBlock:
         self.q = multiply(self.q, exp_map(rotation))
 
     def update(self, z: list[float], r: float) -> None:
-        q = self.q
-        norm = math.sqrt(sum(c * c for c in z))  # a measurement off the unit sphere is renormalized
-        z = [c / norm for c in z]
-        sign = 1.0 if z[0] * q[0] + z[1] * q[1] + z[2] * q[2] + z[3] * q[3] >= 0.0 else -1.0
-        k = self.p / (self.p + r)
-        updated = [qi + k * (sign * zi - qi) for qi, zi in zip(q, z)]
-        norm = math.sqrt(sum(c * c for c in updated))
-        self.q = [c / norm for c in updated]
-        self.p = (1.0 - k) ** 2 * self.p + k * k * r
+        qw, qx, qy, qz = self.q
+        zw, zx, zy, zz = z
+        norm = math.sqrt(zw * zw + zx * zx + zy * zy + zz * zz)  # a measurement off the unit sphere is renormalized
+        zw, zx, zy, zz = zw / norm, zx / norm, zy / norm, zz / norm
+        if zw * qw + zx * qx + zy * qy + zz * qz < 0.0:  # -z: the same rotation, on q's side
+            zw, zx, zy, zz = -zw, -zx, -zy, -zz
+        p = self.p
+        k = p / (p + r)
+        w, x, y, z_ = qw + k * (zw - qw), qx + k * (zx - qx), qy + k * (zy - qy), qz + k * (zz - qz)
+        norm = math.sqrt(w * w + x * x + y * y + z_ * z_)
+        self.q = [w / norm, x / norm, y / norm, z_ / norm]
+        self.p = (1.0 - k) ** 2 * p + k * k * r
 
     def forward_axis(self) -> tuple[float, float, float]:
         """The robot's x axis in the world frame: the first column of R(q) (eq. 5)."""

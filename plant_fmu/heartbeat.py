@@ -17,6 +17,8 @@ theta_c = 0, everywhere on the surface.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 HARMONICS = np.arange(1, 6)
@@ -58,11 +60,22 @@ class Heartbeat:
     def __init__(self, peak_to_peak: float) -> None:
         # Scale so that the y waveform at the reference point has the set peak-to-peak.
         self.coefficients = WEIGHTS * (peak_to_peak / _Y_SPAN)
+        # w cos(2 pi h theta + phi) = (w cos phi) cos(2 pi h theta) - (w sin phi) sin(2 pi h theta)
+        self._cosine_terms = (self.coefficients * np.cos(PHASES)).tolist()
+        self._sine_terms = (self.coefficients * np.sin(PHASES)).tolist()
 
     def gains(self, u: np.ndarray) -> np.ndarray:
         return np.exp(GAIN_MATRIX @ (u - REFERENCE_POINT))
 
-    def displacement(self, theta_c: float, gains: np.ndarray) -> np.ndarray:
-        """C at phase theta_c for a location whose `gains` are given."""
-        waves = np.cos(_TWO_PI_H * theta_c + PHASES)
-        return gains * np.vecdot(self.coefficients, waves)
+    def displacement(self, theta_c: float, gains: list[float]) -> list[float]:
+        """C at phase theta_c for a location whose `gains` (3) are given. Plain floats, with
+        the harmonics' cosines and sines by the angle-addition recurrence: five harmonics on
+        three axes cost less so than as numpy arrays."""
+        c1, s1 = math.cos(2.0 * math.pi * theta_c), math.sin(2.0 * math.pi * theta_c)
+        cosines, sines = [c1], [s1]
+        for _ in range(len(HARMONICS) - 1):
+            c, s = cosines[-1], sines[-1]
+            cosines.append(c * c1 - s * s1)
+            sines.append(s * c1 + c * s1)
+        return [g * (sum(a * c for a, c in zip(A, cosines)) - sum(b * s for b, s in zip(B, sines)))
+                for g, A, B in zip(gains, self._cosine_terms, self._sine_terms)]

@@ -154,12 +154,12 @@ class Plant:
             self._pose_moves = robot.moves
             self._pose = robot.location.tolist()
             self._quaternion = matrix_to_quaternion(frame_matrix(robot.heading, robot.normal)).tolist()
-            self._gains = self.heartbeat.gains(self.surface.normalized(robot.location))
+            self._gains = self.heartbeat.gains(self.surface.normalized(robot.location)).tolist()
             for name, value in zip(_TRUTH_E, self._pose):
                 out[name] = value
             for name, value in zip(_TRUTH_Q, self._quaternion):
                 out[name] = value
-        cardiac = self.heartbeat.displacement(theta_c, self._gains).tolist()
+        cardiac = self.heartbeat.displacement(theta_c, self._gains)
         E = self._pose
         if self._moving_heart:
             position, respiration, cardiac, quaternion = self._moved_heart(theta_r, E, cardiac)

@@ -121,9 +121,12 @@ class Robot:
         return segment
 
     def _move(self, t: float, segment: float) -> None:
+        extending = self.phase == GaitPhase.EXTEND
+        if not extending and not (self.slip_times and self._slip_at(t)):
+            return  # the front foot holds: nothing moves (the common case, kept cheap)
         forward = 0.0
         yaw = 0.0
-        if self.phase == GaitPhase.EXTEND:
+        if extending:
             v_left, v_right = self.wire_velocities()
             forward = 0.5 * (v_left + v_right) * segment
             yaw = (v_right - v_left) / self.wire_spacing * segment
