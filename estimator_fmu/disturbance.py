@@ -23,8 +23,11 @@ class DisturbanceDetector:
         """Feed one innovation; returns the variance to add to E when a disturbance is detected."""
         a = min(1.0, dt / self.time_constant)
         scale = (2.0 - a) / a
-        self.mean = [(1.0 - a) * m + a * n for m, n in zip(self.mean, nu)]
-        self.statistic = sum(m * m / s for m, s in zip(self.mean, S)) * scale
+        b = 1.0 - a
+        m0, m1, m2 = self.mean
+        m0, m1, m2 = b * m0 + a * nu[0], b * m1 + a * nu[1], b * m2 + a * nu[2]
+        self.mean = [m0, m1, m2]
+        self.statistic = (m0 * m0 / S[0] + m1 * m1 / S[1] + m2 * m2 / S[2]) * scale
         if self.statistic <= self.threshold:
             return None
         inflation = np.array([self.inflation * m * m for m in self.mean])

@@ -102,7 +102,7 @@ class Estimator:
         read = self.ekf.update_rates(
             rates, [bool(inputs.get("ventilator.valid", True)), bool(inputs.get("ecg.valid", True))], dt)
         front_free = not inputs["suction.front"]
-        if position_ok and self.converged:
+        if position_ok and self.converged and not (read[0] and read[1] and self._searches_idle()):
             self._search_rates(position, read, dt, counts=not front_free)
         wire_speed = 0.5 * (inputs["drive.vL"] + inputs["drive.vR"])
         self.ekf.predict(dt, wire_speed, front_free)
@@ -132,7 +132,8 @@ class Estimator:
             self._check_convergence()
             return Status.TRACKING if self.converged else Status.CONVERGING
         nu_list, S_list = nu.tolist(), S.tolist()
-        distance = sum(n * n / s for n, s in zip(nu_list, S_list))
+        (n0, n1, n2), (s0, s1, s2) = nu_list, S_list
+        distance = n0 * n0 / s0 + n1 * n1 / s1 + n2 * n2 / s2
         if distance > self.params.gate_position:
             self.rejected_for += dt
             # A rejected position still counts toward unmodelled motion, clipped to the gate: a
@@ -156,7 +157,7 @@ class Estimator:
         the tracked position less E and the other cycle as predicted for now. E is the
         filter's when the search starts, moved on by the drive wires alone: once a cycle's
         phase is lost, the filter's own E takes up some of that cycle's motion."""
-        if not any(s is not None and s.running for s in self.searches):
+        if self._searches_idle():
             self._reckoned_E = self.ekf.E.copy()
         out, E = self.outputs, self._reckoned_E
         for cycle, search in enumerate(self.searches):
@@ -198,6 +199,10 @@ class Estimator:
                     self._templates[cycle] = self.ekf.harmonic_amplitudes(CYCLES[cycle])
                     self._reckoned_E = self.ekf.E.copy()
             self._suspected[cycle] = False
+
+    def _searches_idle(self) -> bool:
+        resp, cardiac = self.searches
+        return not ((resp is not None and resp.running) or (cardiac is not None and cardiac.running))
 
     def _absorb(self, inflation: np.ndarray) -> None:
         """Widen E's variance (and q's: moving over the curved surface turns the robot)."""

@@ -68,14 +68,13 @@ class Heartbeat:
         return np.exp(GAIN_MATRIX @ (u - REFERENCE_POINT))
 
     def displacement(self, theta_c: float, gains: list[float]) -> list[float]:
-        """C at phase theta_c for a location whose `gains` (3) are given. Plain floats, with
-        the harmonics' cosines and sines by the angle-addition recurrence: five harmonics on
-        three axes cost less so than as numpy arrays."""
+        """C at phase theta_c for a location whose `gains` (3) are given. Plain floats, the
+        five harmonics' cosines and sines by angle addition, written out: at this size that
+        costs half of the same sum over numpy arrays."""
         c1, s1 = math.cos(2.0 * math.pi * theta_c), math.sin(2.0 * math.pi * theta_c)
-        cosines, sines = [c1], [s1]
-        for _ in range(len(HARMONICS) - 1):
-            c, s = cosines[-1], sines[-1]
-            cosines.append(c * c1 - s * s1)
-            sines.append(s * c1 + c * s1)
-        return [g * (sum(a * c for a, c in zip(A, cosines)) - sum(b * s for b, s in zip(B, sines)))
-                for g, A, B in zip(gains, self._cosine_terms, self._sine_terms)]
+        c2, s2 = c1 * c1 - s1 * s1, 2.0 * s1 * c1
+        c3, s3 = c2 * c1 - s2 * s1, s2 * c1 + c2 * s1
+        c4, s4 = c3 * c1 - s3 * s1, s3 * c1 + c3 * s1
+        c5, s5 = c4 * c1 - s4 * s1, s4 * c1 + c4 * s1
+        return [g * (a1 * c1 + a2 * c2 + a3 * c3 + a4 * c4 + a5 * c5 - b1 * s1 - b2 * s2 - b3 * s3 - b4 * s4 - b5 * s5)
+                for g, (a1, a2, a3, a4, a5), (b1, b2, b3, b4, b5) in zip(gains, self._cosine_terms, self._sine_terms)]

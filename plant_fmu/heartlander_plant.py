@@ -26,6 +26,10 @@ OUTPUTS.update({
     "suction.front": ("Boolean", "", "Front foot attached by suction"),
     "suction.back": ("Boolean", "", "Back foot attached by suction"),
     "step_request": ("Boolean", "", "The operator's step request, pending until the robot accepts a step command"),
+    # the estimator's inputs, in its order: a host can pass them on in one batch
+    "tracker.valid": ("Boolean", "", "The tracker sample is new; false in a dropout, when the outputs hold the last sample"),
+    "ventilator.valid": ("Boolean", "", "The ventilator's readout is live; false once it stopped (resp_rate then holds)"),
+    "ecg.valid": ("Boolean", "", "The ECG's readout is live; false once it stopped (heart_rate then holds)"),
 })
 for _a, _label in _AXIS.items():
     OUTPUTS[f"truth.E.{_a}"] = ("Real", "mm", f"True front-foot location on the stationary heart, {_label}")
@@ -48,9 +52,6 @@ OUTPUTS.update({
     "truth.gait_phase": ("Integer", "", "Gait phase: 0 idle, 1 release front, 2 extend, 3 attach front, 4 release back, 5 retract, 6 attach back"),
 })
 OUTPUTS.update({
-    "tracker.valid": ("Boolean", "", "The tracker sample is new; false in a dropout, when the outputs hold the last sample"),
-    "ventilator.valid": ("Boolean", "", "The ventilator's readout is live; false once it stopped (resp_rate then holds)"),
-    "ecg.valid": ("Boolean", "", "The ECG's readout is live; false once it stopped (heart_rate then holds)"),
     "truth.dropout": ("Boolean", "", "A tracker dropout is under way"),
     "truth.outlier": ("Boolean", "", "The tracker position is an injected outlier"),
     "truth.q_glitch": ("Boolean", "", "The tracker quaternion is an injected glitch (sign-flipped or non-unit)"),

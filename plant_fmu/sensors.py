@@ -56,11 +56,11 @@ def perturb(q: list[float], rotation: list[float]) -> list[float]:
         scale = math.sin(0.5 * angle) / angle
         dw, dx, dy, dz = math.cos(0.5 * angle), rx * scale, ry * scale, rz * scale
     w, x, y, z = q
-    out = [w * dw - x * dx - y * dy - z * dz, w * dx + x * dw + y * dz - z * dy,
-           w * dy - x * dz + y * dw + z * dx, w * dz + x * dy - y * dx + z * dw]
-    norm = math.sqrt(sum(c * c for c in out))
-    sign = 1.0 / norm if out[0] >= 0.0 else -1.0 / norm
-    return [c * sign for c in out]
+    ow, ox = w * dw - x * dx - y * dy - z * dz, w * dx + x * dw + y * dz - z * dy
+    oy, oz = w * dy - x * dz + y * dw + z * dx, w * dz + x * dy - y * dx + z * dw
+    norm = math.sqrt(ow * ow + ox * ox + oy * oy + oz * oz)
+    sign = 1.0 / norm if ow >= 0.0 else -1.0 / norm
+    return [ow * sign, ox * sign, oy * sign, oz * sign]
 
 
 class RateReadout:
