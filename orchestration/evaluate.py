@@ -61,17 +61,17 @@ def evaluate(table, windows: dict[str, float] | None = None) -> dict[str, object
         "cardiac_phase_error": _mean_abs(m.cardiac_phase_error(table["cardiac_phase"], table["truth.cardiac_phase"])[late]),
         "steps": int(np.asarray(table["truth.step_count"])[-1]) if len(t) else 0,
     }
-    lags = m.step_lags(t, E, E_true, gait)
+    slipping = np.asarray(table["truth.slipping"]) > 0.5
+    lags = m.step_lags(t, E, E_true, gait, excluded=slipping)
     if lags:
         base = baseline.apply(tracker, 1.0 / dt)
-        baseline_lags = m.step_lags(t, base, E_true, gait, after=5.0)
+        baseline_lags = m.step_lags(t, base, E_true, gait, after=5.0, excluded=slipping)
         out.update(ekf_step_lags_s=lags, ekf_max_step_lag_s=max(abs(v) for v in lags),
                    baseline_step_lags_s=baseline_lags, baseline_min_step_lag_s=min(baseline_lags),
                    lag_ratio=min(baseline_lags) / max(max(abs(v) for v in lags), dt))
     if stepping.any():
         angle = m.quaternion_angle(m.vectors(table, "q.", "wxyz"), m.vectors(table, "truth.q", "wxyz"))
         out["quaternion_max_error_stepping_deg"] = float(angle[stepping].max())
-    slipping = np.asarray(table["truth.slipping"]) > 0.5
     if slipping.any():
         out["slip_recovery_s"] = m.recovery_time(t, error, slipping, 1.0)
     onsets = m.onsets(gait)

@@ -71,17 +71,21 @@ def half_crossing(t: np.ndarray, progress: np.ndarray, half: float) -> float:
 
 
 def step_lags(t: np.ndarray, estimate: np.ndarray, truth: np.ndarray, gait_phase: np.ndarray,
-              after: float = 1.0) -> list[float]:
+              after: float = 1.0, excluded: np.ndarray | None = None) -> list[float]:
     """Per step: the time at which the estimate reaches half of the step, minus the truth's.
 
     A step is a run of the extension phase; its displacement is the truth's from just
     before to just after the run, and progress is measured along it. Signals are read
     up to `after` seconds past the extension, so that a lagging estimate is still seen.
+    A step whose window holds an `excluded` sample (a slip: it moves the truth too, and
+    its recovery is measured on its own) has no lag of its own and is left out.
     """
     lags = []
     dt = float(np.median(np.diff(t)))
     for start, stop in runs(np.asarray(gait_phase) == EXTEND):
         if start == 0 or stop >= len(t):
+            continue
+        if excluded is not None and np.any(excluded[start - 1:min(len(t), stop + int(after / dt))]):
             continue
         begin, end = truth[start - 1], truth[stop]
         length = float(np.linalg.norm(end - begin))

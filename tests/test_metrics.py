@@ -25,6 +25,18 @@ def test_a_pure_delay_gives_its_lag(delay):
     assert m.step_lags(t, estimate, truth, gait) == pytest.approx([delay, delay], abs=1e-9)
 
 
+def test_a_step_with_a_slip_in_its_window_has_no_lag_of_its_own():
+    t = np.arange(0.0, 10.0, 0.01)
+    gait = np.where((t >= 2.0) & (t < 2.5), m.EXTEND, 0) + np.where((t >= 6.0) & (t < 6.5), m.EXTEND, 0)
+    truth = np.zeros((len(t), 3))
+    truth[:, 0] = ramp_step(t, 2.0, 0.5, 8.0) + ramp_step(t, 6.0, 0.5, 8.0) - ramp_step(t, 6.6, 0.25, 3.0)
+    estimate = np.zeros_like(truth)
+    estimate[:, 0] = np.interp(t - 0.05, t, truth[:, 0])
+    slipping = (t >= 6.6) & (t < 6.85)  # within a second of the second step's extension
+    assert m.step_lags(t, estimate, truth, gait, excluded=slipping) == pytest.approx([0.05], abs=1e-9)
+    assert len(m.step_lags(t, estimate, truth, gait)) == 2
+
+
 def test_a_known_phase_sequence_gives_its_window_share():
     phases = np.array([-0.9, -0.75, -0.5, 0.0, 0.3, 0.9, -0.2, -0.8])
     assert m.window_share(phases, -0.75, 0.0) == pytest.approx(4 / 8)
