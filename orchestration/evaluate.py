@@ -69,6 +69,10 @@ def evaluate(table, windows: dict[str, float] | None = None) -> dict[str, object
         out.update(ekf_step_lags_s=lags, ekf_max_step_lag_s=max(abs(v) for v in lags),
                    baseline_step_lags_s=baseline_lags, baseline_min_step_lag_s=min(baseline_lags),
                    lag_ratio=min(baseline_lags) / max(max(abs(v) for v in lags), dt))
+    # q while stepping, apart from a slip and the second after it: a slip across the curved
+    # surface turns the robot by itself (degrees in a quarter second), which the filter learns
+    # from the tracker's quaternion, not from the wires
+    stepping = stepping & ~m.widened(slipping, int(round(1.0 / dt)) if dt > 0 else 0)
     if stepping.any():
         angle = m.quaternion_angle(m.vectors(table, "q.", "wxyz"), m.vectors(table, "truth.q", "wxyz"))
         out["quaternion_max_error_stepping_deg"] = float(angle[stepping].max())

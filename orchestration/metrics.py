@@ -59,6 +59,15 @@ def runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]))
 
 
+def widened(mask: np.ndarray, after: int) -> np.ndarray:
+    """The mask with each run of True extended by `after` samples."""
+    mask = np.asarray(mask, dtype=bool)
+    out = mask.copy()
+    for _, stop in runs(mask):
+        out[stop:stop + after] = True
+    return out
+
+
 def half_crossing(t: np.ndarray, progress: np.ndarray, half: float) -> float:
     """Interpolated time at which a progress signal first reaches `half` (nan if never)."""
     reached = np.nonzero(progress >= half)[0]

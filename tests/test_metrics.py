@@ -37,6 +37,12 @@ def test_a_step_with_a_slip_in_its_window_has_no_lag_of_its_own():
     assert len(m.step_lags(t, estimate, truth, gait)) == 2
 
 
+def test_widened_extends_each_run():
+    mask = np.array([0, 1, 1, 0, 0, 0, 1, 0, 0], dtype=bool)
+    np.testing.assert_array_equal(m.widened(mask, 2), [0, 1, 1, 1, 1, 0, 1, 1, 1])
+    np.testing.assert_array_equal(m.widened(mask, 0), mask)
+
+
 def test_a_known_phase_sequence_gives_its_window_share():
     phases = np.array([-0.9, -0.75, -0.5, 0.0, 0.3, 0.9, -0.2, -0.8])
     assert m.window_share(phases, -0.75, 0.0) == pytest.approx(4 / 8)
