@@ -69,15 +69,7 @@ def locate(name_or_path: str) -> Path:
 def load(name_or_path: str, fmus: dict[str, Path] | None = None) -> Scenario:
     """Read and check a scenario; with the FMUs' paths, its start values are checked too."""
     path = locate(name_or_path)
-    try:
-        document = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as error:
-        raise ScenarioError(f"{path.name}: not valid TOML: {error}") from None
-    for key, value in document.items():
-        if key not in TOP_LEVEL:
-            raise ScenarioError(f"{path.name}: unknown key '{key}' (known: {', '.join(TOP_LEVEL)})")
-        if not _is_a(value, TOP_LEVEL[key]):
-            raise ScenarioError(f"{path.name}: '{key}' must be a {TOP_LEVEL[key].__name__}, got {value!r}")
+    document = read_document(path, TOP_LEVEL)
     scenario = Scenario(name=path.stem, **document)
     for key in ("duration", "step_size"):
         value = float(getattr(scenario, key))
@@ -117,6 +109,22 @@ def apply_override(scenario: Scenario, assignment: str) -> None:
     except tomllib.TOMLDecodeError:
         raise ScenarioError(f"--set {assignment}: '{text}' is not a number or true/false") from None
     getattr(scenario, component)[name] = value
+
+
+def read_document(path: Path, known: dict[str, type], error: type[ScenarioError] = ScenarioError) -> dict:
+    """A TOML file's top-level table, every key among `known` and of its type (a float
+    takes an int; a bool is no number); each error names the file and the key."""
+    try:
+        document = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as problem:
+        raise error(f"{path.name}: not valid TOML: {problem}") from None
+    for key, value in document.items():
+        if key not in known:
+            raise error(f"{path.name}: unknown key '{key}' (known: {', '.join(known)})")
+        if not _is_a(value, known[key]):
+            name = known[key].__name__
+            raise error(f"{path.name}: '{key}' must be {'an' if name[0] in 'aeiou' else 'a'} {name}, got {value!r}")
+    return document
 
 
 def _is_a(value: object, kind: type) -> bool:

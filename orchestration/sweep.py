@@ -35,11 +35,11 @@ import numpy as np
 from fmpy import read_model_description
 
 from .evaluate import DEFAULT_WINDOWS
-from .scenarios import COMPONENTS, Scenario, ScenarioError, load
+from .scenarios import COMPONENTS, Scenario, ScenarioError, load, read_document
 
 SHIPPED_SPECS = Path(__file__).parent / "sweeps"
 SEED_RANGE = (0, 2**31 - 1)  # the plant's seed is an FMI Integer (int32)
-SPEC_KEYS = {"description": str, "scenario": str, "n": int, "seed": int, "duration": (int, float), "vary": dict}
+SPEC_KEYS = {"description": str, "scenario": str, "n": int, "seed": int, "duration": float, "vary": dict}
 
 # The run table's metric columns, in order, with their Arrow types ("list" = list of float64);
 # a metric that evaluate() adds later is appended after these, typed from its values.
@@ -191,15 +191,7 @@ def load_spec(name_or_path: str) -> SweepSpec:
             raise SweepError(f"unknown sweep spec '{name_or_path}' (shipped: {', '.join(shipped_specs())})")
     if not path.exists():
         raise SweepError(f"sweep spec not found: {path}")
-    try:
-        document = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as error:
-        raise SweepError(f"{path.name}: not valid TOML: {error}") from None
-    for key, value in document.items():
-        if key not in SPEC_KEYS:
-            raise SweepError(f"{path.name}: unknown key '{key}' (known: {', '.join(SPEC_KEYS)})")
-        if not isinstance(value, SPEC_KEYS[key]) or isinstance(value, bool):
-            raise SweepError(f"{path.name}: '{key}' has the wrong type: {value!r}")
+    document = read_document(path, SPEC_KEYS, SweepError)
     if "scenario" not in document:
         raise SweepError(f"{path.name}: 'scenario' is missing")
     scenario = document["scenario"]

@@ -161,6 +161,9 @@ def test_a_bad_spec_file_is_one_clear_error(tmp_path):
     path.write_text('scenario = "crawl"\nruns = 3\n')
     with pytest.raises(SweepError, match="bad.toml: unknown key 'runs'"):
         load_spec(str(path))
+    path.write_text('scenario = "crawl"\nn = "three"\n')
+    with pytest.raises(SweepError, match="bad.toml: 'n' must be an int, got 'three'"):
+        load_spec(str(path))
     path.write_text('scenario = "crawl"\n[vary]\n"plant.cardiac.frequency" = "uniform(2, 1)"\n')
     with pytest.raises(SweepError, match="needs a < b"):
         load_spec(str(path))
