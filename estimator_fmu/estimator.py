@@ -11,7 +11,7 @@ from .disturbance import DisturbanceDetector
 from .ekf import TWO_PI, FourierEKF
 from .parameters import EstimatorParameters
 from .phase import cycle_fraction, fundamental_peak, respiration_phase
-from .rate_search import RateSearch
+from .stopped_readouts import StoppedReadouts
 from .synchronizer import Synchronizer, cardiac_arc, respiration_arc
 
 INPUT_NAMES = (
@@ -30,14 +30,6 @@ _VECTOR_OUTPUTS = OUTPUT_NAMES[:19]
 
 # E is taken as converged once its largest standard deviation falls below this [mm].
 CONVERGED_STD = 0.5
-# A searched rate this far from the estimate is a suspected rate change, confirmed when a
-# window of samples from about the change on finds it again; nearer, it refines the
-# estimate as a readout of its standard deviation would.
-RATE_CHANGE = 0.05
-LOCKED = 0.1  # rad: a phase found this near the filter's means the filter is locked on
-PHASE_GAIN = 0.5  # share of the phase found that a search within RATE_CHANGE applies
-CHANGE_SEEN = 0.25  # the newest part of a window that shows a change when it is first suspected
-CYCLES = ("respiration", "cardiac")
 
 
 class Status(IntEnum):
@@ -75,12 +67,7 @@ class Estimator:
         self.detector = DisturbanceDetector(params.disturbance_time_constant, params.disturbance_threshold,
                                             params.disturbance_inflation)
         self._resp_offset = fundamental_peak(params.respiration_ie_ratio)
-        searching = params.rate_search and params.noise_preset == 0
-        self.searches = [RateSearch(max(counts), dt=0.0) if searching and any(counts) else None
-                         for counts in params.harmonics()]
-        self._suspected = [False, False]  # a rate change awaits confirmation
-        self._templates: list[np.ndarray | None] = [None, None]  # the waveform each search looks for
-        self._reckoned_E: np.ndarray | None = None  # E as the searches see it
+        self.stopped_readouts = StoppedReadouts(params.harmonics(), params.rate_search and params.noise_preset == 0)
         self.converged = False
         self.held_E = self.ekf.E.copy()  # the E reported while converging
         self.rejected_for = 0.0  # time since the last accepted position [s]
@@ -102,15 +89,14 @@ class Estimator:
         read = self.ekf.update_rates(
             rates, [bool(inputs.get("ventilator.valid", True)), bool(inputs.get("ecg.valid", True))], dt)
         front_free = not inputs["suction.front"]
-        if position_ok and self.converged and not (read[0] and read[1] and self._searches_idle()):
-            self._search_rates(position, read, dt, counts=not front_free)
+        if position_ok and self.converged and not (read[0] and read[1] and self.stopped_readouts.idle):
+            self.stopped_readouts.step(self.ekf, self.outputs, position, read, dt, counts=not front_free)
         wire_speed = 0.5 * (inputs["drive.vL"] + inputs["drive.vR"])
         self.ekf.predict(dt, wire_speed, front_free)
         if front_free:
             if not self.converged:
                 self.held_E += dt * self.ekf.Edot
-            if self._reckoned_E is not None:
-                self._reckoned_E += dt * self.ekf.Edot
+            self.stopped_readouts.moved(dt * self.ekf.Edot)
             status = max(status, Status.STEPPING)
         fractions = self._fractions()
         omega = self.ekf.frequencies.omega
@@ -151,58 +137,6 @@ class Estimator:
             self._absorb(inflation)
             return Status.DISTURBANCE
         return Status.TRACKING if self.converged else Status.CONVERGING
-
-    def _search_rates(self, position: np.ndarray, read: list[bool], dt: float, counts: bool) -> None:
-        """Stand in for a stopped rate readout: search the cycle's rate in its own motion,
-        the tracked position less E and the other cycle as predicted for now. E is the
-        filter's when the search starts, moved on by the drive wires alone: once a cycle's
-        phase is lost, the filter's own E takes up some of that cycle's motion."""
-        if self._searches_idle():
-            self._reckoned_E = self.ekf.E.copy()
-        out, E = self.outputs, self._reckoned_E
-        for cycle, search in enumerate(self.searches):
-            if search is None:
-                continue
-            if read[cycle]:
-                if search.running:
-                    search.stop()
-                continue
-            frequencies = self.ekf.frequencies
-            frequency = frequencies.omega[cycle] / TWO_PI
-            if not search.running:
-                search.dt = dt
-                search.start(frequency)
-                self._suspected[cycle] = False
-                self._templates[cycle] = self.ekf.harmonic_amplitudes(CYCLES[cycle])
-            other = "C." if cycle == 0 else "R."
-            search.add([position[j] - E[j] - out[other + a] for j, a in enumerate("xyz")], counts)
-            if not search.due():
-                continue
-            found, relative_std, phase = search.estimate(self._templates[cycle])
-            changed = abs(found / frequency - 1.0) > RATE_CHANGE
-            variance = (TWO_PI * relative_std * found) ** 2
-            if changed and self._suspected[cycle]:
-                # confirmed on samples from after the suspicion alone
-                frequencies.reset(cycle, TWO_PI * found, 4.0 * variance)  # the window may straddle the change
-                self.ekf.phi[cycle] = phase  # the waveform where the samples put it
-            elif changed:
-                self._suspected[cycle] = True
-                # look again on samples from about the change on, over periods of the rate found;
-                # around the rate held, so that wrong finds cannot walk the grid to half the rate
-                search.start(frequency, keep=CHANGE_SEEN, window_rate=found)
-                continue
-            else:
-                frequencies.measure(cycle, TWO_PI * found, variance)
-                lag = (phase - self.ekf.phi[cycle] + math.pi) % TWO_PI - math.pi
-                self.ekf.phi[cycle] = (self.ekf.phi[cycle] + PHASE_GAIN * lag) % TWO_PI
-                if abs(lag) < LOCKED:  # in lock: the filter's waveform and E are the ones to go by
-                    self._templates[cycle] = self.ekf.harmonic_amplitudes(CYCLES[cycle])
-                    self._reckoned_E = self.ekf.E.copy()
-            self._suspected[cycle] = False
-
-    def _searches_idle(self) -> bool:
-        resp, cardiac = self.searches
-        return not ((resp is not None and resp.running) or (cardiac is not None and cardiac.running))
 
     def _absorb(self, inflation: np.ndarray) -> None:
         """Widen E's variance (and q's: moving over the curved surface turns the robot)."""
