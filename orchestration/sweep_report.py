@@ -3,7 +3,9 @@ markdown table (for the README) and as a self-contained HTML page with the metri
 distributions (figures embedded as data URIs, PNGs also in DIR/figures/).
 
 Statistics are over the runs without an error; a list metric (the per-step lags) is
-pooled over all steps of all runs. A time never reached (the estimate never settled) is
+pooled over all steps of all runs. Where more is better (the window shares), the 95th
+percentile says little (it is 100 % for nearly any sweep), so the 5th percentile, the
+tail that matters, is given beside it. A time never reached (the estimate never settled) is
 inf in the run table and counts as such: if more than 5 % of runs never settle, the 95th
 percentile is inf.
 """
@@ -74,14 +76,27 @@ def percentile(values: np.ndarray, q: float) -> float:
     return float(np.percentile(ordered, q))  # its neighbours are finite
 
 
+# metrics whose low tail is the bad one
+MORE_IS_BETTER = {"resp_window_share", "cardiac_window_share"}
+
+
 def statistics(table) -> list[dict]:
-    """Per metric: its label, how many values, the median and the 95th percentile (scaled)."""
+    """Per metric: its label, how many values, the median and the 95th percentile (scaled),
+    and for MORE_IS_BETTER metrics the 5th percentile too."""
     rows = []
     for label, column, scale in STATISTICS:
         values = column_values(table, column)
-        rows.append({"label": label, "column": column, "count": int(len(values)),
-                     "median": percentile(values, 50.0) * scale, "p95": percentile(values, 95.0) * scale})
+        row = {"label": label, "column": column, "count": int(len(values)),
+               "median": percentile(values, 50.0) * scale, "p95": percentile(values, 95.0) * scale}
+        if column in MORE_IS_BETTER:
+            row["p05"] = percentile(values, 5.0) * scale
+        rows.append(row)
     return rows
+
+
+def _tail(row: dict) -> str:
+    """The 95th percentile cell, with the 5th percentile where more is better."""
+    return _cell(row["p95"]) + (f" (5th pct {_cell(row['p05'])})" if "p05" in row else "")
 
 
 def failed(table) -> int:
@@ -100,7 +115,7 @@ def markdown_table(tables: dict[str, object]) -> str:
         cells = [label]
         for name in names:
             row = stats[name][i]
-            cells += [_cell(row["median"]), _cell(row["p95"])]
+            cells += [_cell(row["median"]), _tail(row)]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -159,7 +174,7 @@ def write_sweep_report(out_dir: Path, table, title: str = "sweep", description: 
     out_dir = Path(out_dir)
     stats = statistics(table)
     rows = "".join(f"<tr><td>{html.escape(r['label'])}</td><td class=\"number\">{r['count']}</td>"
-                   f"<td class=\"number\">{_cell(r['median'])}</td><td class=\"number\">{_cell(r['p95'])}</td></tr>\n"
+                   f"<td class=\"number\">{_cell(r['median'])}</td><td class=\"number\">{_tail(r)}</td></tr>\n"
                    for r in stats)
     parts = [f"<h1>Sweep {html.escape(title)}</h1>",
              f"<p class=\"muted\">{html.escape(str(out_dir))} &middot; {datetime.now():%Y-%m-%d %H:%M} &middot; "

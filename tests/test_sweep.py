@@ -381,7 +381,11 @@ def test_the_report_and_the_markdown_table_give_median_and_95th_percentile(local
     assert rows["cardiac_phase_error"]["median"] == pytest.approx(100 * np.median(table.column("cardiac_phase_error").to_pylist()))
     lags = [abs(v) for run in table.column("ekf_step_lags_s").to_pylist() for v in run]
     assert rows["ekf_step_lags_s"]["count"] == len(lags) and rows["ekf_step_lags_s"]["p95"] == np.percentile(lags, 95)
+    shares = 100 * np.array(table.column("cardiac_window_share").to_pylist())
+    assert rows["cardiac_window_share"]["p05"] == pytest.approx(np.percentile(shares, 5))
+    assert "p05" not in rows["E_settling_1mm_s"]
     markdown = markdown_table({"crawl": table}).splitlines()
+    assert any(line.startswith("| cardiac window share") and "(5th pct " in line for line in markdown)
     assert markdown[0] == "| metric | crawl median | crawl 95th pct |"
     assert markdown[2] == f"| runs | {N} (0 failed) |  |"
     assert len(markdown) == 3 + len(STATISTICS)
