@@ -86,15 +86,14 @@ def step_lags(t: np.ndarray, estimate: np.ndarray, truth: np.ndarray, gait_phase
     A step is a run of the extension phase; its displacement is the truth's from just
     before to just after the run, and progress is measured along it. Signals are read
     up to `after` seconds past the extension, so that a lagging estimate is still seen.
-    A step whose window holds an `excluded` sample (a slip: it moves the truth too, and
-    its recovery is measured on its own) has no lag of its own and is left out.
+    A step with an `excluded` sample (a slip: it moves the truth too, and its recovery is
+    measured on its own) during its extension, or before both have reached half of it,
+    has no lag of its own and is left out.
     """
     lags = []
     dt = float(np.median(np.diff(t)))
     for start, stop in runs(np.asarray(gait_phase) == EXTEND):
         if start == 0 or stop >= len(t):
-            continue
-        if excluded is not None and np.any(excluded[start - 1:min(len(t), stop + int(after / dt))]):
             continue
         begin, end = truth[start - 1], truth[stop]
         length = float(np.linalg.norm(end - begin))
@@ -104,8 +103,13 @@ def step_lags(t: np.ndarray, estimate: np.ndarray, truth: np.ndarray, gait_phase
         window = slice(start - 1, min(len(t), stop + int(after / dt)))
         along_truth = (truth[window] - begin) @ direction
         along_estimate = (estimate[window] - estimate[start - 1]) @ direction
-        lags.append(half_crossing(t[window], along_estimate, length / 2)
-                    - half_crossing(t[window], along_truth, length / 2))
+        crossed_estimate = half_crossing(t[window], along_estimate, length / 2)
+        crossed_truth = half_crossing(t[window], along_truth, length / 2)
+        if excluded is not None:  # a slip during the step, or before both reached half of it
+            last = max(crossed_estimate, crossed_truth, t[stop]) if np.isfinite(crossed_estimate) else t[window][-1]
+            if np.any(excluded[window][t[window] <= last]):
+                continue
+        lags.append(crossed_estimate - crossed_truth)
     return lags
 
 

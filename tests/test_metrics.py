@@ -29,12 +29,14 @@ def test_a_step_with_a_slip_in_its_window_has_no_lag_of_its_own():
     t = np.arange(0.0, 10.0, 0.01)
     gait = np.where((t >= 2.0) & (t < 2.5), m.EXTEND, 0) + np.where((t >= 6.0) & (t < 6.5), m.EXTEND, 0)
     truth = np.zeros((len(t), 3))
-    truth[:, 0] = ramp_step(t, 2.0, 0.5, 8.0) + ramp_step(t, 6.0, 0.5, 8.0) - ramp_step(t, 6.6, 0.25, 3.0)
+    truth[:, 0] = ramp_step(t, 2.0, 0.5, 8.0) + ramp_step(t, 6.0, 0.5, 8.0)
     estimate = np.zeros_like(truth)
     estimate[:, 0] = np.interp(t - 0.05, t, truth[:, 0])
-    slipping = (t >= 6.6) & (t < 6.85)  # within a second of the second step's extension
+    slipping = (t >= 6.2) & (t < 6.45)  # during the second step, before it is half done
     assert m.step_lags(t, estimate, truth, gait, excluded=slipping) == pytest.approx([0.05], abs=1e-9)
     assert len(m.step_lags(t, estimate, truth, gait)) == 2
+    later = (t >= 6.6) & (t < 6.85)  # after both have passed half of it: the lag stands
+    assert m.step_lags(t, estimate, truth, gait, excluded=later) == pytest.approx([0.05, 0.05], abs=1e-9)
 
 
 def test_widened_extends_each_run():
