@@ -72,8 +72,7 @@ class AxisBlocks:
         self.x += K * nu[:, None]
         w = 0.5 * S[:, None] * K - PHt
         M = K[:, :, None] * w[:, None, :]
-        M += M.transpose(0, 2, 1).copy()  # M + M^T first, so that the sum stays symmetric
-        self.P += M
+        self.P += M + M.transpose(0, 2, 1)  # M + M^T first, so that the sum stays symmetric
 
     def inflate_gain(self, slots: slice, relative_variance: float) -> None:
         """Add relative_variance * s s^T over a group of slots of each axis: an uncertain
@@ -117,7 +116,7 @@ class FrequencyBlock:
         self.P = [p + q for p, q in zip(self.P, process)]
 
     def measure(self, i: int, z: float, r: float) -> None:
-        """A scalar update of frequency i with a measurement z [rad/s] of variance r."""
+        """A scalar update of frequency i with a measurement z [rad/s] of variance r (Joseph form)."""
         p = self.P[i]
         k = p / (p + r)
         self.omega[i] += k * (z - self.omega[i])
@@ -137,10 +136,7 @@ class FrequencyBlock:
             if self.mean[i] ** 2 * (2.0 - a) / (a * (self.P[i] + r[i])) > self.threshold:
                 self.P[i] += self.mean[i] ** 2  # the rate changed
                 self.mean[i] = 0.0
-            p = self.P[i]
-            k = p / (p + r[i])
-            self.omega[i] += k * nu
-            self.P[i] = (1.0 - k) ** 2 * p + k * k * r[i]  # Joseph form, scalar
+            self.measure(i, z[i], r[i])
 
 
 class QuaternionBlock:

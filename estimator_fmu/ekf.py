@@ -35,6 +35,7 @@ from .parameters import PAPER_PRESET, EstimatorParameters
 TWO_PI = 2.0 * math.pi
 MIN_LEARNING_TRAVEL = 1.0  # mm: shorter motions teach nothing about the turn per mm
 ZERO_ROTATION = [0.0, 0.0, 0.0]
+COEFFICIENT_GROUPS = {"respiration": ("a", "b"), "cardiac": ("c", "d")}  # layout slot groups
 
 
 class TurnModel:
@@ -83,14 +84,13 @@ class FourierEKF:
         self.layout = Layout(respiration, cardiac)
         self.regressor = Regressor(self.layout)
         self.phi = [0.0, 0.0]  # accumulated phases phi_r, phi_c [rad]
-        x0, P0 = self._initial_axes(position)
-        self._prior_variance = np.diagonal(P0, axis1=1, axis2=2).copy()  # (3, n)
-        self.axes = AxisBlocks(x0, P0)
+        self.axes = AxisBlocks(*self._initial_axes(position))
         self._process_unit = self._process_groups(self.layout)
         self._process_dt = -1.0
         self._process: tuple[np.ndarray, list[float], float] | None = None
         s = self.layout.slices()
-        self._fundamentals = {"respiration": (s["a"].start, s["b"].start), "cardiac": (s["c"].start, s["d"].start)}
+        # each cycle's (sine, cosine) coefficient slots
+        self._coefficients = {cycle: (s[sine], s[cosine]) for cycle, (sine, cosine) in COEFFICIENT_GROUPS.items()}
         frequency_var = (TWO_PI * params.init_frequency_std) ** 2
         self.frequencies = FrequencyBlock([TWO_PI * float(f) for f in rates_hz], [frequency_var] * 2,
                                           params.disturbance_time_constant, params.disturbance_threshold)
@@ -124,12 +124,12 @@ class FourierEKF:
 
     def _phase_diffusion(self) -> list[tuple[slice, slice, np.ndarray, float]]:
         """(sine slots, cosine slots, harmonic numbers, rad2/s) of each cycle with phase diffusion."""
-        p, s, h = self.params, self.layout.slices(), self.layout.harmonic_numbers()
+        p, h = self.params, self.layout.harmonic_numbers()
         if p.noise_preset == 1:
             return []
-        cycles = (("a", "b", p.process_respiration_phase), ("c", "d", p.process_cardiac_phase))
-        return [(s[sine], s[cosine], h[s[sine]], rate) for sine, cosine, rate in cycles
-                if rate > 0.0 and s[sine].stop > s[sine].start]
+        rates = {"respiration": p.process_respiration_phase, "cardiac": p.process_cardiac_phase}
+        return [(sines, cosines, h[sines], rates[cycle]) for cycle, (sines, cosines) in self._coefficients.items()
+                if rates[cycle] > 0.0 and sines.stop > sines.start]
 
     def _process_groups(self, layout: Layout) -> dict[str, np.ndarray]:
         """Per-slot masks of the process-noise groups."""
@@ -248,23 +248,14 @@ class FourierEKF:
     def harmonic_amplitudes(self, cycle: str) -> np.ndarray:
         """(3, H) complex amplitudes b - i a (or d - i c) of a cycle's harmonics per axis: the
         displacement is sum_h Re(A_h e^(i h phi))."""
-        s = self.layout.slices()
-        sines, cosines = (s["a"], s["b"]) if cycle == "respiration" else (s["c"], s["d"])
+        sines, cosines = self._coefficients[cycle]
         x = self.axes.x
         return x[:, cosines] - 1j * x[:, sines]
 
-    def relearn(self, cycle: str) -> None:
-        """Give a cycle's coefficients their prior variance again, uncorrelated with the rest,
-        keeping their values: after a rate change found late, the phase must be learned anew."""
-        slots = self.layout.respiration_slots if cycle == "respiration" else self.layout.cardiac_slots
-        P = self.axes.P
-        P[:, slots, :] = 0.0
-        P[:, :, slots] = 0.0
-        self.axes._diagonal[:, slots] = self._prior_variance[:, slots]
-
     def fundamental(self, cycle: str, axis: int) -> tuple[float, float]:
         """(sine, cosine) coefficients of a cycle's first harmonic on one axis."""
-        sine, cosine = self._fundamentals[cycle]
+        sines, cosines = self._coefficients[cycle]
+        sine, cosine = sines.start, cosines.start
         return float(self.axes.x[axis, sine]), float(self.axes.x[axis, cosine])
 
     def state_vector(self) -> np.ndarray:

@@ -98,9 +98,7 @@ class RateSearch:
         window best, its relative standard deviation, and the cycle's phase [rad] at the
         newest sample."""
         self._since = 0
-        m = self.window
-        start = self._count % m  # the oldest sample: put the window in time order
-        samples = np.concatenate((self._buffer[start:], self._buffer[:start]))
+        samples = self.recent(1.0)  # the full window (due), oldest first
         weight = samples[:, 3:]
         if not weight.any():
             weight = np.ones_like(weight)
@@ -112,16 +110,16 @@ class RateSearch:
         fits = (Z @ self._turns).real  # (grid, PHASES)
         score = fits.max(axis=1)
         i = int(np.argmax(score))
-        offset = 0.0
-        if 0 < i < len(score) - 1:  # a parabola through the scores around the peak
-            a, b, c = score[i - 1:i + 2]
-            curvature = a - 2.0 * b + c
-            offset = 0.5 * (a - c) / curvature if curvature < 0.0 else 0.0
+        offset = _vertex(*score[i - 1:i + 2]) if 0 < i < len(score) - 1 else 0.0
         frequency = float(self.grid[i] * math.exp(offset * RESOLUTION))
-        j = int(np.argmax(fits[i]))
-        a, b, c = fits[i, j - 1], fits[i, j], fits[i, (j + 1) % PHASES]
-        curvature = a - 2.0 * b + c
-        step = 0.5 * (a - c) / curvature if curvature < 0.0 else 0.0
-        theta_0 = (j + step) * 2.0 * math.pi / PHASES
-        phase = (theta_0 + 2.0 * math.pi * frequency * (m - 1) * self.dt) % (2.0 * math.pi)
+        j = int(np.argmax(fits[i]))  # the phases wrap around: no edge
+        theta_0 = (j + _vertex(fits[i, j - 1], fits[i, j], fits[i, (j + 1) % PHASES])) * 2.0 * math.pi / PHASES
+        phase = (theta_0 + 2.0 * math.pi * frequency * (len(samples) - 1) * self.dt) % (2.0 * math.pi)
         return frequency, PRECISION, phase
+
+
+def _vertex(a: float, b: float, c: float) -> float:
+    """Offset, in grid steps from b, of the peak of the parabola through three equally
+    spaced values around a maximum b (0 where they do not bend down)."""
+    curvature = a - 2.0 * b + c
+    return 0.5 * (a - c) / curvature if curvature < 0.0 else 0.0

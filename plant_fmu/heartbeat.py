@@ -51,7 +51,6 @@ def _peak_to_peak_y() -> float:
 
 
 _Y_SPAN = _peak_to_peak_y()
-_TWO_PI_H = 2 * np.pi * HARMONICS
 
 
 class Heartbeat:
