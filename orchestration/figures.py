@@ -83,29 +83,24 @@ def fig3_stationary(table: Mapping, first: float = 10.0) -> Figure:
 
 def fig4_stepping_position(table: Mapping) -> Figure:
     """Fig. 4: measured, true and estimated position in x, y and z, steps and slips shaded."""
-    t = np.asarray(table["time"])
-    fig, axes = _figure("Fig. 4 - Position while the robot steps", 3, height=7.0)
-    for ax, axis in zip(axes, AXES):
-        ax.plot(t, table[f"tracker.{axis}"], **MEASURED)
-        ax.plot(t, table[f"truth.F.{axis}"], **TRUE_F)
-        ax.plot(t, table[f"F.{axis}"], **EST_F)
-        ax.plot(t, table[f"truth.E.{axis}"], **TRUE_E)
-        ax.plot(t, table[f"E.{axis}"], **EST_E)
-        _shade_motion(ax, table)
-        ax.set_ylabel(f"{axis} [mm]")
-        ax.grid(alpha=0.3)
-    axes[-1].set_xlabel("time [s]")
-    _figure_legend(fig, axes[0])
-    return fig
+    return _per_axis(table, "Fig. 4 - Position while the robot steps", lambda axis: (
+        (f"tracker.{axis}", MEASURED), (f"truth.F.{axis}", TRUE_F), (f"F.{axis}", EST_F),
+        (f"truth.E.{axis}", TRUE_E), (f"E.{axis}", EST_E)))
 
 
 def fig5_stepping_cycles(table: Mapping) -> Figure:
     """Fig. 5: reconstructed respiration and cardiac cycles in x, y and z, with the truth."""
+    return _per_axis(table, "Fig. 5 - Reconstructed cycles while the robot steps", lambda axis: (
+        (f"truth.R.{axis}", TRUE_R), (f"R.{axis}", EST_R), (f"truth.C.{axis}", TRUE_C), (f"C.{axis}", EST_C)))
+
+
+def _per_axis(table: Mapping, title: str, lines) -> Figure:
+    """One panel per axis, each with the (column, style) pairs `lines(axis)` gives, steps and
+    slips shaded."""
     t = np.asarray(table["time"])
-    fig, axes = _figure("Fig. 5 - Reconstructed cycles while the robot steps", 3, height=7.0)
+    fig, axes = _figure(title, 3, height=7.0)
     for ax, axis in zip(axes, AXES):
-        for name, style in ((f"truth.R.{axis}", TRUE_R), (f"R.{axis}", EST_R),
-                            (f"truth.C.{axis}", TRUE_C), (f"C.{axis}", EST_C)):
+        for name, style in lines(axis):
             ax.plot(t, table[name], **style)
         _shade_motion(ax, table)
         ax.set_ylabel(f"{axis} [mm]")
