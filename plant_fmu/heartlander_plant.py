@@ -1,7 +1,9 @@
 """FMI 2.0 co-simulation adapter of the plant: HeartLander on the physiological motion phantom.
 
 A bad parameter is logged at exitInitializationMode as an error naming it, and every
-doStep then returns fmi2Discard (see fmu_common.slave).
+doStep then returns fmi2Discard (see fmu_common.slave). The interface tables are built
+by loops, not by functions: a function defined in this module makes pythonfmu 0.7.0
+crash the host when it instantiates the FMU.
 """
 from __future__ import annotations
 
@@ -31,14 +33,12 @@ OUTPUTS.update({
     "ventilator.valid": ("Boolean", "", "The ventilator's readout is live; false once it stopped (resp_rate then holds)"),
     "ecg.valid": ("Boolean", "", "The ECG's readout is live; false once it stopped (heart_rate then holds)"),
 })
-for _a, _label in _AXIS.items():
-    OUTPUTS[f"truth.E.{_a}"] = ("Real", "mm", f"True front-foot location on the stationary heart, {_label}")
-for _a, _label in _AXIS.items():
-    OUTPUTS[f"truth.F.{_a}"] = ("Real", "mm", f"True (noiseless) sensor position, {_label}")
-for _a, _label in _AXIS.items():
-    OUTPUTS[f"truth.R.{_a}"] = ("Real", "mm", f"True respiratory displacement, {_label}")
-for _a, _label in _AXIS.items():
-    OUTPUTS[f"truth.C.{_a}"] = ("Real", "mm", f"True cardiac displacement, {_label}")
+for _prefix, _what in (("truth.E", "True front-foot location on the stationary heart"),
+                       ("truth.F", "True (noiseless) sensor position"),
+                       ("truth.R", "True respiratory displacement"),
+                       ("truth.C", "True cardiac displacement")):
+    for _a, _label in _AXIS.items():
+        OUTPUTS[f"{_prefix}.{_a}"] = ("Real", "mm", f"{_what}, {_label}")
 for _c in ("w", "x", "y", "z"):
     OUTPUTS[f"truth.q{_c}"] = ("Real", "1", f"True orientation quaternion, {_c} component")
 OUTPUTS.update({
@@ -56,10 +56,10 @@ OUTPUTS.update({
     "truth.outlier": ("Boolean", "", "The tracker position is an injected outlier"),
     "truth.q_glitch": ("Boolean", "", "The tracker quaternion is an injected glitch (sign-flipped or non-unit)"),
 })
-for _a, _label in _AXIS.items():
-    OUTPUTS[f"truth.distortion.{_a}"] = ("Real", "mm", f"Injected magnetic distortion of the tracker position, {_label}")
-for _a, _label in _AXIS.items():
-    OUTPUTS[f"truth.drift.{_a}"] = ("Real", "mm", f"Slow non-periodic drift of the whole heart (part of the tracked position), {_label}")
+for _prefix, _what in (("truth.distortion", "Injected magnetic distortion of the tracker position"),
+                       ("truth.drift", "Slow non-periodic drift of the whole heart (part of the tracked position)")):
+    for _a, _label in _AXIS.items():
+        OUTPUTS[f"{_prefix}.{_a}"] = ("Real", "mm", f"{_what}, {_label}")
 OUTPUTS["truth.ectopic"] = ("Boolean", "", "The current heartbeat is premature (ectopic)")
 assert tuple(OUTPUTS) == OUTPUT_NAMES, "the FMU interface must list every plant output in order"
 
