@@ -1,0 +1,82 @@
+"""What pythonfmu 0.7 leaves out of a model description, added to the tree it builds.
+
+pythonfmu writes neither units nor type definitions nor InitialUnknowns; `complete` adds
+them (the guid is untouched), so that the FMUs follow the Modelica Reference FMUs'
+conventions and `fmpy validate` is clean.
+"""
+from __future__ import annotations
+
+import math
+from xml.etree.ElementTree import Element, SubElement
+
+# unit -> (SimpleType name, quantity, SI factor, base-unit exponents)
+UNITS: dict[str, tuple[str, str, float, dict[str, int]]] = {
+    "mm": ("Length", "Length", 1e-3, {"m": 1}),
+    "mm/s": ("Velocity", "Velocity", 1e-3, {"m": 1, "s": -1}),
+    "mm2": ("LengthVariance", "LengthVariance", 1e-6, {"m": 2}),
+    "mm2/s": ("LengthVarianceRate", "LengthVarianceRate", 1e-6, {"m": 2, "s": -1}),
+    "mm2/s2": ("VelocityVariance", "VelocityVariance", 1e-6, {"m": 2, "s": -2}),
+    "1/mm": ("PerLength", "PerLength", 1e3, {"m": -1}),
+    "1/mm2": ("PerArea", "PerArea", 1e6, {"m": -2}),
+    "1/s": ("Rate", "Rate", 1.0, {"s": -1}),
+    "s": ("Time", "Time", 1.0, {"s": 1}),
+    "Hz": ("Frequency", "Frequency", 1.0, {"s": -1}),
+    "Hz2": ("FrequencyVariance", "FrequencyVariance", 1.0, {"s": -2}),
+    "Hz2/s": ("FrequencyVarianceRate", "FrequencyVarianceRate", 1.0, {"s": -3}),
+    "rad/s": ("AngularVelocity", "AngularVelocity", 1.0, {"rad": 1, "s": -1}),
+    "rad2/s": ("PhaseVarianceRate", "PhaseVarianceRate", 1.0, {"rad": 2, "s": -1}),
+    "deg": ("Angle", "Angle", math.pi / 180.0, {"rad": 1}),
+    "1": ("Dimensionless", "Dimensionless", 1.0, {}),
+}
+
+
+def check_unit(name: str, unit: str) -> None:
+    """Raise ValueError when a variable's unit has no definition here."""
+    if unit not in UNITS:
+        raise ValueError(f"variable '{name}': unit '{unit}' has no definition")
+
+
+def complete(root: Element, units: dict[str, str], output_indices: list[int]) -> Element:
+    """Add the unit and type definitions, each Real's unit and declared type, and the
+    InitialUnknowns (the outputs, by their 1-based index) to pythonfmu's model description."""
+    _add_unit_definitions(root, units)
+    _add_units_to_variables(root, units)
+    _add_initial_unknowns(root, output_indices)
+    return root
+
+
+def _add_unit_definitions(root: Element, units: dict[str, str]) -> None:
+    used = sorted(set(units.values()), key=list(UNITS).index)
+    if not used:
+        return
+    position = list(root).index(root.find("CoSimulation")) + 1
+    unit_defs = Element("UnitDefinitions")
+    type_defs = Element("TypeDefinitions")
+    for unit in used:
+        type_name, quantity, factor, exponents = UNITS[unit]
+        unit_node = SubElement(unit_defs, "Unit", name=unit)
+        base = {k: str(v) for k, v in exponents.items()}
+        if factor != 1.0:
+            base["factor"] = repr(factor)
+        SubElement(unit_node, "BaseUnit", base)
+        simple = SubElement(type_defs, "SimpleType", name=type_name)
+        SubElement(simple, "Real", quantity=quantity, unit=unit)
+    root.insert(position, unit_defs)
+    root.insert(position + 1, type_defs)
+
+
+def _add_units_to_variables(root: Element, units: dict[str, str]) -> None:
+    for node in root.find("ModelVariables"):
+        unit = units.get(node.get("name"))
+        real = node.find("Real")
+        if unit and real is not None:
+            real.set("declaredType", UNITS[unit][0])
+            real.set("unit", unit)
+
+
+def _add_initial_unknowns(root: Element, output_indices: list[int]) -> None:
+    if not output_indices:
+        return
+    initial = SubElement(root.find("ModelStructure"), "InitialUnknowns")
+    for index in output_indices:
+        SubElement(initial, "Unknown", index=str(index))
