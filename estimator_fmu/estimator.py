@@ -1,47 +1,20 @@
 """The estimator component: EKF, phases, synchronizer and status, stepped with named signals."""
 from __future__ import annotations
 
-from enum import IntEnum
+import math
 
 import numpy as np
 
-import math
-
 from .disturbance import DisturbanceDetector
 from .ekf import TWO_PI, FourierEKF
+from .interface import OUTPUT_NAMES
 from .parameters import EstimatorParameters
 from .phase import cycle_fraction, fundamental_peak, respiration_phase
+from .status import CONVERGED_STD, Status
 from .stopped_readouts import StoppedReadouts
 from .synchronizer import Synchronizer, cardiac_arc, respiration_arc
 
-INPUT_NAMES = (
-    "tracker.x", "tracker.y", "tracker.z", "tracker.qw", "tracker.qx", "tracker.qy", "tracker.qz",
-    "resp_rate", "heart_rate", "drive.vL", "drive.vR", "suction.front", "suction.back", "step_request",
-    "tracker.valid", "ventilator.valid", "ecg.valid",
-)
-OUTPUT_NAMES = (
-    "E.x", "E.y", "E.z", "F.x", "F.y", "F.z", "R.x", "R.y", "R.z", "C.x", "C.y", "C.z",
-    "Edot.x", "Edot.y", "Edot.z", "q.w", "q.x", "q.y", "q.z",
-    "resp_phase", "cardiac_phase", "resp_rate_est", "heart_rate_est",
-    "step_permitted", "step_command", "status",
-)
-
 _VECTOR_OUTPUTS = OUTPUT_NAMES[:19]
-
-# E is taken as converged once its largest standard deviation falls below this [mm].
-CONVERGED_STD = 0.5
-
-
-class Status(IntEnum):
-    """The `status` output; when several apply, the highest number is reported."""
-    CONVERGING = 0   # E not yet within CONVERGED_STD
-    TRACKING = 1     # converged, robot still
-    STEPPING = 2     # front foot free: the motion model moves E
-    DISTURBANCE = 3  # unmodelled motion detected this step: E's variance inflated
-    REJECTED = 4     # the tracker position failed the innovation gate and was not used
-    RESTARTED = 5    # positions were rejected for gate.reinit_time, or the state turned non-finite:
-                     # the filter restarted from the measurements
-    COASTING = 6     # no valid tracker position (a dropout): the filter runs on its model
 
 
 class Estimator:

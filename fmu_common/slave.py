@@ -17,15 +17,21 @@ from pythonfmu.enums import Fmi2Initial
 from pythonfmu.variables import Boolean, Integer, Real
 
 from .accessors import CAST, ZERO, CompiledAccessors
+from .interface import Variable
 from .model_description import check_unit, complete
 from .parameters import declared
 
 _KINDS = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 
 
-def zeros(kinds: dict[str, str]) -> dict[str, Any]:
-    """A zero of the right FMI type for each name: the outputs before the model exists."""
-    return {name: ZERO[kind] for name, kind in kinds.items()}
+def zeros(variables: tuple[Variable, ...]) -> dict[str, Any]:
+    """A zero of the right FMI type for each variable: the outputs before the model exists."""
+    return {v.name: ZERO[v.kind] for v in variables}
+
+
+def starts(variables: tuple[Variable, ...]) -> dict[str, Any]:
+    """Each variable's start value: the inputs before a host sets them."""
+    return {v.name: v.start for v in variables}
 
 
 class DeclaredSlave(CompiledAccessors, Fmi2Slave):
@@ -87,6 +93,12 @@ class DeclaredSlave(CompiledAccessors, Fmi2Slave):
         if unit:
             check_unit(name, unit)
             self._units[name] = unit
+
+    def declare_variables(self, variables: tuple[Variable, ...], store: str) -> None:
+        """Register the interface's inputs or outputs, their values kept in the dict attribute
+        `store` (by name)."""
+        for v in variables:
+            self.declare(v.name, v.kind, v.causality, v.description, unit=v.unit, store=store)
 
     def declare_parameters(self, attribute: str = "params") -> None:
         """Register every declared field of the parameter dataclass held in `attribute` under

@@ -12,13 +12,11 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from fmpy import read_model_description
 
 from .master import Result, simulate
 
 DATA = Path(__file__).parent / "data" / "stepping_tracker.csv"
-INPUTS = ("tracker.x", "tracker.y", "tracker.z", "tracker.qw", "tracker.qx", "tracker.qy", "tracker.qz",
-          "resp_rate", "heart_rate", "drive.vL", "drive.vR", "suction.front", "suction.back", "step_request",
-          "tracker.valid", "ventilator.valid", "ecg.valid")
 TRUTH = ("truth.E.x", "truth.E.y", "truth.E.z", "truth.F.x", "truth.F.y", "truth.F.z",
          "truth.qw", "truth.qx", "truth.qy", "truth.qz", "truth.resp_phase", "truth.cardiac_phase", "truth.gait_phase")
 PLANT_START = {"operator.start_time": 8.0, "operator.step_interval": 6.0}
@@ -29,17 +27,18 @@ def record(fmu_dir: Path, stop_time: float = 20.0) -> Result:
                     plant_start=PLANT_START)
 
 
-def write_inputs(result: Result, path: Path) -> None:
+def write_inputs(result: Result, path: Path, estimator_fmu: Path) -> None:
     """CSV with `time` and the estimator's inputs (fmpy's input-file format), then the truth."""
-    columns = ("time",) + INPUTS + TRUTH
+    inputs = [v for v in read_model_description(str(estimator_fmu)).modelVariables if v.causality == "input"]
+    columns = ("time",) + tuple(v.name for v in inputs) + TRUTH
     table = np.column_stack([result[c] for c in columns])
     path.parent.mkdir(parents=True, exist_ok=True)
-    boolean = {"suction.front", "suction.back", "step_request", "tracker.valid", "ventilator.valid", "ecg.valid"}
-    formats = ["%.2f"] + ["%d" if c in boolean or c == "truth.gait_phase" else "%.5f" for c in columns[1:]]
+    discrete = {v.name for v in inputs if v.type != "Real"} | {"truth.gait_phase"}
+    formats = ["%.2f"] + ["%d" if c in discrete else "%.5f" for c in columns[1:]]
     np.savetxt(path, table, delimiter=",", header=",".join(columns), comments="", fmt=formats)
 
 
 if __name__ == "__main__":
     out = Path(sys.argv[1]) if len(sys.argv) > 1 else DATA
-    write_inputs(record(Path("fmus")), out)
+    write_inputs(record(Path("fmus")), out, Path("fmus") / "HeartLanderEstimator.fmu")
     print(f"wrote {out}")

@@ -21,6 +21,7 @@ from .cycles import CycleClock, respiration_displacement, respiration_phase
 from .drift import Drift
 from .faults import TrackerFaults, rate_factor
 from .heartbeat import Heartbeat
+from .interface import OUTPUT_NAMES
 from .joystick import Joystick
 from .parameters import PlantParameters
 from .respiration import RespiratoryMotion, rotate_vector, turn_quaternion
@@ -28,18 +29,6 @@ from .robot import GaitPhase, Robot
 from .sensors import RateReadout, Tracker
 from .surface import Ellipsoid, cross, frame_matrix, matrix_to_quaternion
 
-OUTPUT_NAMES = (
-    "tracker.x", "tracker.y", "tracker.z", "tracker.qw", "tracker.qx", "tracker.qy", "tracker.qz",
-    "resp_rate", "heart_rate", "drive.vL", "drive.vR", "suction.front", "suction.back", "step_request",
-    "tracker.valid", "ventilator.valid", "ecg.valid",
-    "truth.E.x", "truth.E.y", "truth.E.z", "truth.F.x", "truth.F.y", "truth.F.z",
-    "truth.R.x", "truth.R.y", "truth.R.z", "truth.C.x", "truth.C.y", "truth.C.z",
-    "truth.qw", "truth.qx", "truth.qy", "truth.qz",
-    "truth.resp_phase", "truth.cardiac_phase", "truth.resp_rate", "truth.heart_rate",
-    "truth.stepping", "truth.slipping", "truth.step_count", "truth.gait_phase",
-    "truth.dropout", "truth.outlier", "truth.q_glitch", "truth.distortion.x", "truth.distortion.y", "truth.distortion.z",
-    "truth.drift.x", "truth.drift.y", "truth.drift.z", "truth.ectopic",
-)
 _TRACKER = ("tracker.x", "tracker.y", "tracker.z", "tracker.qw", "tracker.qx", "tracker.qy", "tracker.qz")
 _TRUTH_E = ("truth.E.x", "truth.E.y", "truth.E.z")
 _TRUTH_F = ("truth.F.x", "truth.F.y", "truth.F.z")

@@ -8,14 +8,16 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 
-from estimator_fmu.estimator import INPUT_NAMES, OUTPUT_NAMES as ESTIMATOR_OUTPUTS, Estimator
+from estimator_fmu.estimator import Estimator
+from estimator_fmu.interface import INPUT_NAMES, OUTPUT_NAMES as ESTIMATOR_OUTPUTS
 from estimator_fmu.parameters import EstimatorParameters
 from fmu_common.parameters import declared
 from orchestration import master
 from orchestration.fmi import Component, Signals
 from orchestration.master import CoSimulation, simulate
 from plant_fmu.parameters import PlantParameters
-from plant_fmu.plant import OUTPUT_NAMES as PLANT_OUTPUTS, Plant
+from plant_fmu.interface import OUTPUT_NAMES as PLANT_OUTPUTS
+from plant_fmu.plant import Plant
 
 # The stepping scenario's settings (orchestration/scenarios/stepping.toml); a step near 10 s.
 PLANT_START = {"operator.start_time": 10.0, "operator.step_interval": 7.9, "operator.steps": 2,

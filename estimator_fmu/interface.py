@@ -1,0 +1,62 @@
+"""The estimator FMU's interface, declared once: its inputs and outputs, in FMI order.
+
+The core (`estimator.Estimator`), the FMU adapter and the model description take their
+names from here. The inputs carry the plant outputs of the same names (a host connects
+them by name), in the plant's order so that a host can pass them on in one batch. The
+parameters are declared with their ranges in `parameters.EstimatorParameters`.
+"""
+from __future__ import annotations
+
+from fmu_common.interface import QUATERNION, Variable, names, per_axis
+
+AXIS = {"x": "x", "y": "y (superior)", "z": "z (anterior)"}
+
+
+def _input(name: str, kind: str, unit: str, start, description: str) -> Variable:
+    return Variable(name, kind, "input", description, unit, start)
+
+
+def _output(name: str, kind: str, unit: str, description: str) -> Variable:
+    return Variable(name, kind, "output", description, unit)
+
+
+INPUTS: tuple[Variable, ...] = (
+    *(_input(f"tracker.{a}", "Real", "mm", 0.0, f"Tracker position along {label}") for a, label in AXIS.items()),
+    # zero: "not yet measured"
+    *(_input(f"tracker.q{c}", "Real", "1", 0.0,
+             f"Tracker orientation quaternion, {c} component (scalar first, robot to tracker frame)")
+      for c in QUATERNION),
+    _input("resp_rate", "Real", "Hz", 0.25, "Respiration rate from the ventilator"),
+    _input("heart_rate", "Real", "Hz", 1.16, "Heart rate from the ECG"),
+    _input("drive.vL", "Real", "mm/s", 0.0, "Left drive-wire velocity"),
+    _input("drive.vR", "Real", "mm/s", 0.0, "Right drive-wire velocity"),
+    _input("suction.front", "Boolean", "", True, "Front foot attached: while false the drive wires move E (eq. 5)"),
+    _input("suction.back", "Boolean", "", True, "Back foot attached"),
+    _input("step_request", "Boolean", "", False, "The operator's step request"),
+    _input("tracker.valid", "Boolean", "", True, "The tracker sample is new and usable (false: the filter coasts)"),
+    _input("ventilator.valid", "Boolean", "", True, "The respiration-rate readout is live (false: it is not used)"),
+    _input("ecg.valid", "Boolean", "", True, "The heart-rate readout is live (false: it is not used)"),
+)
+
+OUTPUTS: tuple[Variable, ...] = (
+    *per_axis("E", "Robot position on the stationary heart", "mm", AXIS),
+    *per_axis("F", "Estimated current position E + R + C", "mm", AXIS),
+    *per_axis("R", "Reconstructed respiratory motion (eq. 2)", "mm", AXIS),
+    *per_axis("C", "Reconstructed cardiac motion (eq. 3)", "mm", AXIS),
+    *per_axis("Edot", "Robot velocity from the drive wires (eq. 5)", "mm/s", AXIS),
+    *(_output(f"q.{c}", "Real", "1", f"Estimated orientation quaternion, {c} component") for c in QUATERNION),
+    _output("resp_phase", "Real", "1",
+            "Estimated respiration phase: -1..0 expiration, 0..1 inspiration, 0 = end-expiration"),
+    _output("cardiac_phase", "Real", "1",
+            "Estimated cardiac phase: 0 = end-diastole, systole 0..0.42, diastole 0.42..1"),
+    _output("resp_rate_est", "Real", "Hz", "Estimated respiration rate"),
+    _output("heart_rate_est", "Real", "Hz", "Estimated heart rate"),
+    _output("step_permitted", "Boolean", "", "A step commanded now would start inside both phase windows"),
+    _output("step_command", "Boolean", "", "Step command to the robot: the request, passed once permitted"),
+    _output("status", "Integer", "", "0 converging, 1 tracking, 2 stepping, 3 disturbance (slip) detected, "
+            "4 position rejected by the gate, 5 restarted (after a run of rejections or a non-finite state), "
+            "6 coasting (no valid tracker sample)"),
+)
+
+INPUT_NAMES = names(INPUTS)
+OUTPUT_NAMES = names(OUTPUTS)

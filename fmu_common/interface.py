@@ -1,0 +1,31 @@
+"""The variables of an FMU's interface, declared once: each FMU's `interface` module lists its
+inputs and outputs as `Variable`s, and the core's name tuples, the FMU adapter and the model
+description are derived from that list.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+AXES = ("x", "y", "z")
+QUATERNION = ("w", "x", "y", "z")
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One FMI variable: `kind` is its FMI type (Real, Integer, Boolean), `causality` input or
+    output; `start` is an input's start value (outputs start at zero and are calculated)."""
+    name: str
+    kind: str
+    causality: str
+    description: str
+    unit: str = ""
+    start: float | int | bool | None = None
+
+
+def names(variables: tuple[Variable, ...]) -> tuple[str, ...]:
+    return tuple(v.name for v in variables)
+
+
+def per_axis(prefix: str, what: str, unit: str, labels: dict[str, str]) -> tuple[Variable, ...]:
+    """Real outputs `prefix.x`, `prefix.y`, `prefix.z`, described as `what, <axis label>`."""
+    return tuple(Variable(f"{prefix}.{a}", "Real", "output", f"{what}, {labels[a]}", unit) for a in AXES)

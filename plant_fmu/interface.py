@@ -1,0 +1,71 @@
+"""The plant FMU's interface, declared once: its input and its outputs, in FMI order.
+
+The core (`plant.Plant.outputs`), the FMU adapter and the model description take their
+names from here; a new output is one entry below and its value in `Plant._sample`.
+The parameters are declared with their ranges in `parameters.PlantParameters`.
+"""
+from __future__ import annotations
+
+from fmu_common.interface import QUATERNION, Variable, names, per_axis
+
+AXIS = {"x": "x (patient's left)", "y": "y (superior)", "z": "z (anterior)"}
+
+
+def _output(name: str, kind: str, unit: str, description: str) -> Variable:
+    return Variable(name, kind, "output", description, unit)
+
+
+def _quaternion(prefix: str, what: str) -> tuple[Variable, ...]:
+    return tuple(_output(f"{prefix}{c}", "Real", "1", what.format(c=c)) for c in QUATERNION)
+
+
+INPUTS: tuple[Variable, ...] = (
+    Variable("step_command", "Boolean", "input",
+             "Step command: a rising edge starts a step if none is under way", start=False),
+)
+
+OUTPUTS: tuple[Variable, ...] = (
+    *(_output(f"tracker.{a}", "Real", "mm", f"Measured sensor position along {label}, with noise")
+      for a, label in AXIS.items()),
+    *_quaternion("tracker.q", "Measured orientation quaternion, {c} component "
+                              "(scalar first, robot to tracker frame, qw >= 0)"),
+    _output("resp_rate", "Real", "Hz", "Respiration rate read from the ventilator"),
+    _output("heart_rate", "Real", "Hz", "Heart rate read from the ECG"),
+    _output("drive.vL", "Real", "mm/s", "Left drive-wire velocity (positive = extending)"),
+    _output("drive.vR", "Real", "mm/s", "Right drive-wire velocity (positive = extending)"),
+    _output("suction.front", "Boolean", "", "Front foot attached by suction"),
+    _output("suction.back", "Boolean", "", "Back foot attached by suction"),
+    _output("step_request", "Boolean", "",
+            "The operator's step request, pending until the robot accepts a step command"),
+    # the estimator's inputs, in its order: a host can pass them on in one batch
+    _output("tracker.valid", "Boolean", "",
+            "The tracker sample is new; false in a dropout, when the outputs hold the last sample"),
+    _output("ventilator.valid", "Boolean", "",
+            "The ventilator's readout is live; false once it stopped (resp_rate then holds)"),
+    _output("ecg.valid", "Boolean", "", "The ECG's readout is live; false once it stopped (heart_rate then holds)"),
+    *per_axis("truth.E", "True front-foot location on the stationary heart", "mm", AXIS),
+    *per_axis("truth.F", "True (noiseless) sensor position", "mm", AXIS),
+    *per_axis("truth.R", "True respiratory displacement", "mm", AXIS),
+    *per_axis("truth.C", "True cardiac displacement", "mm", AXIS),
+    *_quaternion("truth.q", "True orientation quaternion, {c} component"),
+    _output("truth.resp_phase", "Real", "1",
+            "True respiration phase: -1..0 expiration, 0..1 inspiration, 0 = end-expiration"),
+    _output("truth.cardiac_phase", "Real", "1",
+            "True cardiac phase: 0 = end-diastole, systole 0..0.42, diastole 0.42..1"),
+    _output("truth.resp_rate", "Real", "Hz", "True respiration rate of the current cycle"),
+    _output("truth.heart_rate", "Real", "Hz", "True heart rate of the current beat"),
+    _output("truth.stepping", "Boolean", "",
+            "A step is under way (from the accepted command until the back foot is attached)"),
+    _output("truth.slipping", "Boolean", "", "The front foot is slipping"),
+    _output("truth.step_count", "Integer", "", "Number of steps completed"),
+    _output("truth.gait_phase", "Integer", "", "Gait phase: 0 idle, 1 release front, 2 extend, 3 attach front, "
+            "4 release back, 5 retract, 6 attach back"),
+    _output("truth.dropout", "Boolean", "", "A tracker dropout is under way"),
+    _output("truth.outlier", "Boolean", "", "The tracker position is an injected outlier"),
+    _output("truth.q_glitch", "Boolean", "", "The tracker quaternion is an injected glitch (sign-flipped or non-unit)"),
+    *per_axis("truth.distortion", "Injected magnetic distortion of the tracker position", "mm", AXIS),
+    *per_axis("truth.drift", "Slow non-periodic drift of the whole heart (part of the tracked position)", "mm", AXIS),
+    _output("truth.ectopic", "Boolean", "", "The current heartbeat is premature (ectopic)"),
+)
+
+OUTPUT_NAMES = names(OUTPUTS)
