@@ -38,13 +38,14 @@ from pathlib import Path
 import numpy as np
 
 from estimator_fmu.estimator import Estimator
-from estimator_fmu.interface import INPUT_NAMES, OUTPUT_NAMES as ESTIMATOR_OUTPUTS
+from estimator_fmu.interface import INPUT_NAMES
+from estimator_fmu.interface import OUTPUT_NAMES as ESTIMATOR_OUTPUTS
 from estimator_fmu.parameters import EstimatorParameters
 from fmu_common.parameters import declared
 from orchestration.build import build_all
 from orchestration.master import CoSimulation
-from plant_fmu.parameters import PlantParameters
 from plant_fmu.interface import OUTPUT_NAMES as PLANT_OUTPUTS
+from plant_fmu.parameters import PlantParameters
 from plant_fmu.plant import Plant
 
 # The `stepping` scenario (orchestration/scenarios/stepping.toml) as start values by FMU name.

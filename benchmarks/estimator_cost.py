@@ -18,17 +18,21 @@ import argparse
 import json
 import platform
 import statistics
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-from estimator_fmu.dense import DenseEKF, DenseModel
 from estimator_fmu.ekf import TWO_PI, FourierEKF, TurnModel
 from estimator_fmu.parameters import EstimatorParameters
 from plant_fmu.parameters import PlantParameters
 from plant_fmu.plant import Plant
+
+# The dense reference is test code, kept out of the shipped FMU.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from dense_ekf import DenseEKF, DenseModel
 
 DT = 0.01
 

@@ -89,7 +89,7 @@ class Layout:
         """
         s = self.slices()
         axes, slots = [], []
-        for cycle, groups, counts in (("r", ("a", "b"), self.respiration), ("c", ("c", "d"), self.cardiac)):
+        for groups, counts in ((("a", "b"), self.respiration), (("c", "d"), self.cardiac)):
             for j in range(3):
                 for group in groups:
                     for k in range(counts[j]):

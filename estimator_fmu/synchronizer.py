@@ -21,7 +21,7 @@ class Arc:
     def contains(self, fraction: float) -> bool:
         return (fraction - self.start) % 1.0 <= self.length
 
-    def shrunk(self, margin: float) -> "Arc":
+    def shrunk(self, margin: float) -> Arc:
         if self.length >= 1.0:
             return self
         return Arc((self.start + margin) % 1.0, self.length - 2.0 * margin)

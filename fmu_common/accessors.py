@@ -11,8 +11,9 @@ skipped (a zero in its place for a get); no exception leaves a handler.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from operator import attrgetter, itemgetter
-from typing import Any, Callable
+from typing import Any
 
 from pythonfmu.enums import Fmi2Status
 

@@ -9,7 +9,8 @@ from __future__ import annotations
 import copy
 import math
 import pickle
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 from xml.etree.ElementTree import Element
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
@@ -188,6 +189,6 @@ class DeclaredSlave(CompiledAccessors, Fmi2Slave):
             return {"class": None}
 
     # --- model description ------------------------------------------------------------------
-    def to_xml(self, model_options: dict[str, str] = dict()) -> Element:
+    def to_xml(self, model_options: dict[str, str] | None = None) -> Element:
         outputs = [i + 1 for i, v in enumerate(self.vars.values()) if v.causality == Fmi2Causality.output]
-        return complete(super().to_xml(model_options), self._units, outputs)
+        return complete(super().to_xml(model_options or {}), self._units, outputs)

@@ -143,7 +143,7 @@ def run_fmpy_ssp(ssp: Path, stop: float, step: float, parameter_set: str, seed_c
     try:
         with _seeded_connectors(simulation) if seed_connectors else contextlib.nullcontext():
             rows = simulation.simulate_ssp(str(ssp), stop_time=stop, step_size=step, parameter_set=parameters)
-    except Exception as error:
+    except Exception as error:  # noqa: BLE001 - a host's failure of any kind becomes one line
         raise HostError(f"fmpy simulate_ssp failed: {_one_line(error)}") from None
     record = {"time": rows["time"] + step}  # a row holds the outputs after the step from its time
     for component, name, _ in outputs(ssp):
@@ -198,10 +198,10 @@ def run_libcosim(ssp: Path, stop: float, step: float, parameter_set: str) -> Rec
     n = _steps(stop, step)
     read_parameter_set(ssp, parameter_set)  # KeyError if there is none of that name
     try:
+        from libcosimpy._internal import get_last_error_message
         from libcosimpy.CosimExecution import CosimExecution
         from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
         from libcosimpy.CosimObserver import CosimObserver
-        from libcosimpy._internal import get_last_error_message
     except (ImportError, OSError) as error:
         raise HostError(f"libcosim cannot load (pip install libcosimpy): {_one_line(error)}") from None
     log_output_level(CosimLogLevel.ERROR)
@@ -253,7 +253,7 @@ def run_ecospy(ssp: Path, stop: float, step: float, parameter_set: str) -> Recor
     declared = outputs(ssp)
     try:
         sim = EcosSimulation(step_size=step, ssp_path=str(ssp))
-    except Exception as error:
+    except Exception as error:  # noqa: BLE001 - as above
         raise HostError(f"Ecos cannot load {ssp}: {_one_line(error)}") from None
     try:
         getters = {"Real": sim.get_real, "Integer": sim.get_integer, "Boolean": sim.get_bool}
@@ -269,7 +269,7 @@ def run_ecospy(ssp: Path, stop: float, step: float, parameter_set: str) -> Recor
         sim.terminate()
     except HostError:
         raise
-    except Exception as error:
+    except Exception as error:  # noqa: BLE001 - as above
         raise HostError(f"Ecos failed: {_one_line(error)}") from None
     finally:
         sim.free()

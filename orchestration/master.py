@@ -13,9 +13,9 @@ start values set it.
 from __future__ import annotations
 
 import ctypes
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -194,7 +194,7 @@ class CoSimulation:
             comp.close()
         self.components.clear()
 
-    def __enter__(self) -> "CoSimulation":
+    def __enter__(self) -> CoSimulation:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -1,7 +1,7 @@
 """Helpers shared by the plant tests: running the plant FMU with fmpy, and signal analysis."""
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 import fmpy
@@ -22,7 +22,7 @@ def simulate(fmu: Path, stop_time: float = 30.0, start_values: dict | None = Non
                              start_values=dict(start_values or {}), **kwargs)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _unpacked(fmu: str):
     description = fmpy.read_model_description(fmu)
     return description, fmpy.extract(fmu)

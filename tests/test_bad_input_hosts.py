@@ -10,9 +10,9 @@ import subprocess
 import sys
 import textwrap
 
+import fmpy
 import numpy as np
 import pytest
-import fmpy
 from fmpy.fmi2 import FMU2Slave
 
 LIBCOSIM_CASE = textwrap.dedent("""

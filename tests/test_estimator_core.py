@@ -5,16 +5,16 @@ import math
 
 import numpy as np
 import pytest
+from dense_ekf import DenseEKF
 
 from estimator_fmu.blocks import AxisBlocks, QuaternionBlock
-from estimator_fmu.dense import DenseEKF
 from estimator_fmu.disturbance import DisturbanceDetector
 from estimator_fmu.ekf import FourierEKF
 from estimator_fmu.estimator import Estimator, Status
 from estimator_fmu.layout import Layout, Regressor
 from estimator_fmu.parameters import EstimatorParameters
 from estimator_fmu.phase import cycle_fraction, respiration_phase
-from estimator_fmu.synchronizer import Arc, Synchronizer, cardiac_arc, respiration_arc
+from estimator_fmu.synchronizer import Synchronizer, cardiac_arc, respiration_arc
 from plant_fmu import cycles
 from plant_fmu.parameters import PlantParameters
 from plant_fmu.plant import Plant

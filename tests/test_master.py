@@ -9,14 +9,15 @@ import pytest
 from fmpy import read_model_description
 
 from estimator_fmu.estimator import Estimator
-from estimator_fmu.interface import INPUT_NAMES, OUTPUT_NAMES as ESTIMATOR_OUTPUTS
+from estimator_fmu.interface import INPUT_NAMES
+from estimator_fmu.interface import OUTPUT_NAMES as ESTIMATOR_OUTPUTS
 from estimator_fmu.parameters import EstimatorParameters
 from fmu_common.parameters import declared
 from orchestration import master
 from orchestration.fmi import Component, Signals
 from orchestration.master import CoSimulation, simulate
-from plant_fmu.parameters import PlantParameters
 from plant_fmu.interface import OUTPUT_NAMES as PLANT_OUTPUTS
+from plant_fmu.parameters import PlantParameters
 from plant_fmu.plant import Plant
 
 # The stepping scenario's settings (orchestration/scenarios/stepping.toml); a step near 10 s.

@@ -272,7 +272,7 @@ def test_gait_runs_through_the_phases_with_their_durations():
 
 def test_step_count_increments_only_when_the_back_foot_has_attached():
     robot = make_robot()
-    for t, phase in gait_timeline(robot, 1.64):
+    for _, phase in gait_timeline(robot, 1.64):
         if phase != GaitPhase.IDLE:
             assert robot.step_count == 0
     assert robot.step_count == 0 and robot.phase == GaitPhase.ATTACH_BACK

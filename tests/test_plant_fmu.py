@@ -12,12 +12,28 @@ import fmpy
 import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
+from plant_helpers import (
+    DT,
+    WXYZ,
+    XYZ,
+    cycle_spectrum,
+    line,
+    new_slave,
+    peak,
+    quaternion_conjugate,
+    quaternion_product,
+    rotate,
+    rotation_vectors,
+    run_with_operator,
+    runs,
+    set_parameters,
+    simulate,
+    vector,
+    whole_cycles,
+)
 
-from plant_fmu.parameters import PlantParameters
 from fmu_common.parameters import declared
-from plant_helpers import (DT, WXYZ, XYZ, cycle_spectrum, line, new_slave, peak, quaternion_conjugate,
-                           quaternion_product, rotate, rotation_vectors, run_with_operator, runs,
-                           set_parameters, simulate, vector, whole_cycles)
+from plant_fmu.parameters import PlantParameters
 
 EXTEND, RETRACT = 2, 5
 STEP_START = {"operator.step_interval": 3.0, "operator.start_time": 2.0}

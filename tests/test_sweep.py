@@ -20,8 +20,17 @@ from orchestration import cli, sweep_dask
 from orchestration.master import CoSimulation
 from orchestration.runner import fmu_paths, run_scenario
 from orchestration.scenarios import apply_override, load
-from orchestration.sweep import (METRICS, NEVER_AS_INF, SweepError, SweepSpec, load_spec, parse_distribution,
-                                 parse_vary, prepare, shipped_specs)
+from orchestration.sweep import (
+    METRICS,
+    NEVER_AS_INF,
+    SweepError,
+    SweepSpec,
+    load_spec,
+    parse_distribution,
+    parse_vary,
+    prepare,
+    shipped_specs,
+)
 from orchestration.sweep_dask import RUNS_DIR, TABLE_FILE, claim, client_for, run_sweep
 from orchestration.sweep_report import STATISTICS, markdown_table, percentile, statistics, write_sweep_report
 
