@@ -1,7 +1,7 @@
 """The paper's figures (Figs. 2-7), drawn from recorded run tables.
 
 Each `figN_*` function takes a table (a name -> column mapping with a `time` column, as
-`results.read_csv` returns) and returns a matplotlib Figure; `save` writes it as PNG.
+`Record.read_csv` returns) and returns a matplotlib Figure; `save` writes it as PNG.
 Figures are built without pyplot, so they draw on the Agg canvas and need no display.
 """
 from __future__ import annotations

@@ -14,12 +14,13 @@ from __future__ import annotations
 
 import ctypes
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from .fmi import Component, FmuError, Signals
+from .record import Record
 
 PLANT, ESTIMATOR = "plant", "estimator"
 
@@ -29,23 +30,6 @@ class Connection:
     source: str       # component name
     target: str
     names: list[str]  # the shared variable names
-
-
-@dataclass
-class Result:
-    """Recorded outputs: one row per communication point, columns named as the FMU variables."""
-    columns: list[str]
-    units: dict[str, str]
-    data: np.ndarray
-    error: str | None = None
-    messages: dict[str, list[str]] = field(default_factory=dict)
-
-    def __getitem__(self, name: str) -> np.ndarray:
-        return self.data[:, self.columns.index(name)]
-
-    @property
-    def time(self) -> np.ndarray:
-        return self["time"]
 
 
 def find_connections(components: dict[str, Component]) -> list[Connection]:
@@ -70,7 +54,7 @@ class CoSimulation:
     rows per FMU and type in the FMI type's own C type, whose row pointer moves on each
     step; an input whose source outputs lie side by side in order, with the same type, is
     set straight from the record's row, any other is gathered into a buffer first. The
-    blocks become the float columns of the Result at the end.
+    blocks become the float columns of the Record at the end.
     """
 
     def __init__(self, plant_fmu: Path, estimator_fmu: Path, plant_start: dict | None = None,
@@ -145,7 +129,7 @@ class CoSimulation:
                 units[name] = comp.variables[name].unit or ""
         return units
 
-    def run(self, stop_time: float, progress: Callable[[float], None] | None = None) -> Result:
+    def run(self, stop_time: float, progress: Callable[[float], None] | None = None) -> Record:
         """Step to stop_time; on an FMU error, stop and return what was recorded with the error."""
         if not self.components:
             raise RuntimeError("the co-simulation is closed")
@@ -186,7 +170,7 @@ class CoSimulation:
                     progress(t)
         except FmuError as failure:
             error = str(failure)
-        return Result(self.columns, self.units(), plan.table(done, h), error,
+        return Record(self.columns, self.units(), plan.table(done, h), error,
                       {n: list(c.messages) for n, c in self.components.items()})
 
     def close(self) -> None:
@@ -308,10 +292,10 @@ def _gather(group: Signals, sources: list[tuple[np.ndarray, int]]) -> Callable[[
 
 def simulate(plant_fmu: Path, estimator_fmu: Path, stop_time: float, step_size: float = 0.01,
              plant_start: dict | None = None, estimator_start: dict | None = None,
-             progress: Callable[[float], None] | None = None) -> Result:
+             progress: Callable[[float], None] | None = None) -> Record:
     """Run one closed loop from t = 0 to stop_time and free the instances."""
     with CoSimulation(plant_fmu, estimator_fmu, plant_start, estimator_start, step_size) as cosim:
         return cosim.run(stop_time, progress)
 
 
-__all__ = ["CoSimulation", "Result", "simulate", "FmuError", "find_connections"]
+__all__ = ["CoSimulation", "Record", "simulate", "FmuError", "find_connections"]

@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 from fmpy import read_model_description
 
-from .master import Result, simulate
+from .master import simulate
+from .record import Record
 
 DATA = Path(__file__).parent / "data" / "stepping_tracker.csv"
 TRUTH = ("truth.E.x", "truth.E.y", "truth.E.z", "truth.F.x", "truth.F.y", "truth.F.z",
@@ -22,12 +23,12 @@ TRUTH = ("truth.E.x", "truth.E.y", "truth.E.z", "truth.F.x", "truth.F.y", "truth
 PLANT_START = {"operator.start_time": 8.0, "operator.step_interval": 6.0}
 
 
-def record(fmu_dir: Path, stop_time: float = 20.0) -> Result:
+def record(fmu_dir: Path, stop_time: float = 20.0) -> Record:
     return simulate(fmu_dir / "HeartLanderPlant.fmu", fmu_dir / "HeartLanderEstimator.fmu", stop_time,
                     plant_start=PLANT_START)
 
 
-def write_inputs(result: Result, path: Path, estimator_fmu: Path) -> None:
+def write_inputs(result: Record, path: Path, estimator_fmu: Path) -> None:
     """CSV with `time` and the estimator's inputs (fmpy's input-file format), then the truth."""
     inputs = [v for v in read_model_description(str(estimator_fmu)).modelVariables if v.causality == "input"]
     columns = ("time",) + tuple(v.name for v in inputs) + TRUTH

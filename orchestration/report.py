@@ -18,6 +18,7 @@ from matplotlib.figure import Figure
 
 from . import figures, results
 from .evaluate import DEFAULT_WINDOWS, paper_value
+from .record import Record
 
 SHIPPED_ORDER = ("stationary", "stepping", "sync-trial", "unsync-trial")
 DASH = "–"
@@ -126,14 +127,14 @@ def _summary_rows(summaries: dict[str, dict]) -> list[tuple[str, str, str]]:
     return rows
 
 
-def _table(path: Path) -> results.Table | None:
+def _table(path: Path) -> Record | None:
     """The run's recorded table, or None when it has fewer than two samples."""
     if not path.exists():
         return None
     with open(path) as f:
         if sum(1 for _ in f) < 3:
             return None
-    return results.read_csv(path)
+    return Record.read_csv(path)
 
 
 def _windows(summary: dict) -> dict[str, float]:

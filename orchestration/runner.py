@@ -40,7 +40,7 @@ def run_scenario(scenario: Scenario, fmu_dir: Path, out_dir: Path, show_progress
             bar.close()
     wall = time.perf_counter() - started
     out_dir = Path(out_dir)
-    results.write_csv(result, out_dir / f"{scenario.name}.csv")
+    result.write_csv(out_dir / f"{scenario.name}.csv")
     simulated = float(result.time[-1]) if len(result.data) else 0.0
     summary = {
         "scenario": scenario.name, "description": scenario.description,
@@ -48,7 +48,7 @@ def run_scenario(scenario: Scenario, fmu_dir: Path, out_dir: Path, show_progress
         "start_values": {"plant": scenario.start_values("plant"), "estimator": scenario.start_values("estimator")},
         "wall_time_s": wall, "real_time_factor": simulated / wall if wall > 0 else None,
         "error": result.error, "fmu_messages": result.messages,
-        "metrics": evaluate(results.as_table(result), windows_of(scenario, fmus["estimator"])) if len(result.data) > 1 else {},
+        "metrics": evaluate(result, windows_of(scenario, fmus["estimator"])) if len(result.data) > 1 else {},
     }
     results.write_summary(summary, out_dir / f"{scenario.name}.json")
     return summary

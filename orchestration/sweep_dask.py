@@ -35,7 +35,6 @@ from pathlib import Path
 from .evaluate import evaluate
 from .master import CoSimulation
 from .progress import ProgressBar
-from .results import as_table
 from .sweep import Sweep, SweepError, arrow_table, row_of
 
 SPEC_FILE, RUNS_DIR, TABLE_FILE = "spec.json", "runs", "sweep.parquet"
@@ -118,7 +117,7 @@ def run_job(job: RunJob) -> dict:
         result = cosim.run(job.duration)
         error = result.error
         if error is None:
-            metrics = evaluate(as_table(result), job.windows)
+            metrics = evaluate(result, job.windows)
     except Exception as failure:  # noqa: BLE001 - a failed run is recorded, the sweep goes on
         error = f"{type(failure).__name__}: {failure}"
     if error is not None:
