@@ -9,7 +9,7 @@ from fmpy import read_model_description
 from . import results
 from .evaluate import DEFAULT_WINDOWS, evaluate
 from .master import simulate
-from .progress import ProgressBar
+from .progress import progress_bar
 from .scenarios import Scenario
 
 PLANT_FMU, ESTIMATOR_FMU = "HeartLanderPlant.fmu", "HeartLanderEstimator.fmu"
@@ -29,15 +29,12 @@ def windows_of(scenario: Scenario, estimator_fmu: Path) -> dict[str, float]:
 def run_scenario(scenario: Scenario, fmu_dir: Path, out_dir: Path, show_progress: bool = True) -> dict:
     """Simulate, write <out>/<name>.csv and <name>.json; returns the summary (error included)."""
     fmus = fmu_paths(fmu_dir)
-    bar = ProgressBar(scenario.name, scenario.duration) if show_progress else None
     started = time.perf_counter()
-    try:
+    with progress_bar(scenario.name, scenario.duration, "s", show_progress) as bar:
         result = simulate(fmus["plant"], fmus["estimator"], scenario.duration, scenario.step_size,
                           plant_start=scenario.start_values("plant"),
-                          estimator_start=scenario.start_values("estimator"), progress=bar)
-    finally:
-        if bar:
-            bar.close()
+                          estimator_start=scenario.start_values("estimator"),
+                          progress=lambda t: bar.update(t - bar.n))
     wall = time.perf_counter() - started
     out_dir = Path(out_dir)
     result.write_csv(out_dir / f"{scenario.name}.csv")

@@ -34,7 +34,7 @@ from pathlib import Path
 
 from .evaluate import evaluate
 from .master import CoSimulation
-from .progress import ProgressBar
+from .progress import progress_bar
 from .sweep import Sweep, SweepError, arrow_table, row_of
 
 SPEC_FILE, RUNS_DIR, TABLE_FILE = "spec.json", "runs", "sweep.parquet"
@@ -216,16 +216,12 @@ def run_sweep(sweep: Sweep, out_dir: Path, scheduler: str | None = None, workers
     done = finished_runs(out_dir, n)
     pending = [i for i in range(n) if i not in done]
     if pending:
-        bar = ProgressBar(f"sweep {sweep.spec.name}", n) if show_progress else None
-        try:
+        with progress_bar(f"sweep {sweep.spec.name}", n, "run", show_progress, initial=len(done)) as bar:
             if client is not None:
                 _submit_all(client, sweep, pending, out_dir, done, bar)
             else:
                 with client_for(scheduler, workers) as made:
                     _submit_all(made, sweep, pending, out_dir, done, bar)
-        finally:
-            if bar:
-                bar.close()
     return consolidate(sweep, out_dir)
 
 
@@ -244,8 +240,7 @@ def _submit_all(client, sweep: Sweep, pending: list[int], out_dir: Path, done: d
         future.release()
         _write_atomically(Path(out_dir) / RUNS_DIR / f"{job.index:06d}.json", json.dumps(row) + "\n")
         done[job.index] = row
-        if bar:
-            bar(len(done))
+        bar.update(1)
 
 
 def consolidate(sweep: Sweep, out_dir: Path):
