@@ -5,7 +5,6 @@ PNGs into `<run>/figures/` and embeds them in `<run>/report.html` as data URIs.
 """
 from __future__ import annotations
 
-import base64
 import html
 import json
 import math
@@ -16,7 +15,7 @@ from pathlib import Path
 
 from matplotlib.figure import Figure
 
-from . import figures, results
+from . import figures, html_page, results
 from .evaluate import DEFAULT_WINDOWS, paper_value
 from .record import Record
 
@@ -39,21 +38,6 @@ SUMMARY = (
     ("respiration window share at onset [%]", "unsync-trial", "resp_window_share", 100.0),
     ("cardiac window share at onset [%]", "unsync-trial", "cardiac_window_share", 100.0),
 )
-
-CSS = """
-body { font-family: sans-serif; max-width: 960px; margin: 2em auto; padding: 0 1em; color: #222; }
-h1 { margin-bottom: 0.2em; }
-table { border-collapse: collapse; margin: 1em 0; }
-th, td { border: 1px solid #ccc; padding: 0.3em 0.7em; text-align: left; }
-td.number { text-align: right; font-variant-numeric: tabular-nums; }
-th { background: #f0f0f0; }
-figure { margin: 1.5em 0; }
-figure img { max-width: 100%; }
-figcaption { color: #555; font-size: 0.95em; }
-.error { color: #c00; font-weight: bold; }
-.muted { color: #666; }
-"""
-
 
 def number(value: object, scale: float = 1.0) -> str:
     """A metric value for display: three significant digits, a dash for none."""
@@ -108,13 +92,10 @@ def write_report(run_dir: Path) -> Path:
                 for name, summary in summaries.items()]
     body = ["<h1>HeartLander co-simulation report</h1>",
             f"<p class=\"muted\">{html.escape(str(run_dir))} &middot; {datetime.now():%Y-%m-%d %H:%M}</p>",
-            "<h2>Ours vs the paper</h2>", _html_table(("metric", "ours", "paper"), _summary_rows(summaries)),
+            "<h2>Ours vs the paper</h2>", html_page.table(("metric", "ours", "paper"), _summary_rows(summaries)),
             *sections]
-    page = ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
-            "<title>HeartLander report</title>\n"
-            f"<style>{CSS}</style>\n</head>\n<body>\n" + "\n".join(body) + "\n</body>\n</html>\n")
     path = run_dir / "report.html"
-    path.write_text(page, encoding="utf-8")
+    path.write_text(html_page.page("HeartLander report", body), encoding="utf-8")
     return path
 
 
@@ -197,11 +178,9 @@ def _section(name: str, summary: dict, drawn: list[tuple[str, bytes]]) -> str:
                      + html.escape("\n".join(messages)) + "</pre></details>")
     metrics = summary.get("metrics") or {}
     rows = [(*_metric_cell(key, value), number(paper_value(key, name), _scale(key))) for key, value in metrics.items()]
-    parts.append(_html_table(("metric", "ours", "paper"), rows) if rows else "<p class=\"muted\">No metrics.</p>")
+    parts.append(html_page.table(("metric", "ours", "paper"), rows) if rows else "<p class=\"muted\">No metrics.</p>")
     for caption, png in drawn:
-        data = base64.b64encode(png).decode("ascii")
-        parts.append(f"<figure><img alt=\"{html.escape(caption)}\" src=\"data:image/png;base64,{data}\">"
-                     f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+        parts.append(html_page.figure(caption, png))
     return "<section>\n" + "\n".join(parts) + "\n</section>"
 
 
@@ -229,10 +208,3 @@ def _metric_cell(key: str, value: object) -> tuple[str, str]:
     return label, (f"{len(value)} values: min {number(present[0])}, median {number(statistics.median(present))}, "
                    f"max {number(present[-1])}")
 
-
-def _html_table(header: tuple[str, ...], rows: list[tuple[str, ...]]) -> str:
-    head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
-    body = "".join("<tr>" + f"<td>{html.escape(row[0])}</td>"
-                   + "".join(f"<td class=\"number\">{html.escape(cell)}</td>" for cell in row[1:]) + "</tr>\n"
-                   for row in rows)
-    return f"<table>\n<tr>{head}</tr>\n{body}</table>"

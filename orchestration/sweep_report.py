@@ -11,7 +11,6 @@ percentile is inf.
 """
 from __future__ import annotations
 
-import base64
 import html
 import io
 import math
@@ -21,8 +20,9 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from . import html_page
 from .figures import DPI, WIDTH, save
-from .report import CSS, number
+from .report import number
 
 # (label, column, scale); a list column is pooled over steps, by absolute value
 STATISTICS: tuple[tuple[str, str, float], ...] = (
@@ -173,35 +173,27 @@ def write_sweep_report(out_dir: Path, table, title: str = "sweep", description: 
     """Write `out_dir/report.html` (figures embedded; PNGs in `out_dir/figures/`)."""
     out_dir = Path(out_dir)
     stats = statistics(table)
-    rows = "".join(f"<tr><td>{html.escape(r['label'])}</td><td class=\"number\">{r['count']}</td>"
-                   f"<td class=\"number\">{_cell(r['median'])}</td><td class=\"number\">{_tail(r)}</td></tr>\n"
-                   for r in stats)
+    rows = [(r["label"], str(r["count"]), _cell(r["median"]), _tail(r)) for r in stats]
     parts = [f"<h1>Sweep {html.escape(title)}</h1>",
              f"<p class=\"muted\">{html.escape(str(out_dir))} &middot; {datetime.now():%Y-%m-%d %H:%M} &middot; "
              f"{table.num_rows} runs, {failed(table)} failed</p>"]
     if description:
         parts.append(f"<p>{html.escape(description)}</p>")
     if varied:
-        parts.append("<h2>Varied</h2><table><tr><th>variable</th><th>distribution</th></tr>\n"
-                     + "".join(f"<tr><td>{html.escape(k)}</td><td>{html.escape(d)}</td></tr>\n" for k, d in varied.items())
-                     + "</table>")
-    parts.append("<h2>Median and 95th percentile</h2><table><tr><th>metric</th><th>values</th><th>median</th>"
-                 f"<th>95th percentile</th></tr>\n{rows}</table>")
+        parts += ["<h2>Varied</h2>", html_page.table(("variable", "distribution"), list(varied.items()), numbers_from=2)]
+    parts += ["<h2>Median and 95th percentile</h2>",
+              html_page.table(("metric", "values", "median", "95th percentile"), rows)]
     for stem, caption, fig in figures_of(table):
         save(fig, out_dir / "figures" / f"{stem}.png")
         buffer = io.BytesIO()
         fig.savefig(buffer, dpi=DPI, format="png", metadata={"Software": None})
-        data = base64.b64encode(buffer.getvalue()).decode("ascii")
-        parts.append(f"<figure><img alt=\"{html.escape(caption)}\" src=\"data:image/png;base64,{data}\">"
-                     f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+        parts.append(html_page.figure(caption, buffer.getvalue()))
     errors = [(r, e) for r, e in zip(table.column("run").to_pylist(), table.column("error").to_pylist()) if e]
     if errors:
-        parts.append("<h2>Failed runs</h2><table><tr><th>run</th><th>error</th></tr>\n"
-                     + "".join(f"<tr><td>{r}</td><td class=\"error\">{html.escape(e)}</td></tr>\n" for r, e in errors[:200])
-                     + "</table>" + (f"<p class=\"muted\">{len(errors) - 200} more</p>" if len(errors) > 200 else ""))
-    page = ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
-            f"<title>HeartLander sweep {html.escape(title)}</title>\n<style>{CSS}</style>\n</head>\n<body>\n"
-            + "\n".join(parts) + "\n</body>\n</html>\n")
+        parts += ["<h2>Failed runs</h2>",
+                  html_page.table(("run", "error"), [(str(r), e) for r, e in errors[:200]], cell_class="error")]
+        if len(errors) > 200:
+            parts.append(f"<p class=\"muted\">{len(errors) - 200} more</p>")
     path = out_dir / "report.html"
-    path.write_text(page, encoding="utf-8")
+    path.write_text(html_page.page(f"HeartLander sweep {title}", parts), encoding="utf-8")
     return path
