@@ -2,8 +2,10 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 import numpy as np
+from fmpy.model_description import ModelDescription
 
 from . import baseline
 from . import metrics as m
@@ -19,8 +21,16 @@ PAPER = {
     "cardiac_window_share": {"sync-trial": 0.77, "unsync-trial": 0.63},
 }
 
-DEFAULT_WINDOWS = {"window.resp.lower": -0.75, "window.resp.upper": 0.0,
-                   "window.cardiac.lower": 0.17, "window.cardiac.upper": 0.67}
+# The estimator's phase windows, which the window shares are judged on (its parameters).
+WINDOW_NAMES = ("window.resp.lower", "window.resp.upper", "window.cardiac.lower", "window.cardiac.upper")
+
+
+def phase_windows(estimator: ModelDescription, start_values: Mapping[str, object] | None = None) -> dict[str, float]:
+    """The phase windows a run used: its start values where it set them, else the estimator
+    FMU's own defaults (its model description's start values)."""
+    defaults = {v.name: v.start for v in estimator.modelVariables if v.name in WINDOW_NAMES}
+    chosen = {**defaults, **{k: v for k, v in (start_values or {}).items() if k in WINDOW_NAMES}}
+    return {name: float(chosen[name]) for name in WINDOW_NAMES}
 
 
 def finite_or_none(value):
@@ -31,9 +41,9 @@ def finite_or_none(value):
     return value
 
 
-def evaluate(table, windows: dict[str, float] | None = None) -> dict[str, object]:
-    """Metrics of one recorded run (a name -> column mapping with a `time` column)."""
-    windows = {**DEFAULT_WINDOWS, **(windows or {})}
+def evaluate(table, windows: Mapping[str, float]) -> dict[str, object]:
+    """Metrics of one recorded run (a name -> column mapping with a `time` column), the
+    window shares judged on `windows` (`phase_windows`)."""
     t = np.asarray(table["time"])
     dt = float(np.median(np.diff(t))) if len(t) > 1 else float("nan")
     E, E_true = m.vectors(table, "E."), m.vectors(table, "truth.E.")

@@ -15,7 +15,6 @@ from scipy import signal
 
 from . import baseline
 from . import metrics as m
-from .evaluate import DEFAULT_WINDOWS
 
 DPI = 110
 WIDTH = 8.0
@@ -143,11 +142,9 @@ def fig6_ekf_vs_baseline(table: Mapping, metrics: Mapping | None = None, max_ste
     return fig
 
 
-def fig7_phase_histograms(unsync_table: Mapping, sync_table: Mapping,
-                          windows: Mapping[str, float] | None = None) -> Figure:
+def fig7_phase_histograms(unsync_table: Mapping, sync_table: Mapping, windows: Mapping[str, float]) -> Figure:
     """Fig. 7: normalized histograms of the true phases at step onsets, unsynchronized (top)
     and synchronized (bottom), the acceptable windows dashed and their share in the titles."""
-    windows = {**DEFAULT_WINDOWS, **(windows or {})}
     fig = Figure(figsize=(WIDTH, 6.5), dpi=DPI, layout="constrained")
     axes = fig.subplots(2, 2)
     fig.suptitle("Fig. 7 - True physiological phase at step onsets")

@@ -16,7 +16,7 @@ from pathlib import Path
 from matplotlib.figure import Figure
 
 from . import figures, html_page, results
-from .evaluate import DEFAULT_WINDOWS, paper_value
+from .evaluate import paper_value
 from .record import Record
 
 SHIPPED_ORDER = ("stationary", "stepping", "sync-trial", "unsync-trial")
@@ -118,11 +118,6 @@ def _table(path: Path) -> Record | None:
     return Record.read_csv(path)
 
 
-def _windows(summary: dict) -> dict[str, float]:
-    starts = summary.get("start_values", {}).get("estimator", {})
-    return {name: float(starts.get(name, default)) for name, default in DEFAULT_WINDOWS.items()}
-
-
 # By scenario: (file stem, caption, drawing from (summaries, tables), the runs it needs)
 _Drawing = Callable[[dict, dict], Figure]
 FIGURES: dict[str, list[tuple[str, str, _Drawing, tuple[str, ...]]]] = {
@@ -148,7 +143,7 @@ FIGURES: dict[str, list[tuple[str, str, _Drawing, tuple[str, ...]]]] = {
     "sync-trial": [
         ("fig7_phase_histograms", "Fig. 7: normalized histograms of the true respiration and cardiac phase at "
          "step onsets, unsynchronized (top) and synchronized (bottom); acceptable windows dashed.",
-         lambda s, t: figures.fig7_phase_histograms(t["unsync-trial"], t["sync-trial"], _windows(s["sync-trial"])),
+         lambda s, t: figures.fig7_phase_histograms(t["unsync-trial"], t["sync-trial"], s["sync-trial"]["windows"]),
          ("unsync-trial", "sync-trial")),
     ],
 }

@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 from fmpy import read_model_description
 
-from .evaluate import DEFAULT_WINDOWS
+from .evaluate import phase_windows
 from .scenarios import COMPONENTS, Scenario, ScenarioError, load, read_document
 
 SHIPPED_SPECS = Path(__file__).parent / "sweeps"
@@ -295,10 +295,8 @@ def prepare(spec: SweepSpec, fmus: dict[str, Path]) -> Sweep:
         types[variation.key] = variable.type
     if len(types) != len(variations):
         raise SweepError(f"a variable is varied twice: {', '.join(v.key for v in variations)}")
-    estimator_starts = {v.name: v.start for v in descriptions["estimator"].modelVariables}
-    default_windows = {name: float(estimator_starts.get(name, default)) for name, default in DEFAULT_WINDOWS.items()}
     return Sweep(spec, scenario, variations, types, {c: Path(fmus[c]) for c in COMPONENTS},
-                 {c: d.guid for c, d in descriptions.items()}, default_windows)
+                 {c: d.guid for c, d in descriptions.items()}, phase_windows(descriptions["estimator"]))
 
 
 def row_of(index: int, values: dict[str, object], metrics: dict[str, object] | None, wall_time: float,
