@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import gc
 import json
+import os
 import platform
 import statistics
 import sys
@@ -210,7 +211,8 @@ def main() -> None:
                   build_s=build_s, samples=samples, max_difference=check["max_difference"],
                   final_max_difference=check["final_max_difference"], final_values=check["final_values"],
                   requirement=dict(min_real_time_factor=MIN_REAL_TIME_FACTOR, max_ratio=MAX_RATIO, met=meets),
-                  python=platform.python_version(), machine=platform.machine(), platform=sys.platform)
+                  python=platform.python_version(), machine=platform.machine(), platform=sys.platform,
+                  cpus=os.cpu_count(), load_average=os.getloadavg()[0])  # the machine's load, which the times include
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(result, indent=2) + "\n")
     print(f"wrote {args.json}")

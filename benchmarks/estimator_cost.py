@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import statistics
 import sys
@@ -126,7 +127,8 @@ def main() -> None:
     result = dict(benchmark="estimator_cost", states=new_block(inputs).layout.state_size, measurements=9,
                   steps=args.steps, rounds=args.rounds, us_per_step=median, samples_us=samples,
                   ratio_to_filterpy=ratio, max_state_difference=agreement,
-                  python=platform.python_version(), machine=platform.machine())
+                  python=platform.python_version(), machine=platform.machine(),
+                  cpus=os.cpu_count(), load_average=os.getloadavg()[0])  # the machine's load, which the times include
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(result, indent=2))
     print(f"wrote {args.json}")

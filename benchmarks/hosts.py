@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import statistics
 import sys
@@ -125,7 +126,8 @@ def main(argv: list[str] | None = None) -> int:
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps({
         "scenario": args.scenario, "duration_s": args.duration, "step_s": args.step, "rounds": args.rounds,
-        "short_s": args.short, "python": sys.version.split()[0], "machine": platform.machine(), "hosts": rows,
+        "short_s": args.short, "python": sys.version.split()[0], "machine": platform.machine(),
+        "cpus": os.cpu_count(), "load_average": os.getloadavg()[0], "hosts": rows,  # the load, which the times include
         "samples": samples}, indent=2))
     print(f"\nwrote {args.json}")
     return 0

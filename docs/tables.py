@@ -1,0 +1,220 @@
+"""The docs' generated regions: measured tables from `benchmarks/results/*.json` and the
+signals between the FMUs from their interface files.
+
+    python docs/tables.py           rewrite every generated region in docs/*.md
+    python docs/tables.py --check   name the regions that differ and exit 1 (the test suite checks the same)
+
+A region is the text between `<!-- begin table: NAME -->` and `<!-- end table -->`, NAME one
+of `TABLES`. A region's benchmark JSON must exist: run the benchmark first (its docstring says how).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import statistics
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+RESULTS = ROOT / "benchmarks" / "results"
+REGION = re.compile(r"(<!-- begin table: ([\w-]+) -->\n)(.*?)(<!-- end table -->)", re.S)
+
+# benchmark metric: (the docs' label, the limit the test suite asserts), in the docs' order;
+# a metric not listed here gets a row of its own, named as the benchmark names it
+ACCURACY = {
+    "E to 1 mm [s]": ("E within 1 mm after [s]", 2.0),
+    "E to 0.5 mm [s]": ("E within 0.5 mm after [s]", 3.0),
+    "E rise above initial [mm]": ("E error above its initial value on the way [mm]", 1.0),
+    "E RMS after 10 s [mm]": ("E RMS after 10 s, 3-D [mm]", 0.1),
+    "F RMS after 10 s [mm]": ("F RMS after 10 s, 3-D [mm] (raw tracker: 2.4)", 0.3),
+    "respiration phase error, still [% cycle]": ("respiration phase error, robot still [% of cycle]", 1),
+    "cardiac phase error, still [% cycle]": ("cardiac phase error, robot still [% of cycle]", 2),
+    "respiration phase error, crawling [% cycle]": ("respiration phase error, crawling [% of cycle]", 1),
+    "cardiac phase error, crawling [% cycle]": ("cardiac phase error, crawling [% of cycle]", 2),
+    "max lag at a step [s]": ("E lag at the middle of a step [s]", 0.02),
+    "max quaternion error stepping [deg]": ("quaternion error while stepping [deg]", 2),
+    "recovery after a 3 mm slip [s]": ("back within 1 mm after a 3 mm slip [s]", 1.0),
+}
+RATE_LIMIT_S = 5.0  # benchmarks/rate_tracking.py: a heart-rate step followed within 2 % in 5 s
+
+
+def _g(value: float, digits: int = 3) -> str:
+    return f"{value:.{digits}g}"
+
+
+def _table(header: list[str], rows: list[list[str]], right: bool = True) -> str:
+    """A Markdown table; every column after the first right-aligned."""
+    rule = ["---"] + ["---:" if right else "---"] * (len(header) - 1)
+    return "\n".join("| " + " | ".join(cells) + " |" for cells in (header, rule, *rows))
+
+
+def _machine(result: dict) -> str:
+    """Where a speed was measured: the times include whatever else loaded the machine."""
+    load = result.get("load_average")
+    cpus = result.get("cpus")
+    if load is None:
+        return "Measured on a shared machine; compare rows of one run, not runs."
+    return (f"Measured on a shared machine with {cpus} CPUs and a 1-minute load average of {load:.1f} "
+            "at the end of the run (the benchmark itself counts one): compare rows of one run, not runs.")
+
+
+def estimator_cost(results: Path) -> str:
+    r = _load(results, "estimator_cost")
+    rows = [[f"`{name}`", f"{us:.1f}", f"{r['ratio_to_filterpy'][name]:.3f}", f"{r['max_state_difference'][name]:.1e}"]
+            for name, us in r["us_per_step"].items()]
+    return (_table(["implementation", "us per step", "vs FilterPy", "max state diff"], rows) +
+            f"\n\n{r['states']} states, {r['measurements']} measurements, {r['steps']} steps, medians of "
+            f"{r['rounds']} rounds, Python {r['python']}. {_machine(r)}")
+
+
+def estimator_accuracy(results: Path) -> str:
+    r = _load(results, "estimator_accuracy")
+    values = r["values"]
+    rates = list(next(iter(values.values())))
+    header = ["metric", "required"] + [f"{rate} {what}" for rate in rates for what in ("worst", "mean")]
+    rows = []
+    for key in [*ACCURACY, *(k for k in values if k not in ACCURACY)]:
+        if key not in values:
+            continue
+        label, limit = ACCURACY.get(key, (key, None))
+        cells = []
+        for rate in rates:
+            worst, mean = max(values[key][rate]), statistics.fmean(values[key][rate])
+            cells += [_marked(worst, limit), _marked(mean, limit)]
+        rows.append([label, "-" if limit is None else f"{limit:g}", *cells])
+    return (_table(header, rows) + f"\n\n{r['seeds']} seeds per rate; a value in bold is beyond its requirement.")
+
+
+def _marked(value: float, limit: float | None) -> str:
+    text = _g(value, 2) if abs(value) < 1e-2 else _g(value)
+    return f"**{text}**" if limit is not None and value > limit else text
+
+
+def rate_tracking(results: Path) -> str:
+    r = _load(results, "rate_tracking")
+    rows = []
+    for name, case in r["cases"].items():
+        times, phases = case["seconds_to_2_percent"], case["phase_error_last_10_s"]
+        # the 5 s limit is a heart-rate one: the respiration's search needs four breaths (16 s)
+        within = "-" if name.startswith("respiration") else f"{sum(t <= RATE_LIMIT_S for t in times)}/{len(times)}"
+        rows.append([name, f"{statistics.median(times):.2f} s", f"{max(times):.2f} s", within,
+                     f"{100 * statistics.fmean(phases):.1f} %"])
+    verdict = "met" if r["requirement_met"] else "NOT met"
+    return (_table(["case", "to 2 %, median", "worst", f"within {RATE_LIMIT_S:g} s", "phase error, last 10 s"], rows)
+            + f"\n\n{r['seeds']} seeds per case. The requirement (the first line: every seed within "
+              f"{RATE_LIMIT_S:g} s) is {verdict}; a respiration case shows no count, its search needing four breaths (16 s).")
+
+
+def closed_loop_speed(results: Path) -> str:
+    r = _load(results, "closed_loop_speed")
+    rows = [[f"`{loop}`", f"{r['fastest_us_per_step'][loop]:.1f}", f"{r['fastest_real_time_factor'][loop]:.1f}",
+             f"{r['us_per_step'][loop]:.1f}", f"{r['real_time_factor'][loop]:.1f}",
+             f"{r['setup_ms'][loop]:.1f}", f"{r['teardown_ms'][loop]:.1f}"] for loop in r["us_per_step"]]
+    need = r["requirement"]
+    met = {key: "yes" if ok else "no" for key, ok in need["met"].items()}
+    return (_table(["loop", "fastest us/step", "x real time", "median us/step", "x real time", "setup ms", "free ms"], rows)
+            + f"\n\nfmi/cores: {r['ratio_fmi_to_cores_fastest']:.2f} (fastest rounds), {r['ratio_fmi_to_cores']:.2f} "
+              f"(medians), {r['ratio_fmi_to_cores_paired']:.2f} (median of the paired rounds); fmi rounds at "
+              f"{need['min_real_time_factor']:g}x real time or faster: {r['fmi_rounds_at_min_real_time']} of {r['rounds']}; "
+              f"max difference between the loops {r['max_difference']:.1e}. Requirements on the fastest rounds: "
+              f"{need['min_real_time_factor']:g}x real time {met['real_time_factor']}, at most {need['max_ratio']:g} "
+              f"times the cores {met['ratio']}. {r['steps']} steps of {r['step_size_s']:g} s, {r['rounds']} rounds of each. "
+              + _machine(r))
+
+
+def hosts(results: Path) -> str:
+    r = _load(results, "hosts")
+    master = next((row["us_per_step"] for row in r["hosts"] if row["host"] == "master" and "us_per_step" in row), None)
+    rows = []
+    for row in r["hosts"]:
+        if "error" in row:
+            rows.append([f"`{row['host']}`", f"cannot run: {row['error']}", "", "", "", ""])
+            continue
+        ratio = f"{row['us_per_step'] / master:.2f}" if master else "-"
+        rows.append([f"`{row['host']}`", f"{row['us_per_step']:.1f}", ratio, f"{row['setup_ms']:.1f}",
+                     f"{row['real_time_factor']:.1f}", f"{row['max_diff_from_master']:.1e}"])
+    return (_table(["host", "us per step", "vs master", "setup ms", "x real time", "max diff E"], rows)
+            + f"\n\nThe `{r['scenario']}` scenario, {r['duration_s']:g} s at {r['step_s']:g} s, medians of "
+              f"{r['rounds']} rounds. " + _machine(r))
+
+
+def sweep_scaling(results: Path) -> str:
+    r = _load(results, "sweep_scaling")
+    rows = []
+    for workers, seconds in r["scaling_seconds"].items():
+        s = statistics.median(seconds)
+        rows.append([f"{workers} worker(s)", str(r["scaling_runs"]), f"{s:.1f}", f"{s / r['scaling_runs']:.3f}",
+                     f"{60 * r['scaling_runs'] / s:.0f}", f"{r['startup_seconds'][workers]:.1f}"])
+    full = r["full_seconds"]
+    rows.append([f"full ({r['cpus']} workers)", str(r["full_runs"]), f"{full:.1f}", f"{full / r['full_runs']:.3f}",
+                 f"{60 * r['full_runs'] / full:.0f}", "incl."])
+    rounds = ", ".join(f"{x:.2f}" for x in r["speedup_rounds"])
+    return (_table(["cluster", "runs", "seconds", "s per run", "runs/min", "startup s"], rows)
+            + f"\n\nspeedup 2 vs 1 worker: {r['speedup']:.2f} (rounds: {rounds}); tables identical: "
+              f"{'yes' if r['tables_identical'] else 'no'}; failed runs in the full sweep: {r['full_failed']}. "
+            + _machine(r))
+
+
+def signals(results: Path) -> str:
+    """The closed loop's connections, by shared name as the master and the SSP make them."""
+    from estimator_fmu import interface as estimator
+    from plant_fmu import interface as plant
+    rows = []
+    for source, target, inputs, outputs in (("plant", "estimator", estimator.INPUTS, plant.OUTPUTS),
+                                            ("estimator", "plant", plant.INPUTS, estimator.OUTPUTS)):
+        by_name = {v.name: v for v in outputs}
+        for v in inputs:
+            origin = by_name.get(v.name)
+            link = f"{source} -> {target}" if origin else f"(start value) -> {target}"
+            rows.append([f"`{v.name}`", link, v.kind, v.unit or "-", (origin or v).description])
+    return _table(["signal", "from -> to", "type", "unit", "what"], rows, right=False)
+
+
+TABLES: dict[str, Callable[[Path], str]] = {f.__name__: f for f in (
+    estimator_cost, estimator_accuracy, rate_tracking, closed_loop_speed, hosts, sweep_scaling, signals)}
+
+
+def _load(results: Path, name: str) -> dict:
+    path = results / f"{name}.json"
+    if not path.exists():
+        raise SystemExit(f"{path} is missing: run python benchmarks/{name}.py first")
+    return json.loads(path.read_text())
+
+
+def render(text: str, results: Path = RESULTS) -> str:
+    """The text with every generated region made anew."""
+    def fill(match: re.Match) -> str:
+        begin, name, _, end = match.groups()
+        if name not in TABLES:
+            raise SystemExit(f"unknown table '{name}' (known: {', '.join(TABLES)})")
+        return f"{begin}{TABLES[name](results)}\n{end}"
+    return REGION.sub(fill, text)
+
+
+def stale(docs: Path = DOCS, results: Path = RESULTS) -> list[str]:
+    """The pages whose generated regions differ from what the JSON and interface files give."""
+    return [page.name for page in sorted(docs.glob("*.md")) if render(page.read_text(), results) != page.read_text()]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--check", action="store_true", help="rewrite nothing; exit 1 if a region is out of date")
+    args = parser.parse_args(argv)
+    if args.check:
+        pages = stale()
+        for page in pages:
+            print(f"docs/{page}: generated tables out of date (run python docs/tables.py)", file=sys.stderr)
+        return 1 if pages else 0
+    for page in sorted(DOCS.glob("*.md")):
+        text = page.read_text()
+        if render(text) != text:
+            page.write_text(render(text))
+            print(f"wrote {page.relative_to(ROOT)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
