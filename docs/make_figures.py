@@ -1,6 +1,6 @@
-"""The README's figures of the FMUs run alone with fmpy (`python docs/make_figures.py` after `heartlander build`).
+"""The figures of the FMUs run alone (docs/plant.md, docs/estimator.md) with fmpy (`python docs/make_figures.py` after `heartlander build`).
 
-Each figure is made from the same call as the README's command line:
+Each figure is made from the same call as the docs' command line:
   fmpy simulate fmus/HeartLanderPlant.fmu --stop-time 30 --output-interval 0.01 [--start-values operator.step_interval 3]
   fmpy simulate fmus/HeartLanderEstimator.fmu --input-file orchestration/data/stepping_tracker.csv --stop-time 20 --output-interval 0.01
 """

@@ -1,5 +1,5 @@
 """A sweep's summary: the median and 95th percentile of each metric over the runs, as a
-markdown table (for the README) and as a self-contained HTML page with the metrics'
+markdown table (for docs/validation.md) and as a self-contained HTML page with the metrics'
 distributions (figures embedded as data URIs, PNGs also in DIR/figures/).
 
 Statistics are over the runs without an error; a list metric (the per-step lags) is

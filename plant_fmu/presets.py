@@ -25,7 +25,7 @@ non-periodic components, variable rates). Sources:
 
 The ECG readout reports the current beat's rate, as the phantom's does; with
 `ecg.rr_interval = true` it reports the last completed beat's, as a monitor derives it,
-which the filter tracks less well (README, robustness).
+which the filter tracks less well (docs/validation.md, the porcine heart).
 """
 from __future__ import annotations
 
