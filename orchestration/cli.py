@@ -1,6 +1,6 @@
 """The `heartlander` command line: build the FMUs, run scenarios, write reports.
 
-    heartlander build [--out fmus]             (the FMUs and HeartLander.ssp)
+    heartlander build [--out fmus]             (the FMUs, HeartLander.ssp, HeartLanderClosedLoop.fmu)
     heartlander host-env                       (shell exports for a native host such as `ecos`)
     heartlander run SCENARIO [--out DIR] [--set plant.NAME=VALUE ...] [--fmus DIR]
     heartlander report DIR
@@ -31,7 +31,13 @@ def _build(args: argparse.Namespace) -> int:
     from .ssp import write_ssp
     for path in build_all(Path(args.out)):
         print(f"wrote {path}")
-    print(f"wrote {write_ssp(Path(args.out))}")
+    ssp = write_ssp(Path(args.out))
+    print(f"wrote {ssp}")
+    from .container import ContainerError, build_container
+    try:
+        print(f"wrote {build_container(ssp)}")
+    except ContainerError as error:  # the closed-loop FMU is optional: fmu-manipulation-toolbox
+        print(f"skipped the closed-loop FMU: {error}", file=sys.stderr)
     return 0
 
 
@@ -188,7 +194,7 @@ def _format(value) -> str:
 def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="heartlander", description="HeartLander co-simulation: FMUs, runs, reports")
     commands = parser.add_subparsers(dest="command", required=True)
-    build = commands.add_parser("build", help="build the FMUs and HeartLander.ssp")
+    build = commands.add_parser("build", help="build the FMUs, HeartLander.ssp and HeartLanderClosedLoop.fmu")
     build.add_argument("--out", default="fmus", help="destination folder (default: fmus)")
     build.set_defaults(run=_build)
     host_env = commands.add_parser("host-env", help="print the environment a native host needs for our FMUs")

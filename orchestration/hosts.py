@@ -179,6 +179,46 @@ def _seeded_connectors(simulation):
         yield
 
 
+# --- the closed loop as one FMU (fmu-manipulation-toolbox) ------------------------------------
+
+def run_container(ssp: Path, stop: float, step: float, parameter_set: str) -> Record:
+    """HeartLanderClosedLoop.fmu built from the SSP (orchestration.container), run through fmpy's
+    FMI 2.0 API with the named set's values on its `<component>.<name>` parameters.
+
+    It records the container's outputs (the estimator's and the plant's truth.*) at
+    0, h, ..., stop, where the master records every output.
+    """
+    n = _steps(stop, step)
+    chosen = read_parameter_set(ssp, parameter_set)
+    from .container import ContainerError, build_container, exposed_outputs
+    from .fmi import Component, FmuError
+    with tempfile.TemporaryDirectory(prefix="heartlander-container-") as folder:
+        try:
+            path = build_container(ssp, Path(folder), step)
+        except ContainerError as error:
+            raise HostError(str(error)) from None
+        start = {f"{component}.{name}": value for component, values in chosen.items()
+                 for name, (_, value) in values.items()}
+        names = [name for _, name, _ in exposed_outputs(ssp)]
+        data = {name: np.empty(n + 1) for name in names}
+        try:
+            component = Component(path, "closed_loop", start)
+            try:
+                component.exit_initialization()
+                groups = component.signals(names)
+                for k in range(n + 1):
+                    if k:
+                        component.do_step((k - 1) * step, step)
+                    for group in groups:
+                        for name, value in zip(group.names, component.get(group)):
+                            data[name][k] = value
+            finally:
+                component.close()
+        except FmuError as error:
+            raise HostError(f"the container failed: {_one_line(error)}") from None
+    return {"time": np.arange(n + 1) * step, **data}
+
+
 # --- libcosim -----------------------------------------------------------------------------------
 
 def _parameter_set_first(ssd: Path, name: str) -> None:
@@ -338,7 +378,8 @@ def _read_ecos_csv(csv: Path, ssp: Path, step: float) -> Record:
     return record
 
 
-HOSTS = {"fmpy_ssp": run_fmpy_ssp, "libcosim": run_libcosim, "ecospy": run_ecospy, "ecos_cli": run_ecos_cli}
+HOSTS = {"fmpy_ssp": run_fmpy_ssp, "libcosim": run_libcosim, "ecospy": run_ecospy, "ecos_cli": run_ecos_cli,
+         "container": run_container}
 
 __all__ = ["HOSTS", "HostError", "host_env", "libpython", "outputs", "run_ecos_cli", "run_ecospy",
            "run_fmpy_ssp", "run_libcosim", "site_packages"]

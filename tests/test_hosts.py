@@ -19,6 +19,12 @@ so they take the same steps; what differs, and the tolerance that implies:
   last bit of t).
 * Ecos command line: its CSV writes Reals with 6 decimals (std::to_string), so Reals agree
   to 5e-7 (half the last decimal); Integers and Booleans exactly.
+* The closed loop as one FMU (HeartLanderClosedLoop.fmu, fmu-manipulation-toolbox's
+  container, run through fmpy): its container.so steps both FMUs Jacobi from the outputs at
+  t and initializes the plant first, then the estimator from the plant's outputs at t0, as
+  the master does; it keeps its own clock, so the t the FMUs get may differ in the last
+  bits. Tolerance 1e-9 on every output it exposes (the estimator's and the plant's truth.*),
+  from t = 0 (measured: no difference at all).
 
 A host that cannot load here is skipped with its reason; with HEARTLANDER_REQUIRE_HOSTS=1
 it fails instead, so that CI can make sure that every host ran.
@@ -149,6 +155,17 @@ def test_ecos_command_line_matches_the_master_to_its_csv_decimals(ssp, reference
     record = run_host("ecos_cli", ssp)
     assert rows(record)[0] == 0 and rows(record)[-1] == 3000
     compare(ssp, reference, record, estimator_outputs(ssp), CSV_DECIMALS + 1e-9)
+
+
+def test_the_closed_loop_fmu_matches_the_master(ssp, reference):
+    record = run_host("container", ssp)
+    assert rows(record)[0] == 0 and rows(record)[-1] == 3000
+    from orchestration.container import exposed_outputs
+    exposed = {name for _, name, _ in exposed_outputs(ssp)}
+    assert {"E.x", "F.z", "status", "step_command", "truth.E.x", "truth.step_count"} <= exposed
+    assert set(record) == exposed | {"time"}
+    compare(ssp, {name: reference[name] for name in record}, record, {}, 1e-9)
+    assert record["truth.step_count"][-1] == 2  # the stepping set's operator.* parameters took effect
 
 
 def test_libcosim_and_ecospy_agree_with_each_other(ssp):

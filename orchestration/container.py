@@ -1,0 +1,118 @@
+"""The closed loop as one FMU: `fmus/HeartLanderClosedLoop.fmu`, built by fmu-manipulation-toolbox.
+
+fmu-manipulation-toolbox's `fmucontainer` wraps both FMUs of HeartLander.ssp in one FMI 2.0
+co-simulation FMU whose native `container.so` instantiates, connects and steps them (fixed
+step, both FMUs from the outputs at t: Jacobi, as our master). Built from its SSP reader alone,
+the container exposes only some unconnected outputs; so the container is described in its
+JSON form, made from the SSP:
+
+* the FMUs, plant first, and every connection of the SSD as a link;
+* outputs: every estimator output and every plant `truth.*` output (the ground truth a user
+  compares the estimates with), under their own names (`E.x`, `truth.E.x`, ...);
+* parameters: every parameter that a parameter set of the SSP (a shipped scenario) sets, as
+  `plant.<name>` and `estimator.<name>` (the SSP's component names, as fmpy's `simulate_ssp`
+  names them: `plant.seed`, `estimator.synchronize`). A run of a scenario sets those.
+
+The container's variables carry no units (the toolbox writes none); its step size is fixed
+at build time (the SSP's default step, 0.01 s).
+"""
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+from pathlib import Path
+
+from lxml import etree
+
+from .ssp import FMU_FILES, NS, read_ssd
+
+CONTAINER_NAME = "HeartLanderClosedLoop.fmu"
+
+
+class ContainerError(RuntimeError):
+    """fmucontainer is missing or failed; the message says why in one line."""
+
+
+def _components(ssp: Path) -> dict[str, dict[str, list[tuple[str, str]]]]:
+    """{component: {"output"/"input": [(connector, type)], "parameters": [(name, type)]}} from the SSD."""
+    found: dict[str, dict[str, list[tuple[str, str]]]] = {}
+    for component in read_ssd(ssp).iterfind("ssd:System/ssd:Elements/ssd:Component", NS):
+        entry = found.setdefault(component.get("name"), {"output": [], "input": [], "parameters": []})
+        for connector in component.iterfind("ssd:Connectors/ssd:Connector", NS):
+            entry.setdefault(connector.get("kind"), []).append(
+                (connector.get("name"), etree.QName(connector[0]).localname))
+        seen = {name for name, _ in entry["parameters"]}
+        for parameter in component.iterfind("ssd:ParameterBindings/ssd:ParameterBinding/ssd:ParameterValues/"
+                                            "ssv:ParameterSet/ssv:Parameters/ssv:Parameter", NS):
+            if parameter.get("name") not in seen:
+                seen.add(parameter.get("name"))
+                entry["parameters"].append((parameter.get("name"), etree.QName(parameter[0]).localname))
+    return found
+
+
+def exposed_outputs(ssp: Path) -> list[tuple[str, str, str]]:
+    """(component, output, type) of every output the container exposes, in its order."""
+    components = _components(ssp)
+    chosen = [("estimator", name, kind) for name, kind in components["estimator"]["output"]]
+    chosen += [("plant", name, kind) for name, kind in components["plant"]["output"] if name.startswith("truth.")]
+    return chosen
+
+
+def exposed_parameters(ssp: Path) -> list[tuple[str, str, str]]:
+    """(component, parameter, type) of every parameter the container exposes as `<component>.<parameter>`."""
+    return [(component, name, kind) for component, entry in _components(ssp).items()
+            for name, kind in entry["parameters"]]
+
+
+def description(ssp: Path, step_size: float) -> dict:
+    """The container's JSON description (fmu-manipulation-toolbox's format) for the SSP's FMUs."""
+    fmu = {component: FMU_FILES[component] for component in ("plant", "estimator")}
+    links = [[fmu[c.get("startElement")], c.get("startConnector"), fmu[c.get("endElement")], c.get("endConnector")]
+             for c in read_ssd(ssp).iterfind("ssd:System/ssd:Connections/ssd:Connection", NS)]
+    return {
+        "name": CONTAINER_NAME, "step_size": step_size, "mt": False, "sequential": False,
+        "auto_link": False, "auto_input": False, "auto_output": False, "auto_parameter": False,
+        "fmu": [fmu["plant"], fmu["estimator"]],
+        "link": links,
+        "output": [[fmu[component], name, name] for component, name, _ in exposed_outputs(ssp)],
+        "input": [[f"{component}.{name}", fmu[component], name] for component, name, _ in exposed_parameters(ssp)],
+    }
+
+
+def fmucontainer() -> list[str]:
+    """The command that runs fmu-manipulation-toolbox's fmucontainer in this environment."""
+    executable = shutil.which("fmucontainer", path=str(Path(sys.executable).parent))
+    if executable is None:
+        raise ContainerError("fmucontainer not found: pip install fmu-manipulation-toolbox")
+    return [executable]
+
+
+def build_container(ssp: Path, out_dir: Path | None = None, step_size: float = 0.01) -> Path:
+    """Write HeartLanderClosedLoop.fmu (default: beside the SSP) from the SSP's FMUs; returns its path."""
+    ssp = Path(ssp)
+    out_dir = Path(out_dir) if out_dir is not None else ssp.parent
+    with tempfile.TemporaryDirectory(prefix="heartlander-container-") as folder:
+        work = Path(folder)
+        with zipfile.ZipFile(ssp) as archive:
+            for file in FMU_FILES.values():
+                (work / file).write_bytes(archive.read(f"resources/{file}"))
+        spec = work / "HeartLanderClosedLoop.json"
+        spec.write_text(json.dumps(description(ssp, step_size), indent=1))
+        done = subprocess.run([*fmucontainer(), "-container", spec.name, "-fmu-directory", str(work)],
+                              cwd=work, capture_output=True, text=True)
+        built = work / CONTAINER_NAME
+        if done.returncode != 0 or not built.exists():
+            lines = [line for line in (done.stdout + done.stderr).splitlines() if "ERROR" in line or "CRITICAL" in line]
+            raise ContainerError(f"fmucontainer failed: {(lines or ['no output'])[-1].strip()}")
+        out_dir.mkdir(parents=True, exist_ok=True)
+        target = out_dir / CONTAINER_NAME
+        shutil.copy(built, target)
+    return target
+
+
+__all__ = ["CONTAINER_NAME", "ContainerError", "build_container", "description", "exposed_outputs",
+           "exposed_parameters"]

@@ -1,0 +1,65 @@
+"""HeartLanderClosedLoop.fmu: what `heartlander build` writes with fmu-manipulation-toolbox, and its interface.
+
+Its agreement with the master is in tests/test_hosts.py (the `container` host).
+"""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+
+from orchestration import container
+from orchestration.cli import main
+from orchestration.ssp import read_parameter_set, write_ssp
+from orchestration.scenarios import shipped
+
+
+@pytest.fixture(scope="module")
+def built(fmu_dir, tmp_path_factory) -> tuple[Path, Path]:
+    out = tmp_path_factory.mktemp("container")
+    ssp = write_ssp(fmu_dir, out / "HeartLander.ssp")
+    return ssp, container.build_container(ssp)
+
+
+def test_build_writes_the_closed_loop_fmu_beside_the_ssp(tmp_path, capsys):
+    assert main(["build", "--out", str(tmp_path)]) == 0
+    assert f"wrote {tmp_path / 'HeartLanderClosedLoop.fmu'}" in capsys.readouterr().out
+    assert read_model_description(str(tmp_path / "HeartLanderClosedLoop.fmu")).coSimulation is not None
+
+
+def test_it_exposes_the_estimates_the_truth_and_the_scenario_parameters(built):
+    ssp, fmu = built
+    variables = {v.name: v for v in read_model_description(str(fmu)).modelVariables}
+    outputs = {name for name, v in variables.items() if v.causality == "output"}
+    estimator = {n for c, n, _ in container.exposed_outputs(ssp) if c == "estimator"}
+    assert {"E.x", "E.y", "E.z", "F.x", "R.y", "C.z", "resp_phase", "cardiac_phase", "step_command",
+            "status"} <= estimator
+    assert outputs == estimator | {n for c, n, _ in container.exposed_outputs(ssp) if c == "plant"}
+    assert {"truth.E.x", "truth.F.z", "truth.R.y", "truth.C.x", "truth.step_count"} <= outputs
+    assert not any(name.startswith("tracker.") for name in outputs)  # measurements stay inside
+    parameters = {name for name, v in variables.items() if v.causality == "parameter"}
+    for scenario in shipped():  # every value a shipped scenario sets can be set on the container
+        for component, values in read_parameter_set(ssp, scenario).items():
+            assert {f"{component}.{name}" for name in values} <= parameters, scenario
+    assert variables["plant.seed"].type == "Integer" and variables["estimator.synchronize"].type == "Boolean"
+
+
+def test_it_validates_in_fmpy_and_fmutool(built):
+    _, fmu = built
+    assert validate_fmu(str(fmu)) == []
+    fmutool = Path(sys.executable).with_name("fmutool")
+    done = subprocess.run([str(fmutool), "-input", str(fmu), "-check"], capture_output=True, text=True)
+    log = done.stdout + done.stderr
+    assert done.returncode == 0, log
+    assert "compliant with FMI-2.0" in log and "No semantic error" in log
+
+
+def test_without_fmucontainer_the_build_says_why(monkeypatch, built):
+    ssp, _ = built
+    monkeypatch.setattr(container.shutil, "which", lambda *args, **kwargs: None)
+    with pytest.raises(container.ContainerError, match="pip install fmu-manipulation-toolbox"):
+        container.build_container(ssp, ssp.parent / "absent")
