@@ -24,6 +24,9 @@ class HeartLanderEstimator(DeclaredSlave):
                    "motion model, phase estimation and a step synchronizer")
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=30.0, step_size=0.01)
     STATE_ATTRIBUTES = DeclaredSlave.STATE_ATTRIBUTES + ("estimator",)
+    # The filter starts from these inputs at exitInitializationMode: the initial outputs depend on them.
+    INITIAL_INPUTS = ("tracker.x", "tracker.y", "tracker.z", "tracker.qw", "tracker.qx", "tracker.qy", "tracker.qz",
+                      "resp_rate", "heart_rate")
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)

@@ -1,8 +1,16 @@
 """What pythonfmu 0.7 leaves out of a model description, added to the tree it builds.
 
-pythonfmu writes neither units nor type definitions nor InitialUnknowns; `complete` adds
-them (the guid is untouched), so that the FMUs follow the Modelica Reference FMUs'
-conventions and `fmpy validate` is clean.
+pythonfmu writes neither units nor type definitions nor InitialUnknowns nor output
+dependencies; `complete` adds them (the guid is untouched), so that the FMUs follow the
+Modelica Reference FMUs' conventions and `fmpy validate` is clean.
+
+Dependencies (FMI 2.0, section 2.2.8): without a `dependencies` attribute a host must assume
+that an output depends directly on every input. Our outputs change only in doStep, so each
+`<Outputs>` entry declares `dependencies=""` (no direct feedthrough). In Initialization
+Mode the knowns are the inputs and the variables with initial="exact" (our parameters): the
+outputs are computed at exitInitializationMode from the parameters and, for an FMU that
+starts from its inputs (the estimator's filter), from those inputs; each `<InitialUnknowns>`
+entry lists exactly those.
 """
 from __future__ import annotations
 
@@ -36,12 +44,15 @@ def check_unit(name: str, unit: str) -> None:
         raise ValueError(f"variable '{name}': unit '{unit}' has no definition")
 
 
-def complete(root: Element, units: dict[str, str], output_indices: list[int]) -> Element:
-    """Add the unit and type definitions, each Real's unit and declared type, and the
-    InitialUnknowns (the outputs, by their 1-based index) to pythonfmu's model description."""
+def complete(root: Element, units: dict[str, str], output_indices: list[int],
+             initial_dependencies: list[int] = ()) -> Element:
+    """Add the unit and type definitions, each Real's unit and declared type, no direct
+    feedthrough on the Outputs, and the InitialUnknowns (the outputs, by their 1-based index,
+    each depending on the knowns at `initial_dependencies`) to pythonfmu's model description."""
     _add_unit_definitions(root, units)
     _add_units_to_variables(root, units)
-    _add_initial_unknowns(root, output_indices)
+    _declare_no_feedthrough(root)
+    _add_initial_unknowns(root, output_indices, initial_dependencies)
     return root
 
 
@@ -74,9 +85,16 @@ def _add_units_to_variables(root: Element, units: dict[str, str]) -> None:
             real.set("unit", unit)
 
 
-def _add_initial_unknowns(root: Element, output_indices: list[int]) -> None:
+def _declare_no_feedthrough(root: Element) -> None:
+    outputs = root.find("ModelStructure/Outputs")
+    for unknown in outputs if outputs is not None else ():
+        unknown.set("dependencies", "")
+
+
+def _add_initial_unknowns(root: Element, output_indices: list[int], dependencies: list[int]) -> None:
     if not output_indices:
         return
     initial = SubElement(root.find("ModelStructure"), "InitialUnknowns")
+    listed = " ".join(map(str, sorted(set(dependencies))))  # FMI: ascending indices
     for index in output_indices:
-        SubElement(initial, "Unknown", index=str(index))
+        SubElement(initial, "Unknown", index=str(index), dependencies=listed)

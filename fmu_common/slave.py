@@ -189,6 +189,16 @@ class DeclaredSlave(CompiledAccessors, Fmi2Slave):
             return {"class": None}
 
     # --- model description ------------------------------------------------------------------
+    # The inputs that exit_initialization_mode computes the outputs from (besides the
+    # parameters): the initial outputs' dependencies (see model_description).
+    INITIAL_INPUTS: tuple[str, ...] = ()
+
     def to_xml(self, model_options: dict[str, str] | None = None) -> Element:
-        outputs = [i + 1 for i, v in enumerate(self.vars.values()) if v.causality == Fmi2Causality.output]
-        return complete(super().to_xml(model_options or {}), self._units, outputs)
+        variables = list(self.vars.values())
+        inputs = {v.name for v in variables if v.causality == Fmi2Causality.input}
+        if not set(self.INITIAL_INPUTS) <= inputs:
+            raise ValueError(f"INITIAL_INPUTS names no input: {sorted(set(self.INITIAL_INPUTS) - inputs)}")
+        outputs = [i + 1 for i, v in enumerate(variables) if v.causality == Fmi2Causality.output]
+        knowns = [i + 1 for i, v in enumerate(variables)
+                  if v.causality == Fmi2Causality.parameter or v.name in self.INITIAL_INPUTS]
+        return complete(super().to_xml(model_options or {}), self._units, outputs, knowns)
