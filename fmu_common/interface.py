@@ -22,6 +22,19 @@ class Variable:
     start: float | int | bool | None = None
 
 
+ZERO = {"Real": 0.0, "Integer": 0, "Boolean": False}
+
+
+def zeros(variables: tuple[Variable, ...]) -> dict:
+    """A zero of the right FMI type for each variable: the outputs before the model exists."""
+    return {v.name: ZERO[v.kind] for v in variables}
+
+
+def starts(variables: tuple[Variable, ...]) -> dict:
+    """Each variable's start value: the inputs before a host sets them."""
+    return {v.name: v.start for v in variables}
+
+
 def names(variables: tuple[Variable, ...]) -> tuple[str, ...]:
     return tuple(v.name for v in variables)
 

@@ -17,22 +17,12 @@ from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
 from pythonfmu.enums import Fmi2Initial
 from pythonfmu.variables import Boolean, Integer, Real
 
-from .accessors import CAST, ZERO, CompiledAccessors
-from .interface import Variable
+from .accessors import CAST, CompiledAccessors
+from .interface import Variable, starts, zeros  # noqa: F401 - starts and zeros: the adapters' helpers
 from .model_description import check_unit, complete
 from .parameters import declared
 
 _KINDS = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
-
-
-def zeros(variables: tuple[Variable, ...]) -> dict[str, Any]:
-    """A zero of the right FMI type for each variable: the outputs before the model exists."""
-    return {v.name: ZERO[v.kind] for v in variables}
-
-
-def starts(variables: tuple[Variable, ...]) -> dict[str, Any]:
-    """Each variable's start value: the inputs before a host sets them."""
-    return {v.name: v.start for v in variables}
 
 
 class DeclaredSlave(CompiledAccessors, Fmi2Slave):
