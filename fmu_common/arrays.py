@@ -60,12 +60,24 @@ def _vector(variables: tuple[Variable, ...], i: int) -> tuple[str, str, int] | N
 
 
 def _description(run: tuple[Variable, ...]) -> str:
-    """The members' common text, then each member's own part: "True displacement [x ..., y ..., z ...]"."""
-    heads = {v.description.split(", ", 1)[0] for v in run}
-    if len(heads) == 1 and all(", " in v.description for v in run):
-        head = heads.pop()
-        return f"{head} [{'; '.join(v.description.split(', ', 1)[1] for v in run)}]"
-    return "; ".join(v.description for v in run)
+    """The members' common text around what differs: "True displacement, [x ...; y ...; z ...]"."""
+    texts = [v.description for v in run]
+    prefix = texts[0][:len(_common(texts))]
+    prefix = prefix[:prefix.rfind(" ") + 1]  # at a word boundary
+    suffix = _common([t[len(prefix):][::-1] for t in texts])[::-1]
+    cuts = [i for i in (suffix.find(", "), suffix.find(" ")) if i >= 0]
+    suffix = suffix[min(cuts):] if cuts else ""
+    middles = [t[len(prefix):len(t) - len(suffix)] for t in texts]
+    return f"{prefix}[{'; '.join(middles)}]{suffix}"
+
+
+def _common(texts: list[str]) -> str:
+    """The longest common prefix of the texts."""
+    first = texts[0]
+    n = 0
+    while n < len(first) and all(len(t) > n and t[n] == first[n] for t in texts):
+        n += 1
+    return first[:n]
 
 
 def group(variables: tuple[Variable, ...]) -> tuple[Grouped, ...]:

@@ -1,4 +1,5 @@
-"""Build the FMUs with pythonfmu, each in a fresh interpreter.
+"""Build the FMUs with pythonfmu (FMI 2.0) or their twins with pythonfmu3 (FMI 3.0), each in a
+fresh interpreter. The FMI 3.0 twins go to `<out>/fmi3/` under the same FMU names.
 
 pythonfmu's builder imports the slave script with its folder first on sys.path and
 leaves it there; a child process keeps that away from the caller.
@@ -20,26 +21,33 @@ class FmuRecipe:
     name: str
     script: Path
     packages: tuple[Path, ...]
+    fmi: int = 2
 
 
 def _package_dir(module) -> Path:
     return Path(module.__file__).resolve().parent
 
 
-def recipes() -> list[FmuRecipe]:
+FMI3_DIR = "fmi3"  # the FMI 3.0 twins' subfolder of the FMU folder
+
+
+def recipes(fmi: int = 2) -> list[FmuRecipe]:
+    if fmi not in (2, 3):
+        raise ValueError(f"FMI version must be 2 or 3, got {fmi}")
     common = _package_dir(fmu_common)
     plant, estimator = _package_dir(plant_fmu), _package_dir(estimator_fmu)
-    found = [FmuRecipe("HeartLanderPlant", plant / "heartlander_plant.py", (plant, common))]
-    script = estimator / "heartlander_estimator.py"
+    suffix = "" if fmi == 2 else "_fmi3"
+    found = [FmuRecipe("HeartLanderPlant", plant / f"heartlander_plant{suffix}.py", (plant, common), fmi)]
+    script = estimator / f"heartlander_estimator{suffix}.py"
     if script.exists():
-        found.append(FmuRecipe("HeartLanderEstimator", script, (estimator, common)))
+        found.append(FmuRecipe("HeartLanderEstimator", script, (estimator, common), fmi))
     return found
 
 
 def build_fmu(recipe: FmuRecipe, out_dir: Path) -> Path:
     """Build one FMU into out_dir; raises RuntimeError with the builder's last line on failure."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    command = [sys.executable, "-m", "orchestration.build", str(recipe.script), str(out_dir),
+    command = [sys.executable, "-m", "orchestration.build", str(recipe.fmi), str(recipe.script), str(out_dir),
                *map(str, recipe.packages)]
     done = subprocess.run(command, capture_output=True, text=True)
     if done.returncode != 0:
@@ -48,8 +56,10 @@ def build_fmu(recipe: FmuRecipe, out_dir: Path) -> Path:
     return out_dir / f"{recipe.name}.fmu"
 
 
-def build_all(out_dir: Path) -> list[Path]:
-    return [build_fmu(recipe, out_dir) for recipe in recipes()]
+def build_all(out_dir: Path, fmi: int = 2) -> list[Path]:
+    """Build both FMUs into out_dir (FMI 2.0) or out_dir/fmi3 (FMI 3.0)."""
+    target = Path(out_dir) if fmi == 2 else Path(out_dir) / FMI3_DIR
+    return [build_fmu(recipe, target) for recipe in recipes(fmi)]
 
 
 def stale(out_dir: Path) -> bool:
@@ -65,7 +75,11 @@ def stale(out_dir: Path) -> bool:
     return False
 
 
-def _child(script: str, out_dir: str, *packages: str) -> None:
+def _child(fmi: str, script: str, out_dir: str, *packages: str) -> None:
+    if fmi == "3":
+        from pythonfmu3.builder import FmuBuilder as Builder3
+        Builder3.build_FMU(script, dest=out_dir, project_files=list(packages))
+        return
     from pythonfmu.builder import FmuBuilder
 
     FmuBuilder.build_FMU(script, dest=out_dir, project_files=list(packages),

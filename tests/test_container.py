@@ -63,3 +63,4 @@ def test_without_fmucontainer_the_build_says_why(monkeypatch, built):
     monkeypatch.setattr(container.shutil, "which", lambda *args, **kwargs: None)
     with pytest.raises(container.ContainerError, match="pip install fmu-manipulation-toolbox"):
         container.build_container(ssp, ssp.parent / "absent")
+

@@ -1,0 +1,171 @@
+"""The pythonfmu3 slave base of both FMI 3.0 twins: the interface's vectors as arrays, units,
+structural parameters, dependencies, and the same life cycle and error policy as the FMI 2.0
+base (fmu_common.slave).
+
+The variables come from the same declarations as the FMI 2.0 FMUs: the parameter dataclass
+(scalars, same names and units) and the interface files, grouped by fmu_common.arrays
+(`E.x`, `E.y`, `E.z` -> the array `E`). An array's length is a structural parameter
+(`axes` = 3, `quaternion` = 4; fixed: any other value is refused with a logged error).
+The model description declares no direct feedthrough on the outputs and the knowns the
+initial outputs depend on, as the FMI 2.0 one does (see fmu_common.model_description).
+
+No exception leaves a slave method: a ValueError from `start` (a bad parameter) is logged at
+exitInitializationMode naming it, and every doStep then returns fmi3Discard with that
+message; any other failure in a step is logged and returns fmi3Discard.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Callable
+from xml.etree.ElementTree import Element
+
+from pythonfmu3 import Boolean, Dimension, Fmi3Causality, Fmi3Slave, Fmi3Status, Fmi3Variability, Float64, Int32
+from pythonfmu3 import UInt64
+from pythonfmu3.enums import Fmi3Initial
+from pythonfmu3.unit import Unit
+
+from .arrays import SIZES, Grouped, group
+from .interface import Variable
+from .model_description import UNITS, check_unit
+from .parameters import declared
+
+_KINDS = {"Real": Float64, "Integer": Int32, "Boolean": Boolean}
+_CAST = {"Real": float, "Integer": int, "Boolean": bool}
+
+
+class DeclaredSlave3(Fmi3Slave):
+    """Fmi3Slave whose variables come from the interface files; subclasses (with a model mixin
+    giving `start`, `step` and the `params`, `inputs` and `outputs` they hold) call
+    `declare_parameters` and `declare_interface` in __init__."""
+
+    INITIAL_INPUTS: tuple[str, ...] = ()
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self.start_time = 0.0
+        self.failure: str | None = None
+        self._grouped: dict[str, Grouped] = {}
+        self._size_references: dict[str, int] = {}
+        self.time = 0.0  # the independent variable: the current communication point
+        self.register_variable(Float64("time", causality=Fmi3Causality.independent,
+                                       variability=Fmi3Variability.continuous, description="Simulation time",
+                                       unit=self._unit("time", "s"), getter=lambda: self.time))
+        for name, (size, text) in SIZES.items():
+            var = UInt64(name, causality=Fmi3Causality.structuralParameter, variability=Fmi3Variability.fixed,
+                         initial=Fmi3Initial.exact, description=text, getter=lambda size=size: size,
+                         setter=lambda value, name=name, size=size: self._keep_size(name, size, value))
+            self.register_variable(var)
+            self._size_references[name] = var.value_reference
+
+    def _keep_size(self, name: str, size: int, value: Any) -> None:
+        if int(getattr(value, "value", value)) != size:
+            self.log_error(f"structural parameter '{name}' is {size}, got {value}: the model's vectors have {size} elements")
+
+    def _unit(self, name: str, unit: str) -> str:
+        check_unit(name, unit)
+        if unit not in self.units:
+            _, _, factor, exponents = UNITS[unit]
+            self.register_units([Unit(unit, factor=factor, **exponents)])
+        return unit
+
+    def declare_parameters(self, attribute: str = "params") -> None:
+        """Every declared field of the parameter dataclass in `attribute`, as scalars named and
+        united as in the FMI 2.0 FMU."""
+        for f, meta in declared(getattr(self, attribute)):
+            kind = "Boolean" if f.type in ("bool", bool) else "Integer" if f.type in ("int", int) else "Real"
+            extra = {"unit": self._unit(meta["name"], meta["unit"] or "1")} if kind == "Real" else {}
+            var = _KINDS[kind](meta["name"], causality=Fmi3Causality.parameter, description=meta["description"],
+                               variability=Fmi3Variability.tunable if meta["tunable"] else Fmi3Variability.fixed,
+                               initial=Fmi3Initial.exact, **extra,
+                               getter=lambda f=f: getattr(getattr(self, attribute), f.name),
+                               setter=lambda v, f=f, cast=_CAST[kind]: setattr(getattr(self, attribute), f.name, cast(v)))
+            self.register_variable(var)
+
+    def declare_interface(self, variables: tuple[Variable, ...], store: str) -> None:
+        """The interface's inputs or outputs, vectors as arrays, values kept by scalar name in the
+        dict attribute `store` (shared with the model mixin)."""
+        for g in group(variables):
+            extra: dict[str, Any] = {}
+            if g.kind == "Real":
+                extra["unit"] = self._unit(g.name, g.unit or "1")
+            if g.size is not None:
+                extra["dimensions"] = [Dimension(valueReference=str(self._size_references[g.size]))]
+            if g.causality == "input":
+                extra["start"] = list(g.starts) if g.size else g.starts[0]
+            getter, setter = self._accessors(g, store)
+            var = _KINDS[g.kind](g.name, causality=Fmi3Causality[g.causality], description=g.description,
+                                 variability=Fmi3Variability.continuous if g.kind == "Real" else Fmi3Variability.discrete,
+                                 initial=Fmi3Initial.calculated if g.causality == "output" else None,
+                                 getter=getter, setter=setter if g.causality == "input" else None, **extra)
+            self.register_variable(var)
+            self._grouped[g.name] = g
+
+    def _accessors(self, g: Grouped, store: str) -> tuple[Callable[[], Any], Callable[[Any], None]]:
+        cast = _CAST[g.kind]
+        if g.size is None:
+            name = g.name
+            return (lambda: getattr(self, store)[name],
+                    lambda value: getattr(self, store).__setitem__(name, cast(value)))
+        members = g.members
+
+        def get() -> list:
+            values = getattr(self, store)
+            return [values[m] for m in members]
+
+        def set_(new: Any) -> None:
+            getattr(self, store).update(zip(members, map(cast, new)))
+        return get, set_
+
+    def log_error(self, message: str) -> None:
+        self.log(message, Fmi3Status.error)
+
+    # --- life cycle (the model mixin gives start and step) ----------------------------------------
+    def enter_initialization_mode(self) -> None:
+        pass
+
+    def setup_experiment(self, start_time: float) -> None:
+        self.start_time = self.time = start_time
+
+    def exit_initialization_mode(self) -> None:
+        try:
+            self.start()
+            self.failure = None
+        except ValueError as error:
+            self.failure = str(error)
+            self.log_error(self.failure)
+        except Exception as error:  # noqa: BLE001 - see the module docstring
+            self.failure = f"initialization failed: {type(error).__name__}: {error}"
+            self.log_error(self.failure)
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        if self.failure is not None:
+            self.log_error(f"not initialized: {self.failure}")
+            return False
+        if not (math.isfinite(step_size) and step_size > 0.0):
+            self.log_error(f"step size must be positive and finite, got {step_size}")
+            return False
+        try:
+            done = self.step(current_time, step_size)
+            self.time = current_time + step_size
+            return done
+        except Exception as error:  # noqa: BLE001 - see the module docstring
+            self.log_error(f"step at t = {current_time:g} failed: {type(error).__name__}: {error}")
+            return False
+
+    # --- model description ------------------------------------------------------------------------
+    def to_xml(self, model_options: dict[str, str] = dict()) -> Element:
+        root = super().to_xml(model_options)
+        variables = list(self.vars.values())
+        initial_inputs = {g.name for g in self._grouped.values() if set(g.members) & set(self.INITIAL_INPUTS)}
+        knowns = sorted(v.value_reference for v in variables
+                        if v.causality == Fmi3Causality.parameter or v.name in initial_inputs)
+        listed = " ".join(map(str, knowns))
+        for node in root.find("ModelStructure"):
+            if node.tag == "Output":
+                node.set("dependencies", "")  # no direct feedthrough: outputs change only in doStep
+            elif node.tag == "InitialUnknown":
+                node.set("dependencies", listed)
+        return root
+
+
+__all__ = ["DeclaredSlave3"]
