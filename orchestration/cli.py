@@ -1,6 +1,7 @@
 """The `heartlander` command line: build the FMUs, run scenarios, write reports.
 
-    heartlander build [--out fmus]             (the FMUs, HeartLander.ssp, HeartLanderClosedLoop.fmu)
+    heartlander build [--out fmus] [--fmi 3]   (the FMUs, HeartLander.ssp, HeartLanderClosedLoop.fmu;
+                                               --fmi 3: the FMI 3.0 twins in fmus/fmi3)
     heartlander host-env                       (shell exports for a native host such as `ecos`)
     heartlander run SCENARIO [--out DIR] [--set plant.NAME=VALUE ...] [--fmus DIR]
     heartlander report DIR
@@ -27,17 +28,20 @@ DEMO_SCENARIOS = ("stationary", "stepping", "sync-trial", "unsync-trial")
 
 
 def _build(args: argparse.Namespace) -> int:
+    """FMI 2.0: both FMUs, HeartLander.ssp and HeartLanderClosedLoop.fmu; FMI 3.0: both twins in <out>/fmi3."""
     from .build import build_all
-    from .ssp import write_ssp
-    for path in build_all(Path(args.out)):
-        print(f"wrote {path}")
-    ssp = write_ssp(Path(args.out))
-    print(f"wrote {ssp}")
     from .container import ContainerError, build_container
+    from .ssp import write_ssp
     try:
-        print(f"wrote {build_container(ssp)}")
-    except ContainerError as error:  # the closed-loop FMU is optional: fmu-manipulation-toolbox
-        print(f"skipped the closed-loop FMU: {error}", file=sys.stderr)
+        for path in build_all(Path(args.out), args.fmi):
+            print(f"wrote {path}")
+        if args.fmi == 2:
+            ssp = write_ssp(Path(args.out))
+            print(f"wrote {ssp}")
+            print(f"wrote {build_container(ssp)}")
+    except (RuntimeError, ContainerError) as error:
+        print(f"heartlander build: {error}", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -196,6 +200,8 @@ def make_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", required=True)
     build = commands.add_parser("build", help="build the FMUs, HeartLander.ssp and HeartLanderClosedLoop.fmu")
     build.add_argument("--out", default="fmus", help="destination folder (default: fmus)")
+    build.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                       help="FMI version: 2 (default) or 3 (the FMI 3.0 twins, into OUT/fmi3)")
     build.set_defaults(run=_build)
     host_env = commands.add_parser("host-env", help="print the environment a native host needs for our FMUs")
     host_env.set_defaults(run=_host_env)

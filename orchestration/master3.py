@@ -52,6 +52,7 @@ class Component3:
             raise FmuError(f"{instance_name}: {path} is an FMI {self.description.fmiVersion} FMU, not 3.0")
         self.variables = {v.name: v for v in self.description.modelVariables}
         self.messages: list[str] = []
+        self.failed = False
         self.fmu = FMU3Slave(guid=self.description.guid, unzipDirectory=extract(str(path)),
                              modelIdentifier=self.description.coSimulation.modelIdentifier,
                              instanceName=instance_name)
@@ -66,6 +67,7 @@ class Component3:
         try:
             return function(*args, **kwargs)
         except Exception as error:  # fmpy raises on a status worse than warning
+            self.failed = True
             detail = " | ".join(self.messages[-3:])
             raise FmuError(f"{self.name}: {error}{': ' + detail if detail else ''}") from None
 
@@ -116,11 +118,15 @@ class Component3:
         self._call(self.fmu.doStep, time, step)
 
     def close(self) -> None:
+        """Terminate and free; after a failed call, free only: terminating a pythonfmu3 0.3.4
+        instance whose doStep was discarded, then freeing it, corrupted the heap in 7 of 10
+        runs here (the process aborted at exit); freeing it directly did not in 10."""
         if self.fmu.component is not None:
-            try:
-                self.fmu.terminate()
-            except Exception:  # noqa: BLE001 - freeing matters more than a terminate status
-                pass
+            if not self.failed:
+                try:
+                    self.fmu.terminate()
+                except Exception:  # noqa: BLE001 - freeing matters more than a terminate status
+                    pass
             self.fmu.freeInstance()
             self.fmu.component = None
 

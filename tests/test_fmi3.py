@@ -1,0 +1,143 @@
+"""The FMI 3.0 twins (`heartlander build --fmi 3`): their interface, fmpy, and their closed loop
+through fmpy's FMI 3.0 API against the FMI 2.0 loop of our master, bit for bit.
+
+The FMI 2.0 and 3.0 FMUs run in this one process: their scripts have distinct module names.
+"""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import fmpy
+import numpy as np
+import pytest
+from fmpy.validation import validate_fmu
+
+from estimator_fmu import interface as estimator_interface
+from fmu_common.arrays import group
+from orchestration import master3
+from orchestration.build import build_all
+from orchestration.cli import main
+from orchestration.master import simulate
+from orchestration.scenarios import load
+from plant_fmu import interface as plant_interface
+
+ARRAYS = {  # the issue's vectors: (FMU, FMI 3.0 name) -> (elements, unit)
+    ("plant", "tracker.position"): (3, "mm"), ("plant", "tracker.q"): (4, "1"),
+    ("plant", "truth.E"): (3, "mm"), ("plant", "truth.F"): (3, "mm"), ("plant", "truth.R"): (3, "mm"),
+    ("plant", "truth.C"): (3, "mm"), ("plant", "truth.q"): (4, "1"),
+    ("estimator", "tracker.position"): (3, "mm"), ("estimator", "tracker.q"): (4, "1"),
+    ("estimator", "E"): (3, "mm"), ("estimator", "F"): (3, "mm"), ("estimator", "R"): (3, "mm"),
+    ("estimator", "C"): (3, "mm"), ("estimator", "q"): (4, "1"),
+}
+INTERFACES = {"plant": plant_interface, "estimator": estimator_interface}
+
+
+@pytest.fixture(scope="module")
+def fmi3_dir(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("fmus3")
+    assert main(["build", "--out", str(out), "--fmi", "3"]) == 0
+    return out / "fmi3"
+
+
+def fmu3(fmi3_dir: Path, which: str) -> Path:
+    return fmi3_dir / ("HeartLanderPlant.fmu" if which == "plant" else "HeartLanderEstimator.fmu")
+
+
+def variables(path: Path) -> dict:
+    return {v.name: v for v in fmpy.read_model_description(str(path)).modelVariables}
+
+
+@pytest.mark.parametrize("which", ["plant", "estimator"])
+def test_fmpy_validate_finds_no_problems(fmi3_dir, which):
+    path = fmu3(fmi3_dir, which)
+    assert fmpy.read_model_description(str(path)).fmiVersion == "3.0"
+    assert validate_fmu(str(path)) == []
+
+
+def test_vectors_are_arrays_sized_by_structural_parameters_with_units(fmi3_dir):
+    for (which, name), (size, unit) in ARRAYS.items():
+        v = variables(fmu3(fmi3_dir, which))[name]
+        assert v.type == "Float64" and v.unit == unit, (which, name)
+        (dimension,) = v.dimensions
+        assert dimension.variable.causality == "structuralParameter" and dimension.variable.type == "UInt64"
+        assert int(dimension.variable.start) == size, (which, name)
+    plant = variables(fmu3(fmi3_dir, "plant"))
+    assert "tracker.x" not in plant and "truth.E.x" not in plant  # no scalar twins left
+    assert plant["seed"].causality == "parameter" and plant["respiration.amplitude"].unit == "mm"
+
+
+@pytest.mark.parametrize("which", ["plant", "estimator"])
+def test_the_variables_are_the_interface_files_grouped(fmi3_dir, which):
+    # every interface variable is in exactly one FMI 3.0 variable: a new one needs no adapter change
+    interface = INTERFACES[which]
+    found = variables(fmu3(fmi3_dir, which))
+    for declared in (interface.INPUTS, interface.OUTPUTS):
+        grouped = group(declared)
+        assert [m for g in grouped for m in g.members] == [v.name for v in declared]
+        for g in grouped:
+            assert found[g.name].causality == g.causality
+
+
+@pytest.mark.parametrize("which", ["plant", "estimator"])
+def test_outputs_declare_no_feedthrough_and_initial_unknowns_their_knowns(fmi3_dir, which):
+    description = fmpy.read_model_description(str(fmu3(fmi3_dir, which)))
+    parameters = {v.name for v in description.modelVariables if v.causality == "parameter"}
+    starts_from = {"estimator": {"tracker.position", "tracker.q", "resp_rate", "heart_rate"}, "plant": set()}[which]
+    for unknown in description.outputs:
+        assert unknown.dependencies == []
+    for unknown in description.initialUnknowns:
+        assert {v.name for v in unknown.dependencies} == parameters | starts_from
+
+
+def test_fmpy_simulates_the_plant_twin_as_the_fmi2_plant(fmi3_dir, plant_fmu):
+    scalars = ["truth.resp_rate", "truth.heart_rate", "truth.resp_phase", "truth.step_count", "resp_rate"]
+    runs = [fmpy.simulate_fmu(str(path), stop_time=2.0, output_interval=0.01, output=scalars,
+                              start_values={"seed": 4})
+            for path in (plant_fmu, fmu3(fmi3_dir, "plant"))]
+    assert len(runs[0]) == len(runs[1]) == 201
+    for name in scalars:
+        assert np.array_equal(runs[0][name], runs[1][name]), name
+    assert np.ptp(runs[1]["truth.resp_phase"]) > 0.1
+
+
+def test_fmpy_simulates_the_estimator_twin(fmi3_dir):
+    run = fmpy.simulate_fmu(str(fmu3(fmi3_dir, "estimator")), stop_time=0.5, output_interval=0.01,
+                            output=["status", "resp_rate_est"])
+    assert len(run) == 51 and set(run["status"]) == {0}  # no tracker sample: it waits, converging
+
+
+def test_the_fmi3_closed_loop_equals_the_fmi2_loop_bit_for_bit(fmi3_dir, plant_fmu, estimator_fmu):
+    scenario = load("stepping")
+    starts = scenario.start_values("plant"), scenario.start_values("estimator")
+    two = simulate(plant_fmu, estimator_fmu, scenario.duration, scenario.step_size, *starts)
+    assert two.error is None
+    three = master3.simulate(fmu3(fmi3_dir, "plant"), fmu3(fmi3_dir, "estimator"), scenario.duration,
+                             scenario.step_size, *starts)
+    element = {}
+    for interface in INTERFACES.values():
+        for g in group(interface.OUTPUTS):
+            element.update({m: (f"{g.name}[{i}]" if g.size else g.name) for i, m in enumerate(g.members, 1)})
+    assert set(element.values()) | {"time"} == set(three)
+    for name in two.columns[1:]:
+        assert np.array_equal(two[name], three[element[name]]), name
+    assert three["truth.step_count"][-1] == 2 and np.ptp(three["E[1]"]) > 1.0  # the run did something
+
+
+def test_a_bad_parameter_fails_the_first_step_naming_it_and_the_host_survives(fmi3_dir):
+    # In a fresh process that must exit cleanly: see Component3.close on freeing after a discard.
+    script = (f"from pathlib import Path\nfrom orchestration import master3\n"
+              f"try:\n    master3.simulate(Path({str(fmu3(fmi3_dir, 'plant'))!r}), "
+              f"Path({str(fmu3(fmi3_dir, 'estimator'))!r}), 0.05, 0.01, {{}}, {{'window.resp.lower': 2.0}})\n"
+              f"except master3.FmuError as error:\n    print(error)\n")
+    for _ in range(3):
+        done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+        assert done.returncode == 0, done.stderr
+        assert "estimator: fmi3DoStep failed" in done.stdout
+        assert "parameter 'window.resp.lower' must be <= 1, got 2" in done.stdout
+
+
+def test_build_fmi3_needs_no_fmi2_build(tmp_path):
+    assert [p.name for p in build_all(tmp_path, 3)] == ["HeartLanderPlant.fmu", "HeartLanderEstimator.fmu"]
+    assert not (tmp_path / "HeartLanderPlant.fmu").exists()
