@@ -219,6 +219,80 @@ def run_container(ssp: Path, stop: float, step: float, parameter_set: str) -> Re
     return {"time": np.arange(n + 1) * step, **data}
 
 
+# --- fmusim (the Reference FMUs' native simulator) on the closed-loop FMU ------------------------
+
+FMUSIM_VARIABLE = "HEARTLANDER_FMUSIM"
+
+
+def fmusim_executable() -> Path:
+    """fmusim from HEARTLANDER_FMUSIM (it is not on PyPI: built from the Reference FMUs' sources)."""
+    configured = os.environ.get(FMUSIM_VARIABLE)
+    if not configured:
+        raise HostError(f"fmusim is not installed here: set {FMUSIM_VARIABLE} to its path")
+    if not (Path(configured).is_file() and os.access(configured, os.X_OK)):
+        raise HostError(f"{FMUSIM_VARIABLE}={configured} is not an executable file")
+    return Path(configured)
+
+
+def native_env(prepared: bool = True) -> dict[str, str]:
+    """The environment of a native host: this one plus host_env() and PYTHONHOME (the base
+    interpreter's prefix: a venv's would hide the standard library), or, unprepared, this one
+    without any of them."""
+    env = {k: v for k, v in os.environ.items() if k not in ("LD_PRELOAD", "PYTHONHOME")}
+    if prepared:
+        needed = host_env()
+        env.update(needed, PYTHONHOME=sys.base_prefix)
+        for name in ("PYTHONPATH", "LD_LIBRARY_PATH"):
+            if name in needed and os.environ.get(name):
+                env[name] = needed[name] + os.pathsep + os.environ[name]
+    return env
+
+
+def run_fmusim(ssp: Path, stop: float, step: float, parameter_set: str, prepared: bool = True,
+               timeout: float = 300.0) -> Record:
+    """fmusim on HeartLanderClosedLoop.fmu built from the SSP (one FMU: fmusim hosts no system),
+    the named set as `--start-value <component>.<name> <value>`; reads its CSV (rows 0, h, ..., stop).
+
+    With `prepared` it runs with native_env() (what `heartlander host-env` exports and
+    PYTHONHOME); without, as a user starts it.
+    """
+    n = _steps(stop, step)
+    chosen = read_parameter_set(ssp, parameter_set)
+    executable = fmusim_executable()
+    from .container import ContainerError, build_container, exposed_outputs
+    starts = []
+    for component, values in chosen.items():
+        for name, (kind, value) in values.items():
+            text = repr(float(value)) if kind == "Real" else str(int(value)) if kind == "Integer" else \
+                ("true" if value else "false")
+            starts += ["--start-value", f"{component}.{name}", text]
+    with tempfile.TemporaryDirectory(prefix="heartlander-fmusim-") as folder:
+        try:
+            path = build_container(ssp, Path(folder), step)
+        except ContainerError as error:
+            raise HostError(str(error)) from None
+        csv = Path(folder) / "out.csv"
+        command = [str(executable), "--interface-type", "cs", "--stop-time", repr(n * step),
+                   "--output-interval", repr(float(step)), *starts, "--output-file", str(csv), str(path)]
+        try:
+            done = subprocess.run(command, cwd=folder, env=native_env(prepared), capture_output=True, text=True,
+                                  timeout=timeout)
+        except subprocess.TimeoutExpired:
+            raise HostError(f"fmusim did not finish in {timeout:g} s") from None
+        if done.returncode != 0 or not csv.exists():
+            lines = [line for line in (done.stderr + done.stdout).splitlines() if line.strip()]
+            raise HostError(f"fmusim exited {done.returncode}: {lines[-1] if lines else 'no output'}")
+        with csv.open() as lines:
+            header = [h.strip().strip('"') for h in lines.readline().split(",")]
+        table = np.loadtxt(csv, delimiter=",", skiprows=1, ndmin=2)
+    record = {"time": table[:, header.index("time")]}
+    for _, name, _ in exposed_outputs(ssp):
+        record[name] = table[:, header.index(name)]
+    if len(record["time"]) != n + 1:
+        raise HostError(f"fmusim wrote {len(record['time'])} rows, expected {n + 1}")
+    return record
+
+
 # --- libcosim -----------------------------------------------------------------------------------
 
 def _parameter_set_first(ssd: Path, name: str) -> None:
@@ -379,7 +453,9 @@ def _read_ecos_csv(csv: Path, ssp: Path, step: float) -> Record:
 
 
 HOSTS = {"fmpy_ssp": run_fmpy_ssp, "libcosim": run_libcosim, "ecospy": run_ecospy, "ecos_cli": run_ecos_cli,
-         "container": run_container}
+         "container": run_container, "fmusim": run_fmusim}
+# Hosts that are not installed from PyPI: skipped with their reason even where every other host is required.
+NOT_FROM_PYPI = {"fmusim"}
 
-__all__ = ["HOSTS", "HostError", "host_env", "libpython", "outputs", "run_ecos_cli", "run_ecospy",
-           "run_fmpy_ssp", "run_libcosim", "site_packages"]
+__all__ = ["HOSTS", "HostError", "NOT_FROM_PYPI", "host_env", "libpython", "native_env", "outputs", "run_container",
+           "run_ecos_cli", "run_ecospy", "run_fmpy_ssp", "run_fmusim", "run_libcosim", "site_packages"]

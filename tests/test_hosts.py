@@ -26,8 +26,13 @@ so they take the same steps; what differs, and the tolerance that implies:
   bits. Tolerance 1e-9 on every output it exposes (the estimator's and the plant's truth.*),
   from t = 0 (measured: no difference at all).
 
+* fmusim (the Reference FMUs' native simulator, HEARTLANDER_FMUSIM=path) on the closed-loop
+  FMU, prepared as `heartlander host-env` says plus PYTHONHOME: as the container in fmpy,
+  but through its CSV, which holds 16 significant digits (measured: 6e-14). Tolerance 1e-9.
+
 A host that cannot load here is skipped with its reason; with HEARTLANDER_REQUIRE_HOSTS=1
-it fails instead, so that CI can make sure that every host ran.
+it fails instead, so that CI can make sure that every host ran; fmusim, which is not
+installed from PyPI, is skipped with its reason even then.
 """
 from __future__ import annotations
 
@@ -79,7 +84,7 @@ def run_host(name: str, ssp: Path) -> dict[str, np.ndarray]:
         except hosts.HostError as error:
             _runs[name] = f"{name} cannot run here: {error}"
     if isinstance(_runs[name], str):
-        (pytest.fail if REQUIRE else pytest.skip)(_runs[name])
+        (pytest.fail if REQUIRE and name not in hosts.NOT_FROM_PYPI else pytest.skip)(_runs[name])
     return _runs[name]
 
 
@@ -166,6 +171,23 @@ def test_the_closed_loop_fmu_matches_the_master(ssp, reference):
     assert set(record) == exposed | {"time"}
     compare(ssp, {name: reference[name] for name in record}, record, {}, 1e-9)
     assert record["truth.step_count"][-1] == 2  # the stepping set's operator.* parameters took effect
+
+
+def test_fmusim_on_the_closed_loop_fmu_matches_the_master(ssp, reference):
+    record = run_host("fmusim", ssp)
+    assert rows(record)[0] == 0 and rows(record)[-1] == 3000
+    compare(ssp, {name: reference[name] for name in record}, record, {}, 1e-9)
+    assert record["truth.step_count"][-1] == 2
+
+
+def test_fmusim_is_skipped_with_its_reason_where_it_is_not_installed(monkeypatch):
+    monkeypatch.delenv(hosts.FMUSIM_VARIABLE, raising=False)
+    with pytest.raises(hosts.HostError, match="fmusim is not installed here: set HEARTLANDER_FMUSIM"):
+        hosts.fmusim_executable()
+    monkeypatch.setattr(sys.modules[__name__], "REQUIRE", True)
+    monkeypatch.setitem(_runs, "fmusim", "fmusim cannot run here: not installed")
+    with pytest.raises(pytest.skip.Exception):
+        run_host("fmusim", Path("unused.ssp"))
 
 
 def test_libcosim_and_ecospy_agree_with_each_other(ssp):
