@@ -404,17 +404,24 @@ def ecos_executable() -> Path:
     raise HostError("the ecospy package has no binaries/ecos")
 
 
-def run_ecos_cli(ssp: Path, stop: float, step: float, parameter_set: str, timeout: float = 300.0) -> Record:
+def run_ecos_cli(ssp: Path, stop: float, step: float, parameter_set: str, timeout: float = 300.0,
+                 prepared: bool = True) -> Record:
     """`ecos simulate --path SSP --parameterSet NAME` in a child process with `host_env()`; reads its CSV.
 
     Ecos stops when the next step would pass the stop time in float arithmetic (30 s at
-    0.01 s takes 2999 steps): it is asked for n steps and half a step more.
+    0.01 s takes 2999 steps): it is asked for n steps and half a step more. Without
+    `prepared`, it runs with nothing of host_env() for Python (only Ecos's own libtbb on the
+    library path), as a user would start it.
     """
     n = _steps(stop, step)
     read_parameter_set(ssp, parameter_set)  # KeyError if there is none of that name
     needed = host_env()
+    if not prepared:
+        needed = {k: v for k, v in needed.items() if k == "LD_LIBRARY_PATH"}
     env = {**os.environ, **needed}
     env.pop("PYTHONHOME", None)  # pointing at a venv, it hides the standard library
+    if not prepared:
+        env.pop("LD_PRELOAD", None)
     for name in ("PYTHONPATH", "LD_LIBRARY_PATH"):
         if name in needed and os.environ.get(name):
             env[name] = needed[name] + os.pathsep + os.environ[name]
