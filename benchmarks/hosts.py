@@ -52,7 +52,8 @@ from plant_fmu import interface as plant_interface
 PERIODS = {"truth.resp_phase": 2.0, "resp_phase": 2.0, "truth.cardiac_phase": 1.0, "cardiac_phase": 1.0}
 NATIVE = {"ecos_cli": hosts.run_ecos_cli, "fmusim": hosts.run_fmusim}
 PREPARATION = {"ecos_cli": "host-env (LD_PRELOAD=libpython, PYTHONPATH=site-packages)",
-               "fmusim": "host-env (LD_PRELOAD=libpython, PYTHONPATH=site-packages) and PYTHONHOME"}
+               "fmusim": "host-env (LD_PRELOAD=libpython, PYTHONPATH=site-packages), and PYTHONHOME where "
+                         "another python3 comes first on PATH"}
 
 
 def _version(package: str) -> str:

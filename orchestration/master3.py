@@ -24,7 +24,7 @@ from fmpy.fmi3 import FMU3Slave
 from .fmi import FmuError
 from .master import ESTIMATOR, PLANT
 
-_TYPES = ("Float64", "Int32", "Boolean")
+_TYPES = ("Float64", "Int32", "UInt64", "Boolean")
 
 
 @dataclass

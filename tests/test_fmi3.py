@@ -141,3 +141,16 @@ def test_a_bad_parameter_fails_the_first_step_naming_it_and_the_host_survives(fm
 def test_build_fmi3_needs_no_fmi2_build(tmp_path):
     assert [p.name for p in build_all(tmp_path, 3)] == ["HeartLanderPlant.fmu", "HeartLanderEstimator.fmu"]
     assert not (tmp_path / "HeartLanderPlant.fmu").exists()
+
+
+def test_a_structural_parameter_keeps_its_size_and_says_why(fmi3_dir):
+    component = master3.Component3(fmu3(fmi3_dir, "plant"), "sized", {"axes": 4})
+    try:
+        assert "structural parameter 'axes' is 3, got 4" in " ".join(component.messages)
+        component.exit_initialization()
+        component.do_step(0.0, 0.01)
+        (sizes,) = component.group(["axes"])
+        (position,) = component.group(["truth.E"])
+        assert component.get(sizes) == [3] and len(component.get(position)) == 3
+    finally:
+        component.close()
