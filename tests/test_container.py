@@ -48,14 +48,24 @@ def test_it_exposes_the_estimates_the_truth_and_the_scenario_parameters(built):
     assert variables["plant.seed"].type == "Integer" and variables["estimator.synchronize"].type == "Boolean"
 
 
-def test_it_validates_in_fmpy_and_fmutool(built):
-    _, fmu = built
-    assert validate_fmu(str(fmu)) == []
+def fmutool_check(fmu: Path) -> None:
     fmutool = Path(sys.executable).with_name("fmutool")
     done = subprocess.run([str(fmutool), "-input", str(fmu), "-check"], capture_output=True, text=True)
     log = done.stdout + done.stderr
     assert done.returncode == 0, log
-    assert "compliant with FMI-2.0" in log and "No semantic error" in log
+    assert "compliant with FMI-2.0" in log and "No semantic error" in log, log
+    assert "WARNING" not in log and "ERROR" not in log, log
+
+
+def test_it_validates_in_fmpy_and_fmutool(built):
+    _, fmu = built
+    assert validate_fmu(str(fmu)) == []
+    fmutool_check(fmu)
+
+
+@pytest.mark.parametrize("which", ["plant_fmu", "estimator_fmu"])
+def test_fmutool_finds_both_fmus_clean_with_their_dependencies(which, request):
+    fmutool_check(request.getfixturevalue(which))
 
 
 def test_without_fmucontainer_the_build_says_why(monkeypatch, built):
