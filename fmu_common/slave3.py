@@ -16,11 +16,11 @@ message; any other failure in a step is logged and returns fmi3Discard.
 from __future__ import annotations
 
 import math
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 from xml.etree.ElementTree import Element
 
-from pythonfmu3 import Boolean, Dimension, Fmi3Causality, Fmi3Slave, Fmi3Status, Fmi3Variability, Float64, Int32
-from pythonfmu3 import UInt64
+from pythonfmu3 import Boolean, Dimension, Float64, Fmi3Causality, Fmi3Slave, Fmi3Status, Fmi3Variability, Int32, UInt64
 from pythonfmu3.enums import Fmi3Initial
 from pythonfmu3.unit import Unit
 
@@ -153,8 +153,8 @@ class DeclaredSlave3(Fmi3Slave):
             return False
 
     # --- model description ------------------------------------------------------------------------
-    def to_xml(self, model_options: dict[str, str] = dict()) -> Element:
-        root = super().to_xml(model_options)
+    def to_xml(self, model_options: dict[str, str] | None = None) -> Element:
+        root = super().to_xml(model_options or {})
         variables = list(self.vars.values())
         initial_inputs = {g.name for g in self._grouped.values() if set(g.members) & set(self.INITIAL_INPUTS)}
         knowns = sorted(v.value_reference for v in variables

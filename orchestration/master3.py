@@ -66,7 +66,7 @@ class Component3:
     def _call(self, function, *args, **kwargs):
         try:
             return function(*args, **kwargs)
-        except Exception as error:  # fmpy raises on a status worse than warning
+        except Exception as error:  # noqa: BLE001 - fmpy raises a bare Exception on a status worse than warning
             self.failed = True
             detail = " | ".join(self.messages[-3:])
             raise FmuError(f"{self.name}: {error}{': ' + detail if detail else ''}") from None

@@ -14,8 +14,8 @@ from fmpy.validation import validate_fmu
 
 from orchestration import container
 from orchestration.cli import main
-from orchestration.ssp import read_parameter_set, write_ssp
 from orchestration.scenarios import shipped
+from orchestration.ssp import read_parameter_set, write_ssp
 
 
 @pytest.fixture(scope="module")
