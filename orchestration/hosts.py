@@ -12,11 +12,14 @@ row's values belong to. A host that cannot load raises HostError with one line s
 | `run_libcosim` | libcosim (libcosimpy) | h, 2h, ..., stop | within ~1e-11: its times are integer nanoseconds |
 | `run_ecospy` | Ecos, Python API | 0, h, ..., stop | the same doubles from t = h; at t = 0 the estimator's outputs come from its own input start values (Ecos passes no connection before initializing it) |
 | `run_ecos_cli` | Ecos, command line `ecos` | 0, h, ..., stop | as ecospy, within its CSV's 6 decimals |
+| `run_container` | HeartLanderClosedLoop.fmu (fmu-manipulation-toolbox) in fmpy | 0, h, ..., stop | the same doubles, on the outputs it exposes (the estimator's, the plant's truth.*) |
+| `run_fmusim` | HeartLanderClosedLoop.fmu in fmusim (HEARTLANDER_FMUSIM) | 0, h, ..., stop | as the container, within its CSV's 16 digits |
 
 Our FMUs run Python inside the host process. In the Python hosts they find it there;
 ecospy's library also needs libtbb.so.12, which `run_ecospy` loads from the `tbb` wheel (or
 the system). The command line needs `host_env()`: libpython preloaded, this environment's
-site-packages on PYTHONPATH, the wheel's libtbb on the library path.
+site-packages on PYTHONPATH, the wheel's libtbb on the library path; fmusim the same and
+PYTHONHOME (`native_env`). The container and fmusim record only the closed-loop FMU's outputs.
 """
 from __future__ import annotations
 
