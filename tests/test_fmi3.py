@@ -154,3 +154,25 @@ def test_a_structural_parameter_keeps_its_size_and_says_why(fmi3_dir):
         assert component.get(sizes) == [3] and len(component.get(position)) == 3
     finally:
         component.close()
+
+
+def test_fmusim_runs_the_plant_twin_as_an_fmi3_host(fmi3_dir, plant_fmu, tmp_path):
+    # A native FMI 3.0 host (skipped with its reason where HEARTLANDER_FMUSIM is not set):
+    # prepared as for the FMI 2.0 FMUs; it writes an array as its elements separated by spaces.
+    from orchestration import hosts
+    try:
+        fmusim = hosts.fmusim_executable()
+    except hosts.HostError as error:
+        pytest.skip(str(error))
+    out = tmp_path / "plant3.csv"
+    done = subprocess.run([str(fmusim), "--interface-type", "cs", "--stop-time", "2", "--output-interval", "0.01",
+                           "--start-value", "seed", "3", "--output-file", str(out), str(fmu3(fmi3_dir, "plant"))],
+                          env=hosts.native_env(), capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr + done.stdout
+    rows = [line.split(",") for line in out.read_text().splitlines()]
+    header = [h.strip('"') for h in rows[0]]
+    three = np.array([[float(x) for x in row[header.index("truth.F")].split()] for row in rows[1:]])
+    two = fmpy.simulate_fmu(str(plant_fmu), stop_time=2.0, output_interval=0.01, start_values={"seed": 3},
+                            output=["truth.F.x", "truth.F.y", "truth.F.z"])
+    assert three.shape == (201, 3) and np.ptp(three[:, 2]) > 0.5  # the heart moves
+    assert np.abs(three - np.column_stack([two["truth.F.x"], two["truth.F.y"], two["truth.F.z"]])).max() <= 1e-9
