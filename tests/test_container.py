@@ -74,3 +74,9 @@ def test_without_fmucontainer_the_build_says_why(monkeypatch, built):
     with pytest.raises(container.ContainerError, match="pip install fmu-manipulation-toolbox"):
         container.build_container(ssp, ssp.parent / "absent")
 
+
+def test_build_without_fmucontainer_fails_in_one_line(monkeypatch, tmp_path, capsys):
+    monkeypatch.setattr(container.shutil, "which", lambda *args, **kwargs: None)
+    assert main(["build", "--out", str(tmp_path)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("heartlander build: fmucontainer not found") and len(err.strip().splitlines()) == 1
