@@ -2,7 +2,9 @@
 fresh interpreter. The FMI 3.0 twins go to `<out>/fmi3/` under the same FMU names.
 
 pythonfmu's builder imports the slave script with its folder first on sys.path and
-leaves it there; a child process keeps that away from the caller.
+leaves it there; a child process keeps that away from the caller. Where a C compiler is
+present, `orchestration.shim` then puts its binary in front of pythonfmu's in the FMI 2.0 FMUs
+(so that native hosts run them without preparation); elsewhere they keep pythonfmu's binary.
 """
 from __future__ import annotations
 
@@ -14,6 +16,9 @@ from pathlib import Path
 import estimator_fmu
 import fmu_common
 import plant_fmu
+
+from .shim import HERE as SHIM_DIR
+from .shim import ShimError, install_shim
 
 
 @dataclass(frozen=True)
@@ -53,7 +58,13 @@ def build_fmu(recipe: FmuRecipe, out_dir: Path) -> Path:
     if done.returncode != 0:
         lines = (done.stderr or done.stdout).strip().splitlines() or ["no output"]
         raise RuntimeError(f"building {recipe.name}.fmu failed: {lines[-1]}")
-    return out_dir / f"{recipe.name}.fmu"
+    fmu = out_dir / f"{recipe.name}.fmu"
+    try:
+        if recipe.fmi == 2:
+            install_shim(fmu)
+    except ShimError as error:
+        raise RuntimeError(f"building {recipe.name}.fmu failed: {error}") from None
+    return fmu
 
 
 def build_all(out_dir: Path, fmi: int = 2) -> list[Path]:
@@ -69,7 +80,8 @@ def stale(out_dir: Path) -> bool:
         if not fmu.exists():
             return True
         built = fmu.stat().st_mtime
-        sources = [recipe.script, *(f for package in recipe.packages for f in package.rglob("*.py"))]
+        sources = [recipe.script, *(f for package in recipe.packages for f in package.rglob("*.py")),
+                   *SHIM_DIR.glob("*.[ch]"), *SHIM_DIR.glob("*.py")]
         if any(f.stat().st_mtime > built for f in sources):
             return True
     return False

@@ -48,12 +48,11 @@ def _build(args: argparse.Namespace) -> int:
 def _host_env(args: argparse.Namespace) -> int:
     from .hosts import ecos_executable, host_env
     env = host_env()
-    print(f"export LD_PRELOAD={shlex.quote(env['LD_PRELOAD'])}")
+    for name in ("LD_PRELOAD", "PYTHONHOME"):
+        print(f"export {name}={shlex.quote(env[name])}")
     for name in ("PYTHONPATH", "LD_LIBRARY_PATH"):
         if name in env:  # ahead of what the caller has
             print(f"export {name}={shlex.quote(env[name])}${{{name}:+:${name}}}")
-    if "PYTHONHOME" in os.environ:  # pointing at a venv, it hides the standard library
-        print("unset PYTHONHOME")
     try:
         ecos = ecos_executable()
         note = "" if os.access(ecos, os.X_OK) else " (pip leaves it without its execute bit: chmod +x it)"

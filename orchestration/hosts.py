@@ -17,9 +17,11 @@ row's values belong to. A host that cannot load raises HostError with one line s
 
 Our FMUs run Python inside the host process. In the Python hosts they find it there;
 ecospy's library also needs libtbb.so.12, which `run_ecospy` loads from the `tbb` wheel (or
-the system). The command line needs `host_env()`: libpython preloaded, this environment's
-site-packages on PYTHONPATH, the wheel's libtbb on the library path; fmusim the same and
-PYTHONHOME (`native_env`). The container and fmusim record only the closed-loop FMU's outputs.
+the system). FMUs that carry the binary shim (orchestration/shim) run in the native hosts as
+they are; with pythonfmu's binary alone the command line needs `host_env()`: libpython
+preloaded, the interpreter's home (PYTHONHOME), this environment's site-packages on PYTHONPATH,
+the wheel's libtbb on the library path (a need of `ecos` itself); fmusim the same
+(`native_env`). The container and fmusim record only the closed-loop FMU's outputs.
 """
 from __future__ import annotations
 
@@ -104,8 +106,13 @@ def libtbb_dir() -> Path | None:
 
 
 def host_env() -> dict[str, str]:
-    """LD_PRELOAD, PYTHONPATH and (with the tbb wheel) LD_LIBRARY_PATH for a native host."""
-    env = {"LD_PRELOAD": str(libpython()), "PYTHONPATH": os.pathsep.join(map(str, site_packages()))}
+    """LD_PRELOAD, PYTHONHOME, PYTHONPATH and (with the tbb wheel) LD_LIBRARY_PATH for a native host.
+
+    PYTHONHOME is the interpreter's base prefix, never a venv (there the embedded interpreter
+    would not find its standard library), so that another python3 first on PATH is not taken.
+    """
+    env = {"LD_PRELOAD": str(libpython()), "PYTHONHOME": sys.base_prefix,
+           "PYTHONPATH": os.pathsep.join(map(str, site_packages()))}
     tbb = libtbb_dir()
     if tbb is not None:
         env["LD_LIBRARY_PATH"] = str(tbb)
@@ -422,9 +429,9 @@ def run_ecos_cli(ssp: Path, stop: float, step: float, parameter_set: str, timeou
     if not prepared:
         needed = {k: v for k, v in needed.items() if k == "LD_LIBRARY_PATH"}
     env = {**os.environ, **needed}
-    env.pop("PYTHONHOME", None)  # pointing at a venv, it hides the standard library
     if not prepared:
         env.pop("LD_PRELOAD", None)
+        env.pop("PYTHONHOME", None)
     for name in ("PYTHONPATH", "LD_LIBRARY_PATH"):
         if name in needed and os.environ.get(name):
             env[name] = needed[name] + os.pathsep + os.environ[name]

@@ -48,6 +48,7 @@ from orchestration import hosts
 from orchestration.cli import main
 from orchestration.master import simulate
 from orchestration.scenarios import load
+from orchestration.shim import has_shim
 from orchestration.ssp import write_ssp
 
 SCENARIO, STOP, STEP = "stepping", 30.0, 0.01
@@ -219,13 +220,19 @@ def test_a_missing_parameter_set_is_refused_before_the_host_runs(ssp, host):
         hosts.HOSTS[host](ssp, STEP, STEP, "no-such-set")
 
 
-def test_ecos_command_line_without_libpython_preloaded_is_a_clear_error(ssp, monkeypatch):
+def test_ecos_command_line_without_libpython_preloaded(ssp, fmu_dir, monkeypatch):
+    # With the binary shim the FMUs load Python themselves; with pythonfmu's binary alone the
+    # command line dies from a signal, which run_ecos_cli reports in one line. (Under 10 steps
+    # the command line itself dies of SIGFPE, FMUs or not: 0.1 s is 10 steps.)
     run_host("ecos_cli", ssp)  # skips where the command line cannot run at all
     needed = {k: v for k, v in hosts.host_env().items() if k != "LD_PRELOAD"}
     monkeypatch.setattr(hosts, "host_env", lambda: needed)
     monkeypatch.delenv("LD_PRELOAD", raising=False)
-    with pytest.raises(hosts.HostError, match=r"ecos simulate exited -?\d+: killed by a signal"):
-        hosts.run_ecos_cli(ssp, 0.05, STEP, SCENARIO)
+    if has_shim(fmu_dir / "HeartLanderPlant.fmu"):
+        assert len(hosts.run_ecos_cli(ssp, 0.1, STEP, SCENARIO)["time"]) == 11
+    else:
+        with pytest.raises(hosts.HostError, match=r"ecos simulate exited -?\d+: killed by a signal"):
+            hosts.run_ecos_cli(ssp, 0.1, STEP, SCENARIO)
 
 
 # --- heartlander host-env ----------------------------------------------------------------------

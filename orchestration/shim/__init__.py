@@ -1,0 +1,133 @@
+"""Put the C shim (fmi2_shim.c) in front of pythonfmu's binary in a built FMU.
+
+`install_shim(fmu)` compiles the shim with the FMU's guid, model identifier and fixed
+variables (from its model description), and rewrites the zip:
+
+    binaries/linux64/<id>.so             the shim
+    binaries/linux64/<id>.pythonfmu.so   pythonfmu's binary, loaded by the shim
+    resources/python-env.txt             the interpreter and packages this FMU was built with
+
+Everything else, the model description and its guid included, is copied unchanged. Without a
+C compiler (or with HEARTLANDER_NO_SHIM=1) the FMU keeps pythonfmu's binary alone, and a
+native host needs `heartlander host-env`.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+import tempfile
+import zipfile
+from pathlib import Path
+from xml.etree import ElementTree
+
+HERE = Path(__file__).resolve().parent
+SOURCE = HERE / "fmi2_shim.c"
+HEADERS = HERE / "fmi2"
+ENV_FILE = "resources/python-env.txt"
+_TYPE_LETTERS = {"Real": "R", "Integer": "I", "Boolean": "B", "String": "S"}
+
+
+class ShimError(RuntimeError):
+    """The shim could not be compiled or installed; the message says why, in one line."""
+
+
+def compiler() -> str | None:
+    """The C compiler to use: $CC, else cc, else gcc; None when there is none (or HEARTLANDER_NO_SHIM=1)."""
+    if os.environ.get("HEARTLANDER_NO_SHIM") == "1":
+        return None
+    candidates = [os.environ["CC"]] if os.environ.get("CC") else ["cc", "gcc"]
+    for name in candidates:
+        found = shutil.which(name)
+        if found:
+            return found
+    return None
+
+
+def python_env() -> dict[str, str]:
+    """What the shim needs to start this interpreter in a native host (resources/python-env.txt)."""
+    from orchestration.hosts import HostError, libpython, site_packages
+
+    try:
+        library = str(libpython())
+    except HostError:
+        library = ""  # no shared libpython: the shim says so in a native host
+    return {"libpython": library, "home": sys.base_prefix, "stdlib": sysconfig.get_paths()["stdlib"],
+            "path": os.pathsep.join(map(str, site_packages())), "version": sys.version.split()[0]}
+
+
+def env_file_text(env: dict[str, str]) -> str:
+    lines = ["# The Python this FMU was built with, for the binary shim in a host without Python",
+             "# (docs/fmu-binary-shim.md). One key=value a line; path is ':'-separated."]
+    return "\n".join(lines + [f"{key}={value}" for key, value in env.items()]) + "\n"
+
+
+def model_header(description: bytes) -> tuple[str, str]:
+    """(model identifier, C header) for the shim from a model description."""
+    root = ElementTree.fromstring(description)
+    cosim = root.find("CoSimulation")
+    if cosim is None:
+        raise ShimError("the model description has no CoSimulation element")
+    identifier = cosim.get("modelIdentifier")
+    fixed = []
+    for variable in root.iterfind("ModelVariables/ScalarVariable"):
+        if variable.get("variability") in ("fixed", "constant"):
+            kind = next(iter(variable)).tag
+            fixed.append((_TYPE_LETTERS[kind], int(variable.get("valueReference")), variable.get("name")))
+    rows = [f"    {{'{t}', {vr}u, {json.dumps(name)}}}," for t, vr, name in fixed] or ["    {'R', 0u, \"\"},"]
+    header = "\n".join([
+        "/* Written by orchestration/shim from the FMU's model description. */",
+        f"#define SHIM_MODEL_IDENTIFIER {json.dumps(identifier)}",
+        f"#define SHIM_GUID {json.dumps(root.get('guid'))}",
+        f"#define SHIM_INNER_LIBRARY {json.dumps(identifier + '.pythonfmu.so')}",
+        f"#define SHIM_FIXED_COUNT ((size_t){len(fixed)})",
+        "static const shim_variable SHIM_FIXED[] = {", *rows, "};", ""])
+    return identifier, header
+
+
+def compile_shim(header: str, out: Path, cc: str) -> None:
+    with tempfile.TemporaryDirectory(prefix="heartlander-shim-") as folder:
+        (Path(folder) / "shim_model.h").write_text(header)
+        command = [cc, "-std=gnu11", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall",
+                   "-Wl,-Bsymbolic", f"-I{folder}", f"-I{HEADERS}", str(SOURCE), "-o", str(out),
+                   "-ldl", "-lpthread"]
+        done = subprocess.run(command, capture_output=True, text=True)
+        if done.returncode != 0:
+            lines = (done.stderr or done.stdout).strip().splitlines() or ["no output"]
+            raise ShimError(f"compiling the FMU binary shim failed: {lines[0]}")
+
+
+def install_shim(fmu: Path, cc: str | None = None) -> bool:
+    """Put the shim into the FMU (in place); False, leaving it unchanged, without a compiler."""
+    cc = cc or compiler()
+    if cc is None:
+        return False
+    fmu = Path(fmu)
+    with zipfile.ZipFile(fmu) as archive:
+        identifier, header = model_header(archive.read("modelDescription.xml"))
+        original = f"binaries/linux64/{identifier}.so"
+        if original not in archive.namelist():
+            raise ShimError(f"{fmu.name} has no {original}")
+        with tempfile.TemporaryDirectory(prefix="heartlander-shim-") as folder:
+            shim = Path(folder) / f"{identifier}.so"
+            compile_shim(header, shim, cc)
+            rewritten = Path(folder) / fmu.name
+            with zipfile.ZipFile(rewritten, "w", zipfile.ZIP_DEFLATED) as out:
+                for info in archive.infolist():
+                    if info.filename == original:
+                        out.writestr(f"binaries/linux64/{identifier}.pythonfmu.so", archive.read(info))
+                        out.write(shim, original)
+                    elif info.filename != ENV_FILE:
+                        out.writestr(info, archive.read(info))
+                out.writestr(ENV_FILE, env_file_text(python_env()))
+            shutil.move(str(rewritten), fmu)
+    return True
+
+
+def has_shim(fmu: Path) -> bool:
+    """Whether the FMU carries the shim (pythonfmu's binary kept beside it)."""
+    with zipfile.ZipFile(fmu) as archive:
+        return any(name.endswith(".pythonfmu.so") for name in archive.namelist())

@@ -1,0 +1,742 @@
+/* FMI 2.0 co-simulation shim in front of pythonfmu's binary.
+ *
+ * `heartlander build` compiles this file into binaries/linux64/<modelIdentifier>.so and keeps
+ * pythonfmu's own binary beside it (SHIM_INNER_LIBRARY), which this shim loads with dlopen and
+ * calls for every FMI function. It adds three things:
+ *
+ * 1. Python for native hosts. pythonfmu's binary leaves the Python C-API undefined and takes it
+ *    from the host process. Before Python runs (Py_IsInitialized absent or false), the shim
+ *    loads the libpython recorded at build time in resources/python-env.txt with RTLD_GLOBAL
+ *    (numpy's extension modules need its symbols in the global scope), and sets PYTHONHOME and
+ *    PYTHONPATH to the build interpreter's home and the build environment's site-packages for
+ *    the interpreter's start. A process that runs Python already is left as it is.
+ * 2. The FMU state calls as FMI 2.0 says: states are wrapped and tracked per instance, so that
+ *    fmi2FreeFMUstate sets the caller's pointer to NULL and ignores NULL or unknown states,
+ *    fmi2GetFMUstate/fmi2DeSerializeFMUstate into an existing state replace its content (no
+ *    leak), and a refused state reaches the host as fmi2Error (see state_refusal).
+ * 3. The life cycle: calls that FMI 2.0 forbids in the current state and pythonfmu would accept
+ *    (doStep before fmi2ExitInitializationMode, a fixed parameter set after it, ...) are refused
+ *    with fmi2Error and a logged message; the instance stays usable.
+ *
+ * The model's guid, identifier and fixed variables come from shim_model.h, written at build
+ * time from the model description.
+ */
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <pthread.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "fmi2Functions.h"
+
+typedef struct {
+    char type; /* 'R', 'I', 'B', 'S' */
+    fmi2ValueReference vr;
+    const char *name;
+} shim_variable;
+
+#include "shim_model.h" /* SHIM_MODEL_IDENTIFIER, SHIM_GUID, SHIM_INNER_LIBRARY, SHIM_FIXED[] */
+
+#define MESSAGE_SIZE 8192
+#define PATH_SIZE 4096
+
+/* --- pythonfmu's binary -------------------------------------------------------------------- */
+
+#define INNER_FUNCTIONS(X)                                                                     \
+    X(Instantiate) X(FreeInstance) X(SetDebugLogging) X(SetupExperiment)                       \
+    X(EnterInitializationMode) X(ExitInitializationMode) X(Terminate) X(Reset) X(GetReal)      \
+    X(GetInteger) X(GetBoolean) X(GetString) X(SetReal) X(SetInteger) X(SetBoolean)            \
+    X(SetString) X(GetFMUstate) X(SetFMUstate) X(FreeFMUstate) X(SerializedFMUstateSize)       \
+    X(SerializeFMUstate) X(DeSerializeFMUstate) X(GetDirectionalDerivative)                    \
+    X(SetRealInputDerivatives) X(GetRealOutputDerivatives) X(DoStep) X(CancelStep)             \
+    X(GetStatus) X(GetRealStatus) X(GetIntegerStatus) X(GetBooleanStatus) X(GetStringStatus)
+
+typedef struct {
+#define X(name) fmi2##name##TYPE *name;
+    INNER_FUNCTIONS(X)
+#undef X
+} inner_api;
+
+static inner_api inner;
+static int inner_loaded = 0;
+static pthread_mutex_t load_lock = PTHREAD_MUTEX_INITIALIZER;
+
+/* --- instances and states ------------------------------------------------------------------ */
+
+enum phase { INSTANTIATED, INITIALIZATION, STEPPING, TERMINATED, FATAL, UNKNOWN };
+
+static const char *PHASE_NAMES[] = {"instantiated", "initialization mode", "stepping",
+                                    "terminated", "failed fatally", "unknown"};
+
+typedef struct shim_state {
+    struct shim_state *next;
+    fmi2FMUstate inner;
+    enum phase phase; /* the instance's phase when saved; UNKNOWN for a deserialized state */
+} shim_state;
+
+typedef struct {
+    fmi2Component inner;
+    fmi2CallbackFunctions *callbacks; /* our copy of the host's */
+    char *name;
+    enum phase phase;
+    shim_state *states; /* the live states of this instance */
+} shim_instance;
+
+static void log_to(const fmi2CallbackFunctions *callbacks, const char *name, fmi2Status status,
+                   const char *format, ...) {
+    char message[MESSAGE_SIZE];
+    va_list args;
+    va_start(args, format);
+    vsnprintf(message, sizeof message, format, args);
+    va_end(args);
+    if (callbacks != NULL && callbacks->logger != NULL) {
+        /* passed as the message itself, as pythonfmu does: hosts print it as it is */
+        callbacks->logger(callbacks->componentEnvironment, name ? name : SHIM_MODEL_IDENTIFIER,
+                          status, status >= fmi2Error ? "logStatusError" : "logStatusWarning",
+                          message);
+    } else {
+        fprintf(stderr, "%s: %s\n", name ? name : SHIM_MODEL_IDENTIFIER, message);
+    }
+}
+
+#define LOG_ERROR(s, ...) log_to((s)->callbacks, (s)->name, fmi2Error, __VA_ARGS__)
+
+/* A status from pythonfmu: after fmi2Fatal its Python object is gone, so it is never called again. */
+static fmi2Status track(shim_instance *s, fmi2Status status) {
+    if (status == fmi2Fatal) s->phase = FATAL;
+    return status;
+}
+
+/* fmi2OK when `function` may run in the current phase (a bit of `allowed` per phase), else
+ * logs why and gives fmi2Error. */
+static fmi2Status check_phase(shim_instance *s, unsigned allowed, const char *function) {
+    if (s == NULL) return fmi2Error;
+    if (s->phase == FATAL) {
+        LOG_ERROR(s, "%s: refused: the instance failed fatally earlier; only fmi2FreeInstance "
+                     "is allowed", function);
+        return fmi2Error;
+    }
+    if (allowed & (1u << s->phase)) return fmi2OK;
+    LOG_ERROR(s, "%s: refused: not allowed while the instance is %s (FMI 2.0 life cycle); the "
+                 "instance is unchanged", function, PHASE_NAMES[s->phase]);
+    return fmi2Error;
+}
+
+#define IN(p) (1u << (p))
+#define ANY (IN(INSTANTIATED) | IN(INITIALIZATION) | IN(STEPPING) | IN(TERMINATED))
+
+/* --- Python C-API, looked up in the process (present once Python runs) ---------------------- */
+
+typedef void *py_object;
+typedef struct {
+    int (*gil_ensure)(void);
+    void (*gil_release)(int);
+    py_object (*type_of)(py_object);
+    unsigned long (*type_flags)(py_object);
+    void (*decref)(py_object);
+    py_object (*dict_item)(py_object, const char *);
+    const char *(*utf8)(py_object);
+    int (*is_true)(py_object);
+    void (*clear_error)(void);
+} python_api;
+
+static int python_api_of(python_api *api) {
+    void **slots = (void **)api;
+    static const char *names[] = {"PyGILState_Ensure", "PyGILState_Release", "PyObject_Type",
+                                  "PyType_GetFlags", "Py_DecRef", "PyDict_GetItemString",
+                                  "PyUnicode_AsUTF8", "PyObject_IsTrue", "PyErr_Clear"};
+    for (size_t i = 0; i < sizeof names / sizeof names[0]; i++) {
+        slots[i] = dlsym(RTLD_DEFAULT, names[i]);
+        if (slots[i] == NULL) return 0;
+    }
+    return 1;
+}
+
+#define PY_TPFLAGS_DICT_SUBCLASS (1UL << 29)
+
+/* The Python/C contract of our slaves: a state is a dict; a non-empty string under "refused"
+ * says why it cannot be used (a damaged or foreign byte string, a failed save or restore).
+ * Copies that reason into `reason` and gives 1, else 0. */
+static int state_refusal(fmi2FMUstate state, char *reason, size_t size) {
+    python_api py;
+    int refused = 0;
+    if (state == NULL) {
+        snprintf(reason, size, "no state was returned");
+        return 1;
+    }
+    if (!python_api_of(&py)) return 0;
+    int gil = py.gil_ensure();
+    py_object type = py.type_of(state);
+    if (type != NULL) {
+        unsigned long flags = py.type_flags(type);
+        py.decref(type);
+        if (flags & PY_TPFLAGS_DICT_SUBCLASS) {
+            py_object why = py.dict_item(state, "refused"); /* borrowed */
+            if (why != NULL && py.is_true(why) == 1) {
+                const char *text = py.utf8(why);
+                snprintf(reason, size, "%s", text ? text : "refused");
+                refused = 1;
+            }
+        }
+    }
+    py.clear_error();
+    py.gil_release(gil);
+    return refused;
+}
+
+/* --- starting Python in a native host ------------------------------------------------------ */
+
+typedef struct {
+    char libpython[PATH_SIZE];
+    char home[PATH_SIZE];
+    char stdlib[PATH_SIZE];
+    char path[4 * PATH_SIZE]; /* site-packages folders, ':'-separated */
+} python_env;
+
+/* The folder this shim was loaded from (binaries/linux64), without a trailing slash. */
+static int own_folder(char *folder, size_t size) {
+    Dl_info info;
+    if (!dladdr((void *)&own_folder, &info) || info.dli_fname == NULL) return 0;
+    snprintf(folder, size, "%s", info.dli_fname);
+    char *slash = strrchr(folder, '/');
+    if (slash == NULL) snprintf(folder, size, ".");
+    else *slash = '\0';
+    return 1;
+}
+
+static int read_python_env(const char *file, python_env *env) {
+    FILE *f = fopen(file, "r");
+    char line[4 * PATH_SIZE + 64];
+    memset(env, 0, sizeof *env);
+    if (f == NULL) return 0;
+    while (fgets(line, sizeof line, f) != NULL) {
+        line[strcspn(line, "\r\n")] = '\0';
+        char *value = strchr(line, '=');
+        if (line[0] == '#' || value == NULL) continue;
+        *value++ = '\0';
+        if (strcmp(line, "libpython") == 0) snprintf(env->libpython, PATH_SIZE, "%s", value);
+        else if (strcmp(line, "home") == 0) snprintf(env->home, PATH_SIZE, "%s", value);
+        else if (strcmp(line, "stdlib") == 0) snprintf(env->stdlib, PATH_SIZE, "%s", value);
+        else if (strcmp(line, "path") == 0) snprintf(env->path, sizeof env->path, "%s", value);
+    }
+    fclose(f);
+    return 1;
+}
+
+/* Whether every ':'-separated folder in `path` exists; names the first missing one. */
+static int folders_exist(const char *path, char *missing, size_t size) {
+    char copy[4 * PATH_SIZE];
+    snprintf(copy, sizeof copy, "%s", path);
+    for (char *save = NULL, *part = strtok_r(copy, ":", &save); part; part = strtok_r(NULL, ":", &save)) {
+        if (access(part, R_OK | X_OK) != 0) {
+            snprintf(missing, size, "%s", part);
+            return 0;
+        }
+    }
+    return 1;
+}
+
+typedef struct {
+    char name[32];
+    char value[4 * PATH_SIZE];
+    int had;
+} saved_variable;
+
+static void set_variable(saved_variable *saved, const char *name, const char *value, int prepend) {
+    const char *old = getenv(name);
+    char joined[8 * PATH_SIZE];
+    snprintf(saved->name, sizeof saved->name, "%s", name);
+    saved->had = old != NULL;
+    snprintf(saved->value, sizeof saved->value, "%s", old ? old : "");
+    if (prepend && old && *old) snprintf(joined, sizeof joined, "%s:%s", value, old);
+    else snprintf(joined, sizeof joined, "%s", value);
+    setenv(name, joined, 1);
+}
+
+static void restore_variable(const saved_variable *saved) {
+    if (saved->name[0] == '\0') return;
+    if (saved->had) setenv(saved->name, saved->value, 1);
+    else unsetenv(saved->name);
+}
+
+/* Makes Python loadable for pythonfmu's binary. Returns 1 when ready, else 0 with `why` naming
+ * what is missing. When Python will start in this process, `saved` receives the environment
+ * variables set for its start, to be restored once it runs. */
+static int prepare_python(const char *folder, char *why, size_t size, saved_variable saved[2]) {
+    int (*is_initialized)(void) = (int (*)(void))dlsym(RTLD_DEFAULT, "Py_IsInitialized");
+    if (is_initialized != NULL && is_initialized()) return 1; /* a Python host: nothing to do */
+
+    char file[PATH_SIZE + 64];
+    python_env env;
+    snprintf(file, sizeof file, "%s/../../resources/python-env.txt", folder);
+    if (!read_python_env(file, &env)) {
+        snprintf(why, size, "no Python is running in this process and %s cannot be read", file);
+        return 0;
+    }
+    if (env.libpython[0] == '\0') {
+        snprintf(why, size, "no Python is running in this process and the interpreter this FMU "
+                            "was built with has no shared libpython (see resources/python-env.txt)");
+        return 0;
+    }
+    if (is_initialized == NULL) {
+        if (access(env.libpython, R_OK) != 0) {
+            snprintf(why, size, "the Python this FMU was built with is missing: %s not found "
+                                "(recorded in resources/python-env.txt)", env.libpython);
+            return 0;
+        }
+        if (dlopen(env.libpython, RTLD_NOW | RTLD_GLOBAL) == NULL) {
+            snprintf(why, size, "cannot load %s: %s", env.libpython, dlerror());
+            return 0;
+        }
+    } else if (dlopen(env.libpython, RTLD_NOW | RTLD_GLOBAL | RTLD_NOLOAD) == NULL) {
+        Dl_info info; /* a libpython is loaded but not started: it must be the recorded one */
+        const char *loaded = dladdr((void *)is_initialized, &info) ? info.dli_fname : "another one";
+        snprintf(why, size, "this process has loaded a libpython (%s) that is not %s, the one this "
+                            "FMU was built with", loaded, env.libpython);
+        return 0;
+    }
+    char stdlib_os[PATH_SIZE + 16];
+    snprintf(stdlib_os, sizeof stdlib_os, "%s/os.py", env.stdlib);
+    if (access(stdlib_os, R_OK) != 0) {
+        snprintf(why, size, "the standard library of the Python this FMU was built with is "
+                            "missing: %s not found (recorded in resources/python-env.txt)", stdlib_os);
+        return 0;
+    }
+    char missing[PATH_SIZE];
+    if (!folders_exist(env.path, missing, sizeof missing)) {
+        snprintf(why, size, "the packages this FMU was built with are missing: folder %s not found "
+                            "(recorded in resources/python-env.txt)", missing);
+        return 0;
+    }
+    set_variable(&saved[0], "PYTHONHOME", env.home, 0);
+    set_variable(&saved[1], "PYTHONPATH", env.path, 1);
+    return 1;
+}
+
+static int load_inner(const char *folder, char *why, size_t size) {
+    char file[PATH_SIZE + 256];
+    snprintf(file, sizeof file, "%s/%s", folder, SHIM_INNER_LIBRARY);
+    void *handle = dlopen(file, RTLD_NOW | RTLD_LOCAL);
+    if (handle == NULL) {
+        snprintf(why, size, "cannot load pythonfmu's binary: %s", dlerror());
+        return 0;
+    }
+#define X(name)                                                                               \
+    inner.name = (fmi2##name##TYPE *)dlsym(handle, "fmi2" #name);                              \
+    if (inner.name == NULL) {                                                                  \
+        snprintf(why, size, "%s has no fmi2" #name, file);                                    \
+        return 0;                                                                              \
+    }
+    INNER_FUNCTIONS(X)
+#undef X
+    inner_loaded = 1;
+    return 1;
+}
+
+/* --- FMI functions --------------------------------------------------------------------------- */
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
+                              fmi2Boolean visible, fmi2Boolean loggingOn) {
+    char why[MESSAGE_SIZE] = "", folder[PATH_SIZE];
+    saved_variable saved[2];
+    memset(saved, 0, sizeof saved);
+    if (functions == NULL) return NULL;
+    if (fmuGUID != NULL && strcmp(fmuGUID, SHIM_GUID) != 0) {
+        log_to(functions, instanceName, fmi2Error, "fmi2Instantiate: guid %s is not this FMU's (%s)",
+               fmuGUID, SHIM_GUID);
+        return NULL;
+    }
+    pthread_mutex_lock(&load_lock);
+    int ready = own_folder(folder, sizeof folder) || (snprintf(why, sizeof why, "cannot locate the FMU's binary"), 0);
+    ready = ready && prepare_python(folder, why, sizeof why, saved);
+    ready = ready && (inner_loaded || load_inner(folder, why, sizeof why));
+    shim_instance *s = NULL;
+    if (ready) {
+        s = calloc(1, sizeof *s);
+        if (s != NULL) {
+            s->callbacks = malloc(sizeof *functions);
+            s->name = strdup(instanceName ? instanceName : SHIM_MODEL_IDENTIFIER);
+        }
+        if (s == NULL || s->callbacks == NULL || s->name == NULL) {
+            snprintf(why, sizeof why, "out of memory");
+            ready = 0;
+        } else {
+            memcpy(s->callbacks, functions, sizeof *functions);
+            /* pythonfmu starts Python here, the first time */
+            s->inner = inner.Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation,
+                                         functions, visible, loggingOn);
+        }
+    }
+    restore_variable(&saved[0]);
+    restore_variable(&saved[1]);
+    pthread_mutex_unlock(&load_lock);
+    if (!ready) {
+        log_to(functions, instanceName, fmi2Error, "fmi2Instantiate: %s", why);
+    }
+    if (s != NULL && s->inner == NULL) { /* pythonfmu logged why */
+        free(s->callbacks);
+        free(s->name);
+        free(s);
+        s = NULL;
+    }
+    return s;
+}
+
+void fmi2FreeInstance(fmi2Component c) {
+    shim_instance *s = c;
+    if (s == NULL) return;
+    for (shim_state *state = s->states, *next; state != NULL; state = next) {
+        next = state->next;
+        if (state->inner != NULL) inner.FreeFMUstate(s->inner, &state->inner);
+        free(state);
+    }
+    /* after fmi2Fatal pythonfmu has released the Python instance already; freeing it again
+     * would crash the host, so that instance is left (a small leak instead of a crash) */
+    if (s->phase != FATAL) inner.FreeInstance(s->inner);
+    free(s->callbacks);
+    free(s->name);
+    free(s);
+}
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[]) {
+    shim_instance *s = c;
+    if (check_phase(s, ANY, "fmi2SetDebugLogging") != fmi2OK) return fmi2Error;
+    return track(s, inner.SetDebugLogging(s->inner, loggingOn, nCategories, categories));
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
+                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    shim_instance *s = c;
+    if (check_phase(s, IN(INSTANTIATED), "fmi2SetupExperiment") != fmi2OK) return fmi2Error;
+    return track(s, inner.SetupExperiment(s->inner, toleranceDefined, tolerance, startTime,
+                                          stopTimeDefined, stopTime));
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    shim_instance *s = c;
+    if (check_phase(s, IN(INSTANTIATED), "fmi2EnterInitializationMode") != fmi2OK) return fmi2Error;
+    fmi2Status status = track(s, inner.EnterInitializationMode(s->inner));
+    if (status <= fmi2Warning) s->phase = INITIALIZATION;
+    return status;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    shim_instance *s = c;
+    if (check_phase(s, IN(INITIALIZATION), "fmi2ExitInitializationMode") != fmi2OK) return fmi2Error;
+    fmi2Status status = track(s, inner.ExitInitializationMode(s->inner));
+    if (status <= fmi2Warning) s->phase = STEPPING;
+    return status;
+}
+
+fmi2Status fmi2Terminate(fmi2Component c) {
+    shim_instance *s = c;
+    if (check_phase(s, ANY, "fmi2Terminate") != fmi2OK) return fmi2Error;
+    fmi2Status status = track(s, inner.Terminate(s->inner));
+    if (status <= fmi2Warning) s->phase = TERMINATED;
+    return status;
+}
+
+fmi2Status fmi2Reset(fmi2Component c) {
+    shim_instance *s = c;
+    if (check_phase(s, ANY, "fmi2Reset") != fmi2OK) return fmi2Error;
+    fmi2Status status = track(s, inner.Reset(s->inner));
+    if (status <= fmi2Warning) s->phase = INSTANTIATED;
+    return status;
+}
+
+/* --- get and set ------------------------------------------------------------------------------ */
+
+static const shim_variable *fixed_variable(char type, fmi2ValueReference vr) {
+    for (size_t i = 0; i < SHIM_FIXED_COUNT; i++) {
+        if (SHIM_FIXED[i].type == type && SHIM_FIXED[i].vr == vr) return &SHIM_FIXED[i];
+    }
+    return NULL;
+}
+
+/* fmi2OK when a set of these variables is allowed now; the whole call is refused otherwise. */
+static fmi2Status check_set(shim_instance *s, char type, const fmi2ValueReference vr[], size_t nvr,
+                            const void *values, const char *function) {
+    if (check_phase(s, IN(INSTANTIATED) | IN(INITIALIZATION) | IN(STEPPING), function) != fmi2OK)
+        return fmi2Error;
+    if (nvr > 0 && (vr == NULL || values == NULL)) {
+        LOG_ERROR(s, "%s: refused: NULL value references or values", function);
+        return fmi2Error;
+    }
+    if (s->phase != STEPPING) return fmi2OK;
+    for (size_t i = 0; i < nvr; i++) {
+        const shim_variable *fixed = fixed_variable(type, vr[i]);
+        if (fixed != NULL) {
+            LOG_ERROR(s, "%s: refused: %s (value reference %u) is a fixed parameter and cannot "
+                         "change after fmi2ExitInitializationMode; nothing was set", function,
+                      fixed->name, (unsigned)vr[i]);
+            return fmi2Error;
+        }
+    }
+    return fmi2OK;
+}
+
+static fmi2Status check_get(shim_instance *s, const fmi2ValueReference vr[], size_t nvr,
+                            const void *values, const char *function) {
+    if (check_phase(s, ANY, function) != fmi2OK) return fmi2Error;
+    if (nvr > 0 && (vr == NULL || values == NULL)) {
+        LOG_ERROR(s, "%s: refused: NULL value references or values", function);
+        return fmi2Error;
+    }
+    return fmi2OK;
+}
+
+#define GETTER(Name, Type)                                                                       \
+    fmi2Status fmi2Get##Name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,        \
+                             Type value[]) {                                                    \
+        shim_instance *s = c;                                                                    \
+        if (check_get(s, vr, nvr, value, "fmi2Get" #Name) != fmi2OK) return fmi2Error;           \
+        return track(s, inner.Get##Name(s->inner, vr, nvr, value));                             \
+    }
+
+#define SETTER(Name, Type, Letter)                                                               \
+    fmi2Status fmi2Set##Name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,        \
+                             const Type value[]) {                                              \
+        shim_instance *s = c;                                                                    \
+        if (check_set(s, Letter, vr, nvr, value, "fmi2Set" #Name) != fmi2OK) return fmi2Error;   \
+        return track(s, inner.Set##Name(s->inner, vr, nvr, value));                             \
+    }
+
+GETTER(Real, fmi2Real)
+GETTER(Integer, fmi2Integer)
+GETTER(Boolean, fmi2Boolean)
+GETTER(String, fmi2String)
+SETTER(Real, fmi2Real, 'R')
+SETTER(Integer, fmi2Integer, 'I')
+SETTER(Boolean, fmi2Boolean, 'B')
+SETTER(String, fmi2String, 'S')
+
+/* --- FMU state ---------------------------------------------------------------------------------- */
+
+static shim_state *find_state(shim_instance *s, fmi2FMUstate state) {
+    for (shim_state *known = s->states; known != NULL; known = known->next) {
+        if ((fmi2FMUstate)known == state) return known;
+    }
+    return NULL;
+}
+
+/* The existing state *state names (NULL if none); 0 when *state is neither NULL nor ours. */
+static int target_state(shim_instance *s, fmi2FMUstate *state, shim_state **found, const char *function) {
+    *found = NULL;
+    if (state == NULL) {
+        LOG_ERROR(s, "%s: refused: FMUstate is NULL", function);
+        return 0;
+    }
+    if (*state == NULL) return 1;
+    *found = find_state(s, *state);
+    if (*found == NULL) {
+        LOG_ERROR(s, "%s: refused: *FMUstate is not a live state of this instance (freed "
+                     "already, or from another instance)", function);
+        return 0;
+    }
+    return 1;
+}
+
+/* Puts the fresh inner state into *state: into the existing wrapper (freeing its old content)
+ * or into a new one. */
+static fmi2Status store_state(shim_instance *s, fmi2FMUstate *state, shim_state *existing,
+                              fmi2FMUstate fresh, enum phase phase, const char *function) {
+    if (existing == NULL) {
+        existing = calloc(1, sizeof *existing);
+        if (existing == NULL) {
+            inner.FreeFMUstate(s->inner, &fresh);
+            LOG_ERROR(s, "%s: out of memory", function);
+            return fmi2Error;
+        }
+        existing->next = s->states;
+        s->states = existing;
+        *state = existing;
+    } else if (existing->inner != NULL) {
+        inner.FreeFMUstate(s->inner, &existing->inner);
+    }
+    existing->inner = fresh;
+    existing->phase = phase;
+    return fmi2OK;
+}
+
+/* After a pythonfmu call that made `fresh`: fmi2OK when it is a usable state, else frees it and
+ * logs why (the instance and any existing state are unchanged). */
+static fmi2Status accept_state(shim_instance *s, fmi2Status status, fmi2FMUstate fresh, const char *function) {
+    char reason[MESSAGE_SIZE];
+    if (status > fmi2Warning) {
+        if (status != fmi2Fatal && fresh != NULL) inner.FreeFMUstate(s->inner, &fresh);
+        return status;
+    }
+    if (state_refusal(fresh, reason, sizeof reason)) {
+        if (fresh != NULL) inner.FreeFMUstate(s->inner, &fresh);
+        LOG_ERROR(s, "%s: refused: %s; the instance is unchanged", function, reason);
+        return fmi2Error;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    shim_instance *s = c;
+    shim_state *existing;
+    fmi2FMUstate fresh = NULL;
+    if (check_phase(s, ANY, "fmi2GetFMUstate") != fmi2OK) return fmi2Error;
+    if (!target_state(s, FMUstate, &existing, "fmi2GetFMUstate")) return fmi2Error;
+    fmi2Status status = track(s, inner.GetFMUstate(s->inner, &fresh));
+    if ((status = accept_state(s, status, fresh, "fmi2GetFMUstate")) != fmi2OK) return status;
+    return store_state(s, FMUstate, existing, fresh, s->phase, "fmi2GetFMUstate");
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
+    shim_instance *s = c;
+    char reason[MESSAGE_SIZE];
+    if (check_phase(s, ANY, "fmi2SetFMUstate") != fmi2OK) return fmi2Error;
+    shim_state *state = FMUstate ? find_state(s, FMUstate) : NULL;
+    if (state == NULL) {
+        LOG_ERROR(s, "fmi2SetFMUstate: refused: not a live state of this instance (NULL, freed "
+                     "already, or from another instance); the instance is unchanged");
+        return fmi2Error;
+    }
+    fmi2Status status = track(s, inner.SetFMUstate(s->inner, state->inner));
+    if (status > fmi2Warning) return status;
+    if (state_refusal(state->inner, reason, sizeof reason)) return fmi2Error; /* the slave logged it */
+    if (state->phase != UNKNOWN) s->phase = state->phase;
+    return status;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    shim_instance *s = c;
+    if (FMUstate == NULL || *FMUstate == NULL) return fmi2OK;
+    if (s == NULL) return fmi2Error;
+    shim_state **link = &s->states;
+    while (*link != NULL && (fmi2FMUstate)*link != *FMUstate) link = &(*link)->next;
+    if (*link == NULL) {
+        LOG_ERROR(s, "fmi2FreeFMUstate: ignored: not a live state of this instance (freed "
+                     "already, or from another instance)");
+        return fmi2Error;
+    }
+    shim_state *state = *link;
+    *link = state->next;
+    if (state->inner != NULL) inner.FreeFMUstate(s->inner, &state->inner);
+    free(state);
+    *FMUstate = NULL;
+    return fmi2OK;
+}
+
+/* The state FMUstate names, if it is ours and usable; logs why not. */
+static shim_state *usable_state(shim_instance *s, fmi2FMUstate FMUstate, const char *function) {
+    char reason[MESSAGE_SIZE];
+    if (check_phase(s, ANY, function) != fmi2OK) return NULL;
+    shim_state *state = FMUstate ? find_state(s, FMUstate) : NULL;
+    if (state == NULL) {
+        LOG_ERROR(s, "%s: refused: not a live state of this instance", function);
+        return NULL;
+    }
+    if (state_refusal(state->inner, reason, sizeof reason)) {
+        LOG_ERROR(s, "%s: refused: %s", function, reason);
+        return NULL;
+    }
+    return state;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
+    shim_instance *s = c;
+    shim_state *state = usable_state(s, FMUstate, "fmi2SerializedFMUstateSize");
+    if (state == NULL || size == NULL) return fmi2Error;
+    fmi2Status status = track(s, inner.SerializedFMUstateSize(s->inner, state->inner, size));
+    if (status <= fmi2Warning && *size == 0) {
+        LOG_ERROR(s, "fmi2SerializedFMUstateSize: the state could not be serialized");
+        return fmi2Error;
+    }
+    return status;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[],
+                                 size_t size) {
+    shim_instance *s = c;
+    shim_state *state = usable_state(s, FMUstate, "fmi2SerializeFMUstate");
+    if (state == NULL) return fmi2Error;
+    if (serializedState == NULL && size > 0) {
+        LOG_ERROR(s, "fmi2SerializeFMUstate: refused: NULL buffer");
+        return fmi2Error;
+    }
+    return track(s, inner.SerializeFMUstate(s->inner, state->inner, serializedState, size));
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
+                                   fmi2FMUstate *FMUstate) {
+    shim_instance *s = c;
+    shim_state *existing;
+    fmi2FMUstate fresh = NULL;
+    static const fmi2Byte empty[1] = {0};
+    if (check_phase(s, ANY, "fmi2DeSerializeFMUstate") != fmi2OK) return fmi2Error;
+    if (!target_state(s, FMUstate, &existing, "fmi2DeSerializeFMUstate")) return fmi2Error;
+    if (serializedState == NULL) {
+        if (size > 0) {
+            LOG_ERROR(s, "fmi2DeSerializeFMUstate: refused: NULL bytes");
+            return fmi2Error;
+        }
+        serializedState = empty;
+    }
+    fmi2Status status = track(s, inner.DeSerializeFMUstate(s->inner, serializedState, size, &fresh));
+    if ((status = accept_state(s, status, fresh, "fmi2DeSerializeFMUstate")) != fmi2OK) return status;
+    return store_state(s, FMUstate, existing, fresh, UNKNOWN, "fmi2DeSerializeFMUstate");
+}
+
+/* --- stepping and status ------------------------------------------------------------------------ */
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
+                      fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+    shim_instance *s = c;
+    if (check_phase(s, IN(STEPPING), "fmi2DoStep") != fmi2OK) return fmi2Error;
+    return track(s, inner.DoStep(s->inner, currentCommunicationPoint, communicationStepSize,
+                                 noSetFMUStatePriorToCurrentPoint));
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c) {
+    shim_instance *s = c;
+    if (check_phase(s, ANY, "fmi2CancelStep") != fmi2OK) return fmi2Error;
+    return track(s, inner.CancelStep(s->inner));
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[],
+                                        size_t nUnknown, const fmi2ValueReference vKnown_ref[],
+                                        size_t nKnown, const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
+    shim_instance *s = c;
+    if (check_phase(s, ANY, "fmi2GetDirectionalDerivative") != fmi2OK) return fmi2Error;
+    return track(s, inner.GetDirectionalDerivative(s->inner, vUnknown_ref, nUnknown, vKnown_ref,
+                                                   nKnown, dvKnown, dvUnknown));
+}
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                       const fmi2Integer order[], const fmi2Real value[]) {
+    shim_instance *s = c;
+    if (check_phase(s, ANY, "fmi2SetRealInputDerivatives") != fmi2OK) return fmi2Error;
+    return track(s, inner.SetRealInputDerivatives(s->inner, vr, nvr, order, value));
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                        const fmi2Integer order[], fmi2Real value[]) {
+    shim_instance *s = c;
+    if (check_phase(s, ANY, "fmi2GetRealOutputDerivatives") != fmi2OK) return fmi2Error;
+    return track(s, inner.GetRealOutputDerivatives(s->inner, vr, nvr, order, value));
+}
+
+#define STATUS_GETTER(Name, Type)                                                                \
+    fmi2Status fmi2Get##Name(fmi2Component c, const fmi2StatusKind kind, Type *value) {         \
+        shim_instance *s = c;                                                                    \
+        if (check_phase(s, ANY, "fmi2Get" #Name) != fmi2OK) return fmi2Error;                    \
+        return track(s, inner.Get##Name(s->inner, kind, value));                                \
+    }
+
+STATUS_GETTER(Status, fmi2Status)
+STATUS_GETTER(RealStatus, fmi2Real)
+STATUS_GETTER(IntegerStatus, fmi2Integer)
+STATUS_GETTER(BooleanStatus, fmi2Boolean)
+STATUS_GETTER(StringStatus, fmi2String)
