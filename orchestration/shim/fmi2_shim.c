@@ -567,8 +567,9 @@ static fmi2Status store_state(shim_instance *s, fmi2FMUstate *state, shim_state 
 }
 
 /* After a pythonfmu call that made `fresh`: fmi2OK when it is a usable state, else frees it and
- * logs why (the instance and any existing state are unchanged). */
-static fmi2Status accept_state(shim_instance *s, fmi2Status status, fmi2FMUstate fresh, const char *function) {
+ * logs why unless the slave `logged` it (the instance and any existing state are unchanged). */
+static fmi2Status accept_state(shim_instance *s, fmi2Status status, fmi2FMUstate fresh,
+                               const char *function, int logged) {
     char reason[MESSAGE_SIZE];
     if (status > fmi2Warning) {
         if (status != fmi2Fatal && fresh != NULL) inner.FreeFMUstate(s->inner, &fresh);
@@ -576,7 +577,7 @@ static fmi2Status accept_state(shim_instance *s, fmi2Status status, fmi2FMUstate
     }
     if (state_refusal(fresh, reason, sizeof reason)) {
         if (fresh != NULL) inner.FreeFMUstate(s->inner, &fresh);
-        LOG_ERROR(s, "%s: refused: %s; the instance is unchanged", function, reason);
+        if (!logged) LOG_ERROR(s, "%s: refused: %s; the instance is unchanged", function, reason);
         return fmi2Error;
     }
     return fmi2OK;
@@ -589,7 +590,8 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     if (check_phase(s, ANY, "fmi2GetFMUstate") != fmi2OK) return fmi2Error;
     if (!target_state(s, FMUstate, &existing, "fmi2GetFMUstate")) return fmi2Error;
     fmi2Status status = track(s, inner.GetFMUstate(s->inner, &fresh));
-    if ((status = accept_state(s, status, fresh, "fmi2GetFMUstate")) != fmi2OK) return status;
+    /* a failed save: the slave logged why */
+    if ((status = accept_state(s, status, fresh, "fmi2GetFMUstate", 1)) != fmi2OK) return status;
     return store_state(s, FMUstate, existing, fresh, s->phase, "fmi2GetFMUstate");
 }
 
@@ -685,7 +687,8 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
         serializedState = empty;
     }
     fmi2Status status = track(s, inner.DeSerializeFMUstate(s->inner, serializedState, size, &fresh));
-    if ((status = accept_state(s, status, fresh, "fmi2DeSerializeFMUstate")) != fmi2OK) return status;
+    /* a refused byte string: deserializing has no instance in Python, so the shim logs why */
+    if ((status = accept_state(s, status, fresh, "fmi2DeSerializeFMUstate", 0)) != fmi2OK) return status;
     return store_state(s, FMUstate, existing, fresh, UNKNOWN, "fmi2DeSerializeFMUstate");
 }
 

@@ -1,0 +1,43 @@
+"""What the estimator FMU's state saves of each object (fmu_common.state): every attribute, by name.
+
+`always`: set by the constructor; `later`: set on first use (for Layout, its cached
+properties). A new attribute of one of these classes must be added here: saving a state
+refuses an object with an attribute its schema does not list (tests/test_state_format.py
+checks every class against running objects).
+"""
+from __future__ import annotations
+
+from estimator_fmu.blocks import AxisBlocks, FrequencyBlock, QuaternionBlock
+from estimator_fmu.disturbance import DisturbanceDetector
+from estimator_fmu.ekf import FourierEKF, TurnModel
+from estimator_fmu.estimator import Estimator
+from estimator_fmu.layout import Layout, Regressor
+from estimator_fmu.parameters import EstimatorParameters
+from estimator_fmu.rate_search import RateSearch
+from estimator_fmu.status import Status
+from estimator_fmu.stopped_readouts import StoppedReadouts
+from estimator_fmu.synchronizer import Arc, Synchronizer
+from fmu_common.state import Registry, Schema
+
+SCHEMAS = (
+    Schema(Estimator, ("params", "ekf", "synchronizer", "detector", "_resp_offset", "stopped_readouts",
+                       "converged", "held_E", "rejected_for", "status", "outputs")),
+    Schema(FourierEKF, ("params", "layout", "regressor", "phi", "axes", "_process_unit", "_process_dt", "_process",
+                        "_coefficients", "frequencies", "quaternion", "turn", "last_rotation", "H", "_phase_noise",
+                        "position_variance", "quaternion_variance", "rate_variances")),
+    Schema(AxisBlocks, ("x", "P", "moving", "_diagonal")),
+    Schema(FrequencyBlock, ("omega", "P", "time_constant", "threshold", "mean")),
+    Schema(QuaternionBlock, ("q", "p")),
+    Schema(TurnModel, ("per_mm", "learned", "_start", "_travel")),
+    Schema(DisturbanceDetector, ("time_constant", "threshold", "inflation", "mean", "statistic")),
+    Schema(Layout, ("respiration", "cardiac"), later=("hr", "hc", "block_size", "respiration_slots", "cardiac_slots")),
+    Schema(Regressor, ("mask", "harmonics", "offset")),
+    Schema(RateSearch, ("harmonics", "dt", "running"),
+           later=("grid", "window", "_basis", "_turns", "_buffer", "_count", "_since", "_every")),
+    Schema(StoppedReadouts, ("searches", "_suspected", "_templates", "_E")),
+    Schema(Synchronizer, ("respiration", "cardiac", "onset_delay", "enabled", "waiting")),
+    Schema(Arc, ("start", "length")),
+    Schema(EstimatorParameters, tuple(EstimatorParameters.__dataclass_fields__)),
+)
+
+REGISTRY = Registry(SCHEMAS, enums=(Status,))
