@@ -1,0 +1,103 @@
+/* A minimal native FMI 2.0 host for tests/test_shim.py: no Python of its own.
+ *
+ *   native_host DIR MODEL_IDENTIFIER GUID CASE REAL_VR
+ *
+ * DIR is an unzipped FMU. It prints one `key=value` line per result; the logger prints
+ * `log=<status>:<message>`. Every case ends with 100 steps of 0.01 s and prints the Real
+ * REAL_VR. Cases:
+ *   run        instantiate, initialize, step
+ *   lifecycle  doStep before initialization; REAL_VR, a fixed parameter, set in and after it
+ *   states     double free through a copied pointer; set of a freed state; 300 gets into one
+ *              existing state (resident memory before and after); the instance still steps
+ */
+#include <dlfcn.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "fmi2Functions.h"
+
+static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
+                   fmi2String category, fmi2String message, ...) {
+    (void)env; (void)name; (void)category;
+    printf("log=%d:%s\n", (int)status, message);
+    fflush(stdout);
+}
+
+static long resident_kb(void) {
+    long pages = 0, resident = 0;
+    FILE *f = fopen("/proc/self/statm", "r");
+    if (f == NULL) return -1;
+    if (fscanf(f, "%ld %ld", &pages, &resident) != 2) resident = -1;
+    fclose(f);
+    return resident * 4;
+}
+
+#define LOAD(name) fmi2##name##TYPE *name = (fmi2##name##TYPE *)dlsym(lib, "fmi2" #name)
+
+int main(int argc, char **argv) {
+    if (argc < 6) return 2;
+    char path[4096], resources[4096];
+    snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", argv[1], argv[2]);
+    snprintf(resources, sizeof resources, "file://%s/resources", argv[1]);
+    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (lib == NULL) {
+        printf("load=%s\n", dlerror());
+        return 3;
+    }
+    LOAD(Instantiate); LOAD(FreeInstance); LOAD(SetupExperiment); LOAD(EnterInitializationMode);
+    LOAD(ExitInitializationMode); LOAD(DoStep); LOAD(GetReal); LOAD(SetReal); LOAD(Terminate);
+    LOAD(GetFMUstate); LOAD(SetFMUstate); LOAD(FreeFMUstate);
+    fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
+    fmi2Component c = Instantiate("native", fmi2CoSimulation, argv[3], resources, &callbacks,
+                                  fmi2False, fmi2False);
+    printf("instantiated=%d\n", c != NULL);
+    if (c == NULL) return 0;
+    const char *what = argv[4];
+    fmi2ValueReference probe = (fmi2ValueReference)atoi(argv[5]);
+    fmi2Real value = 0.0;
+    if (strcmp(what, "lifecycle") == 0) {
+        printf("step_before_init=%d\n", DoStep(c, 0.0, 0.01, fmi2True));
+    }
+    SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0);
+    EnterInitializationMode(c);
+    if (strcmp(what, "lifecycle") == 0) {
+        GetReal(c, &probe, 1, &value);
+        printf("set_fixed_in_init=%d\n", SetReal(c, &probe, 1, &value));
+        ExitInitializationMode(c);
+        printf("set_fixed_after_init=%d\n", SetReal(c, &probe, 1, &value));
+    } else {
+        ExitInitializationMode(c);
+    }
+    if (strcmp(what, "states") == 0) {
+        fmi2FMUstate state = NULL, copy = NULL, kept = NULL;
+        printf("get=%d\n", GetFMUstate(c, &state));
+        copy = state;
+        fmi2Status freed = FreeFMUstate(c, &state);
+        printf("free=%d null_after_free=%d\n", freed, state == NULL);
+        printf("free_again=%d\n", FreeFMUstate(c, &state));
+        printf("free_copy=%d\n", FreeFMUstate(c, &copy));
+        printf("set_freed=%d\n", SetFMUstate(c, copy));
+        GetFMUstate(c, &kept);
+        long before = resident_kb();
+        int failures = 0;
+        for (int i = 0; i < 300; i++) failures += GetFMUstate(c, &kept) != fmi2OK;
+        printf("get_into_existing_failures=%d rss_growth_kb=%ld\n", failures, resident_kb() - before);
+        printf("set_kept=%d\n", SetFMUstate(c, kept));
+        FreeFMUstate(c, &kept);
+    }
+    int failures = 0;
+    for (int k = 0; k < 100; k++) failures += DoStep(c, k * 0.01, 0.01, fmi2True) != fmi2OK;
+    GetReal(c, &probe, 1, &value);
+    printf("step_failures=%d value=%.17g\n", failures, value);
+    Terminate(c);
+    FreeInstance(c);
+    printf("done=1\n");
+    /* Leaving through exit() aborts in libgfortran's fini ("corrupted unsorted chunks") after
+     * pythonfmu's binary ran numpy in this minimal C host, with or without the shim in front of
+     * it (fmusim and ecos exit cleanly): what is tested here ends above. */
+    fflush(stdout);
+    _exit(0);
+}

@@ -1,0 +1,276 @@
+"""The FMU binary shim (orchestration/shim) in native hosts with no environment prepared.
+
+Native hosts run in child processes whose environment holds only PATH (no LD_PRELOAD,
+PYTHONPATH or PYTHONHOME), once with the system's folders and once with a folder first on
+PATH that holds another python3. The Ecos command line also gets the tbb wheel's folder on
+LD_LIBRARY_PATH when the wheel has one: libtbb.so.12 is a library of `ecos` itself, not of
+our FMUs. Hosts and tolerances:
+
+* the Ecos command line (ecospy's `binaries/ecos`): both FMUs alone against fmpy's
+  simulate_fmu, and HeartLander.ssp against our master, to its CSV's 6 decimals (5e-7);
+  in the SSP the estimator's t = 0 row is left out, as in tests/test_hosts.py.
+* fmusim (HEARTLANDER_FMUSIM=path, skipped without): both FMUs against simulate_fmu, to its
+  CSV's 16 significant digits (it writes %.16g: relative 1e-15).
+* tests/native_host.c, compiled here: a bare FMI host for the missing interpreter, the life
+  cycle and the FMI state calls.
+"""
+from __future__ import annotations
+
+import csv
+import os
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import fmpy
+import numpy as np
+import pytest
+
+from orchestration import hosts
+from orchestration.master import simulate
+from orchestration.scenarios import load
+from orchestration.shim import HEADERS, compiler, has_shim
+from orchestration.ssp import write_ssp
+
+HERE = Path(__file__).parent
+FMUSIM = os.environ.get("HEARTLANDER_FMUSIM")
+CSV_DECIMALS = 5e-7
+SYSTEM_PATH = "/usr/local/bin:/usr/bin:/bin"
+PERIODS = {"truth.resp_phase": 2.0, "resp_phase": 2.0, "truth.cardiac_phase": 1.0, "cardiac_phase": 1.0}
+
+
+@pytest.fixture(scope="module")
+def fmus(fmu_dir) -> Path:
+    if not has_shim(fmu_dir / "HeartLanderPlant.fmu"):
+        pytest.skip("the FMUs were built without the shim (no C compiler)")
+    return fmu_dir
+
+
+@pytest.fixture(scope="module", params=["system PATH", "another python3 first on PATH"])
+def bare_path(request, tmp_path_factory) -> str:
+    if request.param == "system PATH":
+        return SYSTEM_PATH
+    folder = tmp_path_factory.mktemp("other-python")
+    other = Path("/usr/bin/python3")
+    if other.exists() and other.resolve() != Path(sys.executable).resolve():
+        (folder / "python3").symlink_to(other)
+    else:  # a python3 that is not ours
+        (folder / "python3").write_text("#!/bin/sh\nexit 1\n")
+        (folder / "python3").chmod(0o755)
+    return f"{folder}:{SYSTEM_PATH}"
+
+
+def bare_env(path: str) -> dict[str, str]:
+    return {"PATH": path}
+
+
+def ecos(tmp: Path) -> tuple[Path, dict[str, str]]:
+    """A runnable copy of the ecos command line and the library path it needs for itself."""
+    executable = tmp / "ecos"
+    shutil.copy(hosts.ecos_executable(), executable)
+    executable.chmod(0o755)
+    tbb = hosts.libtbb_dir()
+    return executable, ({"LD_LIBRARY_PATH": str(tbb)} if tbb else {})
+
+
+def run_ecos(path: Path, stop: float, step: float, env: dict[str, str], tmp: Path,
+             *extra: str) -> subprocess.CompletedProcess:
+    executable, own = ecos(tmp)
+    command = [str(executable), "simulate", "--path", str(path), "--stopTime", repr(stop + step / 2),
+               "--stepSize", repr(step), *extra]
+    return subprocess.run(command, cwd=tmp, env={**env, **own}, capture_output=True, text=True, timeout=600)
+
+
+def read_ecos_single(csv_file: Path) -> dict[str, np.ndarray]:
+    with csv_file.open() as lines:
+        header = [h.strip().rsplit("[", 1)[0].split("::", 1)[-1] for h in lines.readline().split(",")]
+    table = np.loadtxt(csv_file, delimiter=",", skiprows=1, ndmin=2)
+    return {name: table[:, i] for i, name in enumerate(header)}
+
+
+def fmpy_run(fmu: Path, stop: float, step: float) -> np.ndarray:
+    return fmpy.simulate_fmu(str(fmu), stop_time=stop, output_interval=step, validate=False)
+
+
+# --- the Ecos command line ---------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", ["HeartLanderPlant", "HeartLanderEstimator"])
+def test_ecos_runs_each_fmu_without_preparation_as_fmpy_does(fmus, bare_path, name, tmp_path):
+    done = run_ecos(fmus / f"{name}.fmu", 2.0, 0.01, bare_env(bare_path), tmp_path)
+    assert done.returncode == 0, done.stderr[-2000:] + done.stdout[-2000:]
+    record = read_ecos_single(tmp_path / f"{name}.csv")
+    reference = fmpy_run(fmus / f"{name}.fmu", 2.0, 0.01)
+    assert len(record["time"]) == len(reference) == 201
+    compared = 0
+    for column in reference.dtype.names[1:]:
+        if column in record:
+            difference = np.abs(record[column] - reference[column].astype(float))
+            if column in PERIODS:
+                difference = np.minimum(difference, np.abs(difference - PERIODS[column]))
+            assert difference.max() <= CSV_DECIMALS + 1e-9, column
+            compared += 1
+    assert compared >= 20
+    if name == "HeartLanderPlant":  # the run moves: not a trivial agreement
+        assert np.ptp(record["tracker.x"]) > 1.0
+
+
+def test_ecos_runs_the_ssp_without_preparation_as_the_master(fmus, bare_path, tmp_path):
+    stop, step = 5.0, 0.01
+    ssp = write_ssp(fmus, tmp_path / "HeartLander.ssp")
+    done = run_ecos(ssp, stop, step, bare_env(bare_path), tmp_path, "--parameterSet", "stepping")
+    assert done.returncode == 0, done.stderr[-2000:] + done.stdout[-2000:]
+    record = hosts._read_ecos_csv(tmp_path / "HeartLander.csv", ssp, step)
+    scenario = load("stepping")
+    master = simulate(fmus / "HeartLanderPlant.fmu", fmus / "HeartLanderEstimator.fmu", stop, step,
+                      scenario.start_values("plant"), scenario.start_values("estimator"))
+    assert master.error is None
+    n = int(round(stop / step))
+    assert len(record["time"]) == n + 1
+    for _, name, _ in hosts.outputs(ssp):
+        difference = np.abs(record[name][1:] - master[name][1:n + 1])
+        if name in PERIODS:
+            difference = np.minimum(difference, np.abs(difference - PERIODS[name]))
+        assert difference.max() <= CSV_DECIMALS + 1e-9, name
+    assert np.ptp(record["E.x"][1:]) > 1.0
+
+
+# --- fmusim ------------------------------------------------------------------------------------
+
+def read_fmusim(csv_file: Path) -> dict[str, np.ndarray]:
+    with csv_file.open() as lines:
+        rows = list(csv.reader(lines))
+    names = [n.strip().strip('"') for n in rows[0]]
+    table = np.array([[float(x) for x in row] for row in rows[1:]])
+    return {name: table[:, i] for i, name in enumerate(names)}
+
+
+@pytest.mark.skipif(not FMUSIM, reason="fmusim not installed: set HEARTLANDER_FMUSIM to its path")
+@pytest.mark.parametrize("name", ["HeartLanderPlant", "HeartLanderEstimator"])
+def test_fmusim_runs_each_fmu_without_preparation_to_the_last_bit(fmus, bare_path, name, tmp_path):
+    out = tmp_path / "out.csv"
+    done = subprocess.run([FMUSIM, "--interface-type", "cs", "--stop-time", "2", "--output-interval", "0.01",
+                           "--output-file", str(out), str(fmus / f"{name}.fmu")],
+                          env=bare_env(bare_path), capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr + done.stdout
+    record = read_fmusim(out)
+    reference = fmpy_run(fmus / f"{name}.fmu", 2.0, 0.01)
+    for column in reference.dtype.names[1:]:
+        assert np.allclose(record[column], reference[column].astype(float), rtol=1e-15, atol=1e-300), column
+
+
+# --- a missing interpreter ---------------------------------------------------------------------
+
+def broken_copy(fmu: Path, key: str, tmp: Path) -> Path:
+    """A copy of the FMU whose resources/python-env.txt points `key` at a missing path."""
+    copy = tmp / fmu.name
+    with zipfile.ZipFile(fmu) as source, zipfile.ZipFile(copy, "w", zipfile.ZIP_DEFLATED) as target:
+        for info in source.infolist():
+            data = source.read(info)
+            if info.filename == "resources/python-env.txt":
+                lines = [f"{key}=/nonexistent/{key}" if line.startswith(f"{key}=") else line
+                         for line in data.decode().splitlines()]
+                data = ("\n".join(lines) + "\n").encode()
+            target.writestr(info, data)
+    return copy
+
+
+@pytest.fixture(scope="module")
+def native_host(tmp_path_factory) -> Path:
+    cc = compiler()
+    if cc is None:
+        pytest.skip("no C compiler")
+    out = tmp_path_factory.mktemp("native") / "native_host"
+    subprocess.run([cc, "-O1", f"-I{HEADERS}", str(HERE / "native_host.c"), "-o", str(out), "-ldl"], check=True)
+    return out
+
+
+def run_native(native_host: Path, fmu: Path, case: str, real: str, tmp: Path, path: str = SYSTEM_PATH):
+    """native_host on the unzipped FMU in a bare environment: (exit code, {key: value}, log lines)."""
+    folder = Path(fmpy.extract(str(fmu), unzipdir=str(tmp / ("unzipped-" + fmu.stem))))
+    description = fmpy.read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in description.modelVariables}[real]
+    done = subprocess.run([str(native_host), str(folder), description.coSimulation.modelIdentifier, description.guid,
+                           case, str(vr)], env=bare_env(path), capture_output=True, text=True, timeout=600)
+    values, log = {}, []
+    for line in done.stdout.splitlines():
+        for part in line.split(" ") if not line.startswith("log=") else []:
+            key, _, value = part.partition("=")
+            values[key] = value
+        if line.startswith("log="):
+            log.append(line[4:])
+    return done.returncode, values, log
+
+
+@pytest.mark.parametrize("key, named", [("libpython", "/nonexistent/libpython"), ("stdlib", "/nonexistent/stdlib/os.py"),
+                                        ("path", "/nonexistent/path")])
+def test_a_missing_interpreter_fails_instantiate_with_a_message_naming_it(fmus, native_host, key, named, tmp_path):
+    broken = broken_copy(fmus / "HeartLanderPlant.fmu", key, tmp_path)
+    code, values, log = run_native(native_host, broken, "run", "truth.E.x", tmp_path)
+    assert code == 0 and values["instantiated"] == "0"
+    assert any(line.startswith("3:fmi2Instantiate: ") and named in line for line in log), log
+
+
+def test_a_missing_interpreter_in_the_ecos_command_line_is_logged_without_a_crash(fmus, tmp_path):
+    broken = broken_copy(fmus / "HeartLanderPlant.fmu", "libpython", tmp_path)
+    done = run_ecos(broken, 0.1, 0.01, bare_env(SYSTEM_PATH), tmp_path, "--logLevel", "debug")
+    assert 0 <= done.returncode < 128, done.returncode
+    assert "the Python this FMU was built with is missing: /nonexistent/libpython" in done.stdout + done.stderr
+
+
+@pytest.mark.skipif(not FMUSIM, reason="fmusim not installed: set HEARTLANDER_FMUSIM to its path")
+def test_a_missing_interpreter_in_fmusim_is_logged_without_a_crash(fmus, tmp_path):
+    broken = broken_copy(fmus / "HeartLanderPlant.fmu", "libpython", tmp_path)
+    done = subprocess.run([FMUSIM, "--interface-type", "cs", "--stop-time", "0.1", "--output-interval", "0.01",
+                           "--output-file", str(tmp_path / "out.csv"), str(broken)],
+                          env=bare_env(SYSTEM_PATH), capture_output=True, text=True, timeout=600)
+    assert 0 < done.returncode < 128
+    assert "/nonexistent/libpython" in done.stdout + done.stderr
+
+
+# --- the native host: running, the life cycle, the state calls ---------------------------------
+
+def test_a_native_host_runs_the_fmu_as_fmpy_does(fmus, native_host, bare_path, tmp_path):
+    code, values, log = run_native(native_host, fmus / "HeartLanderPlant.fmu", "run", "tracker.x", tmp_path, bare_path)
+    assert code == 0 and values["instantiated"] == "1" and values["done"] == "1", log
+    assert values["step_failures"] == "0"
+    reference = fmpy_run(fmus / "HeartLanderPlant.fmu", 1.0, 0.01)
+    # fmpy steps by differences of its output times, this host by 0.01: the last bits differ
+    assert float(values["value"]) == pytest.approx(reference["tracker.x"][-1], rel=1e-12)
+    assert float(values["value"]) != 0.0
+
+
+def test_the_life_cycle_refuses_what_fmi_forbids_and_the_instance_goes_on(fmus, native_host, tmp_path):
+    code, values, log = run_native(native_host, fmus / "HeartLanderPlant.fmu", "lifecycle", "respiration.frequency",
+                                   tmp_path)
+    assert code == 0 and values["done"] == "1"
+    assert values["step_before_init"] == "3"  # fmi2Error
+    assert values["set_fixed_in_init"] == "0" and values["set_fixed_after_init"] == "3"
+    assert any("fmi2DoStep: refused" in line and "instantiated" in line for line in log), log
+    assert any("respiration.frequency" in line and "fixed parameter" in line for line in log), log
+    assert values["step_failures"] == "0"
+
+
+def test_the_state_calls_follow_fmi_in_a_native_host(fmus, native_host, tmp_path):
+    code, values, log = run_native(native_host, fmus / "HeartLanderPlant.fmu", "states", "truth.E.x", tmp_path)
+    assert code == 0 and values["done"] == "1", log
+    assert values["get"] == "0" and values["free"] == "0" and values["null_after_free"] == "1"
+    assert values["free_again"] == "0"  # a NULL state is ignored
+    assert values["free_copy"] == "3" and values["set_freed"] == "3"  # a freed state is refused, no crash
+    assert values["get_into_existing_failures"] == "0"
+    # 300 plant states of ~0.4 MB each leaked 100 MB or more before; reused, memory stays flat
+    assert int(values["rss_growth_kb"]) < 20_000, values["rss_growth_kb"]
+    assert values["set_kept"] == "0" and values["step_failures"] == "0"
+
+
+# --- in a Python host nothing changes ------------------------------------------------------------
+
+def test_python_hosts_use_their_own_interpreter(fmus, tmp_path):
+    # a child that has Python already: the shim leaves PYTHONHOME/PYTHONPATH and its interpreter alone
+    script = (f"import os, fmpy; r = fmpy.simulate_fmu({str(fmus / 'HeartLanderPlant.fmu')!r}, stop_time=0.1, "
+              "output_interval=0.01); print(len(r), os.environ.get('PYTHONHOME'))")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600,
+                          env={k: v for k, v in os.environ.items() if k != "PYTHONHOME"})
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["11", "None"]
