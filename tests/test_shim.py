@@ -17,6 +17,7 @@ our FMUs. Hosts and tolerances:
 from __future__ import annotations
 
 import csv
+import json
 import os
 import shutil
 import subprocess
@@ -274,3 +275,69 @@ def test_python_hosts_use_their_own_interpreter(fmus, tmp_path):
                           env={k: v for k, v in os.environ.items() if k != "PYTHONHOME"})
     assert done.returncode == 0, done.stderr
     assert done.stdout.split() == ["11", "None"]
+
+
+def test_the_state_calls_follow_fmi_in_a_python_host(fmus):
+    script = f"""
+import ctypes, json, fmpy
+from fmpy.fmi2 import FMU2Slave, fmi2FMUstate
+path = {str(fmus / 'HeartLanderPlant.fmu')!r}
+md = fmpy.read_model_description(path)
+slave = FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(path), modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName="p")
+slave.instantiate(); slave.setupExperiment(startTime=0.0); slave.enterInitializationMode(); slave.exitInitializationMode()
+for k in range(50):
+    slave.doStep(k * 0.01, 0.01)
+state = slave.getFMUstate()
+slave.freeFMUstate(state)
+out = {{"null_after_free": state.value is None}}
+slave.freeFMUstate(state)  # the same variable again: ignored
+kept = fmi2FMUstate()
+slave.fmi2GetFMUstate(slave.component, ctypes.byref(kept))
+def resident():
+    return int(open("/proc/self/statm").read().split()[1]) * 4
+before = resident()
+for _ in range(300):
+    slave.fmi2GetFMUstate(slave.component, ctypes.byref(kept))  # into the existing state
+out["rss_growth_kb"] = resident() - before
+slave.setFMUstate(kept); slave.freeFMUstate(kept)
+slave.doStep(0.5, 0.01); slave.terminate(); slave.freeInstance()
+print(json.dumps(out))
+"""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    out = json.loads(done.stdout.strip().splitlines()[-1])
+    assert out["null_after_free"]
+    assert out["rss_growth_kb"] < 20_000, out  # ~0.4 MB a state: 300 leaked states would be 100 MB or more
+
+
+def test_without_a_compiler_the_fmu_keeps_pythonfmus_binary_and_with_one_only_the_binary_changes(tmp_path,
+                                                                                                 monkeypatch):
+    from orchestration.build import build_fmu, recipes
+    from orchestration.shim import install_shim
+
+    monkeypatch.setenv("HEARTLANDER_NO_SHIM", "1")
+    assert compiler() is None
+    plain = build_fmu(recipes()[0], tmp_path / "plain")
+    assert not has_shim(plain)
+    monkeypatch.delenv("HEARTLANDER_NO_SHIM")
+    monkeypatch.setattr(shutil, "which", lambda name: None)
+    assert compiler() is None and install_shim(plain) is False
+    monkeypatch.undo()
+    if compiler() is None:
+        pytest.skip("no C compiler")
+    shimmed = tmp_path / "shimmed.fmu"
+    shutil.copy(plain, shimmed)
+    assert install_shim(shimmed)
+    with zipfile.ZipFile(plain) as a, zipfile.ZipFile(shimmed) as b:
+        identifier = "HeartLanderPlant"
+        binary = f"binaries/linux64/{identifier}.so"
+        assert b.read(f"binaries/linux64/{identifier}.pythonfmu.so") == a.read(binary) != b.read(binary)
+        env = dict(line.split("=", 1) for line in b.read("resources/python-env.txt").decode().splitlines()
+                   if not line.startswith("#"))
+        assert env["home"] == sys.base_prefix and Path(env["libpython"]).exists()
+        added = {binary.replace(".so", ".pythonfmu.so"), "resources/python-env.txt"}
+        assert set(b.namelist()) == set(a.namelist()) | added
+        for name in a.namelist():  # the model description (and its guid) and the rest unchanged
+            if name != binary:
+                assert a.read(name) == b.read(name), name
