@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import pickle
 import random
 import subprocess
@@ -155,7 +154,7 @@ def attributes_with(value) -> dict:
 def bad_states(data: bytes, other: bytes) -> dict[str, tuple[bytes, str]]:
     rng = random.Random(7)
     flips = {}
-    for k in range(24):
+    for _ in range(24):
         position = rng.randrange(len(data))
         flipped = bytearray(data)
         flipped[position] ^= 1 << rng.randrange(8)
