@@ -16,6 +16,7 @@ from fmu_common.parameters import declared
 from orchestration import master
 from orchestration.fmi import Component, Signals
 from orchestration.master import CoSimulation, simulate
+from orchestration.shim import has_shim
 from plant_fmu.interface import OUTPUT_NAMES as PLANT_OUTPUTS
 from plant_fmu.parameters import PlantParameters
 from plant_fmu.plant import Plant
@@ -199,7 +200,8 @@ def test_a_bad_parameter_stops_the_run_at_the_first_step_with_the_fmus_message(f
 def test_an_error_midway_stops_the_run_and_keeps_the_rows_recorded_so_far(fmus):
     # With valid parameters the cores do not fail, so the fault is injected through FMI: at
     # t = 1 s (the progress callback) the host sets the estimator's fixed parameter
-    # phase_axis.cardiac to an axis that does not exist, which pythonfmu lets through; the
+    # phase_axis.cardiac to an axis that does not exist. The binary shim refuses that set
+    # (fmi2Error, naming the parameter); pythonfmu's binary alone lets it through, and the
     # estimator's next doStep fails, logs why and returns fmi2Discard.
     plant_fmu, estimator_fmu = fmus
     with CoSimulation(plant_fmu, estimator_fmu, PLANT_START, ESTIMATOR_START) as cosim:
@@ -207,7 +209,15 @@ def test_an_error_midway_stops_the_run_and_keeps_the_rows_recorded_so_far(fmus):
             if t >= 1.0:
                 cosim.components["estimator"].set_values({"phase_axis.cardiac": 5})
         result = cosim.run(5.0, progress)
-    assert result.error is not None and result.error.startswith("estimator: fmi2DoStep returned fmi2Discard")
+    assert result.error is not None
+    if has_shim(estimator_fmu):
+        assert result.error.startswith("estimator: fmi2SetInteger returned fmi2Error"), result.error
+        assert "phase_axis.cardiac" in result.error and "fixed parameter" in result.error
+        assert any("phase_axis.cardiac" in m for m in result.messages["estimator"])
+        assert len(result.data) == 101  # rows 0 .. 1.0 s: the run stopped at the refused set
+        np.testing.assert_allclose(result.time[-1], 1.0)
+        return
+    assert result.error.startswith("estimator: fmi2DoStep returned fmi2Discard")
     assert "step at t = 1.01 failed: IndexError" in result.error, result.error
     assert any("IndexError" in m for m in result.messages["estimator"])
     # rows 0 .. 1.01 s were recorded (the plant stepped past 1.01 s, the estimator failed there)
