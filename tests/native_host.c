@@ -15,7 +15,6 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <unistd.h>
 
 #include "fmi2Functions.h"
 
@@ -95,9 +94,7 @@ int main(int argc, char **argv) {
     Terminate(c);
     FreeInstance(c);
     printf("done=1\n");
-    /* Leaving through exit() aborts in libgfortran's fini ("corrupted unsorted chunks") after
-     * pythonfmu's binary ran numpy in this minimal C host, with or without the shim in front of
-     * it (fmusim and ecos exit cleanly): what is tested here ends above. */
-    fflush(stdout);
-    _exit(0);
+    /* and leaves through exit(): pythonfmu's binary alone then aborts in this host ("free():
+     * corrupted unsorted chunks", its Python state released twice); the shim prevents that */
+    return 0;
 }

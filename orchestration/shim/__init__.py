@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import struct
 import subprocess
 import sys
 import sysconfig
@@ -65,7 +66,30 @@ def env_file_text(env: dict[str, str]) -> str:
     return "\n".join(lines + [f"{key}={value}" for key, value in env.items()]) + "\n"
 
 
-def model_header(description: bytes) -> tuple[str, str]:
+def local_function(elf: bytes, name: bytes) -> int:
+    """The address (offset from the load base) of a function in an ELF64 file's .symtab, 0 if absent.
+
+    pythonfmu's binary keeps `finalizePythonInterpreter` out of its dynamic symbols; the shim
+    calls it at exit (see fmi2_shim.c), so its offset in that very file is compiled in.
+    """
+    if elf[:4] != b"\x7fELF" or elf[4] != 2 or elf[5] != 1:
+        return 0
+    shoff, = struct.unpack_from("<Q", elf, 0x28)
+    shentsize, shnum = struct.unpack_from("<HH", elf, 0x3A)
+    sections = [struct.unpack_from("<IIQQQQIIQQ", elf, shoff + i * shentsize) for i in range(shnum)]
+    for _, kind, _, _, offset, size, link, _, _, entsize in sections:
+        if kind != 2 or not entsize:  # SHT_SYMTAB
+            continue
+        strings = sections[link][4]
+        for at in range(offset, offset + size, entsize):
+            st_name, st_info, _, _, st_value, _ = struct.unpack_from("<IBBHQQ", elf, at)
+            end = elf.index(b"\0", strings + st_name)
+            if st_info & 0xF == 2 and elf[strings + st_name:end] == name:  # STT_FUNC
+                return st_value
+    return 0
+
+
+def model_header(description: bytes, inner: bytes = b"") -> tuple[str, str]:
     """(model identifier, C header) for the shim from a model description."""
     root = ElementTree.fromstring(description)
     cosim = root.find("CoSimulation")
@@ -84,6 +108,7 @@ def model_header(description: bytes) -> tuple[str, str]:
         f"#define SHIM_GUID {json.dumps(root.get('guid'))}",
         f"#define SHIM_INNER_LIBRARY {json.dumps(identifier + '.pythonfmu.so')}",
         f"#define SHIM_FIXED_COUNT ((size_t){len(fixed)})",
+        f"#define SHIM_INNER_FINALIZER ((size_t){local_function(inner, b'finalizePythonInterpreter')}u)",
         "static const shim_variable SHIM_FIXED[] = {", *rows, "};", ""])
     return identifier, header
 
@@ -107,10 +132,11 @@ def install_shim(fmu: Path, cc: str | None = None) -> bool:
         return False
     fmu = Path(fmu)
     with zipfile.ZipFile(fmu) as archive:
-        identifier, header = model_header(archive.read("modelDescription.xml"))
+        identifier = model_header(archive.read("modelDescription.xml"))[0]
         original = f"binaries/linux64/{identifier}.so"
         if original not in archive.namelist():
             raise ShimError(f"{fmu.name} has no {original}")
+        header = model_header(archive.read("modelDescription.xml"), archive.read(original))[1]
         with tempfile.TemporaryDirectory(prefix="heartlander-shim-") as folder:
             shim = Path(folder) / f"{identifier}.so"
             compile_shim(header, shim, cc)

@@ -23,6 +23,7 @@
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
+#include <link.h>
 #include <pthread.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -63,6 +64,36 @@ typedef struct {
 static inner_api inner;
 static int inner_loaded = 0;
 static pthread_mutex_t load_lock = PTHREAD_MUTEX_INITIALIZER;
+
+/* pythonfmu 0.7.0's binary keeps its Python state in a static shared_ptr and releases it again
+ * from a library destructor (finalizePythonInterpreter): at exit() the static is destroyed
+ * first, by an exit handler, and the destructor then releases the freed control block a second
+ * time, corrupting the heap ("corrupted double-linked list", "free(): corrupted unsorted
+ * chunks"; the binary is never unloaded before exit, its C++ unique symbols make it
+ * RTLD_NODELETE). The shim calls that finalizer itself from an exit handler registered after
+ * the binary's, hence run before it: the static is then empty, and both later releases do
+ * nothing. Its offset in this very binary is found at build time (SHIM_INNER_FINALIZER, 0 if
+ * absent); the shim pins itself so that its handler runs at exit only, not when a host
+ * unloads it. */
+static void (*inner_finalizer)(void) = NULL;
+
+static void finalize_inner(void) {
+    void (*finalizer)(void) = inner_finalizer;
+    inner_finalizer = NULL;
+    if (finalizer != NULL) finalizer();
+}
+
+static void arrange_finalizer(void *handle) {
+    struct link_map *map = NULL;
+    Dl_info found, self;
+    if (SHIM_INNER_FINALIZER == 0 || dlinfo(handle, RTLD_DI_LINKMAP, &map) != 0 || map == NULL) return;
+    void *address = (void *)(map->l_addr + SHIM_INNER_FINALIZER);
+    if (!dladdr(address, &found) || found.dli_fbase != (void *)map->l_addr) return; /* not in that binary */
+    if (!dladdr((void *)&finalize_inner, &self) ||
+        dlopen(self.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE) == NULL) return;
+    inner_finalizer = (void (*)(void))address;
+    atexit(finalize_inner);
+}
 
 /* --- instances and states ------------------------------------------------------------------ */
 
@@ -333,6 +364,7 @@ static int load_inner(const char *folder, char *why, size_t size) {
     INNER_FUNCTIONS(X)
 #undef X
     inner_loaded = 1;
+    arrange_finalizer(handle);
     return 1;
 }
 
