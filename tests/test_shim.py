@@ -341,3 +341,13 @@ def test_without_a_compiler_the_fmu_keeps_pythonfmus_binary_and_with_one_only_th
         for name in a.namelist():  # the model description (and its guid) and the rest unchanged
             if name != binary:
                 assert a.read(name) == b.read(name), name
+
+
+def test_host_env_exports_the_interpreters_home_for_pythonfmus_binary_alone(capsys):
+    from orchestration.cli import main
+
+    assert main(["host-env"]) == 0
+    exports = dict(line.removeprefix("export ").split("=", 1) for line in capsys.readouterr().out.splitlines()
+                   if line.startswith("export "))
+    assert exports["PYTHONHOME"] == sys.base_prefix  # the base prefix, never a venv
+    assert (Path(sys.base_prefix) / "lib" / f"python{sys.version_info[0]}.{sys.version_info[1]}" / "os.py").exists()
