@@ -242,14 +242,15 @@ def test_a_native_host_runs_the_fmu_as_fmpy_does(fmus, native_host, bare_path, t
     assert float(values["value"]) != 0.0
 
 
-def test_the_life_cycle_refuses_what_fmi_forbids_and_the_instance_goes_on(fmus, native_host, tmp_path):
-    code, values, log = run_native(native_host, fmus / "HeartLanderPlant.fmu", "lifecycle", "respiration.frequency",
-                                   tmp_path)
+@pytest.mark.parametrize("name, fixed", [("HeartLanderPlant", "respiration.frequency"),
+                                         ("HeartLanderEstimator", "process.position")])
+def test_the_life_cycle_refuses_what_fmi_forbids_and_the_instance_goes_on(fmus, native_host, tmp_path, name, fixed):
+    code, values, log = run_native(native_host, fmus / f"{name}.fmu", "lifecycle", fixed, tmp_path)
     assert code == 0 and values["done"] == "1"
     assert values["step_before_init"] == "3"  # fmi2Error
     assert values["set_fixed_in_init"] == "0" and values["set_fixed_after_init"] == "3"
     assert any("fmi2DoStep: refused" in line and "instantiated" in line for line in log), log
-    assert any("respiration.frequency" in line and "fixed parameter" in line for line in log), log
+    assert any(fixed in line and "fixed parameter" in line for line in log), log
     assert values["step_failures"] == "0"
 
 
@@ -351,3 +352,33 @@ def test_host_env_exports_the_interpreters_home_for_pythonfmus_binary_alone(caps
                    if line.startswith("export "))
     assert exports["PYTHONHOME"] == sys.base_prefix  # the base prefix, never a venv
     assert (Path(sys.base_prefix) / "lib" / f"python{sys.version_info[0]}.{sys.version_info[1]}" / "os.py").exists()
+
+
+def test_a_state_taken_in_initialization_mode_restores_that_mode(fmus):
+    # the shim records the phase with an in-memory state: after restoring it, doStep is refused
+    # with a message until the host leaves initialization mode again, and then the run goes on
+    script = f"""
+import json, fmpy
+from fmpy.fmi1 import FMICallException
+path = {str(fmus / 'HeartLanderPlant.fmu')!r}
+md = fmpy.read_model_description(path)
+slave = fmpy.fmi2.FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(path),
+                            modelIdentifier=md.coSimulation.modelIdentifier, instanceName="p")
+slave.instantiate(); slave.setupExperiment(startTime=0.0); slave.enterInitializationMode()
+early = slave.getFMUstate()
+slave.exitInitializationMode()
+slave.doStep(0.0, 0.01)
+slave.setFMUstate(early)
+try:
+    slave.doStep(0.01, 0.01)
+    refused = None
+except FMICallException as error:
+    refused = error.status
+slave.exitInitializationMode()
+slave.doStep(0.0, 0.01)
+print(json.dumps({{"refused": refused}}))
+"""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert json.loads(done.stdout.strip().splitlines()[-1]) == {"refused": 3}
+    assert "fmi2DoStep: refused: not allowed while the instance is initialization mode" in done.stdout
