@@ -1,17 +1,21 @@
 """Physiological cycle clocks and their phase conventions.
 
 Both cycles are driven by a clock that accumulates the fraction of the current
-cycle, psi in [0, 1), at the cycle's own frequency. The motion of the phantom is
-generated from these phases, so the phases reported as ground truth are exact.
+cycle, psi in [0, 1), at the cycle's own frequency. The motion is generated from
+these phases, so the phases reported as ground truth are exact.
 
 Phase conventions (Shechter et al., IEEE TMI 2006, as used in the paper's
-section II-E):
+section II-E), both tied to the devices that mark the cycles:
 
-* Respiration, theta_r in [-1, 1): 0 at end-expiration, 0..1 inspiration,
-  -1..0 expiration. psi = 0 is end-expiration; inspiration takes the fraction
-  ie / (1 + ie) of the cycle, where ie is the inspiration:expiration time ratio.
-* Cardiac, theta_c in [0, 1): 0 at end-diastole, systole 0..0.42,
-  diastole 0.42..1. theta_c = psi (the beat is traversed at a uniform rate).
+* Respiration, theta_r in [-1, 1): the ventilator's cycle. psi = 0 where the
+  ventilator starts a breath's inspiration (end-expiration, theta_r = 0); 0..1
+  inspiration, -1..0 expiration; inspiration takes the fraction ie / (1 + ie) of the
+  cycle, where ie is the inspiration:expiration time ratio.
+* Cardiac, theta_c in [0, 1): the beat from end-diastole, theta_c = psi, uniform in
+  time over the beat. End-diastole, the onset of contraction, comes the
+  electromechanical delay after the ECG's R wave (the clock's event lead), so that the
+  R-R interval is the beat's length. Systole ends at 0.42 at the set heart rate; in the
+  physiological heartbeat (plant_fmu.template) its share grows with the rate.
 """
 from __future__ import annotations
 
@@ -29,6 +33,11 @@ PREMATURE_LENGTH = 0.65
 PAUSE_LENGTH = 2.0 - PREMATURE_LENGTH
 
 
+# A step spanning more cycles than this skips the whole cycles in between at the current
+# rate (no variability is drawn for them, no event is reported): the work per step is bounded.
+MAX_CYCLES_PER_STEP = 1000
+
+
 class CycleClock:
     """Accumulated phase of one cycle, with optional cycle-to-cycle rate variability.
 
@@ -39,10 +48,18 @@ class CycleClock:
     time left over in the step is carried into the new cycle at the new rate. With
     `ectopic_probability`, a cycle is premature with that probability and the next
     one a compensatory pause.
+
+    Events: each cycle has one event `event_lead` seconds before its end (the cardiac
+    clock's R wave, the electromechanical delay before end-diastole), or at its end for a
+    lead of 0 (the respiration clock's start of inspiration). `events` holds the times of
+    the events of the last `advance`, in seconds from its start. Once a cycle's event has
+    passed, the rest of the cycle keeps its rate (a rate change waits for the next
+    cycle), so that the cycle ends exactly `event_lead` after its event.
     """
 
     def __init__(self, frequency: float, variability: float, rng: np.random.Generator,
-                 start_fraction: float = 0.0, ectopic_probability: float = 0.0, correlation: float = 0.0) -> None:
+                 start_fraction: float = 0.0, ectopic_probability: float = 0.0, correlation: float = 0.0,
+                 event_lead: float = 0.0) -> None:
         self.base_frequency = frequency
         self.variability = variability
         self.correlation = correlation
@@ -53,53 +70,50 @@ class CycleClock:
         self.rng = rng
         self.factor = 1.0  # a scheduled change of the rate (plant_fmu.faults.rate_factor)
         self.frequency = frequency
+        self.cycle_frequency = frequency  # the rate the current cycle started with
         self.fraction = start_fraction % 1.0
         self.cycles = 0
-        self.last_rate = frequency  # 1 / length of the last completed cycle (its R-R rate)
-        self._elapsed = start_fraction % 1.0 / frequency  # time into the current cycle
+        self.event_lead = event_lead
+        # this cycle's event already passed (before the start, for a start late in the cycle)
+        self.announced = event_lead > 0.0 and (1.0 - self.fraction) / frequency <= event_lead
+        self.events: list[float] = []
 
     def advance(self, dt: float) -> None:
-        remaining = dt
-        while remaining > 0.0:
+        events = self.events = []
+        remaining, elapsed = dt, 0.0
+        if remaining * self.frequency > MAX_CYCLES_PER_STEP:
+            remaining = self._skip(remaining)
+        lead = self.event_lead
+        while True:
             to_boundary = (1.0 - self.fraction) / self.frequency
+            if not self.announced and to_boundary - lead <= remaining:
+                events.append(elapsed + max(to_boundary - lead, 0.0))
+                self.announced = lead > 0.0
             if remaining < to_boundary:
                 self.fraction += remaining * self.frequency
-                self._elapsed += remaining
                 return
             remaining -= to_boundary
-            self.last_rate = 1.0 / (self._elapsed + to_boundary)
-            self._elapsed = 0.0
+            elapsed += to_boundary
             self.fraction = 0.0
             self.cycles += 1
-            self.frequency = self._draw_frequency()
+            self.frequency = self.cycle_frequency = self._draw_frequency()
+            self.announced = False
+
+    def _skip(self, remaining: float) -> float:
+        """Skip the whole cycles of a long step at the current rate; the time left to run
+        (less than two cycles, so that the step still ends in a drawn cycle)."""
+        period = 1.0 / self.frequency
+        left = math.fmod(remaining, period) + period  # fmod is exact
+        self.cycles += max(int(round((remaining - left) / period)), 0)
+        return left
 
     def set_factor(self, factor: float) -> None:
-        """Scale the rate, from now on, by `factor` relative to its base."""
+        """Scale the rate, from now on (after an event: from the next cycle), by `factor`
+        relative to its base."""
         if factor != self.factor:
-            self.frequency *= factor / self.factor
+            if not self.announced:
+                self.frequency *= factor / self.factor
             self.factor = factor
-
-    def _draw_frequency(self) -> float:
-        if self.variability <= 0.0:
-            frequency = self.base_frequency * self.factor
-        else:
-            rho = self.correlation
-            self._deviation = rho * self._deviation + math.sqrt(1.0 - rho * rho) * self.rng.standard_normal()
-            factor = 1.0 + self.variability * self._deviation
-            frequency = self.base_frequency * self.factor * min(max(factor, 0.5), 1.5)
-        if self.ectopic_probability > 0.0:
-            frequency /= self._ectopic_length()
-        return frequency
-
-    def _ectopic_length(self) -> float:
-        """Length of the new cycle relative to a normal one (premature, pause or 1)."""
-        if self._pause:
-            self._pause, self.ectopic = False, False
-            return PAUSE_LENGTH
-        self.ectopic = self.rng.random() < self.ectopic_probability
-        self._pause = self.ectopic
-        return PREMATURE_LENGTH if self.ectopic else 1.0
-
 
 def respiration_phase(fraction: float, ie_ratio: float) -> float:
     """Shechter respiration phase theta_r from the cycle fraction psi (0 = end-expiration)."""

@@ -66,8 +66,18 @@ class Heartbeat:
     def gains(self, u: np.ndarray) -> np.ndarray:
         return np.exp(GAIN_MATRIX @ (u - REFERENCE_POINT))
 
-    def displacement(self, theta_c: float, gains: list[float]) -> list[float]:
-        """C at phase theta_c for a location whose `gains` (3) are given. Plain floats, the
+    def locate(self, u: np.ndarray) -> list[float]:
+        """What the motion needs of the place: the gains (plant_fmu.template has offsets, too)."""
+        return self.gains(u).tolist()
+
+    def motion_phase(self, theta_c: float, share: float, gains: list[float]) -> float:
+        """Shechter phase of the y motion itself: the beat's, since y's fundamental peaks at
+        end-diastole everywhere."""
+        return theta_c
+
+    def displacement(self, theta_c: float, share: float, gains: list[float]) -> list[float]:
+        """C at phase theta_c for a location whose `gains` (3) are given (the waveform keeps its
+        shape at any rate: systole's `share` is not used). Plain floats, the
         five harmonics' cosines and sines by angle addition, written out: at this size that
         costs half of the same sum over numpy arrays."""
         c1, s1 = math.cos(2.0 * math.pi * theta_c), math.sin(2.0 * math.pi * theta_c)

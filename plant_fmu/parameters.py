@@ -34,6 +34,14 @@ class PlantParameters:
         "cardiac.variability_correlation", 0.0, "1", "Correlation of the heart-rate deviation from one beat to the next (0 = independent beats)", low=0.0, high=0.99)
     cardiac_start_phase: float = parameter(
         "cardiac.start_phase", 0.0, "1", "Cardiac phase at the start time (0 = end-diastole)", low=0.0, high=1.0)
+    cardiac_template: bool = parameter(
+        "cardiac.template", False, "", "The heartbeat is the physiological template (contraction in systole, relaxation in diastole, per-axis phase offsets varying over the surface); false: the phantom's five harmonics")
+    cardiac_electromechanical_delay: float = parameter(
+        "cardiac.electromechanical_delay", 0.06, "s", "Time from the ECG's R wave to the onset of contraction (end-diastole)", low=0.0, high=0.2)
+    cardiac_systole_slope: float = parameter(
+        "cardiac.systole_slope", 0.15, "1", "Share of a change of the R-R interval that systole takes (diastole takes the rest); systole is 0.42 of the beat at the set rate (physiological template only)", low=0.0, high=1.0)
+    respiration_offsets: bool = parameter(
+        "respiration.offsets", False, "", "Each axis's respiratory motion is offset in phase from end-expiration, varying over the surface; false: all axes in phase with the ventilator, as on the phantom's slide")
 
     respiration_travel_x: float = parameter(
         "respiration.travel.x", 0.0, "mm", "Respiratory travel of the heart along x from end-expiration to end-inspiration (signed)", low=-50.0, high=50.0)
@@ -96,21 +104,43 @@ class PlantParameters:
     operator_steps: int = parameter(
         "operator.steps", 0, "", "Number of step requests the operator makes (0 = no limit)", low=0, high=1000000)
     operator_direct: bool = parameter(
-        "operator.direct", True, "", "Requests start steps directly; set false when a synchronizer drives step_command")
+        "operator.direct", False, "", "Requests start steps by themselves, without a step command (for the plant alone); false: the robot moves only when step_command rises")
     operator_jitter: float = parameter(
         "operator.jitter", 0.0, "s", "Standard deviation of the request interval", low=0.0, high=100.0)
 
-    tracker_position_noise: float = parameter(
-        "tracker.position_noise", 1.4, "mm", "Standard deviation of the tracker's position noise, per axis", low=0.0, high=100.0)
+    tracker_position_noise_x: float = parameter(
+        "tracker.position_noise.x", 1.4, "mm", "Standard deviation of the tracker's position noise along x", low=0.0, high=100.0)
+    tracker_position_noise_y: float = parameter(
+        "tracker.position_noise.y", 1.4, "mm", "Standard deviation of the tracker's position noise along y", low=0.0, high=100.0)
+    tracker_position_noise_z: float = parameter(
+        "tracker.position_noise.z", 1.4, "mm", "Standard deviation of the tracker's position noise along z", low=0.0, high=100.0)
+    tracker_noise_dof: float = parameter(
+        "tracker.noise_dof", 0.0, "1", "Degrees of freedom of a heavy-tailed (Student-t) position noise of the set standard deviation, above 2; 0 = Gaussian", low=0.0, high=1e6)
+    tracker_field_bias: float = parameter(
+        "tracker.field_bias", 0.0, "mm", "RMS per axis of a static position bias that varies slowly with the position (a distorted magnetic field)", low=0.0, high=50.0)
+    tracker_field_bias_length: float = parameter(
+        "tracker.field_bias_length", 50.0, "mm", "Length scale of the field bias: it changes by about its RMS over this distance", low=1.0, high=1e6)
     tracker_orientation_noise: float = parameter(
         "tracker.orientation_noise", 0.5, "deg", "Standard deviation of the tracker's orientation noise, per axis", low=0.0, high=45.0)
 
     ventilator_rate_noise: float = parameter(
         "ventilator.rate_noise", 0.002, "Hz", "Standard deviation of the ventilator's rate readout", low=0.0, high=1.0)
     ecg_rate_noise: float = parameter(
-        "ecg.rate_noise", 0.01, "Hz", "Standard deviation of the ECG heart-rate readout", low=0.0, high=1.0)
-    ecg_rr_interval: bool = parameter(
-        "ecg.rr_interval", False, "", "The ECG reads the rate of the last completed beat (1 / R-R interval), as a monitor derives it; false: the current beat's rate, as the phantom's controller sets it")
+        "ecg.rate_noise", 0.01, "Hz", "Standard deviation of the ECG heart-rate readout's noise, drawn at each new R-R reading (at every sample for the oracle)", low=0.0, high=1.0)
+    ecg_oracle: bool = parameter(
+        "ecg.oracle", False, "", "The heart-rate readout is an oracle: the current beat's true rate at every sample, which no monitor has; false: 1 / the last completed R-R interval between detected R waves, as a monitor derives it")
+    ecg_missed_r_wave_probability: float = parameter(
+        "ecg.missed_r_wave_probability", 0.0, "1", "Probability that the ECG misses an R wave (no ecg.r_wave; the R-R readout then spans two beats)", low=0.0, high=1.0)
+    ecg_extra_r_wave_probability: float = parameter(
+        "ecg.extra_r_wave_probability", 0.0, "1", "Probability per beat of an extra, spurious R wave 30-70 % of the beat after the true one", low=0.0, high=1.0)
+    ecg_r_wave_stop_time: float = parameter(
+        "ecg.r_wave_stop_time", -1.0, "s", "Time the ECG's R-wave detection stops (negative = never): no more ecg.r_wave, ecg.r_wave_valid false", low=-1e9, high=1e9)
+    ventilator_missed_inspiration_probability: float = parameter(
+        "ventilator.missed_inspiration_probability", 0.0, "1", "Probability that the ventilator's inspiration event of a breath is missing", low=0.0, high=1.0)
+    ventilator_extra_inspiration_probability: float = parameter(
+        "ventilator.extra_inspiration_probability", 0.0, "1", "Probability per breath of an extra, spurious inspiration event 30-70 % of the cycle after the true one", low=0.0, high=1.0)
+    ventilator_inspiration_stop_time: float = parameter(
+        "ventilator.inspiration_stop_time", -1.0, "s", "Time the ventilator's inspiration events stop (negative = never): ventilator.inspiration_valid false", low=-1e9, high=1e9)
 
     # --- faults (plant_fmu.faults) ---------------------------------------------------------------
     dropout_time: float = parameter("dropout.time", -1.0, "s", "Start of a tracker dropout (negative = none)", low=-1e9, high=1e9)
@@ -154,6 +184,9 @@ class PlantParameters:
     def validate(self) -> None:
         """Raise ValueError naming the parameter when a setting is out of range."""
         check_ranges(self)
+        if 0.0 < self.tracker_noise_dof <= 2.0:
+            raise ValueError(f"parameter 'tracker.noise_dof' = {self.tracker_noise_dof:g} gives no finite variance: "
+                             "it must be above 2, or 0 for Gaussian noise")
         reach = min(MAX_EXTENSION, 0.5 * min(self.heart_radius_x, self.heart_radius_y, self.heart_radius_z))
         if self.robot_step_length > reach:
             raise ValueError(

@@ -1,4 +1,4 @@
-"""The microBIRD magnetic tracker and the ventilator/ECG rate readouts."""
+"""The microBIRD magnetic tracker and the rate readout of a device."""
 from __future__ import annotations
 
 import math
@@ -26,23 +26,33 @@ class NoiseStream:
 
 
 class Tracker:
-    """6-DOF sensor on the front foot: Gaussian position noise [mm] and orientation noise [deg].
+    """6-DOF sensor on the front foot: position noise [mm] per axis and orientation noise [deg].
 
-    The orientation noise is a rotation vector with independent N(0, sigma^2) components,
-    applied in the robot frame: q_measured = q_true * exp(delta / 2). The quaternion is
-    scalar first, rotates robot-frame vectors into the tracker frame, and is reported
-    with qw >= 0.
+    The position noise is Gaussian, or Student-t with `heavy_tails` (a StudentStream), of
+    the set standard deviation per axis; with `bias` (a FieldBias) the position is also off
+    by the field's static bias at the true position (`self.bias`). The orientation noise is a
+    rotation vector with independent N(0, sigma^2) components, applied in the robot frame:
+    q_measured = q_true * exp(delta / 2). The quaternion is scalar first, rotates
+    robot-frame vectors into the tracker frame, and is reported with qw >= 0.
     """
 
-    def __init__(self, position_noise: float, orientation_noise_deg: float, rng: np.random.Generator) -> None:
-        self.position_noise = position_noise
+    def __init__(self, position_noise: tuple[float, float, float], orientation_noise_deg: float,
+                 rng: np.random.Generator, heavy_tails=None, bias=None) -> None:
+        self.position_noise = tuple(position_noise)
         self.orientation_noise = math.radians(orientation_noise_deg)
         self.noise = NoiseStream(rng, 6)
+        self.heavy_tails = heavy_tails
+        self.field = bias
+        self.bias = [0.0, 0.0, 0.0]
 
     def measure(self, position: list[float], quaternion: list[float]) -> tuple[list[float], list[float]]:
         n = self.noise.draw()
-        s = self.position_noise
-        measured = [position[0] + s * n[0], position[1] + s * n[1], position[2] + s * n[2]]
+        sx, sy, sz = self.position_noise
+        e = n if self.heavy_tails is None else self.heavy_tails.draw()
+        measured = [position[0] + sx * e[0], position[1] + sy * e[1], position[2] + sz * e[2]]
+        if self.field is not None:
+            self.bias = self.field.at(position)
+            measured = [m + b for m, b in zip(measured, self.bias)]
         return measured, perturb(quaternion, [self.orientation_noise * v for v in n[3:]])
 
 
@@ -64,8 +74,9 @@ def perturb(q: list[float], rotation: list[float]) -> list[float]:
 
 
 class RateReadout:
-    """A measured rate [Hz]: the current cycle's true rate plus Gaussian noise. From
-    `stop_time` (if not negative) it holds its last value and reports itself invalid."""
+    """A measured rate [Hz]: a rate plus Gaussian noise, drawn at each fresh reading and held
+    in between. From `stop_time` (if not negative) it holds its last value and reports
+    itself invalid."""
 
     def __init__(self, noise: float, rng: np.random.Generator, stop_time: float = -1.0) -> None:
         self.noise_std = noise
@@ -74,9 +85,9 @@ class RateReadout:
         self.value = float("nan")
         self.valid = True
 
-    def measure(self, t: float, rate: float) -> float:
+    def measure(self, t: float, rate: float, fresh: bool = True) -> float:
         stopped = 0.0 <= self.stop_time <= t + 1e-9  # times accumulate in floats
-        if not stopped or self.value != self.value:  # a stopped readout still has a first value
+        if (fresh and not stopped) or self.value != self.value:  # a stopped readout still has a first value
             self.value = rate + (self.noise_std * self.noise.draw()[0] if self.noise_std > 0.0 else 0.0)
         self.valid = not stopped
         return self.value
