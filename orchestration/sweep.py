@@ -3,7 +3,7 @@
 A sweep is a scenario run N times with some start values drawn from distributions:
 
     plant.cardiac.frequency=uniform(1.0,1.4)     plant.seed=randint(0,100000)   (both ends included)
-    plant.tracker.position_noise=normal(1.4,0.2) estimator.gate.position=choice(8,12,16)
+    plant.tracker.position_noise.y=normal(1.4,0.2) estimator.gate.position=choice(8,12,16)
     plant.respiration.amplitude=loguniform(2,8)  estimator.synchronize=false    (a constant)
 
 Run i draws its values, in the order the variations are given, from

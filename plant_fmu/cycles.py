@@ -115,6 +115,28 @@ class CycleClock:
                 self.frequency *= factor / self.factor
             self.factor = factor
 
+    def _draw_frequency(self) -> float:
+        if self.variability <= 0.0:
+            frequency = self.base_frequency * self.factor
+        else:
+            rho = self.correlation
+            self._deviation = rho * self._deviation + math.sqrt(1.0 - rho * rho) * self.rng.standard_normal()
+            factor = 1.0 + self.variability * self._deviation
+            frequency = self.base_frequency * self.factor * min(max(factor, 0.5), 1.5)
+        if self.ectopic_probability > 0.0:
+            frequency /= self._ectopic_length()
+        return frequency
+
+    def _ectopic_length(self) -> float:
+        """Length of the new cycle relative to a normal one (premature, pause or 1)."""
+        if self._pause:
+            self._pause, self.ectopic = False, False
+            return PAUSE_LENGTH
+        self.ectopic = self.rng.random() < self.ectopic_probability
+        self._pause = self.ectopic
+        return PREMATURE_LENGTH if self.ectopic else 1.0
+
+
 def respiration_phase(fraction: float, ie_ratio: float) -> float:
     """Shechter respiration phase theta_r from the cycle fraction psi (0 = end-expiration)."""
     inspiration = ie_ratio / (1.0 + ie_ratio)

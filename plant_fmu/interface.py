@@ -29,8 +29,9 @@ OUTPUTS: tuple[Variable, ...] = (
       for a, label in AXIS.items()),
     *_quaternion("tracker.q", "Measured orientation quaternion, {c} component "
                               "(scalar first, robot to tracker frame, qw >= 0)"),
-    _output("resp_rate", "Real", "Hz", "Respiration rate read from the ventilator"),
-    _output("heart_rate", "Real", "Hz", "Heart rate read from the ECG"),
+    _output("resp_rate", "Real", "Hz", "Respiration rate set on the ventilator, as it displays it"),
+    _output("heart_rate", "Real", "Hz", "Heart rate read from the ECG: 1 / the last completed R-R interval "
+            "(with ecg.oracle, the current beat's true rate)"),
     _output("drive.vL", "Real", "mm/s", "Left drive-wire velocity (positive = extending)"),
     _output("drive.vR", "Real", "mm/s", "Right drive-wire velocity (positive = extending)"),
     _output("suction.front", "Boolean", "", "Front foot attached by suction"),
@@ -43,17 +44,32 @@ OUTPUTS: tuple[Variable, ...] = (
     _output("ventilator.valid", "Boolean", "",
             "The ventilator's readout is live; false once it stopped (resp_rate then holds)"),
     _output("ecg.valid", "Boolean", "", "The ECG's readout is live; false once it stopped (heart_rate then holds)"),
+    _output("ecg.r_wave", "Boolean", "", "The ECG detected an R wave during the communication step that ends now"),
+    _output("ecg.r_wave_valid", "Boolean", "",
+            "The ECG's R-wave detection is live; false once it stopped (ecg.r_wave then stays false)"),
+    _output("ventilator.inspiration", "Boolean", "",
+            "The ventilator started a breath's inspiration during the communication step that ends now"),
+    _output("ventilator.inspiration_valid", "Boolean", "",
+            "The ventilator's inspiration events are live; false once they stopped"),
     *per_axis("truth.E", "True front-foot location on the stationary heart", "mm", AXIS),
     *per_axis("truth.F", "True (noiseless) sensor position", "mm", AXIS),
     *per_axis("truth.R", "True respiratory displacement", "mm", AXIS),
     *per_axis("truth.C", "True cardiac displacement", "mm", AXIS),
     *_quaternion("truth.q", "True orientation quaternion, {c} component"),
-    _output("truth.resp_phase", "Real", "1",
-            "True respiration phase: -1..0 expiration, 0..1 inspiration, 0 = end-expiration"),
-    _output("truth.cardiac_phase", "Real", "1",
-            "True cardiac phase: 0 = end-diastole, systole 0..0.42, diastole 0.42..1"),
+    _output("truth.resp_phase", "Real", "1", "True respiration phase of the ventilator's cycle: 0 where it starts "
+            "inspiration (end-expiration), 0..1 inspiration, -1..0 expiration"),
+    _output("truth.cardiac_phase", "Real", "1", "True cardiac phase: 0 at end-diastole (the R wave plus the "
+            "electromechanical delay), the fraction of the beat since; systole ends at 0.42 at the set rate"),
+    _output("truth.motion_resp_phase", "Real", "1", "Shechter respiration phase of the y motion itself at the "
+            "robot's location: 0 at its own end-expiration"),
+    _output("truth.motion_cardiac_phase", "Real", "1", "Shechter cardiac phase of the y motion itself at the "
+            "robot's location: 0 where its own contraction starts, the fraction of the beat since"),
     _output("truth.resp_rate", "Real", "Hz", "True respiration rate of the current cycle"),
     _output("truth.heart_rate", "Real", "Hz", "True heart rate of the current beat"),
+    _output("truth.r_wave", "Boolean", "", "An R wave occurred during the communication step that ends now "
+            "(detected or not)"),
+    _output("truth.inspiration", "Boolean", "", "A breath's inspiration started during the communication step "
+            "that ends now (reported or not)"),
     _output("truth.stepping", "Boolean", "",
             "A step is under way (from the accepted command until the back foot is attached)"),
     _output("truth.slipping", "Boolean", "", "The front foot is slipping"),
@@ -63,7 +79,8 @@ OUTPUTS: tuple[Variable, ...] = (
     _output("truth.dropout", "Boolean", "", "A tracker dropout is under way"),
     _output("truth.outlier", "Boolean", "", "The tracker position is an injected outlier"),
     _output("truth.q_glitch", "Boolean", "", "The tracker quaternion is an injected glitch (sign-flipped or non-unit)"),
-    *per_axis("truth.distortion", "Injected magnetic distortion of the tracker position", "mm", AXIS),
+    *per_axis("truth.distortion", "Magnetic distortion of the tracker position: the injected drift plus the "
+              "field bias", "mm", AXIS),
     *per_axis("truth.drift", "Slow non-periodic drift of the whole heart (part of the tracked position)", "mm", AXIS),
     _output("truth.ectopic", "Boolean", "", "The current heartbeat is premature (ectopic)"),
 )

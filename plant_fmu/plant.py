@@ -8,8 +8,11 @@ with E the front foot's location on the stationary heart, R the respiration slid
 displacement along y and C the cardiac motion of the surface at E. Beyond the phantom
 (the porcine preset), R also holds travel along x and z and the displacement of E by
 the heart's respiratory rotation, which turns C and the sensor too (plant_fmu.
-respiration), and D is a slow drift of the whole heart (plant_fmu.drift). Every output
-is kept in `outputs`, under the names of the FMU interface.
+respiration), and D is a slow drift of the whole heart (plant_fmu.drift). C is the
+phantom's five harmonics (plant_fmu.heartbeat) or a physiological template (plant_fmu.
+template), R's axes may each have their own phase (plant_fmu.respiration). The ECG and
+the ventilator are devices (plant_fmu.monitors) driven by the cycles' events. Every
+output is kept in `outputs`, under the names of the FMU interface.
 """
 from __future__ import annotations
 
@@ -21,12 +24,15 @@ from .cycles import CycleClock, respiration_displacement, respiration_phase
 from .drift import Drift
 from .faults import TrackerFaults, rate_factor
 from .heartbeat import Heartbeat
+from .monitors import ECG, Ventilator
 from .interface import OUTPUT_NAMES
 from .joystick import Joystick
 from .parameters import PlantParameters
-from .respiration import RespiratoryMotion, rotate_vector, turn_quaternion
+from .respiration import RespiratoryMotion, axis_offsets, axis_phases, rotate_vector, turn_quaternion
 from .robot import GaitPhase, Robot
-from .sensors import RateReadout, Tracker
+from .sensors import Tracker
+from .template import TemplateHeartbeat, systole_share
+from .tracker_noise import FieldBias, StudentStream
 from .surface import Ellipsoid, cross, frame_matrix, matrix_to_quaternion
 
 _TRACKER = ("tracker.x", "tracker.y", "tracker.z", "tracker.qw", "tracker.qx", "tracker.qy", "tracker.qz")
@@ -53,13 +59,14 @@ class Plant:
         params.validate()
         self.params = params
         self.time = start_time
-        streams = [np.random.default_rng(s) for s in np.random.SeedSequence(params.seed).spawn(8)]
+        # one stream per source of randomness; the first eight are those of the phantom alone
+        streams = [np.random.default_rng(s) for s in np.random.SeedSequence(params.seed).spawn(12)]
         self.respiration = CycleClock(params.respiration_frequency, params.respiration_variability,
                                       streams[0], params.respiration_start_phase)
         self.cardiac = CycleClock(params.cardiac_frequency, params.cardiac_variability,
                                   streams[1], params.cardiac_start_phase, params.cardiac_ectopic_probability,
-                                  params.cardiac_variability_correlation)
-        self.heartbeat = Heartbeat(params.cardiac_amplitude)
+                                  params.cardiac_variability_correlation, params.cardiac_electromechanical_delay)
+        self.heartbeat = (TemplateHeartbeat if params.cardiac_template else Heartbeat)(params.cardiac_amplitude)
         center = [params.heart_center_x, params.heart_center_y, params.heart_center_z]
         self.surface = Ellipsoid(np.array(center), np.array([params.heart_radius_x, params.heart_radius_y,
                                                              params.heart_radius_z]))
@@ -71,9 +78,14 @@ class Plant:
         self.robot = self._make_robot(params)
         self.joystick = Joystick(params.operator_step_interval, params.operator_start_time,
                                  params.operator_jitter, streams[2], params.operator_steps)
-        self.tracker = Tracker(params.tracker_position_noise, params.tracker_orientation_noise, streams[3])
-        self.ventilator = RateReadout(params.ventilator_rate_noise, streams[4], params.ventilator_stop_time)
-        self.ecg = RateReadout(params.ecg_rate_noise, streams[5], params.ecg_stop_time)
+        self.tracker = Tracker(
+            (params.tracker_position_noise_x, params.tracker_position_noise_y, params.tracker_position_noise_z),
+            params.tracker_orientation_noise, streams[3],
+            StudentStream(streams[10], params.tracker_noise_dof) if params.tracker_noise_dof > 0.0 else None,
+            FieldBias(params.tracker_field_bias, params.tracker_field_bias_length, streams[11])
+            if params.tracker_field_bias > 0.0 else None)
+        self.ventilator = Ventilator(params, streams[9], streams[4], self.time, self.respiration.frequency)
+        self.ecg = ECG(params, streams[8], streams[5], self.time, self.cardiac.frequency)
         self.faults = TrackerFaults(params, streams[6])
         self._rates_change = max(params.respiration_step_time, params.respiration_ramp_time,
                                  params.cardiac_step_time, params.cardiac_ramp_time) >= 0.0 or params.cardiac_rsa > 0.0
@@ -115,13 +127,16 @@ class Plant:
             self.joystick.served(self.time + self.params.robot_release_time)  # the interval runs from the onset
         self.last_command = step_command
         self.robot.advance(self.time, dt)
-        self.respiration.advance(dt)
-        self.cardiac.advance(dt)
+        respiration, cardiac = self.respiration, self.cardiac
+        respiration.advance(dt)
+        cardiac.advance(dt)
         if self.drift is not None:
             self.drift.advance(dt)
-        self.time += dt
+        start, self.time = self.time, self.time + dt
         if self._rates_change:
             self._change_rates(self.params)
+        self.ventilator.update(start, dt, respiration.events, respiration.frequency)
+        self.ecg.update(start, dt, cardiac.events, cardiac.frequency)
         self.joystick.update(self.time)
         self._sample()
 
@@ -137,45 +152,58 @@ class Plant:
     def _sample(self) -> None:
         """Compute every output at the current time."""
         p, out, robot = self.params, self.outputs, self.robot
-        theta_r = respiration_phase(self.respiration.fraction, p.respiration_ie_ratio)
+        fraction = self.respiration.fraction
+        theta_r = respiration_phase(fraction, p.respiration_ie_ratio)
         theta_c = self.cardiac.fraction
         if self._pose_moves != robot.moves:  # the pose changes only while the front foot moves
             self._pose_moves = robot.moves
             self._pose = robot.location.tolist()
             self._quaternion = matrix_to_quaternion(frame_matrix(robot.heading, robot.normal)).tolist()
-            self._gains = self.heartbeat.gains(self.surface.normalized(robot.location)).tolist()
+            u = self.surface.normalized(robot.location)
+            self._local = self.heartbeat.locate(u)
+            self._resp_offsets = axis_offsets(u) if p.respiration_offsets else None
             for name, value in zip(_TRUTH_E, self._pose):
                 out[name] = value
             for name, value in zip(_TRUTH_Q, self._quaternion):
                 out[name] = value
-        cardiac = self.heartbeat.displacement(theta_c, self._gains)
+        share = systole_share(self.cardiac.cycle_frequency, p.cardiac_frequency, p.cardiac_systole_slope) \
+            if p.cardiac_template else 0.0
+        cardiac = self.heartbeat.displacement(theta_c, share, self._local)
+        thetas = (theta_r, theta_r, theta_r) if self._resp_offsets is None else \
+            axis_phases(fraction, self._resp_offsets, p.respiration_ie_ratio)
         E = self._pose
         if self._moving_heart:
-            position, respiration, cardiac, quaternion = self._moved_heart(theta_r, E, cardiac)
+            position, respiration, cardiac, quaternion = self._moved_heart(theta_r, thetas, E, cardiac)
         else:
-            resp_y = respiration_displacement(theta_r, p.respiration_amplitude)
+            resp_y = respiration_displacement(thetas[1], p.respiration_amplitude)
             position = [E[0] + cardiac[0], E[1] + resp_y + cardiac[1], E[2] + cardiac[2]]
             respiration, quaternion = (0.0, resp_y, 0.0), self._quaternion
-        measured_position, measured_q = self.tracker.measure(position, quaternion)
+        tracker = self.tracker
+        measured_position, measured_q = tracker.measure(position, quaternion)
         measured_position, measured_q, valid = self.faults.apply(self.time, measured_position, measured_q)
         out.update(zip(_TRACKER, measured_position + measured_q))
         out["tracker.valid"] = valid
         out["truth.dropout"], out["truth.outlier"], out["truth.q_glitch"] = (
             self.faults.dropout, self.faults.outlier, self.faults.glitch)
-        out.update(zip(_TRUTH_DISTORTION, self.faults.distortion))
+        out.update(zip(_TRUTH_DISTORTION, [d + b for d, b in zip(self.faults.distortion, tracker.bias)]))
         out.update(zip(_TRUTH_F, position))
         out.update(zip(_TRUTH_C, cardiac))
         out.update(zip(_TRUTH_R, respiration))
-        out["resp_rate"] = self.ventilator.measure(self.time, self.respiration.frequency)
-        out["heart_rate"] = self.ecg.measure(
-            self.time, self.cardiac.last_rate if p.ecg_rr_interval else self.cardiac.frequency)
-        out["ventilator.valid"], out["ecg.valid"] = self.ventilator.valid, self.ecg.valid
+        ventilator, ecg = self.ventilator, self.ecg
+        out["resp_rate"], out["heart_rate"] = ventilator.resp_rate, ecg.heart_rate
+        out["ventilator.valid"], out["ecg.valid"] = ventilator.readout.valid, ecg.valid
+        out["ecg.r_wave"], out["ecg.r_wave_valid"] = ecg.r_wave, ecg.detector.valid
+        out["ventilator.inspiration"], out["ventilator.inspiration_valid"] = (
+            ventilator.inspiration, ventilator.detector.valid)
+        out["truth.r_wave"], out["truth.inspiration"] = bool(self.cardiac.events), bool(self.respiration.events)
         out["drive.vL"], out["drive.vR"] = robot.wire_velocities()
         out["suction.front"] = robot.front_attached
         out["suction.back"] = robot.back_attached
         out["step_request"] = self.joystick.pending
         out["truth.resp_phase"] = theta_r
         out["truth.cardiac_phase"] = theta_c
+        out["truth.motion_resp_phase"] = thetas[1]
+        out["truth.motion_cardiac_phase"] = self.heartbeat.motion_phase(theta_c, share, self._local)
         out["truth.resp_rate"] = self.respiration.frequency
         out["truth.heart_rate"] = self.cardiac.frequency
         out["truth.stepping"] = not robot.idle
@@ -184,10 +212,10 @@ class Plant:
         out["truth.gait_phase"] = int(robot.phase)
         out["truth.ectopic"] = self.cardiac.ectopic
 
-    def _moved_heart(self, theta_r: float, E: list[float], cardiac: list[float]):
+    def _moved_heart(self, theta_r: float, thetas: list[float], E: list[float], cardiac: list[float]):
         """F, R, C and the sensor's q on a heart that translates on three axes, turns and drifts."""
         motion = self.motion
-        translation = motion.translation(theta_r)
+        translation = motion.translation(thetas)
         alpha = motion.angle(theta_r)
         quaternion = self._quaternion
         if alpha != 0.0:

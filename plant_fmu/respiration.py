@@ -13,12 +13,38 @@ expiration, -1 at end-inspiration, zero mean over a cycle for every I:E ratio):
 with A_y the slide's peak-to-peak travel (the heart moves inferior on inspiration),
 T_x, T_z the signed travel from end-expiration to end-inspiration and Phi the
 peak-to-peak rotation. A surface point p then sits at c + Rx(alpha) (p - c) + T.
+
+Per-axis offsets (`respiration.offsets`). The heart does not follow the breath rigidly:
+its motion lags or leads the diaphragm differently on each axis and at each place on
+its surface, and differs between inspiration and expiration (McLeish et al., "A study
+of the motion and deformation of the heart due to respiration", IEEE TMI 21(9), 2002;
+Shechter et al. 2004 report the hysteresis of the coronary arteries' respiratory
+motion). Axis j of the translation then runs at the ventilator's cycle fraction less an
+offset d_j(u), smooth in the point's normalized position u on the heart (as the cardiac
+offsets of plant_fmu.template); the rotation stays with the ventilator's phase.
 """
 from __future__ import annotations
 
 import math
 
-from .cycles import respiration_displacement
+import numpy as np
+
+from .cycles import respiration_displacement, respiration_phase
+from .heartbeat import REFERENCE_POINT
+
+# Per-axis phase offsets from end-expiration [cycles], d = OFFSET + OFFSET_GRADIENT @ (u - u_ref).
+OFFSET = (0.08, 0.03, -0.06)
+OFFSET_GRADIENT = ((0.05, 0.03, 0.02), (0.04, -0.05, 0.0), (-0.03, 0.04, 0.02))
+
+
+def axis_offsets(u: np.ndarray) -> list[float]:
+    """d_j(u) [cycles] per axis at normalized position u."""
+    return (np.asarray(OFFSET) + np.asarray(OFFSET_GRADIENT) @ (u - REFERENCE_POINT)).tolist()
+
+
+def axis_phases(fraction: float, offsets: list[float], ie_ratio: float) -> list[float]:
+    """Each axis's respiration phase theta_r at the ventilator's cycle fraction psi."""
+    return [respiration_phase((fraction - d) % 1.0, ie_ratio) for d in offsets]
 
 
 class RespiratoryMotion:
@@ -36,9 +62,10 @@ class RespiratoryMotion:
         """Whether the motion is the phantom's: along y alone, without rotation."""
         return self.travel_x == 0.0 and self.travel_z == 0.0 and self.rotation == 0.0
 
-    def translation(self, theta_r: float) -> list[float]:
-        s = math.cos(math.pi * theta_r)
-        return [-0.5 * self.travel_x * s, respiration_displacement(theta_r, self.amplitude_y), -0.5 * self.travel_z * s]
+    def translation(self, thetas: list[float]) -> list[float]:
+        """T with each axis at its own phase (x, y, z)."""
+        return [-0.5 * self.travel_x * math.cos(math.pi * thetas[0]), respiration_displacement(thetas[1], self.amplitude_y),
+                -0.5 * self.travel_z * math.cos(math.pi * thetas[2])]
 
     def angle(self, theta_r: float) -> float:
         """Rotation about x [rad]: positive on inspiration (the anterior surface turns caudally)."""

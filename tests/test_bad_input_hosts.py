@@ -32,7 +32,7 @@ LIBCOSIM_CASE = textwrap.dedent("""
     manipulator = CosimManipulator.create_override()
     execution.add_manipulator(manipulator)
     if case == "bad-parameter":
-        execution.real_initial_value(index, refs["tracker.position_noise"], -1.0)
+        execution.real_initial_value(index, refs["tracker.position_noise.x"], -1.0)
     elif case == "bad-window":
         execution.real_initial_value(index, refs["window.cardiac.lower"], 0.9)
     elif case == "nan-input":

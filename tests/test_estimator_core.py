@@ -86,7 +86,8 @@ PHASE_DIFFUSION = dict(process_cardiac_phase=0.3, process_respiration_phase=0.05
 
 @pytest.mark.parametrize("settings", [{}, PHASE_DIFFUSION], ids=["defaults", "phase-diffusion"])
 def test_block_filter_is_the_dense_ekf_while_the_robot_steps(settings):
-    plant = Plant(PlantParameters(operator_step_interval=1.5, operator_start_time=0.5, robot_turn_angle=10.0))
+    plant = Plant(PlantParameters(operator_step_interval=1.5, operator_start_time=0.5, robot_turn_angle=10.0,
+                                    operator_direct=True))
     o = plant.outputs
     ekf = FourierEKF(EstimatorParameters(**settings), *measurements(o))
     dense = DenseEKF(FourierEKF(EstimatorParameters(**settings), *measurements(o)))  # its own model instance
@@ -108,7 +109,7 @@ def test_block_filter_is_the_dense_ekf_while_the_robot_steps(settings):
 
 
 def test_covariance_stays_symmetric_positive_definite():
-    plant = Plant(PlantParameters(operator_step_interval=2.0, operator_start_time=1.0, slip_time=4.0))
+    plant = Plant(PlantParameters(operator_step_interval=2.0, operator_start_time=1.0, slip_time=4.0, operator_direct=True))
     estimator = Estimator(EstimatorParameters(), dict(plant.outputs))
     for _ in range(800):
         command = estimator.outputs["step_command"]
@@ -140,7 +141,7 @@ def test_position_residuals_do_not_rotate_the_quaternion():
     # Biased positions while stepping: the coupled EKF would turn q to explain them. (A
     # detected disturbance may widen q's variance; that is switched off here.)
     def run(bias):
-        plant = Plant(PlantParameters(operator_step_interval=1.5, operator_start_time=0.5))
+        plant = Plant(PlantParameters(operator_step_interval=1.5, operator_start_time=0.5, operator_direct=True))
         estimator = Estimator(EstimatorParameters(disturbance_quaternion=0.0, synchronize=False), dict(plant.outputs))
         for k in range(400):
             inputs = dict(plant.outputs)

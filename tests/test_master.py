@@ -187,11 +187,11 @@ def test_the_masters_shortcuts_do_not_change_the_results(fmus, stepping_12s, mon
 
 # --- FMU errors -----------------------------------------------------------------------------------
 def test_a_bad_parameter_stops_the_run_at_the_first_step_with_the_fmus_message(fmus):
-    result = simulate(*fmus, 2.0, STEP, plant_start={"tracker.position_noise": -1.0})
+    result = simulate(*fmus, 2.0, STEP, plant_start={"tracker.position_noise.x": -1.0})
     assert result.error is not None
     assert "plant" in result.error and "fmi2DoStep" in result.error and "Discard" in result.error
-    assert "tracker.position_noise" in result.error, result.error
-    assert any("tracker.position_noise" in m and m.startswith("[Error]") for m in result.messages["plant"])
+    assert "tracker.position_noise.x" in result.error, result.error
+    assert any("tracker.position_noise.x" in m and m.startswith("[Error]") for m in result.messages["plant"])
     assert result.data.shape == (1, len(result.columns)), "the initial row is kept"
     assert result.time[0] == 0.0
 
@@ -220,7 +220,7 @@ def test_an_error_midway_stops_the_run_and_keeps_the_rows_recorded_so_far(fmus):
 
 
 def test_the_host_runs_on_after_an_fmu_error(fmus):
-    failed = simulate(*fmus, 1.0, STEP, plant_start={"tracker.position_noise": -1.0})
+    failed = simulate(*fmus, 1.0, STEP, plant_start={"tracker.position_noise.x": -1.0})
     assert failed.error is not None
     again = simulate(*fmus, 1.0, STEP, plant_start=PLANT_START, estimator_start=ESTIMATOR_START)
     assert again.error is None and len(again.data) == 101

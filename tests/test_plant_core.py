@@ -140,7 +140,7 @@ def test_heartbeat_y_at_reference_point_has_set_peak_to_peak_and_peaks_at_phase_
     gains = beat.gains(np.array([0.0, 0.0, 1.0]))
     np.testing.assert_allclose(gains, 1.0)
     phases = np.linspace(0.0, 1.0, 2000, endpoint=False)
-    y = np.array([beat.displacement(p, gains)[1] for p in phases])
+    y = np.array([beat.displacement(p, 0.0, gains)[1] for p in phases])
     assert np.ptp(y) == pytest.approx(2.0, rel=1e-3)
     c, s = 2 * np.mean(y * np.cos(2 * np.pi * phases)), 2 * np.mean(y * np.sin(2 * np.pi * phases))
     assert abs(math.atan2(s, c)) < 1e-9 and c > 0
@@ -421,7 +421,7 @@ BAD_VALUES = [
     (dict(respiration_frequency=-0.25), "respiration.frequency"),
     (dict(respiration_frequency=0.0), "respiration.frequency"),    # open lower bound
     (dict(cardiac_frequency=9.0), "cardiac.frequency"),
-    (dict(tracker_position_noise=-0.1), "tracker.position_noise"),
+    (dict(tracker_position_noise_x=-0.1), "tracker.position_noise.x"),
     (dict(tracker_orientation_noise=float("nan")), "tracker.orientation_noise"),
     (dict(respiration_ie_ratio=0.0), "respiration.ie_ratio"),
     (dict(robot_step_length=30.0), "robot.step_length"),           # beyond the 15 mm reach on the default heart

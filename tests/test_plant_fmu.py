@@ -54,7 +54,8 @@ def custom_run(plant_fmu):
 
 @pytest.fixture(scope="module")
 def other_noise_run(plant_fmu):
-    return simulate(plant_fmu, 30.0, {"tracker.position_noise": 0.7, "tracker.orientation_noise": 1.5})
+    return simulate(plant_fmu, 30.0, {"tracker.position_noise.x": 0.7, "tracker.position_noise.y": 0.7, "tracker.position_noise.z": 0.7,
+                                      "tracker.orientation_noise": 1.5})
 
 
 @pytest.fixture(scope="module")
@@ -159,13 +160,30 @@ def test_tracker_quaternion_is_unit_with_nonnegative_w(default_run):
     assert q[:, 0].min() >= 0.0
 
 
-def test_rate_readouts_are_noisy_true_rates(default_run):
+@pytest.fixture(scope="module")
+def oracle_run(plant_fmu):
+    return simulate(plant_fmu, 60.0, {"ecg.oracle": True})
+
+
+def test_rate_readouts_are_noisy_true_rates(default_run, oracle_run):
     np.testing.assert_array_equal(default_run["truth.resp_rate"], 0.25)
-    np.testing.assert_array_equal(default_run["truth.heart_rate"], 1.16)
-    for name, rate, sigma in (("resp_rate", 0.25, 0.002), ("heart_rate", 1.16, 0.01)):
-        readout = default_run[name]
+    np.testing.assert_array_equal(oracle_run["truth.heart_rate"], 1.16)
+    for run, name, rate, sigma in ((default_run, "resp_rate", 0.25, 0.002), (oracle_run, "heart_rate", 1.16, 0.01)):
+        readout = run[name]
         assert readout.mean() == pytest.approx(rate, abs=4 * sigma / math.sqrt(len(readout))), name
         assert readout.std() == pytest.approx(sigma, rel=0.05), name
+
+
+def test_the_heart_rate_is_read_from_the_last_completed_r_r_interval_by_default(default_run):
+    r_waves = np.nonzero(default_run["ecg.r_wave"])[0]
+    readout = default_run["heart_rate"]
+    assert len(r_waves) == pytest.approx(60.0 * 1.16, abs=1.5)
+    held = np.split(readout, r_waves)  # one reading per R-R interval, held until the next R wave
+    assert all(np.ptp(part) == 0.0 for part in held), "the readout changes only at an R wave"
+    readings = np.array([part[0] for part in held[2:]])  # each from a completed interval
+    sigma = 0.01
+    assert readings.mean() == pytest.approx(1.16, abs=4 * sigma / math.sqrt(len(readings)))
+    assert readings.std() == pytest.approx(sigma, rel=0.35), "one noise draw per reading"
 
 
 # --- 3. seeds ----------------------------------------------------------------------------------
@@ -397,7 +415,7 @@ def test_start_phases_set_the_initial_phases(plant_fmu):
 
 # --- 7. bad parameters -------------------------------------------------------------------------
 
-BAD_PARAMETERS = [("respiration.frequency", -0.25), ("tracker.position_noise", -0.5), ("robot.step_length", 30.0)]
+BAD_PARAMETERS = [("respiration.frequency", -0.25), ("tracker.position_noise.x", -0.5), ("robot.step_length", 30.0)]
 
 
 def start_with(fmu: Path, values: dict, logger=None):
@@ -476,10 +494,10 @@ def test_host_survives_freeing_an_instance_with_a_bad_parameter(plant_fmu, name,
 
 def test_bad_parameter_stops_fmpy_simulate_at_the_start(plant_fmu):
     messages = []
-    result = simulate(plant_fmu, 1.0, {"tracker.position_noise": -1.0}, debug_logging=True,
+    result = simulate(plant_fmu, 1.0, {"tracker.position_noise.x": -1.0}, debug_logging=True,
                       logger=lambda *args: messages.append(args[-1].decode() if isinstance(args[-1], bytes) else str(args[-1])))
     assert len(result) <= 2, "fmpy stops at the first discarded step"
-    assert any("tracker.position_noise" in m for m in messages), messages
+    assert any("tracker.position_noise.x" in m for m in messages), messages
     assert len(simulate(plant_fmu, 0.1)) == 11, "the host can simulate again"
 
 
@@ -570,7 +588,8 @@ def test_cli_simulate_with_defaults_keeps_the_robot_still(plant_fmu, tmp_path):
 
 
 def test_cli_simulate_with_a_step_interval_crawls(plant_fmu, tmp_path):
-    result = fmpy_simulate(plant_fmu, tmp_path / "out.csv", "--start-values", "operator.step_interval", "3")
+    result = fmpy_simulate(plant_fmu, tmp_path / "out.csv", "--start-values", "operator.step_interval", "3",
+                           "operator.direct", "true")
     moved = np.linalg.norm(vector(result, "truth.E.")[-1] - vector(result, "truth.E.")[0])
     assert result["truth.step_count"][-1] > 0 and moved > 5.0, (
         f"{result['truth.step_count'][-1]:.0f} steps, E moved {moved:.2f} mm; step_request was pending "

@@ -36,7 +36,7 @@ from orchestration.sweep_report import STATISTICS, markdown_table, percentile, s
 
 DURATION = 12.0  # s: one step onset after 5 s, and steady-state metrics after 10 s
 VARY = ["plant.cardiac.frequency=uniform(1.0,1.4)", "plant.respiration.frequency=normal(0.25,0.02)",
-        "estimator.gate.position=choice(8,12,16)", "plant.tracker.position_noise=loguniform(1.0,1.8)",
+        "estimator.gate.position=choice(8,12,16)", "plant.tracker.position_noise.y=loguniform(1.0,1.8)",
         "estimator.synchronize=true"]
 N = 24
 
@@ -127,7 +127,7 @@ def test_each_run_draws_from_the_sweep_seed_and_its_index_alone(fmus):
     sweep = make_sweep(fmus)
     keys = [v.key for v in sweep.variations]
     assert keys == ["plant.cardiac.frequency", "plant.respiration.frequency", "estimator.gate.position",
-                    "plant.tracker.position_noise", "estimator.synchronize", "plant.seed"], "the seed varies by default"
+                    "plant.tracker.position_noise.y", "estimator.synchronize", "plant.seed"], "the seed varies by default"
     again = make_sweep(fmus, n=3)
     for index in (0, 5, 23):
         values = sweep.values(index)
@@ -136,7 +136,7 @@ def test_each_run_draws_from_the_sweep_seed_and_its_index_alone(fmus):
         assert values["plant.cardiac.frequency"] == rng.uniform(1.0, 1.4)
         assert values["plant.respiration.frequency"] == rng.normal(0.25, 0.02)
         assert values["estimator.gate.position"] == (8.0, 12.0, 16.0)[rng.integers(3)]
-        assert values["plant.tracker.position_noise"] == math.exp(rng.uniform(math.log(1.0), math.log(1.8)))
+        assert values["plant.tracker.position_noise.y"] == math.exp(rng.uniform(math.log(1.0), math.log(1.8)))
         assert values["plant.seed"] == rng.integers(0, 2**31 - 1, endpoint=True)
         assert isinstance(values["estimator.gate.position"], float) and isinstance(values["plant.seed"], int)
         assert values["estimator.synchronize"] is True
@@ -162,7 +162,7 @@ def test_shipped_specs_load_and_check_against_the_fmus(fmus):
     ranges = {v.key: v.distribution.args for v in phantom.vary}
     assert phantom.scenario == "crawl"
     assert ranges["plant.respiration.frequency"] == (0.2, 0.33) and ranges["plant.cardiac.frequency"] == (1.0, 1.5)
-    assert ranges["plant.tracker.position_noise"] == (1.0, 1.8)
+    assert ranges["plant.tracker.position_noise.y"] == (1.0, 1.8)
 
 
 def test_a_bad_spec_file_is_one_clear_error(tmp_path):
@@ -190,7 +190,7 @@ def test_the_crawl_scenario_has_onsets_lags_window_shares_and_a_slip(fmu_dir, tm
 
 # --- reuse: reset and rerun -------------------------------------------------------------------
 def test_a_reset_and_rerun_equals_fresh_instances_bit_for_bit(fmus):
-    first = {"seed": 11, "respiration.frequency": 0.3, "tracker.position_noise": 1.8, "operator.step_interval": 2.5,
+    first = {"seed": 11, "respiration.frequency": 0.3, "tracker.position_noise.y": 1.8, "operator.step_interval": 2.5,
              "operator.steps": 3, "operator.start_time": 2.0, "operator.direct": True}
     second = {"seed": 12, "operator.step_interval": 3.0, "operator.steps": 2, "operator.start_time": 2.0}
     estimator_first, estimator_second = {"gate.position": 8.0, "synchronize": False}, {}
@@ -211,9 +211,9 @@ def test_a_reset_and_rerun_equals_fresh_instances_bit_for_bit(fmus):
 
 
 def test_a_reset_after_a_failed_run_runs_clean(fmus):
-    with CoSimulation(fmus["plant"], fmus["estimator"], {"tracker.position_noise": -1.0}) as cosim:
+    with CoSimulation(fmus["plant"], fmus["estimator"], {"tracker.position_noise.y": -1.0}) as cosim:
         failed = cosim.run(1.0)
-        assert failed.error is not None and "tracker.position_noise" in failed.error
+        assert failed.error is not None and "tracker.position_noise.y" in failed.error
         cosim.reset({"seed": 4}, {})
         result = cosim.run(2.0)
     fresh = CoSimulation(fmus["plant"], fmus["estimator"], {"seed": 4}, {})
@@ -295,20 +295,20 @@ def test_an_external_cluster_gives_the_same_table(local_table, fmus, tmp_path):
 
 def test_a_failing_run_is_recorded_and_the_others_are_unaffected(fmus, client, tmp_path):
     # choice(1.4, -1.0) and choice(1.4, 1.4) draw the same index, so every other value matches
-    failing = make_sweep(fmus, vary=["plant.tracker.position_noise=choice(1.4, -1.0)"], n=10, duration=3.0)
-    reference = make_sweep(fmus, vary=["plant.tracker.position_noise=choice(1.4, 1.4)"], n=10, duration=3.0)
-    bad = [i for i in range(10) if failing.values(i)["plant.tracker.position_noise"] < 0]
+    failing = make_sweep(fmus, vary=["plant.tracker.position_noise.y=choice(1.4, -1.0)"], n=10, duration=3.0)
+    reference = make_sweep(fmus, vary=["plant.tracker.position_noise.y=choice(1.4, 1.4)"], n=10, duration=3.0)
+    bad = [i for i in range(10) if failing.values(i)["plant.tracker.position_noise.y"] < 0]
     assert 0 < len(bad) < 10
     table = run_sweep(failing, tmp_path / "failing", client=client, show_progress=False).to_pylist()
     good = run_sweep(reference, tmp_path / "reference", client=client, show_progress=False).to_pylist()
     for i, (row, expected) in enumerate(zip(table, good)):
         if i in bad:
-            assert "fmi2Discard" in row["error"] and "tracker.position_noise" in row["error"], row["error"]
-            assert row["E_settling_1mm_s"] is None and row["plant.tracker.position_noise"] == -1.0
+            assert "fmi2Discard" in row["error"] and "tracker.position_noise.y" in row["error"], row["error"]
+            assert row["E_settling_1mm_s"] is None and row["plant.tracker.position_noise.y"] == -1.0
         else:
             assert row["error"] is None
             row.pop("wall_time_s"), expected.pop("wall_time_s")
-            expected["plant.tracker.position_noise"] = 1.4
+            expected["plant.tracker.position_noise.y"] = 1.4
             assert row == expected, i
     statistics_rows = {r["column"]: r for r in statistics(run_sweep(failing, tmp_path / "failing", client=client,
                                                                    show_progress=False))}
