@@ -2,8 +2,8 @@
 
 Both loops run the `stepping` scenario's settings with the same data flow (Jacobi, as the
 master: the outputs at t feed the inputs at t, then both step; the estimator starts from
-the plant's outputs at t0; the plant's `operator.direct` is off because the estimator
-drives its step_command) and record every output of both components at every step:
+the plant's outputs at t0; the estimator drives the plant's step_command, and
+`operator.direct` is off, its default) and record every output of both components at every step:
 
   fmi    orchestration.master.CoSimulation over the built FMUs
   cores  plant_fmu.plant.Plant and estimator_fmu.estimator.Estimator in one Python loop
@@ -95,7 +95,6 @@ def run_cores(duration: float, step: float) -> dict:
     gc.collect()
     started = time.perf_counter()
     plant_params = parameters(PlantParameters, PLANT_START)
-    plant_params.operator_direct = False  # as the master does when step_command is connected
     plant = Plant(plant_params)
     plant_out = plant.outputs
     estimator = Estimator(parameters(EstimatorParameters, ESTIMATOR_START),

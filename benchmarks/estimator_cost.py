@@ -40,7 +40,7 @@ DT = 0.01
 
 def record_inputs(steps: int) -> list[tuple]:
     """Tracker, rates and drive inputs of a stepping run of the plant."""
-    plant = Plant(PlantParameters(operator_step_interval=2.0, operator_start_time=0.5))
+    plant = Plant(PlantParameters(operator_step_interval=2.0, operator_start_time=0.5, operator_direct=True))
     o = plant.outputs
     inputs = []
     for _ in range(steps + 1):

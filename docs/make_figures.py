@@ -1,7 +1,7 @@
 """The figures of the FMUs run alone (docs/plant.md, docs/estimator.md) with fmpy (`python docs/make_figures.py` after `heartlander build`).
 
 Each figure is made from the same call as the docs' command line:
-  fmpy simulate fmus/HeartLanderPlant.fmu --stop-time 30 --output-interval 0.01 [--start-values operator.step_interval 3]
+  fmpy simulate fmus/HeartLanderPlant.fmu --stop-time 30 --output-interval 0.01 [--start-values operator.step_interval 3 operator.direct true]
   fmpy simulate fmus/HeartLanderEstimator.fmu --input-file orchestration/data/stepping_tracker.csv --stop-time 20 --output-interval 0.01
 """
 from __future__ import annotations
@@ -21,7 +21,7 @@ FMUS = HERE.parent / "fmus"
 def plant_alone() -> Figure:
     still = fmpy.simulate_fmu(str(FMUS / "HeartLanderPlant.fmu"), stop_time=30, output_interval=0.01)
     crawl = fmpy.simulate_fmu(str(FMUS / "HeartLanderPlant.fmu"), stop_time=30, output_interval=0.01,
-                              start_values={"operator.step_interval": 3.0})
+                              start_values={"operator.step_interval": 3.0, "operator.direct": True})
     fig = Figure(figsize=(9, 6.5), dpi=110)
     top, bottom = fig.subplots(2, 1, sharex=True)
     top.plot(still["time"], still["tracker.y"], color="0.7", lw=0.8, label="tracker.y (measured)")
@@ -34,7 +34,7 @@ def plant_alone() -> Figure:
                     label=f"truth.E.{axis} - start")
     bottom.plot(crawl["time"], crawl["truth.step_count"], "k--", lw=1, label="truth.step_count")
     bottom.set(xlabel="time [s]", ylabel="displacement [mm] / steps",
-               title="--start-values operator.step_interval 3: the robot crawls")
+               title="--start-values operator.step_interval 3 operator.direct true: the robot crawls")
     bottom.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
     return fig

@@ -60,10 +60,15 @@ def evaluate(table, windows: Mapping[str, float]) -> dict[str, object]:
     # the initial convergence, judged until the robot first moves (a step onset or a slip)
     moves = np.nonzero((gait == m.EXTEND) | (np.asarray(table["truth.slipping"]) > 0.5))[0]
     still = slice(0, moves[0] if len(moves) else len(t))
+    # the filter's own E, F - R - C: the E output holds the first sample while converging
+    filter_error = m.distance(F - m.vectors(table, "R.") - m.vectors(table, "C."), E_true)
     out: dict[str, object] = {
         "duration_s": float(t[-1]) if len(t) else 0.0,
         "E_settling_1mm_s": m.settling_time(t[still], error[still], 1.0),
         "E_settling_05mm_s": m.settling_time(t[still], error[still], 0.5),
+        "E_rise_mm": _rise(error[still]),
+        "E_filter_settling_1mm_s": m.settling_time(t[still], filter_error[still], 1.0),
+        "E_filter_rise_mm": _rise(filter_error[still]),
         "E_rms_mm": m.rms((E - E_true)[late]) if late.any() else float("nan"),
         "F_rms_mm": m.rms((F - F_true)[late]) if late.any() else float("nan"),
         "tracker_noise_rms_mm": m.rms((tracker - F_true)[late]) if late.any() else float("nan"),
@@ -71,21 +76,33 @@ def evaluate(table, windows: Mapping[str, float]) -> dict[str, object]:
         "cardiac_phase_error": _mean_abs(m.cardiac_phase_error(table["cardiac_phase"], table["truth.cardiac_phase"])[late]),
         "steps": int(np.asarray(table["truth.step_count"])[-1]) if len(t) else 0,
     }
+    for name in ("resp", "cardiac"):  # against the Shechter phase of the motion itself
+        if f"truth.motion_{name}_phase" in table:
+            errors = (m.respiration_phase_error if name == "resp" else m.cardiac_phase_error)(
+                table[f"{name}_phase"], table[f"truth.motion_{name}_phase"])
+            out[f"{name}_phase_error_motion"] = _mean_abs(errors[late])
     slipping = np.asarray(table["truth.slipping"]) > 0.5
     lags = m.step_lags(t, E, E_true, gait, excluded=slipping)
     if lags:
-        base = baseline.apply(tracker, 1.0 / dt)
+        rate = respiration_rate(table)
+        base = baseline.apply(tracker, 1.0 / dt, rate)
         baseline_lags = m.step_lags(t, base, E_true, gait, after=5.0, excluded=slipping)
-        out.update(ekf_step_lags_s=lags, ekf_max_step_lag_s=max(abs(v) for v in lags),
-                   baseline_step_lags_s=baseline_lags, baseline_min_step_lag_s=min(baseline_lags),
-                   lag_ratio=min(baseline_lags) / max(max(abs(v) for v in lags), dt))
+        worst = max(abs(v) for v in lags)  # inf with a failed step
+        out.update(ekf_step_lags_s=lags, ekf_failed_steps=m.failed_steps(lags), ekf_max_step_lag_s=worst,
+                   baseline_respiration_rate_hz=rate, baseline_step_lags_s=baseline_lags,
+                   baseline_failed_steps=m.failed_steps(baseline_lags))
+        if baseline_lags:
+            out.update(baseline_min_step_lag_s=min(baseline_lags), lag_ratio=min(baseline_lags) / max(worst, dt))
     # q while stepping, apart from a slip and the second after it: a slip across the curved
     # surface turns the robot by itself (degrees in a quarter second), which the filter learns
-    # from the tracker's quaternion, not from the wires
-    stepping = stepping & ~m.widened(slipping, int(round(1.0 / dt)) if dt > 0 else 0)
+    # from the tracker's quaternion, not from the wires; that slip window has its own row
+    after_slip = m.widened(slipping, int(round(1.0 / dt)) if dt > 0 else 0)
+    angle = m.quaternion_angle(m.vectors(table, "q.", "wxyz"), m.vectors(table, "truth.q", "wxyz"))
+    stepping = stepping & ~after_slip
     if stepping.any():
-        angle = m.quaternion_angle(m.vectors(table, "q.", "wxyz"), m.vectors(table, "truth.q", "wxyz"))
         out["quaternion_max_error_stepping_deg"] = float(angle[stepping].max())
+    if after_slip.any():
+        out["quaternion_max_error_slip_deg"] = float(angle[after_slip].max())
     if slipping.any():
         out["slip_recovery_s"] = m.recovery_time(t, error, slipping, 1.0)
     onsets = m.onsets(gait)
@@ -97,6 +114,23 @@ def evaluate(table, windows: Mapping[str, float]) -> dict[str, object]:
         out["cardiac_window_share"] = m.window_share(cardiac, windows["window.cardiac.lower"],
                                                      windows["window.cardiac.upper"])
     return {k: finite_or_none(float(v) if isinstance(v, (np.floating, np.integer)) else v) for k, v in out.items()}
+
+
+def respiration_rate(table) -> float:
+    """The run's respiration rate for the baseline's notches: the ventilator's readout (its
+    median over the samples it was live), else the phantom's 0.25 Hz."""
+    if "resp_rate" not in table:
+        return 0.25
+    rate = np.asarray(table["resp_rate"], dtype=float)
+    if "ventilator.valid" in table:
+        live = np.asarray(table["ventilator.valid"]) > 0.5
+        rate = rate[live] if live.any() else rate
+    return float(np.median(rate))
+
+
+def _rise(error: np.ndarray) -> float:
+    """How far an error climbs above its initial value."""
+    return float(error.max() - error[0]) if len(error) else float("nan")
 
 
 def _mean_abs(values: np.ndarray) -> float:

@@ -15,6 +15,7 @@ from scipy import signal
 
 from . import baseline
 from . import metrics as m
+from .evaluate import respiration_rate
 
 DPI = 110
 WIDTH = 8.0
@@ -119,7 +120,7 @@ def fig6_ekf_vs_baseline(table: Mapping, metrics: Mapping | None = None, max_ste
     t = np.asarray(table["time"])
     E, E_true = m.vectors(table, "E."), m.vectors(table, "truth.E.")
     tracker = m.vectors(table, "tracker.")
-    filtered = baseline.apply(tracker, 1.0 / _step(t))
+    filtered = baseline.apply(tracker, 1.0 / _step(t), respiration_rate(table))
     steps = _steps(E_true, np.asarray(table["truth.gait_phase"]))
     if not steps:
         raise ValueError("fig6_ekf_vs_baseline: the run has no complete step")
@@ -213,7 +214,8 @@ def _lags(metrics: Mapping | None, count: int, t, E, E_true, filtered, table) ->
     metrics = metrics or {}
     ekf, base = metrics.get("ekf_step_lags_s"), metrics.get("baseline_step_lags_s")
     if ekf is not None and base is not None and len(ekf) == len(base) == count:
-        return list(ekf), list(base)
+        never = float("inf")  # a failed step (its lag is written as null)
+        return [never if v is None else v for v in ekf], [never if v is None else v for v in base]
     gait = np.asarray(table["truth.gait_phase"])
     return m.step_lags(t, E, E_true, gait), m.step_lags(t, filtered, E_true, gait, after=5.0)
 

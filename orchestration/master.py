@@ -6,9 +6,9 @@ step reads both FMUs' outputs at time t, sets the connected inputs, then steps b
 t to t + h (Jacobi): the estimator's command at t reaches the plant at t, its estimate at
 t + h is its prediction given measurements up to t.
 
-With the estimator driving the plant's step_command, the plant's `operator.direct`
-(requests start steps by themselves, for the plant alone) is turned off unless the
-start values set it.
+The plant's robot moves only when step_command rises (`operator.direct` is false by
+default), so the estimator's synchronizer decides every step, as in any host that
+connects the FMUs by name.
 """
 from __future__ import annotations
 
@@ -67,7 +67,6 @@ class CoSimulation:
             self.components[PLANT] = Component(plant_fmu, PLANT, plant_start)
             self.components[ESTIMATOR] = Component(estimator_fmu, ESTIMATOR, estimator_start)
             self.connections = find_connections(self.components)
-            self._direct_off(plant_start)
             self._outputs = {name: comp.signals(comp.names("output")) for name, comp in self.components.items()}
             self.columns = ["time"] + [n for groups in self._outputs.values() for g in groups for n in g.names]
             self._inputs = self._input_groups()
@@ -89,18 +88,10 @@ class CoSimulation:
         try:
             self.components[PLANT].reset(plant_start)
             self.components[ESTIMATOR].reset(estimator_start)
-            self._direct_off(plant_start)
             self._initialize()
         except Exception:
             self.close()
             raise
-
-    def _direct_off(self, plant_start: dict | None) -> None:
-        """With the estimator driving step_command, the operator's requests no longer start steps."""
-        plant = self.components[PLANT]
-        driven = any(c.target == PLANT and "step_command" in c.names for c in self.connections)
-        if driven and "operator.direct" in plant.variables and "operator.direct" not in (plant_start or {}):
-            plant.set_values({"operator.direct": False})
 
     def _input_groups(self) -> list[tuple[str, Signals, list[tuple[Signals, int]]]]:
         """(target, input group, the source output group and index of each input) per connection and type."""

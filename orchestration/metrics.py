@@ -69,10 +69,10 @@ def widened(mask: np.ndarray, after: int) -> np.ndarray:
 
 
 def half_crossing(t: np.ndarray, progress: np.ndarray, half: float) -> float:
-    """Interpolated time at which a progress signal first reaches `half` (nan if never)."""
+    """Interpolated time at which a progress signal first reaches `half` (inf if never)."""
     reached = np.nonzero(progress >= half)[0]
     if len(reached) == 0:
-        return float("nan")
+        return float("inf")
     i = reached[0]
     if i == 0:
         return float(t[0])
@@ -89,6 +89,10 @@ def step_lags(t: np.ndarray, estimate: np.ndarray, truth: np.ndarray, gait_phase
     A step with an `excluded` sample (a slip: it moves the truth too, and its recovery is
     measured on its own) during its extension, or before both have reached half of it,
     has no lag of its own and is left out.
+
+    A step whose estimate never reaches half of it within the window is a failed step: its
+    lag is inf (`failed_steps` counts them), never dropped. A step too close to the end of
+    the record for its whole window is not judged.
     """
     lags = []
     dt = float(np.median(np.diff(t)))
@@ -105,12 +109,19 @@ def step_lags(t: np.ndarray, estimate: np.ndarray, truth: np.ndarray, gait_phase
         along_estimate = (estimate[window] - estimate[start - 1]) @ direction
         crossed_estimate = half_crossing(t[window], along_estimate, length / 2)
         crossed_truth = half_crossing(t[window], along_truth, length / 2)
+        if not np.isfinite(crossed_estimate) and stop + int(after / dt) > len(t):
+            continue  # the record ends before the step's window does
         if excluded is not None:  # a slip during the step, or before both reached half of it
             last = max(crossed_estimate, crossed_truth, t[stop]) if np.isfinite(crossed_estimate) else t[window][-1]
             if np.any(excluded[window][t[window] <= last]):
                 continue
         lags.append(crossed_estimate - crossed_truth)
     return lags
+
+
+def failed_steps(lags: list[float]) -> int:
+    """Steps whose estimate never reached half of the step (an infinite lag)."""
+    return sum(not np.isfinite(v) for v in lags)
 
 
 def recovery_time(t: np.ndarray, error: np.ndarray, slipping: np.ndarray, threshold: float = 1.0) -> float:

@@ -11,8 +11,7 @@ and type. The connections are the master's own (`master.find_connections`): ever
 estimator input from the plant output of the same name and the estimator's step_command to
 the plant's. Each shipped scenario becomes a parameter set named after it: one inline
 `ssd:ParameterBinding` per scenario on each component, holding an `ssv:ParameterSet` of
-that component's start values (the plant's with its seed and, as the master sets it when the
-estimator drives step_command, `operator.direct = false`), the bindings in the same order
+that component's start values (the plant's with its seed), the bindings in the same order
 (the scenarios' sorted names) on both components.
 
 How the hosts read that:
@@ -76,15 +75,12 @@ def connections(components: dict[str, Described]) -> list[tuple[str, str, str, s
 
 def parameter_sets(components: dict[str, Described]) -> dict[str, dict[str, dict[str, object]]]:
     """{scenario: {component: start values}} for every shipped scenario, checked against the FMUs."""
-    driven = any(end == PLANT and name == "step_command" for _, _, end, name in connections(components))
     sets = {}
     for name in shipped():
         scenario = load(name)
         values = {component: scenario.start_values(component) for component in components}
         for component, described in components.items():
             check_start_values(f"{name}.toml", component, values[component], described.path)
-        if driven and "operator.direct" in components[PLANT].variables:
-            values[PLANT].setdefault("operator.direct", False)
         sets[name] = values
     return sets
 

@@ -51,9 +51,16 @@ METRICS: tuple[tuple[str, str], ...] = (
     ("baseline_min_step_lag_s", "float"), ("lag_ratio", "float"), ("quaternion_max_error_stepping_deg", "float"),
     ("slip_recovery_s", "float"), ("onsets", "int"), ("resp_window_share", "float"),
     ("cardiac_window_share", "float"),
+    ("E_rise_mm", "float"), ("E_filter_settling_1mm_s", "float"), ("E_filter_rise_mm", "float"),
+    ("resp_phase_error_motion", "float"), ("cardiac_phase_error_motion", "float"),
+    ("ekf_failed_steps", "int"), ("baseline_failed_steps", "int"), ("baseline_respiration_rate_hz", "float"),
+    ("quaternion_max_error_slip_deg", "float"),
 )
-# evaluate() reports a time that is never reached as None; in the run table it is inf.
-NEVER_AS_INF = ("E_settling_1mm_s", "E_settling_05mm_s")
+# evaluate() reports a time that is never reached (a settling time, the lag of a failed step)
+# as None (JSON has no inf); in the run table it is inf, so that no failure is dropped.
+NEVER_AS_INF = ("E_settling_1mm_s", "E_settling_05mm_s", "E_filter_settling_1mm_s", "ekf_max_step_lag_s",
+                "baseline_min_step_lag_s")
+LISTS_NEVER_AS_INF = ("ekf_step_lags_s", "baseline_step_lags_s")
 _CALL = re.compile(r"^\s*(?P<kind>[a-z]+)\s*\((?P<args>.*)\)\s*$", re.S)
 
 
@@ -304,6 +311,8 @@ def row_of(index: int, values: dict[str, object], metrics: dict[str, object] | N
     """One run's row: its index, values, metrics (a time never reached as inf), wall time, error."""
     row: dict[str, object] = {"run": index, **values}
     for name, value in (metrics or {}).items():
+        if name in LISTS_NEVER_AS_INF and value is not None:
+            value = [math.inf if v is None else v for v in value]
         row[name] = math.inf if name in NEVER_AS_INF and value is None else value
     row["wall_time_s"] = wall_time
     row["error"] = error

@@ -7,7 +7,8 @@ pooled over all steps of all runs. Where more is better (the window shares), the
 percentile says little (it is 100 % for nearly any sweep), so the 5th percentile, the
 tail that matters, is given beside it. A time never reached (the estimate never settled) is
 inf in the run table and counts as such: if more than 5 % of runs never settle, the 95th
-percentile is inf.
+percentile is inf. So is a failed step's lag (the estimate never reached half of the step):
+it is pooled as inf, never dropped, and each run's count of failed steps has its own row.
 """
 from __future__ import annotations
 
@@ -32,11 +33,18 @@ STATISTICS: tuple[tuple[str, str, float], ...] = (
     ("F RMS after 10 s [mm]", "F_rms_mm", 1.0),
     ("respiration phase error [% of cycle]", "resp_phase_error", 100.0),
     ("cardiac phase error [% of cycle]", "cardiac_phase_error", 100.0),
+    ("respiration phase error against the motion's own phase [% of cycle]", "resp_phase_error_motion", 100.0),
+    ("cardiac phase error against the motion's own phase [% of cycle]", "cardiac_phase_error_motion", 100.0),
+    ("E error above its initial value on the way, held output [mm]", "E_rise_mm", 1.0),
+    ("E error above its initial value on the way, filter's own E [mm]", "E_filter_rise_mm", 1.0),
+    ("filter's own E settling to 1 mm [s]", "E_filter_settling_1mm_s", 1.0),
     ("EKF step lag, per step, absolute [s]", "ekf_step_lags_s", 1.0),
     ("EKF max step lag [s]", "ekf_max_step_lag_s", 1.0),
+    ("EKF failed steps per run (never half way)", "ekf_failed_steps", 1.0),
     ("baseline min step lag [s]", "baseline_min_step_lag_s", 1.0),
     ("slip recovery to 1 mm [s]", "slip_recovery_s", 1.0),
     ("quaternion max error while stepping [deg]", "quaternion_max_error_stepping_deg", 1.0),
+    ("quaternion max error in a slip and the second after [deg]", "quaternion_max_error_slip_deg", 1.0),
     ("respiration window share at onset [%]", "resp_window_share", 100.0),
     ("cardiac window share at onset [%]", "cardiac_window_share", 100.0),
     ("step onsets per run", "onsets", 1.0),

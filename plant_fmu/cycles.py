@@ -53,8 +53,8 @@ class CycleClock:
     clock's R wave, the electromechanical delay before end-diastole), or at its end for a
     lead of 0 (the respiration clock's start of inspiration). `events` holds the times of
     the events of the last `advance`, in seconds from its start. Once a cycle's event has
-    passed, the rest of the cycle keeps its rate (a rate change waits for the next
-    cycle), so that the cycle ends exactly `event_lead` after its event.
+    passed, the rest of the cycle runs on at the rate it had then (`frequency` still
+    follows a rate change), so that the cycle ends exactly `event_lead` after its event.
     """
 
     def __init__(self, frequency: float, variability: float, rng: np.random.Generator,
@@ -76,6 +76,7 @@ class CycleClock:
         self.event_lead = event_lead
         # this cycle's event already passed (before the start, for a start late in the cycle)
         self.announced = event_lead > 0.0 and (1.0 - self.fraction) / frequency <= event_lead
+        self._locked = frequency  # the rate a cycle runs on at after its event
         self.events: list[float] = []
 
     def advance(self, dt: float) -> None:
@@ -85,12 +86,14 @@ class CycleClock:
             remaining = self._skip(remaining)
         lead = self.event_lead
         while True:
-            to_boundary = (1.0 - self.fraction) / self.frequency
+            rate = self._locked if self.announced else self.frequency
+            to_boundary = (1.0 - self.fraction) / rate
             if not self.announced and to_boundary - lead <= remaining:
                 events.append(elapsed + max(to_boundary - lead, 0.0))
                 self.announced = lead > 0.0
+                self._locked = rate
             if remaining < to_boundary:
-                self.fraction += remaining * self.frequency
+                self.fraction += remaining * rate
                 return
             remaining -= to_boundary
             elapsed += to_boundary
@@ -108,11 +111,10 @@ class CycleClock:
         return left
 
     def set_factor(self, factor: float) -> None:
-        """Scale the rate, from now on (after an event: from the next cycle), by `factor`
-        relative to its base."""
+        """Scale the rate, from now on, by `factor` relative to its base (after the cycle's
+        event, the cycle itself runs on at the rate it had then)."""
         if factor != self.factor:
-            if not self.announced:
-                self.frequency *= factor / self.factor
+            self.frequency *= factor / self.factor
             self.factor = factor
 
     def _draw_frequency(self) -> float:

@@ -18,18 +18,20 @@ non-periodic components, variable rates). Sources:
   anterior surface, 30 mm from the rotation's axis), 1.5 mm anterior, 0.8 mm to the
   left, and 3.5 degrees of rotation.
 * Cardiac motion of 10 mm peak to peak at the reference point, 7 to 10 mm on the
-  other axes, in five harmonics (Shechter, Resar and McVeigh, "Displacement and
-  velocity of the coronary arteries: cardiac and respiratory motion", IEEE TMI 25(3),
-  2006, the paper's ref. [10], measured 5 to 15 mm).
+  other axes (Shechter, Resar and McVeigh, "Displacement and velocity of the coronary
+  arteries: cardiac and respiratory motion", IEEE TMI 25(3), 2006, the paper's ref.
+  [10], measured 5 to 15 mm), from the physiological template (plant_fmu.template): a
+  contraction in systole and a relaxation in diastole, with per-axis phase offsets that
+  vary over the surface, and the respiratory motion's own per-axis offsets
+  (plant_fmu.respiration).
 * A slow drift of the whole heart, 0.5 mm per axis with a 20 s time constant.
 
-The ECG readout reports the current beat's rate, as the phantom's does; with
-`ecg.rr_interval = true` it reports the last completed beat's, as a monitor derives it,
-which the filter tracks less well (docs/validation.md, the porcine heart).
+The ECG reads the heart rate from the last completed R-R interval, as a monitor does
+(the default of every preset; `ecg.oracle = true` reads the current beat's true rate).
 """
 from __future__ import annotations
 
-PORCINE: dict[str, float] = {
+PORCINE: dict[str, float | bool] = {
     "respiration.frequency": 0.3,
     "respiration.ie_ratio": 0.5,
     "respiration.amplitude": 3.2,
@@ -38,6 +40,8 @@ PORCINE: dict[str, float] = {
     "respiration.rotation": 3.5,
     "cardiac.frequency": 1.5,
     "cardiac.amplitude": 10.0,
+    "cardiac.template": True,
+    "respiration.offsets": True,
     "cardiac.variability": 0.07,
     "cardiac.rsa": 0.03,
     "cardiac.ectopic_probability": 0.02,

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
+from orchestration import baseline
 from orchestration import metrics as m
 
 
@@ -37,6 +38,29 @@ def test_a_step_with_a_slip_in_its_window_has_no_lag_of_its_own():
     assert len(m.step_lags(t, estimate, truth, gait)) == 2
     later = (t >= 6.6) & (t < 6.85)  # after both have passed half of it: the lag stands
     assert m.step_lags(t, estimate, truth, gait, excluded=later) == pytest.approx([0.05, 0.05], abs=1e-9)
+
+
+def test_a_step_the_estimate_never_half_reaches_is_a_failed_step():
+    t = np.arange(0.0, 10.0, 0.01)
+    gait = np.where((t >= 2.0) & (t < 2.5), m.EXTEND, 0) + np.where((t >= 6.0) & (t < 6.5), m.EXTEND, 0)
+    truth = np.zeros((len(t), 3))
+    truth[:, 0] = ramp_step(t, 2.0, 0.5, 8.0) + ramp_step(t, 6.0, 0.5, 8.0)
+    estimate = truth.copy()
+    estimate[t >= 6.0, 0] = 8.0 + 0.3 * (truth[t >= 6.0, 0] - 8.0)  # the second step only 30 % of the way
+    lags = m.step_lags(t, estimate, truth, gait)
+    assert len(lags) == 2 and lags[0] == pytest.approx(0.0, abs=1e-9) and lags[1] == float("inf")
+    assert m.failed_steps(lags) == 1 and max(abs(v) for v in lags) == float("inf"), "max() keeps the failure"
+    cut = t < 7.0  # the record ends inside the second step's window: not judged
+    assert m.step_lags(t[cut], estimate[cut], truth[cut], gait[cut]) == pytest.approx([0.0], abs=1e-9)
+
+
+def test_the_baseline_is_notched_at_the_ventilator_readout():
+    from orchestration.evaluate import respiration_rate
+    table = {"resp_rate": np.array([0.3, 0.31, 0.29, 0.3, 0.9]), "ventilator.valid": np.array([1, 1, 1, 1, 0])}
+    assert respiration_rate(table) == pytest.approx(0.3)
+    (_, _), (b1, a1), _ = baseline.design(100.0, 0.3)
+    _, response = signal.freqz(b1, a1, worN=[0.3, 0.25], fs=100.0)
+    assert abs(response[0]) < 1e-6 < 0.3 < abs(response[1]), "the notch sits at the run's rate, not at 0.25 Hz"
 
 
 def test_widened_extends_each_run():
