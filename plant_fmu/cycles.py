@@ -36,6 +36,9 @@ PAUSE_LENGTH = 2.0 - PREMATURE_LENGTH
 # A step spanning more cycles than this skips the whole cycles in between at the current
 # rate (no variability is drawn for them, no event is reported): the work per step is bounded.
 MAX_CYCLES_PER_STEP = 1000
+# An event or a cycle's end this close after a step's end belongs to that step: a cycle that
+# ends on a communication point ends there in every host, whatever its float rounding.
+EVENT_TOLERANCE = 1e-9  # s
 
 
 class CycleClock:
@@ -88,14 +91,14 @@ class CycleClock:
         while True:
             rate = self._locked if self.announced else self.frequency
             to_boundary = (1.0 - self.fraction) / rate
-            if not self.announced and to_boundary - lead <= remaining:
-                events.append(elapsed + max(to_boundary - lead, 0.0))
-                self.announced = lead > 0.0
+            if not self.announced and to_boundary - lead <= remaining + EVENT_TOLERANCE:
+                events.append(elapsed + min(max(to_boundary - lead, 0.0), remaining))
+                self.announced = True
                 self._locked = rate
-            if remaining < to_boundary:
+            if remaining < to_boundary - EVENT_TOLERANCE:
                 self.fraction += remaining * rate
                 return
-            remaining -= to_boundary
+            remaining = max(remaining - to_boundary, 0.0)
             elapsed += to_boundary
             self.fraction = 0.0
             self.cycles += 1

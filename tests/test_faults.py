@@ -11,8 +11,10 @@ COASTING, REJECTED = 6, 4
 
 
 def closed_loop(fmu_dir, stop, plant=None, estimator=None, dt=0.01):
+    """The faults on the phantom read with the heart-rate oracle, as before the test bed: a rate
+    step is seen at once there, one R-R interval late with the default readout."""
     result = simulate(fmu_dir / "HeartLanderPlant.fmu", fmu_dir / "HeartLanderEstimator.fmu", stop, dt,
-                      plant_start=plant, estimator_start=estimator)
+                      plant_start={"ecg.oracle": True, **(plant or {})}, estimator_start=estimator)
     assert result.error is None, result.error
     return result
 

@@ -55,7 +55,8 @@ REQUIRE = os.environ.get("HEARTLANDER_REQUIRE_HOSTS") == "1"
 CSV_DECIMALS = 5e-7  # half of the 6th decimal
 # Phases wrap (respiration -1..1, cardiac 0..1): a point exactly at a cycle's end may read +1 in
 # one host and -1 in another, the same phase. They are compared modulo their period.
-PERIODS = {"truth.resp_phase": 2.0, "resp_phase": 2.0, "truth.cardiac_phase": 1.0, "cardiac_phase": 1.0}
+PERIODS = {"truth.resp_phase": 2.0, "resp_phase": 2.0, "truth.cardiac_phase": 1.0, "cardiac_phase": 1.0,
+           "truth.motion_resp_phase": 2.0, "truth.motion_cardiac_phase": 1.0}
 
 
 @pytest.fixture(scope="module")

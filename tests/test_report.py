@@ -104,9 +104,11 @@ def test_summary_rows_of_hand_written_summaries(tmp_path):
     write("unsync-trial", {"resp_window_share": 0.40667, "cardiac_window_share": 0.5}, 1234.4)
     assert report.summary_rows(tmp_path) == [
         ("EKF max step lag [s] (stepping)", "0", "0"),
+        ("EKF failed steps (never half way) (stepping)", "–", "–"),
         ("baseline min step lag [s] (stepping)", "0.687", "0.6"),
         ("baseline / EKF lag ratio (stepping)", "68.7", "–"),
         ("slip recovery to 1 mm [s] (stepping)", "–", "–"),
+        ("quaternion max error in a slip and the second after [deg] (stepping)", "–", "–"),
         ("respiration window share at onset [%] (unsync-trial)", "40.7", "35"),
         ("cardiac window share at onset [%] (unsync-trial)", "50", "63"),
         ("real-time factor (stepping)", "47.8", "–"),

@@ -102,14 +102,15 @@ def test_every_shipped_scenario_has_a_parameter_set_with_its_start_values(ssp, v
     for name in shipped():
         scenario = load(name)
         found = read_parameter_set(ssp, name)
-        plant = {**scenario.start_values("plant"), "operator.direct": False}
-        assert {k: v for k, (_, v) in found["plant"].items()} == plant
+        # the robot moves only on step_command by default: nothing to switch off in the sets
+        assert {k: v for k, (_, v) in found["plant"].items()} == scenario.start_values("plant")
         assert {k: v for k, (_, v) in found.get("estimator", {}).items()} == scenario.start_values("estimator")
         assert found["plant"]["seed"] == ("Integer", scenario.seed)
         for component, values in found.items():
             for key, (kind, _) in values.items():
                 assert variables[component][key].causality == "parameter" and variables[component][key].type == kind
     assert read_parameter_set(ssp, "stepping")["plant"]["operator.steps"] == ("Integer", 2)
+    assert variables["plant"]["operator.direct"].start in (False, "false")
     assert read_parameter_set(ssp, "stepping")["estimator"] == {"synchronize": ("Boolean", False)}
 
 

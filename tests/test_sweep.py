@@ -162,7 +162,9 @@ def test_shipped_specs_load_and_check_against_the_fmus(fmus):
     ranges = {v.key: v.distribution.args for v in phantom.vary}
     assert phantom.scenario == "crawl"
     assert ranges["plant.respiration.frequency"] == (0.2, 0.33) and ranges["plant.cardiac.frequency"] == (1.0, 1.5)
-    assert ranges["plant.tracker.position_noise.y"] == (1.0, 1.8)
+    for spec in (phantom, load_spec("porcine")):  # a tracker the estimator does not know
+        for axis in "xyz":
+            assert {v.key: v.distribution.args for v in spec.vary}[f"plant.tracker.position_noise.{axis}"] == (0.5, 2.5)
 
 
 def test_a_bad_spec_file_is_one_clear_error(tmp_path):

@@ -217,7 +217,7 @@ def test_stopped_event_outputs_are_flagged_and_silent():
 
 def test_faulty_ventilator_events():
     missed = record(params(**{"ventilator.missed_inspiration_probability": 1.0}), 20.0, ["ventilator.inspiration"])
-    extra = record(params(**{"ventilator.extra_inspiration_probability": 1.0}), 20.0,
+    extra = record(params(**{"ventilator.extra_inspiration_probability": 1.0}), 19.0,
                    ["ventilator.inspiration", "truth.inspiration"])
     assert missed["ventilator.inspiration"].sum() == 0
     assert extra["ventilator.inspiration"].sum() == 2 * extra["truth.inspiration"].sum() >= 8
