@@ -2,7 +2,9 @@
 
 The same runs as tests/test_estimator_fmu.py, summarized as worst and mean over seeds:
 convergence of E, steady-state RMS of E and F, phase errors (robot still and crawling),
-lag at the steps, the quaternion while stepping, and the recovery after a slip.
+lag at the steps (a failed step's lag is inf), the quaternion while stepping and in a slip,
+and the recovery after a slip, on the plant's defaults (the R-R heart-rate readout; pass
+`--oracle` for the heart-rate oracle the estimator was tuned with).
 
     python benchmarks/estimator_accuracy.py [--seeds 8] [--fmus fmus] [--json PATH]
 """
@@ -21,7 +23,11 @@ from orchestration.master import simulate
 RATES = {"100 Hz": 0.01, "68 Hz": 1.0 / 68.0}
 
 
+PLANT_DEFAULTS: dict = {}
+
+
 def run(fmus: Path, stop: float, dt: float, plant: dict, estimator: dict | None = None):
+    plant = {**PLANT_DEFAULTS, **plant}
     result = simulate(fmus / "HeartLanderPlant.fmu", fmus / "HeartLanderEstimator.fmu", stop, dt, plant, estimator)
     if result.error:
         raise SystemExit(result.error)
@@ -33,10 +39,12 @@ def stationary(fmus: Path, dt: float, seed: int) -> dict[str, float]:
                              "cardiac.start_phase": (0.37 * seed) % 1.0})
     t, late = r.time, r.time > 10.0
     error = m.distance(m.vectors(r, "E."), m.vectors(r, "truth.E."))
+    own = m.distance(m.vectors(r, "F.") - m.vectors(r, "R.") - m.vectors(r, "C."), m.vectors(r, "truth.E."))
     return {
         "E to 1 mm [s]": m.settling_time(t, error, 1.0),
         "E to 0.5 mm [s]": m.settling_time(t, error, 0.5),
         "E rise above initial [mm]": float(error.max() - error[0]),
+        "E rise above initial, filter E = F - R - C [mm]": float(own.max() - own[0]),
         "E RMS after 10 s [mm]": m.rms((m.vectors(r, "E.") - m.vectors(r, "truth.E."))[late]),
         "F RMS after 10 s [mm]": m.rms((m.vectors(r, "F.") - m.vectors(r, "truth.F."))[late]),
         "respiration phase error, still [% cycle]": 100 * float(np.mean(np.abs(
@@ -49,7 +57,7 @@ def stationary(fmus: Path, dt: float, seed: int) -> dict[str, float]:
 def stepping(fmus: Path, dt: float, seed: int) -> dict[str, float]:
     r = run(fmus, 40.0, dt, {"seed": seed, "operator.step_interval": 3.0, "operator.start_time": 5.0})
     late, moving = r.time > 10.0, r["truth.stepping"] > 0.5
-    lags = m.step_lags(r.time, m.vectors(r, "E."), m.vectors(r, "truth.E."), r["truth.gait_phase"])
+    lags = m.step_lags(r.time, m.vectors(r, "E."), m.vectors(r, "truth.E."), r["truth.gait_phase"])  # inf: failed
     angle = m.quaternion_angle(m.vectors(r, "q.", "wxyz"), m.vectors(r, "truth.q", "wxyz"))
     return {
         "max lag at a step [s]": max(abs(v) for v in lags),
@@ -65,15 +73,21 @@ def slip(fmus: Path, dt: float, seed: int) -> dict[str, float]:
     r = run(fmus, 25.0, dt, {"seed": seed, "operator.start_time": 10.0, "operator.step_interval": 8.0,
                              "slip.time": 15.0, "slip.distance": 3.0})
     error = m.distance(m.vectors(r, "E."), m.vectors(r, "truth.E."))
-    return {"recovery after a 3 mm slip [s]": m.recovery_time(r.time, error, r["truth.slipping"] > 0.5, 1.0)}
+    slipping = r["truth.slipping"] > 0.5
+    angle = m.quaternion_angle(m.vectors(r, "q.", "wxyz"), m.vectors(r, "truth.q", "wxyz"))
+    return {"recovery after a 3 mm slip [s]": m.recovery_time(r.time, error, slipping, 1.0),
+            "max quaternion error in a slip and 1 s after [deg]": float(angle[m.widened(slipping, round(1.0 / dt))].max())}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=8)
     parser.add_argument("--fmus", type=Path, default=Path("fmus"))
+    parser.add_argument("--oracle", action="store_true", help="read the heart rate with ecg.oracle = true")
     parser.add_argument("--json", type=Path, default=Path(__file__).parent / "results" / "estimator_accuracy.json")
     args = parser.parse_args()
+    if args.oracle:
+        PLANT_DEFAULTS["ecg.oracle"] = True
     if stale(args.fmus):
         build_all(args.fmus)
     table: dict[str, dict[str, list[float]]] = {}

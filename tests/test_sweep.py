@@ -433,3 +433,17 @@ def test_the_robustness_command_prints_the_table_of_a_shipped_spec(fmu_dir, tmp_
     table = pq.read_table(tmp_path / "phantom" / TABLE_FILE)
     assert table.column("duration_s").to_pylist() == [30.0] * 4
     assert len(set(table.column("plant.respiration.frequency").to_pylist())) == 4
+
+
+def test_a_failed_step_is_kept_as_inf_in_the_run_table_and_its_pooling():
+    from orchestration.sweep import row_of
+    from orchestration.sweep_report import column_values
+    import pyarrow as pa
+    metrics = {"ekf_step_lags_s": [0.001, None], "ekf_max_step_lag_s": None, "ekf_failed_steps": 1}
+    row = row_of(0, {}, metrics, 1.0, None)
+    assert row["ekf_step_lags_s"] == [0.001, math.inf] and row["ekf_max_step_lag_s"] == math.inf
+    table = pa.Table.from_pylist([row, {**row_of(1, {}, {"ekf_step_lags_s": [0.002], "ekf_max_step_lag_s": 0.002,
+                                                         "ekf_failed_steps": 0}, 1.0, None)}])
+    pooled = column_values(table, "ekf_step_lags_s")
+    assert sorted(pooled.tolist()) == [0.001, 0.002, math.inf], "no failed step dropped"
+    assert sorted(column_values(table, "ekf_max_step_lag_s").tolist()) == [0.002, math.inf]
