@@ -2,8 +2,8 @@
 
 The phantom's heartbeat (plant_fmu.heartbeat) is a sum of five harmonics, the form the
 estimator models. This one is built from the events of the cardiac cycle instead (the
-Wiggers diagram; Opie, "Heart Physiology: From Cell to Circulation", 4th ed., 2004,
-ch. 12), as piecewise smooth segments joined with zero slope:
+Wiggers diagram; Opie, "Heart Physiology: From Cell to Circulation", 4th ed., 2004, on
+the cardiac cycle), as piecewise smooth segments joined with zero slope:
 
 * systole, template coordinate x in [0, 0.42): a short isovolumic contraction, then
   ejection, the wall moving steadily to its end-systolic position;
@@ -20,7 +20,7 @@ Timing. The beat's phase theta (0 at end-diastole, uniform in time) is mapped to
 piecewise linearly, systole [0, s) onto [0, 0.42): s is systole's share of this beat.
 Systole's duration changes little with the R-R interval L and diastole absorbs the rest
 (Weissler, Harris and Schoenfeld, "Systolic time intervals in heart failure in man",
-Circulation 37, 1968: ejection time falls by 1.7 ms per beat/min, 1/9 of the R-R
+Circulation 37, 1968: ejection time falls by 1.7 ms per beat/min, about 1/7 of the R-R
 interval's change at 70 /min):
 
     T_s(L) = 0.42 L0 + k (L - L0),   s = T_s / L
