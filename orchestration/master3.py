@@ -4,9 +4,8 @@ The same loop as orchestration.master, on FMI 3.0 variables: every estimator inp
 connected to the plant output of the same name (arrays to arrays: `tracker.position`,
 `tracker.q`, ...) and the estimator's step_command to the plant's; the plant leaves
 initialization first and the estimator starts from the plant's outputs at t0; each step sets
-every input from the outputs at t, then steps both FMUs from t to t + h (Jacobi). With the
-estimator driving step_command, the plant's `operator.direct` is turned off unless the start
-values set it. Array lengths come from the model description (a dimension's start or its
+every input from the outputs at t, then steps both FMUs from t to t + h (Jacobi). The robot
+moves only when step_command rises (`operator.direct` is false by default). Array lengths come from the model description (a dimension's start or its
 structural parameter's start).
 
 `simulate` records every output at 0, h, ..., stop, an array's elements as `name[1]` ...
@@ -150,9 +149,6 @@ def simulate(plant_fmu: Path, estimator_fmu: Path, stop_time: float, step_size: 
         plant, estimator = components[PLANT], components[ESTIMATOR]
         links = {(source, target): [n for n in components[target].names("input") if n in components[source].names("output")]
                  for source, target in ((PLANT, ESTIMATOR), (ESTIMATOR, PLANT))}
-        if links[(ESTIMATOR, PLANT)] and "operator.direct" in plant.variables and \
-                "operator.direct" not in (plant_start or {}):
-            plant.set_values({"operator.direct": False})
         outputs = {name: c.group(c.names("output")) for name, c in components.items()}
         sets = {key: components[key[1]].group(names) for key, names in links.items() if names}
         columns = [col for name, groups in outputs.items() for g in groups for col in _columns(components[name], g)]

@@ -24,16 +24,16 @@ from .cycles import CycleClock, respiration_displacement, respiration_phase
 from .drift import Drift
 from .faults import TrackerFaults, rate_factor
 from .heartbeat import Heartbeat
-from .monitors import ECG, Ventilator
 from .interface import OUTPUT_NAMES
 from .joystick import Joystick
+from .monitors import ECG, Ventilator
 from .parameters import PlantParameters
 from .respiration import RespiratoryMotion, axis_offsets, axis_phases, rotate_vector, turn_quaternion
 from .robot import GaitPhase, Robot
 from .sensors import Tracker
+from .surface import Ellipsoid, cross, frame_matrix, matrix_to_quaternion
 from .template import TemplateHeartbeat, systole_share
 from .tracker_noise import FieldBias, StudentStream
-from .surface import Ellipsoid, cross, frame_matrix, matrix_to_quaternion
 
 _TRACKER = ("tracker.x", "tracker.y", "tracker.z", "tracker.qw", "tracker.qx", "tracker.qy", "tracker.qz")
 _TRUTH_E = ("truth.E.x", "truth.E.y", "truth.E.z")

@@ -436,9 +436,10 @@ def test_the_robustness_command_prints_the_table_of_a_shipped_spec(fmu_dir, tmp_
 
 
 def test_a_failed_step_is_kept_as_inf_in_the_run_table_and_its_pooling():
+    import pyarrow as pa
+
     from orchestration.sweep import row_of
     from orchestration.sweep_report import column_values
-    import pyarrow as pa
     metrics = {"ekf_step_lags_s": [0.001, None], "ekf_max_step_lag_s": None, "ekf_failed_steps": 1}
     row = row_of(0, {}, metrics, 1.0, None)
     assert row["ekf_step_lags_s"] == [0.001, math.inf] and row["ekf_max_step_lag_s"] == math.inf
