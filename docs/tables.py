@@ -27,7 +27,8 @@ REGION = re.compile(r"(<!-- begin table: ([\w-]+) -->\n)(.*?)(<!-- end table -->
 ACCURACY = {
     "E to 1 mm [s]": ("E within 1 mm after [s]", 2.0),
     "E to 0.5 mm [s]": ("E within 0.5 mm after [s]", 3.0),
-    "E rise above initial [mm]": ("E error above its initial value on the way [mm]", 1.0),
+    "E rise above initial [mm]": ("E error above its initial value on the way, held output [mm]", 1.0),
+    "E rise above initial, filter E = F - R - C [mm]": ("the same on the filter's own E = F - R - C [mm]", 1.0),
     "E RMS after 10 s [mm]": ("E RMS after 10 s, 3-D [mm]", 0.1),
     "F RMS after 10 s [mm]": ("F RMS after 10 s, 3-D [mm] (raw tracker: 2.4)", 0.3),
     "respiration phase error, still [% cycle]": ("respiration phase error, robot still [% of cycle]", 1),
@@ -37,6 +38,7 @@ ACCURACY = {
     "max lag at a step [s]": ("E lag at the middle of a step [s]", 0.02),
     "max quaternion error stepping [deg]": ("quaternion error while stepping [deg]", 2),
     "recovery after a 3 mm slip [s]": ("back within 1 mm after a 3 mm slip [s]", 1.0),
+    "max quaternion error in a slip and 1 s after [deg]": ("quaternion error in a slip and the second after [deg]", 2),
 }
 RATE_LIMIT_S = 5.0  # benchmarks/rate_tracking.py: a heart-rate step followed within 2 % in 5 s
 
