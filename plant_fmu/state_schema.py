@@ -12,21 +12,24 @@ from plant_fmu.drift import Drift
 from plant_fmu.faults import TrackerFaults
 from plant_fmu.heartbeat import Heartbeat
 from plant_fmu.joystick import Joystick
+from plant_fmu.monitors import ECG, EventDetector, Ventilator
 from plant_fmu.parameters import PlantParameters
 from plant_fmu.plant import Plant
 from plant_fmu.respiration import RespiratoryMotion
 from plant_fmu.robot import GaitPhase, Robot
 from plant_fmu.sensors import NoiseStream, RateReadout, Tracker
 from plant_fmu.surface import Ellipsoid
+from plant_fmu.template import TemplateHeartbeat
+from plant_fmu.tracker_noise import FieldBias, StudentStream
 
 SCHEMAS = (
     Schema(Plant, ("params", "time", "respiration", "cardiac", "heartbeat", "surface", "motion", "drift",
                    "_moving_heart", "robot", "joystick", "tracker", "ventilator", "ecg", "faults", "_rates_change",
                    "last_command", "outputs", "_pose_moves"),
-           later=("_pose", "_quaternion", "_gains")),
+           later=("_pose", "_quaternion", "_local", "_resp_offsets")),
     Schema(CycleClock, ("base_frequency", "variability", "correlation", "_deviation", "ectopic_probability",
-                        "ectopic", "_pause", "rng", "factor", "frequency", "fraction", "cycles", "last_rate",
-                        "_elapsed")),
+                        "ectopic", "_pause", "rng", "factor", "frequency", "cycle_frequency", "fraction", "cycles",
+                        "event_lead", "announced", "_locked", "events")),
     Schema(Drift, ("sigma", "time_constant", "noise", "value", "_dt"), later=("_decay", "_spread")),
     Schema(TrackerFaults, ("p", "active", "draws", "glitches", "held", "dropout", "outlier", "glitch", "distortion")),
     Schema(Heartbeat, ("coefficients", "_cosine_terms", "_sine_terms")),
@@ -36,8 +39,14 @@ SCHEMAS = (
                    "slip_times", "slip_distance", "slip_duration", "slip_direction", "phase", "phase_left",
                    "step_count", "onsets", "slipping", "moves")),
     Schema(NoiseStream, ("rng", "width", "_block", "_next")),
-    Schema(Tracker, ("position_noise", "orientation_noise", "noise")),
+    Schema(Tracker, ("position_noise", "orientation_noise", "noise", "heavy_tails", "field", "bias")),
     Schema(RateReadout, ("noise_std", "noise", "stop_time", "value", "valid")),
+    Schema(StudentStream, ("rng", "dof", "scale", "_block", "_next")),
+    Schema(FieldBias, ("directions", "phases", "weight")),
+    Schema(EventDetector, ("rng", "miss", "extra", "stop_time", "scheduled", "valid")),
+    Schema(ECG, ("detector", "readout", "oracle", "last_r_wave", "interval_rate", "r_wave", "heart_rate", "valid")),
+    Schema(Ventilator, ("detector", "readout", "inspiration", "resp_rate")),
+    Schema(TemplateHeartbeat, ("scale",)),
     Schema(Ellipsoid, ("center", "radii")),
     Schema(PlantParameters, tuple(PlantParameters.__dataclass_fields__)),
 )
