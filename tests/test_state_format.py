@@ -275,6 +275,8 @@ CHILD = textwrap.dedent('''
             flipped = bytearray(data)
             flipped[rng.randrange(len(data))] ^= 1 << rng.randrange(8)
             bad.append(bytes(flipped))
+    elif case == "percent":  # text the refusal message quotes, holding printf conversions
+        bad = [b"HeartLander FMU state %s%s%s%s%s%s%n\\n{}", data.replace(b'"fmu":"HeartLanderPlant"', b'"fmu":"%s%n%s%n"')]
     else:  # foreign: the estimator's state
         estimator, _ = new("HeartLanderEstimator")
         other = estimator.getFMUstate()
@@ -311,7 +313,7 @@ def shimmed(fmu_dir) -> Path:
     return fmu_dir
 
 
-@pytest.mark.parametrize("case", ["pickle", "damaged", "foreign"])
+@pytest.mark.parametrize("case", ["pickle", "damaged", "foreign", "percent"])
 def test_a_bad_state_file_gets_fmi2error_runs_no_code_and_the_instance_steps_on(shimmed, case, tmp_path):
     marker = tmp_path / "code-ran"
     result, output = run_child(shimmed, case, marker)
@@ -320,3 +322,81 @@ def test_a_bad_state_file_gets_fmi2error_runs_no_code_and_the_instance_steps_on(
     assert result["same"]  # the refused calls left the instance exactly as its twin
     assert result["good_after"]  # and a good state restores afterwards
     assert output.count("fmi2DeSerializeFMUstate: refused: state refused: ") == len(result["statuses"])
+
+
+# A state whose object graph holds an attribute its schema does not list cannot be serialized. In
+# one process that had made and freed many instances of both FMUs (the test suite), asking its size
+# crashed the host; the child does the same, then asks for the bytes with a guessed buffer anyway.
+UNSERIALIZABLE = textwrap.dedent('''
+    import ctypes, gc, json, sys, fmpy
+    from fmpy.fmi2 import FMU2Slave
+    from fmpy.fmi1 import FMICallException
+    fmu_dir = sys.argv[1]
+
+    def new(name, instance):
+        path = f"{fmu_dir}/{name}.fmu"
+        md = fmpy.read_model_description(path)
+        slave = FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(path), modelIdentifier=name, instanceName=instance)
+        slave.instantiate(loggingOn=True)  # fmpy's logger formats each message, then prints it
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
+        return slave
+
+    for k in range(6):  # as the suite does before: instances of both FMUs made, stepped, freed
+        for name in ("HeartLanderPlant", "HeartLanderEstimator"):
+            made = new(name, f"{name}{k}")
+            for i in range(20):
+                made.doStep(currentCommunicationPoint=i * 0.01, communicationStepSize=0.01)
+            made.getFMUstate()  # left for fmi2FreeInstance to free
+            made.terminate()
+            made.freeInstance()
+    plant = new("HeartLanderPlant", "plant")
+    for i in range(50):
+        plant.doStep(currentCommunicationPoint=i * 0.01, communicationStepSize=0.01)
+    # the slave runs in this interpreter: give its core an attribute the plant's schema does not list
+    cores = [o.plant for o in gc.get_objects() if type(o).__name__ == "HeartLanderPlant" and o.instance_name == "plant"]
+    cores[0].unlisted_by_the_schema = 1.0
+    result = {"cores": len(cores), "statuses": []}
+    state = plant.getFMUstate()
+    for attempt in range(3):
+        try:
+            plant.serializeFMUstate(state)
+            result["statuses"].append(0)
+        except FMICallException as error:
+            result["statuses"].append(error.status)
+    size = ctypes.c_size_t(12345)
+    result["size_status"] = plant.dll.fmi2SerializedFMUstateSize(plant.component, state, ctypes.byref(size))
+    result["size"] = size.value
+    buffer = ctypes.create_string_buffer(1 << 20)  # a host that ignores the error and guesses a size
+    result["bytes_status"] = plant.dll.fmi2SerializeFMUstate(plant.component, state, buffer, len(buffer))
+    plant.freeFMUstate(state)
+    del cores[0].unlisted_by_the_schema
+    state = plant.getFMUstate()  # serializable again
+    small = ctypes.create_string_buffer(100)
+    result["small_status"] = plant.dll.fmi2SerializeFMUstate(plant.component, state, small, len(small))
+    result["good_size"] = len(plant.serializeFMUstate(state))
+    plant.freeFMUstate(state)
+    steps = [plant.fmi2DoStep(plant.component, (50 + i) * 0.01, 0.01, 1) for i in range(50)]
+    result["steps"] = steps
+    plant.terminate()
+    plant.freeInstance()
+    print(json.dumps(result))
+''')
+
+
+def test_a_state_that_cannot_be_serialized_gets_fmi2error_and_the_instance_steps_on(shimmed):
+    done = subprocess.run([sys.executable, "-c", UNSERIALIZABLE, str(shimmed)], capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]  # a crash is -11 (SIGSEGV)
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    assert result["cores"] == 1
+    assert result["statuses"] == [3, 3, 3]  # fmi2Error each time
+    assert (result["size_status"], result["size"]) == (3, 0)
+    assert result["bytes_status"] == 3  # refused: pythonfmu would copy 1 MB out of an empty string
+    assert result["small_status"] == 3  # a buffer smaller than the state is refused, too
+    assert result["good_size"] > 1000
+    assert result["steps"] == [0] * 50  # fmi2OK: the instance steps on
+    assert done.stdout.count("fmi2SerializedFMUstateSize: the state could not be serialized") == 4
+    assert "fmi2SerializeFMUstate: the state could not be serialized" in done.stdout
+    assert "fmi2SerializeFMUstate: refused: a buffer of 100 bytes" in done.stdout

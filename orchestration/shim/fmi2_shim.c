@@ -111,10 +111,38 @@ typedef struct shim_state {
 typedef struct {
     fmi2Component inner;
     fmi2CallbackFunctions *callbacks; /* our copy of the host's */
+    fmi2CallbackFunctions inner_callbacks; /* what pythonfmu gets: its messages pass inner_logger */
     char *name;
     enum phase phase;
     shim_state *states; /* the live states of this instance */
 } shim_instance;
+
+/* FMI 2.0 passes the logger's `message` as a printf format string, and hosts format it (fmpy's
+ * logger proxy calls vsnprintf on it). A message holding text from outside, such as a refused
+ * state's header or a Python error, must reach the host with every '%' doubled: a "%s" or "%n"
+ * in it would otherwise make the host read or write through arguments that were never passed,
+ * and crash. */
+static void escape_percent(const char *text, char *out, size_t size) {
+    size_t n = 0;
+    for (; text != NULL && *text != '\0' && n + 2 < size; text++) {
+        if (*text == '%') out[n++] = '%';
+        out[n++] = *text;
+    }
+    out[n] = '\0';
+}
+
+static void pass_message(const fmi2CallbackFunctions *callbacks, const char *name, fmi2Status status,
+                         const char *category, const char *text) {
+    char escaped[2 * MESSAGE_SIZE];
+    escape_percent(text, escaped, sizeof escaped);
+    if (callbacks != NULL && callbacks->logger != NULL) {
+        /* the message is the format itself, with no arguments, as pythonfmu passes it */
+        callbacks->logger(callbacks->componentEnvironment, name ? name : SHIM_MODEL_IDENTIFIER,
+                          status, category ? category : "", escaped);
+    } else {
+        fprintf(stderr, "%s: %s\n", name ? name : SHIM_MODEL_IDENTIFIER, text ? text : "");
+    }
+}
 
 static void log_to(const fmi2CallbackFunctions *callbacks, const char *name, fmi2Status status,
                    const char *format, ...) {
@@ -123,17 +151,21 @@ static void log_to(const fmi2CallbackFunctions *callbacks, const char *name, fmi
     va_start(args, format);
     vsnprintf(message, sizeof message, format, args);
     va_end(args);
-    if (callbacks != NULL && callbacks->logger != NULL) {
-        /* passed as the message itself, as pythonfmu does: hosts print it as it is */
-        callbacks->logger(callbacks->componentEnvironment, name ? name : SHIM_MODEL_IDENTIFIER,
-                          status, status >= fmi2Error ? "logStatusError" : "logStatusWarning",
-                          message);
-    } else {
-        fprintf(stderr, "%s: %s\n", name ? name : SHIM_MODEL_IDENTIFIER, message);
-    }
+    pass_message(callbacks, name, status, status >= fmi2Error ? "logStatusError" : "logStatusWarning",
+                 message);
 }
 
 #define LOG_ERROR(s, ...) log_to((s)->callbacks, (s)->name, fmi2Error, __VA_ARGS__)
+
+/* The logger pythonfmu calls (its componentEnvironment is our instance). pythonfmu hands on the
+ * slave's messages and its own error texts as they are, as the format string: they go to the
+ * host escaped (see escape_percent). */
+static void inner_logger(fmi2ComponentEnvironment environment, fmi2String instanceName,
+                         fmi2Status status, fmi2String category, fmi2String message, ...) {
+    const shim_instance *s = environment;
+    if (s == NULL) return;
+    pass_message(s->callbacks, instanceName ? instanceName : s->name, status, category, message);
+}
 
 /* A status from pythonfmu: after fmi2Fatal its Python object is gone, so it is never called again. */
 static fmi2Status track(shim_instance *s, fmi2Status status) {
@@ -401,9 +433,13 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
             ready = 0;
         } else {
             memcpy(s->callbacks, functions, sizeof *functions);
+            s->inner_callbacks = *functions;
+            s->inner_callbacks.logger = inner_logger;
+            s->inner_callbacks.stepFinished = NULL; /* pythonfmu never steps asynchronously */
+            s->inner_callbacks.componentEnvironment = s;
             /* pythonfmu starts Python here, the first time */
             s->inner = inner.Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation,
-                                         functions, visible, loggingOn);
+                                         &s->inner_callbacks, visible, loggingOn);
         }
     }
     restore_variable(&saved[0]);
@@ -679,28 +715,52 @@ static shim_state *usable_state(shim_instance *s, fmi2FMUstate FMUstate, const c
     return state;
 }
 
+/* The length of the state's byte string, from pythonfmu; 0 with a logged message when it cannot
+ * be serialized (the slave gives b"" then). */
+static size_t serialized_size(shim_instance *s, shim_state *state, const char *function,
+                              fmi2Status *status) {
+    size_t size = 0; /* pythonfmu leaves it unset when it fails */
+    *status = track(s, inner.SerializedFMUstateSize(s->inner, state->inner, &size));
+    if (*status > fmi2Warning) return 0;
+    if (size == 0) {
+        LOG_ERROR(s, "%s: the state could not be serialized", function);
+        *status = fmi2Error;
+    }
+    return size;
+}
+
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
     shim_instance *s = c;
+    fmi2Status status;
+    if (size != NULL) *size = 0;
     shim_state *state = usable_state(s, FMUstate, "fmi2SerializedFMUstateSize");
     if (state == NULL || size == NULL) return fmi2Error;
-    fmi2Status status = track(s, inner.SerializedFMUstateSize(s->inner, state->inner, size));
-    if (status <= fmi2Warning && *size == 0) {
-        LOG_ERROR(s, "fmi2SerializedFMUstateSize: the state could not be serialized");
-        return fmi2Error;
-    }
+    size_t found = serialized_size(s, state, "fmi2SerializedFMUstateSize", &status);
+    if (status <= fmi2Warning) *size = found;
     return status;
 }
 
+/* pythonfmu copies `size` bytes out of the state's byte string without looking at its length:
+ * the length is asked first (the slave caches the bytes in the state), a smaller buffer is
+ * refused, and only the string itself is copied into a larger one. */
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[],
                                  size_t size) {
     shim_instance *s = c;
+    fmi2Status status;
     shim_state *state = usable_state(s, FMUstate, "fmi2SerializeFMUstate");
     if (state == NULL) return fmi2Error;
-    if (serializedState == NULL && size > 0) {
+    if (serializedState == NULL) {
         LOG_ERROR(s, "fmi2SerializeFMUstate: refused: NULL buffer");
         return fmi2Error;
     }
-    return track(s, inner.SerializeFMUstate(s->inner, state->inner, serializedState, size));
+    size_t needed = serialized_size(s, state, "fmi2SerializeFMUstate", &status);
+    if (status > fmi2Warning) return status;
+    if (size < needed) {
+        LOG_ERROR(s, "fmi2SerializeFMUstate: refused: a buffer of %zu bytes; the state needs %zu "
+                     "(fmi2SerializedFMUstateSize)", size, needed);
+        return fmi2Error;
+    }
+    return track(s, inner.SerializeFMUstate(s->inner, state->inner, serializedState, needed));
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
