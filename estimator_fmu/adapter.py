@@ -3,17 +3,16 @@
 names, start the filter and step it. The FMI base class around it (fmu_common.slave or
 fmu_common.slave3) registers the variables and applies the error policy.
 
-The filter starts from the inputs present at exitInitializationMode; where a host has
-not set them by then (the quaternion is still its zero start value), it starts at the
-first doStep whose inputs carry a tracker sample, and waits until then.
+The filter starts from the inputs present at exitInitializationMode; where they hold no
+usable tracker sample (the quaternion is still its zero start value, the position is
+not finite, or tracker.valid is false), it starts at the first doStep whose inputs do,
+and waits until then with finite outputs.
 """
 from __future__ import annotations
 
-import math
-
 from fmu_common.interface import starts, zeros
 
-from .estimator import Estimator
+from .estimator import Estimator, can_start
 from .interface import INPUTS, OUTPUTS
 from .parameters import EstimatorParameters
 
@@ -37,7 +36,7 @@ class EstimatorModel:
         self._start_filter()
 
     def _start_filter(self) -> None:
-        if math.fsum(self.inputs[n] ** 2 for n in QUATERNION_INPUTS) > 0.25:
+        if can_start(self.inputs):
             self.estimator = Estimator(self.params, self.inputs)
             self.outputs = self.estimator.outputs  # the core's own dict: the getters read it in place
 
@@ -46,7 +45,7 @@ class EstimatorModel:
             self._start_filter()
             if self.estimator is None:  # no tracker sample yet: wait for one (status stays 0)
                 if not self.waiting:
-                    self.log(f"t = {current_time:g}: waiting for a tracker sample (the quaternion inputs are zero)")
+                    self.log(f"t = {current_time:g}: waiting for a valid tracker sample (tracker.valid, a finite position and a unit quaternion)")
                     self.waiting = True
                 return True
         self.estimator.step(self.inputs, step_size)

@@ -36,6 +36,9 @@ TWO_PI = 2.0 * math.pi
 MIN_LEARNING_TRAVEL = 1.0  # mm: shorter motions teach nothing about the turn per mm
 ZERO_ROTATION = [0.0, 0.0, 0.0]
 COEFFICIENT_GROUPS = {"respiration": ("a", "b"), "cardiac": ("c", "d")}  # layout slot groups
+# Rate readouts outside this range [Hz] are no physiology (3 breaths to 300 beats a minute):
+# they are skipped like a NaN, so that a finite but absurd reading cannot reach the filter.
+RATE_LOW, RATE_HIGH = 0.02, 5.0
 
 
 class TurnModel:
@@ -224,9 +227,9 @@ class FourierEKF:
         self.quaternion.update(z, self.quaternion_variance)
 
     def update_rates(self, rates_hz: list[float], valid: list[bool] = (True, True), dt: float = 0.01) -> list[bool]:
-        """Update with the measured rates; a rate that is invalid or not a positive number is
-        skipped. Returns which were used."""
-        usable = [ok and math.isfinite(f) and f > 0.0 for ok, f in zip(valid, rates_hz)]
+        """Update with the measured rates; a rate that is invalid or outside RATE_LOW..RATE_HIGH
+        (NaN included) is skipped. Returns which were used."""
+        usable = [ok and RATE_LOW <= f <= RATE_HIGH for ok, f in zip(valid, rates_hz)]
         self.frequencies.update([TWO_PI * rates_hz[0], TWO_PI * rates_hz[1]], self.rate_variances, usable, dt)
         return usable
 

@@ -6,7 +6,7 @@ import math
 import numpy as np
 
 from .disturbance import DisturbanceDetector
-from .ekf import TWO_PI, FourierEKF
+from .ekf import RATE_HIGH, RATE_LOW, TWO_PI, FourierEKF
 from .interface import OUTPUT_NAMES
 from .parameters import EstimatorParameters
 from .phase import cycle_fraction, fundamental_peak, respiration_phase
@@ -15,6 +15,11 @@ from .stopped_readouts import StoppedReadouts
 from .synchronizer import Synchronizer, cardiac_arc, respiration_arc
 
 _VECTOR_OUTPUTS = OUTPUT_NAMES[:19]
+
+# A tracker position whose |x| + |y| + |z| reaches this [mm] is no measurement: it is
+# treated as missing, like a NaN (its square would overflow the filter's arithmetic).
+POSITION_LIMIT = 1e6
+DEFAULT_RATES = (0.25, 1.16)  # [Hz] a restart's rates when neither readout nor estimate is usable
 
 
 class Estimator:
@@ -30,9 +35,11 @@ class Estimator:
 
     def __init__(self, params: EstimatorParameters, inputs: dict) -> None:
         params.validate()
+        if not can_start(inputs):
+            raise ValueError("the filter starts only from a valid tracker sample: finite position, usable quaternion")
         self.params = params
         position, quaternion, rates = _measurements(inputs)
-        self.ekf = FourierEKF(params, position, quaternion, rates)
+        self.ekf = FourierEKF(params, position, quaternion, _usable_rates(rates, DEFAULT_RATES))
         self.synchronizer = Synchronizer(
             respiration_arc(params.window_resp_lower, params.window_resp_upper, params.respiration_ie_ratio),
             cardiac_arc(params.window_cardiac_lower, params.window_cardiac_upper),
@@ -49,9 +56,20 @@ class Estimator:
         self._write_outputs(False, False, self._fractions())
 
     def step(self, inputs: dict, dt: float) -> None:
+        """One step; an arithmetic failure (an overflow in the state) restarts the filter from
+        these measurements, as a non-finite state does: no input leaves it failing for good."""
+        try:
+            self._step(inputs, dt)
+        except (ArithmeticError, np.linalg.LinAlgError):
+            position, quaternion, rates = _measurements(inputs)
+            self._restart(position, quaternion, rates)
+            self.status = Status.RESTARTED
+            self._write_outputs(False, False, self._fractions())
+
+    def _step(self, inputs: dict, dt: float) -> None:
         position, quaternion, rates = _measurements(inputs)
         valid = bool(inputs.get("tracker.valid", True))
-        position_ok = valid and math.isfinite(inputs["tracker.x"] + inputs["tracker.y"] + inputs["tracker.z"])
+        position_ok = valid and _usable_position(inputs)
         quaternion_ok = valid and _usable_quaternion(quaternion)
         status = self._update_position(position, dt) if position_ok else Status.COASTING
         if status == Status.REJECTED and self.rejected_for >= self.params.gate_reinit_time:
@@ -121,13 +139,16 @@ class Estimator:
     def _restart(self, position: np.ndarray, quaternion: list[float], rates: list[float]) -> None:
         """Start the filter afresh from measurements (kept state where a measurement is unusable)."""
         old = self.ekf
-        if not all(map(math.isfinite, position)):
-            position = old.E if np.all(np.isfinite(old.E)) else self.held_E
+        if not abs(position[0]) + abs(position[1]) + abs(position[2]) < POSITION_LIMIT:
+            usable_E = float(np.abs(old.E).sum()) < POSITION_LIMIT
+            position = old.E if usable_E else self.held_E
+            if not float(np.abs(position).sum()) < POSITION_LIMIT:
+                position = np.zeros(3)
         if not _usable_quaternion(quaternion):
-            quaternion = old.quaternion.q if all(map(math.isfinite, old.quaternion.q)) else [1.0, 0.0, 0.0, 0.0]
-        rates = [r if math.isfinite(r) and r > 0.0 else (w / TWO_PI if math.isfinite(w) else default)
-                 for r, w, default in zip(rates, old.frequencies.omega, (0.25, 1.16))]
-        self.ekf = FourierEKF(self.params, np.asarray(position, dtype=float), quaternion, rates)
+            quaternion = old.quaternion.q if _usable_quaternion(old.quaternion.q) else [1.0, 0.0, 0.0, 0.0]
+        estimates = _usable_rates([w / TWO_PI for w in old.frequencies.omega], DEFAULT_RATES)
+        self.ekf = FourierEKF(self.params, np.asarray(position, dtype=float), quaternion,
+                              _usable_rates(rates, estimates))
         self.converged, self.rejected_for = False, 0.0
         self.held_E = self.ekf.E.copy()
 
@@ -155,7 +176,8 @@ class Estimator:
                   + ekf.quaternion.q)
         out.update(zip(_VECTOR_OUTPUTS, values))
         # A NaN or inf in the state shows here; one in the covariance reaches the state in one update.
-        finite = math.isfinite(sum(values) + fractions[0] + fractions[1])
+        omega = ekf.frequencies.omega
+        finite = math.isfinite(sum(values) + fractions[0] + fractions[1] + omega[0] + omega[1])
         resp, cardiac_fraction = fractions
         out["resp_phase"] = respiration_phase(resp, self.params.respiration_ie_ratio)
         out["cardiac_phase"] = cardiac_fraction
@@ -165,6 +187,23 @@ class Estimator:
         out["step_command"] = command
         out["status"] = int(self.status)
         return finite
+
+
+def can_start(inputs: dict) -> bool:
+    """Whether the inputs hold a tracker sample to start the filter from: marked valid, a
+    finite position within POSITION_LIMIT and a usable quaternion."""
+    quaternion = [float(inputs[n]) for n in ("tracker.qw", "tracker.qx", "tracker.qy", "tracker.qz")]
+    return bool(inputs.get("tracker.valid", True)) and _usable_position(inputs) and _usable_quaternion(quaternion)
+
+
+def _usable_position(inputs: dict) -> bool:
+    """Finite and within POSITION_LIMIT (one chained sum: NaN and inf fail the comparison)."""
+    return abs(inputs["tracker.x"]) + abs(inputs["tracker.y"]) + abs(inputs["tracker.z"]) < POSITION_LIMIT
+
+
+def _usable_rates(rates: list[float], fallback: list[float] | tuple[float, float]) -> list[float]:
+    """Each rate where it is physiological (RATE_LOW..RATE_HIGH Hz), else the fallback's."""
+    return [float(r) if RATE_LOW <= r <= RATE_HIGH else float(f) for r, f in zip(rates, fallback)]
 
 
 def _usable_quaternion(q: list[float]) -> bool:

@@ -1,7 +1,7 @@
 """FMI 2.0 co-simulation adapter of the estimator: Fourier-series EKF, phases and step synchronizer.
 
 The filter starts from the inputs present at exitInitializationMode, or at the first doStep
-that brings a tracker sample (see estimator_fmu.adapter, shared with the FMI 3.0 twin). A bad parameter is logged at exitInitializationMode as an
+that brings a valid tracker sample (see estimator_fmu.adapter, shared with the FMI 3.0 twin). A bad parameter is logged at exitInitializationMode as an
 error naming it, and every doStep then returns fmi2Discard (see fmu_common.slave). Its
 variables are declared in estimator_fmu.interface, its parameters in estimator_fmu.parameters.
 """

@@ -7,7 +7,8 @@ value references the handlers compile, once, one accessor: `operator.itemgetter`
 dict for a get, a `dict.update` for a set, so that a batched get or set costs a few C calls
 whatever its length. Tuples that mix stores or name a variable without one take the
 per-variable getters and setters. A bad reference or a failing accessor is logged and
-skipped (a zero in its place for a get); no exception leaves a handler.
+skipped (a zero in its place for a get); no exception leaves a handler, not even a
+BaseException such as SystemExit or KeyboardInterrupt.
 """
 from __future__ import annotations
 
@@ -42,37 +43,37 @@ class CompiledAccessors:
     def get_real(self, vrs: list[int]) -> list[float]:
         try:
             return self._compiled_get["Real"][tuple(vrs)]()
-        except Exception:  # noqa: BLE001 - not compiled yet, or a getter failed
+        except BaseException:  # noqa: BLE001 - not compiled yet, or a getter failed
             return self._get("Real", vrs)
 
     def get_integer(self, vrs: list[int]) -> list[int]:
         try:
             return self._compiled_get["Integer"][tuple(vrs)]()
-        except Exception:  # noqa: BLE001
+        except BaseException:  # noqa: BLE001
             return self._get("Integer", vrs)
 
     def get_boolean(self, vrs: list[int]) -> list[bool]:
         try:
             return self._compiled_get["Boolean"][tuple(vrs)]()
-        except Exception:  # noqa: BLE001
+        except BaseException:  # noqa: BLE001
             return self._get("Boolean", vrs)
 
     def set_real(self, vrs: list[int], values: list[float]) -> None:
         try:
             self._compiled_set["Real"][tuple(vrs)](values)
-        except Exception:  # noqa: BLE001
+        except BaseException:  # noqa: BLE001
             self._set("Real", vrs, values)
 
     def set_integer(self, vrs: list[int], values: list[int]) -> None:
         try:
             self._compiled_set["Integer"][tuple(vrs)](values)
-        except Exception:  # noqa: BLE001
+        except BaseException:  # noqa: BLE001
             self._set("Integer", vrs, values)
 
     def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
         try:
             self._compiled_set["Boolean"][tuple(vrs)](values)
-        except Exception:  # noqa: BLE001
+        except BaseException:  # noqa: BLE001
             self._set("Boolean", vrs, values)
 
     def get_string(self, vrs: list[int]) -> list[str]:
@@ -98,12 +99,12 @@ class CompiledAccessors:
                     continue
                 try:
                     values.append(getter())
-                except Exception as error:  # noqa: BLE001 - see the module docstring
+                except BaseException as error:  # noqa: BLE001 - see the module docstring
                     self.log_error(f"getting value reference {vr} ({kind}) failed: {type(error).__name__}: {error}")
                     values.append(ZERO[kind])
             self._compile_get(kind, tuple(vrs))
             return values
-        except Exception as error:  # noqa: BLE001
+        except BaseException as error:  # noqa: BLE001
             self.log_error(f"get {kind} failed: {type(error).__name__}: {error}")
             return [ZERO[kind]] * len(vrs)
 
@@ -119,11 +120,11 @@ class CompiledAccessors:
                     continue
                 try:
                     setter(value)
-                except Exception as error:  # noqa: BLE001 - see the module docstring
+                except BaseException as error:  # noqa: BLE001 - see the module docstring
                     self.log_error(f"setting value reference {vr} ({kind}) to {value!r} failed: "
                                    f"{type(error).__name__}: {error}")
             self._compile_set(kind, tuple(vrs))
-        except Exception as error:  # noqa: BLE001
+        except BaseException as error:  # noqa: BLE001
             self.log_error(f"set {kind} failed: {type(error).__name__}: {error}")
 
     def _compile_get(self, kind: str, key: tuple[int, ...]) -> None:

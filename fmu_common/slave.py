@@ -7,7 +7,7 @@ model description, `accessors` holds the batched get/set, and this module the re
 from __future__ import annotations
 
 import copy
-import math
+import dataclasses
 import re
 from collections.abc import Callable
 from pathlib import Path
@@ -26,17 +26,27 @@ from .state import Registry, StateError, decode, encode
 
 _KINDS = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 
+# The longest communication step a slave takes [s] (11.6 days); a longer one is refused with
+# fmi2Discard and a logged message, so that a host's typo cannot make a step run for hours.
+MAX_STEP_SIZE = 1e6
+# `failure` until exitInitializationMode has built the model: doStep is refused.
+NOT_INITIALIZED = "exitInitializationMode has not been called"
+
 
 class DeclaredSlave(CompiledAccessors, Fmi2Slave):
     """Fmi2Slave whose variables carry units; subclasses call `declare` in __init__ and
     implement `start` (build the model at exitInitializationMode) and `step`.
 
-    No exception leaves a slave method: pythonfmu turns one into fmi2Fatal and releases
-    the Python instance, and the host's fmi2FreeInstance then releases it again and
-    crashes the host. Instead, a ValueError from `start` (a bad parameter) is logged as an
-    error naming it, and every doStep then returns fmi2Discard with that message; any
-    other failure in a step is logged and returns fmi2Discard; a bad get/set is logged and
-    ignored. A non-positive or non-finite step size is refused with fmi2Discard, too.
+    No exception leaves a slave method, not even a BaseException (SystemExit,
+    KeyboardInterrupt): pythonfmu turns one into fmi2Fatal and releases the Python
+    instance, and the host's fmi2FreeInstance then releases it again and crashes the host.
+    Instead, a ValueError from `start` (a bad parameter) is logged as an error naming it,
+    and every doStep then returns fmi2Discard with that message; any other failure in a
+    step is logged and returns fmi2Discard; a bad get/set is logged and ignored. doStep
+    before exitInitializationMode, and a step size that is not in (0, MAX_STEP_SIZE], are
+    refused with fmi2Discard, too. After exitInitializationMode a fixed parameter keeps
+    its value (a set is logged as an error), and a tunable one takes a new value only
+    when the parameters with it pass their validation.
 
     The batched get/set handlers are `accessors.CompiledAccessors`'.
     """
@@ -44,7 +54,7 @@ class DeclaredSlave(CompiledAccessors, Fmi2Slave):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self.start_time = 0.0
-        self.failure: str | None = None
+        self.failure: str | None = NOT_INITIALIZED
         self._units: dict[str, str] = {}
         self.init_accessors()
         self._read_guid()
@@ -102,9 +112,30 @@ class DeclaredSlave(CompiledAccessors, Fmi2Slave):
             cast = CAST[kind]
             self.declare(meta["name"], kind, "parameter", meta["description"],
                          getter=lambda f=f: getattr(getattr(self, attribute), f.name),
-                         setter=lambda v, f=f, cast=cast: setattr(getattr(self, attribute), f.name, cast(v)),
+                         setter=lambda v, f=f, meta=meta, cast=cast: self._set_parameter(attribute, f.name, meta, cast(v)),
                          unit="" if kind != "Real" else meta["unit"] or "1",
                          variability="tunable" if meta["tunable"] else "fixed")
+
+    def _set_parameter(self, attribute: str, field: str, meta: dict, value: Any) -> None:
+        """Before exitInitializationMode any value is taken (`start` validates them all);
+        after it a fixed parameter is refused, and a tunable one validated first: a refused
+        set is logged as an error and leaves the value as it was."""
+        params = getattr(self, attribute)
+        if self.failure == NOT_INITIALIZED:
+            setattr(params, field, value)
+            return
+        name = meta["name"]
+        if not meta["tunable"]:
+            self.log_error(f"parameter '{name}' is fixed: set to {value!r} after initialization, refused "
+                           f"(it stays {getattr(params, field)!r})")
+            return
+        trial = dataclasses.replace(params, **{field: value})
+        try:
+            trial.validate()
+        except ValueError as error:
+            self.log_error(f"parameter '{name}' = {value!r} refused, it stays {getattr(params, field)!r}: {error}")
+            return
+        setattr(params, field, value)
 
     # --- life cycle ---------------------------------------------------------------------------
     def start(self) -> None:
@@ -115,31 +146,49 @@ class DeclaredSlave(CompiledAccessors, Fmi2Slave):
         raise NotImplementedError
 
     def setup_experiment(self, start_time: float, stop_time: float | None, tolerance: float | None) -> None:
-        self.start_time = start_time
+        try:
+            self.start_time = float(start_time)
+        except BaseException as error:  # noqa: BLE001 - see the class docstring
+            self.log_error(f"setupExperiment failed: {type(error).__name__}: {error}")
+
+    def enter_initialization_mode(self) -> None:
+        try:
+            super().enter_initialization_mode()
+        except BaseException as error:  # noqa: BLE001 - see the class docstring
+            self.log_error(f"enterInitializationMode failed: {type(error).__name__}: {error}")
 
     def exit_initialization_mode(self) -> None:
+        if self.failure != NOT_INITIALIZED:
+            self.log_error("exitInitializationMode refused: the instance is initialized already (fmi2Reset first)")
+            return
         try:
             self.start()
             self.failure = None
         except ValueError as error:
             self.failure = str(error)
             self.log_error(self.failure)
-        except Exception as error:  # noqa: BLE001 - see the class docstring
+        except BaseException as error:  # noqa: BLE001 - see the class docstring
             self.failure = f"initialization failed: {type(error).__name__}: {error}"
             self.log_error(self.failure)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self.failure is not None:
-            self.log_error(f"not initialized: {self.failure}")
+            self.log_error(f"doStep refused: {self.failure}")
             return False
-        if not (math.isfinite(step_size) and step_size > 0.0):
-            self.log_error(f"step size must be positive and finite, got {step_size}")
+        if not 0.0 < step_size <= MAX_STEP_SIZE:  # NaN fails it too
+            self.log_error(f"doStep refused: the step size must be in (0, {MAX_STEP_SIZE:g}] s, got {step_size}")
             return False
         try:
             return self.step(current_time, step_size)
-        except Exception as error:  # noqa: BLE001 - see the class docstring
+        except BaseException as error:  # noqa: BLE001 - see the class docstring
             self.log_error(f"step at t = {current_time:g} failed: {type(error).__name__}: {error}")
             return False
+
+    def terminate(self) -> None:
+        try:
+            super().terminate()
+        except BaseException as error:  # noqa: BLE001 - see the class docstring
+            self.log_error(f"terminate failed: {type(error).__name__}: {error}")
 
     # --- FMU state: get/set and serialize ----------------------------------------------------
     # The whole model is saved: the cores' arrays, random generators, gait and filter state.

@@ -10,7 +10,9 @@
                       [--workers W] [--seed S] [--duration D] [--spec SPEC] [--fmus DIR]
     heartlander robustness [--n 1000] [--out DIR] [--spec SPEC ...] [--scheduler ADDRESS] [--workers W]
 
-Errors are reported in one line on stderr, with a non-zero exit status.
+Errors are reported in one line on stderr, with exit status 1 (130 for an interrupted
+sweep): a bad option as well as a bad value or a run beyond a bound of
+orchestration.limits (docs/bad-input.md).
 """
 from __future__ import annotations
 
@@ -194,8 +196,23 @@ def _format(value) -> str:
     return f"{value:.4g}" if isinstance(value, float) else str(value)
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line and exit status 1, as every other error."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        print(f"{self.prog}: {message} (see {self.prog} --help)", file=sys.stderr)
+        sys.exit(1)
+
+
+def _workers(text: str) -> int:
+    value = int(text)
+    if not 1 <= value <= 1024:
+        raise argparse.ArgumentTypeError(f"must be 1 .. 1024, got {value}")
+    return value
+
+
 def make_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="heartlander", description="HeartLander co-simulation: FMUs, runs, reports")
+    parser = _Parser(prog="heartlander", description="HeartLander co-simulation: FMUs, runs, reports")
     commands = parser.add_subparsers(dest="command", required=True)
     build = commands.add_parser("build", help="build the FMUs, HeartLander.ssp and HeartLanderClosedLoop.fmu")
     build.add_argument("--out", default="fmus", help="destination folder (default: fmus)")
@@ -242,7 +259,7 @@ def make_parser() -> argparse.ArgumentParser:
 def _cluster_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scheduler", help="address (tcp://host:port) or scheduler file of a running Dask cluster "
                                             "(default: an embedded LocalCluster)")
-    parser.add_argument("--workers", type=int, help="worker processes of the embedded cluster (default: CPU count)")
+    parser.add_argument("--workers", type=_workers, help="worker processes of the embedded cluster (default: CPU count)")
     parser.add_argument("--fmus", default="fmus", help="folder of the FMUs (default: fmus)")
 
 
@@ -250,7 +267,7 @@ def main(argv: list[str] | None = None) -> int:
     args = make_parser().parse_args(argv)
     try:
         return args.run(args)
-    except (ScenarioError, FmuError, RuntimeError, ValueError, OSError) as error:
+    except (ScenarioError, FmuError, RuntimeError, ValueError, OSError, ArithmeticError, MemoryError) as error:
         message = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
         print(f"heartlander {args.command}: {message}", file=sys.stderr)
         return 130 if isinstance(error, Interrupted) else 1

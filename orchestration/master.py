@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .fmi import Component, FmuError, Signals
+from .limits import MAX_RECORD_BYTES, LimitError, check_points
 from .record import Record
 
 PLANT, ESTIMATOR = "plant", "estimator"
@@ -124,7 +125,8 @@ class CoSimulation:
         """Step to stop_time; on an FMU error, stop and return what was recorded with the error."""
         if not self.components:
             raise RuntimeError("the co-simulation is closed")
-        steps = int(round(stop_time / self.step_size))
+        steps = check_points(stop_time, self.step_size, "the run") - 1
+        self._check_record(steps + 1)
         h = self.step_size
         plan = _Plan(self, rows=steps + 1)
         pointers, gets, gathers, sets = plan.pointers, plan.gets, plan.gathers, plan.sets
@@ -163,6 +165,15 @@ class CoSimulation:
             error = str(failure)
         return Record(self.columns, self.units(), plan.table(done, h), error,
                       {n: list(c.messages) for n, c in self.components.items()})
+
+    def _check_record(self, rows: int) -> None:
+        """Refuse, before allocating, a record larger than MAX_RECORD_BYTES: the output blocks
+        in their C types and the float table made from them."""
+        row = sum(len(g.names) * g.dtype.itemsize for groups in self._outputs.values() for g in groups)
+        row += 8 * len(self.columns)
+        if rows * row > MAX_RECORD_BYTES:
+            raise LimitError(f"the run's record of {rows:,} communication points would take {rows * row / 2**30:.3g} GiB; "
+                             f"at most {MAX_RECORD_BYTES / 2**30:g} GiB (docs/bad-input.md)")
 
     def close(self) -> None:
         for comp in self.components.values():

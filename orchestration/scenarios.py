@@ -12,7 +12,9 @@
     synchronize = false
 
 Names and types are checked against the built FMUs' model descriptions, so a scenario
-can set exactly what an FMI tool could: every error names the file and the key.
+can set exactly what an FMI tool could: every error names the file and the key. The
+bounds of orchestration.limits are checked too (the number of communication points,
+Integers within FMI's 32 bits, finite Reals), before any FMU is loaded.
 """
 from __future__ import annotations
 
@@ -22,6 +24,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from fmpy import read_model_description
+
+from .limits import check_int32, check_points
 
 SHIPPED = Path(__file__).parent / "scenarios"
 TOP_LEVEL = {"description": str, "duration": float, "step_size": float, "seed": int, "plant": dict, "estimator": dict}
@@ -78,6 +82,10 @@ def load(name_or_path: str, fmus: dict[str, Path] | None = None) -> Scenario:
         setattr(scenario, key, value)
     if scenario.step_size > scenario.duration:
         raise ScenarioError(f"{path.name}: 'step_size' {scenario.step_size} exceeds 'duration' {scenario.duration}")
+    check_points(scenario.duration, scenario.step_size, path.name)
+    if scenario.seed < 0:
+        raise ScenarioError(f"{path.name}: 'seed' must be non-negative, got {scenario.seed}")
+    check_int32(scenario.seed, f"{path.name}: 'seed'")
     if fmus is not None:
         for component in COMPONENTS:
             check_start_values(path.name, component, getattr(scenario, component), fmus[component])
@@ -96,6 +104,10 @@ def check_start_values(source: str, component: str, values: dict[str, object], f
         expected = {"Real": float, "Integer": int, "Boolean": bool}[variable.type]
         if not _is_a(value, expected):
             raise ScenarioError(f"{source}: [{component}] '{name}' must be {variable.type}, got {value!r}")
+        if variable.type == "Integer":
+            check_int32(value, f"{source}: [{component}] '{name}'")
+        elif variable.type == "Real" and not math.isfinite(value):
+            raise ScenarioError(f"{source}: [{component}] '{name}' must be a finite number, got {value!r}")
 
 
 def apply_override(scenario: Scenario, assignment: str) -> None:

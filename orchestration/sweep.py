@@ -35,6 +35,7 @@ import numpy as np
 from fmpy import read_model_description
 
 from .evaluate import phase_windows
+from .limits import MAX_RUNS, check_int32, check_points
 from .scenarios import COMPONENTS, Scenario, ScenarioError, load, read_document
 
 SHIPPED_SPECS = Path(__file__).parent / "sweeps"
@@ -217,8 +218,8 @@ def load_spec(name_or_path: str) -> SweepSpec:
 
 
 def check_counts(spec: SweepSpec, where: str = "sweep") -> None:
-    if spec.n < 1:
-        raise SweepError(f"{where}: the number of runs must be at least 1, got {spec.n}")
+    if not 1 <= spec.n <= MAX_RUNS:
+        raise SweepError(f"{where}: the number of runs must be 1 .. {MAX_RUNS:,}, got {spec.n}")
     if spec.seed < 0:
         raise SweepError(f"{where}: the sweep seed must be non-negative, got {spec.seed}")
     if spec.duration is not None and not (math.isfinite(spec.duration) and spec.duration > 0):
@@ -280,6 +281,7 @@ def prepare(spec: SweepSpec, fmus: dict[str, Path]) -> Sweep:
         if spec.duration < scenario.step_size:
             raise SweepError(f"the duration {spec.duration} s is shorter than the step {scenario.step_size} s")
         scenario.duration = float(spec.duration)
+        check_points(scenario.duration, scenario.step_size, "the sweep")
     descriptions = {}
     for component in COMPONENTS:
         if not Path(fmus[component]).exists():
@@ -299,6 +301,11 @@ def prepare(spec: SweepSpec, fmus: dict[str, Path]) -> Sweep:
                              f"{variable.type}, which {variation.distribution.kind} cannot give"
                              + ("; use randint(a,b), choice of integers or an integer" if variable.type == "Integer" else "")
                              + ("; use choice(true,false) or true/false" if variable.type == "Boolean" else ""))
+        if variable.type == "Integer":  # every value a draw can give must fit an fmi2Integer
+            for value in variation.distribution.args:
+                check_int32(value, f"--vary {variation.key}={variation.distribution.text}")
+        elif variable.type == "Real" and not all(math.isfinite(v) for v in variation.distribution.args):
+            raise SweepError(f"--vary {variation.key}={variation.distribution.text}: the arguments must be finite")
         types[variation.key] = variable.type
     if len(types) != len(variations):
         raise SweepError(f"a variable is varied twice: {', '.join(v.key for v in variations)}")
