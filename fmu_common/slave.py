@@ -29,6 +29,9 @@ _KINDS = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 # The longest communication step a slave takes [s] (11.6 days); a longer one is refused with
 # fmi2Discard and a logged message, so that a host's typo cannot make a step run for hours.
 MAX_STEP_SIZE = 1e6
+# The largest start time a slave takes [s] (31 years): the plant's clock must stay exact to
+# far below a step.
+MAX_START_TIME = 1e9
 # `failure` until exitInitializationMode has built the model: doStep is refused.
 NOT_INITIALIZED = "exitInitializationMode has not been called"
 
@@ -147,6 +150,10 @@ class DeclaredSlave(CompiledAccessors, Fmi2Slave):
 
     def setup_experiment(self, start_time: float, stop_time: float | None, tolerance: float | None) -> None:
         try:
+            if not abs(start_time) <= MAX_START_TIME:  # NaN fails it too
+                self.log_error(f"setupExperiment: start time {start_time} refused (|t| <= {MAX_START_TIME:g} s); "
+                               f"it stays {self.start_time:g}")
+                return
             self.start_time = float(start_time)
         except BaseException as error:  # noqa: BLE001 - see the class docstring
             self.log_error(f"setupExperiment failed: {type(error).__name__}: {error}")

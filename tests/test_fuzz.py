@@ -1,0 +1,309 @@
+"""Fuzzing both FMUs through fmpy's FMU2Slave, as a sloppy but real host would drive them.
+
+Hypothesis draws parameters, inputs, call orders, step sizes and state bytes; each case
+runs in its own child process (tests/fuzz_driver.py), so that a crash of the host shows
+as the child's exit code and a hang as its timeout. The invariants, for every case:
+the host survives; every call returns (the child finishes within CASE_TIMEOUT); no output
+is NaN or inf after a call that returned fmi2OK; a refused call leaves the instance
+usable (a clean run after it steps with fmi2OK). Restoring a crafted state file runs
+no code. The examples are derandomized and no database is kept: every run tries the same
+cases, in a few minutes at most.
+"""
+from __future__ import annotations
+
+import json
+import math
+import pickle
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import fmpy
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from estimator_fmu.parameters import EstimatorParameters
+from fmu_common.parameters import declared
+from plant_fmu.parameters import PlantParameters
+
+DRIVER = Path(__file__).with_name("fuzz_driver.py")
+CASE_TIMEOUT = 60.0  # s for a whole case: a hang of any one call fails it
+FUZZ = settings(max_examples=25, derandomize=True, database=None, deadline=None,
+                suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+FMUS = {"plant": ("HeartLanderPlant", PlantParameters), "estimator": ("HeartLanderEstimator", EstimatorParameters)}
+START = {"plant": [], "estimator": [["setReal", ["tracker.qw"], [1.0]]]}  # the estimator's first sample
+CLEAN = {"plant": [], "estimator": [["setReal", ["tracker.x", "tracker.y", "tracker.z", "tracker.qw", "tracker.qx",
+                                                 "tracker.qy", "tracker.qz", "resp_rate", "heart_rate"],
+                                                [1.0, 2.0, 3.0, 1.0, 0.0, 0.0, 0.0, 0.25, 1.16]],
+                                    ["setBoolean", ["tracker.valid", "ventilator.valid", "ecg.valid", "suction.front",
+                                                    "suction.back"], [True, True, True, True, True]]]}
+
+# Floats a careless host sends: ordinary values, the IEEE specials, huge and tiny ones.
+NASTY = st.one_of(st.floats(-10.0, 10.0), st.sampled_from([math.nan, math.inf, -math.inf, 1e155, -1e155, 1e308,
+                                                             -1e308, 5e-324, 0.0, -0.0, 1e6, -1e6]))
+STEP = st.one_of(st.just(0.01), st.floats(1e-6, 2.0),
+                 st.sampled_from([0.0, -0.01, math.nan, math.inf, 5e-324, 1e6, 1e9, 1e300]))
+
+
+@pytest.fixture(scope="module")
+def unzipped(fmu_dir, tmp_path_factory) -> dict[str, tuple[str, str]]:
+    """Each FMU's path and extracted folder, shared by the cases (each child loads its own copy)."""
+    out = {}
+    for component, (name, _) in FMUS.items():
+        path = fmu_dir / f"{name}.fmu"
+        out[component] = (str(path), str(fmpy.extract(str(path), str(tmp_path_factory.mktemp(name)))))
+    return out
+
+
+def run_case(unzipped, component: str, calls: list[list]) -> dict:
+    """Run one program of calls in a child; fail on a crash or a hang of the host."""
+    fmu, unzipdir = unzipped[component]
+    program = json.dumps({"fmu": fmu, "unzipdir": unzipdir, "calls": calls})
+    try:
+        done = subprocess.run([sys.executable, str(DRIVER)], input=program, capture_output=True, text=True,
+                              timeout=CASE_TIMEOUT)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"the host hung (> {CASE_TIMEOUT:g} s) on {component}: {program[:2000]}")
+    assert done.returncode == 0, (f"the host died (exit code {done.returncode}) on {component}: "
+                                  f"{done.stderr[-1500:]}\nprogram: {program[:2000]}")
+    return json.loads(done.stdout)
+
+
+def assert_invariants(outcome: dict, clean_tail: int = 0) -> None:
+    """No output is non-finite after an OK call; the last `clean_tail` calls (a clean run) all OK."""
+    for entry in outcome["results"]:
+        if entry["status"] == 0:
+            assert not entry["nonfinite"], f"non-finite outputs after an OK {entry['call']}: {entry['nonfinite']}; " \
+                                           f"{outcome['messages'][-5:]}"
+    tail = outcome["results"][len(outcome["results"]) - clean_tail:]
+    refused = [e["call"] for e in tail if e["status"] != 0]
+    assert not refused, f"the instance is not usable after the refused calls: {refused}; {outcome['messages'][-5:]}"
+
+
+def fresh_run(component: str, steps: int = 20) -> list[list]:
+    """A clean run from a reset: what a host does after a failure."""
+    return [["reset"], ["setup", 0.0], ["enter"], *START[component], ["exit"], *CLEAN[component],
+            *[["step", 0.01]] * steps]
+
+
+# --- parameters --------------------------------------------------------------------------------
+def parameter_values(params_class) -> st.SearchStrategy:
+    """A few (name, field, kind, value) settings: in range, at the edges, beyond, non-finite."""
+    fields = declared(params_class())
+
+    def value_of(index: int) -> st.SearchStrategy:
+        f, meta = fields[index]
+        low, high = meta["low"], meta["high"]
+        if f.type in ("bool", bool):
+            return st.booleans()
+        if f.type in ("int", int):
+            lo = int(low) if low is not None else -2**31
+            hi = int(high) if high is not None else 2**31 - 1
+            beyond = [v for v in (lo - 1, hi + 1) if -2**31 <= v < 2**31]  # what an fmi2Integer can carry
+            return st.one_of(st.integers(lo, hi), st.integers(-2**31, 2**31 - 1), st.sampled_from(beyond or [lo]))
+        inside = st.floats(low if low is not None else -1e3, high if high is not None else 1e3)
+        edges = st.sampled_from([v for v in (low, high) if v is not None] or [0.0])
+        return st.one_of(inside, inside, edges, NASTY)
+
+    setting = st.integers(0, len(fields) - 1).flatmap(lambda i: value_of(i).map(lambda v: (i, v)))
+    return st.lists(setting, min_size=1, max_size=4, unique_by=lambda s: s[0]).map(
+        lambda settings: [(fields[i][1]["name"], fields[i][0].name, fields[i][0].type, v) for i, v in settings])
+
+
+def expected_valid(params_class, settings_: list) -> bool:
+    params = params_class()
+    for _, field, kind, value in settings_:
+        value = bool(value) if kind in ("bool", bool) else int(value) if kind in ("int", int) else float(value)
+        params = replace(params, **{field: value})
+    try:
+        params.validate()
+    except ValueError:
+        return False
+    return True
+
+
+def set_call(name: str, kind, value) -> list:
+    op = "setBoolean" if kind in ("bool", bool) else "setInteger" if kind in ("int", int) else "setReal"
+    return [op, [name], [value]]
+
+
+@pytest.mark.parametrize("component", list(FMUS))
+@FUZZ
+@given(data=st.data())
+def test_random_parameters_get_the_verdict_of_validate(unzipped, component, data):
+    params_class = FMUS[component][1]
+    settings_ = data.draw(parameter_values(params_class))
+    calls = [["setup", 0.0], ["enter"], *START[component], *[set_call(n, k, v) for n, _, k, v in settings_], ["exit"],
+             *CLEAN[component], *[["step", 0.01]] * 20]
+    outcome = run_case(unzipped, component, calls + fresh_run(component))
+    steps = [e for e in outcome["results"][:len(calls)] if e["call"] == "step"]
+    valid = expected_valid(params_class, settings_)
+    assert all(e["status"] == 0 for e in steps) == valid and any(e["status"] == 0 for e in steps) == valid, \
+        f"{settings_}: validate() says {'valid' if valid else 'invalid'}; {outcome['messages'][-3:]}"
+    if not valid:
+        assert any(n in " ".join(outcome["messages"]) for n, *_ in settings_), "the refusal names no parameter"
+    assert_invariants(outcome, clean_tail=len(fresh_run(component)))
+
+
+# --- inputs and step sizes ------------------------------------------------------------------------
+ESTIMATOR_REALS = ["tracker.x", "tracker.y", "tracker.z", "tracker.qw", "tracker.qx", "tracker.qy", "tracker.qz",
+                   "resp_rate", "heart_rate", "drive.vL", "drive.vR"]
+ESTIMATOR_BOOLEANS = ["suction.front", "suction.back", "step_request", "tracker.valid", "ventilator.valid", "ecg.valid"]
+
+
+def estimator_inputs() -> st.SearchStrategy:
+    reals = st.lists(st.tuples(st.sampled_from(ESTIMATOR_REALS), NASTY), min_size=1, max_size=4, unique_by=lambda p: p[0])
+    booleans = st.lists(st.tuples(st.sampled_from(ESTIMATOR_BOOLEANS), st.booleans()), max_size=2,
+                        unique_by=lambda p: p[0])
+    return st.tuples(reals, booleans).map(lambda rb: [["setReal", [n for n, _ in rb[0]], [v for _, v in rb[0]]]]
+                                         + ([["setBoolean", [n for n, _ in rb[1]], [v for _, v in rb[1]]]] if rb[1] else []))
+
+
+@FUZZ
+@given(first=estimator_inputs(), sequence=st.lists(st.tuples(estimator_inputs(), st.integers(1, 40), STEP),
+                                                    min_size=1, max_size=8))
+def test_estimator_inputs_and_step_sizes_never_poison_it(unzipped, first, sequence):
+    calls = [["setup", 0.0], ["enter"], *first, ["exit"]]
+    for inputs, repeat, h in sequence:  # a bad input held for `repeat` steps, the last of size h
+        calls += inputs + [["step", 0.01]] * (repeat - 1) + [["step", h]]
+    tail = CLEAN["estimator"] + [["step", 0.01]] * 300  # clean readings again: back to OK, finite
+    outcome = run_case(unzipped, "estimator", calls + tail)
+    assert_invariants(outcome, clean_tail=len(tail))
+
+
+def test_a_1e155_heart_rate_is_ignored_like_a_nan(unzipped):
+    calls = [["setup", 0.0], ["enter"], *CLEAN["estimator"], ["exit"], *[["step", 0.01]] * 100,
+             ["setReal", ["heart_rate", "resp_rate"], [1e155, 1e155]], *[["step", 0.01]] * 50,
+             ["getReal", ["heart_rate_est", "resp_rate_est"]], *CLEAN["estimator"], *[["step", 0.01]] * 50]
+    outcome = run_case(unzipped, "estimator", calls)
+    assert_invariants(outcome, clean_tail=51)
+    rates = next(e["value"] for e in outcome["results"] if e["call"] == "getReal")
+    assert rates == pytest.approx([1.16, 0.25], abs=0.02), "the readings outside 0.02-5 Hz reached the filter"
+
+
+@pytest.mark.parametrize("position, valid", [([math.nan, 0.0, 0.0], True), ([math.inf, 0.0, 0.0], True),
+                                             ([1.0, 2.0, 3.0], False), ([1e300, 0.0, 0.0], True)])
+def test_the_filter_starts_only_from_a_valid_finite_sample(unzipped, position, valid):
+    first = [["setReal", ["tracker.x", "tracker.y", "tracker.z", "tracker.qw"], [*position, 1.0]],
+             ["setBoolean", ["tracker.valid"], [valid]]]
+    calls = [["setup", 0.0], ["enter"], *first, ["exit"], *[["step", 0.01]] * 30, ["getInteger", ["status"]],
+             ["getReal", ["E.x"]], *CLEAN["estimator"], *[["step", 0.01]] * 30, ["getReal", ["E.x"]]]
+    outcome = run_case(unzipped, "estimator", calls)
+    assert_invariants(outcome, clean_tail=31)
+    values = [e["value"] for e in outcome["results"] if e["call"].startswith("get")]
+    assert values[0] == [0] and values[1] == [0.0], "it started from an unusable sample"
+    assert values[2] == pytest.approx([1.0], abs=0.5), "it did not start from the first valid sample"
+
+
+# --- call orders ----------------------------------------------------------------------------------
+def any_call(component: str) -> st.SearchStrategy:
+    params = declared(FMUS[component][1]())
+    reals = [m["name"] for f, m in params if f.type not in ("bool", bool, "int", int)]
+    reals += ESTIMATOR_REALS if component == "estimator" else []
+    booleans = [m["name"] for f, m in params if f.type in ("bool", bool)]
+    booleans += ESTIMATOR_BOOLEANS if component == "estimator" else ["step_command"]
+    integers = [m["name"] for f, m in params if f.type in ("int", int)]
+    return st.one_of(
+        st.tuples(st.just("setup"), st.sampled_from([0.0, 5.0, -3.0, math.nan, math.inf, 1e300])).map(list),
+        st.just(["enter"]), st.just(["exit"]), st.just(["reset"]), st.just(["terminate"]),
+        st.just(["getState"]), st.just(["setState"]),
+        st.tuples(st.just("step"), STEP).map(list),
+        st.tuples(st.just("setReal"), st.sampled_from(reals).map(lambda n: [n]), NASTY.map(lambda v: [v])).map(list),
+        st.tuples(st.just("setBoolean"), st.sampled_from(booleans).map(lambda n: [n]),
+                  st.booleans().map(lambda v: [v])).map(list),
+        st.tuples(st.just("setInteger"), st.sampled_from(integers).map(lambda n: [n]),
+                  st.integers(-2**31, 2**31 - 1).map(lambda v: [v])).map(list),
+        st.tuples(st.just("getReal"), st.sampled_from([[0], [10**6], [2**32 - 1]])).map(list),  # bad references
+        st.tuples(st.just("setReal"), st.sampled_from([[10**6], [2**32 - 1]]), st.just([1.0])).map(list),
+    )
+
+
+@pytest.mark.parametrize("component", list(FMUS))
+@FUZZ
+@given(data=st.data())
+def test_random_call_orders_leave_the_instance_usable(unzipped, component, data):
+    calls = data.draw(st.lists(st.one_of(any_call(component), st.just(["step", 0.01])), min_size=3, max_size=30))
+    tail = fresh_run(component)
+    outcome = run_case(unzipped, component, calls + tail)
+    assert_invariants(outcome, clean_tail=len(tail))
+
+
+@pytest.mark.parametrize("component", list(FMUS))
+@pytest.mark.parametrize("refused", [["step", 1e9], ["step", math.nan], ["step", -0.01], ["step", 0.0],
+                                     ["setReal", ["respiration.ie_ratio"], [math.nan]],
+                                     ["setReal", ["respiration.ie_ratio"], [-1.0]]])
+def test_a_refused_call_leaves_the_value_and_the_instance_usable(unzipped, component, refused):
+    calls = [["setup", 0.0], ["enter"], *START[component], ["exit"], *CLEAN[component], *[["step", 0.01]] * 10,
+             refused, ["getReal", ["respiration.ie_ratio"]], *[["step", 0.01]] * 10]
+    outcome = run_case(unzipped, component, calls)
+    assert_invariants(outcome, clean_tail=10)
+    assert next(e["value"] for e in outcome["results"] if e["call"] == "getReal") == [1.0]
+    assert "[Error]" in " ".join(outcome["messages"]), "the refusal was not logged"
+    if refused[0] == "step":
+        assert outcome["results"][-12]["status"] == 2, "a bad step size must be refused (fmi2Discard)"
+
+
+@pytest.mark.parametrize("component", list(FMUS))
+def test_doStep_before_initialization_is_refused(unzipped, component):
+    calls = [["step", 0.01], ["setup", 0.0], ["enter"], ["step", 0.01], *START[component], ["exit"],
+             *CLEAN[component], *[["step", 0.01]] * 5]
+    outcome = run_case(unzipped, component, calls)
+    assert [e["status"] for e in outcome["results"] if e["call"] == "step"] == [2, 2] + [0] * 5
+    assert "exitInitializationMode has not been called" in " ".join(outcome["messages"])
+    assert_invariants(outcome, clean_tail=5)
+
+
+# --- state bytes ----------------------------------------------------------------------------------
+def started(component: str, steps: int = 30) -> list[list]:
+    return [["setup", 0.0], ["enter"], *START[component], ["exit"], *CLEAN[component], *[["step", 0.01]] * steps]
+
+
+@pytest.mark.parametrize("component", list(FMUS))
+@FUZZ
+@given(damage=st.one_of(st.tuples(st.just("flip"), st.integers(0, 2**40)),
+                        st.tuples(st.just("truncate"), st.integers(0, 4000)),
+                        st.binary(max_size=300).map(lambda b: ("bytes", b.hex())),
+                        st.binary(max_size=300).map(lambda b: ("bytes", (b"HeartLander FMU state 1\n" + b).hex()))))
+def test_damaged_or_random_state_bytes_do_not_crash_or_poison(unzipped, component, damage):
+    how, where = damage
+    restore = ["restore", where] if how == "bytes" else ["restore", "saved", how, where]
+    tail = [*CLEAN[component], *[["step", 0.01]] * 20] + fresh_run(component)
+    outcome = run_case(unzipped, component, started(component) + [["serialize"], restore] + tail)
+    assert_invariants(outcome, clean_tail=len(tail))  # restored or refused, it steps on
+
+
+class _Trace:
+    """Unpickled, it creates a file: the proof that restoring ran code named in the data."""
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+
+    def __reduce__(self):
+        return (open, (self.path, "w"))
+
+
+def crafted_states(genuine: bytes, marker: str) -> list[bytes]:
+    """A pickle that opens `marker`, alone and wrapped around the genuine state."""
+    header = b"HeartLander FMU state 1\n"
+    crafted = [header + pickle.dumps({"class": "x", "trace": _Trace(marker)})]
+    if genuine.startswith(header):
+        try:
+            state = pickle.loads(genuine[len(header):])  # our own state of the same run: trusted here
+            crafted.append(header + pickle.dumps(state | {"trace": _Trace(marker)}))
+        except Exception:  # noqa: BLE001 - a format other than the pickle: the first state is the test
+            pass
+    return crafted
+
+
+@pytest.mark.xfail(strict=True, reason="fmi2DeSerializeFMUstate unpickles the state bytes: a crafted state "
+                                       "runs code until the data-only state format (branch shim) is merged")
+@pytest.mark.parametrize("component", list(FMUS))
+def test_a_crafted_state_file_runs_no_code(unzipped, component, tmp_path):
+    saved = run_case(unzipped, component, started(component) + [["serialize"], ["getSaved"]])
+    genuine = bytes.fromhex(saved["results"][-1]["value"])
+    for number, data in enumerate(crafted_states(genuine, str(tmp_path / "trace"))):
+        outcome = run_case(unzipped, component, started(component) + [["restore", data.hex()], ["step", 0.01]])
+        assert not (tmp_path / "trace").exists(), f"crafted state {number} ran code on restore"
+        assert_invariants(outcome, clean_tail=1)
