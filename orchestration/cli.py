@@ -264,7 +264,10 @@ def _cluster_options(parser: argparse.ArgumentParser) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = make_parser().parse_args(argv)
+    try:
+        args = make_parser().parse_args(argv)
+    except SystemExit as done:  # --help (0) or a usage error (1), already printed
+        return done.code if isinstance(done.code, int) else 1
     try:
         return args.run(args)
     except (ScenarioError, FmuError, RuntimeError, ValueError, OSError, ArithmeticError, MemoryError) as error:
