@@ -10,9 +10,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pythonfmu import Fmi2Slave
 
-from estimator_fmu.estimator import INPUT_NAMES, Estimator, Status
+from estimator_fmu.estimator import Estimator
 from estimator_fmu.heartlander_estimator import HeartLanderEstimator
+from estimator_fmu.interface import INPUT_NAMES
 from estimator_fmu.parameters import EstimatorParameters
+from estimator_fmu.status import Status
 from fmu_common.parameters import declared
 from fmu_common.slave import MAX_STEP_SIZE, NOT_INITIALIZED
 from plant_fmu.heartlander_plant import HeartLanderPlant
