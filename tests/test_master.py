@@ -198,35 +198,52 @@ def test_a_bad_parameter_stops_the_run_at_the_first_step_with_the_fmus_message(f
 
 
 def test_an_error_midway_stops_the_run_and_keeps_the_rows_recorded_so_far(fmus):
-    # With valid parameters the cores do not fail, so the fault is injected through FMI: at
-    # t = 1 s (the progress callback) the host sets the estimator's fixed parameter
-    # phase_axis.cardiac to an axis that does not exist. The binary shim refuses that set
-    # (fmi2Error, naming the parameter); pythonfmu's binary alone lets it through, and the
-    # estimator's next doStep fails, logs why and returns fmi2Discard.
+    # With valid parameters and any inputs the FMUs do not fail, so the fault is injected
+    # through FMI: at t = 1 s (the progress callback) the host resets the estimator
+    # (fmi2Reset), which leaves it uninitialized; its next doStep is refused with a logged
+    # reason.
     plant_fmu, estimator_fmu = fmus
     with CoSimulation(plant_fmu, estimator_fmu, PLANT_START, ESTIMATOR_START) as cosim:
         def progress(t: float) -> None:
             if t >= 1.0:
-                cosim.components["estimator"].set_values({"phase_axis.cardiac": 5})
+                estimator = cosim.components["estimator"]
+                estimator.call("fmi2Reset", estimator.fmu.component)
         result = cosim.run(5.0, progress)
-    assert result.error is not None
-    if has_shim(estimator_fmu):
-        assert result.error.startswith("estimator: fmi2SetInteger returned fmi2Error"), result.error
-        assert "phase_axis.cardiac" in result.error and "fixed parameter" in result.error
-        assert any("phase_axis.cardiac" in m for m in result.messages["estimator"])
-        assert len(result.data) == 101  # rows 0 .. 1.0 s: the run stopped at the refused set
-        np.testing.assert_allclose(result.time[-1], 1.0)
-        return
-    assert result.error.startswith("estimator: fmi2DoStep returned fmi2Discard")
-    assert "step at t = 1.01 failed: IndexError" in result.error, result.error
-    assert any("IndexError" in m for m in result.messages["estimator"])
+        plant_columns = [result.columns.index(n) for n in cosim.components["plant"].names("output")]
+    assert result.error is not None and result.error.startswith("estimator: fmi2DoStep returned fmi2"), result.error
+    assert "refused" in result.error, result.error  # by the shim (life cycle) or by the slave (not initialized)
     # rows 0 .. 1.01 s were recorded (the plant stepped past 1.01 s, the estimator failed there)
     assert len(result.data) == 102
     np.testing.assert_allclose(result.time[-1], 1.01)
     reference = simulate(plant_fmu, estimator_fmu, 1.01, STEP, plant_start=PLANT_START,
                          estimator_start=ESTIMATOR_START)
     assert reference.error is None
-    np.testing.assert_array_equal(result.data, reference.data)
+    np.testing.assert_array_equal(result.data[:-1], reference.data[:-1])
+    # at 1.01 s the reset estimator reads its start values; the plant's row is the reference's
+    np.testing.assert_array_equal(result.data[-1, plant_columns], reference.data[-1, plant_columns])
+
+
+def test_a_fixed_parameter_set_midway_is_refused(fmus):
+    # At t = 1 s the host sets the estimator's fixed parameter phase_axis.cardiac to an axis
+    # that does not exist. The binary shim refuses that set (fmi2Error, naming the parameter),
+    # which stops the run; pythonfmu's binary alone returns fmi2OK, and the slave logs the
+    # refusal and keeps the value: the run goes on unchanged.
+    plant_fmu, estimator_fmu = fmus
+    with CoSimulation(plant_fmu, estimator_fmu, PLANT_START, ESTIMATOR_START) as cosim:
+        def progress(t: float) -> None:
+            if t >= 1.0:
+                cosim.components["estimator"].set_values({"phase_axis.cardiac": 5})
+        result = cosim.run(2.0, progress)
+    if has_shim(estimator_fmu):
+        assert result.error is not None
+        assert result.error.startswith("estimator: fmi2SetInteger returned fmi2Error"), result.error
+        assert "phase_axis.cardiac" in result.error and "fixed parameter" in result.error
+        assert any("phase_axis.cardiac" in m for m in result.messages["estimator"])
+        assert len(result.data) == 101  # rows 0 .. 1.0 s: the run stopped at the refused set
+        np.testing.assert_allclose(result.time[-1], 1.0)
+        return
+    assert result.error is None and len(result.data) == 201
+    assert any("'phase_axis.cardiac' is fixed" in m for m in result.messages["estimator"])
 
 
 def test_the_host_runs_on_after_an_fmu_error(fmus):
