@@ -7,7 +7,6 @@ model description, `accessors` holds the batched get/set, and this module the re
 from __future__ import annotations
 
 import copy
-import dataclasses
 import re
 from collections.abc import Callable
 from pathlib import Path
@@ -20,36 +19,22 @@ from pythonfmu.variables import Boolean, Integer, Real
 
 from .accessors import CAST, CompiledAccessors
 from .interface import Variable, starts, zeros  # noqa: F401 - starts and zeros: the adapters' helpers
+from .life_cycle import MAX_START_TIME, MAX_STEP_SIZE, NOT_INITIALIZED, LifeCycle  # noqa: F401 - the bounds
 from .model_description import check_unit, complete
 from .parameters import declared
 from .state import Registry, StateError, decode, encode
 
 _KINDS = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 
-# The longest communication step a slave takes [s] (11.6 days); a longer one is refused with
-# fmi2Discard and a logged message, so that a host's typo cannot make a step run for hours.
-MAX_STEP_SIZE = 1e6
-# The largest start time a slave takes [s] (31 years): the plant's clock must stay exact to
-# far below a step.
-MAX_START_TIME = 1e9
-# `failure` until exitInitializationMode has built the model: doStep is refused.
-NOT_INITIALIZED = "exitInitializationMode has not been called"
-
-
-class DeclaredSlave(CompiledAccessors, Fmi2Slave):
+class DeclaredSlave(LifeCycle, CompiledAccessors, Fmi2Slave):
     """Fmi2Slave whose variables carry units; subclasses call `declare` in __init__ and
     implement `start` (build the model at exitInitializationMode) and `step`.
 
     No exception leaves a slave method, not even a BaseException (SystemExit,
     KeyboardInterrupt): pythonfmu turns one into fmi2Fatal and releases the Python
     instance, and the host's fmi2FreeInstance then releases it again and crashes the host.
-    Instead, a ValueError from `start` (a bad parameter) is logged as an error naming it,
-    and every doStep then returns fmi2Discard with that message; any other failure in a
-    step is logged and returns fmi2Discard; a bad get/set is logged and ignored. doStep
-    before exitInitializationMode, and a step size that is not in (0, MAX_STEP_SIZE], are
-    refused with fmi2Discard, too. After exitInitializationMode a fixed parameter keeps
-    its value (a set is logged as an error), and a tunable one takes a new value only
-    when the parameters with it pass their validation.
+    Instead, the life cycle (fmu_common.life_cycle, shared with the FMI 3.0 base) logs a
+    failure and refuses the steps after it, and a bad get/set is logged and ignored.
 
     The batched get/set handlers are `accessors.CompiledAccessors`'.
     """
@@ -119,27 +104,6 @@ class DeclaredSlave(CompiledAccessors, Fmi2Slave):
                          unit="" if kind != "Real" else meta["unit"] or "1",
                          variability="tunable" if meta["tunable"] else "fixed")
 
-    def _set_parameter(self, attribute: str, field: str, meta: dict, value: Any) -> None:
-        """Before exitInitializationMode any value is taken (`start` validates them all);
-        after it a fixed parameter is refused, and a tunable one validated first: a refused
-        set is logged as an error and leaves the value as it was."""
-        params = getattr(self, attribute)
-        if self.failure == NOT_INITIALIZED:
-            setattr(params, field, value)
-            return
-        name = meta["name"]
-        if not meta["tunable"]:
-            self.log_error(f"parameter '{name}' is fixed: set to {value!r} after initialization, refused "
-                           f"(it stays {getattr(params, field)!r})")
-            return
-        trial = dataclasses.replace(params, **{field: value})
-        try:
-            trial.validate()
-        except ValueError as error:
-            self.log_error(f"parameter '{name}' = {value!r} refused, it stays {getattr(params, field)!r}: {error}")
-            return
-        setattr(params, field, value)
-
     # --- life cycle ---------------------------------------------------------------------------
     def start(self) -> None:
         """Build the model from the parameters; raise ValueError naming a bad one."""
@@ -149,53 +113,7 @@ class DeclaredSlave(CompiledAccessors, Fmi2Slave):
         raise NotImplementedError
 
     def setup_experiment(self, start_time: float, stop_time: float | None, tolerance: float | None) -> None:
-        try:
-            if not abs(start_time) <= MAX_START_TIME:  # NaN fails it too
-                self.log_error(f"setupExperiment: start time {start_time} refused (|t| <= {MAX_START_TIME:g} s); "
-                               f"it stays {self.start_time:g}")
-                return
-            self.start_time = float(start_time)
-        except BaseException as error:  # noqa: BLE001 - see the class docstring
-            self.log_error(f"setupExperiment failed: {type(error).__name__}: {error}")
-
-    def enter_initialization_mode(self) -> None:
-        try:
-            super().enter_initialization_mode()
-        except BaseException as error:  # noqa: BLE001 - see the class docstring
-            self.log_error(f"enterInitializationMode failed: {type(error).__name__}: {error}")
-
-    def exit_initialization_mode(self) -> None:
-        if self.failure != NOT_INITIALIZED:
-            self.log_error("exitInitializationMode refused: the instance is initialized already (fmi2Reset first)")
-            return
-        try:
-            self.start()
-            self.failure = None
-        except ValueError as error:
-            self.failure = str(error)
-            self.log_error(self.failure)
-        except BaseException as error:  # noqa: BLE001 - see the class docstring
-            self.failure = f"initialization failed: {type(error).__name__}: {error}"
-            self.log_error(self.failure)
-
-    def do_step(self, current_time: float, step_size: float) -> bool:
-        if self.failure is not None:
-            self.log_error(f"doStep refused: {self.failure}")
-            return False
-        if not 0.0 < step_size <= MAX_STEP_SIZE:  # NaN fails it too
-            self.log_error(f"doStep refused: the step size must be in (0, {MAX_STEP_SIZE:g}] s, got {step_size}")
-            return False
-        try:
-            return self.step(current_time, step_size)
-        except BaseException as error:  # noqa: BLE001 - see the class docstring
-            self.log_error(f"step at t = {current_time:g} failed: {type(error).__name__}: {error}")
-            return False
-
-    def terminate(self) -> None:
-        try:
-            super().terminate()
-        except BaseException as error:  # noqa: BLE001 - see the class docstring
-            self.log_error(f"terminate failed: {type(error).__name__}: {error}")
+        self.take_start_time(start_time)
 
     # --- FMU state: get/set and serialize ----------------------------------------------------
     # The whole model is saved: the cores' arrays, random generators, gait and filter state.

@@ -9,13 +9,13 @@ The variables come from the same declarations as the FMI 2.0 FMUs: the parameter
 The model description declares no direct feedthrough on the outputs and the knowns the
 initial outputs depend on, as the FMI 2.0 one does (see fmu_common.model_description).
 
-No exception leaves a slave method: a ValueError from `start` (a bad parameter) is logged at
-exitInitializationMode naming it, and every doStep then returns fmi3Discard with that
-message; any other failure in a step is logged and returns fmi3Discard.
+The life cycle and its error policy are fmu_common.life_cycle's, as for the FMI 2.0 base: no
+exception leaves a life-cycle call; a bad parameter, doStep before initialization or a step
+size outside (0, 1e6 s] give fmi3Discard with a logged message; a fixed parameter set after
+initialization keeps its value.
 """
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from typing import Any
 from xml.etree.ElementTree import Element
@@ -26,6 +26,7 @@ from pythonfmu3.unit import Unit
 
 from .arrays import SIZES, Grouped, group
 from .interface import Variable
+from .life_cycle import NOT_INITIALIZED, LifeCycle
 from .model_description import UNITS, check_unit
 from .parameters import declared
 
@@ -33,7 +34,7 @@ _KINDS = {"Real": Float64, "Integer": Int32, "Boolean": Boolean}
 _CAST = {"Real": float, "Integer": int, "Boolean": bool}
 
 
-class DeclaredSlave3(Fmi3Slave):
+class DeclaredSlave3(LifeCycle, Fmi3Slave):
     """Fmi3Slave whose variables come from the interface files; subclasses (with a model mixin
     giving `start`, `step` and the `params`, `inputs` and `outputs` they hold) call
     `declare_parameters` and `declare_interface` in __init__."""
@@ -43,7 +44,7 @@ class DeclaredSlave3(Fmi3Slave):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self.start_time = 0.0
-        self.failure: str | None = None
+        self.failure: str | None = NOT_INITIALIZED
         self._grouped: dict[str, Grouped] = {}
         self._size_references: dict[str, int] = {}
         self.time = 0.0  # the independent variable: the current communication point
@@ -78,7 +79,8 @@ class DeclaredSlave3(Fmi3Slave):
                                variability=Fmi3Variability.tunable if meta["tunable"] else Fmi3Variability.fixed,
                                initial=Fmi3Initial.exact, **extra,
                                getter=lambda f=f: getattr(getattr(self, attribute), f.name),
-                               setter=lambda v, f=f, cast=_CAST[kind]: setattr(getattr(self, attribute), f.name, cast(v)))
+                               setter=lambda v, f=f, meta=meta, cast=_CAST[kind]:
+                                   self._set_parameter(attribute, f.name, meta, cast(v)))
             self.register_variable(var)
 
     def declare_interface(self, variables: tuple[Variable, ...], store: str) -> None:
@@ -119,38 +121,16 @@ class DeclaredSlave3(Fmi3Slave):
     def log_error(self, message: str) -> None:
         self.log(message, Fmi3Status.error)
 
-    # --- life cycle (the model mixin gives start and step) ----------------------------------------
-    def enter_initialization_mode(self) -> None:
-        pass
-
+    # --- life cycle (fmu_common.life_cycle; the model mixin gives start and step) -------------------
     def setup_experiment(self, start_time: float) -> None:
-        self.start_time = self.time = start_time
-
-    def exit_initialization_mode(self) -> None:
-        try:
-            self.start()
-            self.failure = None
-        except ValueError as error:
-            self.failure = str(error)
-            self.log_error(self.failure)
-        except Exception as error:  # noqa: BLE001 - see the module docstring
-            self.failure = f"initialization failed: {type(error).__name__}: {error}"
-            self.log_error(self.failure)
+        if self.take_start_time(start_time):
+            self.time = self.start_time
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        if self.failure is not None:
-            self.log_error(f"not initialized: {self.failure}")
-            return False
-        if not (math.isfinite(step_size) and step_size > 0.0):
-            self.log_error(f"step size must be positive and finite, got {step_size}")
-            return False
-        try:
-            done = self.step(current_time, step_size)
+        done = super().do_step(current_time, step_size)
+        if done:
             self.time = current_time + step_size
-            return done
-        except Exception as error:  # noqa: BLE001 - see the module docstring
-            self.log_error(f"step at t = {current_time:g} failed: {type(error).__name__}: {error}")
-            return False
+        return done
 
     # --- model description ------------------------------------------------------------------------
     def to_xml(self, model_options: dict[str, str] | None = None) -> Element:

@@ -218,3 +218,24 @@ def test_no_rate_reading_poisons_the_estimator(readings):
     assert finite_outputs(estimator)
     assert np.allclose([estimator.outputs["resp_rate_est"], estimator.outputs["heart_rate_est"]], [0.25, 1.16],
                        atol=0.05)
+
+
+@pytest.mark.parametrize("module, name", [("plant_fmu.heartlander_plant_fmi3", "HeartLanderPlant"),
+                                          ("estimator_fmu.heartlander_estimator_fmi3", "HeartLanderEstimator")])
+def test_the_fmi3_twins_share_the_life_cycle(module, name):
+    cls = getattr(pytest.importorskip(module), name)
+    slave = cls(instance_name="guards")
+    assert slave.do_step(0.0, 0.01) is False and "exitInitializationMode has not been called" in errors(slave)[-1]
+    slave.setup_experiment(math.nan)
+    assert slave.start_time == 0.0 and slave.time == 0.0
+    slave.enter_initialization_mode()
+    if name == "HeartLanderEstimator":
+        slave.inputs["tracker.qw"] = 1.0
+    slave.exit_initialization_mode()
+    assert slave.do_step(0.0, 0.01) is True and slave.time == 0.01
+    assert slave.do_step(0.01, 1e9) is False and slave.time == 0.01
+    ratio = next(v for v in slave.vars.values() if v.name == "respiration.ie_ratio")
+    ratio.setter(math.nan)
+    assert slave.params.respiration_ie_ratio == 1.0 and "is fixed" in errors(slave)[-1]
+    slave.step = raiser(SystemExit(2))
+    assert slave.do_step(0.01, 0.01) is False and "SystemExit" in errors(slave)[-1]
