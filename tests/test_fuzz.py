@@ -242,7 +242,7 @@ def test_a_refused_call_leaves_the_value_and_the_instance_usable(unzipped, compo
     assert next(e["value"] for e in outcome["results"] if e["call"] == "getReal") == [1.0]
     assert "[Error]" in " ".join(outcome["messages"]), "the refusal was not logged"
     if refused[0] == "step":
-        assert outcome["results"][-12]["status"] == 2, "a bad step size must be refused (fmi2Discard)"
+        assert outcome["results"][-12]["status"] in (2, 3), "a bad step size must be refused (fmi2Discard/Error)"
 
 
 @pytest.mark.parametrize("component", list(FMUS))
@@ -250,8 +250,9 @@ def test_doStep_before_initialization_is_refused(unzipped, component):
     calls = [["step", 0.01], ["setup", 0.0], ["enter"], ["step", 0.01], *START[component], ["exit"],
              *CLEAN[component], *[["step", 0.01]] * 5]
     outcome = run_case(unzipped, component, calls)
-    assert [e["status"] for e in outcome["results"] if e["call"] == "step"] == [2, 2] + [0] * 5
-    assert "exitInitializationMode has not been called" in " ".join(outcome["messages"])
+    statuses = [e["status"] for e in outcome["results"] if e["call"] == "step"]
+    assert statuses[:2] in ([2, 2], [3, 3]) and statuses[2:] == [0] * 5, statuses  # the slave's or the shim's
+    assert "refused" in " ".join(outcome["messages"])
     assert_invariants(outcome, clean_tail=5)
 
 
@@ -285,9 +286,10 @@ class _Trace:
 
 
 def crafted_states(genuine: bytes, marker: str) -> list[bytes]:
-    """A pickle that opens `marker`, alone and wrapped around the genuine state."""
+    """A pickle that opens `marker`: under the former pickle format's header, after a genuine
+    state, and (where the genuine state is such a pickle) wrapped around it."""
     header = b"HeartLander FMU state 1\n"
-    crafted = [header + pickle.dumps({"class": "x", "trace": _Trace(marker)})]
+    crafted = [header + pickle.dumps({"class": "x", "trace": _Trace(marker)}), genuine + pickle.dumps(_Trace(marker))]
     if genuine.startswith(header):
         try:
             state = pickle.loads(genuine[len(header):])  # our own state of the same run: trusted here
@@ -297,8 +299,6 @@ def crafted_states(genuine: bytes, marker: str) -> list[bytes]:
     return crafted
 
 
-@pytest.mark.xfail(strict=True, reason="fmi2DeSerializeFMUstate unpickles the state bytes: a crafted state "
-                                       "runs code until the data-only state format (branch shim) is merged")
 @pytest.mark.parametrize("component", list(FMUS))
 def test_a_crafted_state_file_runs_no_code(unzipped, component, tmp_path):
     saved = run_case(unzipped, component, started(component) + [["serialize"], ["getSaved"]])
