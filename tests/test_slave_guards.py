@@ -136,7 +136,7 @@ def test_fixed_parameters_after_initialization_are_refused_and_keep_their_value(
         slave.set_real([vrs["respiration.ie_ratio"]], [value])
         assert slave.get_real([vrs["respiration.ie_ratio"]]) == [1.0]
         assert "is fixed" in errors(slave)[-1] and "respiration.ie_ratio" in errors(slave)[-1]
-    gate = "gate.position" if cls is HeartLanderEstimator else "tracker.position_noise"
+    gate = "gate.position" if cls is HeartLanderEstimator else "tracker.position_noise.x"
     slave.set_real([vrs[gate]], [-1.0])  # read live by the core: it must not change under it
     assert slave.get_real([vrs[gate]]) != [-1.0]
     assert all(slave.do_step(0.01 * k, 0.01) for k in range(20))
