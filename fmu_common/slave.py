@@ -7,7 +7,6 @@ model description, `accessors` holds the batched get/set, and this module the re
 from __future__ import annotations
 
 import copy
-import math
 import re
 from collections.abc import Callable
 from pathlib import Path
@@ -20,23 +19,22 @@ from pythonfmu.variables import Boolean, Integer, Real
 
 from .accessors import CAST, CompiledAccessors
 from .interface import Variable, starts, zeros  # noqa: F401 - starts and zeros: the adapters' helpers
+from .life_cycle import MAX_START_TIME, MAX_STEP_SIZE, NOT_INITIALIZED, LifeCycle  # noqa: F401 - the bounds
 from .model_description import check_unit, complete
 from .parameters import declared
 from .state import Registry, StateError, decode, encode
 
 _KINDS = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 
-
-class DeclaredSlave(CompiledAccessors, Fmi2Slave):
+class DeclaredSlave(LifeCycle, CompiledAccessors, Fmi2Slave):
     """Fmi2Slave whose variables carry units; subclasses call `declare` in __init__ and
     implement `start` (build the model at exitInitializationMode) and `step`.
 
-    No exception leaves a slave method: pythonfmu turns one into fmi2Fatal and releases
-    the Python instance, and the host's fmi2FreeInstance then releases it again and
-    crashes the host. Instead, a ValueError from `start` (a bad parameter) is logged as an
-    error naming it, and every doStep then returns fmi2Discard with that message; any
-    other failure in a step is logged and returns fmi2Discard; a bad get/set is logged and
-    ignored. A non-positive or non-finite step size is refused with fmi2Discard, too.
+    No exception leaves a slave method, not even a BaseException (SystemExit,
+    KeyboardInterrupt): pythonfmu turns one into fmi2Fatal and releases the Python
+    instance, and the host's fmi2FreeInstance then releases it again and crashes the host.
+    Instead, the life cycle (fmu_common.life_cycle, shared with the FMI 3.0 base) logs a
+    failure and refuses the steps after it, and a bad get/set is logged and ignored.
 
     The batched get/set handlers are `accessors.CompiledAccessors`'.
     """
@@ -44,7 +42,7 @@ class DeclaredSlave(CompiledAccessors, Fmi2Slave):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self.start_time = 0.0
-        self.failure: str | None = None
+        self.failure: str | None = NOT_INITIALIZED
         self._units: dict[str, str] = {}
         self.init_accessors()
         self._read_guid()
@@ -102,7 +100,7 @@ class DeclaredSlave(CompiledAccessors, Fmi2Slave):
             cast = CAST[kind]
             self.declare(meta["name"], kind, "parameter", meta["description"],
                          getter=lambda f=f: getattr(getattr(self, attribute), f.name),
-                         setter=lambda v, f=f, cast=cast: setattr(getattr(self, attribute), f.name, cast(v)),
+                         setter=lambda v, f=f, meta=meta, cast=cast: self._set_parameter(attribute, f.name, meta, cast(v)),
                          unit="" if kind != "Real" else meta["unit"] or "1",
                          variability="tunable" if meta["tunable"] else "fixed")
 
@@ -115,31 +113,7 @@ class DeclaredSlave(CompiledAccessors, Fmi2Slave):
         raise NotImplementedError
 
     def setup_experiment(self, start_time: float, stop_time: float | None, tolerance: float | None) -> None:
-        self.start_time = start_time
-
-    def exit_initialization_mode(self) -> None:
-        try:
-            self.start()
-            self.failure = None
-        except ValueError as error:
-            self.failure = str(error)
-            self.log_error(self.failure)
-        except Exception as error:  # noqa: BLE001 - see the class docstring
-            self.failure = f"initialization failed: {type(error).__name__}: {error}"
-            self.log_error(self.failure)
-
-    def do_step(self, current_time: float, step_size: float) -> bool:
-        if self.failure is not None:
-            self.log_error(f"not initialized: {self.failure}")
-            return False
-        if not (math.isfinite(step_size) and step_size > 0.0):
-            self.log_error(f"step size must be positive and finite, got {step_size}")
-            return False
-        try:
-            return self.step(current_time, step_size)
-        except Exception as error:  # noqa: BLE001 - see the class docstring
-            self.log_error(f"step at t = {current_time:g} failed: {type(error).__name__}: {error}")
-            return False
+        self.take_start_time(start_time)
 
     # --- FMU state: get/set and serialize ----------------------------------------------------
     # The whole model is saved: the cores' arrays, random generators, gait and filter state.
