@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from estimator_fmu.estimator import Estimator
-from estimator_fmu.interface import INPUT_NAMES
+from estimator_fmu.interface import INPUT_NAMES, INPUT_STARTS
 from estimator_fmu.interface import OUTPUT_NAMES as ESTIMATOR_OUTPUTS
 from estimator_fmu.parameters import EstimatorParameters
 from fmu_common.parameters import declared
@@ -98,7 +98,7 @@ def run_cores(duration: float, step: float) -> dict:
     plant = Plant(plant_params)
     plant_out = plant.outputs
     estimator = Estimator(parameters(EstimatorParameters, ESTIMATOR_START),
-                          {name: plant_out[name] for name in INPUT_NAMES})
+                          {name: plant_out.get(name, INPUT_STARTS[name]) for name in INPUT_NAMES})
     estimator_out = estimator.outputs
     ready = time.perf_counter()
 
@@ -107,7 +107,8 @@ def run_cores(duration: float, step: float) -> dict:
     columns = ["time", *PLANT_OUTPUTS, *ESTIMATOR_OUTPUTS]
     data = np.empty((steps + 1, len(columns)))
     plant_values, estimator_values = itemgetter(*PLANT_OUTPUTS), itemgetter(*ESTIMATOR_OUTPUTS)
-    input_values = itemgetter(*INPUT_NAMES)
+    connected = [name for name in INPUT_NAMES if name in plant_out]  # the others keep their starts
+    input_values = itemgetter(*connected)
     for k in range(steps + 1):
         row = data[k]
         row[0] = k * step
@@ -115,7 +116,8 @@ def run_cores(duration: float, step: float) -> dict:
         row[1 + n_plant:] = estimator_values(estimator_out)
         if k == steps:
             break
-        inputs = dict(zip(INPUT_NAMES, input_values(plant_out)))  # plant outputs at t
+        inputs = dict(INPUT_STARTS)
+        inputs.update(zip(connected, input_values(plant_out)))  # plant outputs at t
         command = estimator_out["step_command"]                   # estimator output at t
         estimator.step(inputs, step)
         plant.step(step, command)

@@ -1,13 +1,15 @@
 """Cost of one predict-plus-update step of the paper's configuration (44 states, 9 measurements).
 
-Three implementations run the same model on the same recorded inputs, in one process,
+Three implementations run the same model (the textbook one, TEXTBOOK) on the same recorded inputs, in one process,
 interleaved round by round so that machine noise hits all alike:
 
   block    estimator_fmu.ekf.FourierEKF: per-axis blocks, scalar updates, structured F
   filterpy filterpy.kalman.ExtendedKalmanFilter.predict_update on the full matrices
   dense    estimator_fmu.dense.DenseEKF: the same textbook equations in plain numpy
+  block adaptive  the default block filter on its costliest path: the tracker noise
+           learned and both cycles timed by the positions (not compared: its own model)
 
-Before timing, the three are checked to produce the same state. Prints a table and
+Before timing, those three are checked to produce the same state. Prints a table and
 writes JSON (default benchmarks/results/estimator_cost.json).
 
     python benchmarks/estimator_cost.py [--steps 1000] [--rounds 7] [--json PATH]
@@ -52,9 +54,13 @@ def record_inputs(steps: int) -> list[tuple]:
     return inputs
 
 
-def new_block(inputs) -> FourierEKF:
+# The textbook EKF's model: w from the readouts alone, the nominal tracker variance.
+TEXTBOOK = dict(rate_from_motion=False, noise_learning=False)
+
+
+def new_block(inputs, **settings) -> FourierEKF:
     position, quaternion, rates, _, _ = inputs[0]
-    return FourierEKF(EstimatorParameters(), position, quaternion, rates)
+    return FourierEKF(EstimatorParameters(**(settings or TEXTBOOK)), position, quaternion, rates)
 
 
 def run_block(inputs) -> np.ndarray:
@@ -64,6 +70,21 @@ def run_block(inputs) -> np.ndarray:
         ekf.update_position(*ekf.position_innovation(position))
         ekf.update_quaternion(quaternion)
         ekf.update_rates(rates)
+    return ekf.state_vector()
+
+
+def run_adaptive(inputs) -> np.ndarray:
+    """The default filter on its most costly path: the tracker variance learned, and both
+    cycles timed by the positions (dF/dphi), as when the readouts are stopped."""
+    ekf = new_block(inputs, ecg_rr_interval=True)
+    for position, quaternion, rates, speed, free in inputs[1:]:
+        ekf.predict(DT, speed, free)
+        nu, S, PHt = ekf.position_innovation(position)
+        lists = nu.tolist(), S.tolist()  # as the estimator has them for its gate
+        ekf.learn_position_noise(*lists, DT)
+        ekf.update_position(nu, S, PHt, lists)
+        ekf.update_quaternion(quaternion)
+        ekf.update_rates(rates, (False, True))
     return ekf.state_vector()
 
 
@@ -96,7 +117,8 @@ def run_filterpy(inputs) -> np.ndarray:
     return kf.x
 
 
-IMPLEMENTATIONS = {"block": run_block, "filterpy": run_filterpy, "dense": run_dense}
+IMPLEMENTATIONS = {"block": run_block, "filterpy": run_filterpy, "dense": run_dense, "block adaptive": run_adaptive}
+SAME_MODEL = ("block", "filterpy", "dense")  # run_adaptive's model differs: not compared
 
 
 def main() -> None:
@@ -107,7 +129,7 @@ def main() -> None:
     args = parser.parse_args()
 
     inputs = record_inputs(args.steps)
-    finals = {name: run(inputs) for name, run in IMPLEMENTATIONS.items()}
+    finals = {name: IMPLEMENTATIONS[name](inputs) for name in SAME_MODEL}
     agreement = {name: float(np.abs(x - finals["block"]).max()) for name, x in finals.items()}
     if max(agreement.values()) > 1e-6:
         raise SystemExit(f"implementations disagree: {agreement}")
@@ -123,7 +145,8 @@ def main() -> None:
 
     print(f"{'implementation':<16}{'us per step':>12}{'vs FilterPy':>13}{'max state diff':>16}")
     for name in IMPLEMENTATIONS:
-        print(f"{name:<16}{median[name]:>12.1f}{ratio[name]:>13.3f}{agreement[name]:>16.1e}")
+        diff = f"{agreement[name]:>16.1e}" if name in agreement else f"{'(own model)':>16}"
+        print(f"{name:<16}{median[name]:>12.1f}{ratio[name]:>13.3f}{diff}")
     result = dict(benchmark="estimator_cost", states=new_block(inputs).layout.state_size, measurements=9,
                   steps=args.steps, rounds=args.rounds, us_per_step=median, samples_us=samples,
                   ratio_to_filterpy=ratio, max_state_difference=agreement,

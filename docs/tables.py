@@ -65,7 +65,9 @@ def _machine(result: dict) -> str:
 
 def estimator_cost(results: Path) -> str:
     r = _load(results, "estimator_cost")
-    rows = [[f"`{name}`", f"{us:.1f}", f"{r['ratio_to_filterpy'][name]:.3f}", f"{r['max_state_difference'][name]:.1e}"]
+    differences = r["max_state_difference"]  # only for the implementations of the same model
+    rows = [[f"`{name}`", f"{us:.1f}", f"{r['ratio_to_filterpy'][name]:.3f}",
+             f"{differences[name]:.1e}" if name in differences else "(own model)"]
             for name, us in r["us_per_step"].items()]
     return (_table(["implementation", "us per step", "vs FilterPy", "max state diff"], rows) +
             f"\n\n{r['states']} states, {r['measurements']} measurements, {r['steps']} steps, medians of "

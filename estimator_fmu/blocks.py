@@ -94,49 +94,151 @@ class AxisBlocks:
         self.P[:, E_SLOT, E_SLOT] += variance
 
 
-class FrequencyBlock:
-    """w_r, w_c [rad/s]: random walks measured by the ventilator and the ECG (eq. 8).
+DIFFUSION_WINDOW = 0.5  # s: the phase innovations are averaged over this to see a drift
+DIFFUSION_SIGNIFICANCE = 2.0  # standard deviations of its average that a learned diffusion must exceed
+MAX_DIFFUSION = 5.0     # rad2/s: a learned phase diffusion stays below this
 
-    The two frequencies are uncorrelated, so each is a scalar filter (plain floats: cheaper
-    than numpy at this size). A rate that changes (a step or a fast ramp) is caught as the
-    slips are: an exponential average of the normalized innovations beyond `threshold`
-    widens that frequency's variance by the averaged innovation squared, so the estimate
-    follows within a few samples instead of the random walk's minutes.
+
+class FrequencyBlock:
+    """Each cycle's phase phi_i and frequency w_i [rad, rad/s]: a constant-rate model,
+
+        phi <- phi + dt w,   w <- w + (random walk),   phi <- phi + (phase diffusion),
+
+    measured by the rate readouts (eq. 8, H = [0 1]) and, through the positions, by the
+    phase (H = [1 0]; `ekf.FourierEKF.update_position` forms that measurement from dF/dphi,
+    the paper's Jacobian of F on w by way of phi = sum w dt). The two cycles are
+    uncorrelated, so each is a 2 x 2 filter, kept as three plain floats per cycle
+    (phase variance, cross-covariance, frequency variance: cheaper than numpy at this size).
+
+    A rate readout that jumps (a step or a fast ramp) is caught as the slips are: an
+    exponential average of its innovations beyond `threshold` widens that frequency's
+    variance by the averaged innovation squared. The readout's own variance is learned by
+    covariance matching (`readout_variance`): E[nu^2] = P_w + r for a readout of
+    variance r, so r is the average of nu^2 - P_w, never below the nominal one. A readout
+    that lags a beat (an R-R interval) or a heart that varies from beat to beat then
+    weighs as little as it deserves against the phase the positions measure.
     """
 
     def __init__(self, omega: list[float], variance: list[float], time_constant: float = 0.08,
-                 threshold: float = 35.0) -> None:
+                 threshold: float = 35.0, readout_time_constant: float = 2.0) -> None:
         self.omega = list(omega)
-        self.P = list(variance)
+        self.P = list(variance)          # var(w)
+        self.phase_variance = [0.0, 0.0]  # var(phi): phi starts where the coefficients put it
+        self.cross = [0.0, 0.0]           # cov(phi, w)
         self.time_constant = time_constant
         self.threshold = threshold
+        self.readout_time_constant = readout_time_constant
         self.mean = [0.0, 0.0]  # averaged innovations [rad/s]
+        self.readout_excess = [0.0, 0.0]  # averaged nu^2 - P_w - r_nominal [rad2/s2]
+        self.phase_diffusion = [0.0, 0.0]  # learned phase diffusion [rad2/s] (learn_diffusion)
+        self.diffusion_time_constant = [0.0, 0.0]  # s per cycle; 0: its phase diffusion is not learned
+        self._phase_mean = [0.0, 0.0]  # averaged phase innovations [rad]
+        self._noise_mean = [0.0, 0.0]  # averaged variance of one phase measurement [rad2]
+        self._excess = [0.0, 0.0]  # averaged excess of the averaged innovations [rad2/s]
+        self._excess_square = [0.0, 0.0]
+        self.live = [False, False]  # the cycle's readout was used at the last update
+        self.tracking = [False, False]  # the positions may time the cycle (FourierEKF.track_phase)
+        self.lagging = [False, False]  # the readout reports the last cycle's rate, not the current one's
 
-    def predict(self, process: list[float]) -> None:
-        self.P = [p + q for p, q in zip(self.P, process)]
+    def predict(self, process: list[float], dt: float = 0.0, phase_process: list[float] = (0.0, 0.0)) -> None:
+        """P <- A P A^T + Q with A = [[1, dt], [0, 1]]: phi moves by dt w (done by the caller)."""
+        for i in (0, 1):
+            pww, ppw = self.P[i], self.cross[i]
+            if self.follows_motion(i):
+                self.phase_variance[i] += dt * (2.0 * ppw + dt * pww) + phase_process[i]
+                self.cross[i] = ppw + dt * pww
+            self.P[i] = pww + process[i]
 
-    def measure(self, i: int, z: float, r: float) -> None:
-        """A scalar update of frequency i with a measurement z [rad/s] of variance r (Joseph form)."""
-        p = self.P[i]
-        k = p / (p + r)
-        self.omega[i] += k * (z - self.omega[i])
-        self.P[i] = (1.0 - k) ** 2 * p + k * k * r
+    def follows_motion(self, i: int) -> bool:
+        """Whether the positions time cycle i: its readout is stopped, or it lags (an R-R
+        interval, `lagging`). Otherwise the readout times it, and the phase is the
+        coefficients' alone, as in the original filter (P's phase row and column zero)."""
+        return self.tracking[i] and (not self.live[i] or self.lagging[i])
+
+    def measure(self, i: int, z: float, r: float) -> float:
+        """A scalar update of frequency i with a measurement z [rad/s] of variance r (H = [0 1]);
+        returns the correction of the phase [rad] that it implies. For a 2 x 2 P the update
+        P - K S K^T is written out; it stays symmetric positive-definite by construction."""
+        ppw, pww = self.cross[i], self.P[i]
+        s = pww + r
+        k_phi, k_w = ppw / s, pww / s
+        nu = z - self.omega[i]
+        self.omega[i] += k_w * nu
+        if ppw:
+            self.phase_variance[i] -= ppw * k_phi
+            self.cross[i] = ppw * r / s
+        self.P[i] = (1.0 - k_w) ** 2 * pww + k_w * k_w * r  # Joseph form: the textbook filter's
+        return k_phi * nu
+
+    def measure_phase(self, i: int, delta: float, r: float, dt: float = 0.0) -> float:
+        """Update with a measured phase error delta [rad] of variance r (H = [1 0]), as
+        `measure`; returns the phase correction [rad] (the caller's phi moves by it)."""
+        ppp, ppw = self.phase_variance[i], self.cross[i]
+        if self.diffusion_time_constant[i] and dt:
+            self._learn_diffusion(i, delta, r, ppp, dt)
+        s = ppp + r
+        k_phi, k_w = ppp / s, ppw / s
+        self.omega[i] += k_w * delta
+        self.phase_variance[i] = ppp * r / s
+        self.cross[i] = ppw * r / s
+        self.P[i] -= ppw * k_w
+        return k_phi * delta
+
+    def _learn_diffusion(self, i: int, delta: float, r: float, ppp: float, dt: float) -> None:
+        """Phase diffusion from the phase innovations (innovation-based covariance matching).
+
+        The innovations averaged over DIFFUSION_WINDOW, m, have variance ppp + r a / (2 - a)
+        under the model (a = dt / DIFFUSION_WINDOW). What m^2 shows beyond that is phase error
+        the model did not expect, built up over about the window: that excess per window
+        length is a diffusion rate [rad2/s], averaged over `diffusion_time_constant`.
+        """
+        a = dt / DIFFUSION_WINDOW
+        b = dt / self.diffusion_time_constant[i]
+        m = self._phase_mean[i] = self._phase_mean[i] + a * (delta - self._phase_mean[i])
+        noise = self._noise_mean[i] = self._noise_mean[i] + a * (r - self._noise_mean[i])
+        excess = (m * m - ppp - noise * a / (2.0 - a)) / DIFFUSION_WINDOW
+        if excess > MAX_DIFFUSION:
+            excess = MAX_DIFFUSION
+        mean = self._excess[i] = self._excess[i] + b * (excess - self._excess[i])  # unbiased: negative kept
+        square = self._excess_square[i] = self._excess_square[i] + b * (excess * excess - self._excess_square[i])
+        # only what stands out of the average's own scatter: a steady heart learns none
+        spread_sq = (square - mean * mean) * b / (2.0 - b)
+        learned = mean - DIFFUSION_SIGNIFICANCE * math.sqrt(spread_sq) if spread_sq > 0.0 else mean
+        self.phase_diffusion[i] = learned if learned > 0.0 else 0.0
 
     def reset(self, i: int, omega: float, variance: float) -> None:
         """Set frequency i afresh (a rate change found by other means than its readout)."""
         self.omega[i], self.P[i], self.mean[i] = omega, variance, 0.0
+        self.cross[i] = 0.0
 
-    def update(self, z: list[float], r: list[float], usable: list[bool] = (True, True), dt: float = 0.01) -> None:
+    def readout_variance(self, i: int, nominal: float) -> float:
+        return nominal + max(0.0, self.readout_excess[i])
+
+    def update(self, z: list[float], r: list[float], usable: list[bool] = (True, True), dt: float = 0.01,
+               learn: bool = False) -> list[float]:
+        """Update with the readouts; returns each cycle's phase correction [rad]. `learn`:
+        learn the readouts' variances (else the nominal `r` is used)."""
         a = min(1.0, dt / self.time_constant)
+        b = min(1.0, dt / self.readout_time_constant)
+        corrections = [0.0, 0.0]
         for i in (0, 1):
             if not usable[i]:
                 continue
             nu = z[i] - self.omega[i]
+            # only where the positions measure the rate too: alone, a readout is all there is
+            learning = learn and self.follows_motion(i)
+            if learning:
+                excess = self.readout_excess[i]
+                self.readout_excess[i] = excess + b * (min(nu * nu, 25.0 * (self.P[i] + r[i] + excess))
+                                                       - self.P[i] - r[i] - excess)
+            ri = self.readout_variance(i, r[i]) if learning else r[i]
             self.mean[i] = (1.0 - a) * self.mean[i] + a * nu
-            if self.mean[i] ** 2 * (2.0 - a) / (a * (self.P[i] + r[i])) > self.threshold:
+            if self.mean[i] ** 2 * (2.0 - a) / (a * (self.P[i] + ri)) > self.threshold:
                 self.P[i] += self.mean[i] ** 2  # the rate changed
                 self.mean[i] = 0.0
-            self.measure(i, z[i], r[i])
+            corrections[i] = self.measure(i, z[i], ri)
+        self.live = [bool(u) for u in usable]
+        return corrections
 
 
 class QuaternionBlock:

@@ -18,9 +18,14 @@ Two choices keep the filter well conditioned and cheap, without changing its mod
 * q enters the prediction of E as a known input, not through a Jacobian: a position
   residual therefore cannot rotate q (the coupled form lets it, and q drifts tens of
   degrees while the robot steps).
-* F depends on w only through the phase increment of the current step; that Jacobian,
-  of order dt, is dropped, so w is estimated from the rate readouts.
-The covariance is then block-diagonal: one block per axis, one for w, one for q.
+* F depends on w through the phases phi = sum w dt. Each cycle's phase is a state of its
+  own, beside w (`blocks.FrequencyBlock`: phi <- phi + dt w), and the positions measure
+  it through dF/dphi (the paper's Jacobian of F on w, by way of phi), in a dual filter
+  (Wan and Nelson's dual EKF, as Richa et al.'s dual time-varying Fourier EKF): the
+  phase update takes the coefficients as known, then the axis update takes the part
+  of the innovation that the phase did not explain (`update_position`). With
+  `rate_from_motion` off, w comes from the rate readouts alone (the original filter).
+The covariance is then block-diagonal: one block per axis, one per cycle's (phi, w), one for q.
 """
 from __future__ import annotations
 
@@ -35,6 +40,10 @@ from .parameters import PAPER_PRESET, EstimatorParameters
 TWO_PI = 2.0 * math.pi
 MIN_LEARNING_TRAVEL = 1.0  # mm: shorter motions teach nothing about the turn per mm
 ZERO_ROTATION = [0.0, 0.0, 0.0]
+NOISE_CLIP = 9.0       # a position innovation counts for the noise up to 3 standard deviations
+NOISE_FLOOR, NOISE_CEILING = 0.01, 100.0  # mm2: the learned tracker variance stays within 0.1-10 mm
+PHASE_DIFFUSION_TIME = 10.0  # s: time constant of the learned phase diffusion
+MIN_PHASE_INFORMATION = 1e-6  # rad^-2: below this the positions say nothing of a cycle's phase
 COEFFICIENT_GROUPS = {"respiration": ("a", "b"), "cardiac": ("c", "d")}  # layout slot groups
 
 
@@ -97,10 +106,25 @@ class FourierEKF:
         self.quaternion = QuaternionBlock([float(c) for c in quaternion], params.init_quaternion_std ** 2)
         self.turn = TurnModel()
         self.last_rotation = [0.0, 0.0, 0.0]
-        self.H = self.regressor(*self.phi)
-        self._phase_noise = self._phase_diffusion()
+        self.track_phase = params.rate_from_motion and params.noise_preset == 0
+        self.H, self._angle = self.regressor.with_angle(*self.phi)
+        self._phase_noise = [] if self.track_phase else self._phase_diffusion()
+        self._phase_process = [params.process_respiration_phase, params.process_cardiac_phase]
+        self._dt = 0.0
+        # the heart varies from beat to beat; a ventilator times its breaths
+        self.frequencies.diffusion_time_constant = [0.0, PHASE_DIFFUSION_TIME if self.track_phase else 0.0]
+        # the heart only: a breath is too slow for its phase to be measured sample by sample
+        # (a stopped ventilator is stood in for by the rate search, StoppedReadouts)
+        self.frequencies.tracking = [False, self.track_phase]
+        self.frequencies.lagging = [False, params.ecg_rr_interval]
         # Fixed parameters: the measurement variances of eq. (8), computed once.
         self.position_variance, self.quaternion_variance, self.rate_variances = self._measurement_variances()
+        self.learn_noise = params.noise_learning and params.noise_preset == 0
+        if self.learn_noise:
+            self.position_variance = np.full(3, self.position_variance)  # per axis, learned
+            self._noise = self.position_variance.tolist()
+        self._noise_rate = 1.0 / params.noise_time_constant
+        self._noise_samples = 0
 
     def _initial_axes(self, position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """E at the first tracker position, coefficients zero (section III-A), with prior variances."""
@@ -160,13 +184,18 @@ class FourierEKF:
             self.axes.inflate_gain(self.layout.cardiac_slots, gain)
         for sines, cosines, harmonics, rate in self._phase_noise:
             self.axes.inflate_phase(sines, cosines, harmonics, rate * dt)
-        self.frequencies.predict(frequency)
+        if self.track_phase:
+            learned = self.frequencies.phase_diffusion
+            self.frequencies.predict(frequency, dt, [max(q, w) * dt for q, w in zip(self._phase_process, learned)])
+            self._dt = dt
+        else:
+            self.frequencies.predict(frequency)
         self.last_rotation = self.turn.rotation(self.quaternion.q, wire_speed * dt if front_free else 0.0)
         if self.last_rotation is not ZERO_ROTATION:
             self.quaternion.rotate(self.last_rotation)
         self.quaternion.predict(quaternion)
         self.phi = [(phi + omega * dt) % TWO_PI for phi, omega in zip(self.phi, self.frequencies.omega)]
-        self.H = self.regressor(*self.phi)
+        self.H, self._angle = self.regressor.with_angle(*self.phi)
 
     def process_terms(self, dt: float, wire_speed: float, front_free: bool,
                       turn: TurnModel | None = None) -> tuple[np.ndarray, float, list[float], float]:
@@ -214,11 +243,68 @@ class FourierEKF:
         return (p.measurement_position, p.measurement_quaternion,
                 [TWO_PI**2 * p.measurement_resp_rate, TWO_PI**2 * p.measurement_heart_rate])
 
+    def learn_position_noise(self, nu: list[float], S: list[float], dt: float) -> None:
+        """Covariance matching of the tracker's noise per axis (Mohamed and Schwarz 1999).
+
+        For a scalar update the post-fit residual is eps = nu r / S and H P+ H^T = (S - r) r / S,
+        so r = E[eps^2 + H P+ H^T] gives each sample's estimate r + (r / S)^2 (nu^2 - S): it
+        learns nothing while the state is uncertain (S >> r) and is nu^2 once the state is
+        known. The estimates are averaged exponentially (time constant `noise.time_constant`,
+        a running mean over the first samples); nu^2 is clipped at NOISE_CLIP S, so that an
+        outlier, a slip or motion the model does not explain moves r by a bounded amount.
+        """
+        self._noise_samples += 1
+        a = dt * self._noise_rate
+        if a * self._noise_samples < 1.0:
+            a = 1.0 / self._noise_samples
+        learned = []
+        for rj, sj, nj in zip(self._noise, S, nu):
+            g = rj / sj
+            square = nj * nj
+            clip = NOISE_CLIP * sj
+            rj += a * g * g * ((square if square < clip else clip) - sj)
+            learned.append(NOISE_FLOOR if rj < NOISE_FLOOR else (NOISE_CEILING if rj > NOISE_CEILING else rj))
+        self._noise = learned
+        self.position_variance[:] = learned
+
     def position_innovation(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return self.axes.innovation(z, self.H, self.position_variance)
 
-    def update_position(self, nu: np.ndarray, S: np.ndarray, PHt: np.ndarray) -> None:
+    def update_position(self, nu: np.ndarray, S: np.ndarray, PHt: np.ndarray,
+                        lists: tuple[list[float], list[float]] | None = None) -> None:
+        """The position update (eq. 8); `lists`: nu and S as lists, where the caller has them."""
+        if self.track_phase:
+            nu = self._update_phases(nu, S, lists)
         self.axes.update(nu, S, PHt)
+
+    def _update_phases(self, nu: np.ndarray, S: np.ndarray,
+                       lists: tuple[list[float], list[float]] | None) -> np.ndarray:
+        """The phases of the cycles that the positions time, measured by the position
+        innovations (dual filter, eq. 1-3).
+
+        With g_j = dF_j/dphi (the coefficients taken as known), nu_j = g_j dphi + v_j,
+        var v_j = S_j, so the phase error is measured as delta = sum_j g_j nu_j / S_j / I
+        with variance 1 / I, I = sum_j g_j^2 / S_j (the information of the three axes).
+        The cycles are taken in turn, each on the innovation the previous one left;
+        returns what the phases leave to the coefficients and E. Plain floats: (3, 2) is
+        too small for numpy to pay.
+        """
+        frequencies = self.frequencies
+        timed = [i for i in (0, 1) if frequencies.follows_motion(i)]
+        if not timed:
+            return nu
+        g = (self.axes.x @ self.regressor.derivative(self._angle)).tolist()  # (3, 2): dF_j/dphi
+        (n0, n1, n2), (s0, s1, s2) = lists or (nu.tolist(), S.tolist())
+        g0, g1, g2 = g
+        for i in timed:
+            a0, a1, a2 = g0[i], g1[i], g2[i]
+            w0, w1, w2 = a0 / s0, a1 / s1, a2 / s2
+            info = a0 * w0 + a1 * w1 + a2 * w2
+            if info > MIN_PHASE_INFORMATION:
+                shift = frequencies.measure_phase(i, (n0 * w0 + n1 * w1 + n2 * w2) / info, 1.0 / info, self._dt)
+                self.phi[i] = (self.phi[i] + shift) % TWO_PI
+                n0, n1, n2 = n0 - a0 * shift, n1 - a1 * shift, n2 - a2 * shift
+        return np.array((n0, n1, n2))
 
     def update_quaternion(self, z: list[float]) -> None:
         self.quaternion.update(z, self.quaternion_variance)
@@ -227,7 +313,10 @@ class FourierEKF:
         """Update with the measured rates; a rate that is invalid or not a positive number is
         skipped. Returns which were used."""
         usable = [ok and math.isfinite(f) and f > 0.0 for ok, f in zip(valid, rates_hz)]
-        self.frequencies.update([TWO_PI * rates_hz[0], TWO_PI * rates_hz[1]], self.rate_variances, usable, dt)
+        shifts = self.frequencies.update([TWO_PI * rates_hz[0], TWO_PI * rates_hz[1]], self.rate_variances, usable,
+                                         dt, learn=self.track_phase)
+        if self.track_phase:
+            self.phi = [(phi + shift) % TWO_PI for phi, shift in zip(self.phi, shifts)]
         return usable
 
     # --- derived quantities ---------------------------------------------------------------------

@@ -9,12 +9,14 @@ from .disturbance import DisturbanceDetector
 from .ekf import TWO_PI, FourierEKF
 from .interface import OUTPUT_NAMES
 from .parameters import EstimatorParameters
-from .phase import cycle_fraction, fundamental_peak, respiration_phase
+from .phase import cycle_fraction, fundamental_peak, inspiration_fraction, respiration_phase
+from .physiology import PhaseOffset
 from .status import CONVERGED_STD, Status
 from .stopped_readouts import StoppedReadouts
 from .synchronizer import Synchronizer, cardiac_arc, respiration_arc
 
 _VECTOR_OUTPUTS = OUTPUT_NAMES[:19]
+NOISE_GATE = 2.0  # the noise is learned from positions within this many times the gate
 
 
 class Estimator:
@@ -33,6 +35,7 @@ class Estimator:
         self.params = params
         position, quaternion, rates = _measurements(inputs)
         self.ekf = FourierEKF(params, position, quaternion, rates)
+        self.ekf.frequencies.tracking[1] = False  # from convergence on (_check_convergence)
         self.synchronizer = Synchronizer(
             respiration_arc(params.window_resp_lower, params.window_resp_upper, params.respiration_ie_ratio),
             cardiac_arc(params.window_cardiac_lower, params.window_cardiac_upper),
@@ -40,6 +43,8 @@ class Estimator:
         self.detector = DisturbanceDetector(params.disturbance_time_constant, params.disturbance_threshold,
                                             params.disturbance_inflation)
         self._resp_offset = fundamental_peak(params.respiration_ie_ratio)
+        self._inspiration = inspiration_fraction(params.respiration_ie_ratio)
+        self.offsets = [PhaseOffset("respiration"), PhaseOffset("cardiac")]  # respiration, cardiac (physiology)
         self.stopped_readouts = StoppedReadouts(params.harmonics(), params.rate_search and params.noise_preset == 0)
         self.converged = False
         self.held_E = self.ekf.E.copy()  # the E reported while converging
@@ -70,10 +75,14 @@ class Estimator:
             if not self.converged:
                 self.held_E += dt * self.ekf.Edot
             self.stopped_readouts.moved(dt * self.ekf.Edot)
+            self.offsets[0].moved = self.offsets[1].moved = True
             status = max(status, Status.STEPPING)
-        fractions = self._fractions()
+        fourier = self._fractions()
         omega = self.ekf.frequencies.omega
-        permitted = self.synchronizer.permitted(*fractions, omega[0] / TWO_PI, omega[1] / TWO_PI)
+        rates = (omega[0] / TWO_PI, omega[1] / TWO_PI)
+        fractions = self._physiological(inputs, fourier, rates, dt)
+        # the windows are judged on the physiological phases, advanced at the current cycle's rate
+        permitted = self.synchronizer.permitted(*fractions, *rates)
         idle = bool(inputs["suction.front"]) and bool(inputs["suction.back"])
         command = self.synchronizer.command(bool(inputs["step_request"]), idle, permitted)
         self.status = status
@@ -82,6 +91,19 @@ class Estimator:
             self._restart(position, quaternion, rates)  # from these measurements where usable
             self.status = Status.RESTARTED
             self._write_outputs(False, False, self._fractions())
+
+    def _physiological(self, inputs: dict, fourier: tuple[float, float], rates: tuple[float, float],
+                       dt: float) -> tuple[float, float]:
+        """The cycle fractions tied to the ventilator's inspiration and the ECG's R wave where
+        their offsets are learned (estimator_fmu.physiology), else the Fourier ones.
+        `fourier` is for t + dt, the events seen at t: the edge is taken one step further back."""
+        resp, cardiac = self.offsets
+        delay = self.params.electromechanical_delay
+        resp.step(bool(inputs.get("ventilator.inspiration", False)), bool(inputs.get("ventilator.valid", True)),
+                  (fourier[0] - dt * rates[0]) % 1.0, 0.0, rates[0], dt, self._inspiration)
+        cardiac.step(bool(inputs.get("ecg.r_wave", False)), bool(inputs.get("ecg.valid", True)),
+                     (fourier[1] - dt * rates[1]) % 1.0, (-delay * rates[1]) % 1.0, rates[1], dt)
+        return resp.apply(fourier[0], rates[0]), cardiac.apply(fourier[1], rates[1])
 
     def _update_position(self, position: np.ndarray, dt: float) -> Status:
         ekf = self.ekf
@@ -93,6 +115,10 @@ class Estimator:
         nu_list, S_list = nu.tolist(), S.tolist()
         (n0, n1, n2), (s0, s1, s2) = nu_list, S_list
         distance = n0 * n0 / s0 + n1 * n1 / s1 + n2 * n2 / s2
+        if ekf.learn_noise and distance <= NOISE_GATE * self.params.gate_position:
+            # beyond the gate, but not far: the noise may be larger than learned so far; far
+            # beyond it, an outlier or a slip says nothing of the noise
+            ekf.learn_position_noise(nu_list, S_list, dt)
         if distance > self.params.gate_position:
             self.rejected_for += dt
             # A rejected position still counts toward unmodelled motion, clipped to the gate: a
@@ -103,7 +129,7 @@ class Estimator:
                 self._absorb(inflation)
             return Status.REJECTED
         self.rejected_for = 0.0
-        ekf.update_position(nu, S, PHt)
+        ekf.update_position(nu, S, PHt, (nu_list, S_list))
         self._check_convergence()
         inflation = self.detector.check(nu_list, S_list, dt)
         if inflation is not None:
@@ -128,12 +154,16 @@ class Estimator:
         rates = [r if math.isfinite(r) and r > 0.0 else (w / TWO_PI if math.isfinite(w) else default)
                  for r, w, default in zip(rates, old.frequencies.omega, (0.25, 1.16))]
         self.ekf = FourierEKF(self.params, np.asarray(position, dtype=float), quaternion, rates)
+        self.ekf.frequencies.tracking[1] = False
+        self.offsets = [PhaseOffset("respiration"), PhaseOffset("cardiac")]  # the new filter's phases start afresh
         self.converged, self.rejected_for = False, 0.0
         self.held_E = self.ekf.E.copy()
 
     def _check_convergence(self) -> None:
         if not self.converged:
             self.converged = float(self.ekf.axes.P[:, 0, 0].max()) < CONVERGED_STD**2
+            # until then the waveform is not yet known: its phase says little of the heart's
+            self.ekf.frequencies.tracking[1] = self.converged and self.ekf.track_phase
 
     def _fractions(self) -> tuple[float, float]:
         """Cycle fractions psi_r, psi_c from the fundamentals on the phase axes (eq. 9-10); psi_r
@@ -164,6 +194,9 @@ class Estimator:
         out["step_permitted"] = permitted
         out["step_command"] = command
         out["status"] = int(self.status)
+        resp_rate, heart_rate = out["resp_rate_est"], out["heart_rate_est"]
+        out["resp_phase_from_ventilator"] = self.offsets[0].physiological(resp_rate)
+        out["cardiac_phase_from_ecg"] = self.offsets[1].physiological(heart_rate)
         return finite
 
 

@@ -36,6 +36,10 @@ INPUTS: tuple[Variable, ...] = (
     _input("tracker.valid", "Boolean", "", True, "The tracker sample is new and usable (false: the filter coasts)"),
     _input("ventilator.valid", "Boolean", "", True, "The respiration-rate readout is live (false: it is not used)"),
     _input("ecg.valid", "Boolean", "", True, "The heart-rate readout is live (false: it is not used)"),
+    _input("ecg.r_wave", "Boolean", "", False,
+           "The ECG's R wave (true from its detection for a while; its rising edge is the event), usable while ecg.valid"),
+    _input("ventilator.inspiration", "Boolean", "", False,
+           "The ventilator is in inspiration (its rising edge is end-expiration), usable while ventilator.valid"),
 )
 
 OUTPUTS: tuple[Variable, ...] = (
@@ -56,7 +60,15 @@ OUTPUTS: tuple[Variable, ...] = (
     _output("status", "Integer", "", "0 converging, 1 tracking, 2 stepping, 3 disturbance (slip) detected, "
             "4 position rejected by the gate, 5 restarted (after a run of rejections or a non-finite state), "
             "6 coasting (no valid tracker sample)"),
+    _output("resp_phase_from_ventilator", "Boolean", "",
+            "resp_phase is tied to the ventilator's inspiration (false: the Shechter phase of the motion)"),
+    _output("cardiac_phase_from_ecg", "Boolean", "",
+            "cardiac_phase is tied to the ECG's R wave (false: the Shechter phase of the motion)"),
 )
 
 INPUT_NAMES = names(INPUTS)
+INPUT_STARTS = {v.name: v.start for v in INPUTS}
+# The patient's events: a source without them leaves these unconnected, at their start values
+# (no events: the phases are the motion's own, and the flags say so).
+EVENT_INPUTS = ("ecg.r_wave", "ventilator.inspiration")
 OUTPUT_NAMES = names(OUTPUTS)

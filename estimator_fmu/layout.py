@@ -140,3 +140,14 @@ class Regressor:
         """(3, n) regressor rows H_j at the given accumulated phases, laid out as the axis blocks:
         [1 (E), 0 (Edot), sin(h phi_r), cos(h phi_r), sin(h phi_c), cos(h phi_c)]."""
         return self.mask * np.sin(self.harmonics @ (phi_r, phi_c) + self.offset)
+
+    def with_angle(self, phi_r: float, phi_c: float) -> tuple[np.ndarray, np.ndarray]:
+        """H (3, n) at the given phases, and every slot's angle h_r phi_r + h_c phi_c + offset (n,)."""
+        angle = self.harmonics @ (phi_r, phi_c) + self.offset
+        return self.mask * np.sin(angle), angle
+
+    def derivative(self, angle: np.ndarray) -> np.ndarray:
+        """dH/dphi (n, 2) at the slots' angles: the change of every slot's regressor with phi_r
+        and phi_c (h cos of its angle). dF_j/dphi = s_j . dH/dphi is the Jacobian of eq. (1) on
+        the phases, which the paper's dF/dw reaches through phi = sum w dt."""
+        return self.harmonics * np.cos(angle)[:, None]

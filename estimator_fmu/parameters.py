@@ -49,7 +49,11 @@ class EstimatorParameters:
     process_quaternion_travel_learned: float = parameter(
         "process.quaternion_travel_learned", 2e-5, "1/mm", "The same once the turn per mm is learned from a step", low=0.0, high=1e6)
     measurement_position: float = parameter(
-        "measurement.position", 1.96, "mm2", "Variance of each tracker position axis", low=0.0, high=1e6, low_open=True)
+        "measurement.position", 1.96, "mm2", "Variance of each tracker position axis (the start of the learned one, see noise.learning)", low=0.0, high=1e6, low_open=True)
+    noise_learning: bool = parameter(
+        "noise.learning", True, "", "Learn the tracker's position variance per axis from the innovations (covariance matching), starting from measurement.position; false: measurement.position throughout")
+    noise_time_constant: float = parameter(
+        "noise.time_constant", 5.0, "s", "Time constant of the learned tracker variance", low=0.0, high=1e6, low_open=True)
     measurement_quaternion: float = parameter(
         "measurement.quaternion", 2e-5, "1", "Variance of each tracker quaternion component", low=0.0, high=1.0, low_open=True)
     measurement_resp_rate: float = parameter(
@@ -91,6 +95,12 @@ class EstimatorParameters:
     window_margin: float = parameter(
         "synchronizer.margin", 0.03, "1", "Margin kept inside each window, as a fraction of its cycle", low=0.0, high=0.25)
 
+    rate_from_motion: bool = parameter(
+        "rate_from_motion", True, "", "Track each cycle's phase and frequency from the tracked positions (dF/dphi, a dual filter) as well as from the readouts; false: from the readouts alone")
+    ecg_rr_interval: bool = parameter(
+        "ecg.rr_interval", False, "", "The ECG readout is the rate of the last completed beat (an R-R interval), a beat late: the positions time the heart, and the readout's variance is learned")
+    electromechanical_delay: float = parameter(
+        "ecg.electromechanical_delay", 0.05, "s", "Delay from the ECG's R wave to end-diastole, the cardiac phase's zero", low=0.0, high=1.0)
     rate_search: bool = parameter(
         "rate_search", True, "", "While a rate readout is stopped, search that cycle's rate in the tracked motion (estimator_fmu.rate_search)")
 

@@ -30,7 +30,8 @@ def record(fmu_dir: Path, stop_time: float = 20.0) -> Record:
 
 def write_inputs(result: Record, path: Path, estimator_fmu: Path) -> None:
     """CSV with `time` and the estimator's inputs (fmpy's input-file format), then the truth."""
-    inputs = [v for v in read_model_description(str(estimator_fmu)).modelVariables if v.causality == "input"]
+    inputs = [v for v in read_model_description(str(estimator_fmu)).modelVariables
+              if v.causality == "input" and v.name in result.columns]  # the events may lack a source
     columns = ("time",) + tuple(v.name for v in inputs) + TRUTH
     table = np.column_stack([result[c] for c in columns])
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -57,7 +57,7 @@ def number(value: object, scale: float = 1.0) -> str:
     if abs(v) >= 100.0:
         return f"{v:.0f}"
     if abs(v) < 0.01:
-        return f"{v:.1e}"
+        return f"{v:.2e}"  # three significant digits, as .3g gives the others
     return f"{v:.3g}"
 
 

@@ -60,7 +60,10 @@ class Loop:
         self.plant = Instance(fmu_dir / "HeartLanderPlant.fmu", "plant", {**STEPPING, **(plant or {})})
         self.estimators = [Instance(fmu_dir / "HeartLanderEstimator.fmu", f"estimator{i}", start)
                            for i, start in enumerate(estimators)]
-        self.inputs = [v.name for v in self.estimators[0].description.modelVariables if v.causality == "input"]
+        # the estimator's inputs that the plant outputs (the patient's events may lack a source)
+        outputs = {v.name for v in self.plant.description.modelVariables if v.causality == "output"}
+        self.inputs = [v.name for v in self.estimators[0].description.modelVariables
+                       if v.causality == "input" and v.name in outputs]
         self.t = 0.0
         self.initialize()
 

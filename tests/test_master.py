@@ -9,7 +9,7 @@ import pytest
 from fmpy import read_model_description
 
 from estimator_fmu.estimator import Estimator
-from estimator_fmu.interface import INPUT_NAMES
+from estimator_fmu.interface import EVENT_INPUTS, INPUT_NAMES, INPUT_STARTS
 from estimator_fmu.interface import OUTPUT_NAMES as ESTIMATOR_OUTPUTS
 from estimator_fmu.parameters import EstimatorParameters
 from fmu_common.parameters import declared
@@ -57,7 +57,7 @@ def cores_loop(stop_time: float, plant_start: dict, estimator_start: dict) -> tu
     plant_params.operator_direct = False  # the estimator drives step_command
     plant = Plant(plant_params)
     estimator = Estimator(with_start(EstimatorParameters, estimator_start),
-                          {n: plant.outputs[n] for n in INPUT_NAMES})
+                          {n: plant.outputs.get(n, INPUT_STARTS[n]) for n in INPUT_NAMES})
     steps = int(round(stop_time / STEP))
     columns = ["time", *PLANT_OUTPUTS, *ESTIMATOR_OUTPUTS]
     data = np.empty((steps + 1, len(columns)))
@@ -66,7 +66,7 @@ def cores_loop(stop_time: float, plant_start: dict, estimator_start: dict) -> tu
         data[k] = (k * STEP, *plant_values(plant.outputs), *estimator_values(estimator.outputs))
         if k == steps:
             break
-        inputs = {n: plant.outputs[n] for n in INPUT_NAMES}
+        inputs = {n: plant.outputs.get(n, INPUT_STARTS[n]) for n in INPUT_NAMES}
         command = estimator.outputs["step_command"]
         estimator.step(inputs, STEP)
         plant.step(STEP, command)
@@ -89,7 +89,7 @@ def test_batched_sets_and_gets_round_trip_through_the_fmu(fmus):
     try:
         reals, booleans = comp.signals(INPUT_NAMES)
         assert (reals.kind, booleans.kind) == ("Real", "Boolean") and len(reals.names) + len(booleans.names) == len(INPUT_NAMES)
-        pattern = [1, 0, 1, 0, 0, 1][:len(booleans.names)]
+        pattern = ([1, 0, 1, 0, 0, 1] * 2)[:len(booleans.names)]
         for offset in (0.5, 7.25):  # the first call of a tuple of references compiles its accessor, the next uses it
             reals.array[:] = np.arange(len(reals.names)) + offset
             booleans.array[:] = pattern
@@ -133,15 +133,17 @@ def test_connections_are_found_by_shared_names(fmus):
         connections = {(c.source, c.target): c.names for c in cosim.connections}
     assert set(connections) == {("plant", "estimator"), ("estimator", "plant")}, "nothing else is connected"
     estimator_inputs = names(estimator_fmu, "input")
-    assert connections["plant", "estimator"] == estimator_inputs, "every estimator input comes from the plant"
-    assert set(estimator_inputs) == set(INPUT_NAMES) and set(estimator_inputs) <= set(names(plant_fmu, "output"))
+    assert set(estimator_inputs) == set(INPUT_NAMES)
+    provided = [n for n in estimator_inputs if n in names(plant_fmu, "output")]
+    assert connections["plant", "estimator"] == provided, "every estimator input the plant has comes from it"
+    assert set(estimator_inputs) - set(provided) <= set(EVENT_INPUTS), "only the events may lack a source"
     assert connections["estimator", "plant"] == ["step_command"]
     assert names(plant_fmu, "input") == ["step_command"]
 
 
 def test_connected_variables_have_the_same_type_and_unit_on_both_ends(fmus):
     plant, estimator = (variables(f) for f in fmus)
-    for name in INPUT_NAMES:
+    for name in (n for n in INPUT_NAMES if n in plant):
         assert (plant[name].type, plant[name].unit) == (estimator[name].type, estimator[name].unit), name
     assert plant["step_command"].type == estimator["step_command"].type == "Boolean"
 

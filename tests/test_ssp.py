@@ -9,6 +9,7 @@ import pytest
 from fmpy import read_model_description
 from lxml import etree
 
+from estimator_fmu.interface import EVENT_INPUTS
 from orchestration.cli import main
 from orchestration.scenarios import load, shipped
 from orchestration.ssp import NS, SSD_NAME, read_parameter_set, read_ssd, write_ssp
@@ -84,7 +85,9 @@ def test_every_closed_loop_connection_is_present_and_well_typed(ssd, variables):
     expected = {("plant", n, "estimator", n) for n, v in estimator.items()
                 if v.causality == "input" and n in plant and plant[n].causality == "output"}
     expected.add(("estimator", "step_command", "plant", "step_command"))
-    assert len(expected) == 1 + sum(v.causality == "input" for v in estimator.values())  # every estimator input
+    unsourced = {n for n, v in estimator.items() if v.causality == "input" and n not in plant}
+    assert unsourced <= set(EVENT_INPUTS), "every estimator input but the patient's events comes from the plant"
+    assert len(expected) == 1 + sum(v.causality == "input" for v in estimator.values()) - len(unsourced)
     found = [(c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
              for c in ssd.iterfind("ssd:System/ssd:Connections/ssd:Connection", NS)]
     assert len(found) == len(set(found)) and set(found) == expected

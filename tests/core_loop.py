@@ -1,0 +1,43 @@
+"""The plant and estimator cores in one closed loop, stepped as the master steps the FMUs
+(Jacobi: each sees the other's outputs at t). Test and benchmark code, not shipped."""
+from __future__ import annotations
+
+import numpy as np
+
+from estimator_fmu.estimator import Estimator
+from estimator_fmu.interface import INPUT_NAMES, INPUT_STARTS
+from estimator_fmu.parameters import EstimatorParameters
+from plant_fmu.parameters import PlantParameters
+from plant_fmu.plant import Plant
+
+DT = 0.01
+DEFAULT_HEART_RATE, DEFAULT_RESP_RATE = 1.16, 0.25  # the estimator's input start values
+
+
+def closed_loop(seconds: float, plant: dict, estimator: dict | None = None, events=None,
+                blind: bool = False) -> dict[str, np.ndarray]:
+    """Record every plant and estimator output; `events(inputs, plant_outputs, t)` may set the
+    event inputs; `blind`: a stopped readout reads the estimator's start value, not the truth."""
+    p = Plant(PlantParameters(operator_direct=False, **plant))
+    def inputs_now(t: float) -> dict:
+        inputs = {name: p.outputs.get(name, INPUT_STARTS[name]) for name in INPUT_NAMES}
+        if blind:
+            inputs["heart_rate"] = inputs["heart_rate"] if inputs["ecg.valid"] else DEFAULT_HEART_RATE
+            inputs["resp_rate"] = inputs["resp_rate"] if inputs["ventilator.valid"] else DEFAULT_RESP_RATE
+        if events:
+            events(inputs, p.outputs, t)
+        return inputs
+    e = Estimator(EstimatorParameters(**(estimator or {})), inputs_now(0.0))
+    rows = []
+    for i in range(int(round(seconds / DT))):
+        rows.append((i * DT, dict(p.outputs), dict(e.outputs)))
+        command = bool(e.outputs["step_command"])
+        e.step(inputs_now(i * DT), DT)
+        p.step(DT, command)
+    record = {"time": np.array([r[0] for r in rows])}
+    for k in rows[0][1]:
+        record[k] = np.array([float(r[1][k]) for r in rows])
+    for k in rows[0][2]:
+        record[k] = np.array([float(r[2][k]) for r in rows])
+    record["estimator"] = e
+    return record
