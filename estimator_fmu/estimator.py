@@ -9,7 +9,7 @@ from .disturbance import DisturbanceDetector
 from .ekf import TWO_PI, FourierEKF
 from .interface import OUTPUT_NAMES
 from .parameters import EstimatorParameters
-from .phase import cycle_fraction, fundamental_peak, inspiration_fraction, respiration_phase
+from .phase import cycle_fraction, fundamental_peak, respiration_phase
 from .physiology import PhaseOffset
 from .status import CONVERGED_STD, Status
 from .stopped_readouts import StoppedReadouts
@@ -43,7 +43,6 @@ class Estimator:
         self.detector = DisturbanceDetector(params.disturbance_time_constant, params.disturbance_threshold,
                                             params.disturbance_inflation)
         self._resp_offset = fundamental_peak(params.respiration_ie_ratio)
-        self._inspiration = inspiration_fraction(params.respiration_ie_ratio)
         self.offsets = [PhaseOffset("respiration"), PhaseOffset("cardiac")]  # respiration, cardiac (physiology)
         self.stopped_readouts = StoppedReadouts(params.harmonics(), params.rate_search and params.noise_preset == 0)
         self.converged = False
@@ -99,9 +98,9 @@ class Estimator:
         `fourier` is for t + dt, the events seen at t: the edge is taken one step further back."""
         resp, cardiac = self.offsets
         delay = self.params.electromechanical_delay
-        resp.step(bool(inputs.get("ventilator.inspiration", False)), bool(inputs.get("ventilator.valid", True)),
-                  (fourier[0] - dt * rates[0]) % 1.0, 0.0, rates[0], dt, self._inspiration)
-        cardiac.step(bool(inputs.get("ecg.r_wave", False)), bool(inputs.get("ecg.valid", True)),
+        resp.step(bool(inputs.get("ventilator.inspiration", False)), bool(inputs.get("ventilator.inspiration_valid", False)),
+                  (fourier[0] - dt * rates[0]) % 1.0, 0.0, rates[0], dt)
+        cardiac.step(bool(inputs.get("ecg.r_wave", False)), bool(inputs.get("ecg.r_wave_valid", False)),
                      (fourier[1] - dt * rates[1]) % 1.0, (-delay * rates[1]) % 1.0, rates[1], dt)
         return resp.apply(fourier[0], rates[0]), cardiac.apply(fourier[1], rates[1])
 

@@ -37,9 +37,12 @@ INPUTS: tuple[Variable, ...] = (
     _input("ventilator.valid", "Boolean", "", True, "The respiration-rate readout is live (false: it is not used)"),
     _input("ecg.valid", "Boolean", "", True, "The heart-rate readout is live (false: it is not used)"),
     _input("ecg.r_wave", "Boolean", "", False,
-           "The ECG's R wave (true from its detection for a while; its rising edge is the event), usable while ecg.valid"),
+           "The ECG detected an R wave during the communication step that ends now (the event is its rising edge)"),
+    _input("ecg.r_wave_valid", "Boolean", "", False, "The ECG's R-wave detection is live (false: ecg.r_wave is not used)"),
     _input("ventilator.inspiration", "Boolean", "", False,
-           "The ventilator is in inspiration (its rising edge is end-expiration), usable while ventilator.valid"),
+           "The ventilator started a breath's inspiration (end-expiration) during the communication step that ends now"),
+    _input("ventilator.inspiration_valid", "Boolean", "", False,
+           "The ventilator's inspiration events are live (false: ventilator.inspiration is not used)"),
 )
 
 OUTPUTS: tuple[Variable, ...] = (
@@ -70,5 +73,5 @@ INPUT_NAMES = names(INPUTS)
 INPUT_STARTS = {v.name: v.start for v in INPUTS}
 # The patient's events: a source without them leaves these unconnected, at their start values
 # (no events: the phases are the motion's own, and the flags say so).
-EVENT_INPUTS = ("ecg.r_wave", "ventilator.inspiration")
+EVENT_INPUTS = ("ecg.r_wave", "ecg.r_wave_valid", "ventilator.inspiration", "ventilator.inspiration_valid")
 OUTPUT_NAMES = names(OUTPUTS)

@@ -98,9 +98,9 @@ class EstimatorParameters:
     rate_from_motion: bool = parameter(
         "rate_from_motion", True, "", "Track each cycle's phase and frequency from the tracked positions (dF/dphi, a dual filter) as well as from the readouts; false: from the readouts alone")
     ecg_rr_interval: bool = parameter(
-        "ecg.rr_interval", False, "", "The ECG readout is the rate of the last completed beat (an R-R interval), a beat late: the positions time the heart, and the readout's variance is learned")
+        "ecg.rr_interval", True, "", "The ECG readout is the rate of the last completed beat (an R-R interval, as a monitor derives it), a beat late: the positions time the heart, and the readout's variance is learned; false: the readout is the current beat's rate")
     electromechanical_delay: float = parameter(
-        "ecg.electromechanical_delay", 0.05, "s", "Delay from the ECG's R wave to end-diastole, the cardiac phase's zero", low=0.0, high=1.0)
+        "cardiac.electromechanical_delay", 0.06, "s", "Time from the ECG's R wave to end-diastole (the onset of contraction), the cardiac phase's zero", low=0.0, high=0.2)
     rate_search: bool = parameter(
         "rate_search", True, "", "While a rate readout is stopped, search that cycle's rate in the tracked motion (estimator_fmu.rate_search)")
 

@@ -7,9 +7,11 @@ With events from the patient, the offset is learned online:
 
 * cardiac: end-diastole follows the ECG's R wave by the electromechanical delay d, so
   at an R wave the physiological fraction is -d f_c (f_c the heart rate);
-* respiration: end-expiration is the start of the ventilator's inspiration (its
-  inspiration signal's rising edge), where the physiological fraction is 0, and
-  end-inspiration its end (the falling edge), at f_i = ie / (1 + ie) of the cycle.
+* respiration: end-expiration is the start of the ventilator's inspiration, where the
+  physiological fraction is 0.
+
+Both come as Booleans true for the communication step in which the event happened (the
+plant's `ecg.r_wave` and `ventilator.inspiration`), each with its validity flag.
 
 Each event gives one sample of the offset o = psi(event) - (physiological fraction at the
 event); the offset is their circular mean, exp(2 pi i o) averaged exponentially (a
@@ -29,7 +31,7 @@ import math
 TWO_PI = 2.0 * math.pi
 # Weight of a new event in the offset's average, once learned: breaths are few and the
 # ventilator times them exactly; beats are many, and their offset scatters more.
-EVENT_WEIGHT = {"respiration": 0.5, "cardiac": 0.25}
+EVENT_WEIGHT = {"respiration": 0.7, "cardiac": 0.25}
 MOVED_WEIGHT = 0.6     # the same for the first events after the front foot travelled
 MIN_EVENTS = 2         # events before the offset is used
 STALE_CYCLES = 3.0     # cycles without an event after which the offset is no longer used
@@ -56,18 +58,16 @@ class PhaseOffset:
         return self.events >= MIN_EVENTS and self.since * rate < STALE_CYCLES
 
     def step(self, level: bool, valid: bool, fraction: float, event_fraction: float, rate: float,
-             dt: float, falling_fraction: float | None = None) -> None:
-        """One sample of the event signal (`level`, usable if `valid`), with the Fourier fraction
-        now, the physiological fraction that a rising edge marks (and a falling one, if given),
-        the cycle's rate [Hz] and the step [s]."""
+             dt: float) -> None:
+        """One sample of the event signal (`level`, usable if `valid`: true for the step in which
+        the event happened), with the Fourier fraction now, the physiological fraction that the
+        event marks, the cycle's rate [Hz] and the step [s]."""
         self.since += dt
         rising = valid and level and not self.last_level
-        falling = valid and self.last_level and not level and falling_fraction is not None
         self.last_level = level if valid else False
-        if rising or falling:
-            # the edge happened within the last step: half a step before this sample, on average
-            marked = event_fraction if rising else falling_fraction
-            self.learn((fraction - 0.5 * dt * rate - marked) % 1.0)
+        if rising:
+            # the event happened within the last step: half a step before this sample, on average
+            self.learn((fraction - 0.5 * dt * rate - event_fraction) % 1.0)
 
     def learn(self, sample: float) -> None:
         """Add one offset sample (a cycle fraction)."""

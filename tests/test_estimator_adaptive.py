@@ -17,7 +17,7 @@ from core_loop import DT, closed_loop
 
 from estimator_fmu.blocks import FrequencyBlock
 from estimator_fmu.parameters import EstimatorParameters
-from estimator_fmu.phase import inspiration_fraction, respiration_unwrapped
+from estimator_fmu.phase import respiration_unwrapped
 from estimator_fmu.physiology import PhaseOffset
 from estimator_fmu.status import Status
 from orchestration import metrics as m
@@ -63,7 +63,8 @@ SEEDS = (1, 2, 3, 4)
 
 @pytest.fixture(scope="module")
 def noise_runs() -> dict[tuple[float, int], dict]:
-    return {(noise, seed): closed_loop(30.0, dict(seed=seed, tracker_position_noise=noise))
+    return {(noise, seed): closed_loop(30.0, dict(seed=seed, tracker_position_noise_x=noise, tracker_position_noise_y=noise,
+                                                  tracker_position_noise_z=noise))
             for noise in NOISE_LEVELS for seed in SEEDS}
 
 
@@ -95,8 +96,8 @@ def test_E_error_grows_no_faster_than_the_noise(noise_runs):
 def test_a_heart_rate_far_from_the_default_is_found_without_any_readout():
     # recorded motion of a heart at 1.49 Hz, no ECG and no ventilator from the start
     for seed in (1, 2):
-        r = closed_loop(30.0, dict(seed=seed, cardiac_frequency=1.49, ecg_stop_time=0.0, ventilator_stop_time=0.0),
-                        blind=True)
+        r = closed_loop(30.0, dict(seed=seed, cardiac_frequency=1.49, ecg_stop_time=0.0, ventilator_stop_time=0.0,
+                                   ecg_r_wave_stop_time=0.0, ventilator_inspiration_stop_time=0.0), blind=True)
         late = r["time"] > 15.0
         assert not r["ecg.valid"].any() and not r["ventilator.valid"].any()
         assert np.abs(r["heart_rate_est"][late] / 1.49 - 1.0).max() < 0.02
@@ -104,14 +105,15 @@ def test_a_heart_rate_far_from_the_default_is_found_without_any_readout():
 
 
 def test_an_rr_readout_on_a_varying_heart_is_timed_by_the_motion():
-    """7 % beat-to-beat variability, the ECG reporting the last beat's rate: the positions time
-    the heart. The readout-only filter (rate_from_motion off) drifts with the lagging rate."""
-    plant = dict(cardiac_variability=0.07, ecg_rr_interval=True)
+    """7 % beat-to-beat variability, the ECG reporting the last beat's rate (and no R-wave
+    events, so that the phase is the motion's alone): the positions time the heart. The
+    readout-only filter (rate_from_motion off) drifts with the lagging rate."""
+    plant = dict(cardiac_variability=0.07, ecg_oracle=False, ecg_r_wave_stop_time=0.0)  # a monitor's R-R readout
     errors = {}
     for name, settings in (("motion", dict(ecg_rr_interval=True)), ("readout", dict(rate_from_motion=False))):
         errors[name] = np.mean([np.mean(cardiac_error(r["cardiac_phase"], r["truth.cardiac_phase"])[r["time"] > 10.0])
                                 for r in (closed_loop(30.0, dict(plant, seed=seed), settings) for seed in (1, 2))])
-    assert errors["motion"] < 0.05 and errors["motion"] < 0.75 * errors["readout"], errors
+    assert errors["motion"] < 0.08 and errors["motion"] < 0.75 * errors["readout"], errors
 
 
 # --- phases tied to physiology ----------------------------------------------------------------
@@ -147,12 +149,16 @@ def physiological_truth(po: dict, cardiac_offset: float) -> tuple[float, float]:
 
 
 def events_for(offset_at):
-    """Event inputs of the physiological truth: the R wave DELAY before end-diastole, high for
-    a tenth of a beat; the inspiration signal high during inspiration."""
+    """Event inputs of the physiological truth, as the plant gives them: true for the step in
+    which the event happened (the R wave DELAY before end-diastole; end-expiration)."""
+    last = {}
     def events(inputs: dict, po: dict, t: float) -> None:
         resp, cardiac = physiological_truth(po, offset_at(t))
-        inputs["ecg.r_wave"] = (cardiac + DELAY * po["truth.heart_rate"]) % 1.0 < 0.1
-        inputs["ventilator.inspiration"] = resp < inspiration_fraction(1.0)
+        marks = {"ecg.r_wave": (cardiac + DELAY * po["truth.heart_rate"]) % 1.0, "ventilator.inspiration": resp}
+        for name, fraction in marks.items():
+            inputs[name] = name in last and fraction < last[name] - 0.5  # it wrapped during the step
+            inputs[name + "_valid"] = True
+            last[name] = fraction
     return events
 
 
@@ -176,7 +182,7 @@ def test_phases_are_tied_to_the_r_wave_and_the_inspiration():
         late = with_events["time"] > 10.0
         assert with_events["cardiac_phase_from_ecg"][late].all() and with_events["resp_phase_from_ventilator"][late].all()
     # without events: the Shechter phase of the motion, flagged, off by the heart's offset
-    without = closed_loop(30.0, dict(seed=1))
+    without = closed_loop(30.0, dict(seed=1, ecg_r_wave_stop_time=0.0, ventilator_inspiration_stop_time=0.0))
     assert not without["cardiac_phase_from_ecg"].any() and not without["resp_phase_from_ventilator"].any()
     resp, cardiac = physiological_errors(without, constant, 10.0)
     assert cardiac > 0.8 * CARDIAC_OFFSET and resp > 0.8 * RESP_OFFSET
