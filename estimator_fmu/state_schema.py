@@ -13,6 +13,7 @@ from estimator_fmu.ekf import FourierEKF, TurnModel
 from estimator_fmu.estimator import Estimator
 from estimator_fmu.layout import Layout, Regressor
 from estimator_fmu.parameters import EstimatorParameters
+from estimator_fmu.physiology import PhaseOffset
 from estimator_fmu.rate_search import RateSearch
 from estimator_fmu.status import Status
 from estimator_fmu.stopped_readouts import StoppedReadouts
@@ -20,13 +21,19 @@ from estimator_fmu.synchronizer import Arc, Synchronizer
 from fmu_common.state import Registry, Schema
 
 SCHEMAS = (
-    Schema(Estimator, ("params", "ekf", "synchronizer", "detector", "_resp_offset", "stopped_readouts",
+    Schema(Estimator, ("params", "ekf", "synchronizer", "detector", "_resp_offset", "offsets", "stopped_readouts",
                        "converged", "held_E", "rejected_for", "status", "outputs")),
     Schema(FourierEKF, ("params", "layout", "regressor", "phi", "axes", "_process_unit", "_process_dt", "_process",
-                        "_coefficients", "frequencies", "quaternion", "turn", "last_rotation", "H", "_phase_noise",
-                        "position_variance", "quaternion_variance", "rate_variances")),
+                        "_coefficients", "frequencies", "quaternion", "turn", "last_rotation", "H", "_angle",
+                        "track_phase", "_phase_noise", "_phase_process", "_dt", "position_variance",
+                        "quaternion_variance", "rate_variances", "learn_noise", "_noise_rate", "_noise_samples"),
+           later=("_noise",)),  # with noise.learning
     Schema(AxisBlocks, ("x", "P", "moving", "_diagonal")),
-    Schema(FrequencyBlock, ("omega", "P", "time_constant", "threshold", "mean")),
+    Schema(FrequencyBlock, ("omega", "P", "phase_variance", "cross", "time_constant", "threshold",
+                            "readout_time_constant", "mean", "readout_excess", "phase_diffusion",
+                            "diffusion_time_constant", "_phase_mean", "_noise_mean", "_excess", "_excess_square",
+                            "live", "tracking", "lagging")),
+    Schema(PhaseOffset, ("weight", "mean", "events", "since", "last_level", "moved")),
     Schema(QuaternionBlock, ("q", "p")),
     Schema(TurnModel, ("per_mm", "learned", "_start", "_travel")),
     Schema(DisturbanceDetector, ("time_constant", "threshold", "inflation", "mean", "statistic")),
