@@ -42,7 +42,10 @@ DT = 0.01
 
 def record_inputs(steps: int) -> list[tuple]:
     """Tracker, rates and drive inputs of a stepping run of the plant."""
-    plant = Plant(PlantParameters(operator_step_interval=2.0, operator_start_time=0.5, operator_direct=True))
+    # the oracle readout, as the dense test: a jump of an R-R readout fires the block filter's rate-change
+    # detector, which the textbook filters do not have
+    plant = Plant(PlantParameters(operator_step_interval=2.0, operator_start_time=0.5, operator_direct=True,
+                                  ecg_oracle=True))
     o = plant.outputs
     inputs = []
     for _ in range(steps + 1):
