@@ -36,6 +36,13 @@ INPUTS: tuple[Variable, ...] = (
     _input("tracker.valid", "Boolean", "", True, "The tracker sample is new and usable (false: the filter coasts)"),
     _input("ventilator.valid", "Boolean", "", True, "The respiration-rate readout is live (false: it is not used)"),
     _input("ecg.valid", "Boolean", "", True, "The heart-rate readout is live (false: it is not used)"),
+    _input("ecg.r_wave", "Boolean", "", False,
+           "The ECG detected an R wave during the communication step that ends now (the event is its rising edge)"),
+    _input("ecg.r_wave_valid", "Boolean", "", False, "The ECG's R-wave detection is live (false: ecg.r_wave is not used)"),
+    _input("ventilator.inspiration", "Boolean", "", False,
+           "The ventilator started a breath's inspiration (end-expiration) during the communication step that ends now"),
+    _input("ventilator.inspiration_valid", "Boolean", "", False,
+           "The ventilator's inspiration events are live (false: ventilator.inspiration is not used)"),
 )
 
 OUTPUTS: tuple[Variable, ...] = (
@@ -56,7 +63,15 @@ OUTPUTS: tuple[Variable, ...] = (
     _output("status", "Integer", "", "0 converging, 1 tracking, 2 stepping, 3 disturbance (slip) detected, "
             "4 position rejected by the gate, 5 restarted (after a run of rejections or a non-finite state), "
             "6 coasting (no valid tracker sample)"),
+    _output("resp_phase_from_ventilator", "Boolean", "",
+            "resp_phase is tied to the ventilator's inspiration (false: the Shechter phase of the motion)"),
+    _output("cardiac_phase_from_ecg", "Boolean", "",
+            "cardiac_phase is tied to the ECG's R wave (false: the Shechter phase of the motion)"),
 )
 
 INPUT_NAMES = names(INPUTS)
+INPUT_STARTS = {v.name: v.start for v in INPUTS}
+# The patient's events: a source without them leaves these unconnected, at their start values
+# (no events: the phases are the motion's own, and the flags say so).
+EVENT_INPUTS = ("ecg.r_wave", "ecg.r_wave_valid", "ventilator.inspiration", "ventilator.inspiration_valid")
 OUTPUT_NAMES = names(OUTPUTS)
