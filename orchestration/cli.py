@@ -22,7 +22,7 @@ from pathlib import Path
 
 from .fmi import FmuError
 from .runner import fmu_paths, run_scenario
-from .scenarios import ScenarioError, apply_override, check_start_values, load, shipped
+from .scenarios import ScenarioError, apply_override, check_against, load, shipped
 
 DEMO_SCENARIOS = ("stationary", "stepping", "sync-trial", "unsync-trial")
 
@@ -94,8 +94,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _checked(scenario, fmu_dir: Path):
-    for component, path in fmu_paths(fmu_dir).items():
-        check_start_values(scenario.name, component, getattr(scenario, component), path)
+    check_against(scenario.name, scenario, fmu_paths(fmu_dir))
     return scenario
 
 

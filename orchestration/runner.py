@@ -6,7 +6,7 @@ from pathlib import Path
 
 from fmpy import read_model_description
 
-from . import results
+from . import replay, results
 from .evaluate import evaluate, phase_windows
 from .master import simulate
 from .progress import progress_bar
@@ -21,6 +21,8 @@ def fmu_paths(fmu_dir: Path) -> dict[str, Path]:
 
 def run_scenario(scenario: Scenario, fmu_dir: Path, out_dir: Path, show_progress: bool = True) -> dict:
     """Simulate, write <out>/<name>.csv and <name>.json; returns the summary (error included)."""
+    if scenario.kind == "replay":
+        return run_replay(scenario, fmu_dir, out_dir)
     fmus = fmu_paths(fmu_dir)
     started = time.perf_counter()
     with progress_bar(scenario.name, scenario.duration, "s", show_progress) as bar:
@@ -41,6 +43,31 @@ def run_scenario(scenario: Scenario, fmu_dir: Path, out_dir: Path, show_progress
         "error": result.error, "fmu_messages": result.messages,
         "windows": windows,
         "metrics": evaluate(result, windows) if len(result.data) > 1 else {},
+    }
+    results.write_summary(summary, out_dir / f"{scenario.name}.json")
+    return summary
+
+
+def run_replay(scenario: Scenario, fmu_dir: Path, out_dir: Path) -> dict:
+    """A replay scenario through the estimator FMU alone, written as a closed-loop run is."""
+    estimator_fmu = fmu_paths(fmu_dir)["estimator"]
+    names = [v.name for v in read_model_description(str(estimator_fmu)).modelVariables if v.causality == "input"]
+    frames = replay.replay_inputs(scenario, names)
+    started = time.perf_counter()
+    result = replay.simulate(estimator_fmu, frames, scenario.step_size, scenario.start_values("estimator"))
+    wall = time.perf_counter() - started
+    out_dir = Path(out_dir)
+    results.write_csv(result, out_dir / f"{scenario.name}.csv")
+    simulated = float(result.time[-1]) if len(result.data) else 0.0
+    summary = {
+        "scenario": scenario.name, "kind": scenario.kind, "description": scenario.description,
+        "duration_s": simulated, "step_size_s": scenario.step_size,
+        "replay": dict(scenario.replay), "inputs": dict(scenario.inputs),
+        "start_values": {"estimator": scenario.start_values("estimator")},
+        "wall_time_s": wall, "real_time_factor": simulated / wall if wall > 0 else None,
+        "error": result.error, "fmu_messages": result.messages,
+        "metrics": replay.evaluate(results.as_table(result), replay.horizon_of(scenario, estimator_fmu))
+        if len(result.data) > 20 else {},
     }
     results.write_summary(summary, out_dir / f"{scenario.name}.json")
     return summary

@@ -11,6 +11,17 @@
     [estimator]              # start values of HeartLanderEstimator parameters
     synchronize = false
 
+A replay scenario (`kind = "replay"`) drives the estimator FMU alone with a recorded tracker
+CSV, as `fmpy simulate --input-file` does (orchestration/replay.py); its step_size is the
+record's frame step, it has no [plant], and
+
+    [replay]
+    file = "heart-phantom-stereo.csv"   # beside the scenario file, else in orchestration/data
+    point = 0                # take columns point<k>.x/y/z as tracker.x/y/z (else the file's own)
+
+    [inputs]                 # constant estimator inputs (default: a still robot, no readouts)
+    "ecg.valid" = true
+
 Names and types are checked against the built FMUs' model descriptions, so a scenario
 can set exactly what an FMI tool could: every error names the file and the key.
 """
@@ -24,8 +35,11 @@ from pathlib import Path
 from fmpy import read_model_description
 
 SHIPPED = Path(__file__).parent / "scenarios"
-TOP_LEVEL = {"description": str, "duration": float, "step_size": float, "seed": int, "plant": dict, "estimator": dict}
+TOP_LEVEL = {"kind": str, "description": str, "duration": float, "step_size": float, "seed": int, "plant": dict,
+             "estimator": dict, "replay": dict, "inputs": dict}
 COMPONENTS = ("plant", "estimator")
+KINDS = ("closed-loop", "replay")
+REPLAY_KEYS = {"file": str, "point": int}
 
 
 class ScenarioError(ValueError):
@@ -41,6 +55,10 @@ class Scenario:
     seed: int = 1
     plant: dict[str, object] = field(default_factory=dict)
     estimator: dict[str, object] = field(default_factory=dict)
+    kind: str = "closed-loop"
+    replay: dict[str, object] = field(default_factory=dict)  # file, point (replay scenarios)
+    inputs: dict[str, object] = field(default_factory=dict)  # constant estimator inputs (replay)
+    folder: Path | None = None  # where the scenario file is: a replay file is looked up there first
 
     def start_values(self, component: str) -> dict[str, object]:
         values = dict(getattr(self, component))
@@ -49,8 +67,10 @@ class Scenario:
         return values
 
 
-def shipped() -> list[str]:
-    return sorted(p.stem for p in SHIPPED.glob("*.toml"))
+def shipped(kind: str | None = None) -> list[str]:
+    """Names of the shipped scenarios (of one kind, if given)."""
+    names = sorted(p.stem for p in SHIPPED.glob("*.toml"))
+    return names if kind is None else [n for n in names if load(n).kind == kind]
 
 
 def locate(name_or_path: str) -> Path:
@@ -70,7 +90,8 @@ def load(name_or_path: str, fmus: dict[str, Path] | None = None) -> Scenario:
     """Read and check a scenario; with the FMUs' paths, its start values are checked too."""
     path = locate(name_or_path)
     document = read_document(path, TOP_LEVEL)
-    scenario = Scenario(name=path.stem, **document)
+    scenario = Scenario(name=path.stem, folder=path.parent, **document)
+    check_kind(path.name, scenario)
     for key in ("duration", "step_size"):
         value = float(getattr(scenario, key))
         if not (math.isfinite(value) and value > 0.0):
@@ -79,9 +100,39 @@ def load(name_or_path: str, fmus: dict[str, Path] | None = None) -> Scenario:
     if scenario.step_size > scenario.duration:
         raise ScenarioError(f"{path.name}: 'step_size' {scenario.step_size} exceeds 'duration' {scenario.duration}")
     if fmus is not None:
-        for component in COMPONENTS:
-            check_start_values(path.name, component, getattr(scenario, component), fmus[component])
+        check_against(path.name, scenario, fmus)
     return scenario
+
+
+def check_against(source: str, scenario: Scenario, fmus: dict[str, Path]) -> None:
+    """The start values (and a replay's inputs) name variables of the FMUs, with their types."""
+    for component in COMPONENTS:
+        if component == "plant" and scenario.kind == "replay":
+            continue  # no plant in a replay: its FMU need not exist
+        check_start_values(source, component, getattr(scenario, component), fmus[component])
+    if scenario.kind == "replay":
+        check_inputs(source, scenario.inputs, fmus["estimator"])
+
+
+def check_kind(source: str, scenario: Scenario) -> None:
+    """A closed loop has no [replay] or [inputs]; a replay has no [plant] and names its file."""
+    if scenario.kind not in KINDS:
+        raise ScenarioError(f"{source}: 'kind' must be one of {', '.join(KINDS)}, got {scenario.kind!r}")
+    if scenario.kind == "closed-loop":
+        for key in ("replay", "inputs"):
+            if getattr(scenario, key):
+                raise ScenarioError(f"{source}: [{key}] is for kind = \"replay\" only")
+        return
+    if scenario.plant:
+        raise ScenarioError(f"{source}: a replay has no plant: remove [plant]")
+    for key, value in scenario.replay.items():
+        if key not in REPLAY_KEYS:
+            raise ScenarioError(f"{source}: [replay] has no key '{key}' (known: {', '.join(REPLAY_KEYS)})")
+        if not _is_a(value, REPLAY_KEYS[key]):
+            raise ScenarioError(f"{source}: [replay] '{key}' must be {'an' if key == 'point' else 'a'} "
+                                f"{REPLAY_KEYS[key].__name__}, got {value!r}")
+    if "file" not in scenario.replay:
+        raise ScenarioError(f"{source}: [replay] needs 'file', the recorded tracker CSV")
 
 
 def check_start_values(source: str, component: str, values: dict[str, object], fmu: Path) -> None:
@@ -98,17 +149,36 @@ def check_start_values(source: str, component: str, values: dict[str, object], f
             raise ScenarioError(f"{source}: [{component}] '{name}' must be {variable.type}, got {value!r}")
 
 
+def check_inputs(source: str, values: dict[str, object], fmu: Path) -> None:
+    """Every [inputs] value names an estimator input other than the tracked position, with its type."""
+    variables = {v.name: v for v in read_model_description(str(fmu)).modelVariables}
+    for name, value in values.items():
+        variable = variables.get(name)
+        if variable is None or variable.causality != "input":
+            raise ScenarioError(f"{source}: [inputs] '{name}' is not an input of the estimator")
+        if name in ("tracker.x", "tracker.y", "tracker.z"):
+            raise ScenarioError(f"{source}: [inputs] '{name}' comes from the recorded file")
+        expected = {"Real": float, "Integer": int, "Boolean": bool}[variable.type]
+        if not _is_a(value, expected):
+            raise ScenarioError(f"{source}: [inputs] '{name}' must be {variable.type}, got {value!r}")
+
+
 def apply_override(scenario: Scenario, assignment: str) -> None:
-    """Apply one `--set component.variable=value` (value parsed as TOML: 3, 0.5, true)."""
+    """Apply one `--set component.variable=value` (value parsed as TOML: 3, 0.5, true); a
+    replay also takes replay.point=K and inputs.NAME=VALUE."""
     target, sep, text = assignment.partition("=")
     component, dot, name = target.partition(".")
-    if not sep or not dot or component not in COMPONENTS or not name:
-        raise ScenarioError(f"--set {assignment}: expected plant.NAME=VALUE or estimator.NAME=VALUE")
+    known = COMPONENTS + (("replay", "inputs") if scenario.kind == "replay" else ())
+    if not sep or not dot or component not in known or not name:
+        extra = ", replay.point=K or inputs.NAME=VALUE" if scenario.kind == "replay" else ""
+        raise ScenarioError(f"--set {assignment}: expected plant.NAME=VALUE or estimator.NAME=VALUE{extra}")
     try:
         value = tomllib.loads(f"v = {text.strip()}")["v"]
     except tomllib.TOMLDecodeError:
         raise ScenarioError(f"--set {assignment}: '{text}' is not a number or true/false") from None
     getattr(scenario, component)[name] = value
+    if component == "replay":
+        check_kind(f"--set {assignment}", scenario)
 
 
 def read_document(path: Path, known: dict[str, type], error: type[ScenarioError] = ScenarioError) -> dict:

@@ -76,7 +76,7 @@ def connections(components: dict[str, Described]) -> list[tuple[str, str, str, s
 def parameter_sets(components: dict[str, Described]) -> dict[str, dict[str, dict[str, object]]]:
     """{scenario: {component: start values}} for every shipped scenario, checked against the FMUs."""
     sets = {}
-    for name in shipped():
+    for name in shipped("closed-loop"):  # a replay has no plant and no connections
         scenario = load(name)
         values = {component: scenario.start_values(component) for component in components}
         for component, described in components.items():

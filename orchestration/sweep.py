@@ -276,6 +276,8 @@ def prepare(spec: SweepSpec, fmus: dict[str, Path]) -> Sweep:
     """Load the scenario and check every variation against the FMUs' model descriptions."""
     check_counts(spec)
     scenario = load(spec.scenario, fmus)
+    if scenario.kind != "closed-loop":
+        raise SweepError(f"scenario '{scenario.name}' is a {scenario.kind}: a sweep runs closed loops only")
     if spec.duration is not None:
         if spec.duration < scenario.step_size:
             raise SweepError(f"the duration {spec.duration} s is shorter than the step {scenario.step_size} s")

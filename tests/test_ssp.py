@@ -55,7 +55,7 @@ def test_inline_parameter_sets_validate_against_the_parameter_values_schema(ssd)
     # The SSD schema takes ParameterValues' content laxly: check each ParameterSet by itself.
     schema = _schema("SystemStructureParameterValues.xsd")
     sets = list(ssd.iterfind(".//ssd:ParameterValues/ssv:ParameterSet", NS))
-    assert len(sets) == 2 * len(shipped())
+    assert len(sets) == 2 * len(shipped("closed-loop"))
     for parameter_set in sets:
         alone = etree.fromstring(etree.tostring(parameter_set))
         assert schema.validate(alone), (parameter_set.get("name"), schema.error_log)
@@ -99,7 +99,7 @@ def test_every_closed_loop_connection_is_present_and_well_typed(ssd, variables):
 
 
 def test_every_shipped_scenario_has_a_parameter_set_with_its_start_values(ssp, variables):
-    for name in shipped():
+    for name in shipped("closed-loop"):
         scenario = load(name)
         found = read_parameter_set(ssp, name)
         # the robot moves only on step_command by default: nothing to switch off in the sets
@@ -118,7 +118,7 @@ def test_bindings_are_on_both_components_in_the_same_order(ssd):
     # libcosim applies each component's first set: the sets must line up across components.
     orders = [[s.get("name") for s in c.iterfind("ssd:ParameterBindings/ssd:ParameterBinding/ssd:ParameterValues/"
                                                   "ssv:ParameterSet", NS)] for c in _components(ssd).values()]
-    assert orders == [shipped(), shipped()]
+    assert orders == [shipped("closed-loop"), shipped("closed-loop")]
 
 
 def test_default_experiment_with_the_step_size_libcosim_reads(ssd):

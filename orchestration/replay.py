@@ -1,0 +1,165 @@
+"""Replay: a recorded tracker CSV through the estimator FMU alone, as `fmpy simulate
+--input-file` does (inputs of frame k set at t_k, then a step from t_k to t_k + h).
+
+The record gives the tracker position: columns `point<k>.x/y/z` of the chosen point, else the
+file's own `tracker.x/y/z`. Every other estimator input is the scenario's [inputs] value if it
+sets one, else the file's column of that name, else that of a still robot with no readouts:
+quaternion (1, 0, 0, 0), both feet attached, drive wires 0, no step request, tracker.valid
+true, ventilator.valid and ecg.valid false (the rates stay at the FMU's start values).
+
+Row k of the result holds t_k, the inputs of frame k as the FMU reads them back, and the
+outputs after the step that ended at t_k: F in row k is the prediction of frame k from the
+frames before it, one frame ahead.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from fmpy import read_model_description
+
+from . import predictors
+from .fmi import Component, FmuError
+from .master import Result
+from .recorded_motion import DATA
+from .scenarios import Scenario, ScenarioError
+
+DATA_DIR = DATA.parent
+POSITION = ("tracker.x", "tracker.y", "tracker.z")
+STILL_NO_READOUTS: dict[str, object] = {
+    "tracker.qw": 1.0, "tracker.qx": 0.0, "tracker.qy": 0.0, "tracker.qz": 0.0,
+    "drive.vL": 0.0, "drive.vR": 0.0, "suction.front": True, "suction.back": True, "step_request": False,
+    "tracker.valid": True, "ventilator.valid": False, "ecg.valid": False,
+}
+HORIZON = "prediction.horizon"
+
+
+@dataclass
+class ReplayInputs:
+    time: np.ndarray               # (N,) s, the frames' times
+    columns: dict[str, np.ndarray]  # estimator input name -> (N,) values
+
+
+def locate(name: str, folder: Path | None) -> Path:
+    """A replay file as given, else beside the scenario file, else in orchestration/data."""
+    for candidate in (Path(name), *([folder / name] if folder else []), DATA_DIR / name):
+        if candidate.exists():
+            return candidate
+    raise ScenarioError(f"replay file not found: {name} (looked beside the scenario and in {DATA_DIR})")
+
+
+def read_table(path: Path) -> dict[str, np.ndarray]:
+    with open(path) as f:
+        header = f.readline().strip().split(",")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    if data.shape[1] != len(header) or header[0] != "time":
+        raise ScenarioError(f"{path.name}: expected a CSV whose first column is 'time', one value per column")
+    return {name: data[:, i] for i, name in enumerate(header)}
+
+
+def replay_inputs(scenario: Scenario, input_names: list[str]) -> ReplayInputs:
+    """The per-frame estimator inputs of a replay scenario, over the frames up to its duration."""
+    path = locate(str(scenario.replay["file"]), scenario.folder)
+    table = read_table(path)
+    time = table["time"]
+    keep = time <= scenario.duration + 1e-9
+    if keep.sum() < 2:
+        raise ScenarioError(f"{path.name}: fewer than two frames up to {scenario.duration} s")
+    steps = np.diff(time[keep])
+    if np.max(np.abs(steps - scenario.step_size)) > 1e-6:
+        raise ScenarioError(f"{scenario.name}: 'step_size' {scenario.step_size} s is not the frame step of "
+                            f"{path.name} ({float(np.median(steps)):g} s)")
+    columns = {name: values[keep] for name, values in table.items() if name in input_names}
+    if "point" in scenario.replay:
+        k = int(scenario.replay["point"])
+        sources = [f"point{k}.{a}" for a in "xyz"]
+        if any(s not in table for s in sources):
+            raise ScenarioError(f"{path.name}: no columns point{k}.x/y/z (replay point {k})")
+        columns.update({name: table[s][keep] for name, s in zip(POSITION, sources)})
+    elif any(name not in columns for name in POSITION):
+        raise ScenarioError(f"{path.name}: no tracker.x/y/z columns: name a [replay] 'point'")
+    n = int(keep.sum())
+    for name in input_names:
+        if name in scenario.inputs:
+            columns[name] = np.full(n, float(scenario.inputs[name]))
+        elif name not in columns and name in STILL_NO_READOUTS:
+            columns[name] = np.full(n, float(STILL_NO_READOUTS[name]))
+    return ReplayInputs(time[keep], columns)
+
+
+def simulate(estimator_fmu: Path, inputs: ReplayInputs, step_size: float,
+             start_values: dict[str, object] | None = None) -> Result:
+    """Step the estimator FMU over the frames; on an FMU error, stop and return what was recorded."""
+    comp = Component(estimator_fmu, "estimator", start_values)
+    try:
+        names = list(inputs.columns)
+        in_groups = comp.signals(names)
+        outputs = comp.names("output")
+        out_groups = comp.signals(outputs)
+        columns = ["time"] + [n for g in in_groups for n in g.names] + [n for g in out_groups for n in g.names]
+        units = {"time": "s"} | {n: comp.variables[n].unit or "" for n in columns[1:]}
+        rows, error = [], None
+        _set_frame(comp, in_groups, inputs.columns, 0)
+        comp.exit_initialization()  # the filter starts from frame 0, as the closed loop's does
+        try:
+            for k, t in enumerate(inputs.time):
+                _set_frame(comp, in_groups, inputs.columns, k)
+                rows.append([k * step_size] + [float(v) for g in in_groups + out_groups for v in comp.get(g)])
+                if k + 1 < len(inputs.time):
+                    comp.do_step(k * step_size, step_size)
+        except FmuError as failure:
+            error = str(failure)
+        return Result(columns, units, np.array(rows), error, {"estimator": list(comp.messages)})
+    finally:
+        comp.close()
+
+
+def _set_frame(comp: Component, groups, columns: dict[str, np.ndarray], k: int) -> None:
+    for group in groups:
+        for i, name in enumerate(group.names):
+            value = columns[name][k]
+            group.values[i] = value if group.kind == "Real" else int(round(value))
+        comp.set(group)
+
+
+def horizon_of(scenario: Scenario, estimator_fmu: Path) -> float | None:
+    """The prediction horizon the run used (None if the FMU has no F_ahead)."""
+    starts = {v.name: v.start for v in read_model_description(str(estimator_fmu)).modelVariables}
+    if HORIZON not in starts:
+        return None
+    return float(scenario.estimator.get(HORIZON, starts[HORIZON]))
+
+
+def evaluate(table, horizon: float | None = None, fitted: float = 0.8) -> dict[str, object]:
+    """One-frame-ahead scores on the last (1 - fitted) of the frames, against the record itself:
+    the estimator's F, holding the last frame, and an AR(12) fitted on the frames before."""
+    t = np.asarray(table["time"])
+    track = np.column_stack([np.asarray(table[n]) for n in POSITION])
+    F = np.column_stack([np.asarray(table[f"F.{a}"]) for a in "xyz"])
+    split = predictors.split_index(len(t), fitted)
+    truth = track[split:]
+    f_rms = predictors.rms3(F[split:] - truth)
+    hold = predictors.rms3(predictors.hold_one_frame(track, split) - truth)
+    ar = predictors.rms3(predictors.ar_one_frame(track, split) - truth)
+    out: dict[str, object] = {
+        "frames": int(len(t)), "scored_from_s": float(t[split]),
+        "F_one_frame_rms_mm": f_rms, "hold_one_frame_rms_mm": hold, "ar12_one_frame_rms_mm": ar,
+        "F_to_hold": f_rms / hold, "F_to_ar12": f_rms / ar,
+        "heart_rate_est_final_hz": float(np.asarray(table["heart_rate_est"])[-1]),
+        "resp_rate_est_final_hz": float(np.asarray(table["resp_rate_est"])[-1]),
+    }
+    if horizon is not None and "F_ahead.x" in table:
+        out["prediction_horizon_s"] = horizon
+        out["F_ahead_rms_mm"] = ahead_error(t, track, table, horizon, split)
+    return out
+
+
+def ahead_error(t: np.ndarray, track: np.ndarray, table, horizon: float, start: int) -> float:
+    """3-D RMS of F_ahead at t_k against the record at t_k + horizon (linear between frames),
+    over the rows from `start` whose target lies inside the record."""
+    ahead = np.column_stack([np.asarray(table[f"F_ahead.{a}"]) for a in "xyz"])
+    rows = np.arange(start, len(t))
+    rows = rows[t[rows] + horizon <= t[-1] + 1e-9]
+    target = np.column_stack([np.interp(t[rows] + horizon, t, track[:, j]) for j in range(3)])
+    return predictors.rms3(ahead[rows] - target)
