@@ -32,15 +32,15 @@ from fmpy import read_model_description
 from orchestration import predictors as p
 from orchestration import replay
 from orchestration.build import build_all
+from orchestration.record import Record
 from orchestration.recorded_motion import DATA, read
-from orchestration.results import as_table
 from orchestration.scenarios import Scenario
 
 MAX_TO_HOLD, MAX_TO_AR = 0.9, 1.1  # the issue's goal
 README = {"hold": (0.82, 1.19), "AR(12)": (0.35, 0.57), "Fourier residual": (0.36, 0.80)}
 
 
-def replay_point(estimator_fmu: Path, point: int, estimator: dict | None = None) -> dict[str, np.ndarray]:
+def replay_point(estimator_fmu: Path, point: int, estimator: dict | None = None) -> Record:
     """The estimator FMU over one recorded point: the result's columns by name."""
     scenario = Scenario(name=f"point{point}", kind="replay", duration=1e9, step_size=0.04,
                         replay={"file": DATA.name, "point": point}, estimator=dict(estimator or {}))
@@ -49,7 +49,7 @@ def replay_point(estimator_fmu: Path, point: int, estimator: dict | None = None)
                              scenario.start_values("estimator"))
     if result.error:
         raise SystemExit(f"point {point}: {result.error}")
-    return as_table(result)
+    return result
 
 
 def score_point(estimator_fmu: Path, point: int) -> dict[str, float]:

@@ -21,7 +21,7 @@ from fmpy import read_model_description
 
 from . import predictors
 from .fmi import Component, FmuError
-from .master import Result
+from .record import Record
 from .recorded_motion import DATA
 from .scenarios import Scenario, ScenarioError
 
@@ -89,7 +89,7 @@ def replay_inputs(scenario: Scenario, input_names: list[str]) -> ReplayInputs:
 
 
 def simulate(estimator_fmu: Path, inputs: ReplayInputs, step_size: float,
-             start_values: dict[str, object] | None = None) -> Result:
+             start_values: dict[str, object] | None = None) -> Record:
     """Step the estimator FMU over the frames; on an FMU error, stop and return what was recorded."""
     comp = Component(estimator_fmu, "estimator", start_values)
     try:
@@ -110,7 +110,7 @@ def simulate(estimator_fmu: Path, inputs: ReplayInputs, step_size: float,
                     comp.do_step(k * step_size, step_size)
         except FmuError as failure:
             error = str(failure)
-        return Result(columns, units, np.array(rows), error, {"estimator": list(comp.messages)})
+        return Record(columns, units, np.array(rows), error, {"estimator": list(comp.messages)})
     finally:
         comp.close()
 

@@ -57,7 +57,7 @@ def run_replay(scenario: Scenario, fmu_dir: Path, out_dir: Path) -> dict:
     result = replay.simulate(estimator_fmu, frames, scenario.step_size, scenario.start_values("estimator"))
     wall = time.perf_counter() - started
     out_dir = Path(out_dir)
-    results.write_csv(result, out_dir / f"{scenario.name}.csv")
+    result.write_csv(out_dir / f"{scenario.name}.csv")
     simulated = float(result.time[-1]) if len(result.data) else 0.0
     summary = {
         "scenario": scenario.name, "kind": scenario.kind, "description": scenario.description,
@@ -66,7 +66,7 @@ def run_replay(scenario: Scenario, fmu_dir: Path, out_dir: Path) -> dict:
         "start_values": {"estimator": scenario.start_values("estimator")},
         "wall_time_s": wall, "real_time_factor": simulated / wall if wall > 0 else None,
         "error": result.error, "fmu_messages": result.messages,
-        "metrics": replay.evaluate(results.as_table(result), replay.horizon_of(scenario, estimator_fmu))
+        "metrics": replay.evaluate(result, replay.horizon_of(scenario, estimator_fmu))
         if len(result.data) > 20 else {},
     }
     results.write_summary(summary, out_dir / f"{scenario.name}.json")
