@@ -13,6 +13,13 @@ The issue's goal on every point: F <= 0.9 x hold and F <= 1.1 x AR(12). The base
 checked against the data README's (hold 0.82-1.19 mm, AR(12) 0.35-0.57 mm, Fourier residual
 0.36-0.80 mm).
 
+Prediction ahead: F_ahead (prediction.horizon h = 0.04, 0.1, 0.15 s) against
+  the phantom plant's truth.F at t + h, closed loop (the `stationary` scenario, after 10 s),
+  beside F itself held for h (no compensation);
+  the record h later, beside holding the last frame: at 0.04, 0.08, 0.12 and 0.16 s that is
+  a recorded frame; 0.1 and 0.15 s fall between frames, where the record is interpolated
+  linearly (which averages two frames' noise, so those two rows read somewhat low).
+
     python benchmarks/recorded_motion.py [--fmus DIR] [--json PATH] [--strict]
 
 Exits 1 when a goal fails only with --strict. Without --fmus the FMUs are built from the
@@ -32,11 +39,15 @@ from fmpy import read_model_description
 from orchestration import predictors as p
 from orchestration import replay
 from orchestration.build import build_all
+from orchestration.master import simulate
+from orchestration.metrics import vectors
 from orchestration.record import Record
 from orchestration.recorded_motion import DATA, read
 from orchestration.scenarios import Scenario
 
 MAX_TO_HOLD, MAX_TO_AR = 0.9, 1.1  # the issue's goal
+HORIZONS = (0.04, 0.08, 0.1, 0.12, 0.15, 0.16)  # s: the issue's 0.04, 0.1, 0.15 and whole frames beside
+PLANT_STEP = 0.01  # s
 README = {"hold": (0.82, 1.19), "AR(12)": (0.35, 0.57), "Fourier residual": (0.36, 0.80)}
 
 
@@ -71,6 +82,30 @@ def score_point(estimator_fmu: Path, point: int) -> dict[str, float]:
     }
 
 
+def plant_ahead(fmus: Path, horizon: float) -> dict[str, float]:
+    """Closed loop on the phantom: F_ahead at t and F at t against truth.F at t + h, after 10 s."""
+    result = simulate(fmus / "HeartLanderPlant.fmu", fmus / "HeartLanderEstimator.fmu", 30.0, PLANT_STEP,
+                      plant_start={"seed": 1}, estimator_start={"prediction.horizon": horizon})
+    if result.error:
+        raise SystemExit(result.error)
+    shift = int(round(horizon / PLANT_STEP))
+    late = np.nonzero(result.time > 10.0)[0]
+    late = late[late + shift < len(result.time)]
+    truth = vectors(result, "truth.F.")[late + shift]
+    return {"F_ahead": p.rms3(vectors(result, "F_ahead.")[late] - truth),
+            "F held": p.rms3(vectors(result, "F.")[late] - truth)}
+
+
+def recorded_ahead(estimator_fmu: Path, point: int, horizon: float) -> dict[str, float]:
+    """The 25 fps replay: F_ahead at t_k against the record at t_k + h, over the last fifth,
+    beside the last frame the filter had (k - 1)."""
+    table = replay_point(estimator_fmu, point, {"prediction.horizon": horizon})
+    t, track = table.time, read().point(point)
+    split = p.split_index(len(t))
+    return {"F_ahead": replay.ahead_error(t, track, vectors(table, "F_ahead."), horizon, split),
+            "hold": replay.ahead_error(t, track, np.roll(track, 1, axis=0), horizon, split)}
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--fmus", type=Path, help="folder of built FMUs (default: build into a temporary folder)")
@@ -81,7 +116,10 @@ def main() -> int:
         fmus = args.fmus or Path(scratch)
         if args.fmus is None:
             build_all(fmus)
-        scores = {point: score_point(fmus / "HeartLanderEstimator.fmu", point) for point in range(4)}
+        estimator_fmu = fmus / "HeartLanderEstimator.fmu"
+        scores = {point: score_point(estimator_fmu, point) for point in range(4)}
+        plant = {h: plant_ahead(fmus, h) for h in HORIZONS}
+        recorded = {h: {point: recorded_ahead(estimator_fmu, point, h) for point in range(4)} for h in HORIZONS}
     columns = ("F", "hold", "AR(12)", "Fourier", "Fourier residual")
     print("one frame ahead (0.04 s) on the last fifth, 3-D RMS [mm]; Fourier residual: whole record")
     print(f"{'point':<7}" + "".join(f"{c:>18}" for c in columns) + f"{'F / hold':>10}{'F / AR':>8}  goal")
@@ -99,11 +137,18 @@ def main() -> int:
     cardiac = ", ".join(f"{s['Fourier cardiac Hz']:.4f}" for s in scores.values())
     respiration = ", ".join(f"{s['Fourier respiration Hz']:.3f}" for s in scores.values())
     print(f"  Fourier fit frequencies: cardiac {cardiac} Hz, respiration {respiration} Hz")
+    print("\nprediction ahead, 3-D RMS [mm]: phantom plant (closed loop, after 10 s) against truth.F(t + h);"
+          "\nrecorded points 0-3 (last fifth) against the frame at t + h")
+    print(f"{'h [s]':<7}{'plant F_ahead':>14}{'plant F held':>14}" + "".join(f"{f'pt{k} F_ahead':>12}{f'pt{k} hold':>10}" for k in range(4)))
+    for h in HORIZONS:
+        cells = "".join(f"{recorded[h][k]['F_ahead']:>12.3f}{recorded[h][k]['hold']:>10.3f}" for k in range(4))
+        print(f"{h:<7.2f}{plant[h]['F_ahead']:>14.3f}{plant[h]['F held']:>14.3f}{cells}")
     passed = all(v["pass"] for v in verdicts.values())
     print(f"\ngoal (every point: F <= {MAX_TO_HOLD} x hold and <= {MAX_TO_AR} x AR(12)): {'PASS' if passed else 'FAIL'}")
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps({"benchmark": "recorded_motion", "scores_mm": scores, "goal": verdicts,
-                                     "passed": passed, "readme_ranges_mm": README}, indent=2) + "\n")
+                                     "passed": passed, "readme_ranges_mm": README,
+                                     "ahead_mm": {"plant": plant, "recorded": recorded}}, indent=2) + "\n")
     print(f"wrote {args.json}")
     return 1 if args.strict and not passed else 0
 

@@ -10,11 +10,12 @@ from .ekf import TWO_PI, FourierEKF
 from .interface import OUTPUT_NAMES
 from .parameters import EstimatorParameters
 from .phase import cycle_fraction, fundamental_peak, respiration_phase
+from .prediction import ahead, check_horizon
 from .status import CONVERGED_STD, Status
 from .stopped_readouts import StoppedReadouts
 from .synchronizer import Synchronizer, cardiac_arc, respiration_arc
 
-_VECTOR_OUTPUTS = OUTPUT_NAMES[:19]
+_VECTOR_OUTPUTS = OUTPUT_NAMES[:OUTPUT_NAMES.index("F_ahead.z") + 1]  # E, F, R, C, Edot, q, F_ahead
 
 
 class Estimator:
@@ -49,6 +50,7 @@ class Estimator:
         self._write_outputs(False, False, self._fractions())
 
     def step(self, inputs: dict, dt: float) -> None:
+        check_horizon(self.params.prediction_horizon)  # tunable: before any state changes
         position, quaternion, rates = _measurements(inputs)
         valid = bool(inputs.get("tracker.valid", True))
         position_ok = valid and math.isfinite(inputs["tracker.x"] + inputs["tracker.y"] + inputs["tracker.z"])
@@ -152,7 +154,7 @@ class Estimator:
         cardiac = F - ekf.E - respiration
         E = ekf.E if self.converged else self.held_E
         values = (E.tolist() + F.tolist() + respiration.tolist() + cardiac.tolist() + ekf.Edot.tolist()
-                  + ekf.quaternion.q)
+                  + ekf.quaternion.q + ahead(ekf, self.params.prediction_horizon))
         out.update(zip(_VECTOR_OUTPUTS, values))
         # A NaN or inf in the state shows here; one in the covariance reaches the state in one update.
         finite = math.isfinite(sum(values) + fractions[0] + fractions[1])

@@ -45,6 +45,7 @@ OUTPUTS: tuple[Variable, ...] = (
     *per_axis("C", "Reconstructed cardiac motion (eq. 3)", "mm", AXIS),
     *per_axis("Edot", "Robot velocity from the drive wires (eq. 5)", "mm/s", AXIS),
     *(_output(f"q.{c}", "Real", "1", f"Estimated orientation quaternion, {c} component") for c in QUATERNION),
+    *per_axis("F_ahead", "Position F predicted prediction.horizon seconds ahead (latency compensation)", "mm", AXIS),
     _output("resp_phase", "Real", "1",
             "Estimated respiration phase: -1..0 expiration, 0..1 inspiration, 0 = end-expiration"),
     _output("cardiac_phase", "Real", "1",

@@ -91,6 +91,10 @@ class EstimatorParameters:
     window_margin: float = parameter(
         "synchronizer.margin", 0.03, "1", "Margin kept inside each window, as a fraction of its cycle", low=0.0, high=0.25)
 
+    prediction_horizon: float = parameter(
+        "prediction.horizon", 0.15, "s", "How far ahead F_ahead predicts F (a follower's latency); tunable: it changes no state",
+        low=0.0, high=2.0, tunable=True)
+
     rate_search: bool = parameter(
         "rate_search", True, "", "While a rate readout is stopped, search that cycle's rate in the tracked motion (estimator_fmu.rate_search)")
 

@@ -103,7 +103,7 @@ def simulate(estimator_fmu: Path, inputs: ReplayInputs, step_size: float,
         _set_frame(comp, in_groups, inputs.columns, 0)
         comp.exit_initialization()  # the filter starts from frame 0, as the closed loop's does
         try:
-            for k, t in enumerate(inputs.time):
+            for k in range(len(inputs.time)):
                 _set_frame(comp, in_groups, inputs.columns, k)
                 rows.append([k * step_size] + [float(v) for g in in_groups + out_groups for v in comp.get(g)])
                 if k + 1 < len(inputs.time):
@@ -150,16 +150,19 @@ def evaluate(table, horizon: float | None = None, fitted: float = 0.8) -> dict[s
         "resp_rate_est_final_hz": float(np.asarray(table["resp_rate_est"])[-1]),
     }
     if horizon is not None and "F_ahead.x" in table:
+        ahead = np.column_stack([np.asarray(table[f"F_ahead.{a}"]) for a in "xyz"])
         out["prediction_horizon_s"] = horizon
-        out["F_ahead_rms_mm"] = ahead_error(t, track, table, horizon, split)
+        out["F_ahead_rms_mm"] = ahead_error(t, track, ahead, horizon, split)
+        out["hold_ahead_rms_mm"] = ahead_error(t, track, np.roll(track, 1, axis=0), horizon, split)
     return out
 
 
-def ahead_error(t: np.ndarray, track: np.ndarray, table, horizon: float, start: int) -> float:
-    """3-D RMS of F_ahead at t_k against the record at t_k + horizon (linear between frames),
-    over the rows from `start` whose target lies inside the record."""
-    ahead = np.column_stack([np.asarray(table[f"F_ahead.{a}"]) for a in "xyz"])
+def ahead_error(t: np.ndarray, track: np.ndarray, prediction: np.ndarray, horizon: float, start: int) -> float:
+    """3-D RMS of a prediction made at t_k (row k) against the record at t_k + horizon, over the
+    rows from `start` whose target lies inside the record. Between frames the record is
+    interpolated linearly, which averages two frames' noise: a horizon that is a whole number
+    of frames is scored against the frame itself."""
     rows = np.arange(start, len(t))
     rows = rows[t[rows] + horizon <= t[-1] + 1e-9]
     target = np.column_stack([np.interp(t[rows] + horizon, t, track[:, j]) for j in range(3)])
-    return predictors.rms3(ahead[rows] - target)
+    return predictors.rms3(prediction[rows] - target)

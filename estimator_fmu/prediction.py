@@ -1,0 +1,35 @@
+"""F predicted ahead, for a tool that follows the heart with a latency: the filter's own
+model carried forward, its state unchanged.
+
+Over a horizon h the model of eq. (1)-(5) and (7) gives
+
+    F(t + h) = E + h Edot + R(phi_r + w_r h) + C(phi_c + w_c h),
+
+the Fourier coefficients and the frequencies held (their prediction is a random walk, eq. 7)
+and Edot held (eq. 5, the drive wires' velocity now; zero while the front foot is attached).
+At h = 0 it is F itself. One regressor evaluation per step: cheap enough for every step.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .layout import EDOT_SLOT
+
+MAX_HORIZON = 2.0  # s: beyond a couple of heartbeats the held coefficients say little
+
+
+def check_horizon(horizon: float) -> None:
+    """Raise ValueError naming the parameter when the horizon is out of range (it is tunable,
+    so it is checked at each step, not only at initialization)."""
+    if not (math.isfinite(horizon) and 0.0 <= horizon <= MAX_HORIZON):
+        raise ValueError(f"parameter 'prediction.horizon' must be in 0..{MAX_HORIZON:g} s, got {horizon!r}")
+
+
+def ahead(ekf, horizon: float) -> list[float]:
+    """F (x, y, z) [mm] `horizon` seconds after the filter's current time (a FourierEKF)."""
+    (phi_r, phi_c), (w_r, w_c) = ekf.phi, ekf.frequencies.omega
+    H = ekf.regressor(phi_r + w_r * horizon, phi_c + w_c * horizon)
+    x = ekf.axes.x
+    return (np.vecdot(H, x) + horizon * x[:, EDOT_SLOT]).tolist()
