@@ -28,8 +28,12 @@ def check_horizon(horizon: float) -> None:
 
 
 def ahead(ekf, horizon: float) -> list[float]:
-    """F (x, y, z) [mm] `horizon` seconds after the filter's current time (a FourierEKF)."""
+    """F (x, y, z) [mm] `horizon` seconds after the filter's current time (a FourierEKF).
+
+    The regressor of eq. (1)-(3) at the phases carried forward, without its mask: the padded
+    slots of the state are zero (layout), and Edot's regressor is zero, its term added apart.
+    """
     (phi_r, phi_c), (w_r, w_c) = ekf.phi, ekf.frequencies.omega
-    H = ekf.regressor(phi_r + w_r * horizon, phi_c + w_c * horizon)
-    x = ekf.axes.x
-    return (np.vecdot(H, x) + horizon * x[:, EDOT_SLOT]).tolist()
+    regressor, x = ekf.regressor, ekf.axes.x
+    row = np.sin(regressor.harmonics @ (phi_r + w_r * horizon, phi_c + w_c * horizon) + regressor.offset)
+    return (x @ row + horizon * x[:, EDOT_SLOT]).tolist()

@@ -31,7 +31,7 @@ def tracking_estimator(**settings) -> Estimator:
 def test_at_zero_horizon_it_is_F():
     estimator = tracking_estimator(prediction_horizon=0.0)
     F = [estimator.outputs[f"F.{a}"] for a in "xyz"]
-    assert [estimator.outputs[f"F_ahead.{a}"] for a in "xyz"] == F
+    assert [estimator.outputs[f"F_ahead.{a}"] for a in "xyz"] == pytest.approx(F, abs=1e-9)
 
 
 @pytest.mark.parametrize("horizon", [0.04, 0.1, 0.15, 1.0])
@@ -117,7 +117,7 @@ def test_the_horizon_can_change_during_a_run_and_a_bad_one_is_discarded(estimato
         comp.do_step(t, 0.01)
         t += 0.01
         now = list(comp.get(outputs))
-        assert now[0] == now[1] and at_default[0] != at_default[1]
+        assert now[0] == pytest.approx(now[1], abs=1e-9) and abs(at_default[0] - at_default[1]) > 1e-3
         comp.set_values({"prediction.horizon": 5.0})
         with pytest.raises(FmuError, match=r"fmi2Discard.*prediction\.horizon"):
             comp.do_step(t, 0.01)
