@@ -5,7 +5,7 @@ The record gives the tracker position: columns `point<k>.x/y/z` of the chosen po
 file's own `tracker.x/y/z`. Every other estimator input is the scenario's [inputs] value if it
 sets one, else the file's column of that name, else that of a still robot with no readouts:
 quaternion (1, 0, 0, 0), both feet attached, drive wires 0, no step request, tracker.valid
-true, ventilator.valid and ecg.valid false (the rates stay at the FMU's start values).
+true, ventilator.valid and ecg.valid false; any other input keeps the FMU's start value.
 
 Row k of the result holds t_k, the inputs of frame k as the FMU reads them back, and the
 outputs after the step that ended at t_k: F in row k is the prediction of frame k from the
