@@ -142,12 +142,15 @@ def main() -> int:
     print(f"{'h [s]':<7}{'plant F_ahead':>14}{'plant F held':>14}" + "".join(f"{f'pt{k} F_ahead':>12}{f'pt{k} hold':>10}" for k in range(4)))
     for h in HORIZONS:
         cells = "".join(f"{recorded[h][k]['F_ahead']:>12.3f}{recorded[h][k]['hold']:>10.3f}" for k in range(4))
-        print(f"{h:<7.2f}{plant[h]['F_ahead']:>14.3f}{plant[h]['F held']:>14.3f}{cells}")
+        label = f"{h:.2f}" + ("" if abs(h / 0.04 - round(h / 0.04)) < 1e-9 else "*")
+        print(f"{label:<7}{plant[h]['F_ahead']:>14.3f}{plant[h]['F held']:>14.3f}{cells}")
+    print("  * between recorded frames: the record interpolated linearly (two frames' noise averaged)")
     passed = all(v["pass"] for v in verdicts.values())
     print(f"\ngoal (every point: F <= {MAX_TO_HOLD} x hold and <= {MAX_TO_AR} x AR(12)): {'PASS' if passed else 'FAIL'}")
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps({"benchmark": "recorded_motion", "scores_mm": scores, "goal": verdicts,
-                                     "passed": passed, "readme_ranges_mm": README,
+                                     "passed": passed, "readme_ranges_mm": README, "max_to_hold": MAX_TO_HOLD,
+                                     "max_to_ar12": MAX_TO_AR, "frame_step_s": read().frame_step,
                                      "ahead_mm": {"plant": plant, "recorded": recorded}}, indent=2) + "\n")
     print(f"wrote {args.json}")
     return 1 if args.strict and not passed else 0

@@ -160,6 +160,40 @@ def sweep_scaling(results: Path) -> str:
             + _machine(r))
 
 
+def recorded_motion(results: Path) -> str:
+    """benchmarks/recorded_motion.py: every predictor one frame ahead on each recorded point."""
+    r = _load(results, "recorded_motion")
+    columns = ("F", "hold", "AR(12)", "Fourier", "Fourier residual")
+    rows = []
+    for point, s in r["scores_mm"].items():
+        goal = r["goal"][point]
+        rows.append([point, *(f"{s[c]:.3f}" for c in columns), f"{goal['F_to_hold']:.3f}", f"{goal['F_to_ar12']:.3f}",
+                     "PASS" if goal["pass"] else "**FAIL**"])
+    ranges = []
+    for name, (low, high) in r["readme_ranges_mm"].items():
+        values = [s[name] for s in r["scores_mm"].values()]
+        ranges.append(f"{name} {min(values):.3f}-{max(values):.3f} mm (README {low:.2f}-{high:.2f})")
+    return (_table(["point", *(f"{c} [mm]" for c in columns), "F / hold", "F / AR(12)", "goal"], rows)
+            + f"\n\nGoal on every point (F <= {r['max_to_hold']:g} x hold and <= {r['max_to_ar12']:g} x AR(12)): "
+              f"{'PASS' if r['passed'] else 'FAIL'}. Baselines over the four points against the data README: "
+            + "; ".join(ranges) + ".")
+
+
+def recorded_ahead(results: Path) -> str:
+    """benchmarks/recorded_motion.py: F_ahead on the phantom plant and on the recorded points."""
+    r = _load(results, "recorded_motion")
+    plant, recorded = r["ahead_mm"]["plant"], r["ahead_mm"]["recorded"]
+    points = list(next(iter(recorded.values())))
+    header = ["h [s]", "plant F_ahead", "plant F held"] + [f"point {k} {w}" for k in points for w in ("F_ahead", "hold")]
+    rows = []
+    for h, cells in plant.items():
+        whole = abs(float(h) / r["frame_step_s"] - round(float(h) / r["frame_step_s"])) < 1e-9
+        rows.append([h if whole else f"{h}*", f"{cells['F_ahead']:.3f}", f"{cells['F held']:.3f}",
+                     *(f"{recorded[h][k][w]:.3f}" for k in points for w in ("F_ahead", "hold"))])
+    return (_table(header, rows) + "\n\n3-D RMS [mm]. * between recorded frames: the record is interpolated "
+            "linearly there, which averages two frames' noise (those rows read low).")
+
+
 def signals(results: Path) -> str:
     """The closed loop's connections, by shared name as the master and the SSP make them."""
     from estimator_fmu import interface as estimator
@@ -176,7 +210,8 @@ def signals(results: Path) -> str:
 
 
 TABLES: dict[str, Callable[[Path], str]] = {f.__name__: f for f in (
-    estimator_cost, estimator_accuracy, rate_tracking, closed_loop_speed, hosts, sweep_scaling, signals)}
+    estimator_cost, estimator_accuracy, rate_tracking, closed_loop_speed, hosts, sweep_scaling, recorded_motion,
+    recorded_ahead, signals)}
 
 
 def _load(results: Path, name: str) -> dict:
