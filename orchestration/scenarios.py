@@ -177,7 +177,7 @@ def apply_override(scenario: Scenario, assignment: str) -> None:
     except tomllib.TOMLDecodeError:
         raise ScenarioError(f"--set {assignment}: '{text}' is not a number or true/false") from None
     getattr(scenario, component)[name] = value
-    if component == "replay":
+    if scenario.kind == "replay":  # a plant value or a bad [replay] key is refused here too
         check_kind(f"--set {assignment}", scenario)
 
 

@@ -200,6 +200,17 @@ def test_scenario_inputs_override_the_defaults(fmu_dir, tmp_path):
     assert np.all(frames.columns["ventilator.valid"] == 0.0) and "resp_rate" not in frames.columns
 
 
+def test_overrides_of_a_replay_are_checked():
+    scenario = load("recorded-phantom")
+    apply_override(scenario, "inputs.ecg.valid=true")
+    apply_override(scenario, "estimator.prediction.horizon=0.1")
+    assert scenario.inputs == {"ecg.valid": True} and scenario.estimator == {"prediction.horizon": 0.1}
+    with pytest.raises(ScenarioError, match="a replay has no plant"):
+        apply_override(scenario, "plant.seed=3")
+    with pytest.raises(ScenarioError, match=r"\[replay\] 'point' must be an int"):
+        apply_override(load("recorded-phantom"), "replay.point=1.5")
+
+
 def test_replays_are_not_closed_loops():
     assert "recorded-phantom" in shipped("replay") and "recorded-phantom" not in shipped("closed-loop")
     assert set(shipped("closed-loop")) | set(shipped("replay")) == set(shipped())
