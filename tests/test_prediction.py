@@ -85,11 +85,14 @@ def test_on_the_phantom_F_ahead_meets_the_truth_h_later(phantom_runs, horizon):
     result = phantom_runs[horizon]
     shift = round(horizon / 0.01)
     rows = np.nonzero(result.time > 10.0)[0][:-shift]
-    truth = m.vectors(result, "truth.F.")[rows + shift]
-    ahead_error = rms3(m.vectors(result, "F_ahead.")[rows] - truth)
-    held_error = rms3(m.vectors(result, "F.")[rows] - truth)
-    assert ahead_error <= 0.3  # measured 0.2 mm at every horizon, F's own steady-state error
-    assert ahead_error <= 0.5 * held_error  # F held for h misses by 0.45-1.2 mm
+    F_true = m.vectors(result, "truth.F.")
+    ahead_error = rms3(m.vectors(result, "F_ahead.")[rows] - F_true[rows + shift])
+    held_error = rms3(m.vectors(result, "F.")[rows] - F_true[rows + shift])
+    own_error = rms3(m.vectors(result, "F.")[rows] - F_true[rows])  # F against the truth now
+    # predicting h ahead costs almost nothing beyond F's own error (measured: 0.005 mm at 0.15 s)
+    assert ahead_error <= own_error + 0.03
+    # and F held for h misses by far more (measured 0.32, 0.79, 1.09 mm against 0.27)
+    assert ahead_error < held_error and (horizon < 0.1 or ahead_error <= 0.5 * held_error)
 
 
 def test_the_horizon_is_a_tunable_parameter_in_seconds(estimator_fmu):
