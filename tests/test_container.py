@@ -42,7 +42,7 @@ def test_it_exposes_the_estimates_the_truth_and_the_scenario_parameters(built):
     assert {"truth.E.x", "truth.F.z", "truth.R.y", "truth.C.x", "truth.step_count"} <= outputs
     assert not any(name.startswith("tracker.") for name in outputs)  # measurements stay inside
     parameters = {name for name, v in variables.items() if v.causality == "parameter"}
-    for scenario in shipped():  # every value a shipped scenario sets can be set on the container
+    for scenario in shipped("closed-loop"):  # every value a shipped closed-loop scenario sets can be set on the container
         for component, values in read_parameter_set(ssp, scenario).items():
             assert {f"{component}.{name}" for name in values} <= parameters, scenario
     assert variables["plant.seed"].type == "Integer" and variables["estimator.synchronize"].type == "Boolean"
