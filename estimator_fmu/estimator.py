@@ -11,11 +11,12 @@ from .interface import OUTPUT_NAMES
 from .parameters import EstimatorParameters
 from .phase import cycle_fraction, fundamental_peak, respiration_phase
 from .physiology import PhaseOffset
+from .prediction import ahead, check_horizon
 from .status import CONVERGED_STD, Status
 from .stopped_readouts import StoppedReadouts
 from .synchronizer import Synchronizer, cardiac_arc, respiration_arc
 
-_VECTOR_OUTPUTS = OUTPUT_NAMES[:19]
+_VECTOR_OUTPUTS = OUTPUT_NAMES[:OUTPUT_NAMES.index("F_ahead.z") + 1]  # E, F, R, C, Edot, q, F_ahead
 NOISE_GATE = 2.0  # the noise is learned from positions within this many times the gate
 
 # A tracker position whose |x| + |y| + |z| reaches this [mm] is no measurement: it is
@@ -62,6 +63,7 @@ class Estimator:
     def step(self, inputs: dict, dt: float) -> None:
         """One step; an arithmetic failure (an overflow in the state) restarts the filter from
         these measurements, as a non-finite state does: no input leaves it failing for good."""
+        check_horizon(self.params.prediction_horizon)  # tunable: before any state changes
         try:
             self._step(inputs, dt)
         except (ArithmeticError, np.linalg.LinAlgError):
@@ -202,7 +204,7 @@ class Estimator:
         cardiac = F - ekf.E - respiration
         E = ekf.E if self.converged else self.held_E
         values = (E.tolist() + F.tolist() + respiration.tolist() + cardiac.tolist() + ekf.Edot.tolist()
-                  + ekf.quaternion.q)
+                  + ekf.quaternion.q + ahead(ekf, self.params.prediction_horizon))
         out.update(zip(_VECTOR_OUTPUTS, values))
         # A NaN or inf in the state shows here; one in the covariance reaches the state in one update.
         omega = ekf.frequencies.omega

@@ -101,6 +101,10 @@ class EstimatorParameters:
         "ecg.rr_interval", True, "", "The ECG readout is the rate of the last completed beat (an R-R interval, as a monitor derives it), a beat late: the positions time the heart, and the readout's variance is learned; false: the readout is the current beat's rate")
     electromechanical_delay: float = parameter(
         "cardiac.electromechanical_delay", 0.06, "s", "Time from the ECG's R wave to end-diastole (the onset of contraction), the cardiac phase's zero", low=0.0, high=0.2)
+    prediction_horizon: float = parameter(
+        "prediction.horizon", 0.15, "s", "How far ahead F_ahead predicts F (a follower's latency); tunable: it changes no state",
+        low=0.0, high=2.0, tunable=True)
+
     rate_search: bool = parameter(
         "rate_search", True, "", "While a rate readout is stopped, search that cycle's rate in the tracked motion (estimator_fmu.rate_search)")
 
