@@ -12,7 +12,7 @@ from estimator_fmu.layout import EDOT_SLOT
 from estimator_fmu.parameters import EstimatorParameters
 from estimator_fmu.prediction import ahead
 from orchestration import metrics as m
-from orchestration.fmi import Component, FmuError
+from orchestration.fmi import Component
 from orchestration.master import simulate
 from orchestration.predictors import rms3
 from plant_fmu.parameters import PlantParameters
@@ -121,9 +121,12 @@ def test_the_horizon_can_change_during_a_run_and_a_bad_one_is_discarded(estimato
         t += 0.01
         now = list(comp.get(outputs))
         assert now[0] == pytest.approx(now[1], abs=1e-9) and abs(at_default[0] - at_default[1]) > 1e-3
-        comp.set_values({"prediction.horizon": 5.0})
-        with pytest.raises(FmuError, match=r"fmi2Discard.*prediction\.horizon"):
-            comp.do_step(t, 0.01)
+        comp.set_values({"prediction.horizon": 5.0})  # out of range: refused at the set, logged, value kept
+        assert any("prediction.horizon" in m for m in comp.messages), comp.messages
+        comp.do_step(t, 0.01)
+        t += 0.01
+        kept = list(comp.get(outputs))
+        assert kept[0] == pytest.approx(kept[1], abs=1e-9), "the horizon is still 0"
         comp.set_values({"prediction.horizon": 0.1})
         comp.do_step(t, 0.01)  # and it goes on
     finally:
