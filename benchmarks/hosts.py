@@ -5,7 +5,7 @@ Each host runs HeartLander.ssp (or the FMUs it is made of) with a scenario's par
 host the table gives
 
 * its version and the FMI version of what it runs;
-* the preparation it needs: measured for the native hosts (a 0.05 s run started as a user
+* the preparation it needs: measured for the native hosts (a 0.2 s run started as a user
   would, without `heartlander host-env`; "none" if that runs, else what was needed and the
   failure seen without it); "none" for the Python hosts (the FMUs find Python in the process);
 * its agreement with the master: the largest |difference| over every output both record,
@@ -123,7 +123,8 @@ def preparation(name: str, ssp: Path, scenario: str, step: float) -> tuple[str, 
     if name not in NATIVE:
         return "none", ""
     try:
-        NATIVE[name](ssp, 0.05, step, scenario, prepared=False)
+        # 0.2 s: the Ecos command line itself dies of SIGFPE on runs under about ten steps
+        NATIVE[name](ssp, 0.2, step, scenario, prepared=False)
         return "none", ""
     except HostError as error:
         return PREPARATION[name], str(error)

@@ -41,9 +41,8 @@ from unittest import mock
 import numpy as np
 from lxml import etree
 
+from .record import Record
 from .ssp import NS, SSD_NAME, read_parameter_set, read_ssd
-
-Record = dict[str, np.ndarray]
 
 
 class HostError(RuntimeError):
@@ -158,7 +157,7 @@ def run_fmpy_ssp(ssp: Path, stop: float, step: float, parameter_set: str, seed_c
     record = {"time": rows["time"] + step}  # a row holds the outputs after the step from its time
     for component, name, _ in outputs(ssp):
         record[name] = rows[f"{component}.{name}"].astype(float)
-    return record
+    return Record.from_columns(record)
 
 
 @contextlib.contextmanager
@@ -226,7 +225,7 @@ def run_container(ssp: Path, stop: float, step: float, parameter_set: str) -> Re
                 component.close()
         except FmuError as error:
             raise HostError(f"the container failed: {_one_line(error)}") from None
-    return {"time": np.arange(n + 1) * step, **data}
+    return Record.from_columns({"time": np.arange(n + 1) * step, **data})
 
 
 # --- fmusim (the Reference FMUs' native simulator) on the closed-loop FMU ------------------------
@@ -300,7 +299,7 @@ def run_fmusim(ssp: Path, stop: float, step: float, parameter_set: str, prepared
         record[name] = table[:, header.index(name)]
     if len(record["time"]) != n + 1:
         raise HostError(f"fmusim wrote {len(record['time'])} rows, expected {n + 1}")
-    return record
+    return Record.from_columns(record)
 
 
 # --- libcosim -----------------------------------------------------------------------------------
@@ -359,7 +358,7 @@ def run_libcosim(ssp: Path, stop: float, step: float, parameter_set: str) -> Rec
                         data[name][k] = value
         finally:
             del execution
-    return {"time": np.arange(1, n + 1) * step, **data}
+    return Record.from_columns({"time": np.arange(1, n + 1) * step, **data})
 
 
 # --- Ecos: Python API ---------------------------------------------------------------------------
@@ -397,7 +396,7 @@ def run_ecospy(ssp: Path, stop: float, step: float, parameter_set: str) -> Recor
         raise HostError(f"Ecos failed: {_one_line(error)}") from None
     finally:
         sim.free()
-    return {"time": np.arange(n + 1) * step, **data}
+    return Record.from_columns({"time": np.arange(n + 1) * step, **data})
 
 
 # --- Ecos: the native command line --------------------------------------------------------------
@@ -455,10 +454,10 @@ def run_ecos_cli(ssp: Path, stop: float, step: float, parameter_set: str, timeou
         record = _read_ecos_csv(csv, ssp, step)
     if len(record["time"]) != n + 1:
         raise HostError(f"ecos simulate wrote {len(record['time'])} rows, expected {n + 1}")
-    return record
+    return Record.from_columns(record)
 
 
-def _read_ecos_csv(csv: Path, ssp: Path, step: float) -> Record:
+def _read_ecos_csv(csv: Path, ssp: Path, step: float) -> dict[str, np.ndarray]:
     with csv.open() as lines:
         header = [h.strip() for h in lines.readline().split(",")]
     table = np.loadtxt(csv, delimiter=",", skiprows=1, ndmin=2)
