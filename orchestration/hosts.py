@@ -36,7 +36,6 @@ import sysconfig
 import tempfile
 import zipfile
 from pathlib import Path
-from unittest import mock
 
 import numpy as np
 from lxml import etree
@@ -183,9 +182,13 @@ def _seeded_connectors(simulation):
                 connector.value = values[connection.startConnector]
                 seeded.add(id(connector))
 
-    with mock.patch.object(simulation, "instantiate_fmu", instantiate_and_publish), \
-            mock.patch.object(simulation, "set_parameters", set_parameters_and_inputs):
+    # fmpy's simulate_ssp has no hook for this: its two module functions are wrapped while
+    # it runs, and put back whatever happens.
+    simulation.instantiate_fmu, simulation.set_parameters = instantiate_and_publish, set_parameters_and_inputs
+    try:
         yield
+    finally:
+        simulation.instantiate_fmu, simulation.set_parameters = instantiate_fmu, set_parameters
 
 
 # --- the closed loop as one FMU (fmu-manipulation-toolbox) ------------------------------------
