@@ -5,11 +5,13 @@ import math
 
 import numpy as np
 
+from fmu_common.phase import respiration_phase
+
 from .disturbance import DisturbanceDetector
 from .ekf import RATE_HIGH, RATE_LOW, TWO_PI, FourierEKF
 from .interface import OUTPUT_NAMES
 from .parameters import EstimatorParameters
-from .phase import cycle_fraction, fundamental_peak, respiration_phase
+from .phase import cycle_fraction, fundamental_peak
 from .physiology import PhaseOffset
 from .prediction import ahead, check_horizon
 from .status import CONVERGED_STD, Status

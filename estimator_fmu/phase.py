@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import math
 
+from fmu_common.phase import inspiration_fraction
+
 TWO_PI = 2.0 * math.pi
 
 
@@ -33,18 +35,6 @@ def fundamental_peak(ie_ratio: float) -> float:
     half-way between end-expiration and the shift of end-inspiration from mid-cycle (the
     tests check it against the shape's discrete Fourier transform)."""
     return 0.5 * (inspiration_fraction(ie_ratio) - 0.5)
-
-
-def inspiration_fraction(ie_ratio: float) -> float:
-    return ie_ratio / (1.0 + ie_ratio)
-
-
-def respiration_phase(fraction: float, ie_ratio: float) -> float:
-    """Shechter's theta_r in [-1, 1) from the cycle fraction (eq. 11)."""
-    f_i = inspiration_fraction(ie_ratio)
-    if fraction < f_i:
-        return fraction / f_i
-    return (fraction - f_i) / (1.0 - f_i) - 1.0
 
 
 def respiration_unwrapped(theta_r: float, ie_ratio: float) -> float:

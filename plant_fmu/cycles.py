@@ -142,14 +142,6 @@ class CycleClock:
         return PREMATURE_LENGTH if self.ectopic else 1.0
 
 
-def respiration_phase(fraction: float, ie_ratio: float) -> float:
-    """Shechter respiration phase theta_r from the cycle fraction psi (0 = end-expiration)."""
-    inspiration = ie_ratio / (1.0 + ie_ratio)
-    if fraction < inspiration:
-        return fraction / inspiration
-    return (fraction - inspiration) / (1.0 - inspiration) - 1.0
-
-
 def respiration_displacement(theta_r: float, peak_to_peak: float) -> float:
     """Slide displacement along +y (superior) for respiration phase theta_r.
 

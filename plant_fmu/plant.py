@@ -20,7 +20,9 @@ import math
 
 import numpy as np
 
-from .cycles import CycleClock, respiration_displacement, respiration_phase
+from fmu_common.phase import respiration_phase
+
+from .cycles import CycleClock, respiration_displacement
 from .drift import Drift
 from .faults import TrackerFaults, rate_factor
 from .heartbeat import Heartbeat

@@ -29,7 +29,9 @@ import math
 
 import numpy as np
 
-from .cycles import respiration_displacement, respiration_phase
+from fmu_common.phase import respiration_phase
+
+from .cycles import respiration_displacement
 from .heartbeat import REFERENCE_POINT
 
 # Per-axis phase offsets from end-expiration [cycles], d = OFFSET + OFFSET_GRADIENT @ (u - u_ref).

@@ -13,9 +13,9 @@ from estimator_fmu.ekf import FourierEKF
 from estimator_fmu.estimator import Estimator, Status
 from estimator_fmu.layout import Layout, Regressor
 from estimator_fmu.parameters import EstimatorParameters
-from estimator_fmu.phase import cycle_fraction, respiration_phase
+from estimator_fmu.phase import cycle_fraction
 from estimator_fmu.synchronizer import Synchronizer, cardiac_arc, respiration_arc
-from plant_fmu import cycles
+from fmu_common.phase import respiration_phase
 from plant_fmu.parameters import PlantParameters
 from plant_fmu.plant import Plant
 
@@ -164,9 +164,12 @@ def test_cycle_fraction_is_zero_at_the_fundamental_peak():
 
 
 @pytest.mark.parametrize("ratio", [1.0, 0.5, 2.0])
-def test_respiration_phase_maps_exactly_as_the_plant_defines_it(ratio):
-    for fraction in np.linspace(0.0, 0.999, 37):
-        assert respiration_phase(fraction, ratio) == pytest.approx(cycles.respiration_phase(fraction, ratio))
+def test_respiration_phase_follows_shechter_for_unequal_breaths(ratio):
+    # the one definition plant and estimator share (fmu_common.phase): inspiration takes
+    # ie / (1 + ie) of the breath and runs 0..1, expiration runs -1..0
+    f_i = ratio / (1 + ratio)
+    assert respiration_phase(0.5 * f_i, ratio) == pytest.approx(0.5)  # mid-inspiration
+    assert respiration_phase(f_i + 0.5 * (1 - f_i), ratio) == pytest.approx(-0.5)  # mid-expiration
     assert respiration_phase(0.0, ratio) == 0.0  # end-expiration
     assert respiration_phase(ratio / (1 + ratio), ratio) == pytest.approx(-1.0)  # end-inspiration
 

@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from plant_fmu.cycles import CycleClock, respiration_displacement, respiration_phase
+from fmu_common.phase import respiration_phase
+from plant_fmu.cycles import CycleClock, respiration_displacement
 from plant_fmu.heartbeat import Heartbeat
 from plant_fmu.joystick import Joystick
 from plant_fmu.parameters import PlantParameters
