@@ -142,12 +142,14 @@ class FrequencyBlock:
 
     def predict(self, process: list[float], dt: float = 0.0, phase_process: list[float] = (0.0, 0.0)) -> None:
         """P <- A P A^T + Q with A = [[1, dt], [0, 1]]: phi moves by dt w (done by the caller)."""
+        P, cross = self.P, self.cross
         for i in (0, 1):
-            pww, ppw = self.P[i], self.cross[i]
-            if self.follows_motion(i):
+            pww = P[i]
+            if self.tracking[i] and (not self.live[i] or self.lagging[i]):  # follows_motion(i), inlined
+                ppw = cross[i]
                 self.phase_variance[i] += dt * (2.0 * ppw + dt * pww) + phase_process[i]
-                self.cross[i] = ppw + dt * pww
-            self.P[i] = pww + process[i]
+                cross[i] = ppw + dt * pww
+            P[i] = pww + process[i]
 
     def follows_motion(self, i: int) -> bool:
         """Whether the positions time cycle i: its readout is stopped, or it lags (an R-R
@@ -194,13 +196,14 @@ class FrequencyBlock:
         """
         a = dt / DIFFUSION_WINDOW
         b = dt / self.diffusion_time_constant[i]
-        m = self._phase_mean[i] = self._phase_mean[i] + a * (delta - self._phase_mean[i])
-        noise = self._noise_mean[i] = self._noise_mean[i] + a * (r - self._noise_mean[i])
+        m, noise, mean, square = self._phase_mean[i], self._noise_mean[i], self._excess[i], self._excess_square[i]
+        m = self._phase_mean[i] = m + a * (delta - m)
+        noise = self._noise_mean[i] = noise + a * (r - noise)
         excess = (m * m - ppp - noise * a / (2.0 - a)) / DIFFUSION_WINDOW
         if excess > MAX_DIFFUSION:
             excess = MAX_DIFFUSION
-        mean = self._excess[i] = self._excess[i] + b * (excess - self._excess[i])  # unbiased: negative kept
-        square = self._excess_square[i] = self._excess_square[i] + b * (excess * excess - self._excess_square[i])
+        mean = self._excess[i] = mean + b * (excess - mean)  # unbiased: negative kept
+        square = self._excess_square[i] = square + b * (excess * excess - square)
         # only what stands out of the average's own scatter: a steady heart learns none
         spread_sq = (square - mean * mean) * b / (2.0 - b)
         learned = mean - DIFFUSION_SIGNIFICANCE * math.sqrt(spread_sq) if spread_sq > 0.0 else mean
@@ -217,27 +220,30 @@ class FrequencyBlock:
     def update(self, z: list[float], r: list[float], usable: list[bool] = (True, True), dt: float = 0.01,
                learn: bool = False) -> list[float]:
         """Update with the readouts; returns each cycle's phase correction [rad]. `learn`:
-        learn the readouts' variances (else the nominal `r` is used)."""
+        learn the readouts' variances (else the nominal `r` is used). Locals for the lists'
+        items: this runs every step, twice."""
         a = min(1.0, dt / self.time_constant)
         b = min(1.0, dt / self.readout_time_constant)
         corrections = [0.0, 0.0]
+        omega, P, mean = self.omega, self.P, self.mean
         for i in (0, 1):
             if not usable[i]:
                 continue
-            nu = z[i] - self.omega[i]
+            zi, ri, pww = z[i], r[i], P[i]
+            nu = zi - omega[i]
             # only where the positions measure the rate too: alone, a readout is all there is
-            learning = learn and self.follows_motion(i)
-            if learning:
+            if learn and self.follows_motion(i):
                 excess = self.readout_excess[i]
-                self.readout_excess[i] = excess + b * (min(nu * nu, 25.0 * (self.P[i] + r[i] + excess))
-                                                       - self.P[i] - r[i] - excess)
-            ri = self.readout_variance(i, r[i]) if learning else r[i]
-            self.mean[i] = (1.0 - a) * self.mean[i] + a * nu
-            if self.mean[i] ** 2 * (2.0 - a) / (a * (self.P[i] + ri)) > self.threshold:
-                self.P[i] += self.mean[i] ** 2  # the rate changed
-                self.mean[i] = 0.0
-            corrections[i] = self.measure(i, z[i], ri)
-        self.live = [bool(u) for u in usable]
+                excess = self.readout_excess[i] = excess + b * (min(nu * nu, 25.0 * (pww + ri + excess))
+                                                                - pww - ri - excess)
+                ri = ri + max(0.0, excess)  # readout_variance(i, ri)
+            m = (1.0 - a) * mean[i] + a * nu
+            if m ** 2 * (2.0 - a) / (a * (pww + ri)) > self.threshold:
+                P[i] = pww + m ** 2  # the rate changed
+                m = 0.0
+            mean[i] = m
+            corrections[i] = self.measure(i, zi, ri)
+        self.live = [bool(usable[0]), bool(usable[1])]
         return corrections
 
 

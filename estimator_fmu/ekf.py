@@ -188,8 +188,8 @@ class FourierEKF:
         for sines, cosines, harmonics, rate in self._phase_noise:
             self.axes.inflate_phase(sines, cosines, harmonics, rate * dt)
         if self.track_phase:
-            learned = self.frequencies.phase_diffusion
-            self.frequencies.predict(frequency, dt, [max(q, w) * dt for q, w in zip(self._phase_process, learned)])
+            (q0, q1), (w0, w1) = self._phase_process, self.frequencies.phase_diffusion
+            self.frequencies.predict(frequency, dt, ((w0 if w0 > q0 else q0) * dt, (w1 if w1 > q1 else q1) * dt))
             self._dt = dt
         else:
             self.frequencies.predict(frequency)
@@ -315,11 +315,13 @@ class FourierEKF:
     def update_rates(self, rates_hz: list[float], valid: list[bool] = (True, True), dt: float = 0.01) -> list[bool]:
         """Update with the measured rates; a rate that is invalid or outside RATE_LOW..RATE_HIGH
         (NaN included) is skipped. Returns which were used."""
-        usable = [ok and RATE_LOW <= f <= RATE_HIGH for ok, f in zip(valid, rates_hz)]
-        shifts = self.frequencies.update([TWO_PI * rates_hz[0], TWO_PI * rates_hz[1]], self.rate_variances, usable,
+        f_r, f_c = rates_hz
+        usable = [valid[0] and RATE_LOW <= f_r <= RATE_HIGH, valid[1] and RATE_LOW <= f_c <= RATE_HIGH]
+        shifts = self.frequencies.update([TWO_PI * f_r, TWO_PI * f_c], self.rate_variances, usable,
                                          dt, learn=self.track_phase)
         if self.track_phase:
-            self.phi = [(phi + shift) % TWO_PI for phi, shift in zip(self.phi, shifts)]
+            (phi_r, phi_c), (shift_r, shift_c) = self.phi, shifts
+            self.phi = [(phi_r + shift_r) % TWO_PI, (phi_c + shift_c) % TWO_PI]
         return usable
 
     # --- derived quantities ---------------------------------------------------------------------
