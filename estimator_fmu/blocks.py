@@ -220,10 +220,10 @@ class FrequencyBlock:
     def update(self, z: list[float], r: list[float], usable: list[bool] = (True, True), dt: float = 0.01,
                learn: bool = False) -> list[float]:
         """Update with the readouts; returns each cycle's phase correction [rad]. `learn`:
-        learn the readouts' variances (else the nominal `r` is used). Locals for the lists'
-        items: this runs every step, twice."""
-        a = min(1.0, dt / self.time_constant)
-        b = min(1.0, dt / self.readout_time_constant)
+        learn the readouts' variances (else the nominal `r` is used). It runs every step: the
+        lists' items on locals, min and max written out."""
+        a, b = dt / self.time_constant, dt / self.readout_time_constant
+        a, b = a if a < 1.0 else 1.0, b if b < 1.0 else 1.0
         corrections = [0.0, 0.0]
         omega, P, mean = self.omega, self.P, self.mean
         for i in (0, 1):
@@ -234,9 +234,10 @@ class FrequencyBlock:
             # only where the positions measure the rate too: alone, a readout is all there is
             if learn and self.follows_motion(i):
                 excess = self.readout_excess[i]
-                excess = self.readout_excess[i] = excess + b * (min(nu * nu, 25.0 * (pww + ri + excess))
+                square, bound = nu * nu, 25.0 * (pww + ri + excess)
+                excess = self.readout_excess[i] = excess + b * ((bound if bound < square else square)
                                                                 - pww - ri - excess)
-                ri = ri + max(0.0, excess)  # readout_variance(i, ri)
+                ri = ri + (excess if excess > 0.0 else 0.0)  # readout_variance(i, ri)
             m = (1.0 - a) * mean[i] + a * nu
             if m ** 2 * (2.0 - a) / (a * (pww + ri)) > self.threshold:
                 P[i] = pww + m ** 2  # the rate changed

@@ -293,19 +293,20 @@ class FourierEKF:
         too small for numpy to pay.
         """
         frequencies = self.frequencies
-        timed = [i for i in (0, 1) if frequencies.follows_motion(i)]
-        if not timed:
-            return nu
-        g = (self.axes.x @ self.regressor.derivative(self._angle)).tolist()  # (3, 2): dF_j/dphi
+        follows = frequencies.follows_motion
+        respiration, cardiac = follows(0), follows(1)
+        if not (respiration or cardiac):
+            return nu  # the readouts time both cycles this step: nothing to do
+        g0, g1, g2 = (self.axes.x @ self.regressor.derivative(self._angle)).tolist()  # (3, 2): dF_j/dphi
         (n0, n1, n2), (s0, s1, s2) = lists or (nu.tolist(), S.tolist())
-        g0, g1, g2 = g
-        for i in timed:
+        phi, dt = self.phi, self._dt
+        for i in (0, 1) if respiration and cardiac else (0,) if respiration else (1,):
             a0, a1, a2 = g0[i], g1[i], g2[i]
             w0, w1, w2 = a0 / s0, a1 / s1, a2 / s2
             info = a0 * w0 + a1 * w1 + a2 * w2
             if info > MIN_PHASE_INFORMATION:
-                shift = frequencies.measure_phase(i, (n0 * w0 + n1 * w1 + n2 * w2) / info, 1.0 / info, self._dt)
-                self.phi[i] = (self.phi[i] + shift) % TWO_PI
+                shift = frequencies.measure_phase(i, (n0 * w0 + n1 * w1 + n2 * w2) / info, 1.0 / info, dt)
+                phi[i] = (phi[i] + shift) % TWO_PI
                 n0, n1, n2 = n0 - a0 * shift, n1 - a1 * shift, n2 - a2 * shift
         return np.array((n0, n1, n2))
 
