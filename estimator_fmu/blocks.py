@@ -161,11 +161,11 @@ class FrequencyBlock:
         """A scalar update of frequency i with a measurement z [rad/s] of variance r (H = [0 1]);
         returns the correction of the phase [rad] that it implies. For a 2 x 2 P the update
         P - K S K^T is written out; it stays symmetric positive-definite by construction."""
-        ppw, pww = self.cross[i], self.P[i]
+        ppw, pww, omega = self.cross[i], self.P[i], self.omega[i]
         s = pww + r
         k_phi, k_w = ppw / s, pww / s
-        nu = z - self.omega[i]
-        self.omega[i] += k_w * nu
+        nu = z - omega
+        self.omega[i] = omega + k_w * nu
         if ppw:
             self.phase_variance[i] -= ppw * k_phi
             self.cross[i] = ppw * r / s
@@ -176,13 +176,12 @@ class FrequencyBlock:
         """Update with a measured phase error delta [rad] of variance r (H = [1 0]), as
         `measure`; returns the phase correction [rad] (the caller's phi moves by it)."""
         ppp, ppw = self.phase_variance[i], self.cross[i]
-        if self.diffusion_time_constant[i] and dt:
+        if dt and self.diffusion_time_constant[i]:
             self._learn_diffusion(i, delta, r, ppp, dt)
         s = ppp + r
         k_phi, k_w = ppp / s, ppw / s
         self.omega[i] += k_w * delta
-        self.phase_variance[i] = ppp * r / s
-        self.cross[i] = ppw * r / s
+        self.phase_variance[i], self.cross[i] = ppp * r / s, ppw * r / s
         self.P[i] -= ppw * k_w
         return k_phi * delta
 
