@@ -188,6 +188,7 @@ class FourierEKF:
         for sines, cosines, harmonics, rate in self._phase_noise:
             self.axes.inflate_phase(sines, cosines, harmonics, rate * dt)
         if self.track_phase:
+            # each cycle's phase diffusion: max(set, learned) [rad2/s], written out on floats
             (q0, q1), (w0, w1) = self._phase_process, self.frequencies.phase_diffusion
             self.frequencies.predict(frequency, dt, ((w0 if w0 > q0 else q0) * dt, (w1 if w1 > q1 else q1) * dt))
             self._dt = dt
