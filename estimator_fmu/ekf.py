@@ -188,8 +188,9 @@ class FourierEKF:
         for sines, cosines, harmonics, rate in self._phase_noise:
             self.axes.inflate_phase(sines, cosines, harmonics, rate * dt)
         if self.track_phase:
-            learned = self.frequencies.phase_diffusion
-            self.frequencies.predict(frequency, dt, [max(q, w) * dt for q, w in zip(self._phase_process, learned)])
+            # each cycle's phase diffusion: max(set, learned) [rad2/s], written out on floats
+            (q0, q1), (w0, w1) = self._phase_process, self.frequencies.phase_diffusion
+            self.frequencies.predict(frequency, dt, ((w0 if w0 > q0 else q0) * dt, (w1 if w1 > q1 else q1) * dt))
             self._dt = dt
         else:
             self.frequencies.predict(frequency)
@@ -293,19 +294,20 @@ class FourierEKF:
         too small for numpy to pay.
         """
         frequencies = self.frequencies
-        timed = [i for i in (0, 1) if frequencies.follows_motion(i)]
-        if not timed:
-            return nu
-        g = (self.axes.x @ self.regressor.derivative(self._angle)).tolist()  # (3, 2): dF_j/dphi
+        follows = frequencies.follows_motion
+        respiration, cardiac = follows(0), follows(1)
+        if not (respiration or cardiac):
+            return nu  # the readouts time both cycles this step: nothing to do
+        g0, g1, g2 = (self.axes.x @ self.regressor.derivative(self._angle)).tolist()  # (3, 2): dF_j/dphi
         (n0, n1, n2), (s0, s1, s2) = lists or (nu.tolist(), S.tolist())
-        g0, g1, g2 = g
-        for i in timed:
+        phi, dt = self.phi, self._dt
+        for i in (0, 1) if respiration and cardiac else (0,) if respiration else (1,):
             a0, a1, a2 = g0[i], g1[i], g2[i]
             w0, w1, w2 = a0 / s0, a1 / s1, a2 / s2
             info = a0 * w0 + a1 * w1 + a2 * w2
             if info > MIN_PHASE_INFORMATION:
-                shift = frequencies.measure_phase(i, (n0 * w0 + n1 * w1 + n2 * w2) / info, 1.0 / info, self._dt)
-                self.phi[i] = (self.phi[i] + shift) % TWO_PI
+                shift = frequencies.measure_phase(i, (n0 * w0 + n1 * w1 + n2 * w2) / info, 1.0 / info, dt)
+                phi[i] = (phi[i] + shift) % TWO_PI
                 n0, n1, n2 = n0 - a0 * shift, n1 - a1 * shift, n2 - a2 * shift
         return np.array((n0, n1, n2))
 
@@ -315,11 +317,13 @@ class FourierEKF:
     def update_rates(self, rates_hz: list[float], valid: list[bool] = (True, True), dt: float = 0.01) -> list[bool]:
         """Update with the measured rates; a rate that is invalid or outside RATE_LOW..RATE_HIGH
         (NaN included) is skipped. Returns which were used."""
-        usable = [ok and RATE_LOW <= f <= RATE_HIGH for ok, f in zip(valid, rates_hz)]
-        shifts = self.frequencies.update([TWO_PI * rates_hz[0], TWO_PI * rates_hz[1]], self.rate_variances, usable,
+        f_r, f_c = rates_hz
+        usable = [valid[0] and RATE_LOW <= f_r <= RATE_HIGH, valid[1] and RATE_LOW <= f_c <= RATE_HIGH]
+        shifts = self.frequencies.update([TWO_PI * f_r, TWO_PI * f_c], self.rate_variances, usable,
                                          dt, learn=self.track_phase)
         if self.track_phase:
-            self.phi = [(phi + shift) % TWO_PI for phi, shift in zip(self.phi, shifts)]
+            (phi_r, phi_c), (shift_r, shift_c) = self.phi, shifts
+            self.phi = [(phi_r + shift_r) % TWO_PI, (phi_c + shift_c) % TWO_PI]
         return usable
 
     # --- derived quantities ---------------------------------------------------------------------
