@@ -6,7 +6,7 @@ The CSV holds `time` [s] (frame k at k / 25 s) and `point<k>.x/y/z` [mm] for k =
 converted from the MATLAB file's `measures` (12 x 750: rows 3k..3k+2 are point k's x, y, z).
 Regenerate it with
 
-    python -m orchestration.recorded_motion /work/shared/data/heart-phantom-stereo.mat
+    python -m orchestration.recorded_motion ../shared/data/heart-phantom-stereo.mat
 """
 from __future__ import annotations
 

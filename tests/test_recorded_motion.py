@@ -17,7 +17,7 @@ from orchestration.runner import fmu_paths, run_scenario
 from orchestration.scenarios import ScenarioError, apply_override, load, shipped
 
 ROOT = Path(__file__).resolve().parents[1]
-MAT = Path("/work/shared/data/heart-phantom-stereo.mat")
+MAT = ROOT.parent / "shared" / "data" / "heart-phantom-stereo.mat"  # the shared data beside the checkout
 
 
 @pytest.fixture(scope="module")
