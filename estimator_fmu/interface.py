@@ -7,41 +7,33 @@ parameters are declared with their ranges in `parameters.EstimatorParameters`.
 """
 from __future__ import annotations
 
-from fmu_common.interface import QUATERNION, Variable, names, per_axis
+from fmu_common.interface import QUATERNION, Variable, input_variable, names, output_variable, per_axis
 
 AXIS = {"x": "x", "y": "y (superior)", "z": "z (anterior)"}
 
 
-def _input(name: str, kind: str, unit: str, start, description: str) -> Variable:
-    return Variable(name, kind, "input", description, unit, start)
-
-
-def _output(name: str, kind: str, unit: str, description: str) -> Variable:
-    return Variable(name, kind, "output", description, unit)
-
-
 INPUTS: tuple[Variable, ...] = (
-    *(_input(f"tracker.{a}", "Real", "mm", 0.0, f"Tracker position along {label}") for a, label in AXIS.items()),
+    *(input_variable(f"tracker.{a}", "Real", "mm", 0.0, f"Tracker position along {label}") for a, label in AXIS.items()),
     # zero: "not yet measured"
-    *(_input(f"tracker.q{c}", "Real", "1", 0.0,
+    *(input_variable(f"tracker.q{c}", "Real", "1", 0.0,
              f"Tracker orientation quaternion, {c} component (scalar first, robot to tracker frame)")
       for c in QUATERNION),
-    _input("resp_rate", "Real", "Hz", 0.25, "Respiration rate from the ventilator"),
-    _input("heart_rate", "Real", "Hz", 1.16, "Heart rate from the ECG"),
-    _input("drive.vL", "Real", "mm/s", 0.0, "Left drive-wire velocity"),
-    _input("drive.vR", "Real", "mm/s", 0.0, "Right drive-wire velocity"),
-    _input("suction.front", "Boolean", "", True, "Front foot attached: while false the drive wires move E (eq. 5)"),
-    _input("suction.back", "Boolean", "", True, "Back foot attached"),
-    _input("step_request", "Boolean", "", False, "The operator's step request"),
-    _input("tracker.valid", "Boolean", "", True, "The tracker sample is new and usable (false: the filter coasts)"),
-    _input("ventilator.valid", "Boolean", "", True, "The respiration-rate readout is live (false: it is not used)"),
-    _input("ecg.valid", "Boolean", "", True, "The heart-rate readout is live (false: it is not used)"),
-    _input("ecg.r_wave", "Boolean", "", False,
+    input_variable("resp_rate", "Real", "Hz", 0.25, "Respiration rate from the ventilator"),
+    input_variable("heart_rate", "Real", "Hz", 1.16, "Heart rate from the ECG"),
+    input_variable("drive.vL", "Real", "mm/s", 0.0, "Left drive-wire velocity"),
+    input_variable("drive.vR", "Real", "mm/s", 0.0, "Right drive-wire velocity"),
+    input_variable("suction.front", "Boolean", "", True, "Front foot attached: while false the drive wires move E (eq. 5)"),
+    input_variable("suction.back", "Boolean", "", True, "Back foot attached"),
+    input_variable("step_request", "Boolean", "", False, "The operator's step request"),
+    input_variable("tracker.valid", "Boolean", "", True, "The tracker sample is new and usable (false: the filter coasts)"),
+    input_variable("ventilator.valid", "Boolean", "", True, "The respiration-rate readout is live (false: it is not used)"),
+    input_variable("ecg.valid", "Boolean", "", True, "The heart-rate readout is live (false: it is not used)"),
+    input_variable("ecg.r_wave", "Boolean", "", False,
            "The ECG detected an R wave during the communication step that ends now (the event is its rising edge)"),
-    _input("ecg.r_wave_valid", "Boolean", "", False, "The ECG's R-wave detection is live (false: ecg.r_wave is not used)"),
-    _input("ventilator.inspiration", "Boolean", "", False,
+    input_variable("ecg.r_wave_valid", "Boolean", "", False, "The ECG's R-wave detection is live (false: ecg.r_wave is not used)"),
+    input_variable("ventilator.inspiration", "Boolean", "", False,
            "The ventilator started a breath's inspiration (end-expiration) during the communication step that ends now"),
-    _input("ventilator.inspiration_valid", "Boolean", "", False,
+    input_variable("ventilator.inspiration_valid", "Boolean", "", False,
            "The ventilator's inspiration events are live (false: ventilator.inspiration is not used)"),
 )
 
@@ -51,22 +43,22 @@ OUTPUTS: tuple[Variable, ...] = (
     *per_axis("R", "Reconstructed respiratory motion (eq. 2)", "mm", AXIS),
     *per_axis("C", "Reconstructed cardiac motion (eq. 3)", "mm", AXIS),
     *per_axis("Edot", "Robot velocity from the drive wires (eq. 5)", "mm/s", AXIS),
-    *(_output(f"q.{c}", "Real", "1", f"Estimated orientation quaternion, {c} component") for c in QUATERNION),
+    *(output_variable(f"q.{c}", "Real", "1", f"Estimated orientation quaternion, {c} component") for c in QUATERNION),
     *per_axis("F_ahead", "Position F predicted prediction.horizon seconds ahead (latency compensation)", "mm", AXIS),
-    _output("resp_phase", "Real", "1",
+    output_variable("resp_phase", "Real", "1",
             "Estimated respiration phase: -1..0 expiration, 0..1 inspiration, 0 = end-expiration"),
-    _output("cardiac_phase", "Real", "1",
+    output_variable("cardiac_phase", "Real", "1",
             "Estimated cardiac phase: 0 = end-diastole, systole 0..0.42, diastole 0.42..1"),
-    _output("resp_rate_est", "Real", "Hz", "Estimated respiration rate"),
-    _output("heart_rate_est", "Real", "Hz", "Estimated heart rate"),
-    _output("step_permitted", "Boolean", "", "A step commanded now would start inside both phase windows"),
-    _output("step_command", "Boolean", "", "Step command to the robot: the request, passed once permitted"),
-    _output("status", "Integer", "", "0 converging, 1 tracking, 2 stepping, 3 disturbance (slip) detected, "
+    output_variable("resp_rate_est", "Real", "Hz", "Estimated respiration rate"),
+    output_variable("heart_rate_est", "Real", "Hz", "Estimated heart rate"),
+    output_variable("step_permitted", "Boolean", "", "A step commanded now would start inside both phase windows"),
+    output_variable("step_command", "Boolean", "", "Step command to the robot: the request, passed once permitted"),
+    output_variable("status", "Integer", "", "0 converging, 1 tracking, 2 stepping, 3 disturbance (slip) detected, "
             "4 position rejected by the gate, 5 restarted (after a run of rejections or a non-finite state), "
             "6 coasting (no valid tracker sample)"),
-    _output("resp_phase_from_ventilator", "Boolean", "",
+    output_variable("resp_phase_from_ventilator", "Boolean", "",
             "resp_phase is tied to the ventilator's inspiration (false: the Shechter phase of the motion)"),
-    _output("cardiac_phase_from_ecg", "Boolean", "",
+    output_variable("cardiac_phase_from_ecg", "Boolean", "",
             "cardiac_phase is tied to the ECG's R wave (false: the Shechter phase of the motion)"),
 )
 

@@ -39,6 +39,14 @@ def names(variables: tuple[Variable, ...]) -> tuple[str, ...]:
     return tuple(v.name for v in variables)
 
 
+def output_variable(name: str, kind: str, unit: str, description: str) -> Variable:
+    return Variable(name, kind, "output", description, unit)
+
+
+def input_variable(name: str, kind: str, unit: str, start: float | int | bool, description: str) -> Variable:
+    return Variable(name, kind, "input", description, unit, start)
+
+
 def per_axis(prefix: str, what: str, unit: str, labels: dict[str, str]) -> tuple[Variable, ...]:
     """Real outputs `prefix.x`, `prefix.y`, `prefix.z`, described as `what, <axis label>`."""
     return tuple(Variable(f"{prefix}.{a}", "Real", "output", f"{what}, {labels[a]}", unit) for a in AXES)
