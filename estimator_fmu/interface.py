@@ -7,7 +7,7 @@ parameters are declared with their ranges in `parameters.EstimatorParameters`.
 """
 from __future__ import annotations
 
-from fmu_common.interface import QUATERNION, Variable, input_variable, names, output_variable, per_axis
+from fmu_common.interface import QUATERNION, Variable, input_variable, names, output_variable, per_axis, starts
 
 AXIS = {"x": "x", "y": "y (superior)", "z": "z (anterior)"}
 
@@ -63,7 +63,7 @@ OUTPUTS: tuple[Variable, ...] = (
 )
 
 INPUT_NAMES = names(INPUTS)
-INPUT_STARTS = {v.name: v.start for v in INPUTS}
+INPUT_STARTS = starts(INPUTS)
 # The patient's events: a source without them leaves these unconnected, at their start values
 # (no events: the phases are the motion's own, and the flags say so).
 EVENT_INPUTS = ("ecg.r_wave", "ecg.r_wave_valid", "ventilator.inspiration", "ventilator.inspiration_valid")

@@ -18,7 +18,7 @@ from pythonfmu.enums import Fmi2Initial
 from pythonfmu.variables import Boolean, Integer, Real
 
 from .accessors import CAST, CompiledAccessors
-from .interface import Variable, starts, zeros  # noqa: F401 - starts and zeros: the adapters' helpers
+from .interface import Variable
 from .life_cycle import MAX_START_TIME, MAX_STEP_SIZE, NOT_INITIALIZED, LifeCycle  # noqa: F401 - the bounds
 from .model_description import check_unit, complete
 from .parameters import declared
