@@ -9,6 +9,8 @@ import math
 
 import numpy as np
 
+from fmu_common.quaternion import exp_map, multiply
+
 from .layout import E_SLOT, EDOT_SLOT
 
 
@@ -287,33 +289,3 @@ class QuaternionBlock:
         w, x, y, z = self.q
         return 1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y + w * z), 2.0 * (x * z - w * y)
 
-
-def multiply(p: list[float], q: list[float]) -> list[float]:
-    """Quaternion product p * q (scalar first)."""
-    pw, px, py, pz = p
-    qw, qx, qy, qz = q
-    return [pw * qw - px * qx - py * qy - pz * qz, pw * qx + px * qw + py * qz - pz * qy,
-            pw * qy - px * qz + py * qw + pz * qx, pw * qz + px * qy - py * qx + pz * qw]
-
-
-def exp_map(rotation: list[float]) -> list[float]:
-    """Unit quaternion of a rotation vector (axis times angle)."""
-    angle = math.sqrt(sum(c * c for c in rotation))
-    if angle < 1e-12:
-        return [1.0] + [0.5 * c for c in rotation]
-    scale = math.sin(0.5 * angle) / angle
-    return [math.cos(0.5 * angle)] + [c * scale for c in rotation]
-
-
-def log_map(q: list[float]) -> list[float]:
-    """Rotation vector of a unit quaternion (the shorter way round)."""
-    w, x, y, z = q if q[0] >= 0.0 else [-c for c in q]
-    s = math.sqrt(x * x + y * y + z * z)
-    if s < 1e-12:
-        return [2.0 * x, 2.0 * y, 2.0 * z]
-    angle = 2.0 * math.atan2(s, w)
-    return [angle * c / s for c in (x, y, z)]
-
-
-def conjugate(q: list[float]) -> list[float]:
-    return [q[0], -q[1], -q[2], -q[3]]

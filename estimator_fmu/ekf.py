@@ -33,7 +33,9 @@ import math
 
 import numpy as np
 
-from .blocks import AxisBlocks, FrequencyBlock, QuaternionBlock, conjugate, log_map, multiply
+from fmu_common.quaternion import conjugate, log_map, multiply
+
+from .blocks import AxisBlocks, FrequencyBlock, QuaternionBlock
 from .layout import E_SLOT, EDOT_SLOT, Layout, Regressor
 from .parameters import PAPER_PRESET, EstimatorParameters
 

@@ -21,6 +21,7 @@ import math
 import numpy as np
 
 from fmu_common.phase import respiration_phase
+from fmu_common.quaternion import from_matrix, turn_about_x
 
 from .cycles import CycleClock, respiration_displacement
 from .drift import Drift
@@ -30,10 +31,10 @@ from .interface import OUTPUT_NAMES
 from .joystick import Joystick
 from .monitors import ECG, Ventilator
 from .parameters import PlantParameters
-from .respiration import RespiratoryMotion, axis_offsets, axis_phases, rotate_vector, turn_quaternion
+from .respiration import RespiratoryMotion, axis_offsets, axis_phases, rotate_vector
 from .robot import GaitPhase, Robot
 from .sensors import Tracker
-from .surface import Ellipsoid, cross, frame_matrix, matrix_to_quaternion
+from .surface import Ellipsoid, cross, frame_matrix
 from .template import TemplateHeartbeat, systole_share
 from .tracker_noise import FieldBias, StudentStream
 
@@ -160,7 +161,7 @@ class Plant:
         if self._pose_moves != robot.moves:  # the pose changes only while the front foot moves
             self._pose_moves = robot.moves
             self._pose = robot.location.tolist()
-            self._quaternion = matrix_to_quaternion(frame_matrix(robot.heading, robot.normal)).tolist()
+            self._quaternion = from_matrix(frame_matrix(robot.heading, robot.normal)).tolist()
             u = self.surface.normalized(robot.location)
             self._local = self.heartbeat.locate(u)
             self._resp_offsets = axis_offsets(u) if p.respiration_offsets else None
@@ -224,7 +225,7 @@ class Plant:
             turned = motion.rotate(E, alpha)
             translation = [t + a - e for t, a, e in zip(translation, turned, E)]
             cardiac = rotate_vector(cardiac, alpha)
-            quaternion = turn_quaternion(quaternion, alpha)
+            quaternion = turn_about_x(quaternion, alpha)
             self.outputs.update(zip(_TRUTH_Q, quaternion))
         drift = self.drift.value if self.drift is not None else (0.0, 0.0, 0.0)
         self.outputs.update(zip(_TRUTH_DRIFT, drift))

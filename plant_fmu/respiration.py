@@ -85,10 +85,3 @@ def rotate_vector(v: list[float], alpha: float) -> list[float]:
     c, s = math.cos(alpha), math.sin(alpha)
     return [v[0], c * v[1] - s * v[2], s * v[1] + c * v[2]]
 
-
-def turn_quaternion(q: list[float], alpha: float) -> list[float]:
-    """q_x(alpha) * q: the sensor's orientation after the heart turned by alpha about x (w >= 0)."""
-    cw, sx = math.cos(0.5 * alpha), math.sin(0.5 * alpha)
-    w, x, y, z = q
-    out = [cw * w - sx * x, cw * x + sx * w, cw * y - sx * z, cw * z + sx * y]
-    return out if out[0] >= 0.0 else [-v for v in out]

@@ -5,6 +5,8 @@ import math
 
 import numpy as np
 
+from fmu_common.quaternion import perturb
+
 BLOCK = 1024  # noise samples drawn at a time: one generator call per block, not per step
 
 
@@ -54,23 +56,6 @@ class Tracker:
             self.bias = self.field.at(position)
             measured = [m + b for m, b in zip(measured, self.bias)]
         return measured, perturb(quaternion, [self.orientation_noise * v for v in n[3:]])
-
-
-def perturb(q: list[float], rotation: list[float]) -> list[float]:
-    """q * exp(rotation / 2), normalized, with w >= 0 (plain floats: four numbers)."""
-    rx, ry, rz = rotation
-    angle = math.sqrt(rx * rx + ry * ry + rz * rz)
-    if angle < 1e-12:
-        dw, dx, dy, dz = 1.0, 0.5 * rx, 0.5 * ry, 0.5 * rz
-    else:
-        scale = math.sin(0.5 * angle) / angle
-        dw, dx, dy, dz = math.cos(0.5 * angle), rx * scale, ry * scale, rz * scale
-    w, x, y, z = q
-    ow, ox = w * dw - x * dx - y * dy - z * dz, w * dx + x * dw + y * dz - z * dy
-    oy, oz = w * dy - x * dz + y * dw + z * dx, w * dz + x * dy - y * dx + z * dw
-    norm = math.sqrt(ow * ow + ox * ox + oy * oy + oz * oz)
-    sign = 1.0 / norm if ow >= 0.0 else -1.0 / norm
-    return [ow * sign, ox * sign, oy * sign, oz * sign]
 
 
 class RateReadout:

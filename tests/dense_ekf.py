@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimator_fmu.blocks import exp_map
 from estimator_fmu.ekf import TWO_PI, ZERO_ROTATION, FourierEKF, TurnModel
 from estimator_fmu.layout import E_SLOT, EDOT_SLOT
+from fmu_common.quaternion import exp_map
 
 
 class DenseModel:

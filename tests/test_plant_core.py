@@ -8,12 +8,13 @@ import numpy as np
 import pytest
 
 from fmu_common.phase import respiration_phase
+from fmu_common.quaternion import from_matrix
 from plant_fmu.cycles import CycleClock, respiration_displacement
 from plant_fmu.heartbeat import Heartbeat
 from plant_fmu.joystick import Joystick
 from plant_fmu.parameters import PlantParameters
 from plant_fmu.robot import GaitPhase, Robot
-from plant_fmu.surface import Ellipsoid, frame_matrix, matrix_to_quaternion, tangent_heading
+from plant_fmu.surface import Ellipsoid, frame_matrix, tangent_heading
 
 
 def rotation_matrix(axis, angle: float) -> np.ndarray:
@@ -202,11 +203,11 @@ def test_tangent_heading_is_unit_and_tangent():
     ([1, -1, 0.5], -2.9),
     ([0.3, 0.1, -1], 0.0),
 ])
-def test_matrix_to_quaternion_matches_axis_angle(axis, angle):
+def test_from_matrix_matches_axis_angle(axis, angle):
     k = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
     expected = np.concatenate(([math.cos(angle / 2)], math.sin(angle / 2) * k))
     expected = expected if expected[0] >= 0 else -expected
-    q = matrix_to_quaternion(rotation_matrix(k, angle))
+    q = from_matrix(rotation_matrix(k, angle))
     np.testing.assert_allclose(q, expected, atol=1e-12)
     assert q[0] >= 0.0
 
@@ -215,7 +216,7 @@ def test_quaternion_round_trips_to_the_matrix():
     rng = np.random.default_rng(5)
     for _ in range(50):
         r = rotation_matrix(rng.standard_normal(3), rng.uniform(-math.pi, math.pi))
-        w, x, y, z = matrix_to_quaternion(r)
+        w, x, y, z = from_matrix(r)
         back = np.array([
             [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
             [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
