@@ -58,6 +58,23 @@ class CycleClock:
     the events of the last `advance`, in seconds from its start. Once a cycle's event has
     passed, the rest of the cycle runs on at the rate it had then (`frequency` still
     follows a rate change), so that the cycle ends exactly `event_lead` after its event.
+
+    Parameters
+    ----------
+    frequency : float
+        The set rate f0 [Hz].
+    variability : float
+        Relative standard deviation of a cycle's rate [1].
+    rng : numpy.random.Generator
+        The stream for the rate deviations and the ectopic draws.
+    start_fraction : float
+        The cycle fraction psi at the start [1].
+    ectopic_probability : float
+        Probability that a cycle is premature [1].
+    correlation : float
+        rho, the correlation of the rate deviation from one cycle to the next [1].
+    event_lead : float
+        Time from a cycle's event to its end [s].
     """
 
     def __init__(self, frequency: float, variability: float, rng: np.random.Generator,

@@ -18,6 +18,18 @@ from .sensors import NoiseStream
 
 
 class Drift:
+    """A slow drift of the whole heart: per axis, the Ornstein-Uhlenbeck process above.
+
+    Parameters
+    ----------
+    sigma : float
+        Stationary standard deviation per axis [mm].
+    time_constant : float
+        Correlation time [s].
+    rng : numpy.random.Generator
+        The stream for its noise.
+    """
+
     def __init__(self, sigma: float, time_constant: float, rng: np.random.Generator) -> None:
         self.sigma = sigma
         self.time_constant = time_constant

@@ -39,7 +39,15 @@ def rate_factor(t: float, step_time: float, step_factor: float, ramp_time: float
 
 
 class TrackerFaults:
-    """Corrupts each tracker sample as the parameters say, and keeps the truth of it."""
+    """Corrupts each tracker sample as the parameters say, and keeps the truth of it.
+
+    Parameters
+    ----------
+    p : PlantParameters
+        Its tracker-fault parameters (dropouts, distortion, outliers, quaternion glitches).
+    rng : numpy.random.Generator
+        The stream for the fault draws.
+    """
 
     def __init__(self, p: PlantParameters, rng: np.random.Generator) -> None:
         self.p = p

@@ -54,7 +54,13 @@ _Y_SPAN = _peak_to_peak_y()
 
 
 class Heartbeat:
-    """Cardiac displacement C(theta_c, u) of the surface point at normalized position u."""
+    """Cardiac displacement C(theta_c, u) of the surface point at normalized position u.
+
+    Parameters
+    ----------
+    peak_to_peak : float
+        Peak-to-peak displacement along y at the reference point [mm].
+    """
 
     def __init__(self, peak_to_peak: float) -> None:
         # Scale so that the y waveform at the reference point has the set peak-to-peak.

@@ -9,6 +9,19 @@ class Joystick:
 
     A request stays pending until the robot accepts a step command;
     `interval = 0` means the operator never asks for a step; `limit` caps the number of requests.
+
+    Parameters
+    ----------
+    interval : float
+        Time from a step onset to the next request [s]; 0: no requests.
+    start_time : float
+        Time of the first request [s].
+    jitter : float
+        Standard deviation of each interval [s].
+    rng : numpy.random.Generator
+        The stream for the jitter.
+    limit : int
+        The number of requests to make; 0: no limit.
     """
 
     def __init__(self, interval: float, start_time: float, jitter: float, rng: np.random.Generator,

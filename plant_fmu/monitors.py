@@ -30,7 +30,19 @@ _NONE: tuple = ()
 
 
 class EventDetector:
-    """The events a device reports, from the true ones (times [s] within a step)."""
+    """The events a device reports, from the true ones (times [s] within a step).
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The stream for missed and spurious events.
+    miss : float
+        Probability that a true event is not reported [1].
+    extra : float
+        Probability that a spurious event follows a true one [1].
+    stop_time : float
+        Time from which the device reports nothing and is invalid [s]; negative: never.
+    """
 
     def __init__(self, rng: np.random.Generator, miss: float, extra: float, stop_time: float) -> None:
         self.rng = rng
@@ -62,7 +74,19 @@ class EventDetector:
 
 
 class ECG:
-    """R-wave events, their validity and the heart-rate readout [Hz]."""
+    """R-wave events, their validity and the heart-rate readout [Hz].
+
+    Parameters
+    ----------
+    p : PlantParameters
+        Its `ecg.*` parameters: faults, readout noise, stop times, oracle.
+    events, noise : numpy.random.Generator
+        The streams for the event faults and for the readout's noise.
+    time : float
+        The start time [s].
+    rate : float
+        The heart's rate at the start [Hz], read until the first R-R interval completes.
+    """
 
     def __init__(self, p: PlantParameters, events: np.random.Generator, noise: np.random.Generator,
                  time: float, rate: float) -> None:
@@ -94,7 +118,19 @@ class ECG:
 
 
 class Ventilator:
-    """Inspiration events, their validity and the set-rate readout [Hz]."""
+    """Inspiration events, their validity and the set-rate readout [Hz].
+
+    Parameters
+    ----------
+    p : PlantParameters
+        Its `ventilator.*` parameters: faults, readout noise, stop times.
+    events, noise : numpy.random.Generator
+        The streams for the event faults and for the readout's noise.
+    time : float
+        The start time [s].
+    rate : float
+        The set respiration rate [Hz].
+    """
 
     def __init__(self, p: PlantParameters, events: np.random.Generator, noise: np.random.Generator,
                  time: float, rate: float) -> None:

@@ -56,7 +56,15 @@ def slip_times(p: PlantParameters) -> tuple[float, ...]:
 
 
 class Plant:
-    """Advance with `step(dt, step_command)`; read `outputs` (values at the current time)."""
+    """Advance with `step(dt, step_command)`; read `outputs` (values at the current time).
+
+    Parameters
+    ----------
+    params : PlantParameters
+        Every parameter, by the FMU's names (`plant_fmu.parameters`); validated first.
+    start_time : float
+        The time of the first outputs [s].
+    """
 
     def __init__(self, params: PlantParameters, start_time: float = 0.0) -> None:
         params.validate()

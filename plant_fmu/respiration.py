@@ -50,7 +50,19 @@ def axis_phases(fraction: float, offsets: list[float], ie_ratio: float) -> list[
 
 
 class RespiratoryMotion:
-    """Translation and rotation of the heart at respiration phase theta_r."""
+    """Translation and rotation of the heart at respiration phase theta_r.
+
+    Parameters
+    ----------
+    amplitude_y : float
+        Peak-to-peak travel along y [mm].
+    travel_x, travel_z : float
+        Peak-to-peak travel along x and z [mm].
+    rotation_deg : float
+        Peak-to-peak rotation about x through `center` [deg].
+    center : list of float
+        The rotation's centre (x, y, z) [mm].
+    """
 
     def __init__(self, amplitude_y: float, travel_x: float, travel_z: float, rotation_deg: float,
                  center: list[float]) -> None:

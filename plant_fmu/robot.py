@@ -42,6 +42,25 @@ class Robot:
 
     `slip` is (start times, distance, duration, direction): each slip slides the front foot
     `distance` over `duration` in `direction` (degrees from the heading), with no wire motion.
+
+    Parameters
+    ----------
+    surface : Ellipsoid
+        The heart's surface.
+    location : numpy.ndarray
+        The front foot's start, on the surface [mm].
+    heading : numpy.ndarray
+        The start direction, projected onto the tangent plane.
+    step_length : float
+        Wire extension of a straight step [mm].
+    turn_angle : float
+        Heading change per step [rad]; the wires differ by `wire_spacing * turn_angle`.
+    wire_spacing : float
+        Distance between the two drive wires [mm].
+    durations : dict of GaitPhase to float
+        Each gait phase's duration [s].
+    slip : tuple
+        (start times [s], distance [mm], duration [s], direction [deg]).
     """
 
     def __init__(self, surface: Ellipsoid, location: np.ndarray, heading: np.ndarray,

@@ -11,7 +11,15 @@ BLOCK = 1024  # noise samples drawn at a time: one generator call per block, not
 
 
 class NoiseStream:
-    """Standard normal samples of a fixed width, drawn from one generator in blocks."""
+    """Standard normal samples of a fixed width, drawn from one generator in blocks.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The stream.
+    width : int
+        Samples per draw.
+    """
 
     def __init__(self, rng: np.random.Generator, width: int) -> None:
         self.rng = rng
@@ -36,6 +44,19 @@ class Tracker:
     rotation vector with independent N(0, sigma^2) components, applied in the robot frame:
     q_measured = q_true * exp(delta / 2). The quaternion is scalar first, rotates
     robot-frame vectors into the tracker frame, and is reported with qw >= 0.
+
+    Parameters
+    ----------
+    position_noise : tuple of float
+        Standard deviation per axis (x, y, z) [mm].
+    orientation_noise_deg : float
+        Standard deviation of each rotation-vector component [deg].
+    rng : numpy.random.Generator
+        The stream for the Gaussian noise.
+    heavy_tails : StudentStream, optional
+        Student-t position noise instead of Gaussian.
+    bias : FieldBias, optional
+        The field's static position bias.
     """
 
     def __init__(self, position_noise: tuple[float, float, float], orientation_noise_deg: float,
@@ -61,7 +82,17 @@ class Tracker:
 class RateReadout:
     """A measured rate [Hz]: a rate plus Gaussian noise, drawn at each fresh reading and held
     in between. From `stop_time` (if not negative) it holds its last value and reports
-    itself invalid."""
+    itself invalid.
+
+    Parameters
+    ----------
+    noise : float
+        Standard deviation of a reading [Hz].
+    rng : numpy.random.Generator
+        The stream for its noise.
+    stop_time : float
+        Time from which it holds its value and is invalid [s]; negative: never.
+    """
 
     def __init__(self, noise: float, rng: np.random.Generator, stop_time: float = -1.0) -> None:
         self.noise_std = noise

@@ -16,6 +16,16 @@ import numpy as np
 
 
 class Ellipsoid:
+    """The heart's surface, an ellipsoid in the tracker frame.
+
+    Parameters
+    ----------
+    center : numpy.ndarray
+        Its centre (x, y, z) [mm].
+    radii : numpy.ndarray
+        Its semi-axes along x, y and z [mm].
+    """
+
     def __init__(self, center: np.ndarray, radii: np.ndarray) -> None:
         self.center = np.asarray(center, dtype=float)
         self.radii = np.asarray(radii, dtype=float)

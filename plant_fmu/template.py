@@ -138,6 +138,11 @@ class TemplateHeartbeat:
 
     `locate(u)` gives what depends on the place (gains and offsets), `displacement` the
     motion at beat phase theta with systole's share s of the beat.
+
+    Parameters
+    ----------
+    peak_to_peak : float
+        Peak-to-peak displacement along y at the reference point [mm].
     """
 
     def __init__(self, peak_to_peak: float) -> None:

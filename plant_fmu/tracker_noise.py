@@ -29,7 +29,15 @@ from .sensors import BLOCK
 
 
 class StudentStream:
-    """Unit-variance Student-t samples (nu > 2 degrees of freedom), three at a time, drawn in blocks."""
+    """Unit-variance Student-t samples (nu > 2 degrees of freedom), three at a time, drawn in blocks.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The stream.
+    dof : float
+        nu, the degrees of freedom [1].
+    """
 
     def __init__(self, rng: np.random.Generator, dof: float) -> None:
         self.rng = rng
@@ -47,7 +55,17 @@ class StudentStream:
 
 
 class FieldBias:
-    """The static position bias b(p) [mm] of a distorted field (module docstring)."""
+    """The static position bias b(p) [mm] of a distorted field (module docstring).
+
+    Parameters
+    ----------
+    amplitude : float
+        RMS bias per axis [mm].
+    length : float
+        Length scale: the bias changes by about its RMS over this distance [mm].
+    rng : numpy.random.Generator
+        The stream for the field's directions and phases.
+    """
 
     def __init__(self, amplitude: float, length: float, rng: np.random.Generator) -> None:
         directions = rng.standard_normal((3, 3))
