@@ -5,7 +5,7 @@ master: the outputs at t feed the inputs at t, then both step; the estimator sta
 the plant's outputs at t0; the estimator drives the plant's step_command, and
 `operator.direct` is off, its default) and record every output of both components at every step:
 
-  fmi    orchestration.master.CoSimulation over the built FMUs
+  fmi    orchestration.cosim.master.CoSimulation over the built FMUs
   cores  plant_fmu.plant.Plant and estimator_fmu.estimator.Estimator in one Python loop
 
 Before timing, the two are checked to record the same values (to 1e-9). Rounds are
@@ -44,12 +44,12 @@ from estimator_fmu.interface import OUTPUT_NAMES as ESTIMATOR_OUTPUTS
 from estimator_fmu.parameters import EstimatorParameters
 from fmu_common.parameters import declared
 from orchestration.build import build_all
-from orchestration.master import CoSimulation
+from orchestration.cosim.master import CoSimulation
 from plant_fmu.interface import OUTPUT_NAMES as PLANT_OUTPUTS
 from plant_fmu.parameters import PlantParameters
 from plant_fmu.plant import Plant
 
-# The `stepping` scenario (orchestration/scenarios/stepping.toml) as start values by FMU name.
+# The `stepping` scenario (orchestration/runs/scenarios/stepping.toml) as start values by FMU name.
 PLANT_START = {"operator.start_time": 10.0, "operator.step_interval": 7.9, "operator.steps": 2,
                "slip.time": 15.0, "seed": 1}
 ESTIMATOR_START = {"synchronize": False}

@@ -27,7 +27,7 @@ from core_loop import closed_loop
 from estimator_fmu.parameters import EstimatorParameters
 from estimator_fmu.presets import PORCINE as ESTIMATOR_PORCINE
 from fmu_common.parameters import declared
-from orchestration import metrics as m
+from orchestration.analysis import metrics as m
 from plant_fmu.parameters import PlantParameters
 from plant_fmu.presets import PORCINE as PLANT_PORCINE
 

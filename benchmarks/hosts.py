@@ -41,12 +41,12 @@ import numpy as np
 
 from estimator_fmu import interface as estimator_interface
 from fmu_common.arrays import group
-from orchestration import hosts, master3
 from orchestration.build import FMI3_DIR, build_all
-from orchestration.hosts import HOSTS, HostError
-from orchestration.master import simulate
-from orchestration.scenarios import load
-from orchestration.ssp import write_ssp
+from orchestration.cosim import hosts, master3
+from orchestration.cosim.hosts import HOSTS, HostError
+from orchestration.cosim.master import simulate
+from orchestration.cosim.ssp import write_ssp
+from orchestration.runs.scenarios import load
 from plant_fmu import interface as plant_interface
 
 PERIODS = {"truth.resp_phase": 2.0, "resp_phase": 2.0, "truth.cardiac_phase": 1.0, "cardiac_phase": 1.0}

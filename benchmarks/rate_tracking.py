@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestration import metrics as m
+from orchestration.analysis import metrics as m
 from orchestration.build import build_all, stale
-from orchestration.master import simulate
+from orchestration.cosim.master import simulate
 
 LIMIT_S, TOLERANCE = 5.0, 0.02
 CASES = {

@@ -1,10 +1,10 @@
 """Recorded heart motion: the estimator FMU against reference predictors, one frame ahead.
 
-On each of the four points of orchestration/data/heart-phantom-stereo.csv (a beating-heart
+On each of the four points of orchestration/runs/data/heart-phantom-stereo.csv (a beating-heart
 phantom tracked at 25 fps), scored side by side on the same frames, the last fifth of the
 record (3-D RMS against the recorded frame, mm):
   F        the estimator FMU's F output, replayed as a still robot's tracker with default
-           settings and no rate readouts (orchestration/replay.py)
+           settings and no rate readouts (orchestration/runs/replay.py)
   hold     the last frame
   AR(12)   per axis, fitted by least squares on the first four fifths
   Fourier  a batch fit (3 respiration, 5 cardiac harmonics, both frequencies fitted) of the
@@ -36,14 +36,14 @@ from pathlib import Path
 import numpy as np
 from fmpy import read_model_description
 
-from orchestration import predictors as p
-from orchestration import replay
+from orchestration.analysis import predictors as p
+from orchestration.analysis.metrics import vectors
 from orchestration.build import build_all
-from orchestration.master import simulate
-from orchestration.metrics import vectors
-from orchestration.record import Record
-from orchestration.recorded_motion import DATA, read
-from orchestration.scenarios import Scenario
+from orchestration.cosim.master import simulate
+from orchestration.cosim.record import Record
+from orchestration.runs import replay
+from orchestration.runs.recorded_motion import DATA, read
+from orchestration.runs.scenarios import Scenario
 
 MAX_TO_HOLD, MAX_TO_AR = 0.9, 1.1  # the issue's goal
 HORIZONS = (0.04, 0.08, 0.1, 0.12, 0.15, 0.16)  # s: the issue's 0.04, 0.1, 0.15 and whole frames beside

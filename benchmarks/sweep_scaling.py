@@ -34,9 +34,9 @@ import time
 from contextlib import ExitStack
 from pathlib import Path
 
-from orchestration.runner import fmu_paths
-from orchestration.sweep import load_spec, prepare
-from orchestration.sweep_dask import client_for, run_sweep
+from orchestration.runs.runner import fmu_paths
+from orchestration.sweeps.runner import client_for, run_sweep
+from orchestration.sweeps.spec import load_spec, prepare
 
 MAX_FULL_S = 600.0   # 1000 runs of 30 s
 FULL_RUNS = 1000

@@ -2,7 +2,7 @@
 
 Each figure is made from the same call as the docs' command line:
   fmpy simulate fmus/HeartLanderPlant.fmu --stop-time 30 --output-interval 0.01 [--start-values operator.step_interval 3 operator.direct true]
-  fmpy simulate fmus/HeartLanderEstimator.fmu --input-file orchestration/data/stepping_tracker.csv --stop-time 20 --output-interval 0.01
+  fmpy simulate fmus/HeartLanderEstimator.fmu --input-file orchestration/runs/data/stepping_tracker.csv --stop-time 20 --output-interval 0.01
 """
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import fmpy
 import numpy as np
 from matplotlib.figure import Figure
 
-from orchestration.recording import DATA
+from orchestration.runs.recording import DATA
 
 HERE = Path(__file__).parent
 FMUS = HERE.parent / "fmus"

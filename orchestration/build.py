@@ -3,7 +3,7 @@ fresh interpreter. The FMI 3.0 twins go to `<out>/fmi3/` under the same FMU name
 
 pythonfmu's builder imports the slave script with its folder first on sys.path and
 leaves it there; a child process keeps that away from the caller. Where a C compiler is
-present, `orchestration.shim` then puts its binary in front of pythonfmu's in the FMI 2.0 FMUs
+present, `orchestration.cosim.shim` then puts its binary in front of pythonfmu's in the FMI 2.0 FMUs
 (so that native hosts run them without preparation); elsewhere they keep pythonfmu's binary.
 """
 from __future__ import annotations
@@ -17,8 +17,8 @@ import estimator_fmu
 import fmu_common
 import plant_fmu
 
-from .shim import HERE as SHIM_DIR
-from .shim import ShimError, install_shim
+from .cosim.shim import HERE as SHIM_DIR
+from .cosim.shim import ShimError, install_shim
 
 
 @dataclass(frozen=True)

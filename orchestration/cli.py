@@ -22,9 +22,9 @@ import shlex
 import sys
 from pathlib import Path
 
-from .fmi import FmuError
-from .runner import fmu_paths, run_scenario
-from .scenarios import ScenarioError, apply_override, check_against, load, shipped
+from .cosim.fmi import FmuError
+from .runs.runner import fmu_paths, run_scenario
+from .runs.scenarios import ScenarioError, apply_override, check_against, load, shipped
 
 DEMO_SCENARIOS = ("stationary", "stepping", "sync-trial", "unsync-trial")
 
@@ -32,8 +32,8 @@ DEMO_SCENARIOS = ("stationary", "stepping", "sync-trial", "unsync-trial")
 def _build(args: argparse.Namespace) -> int:
     """FMI 2.0: both FMUs, HeartLander.ssp and HeartLanderClosedLoop.fmu; FMI 3.0: both twins in <out>/fmi3."""
     from .build import build_all
-    from .container import ContainerError, build_container
-    from .ssp import write_ssp
+    from .cosim.container import ContainerError, build_container
+    from .cosim.ssp import write_ssp
     try:
         for path in build_all(Path(args.out), args.fmi):
             print(f"wrote {path}")
@@ -48,7 +48,7 @@ def _build(args: argparse.Namespace) -> int:
 
 
 def _host_env(args: argparse.Namespace) -> int:
-    from .hosts import ecos_executable, host_env
+    from .cosim.hosts import ecos_executable, host_env
     env = host_env()
     for name in ("LD_PRELOAD", "PYTHONHOME"):
         print(f"export {name}={shlex.quote(env[name])}")
@@ -104,13 +104,13 @@ def _report(args: argparse.Namespace) -> int:
     run_dir = Path(args.dir)
     if not any(run_dir.glob("*.json")):
         raise ScenarioError(f"no run summaries (*.json) in {run_dir}")
-    from .report import write_report  # matplotlib is loaded only when a report is made
+    from .analysis.report import write_report  # matplotlib is loaded only when a report is made
     print(f"wrote {write_report(run_dir)}")
     return 0
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from .report import format_table, summary_rows, write_report
+    from .analysis.report import format_table, summary_rows, write_report
     fmu_dir, out = Path(args.fmus), Path(args.out)
     ensure_fmus(fmu_dir)
     failed = []
@@ -131,7 +131,7 @@ def _demo(args: argparse.Namespace) -> int:
 def _sweep_of(fmu_dir: Path, spec_name: str | None, scenario: str | None = None, vary: list[str] | None = None,
               **options):
     """The checked sweep to run: a spec file's (or the scenario's alone) with the options over it."""
-    from .sweep import SweepError, SweepSpec, load_spec, parse_vary, prepare
+    from .sweeps.spec import SweepError, SweepSpec, load_spec, parse_vary, prepare
     variations = [parse_vary(text) for text in vary or []]  # syntax first: no build for a typo
     if spec_name is not None:
         spec = load_spec(spec_name)
@@ -150,8 +150,8 @@ def _sweep_of(fmu_dir: Path, spec_name: str | None, scenario: str | None = None,
 
 
 def _run_sweep(sweep, out: Path, args: argparse.Namespace):
-    from .sweep_dask import finished_runs, run_sweep
-    from .sweep_report import write_sweep_report
+    from .sweeps.report import write_sweep_report
+    from .sweeps.runner import finished_runs, run_sweep
     try:
         table = run_sweep(sweep, out, scheduler=args.scheduler, workers=args.workers)
     except KeyboardInterrupt:
@@ -168,7 +168,7 @@ class Interrupted(RuntimeError):
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from .sweep_report import failed, markdown_table
+    from .sweeps.report import failed, markdown_table
     sweep = _sweep_of(Path(args.fmus), args.spec, args.scenario, args.vary, n=args.n, seed=args.seed,
                       duration=args.duration)
     out = Path(args.out) if args.out else Path("out") / "sweeps" / sweep.spec.name
@@ -179,8 +179,8 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _robustness(args: argparse.Namespace) -> int:
-    from .sweep import shipped_specs
-    from .sweep_report import markdown_table
+    from .sweeps.report import markdown_table
+    from .sweeps.spec import shipped_specs
     tables = {}
     for name in args.spec or shipped_specs():
         sweep = _sweep_of(Path(args.fmus), name, n=args.n)

@@ -7,8 +7,8 @@ import tracemalloc
 import pytest
 
 from orchestration import cli
+from orchestration.cosim.master import CoSimulation
 from orchestration.limits import MAX_POINTS, LimitError, check_points, points
-from orchestration.master import CoSimulation
 
 
 def run_cli(argv: list[str], capsys) -> tuple[int, list[str]]:

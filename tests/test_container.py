@@ -12,10 +12,10 @@ import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-from orchestration import container
 from orchestration.cli import main
-from orchestration.scenarios import shipped
-from orchestration.ssp import read_parameter_set, write_ssp
+from orchestration.cosim import container
+from orchestration.cosim.ssp import read_parameter_set, write_ssp
+from orchestration.runs.scenarios import shipped
 
 
 @pytest.fixture(scope="module")

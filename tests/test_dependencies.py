@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 from fmpy import read_model_description
 
-from orchestration.fmi import Component
+from orchestration.cosim.fmi import Component
 
 ESTIMATOR_START_INPUTS = {"tracker.x", "tracker.y", "tracker.z", "tracker.qw", "tracker.qx", "tracker.qy",
                           "tracker.qz", "resp_rate", "heart_rate"}

@@ -20,7 +20,7 @@ from estimator_fmu.parameters import EstimatorParameters
 from estimator_fmu.phase import respiration_unwrapped
 from estimator_fmu.physiology import PhaseOffset
 from estimator_fmu.status import Status
-from orchestration import metrics as m
+from orchestration.analysis import metrics as m
 
 
 def E_error(r: dict) -> np.ndarray:

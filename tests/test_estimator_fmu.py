@@ -14,9 +14,9 @@ import fmpy
 import numpy as np
 import pytest
 
-from orchestration import metrics as m
-from orchestration.master import simulate
-from orchestration.recording import DATA
+from orchestration.analysis import metrics as m
+from orchestration.cosim.master import simulate
+from orchestration.runs.recording import DATA
 
 RATES = {"100 Hz": 0.01, "68 Hz": 1.0 / 68.0}
 

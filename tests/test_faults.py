@@ -4,8 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from orchestration import metrics as m
-from orchestration.master import simulate
+from orchestration.analysis import metrics as m
+from orchestration.cosim.master import simulate
 
 COASTING, REJECTED = 6, 4
 

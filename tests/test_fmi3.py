@@ -16,11 +16,11 @@ from fmpy.validation import validate_fmu
 
 from estimator_fmu import interface as estimator_interface
 from fmu_common.arrays import group
-from orchestration import master3
 from orchestration.build import build_all
 from orchestration.cli import main
-from orchestration.master import simulate
-from orchestration.scenarios import load
+from orchestration.cosim import master3
+from orchestration.cosim.master import simulate
+from orchestration.runs.scenarios import load
 from plant_fmu import interface as plant_interface
 
 ARRAYS = {  # the issue's vectors: (FMU, FMI 3.0 name) -> (elements, unit)
@@ -131,7 +131,7 @@ def test_a_bad_parameter_fails_the_first_step_naming_it_and_the_host_survives(fm
     # interpreter exit can abort the process after a discarded step ("corrupted double-linked
     # list", docs/hosts.md), a fault of that library's exit path, not of the run.
     plant, estimator = fmu3(fmi3_dir, "plant"), fmu3(fmi3_dir, "estimator")
-    script = (f"import os\nfrom pathlib import Path\nfrom orchestration import master3\n"
+    script = (f"import os\nfrom pathlib import Path\nfrom orchestration.cosim import master3\n"
               f"try:\n    master3.simulate(Path({str(plant)!r}), "
               f"Path({str(estimator)!r}), 0.05, 0.01, {{}}, {{'window.resp.lower': 2.0}})\n"
               f"except master3.FmuError as error:\n    print(error)\n"
@@ -167,7 +167,7 @@ def test_a_structural_parameter_keeps_its_size_and_says_why(fmi3_dir):
 def test_fmusim_runs_the_plant_twin_as_an_fmi3_host(fmi3_dir, plant_fmu, tmp_path):
     # A native FMI 3.0 host (skipped with its reason where HEARTLANDER_FMUSIM is not set):
     # prepared as for the FMI 2.0 FMUs; it writes an array as its elements separated by spaces.
-    from orchestration import hosts
+    from orchestration.cosim import hosts
     try:
         fmusim = hosts.fmusim_executable()
     except hosts.HostError as error:

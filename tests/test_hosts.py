@@ -1,7 +1,7 @@
 """The `stepping` scenario in every host, against our master; and `heartlander host-env`.
 
 Every host runs HeartLander.ssp (30 s at 0.01 s, parameter set `stepping`) and is compared
-with the master (orchestration.master.simulate with the scenario's start values), row by
+with the master (orchestration.cosim.master.simulate with the scenario's start values), row by
 row at the same communication point k*h, on every output of both FMUs (truth.E.*, E.*,
 F.*, truth.step_count, step_command, ...). All four hosts step Jacobi, as the master does,
 so they take the same steps; what differs, and the tolerance that implies:
@@ -44,12 +44,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestration import hosts
 from orchestration.cli import main
-from orchestration.master import simulate
-from orchestration.scenarios import load
-from orchestration.shim import has_shim
-from orchestration.ssp import write_ssp
+from orchestration.cosim import hosts
+from orchestration.cosim.master import simulate
+from orchestration.cosim.shim import has_shim
+from orchestration.cosim.ssp import write_ssp
+from orchestration.runs.scenarios import load
 
 SCENARIO, STOP, STEP = "stepping", 30.0, 0.01
 REQUIRE = os.environ.get("HEARTLANDER_REQUIRE_HOSTS") == "1"
@@ -167,7 +167,7 @@ def test_ecos_command_line_matches_the_master_to_its_csv_decimals(ssp, reference
 def test_the_closed_loop_fmu_matches_the_master(ssp, reference):
     record = run_host("container", ssp)
     assert rows(record)[0] == 0 and rows(record)[-1] == 3000
-    from orchestration.container import exposed_outputs
+    from orchestration.cosim.container import exposed_outputs
     exposed = {name for _, name, _ in exposed_outputs(ssp)}
     assert {"E.x", "F.z", "status", "step_command", "truth.E.x", "truth.step_count"} <= exposed
     assert set(record) == exposed | {"time"}

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestration.fmi import Component
+from orchestration.cosim.fmi import Component
 
 DT = 0.01
 MINUTES = 60

@@ -1,4 +1,4 @@
-"""The closed-loop master (orchestration.master) through the built FMUs: connections,
+"""The closed-loop master (orchestration.cosim.master) through the built FMUs: connections,
 recorded columns, agreement with the model cores called directly, and FMU errors."""
 from __future__ import annotations
 
@@ -13,15 +13,15 @@ from estimator_fmu.interface import EVENT_INPUTS, INPUT_NAMES, INPUT_STARTS
 from estimator_fmu.interface import OUTPUT_NAMES as ESTIMATOR_OUTPUTS
 from estimator_fmu.parameters import EstimatorParameters
 from fmu_common.parameters import declared
-from orchestration import master
-from orchestration.fmi import Component, Signals
-from orchestration.master import CoSimulation, simulate
-from orchestration.shim import has_shim
+from orchestration.cosim import master
+from orchestration.cosim.fmi import Component, Signals
+from orchestration.cosim.master import CoSimulation, simulate
+from orchestration.cosim.shim import has_shim
 from plant_fmu.interface import OUTPUT_NAMES as PLANT_OUTPUTS
 from plant_fmu.parameters import PlantParameters
 from plant_fmu.plant import Plant
 
-# The stepping scenario's settings (orchestration/scenarios/stepping.toml); a step near 10 s.
+# The stepping scenario's settings (orchestration/runs/scenarios/stepping.toml); a step near 10 s.
 PLANT_START = {"operator.start_time": 10.0, "operator.step_interval": 7.9, "operator.steps": 2,
                "slip.time": 15.0, "seed": 1}
 ESTIMATOR_START = {"synchronize": False}

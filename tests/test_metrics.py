@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from orchestration import baseline
-from orchestration import metrics as m
+from orchestration.analysis import baseline
+from orchestration.analysis import metrics as m
 
 
 def ramp_step(t, start, duration, length):
@@ -55,7 +55,7 @@ def test_a_step_the_estimate_never_half_reaches_is_a_failed_step():
 
 
 def test_the_baseline_is_notched_at_the_ventilator_readout():
-    from orchestration.evaluate import respiration_rate
+    from orchestration.analysis.evaluate import respiration_rate
     table = {"resp_rate": np.array([0.3, 0.31, 0.29, 0.3, 0.9]), "ventilator.valid": np.array([1, 1, 1, 1, 0])}
     assert respiration_rate(table) == pytest.approx(0.3)
     (_, _), (b1, a1), _ = baseline.design(100.0, 0.3)
@@ -104,7 +104,7 @@ def test_runs_and_onsets():
 
 
 def test_baseline_is_the_papers_cascade():
-    from orchestration import baseline
+    from orchestration.analysis import baseline
     fs = 100.0
     (b, a), notch1, notch2 = baseline.design(fs)
     w, h = signal.freqz(b, a, worN=[0.0, 0.5, 1.0, 2.0], fs=fs)
@@ -116,7 +116,7 @@ def test_baseline_is_the_papers_cascade():
 
 
 def test_baseline_lags_a_step_by_more_than_half_a_second_and_is_causal():
-    from orchestration import baseline
+    from orchestration.analysis import baseline
     t = np.arange(0.0, 12.0, 0.01)
     step = np.column_stack([ramp_step(t, 2.0, 0.5, 8.0)] * 3)
     filtered = baseline.apply(step, 100.0)

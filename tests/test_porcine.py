@@ -11,8 +11,8 @@ import pytest
 from estimator_fmu import presets as estimator_presets
 from estimator_fmu.phase import fundamental_peak
 from fmu_common.phase import respiration_phase
-from orchestration.runner import fmu_paths, run_scenario
-from orchestration.scenarios import SHIPPED, load
+from orchestration.runs.runner import fmu_paths, run_scenario
+from orchestration.runs.scenarios import SHIPPED, load
 from plant_fmu import presets as plant_presets
 from plant_fmu.cycles import PAUSE_LENGTH, PREMATURE_LENGTH
 from plant_fmu.parameters import PlantParameters

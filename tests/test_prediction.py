@@ -11,10 +11,10 @@ from estimator_fmu.estimator import Estimator
 from estimator_fmu.layout import EDOT_SLOT
 from estimator_fmu.parameters import EstimatorParameters
 from estimator_fmu.prediction import ahead
-from orchestration import metrics as m
-from orchestration.fmi import Component
-from orchestration.master import simulate
-from orchestration.predictors import rms3
+from orchestration.analysis import metrics as m
+from orchestration.analysis.predictors import rms3
+from orchestration.cosim.fmi import Component
+from orchestration.cosim.master import simulate
 from plant_fmu.parameters import PlantParameters
 from plant_fmu.plant import Plant
 

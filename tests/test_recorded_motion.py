@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from fmpy import read_model_description, simulate_fmu
 
-from orchestration import predictors as p
-from orchestration import replay
-from orchestration.recorded_motion import DATA, FRAME_RATE, convert, read
-from orchestration.runner import fmu_paths, run_scenario
-from orchestration.scenarios import ScenarioError, apply_override, load, shipped
+from orchestration.analysis import predictors as p
+from orchestration.runs import replay
+from orchestration.runs.recorded_motion import DATA, FRAME_RATE, convert, read
+from orchestration.runs.runner import fmu_paths, run_scenario
+from orchestration.runs.scenarios import ScenarioError, apply_override, load, shipped
 
 ROOT = Path(__file__).resolve().parents[1]
 MAT = ROOT.parent / "shared" / "data" / "heart-phantom-stereo.mat"  # the shared data beside the checkout
@@ -34,7 +34,7 @@ def test_the_record_is_four_points_at_25_fps_with_its_notice(record):
     assert notice.startswith("MIT License") and "Copyright (c) 2022 oww-file" in notice
     readme = (DATA.parent / "README-heart-phantom-stereo.md").read_text()
     assert "oww-file/ST-GRU" in readme and "MIT" in readme and "25 frames per second" in readme
-    patterns = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]["orchestration"]
+    patterns = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]["orchestration.runs"]
     assert {"data/*.csv", "data/*.md", "data/LICENSE-*"} <= set(patterns)
 
 
@@ -89,7 +89,7 @@ def replayed(fmu_dir, tmp_path_factory):
     out = tmp_path_factory.mktemp("replay")
     summary = run_scenario(scenario, fmu_dir, out)
     assert summary["error"] is None, summary["error"]
-    from orchestration.record import Record
+    from orchestration.cosim.record import Record
     return summary, Record.read_csv(out / "recorded-phantom.csv")
 
 

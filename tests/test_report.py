@@ -8,10 +8,10 @@ from pathlib import Path
 
 import pytest
 
-from orchestration import report
-from orchestration.results import read_summary
-from orchestration.runner import run_scenario
-from orchestration.scenarios import Scenario
+from orchestration.analysis import report
+from orchestration.analysis.results import read_summary
+from orchestration.runs.runner import run_scenario
+from orchestration.runs.scenarios import Scenario
 
 TRIAL = {"operator.step_interval": 2.0, "operator.steps": 15, "operator.start_time": 3.0, "robot.turn_angle": 20.0}
 SCENARIOS = [

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from orchestration.runner import fmu_paths, run_scenario
-from orchestration.scenarios import Scenario, ScenarioError, apply_override, load, shipped
+from orchestration.runs.runner import fmu_paths, run_scenario
+from orchestration.runs.scenarios import Scenario, ScenarioError, apply_override, load, shipped
 
 
 @pytest.fixture(scope="module")

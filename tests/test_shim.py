@@ -1,4 +1,4 @@
-"""The FMU binary shim (orchestration/shim) in native hosts with no environment prepared.
+"""The FMU binary shim (orchestration/cosim/shim) in native hosts with no environment prepared.
 
 Native hosts run in child processes whose environment holds only PATH (no LD_PRELOAD,
 PYTHONPATH or PYTHONHOME), once with the system's folders and once with a folder first on
@@ -29,11 +29,11 @@ import fmpy
 import numpy as np
 import pytest
 
-from orchestration import hosts
-from orchestration.master import simulate
-from orchestration.scenarios import load
-from orchestration.shim import HEADERS, compiler, has_shim
-from orchestration.ssp import write_ssp
+from orchestration.cosim import hosts
+from orchestration.cosim.master import simulate
+from orchestration.cosim.shim import HEADERS, compiler, has_shim
+from orchestration.cosim.ssp import write_ssp
+from orchestration.runs.scenarios import load
 
 HERE = Path(__file__).parent
 FMUSIM = os.environ.get("HEARTLANDER_FMUSIM")
@@ -315,7 +315,7 @@ print(json.dumps(out))
 def test_without_a_compiler_the_fmu_keeps_pythonfmus_binary_and_with_one_only_the_binary_changes(tmp_path,
                                                                                                  monkeypatch):
     from orchestration.build import build_fmu, recipes
-    from orchestration.shim import install_shim
+    from orchestration.cosim.shim import install_shim
 
     monkeypatch.setenv("HEARTLANDER_NO_SHIM", "1")
     assert compiler() is None

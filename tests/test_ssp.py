@@ -11,8 +11,8 @@ from lxml import etree
 
 from estimator_fmu.interface import EVENT_INPUTS
 from orchestration.cli import main
-from orchestration.scenarios import load, shipped
-from orchestration.ssp import NS, SSD_NAME, read_parameter_set, read_ssd, write_ssp
+from orchestration.cosim.ssp import NS, SSD_NAME, read_parameter_set, read_ssd, write_ssp
+from orchestration.runs.scenarios import load, shipped
 
 COMPONENTS = {"plant": "HeartLanderPlant.fmu", "estimator": "HeartLanderEstimator.fmu"}
 

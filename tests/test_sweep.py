@@ -1,4 +1,4 @@
-"""Monte Carlo sweeps on Dask (orchestration.sweep, sweep_dask, sweep_report): distributions
+"""Monte Carlo sweeps on Dask (orchestration.sweeps: spec, runner, report): distributions
 and their errors, reset reuse, identical tables on an embedded and on an external cluster,
 failed runs, resuming, reproducing a run alone, the report and the command line."""
 from __future__ import annotations
@@ -16,11 +16,14 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from orchestration import cli, sweep_dask
-from orchestration.master import CoSimulation
-from orchestration.runner import fmu_paths, run_scenario
-from orchestration.scenarios import apply_override, load
-from orchestration.sweep import (
+from orchestration import cli
+from orchestration.cosim.master import CoSimulation
+from orchestration.runs.runner import fmu_paths, run_scenario
+from orchestration.runs.scenarios import apply_override, load
+from orchestration.sweeps import runner as sweep_runner
+from orchestration.sweeps.report import STATISTICS, markdown_table, percentile, statistics, write_sweep_report
+from orchestration.sweeps.runner import RUNS_DIR, TABLE_FILE, claim, client_for, run_sweep
+from orchestration.sweeps.spec import (
     METRICS,
     NEVER_AS_INF,
     SweepError,
@@ -31,8 +34,6 @@ from orchestration.sweep import (
     prepare,
     shipped_specs,
 )
-from orchestration.sweep_dask import RUNS_DIR, TABLE_FILE, claim, client_for, run_sweep
-from orchestration.sweep_report import STATISTICS, markdown_table, percentile, statistics, write_sweep_report
 
 DURATION = 12.0  # s: one step onset after 5 s, and steady-state metrics after 10 s
 VARY = ["plant.cardiac.frequency=uniform(1.0,1.4)", "plant.respiration.frequency=normal(0.25,0.02)",
@@ -231,11 +232,11 @@ def test_a_worker_that_imported_the_fmus_sources_refuses_to_run(fmus):
     # FMUs, test_master imports the cores): an FMU loaded here would run that code, not its own
     import estimator_fmu
     sweep = make_sweep(fmus, n=1, duration=1.0)
-    row = sweep_dask.run_job(sweep_dask.jobs(sweep, [0])[0])
+    row = sweep_runner.run_job(sweep_runner.jobs(sweep, [0])[0])
     assert row["error"].startswith("RuntimeError: this worker imported the FMUs' packages from outside the FMUs")
     assert f"estimator_fmu ({estimator_fmu.__file__})" in row["error"]
     assert "E_settling_1mm_s" not in row, "no metrics for a refused run"
-    assert not sweep_dask._LOOPS, "the refused instances are freed"
+    assert not sweep_runner._LOOPS, "the refused instances are freed"
 
 
 # --- sweeps on clusters -----------------------------------------------------------------------
@@ -438,8 +439,8 @@ def test_the_robustness_command_prints_the_table_of_a_shipped_spec(fmu_dir, tmp_
 def test_a_failed_step_is_kept_as_inf_in_the_run_table_and_its_pooling():
     import pyarrow as pa
 
-    from orchestration.sweep import row_of
-    from orchestration.sweep_report import column_values
+    from orchestration.sweeps.report import column_values
+    from orchestration.sweeps.spec import row_of
     metrics = {"ekf_step_lags_s": [0.001, None], "ekf_max_step_lag_s": None, "ekf_failed_steps": 1}
     row = row_of(0, {}, metrics, 1.0, None)
     assert row["ekf_step_lags_s"] == [0.001, math.inf] and row["ekf_max_step_lag_s"] == math.inf

@@ -21,9 +21,9 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from . import html_page
-from .figures import DPI, WIDTH, save
-from .report import number
+from ..analysis import html_page
+from ..analysis.figures import DPI, WIDTH, save
+from ..analysis.report import number
 
 # (label, column, scale); a list column is pooled over steps, by absolute value
 STATISTICS: tuple[tuple[str, str, float], ...] = (

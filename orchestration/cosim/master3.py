@@ -1,6 +1,6 @@
 """The closed loop of the FMI 3.0 twins through fmpy's FMI 3.0 API (fmpy.fmi3.FMU3Slave).
 
-The same loop as orchestration.master, on FMI 3.0 variables: every estimator input is
+The same loop as orchestration.cosim.master, on FMI 3.0 variables: every estimator input is
 connected to the plant output of the same name (arrays to arrays: `tracker.position`,
 `tracker.q`, ...) and the estimator's step_command to the plant's; the plant leaves
 initialization first and the estimator starts from the plant's outputs at t0; each step sets

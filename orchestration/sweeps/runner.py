@@ -32,10 +32,10 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-from .evaluate import evaluate
-from .master import CoSimulation
-from .progress import progress_bar
-from .sweep import Sweep, SweepError, arrow_table, row_of
+from ..analysis.evaluate import evaluate
+from ..cosim.master import CoSimulation
+from ..progress import progress_bar
+from .spec import Sweep, SweepError, arrow_table, row_of
 
 SPEC_FILE, RUNS_DIR, TABLE_FILE = "spec.json", "runs", "sweep.parquet"
 
@@ -106,7 +106,7 @@ def run_job(job: RunJob) -> dict:
             cosim = CoSimulation(Path(job.plant_fmu), Path(job.estimator_fmu), job.plant_start,
                                  job.estimator_start, job.step_size)
             _LOOPS[key] = cosim
-            _RESOURCES.update((Path(c._unzipped) / "resources").resolve() for c in cosim.components.values())
+            _RESOURCES.update((Path(c.unzipped) / "resources").resolve() for c in cosim.components.values())
             foreign = foreign_modules()
             if foreign:
                 raise RuntimeError("this worker imported the FMUs' packages from outside the FMUs, whose code would "

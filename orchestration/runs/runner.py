@@ -6,10 +6,11 @@ from pathlib import Path
 
 from fmpy import read_model_description
 
-from . import replay, results
-from .evaluate import evaluate, phase_windows
-from .master import simulate
-from .progress import progress_bar
+from ..analysis import results
+from ..analysis.evaluate import evaluate, phase_windows
+from ..cosim.master import simulate
+from ..progress import progress_bar
+from . import replay
 from .scenarios import Scenario
 
 PLANT_FMU, ESTIMATOR_FMU = "HeartLanderPlant.fmu", "HeartLanderEstimator.fmu"

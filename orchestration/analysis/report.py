@@ -15,9 +15,9 @@ from pathlib import Path
 
 from matplotlib.figure import Figure
 
+from ..cosim.record import Record
 from . import figures, html_page, results
 from .evaluate import paper_value
-from .record import Record
 
 SHIPPED_ORDER = ("stationary", "stepping", "sync-trial", "unsync-trial")
 DASH = "–"

@@ -39,8 +39,8 @@ from pathlib import Path
 from fmpy import read_model_description
 from lxml import etree
 
+from ..runs.scenarios import check_start_values, load, shipped
 from .master import ESTIMATOR, PLANT, find_connections
-from .scenarios import check_start_values, load, shipped
 
 SSP_NAME = "HeartLander.ssp"
 SSD_NAME = "SystemStructure.ssd"

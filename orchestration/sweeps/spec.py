@@ -34,11 +34,11 @@ from pathlib import Path
 import numpy as np
 from fmpy import read_model_description
 
-from .evaluate import phase_windows
-from .limits import MAX_RUNS, check_int32, check_points
-from .scenarios import COMPONENTS, Scenario, ScenarioError, load, read_document
+from ..analysis.evaluate import phase_windows
+from ..limits import MAX_RUNS, check_int32, check_points
+from ..runs.scenarios import COMPONENTS, Scenario, ScenarioError, load, read_document
 
-SHIPPED_SPECS = Path(__file__).parent / "sweeps"
+SHIPPED_SPECS = Path(__file__).parent  # the shipped specs sit beside the modules
 SEED_RANGE = (0, 2**31 - 1)  # the plant's seed is an FMI Integer (int32)
 SPEC_KEYS = {"description": str, "scenario": str, "n": int, "seed": int, "duration": float, "vary": dict}
 

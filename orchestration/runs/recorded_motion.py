@@ -1,12 +1,12 @@
-"""The recorded heart motion shipped in orchestration/data: four points on a beating-heart
+"""The recorded heart motion shipped in orchestration/runs/data: four points on a beating-heart
 phantom, tracked in stereo-endoscope video at 25 frames per second (see
-orchestration/data/README-heart-phantom-stereo.md for the source and its MIT notice).
+orchestration/runs/data/README-heart-phantom-stereo.md for the source and its MIT notice).
 
 The CSV holds `time` [s] (frame k at k / 25 s) and `point<k>.x/y/z` [mm] for k = 0..3,
 converted from the MATLAB file's `measures` (12 x 750: rows 3k..3k+2 are point k's x, y, z).
 Regenerate it with
 
-    python -m orchestration.recorded_motion ../shared/data/heart-phantom-stereo.mat
+    python -m orchestration.runs.recorded_motion ../shared/data/heart-phantom-stereo.mat
 """
 from __future__ import annotations
 
@@ -68,5 +68,5 @@ def read(csv_path: Path = DATA) -> RecordedMotion:
 
 if __name__ == "__main__":
     if len(sys.argv) not in (2, 3):
-        sys.exit("usage: python -m orchestration.recorded_motion MAT_FILE [CSV_FILE]")
+        sys.exit("usage: python -m orchestration.runs.recorded_motion MAT_FILE [CSV_FILE]")
     print(f"wrote {convert(Path(sys.argv[1]), Path(sys.argv[2]) if len(sys.argv) == 3 else DATA)}")

@@ -1,10 +1,10 @@
-"""The recorded tracker run shipped in orchestration/data: a closed loop of the two FMUs whose
+"""The recorded tracker run shipped in orchestration/runs/data: a closed loop of the two FMUs whose
 estimator inputs (and the plant's truth, for scoring) drive the estimator FMU alone:
 
-    fmpy simulate fmus/HeartLanderEstimator.fmu --input-file orchestration/data/stepping_tracker.csv \\
+    fmpy simulate fmus/HeartLanderEstimator.fmu --input-file orchestration/runs/data/stepping_tracker.csv \\
         --stop-time 20 --output-interval 0.01
 
-Regenerate it with `python -m orchestration.recording` (after `heartlander build`).
+Regenerate it with `python -m orchestration.runs.recording` (after `heartlander build`).
 """
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 from fmpy import read_model_description
 
-from .master import simulate
-from .record import Record
+from ..cosim.master import simulate
+from ..cosim.record import Record
 
 DATA = Path(__file__).parent / "data" / "stepping_tracker.csv"
 TRUTH = ("truth.E.x", "truth.E.y", "truth.E.z", "truth.F.x", "truth.F.y", "truth.F.z",

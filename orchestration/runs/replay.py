@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 from fmpy import read_model_description
 
-from . import predictors
-from .fmi import Component, FmuError
-from .record import Record
+from ..analysis import predictors
+from ..cosim.fmi import Component, FmuError
+from ..cosim.record import Record
 from .recorded_motion import DATA
 from .scenarios import Scenario, ScenarioError
 
@@ -42,7 +42,7 @@ class ReplayInputs:
 
 
 def locate(name: str, folder: Path | None) -> Path:
-    """A replay file as given, else beside the scenario file, else in orchestration/data."""
+    """A replay file as given, else beside the scenario file, else in orchestration/runs/data."""
     for candidate in (Path(name), *([folder / name] if folder else []), DATA_DIR / name):
         if candidate.exists():
             return candidate

@@ -40,6 +40,7 @@ from pathlib import Path
 import numpy as np
 from lxml import etree
 
+from .fmpy_compat import seeded_connectors
 from .record import Record
 from .ssp import NS, SSD_NAME, read_parameter_set, read_ssd
 
@@ -149,7 +150,7 @@ def run_fmpy_ssp(ssp: Path, stop: float, step: float, parameter_set: str, seed_c
         Parameter(name=f"{component}.{name}", type=kind, value=value)
         for component, values in chosen.items() for name, (kind, value) in values.items()])
     try:
-        with _seeded_connectors(simulation) if seed_connectors else contextlib.nullcontext():
+        with seeded_connectors(simulation) if seed_connectors else contextlib.nullcontext():
             rows = simulation.simulate_ssp(str(ssp), stop_time=stop, step_size=step, parameter_set=parameters)
     except Exception as error:  # noqa: BLE001 - a host's failure of any kind becomes one line
         raise HostError(f"fmpy simulate_ssp failed: {_one_line(error)}") from None
@@ -159,42 +160,10 @@ def run_fmpy_ssp(ssp: Path, stop: float, step: float, parameter_set: str, seed_c
     return Record.from_columns(record)
 
 
-@contextlib.contextmanager
-def _seeded_connectors(simulation):
-    """Within: simulate_ssp passes each FMU's outputs at t0 to the inputs they connect to (see run_fmpy_ssp)."""
-    instantiate_fmu, set_parameters = simulation.instantiate_fmu, simulation.set_parameters
-    seeded: set[int] = set()  # ids of input connectors holding a source's value at t0
-
-    def set_parameters_and_inputs(component, parameter_set):  # runs before the FMU's initialization
-        set_parameters(component, parameter_set)
-        for connector in component.connectors:
-            if connector.kind == "input" and id(connector) in seeded:
-                simulation.set_value(component, connector.name, connector.value)
-
-    def instantiate_and_publish(component, *args, **kwargs):
-        instantiate_fmu(component, *args, **kwargs)
-        system = component.parent
-        values = {c.name: simulation.get_value(component, c.name) for c in component.connectors if c.kind == "output"}
-        for connection in system.connections:
-            if connection.startElement == component.name and connection.startConnector in values:
-                target = next(e for e in system.elements if e.name == connection.endElement)
-                connector = next(c for c in target.connectors if c.name == connection.endConnector)
-                connector.value = values[connection.startConnector]
-                seeded.add(id(connector))
-
-    # fmpy's simulate_ssp has no hook for this: its two module functions are wrapped while
-    # it runs, and put back whatever happens.
-    simulation.instantiate_fmu, simulation.set_parameters = instantiate_and_publish, set_parameters_and_inputs
-    try:
-        yield
-    finally:
-        simulation.instantiate_fmu, simulation.set_parameters = instantiate_fmu, set_parameters
-
-
 # --- the closed loop as one FMU (fmu-manipulation-toolbox) ------------------------------------
 
 def run_container(ssp: Path, stop: float, step: float, parameter_set: str) -> Record:
-    """HeartLanderClosedLoop.fmu built from the SSP (orchestration.container), run through fmpy's
+    """HeartLanderClosedLoop.fmu built from the SSP (orchestration.cosim.container), run through fmpy's
     FMI 2.0 API with the named set's values on its `<component>.<name>` parameters.
 
     It records the container's outputs (the estimator's and the plant's truth.*) at

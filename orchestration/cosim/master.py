@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..limits import MAX_RECORD_BYTES, LimitError, check_points
 from .fmi import Component, FmuError, Signals
-from .limits import MAX_RECORD_BYTES, LimitError, check_points
 from .record import Record
 
 PLANT, ESTIMATOR = "plant", "estimator"

@@ -50,7 +50,7 @@ def compiler() -> str | None:
 
 def python_env() -> dict[str, str]:
     """What the shim needs to start this interpreter in a native host (resources/python-env.txt)."""
-    from orchestration.hosts import HostError, libpython, site_packages
+    from orchestration.cosim.hosts import HostError, libpython, site_packages
 
     try:
         library = str(libpython())

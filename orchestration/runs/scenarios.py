@@ -12,11 +12,11 @@
     synchronize = false
 
 A replay scenario (`kind = "replay"`) drives the estimator FMU alone with a recorded tracker
-CSV, as `fmpy simulate --input-file` does (orchestration/replay.py); its step_size is the
+CSV, as `fmpy simulate --input-file` does (orchestration/runs/replay.py); its step_size is the
 record's frame step, it has no [plant], and
 
     [replay]
-    file = "heart-phantom-stereo.csv"   # beside the scenario file, else in orchestration/data
+    file = "heart-phantom-stereo.csv"   # beside the scenario file, else in orchestration/runs/data
     point = 0                # take columns point<k>.x/y/z as tracker.x/y/z (else the file's own)
 
     [inputs]                 # constant estimator inputs (default: a still robot, no readouts)
@@ -36,7 +36,7 @@ from pathlib import Path
 
 from fmpy import read_model_description
 
-from .limits import check_int32, check_points
+from ..limits import check_int32, check_points
 
 SHIPPED = Path(__file__).parent / "scenarios"
 TOP_LEVEL = {"kind": str, "description": str, "duration": float, "step_size": float, "seed": int, "plant": dict,

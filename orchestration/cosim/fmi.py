@@ -29,6 +29,8 @@ from fmpy.fmi2 import (
     fmi2ValueReference,
 )
 
+from .fmpy_compat import raw_function, status_functions
+
 _CTYPE = {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean}
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 
@@ -75,13 +77,13 @@ class Component:
         self.description = read_model_description(str(self.path))
         self.variables = {v.name: v for v in self.description.modelVariables}
         self.messages: list[str] = []
-        self._unzipped = extract(str(self.path))
-        self.fmu = FMU2Slave(guid=self.description.guid, unzipDirectory=self._unzipped,
+        self.unzipped = extract(str(self.path))
+        self.fmu = FMU2Slave(guid=self.description.guid, unzipDirectory=self.unzipped,
                              modelIdentifier=self.description.coSimulation.modelIdentifier,
                              instanceName=instance_name)
         self._callbacks = self._make_callbacks()
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
-        self._functions = self.fmu._functions
+        self._functions = status_functions(self.fmu)
         self._enter_initialization(start_values, start_time)
 
     def _enter_initialization(self, start_values: dict[str, object] | None, start_time: float) -> None:
@@ -168,9 +170,7 @@ class Component:
     # --- bound calls for the stepping loop: each returns the FMI status -----------------------
     def _raw(self, function: str):
         """A ctypes pointer to the FMU's function, apart from fmpy's: no argtypes, int status."""
-        raw = self.fmu.dll[function]  # item access makes a new function object each time
-        raw.restype = ctypes.c_int
-        return raw
+        return raw_function(self.fmu, function)
 
     def bind_get(self, group: Signals, into: ctypes._SimpleCData | None = None) -> Callable[[], int]:
         """fmi2Get<kind> of the group into its buffer, or into the memory `into` (a c_void_p,
