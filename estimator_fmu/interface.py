@@ -7,7 +7,23 @@ parameters are declared with their ranges in `parameters.EstimatorParameters`.
 """
 from __future__ import annotations
 
-from fmu_common.interface import QUATERNION, Variable, input_variable, names, output_variable, per_axis, starts
+from fmu_common.interface import (
+    QUATERNION,
+    Variable,
+    enumeration,
+    enumeration_output,
+    enumerations,
+    input_variable,
+    names,
+    output_variable,
+    per_axis,
+    starts,
+)
+
+from .status import DESCRIPTIONS, Status
+
+# The estimator's status codes (status.py), as the FMI Enumeration of `status`.
+STATUS = enumeration("Status", Status, DESCRIPTIONS)
 
 AXIS = {"x": "x", "y": "y (superior)", "z": "z (anterior)"}
 
@@ -53,9 +69,8 @@ OUTPUTS: tuple[Variable, ...] = (
     output_variable("heart_rate_est", "Real", "Hz", "Estimated heart rate"),
     output_variable("step_permitted", "Boolean", "", "A step commanded now would start inside both phase windows"),
     output_variable("step_command", "Boolean", "", "Step command to the robot: the request, passed once permitted"),
-    output_variable("status", "Integer", "", "0 converging, 1 tracking, 2 stepping, 3 disturbance (slip) detected, "
-            "4 position rejected by the gate, 5 restarted (after a run of rejections or a non-finite state), "
-            "6 coasting (no valid tracker sample)"),
+    enumeration_output("status", STATUS, "What the estimator is doing; when several apply, the highest value "
+                       "(the Status items)"),
     output_variable("resp_phase_from_ventilator", "Boolean", "",
             "resp_phase is tied to the ventilator's inspiration (false: the Shechter phase of the motion)"),
     output_variable("cardiac_phase_from_ecg", "Boolean", "",
@@ -68,3 +83,4 @@ INPUT_STARTS = starts(INPUTS)
 # (no events: the phases are the motion's own, and the flags say so).
 EVENT_INPUTS = ("ecg.r_wave", "ecg.r_wave_valid", "ventilator.inspiration", "ventilator.inspiration_valid")
 OUTPUT_NAMES = names(OUTPUTS)
+ENUMERATIONS = enumerations(OUTPUTS)  # {variable name: Enumeration}: the model description declares their types

@@ -1,4 +1,4 @@
-"""The estimator's `status` output, an FMI Enumeration."""
+"""The estimator's `status` output, an FMI Enumeration (declared in `interface.STATUS`)."""
 from __future__ import annotations
 
 from enum import IntEnum
@@ -8,12 +8,24 @@ CONVERGED_STD = 0.5
 
 
 class Status(IntEnum):
-    """The `status` output; when several apply, the highest number is reported."""
-    CONVERGING = 0   # E not yet within CONVERGED_STD
-    TRACKING = 1     # converged, robot still
-    STEPPING = 2     # front foot free: the motion model moves E
-    DISTURBANCE = 3  # unmodelled motion detected this step: E's variance inflated
-    REJECTED = 4     # the tracker position failed the innovation gate and was not used
-    RESTARTED = 5    # positions were rejected for gate.reinit_time, or the state turned non-finite:
-                     # the filter restarted from the measurements
-    COASTING = 6     # no valid tracker position (a dropout): the filter runs on its model
+    """The `status` output; when several apply, the highest number is reported (DESCRIPTIONS)."""
+    CONVERGING = 0
+    TRACKING = 1
+    STEPPING = 2
+    DISTURBANCE = 3
+    REJECTED = 4
+    RESTARTED = 5
+    COASTING = 6
+
+
+# What each status means: the items' descriptions in the model description.
+DESCRIPTIONS = {
+    Status.CONVERGING: f"E not yet converged: its largest standard deviation above {CONVERGED_STD} mm",
+    Status.TRACKING: "Converged, the robot still",
+    Status.STEPPING: "Front foot free: the motion model moves E",
+    Status.DISTURBANCE: "Unmodelled motion (a slip) detected this step: E's variance inflated",
+    Status.REJECTED: "The tracker position failed the innovation gate and was not used",
+    Status.RESTARTED: "Positions were rejected for gate.reinit_time, or the state turned non-finite: "
+                      "the filter restarted from the measurements",
+    Status.COASTING: "No valid tracker position (a dropout): the filter runs on its model",
+}

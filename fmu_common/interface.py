@@ -5,21 +5,49 @@ description are derived from that list.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import IntEnum
 
 AXES = ("x", "y", "z")
 QUATERNION = ("w", "x", "y", "z")
 
 
 @dataclass(frozen=True)
+class Enumeration:
+    """An FMI Enumeration type: its name and its items (name, value, description), made from
+    the core's IntEnum by `enumeration`. The model description declares it under
+    TypeDefinitions; a host reads and writes its variables as Integers (fmi2GetInteger,
+    fmi3GetInt64)."""
+    name: str
+    items: tuple[tuple[str, int, str], ...]
+
+    def value(self, item: str) -> int:
+        """The value of the item named `item`; KeyError for an unknown name."""
+        for name, value, _ in self.items:
+            if name == item:
+                return value
+        raise KeyError(f"{self.name} has no item '{item}'")
+
+
+def enumeration(name: str, members: type[IntEnum], descriptions: dict[IntEnum, str]) -> Enumeration:
+    """The Enumeration of an IntEnum, in value order, each item with its description."""
+    missing = [m.name for m in members if m not in descriptions]
+    if missing:
+        raise ValueError(f"enumeration {name}: no description for {missing}")
+    return Enumeration(name, tuple((m.name, int(m), descriptions[m]) for m in sorted(members)))
+
+
+@dataclass(frozen=True)
 class Variable:
-    """One FMI variable: `kind` is its FMI type (Real, Integer, Boolean), `causality` input or
-    output; `start` is an input's start value (outputs start at zero and are calculated)."""
+    """One FMI variable: `kind` is its FMI type as accessed (Real, Integer, Boolean),
+    `causality` input or output; `start` is an input's start value (outputs start at zero
+    and are calculated). An Integer with an `enumeration` is declared as that Enumeration."""
     name: str
     kind: str
     causality: str
     description: str
     unit: str = ""
     start: float | int | bool | None = None
+    enumeration: Enumeration | None = None
 
 
 ZERO = {"Real": 0.0, "Integer": 0, "Boolean": False}
@@ -41,6 +69,16 @@ def names(variables: tuple[Variable, ...]) -> tuple[str, ...]:
 
 def output_variable(name: str, kind: str, unit: str, description: str) -> Variable:
     return Variable(name, kind, "output", description, unit)
+
+
+def enumeration_output(name: str, declared: Enumeration, description: str) -> Variable:
+    """An output of an Enumeration type (accessed as an Integer)."""
+    return Variable(name, "Integer", "output", description, enumeration=declared)
+
+
+def enumerations(variables: tuple[Variable, ...]) -> dict[str, Enumeration]:
+    """{variable name: its Enumeration} of the variables declared with one."""
+    return {v.name: v.enumeration for v in variables if v.enumeration is not None}
 
 
 def input_variable(name: str, kind: str, unit: str, start: float | int | bool, description: str) -> Variable:

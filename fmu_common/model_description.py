@@ -1,8 +1,14 @@
 """What pythonfmu 0.7 leaves out of a model description, added to the tree it builds.
 
-pythonfmu writes neither units nor type definitions nor InitialUnknowns nor output
-dependencies; `complete` adds them (the guid is untouched), so that the FMUs follow the
-Modelica Reference FMUs' conventions and `fmpy validate` is clean.
+pythonfmu writes neither units nor type definitions nor enumerations nor InitialUnknowns
+nor output dependencies; `complete` adds them (the guid is untouched), so that the FMUs
+follow the Modelica Reference FMUs' conventions and `fmpy validate` is clean.
+
+Enumerations (FMI 2.0, section 2.2.3): pythonfmu registers an enumerated output as an
+Integer, which is how a host accesses it (fmi2GetInteger); `complete` declares its type, a
+`<SimpleType><Enumeration>` with one `<Item>` per value under TypeDefinitions, and turns
+the variable's `<Integer/>` into `<Enumeration declaredType=.../>`, so that hosts read the
+items' names.
 
 Dependencies (FMI 2.0, section 2.2.8): without a `dependencies` attribute a host must assume
 that an output depends directly on every input. Our outputs change only in doStep, so each
@@ -15,7 +21,10 @@ entry lists exactly those.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from xml.etree.ElementTree import Element, SubElement
+
+from .interface import Enumeration
 
 # unit -> (SimpleType name, quantity, SI factor, base-unit exponents)
 UNITS: dict[str, tuple[str, str, float, dict[str, int]]] = {
@@ -45,12 +54,14 @@ def check_unit(name: str, unit: str) -> None:
 
 
 def complete(root: Element, units: dict[str, str], output_indices: list[int],
-             initial_dependencies: list[int] = ()) -> Element:
-    """Add the unit and type definitions, each Real's unit and declared type, no direct
-    feedthrough on the Outputs, and the InitialUnknowns (the outputs, by their 1-based index,
-    each depending on the knowns at `initial_dependencies`) to pythonfmu's model description."""
+             initial_dependencies: list[int] = (), enumerations: Mapping[str, Enumeration] | None = None) -> Element:
+    """Add the unit and type definitions, each Real's unit and declared type, the enumerated
+    variables' types (`enumerations`: variable name -> Enumeration), no direct feedthrough on
+    the Outputs, and the InitialUnknowns (the outputs, by their 1-based index, each depending
+    on the knowns at `initial_dependencies`) to pythonfmu's model description."""
     _add_unit_definitions(root, units)
     _add_units_to_variables(root, units)
+    _add_enumerations(root, enumerations or {})
     _declare_no_feedthrough(root)
     _add_initial_unknowns(root, output_indices, initial_dependencies)
     return root
@@ -83,6 +94,31 @@ def _add_units_to_variables(root: Element, units: dict[str, str]) -> None:
         if unit and real is not None:
             real.set("declaredType", UNITS[unit][0])
             real.set("unit", unit)
+
+
+def _add_enumerations(root: Element, enumerations: Mapping[str, Enumeration]) -> None:
+    if not enumerations:
+        return
+    type_defs = root.find("TypeDefinitions")
+    if type_defs is None:
+        type_defs = Element("TypeDefinitions")
+        root.insert(list(root).index(root.find("CoSimulation")) + 1, type_defs)
+    declared: set[str] = set()
+    for declared_type in enumerations.values():
+        if declared_type.name not in declared:
+            declared.add(declared_type.name)
+            simple = SubElement(type_defs, "SimpleType", name=declared_type.name)
+            items = SubElement(simple, "Enumeration")
+            for name, value, description in declared_type.items:
+                SubElement(items, "Item", name=name, value=str(value), description=description)
+    for node in root.find("ModelVariables"):
+        declared_type = enumerations.get(node.get("name"))
+        if declared_type is not None:
+            integer = node.find("Integer")
+            if integer is None:
+                raise ValueError(f"variable '{node.get('name')}': an enumeration must be registered as an Integer")
+            integer.tag = "Enumeration"
+            integer.set("declaredType", declared_type.name)
 
 
 def _declare_no_feedthrough(root: Element) -> None:

@@ -18,7 +18,7 @@ from pythonfmu.enums import Fmi2Initial
 from pythonfmu.variables import Boolean, Integer, Real
 
 from .accessors import CAST, CompiledAccessors
-from .interface import Variable
+from .interface import Enumeration, Variable
 from .life_cycle import MAX_START_TIME, MAX_STEP_SIZE, NOT_INITIALIZED, LifeCycle  # noqa: F401 - the bounds
 from .model_description import check_unit, complete
 from .parameters import declared
@@ -44,6 +44,7 @@ class DeclaredSlave(LifeCycle, CompiledAccessors, Fmi2Slave):
         self.start_time = 0.0
         self.failure: str | None = NOT_INITIALIZED
         self._units: dict[str, str] = {}
+        self._enumerations: dict[str, Enumeration] = {}
         self.init_accessors()
         self._read_guid()
 
@@ -91,6 +92,8 @@ class DeclaredSlave(LifeCycle, CompiledAccessors, Fmi2Slave):
         `store` (by name)."""
         for v in variables:
             self.declare(v.name, v.kind, v.causality, v.description, unit=v.unit, store=store)
+            if v.enumeration is not None:
+                self._enumerations[v.name] = v.enumeration
 
     def declare_parameters(self, attribute: str = "params") -> None:
         """Register every declared field of the parameter dataclass held in `attribute` under
@@ -219,4 +222,4 @@ class DeclaredSlave(LifeCycle, CompiledAccessors, Fmi2Slave):
         outputs = [i + 1 for i, v in enumerate(variables) if v.causality == Fmi2Causality.output]
         knowns = [i + 1 for i, v in enumerate(variables)
                   if v.causality == Fmi2Causality.parameter or v.name in self.INITIAL_INPUTS]
-        return complete(super().to_xml(model_options or {}), self._units, outputs, knowns)
+        return complete(super().to_xml(model_options or {}), self._units, outputs, knowns, self._enumerations)

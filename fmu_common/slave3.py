@@ -4,7 +4,8 @@ base (fmu_common.slave).
 
 The variables come from the same declarations as the FMI 2.0 FMUs: the parameter dataclass
 (scalars, same names and units) and the interface files, grouped by fmu_common.arrays
-(`E.x`, `E.y`, `E.z` -> the array `E`). An array's length is a structural parameter
+(`E.x`, `E.y`, `E.z` -> the array `E`); an enumerated output is an `<Enumeration>` of its
+`<EnumerationType>` (read with fmi3GetInt64). An array's length is a structural parameter
 (`axes` = 3, `quaternion` = 4; fixed: any other value is refused with a logged error).
 The model description declares no direct feedthrough on the outputs and the knowns the
 initial outputs depend on, as the FMI 2.0 one does (see fmu_common.model_description).
@@ -20,11 +21,24 @@ from collections.abc import Callable
 from typing import Any
 from xml.etree.ElementTree import Element
 
-from pythonfmu3 import Boolean, Dimension, Float64, Fmi3Causality, Fmi3Slave, Fmi3Status, Fmi3Variability, Int32, UInt64
+from pythonfmu3 import (
+    Boolean,
+    Dimension,
+    Enumeration,
+    EnumerationType,
+    Float64,
+    Fmi3Causality,
+    Fmi3Slave,
+    Fmi3Status,
+    Fmi3Variability,
+    Int32,
+    UInt64,
+)
 from pythonfmu3.enums import Fmi3Initial
 from pythonfmu3.unit import Unit
 
 from .arrays import SIZES, Grouped, group
+from .interface import Enumeration as EnumerationDeclaration
 from .interface import Variable
 from .life_cycle import NOT_INITIALIZED, LifeCycle
 from .model_description import UNITS, check_unit
@@ -86,6 +100,7 @@ class DeclaredSlave3(LifeCycle, Fmi3Slave):
     def declare_interface(self, variables: tuple[Variable, ...], store: str) -> None:
         """The interface's inputs or outputs, vectors as arrays, values kept by scalar name in the
         dict attribute `store` (shared with the model mixin)."""
+        enumerated = {v.name: v.enumeration for v in variables if v.enumeration is not None}
         for g in group(variables):
             extra: dict[str, Any] = {}
             if g.kind == "Real":
@@ -95,11 +110,15 @@ class DeclaredSlave3(LifeCycle, Fmi3Slave):
             if g.causality == "input":
                 extra["start"] = list(g.starts) if g.size else g.starts[0]
             getter, setter = self._accessors(g, store)
-            var = _KINDS[g.kind](g.name, causality=Fmi3Causality[g.causality], description=g.description,
-                                 variability=Fmi3Variability.continuous if g.kind == "Real" else Fmi3Variability.discrete,
-                                 initial=Fmi3Initial.calculated if g.causality == "output" else None,
-                                 getter=getter, setter=setter if g.causality == "input" else None, **extra)
-            self.register_variable(var)
+            declared = enumerated.get(g.name)
+            kind = Enumeration if declared is not None else _KINDS[g.kind]
+            var = kind(g.name, causality=Fmi3Causality[g.causality], description=g.description,
+                       variability=Fmi3Variability.continuous if g.kind == "Real" else Fmi3Variability.discrete,
+                       initial=Fmi3Initial.calculated if g.causality == "output" else None,
+                       getter=getter, setter=setter if g.causality == "input" else None, **extra)
+            if declared is not None:
+                var.dimensions = []  # pythonfmu3 0.3.4's get_int64 reads it, which its Enumeration lacks (a scalar)
+            self.register_variable(var, var_type=_enumeration_type(declared) if declared is not None else None)
             self._grouped[g.name] = g
 
     def _accessors(self, g: Grouped, store: str) -> tuple[Callable[[], Any], Callable[[Any], None]]:
@@ -146,6 +165,15 @@ class DeclaredSlave3(LifeCycle, Fmi3Slave):
             elif node.tag == "InitialUnknown":
                 node.set("dependencies", listed)
         return root
+
+
+def _enumeration_type(declared: EnumerationDeclaration) -> EnumerationType:
+    """pythonfmu3's EnumerationType of an interface Enumeration, its items described (an
+    enumerated variable is read with fmi3GetInt64)."""
+    made = EnumerationType(declared.name, values=())
+    for name, value, description in declared.items:
+        made.add_value(name, value, description)
+    return made
 
 
 __all__ = ["DeclaredSlave3"]

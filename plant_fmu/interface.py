@@ -6,9 +6,31 @@ The parameters are declared with their ranges in `parameters.PlantParameters`.
 """
 from __future__ import annotations
 
-from fmu_common.interface import QUATERNION, Variable, names, output_variable, per_axis
+from fmu_common.interface import (
+    QUATERNION,
+    Variable,
+    enumeration,
+    enumeration_output,
+    enumerations,
+    names,
+    output_variable,
+    per_axis,
+)
+
+from .robot import GaitPhase
 
 AXIS = {"x": "x (patient's left)", "y": "y (superior)", "z": "z (anterior)"}
+
+# The gait phases (plant_fmu/robot.py), as the FMI Enumeration of `truth.gait_phase`.
+GAIT_PHASE = enumeration("GaitPhase", GaitPhase, {
+    GaitPhase.IDLE: "Both feet attached, no step under way",
+    GaitPhase.RELEASE_FRONT: "Front suction off, the vacuum venting",
+    GaitPhase.EXTEND: "The wires extend the front foot (the step onset is its start)",
+    GaitPhase.ATTACH_FRONT: "Front suction on, until the front foot is attached",
+    GaitPhase.RELEASE_BACK: "Back suction off, until the back foot is released",
+    GaitPhase.RETRACT: "The wires retract, pulling the back foot after the front",
+    GaitPhase.ATTACH_BACK: "Back suction on, until the back foot is attached: then the step is done",
+})
 
 
 def _quaternion(prefix: str, what: str) -> tuple[Variable, ...]:
@@ -70,8 +92,7 @@ OUTPUTS: tuple[Variable, ...] = (
             "A step is under way (from the accepted command until the back foot is attached)"),
     output_variable("truth.slipping", "Boolean", "", "The front foot is slipping"),
     output_variable("truth.step_count", "Integer", "", "Number of steps completed"),
-    output_variable("truth.gait_phase", "Integer", "", "Gait phase: 0 idle, 1 release front, 2 extend, 3 attach front, "
-            "4 release back, 5 retract, 6 attach back"),
+    enumeration_output("truth.gait_phase", GAIT_PHASE, "Gait phase of the inchworm step (the GaitPhase items)"),
     output_variable("truth.dropout", "Boolean", "", "A tracker dropout is under way"),
     output_variable("truth.outlier", "Boolean", "", "The tracker position is an injected outlier"),
     output_variable("truth.q_glitch", "Boolean", "", "The tracker quaternion is an injected glitch (sign-flipped or non-unit)"),
@@ -82,3 +103,4 @@ OUTPUTS: tuple[Variable, ...] = (
 )
 
 OUTPUT_NAMES = names(OUTPUTS)
+ENUMERATIONS = enumerations(OUTPUTS)  # {variable name: Enumeration}: the model description declares their types

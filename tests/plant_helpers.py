@@ -8,6 +8,8 @@ import fmpy
 import numpy as np
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 
+from orchestration.cosim.fmi import access_type
+
 DT = 0.01
 
 XYZ = ("x", "y", "z")
@@ -74,7 +76,7 @@ def run_with_operator(fmu: Path, stop_time: float, start_values: dict | None = N
     """
     table = variables(fmu)
     outputs = [v for v in table.values() if v.causality == "output"]
-    by_type = {kind: [v for v in outputs if v.type == kind] for kind in ("Real", "Integer", "Boolean")}
+    by_type = {kind: [v for v in outputs if access_type(v.type) == kind] for kind in ("Real", "Integer", "Boolean")}
     refs = {kind: [v.valueReference for v in vs] for kind, vs in by_type.items()}
     command_ref = table["step_command"].valueReference
     request_index = [v.name for v in by_type["Boolean"]].index("step_request")

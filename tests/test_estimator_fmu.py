@@ -14,6 +14,7 @@ import fmpy
 import numpy as np
 import pytest
 
+from estimator_fmu.status import Status
 from orchestration.analysis import metrics as m
 from orchestration.cosim.master import simulate
 from orchestration.runs.recording import DATA
@@ -153,8 +154,8 @@ def test_E_recovers_within_1s_of_the_slip_and_the_filter_never_restarts(slip_run
     assert slipping.any() and (slip_run["drive.vL"][slipping] == 0).all()
     assert error[slipping].max() > 1.0  # the slip is felt
     assert m.recovery_time(slip_run.time, error, slipping, 1.0) <= 1.0
-    assert 5 not in set(slip_run["status"].astype(int)), "the filter restarted"
-    assert 3 in set(slip_run["status"][(slip_run.time >= 15.0) & (slip_run.time < 16.0)].astype(int))
+    assert Status.RESTARTED not in set(slip_run["status"].astype(int)), "the filter restarted"
+    assert Status.DISTURBANCE in set(slip_run["status"][(slip_run.time >= 15.0) & (slip_run.time < 16.0)].astype(int))
 
 
 def test_fourier_coefficients_reconverge_after_the_slip(slip_run):

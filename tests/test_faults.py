@@ -4,10 +4,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from estimator_fmu.status import Status
 from orchestration.analysis import metrics as m
 from orchestration.cosim.master import simulate
 
-COASTING, REJECTED = 6, 4
+COASTING, REJECTED = Status.COASTING, Status.REJECTED
 
 
 def closed_loop(fmu_dir, stop, plant=None, estimator=None, dt=0.01):

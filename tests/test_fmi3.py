@@ -15,6 +15,7 @@ import pytest
 from fmpy.validation import validate_fmu
 
 from estimator_fmu import interface as estimator_interface
+from estimator_fmu.status import Status
 from fmu_common.arrays import group
 from orchestration.build import build_all
 from orchestration.cli import main
@@ -81,6 +82,18 @@ def test_the_variables_are_the_interface_files_grouped(fmi3_dir, which):
 
 
 @pytest.mark.parametrize("which", ["plant", "estimator"])
+def test_the_gait_phase_and_the_status_are_enumerations_as_in_the_fmi2_fmus(fmi3_dir, which, request):
+    # FMI 3.0's <EnumerationType>, read with fmi3GetInt64; the same items as the FMI 2.0 FMU's
+    fmi2 = variables(request.getfixturevalue(f"{which}_fmu"))
+    for name, declared in INTERFACES[which].ENUMERATIONS.items():
+        variable = variables(fmu3(fmi3_dir, which))[name]
+        assert variable.type == "Enumeration" and variable.declaredType.name == declared.name
+        items = [(i.name, int(i.value), i.description) for i in variable.declaredType.items]
+        assert items == list(declared.items) == [(i.name, int(i.value), i.description)
+                                                 for i in fmi2[name].declaredType.items]
+
+
+@pytest.mark.parametrize("which", ["plant", "estimator"])
 def test_outputs_declare_no_feedthrough_and_initial_unknowns_their_knowns(fmi3_dir, which):
     description = fmpy.read_model_description(str(fmu3(fmi3_dir, which)))
     parameters = {v.name for v in description.modelVariables if v.causality == "parameter"}
@@ -105,7 +118,7 @@ def test_fmpy_simulates_the_plant_twin_as_the_fmi2_plant(fmi3_dir, plant_fmu):
 def test_fmpy_simulates_the_estimator_twin(fmi3_dir):
     run = fmpy.simulate_fmu(str(fmu3(fmi3_dir, "estimator")), stop_time=0.5, output_interval=0.01,
                             output=["status", "resp_rate_est"])
-    assert len(run) == 51 and set(run["status"]) == {0}  # no tracker sample: it waits, converging
+    assert len(run) == 51 and set(run["status"]) == {Status.CONVERGING}  # no tracker sample: it waits, converging
 
 
 def test_the_fmi3_closed_loop_equals_the_fmi2_loop_bit_for_bit(fmi3_dir, plant_fmu, estimator_fmu):

@@ -11,6 +11,8 @@ import numpy as np
 import pytest
 from fmpy.fmi2 import FMU2Slave
 
+from orchestration.cosim.fmi import access_type
+
 DT = 0.01
 STEPPING = {"operator.start_time": 4.0, "operator.step_interval": 3.0, "operator.direct": False, "slip.time": 12.0}
 RECORDED = ("E.x", "E.y", "E.z", "F.x", "F.y", "F.z", "C.y", "resp_phase", "cardiac_phase", "q.w", "q.z")
@@ -38,7 +40,8 @@ class Instance:
         out = []
         for name in names:
             v = self.vars[name]
-            getter = {"Real": self.slave.getReal, "Integer": self.slave.getInteger, "Boolean": self.slave.getBoolean}[v.type]
+            getter = {"Real": self.slave.getReal, "Integer": self.slave.getInteger,
+                      "Boolean": self.slave.getBoolean}[access_type(v.type)]
             out.append(getter([v.valueReference])[0])
         return out
 

@@ -25,6 +25,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from estimator_fmu.parameters import EstimatorParameters
+from estimator_fmu.status import Status
 from fmu_common.parameters import declared
 from plant_fmu.parameters import PlantParameters
 
@@ -193,7 +194,7 @@ def test_the_filter_starts_only_from_a_valid_finite_sample(unzipped, position, v
     outcome = run_case(unzipped, "estimator", calls)
     assert_invariants(outcome, clean_tail=31)
     values = [e["value"] for e in outcome["results"] if e["call"].startswith("get")]
-    assert values[0] == [0] and values[1] == [0.0], "it started from an unusable sample"
+    assert values[0] == [Status.CONVERGING] and values[1] == [0.0], "it started from an unusable sample"
     assert values[2] == pytest.approx([1.0], abs=0.5), "it did not start from the first valid sample"
 
 

@@ -10,6 +10,8 @@ so they take the same steps; what differs, and the tolerance that implies:
   the master's doubles exactly; it reports no row at t = 0. Tolerance 1e-9.
 * libcosim: its times are integer nanoseconds, so the t and h the FMUs get differ from
   k*0.01 in the last bits (measured: about 4e-12 on positions in mm). Tolerance 1e-9.
+* libcosim 0.0.6 and Ecos 0.7.2 ignore FMI 2.0 Enumeration variables: their records have
+  every output but the Enumerations (status, truth.gait_phase).
 * Ecos (Python API and command line): it initializes the estimator without passing the
   plant's outputs at t0 first, so the estimator's outputs in the t = 0 row come from its
   own input start values (E = 0 where the master holds the first tracker position); from
@@ -96,14 +98,16 @@ def rows(record: dict[str, np.ndarray]) -> np.ndarray:
     return k
 
 
-def compare(ssp, reference, record, from_step: dict[str, int], real_tolerance: float) -> dict[str, float]:
+def compare(ssp, reference, record, from_step: dict[str, int], real_tolerance: float,
+            missing: frozenset[str] = frozenset()) -> dict[str, float]:
     """Max |host - master| per output over the rows both have (from row from_step[name], default 0):
-    Reals within real_tolerance, Integers and Booleans equal."""
+    Reals within real_tolerance, Integers, Enumerations and Booleans equal; the host records every
+    output but `missing`."""
     types = {name: kind for _, name, kind in hosts.outputs(ssp)}
     k_ref, k_host = rows(reference), rows(record)
-    assert set(record) == set(reference)
+    assert set(record) == set(reference) - missing
     differences = {}
-    for name in reference:
+    for name in record:
         if name == "time":
             continue
         common = np.intersect1d(k_ref, k_host[k_host >= from_step.get(name, 0)])
@@ -115,6 +119,10 @@ def compare(ssp, reference, record, from_step: dict[str, int], real_tolerance: f
         tolerance = real_tolerance if types[name] == "Real" else 0.0
         assert differences[name] <= tolerance, (name, differences[name], tolerance)
     return differences
+
+
+def enumeration_outputs(ssp: Path) -> frozenset[str]:
+    return frozenset(name for _, name, kind in hosts.outputs(ssp) if kind == "Enumeration")
 
 
 def estimator_outputs(ssp: Path) -> dict[str, int]:
@@ -148,20 +156,21 @@ def test_fmpy_simulate_ssp_as_is_starts_the_filter_one_step_late(ssp, reference)
 def test_libcosim_matches_the_master(ssp, reference):
     record = run_host("libcosim", ssp)
     assert rows(record)[0] == 1 and rows(record)[-1] == 3000
-    compare(ssp, reference, record, {}, 1e-9)
+    assert enumeration_outputs(ssp) == {"status", "truth.gait_phase"}
+    compare(ssp, reference, record, {}, 1e-9, missing=enumeration_outputs(ssp))
 
 
 def test_ecospy_matches_the_master_after_t0(ssp, reference):
     record = run_host("ecospy", ssp)
     assert rows(record)[0] == 0 and rows(record)[-1] == 3000
-    compare(ssp, reference, record, estimator_outputs(ssp), 1e-9)
+    compare(ssp, reference, record, estimator_outputs(ssp), 1e-9, missing=enumeration_outputs(ssp))
     assert record["E.x"][0] != reference["E.x"][0]  # the stated t = 0 difference, still there
 
 
 def test_ecos_command_line_matches_the_master_to_its_csv_decimals(ssp, reference):
     record = run_host("ecos_cli", ssp)
     assert rows(record)[0] == 0 and rows(record)[-1] == 3000
-    compare(ssp, reference, record, estimator_outputs(ssp), CSV_DECIMALS + 1e-9)
+    compare(ssp, reference, record, estimator_outputs(ssp), CSV_DECIMALS + 1e-9, missing=enumeration_outputs(ssp))
 
 
 def test_the_closed_loop_fmu_matches_the_master(ssp, reference):

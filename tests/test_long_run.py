@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from estimator_fmu.status import Status
 from orchestration.cosim.fmi import Component
 
 DT = 0.01
@@ -66,7 +67,7 @@ def test_an_hour_holds_its_accuracy_and_its_memory(fmu_dir):
                 plant.get(truth)
                 squared[minute] += float(np.sum((estimate.array - truth.array) ** 2))
             estimator.get(status)
-            assert status.array[0] != 5, f"the filter restarted in minute {minute}"
+            assert status.array[0] != Status.RESTARTED, f"the filter restarted in minute {minute}"
             memory.append(resident_kb())
         rms = np.sqrt(squared / steps_per_minute)
         count, = plant.signals(["truth.step_count"])

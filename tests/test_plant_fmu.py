@@ -34,8 +34,9 @@ from plant_helpers import (
 
 from fmu_common.parameters import declared
 from plant_fmu.parameters import PlantParameters
+from plant_fmu.robot import GaitPhase
 
-EXTEND, RETRACT = 2, 5
+EXTEND, RETRACT = GaitPhase.EXTEND, GaitPhase.RETRACT
 STEP_START = {"operator.step_interval": 3.0, "operator.start_time": 2.0}
 
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-EXTEND = 2  # the plant's gait phase in which the front foot moves
+EXTEND = 2  # the GaitPhase item EXTEND of the plant's truth.gait_phase (the front foot moves); tests/test_enumerations.py checks it against the FMU
 
 
 def vectors(table, prefix: str, names: str = "xyz") -> np.ndarray:

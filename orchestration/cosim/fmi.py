@@ -28,9 +28,12 @@ from fmpy.fmi2 import (
     fmi2Real,
     fmi2ValueReference,
 )
+from fmpy.model_description import ModelDescription
 
 from .fmpy_compat import raw_function, status_functions
 
+# FMI 2.0 reads and writes an Enumeration with fmi2Get/SetInteger: it is grouped as an Integer.
+_ACCESS = {"Enumeration": "Integer"}
 _CTYPE = {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean}
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 
@@ -134,7 +137,7 @@ class Component:
     def kind_of(self, name: str) -> str:
         if name not in self.variables:
             raise FmuError(f"{self.name}: no variable named '{name}'")
-        return self.variables[name].type
+        return access_type(self.variables[name].type)
 
     def names(self, causality: str) -> list[str]:
         return [v.name for v in self.description.modelVariables if v.causality == causality]
@@ -196,6 +199,20 @@ class Component:
             finally:
                 self.fmu.freeInstance()
                 self.fmu.component = None
+
+
+def access_type(fmi_type: str) -> str:
+    """The FMI 2.0 type a variable of `fmi_type` is read and written as (an Enumeration: Integer)."""
+    return _ACCESS.get(fmi_type, fmi_type)
+
+
+def enumeration_items(description: ModelDescription, name: str) -> dict[str, int]:
+    """{item name: value} of the Enumeration variable `name` in a model description (fmpy's
+    declaredType); KeyError when there is no such Enumeration variable."""
+    variable = next((v for v in description.modelVariables if v.name == name and v.type == "Enumeration"), None)
+    if variable is None or variable.declaredType is None:
+        raise KeyError(f"no Enumeration variable named '{name}'")
+    return {item.name: int(item.value) for item in variable.declaredType.items}
 
 
 def _convert(kind: str, name: str, value: object) -> object:

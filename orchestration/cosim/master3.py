@@ -23,7 +23,8 @@ from fmpy.fmi3 import FMU3Slave
 from .fmi import FmuError
 from .master import ESTIMATOR, PLANT
 
-_TYPES = ("Float64", "Int32", "UInt64", "Boolean")
+_TYPES = ("Float64", "Int32", "Int64", "UInt64", "Boolean")
+_ACCESS = {"Enumeration": "Int64"}  # FMI 3.0 reads and writes an Enumeration with fmi3Get/SetInt64
 
 
 @dataclass
@@ -80,14 +81,19 @@ class Component3:
     def names(self, causality: str) -> list[str]:
         return [v.name for v in self.description.modelVariables if v.causality == causality]
 
+    def kind_of(self, name: str) -> str:
+        """The FMI 3.0 type the variable is read and written as (an Enumeration: Int64)."""
+        kind = self.variables[name].type
+        return _ACCESS.get(kind, kind)
+
     def group(self, names: list[str]) -> list[Variables]:
         groups = []
         for kind in _TYPES:
-            chosen = [n for n in names if self.variables[n].type == kind]
+            chosen = [n for n in names if self.kind_of(n) == kind]
             if chosen:
                 groups.append(Variables(kind, chosen, [self.variables[n].valueReference for n in chosen],
                                         [self.size(n) for n in chosen]))
-        unknown = [n for n in names if self.variables[n].type not in _TYPES]
+        unknown = [n for n in names if self.kind_of(n) not in _TYPES]
         if unknown:
             raise FmuError(f"{self.name}: variables of an unsupported type: {unknown}")
         return groups

@@ -114,7 +114,9 @@ def system_structure(components: dict[str, Described], stop_time: float = STOP_T
             if variable.causality in ("input", "output"):
                 connector = etree.SubElement(connectors, _q("ssd", "Connector"), name=variable.name,
                                              kind=variable.causality)
-                etree.SubElement(connector, _q("ssc", variable.type))
+                typed = etree.SubElement(connector, _q("ssc", variable.type))
+                if variable.type == "Enumeration":  # its items are declared once, in the SSD's Enumerations
+                    typed.set("name", variable.declaredType.name)
         bindings = etree.SubElement(component, _q("ssd", "ParameterBindings"))
         for set_name, values in sets.items():
             binding = etree.SubElement(bindings, _q("ssd", "ParameterBinding"))
@@ -129,12 +131,26 @@ def system_structure(components: dict[str, Described], stop_time: float = STOP_T
     for start, start_connector, end, end_connector in connections(components):
         etree.SubElement(wires, _q("ssd", "Connection"), startElement=start, startConnector=start_connector,
                          endElement=end, endConnector=end_connector)
+    _add_enumerations(root, components)
     experiment = etree.SubElement(root, _q("ssd", "DefaultExperiment"), startTime="0.0", stopTime=repr(float(stop_time)))
     annotations = etree.SubElement(experiment, _q("ssd", "Annotations"))
     annotation = etree.SubElement(annotations, _q("ssc", "Annotation"), type="com.opensimulationplatform")
     algorithm = etree.SubElement(annotation, _q("osp", "Algorithm"))
     etree.SubElement(algorithm, _q("osp", "FixedStepAlgorithm"), baseStepSize=repr(float(step_size)))
     return root
+
+
+def _add_enumerations(root: etree._Element, components: dict[str, Described]) -> None:
+    """The Enumeration types of the connectors, with their items, as the FMUs declare them."""
+    types = {v.declaredType.name: v.declaredType for d in components.values() for v in d.description.modelVariables
+             if v.type == "Enumeration" and v.causality in ("input", "output")}
+    if not types:
+        return
+    enumerations = etree.SubElement(root, _q("ssd", "Enumerations"))
+    for name, declared in types.items():
+        enumeration = etree.SubElement(enumerations, _q("ssc", "Enumeration"), name=name)
+        for item in declared.items:
+            etree.SubElement(enumeration, _q("ssc", "Item"), name=item.name, value=str(int(item.value)))
 
 
 def write_ssp(fmu_dir: Path, out: Path | None = None, stop_time: float = STOP_TIME,

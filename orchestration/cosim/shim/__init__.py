@@ -29,7 +29,7 @@ HERE = Path(__file__).resolve().parent
 SOURCE = HERE / "fmi2_shim.c"
 HEADERS = HERE / "fmi2"
 ENV_FILE = "resources/python-env.txt"
-_TYPE_LETTERS = {"Real": "R", "Integer": "I", "Boolean": "B", "String": "S"}
+_TYPE_LETTERS = {"Real": "R", "Integer": "I", "Enumeration": "I", "Boolean": "B", "String": "S"}  # an Enumeration is an Integer
 
 
 class ShimError(RuntimeError):
@@ -103,7 +103,7 @@ def model_header(description: bytes, inner: bytes = b"") -> tuple[str, str]:
             fixed.append((_TYPE_LETTERS[kind], int(variable.get("valueReference")), variable.get("name")))
     rows = [f"    {{'{t}', {vr}u, {json.dumps(name)}}}," for t, vr, name in fixed] or ["    {'R', 0u, \"\"},"]
     header = "\n".join([
-        "/* Written by orchestration/shim from the FMU's model description. */",
+        "/* Written by orchestration/cosim/shim from the FMU's model description. */",
         f"#define SHIM_MODEL_IDENTIFIER {json.dumps(identifier)}",
         f"#define SHIM_GUID {json.dumps(root.get('guid'))}",
         f"#define SHIM_INNER_LIBRARY {json.dumps(identifier + '.pythonfmu.so')}",

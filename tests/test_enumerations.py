@@ -1,0 +1,65 @@
+"""The gait phases and status codes are FMI Enumerations: their types are in the model
+description and the system file, hosts read the items' names, and the values a run records
+are items of their type."""
+from __future__ import annotations
+
+import zipfile
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+from lxml import etree
+
+from estimator_fmu import interface as estimator_interface
+from estimator_fmu.status import Status
+from orchestration.analysis import metrics as m
+from orchestration.cosim.fmi import enumeration_items
+from orchestration.cosim.master import simulate
+from orchestration.cosim.ssp import NS, SSD_NAME, write_ssp
+from plant_fmu import interface as plant_interface
+from plant_fmu.robot import GaitPhase
+
+CASES = {"plant": (plant_interface, "truth.gait_phase", GaitPhase),
+         "estimator": (estimator_interface, "status", Status)}
+
+
+@pytest.mark.parametrize("which", list(CASES))
+def test_the_model_description_declares_the_enumeration_with_its_items(which, request):
+    interface, name, members = CASES[which]
+    description = read_model_description(str(request.getfixturevalue(f"{which}_fmu")))
+    variable = next(v for v in description.modelVariables if v.name == name)
+    assert variable.type == "Enumeration" and variable.declaredType.name == members.__name__
+    assert enumeration_items(description, name) == {member.name: int(member) for member in members}
+    items = {item.name: item.description for item in variable.declaredType.items}
+    assert all(items.values()), "every item is described"
+    assert interface.ENUMERATIONS[name].items == tuple((n, int(members[n]), d) for n, d in items.items())
+
+
+def test_a_variable_that_is_no_enumeration_has_no_items(plant_fmu):
+    with pytest.raises(KeyError, match="truth.step_count"):
+        enumeration_items(read_model_description(str(plant_fmu)), "truth.step_count")
+
+
+def test_the_system_file_declares_the_enumerations_of_its_connectors(fmu_dir, tmp_path):
+    ssp = write_ssp(fmu_dir, tmp_path / "HeartLander.ssp")
+    with zipfile.ZipFile(ssp) as archive:
+        root = etree.fromstring(archive.read(SSD_NAME))
+    declared = {e.get("name"): {i.get("name"): int(i.get("value")) for i in e.iterfind("ssc:Item", NS)}
+                for e in root.iterfind("ssd:Enumerations/ssc:Enumeration", NS)}
+    assert declared == {members.__name__: {mb.name: int(mb) for mb in members} for _, _, members in CASES.values()}
+    for component, (_, name, members) in zip(CASES, CASES.values()):
+        connector = root.find(f".//ssd:Component[@name='{component}']/ssd:Connectors/ssd:Connector[@name='{name}']", NS)
+        assert connector.find("ssc:Enumeration", NS).get("name") == members.__name__
+
+
+def test_a_run_records_only_items_of_the_types_and_the_master_names_them(plant_fmu, estimator_fmu):
+    start = {"operator.start_time": 2.0, "operator.step_interval": 2.0, "operator.steps": 1}
+    record = simulate(plant_fmu, estimator_fmu, 6.0, 0.01, plant_start=start)
+    assert record.error is None
+    phases = read_model_description(str(plant_fmu))
+    gait = enumeration_items(phases, "truth.gait_phase")
+    assert set(np.unique(record["truth.gait_phase"]).astype(int)) == set(gait.values()), "one step goes through all"
+    assert m.EXTEND == gait["EXTEND"], "the metrics' step phase is the plant's EXTEND"
+    status = enumeration_items(read_model_description(str(estimator_fmu)), "status")
+    seen = set(np.unique(record["status"]).astype(int))
+    assert seen <= set(status.values()) and {status["TRACKING"], status["STEPPING"]} <= seen
