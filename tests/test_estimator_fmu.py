@@ -200,6 +200,14 @@ def test_recorded_run_is_a_plant_run_of_the_current_interface(plant_fmu):
     assert set(recorded) - {"time"} <= outputs
 
 
+def test_recorded_run_carries_every_estimator_input(estimator_fmu):
+    # the ECG's and the ventilator's events too: the estimator alone runs as in the closed loop
+    inputs = {v.name for v in fmpy.read_model_description(str(estimator_fmu)).modelVariables if v.causality == "input"}
+    recorded = read_csv(DATA)
+    assert inputs <= set(recorded)
+    assert recorded["ecg.r_wave"].any() and recorded["ventilator.inspiration"].any()
+
+
 # --- a well-formed FMU -------------------------------------------------------------------------
 
 def test_fmpy_validate_finds_no_problems(estimator_fmu):

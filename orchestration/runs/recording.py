@@ -28,19 +28,21 @@ def record(fmu_dir: Path, stop_time: float = 20.0) -> Record:
                     plant_start=PLANT_START)
 
 
-def write_inputs(result: Record, path: Path, estimator_fmu: Path) -> None:
-    """CSV with `time` and the estimator's inputs (fmpy's input-file format), then the truth."""
-    inputs = [v for v in read_model_description(str(estimator_fmu)).modelVariables
+def write_inputs(result: Record, path: Path, fmu_dir: Path) -> None:
+    """CSV with `time` and the estimator's inputs (fmpy's input-file format), then the truth;
+    Integer, Enumeration and Boolean columns as integers."""
+    inputs = [v for v in read_model_description(str(fmu_dir / "HeartLanderEstimator.fmu")).modelVariables
               if v.causality == "input" and v.name in result.columns]  # the events may lack a source
+    plant = {v.name: v for v in read_model_description(str(fmu_dir / "HeartLanderPlant.fmu")).modelVariables}
     columns = ("time",) + tuple(v.name for v in inputs) + TRUTH
     table = np.column_stack([result[c] for c in columns])
     path.parent.mkdir(parents=True, exist_ok=True)
-    discrete = {v.name for v in inputs if v.type != "Real"} | {"truth.gait_phase"}
+    discrete = {v.name for v in inputs if v.type != "Real"} | {c for c in TRUTH if plant[c].type != "Real"}
     formats = ["%.2f"] + ["%d" if c in discrete else "%.5f" for c in columns[1:]]
     np.savetxt(path, table, delimiter=",", header=",".join(columns), comments="", fmt=formats)
 
 
 if __name__ == "__main__":
     out = Path(sys.argv[1]) if len(sys.argv) > 1 else DATA
-    write_inputs(record(Path("fmus")), out, Path("fmus") / "HeartLanderEstimator.fmu")
+    write_inputs(record(Path("fmus")), out, Path("fmus"))
     print(f"wrote {out}")
