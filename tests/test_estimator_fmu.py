@@ -14,9 +14,10 @@ import fmpy
 import numpy as np
 import pytest
 
-from orchestration import metrics as m
-from orchestration.master import simulate
-from orchestration.recording import DATA
+from estimator_fmu.status import Status
+from orchestration.analysis import metrics as m
+from orchestration.cosim.master import simulate
+from orchestration.runs.recording import DATA
 
 RATES = {"100 Hz": 0.01, "68 Hz": 1.0 / 68.0}
 
@@ -153,8 +154,8 @@ def test_E_recovers_within_1s_of_the_slip_and_the_filter_never_restarts(slip_run
     assert slipping.any() and (slip_run["drive.vL"][slipping] == 0).all()
     assert error[slipping].max() > 1.0  # the slip is felt
     assert m.recovery_time(slip_run.time, error, slipping, 1.0) <= 1.0
-    assert 5 not in set(slip_run["status"].astype(int)), "the filter restarted"
-    assert 3 in set(slip_run["status"][(slip_run.time >= 15.0) & (slip_run.time < 16.0)].astype(int))
+    assert Status.RESTARTED not in set(slip_run["status"].astype(int)), "the filter restarted"
+    assert Status.DISTURBANCE in set(slip_run["status"][(slip_run.time >= 15.0) & (slip_run.time < 16.0)].astype(int))
 
 
 def test_fourier_coefficients_reconverge_after_the_slip(slip_run):
@@ -197,6 +198,14 @@ def test_recorded_run_is_a_plant_run_of_the_current_interface(plant_fmu):
     recorded = read_csv(DATA)
     outputs = {v.name for v in fmpy.read_model_description(str(plant_fmu)).modelVariables if v.causality == "output"}
     assert set(recorded) - {"time"} <= outputs
+
+
+def test_recorded_run_carries_every_estimator_input(estimator_fmu):
+    # the ECG's and the ventilator's events too: the estimator alone runs as in the closed loop
+    inputs = {v.name for v in fmpy.read_model_description(str(estimator_fmu)).modelVariables if v.causality == "input"}
+    recorded = read_csv(DATA)
+    assert inputs <= set(recorded)
+    assert recorded["ecg.r_wave"].any() and recorded["ventilator.inspiration"].any()
 
 
 # --- a well-formed FMU -------------------------------------------------------------------------

@@ -15,12 +15,13 @@ import pytest
 from fmpy.validation import validate_fmu
 
 from estimator_fmu import interface as estimator_interface
+from estimator_fmu.status import Status
 from fmu_common.arrays import group
-from orchestration import master3
 from orchestration.build import build_all
 from orchestration.cli import main
-from orchestration.master import simulate
-from orchestration.scenarios import load
+from orchestration.cosim import master3
+from orchestration.cosim.master import simulate
+from orchestration.runs.scenarios import load
 from plant_fmu import interface as plant_interface
 
 ARRAYS = {  # the issue's vectors: (FMU, FMI 3.0 name) -> (elements, unit)
@@ -81,6 +82,18 @@ def test_the_variables_are_the_interface_files_grouped(fmi3_dir, which):
 
 
 @pytest.mark.parametrize("which", ["plant", "estimator"])
+def test_the_gait_phase_and_the_status_are_enumerations_as_in_the_fmi2_fmus(fmi3_dir, which, request):
+    # FMI 3.0's <EnumerationType>, read with fmi3GetInt64; the same items as the FMI 2.0 FMU's
+    fmi2 = variables(request.getfixturevalue(f"{which}_fmu"))
+    for name, declared in INTERFACES[which].ENUMERATIONS.items():
+        variable = variables(fmu3(fmi3_dir, which))[name]
+        assert variable.type == "Enumeration" and variable.declaredType.name == declared.name
+        items = [(i.name, int(i.value), i.description) for i in variable.declaredType.items]
+        assert items == list(declared.items) == [(i.name, int(i.value), i.description)
+                                                 for i in fmi2[name].declaredType.items]
+
+
+@pytest.mark.parametrize("which", ["plant", "estimator"])
 def test_outputs_declare_no_feedthrough_and_initial_unknowns_their_knowns(fmi3_dir, which):
     description = fmpy.read_model_description(str(fmu3(fmi3_dir, which)))
     parameters = {v.name for v in description.modelVariables if v.causality == "parameter"}
@@ -105,7 +118,7 @@ def test_fmpy_simulates_the_plant_twin_as_the_fmi2_plant(fmi3_dir, plant_fmu):
 def test_fmpy_simulates_the_estimator_twin(fmi3_dir):
     run = fmpy.simulate_fmu(str(fmu3(fmi3_dir, "estimator")), stop_time=0.5, output_interval=0.01,
                             output=["status", "resp_rate_est"])
-    assert len(run) == 51 and set(run["status"]) == {0}  # no tracker sample: it waits, converging
+    assert len(run) == 51 and set(run["status"]) == {Status.CONVERGING}  # no tracker sample: it waits, converging
 
 
 def test_the_fmi3_closed_loop_equals_the_fmi2_loop_bit_for_bit(fmi3_dir, plant_fmu, estimator_fmu):
@@ -131,7 +144,7 @@ def test_a_bad_parameter_fails_the_first_step_naming_it_and_the_host_survives(fm
     # interpreter exit can abort the process after a discarded step ("corrupted double-linked
     # list", docs/hosts.md), a fault of that library's exit path, not of the run.
     plant, estimator = fmu3(fmi3_dir, "plant"), fmu3(fmi3_dir, "estimator")
-    script = (f"import os\nfrom pathlib import Path\nfrom orchestration import master3\n"
+    script = (f"import os\nfrom pathlib import Path\nfrom orchestration.cosim import master3\n"
               f"try:\n    master3.simulate(Path({str(plant)!r}), "
               f"Path({str(estimator)!r}), 0.05, 0.01, {{}}, {{'window.resp.lower': 2.0}})\n"
               f"except master3.FmuError as error:\n    print(error)\n"
@@ -167,7 +180,7 @@ def test_a_structural_parameter_keeps_its_size_and_says_why(fmi3_dir):
 def test_fmusim_runs_the_plant_twin_as_an_fmi3_host(fmi3_dir, plant_fmu, tmp_path):
     # A native FMI 3.0 host (skipped with its reason where HEARTLANDER_FMUSIM is not set):
     # prepared as for the FMI 2.0 FMUs; it writes an array as its elements separated by spaces.
-    from orchestration import hosts
+    from orchestration.cosim import hosts
     try:
         fmusim = hosts.fmusim_executable()
     except hosts.HostError as error:

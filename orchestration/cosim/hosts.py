@@ -12,6 +12,9 @@ row's values belong to. A host that cannot load raises HostError with one line s
 | `run_libcosim` | libcosim (libcosimpy) | h, 2h, ..., stop | within ~1e-11: its times are integer nanoseconds |
 | `run_ecospy` | Ecos, Python API | 0, h, ..., stop | the same doubles from t = h; at t = 0 the estimator's outputs come from its own input start values (Ecos passes no connection before initializing it) |
 | `run_ecos_cli` | Ecos, command line `ecos` | 0, h, ..., stop | as ecospy, within its CSV's 6 decimals |
+
+libcosim 0.0.6 and Ecos 0.7.2 ignore FMI 2.0 Enumeration variables: their records have every
+output but the Enumerations (`status`, `truth.gait_phase`); see `outputs`.
 | `run_container` | HeartLanderClosedLoop.fmu (fmu-manipulation-toolbox) in fmpy | 0, h, ..., stop | the same doubles, on the outputs it exposes (the estimator's, the plant's truth.*) |
 | `run_fmusim` | HeartLanderClosedLoop.fmu in fmusim (HEARTLANDER_FMUSIM) | 0, h, ..., stop | as the container, within its CSV's 16 digits |
 
@@ -40,6 +43,7 @@ from pathlib import Path
 import numpy as np
 from lxml import etree
 
+from .fmpy_compat import seeded_connectors
 from .record import Record
 from .ssp import NS, SSD_NAME, read_parameter_set, read_ssd
 
@@ -50,13 +54,18 @@ class HostError(RuntimeError):
 
 # --- what the SSP declares -------------------------------------------------------------------
 
-def outputs(ssp: Path) -> list[tuple[str, str, str]]:
-    """(component, connector, type) of every output connector in the SSD, in document order."""
+def outputs(ssp: Path, enumerations: bool = True) -> list[tuple[str, str, str]]:
+    """(component, connector, type) of every output connector in the SSD, in document order;
+    without the Enumerations unless `enumerations` (for libcosim 0.0.6 and Ecos 0.7.2, which
+    ignore FMI 2.0 Enumeration variables: "FMI 2.0 Enumeration variable type not supported",
+    "No int property ... found!")."""
     found = []
     for component in read_ssd(ssp).iterfind("ssd:System/ssd:Elements/ssd:Component", NS):
         for connector in component.iterfind("ssd:Connectors/ssd:Connector", NS):
             if connector.get("kind") == "output":
-                found.append((component.get("name"), connector.get("name"), etree.QName(connector[0]).localname))
+                kind = etree.QName(connector[0]).localname
+                if enumerations or kind != "Enumeration":
+                    found.append((component.get("name"), connector.get("name"), kind))
     return found
 
 
@@ -149,7 +158,7 @@ def run_fmpy_ssp(ssp: Path, stop: float, step: float, parameter_set: str, seed_c
         Parameter(name=f"{component}.{name}", type=kind, value=value)
         for component, values in chosen.items() for name, (kind, value) in values.items()])
     try:
-        with _seeded_connectors(simulation) if seed_connectors else contextlib.nullcontext():
+        with seeded_connectors(simulation) if seed_connectors else contextlib.nullcontext():
             rows = simulation.simulate_ssp(str(ssp), stop_time=stop, step_size=step, parameter_set=parameters)
     except Exception as error:  # noqa: BLE001 - a host's failure of any kind becomes one line
         raise HostError(f"fmpy simulate_ssp failed: {_one_line(error)}") from None
@@ -159,42 +168,10 @@ def run_fmpy_ssp(ssp: Path, stop: float, step: float, parameter_set: str, seed_c
     return Record.from_columns(record)
 
 
-@contextlib.contextmanager
-def _seeded_connectors(simulation):
-    """Within: simulate_ssp passes each FMU's outputs at t0 to the inputs they connect to (see run_fmpy_ssp)."""
-    instantiate_fmu, set_parameters = simulation.instantiate_fmu, simulation.set_parameters
-    seeded: set[int] = set()  # ids of input connectors holding a source's value at t0
-
-    def set_parameters_and_inputs(component, parameter_set):  # runs before the FMU's initialization
-        set_parameters(component, parameter_set)
-        for connector in component.connectors:
-            if connector.kind == "input" and id(connector) in seeded:
-                simulation.set_value(component, connector.name, connector.value)
-
-    def instantiate_and_publish(component, *args, **kwargs):
-        instantiate_fmu(component, *args, **kwargs)
-        system = component.parent
-        values = {c.name: simulation.get_value(component, c.name) for c in component.connectors if c.kind == "output"}
-        for connection in system.connections:
-            if connection.startElement == component.name and connection.startConnector in values:
-                target = next(e for e in system.elements if e.name == connection.endElement)
-                connector = next(c for c in target.connectors if c.name == connection.endConnector)
-                connector.value = values[connection.startConnector]
-                seeded.add(id(connector))
-
-    # fmpy's simulate_ssp has no hook for this: its two module functions are wrapped while
-    # it runs, and put back whatever happens.
-    simulation.instantiate_fmu, simulation.set_parameters = instantiate_and_publish, set_parameters_and_inputs
-    try:
-        yield
-    finally:
-        simulation.instantiate_fmu, simulation.set_parameters = instantiate_fmu, set_parameters
-
-
 # --- the closed loop as one FMU (fmu-manipulation-toolbox) ------------------------------------
 
 def run_container(ssp: Path, stop: float, step: float, parameter_set: str) -> Record:
-    """HeartLanderClosedLoop.fmu built from the SSP (orchestration.container), run through fmpy's
+    """HeartLanderClosedLoop.fmu built from the SSP (orchestration.cosim.container), run through fmpy's
     FMI 2.0 API with the named set's values on its `<component>.<name>` parameters.
 
     It records the container's outputs (the estimator's and the plant's truth.*) at
@@ -319,8 +296,25 @@ def _parameter_set_first(ssd: Path, name: str) -> None:
     tree.write(str(ssd), xml_declaration=True, encoding="UTF-8")
 
 
+def _without_enumerations(ssd: Path) -> None:
+    """Drop the Enumeration connectors and the SSD's Enumerations (libcosim 0.0.6's SSP parser
+    aborts the process on an `ssc:Enumeration`: "Don't know how to handle Enumeration type!")."""
+    tree = etree.parse(str(ssd))
+    for typed in tree.iterfind(".//ssd:Connector/ssc:Enumeration", NS):
+        connector = typed.getparent()
+        connector.getparent().remove(connector)
+    for enumerations in tree.iterfind("ssd:Enumerations", NS):
+        enumerations.getparent().remove(enumerations)
+    tree.write(str(ssd), xml_declaration=True, encoding="UTF-8")
+
+
 def run_libcosim(ssp: Path, stop: float, step: float, parameter_set: str) -> Record:
-    """libcosim through libcosimpy: `from_ssp_file` on the unpacked SSP, the named set moved first."""
+    """libcosim through libcosimpy: `from_ssp_file` on the unpacked SSP, the named set moved first.
+
+    libcosim 0.0.6 ignores FMI 2.0 Enumeration variables (it logs "FMI 2.0 Enumeration variable
+    type not supported") and cannot observe them: its record has every output but those
+    (`status`, `truth.gait_phase`), and the Enumeration connectors are left out of its copy of
+    the SSD."""
     n = _steps(stop, step)
     read_parameter_set(ssp, parameter_set)  # KeyError if there is none of that name
     try:
@@ -331,11 +325,12 @@ def run_libcosim(ssp: Path, stop: float, step: float, parameter_set: str) -> Rec
     except (ImportError, OSError) as error:
         raise HostError(f"libcosim cannot load (pip install libcosimpy): {_one_line(error)}") from None
     log_output_level(CosimLogLevel.ERROR)
-    declared = outputs(ssp)
+    declared = outputs(ssp, enumerations=False)
     with tempfile.TemporaryDirectory(prefix="heartlander-libcosim-") as folder:
         with zipfile.ZipFile(ssp) as archive:
             archive.extractall(folder)
         _parameter_set_first(Path(folder) / SSD_NAME, parameter_set)
+        _without_enumerations(Path(folder) / SSD_NAME)
         try:
             execution = CosimExecution.from_ssp_file(folder, step_size=int(round(step * 1e9)))
         except AssertionError:
@@ -376,7 +371,7 @@ def run_ecospy(ssp: Path, stop: float, step: float, parameter_set: str) -> Recor
     except (ImportError, OSError) as error:
         raise HostError(f"ecospy cannot load (pip install ecospy tbb): {_one_line(error)}") from None
     EcosLib.set_log_level("err")
-    declared = outputs(ssp)
+    declared = outputs(ssp, enumerations=False)
     try:
         sim = EcosSimulation(step_size=step, ssp_path=str(ssp))
     except Exception as error:  # noqa: BLE001 - as above
@@ -466,7 +461,7 @@ def _read_ecos_csv(csv: Path, ssp: Path, step: float) -> dict[str, np.ndarray]:
     table = np.loadtxt(csv, delimiter=",", skiprows=1, ndmin=2)
     column = {h.rsplit("[", 1)[0]: i for i, h in enumerate(header)}  # "plant::truth.E.x[REAL]"
     record = {"time": table[:, column["iterations"]] * step}
-    for component, name, _ in outputs(ssp):
+    for component, name, _ in outputs(ssp, enumerations=False):
         record[name] = table[:, column[f"{component}::{name}"]]
     return record
 

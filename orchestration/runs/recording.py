@@ -1,10 +1,10 @@
-"""The recorded tracker run shipped in orchestration/data: a closed loop of the two FMUs whose
+"""The recorded tracker run shipped in orchestration/runs/data: a closed loop of the two FMUs whose
 estimator inputs (and the plant's truth, for scoring) drive the estimator FMU alone:
 
-    fmpy simulate fmus/HeartLanderEstimator.fmu --input-file orchestration/data/stepping_tracker.csv \\
+    fmpy simulate fmus/HeartLanderEstimator.fmu --input-file orchestration/runs/data/stepping_tracker.csv \\
         --stop-time 20 --output-interval 0.01
 
-Regenerate it with `python -m orchestration.recording` (after `heartlander build`).
+Regenerate it with `python -m orchestration.runs.recording` (after `heartlander build`).
 """
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 from fmpy import read_model_description
 
-from .master import simulate
-from .record import Record
+from ..cosim.master import simulate
+from ..cosim.record import Record
 
 DATA = Path(__file__).parent / "data" / "stepping_tracker.csv"
 TRUTH = ("truth.E.x", "truth.E.y", "truth.E.z", "truth.F.x", "truth.F.y", "truth.F.z",
@@ -28,19 +28,21 @@ def record(fmu_dir: Path, stop_time: float = 20.0) -> Record:
                     plant_start=PLANT_START)
 
 
-def write_inputs(result: Record, path: Path, estimator_fmu: Path) -> None:
-    """CSV with `time` and the estimator's inputs (fmpy's input-file format), then the truth."""
-    inputs = [v for v in read_model_description(str(estimator_fmu)).modelVariables
+def write_inputs(result: Record, path: Path, fmu_dir: Path) -> None:
+    """CSV with `time` and the estimator's inputs (fmpy's input-file format), then the truth;
+    Integer, Enumeration and Boolean columns as integers."""
+    inputs = [v for v in read_model_description(str(fmu_dir / "HeartLanderEstimator.fmu")).modelVariables
               if v.causality == "input" and v.name in result.columns]  # the events may lack a source
+    plant = {v.name: v for v in read_model_description(str(fmu_dir / "HeartLanderPlant.fmu")).modelVariables}
     columns = ("time",) + tuple(v.name for v in inputs) + TRUTH
     table = np.column_stack([result[c] for c in columns])
     path.parent.mkdir(parents=True, exist_ok=True)
-    discrete = {v.name for v in inputs if v.type != "Real"} | {"truth.gait_phase"}
+    discrete = {v.name for v in inputs if v.type != "Real"} | {c for c in TRUTH if plant[c].type != "Real"}
     formats = ["%.2f"] + ["%d" if c in discrete else "%.5f" for c in columns[1:]]
     np.savetxt(path, table, delimiter=",", header=",".join(columns), comments="", fmt=formats)
 
 
 if __name__ == "__main__":
     out = Path(sys.argv[1]) if len(sys.argv) > 1 else DATA
-    write_inputs(record(Path("fmus")), out, Path("fmus") / "HeartLanderEstimator.fmu")
+    write_inputs(record(Path("fmus")), out, Path("fmus"))
     print(f"wrote {out}")
