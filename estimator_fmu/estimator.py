@@ -7,6 +7,7 @@ import numpy as np
 
 from fmu_common.phase import respiration_phase
 
+from .beat_clock import BeatClock
 from .disturbance import DisturbanceDetector
 from .ekf import RATE_HIGH, RATE_LOW, TWO_PI, FourierEKF
 from .interface import OUTPUT_NAMES
@@ -54,6 +55,7 @@ class Estimator:
                                             params.disturbance_inflation)
         self._resp_offset = fundamental_peak(params.respiration_ie_ratio)
         self.offsets = [PhaseOffset("respiration"), PhaseOffset("cardiac")]  # respiration, cardiac (physiology)
+        self.beat = BeatClock(params.electromechanical_delay)
         self.stopped_readouts = StoppedReadouts(params.harmonics(), params.rate_search and params.noise_preset == 0)
         self.converged = False
         self.held_E = self.ekf.E.copy()  # the E reported while converging
@@ -103,7 +105,12 @@ class Estimator:
         rates = (omega[0] / TWO_PI, omega[1] / TWO_PI)
         fractions = self._physiological(inputs, fourier, rates, dt)
         # the windows are judged on the physiological phases, advanced at the current cycle's rate
-        permitted = self.synchronizer.permitted(*fractions, *rates)
+        beat = self.beat
+        if beat.live:
+            rates, spread = (rates[0], beat.rate()), beat.relative_spread()
+        else:
+            spread = 0.0
+        permitted = self.synchronizer.permitted(*fractions, *rates, spread)
         idle = bool(inputs["suction.front"]) and bool(inputs["suction.back"])
         command = self.synchronizer.command(bool(inputs["step_request"]), idle, permitted)
         self.status = status
@@ -115,16 +122,20 @@ class Estimator:
 
     def _physiological(self, inputs: dict, fourier: tuple[float, float], rates: tuple[float, float],
                        dt: float) -> tuple[float, float]:
-        """The cycle fractions tied to the ventilator's inspiration and the ECG's R wave where
-        their offsets are learned (estimator_fmu.physiology), else the Fourier ones.
-        `fourier` is for t + dt, the events seen at t: the edge is taken one step further back."""
+        """The cycle fractions tied to the ventilator's inspiration and the ECG's R wave: the
+        cardiac one is the beat clock's while it is live (estimator_fmu.beat_clock), else
+        each is the Fourier one less its offset where that is learned (estimator_fmu.physiology),
+        else the Fourier one. `fourier` is for t + dt, the events seen at t: the edge is
+        taken one step further back."""
         resp, cardiac = self.offsets
         delay = self.params.electromechanical_delay
+        r_wave, r_wave_valid = bool(inputs.get("ecg.r_wave", False)), bool(inputs.get("ecg.r_wave_valid", False))
         resp.step(bool(inputs.get("ventilator.inspiration", False)), bool(inputs.get("ventilator.inspiration_valid", False)),
                   (fourier[0] - dt * rates[0]) % 1.0, 0.0, rates[0], dt)
-        cardiac.step(bool(inputs.get("ecg.r_wave", False)), bool(inputs.get("ecg.r_wave_valid", False)),
-                     (fourier[1] - dt * rates[1]) % 1.0, (-delay * rates[1]) % 1.0, rates[1], dt)
-        return resp.apply(fourier[0], rates[0]), cardiac.apply(fourier[1], rates[1])
+        cardiac.step(r_wave, r_wave_valid, (fourier[1] - dt * rates[1]) % 1.0, (-delay * rates[1]) % 1.0, rates[1], dt)
+        self.beat.step(r_wave, r_wave_valid, dt, dt)
+        heart = self.beat.phase(lag=dt) if self.beat.live else cardiac.apply(fourier[1], rates[1])
+        return resp.apply(fourier[0], rates[0]), heart
 
     def _update_position(self, position: np.ndarray, dt: float) -> Status:
         ekf = self.ekf
@@ -180,6 +191,7 @@ class Estimator:
                               _usable_rates(rates, estimates))
         self.ekf.frequencies.tracking[1] = False
         self.offsets = [PhaseOffset("respiration"), PhaseOffset("cardiac")]  # the new filter's phases start afresh
+        # the beat clock is the ECG's alone: the filter's restart leaves it running
         self.converged, self.rejected_for = False, 0.0
         self.held_E = self.ekf.E.copy()
 
@@ -221,7 +233,7 @@ class Estimator:
         out["status"] = int(self.status)
         resp_rate, heart_rate = out["resp_rate_est"], out["heart_rate_est"]
         out["resp_phase_from_ventilator"] = self.offsets[0].physiological(resp_rate)
-        out["cardiac_phase_from_ecg"] = self.offsets[1].physiological(heart_rate)
+        out["cardiac_phase_from_ecg"] = self.beat.live or self.offsets[1].physiological(heart_rate)
         return finite
 
 

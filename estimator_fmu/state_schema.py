@@ -7,6 +7,7 @@ checks every class against running objects).
 """
 from __future__ import annotations
 
+from estimator_fmu.beat_clock import BeatClock
 from estimator_fmu.blocks import AxisBlocks, FrequencyBlock, QuaternionBlock
 from estimator_fmu.disturbance import DisturbanceDetector
 from estimator_fmu.ekf import FourierEKF, TurnModel
@@ -21,7 +22,7 @@ from estimator_fmu.synchronizer import Arc, Synchronizer
 from fmu_common.state import Registry, Schema
 
 SCHEMAS = (
-    Schema(Estimator, ("params", "ekf", "synchronizer", "detector", "_resp_offset", "offsets", "stopped_readouts",
+    Schema(Estimator, ("params", "ekf", "synchronizer", "detector", "_resp_offset", "offsets", "beat", "stopped_readouts",
                        "converged", "held_E", "rejected_for", "status", "outputs")),
     Schema(FourierEKF, ("params", "layout", "regressor", "phi", "axes", "_process_unit", "_process_dt", "_process",
                         "_coefficients", "frequencies", "quaternion", "turn", "last_rotation", "H", "_angle",
@@ -33,6 +34,7 @@ SCHEMAS = (
                             "readout_time_constant", "mean", "readout_excess", "phase_diffusion",
                             "diffusion_time_constant", "_phase_mean", "_noise_mean", "_excess", "_excess_square",
                             "live", "tracking", "lagging")),
+    Schema(BeatClock, ("delay", "lengths", "since", "last_length", "predicted", "spread", "last_level", "valid")),
     Schema(PhaseOffset, ("weight", "mean", "events", "since", "last_level", "moved")),
     Schema(QuaternionBlock, ("q", "p")),
     Schema(TurnModel, ("per_mm", "learned", "_start", "_travel")),

@@ -3,13 +3,18 @@
 A request waits until it can pass. The windows are judged at the predicted step onset,
 `onset_delay` after the command (the phases advance at the estimated rates meanwhile),
 so that the step starts inside the windows, not merely the command; `margin` keeps a
-cycle fraction of room inside each edge for the phase estimates' error.
+cycle fraction of room inside each edge for the phase estimates' error. Where the
+cardiac phase's spread at the onset is known (the beat clock's: it grows over the beat,
+whose length is not known until its end), SPREAD_MARGIN of it is kept too, so that a
+step is not started late in a beat whose end is uncertain.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 from .phase import respiration_unwrapped
+
+SPREAD_MARGIN = 1.0  # standard deviations of the cardiac phase at the onset kept inside the window
 
 
 @dataclass(frozen=True)
@@ -18,8 +23,11 @@ class Arc:
     start: float
     length: float
 
-    def contains(self, fraction: float) -> bool:
-        return (fraction - self.start) % 1.0 <= self.length
+    def contains(self, fraction: float, margin: float = 0.0) -> bool:
+        """Whether the fraction lies inside, `margin` (a cycle fraction) away from either edge."""
+        if margin <= 0.0:
+            return (fraction - self.start) % 1.0 <= self.length
+        return (fraction - self.start - margin) % 1.0 <= self.length - 2.0 * margin
 
     def shrunk(self, margin: float) -> Arc:
         if self.length >= 1.0:
@@ -44,10 +52,13 @@ class Synchronizer:
         self.enabled = enabled
         self.waiting = False
 
-    def permitted(self, resp_fraction: float, cardiac_fraction: float, resp_rate: float, heart_rate: float) -> bool:
-        """Whether a step commanded now would start inside both windows."""
+    def permitted(self, resp_fraction: float, cardiac_fraction: float, resp_rate: float, heart_rate: float,
+                  cardiac_spread: float = 0.0) -> bool:
+        """Whether a step commanded now would start inside both windows; `cardiac_spread`: the
+        cardiac phase's standard deviation per cycle fraction elapsed (relative), or 0."""
+        cardiac = cardiac_fraction + heart_rate * self.onset_delay
         return (self.respiration.contains(resp_fraction + resp_rate * self.onset_delay)
-                and self.cardiac.contains(cardiac_fraction + heart_rate * self.onset_delay))
+                and self.cardiac.contains(cardiac, SPREAD_MARGIN * cardiac_spread * (cardiac % 1.0)))
 
     def command(self, request: bool, robot_idle: bool, permitted: bool) -> bool:
         """The step command: a pending request passes once the robot is idle (both feet attached)

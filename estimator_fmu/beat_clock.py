@@ -1,0 +1,131 @@
+"""The heart's physiological phase from the ECG's R waves: a clock reset at each beat.
+
+The cardiac phase theta_c is 0 at end-diastole, which follows the R wave by the
+electromechanical delay d, and runs uniformly in time over the beat to the next
+end-diastole (the plant's truth, plant_fmu.cycles). An R wave is exact timing (within a
+communication step), so the clock restarts at R + d and runs at 1 / L, L the beat's
+predicted length; once the next R wave arrives, the d left of the beat is known exactly
+(theta = 1 - (d - since) / L with the completed R-R interval L).
+
+The beat's length is predicted from the recent normal beats (measured on the test bed:
+the motion's own timing of the beat, the Fourier phase or the filter's rate, predicts it
+worse than the beats' mean, docs/estimator-adaptive.md):
+
+* their mean mu and spread sd over the last WINDOW beats, a beat more than OUTLIER off
+  their median being ectopic (left out);
+* the beat-to-beat correlation rho, learned from the same beats: the next is
+  mu + rho (L_last - mu) (a heart whose beats are independent learns rho near 0);
+* after a premature beat, the compensatory pause: the two together last two normal beats.
+
+While the next R wave has not come, the beat is known to be longer than the time since
+this one: the length used is the median of the prediction given that (a normal
+distribution truncated below), so that a long beat's phase approaches 1 but does not wrap.
+An R wave sooner than REFRACTORY of the predicted beat is no beat (a T wave or an artefact).
+`live` says whether the clock is usable: two R waves seen, the detection valid, and the
+last R wave within STALE beats.
+"""
+from __future__ import annotations
+
+import math
+from statistics import NormalDist
+
+WINDOW = 32        # normal beats the prediction is learned from
+MIN_BEATS = 2      # intervals before the clock is used
+OUTLIER = 0.2      # relative deviation from the median beyond which a beat is not normal
+MAX_CORRELATION = 0.9
+MIN_SPREAD = 0.01  # relative: the spread of the predicted length stays above this
+REFRACTORY = 0.5   # of the predicted beat: an R wave sooner is rejected
+STALE = 2.5        # predicted beats without an R wave after which the clock is not used
+_NORMAL = NormalDist()
+
+
+class BeatClock:
+    """The physiological cardiac phase from R waves (`step` each sample, then `phase`)."""
+
+    def __init__(self, delay: float) -> None:
+        self.delay = delay          # R wave to end-diastole [s]
+        self.lengths: list[float] = []  # recent R-R intervals [s], oldest first
+        self.since = math.inf       # time from the last R wave to the output [s]
+        self.last_length = 0.0      # the last completed R-R interval [s]
+        self.predicted = 0.0        # this beat's predicted length [s]
+        self.spread = 0.0           # its standard deviation [s]
+        self.last_level = False
+        self.valid = False
+
+    @property
+    def live(self) -> bool:
+        return (self.valid and len(self.lengths) >= MIN_BEATS
+                and self.since < STALE * self.predicted)
+
+    def step(self, level: bool, valid: bool, dt: float, lag: float) -> None:
+        """One sample of the R-wave signal (true for the step in which an R wave happened);
+        the output that follows is `lag` after the sample."""
+        self.since += dt
+        rising = valid and level and not self.last_level
+        self.last_level, self.valid = (level if valid else False), valid
+        if not rising:
+            return
+        since = lag + 0.5 * dt  # the R wave happened half a step before the sample, on average
+        length = self.since - since
+        if math.isfinite(length) and self.lengths and length < REFRACTORY * self.predicted:
+            return  # no beat: too soon after the last one
+        self.since = since
+        if math.isfinite(length):
+            self._learn(length)
+
+    def _learn(self, length: float) -> None:
+        self.last_length = length
+        self.lengths = (self.lengths + [length])[-WINDOW:]
+        normal = _normal(self.lengths)
+        mu = sum(normal) / len(normal)
+        var = sum((x - mu) ** 2 for x in normal) / max(len(normal) - 1, 1)
+        self.spread = max(math.sqrt(var), MIN_SPREAD * mu)
+        if length < (1.0 - OUTLIER) * mu:  # premature: a compensatory pause follows
+            self.predicted = max(2.0 * mu - length, mu)
+        else:
+            rho = _correlation(self.lengths, mu, var)
+            self.predicted = mu + rho * (length - mu) if abs(length / mu - 1.0) < OUTLIER else mu
+
+    def length(self, elapsed: float) -> float:
+        """The beat's length given that it lasts beyond `elapsed` since its R wave: the median
+        of the prediction (normal: predicted, spread) truncated below there."""
+        mu, sd = self.predicted, self.spread
+        z = (elapsed - mu) / sd
+        if z < -3.0:
+            return mu
+        if z > 5.0:  # far in the tail: the rest is nearly exponential, of rate z / sd
+            return elapsed + math.log(2.0) * sd / z
+        below = _NORMAL.cdf(z)
+        return mu + sd * _NORMAL.inv_cdf(below + 0.5 * (1.0 - below))
+
+    def phase(self, ahead: float = 0.0, lag: float = 0.0) -> float:
+        """theta_c at the output (`ahead` later), the R waves seen up to `lag` before it."""
+        since = self.since + ahead
+        if since < self.delay:  # the last beat's end, whose length is known
+            return (1.0 + (since - self.delay) / self.last_length) % 1.0
+        return ((since - self.delay) / self.length(since - ahead - lag)) % 1.0
+
+    def rate(self) -> float:
+        """The current beat's rate [Hz]."""
+        return 1.0 / self.length(self.since)
+
+    def relative_spread(self) -> float:
+        """The predicted length's standard deviation relative to it."""
+        return self.spread / self.predicted
+
+
+def _normal(lengths: list[float]) -> list[float]:
+    """The beats within OUTLIER of the median (all of them while there are few)."""
+    if len(lengths) < 3:
+        return lengths
+    median = sorted(lengths)[len(lengths) // 2]
+    return [x for x in lengths if abs(x / median - 1.0) < OUTLIER]
+
+
+def _correlation(lengths: list[float], mu: float, var: float) -> float:
+    """Lag-1 correlation of successive normal beats, clipped to [0, MAX_CORRELATION]."""
+    pairs = [(a - mu) * (b - mu) for a, b in zip(lengths, lengths[1:])
+             if abs(a / mu - 1.0) < OUTLIER and abs(b / mu - 1.0) < OUTLIER]
+    if len(pairs) < 4 or var <= 0.0:
+        return 0.0
+    return min(max(sum(pairs) / len(pairs) / var, 0.0), MAX_CORRELATION)
