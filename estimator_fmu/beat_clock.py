@@ -21,8 +21,9 @@ While the next R wave has not come, the beat is known to be longer than the time
 this one: the length used is the median of the prediction given that (a normal
 distribution truncated below), so that a long beat's phase approaches 1 but does not wrap.
 An R wave sooner than REFRACTORY of the predicted beat is no beat (a T wave or an artefact).
-`live` says whether the clock is usable: two R waves seen, the detection valid, and the
-last R wave within STALE beats.
+Until the first R-R interval is measured, the heart-rate readout gives the beat's length.
+`live` says whether the clock is usable: an R wave seen, the detection valid, and the last
+R wave within STALE beats.
 """
 from __future__ import annotations
 
@@ -30,7 +31,8 @@ import math
 from statistics import NormalDist
 
 WINDOW = 32        # normal beats the prediction is learned from
-MIN_BEATS = 2      # intervals before the clock is used
+FIRST_SPREAD = 0.1  # relative spread of a beat's length before the beats have shown theirs
+PRIOR_BEATS = 4    # beats that FIRST_SPREAD counts for in the learned spread
 OUTLIER = 0.2      # relative deviation from the median beyond which a beat is not normal
 MAX_CORRELATION = 0.9
 MIN_SPREAD = 0.01  # relative: the spread of the predicted length stays above this
@@ -54,13 +56,15 @@ class BeatClock:
 
     @property
     def live(self) -> bool:
-        return (self.valid and len(self.lengths) >= MIN_BEATS
-                and self.since < STALE * self.predicted)
+        return self.valid and self.predicted > 0.0 and self.since < STALE * self.predicted
 
-    def step(self, level: bool, valid: bool, dt: float, lag: float) -> None:
+    def step(self, level: bool, valid: bool, dt: float, lag: float, readout: float = 0.0) -> None:
         """One sample of the R-wave signal (true for the step in which an R wave happened);
-        the output that follows is `lag` after the sample."""
+        the output that follows is `lag` after the sample. `readout`: the heart-rate readout
+        [Hz] (0 if none), the beat's length until an R-R interval is measured."""
         self.since += dt
+        if not self.lengths and readout > 0.0:
+            self.predicted, self.spread = 1.0 / readout, FIRST_SPREAD / readout
         rising = valid and level and not self.last_level
         self.last_level, self.valid = (level if valid else False), valid
         if not rising:
@@ -78,8 +82,11 @@ class BeatClock:
         self.lengths = (self.lengths + [length])[-WINDOW:]
         normal = _normal(self.lengths)
         mu = sum(normal) / len(normal)
-        var = sum((x - mu) ** 2 for x in normal) / max(len(normal) - 1, 1)
-        self.spread = max(math.sqrt(var), MIN_SPREAD * mu)
+        squares = sum((x - mu) ** 2 for x in normal)
+        var = squares / max(len(normal) - 1, 1)
+        # few beats say little of the spread: FIRST_SPREAD counts as PRIOR_BEATS beats
+        spread_sq = (squares + PRIOR_BEATS * (FIRST_SPREAD * mu) ** 2) / (len(normal) - 1 + PRIOR_BEATS)
+        self.spread = max(math.sqrt(spread_sq), MIN_SPREAD * mu)
         if length < (1.0 - OUTLIER) * mu:  # premature: a compensatory pause follows
             self.predicted = max(2.0 * mu - length, mu)
         else:
@@ -101,8 +108,8 @@ class BeatClock:
     def phase(self, ahead: float = 0.0, lag: float = 0.0) -> float:
         """theta_c at the output (`ahead` later), the R waves seen up to `lag` before it."""
         since = self.since + ahead
-        if since < self.delay:  # the last beat's end, whose length is known
-            return (1.0 + (since - self.delay) / self.last_length) % 1.0
+        if since < self.delay:  # the last beat's end, whose length is known (after one interval)
+            return (1.0 + (since - self.delay) / (self.last_length or self.predicted)) % 1.0
         return ((since - self.delay) / self.length(since - ahead - lag)) % 1.0
 
     def rate(self) -> float:
@@ -110,8 +117,10 @@ class BeatClock:
         return 1.0 / self.length(self.since)
 
     def relative_spread(self) -> float:
-        """The predicted length's standard deviation relative to it."""
-        return self.spread / self.predicted
+        """The predicted length's standard deviation relative to it; a beat that already runs
+        past its prediction adds how far (its end is then less certain than the spread says)."""
+        length = self.length(self.since)
+        return (self.spread + length - self.predicted) / length if length > self.predicted else self.spread / self.predicted
 
 
 def _normal(lengths: list[float]) -> list[float]:

@@ -179,7 +179,9 @@ class FourierEKF:
             return None
         return wire_speed * np.array(self.quaternion.forward_axis())
 
-    def predict(self, dt: float, wire_speed: float, front_free: bool) -> None:
+    def predict(self, dt: float, wire_speed: float, front_free: bool, cardiac_phase: float | None = None) -> None:
+        """Advance by dt; `cardiac_phase` [rad]: the heart's phase at t + dt where it is known from
+        outside (the ECG's beat clock), which the cardiac harmonics then run on."""
         velocity = self.velocity(wire_speed, front_free)
         process, gain, frequency, quaternion = self.process_terms(dt, wire_speed, front_free)
         self.axes.predict(dt, velocity, process)
@@ -199,6 +201,8 @@ class FourierEKF:
             self.quaternion.rotate(self.last_rotation)
         self.quaternion.predict(quaternion)
         self.phi = [(phi + omega * dt) % TWO_PI for phi, omega in zip(self.phi, self.frequencies.omega)]
+        if cardiac_phase is not None:
+            self.phi[1] = cardiac_phase
         self.H, self._angle = self.regressor.with_angle(*self.phi)
 
     def process_terms(self, dt: float, wire_speed: float, front_free: bool,
@@ -298,7 +302,7 @@ class FourierEKF:
         respiration, cardiac = follows(0), follows(1)
         if not (respiration or cardiac):
             return nu  # the readouts time both cycles this step: nothing to do
-        g0, g1, g2 = (self.axes.x @ self.regressor.derivative(self._angle)).tolist()  # (3, 2): dF_j/dphi
+        g0, g1, g2 = self.phase_gradient().tolist()
         (n0, n1, n2), (s0, s1, s2) = lists or (nu.tolist(), S.tolist())
         phi, dt = self.phi, self._dt
         for i in (0, 1) if respiration and cardiac else (0,) if respiration else (1,):
@@ -310,6 +314,25 @@ class FourierEKF:
                 phi[i] = (phi[i] + shift) % TWO_PI
                 n0, n1, n2 = n0 - a0 * shift, n1 - a1 * shift, n2 - a2 * shift
         return np.array((n0, n1, n2))
+
+    def shift_cardiac_phase(self, delta: float) -> None:
+        """Move the cardiac phase's zero by delta [rad] and keep the waveform: each harmonic's
+        (c, d) turns by -h delta (the heartbeat is then a function of phi_c + delta; once, when
+        an outside clock takes over the phase, `predict`'s cardiac_phase)."""
+        sines, cosines = self._coefficients["cardiac"]
+        h = self.layout.harmonic_numbers()[sines]
+        cos, sin = np.cos(h * delta), np.sin(h * delta)
+        n = self.layout.block_size
+        T = np.eye(n)
+        s, c = np.arange(n)[sines], np.arange(n)[cosines]
+        T[s, s], T[s, c], T[c, s], T[c, c] = cos, sin, -sin, cos
+        axes = self.axes
+        axes.x[:] = axes.x @ T.T
+        axes.P[:] = T @ axes.P @ T.T  # in place: the diagonal view stays P's
+
+    def phase_gradient(self) -> np.ndarray:
+        """(3, 2): dF_j/dphi_r and dF_j/dphi_c at the current phases (eq. 1-3)."""
+        return self.axes.x @ self.regressor.derivative(self._angle)
 
     def update_quaternion(self, z: list[float]) -> None:
         self.quaternion.update(z, self.quaternion_variance)

@@ -56,6 +56,8 @@ class Estimator:
         self._resp_offset = fundamental_peak(params.respiration_ie_ratio)
         self.offsets = [PhaseOffset("respiration"), PhaseOffset("cardiac")]  # respiration, cardiac (physiology)
         self.beat = BeatClock(params.electromechanical_delay)
+        self.phase_variance = 0.0  # of the beat clock's phase at the filter's next update [rad2]
+        self.clock_runs = False  # the beat clock gives the filter's cardiac phase
         self.stopped_readouts = StoppedReadouts(params.harmonics(), params.rate_search and params.noise_preset == 0)
         self.converged = False
         self.held_E = self.ekf.E.copy()  # the E reported while converging
@@ -93,7 +95,7 @@ class Estimator:
         if position_ok and self.converged and not (read[0] and read[1] and self.stopped_readouts.idle):
             self.stopped_readouts.step(self.ekf, self.outputs, position, read, dt, counts=not front_free)
         wire_speed = 0.5 * (inputs["drive.vL"] + inputs["drive.vR"])
-        self.ekf.predict(dt, wire_speed, front_free)
+        self.ekf.predict(dt, wire_speed, front_free, self._beat_phase(inputs, dt))
         if front_free:
             if not self.converged:
                 self.held_E += dt * self.ekf.Edot
@@ -106,7 +108,7 @@ class Estimator:
         fractions = self._physiological(inputs, fourier, rates, dt)
         # the windows are judged on the physiological phases, advanced at the current cycle's rate
         beat = self.beat
-        if beat.live:
+        if beat.live and self.params.beat_clock:
             rates, spread = (rates[0], beat.rate()), beat.relative_spread()
         else:
             spread = 0.0
@@ -133,13 +135,34 @@ class Estimator:
         resp.step(bool(inputs.get("ventilator.inspiration", False)), bool(inputs.get("ventilator.inspiration_valid", False)),
                   (fourier[0] - dt * rates[0]) % 1.0, 0.0, rates[0], dt)
         cardiac.step(r_wave, r_wave_valid, (fourier[1] - dt * rates[1]) % 1.0, (-delay * rates[1]) % 1.0, rates[1], dt)
-        self.beat.step(r_wave, r_wave_valid, dt, dt)
-        heart = self.beat.phase(lag=dt) if self.beat.live else cardiac.apply(fourier[1], rates[1])
+        heart = self.beat.phase(lag=dt) if self.beat.live and self.params.beat_clock else cardiac.apply(fourier[1], rates[1])
         return resp.apply(fourier[0], rates[0]), heart
+
+    def _beat_phase(self, inputs: dict, dt: float) -> float | None:
+        """Step the beat clock with the R wave seen at t; its phase at t + dt [rad] while it is
+        live (the filter's heartbeat then runs on it: the positions do not time the heart), else None."""
+        beat = self.beat
+        readout = float(inputs["heart_rate"]) if inputs.get("ecg.valid", True) else 0.0
+        beat.step(bool(inputs.get("ecg.r_wave", False)), bool(inputs.get("ecg.r_wave_valid", False)), dt, dt,
+                  readout if RATE_LOW <= readout <= RATE_HIGH else 0.0)
+        live = beat.live and self.params.beat_clock
+        self.ekf.frequencies.tracking[1] = self.converged and self.ekf.track_phase and not live
+        if not live:
+            self.phase_variance, self.clock_runs = 0.0, False
+            return None
+        theta = beat.phase(lag=dt)
+        if not self.clock_runs:  # the clock takes over the heartbeat's phase: keep the waveform learned so far
+            ekf = self.ekf
+            ekf.shift_cardiac_phase(TWO_PI * theta - (ekf.phi[1] + dt * ekf.frequencies.omega[1]))
+            self.clock_runs = True
+        self.phase_variance = (TWO_PI * theta * beat.relative_spread()) ** 2 if self.params.noise_preset == 0 else 0.0
+        return TWO_PI * theta
 
     def _update_position(self, position: np.ndarray, dt: float) -> Status:
         ekf = self.ekf
         nu, S, PHt = ekf.position_innovation(position)
+        if self.phase_variance:  # the heartbeat's phase is uncertain: so is the position it predicts
+            S = S + self.phase_variance * ekf.phase_gradient()[:, 1] ** 2
         if self.params.noise_preset == 1:  # the paper's filter: no gate, no disturbance detection
             ekf.update_position(nu, S, PHt)
             self._check_convergence()
@@ -157,14 +180,16 @@ class Estimator:
             # slip that the gate keeps out shows as a run of same-sided innovations.
             scale = math.sqrt(self.params.gate_position / distance)
             inflation = self.detector.check([n * scale for n in nu_list], S_list, dt)
-            if inflation is not None:
+            if inflation is not None and self.converged:
                 self._absorb(inflation)
             return Status.REJECTED
         self.rejected_for = 0.0
         ekf.update_position(nu, S, PHt, (nu_list, S_list))
         self._check_convergence()
         inflation = self.detector.check(nu_list, S_list, dt)
-        if inflation is not None:
+        # while converging, unmodelled motion is the waveform not yet learned (or a beat that the
+        # clock has not yet seen the like of), not a slip: E's variance is still wide anyway
+        if inflation is not None and self.converged:
             self._absorb(inflation)
             return Status.DISTURBANCE
         return Status.TRACKING if self.converged else Status.CONVERGING
@@ -191,7 +216,9 @@ class Estimator:
                               _usable_rates(rates, estimates))
         self.ekf.frequencies.tracking[1] = False
         self.offsets = [PhaseOffset("respiration"), PhaseOffset("cardiac")]  # the new filter's phases start afresh
-        # the beat clock is the ECG's alone: the filter's restart leaves it running
+        # the beat clock is the ECG's alone: the filter's restart leaves it running, and it takes
+        # over the new filter's phase
+        self.clock_runs = False
         self.converged, self.rejected_for = False, 0.0
         self.held_E = self.ekf.E.copy()
 
@@ -233,7 +260,7 @@ class Estimator:
         out["status"] = int(self.status)
         resp_rate, heart_rate = out["resp_rate_est"], out["heart_rate_est"]
         out["resp_phase_from_ventilator"] = self.offsets[0].physiological(resp_rate)
-        out["cardiac_phase_from_ecg"] = self.beat.live or self.offsets[1].physiological(heart_rate)
+        out["cardiac_phase_from_ecg"] = (self.beat.live and self.params.beat_clock) or self.offsets[1].physiological(heart_rate)
         return finite
 
 

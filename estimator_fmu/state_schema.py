@@ -22,7 +22,7 @@ from estimator_fmu.synchronizer import Arc, Synchronizer
 from fmu_common.state import Registry, Schema
 
 SCHEMAS = (
-    Schema(Estimator, ("params", "ekf", "synchronizer", "detector", "_resp_offset", "offsets", "beat", "stopped_readouts",
+    Schema(Estimator, ("params", "ekf", "synchronizer", "detector", "_resp_offset", "offsets", "beat", "phase_variance", "clock_runs", "stopped_readouts",
                        "converged", "held_E", "rejected_for", "status", "outputs")),
     Schema(FourierEKF, ("params", "layout", "regressor", "phi", "axes", "_process_unit", "_process_dt", "_process",
                         "_coefficients", "frequencies", "quaternion", "turn", "last_rotation", "H", "_angle",
