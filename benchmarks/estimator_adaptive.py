@@ -8,7 +8,9 @@ master steps the FMUs), estimator at defaults unless a case says otherwise:
 * phases and rates against the plant's physiological truth (end-diastole = R wave +
   electromechanical delay, end-expiration = inspiration start), with heart-rate readouts of
   every kind and with or without the ECG's and the ventilator's events, beside the
-  readout-only filter (rate_from_motion off, the filter before this change).
+  readout-only filter (rate_from_motion off, the filter before this change);
+* the shipped porcine scenario (tracker noise, synchronized steps; issue 12's goals) with
+  the beat clock and with the Fourier phase less its offset at the R waves (`ecg.beat_clock` off).
 
     python benchmarks/estimator_adaptive.py [--seeds 4] [--json PATH]
 """
@@ -22,11 +24,10 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from core_loop import closed_loop
+from core_loop import closed_loop, fields, shipped_scenario
 
 from estimator_fmu.parameters import EstimatorParameters
 from estimator_fmu.presets import PORCINE as ESTIMATOR_PORCINE
-from fmu_common.parameters import declared
 from orchestration import metrics as m
 from plant_fmu.parameters import PlantParameters
 from plant_fmu.presets import PORCINE as PLANT_PORCINE
@@ -44,12 +45,6 @@ CASES = {  # name: (plant, estimator, readouts at the estimator's start values w
     "porcine (R-R readout, events)": ("porcine", {}, False),
     "porcine, R-R readout, no events": ("porcine-no-events", {}, False),
 }
-
-
-def fields(cls, by_name: dict) -> dict:
-    """Dataclass keyword arguments from FMU parameter names."""
-    names = {meta["name"]: f.name for f, meta in declared(cls())}
-    return {names[k]: v for k, v in by_name.items()}
 
 
 def plant_case(plant) -> dict:
@@ -109,6 +104,29 @@ def rate_table(seeds: int) -> dict:
     return table
 
 
+PORCINE_METRICS = {  # name: (metric, scale, pooled as)
+    "cardiac phase error [% cycle]": ("cardiac_phase_error", 100.0, "mean"),
+    "cardiac phase error, worst [% cycle]": ("cardiac_phase_error", 100.0, "max"),
+    "respiration phase error [% cycle]": ("resp_phase_error", 100.0, "mean"),
+    "onsets in the cardiac window, worst [%]": ("cardiac_window_share", 100.0, "min"),
+    "onsets in the respiration window, worst [%]": ("resp_window_share", 100.0, "min"),
+    "E within 1 mm after, worst [s]": ("E_settling_1mm_s", 1.0, "max"),
+    "E RMS after 10 s [mm]": ("E_rms_mm", 1.0, "mean"),
+}
+
+
+def porcine_table(seeds: int, seconds: float = 60.0) -> dict:
+    """The shipped porcine scenario in the core loop, with and without the beat clock."""
+    table = {}
+    for name, settings in (("beat clock", {}), ("Fourier phase less offset", {"beat_clock": False})):
+        runs = [shipped_scenario("porcine", seconds, seed, settings) for seed in range(1, seeds + 1)]
+        pool = {"mean": np.mean, "max": np.max, "min": np.min}
+        table[name] = {label: float(pool[how]([scale * (r[key] if r[key] is not None else np.inf) for r in runs]))
+                       for label, (key, scale, how) in PORCINE_METRICS.items()}
+        table[name]["E within 1 mm after, per seed [s]"] = [r["E_settling_1mm_s"] for r in runs]
+    return table
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=4)
@@ -125,9 +143,14 @@ def main() -> None:
     for name, row in rates.items():
         cells = [v for f in ("adaptive", "readout-only") for v in row[f].values()]
         print(f"{name:<42}" + "".join(f"{c:>10.2f}" if i % 3 == 0 else f"{c:>8.2f}" for i, c in enumerate(cells)))
+    porcine = porcine_table(args.seeds)
+    print(f"\n{'porcine scenario, core loop, 60 s, ' + str(args.seeds) + ' seeds':<48}" + "".join(f"{n:>28}" for n in porcine))
+    for metric in PORCINE_METRICS:
+        print(f"{metric:<48}" + "".join(f"{porcine[n][metric]:>28.3g}" for n in porcine))
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps({"benchmark": "estimator_adaptive", "seeds": args.seeds,
-                                     "noise": {str(k): v for k, v in noise.items()}, "rates": rates},
+                                     "noise": {str(k): v for k, v in noise.items()}, "rates": rates,
+                                     "porcine_scenario": porcine},
                                     indent=2, default=float))
     print(f"wrote {args.json}")
 

@@ -32,7 +32,7 @@ from statistics import NormalDist
 
 WINDOW = 32        # normal beats the prediction is learned from
 FIRST_SPREAD = 0.1  # relative spread of a beat's length before the beats have shown theirs
-PRIOR_BEATS = 4    # beats that FIRST_SPREAD counts for in the learned spread
+PRIOR_BEATS = 4    # beats that FIRST_SPREAD counts for in the first beats' spread
 OUTLIER = 0.2      # relative deviation from the median beyond which a beat is not normal
 MAX_CORRELATION = 0.9
 MIN_SPREAD = 0.01  # relative: the spread of the predicted length stays above this
@@ -84,8 +84,10 @@ class BeatClock:
         mu = sum(normal) / len(normal)
         squares = sum((x - mu) ** 2 for x in normal)
         var = squares / max(len(normal) - 1, 1)
-        # few beats say little of the spread: FIRST_SPREAD counts as PRIOR_BEATS beats
-        spread_sq = (squares + PRIOR_BEATS * (FIRST_SPREAD * mu) ** 2) / (len(normal) - 1 + PRIOR_BEATS)
+        # few beats say little of the spread: FIRST_SPREAD counts as PRIOR_BEATS beats at first,
+        # fading out over WINDOW / 2 beats
+        prior = PRIOR_BEATS * max(0.0, 1.0 - 2.0 * len(normal) / WINDOW)
+        spread_sq = (squares + prior * (FIRST_SPREAD * mu) ** 2) / (len(normal) - 1 + prior)
         self.spread = max(math.sqrt(spread_sq), MIN_SPREAD * mu)
         if length < (1.0 - OUTLIER) * mu:  # premature: a compensatory pause follows
             self.predicted = max(2.0 * mu - length, mu)

@@ -2,11 +2,16 @@
 (Jacobi: each sees the other's outputs at t). Test and benchmark code, not shipped."""
 from __future__ import annotations
 
+import tomllib
+
 import numpy as np
 
 from estimator_fmu.estimator import Estimator
 from estimator_fmu.interface import INPUT_NAMES, INPUT_STARTS
 from estimator_fmu.parameters import EstimatorParameters
+from fmu_common.parameters import declared
+from orchestration.evaluate import WINDOW_NAMES, evaluate
+from orchestration.scenarios import SHIPPED
 from plant_fmu.parameters import PlantParameters
 from plant_fmu.plant import Plant
 
@@ -41,3 +46,21 @@ def closed_loop(seconds: float, plant: dict, estimator: dict | None = None, even
         record[k] = np.array([float(r[2][k]) for r in rows])
     record["estimator"] = e
     return record
+
+
+def fields(cls, by_name: dict) -> dict:
+    """Dataclass keyword arguments from FMU parameter names."""
+    names = {meta["name"]: f.name for f, meta in declared(cls())}
+    return {names[k]: v for k, v in by_name.items()}
+
+
+def shipped_scenario(name: str, seconds: float, seed: int, estimator: dict | None = None) -> dict:
+    """A shipped scenario's plant and estimator start values in this loop (`estimator`: dataclass
+    fields changed on top), for `seconds`: its metrics as `heartlander run` reports them."""
+    document = tomllib.loads((SHIPPED / f"{name}.toml").read_text())
+    settings = {**fields(EstimatorParameters, document.get("estimator", {})), **(estimator or {})}
+    r = closed_loop(seconds, dict(fields(PlantParameters, document.get("plant", {})), seed=seed), settings)
+    params = EstimatorParameters(**settings)
+    windows = (params.window_resp_lower, params.window_resp_upper, params.window_cardiac_lower,
+               params.window_cardiac_upper)
+    return evaluate(r, dict(zip(WINDOW_NAMES, windows)))

@@ -1,0 +1,137 @@
+"""Issue 12's porcine goals on the test bed's porcine preset (the shipped `porcine` scenario:
+physiological heartbeat, per-axis offsets, R-R readout, R-wave events, 7 % variability,
+a tracker noisier than the estimator assumes, synchronized steps), and the beat clock that
+meets them (estimator_fmu.beat_clock; docs/estimator-adaptive.md)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from core_loop import DT, shipped_scenario
+
+from estimator_fmu.beat_clock import BeatClock
+from estimator_fmu.synchronizer import Arc, Synchronizer
+from orchestration.runner import fmu_paths, run_scenario
+from orchestration.scenarios import load
+
+DELAY = 0.06
+
+
+def porcine_scenario(seconds: float, seed: int, estimator: dict | None = None) -> dict:
+    return shipped_scenario("porcine", seconds, seed, estimator)
+
+
+@pytest.fixture(scope="module")
+def core_runs() -> dict[int, dict]:
+    return {seed: porcine_scenario(60.0, seed) for seed in (1, 2, 3)}
+
+
+def test_porcine_phases_meet_the_goals_in_the_core_loop(core_runs):
+    for seed, metrics in core_runs.items():
+        assert metrics["cardiac_phase_error"] <= 0.03, (seed, metrics["cardiac_phase_error"])
+        assert metrics["resp_phase_error"] <= 0.02, (seed, metrics["resp_phase_error"])
+
+
+def test_porcine_onsets_land_in_both_windows_in_the_core_loop(core_runs):
+    onsets = sum(metrics["onsets"] for metrics in core_runs.values())
+    assert onsets >= 40
+    for seed, metrics in core_runs.items():
+        assert metrics["resp_window_share"] >= 0.95, (seed, metrics["resp_window_share"])
+        assert metrics["cardiac_window_share"] >= 0.93, (seed, metrics["cardiac_window_share"])
+
+
+def test_the_beat_clock_beats_the_offset_of_the_fourier_phase():
+    """The same loop with the cardiac phase as before (the Fourier phase less the offset
+    learned at the R waves): the clock is what meets the goal."""
+    before = porcine_scenario(30.0, 1, {"beat_clock": False})
+    after = porcine_scenario(30.0, 1)
+    assert before["cardiac_phase_error"] > 0.04
+    assert after["cardiac_phase_error"] < 0.6 * before["cardiac_phase_error"]
+
+
+@pytest.fixture(scope="module")
+def fmu_run(fmu_dir, tmp_path_factory) -> dict:
+    summary = run_scenario(load("porcine", fmu_paths(fmu_dir)), fmu_dir, tmp_path_factory.mktemp("porcine-goals"),
+                           show_progress=False)
+    assert summary["error"] is None, summary["error"]
+    return summary["metrics"]
+
+
+def test_the_shipped_porcine_scenario_meets_the_goals_through_the_fmus(fmu_run):
+    assert fmu_run["duration_s"] >= 119.0 and fmu_run["onsets"] >= 30
+    assert fmu_run["cardiac_phase_error"] <= 0.03
+    assert fmu_run["resp_phase_error"] <= 0.02
+    assert fmu_run["resp_window_share"] >= 0.95
+    assert fmu_run["cardiac_window_share"] >= 0.93
+    assert fmu_run["E_settling_1mm_s"] is not None and fmu_run["E_settling_1mm_s"] <= 2.5
+
+
+# --- the beat clock ---------------------------------------------------------------------------
+
+def drive(clock: BeatClock, r_waves: list[float], until: float, readout: float = 0.0) -> list[tuple[float, float]]:
+    """Step the clock at DT with R waves at the given times; (output time, phase) per step."""
+    phases, k = [], 0
+    for i in range(int(round(until / DT))):
+        t = i * DT  # the sample: R waves in (t - DT, t]
+        level = any(t - DT < r <= t for r in r_waves)
+        clock.step(level, True, DT, DT, readout)
+        k += level
+        if clock.live:
+            phases.append((t + DT, clock.phase(lag=DT)))
+    return phases
+
+
+def truth(t: float, r_waves: list[float]) -> float:
+    """theta_c: 0 at R + DELAY, uniform in time to the next R + DELAY."""
+    ends = [r + DELAY for r in r_waves]
+    start = max(e for e in ends if e <= t)
+    following = min(e for e in ends if e > t)
+    return (t - start) / (following - start)
+
+
+def test_a_steady_heart_is_timed_to_within_the_step():
+    r_waves = [0.3 + k / 1.3 + 0.004 for k in range(40)]  # within a step, not on its edge
+    phases = drive(BeatClock(DELAY), r_waves, 25.0)
+    # after WINDOW / 2 beats, when the first beats' prior spread has faded
+    errors = [abs((p - truth(t, r_waves) + 0.5) % 1.0 - 0.5) for t, p in phases if t > 15.0]
+    assert np.mean(errors) < 0.5 * DT * 1.3  # the R wave's place within its step: half a step at most
+    assert max(errors) < 0.015
+
+
+def test_a_long_beat_approaches_its_end_without_wrapping():
+    clock = BeatClock(DELAY)
+    r_waves = [0.3 + 0.6 * k for k in range(12)]
+    drive(clock, r_waves, r_waves[-1] + 0.05)
+    late = []
+    for _ in range(int(0.6 / DT)):  # the next R wave is late: a beat twice as long
+        clock.step(False, True, DT, DT)
+        late.append(clock.phase(lag=DT))
+    assert all(b >= a for a, b in zip(late, late[1:])), "the phase runs on"
+    assert 0.9 < late[-1] < 1.0
+
+
+def test_a_premature_beat_predicts_its_compensatory_pause_and_a_spurious_r_wave_is_no_beat():
+    clock = BeatClock(DELAY)
+    r_waves = [0.3 + 0.6 * k for k in range(20)]
+    drive(clock, r_waves + [r_waves[-1] + 0.39], r_waves[-1] + 0.45)  # a premature beat: 0.65 of one
+    assert clock.predicted == pytest.approx(2 * 0.6 - 0.39, abs=0.02)
+    spurious = BeatClock(DELAY)
+    drive(spurious, r_waves + [r_waves[-1] + 0.2], r_waves[-1] + 0.3)  # a T wave a third into the beat
+    assert spurious.last_length == pytest.approx(0.6, abs=DT) and spurious.since > 0.2
+
+
+def test_the_clock_starts_from_the_first_r_wave_with_the_readout_and_stops_without_r_waves():
+    clock = BeatClock(DELAY)
+    phases = drive(clock, [0.5], 0.9, readout=1.25)
+    assert phases and phases[0][0] == pytest.approx(0.5 + DT)  # live from the output after the R wave
+    assert phases[-1][1] == pytest.approx((0.9 - 0.495 - DELAY) * 1.25, abs=0.01)
+    drive(clock, [], 2.0)
+    assert not clock.live
+
+
+def test_the_synchronizer_keeps_the_phase_spread_inside_the_cardiac_window():
+    sync = Synchronizer(Arc(0.0, 1.0), Arc(0.17, 0.5), 0.0, 0.03, True)
+    assert sync.permitted(0.5, 0.6, 0.3, 1.5) and not sync.permitted(0.5, 0.6, 0.3, 1.5, cardiac_spread=0.07)
+    assert sync.permitted(0.5, 0.25, 0.3, 1.5, cardiac_spread=0.07)
+    assert math.isclose(sync.cardiac.start, 0.2) and math.isclose(sync.cardiac.length, 0.44)
