@@ -8,7 +8,11 @@ PORCINE (plant_fmu.presets.PORCINE):
   ratio (estimator_fmu.phase);
 * a cardiac prior wide enough for a 10 mm heartbeat;
 * a faster random walk of E, which must follow the heart's slow drift (a drift of the
-  whole heart cannot be told from the robot's position on it).
+  whole heart cannot be told from the robot's position on it);
+* a slip threshold (`disturbance.threshold`) of 150: the heartbeat's content beyond five
+  harmonics and the heavy-tailed tracker noise push the averaged innovations past the
+  default 35 about thirteen times a minute with no slip, each time letting E jump by a
+  millimetre or two (docs/estimator-adaptive.md; a 3 mm slip was caught late by 35 too).
 Rate tracking and the innovation gate keep their defaults.
 """
 from __future__ import annotations
@@ -20,4 +24,5 @@ PORCINE: dict[str, float] = {
     "respiration.ie_ratio": 0.5,
     "init.cardiac_std": 5.0,
     "process.position": 0.01,
+    "disturbance.threshold": 150.0,
 }
