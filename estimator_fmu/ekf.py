@@ -328,7 +328,8 @@ class FourierEKF:
         T[s, s], T[s, c], T[c, s], T[c, c] = cos, sin, -sin, cos
         axes = self.axes
         axes.x[:] = axes.x @ T.T
-        axes.P[:] = T @ axes.P @ T.T  # in place: the diagonal view stays P's
+        P = T @ axes.P @ T.T
+        axes.P[:] = 0.5 * (P + P.transpose(0, 2, 1))  # exactly symmetric; in place: the diagonal view stays P's
 
     def phase_gradient(self) -> np.ndarray:
         """(3, 2): dF_j/dphi_r and dF_j/dphi_c at the current phases (eq. 1-3)."""

@@ -108,7 +108,7 @@ class Estimator:
         fractions = self._physiological(inputs, fourier, rates, dt)
         # the windows are judged on the physiological phases, advanced at the current cycle's rate
         beat = self.beat
-        if beat.live and self.params.beat_clock:
+        if self._clock_live():
             rates, spread = (rates[0], beat.rate()), beat.relative_spread()
         else:
             spread = 0.0
@@ -135,7 +135,7 @@ class Estimator:
         resp.step(bool(inputs.get("ventilator.inspiration", False)), bool(inputs.get("ventilator.inspiration_valid", False)),
                   (fourier[0] - dt * rates[0]) % 1.0, 0.0, rates[0], dt)
         cardiac.step(r_wave, r_wave_valid, (fourier[1] - dt * rates[1]) % 1.0, (-delay * rates[1]) % 1.0, rates[1], dt)
-        heart = self.beat.phase(lag=dt) if self.beat.live and self.params.beat_clock else cardiac.apply(fourier[1], rates[1])
+        heart = self.beat.phase(lag=dt) if self._clock_live() else cardiac.apply(fourier[1], rates[1])
         return resp.apply(fourier[0], rates[0]), heart
 
     def _beat_phase(self, inputs: dict, dt: float) -> float | None:
@@ -145,7 +145,7 @@ class Estimator:
         readout = float(inputs["heart_rate"]) if inputs.get("ecg.valid", True) else 0.0
         beat.step(bool(inputs.get("ecg.r_wave", False)), bool(inputs.get("ecg.r_wave_valid", False)), dt, dt,
                   readout if RATE_LOW <= readout <= RATE_HIGH else 0.0)
-        live = beat.live and self.params.beat_clock
+        live = self._clock_live()
         self.ekf.frequencies.tracking[1] = self.converged and self.ekf.track_phase and not live
         if not live:
             self.phase_variance, self.clock_runs = 0.0, False
@@ -155,8 +155,12 @@ class Estimator:
             ekf = self.ekf
             ekf.shift_cardiac_phase(TWO_PI * theta - (ekf.phi[1] + dt * ekf.frequencies.omega[1]))
             self.clock_runs = True
-        self.phase_variance = (TWO_PI * theta * beat.relative_spread()) ** 2 if self.params.noise_preset == 0 else 0.0
+        self.phase_variance = (TWO_PI * theta * beat.relative_spread()) ** 2
         return TWO_PI * theta
+
+    def _clock_live(self) -> bool:
+        """Whether the beat clock gives the cardiac phase (not in the paper's filter, noise.preset 1)."""
+        return self.beat.live and self.params.beat_clock and self.params.noise_preset == 0
 
     def _update_position(self, position: np.ndarray, dt: float) -> Status:
         ekf = self.ekf
@@ -260,7 +264,7 @@ class Estimator:
         out["status"] = int(self.status)
         resp_rate, heart_rate = out["resp_rate_est"], out["heart_rate_est"]
         out["resp_phase_from_ventilator"] = self.offsets[0].physiological(resp_rate)
-        out["cardiac_phase_from_ecg"] = (self.beat.live and self.params.beat_clock) or self.offsets[1].physiological(heart_rate)
+        out["cardiac_phase_from_ecg"] = self._clock_live() or self.offsets[1].physiological(heart_rate)
         return finite
 
 

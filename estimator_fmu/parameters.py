@@ -100,7 +100,7 @@ class EstimatorParameters:
     ecg_rr_interval: bool = parameter(
         "ecg.rr_interval", True, "", "The ECG readout is the rate of the last completed beat (an R-R interval, as a monitor derives it), a beat late: the positions time the heart, and the readout's variance is learned; false: the readout is the current beat's rate")
     beat_clock: bool = parameter(
-        "ecg.beat_clock", True, "", "The cardiac phase is a clock reset at each R wave and run at the beat's predicted length (estimator_fmu.beat_clock), and the filter's heartbeat runs on it; false: the Fourier phase less the offset learned at the R waves")
+        "ecg.beat_clock", True, "", "The cardiac phase is a clock reset at each R wave and run at the beat's predicted length (estimator_fmu.beat_clock), and the filter's heartbeat runs on it (not in the paper's filter, noise.preset = 1); false: the Fourier phase less the offset learned at the R waves")
     electromechanical_delay: float = parameter(
         "cardiac.electromechanical_delay", 0.06, "s", "Time from the ECG's R wave to end-diastole (the onset of contraction), the cardiac phase's zero", low=0.0, high=0.2)
     prediction_horizon: float = parameter(
