@@ -21,6 +21,8 @@ While the next R wave has not come, the beat is known to be longer than the time
 this one: the length used is the median of the prediction given that (a normal
 distribution truncated below), so that a long beat's phase approaches 1 but does not wrap.
 An R wave sooner than REFRACTORY of the predicted beat is no beat (a T wave or an artefact).
+CHANGE_RUN beats in a row beyond OUTLIER on one side are a new rhythm (a step of the rate):
+the older beats are dropped.
 Until the first R-R interval is measured, the heart-rate readout gives the beat's length.
 `live` says whether the clock is usable: an R wave seen, the detection valid, and the last
 R wave within STALE beats.
@@ -38,6 +40,7 @@ MAX_CORRELATION = 0.9
 MIN_SPREAD = 0.01  # relative: the spread of the predicted length stays above this
 REFRACTORY = 0.5   # of the predicted beat: an R wave sooner is rejected
 STALE = 2.5        # predicted beats without an R wave after which the clock is not used
+CHANGE_RUN = 3     # beats in a row off the normal ones, on one side, that make a new rhythm
 _NORMAL = NormalDist()
 
 
@@ -80,6 +83,8 @@ class BeatClock:
     def _learn(self, length: float) -> None:
         self.last_length = length
         self.lengths = (self.lengths + [length])[-WINDOW:]
+        if _changed(self.lengths):  # the rhythm changed: only its new beats say what comes next
+            self.lengths = self.lengths[-CHANGE_RUN:]
         normal = _normal(self.lengths)
         mu = sum(normal) / len(normal)
         squares = sum((x - mu) ** 2 for x in normal)
@@ -131,6 +136,19 @@ def _normal(lengths: list[float]) -> list[float]:
         return lengths
     median = sorted(lengths)[len(lengths) // 2]
     return [x for x in lengths if abs(x / median - 1.0) < OUTLIER]
+
+
+def _changed(lengths: list[float]) -> bool:
+    """Whether the last CHANGE_RUN beats all lie beyond OUTLIER of the others' median on the
+    same side, and within OUTLIER of each other: a new rhythm (a premature beat and its pause
+    lie on either side)."""
+    if len(lengths) < 2 * CHANGE_RUN:
+        return False
+    earlier, run = lengths[:-CHANGE_RUN], lengths[-CHANGE_RUN:]
+    median = sorted(earlier)[len(earlier) // 2]
+    offs = [x / median - 1.0 for x in run]
+    same_side = all(o > OUTLIER for o in offs) or all(o < -OUTLIER for o in offs)
+    return same_side and max(run) < (1.0 + OUTLIER) * min(run)
 
 
 def _correlation(lengths: list[float], mu: float, var: float) -> float:

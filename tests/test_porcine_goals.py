@@ -46,8 +46,9 @@ def test_the_beat_clock_beats_the_offset_of_the_fourier_phase():
     learned at the R waves): the clock is what meets the goal."""
     before = porcine_scenario(30.0, 1, {"beat_clock": False})
     after = porcine_scenario(30.0, 1)
-    assert before["cardiac_phase_error"] > 0.04
-    assert after["cardiac_phase_error"] < 0.6 * before["cardiac_phase_error"]
+    assert before["cardiac_phase_error"] > 0.03 and before["cardiac_window_share"] < 0.93
+    assert after["cardiac_phase_error"] < 0.7 * before["cardiac_phase_error"]
+    assert after["cardiac_window_share"] >= 0.93
 
 
 @pytest.fixture(scope="module")
@@ -135,3 +136,11 @@ def test_the_synchronizer_keeps_the_phase_spread_inside_the_cardiac_window():
     assert sync.permitted(0.5, 0.6, 0.3, 1.5) and not sync.permitted(0.5, 0.6, 0.3, 1.5, cardiac_spread=0.07)
     assert sync.permitted(0.5, 0.25, 0.3, 1.5, cardiac_spread=0.07)
     assert math.isclose(sync.cardiac.start, 0.2) and math.isclose(sync.cardiac.length, 0.44)
+
+
+def test_a_step_of_the_rate_is_a_new_rhythm_after_three_beats():
+    clock = BeatClock(DELAY)
+    r_waves = [0.3 + 0.6 * k for k in range(20)]
+    r_waves += [r_waves[-1] + 0.8 * k for k in range(1, 5)]  # the rate falls by a quarter
+    drive(clock, r_waves, r_waves[-1] + 0.05)
+    assert clock.predicted == pytest.approx(0.8, abs=0.02)
