@@ -20,7 +20,7 @@ output but the Enumerations (`status`, `truth.gait_phase`); see `outputs`.
 
 Our FMUs run Python inside the host process. In the Python hosts they find it there;
 ecospy's library also needs libtbb.so.12, which `run_ecospy` loads from the `tbb` wheel (or
-the system). FMUs that carry the binary shim (orchestration/shim) run in the native hosts as
+the system). FMUs that carry the binary shim (orchestration/cosim/shim) run in the native hosts as
 they are; with pythonfmu's binary alone the command line needs `host_env()`: libpython
 preloaded, the interpreter's home (PYTHONHOME), this environment's site-packages on PYTHONPATH,
 the wheel's libtbb on the library path (a need of `ecos` itself); fmusim the same
