@@ -1,4 +1,5 @@
-"""Detection of unmodelled motion (a slip) from the position innovations.
+"""Detection of unmodelled motion (a slip) from the position innovations, and of the
+unmodelled turn that comes with it from the quaternion innovations (TurnDetector).
 
 Under the model the innovations nu_j are white with variance S_j. Their exponential
 average m (time constant tau, weight a = dt / tau) then has variance S a / (2 - a); the
@@ -7,6 +8,8 @@ threshold the motion is declared unmodelled and E's variance is inflated by
 `inflation * m^2`, so E, not the Fourier coefficients, absorbs the jump.
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -33,3 +36,44 @@ class DisturbanceDetector:
         inflation = np.array([self.inflation * m * m for m in self.mean])
         self.mean = [0.0, 0.0, 0.0]
         return inflation
+
+
+TURN_LEVEL = 11.34  # chi-square with 3 degrees of freedom, 99 %
+
+
+class TurnDetector:
+    """Unmodelled rotation (a slip turns the robot over the curved surface) from q's innovations.
+
+    q is a random walk with a low process noise (it smooths the tracker's orientation noise),
+    so a turn that nothing models leaves it behind, and the positions show a 3 mm slip only
+    near its end. The tracker measures q directly, far sooner: the innovation's vector part
+    e = vec(q* z) (half the rotation error, body frame) is white with variance S per
+    component under the model, and its exponential average m (time constant tau, weight
+    a = dt / tau) has variance v = S a / (2 - a). Beyond TURN_LEVEL v, the excess
+    x = |m|^2 - TURN_LEVEL v is a bias that noise does not explain; x^2 / |m|^2 (x weighted
+    by the share of the average that it is) is added to q's variance every step it lasts:
+    noise near the level adds next to nothing, a turn adds about its own size.
+    """
+
+    def __init__(self, time_constant: float) -> None:
+        self.time_constant = time_constant
+        self.mean = [0.0, 0.0, 0.0]
+
+    def check(self, q: list[float], z: list[float], S: float, dt: float) -> float:
+        """Feed the state q and the measurement z (q and -z alike); returns the variance to add
+        to each of q's components (0.0 when the innovations are within the model)."""
+        qw, qx, qy, qz = q
+        zw, zx, zy, zz = z
+        w = qw * zw + qx * zx + qy * zy + qz * zz  # q* z, written out
+        x = qw * zx - qx * zw - qy * zz + qz * zy
+        y = qw * zy + qx * zz - qy * zw - qz * zx
+        v = qw * zz - qx * zy + qy * zx - qz * zw
+        scale = (1.0 if w >= 0.0 else -1.0) / math.sqrt(w * w + x * x + y * y + v * v)
+        a = min(1.0, dt / self.time_constant)
+        b = 1.0 - a
+        m0, m1, m2 = self.mean
+        m0, m1, m2 = b * m0 + a * scale * x, b * m1 + a * scale * y, b * m2 + a * scale * v
+        self.mean = [m0, m1, m2]
+        energy = m0 * m0 + m1 * m1 + m2 * m2
+        excess = energy - TURN_LEVEL * S * a / (2.0 - a)
+        return excess * excess / energy if excess > 0.0 else 0.0

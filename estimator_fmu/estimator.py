@@ -7,7 +7,7 @@ import numpy as np
 
 from fmu_common.phase import respiration_phase
 
-from .disturbance import DisturbanceDetector
+from .disturbance import DisturbanceDetector, TurnDetector
 from .ekf import RATE_HIGH, RATE_LOW, TWO_PI, FourierEKF
 from .interface import OUTPUT_NAMES
 from .parameters import EstimatorParameters
@@ -52,6 +52,7 @@ class Estimator:
             params.onset_delay, params.window_margin, params.synchronize)
         self.detector = DisturbanceDetector(params.disturbance_time_constant, params.disturbance_threshold,
                                             params.disturbance_inflation)
+        self.turn_detector = TurnDetector(params.disturbance_time_constant)
         self._resp_offset = fundamental_peak(params.respiration_ie_ratio)
         self.offsets = [PhaseOffset("respiration"), PhaseOffset("cardiac")]  # respiration, cardiac (physiology)
         self.stopped_readouts = StoppedReadouts(params.harmonics(), params.rate_search and params.noise_preset == 0)
@@ -84,6 +85,9 @@ class Estimator:
             self._restart(position, quaternion, rates)
             status = Status.RESTARTED
         if quaternion_ok:
+            if self.params.noise_preset == 0:  # the paper's filter detects no disturbance
+                block = self.ekf.quaternion
+                block.p += self.turn_detector.check(block.q, quaternion, block.p + self.ekf.quaternion_variance, dt)
             self.ekf.update_quaternion(quaternion)
         read = self.ekf.update_rates(
             rates, [bool(inputs.get("ventilator.valid", True)), bool(inputs.get("ecg.valid", True))], dt)

@@ -8,7 +8,7 @@ checks every class against running objects).
 from __future__ import annotations
 
 from estimator_fmu.blocks import AxisBlocks, FrequencyBlock, QuaternionBlock
-from estimator_fmu.disturbance import DisturbanceDetector
+from estimator_fmu.disturbance import DisturbanceDetector, TurnDetector
 from estimator_fmu.ekf import FourierEKF, TurnModel
 from estimator_fmu.estimator import Estimator
 from estimator_fmu.layout import Layout, Regressor
@@ -21,7 +21,7 @@ from estimator_fmu.synchronizer import Arc, Synchronizer
 from fmu_common.state import Registry, Schema
 
 SCHEMAS = (
-    Schema(Estimator, ("params", "ekf", "synchronizer", "detector", "_resp_offset", "offsets", "stopped_readouts",
+    Schema(Estimator, ("params", "ekf", "synchronizer", "detector", "turn_detector", "_resp_offset", "offsets", "stopped_readouts",
                        "converged", "held_E", "rejected_for", "status", "outputs")),
     Schema(FourierEKF, ("params", "layout", "regressor", "phi", "axes", "_process_unit", "_process_dt", "_process",
                         "_coefficients", "frequencies", "quaternion", "turn", "last_rotation", "H", "_angle",
@@ -37,6 +37,7 @@ SCHEMAS = (
     Schema(QuaternionBlock, ("q", "p")),
     Schema(TurnModel, ("per_mm", "learned", "_start", "_travel")),
     Schema(DisturbanceDetector, ("time_constant", "threshold", "inflation", "mean", "statistic")),
+    Schema(TurnDetector, ("time_constant", "mean")),
     Schema(Layout, ("respiration", "cardiac"), later=("hr", "hc", "block_size", "respiration_slots", "cardiac_slots")),
     Schema(Regressor, ("mask", "harmonics", "offset")),
     Schema(RateSearch, ("harmonics", "dt", "running"),
