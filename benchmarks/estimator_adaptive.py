@@ -28,7 +28,6 @@ from core_loop import closed_loop, fields, shipped_scenario
 
 from estimator_fmu.parameters import EstimatorParameters
 from estimator_fmu.presets import PORCINE as ESTIMATOR_PORCINE
-from fmu_common.parameters import declared
 from orchestration.analysis import metrics as m
 from plant_fmu.parameters import PlantParameters
 from plant_fmu.presets import PORCINE as PLANT_PORCINE
