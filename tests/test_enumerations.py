@@ -1,6 +1,6 @@
 """The gait phases and status codes are FMI Enumerations: their types are in the model
-description and the system file, hosts read the items' names, and the values a run records
-are items of their type."""
+description, hosts read the items' names, and the values a run records are items of their
+type. They are no connectors of the system file (orchestration.cosim.ssp says why)."""
 from __future__ import annotations
 
 import zipfile
@@ -40,16 +40,18 @@ def test_a_variable_that_is_no_enumeration_has_no_items(plant_fmu):
         enumeration_items(read_model_description(str(plant_fmu)), "truth.step_count")
 
 
-def test_the_system_file_declares_the_enumerations_of_its_connectors(fmu_dir, tmp_path):
+def test_the_enumerations_are_no_connectors_of_the_system_file(fmu_dir, tmp_path, request):
+    # libcosim 0.0.6's SSP parser aborts the host process on an ssc:Enumeration connector
     ssp = write_ssp(fmu_dir, tmp_path / "HeartLander.ssp")
     with zipfile.ZipFile(ssp) as archive:
         root = etree.fromstring(archive.read(SSD_NAME))
-    declared = {e.get("name"): {i.get("name"): int(i.get("value")) for i in e.iterfind("ssc:Item", NS)}
-                for e in root.iterfind("ssd:Enumerations/ssc:Enumeration", NS)}
-    assert declared == {members.__name__: {mb.name: int(mb) for mb in members} for _, _, members in CASES.values()}
-    for component, (_, name, members) in zip(CASES, CASES.values()):
-        connector = root.find(f".//ssd:Component[@name='{component}']/ssd:Connectors/ssd:Connector[@name='{name}']", NS)
-        assert connector.find("ssc:Enumeration", NS).get("name") == members.__name__
+    assert root.find(".//ssc:Enumeration", NS) is None and root.find("ssd:Enumerations", NS) is None
+    for component in CASES:
+        description = read_model_description(str(request.getfixturevalue(f"{component}_fmu")))
+        others = {v.name for v in description.modelVariables
+                  if v.causality in ("input", "output") and v.type != "Enumeration"}
+        connectors = root.find(f".//ssd:Component[@name='{component}']/ssd:Connectors", NS)
+        assert {c.get("name") for c in connectors.iterfind("ssd:Connector", NS)} == others
 
 
 def test_a_run_records_only_items_of_the_types_and_the_master_names_them(plant_fmu, estimator_fmu):

@@ -10,8 +10,9 @@ so they take the same steps; what differs, and the tolerance that implies:
   the master's doubles exactly; it reports no row at t = 0. Tolerance 1e-9.
 * libcosim: its times are integer nanoseconds, so the t and h the FMUs get differ from
   k*0.01 in the last bits (measured: about 4e-12 on positions in mm). Tolerance 1e-9.
-* libcosim 0.0.6 and Ecos 0.7.2 ignore FMI 2.0 Enumeration variables: their records have
-  every output but the Enumerations (status, truth.gait_phase).
+* The FMUs' two Enumeration outputs (status, truth.gait_phase) are no connectors of the
+  system file, so no SSP host records them (libcosim 0.0.6 and Ecos 0.7.2 ignore FMI 2.0
+  Enumeration variables anyway).
 * Ecos (Python API and command line): it initializes the estimator without passing the
   plant's outputs at t0 first, so the estimator's outputs in the t = 0 row come from its
   own input start values (E = 0 where the master holds the first tracker position); from
@@ -45,6 +46,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fmpy import read_model_description
 
 from orchestration.cli import main
 from orchestration.cosim import hosts
@@ -116,13 +118,19 @@ def compare(ssp, reference, record, from_step: dict[str, int], real_tolerance: f
         period = PERIODS.get(name)
         difference = np.abs(a - b) if period is None else np.abs((a - b + period / 2) % period - period / 2)
         differences[name] = float(np.max(difference))
-        tolerance = real_tolerance if types[name] == "Real" else 0.0
+        tolerance = real_tolerance if types.get(name) == "Real" else 0.0  # an Enumeration is no connector
         assert differences[name] <= tolerance, (name, differences[name], tolerance)
     return differences
 
 
-def enumeration_outputs(ssp: Path) -> frozenset[str]:
-    return frozenset(name for _, name, kind in hosts.outputs(ssp) if kind == "Enumeration")
+@pytest.fixture(scope="module")
+def enumerations(plant_fmu, estimator_fmu) -> frozenset[str]:
+    """The FMUs' Enumeration outputs: no connectors of the system (orchestration.cosim.ssp), so
+    the SSP hosts record every output but these."""
+    names = frozenset(v.name for fmu in (plant_fmu, estimator_fmu) for v in read_model_description(str(fmu)).modelVariables
+                      if v.type == "Enumeration" and v.causality == "output")
+    assert names == {"status", "truth.gait_phase"}
+    return names
 
 
 def estimator_outputs(ssp: Path) -> dict[str, int]:
@@ -134,10 +142,10 @@ def test_master_runs_the_scenario(reference):
     assert reference["truth.step_count"][-1] == 2  # the scenario's two steps (and a slip)
 
 
-def test_fmpy_simulate_ssp_matches_the_master(ssp, reference):
+def test_fmpy_simulate_ssp_matches_the_master(ssp, reference, enumerations):
     record = run_host("fmpy_ssp", ssp)
     assert rows(record)[0] == 1 and rows(record)[-1] == 3000  # no row at t = 0
-    compare(ssp, reference, record, {}, 1e-9)
+    compare(ssp, reference, record, {}, 1e-9, missing=enumerations)
 
 
 def test_fmpy_simulate_ssp_as_is_starts_the_filter_one_step_late(ssp, reference):
@@ -153,24 +161,23 @@ def test_fmpy_simulate_ssp_as_is_starts_the_filter_one_step_late(ssp, reference)
         assert record[f"truth.E.{axis}"][-1] == pytest.approx(reference[f"truth.E.{axis}"][-1], abs=1e-9)
 
 
-def test_libcosim_matches_the_master(ssp, reference):
+def test_libcosim_matches_the_master(ssp, reference, enumerations):
     record = run_host("libcosim", ssp)
     assert rows(record)[0] == 1 and rows(record)[-1] == 3000
-    assert enumeration_outputs(ssp) == {"status", "truth.gait_phase"}
-    compare(ssp, reference, record, {}, 1e-9, missing=enumeration_outputs(ssp))
+    compare(ssp, reference, record, {}, 1e-9, missing=enumerations)
 
 
-def test_ecospy_matches_the_master_after_t0(ssp, reference):
+def test_ecospy_matches_the_master_after_t0(ssp, reference, enumerations):
     record = run_host("ecospy", ssp)
     assert rows(record)[0] == 0 and rows(record)[-1] == 3000
-    compare(ssp, reference, record, estimator_outputs(ssp), 1e-9, missing=enumeration_outputs(ssp))
+    compare(ssp, reference, record, estimator_outputs(ssp), 1e-9, missing=enumerations)
     assert record["E.x"][0] != reference["E.x"][0]  # the stated t = 0 difference, still there
 
 
-def test_ecos_command_line_matches_the_master_to_its_csv_decimals(ssp, reference):
+def test_ecos_command_line_matches_the_master_to_its_csv_decimals(ssp, reference, enumerations):
     record = run_host("ecos_cli", ssp)
     assert rows(record)[0] == 0 and rows(record)[-1] == 3000
-    compare(ssp, reference, record, estimator_outputs(ssp), CSV_DECIMALS + 1e-9, missing=enumeration_outputs(ssp))
+    compare(ssp, reference, record, estimator_outputs(ssp), CSV_DECIMALS + 1e-9, missing=enumerations)
 
 
 def test_the_closed_loop_fmu_matches_the_master(ssp, reference):

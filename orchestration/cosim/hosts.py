@@ -12,11 +12,13 @@ row's values belong to. A host that cannot load raises HostError with one line s
 | `run_libcosim` | libcosim (libcosimpy) | h, 2h, ..., stop | within ~1e-11: its times are integer nanoseconds |
 | `run_ecospy` | Ecos, Python API | 0, h, ..., stop | the same doubles from t = h; at t = 0 the estimator's outputs come from its own input start values (Ecos passes no connection before initializing it) |
 | `run_ecos_cli` | Ecos, command line `ecos` | 0, h, ..., stop | as ecospy, within its CSV's 6 decimals |
-
-libcosim 0.0.6 and Ecos 0.7.2 ignore FMI 2.0 Enumeration variables: their records have every
-output but the Enumerations (`status`, `truth.gait_phase`); see `outputs`.
 | `run_container` | HeartLanderClosedLoop.fmu (fmu-manipulation-toolbox) in fmpy | 0, h, ..., stop | the same doubles, on the outputs it exposes (the estimator's, the plant's truth.*) |
 | `run_fmusim` | HeartLanderClosedLoop.fmu in fmusim (HEARTLANDER_FMUSIM) | 0, h, ..., stop | as the container, within its CSV's 16 digits |
+
+The SSP hosts record the system's output connectors: every output but the two Enumerations
+(`status`, `truth.gait_phase`), which are no connectors (`orchestration.cosim.ssp`). libcosim
+0.0.6 and Ecos 0.7.2 could not read them anyway: they ignore FMI 2.0 Enumeration variables
+("FMI 2.0 Enumeration variable type not supported", "No int property ... found!").
 
 Our FMUs run Python inside the host process. In the Python hosts they find it there;
 ecospy's library also needs libtbb.so.12, which `run_ecospy` loads from the `tbb` wheel (or
@@ -54,18 +56,13 @@ class HostError(RuntimeError):
 
 # --- what the SSP declares -------------------------------------------------------------------
 
-def outputs(ssp: Path, enumerations: bool = True) -> list[tuple[str, str, str]]:
-    """(component, connector, type) of every output connector in the SSD, in document order;
-    without the Enumerations unless `enumerations` (for libcosim 0.0.6 and Ecos 0.7.2, which
-    ignore FMI 2.0 Enumeration variables: "FMI 2.0 Enumeration variable type not supported",
-    "No int property ... found!")."""
+def outputs(ssp: Path) -> list[tuple[str, str, str]]:
+    """(component, connector, type) of every output connector in the SSD, in document order."""
     found = []
     for component in read_ssd(ssp).iterfind("ssd:System/ssd:Elements/ssd:Component", NS):
         for connector in component.iterfind("ssd:Connectors/ssd:Connector", NS):
             if connector.get("kind") == "output":
-                kind = etree.QName(connector[0]).localname
-                if enumerations or kind != "Enumeration":
-                    found.append((component.get("name"), connector.get("name"), kind))
+                found.append((component.get("name"), connector.get("name"), etree.QName(connector[0]).localname))
     return found
 
 
@@ -296,25 +293,10 @@ def _parameter_set_first(ssd: Path, name: str) -> None:
     tree.write(str(ssd), xml_declaration=True, encoding="UTF-8")
 
 
-def _without_enumerations(ssd: Path) -> None:
-    """Drop the Enumeration connectors and the SSD's Enumerations (libcosim 0.0.6's SSP parser
-    aborts the process on an `ssc:Enumeration`: "Don't know how to handle Enumeration type!")."""
-    tree = etree.parse(str(ssd))
-    for typed in tree.iterfind(".//ssd:Connector/ssc:Enumeration", NS):
-        connector = typed.getparent()
-        connector.getparent().remove(connector)
-    for enumerations in tree.iterfind("ssd:Enumerations", NS):
-        enumerations.getparent().remove(enumerations)
-    tree.write(str(ssd), xml_declaration=True, encoding="UTF-8")
-
-
 def run_libcosim(ssp: Path, stop: float, step: float, parameter_set: str) -> Record:
     """libcosim through libcosimpy: `from_ssp_file` on the unpacked SSP, the named set moved first.
 
-    libcosim 0.0.6 ignores FMI 2.0 Enumeration variables (it logs "FMI 2.0 Enumeration variable
-    type not supported") and cannot observe them: its record has every output but those
-    (`status`, `truth.gait_phase`), and the Enumeration connectors are left out of its copy of
-    the SSD."""
+    The system file runs as shipped (the named set moved first, the only change)."""
     n = _steps(stop, step)
     read_parameter_set(ssp, parameter_set)  # KeyError if there is none of that name
     try:
@@ -325,12 +307,11 @@ def run_libcosim(ssp: Path, stop: float, step: float, parameter_set: str) -> Rec
     except (ImportError, OSError) as error:
         raise HostError(f"libcosim cannot load (pip install libcosimpy): {_one_line(error)}") from None
     log_output_level(CosimLogLevel.ERROR)
-    declared = outputs(ssp, enumerations=False)
+    declared = outputs(ssp)
     with tempfile.TemporaryDirectory(prefix="heartlander-libcosim-") as folder:
         with zipfile.ZipFile(ssp) as archive:
             archive.extractall(folder)
         _parameter_set_first(Path(folder) / SSD_NAME, parameter_set)
-        _without_enumerations(Path(folder) / SSD_NAME)
         try:
             execution = CosimExecution.from_ssp_file(folder, step_size=int(round(step * 1e9)))
         except AssertionError:
@@ -371,7 +352,7 @@ def run_ecospy(ssp: Path, stop: float, step: float, parameter_set: str) -> Recor
     except (ImportError, OSError) as error:
         raise HostError(f"ecospy cannot load (pip install ecospy tbb): {_one_line(error)}") from None
     EcosLib.set_log_level("err")
-    declared = outputs(ssp, enumerations=False)
+    declared = outputs(ssp)
     try:
         sim = EcosSimulation(step_size=step, ssp_path=str(ssp))
     except Exception as error:  # noqa: BLE001 - as above
@@ -461,7 +442,7 @@ def _read_ecos_csv(csv: Path, ssp: Path, step: float) -> dict[str, np.ndarray]:
     table = np.loadtxt(csv, delimiter=",", skiprows=1, ndmin=2)
     column = {h.rsplit("[", 1)[0]: i for i, h in enumerate(header)}  # "plant::truth.E.x[REAL]"
     record = {"time": table[:, column["iterations"]] * step}
-    for component, name, _ in outputs(ssp, enumerations=False):
+    for component, name, _ in outputs(ssp):
         record[name] = table[:, column[f"{component}::{name}"]]
     return record
 

@@ -111,12 +111,14 @@ def system_structure(components: dict[str, Described], stop_time: float = STOP_T
                                      type="application/x-fmu-sharedlibrary", source=f"resources/{FMU_FILES[name]}")
         connectors = etree.SubElement(component, _q("ssd", "Connectors"))
         for variable in described.description.modelVariables:
-            if variable.causality in ("input", "output"):
+            # The Enumeration outputs (status, truth.gait_phase) connect to nothing, and libcosim
+            # 0.0.6's SSP parser aborts the host process on an ssc:Enumeration connector
+            # ("Don't know how to handle Enumeration type!"): they are no connectors of the
+            # system; a host reads them from the FMU, with their items, where it supports them.
+            if variable.causality in ("input", "output") and variable.type != "Enumeration":
                 connector = etree.SubElement(connectors, _q("ssd", "Connector"), name=variable.name,
                                              kind=variable.causality)
-                typed = etree.SubElement(connector, _q("ssc", variable.type))
-                if variable.type == "Enumeration":  # its items are declared once, in the SSD's Enumerations
-                    typed.set("name", variable.declaredType.name)
+                etree.SubElement(connector, _q("ssc", variable.type))
         bindings = etree.SubElement(component, _q("ssd", "ParameterBindings"))
         for set_name, values in sets.items():
             binding = etree.SubElement(bindings, _q("ssd", "ParameterBinding"))
@@ -131,26 +133,12 @@ def system_structure(components: dict[str, Described], stop_time: float = STOP_T
     for start, start_connector, end, end_connector in connections(components):
         etree.SubElement(wires, _q("ssd", "Connection"), startElement=start, startConnector=start_connector,
                          endElement=end, endConnector=end_connector)
-    _add_enumerations(root, components)
     experiment = etree.SubElement(root, _q("ssd", "DefaultExperiment"), startTime="0.0", stopTime=repr(float(stop_time)))
     annotations = etree.SubElement(experiment, _q("ssd", "Annotations"))
     annotation = etree.SubElement(annotations, _q("ssc", "Annotation"), type="com.opensimulationplatform")
     algorithm = etree.SubElement(annotation, _q("osp", "Algorithm"))
     etree.SubElement(algorithm, _q("osp", "FixedStepAlgorithm"), baseStepSize=repr(float(step_size)))
     return root
-
-
-def _add_enumerations(root: etree._Element, components: dict[str, Described]) -> None:
-    """The Enumeration types of the connectors, with their items, as the FMUs declare them."""
-    types = {v.declaredType.name: v.declaredType for d in components.values() for v in d.description.modelVariables
-             if v.type == "Enumeration" and v.causality in ("input", "output")}
-    if not types:
-        return
-    enumerations = etree.SubElement(root, _q("ssd", "Enumerations"))
-    for name, declared in types.items():
-        enumeration = etree.SubElement(enumerations, _q("ssc", "Enumeration"), name=name)
-        for item in declared.items:
-            etree.SubElement(enumeration, _q("ssc", "Item"), name=item.name, value=str(int(item.value)))
 
 
 def write_ssp(fmu_dir: Path, out: Path | None = None, stop_time: float = STOP_TIME,
