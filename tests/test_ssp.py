@@ -72,11 +72,12 @@ def test_archive_holds_the_ssd_and_both_fmus_unchanged(ssp, fmu_dir, ssd):
         assert component.get("type") == "application/x-fmu-sharedlibrary"
 
 
-def test_every_input_and_output_is_a_connector_with_its_kind_and_type(ssd, variables):
+def test_every_input_and_output_but_the_enumerations_is_a_connector_with_its_kind_and_type(ssd, variables):
     components = _components(ssd)
     assert set(components) == set(COMPONENTS)
     for name, component in components.items():
-        expected = {v.name: (v.causality, v.type) for v in variables[name].values() if v.causality in ("input", "output")}
+        expected = {v.name: (v.causality, v.type) for v in variables[name].values()
+                    if v.causality in ("input", "output") and v.type != "Enumeration"}
         assert _connectors(component) == expected
 
 
