@@ -326,6 +326,16 @@ class FourierEKF:
             self.phi = [(phi_r + shift_r) % TWO_PI, (phi_c + shift_c) % TWO_PI]
         return usable
 
+    def reopen(self, cycle: str) -> None:
+        """A cycle's coefficients back to their prior variances (section III-A), uncorrelated
+        with the rest, their values kept: learned at a rate found wrong, they are relearned."""
+        slots = self.layout.cardiac_slots if cycle == "cardiac" else self.layout.respiration_slots
+        prior = self._initial_axes(self.E)[1][:, slots, slots]
+        P = self.axes.P  # in place: AxisBlocks keeps a view of its diagonal
+        P[:, slots, :] = 0.0
+        P[:, :, slots] = 0.0
+        P[:, slots, slots] = prior
+
     # --- derived quantities ---------------------------------------------------------------------
     @property
     def E(self) -> np.ndarray:

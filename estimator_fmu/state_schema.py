@@ -42,7 +42,7 @@ SCHEMAS = (
     Schema(Regressor, ("mask", "harmonics", "offset")),
     Schema(RateSearch, ("harmonics", "dt", "running"),
            later=("grid", "window", "_basis", "_turns", "_buffer", "_count", "_since", "_every")),
-    Schema(StoppedReadouts, ("searches", "_suspected", "_templates", "_E")),
+    Schema(StoppedReadouts, ("searches", "_suspected", "_templates", "_E", "timed")),
     Schema(Synchronizer, ("respiration", "cardiac", "onset_delay", "enabled", "waiting")),
     Schema(Arc, ("start", "length")),
     Schema(EstimatorParameters, tuple(EstimatorParameters.__dataclass_fields__)),

@@ -12,7 +12,11 @@ lost, the filter's own E takes up some of that cycle's motion. What a search fin
   finds cannot walk the grid to the half rate), keeping the newest CHANGE_SEEN of its
   window, which already shows the change, over periods of the rate it found. If the
   fresh window finds a change again, the frequency and the phase are set to what it
-  found; if not, the suspicion lapses.
+  found; if not, the suspicion lapses. Until a readout has timed the cycle or a search
+  has found the filter locked on, its waveform was learned at a rate never confirmed: a
+  confirmed change then also sends its coefficients back to their prior variances, to be
+  relearned at the rate found (the phantom record's heart, 1.49 Hz against the 1.16 Hz
+  start, with no readout at all).
 
 The waveform a search looks for is the filter's own, as it was when the filter was last
 locked on: while the phase is lost, the coefficients' random walk bends it.
@@ -44,6 +48,9 @@ class StoppedReadouts:
         self._suspected = [False, False]  # a rate change awaits confirmation
         self._templates: list[np.ndarray | None] = [None, None]  # the waveform each search looks for
         self._E: np.ndarray | None = None  # E as the searches see it
+        # whether the filter's waveform of each cycle was learned at a rate that a readout
+        # gave or a search found it locked on: until then a change found says it was not
+        self.timed = [False, False]
 
     @property
     def idle(self) -> bool:
@@ -67,6 +74,7 @@ class StoppedReadouts:
             if search is None:
                 continue
             if read[cycle]:
+                self.timed[cycle] = True
                 if search.running:
                     search.stop()
                 continue
@@ -89,6 +97,10 @@ class StoppedReadouts:
         if changed and self._suspected[cycle]:
             frequencies.reset(cycle, TWO_PI * found, CHANGE_VARIANCE * variance)
             ekf.phi[cycle] = phase  # the waveform where the samples put it
+            if not self.timed[cycle]:
+                # the waveform was learned at a rate never confirmed, now found wrong: its
+                # coefficients followed a sliding phase, and their variance does not say so
+                ekf.reopen(CYCLES[cycle])
         elif changed:
             self._suspected[cycle] = True
             search.start(frequency, keep=CHANGE_SEEN, window_rate=found)
@@ -98,6 +110,7 @@ class StoppedReadouts:
             lag = (phase - ekf.phi[cycle] + math.pi) % TWO_PI - math.pi
             ekf.phi[cycle] = (ekf.phi[cycle] + PHASE_GAIN * lag) % TWO_PI
             if abs(lag) < LOCKED:  # locked on: the filter's waveform and E are the ones to go by
+                self.timed[cycle] = True
                 self._templates[cycle] = ekf.harmonic_amplitudes(CYCLES[cycle])
                 self._E = ekf.E.copy()
         self._suspected[cycle] = False
