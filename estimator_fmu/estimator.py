@@ -92,6 +92,8 @@ class Estimator:
         read = self.ekf.update_rates(
             rates, [bool(inputs.get("ventilator.valid", True)), bool(inputs.get("ecg.valid", True))], dt)
         front_free = not inputs["suction.front"]
+        timed = self.stopped_readouts.timed  # a readout read times its cycle's waveform
+        timed[0], timed[1] = timed[0] or read[0], timed[1] or read[1]
         if position_ok and self.converged and not (read[0] and read[1] and self.stopped_readouts.idle):
             self.stopped_readouts.step(self.ekf, self.outputs, position, read, dt, counts=not front_free)
         wire_speed = 0.5 * (inputs["drive.vL"] + inputs["drive.vR"])

@@ -49,7 +49,8 @@ class StoppedReadouts:
         self._templates: list[np.ndarray | None] = [None, None]  # the waveform each search looks for
         self._E: np.ndarray | None = None  # E as the searches see it
         # whether the filter's waveform of each cycle was learned at a rate that a readout
-        # gave or a search found it locked on: until then a change found says it was not
+        # gave (set by the estimator) or a search found it locked on: until then a change
+        # found says it was not
         self.timed = [False, False]
 
     @property
@@ -74,7 +75,6 @@ class StoppedReadouts:
             if search is None:
                 continue
             if read[cycle]:
-                self.timed[cycle] = True
                 if search.running:
                     search.stop()
                 continue

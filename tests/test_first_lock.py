@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from core_loop import closed_loop
 
 from estimator_fmu.ekf import FourierEKF
 from estimator_fmu.estimator import Estimator
@@ -61,3 +62,10 @@ def test_reopen_sends_one_cycles_coefficients_back_to_their_prior():
     np.testing.assert_array_equal(ekf.axes.P[:, r][:, :, r], learned[:, r][:, :, r])  # the rest as learned
     np.testing.assert_array_equal(ekf.axes.x, values)
     assert ekf.axes.P[0, 0, 0] == ekf.axes._diagonal[0, 0]  # AxisBlocks' view of the diagonal still holds
+
+
+def test_only_a_cycle_no_readout_has_timed_is_relearned_on_a_change():
+    # live readouts time both cycles from the start: a change found later keeps the waveform
+    assert closed_loop(2.0, dict(seed=1))["estimator"].stopped_readouts.timed == [True, True]
+    stopped = dict(seed=1, ecg_stop_time=0.0, ventilator_stop_time=0.0)
+    assert closed_loop(2.0, stopped, blind=True)["estimator"].stopped_readouts.timed == [False, False]
