@@ -58,6 +58,7 @@ class TurnDetector:
     def __init__(self, time_constant: float) -> None:
         self.time_constant = time_constant
         self.mean = [0.0, 0.0, 0.0]
+        self._weights = (-1.0, 0.0, 0.0, 0.0)  # dt, a, 1 - a, TURN_LEVEL a / (2 - a): once per dt
 
     def check(self, q: list[float], z: list[float], S: float, dt: float) -> float:
         """Feed the state q and the measurement z (q and -z alike); returns the variance to add
@@ -68,12 +69,14 @@ class TurnDetector:
         x = qw * zx - qx * zw - qy * zz + qz * zy
         y = qw * zy + qx * zz - qy * zw - qz * zx
         v = qw * zz - qx * zy + qy * zx - qz * zw
-        scale = (1.0 if w >= 0.0 else -1.0) / math.sqrt(w * w + x * x + y * y + v * v)
-        a = min(1.0, dt / self.time_constant)
-        b = 1.0 - a
+        if dt != self._weights[0]:
+            a = min(1.0, dt / self.time_constant)
+            self._weights = (dt, a, 1.0 - a, TURN_LEVEL * a / (2.0 - a))
+        _, a, b, level = self._weights
+        a = (a if w >= 0.0 else -a) / math.sqrt(w * w + x * x + y * y + v * v)  # and renormalized
         m0, m1, m2 = self.mean
-        m0, m1, m2 = b * m0 + a * scale * x, b * m1 + a * scale * y, b * m2 + a * scale * v
+        m0, m1, m2 = b * m0 + a * x, b * m1 + a * y, b * m2 + a * v
         self.mean = [m0, m1, m2]
         energy = m0 * m0 + m1 * m1 + m2 * m2
-        excess = energy - TURN_LEVEL * S * a / (2.0 - a)
+        excess = energy - level * S
         return excess * excess / energy if excess > 0.0 else 0.0

@@ -37,7 +37,7 @@ SCHEMAS = (
     Schema(QuaternionBlock, ("q", "p")),
     Schema(TurnModel, ("per_mm", "learned", "_start", "_travel")),
     Schema(DisturbanceDetector, ("time_constant", "threshold", "inflation", "mean", "statistic")),
-    Schema(TurnDetector, ("time_constant", "mean")),
+    Schema(TurnDetector, ("time_constant", "mean", "_weights")),
     Schema(Layout, ("respiration", "cardiac"), later=("hr", "hc", "block_size", "respiration_slots", "cardiac_slots")),
     Schema(Regressor, ("mask", "harmonics", "offset")),
     Schema(RateSearch, ("harmonics", "dt", "running"),
