@@ -75,8 +75,8 @@ def describe() -> dict[str, tuple[str, str, str]]:
     """{runner: (host, version, FMI version)}."""
     toolbox = _version("fmu-manipulation-toolbox")
     return {
-        "master": ("our master (orchestration.master)", _version("fmpy"), "2.0"),
-        "master_fmi3": ("our master on the FMI 3.0 twins (orchestration.master3)", _version("fmpy"), "3.0"),
+        "master": ("our master (orchestration.cosim.master)", _version("fmpy"), "2.0"),
+        "master_fmi3": ("our master on the FMI 3.0 twins (orchestration.cosim.master3)", _version("fmpy"), "3.0"),
         "fmpy_ssp": ("fmpy simulate_ssp", _version("fmpy"), "2.0"),
         "libcosim": ("libcosim", _version("libcosimpy"), "2.0"),
         "ecospy": ("Ecos, Python API", _version("ecospy"), "2.0"),

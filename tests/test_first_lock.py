@@ -17,9 +17,9 @@ from estimator_fmu.ekf import FourierEKF
 from estimator_fmu.estimator import Estimator
 from estimator_fmu.interface import INPUT_NAMES, INPUT_STARTS
 from estimator_fmu.parameters import EstimatorParameters
-from orchestration import predictors as p
-from orchestration.recorded_motion import read
-from orchestration.replay import STILL_NO_READOUTS
+from orchestration.analysis import predictors as p
+from orchestration.runs.recorded_motion import read
+from orchestration.runs.replay import STILL_NO_READOUTS
 
 MAX_TO_HOLD, MAX_TO_AR = 0.9, 1.1  # the goal
 
