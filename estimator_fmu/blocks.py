@@ -55,12 +55,13 @@ class AxisBlocks:
         self._diagonal += process
         self._diagonal[:, EDOT_SLOT] = process[:, EDOT_SLOT]
 
-    def innovation(self, z: np.ndarray, H: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Innovation nu (3,), its variance S (3,) and P H^T (3, n)."""
+    def innovation(self, z: np.ndarray, H: np.ndarray, r: float,
+                   predicted: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Innovation nu (3,), its variance S (3,) and P H^T (3, n); `predicted`: H s (3,), where
+        the caller has it."""
         PHt = np.matvec(self.P, H)
         S = np.vecdot(H, PHt) + r
-        nu = z - np.vecdot(H, self.x)
-        return nu, S, PHt
+        return z - (np.vecdot(H, self.x) if predicted is None else predicted), S, PHt
 
     def update(self, nu: np.ndarray, S: np.ndarray, PHt: np.ndarray) -> None:
         """Joseph-form update, expanded for a scalar measurement per axis.

@@ -30,6 +30,7 @@ The covariance is then block-diagonal: one block per axis, one per cycle's (phi,
 from __future__ import annotations
 
 import math
+from operator import mul
 
 import numpy as np
 
@@ -112,7 +113,7 @@ class FourierEKF:
         self.turn = TurnModel()
         self.last_rotation = [0.0, 0.0, 0.0]
         self.track_phase = params.rate_from_motion and params.noise_preset == 0
-        self.H, self._angle = self.regressor.with_angle(*self.phi)
+        self._regress()
         self._phase_noise = [] if self.track_phase else self._phase_diffusion()
         self._phase_process = [params.process_respiration_phase, params.process_cardiac_phase]
         self._dt = 0.0
@@ -201,7 +202,20 @@ class FourierEKF:
             self.quaternion.rotate(self.last_rotation)
         self.quaternion.predict(quaternion)
         self.phi = [(phi + omega * dt) % TWO_PI for phi, omega in zip(self.phi, self.frequencies.omega)]
-        self.H, self._angle = self.regressor.with_angle(*self.phi)
+        self._regress()
+
+    def _regress(self) -> None:
+        """The regressor at the phases now (H) and one `prediction.horizon` on (`prediction.ahead`'s
+        row), in one evaluation; the position predicted, F = H s (eq. 1), and its respiration slots."""
+        (phi_r, phi_c), (w_r, w_c) = self.phi, self.frequencies.omega
+        horizon = self.params.prediction_horizon
+        angle, value = self.regressor.rows(((phi_r, phi_c), (phi_r + w_r * horizon, phi_c + w_c * horizon)))
+        self._angle, row = angle[0], value[0]
+        self.H = self.regressor.mask * row
+        self.predicted = np.vecdot(self.H, self.axes.x)
+        self._respiration_row = row[self.layout.respiration_slots].tolist()
+        value[1, EDOT_SLOT] = horizon  # F_ahead = x . row: Edot's term, h Edot, in the same sum
+        self.ahead_row = ((horizon, phi_r, phi_c, w_r, w_c), value[1])
 
     def process_terms(self, dt: float, wire_speed: float, front_free: bool,
                       turn: TurnModel | None = None) -> tuple[np.ndarray, float, list[float], float]:
@@ -274,7 +288,7 @@ class FourierEKF:
         self.position_variance[:] = learned
 
     def position_innovation(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return self.axes.innovation(z, self.H, self.position_variance)
+        return self.axes.innovation(z, self.H, self.position_variance, self.predicted)
 
     def update_position(self, nu: np.ndarray, S: np.ndarray, PHt: np.ndarray,
                         lists: tuple[list[float], list[float]] | None = None) -> None:
@@ -338,10 +352,14 @@ class FourierEKF:
         return self.axes.x[:, EDOT_SLOT]
 
     def position_and_respiration(self) -> tuple[np.ndarray, np.ndarray]:
-        """(F, R) per axis at the current phases: F = H s = E + R + C (eq. 1)."""
-        H, x = self.H, self.axes.x
-        r = self.layout.respiration_slots
-        return np.vecdot(H, x), np.vecdot(H[:, r], x[:, r])
+        """(F, R) per axis at the phases of the last prediction: F = H s = E + R + C (eq. 1)."""
+        return self.predicted, np.array(self.respiration(self.axes.x.tolist()))
+
+    def respiration(self, x: list[list[float]]) -> list[float]:
+        """R per axis at the phases of the last prediction, from the axis blocks as lists: a sum
+        over a few slots, cheaper on floats than a numpy call (the same sum, in the same order)."""
+        r, row = self.layout.respiration_slots, self._respiration_row
+        return [sum(map(mul, row, s[r])) for s in x]
 
     def harmonic_amplitudes(self, cycle: str) -> np.ndarray:
         """(3, H) complex amplitudes b - i a (or d - i c) of a cycle's harmonics per axis: the
@@ -350,11 +368,12 @@ class FourierEKF:
         x = self.axes.x
         return x[:, cosines] - 1j * x[:, sines]
 
-    def fundamental(self, cycle: str, axis: int) -> tuple[float, float]:
-        """(sine, cosine) coefficients of a cycle's first harmonic on one axis."""
+    def fundamental(self, cycle: str, axis: int, x: list[list[float]] | None = None) -> tuple[float, float]:
+        """(sine, cosine) coefficients of a cycle's first harmonic on one axis; `x`: the axis
+        blocks as lists, where the caller has them."""
         sines, cosines = self._coefficients[cycle]
-        sine, cosine = sines.start, cosines.start
-        return float(self.axes.x[axis, sine]), float(self.axes.x[axis, cosine])
+        block = self.axes.x[axis].tolist() if x is None else x[axis]
+        return block[sines.start], block[cosines.start]
 
     def state_vector(self) -> np.ndarray:
         """The full state of eq. (6), in the order documented in `layout`."""

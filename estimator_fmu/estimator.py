@@ -10,6 +10,7 @@ from fmu_common.phase import respiration_phase
 from .disturbance import DisturbanceDetector
 from .ekf import RATE_HIGH, RATE_LOW, TWO_PI, FourierEKF
 from .interface import OUTPUT_NAMES
+from .layout import E_SLOT, EDOT_SLOT
 from .parameters import EstimatorParameters
 from .phase import cycle_fraction, fundamental_peak
 from .physiology import PhaseOffset
@@ -98,7 +99,8 @@ class Estimator:
             self.stopped_readouts.moved(dt * self.ekf.Edot)
             self.offsets[0].moved = self.offsets[1].moved = True
             status = max(status, Status.STEPPING)
-        fourier = self._fractions()
+        x = self.ekf.axes.x.tolist()  # for the outputs' few values of it (_write_outputs)
+        fourier = self._fractions(x)
         omega = self.ekf.frequencies.omega
         rates = (omega[0] / TWO_PI, omega[1] / TWO_PI)
         fractions = self._physiological(inputs, fourier, rates, dt)
@@ -107,7 +109,7 @@ class Estimator:
         idle = bool(inputs["suction.front"]) and bool(inputs["suction.back"])
         command = self.synchronizer.command(bool(inputs["step_request"]), idle, permitted)
         self.status = status
-        if not self._write_outputs(permitted, command, fractions):
+        if not self._write_outputs(permitted, command, fractions, x):
             # A NaN or inf in the state or the covariance shows in the outputs within one step.
             self._restart(position, quaternion, rates)  # from these measurements where usable
             self.status = Status.RESTARTED
@@ -189,23 +191,29 @@ class Estimator:
             # until then the waveform is not yet known: its phase says little of the heart's
             self.ekf.frequencies.tracking[1] = self.converged and self.ekf.track_phase
 
-    def _fractions(self) -> tuple[float, float]:
+    def _fractions(self, x: list[list[float]] | None = None) -> tuple[float, float]:
         """Cycle fractions psi_r, psi_c from the fundamentals on the phase axes (eq. 9-10); psi_r
         counts from end-expiration, which the fundamental's peak precedes or follows with an
         unequal I:E ratio (phase.fundamental_peak)."""
         p, ekf = self.params, self.ekf
-        resp = (cycle_fraction(ekf.phi[0], *ekf.fundamental("respiration", p.phase_axis_respiration))
+        resp = (cycle_fraction(ekf.phi[0], *ekf.fundamental("respiration", p.phase_axis_respiration, x))
                 + self._resp_offset) % 1.0
-        cardiac = cycle_fraction(ekf.phi[1], *ekf.fundamental("cardiac", p.phase_axis_cardiac))
+        cardiac = cycle_fraction(ekf.phi[1], *ekf.fundamental("cardiac", p.phase_axis_cardiac, x))
         return resp, cardiac
 
-    def _write_outputs(self, permitted: bool, command: bool, fractions: tuple[float, float]) -> bool:
-        """Write every output; returns whether they are all finite."""
+    def _write_outputs(self, permitted: bool, command: bool, fractions: tuple[float, float],
+                       x: list[list[float]] | None = None) -> bool:
+        """Write every output; returns whether they are all finite. `x`: the filter's axis blocks
+        as lists (`_step` has them): E, Edot and C are a few floats each, cheaper so than by
+        numpy calls, and the same numbers."""
         out, ekf = self.outputs, self.ekf
-        F, respiration = ekf.position_and_respiration()
-        cardiac = F - ekf.E - respiration
-        E = ekf.E if self.converged else self.held_E
-        values = (E.tolist() + F.tolist() + respiration.tolist() + cardiac.tolist() + ekf.Edot.tolist()
+        x = ekf.axes.x.tolist() if x is None else x
+        F, respiration = ekf.predicted.tolist(), ekf.respiration(x)
+        E = [s[E_SLOT] for s in x]
+        cardiac = [f - e - r for f, e, r in zip(F, E, respiration)]
+        if not self.converged:
+            E = self.held_E.tolist()
+        values = (E + F + respiration + cardiac + [s[EDOT_SLOT] for s in x]
                   + ekf.quaternion.q + ahead(ekf, self.params.prediction_horizon))
         out.update(zip(_VECTOR_OUTPUTS, values))
         # A NaN or inf in the state shows here; one in the covariance reaches the state in one update.

@@ -135,6 +135,9 @@ class Regressor:
         self.harmonics[s["c"], 1] = self.harmonics[s["d"], 1] = h[s["c"]]
         self.offset = np.zeros(n)
         self.offset[s["b"]] = self.offset[s["d"]] = self.offset[E_SLOT] = 0.5 * math.pi
+        # the same laid out for `rows`: contiguous, and the offsets once per row (no broadcasting)
+        self.harmonics_by_cycle = self.harmonics.T.copy()
+        self.offsets = np.stack((self.offset, self.offset))
 
     def __call__(self, phi_r: float, phi_c: float) -> np.ndarray:
         """(3, n) regressor rows H_j at the given accumulated phases, laid out as the axis blocks:
@@ -145,6 +148,15 @@ class Regressor:
         """H (3, n) at the given phases, and every slot's angle h_r phi_r + h_c phi_c + offset (n,)."""
         angle = self.harmonics @ (phi_r, phi_c) + self.offset
         return self.mask * np.sin(angle), angle
+
+    def rows(self, phases: tuple[tuple[float, float], tuple[float, float]]) -> tuple[np.ndarray, np.ndarray]:
+        """Every slot's angle and its unmasked regressor sin(angle), (2, n) each, at two pairs of
+        phases (phi_r, phi_c): the same numbers as two `with_angle` calls (each slot has one
+        harmonic, so the product is exact either way), in one evaluation. A single numpy call
+        costs more than this arithmetic at n of 14, so fewer and larger calls are what pays."""
+        angle = np.array(phases) @ self.harmonics_by_cycle
+        angle += self.offsets
+        return angle, np.sin(angle)
 
     def derivative(self, angle: np.ndarray) -> np.ndarray:
         """dH/dphi (n, 2) at the slots' angles: the change of every slot's regressor with phi_r

@@ -31,9 +31,15 @@ def ahead(ekf, horizon: float) -> list[float]:
     """F (x, y, z) [mm] `horizon` seconds after the filter's current time (a FourierEKF).
 
     The regressor of eq. (1)-(3) at the phases carried forward, without its mask: the padded
-    slots of the state are zero (layout), and Edot's regressor is zero, its term added apart.
+    slots of the state are zero (layout). Edot's slot of the row holds the horizon (its
+    regressor is zero), so that one product x . row is the sum. The filter evaluates that row
+    for its own `prediction.horizon` with its prediction (`FourierEKF.ahead_row`); any other
+    horizon, or phases changed since, take a fresh evaluation.
     """
     (phi_r, phi_c), (w_r, w_c) = ekf.phi, ekf.frequencies.omega
-    regressor, x = ekf.regressor, ekf.axes.x
-    row = np.sin(regressor.harmonics @ (phi_r + w_r * horizon, phi_c + w_c * horizon) + regressor.offset)
-    return (x @ row + horizon * x[:, EDOT_SLOT]).tolist()
+    at, row = ekf.ahead_row
+    if at != (horizon, phi_r, phi_c, w_r, w_c):
+        regressor = ekf.regressor
+        row = np.sin(regressor.harmonics @ (phi_r + w_r * horizon, phi_c + w_c * horizon) + regressor.offset)
+        row[EDOT_SLOT] = horizon
+    return (ekf.axes.x @ row).tolist()

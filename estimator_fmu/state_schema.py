@@ -24,7 +24,8 @@ SCHEMAS = (
     Schema(Estimator, ("params", "ekf", "synchronizer", "detector", "_resp_offset", "offsets", "stopped_readouts",
                        "converged", "held_E", "rejected_for", "status", "outputs")),
     Schema(FourierEKF, ("params", "layout", "regressor", "phi", "axes", "_process_unit", "_process_dt", "_process",
-                        "_coefficients", "frequencies", "quaternion", "turn", "last_rotation", "H", "_angle",
+                        "_coefficients", "frequencies", "quaternion", "turn", "last_rotation", "H", "_angle", "predicted",
+                        "_respiration_row", "ahead_row",
                         "track_phase", "_phase_noise", "_phase_process", "_dt", "position_variance",
                         "quaternion_variance", "rate_variances", "learn_noise", "_noise_rate", "_noise_samples"),
            later=("_noise",)),  # with noise.learning
@@ -38,7 +39,7 @@ SCHEMAS = (
     Schema(TurnModel, ("per_mm", "learned", "_start", "_travel")),
     Schema(DisturbanceDetector, ("time_constant", "threshold", "inflation", "mean", "statistic")),
     Schema(Layout, ("respiration", "cardiac"), later=("hr", "hc", "block_size", "respiration_slots", "cardiac_slots")),
-    Schema(Regressor, ("mask", "harmonics", "offset")),
+    Schema(Regressor, ("mask", "harmonics", "offset", "harmonics_by_cycle", "offsets")),
     Schema(RateSearch, ("harmonics", "dt", "running"),
            later=("grid", "window", "_basis", "_turns", "_buffer", "_count", "_since", "_every")),
     Schema(StoppedReadouts, ("searches", "_suspected", "_templates", "_E")),
