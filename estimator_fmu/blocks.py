@@ -11,6 +11,7 @@ import numpy as np
 
 from fmu_common.quaternion import exp_map, multiply
 
+from .innovation import InnovationMonitor
 from .layout import E_SLOT, EDOT_SLOT
 
 
@@ -113,9 +114,9 @@ class FrequencyBlock:
     uncorrelated, so each is a 2 x 2 filter, kept as three plain floats per cycle
     (phase variance, cross-covariance, frequency variance: cheaper than numpy at this size).
 
-    A rate readout that jumps (a step or a fast ramp) is caught as the slips are: an
-    exponential average of its innovations beyond `threshold` widens that frequency's
-    variance by the averaged innovation squared. The readout's own variance is learned by
+    A rate readout that jumps (a step or a fast ramp) is caught as the slips are: its
+    innovations' monitor (`innovation.InnovationMonitor`) beyond `threshold` widens that
+    frequency's variance by the averaged innovation squared. The readout's own variance is learned by
     covariance matching (`readout_variance`): E[nu^2] = P_w + r for a readout of
     variance r, so r is the average of nu^2 - P_w, never below the nominal one. A readout
     that lags a beat (an R-R interval) or a heart that varies from beat to beat then
@@ -128,10 +129,9 @@ class FrequencyBlock:
         self.P = list(variance)          # var(w)
         self.phase_variance = [0.0, 0.0]  # var(phi): phi starts where the coefficients put it
         self.cross = [0.0, 0.0]           # cov(phi, w)
-        self.time_constant = time_constant
         self.threshold = threshold
         self.readout_time_constant = readout_time_constant
-        self.mean = [0.0, 0.0]  # averaged innovations [rad/s]
+        self.monitors = [InnovationMonitor(1, time_constant), InnovationMonitor(1, time_constant)]  # of the readouts
         self.readout_excess = [0.0, 0.0]  # averaged nu^2 - P_w - r_nominal [rad2/s2]
         self.phase_diffusion = [0.0, 0.0]  # learned phase diffusion [rad2/s] (learn_diffusion)
         self.diffusion_time_constant = [0.0, 0.0]  # s per cycle; 0: its phase diffusion is not learned
@@ -213,7 +213,8 @@ class FrequencyBlock:
 
     def reset(self, i: int, omega: float, variance: float) -> None:
         """Set frequency i afresh (a rate change found by other means than its readout)."""
-        self.omega[i], self.P[i], self.mean[i] = omega, variance, 0.0
+        self.omega[i], self.P[i] = omega, variance
+        self.monitors[i].reset()
         self.cross[i] = 0.0
 
     def readout_variance(self, i: int, nominal: float) -> float:
@@ -224,10 +225,10 @@ class FrequencyBlock:
         """Update with the readouts; returns each cycle's phase correction [rad]. `learn`:
         learn the readouts' variances (else the nominal `r` is used). It runs every step: the
         lists' items on locals, min and max written out."""
-        a, b = dt / self.time_constant, dt / self.readout_time_constant
-        a, b = a if a < 1.0 else 1.0, b if b < 1.0 else 1.0
+        b = dt / self.readout_time_constant
+        b = b if b < 1.0 else 1.0
         corrections = [0.0, 0.0]
-        omega, P, mean = self.omega, self.P, self.mean
+        omega, P = self.omega, self.P
         for i in (0, 1):
             if not usable[i]:
                 continue
@@ -240,11 +241,10 @@ class FrequencyBlock:
                 excess = self.readout_excess[i] = excess + b * ((bound if bound < square else square)
                                                                 - pww - ri - excess)
                 ri = ri + (excess if excess > 0.0 else 0.0)  # readout_variance(i, ri)
-            m = (1.0 - a) * mean[i] + a * nu
-            if m ** 2 * (2.0 - a) / (a * (pww + ri)) > self.threshold:
-                P[i] = pww + m ** 2  # the rate changed
-                m = 0.0
-            mean[i] = m
+            monitor = self.monitors[i]
+            if monitor.add([nu], [pww + ri], dt) > self.threshold:
+                P[i] = pww + monitor.mean[0] ** 2  # the rate changed
+                monitor.reset()
             corrections[i] = self.measure(i, zi, ri)
         self.live = [bool(usable[0]), bool(usable[1])]
         return corrections

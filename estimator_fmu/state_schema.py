@@ -12,6 +12,7 @@ from estimator_fmu.blocks import AxisBlocks, FrequencyBlock, QuaternionBlock
 from estimator_fmu.disturbance import DisturbanceDetector, TurnDetector
 from estimator_fmu.ekf import FourierEKF, TurnModel
 from estimator_fmu.estimator import Estimator
+from estimator_fmu.innovation import InnovationMonitor
 from estimator_fmu.layout import Layout, Regressor
 from estimator_fmu.parameters import EstimatorParameters
 from estimator_fmu.physiology import PhaseOffset
@@ -32,16 +33,17 @@ SCHEMAS = (
                         "quaternion_variance", "rate_variances", "learn_noise", "_noise_rate", "_noise_samples"),
            later=("_noise",)),  # with noise.learning
     Schema(AxisBlocks, ("x", "P", "moving", "_diagonal")),
-    Schema(FrequencyBlock, ("omega", "P", "phase_variance", "cross", "time_constant", "threshold",
-                            "readout_time_constant", "mean", "readout_excess", "phase_diffusion",
+    Schema(FrequencyBlock, ("omega", "P", "phase_variance", "cross", "threshold",
+                            "readout_time_constant", "monitors", "readout_excess", "phase_diffusion",
                             "diffusion_time_constant", "_phase_mean", "_noise_mean", "_excess", "_excess_square",
                             "live", "tracking", "lagging")),
     Schema(BeatClock, ("delay", "lengths", "since", "last_length", "predicted", "spread", "last_level", "valid")),
     Schema(PhaseOffset, ("weight", "mean", "events", "since", "last_level", "moved")),
     Schema(QuaternionBlock, ("q", "p")),
     Schema(TurnModel, ("per_mm", "learned", "_start", "_travel")),
-    Schema(DisturbanceDetector, ("time_constant", "threshold", "inflation", "mean", "statistic")),
-    Schema(TurnDetector, ("time_constant", "mean", "_weights")),
+    Schema(DisturbanceDetector, ("monitor", "threshold", "inflation", "statistic")),
+    Schema(TurnDetector, ("monitor",)),
+    Schema(InnovationMonitor, ("time_constant", "mean", "_weights")),
     Schema(Layout, ("respiration", "cardiac"), later=("hr", "hc", "block_size", "respiration_slots", "cardiac_slots")),
     Schema(Regressor, ("mask", "harmonics", "offset", "harmonics_by_cycle", "offsets")),
     Schema(RateSearch, ("harmonics", "dt", "running"),
