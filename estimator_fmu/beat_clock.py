@@ -45,7 +45,13 @@ _NORMAL = NormalDist()
 
 
 class BeatClock:
-    """The physiological cardiac phase from R waves (`step` each sample, then `phase`)."""
+    """The physiological cardiac phase from R waves (`step` each sample, then `phase`).
+
+    Parameters
+    ----------
+    delay : float
+        The electromechanical delay from the R wave to end-diastole [s].
+    """
 
     def __init__(self, delay: float) -> None:
         self.delay = delay          # R wave to end-diastole [s]

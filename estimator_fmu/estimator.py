@@ -38,6 +38,19 @@ class Estimator:
     tracker position, moved by the drive wires, until the filter's standard deviation of
     E is below CONVERGED_STD on every axis; then it reports the filter's E. F, R and C are
     the filter's throughout.
+
+    Parameters
+    ----------
+    params : EstimatorParameters
+        Every parameter, by the FMU's names (`estimator_fmu.parameters`); validated first.
+    inputs : dict
+        The inputs at the start time, by the FMU's input names (`estimator_fmu.interface`):
+        a valid tracker sample (finite position [mm], usable quaternion) is required.
+
+    Raises
+    ------
+    ValueError
+        When the tracker sample cannot start the filter.
     """
 
     def __init__(self, params: EstimatorParameters, inputs: dict) -> None:

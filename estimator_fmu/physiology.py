@@ -38,7 +38,13 @@ STALE_CYCLES = 3.0     # cycles without an event after which the offset is no lo
 
 
 class PhaseOffset:
-    """The offset of one cycle's Fourier fraction from its physiological fraction."""
+    """The offset of one cycle's Fourier fraction from its physiological fraction.
+
+    Parameters
+    ----------
+    cycle : str
+        "respiration" or "cardiac" (its event weight, EVENT_WEIGHT).
+    """
 
     def __init__(self, cycle: str) -> None:
         self.weight = EVENT_WEIGHT[cycle]

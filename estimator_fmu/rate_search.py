@@ -43,6 +43,16 @@ PHASES = 64            # starting phases tried
 
 
 class RateSearch:
+    """A cycle's rate found in the tracked motion (module docstring).
+
+    Parameters
+    ----------
+    harmonics : int
+        Harmonics of the cycle's waveform fitted (at least one).
+    dt : float
+        The sample step [s].
+    """
+
     def __init__(self, harmonics: int, dt: float) -> None:
         self.harmonics = max(1, harmonics)
         self.dt = dt

@@ -41,8 +41,17 @@ CHANGE_VARIANCE = 4.0
 
 
 class StoppedReadouts:
+    """The rates of the cycles whose readout is stopped, searched in the motion (module docstring).
+
+    Parameters
+    ----------
+    harmonics : tuple
+        (respiration, cardiac) harmonic counts per axis; a cycle with none is not searched.
+    enabled : bool
+        Whether to search at all (`rate_search`).
+    """
+
     def __init__(self, harmonics: tuple[tuple[int, int, int], tuple[int, int, int]], enabled: bool) -> None:
-        """`harmonics`: (respiration, cardiac) counts per axis; a cycle with none is not searched."""
         self.searches = [RateSearch(max(counts), dt=0.0) if enabled and any(counts) else None
                          for counts in harmonics]
         self._suspected = [False, False]  # a rate change awaits confirmation

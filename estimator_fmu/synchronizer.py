@@ -45,6 +45,20 @@ def cardiac_arc(lower: float, upper: float) -> Arc:
 
 
 class Synchronizer:
+    """Passes a step request once both windows hold at the predicted onset (module docstring).
+
+    Parameters
+    ----------
+    respiration, cardiac : Arc
+        The windows, as cycle fractions [1].
+    onset_delay : float
+        Time from the command to the step's onset [s].
+    margin : float
+        Cycle fraction kept inside each edge [1].
+    enabled : bool
+        Synchronize; false passes every request once the robot is idle.
+    """
+
     def __init__(self, respiration: Arc, cardiac: Arc, onset_delay: float, margin: float, enabled: bool) -> None:
         self.respiration = respiration.shrunk(margin)
         self.cardiac = cardiac.shrunk(margin)
