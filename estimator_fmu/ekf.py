@@ -209,13 +209,13 @@ class FourierEKF:
         row), in one evaluation; the position predicted, F = H s (eq. 1), and its respiration slots."""
         (phi_r, phi_c), (w_r, w_c) = self.phi, self.frequencies.omega
         horizon = self.params.prediction_horizon
-        angle, value = self.regressor.rows(((phi_r, phi_c), (phi_r + w_r * horizon, phi_c + w_c * horizon)))
-        self._angle, row = angle[0], value[0]
-        self.H = self.regressor.mask * row
+        rows = self.regressor.rows((phi_r, phi_c), (phi_r + w_r * horizon, phi_c + w_c * horizon))
+        self.H = self.regressor.mask * rows[:3]
         self.predicted = np.vecdot(self.H, self.axes.x)
-        self._respiration_row = row[self.layout.respiration_slots].tolist()
-        value[1, EDOT_SLOT] = horizon  # F_ahead = x . row: Edot's term, h Edot, in the same sum
-        self.ahead_row = ((horizon, phi_r, phi_c, w_r, w_c), value[1])
+        self._respiration_row = rows[0, self.layout.respiration_slots].tolist()
+        rows[3, EDOT_SLOT] = horizon  # F_ahead = x . row: Edot's term, h Edot, in the same sum
+        self.ahead_row = ((horizon, phi_r, phi_c, w_r, w_c), rows[3])
+        self._cosines = rows[4:]
 
     def process_terms(self, dt: float, wire_speed: float, front_free: bool,
                       turn: TurnModel | None = None) -> tuple[np.ndarray, float, list[float], float]:
@@ -314,7 +314,7 @@ class FourierEKF:
         respiration, cardiac = follows(0), follows(1)
         if not (respiration or cardiac):
             return nu  # the readouts time both cycles this step: nothing to do
-        g0, g1, g2 = (self.axes.x @ self.regressor.derivative(self._angle)).tolist()  # (3, 2): dF_j/dphi
+        g0, g1, g2 = (self.axes.x @ self.regressor.derivative(self._cosines).T).tolist()  # (3, 2): dF_j/dphi
         (n0, n1, n2), (s0, s1, s2) = lists or (nu.tolist(), S.tolist())
         phi, dt = self.phi, self._dt
         for i in (0, 1) if respiration and cardiac else (0,) if respiration else (1,):

@@ -135,31 +135,32 @@ class Regressor:
         self.harmonics[s["c"], 1] = self.harmonics[s["d"], 1] = h[s["c"]]
         self.offset = np.zeros(n)
         self.offset[s["b"]] = self.offset[s["d"]] = self.offset[E_SLOT] = 0.5 * math.pi
-        # the same laid out for `rows`: contiguous, and the offsets once per row (no broadcasting)
+        # the same laid out for `rows`: by cycle, contiguous, the offsets of its six rows (no
+        # broadcasting), the last two a quarter turn on, and the rows' phases
         self.harmonics_by_cycle = self.harmonics.T.copy()
-        self.offsets = np.stack((self.offset, self.offset))
+        self.offsets = np.stack([self.offset] * 4 + [self.offset + 0.5 * math.pi] * 2)
+        self.phases = np.zeros((6, 2))
 
     def __call__(self, phi_r: float, phi_c: float) -> np.ndarray:
         """(3, n) regressor rows H_j at the given accumulated phases, laid out as the axis blocks:
         [1 (E), 0 (Edot), sin(h phi_r), cos(h phi_r), sin(h phi_c), cos(h phi_c)]."""
         return self.mask * np.sin(self.harmonics @ (phi_r, phi_c) + self.offset)
 
-    def with_angle(self, phi_r: float, phi_c: float) -> tuple[np.ndarray, np.ndarray]:
-        """H (3, n) at the given phases, and every slot's angle h_r phi_r + h_c phi_c + offset (n,)."""
-        angle = self.harmonics @ (phi_r, phi_c) + self.offset
-        return self.mask * np.sin(angle), angle
-
-    def rows(self, phases: tuple[tuple[float, float], tuple[float, float]]) -> tuple[np.ndarray, np.ndarray]:
-        """Every slot's angle and its unmasked regressor sin(angle), (2, n) each, at two pairs of
-        phases (phi_r, phi_c): the same numbers as two `with_angle` calls (each slot has one
-        harmonic, so the product is exact either way), in one evaluation. A single numpy call
-        costs more than this arithmetic at n of 14, so fewer and larger calls are what pays."""
-        angle = np.array(phases) @ self.harmonics_by_cycle
+    def rows(self, now: tuple[float, float], ahead: tuple[float, float]) -> np.ndarray:
+        """(6, n): every slot's unmasked regressor sin(angle) at the phases `now` (three times:
+        one row per axis, for H = mask * rows[:3]), at `ahead`, then twice at `now` a quarter
+        turn on (the cosine of each slot's angle, for `derivative`). One evaluation: each slot
+        has one harmonic, so the angles are exact products, and at n of 14 a numpy call costs
+        more than its arithmetic (a broadcast costs twice a same-shape call), so few calls on
+        arrays of one shape are what pays."""
+        phi_r, phi_c = now
+        self.phases.ravel()[:] = (phi_r, phi_c, phi_r, phi_c, phi_r, phi_c, *ahead, phi_r, phi_c, phi_r, phi_c)
+        angle = self.phases @ self.harmonics_by_cycle
         angle += self.offsets
-        return angle, np.sin(angle)
+        return np.sin(angle, out=angle)
 
-    def derivative(self, angle: np.ndarray) -> np.ndarray:
-        """dH/dphi (n, 2) at the slots' angles: the change of every slot's regressor with phi_r
-        and phi_c (h cos of its angle). dF_j/dphi = s_j . dH/dphi is the Jacobian of eq. (1) on
-        the phases, which the paper's dF/dw reaches through phi = sum w dt."""
-        return self.harmonics * np.cos(angle)[:, None]
+    def derivative(self, cosines: np.ndarray) -> np.ndarray:
+        """dH/dphi transposed (2, n) from `rows`' last two: the change of every slot's regressor
+        with phi_r and phi_c (h cos of its angle). dF_j/dphi = s_j . dH/dphi is the Jacobian of
+        eq. (1) on the phases, which the paper's dF/dw reaches through phi = sum w dt."""
+        return self.harmonics_by_cycle * cosines
