@@ -71,9 +71,11 @@ class AxisBlocks:
         which is P + M + M^T with M = K w^T, w = S K / 2 - b: one outer product instead
         of two matrix products, and exactly symmetric in floating point.
         """
-        K = PHt / S[:, None]
+        s = S[:, None]
+        K = PHt / s
         self.x += K * nu[:, None]
-        w = 0.5 * S[:, None] * K - PHt
+        w = 0.5 * s * K
+        w -= PHt
         M = K[:, :, None] * w[:, None, :]
         self.P += M + M.transpose(0, 2, 1)  # M + M^T first, so that the sum stays symmetric
 

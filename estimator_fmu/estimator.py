@@ -251,9 +251,8 @@ def _usable_rates(rates: list[float], fallback: list[float] | tuple[float, float
 
 
 def _usable_quaternion(q: list[float]) -> bool:
-    """Finite and not far from the unit sphere (q and -q alike; a scaled q is renormalized)."""
-    if not all(map(math.isfinite, q)):
-        return False
+    """Finite and not far from the unit sphere (q and -q alike; a scaled q is renormalized):
+    a NaN or inf component makes the squared norm NaN or inf, which fails the comparison."""
     return 0.25 < q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3] < 4.0
 
 

@@ -37,42 +37,52 @@ class CompiledAccessors:
         self._stores: dict[int, tuple[str, str]] = {}  # value reference -> (dict attribute, key)
         self._compiled_get: dict[str, dict[tuple[int, ...], Callable[[], list]]] = {k: {} for k in KINDS}
         self._compiled_set: dict[str, dict[tuple[int, ...], Callable[[list], None]]] = {k: {} for k in KINDS}
+        # The last accessor compiled per type, with its references: a host repeats one batch per
+        # type and step, and comparing the list it passes costs less than hashing it as a tuple.
+        self._recent_get: dict[str, tuple[list[int], Callable[[], list]]] = {k: ([], list) for k in KINDS}
+        self._recent_set: dict[str, tuple[list[int], Callable[[list], None]]] = {k: ([], _ignore) for k in KINDS}
 
     # Each handler returns a list as long as vrs (pythonfmu's C++ side reads it with
     # PyList_GetItem) and lets no exception out.
     def get_real(self, vrs: list[int]) -> list[float]:
         try:
-            return self._compiled_get["Real"][tuple(vrs)]()
+            recent, accessor = self._recent_get["Real"]
+            return accessor() if vrs == recent else self._compiled_get["Real"][tuple(vrs)]()
         except BaseException:  # noqa: BLE001 - not compiled yet, or a getter failed
             return self._get("Real", vrs)
 
     def get_integer(self, vrs: list[int]) -> list[int]:
         try:
-            return self._compiled_get["Integer"][tuple(vrs)]()
+            recent, accessor = self._recent_get["Integer"]
+            return accessor() if vrs == recent else self._compiled_get["Integer"][tuple(vrs)]()
         except BaseException:  # noqa: BLE001
             return self._get("Integer", vrs)
 
     def get_boolean(self, vrs: list[int]) -> list[bool]:
         try:
-            return self._compiled_get["Boolean"][tuple(vrs)]()
+            recent, accessor = self._recent_get["Boolean"]
+            return accessor() if vrs == recent else self._compiled_get["Boolean"][tuple(vrs)]()
         except BaseException:  # noqa: BLE001
             return self._get("Boolean", vrs)
 
     def set_real(self, vrs: list[int], values: list[float]) -> None:
         try:
-            self._compiled_set["Real"][tuple(vrs)](values)
+            recent, accessor = self._recent_set["Real"]
+            (accessor if vrs == recent else self._compiled_set["Real"][tuple(vrs)])(values)
         except BaseException:  # noqa: BLE001
             self._set("Real", vrs, values)
 
     def set_integer(self, vrs: list[int], values: list[int]) -> None:
         try:
-            self._compiled_set["Integer"][tuple(vrs)](values)
+            recent, accessor = self._recent_set["Integer"]
+            (accessor if vrs == recent else self._compiled_set["Integer"][tuple(vrs)])(values)
         except BaseException:  # noqa: BLE001
             self._set("Integer", vrs, values)
 
     def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
         try:
-            self._compiled_set["Boolean"][tuple(vrs)](values)
+            recent, accessor = self._recent_set["Boolean"]
+            (accessor if vrs == recent else self._compiled_set["Boolean"][tuple(vrs)])(values)
         except BaseException:  # noqa: BLE001
             self._set("Boolean", vrs, values)
 
@@ -149,6 +159,7 @@ class CompiledAccessors:
             chosen = [getters[vr] for vr in key]
             accessor = lambda: [g() for g in chosen]  # noqa: E731
         compiled[key] = accessor
+        self._recent_get[kind] = (list(key), accessor)
 
     def _compile_set(self, kind: str, key: tuple[int, ...]) -> None:
         """One accessor for this tuple of value references, when all are settable of this kind."""
@@ -173,6 +184,11 @@ class CompiledAccessors:
                 for setter, value in zip(chosen, values):
                     setter(value)
         compiled[key] = accessor
+        self._recent_set[kind] = (list(key), accessor)
 
     def log_error(self, message: str) -> None:
         self.log(message, Fmi2Status.error)
+
+
+def _ignore(values: list) -> None:
+    """The set accessor of no references (an empty batch)."""

@@ -37,6 +37,13 @@ class GaitPhase(IntEnum):
     ATTACH_BACK = 6
 
 
+# The phases by foot, and the ones tested every step, as module constants: an enum member
+# looked up on its class costs several times a global (the properties run every step).
+_IDLE, _EXTEND, _RETRACT = GaitPhase.IDLE, GaitPhase.EXTEND, GaitPhase.RETRACT
+_FRONT_ATTACHED = (GaitPhase.IDLE, GaitPhase.RELEASE_BACK, GaitPhase.RETRACT, GaitPhase.ATTACH_BACK)
+_BACK_ATTACHED = (GaitPhase.IDLE, GaitPhase.RELEASE_FRONT, GaitPhase.EXTEND, GaitPhase.ATTACH_FRONT)
+
+
 class Robot:
     """Front-foot location and heading on the surface, the gait and scripted slips.
 
@@ -84,23 +91,23 @@ class Robot:
 
     @property
     def idle(self) -> bool:
-        return self.phase == GaitPhase.IDLE
+        return self.phase == _IDLE
 
     @property
     def front_attached(self) -> bool:
-        return self.phase in (GaitPhase.IDLE, GaitPhase.RELEASE_BACK, GaitPhase.RETRACT, GaitPhase.ATTACH_BACK)
+        return self.phase in _FRONT_ATTACHED
 
     @property
     def back_attached(self) -> bool:
-        return self.phase in (GaitPhase.IDLE, GaitPhase.RELEASE_FRONT, GaitPhase.EXTEND, GaitPhase.ATTACH_FRONT)
+        return self.phase in _BACK_ATTACHED
 
     def wire_velocities(self) -> tuple[float, float]:
         """Drive-wire velocities (vL, vR) [mm/s] of the current gait phase."""
-        if self.phase == GaitPhase.EXTEND:
-            t = self.durations[GaitPhase.EXTEND]
+        if self.phase == _EXTEND:
+            t = self.durations[_EXTEND]
             return self.extension[0] / t, self.extension[1] / t
-        if self.phase == GaitPhase.RETRACT:
-            t = self.durations[GaitPhase.RETRACT]
+        if self.phase == _RETRACT:
+            t = self.durations[_RETRACT]
             return -self.extension[0] / t, -self.extension[1] / t
         return 0.0, 0.0
 
@@ -140,7 +147,7 @@ class Robot:
         return segment
 
     def _move(self, t: float, segment: float) -> None:
-        extending = self.phase == GaitPhase.EXTEND
+        extending = self.phase == _EXTEND
         if not extending and not (self.slip_times and self._slip_at(t)):
             return  # the front foot holds: nothing moves (the common case, kept cheap)
         forward = 0.0
