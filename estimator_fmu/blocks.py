@@ -22,6 +22,13 @@ class AxisBlocks:
     E <- E + dt u, the coefficients are random walks. Update (eq. 8): one scalar
     position measurement per axis, z_j = H_j s_j + v_j, with the Joseph form
     P <- (I - K H) P (I - K H)^T + r K K^T, which keeps P symmetric positive-definite.
+
+    Parameters
+    ----------
+    x : numpy.ndarray
+        (3, n) the blocks' states [mm, mm/s, mm per coefficient].
+    P : numpy.ndarray
+        (3, n, n) their covariances.
     """
 
     def __init__(self, x: np.ndarray, P: np.ndarray) -> None:
@@ -123,6 +130,19 @@ class FrequencyBlock:
     variance r, so r is the average of nu^2 - P_w, never below the nominal one. A readout
     that lags a beat (an R-R interval) or a heart that varies from beat to beat then
     weighs as little as it deserves against the phase the positions measure.
+
+    Parameters
+    ----------
+    omega : list of float
+        (w_r, w_c), the start frequencies [rad/s].
+    variance : list of float
+        Their start variances [rad2/s2].
+    time_constant : float
+        The rate monitors' averaging time [s].
+    threshold : float
+        Their statistic's level for a rate change [1].
+    readout_time_constant : float
+        The averaging time of a readout's learned variance [s].
     """
 
     def __init__(self, omega: list[float], variance: list[float], time_constant: float = 0.08,
@@ -258,6 +278,13 @@ class QuaternionBlock:
     With H = I, R = r I and an isotropic start, the covariance stays p I: the block is a
     scalar-gain filter. The measurement is first taken to the hemisphere of the state
     (q and -q are the same rotation), and the state is renormalized after each update.
+
+    Parameters
+    ----------
+    q : list of float
+        The start orientation (w, x, y, z), normalized here.
+    variance : float
+        p, each component's start variance [1].
     """
 
     def __init__(self, q: list[float], variance: float) -> None:

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 from operator import mul
+from typing import NamedTuple
 
 import numpy as np
 
@@ -51,6 +52,14 @@ COEFFICIENT_GROUPS = {"respiration": ("a", "b"), "cardiac": ("c", "d")}  # layou
 # Rate readouts outside this range [Hz] are no physiology (3 breaths to 300 beats a minute):
 # they are skipped like a NaN, so that a finite but absurd reading cannot reach the filter.
 RATE_LOW, RATE_HIGH = 0.02, 5.0
+
+
+class ProcessNoise(NamedTuple):
+    """The process noise of one step (eq. 7's Q, by block)."""
+    axes: np.ndarray          # (3, n) per-slot variances of the axis blocks [mm2, (mm/s)2]
+    cardiac_gain: float       # relative variance of each axis's cardiac amplitude [1]
+    frequencies: list[float]  # (2,) of w_r, w_c [rad2/s2]
+    quaternion: float         # of each quaternion component [1]
 
 
 class TurnModel:
@@ -90,7 +99,19 @@ class TurnModel:
 
 
 class FourierEKF:
-    """Initialize from the first measurement, then call update_* and predict each step."""
+    """Initialize from the first measurement, then call update_* and predict each step.
+
+    Parameters
+    ----------
+    params : EstimatorParameters
+        The filter's settings (harmonics, process and measurement noise, start variances).
+    position : numpy.ndarray
+        The first tracker position (x, y, z) [mm]: E's start (section III-A).
+    quaternion : numpy.ndarray
+        The first tracker orientation (w, x, y, z).
+    rates_hz : numpy.ndarray
+        The start rates of respiration and heartbeat [Hz].
+    """
 
     def __init__(self, params: EstimatorParameters, position: np.ndarray, quaternion: np.ndarray,
                  rates_hz: np.ndarray) -> None:
@@ -186,23 +207,23 @@ class FourierEKF:
         """Advance by dt; `cardiac_phase` [rad]: the heart's phase at t + dt where it is known from
         outside (the ECG's beat clock), which the cardiac harmonics then run on."""
         velocity = self.velocity(wire_speed, front_free)
-        process, gain, frequency, quaternion = self.process_terms(dt, wire_speed, front_free)
-        self.axes.predict(dt, velocity, process)
-        if gain:
-            self.axes.inflate_gain(self.layout.cardiac_slots, gain)
+        noise = self.process_terms(dt, wire_speed, front_free)
+        self.axes.predict(dt, velocity, noise.axes)
+        if noise.cardiac_gain:
+            self.axes.inflate_gain(self.layout.cardiac_slots, noise.cardiac_gain)
         for sines, cosines, harmonics, rate in self._phase_noise:
             self.axes.inflate_phase(sines, cosines, harmonics, rate * dt)
         if self.track_phase:
             # each cycle's phase diffusion: max(set, learned) [rad2/s], written out on floats
             (q0, q1), (w0, w1) = self._phase_process, self.frequencies.phase_diffusion
-            self.frequencies.predict(frequency, dt, ((w0 if w0 > q0 else q0) * dt, (w1 if w1 > q1 else q1) * dt))
+            self.frequencies.predict(noise.frequencies, dt, ((w0 if w0 > q0 else q0) * dt, (w1 if w1 > q1 else q1) * dt))
             self._dt = dt
         else:
-            self.frequencies.predict(frequency)
+            self.frequencies.predict(noise.frequencies)
         self.last_rotation = self.turn.rotation(self.quaternion.q, wire_speed * dt if front_free else 0.0)
         if self.last_rotation is not ZERO_ROTATION:
             self.quaternion.rotate(self.last_rotation)
-        self.quaternion.predict(quaternion)
+        self.quaternion.predict(noise.quaternion)
         self.phi = [(phi + omega * dt) % TWO_PI for phi, omega in zip(self.phi, self.frequencies.omega)]
         if cardiac_phase is not None:
             self.phi[1] = cardiac_phase
@@ -222,7 +243,7 @@ class FourierEKF:
         self._cosines = rows[4:]
 
     def process_terms(self, dt: float, wire_speed: float, front_free: bool,
-                      turn: TurnModel | None = None) -> tuple[np.ndarray, float, list[float], float]:
+                      turn: TurnModel | None = None) -> ProcessNoise:
         """Process noise of one step: per-slot variances of the axis blocks (3, n), the relative
         variance of each axis's cardiac amplitude, the frequencies' (2) and each quaternion component's.
         `turn`: whose learned state sets q's travel noise (default: this filter's)."""
@@ -232,14 +253,14 @@ class FourierEKF:
         process, frequency, quaternion = self._process
         travel = abs(wire_speed) * dt if front_free else 0.0
         if not travel:
-            return process, 0.0, frequency, quaternion
+            return ProcessNoise(process, 0.0, frequency, quaternion)
         # Moving changes the local cardiac motion (above all its amplitude on each axis, the
         # paper's Discussion) and the orientation: more process noise.
         p = self.params
         learned = (turn or self.turn).learned
         turn_noise = p.process_quaternion_travel_learned if learned else p.process_quaternion_travel
-        return (process + p.process_cardiac_travel * travel * self._process_unit["cardiac"],
-                p.process_cardiac_gain_travel * travel, frequency, quaternion + turn_noise * travel)
+        return ProcessNoise(process + p.process_cardiac_travel * travel * self._process_unit["cardiac"],
+                            p.process_cardiac_gain_travel * travel, frequency, quaternion + turn_noise * travel)
 
     def _process_noise(self, dt: float) -> tuple[np.ndarray, list[float], float]:
         """Process variances of one step: axis blocks (3, n), frequencies (2,), quaternion."""

@@ -27,6 +27,9 @@ E_SLOT, EDOT_SLOT = 0, 1
 
 @dataclass(frozen=True)
 class Layout:
+    """The slots of each axis's block [E, Edot, a, b, c, d] and of the full state (eq. 6), from the
+    harmonics: `respiration` (Hr) and `cardiac` (Hc) per axis x, y, z."""
+
     respiration: tuple[int, int, int]  # Hr per axis
     cardiac: tuple[int, int, int]      # Hc per axis
 
@@ -121,6 +124,11 @@ class Regressor:
 
     h(s_j) = E_j + sum_h a_jh sin(h phi_r) + b_jh cos(h phi_r) + c_jh sin(h phi_c) + d_jh cos(h phi_c),
     where phi_r, phi_c are the accumulated phases sum_i w(i) dt (not w t).
+
+    Parameters
+    ----------
+    layout : Layout
+        The harmonics per axis, which set each block's slots.
     """
 
     def __init__(self, layout: Layout) -> None:

@@ -51,15 +51,15 @@ class DenseModel:
         return B
 
     def Q(self, x: np.ndarray, dt: float, wire_speed: float, front_free: bool, turn: TurnModel) -> np.ndarray:
-        process, gain, frequency, quaternion = self.ekf.process_terms(dt, wire_speed, front_free, turn)
-        n = process.shape[1]
+        noise = self.ekf.process_terms(dt, wire_speed, front_free, turn)
+        n = noise.axes.shape[1]
         blocks = np.zeros((3, n, n))
-        blocks[:, np.arange(n), np.arange(n)] = process
-        Q = self.ekf.layout.embed(blocks, frequency, quaternion)
-        if gain:
+        blocks[:, np.arange(n), np.arange(n)] = noise.axes
+        Q = self.ekf.layout.embed(blocks, noise.frequencies, noise.quaternion)
+        if noise.cardiac_gain:
             for idx in self.cardiac:
                 s = x[idx]
-                Q[np.ix_(idx, idx)] += gain * np.outer(s, s)
+                Q[np.ix_(idx, idx)] += noise.cardiac_gain * np.outer(s, s)
         for sines, cosines, harmonics, rate in self.ekf._phase_noise:
             for j in range(3):
                 pairs = [(self.position[(j, c)], self.position[(j, d)], h) for c, d, h in
