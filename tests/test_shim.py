@@ -129,8 +129,8 @@ def test_ecos_runs_the_ssp_without_preparation_as_the_master(fmus, bare_path, tm
     assert master.error is None
     n = int(round(stop / step))
     assert len(record["time"]) == n + 1
-    assert {name for _, name, _ in hosts.outputs(ssp)} - set(record) == {"status", "truth.gait_phase"}  # Ecos 0.7.2
-    for _, name, _ in hosts.outputs(ssp, enumerations=False):
+    assert {name for _, name, _ in hosts.outputs(ssp)} <= set(record)  # every connector (no Enumeration is one)
+    for _, name, _ in hosts.outputs(ssp):
         difference = np.abs(record[name][1:] - master[name][1:n + 1])
         if name in PERIODS:
             difference = np.minimum(difference, np.abs(difference - PERIODS[name]))
