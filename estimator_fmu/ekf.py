@@ -152,6 +152,7 @@ class FourierEKF:
             self._noise = self.position_variance.tolist()
         self._noise_rate = 1.0 / params.noise_time_constant
         self._noise_samples = 0
+        self.y, self.S, self.mahalanobis = [0.0] * 3, [1.0] * 3, 0.0  # of the last position innovation
 
     def _initial_axes(self, position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """E at the first tracker position, coefficients zero (section III-A), with prior variances."""
@@ -312,8 +313,25 @@ class FourierEKF:
         self._noise = learned
         self.position_variance[:] = learned
 
-    def position_innovation(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return self.axes.innovation(z, self.H, self.position_variance, self.predicted)
+    def position_innovation(self, z: np.ndarray, phase_variance: float = 0.0
+                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """nu = z - H s, S = H P H^T + r per axis, and P H^T (eq. 8). `phase_variance` [rad2]: the
+        cardiac phase's own uncertainty where an outside clock sets it, which reaches the
+        position through dF/dphi_c. Keeps, as FilterPy's filters do, `y` and `S` (as lists) and
+        `mahalanobis`: here the squared distance y^T S^-1 y, which the gate compares with a
+        chi-square level (`gated`)."""
+        nu, S, PHt = self.axes.innovation(z, self.H, self.position_variance, self.predicted)
+        if phase_variance:
+            S = S + phase_variance * self.phase_gradient()[:, 1] ** 2
+        self.y, self.S = nu.tolist(), S.tolist()
+        (n0, n1, n2), (s0, s1, s2) = self.y, self.S
+        self.mahalanobis = n0 * n0 / s0 + n1 * n1 / s1 + n2 * n2 / s2
+        return nu, S, PHt
+
+    def gated(self) -> bool:
+        """Whether the last position innovation lies beyond the gate (`gate.position`, a
+        chi-square level with 3 degrees of freedom): the sample is then not used."""
+        return self.mahalanobis > self.params.gate_position
 
     def update_position(self, nu: np.ndarray, S: np.ndarray, PHt: np.ndarray,
                         lists: tuple[list[float], list[float]] | None = None) -> None:

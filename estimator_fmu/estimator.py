@@ -185,25 +185,22 @@ class Estimator:
 
     def _update_position(self, position: np.ndarray, dt: float) -> Status:
         ekf = self.ekf
-        nu, S, PHt = ekf.position_innovation(position)
-        if self.phase_variance:  # the heartbeat's phase is uncertain: so is the position it predicts
-            S = S + self.phase_variance * ekf.phase_gradient()[:, 1] ** 2
+        # the heartbeat's phase may be uncertain (the beat clock's spread): so is the position it predicts
+        nu, S, PHt = ekf.position_innovation(position, self.phase_variance)
         if self.params.noise_preset == 1:  # the paper's filter: no gate, no disturbance detection
             ekf.update_position(nu, S, PHt)
             self._check_convergence()
             return Status.TRACKING if self.converged else Status.CONVERGING
-        nu_list, S_list = nu.tolist(), S.tolist()
-        (n0, n1, n2), (s0, s1, s2) = nu_list, S_list
-        distance = n0 * n0 / s0 + n1 * n1 / s1 + n2 * n2 / s2
-        if ekf.learn_noise and distance <= NOISE_GATE * self.params.gate_position:
+        nu_list, S_list = ekf.y, ekf.S
+        if ekf.learn_noise and ekf.mahalanobis <= NOISE_GATE * self.params.gate_position:
             # beyond the gate, but not far: the noise may be larger than learned so far; far
             # beyond it, an outlier or a slip says nothing of the noise
             ekf.learn_position_noise(nu_list, S_list, dt)
-        if distance > self.params.gate_position:
+        if ekf.gated():
             self.rejected_for += dt
             # A rejected position still counts toward unmodelled motion, clipped to the gate: a
             # slip that the gate keeps out shows as a run of same-sided innovations.
-            scale = math.sqrt(self.params.gate_position / distance)
+            scale = math.sqrt(self.params.gate_position / ekf.mahalanobis)
             inflation = self.detector.check([n * scale for n in nu_list], S_list, dt)
             if inflation is not None and self.converged:
                 self._absorb(inflation)

@@ -30,7 +30,8 @@ SCHEMAS = (
                         "_coefficients", "frequencies", "quaternion", "turn", "last_rotation", "H", "_cosines", "predicted",
                         "_respiration_row", "ahead_row",
                         "track_phase", "_phase_noise", "_phase_process", "_dt", "position_variance",
-                        "quaternion_variance", "rate_variances", "learn_noise", "_noise_rate", "_noise_samples"),
+                        "quaternion_variance", "rate_variances", "learn_noise", "_noise_rate", "_noise_samples",
+                        "y", "S", "mahalanobis"),
            later=("_noise",)),  # with noise.learning
     Schema(AxisBlocks, ("x", "P", "moving", "_diagonal")),
     Schema(FrequencyBlock, ("omega", "P", "phase_variance", "cross", "threshold",
