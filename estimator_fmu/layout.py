@@ -152,7 +152,12 @@ class Regressor:
     def __call__(self, phi_r: float, phi_c: float) -> np.ndarray:
         """(3, n) regressor rows H_j at the given accumulated phases, laid out as the axis blocks:
         [1 (E), 0 (Edot), sin(h phi_r), cos(h phi_r), sin(h phi_c), cos(h phi_c)]."""
-        return self.mask * np.sin(self.harmonics @ (phi_r, phi_c) + self.offset)
+        return self.mask * self.row(phi_r, phi_c)
+
+    def row(self, phi_r: float, phi_c: float) -> np.ndarray:
+        """(n,) every slot's regressor at the given phases, unmasked (the padded slots of the
+        state are zero)."""
+        return np.sin(self.harmonics @ (phi_r, phi_c) + self.offset)
 
     def rows(self, now: tuple[float, float], ahead: tuple[float, float]) -> np.ndarray:
         """(6, n): every slot's unmasked regressor sin(angle) at the phases `now` (three times:

@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from .layout import EDOT_SLOT
 
 MAX_HORIZON = 2.0  # s: beyond a couple of heartbeats the held coefficients say little
@@ -39,7 +37,6 @@ def ahead(ekf, horizon: float) -> list[float]:
     (phi_r, phi_c), (w_r, w_c) = ekf.phi, ekf.frequencies.omega
     at, row = ekf.ahead_row
     if at != (horizon, phi_r, phi_c, w_r, w_c):
-        regressor = ekf.regressor
-        row = np.sin(regressor.harmonics @ (phi_r + w_r * horizon, phi_c + w_c * horizon) + regressor.offset)
+        row = ekf.regressor.row(phi_r + w_r * horizon, phi_c + w_c * horizon)
         row[EDOT_SLOT] = horizon
     return (ekf.axes.x @ row).tolist()

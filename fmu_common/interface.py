@@ -20,13 +20,6 @@ class Enumeration:
     name: str
     items: tuple[tuple[str, int, str], ...]
 
-    def value(self, item: str) -> int:
-        """The value of the item named `item`; KeyError for an unknown name."""
-        for name, value, _ in self.items:
-            if name == item:
-                return value
-        raise KeyError(f"{self.name} has no item '{item}'")
-
 
 def enumeration(name: str, members: type[IntEnum], descriptions: dict[IntEnum, str]) -> Enumeration:
     """The Enumeration of an IntEnum, in value order, each item with its description."""

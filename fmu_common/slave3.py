@@ -39,7 +39,7 @@ from pythonfmu3.unit import Unit
 
 from .arrays import SIZES, Grouped, group
 from .interface import Enumeration as EnumerationDeclaration
-from .interface import Variable
+from .interface import Variable, enumerations
 from .life_cycle import NOT_INITIALIZED, LifeCycle
 from .model_description import UNITS, check_unit
 from .parameters import declared
@@ -100,7 +100,7 @@ class DeclaredSlave3(LifeCycle, Fmi3Slave):
     def declare_interface(self, variables: tuple[Variable, ...], store: str) -> None:
         """The interface's inputs or outputs, vectors as arrays, values kept by scalar name in the
         dict attribute `store` (shared with the model mixin)."""
-        enumerated = {v.name: v.enumeration for v in variables if v.enumeration is not None}
+        enumerated = enumerations(variables)
         for g in group(variables):
             extra: dict[str, Any] = {}
             if g.kind == "Real":
