@@ -57,7 +57,7 @@ def stationary(fmus: Path, dt: float, seed: int) -> dict[str, float]:
 def stepping(fmus: Path, dt: float, seed: int) -> dict[str, float]:
     r = run(fmus, 40.0, dt, {"seed": seed, "operator.step_interval": 3.0, "operator.start_time": 5.0})
     late, moving = r.time > 10.0, r["truth.stepping"] > 0.5
-    lags = m.step_lags(r.time, m.vectors(r, "E."), m.vectors(r, "truth.E."), r["truth.gait_phase"])  # inf: failed
+    lags = m.step_lags(r.time, m.vectors(r, "E."), m.vectors(r, "truth.E."), m.extending(r))  # inf: failed
     angle = m.quaternion_angle(m.vectors(r, "q.", "wxyz"), m.vectors(r, "truth.q", "wxyz"))
     return {
         "max lag at a step [s]": max(abs(v) for v in lags),

@@ -6,12 +6,15 @@ import tomllib
 
 import numpy as np
 
+from estimator_fmu import interface as estimator_interface
 from estimator_fmu.estimator import Estimator
 from estimator_fmu.interface import INPUT_NAMES, INPUT_STARTS
 from estimator_fmu.parameters import EstimatorParameters
 from fmu_common.parameters import declared
 from orchestration.analysis.evaluate import WINDOW_NAMES, evaluate
+from orchestration.cosim.record import Record
 from orchestration.runs.scenarios import SHIPPED
+from plant_fmu import interface as plant_interface
 from plant_fmu.parameters import PlantParameters
 from plant_fmu.plant import Plant
 
@@ -63,4 +66,10 @@ def shipped_scenario(name: str, seconds: float, seed: int, estimator: dict | Non
     params = EstimatorParameters(**settings)
     windows = (params.window_resp_lower, params.window_resp_upper, params.window_cardiac_lower,
                params.window_cardiac_upper)
-    return evaluate(r, dict(zip(WINDOW_NAMES, windows)))
+    record = Record.from_columns({k: v for k, v in r.items() if k != "estimator"}, enumerations=ENUMERATIONS)
+    return evaluate(record, dict(zip(WINDOW_NAMES, windows)))
+
+
+# {variable: {item: value}} of both cores' Enumerations, as their FMUs declare them
+ENUMERATIONS = {name: {item: value for item, value, _ in enumeration.items} for name, enumeration in
+                {**plant_interface.ENUMERATIONS, **estimator_interface.ENUMERATIONS}.items()}

@@ -3,6 +3,7 @@ description, hosts read the items' names, and the values a run records are items
 type. They are no connectors of the system file (orchestration.cosim.ssp says why)."""
 from __future__ import annotations
 
+import csv
 import zipfile
 
 import numpy as np
@@ -15,6 +16,7 @@ from estimator_fmu.status import Status
 from orchestration.analysis import metrics as m
 from orchestration.cosim.fmi import enumeration_items
 from orchestration.cosim.master import simulate
+from orchestration.cosim.record import Record
 from orchestration.cosim.ssp import NS, SSD_NAME, write_ssp
 from plant_fmu import interface as plant_interface
 from plant_fmu.robot import GaitPhase
@@ -54,14 +56,30 @@ def test_the_enumerations_are_no_connectors_of_the_system_file(fmu_dir, tmp_path
         assert {c.get("name") for c in connectors.iterfind("ssd:Connector", NS)} == others
 
 
-def test_a_run_records_only_items_of_the_types_and_the_master_names_them(plant_fmu, estimator_fmu):
+def test_a_run_records_only_items_of_the_types_and_the_master_names_them(plant_fmu, estimator_fmu, tmp_path):
     start = {"operator.start_time": 2.0, "operator.step_interval": 2.0, "operator.steps": 1}
     record = simulate(plant_fmu, estimator_fmu, 6.0, 0.01, plant_start=start)
     assert record.error is None
     phases = read_model_description(str(plant_fmu))
     gait = enumeration_items(phases, "truth.gait_phase")
     assert set(np.unique(record["truth.gait_phase"]).astype(int)) == set(gait.values()), "one step goes through all"
-    assert m.EXTEND == gait["EXTEND"], "the metrics' step phase is the plant's EXTEND"
     status = enumeration_items(read_model_description(str(estimator_fmu)), "status")
     seen = set(np.unique(record["status"]).astype(int))
     assert seen <= set(status.values()) and {status["TRACKING"], status["STEPPING"]} <= seen
+    assert record.enumerations == {"truth.gait_phase": gait, "status": status}, "the record carries the items"
+    record.write_csv(tmp_path / "run.csv")
+    again = Record.read_csv(tmp_path / "run.csv")
+    assert again.enumerations == record.enumerations and again.columns == record.columns
+    np.testing.assert_array_equal(again["truth.gait_phase"], record["truth.gait_phase"])
+    with open(tmp_path / "run.csv", newline="") as f:  # a plain CSV: one header line, numbers below
+        header, *rows = list(csv.reader(f))
+    assert len(header) == len(record.columns) and all(len(row) == len(header) for row in rows)
+    np.testing.assert_array_equal(np.array(rows, dtype=float), again.data)
+    assert list(m.onsets(m.extending(record))) == [int(np.argmax(record["truth.gait_phase"] == gait["EXTEND"]))]
+
+
+def test_the_unrecorded_items_are_the_plants(plant_fmu):
+    # a table without items (the shipped recorded CSVs) is read with these: they must still hold
+    declared = enumeration_items(read_model_description(str(plant_fmu)), m.GAIT_PHASE)
+    for name, value in m.UNRECORDED_ITEMS[m.GAIT_PHASE].items():
+        assert declared[name] == value, f"{m.GAIT_PHASE} renumbered {name}: tables without items would misread it"

@@ -21,6 +21,7 @@ from estimator_fmu.phase import respiration_unwrapped
 from estimator_fmu.physiology import PhaseOffset
 from estimator_fmu.status import Status
 from orchestration.analysis import metrics as m
+from plant_fmu.robot import GaitPhase
 
 
 def E_error(r: dict) -> np.ndarray:
@@ -202,7 +203,7 @@ def test_the_synchronizer_judges_the_physiological_phases():
     r = closed_loop(40.0, dict(seed=1, operator_step_interval=2.0, operator_start_time=8.0),
                     dict(electromechanical_delay=DELAY), events_for(constant))
     params = EstimatorParameters()
-    onsets = m.onsets(r["truth.gait_phase"])
+    onsets = m.onsets(r["truth.gait_phase"] == GaitPhase.EXTEND)
     onsets = onsets[r["time"][onsets] > 10.0]
     assert len(onsets) >= 5
     cardiac_truth = (r["truth.cardiac_phase"] - 0.3) % 1.0

@@ -14,7 +14,6 @@ import fmpy
 import numpy as np
 import pytest
 
-from estimator_fmu.status import Status
 from orchestration.analysis import metrics as m
 from orchestration.cosim.master import simulate
 from orchestration.runs.recording import DATA
@@ -116,7 +115,7 @@ def stepping_run(fmu_dir, request):
 
 def test_E_follows_steps_without_lag(stepping_run):
     lags = m.step_lags(stepping_run.time, m.vectors(stepping_run, "E."), m.vectors(stepping_run, "truth.E."),
-                       stepping_run["truth.gait_phase"])
+                       m.extending(stepping_run))
     assert len(lags) >= 8
     assert max(abs(lag) for lag in lags) <= 0.02, lags
 
@@ -154,8 +153,9 @@ def test_E_recovers_within_1s_of_the_slip_and_the_filter_never_restarts(slip_run
     assert slipping.any() and (slip_run["drive.vL"][slipping] == 0).all()
     assert error[slipping].max() > 1.0  # the slip is felt
     assert m.recovery_time(slip_run.time, error, slipping, 1.0) <= 1.0
-    assert Status.RESTARTED not in set(slip_run["status"].astype(int)), "the filter restarted"
-    assert Status.DISTURBANCE in set(slip_run["status"][(slip_run.time >= 15.0) & (slip_run.time < 16.0)].astype(int))
+    status = slip_run.enumerations["status"]  # the FMU's items, by name
+    assert status["RESTARTED"] not in set(slip_run["status"].astype(int)), "the filter restarted"
+    assert status["DISTURBANCE"] in set(slip_run["status"][(slip_run.time >= 15.0) & (slip_run.time < 16.0)].astype(int))
 
 
 def test_fourier_coefficients_reconverge_after_the_slip(slip_run):
@@ -190,7 +190,7 @@ def test_recorded_run_drives_the_estimator_alone_on_the_command_line(estimator_f
     assert m.settling_time(estimate["time"], error, 1.0) <= 2.0
     assert error[estimate["time"] > 3.0].max() <= 0.5
     lags = m.step_lags(estimate["time"], m.vectors(estimate, "E."), m.vectors(recorded, "truth.E."),
-                       recorded["truth.gait_phase"])
+                       m.extending(recorded))  # a CSV without items: metrics.UNRECORDED_ITEMS
     assert len(lags) == 2 and max(map(abs, lags)) <= 0.02
 
 

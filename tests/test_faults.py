@@ -4,11 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from estimator_fmu.status import Status
 from orchestration.analysis import metrics as m
 from orchestration.cosim.master import simulate
-
-COASTING, REJECTED = Status.COASTING, Status.REJECTED
 
 
 def closed_loop(fmu_dir, stop, plant=None, estimator=None, dt=0.01):
@@ -18,6 +15,11 @@ def closed_loop(fmu_dir, stop, plant=None, estimator=None, dt=0.01):
                       plant_start={"ecg.oracle": True, **(plant or {})}, estimator_start=estimator)
     assert result.error is None, result.error
     return result
+
+
+def status(result, name: str) -> int:
+    """The value of the estimator's status item `name`, as the run's record names it (from its FMU)."""
+    return result.enumerations["status"][name]
 
 
 def outputs_are_finite(result) -> bool:
@@ -33,7 +35,7 @@ def test_a_2s_dropout_while_still_keeps_E_within_half_a_mm_and_the_phases_within
     error = m.distance(m.vectors(result, "E."), m.vectors(result, "truth.E."))
     assert error[after].max() <= 0.5
     window = (result.time >= 10.01) & (result.time <= 12.0)
-    assert (result["status"][window] == COASTING).all()  # the status says so
+    assert (result["status"][window] == status(result, "COASTING")).all()  # the status says so
     resp = m.respiration_phase_error(result["resp_phase"], result["truth.resp_phase"])
     cardiac = m.cardiac_phase_error(result["cardiac_phase"], result["truth.cardiac_phase"])
     assert np.abs(resp[window]).max() <= 0.03 and np.abs(cardiac[window]).max() <= 0.03
@@ -52,7 +54,7 @@ def test_outlier_bursts_are_gated_and_cost_little_accuracy(fmu_dir, seed):
     outliers = dirty["truth.outlier"] > 0.5
     assert outliers.sum() > 150
     # a sample at t is judged in the step to t + h: its status is the next row's
-    assert (dirty["status"][1:][outliers[:-1]] == REJECTED).all(), "an outlier passed the gate unflagged"
+    assert (dirty["status"][1:][outliers[:-1]] == status(dirty, "REJECTED")).all(), "an outlier passed the gate unflagged"
 
 
 def test_quaternion_glitches_do_not_turn_the_estimate(fmu_dir):

@@ -7,6 +7,12 @@ from scipy import signal
 
 from orchestration.analysis import baseline
 from orchestration.analysis import metrics as m
+from orchestration.cosim.record import Record
+
+
+def extension(t, *starts, duration=0.5):
+    """The extension phases of steps starting at `starts` [s], each `duration` long."""
+    return np.any([(t >= s) & (t < s + duration) for s in starts], axis=0)
 
 
 def ramp_step(t, start, duration, length):
@@ -16,42 +22,42 @@ def ramp_step(t, start, duration, length):
 @pytest.mark.parametrize("delay", [0.0, 0.013, 0.25, 0.6])
 def test_a_pure_delay_gives_its_lag(delay):
     t = np.arange(0.0, 10.0, 0.01)
-    gait = np.where((t >= 2.0) & (t < 2.5), m.EXTEND, 0) + np.where((t >= 6.0) & (t < 6.5), m.EXTEND, 0)
+    extending = extension(t, 2.0, 6.0)
     truth = np.zeros((len(t), 3))
     truth[:, 0] = ramp_step(t, 2.0, 0.5, 8.0) + ramp_step(t, 6.0, 0.5, 8.0)
     truth[:, 1] = 0.5 * truth[:, 0]
     estimate = np.zeros_like(truth)
     for j in range(3):
         estimate[:, j] = np.interp(t - delay, t, truth[:, j])
-    assert m.step_lags(t, estimate, truth, gait) == pytest.approx([delay, delay], abs=1e-9)
+    assert m.step_lags(t, estimate, truth, extending) == pytest.approx([delay, delay], abs=1e-9)
 
 
 def test_a_step_with_a_slip_in_its_window_has_no_lag_of_its_own():
     t = np.arange(0.0, 10.0, 0.01)
-    gait = np.where((t >= 2.0) & (t < 2.5), m.EXTEND, 0) + np.where((t >= 6.0) & (t < 6.5), m.EXTEND, 0)
+    extending = extension(t, 2.0, 6.0)
     truth = np.zeros((len(t), 3))
     truth[:, 0] = ramp_step(t, 2.0, 0.5, 8.0) + ramp_step(t, 6.0, 0.5, 8.0)
     estimate = np.zeros_like(truth)
     estimate[:, 0] = np.interp(t - 0.05, t, truth[:, 0])
     slipping = (t >= 6.2) & (t < 6.45)  # during the second step, before it is half done
-    assert m.step_lags(t, estimate, truth, gait, excluded=slipping) == pytest.approx([0.05], abs=1e-9)
-    assert len(m.step_lags(t, estimate, truth, gait)) == 2
+    assert m.step_lags(t, estimate, truth, extending, excluded=slipping) == pytest.approx([0.05], abs=1e-9)
+    assert len(m.step_lags(t, estimate, truth, extending)) == 2
     later = (t >= 6.6) & (t < 6.85)  # after both have passed half of it: the lag stands
-    assert m.step_lags(t, estimate, truth, gait, excluded=later) == pytest.approx([0.05, 0.05], abs=1e-9)
+    assert m.step_lags(t, estimate, truth, extending, excluded=later) == pytest.approx([0.05, 0.05], abs=1e-9)
 
 
 def test_a_step_the_estimate_never_half_reaches_is_a_failed_step():
     t = np.arange(0.0, 10.0, 0.01)
-    gait = np.where((t >= 2.0) & (t < 2.5), m.EXTEND, 0) + np.where((t >= 6.0) & (t < 6.5), m.EXTEND, 0)
+    extending = extension(t, 2.0, 6.0)
     truth = np.zeros((len(t), 3))
     truth[:, 0] = ramp_step(t, 2.0, 0.5, 8.0) + ramp_step(t, 6.0, 0.5, 8.0)
     estimate = truth.copy()
     estimate[t >= 6.0, 0] = 8.0 + 0.3 * (truth[t >= 6.0, 0] - 8.0)  # the second step only 30 % of the way
-    lags = m.step_lags(t, estimate, truth, gait)
+    lags = m.step_lags(t, estimate, truth, extending)
     assert len(lags) == 2 and lags[0] == pytest.approx(0.0, abs=1e-9) and lags[1] == float("inf")
     assert m.failed_steps(lags) == 1 and max(abs(v) for v in lags) == float("inf"), "max() keeps the failure"
     cut = t < 7.0  # the record ends inside the second step's window: not judged
-    assert m.step_lags(t[cut], estimate[cut], truth[cut], gait[cut]) == pytest.approx([0.0], abs=1e-9)
+    assert m.step_lags(t[cut], estimate[cut], truth[cut], extending[cut]) == pytest.approx([0.0], abs=1e-9)
 
 
 def test_the_baseline_is_notched_at_the_ventilator_readout():
@@ -98,9 +104,20 @@ def test_quaternion_angle_treats_q_and_minus_q_alike():
 
 
 def test_runs_and_onsets():
-    gait = np.array([0, 2, 2, 0, 5, 2, 0, 2])
-    assert m.runs(gait == 2) == [(1, 3), (5, 6), (7, 8)]
-    assert list(m.onsets(gait)) == [1, 5, 7]
+    extending = np.array([0, 1, 1, 0, 0, 1, 0, 1], dtype=bool)
+    assert m.runs(extending) == [(1, 3), (5, 6), (7, 8)]
+    assert list(m.onsets(extending)) == [1, 5, 7]
+
+
+def test_the_extension_is_read_by_its_item_name_and_without_items_by_the_unrecorded_ones():
+    extend = m.UNRECORDED_ITEMS[m.GAIT_PHASE]["EXTEND"]
+    other = extend + 3
+    phases = np.array([0, extend, extend, other, extend, other], dtype=float)
+    renumbered = Record.from_columns({"time": np.arange(6.0), m.GAIT_PHASE: phases},
+                                     enumerations={m.GAIT_PHASE: {"IDLE": 0, "EXTEND": other}})
+    assert list(m.onsets(m.extending(renumbered))) == [3, 5], "the record's own items, not a number"
+    unrecorded = {"time": np.arange(6.0), m.GAIT_PHASE: phases}
+    assert list(m.onsets(m.extending(unrecorded))) == [1, 4]
 
 
 def test_baseline_is_the_papers_cascade():
@@ -120,8 +137,8 @@ def test_baseline_lags_a_step_by_more_than_half_a_second_and_is_causal():
     t = np.arange(0.0, 12.0, 0.01)
     step = np.column_stack([ramp_step(t, 2.0, 0.5, 8.0)] * 3)
     filtered = baseline.apply(step, 100.0)
-    gait = np.where((t >= 2.0) & (t < 2.5), m.EXTEND, 0)
-    lag = m.step_lags(t, filtered, step, gait, after=5.0)
+    extending = extension(t, 2.0)
+    lag = m.step_lags(t, filtered, step, extending, after=5.0)
     assert lag[0] >= 0.5
     # causal: changing the future does not change the past
     later = step.copy()

@@ -141,5 +141,7 @@ def test_command_line_run_writes_the_run_files(fmu_dir, tmp_path):
                        cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     header = (tmp_path / "stationary.csv").read_text().splitlines()[0].split(",")
-    assert header[0] == "time [s]" and "tracker.x [mm]" in header and "E.x [mm]" in header and "status" in header
+    assert header[0] == "time [s]" and "tracker.x [mm]" in header and "E.x [mm]" in header
+    status = next(h for h in header if h.startswith("status"))  # an Enumeration: its items, by name
+    assert status.startswith("status {") and "TRACKING=" in status and "COASTING=" in status, status
     assert '"seed": 2' in (tmp_path / "stationary.json").read_text()

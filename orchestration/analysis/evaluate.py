@@ -55,10 +55,10 @@ def evaluate(table, windows: Mapping[str, float]) -> dict[str, object]:
     tracker = m.vectors(table, "tracker.")
     error = m.distance(E, E_true)
     late = t > STEADY_AFTER
-    gait = np.asarray(table["truth.gait_phase"])
+    extension = m.extending(table)
     stepping = np.asarray(table["truth.stepping"]) > 0.5
     # the initial convergence, judged until the robot first moves (a step onset or a slip)
-    moves = np.nonzero((gait == m.EXTEND) | (np.asarray(table["truth.slipping"]) > 0.5))[0]
+    moves = np.nonzero(extension | (np.asarray(table["truth.slipping"]) > 0.5))[0]
     still = slice(0, moves[0] if len(moves) else len(t))
     # the filter's own E, F - R - C: the E output holds the first sample while converging
     filter_error = m.distance(F - m.vectors(table, "R.") - m.vectors(table, "C."), E_true)
@@ -82,11 +82,11 @@ def evaluate(table, windows: Mapping[str, float]) -> dict[str, object]:
                 table[f"{name}_phase"], table[f"truth.motion_{name}_phase"])
             out[f"{name}_phase_error_motion"] = _mean_abs(errors[late])
     slipping = np.asarray(table["truth.slipping"]) > 0.5
-    lags = m.step_lags(t, E, E_true, gait, excluded=slipping)
+    lags = m.step_lags(t, E, E_true, extension, excluded=slipping)
     if lags:
         rate = respiration_rate(table)
         base = baseline.apply(tracker, 1.0 / dt, rate)
-        baseline_lags = m.step_lags(t, base, E_true, gait, after=5.0, excluded=slipping)
+        baseline_lags = m.step_lags(t, base, E_true, extension, after=5.0, excluded=slipping)
         worst = max(abs(v) for v in lags)  # inf with a failed step
         out.update(ekf_step_lags_s=lags, ekf_failed_steps=m.failed_steps(lags), ekf_max_step_lag_s=worst,
                    baseline_respiration_rate_hz=rate, baseline_step_lags_s=baseline_lags,
@@ -105,7 +105,7 @@ def evaluate(table, windows: Mapping[str, float]) -> dict[str, object]:
         out["quaternion_max_error_slip_deg"] = float(angle[after_slip].max())
     if slipping.any():
         out["slip_recovery_s"] = m.recovery_time(t, error, slipping, 1.0)
-    onsets = m.onsets(gait)
+    onsets = m.onsets(extension)
     out["onsets"] = int(len(onsets))
     if len(onsets):
         resp = np.asarray(table["truth.resp_phase"])[onsets]

@@ -121,7 +121,7 @@ def fig6_ekf_vs_baseline(table: Mapping, metrics: Mapping | None = None, max_ste
     E, E_true = m.vectors(table, "E."), m.vectors(table, "truth.E.")
     tracker = m.vectors(table, "tracker.")
     filtered = baseline.apply(tracker, 1.0 / _step(t), respiration_rate(table))
-    steps = _steps(E_true, np.asarray(table["truth.gait_phase"]))
+    steps = _steps(E_true, m.extending(table))
     if not steps:
         raise ValueError("fig6_ekf_vs_baseline: the run has no complete step")
     ekf_lags, baseline_lags = _lags(metrics, len(steps), t, E, E_true, filtered, table)
@@ -152,7 +152,7 @@ def fig7_phase_histograms(unsync_table: Mapping, sync_table: Mapping, windows: M
     cycles = (("respiration", "truth.resp_phase", (-1.0, 1.0), "resp"),
               ("cardiac", "truth.cardiac_phase", (0.0, 1.0), "cardiac"))
     for row, (label, table) in zip(axes, (("unsynchronized", unsync_table), ("synchronized", sync_table))):
-        starts = m.onsets(np.asarray(table["truth.gait_phase"]))
+        starts = m.onsets(m.extending(table))
         for ax, (cycle, column, span, key) in zip(row, cycles):
             lower, upper = windows[f"window.{key}.lower"], windows[f"window.{key}.upper"]
             phases = np.asarray(table[column])[starts]
@@ -190,17 +190,17 @@ def _figure_legend(fig: Figure, ax) -> None:
 def _shade_motion(ax, table: Mapping) -> None:
     """Shade the steps (extension phases) and the slips."""
     t = np.asarray(table["time"])
-    shading = ((np.asarray(table["truth.gait_phase"]) == m.EXTEND, "tab:purple", "step (extension)"),
+    shading = ((m.extending(table), "tab:purple", "step (extension)"),
                (np.asarray(table["truth.slipping"]) > 0.5, "tab:red", "slip"))
     for mask, color, label in shading:
         for i, (start, stop) in enumerate(m.runs(mask)):
             ax.axvspan(t[start], t[stop - 1], color=color, alpha=0.15, lw=0, label=label if i == 0 else None)
 
 
-def _steps(E_true: np.ndarray, gait: np.ndarray) -> list[tuple[int, np.ndarray, np.ndarray, float]]:
+def _steps(E_true: np.ndarray, extension: np.ndarray) -> list[tuple[int, np.ndarray, np.ndarray, float]]:
     """(onset index, true E before, unit direction, length) of each step `metrics.step_lags` scores."""
     steps = []
-    for start, stop in m.runs(gait == m.EXTEND):
+    for start, stop in m.runs(extension):
         if start == 0 or stop >= len(E_true):
             continue
         begin = E_true[start - 1]
@@ -216,8 +216,8 @@ def _lags(metrics: Mapping | None, count: int, t, E, E_true, filtered, table) ->
     if ekf is not None and base is not None and len(ekf) == len(base) == count:
         never = float("inf")  # a failed step (its lag is written as null)
         return [never if v is None else v for v in ekf], [never if v is None else v for v in base]
-    gait = np.asarray(table["truth.gait_phase"])
-    return m.step_lags(t, E, E_true, gait), m.step_lags(t, filtered, E_true, gait, after=5.0)
+    extension = m.extending(table)
+    return m.step_lags(t, E, E_true, extension), m.step_lags(t, filtered, E_true, extension, after=5.0)
 
 
 def _phase_histogram(ax, phases: np.ndarray, span: tuple[float, float], window: tuple[float, float]) -> None:

@@ -7,7 +7,26 @@ from __future__ import annotations
 
 import numpy as np
 
-EXTEND = 2  # the GaitPhase item EXTEND of the plant's truth.gait_phase (the front foot moves); tests/test_enumerations.py checks it against the FMU
+GAIT_PHASE = "truth.gait_phase"  # the plant's Enumeration of the robot's gait phases
+
+# The items of an Enumeration column in a table that carries none (no `enumerations`: a CSV
+# written before the record kept its items, or a plain name -> array mapping): the plant's
+# GaitPhase as its FMUs have numbered it since the first. A table with items is read by its
+# own items alone, so a renumbered plant needs no change here: only tables without items
+# would then be misread, and tests/test_enumerations.py fails first.
+UNRECORDED_ITEMS = {GAIT_PHASE: {"EXTEND": 2}}
+
+
+def item(table, column: str, name: str) -> int:
+    """The value of the item `name` of the Enumeration column `column`, from the table's own
+    `enumerations` (a Record's), else from UNRECORDED_ITEMS."""
+    recorded = getattr(table, "enumerations", {}).get(column)
+    return (recorded if recorded is not None else UNRECORDED_ITEMS[column])[name]
+
+
+def extending(table) -> np.ndarray:
+    """Where the robot extends its front foot (gait phase EXTEND): the samples of its steps."""
+    return np.asarray(table[GAIT_PHASE]) == item(table, GAIT_PHASE, "EXTEND")
 
 
 def vectors(table, prefix: str, names: str = "xyz") -> np.ndarray:
@@ -79,11 +98,11 @@ def half_crossing(t: np.ndarray, progress: np.ndarray, half: float) -> float:
     return float(t[i - 1] + (half - progress[i - 1]) / (progress[i] - progress[i - 1]) * (t[i] - t[i - 1]))
 
 
-def step_lags(t: np.ndarray, estimate: np.ndarray, truth: np.ndarray, gait_phase: np.ndarray,
+def step_lags(t: np.ndarray, estimate: np.ndarray, truth: np.ndarray, extension: np.ndarray,
               after: float = 1.0, excluded: np.ndarray | None = None) -> list[float]:
     """Per step: the time at which the estimate reaches half of the step, minus the truth's.
 
-    A step is a run of the extension phase; its displacement is the truth's from just
+    A step is a run of True in `extension` (`extending(table)`: the extension phase); its displacement is the truth's from just
     before to just after the run, and progress is measured along it. Signals are read
     up to `after` seconds past the extension, so that a lagging estimate is still seen.
     A step with an `excluded` sample (a slip: it moves the truth too, and its recovery is
@@ -96,7 +115,7 @@ def step_lags(t: np.ndarray, estimate: np.ndarray, truth: np.ndarray, gait_phase
     """
     lags = []
     dt = float(np.median(np.diff(t)))
-    for start, stop in runs(np.asarray(gait_phase) == EXTEND):
+    for start, stop in runs(extension):
         if start == 0 or stop >= len(t):
             continue
         begin, end = truth[start - 1], truth[stop]
@@ -135,9 +154,9 @@ def recovery_time(t: np.ndarray, error: np.ndarray, slipping: np.ndarray, thresh
     return settling_time(t[end:], error[end:], threshold) - float(t[end])
 
 
-def onsets(gait_phase: np.ndarray) -> np.ndarray:
-    """Indices of step onsets: the first sample of each extension."""
-    return np.array([start for start, _ in runs(np.asarray(gait_phase) == EXTEND)], dtype=int)
+def onsets(extension: np.ndarray) -> np.ndarray:
+    """Indices of step onsets: the first sample of each run of True in `extension` (`extending`)."""
+    return np.array([start for start, _ in runs(extension)], dtype=int)
 
 
 def in_window(phase: np.ndarray, lower: float, upper: float) -> np.ndarray:

@@ -139,6 +139,11 @@ class Component:
             raise FmuError(f"{self.name}: no variable named '{name}'")
         return access_type(self.variables[name].type)
 
+    def enumerations(self, names: Iterable[str]) -> dict[str, dict[str, int]]:
+        """{name: {item name: value}} of each Enumeration variable among `names` (a Record's items)."""
+        return {n: enumeration_items(self.description, n) for n in names
+                if n in self.variables and self.variables[n].type == "Enumeration"}
+
     def names(self, causality: str) -> list[str]:
         return [v.name for v in self.description.modelVariables if v.causality == causality]
 

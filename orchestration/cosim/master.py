@@ -164,7 +164,8 @@ class CoSimulation:
         except FmuError as failure:
             error = str(failure)
         return Record(self.columns, self.units(), plan.table(done, h), error,
-                      {n: list(c.messages) for n, c in self.components.items()})
+                      {n: list(c.messages) for n, c in self.components.items()},
+                      {n: items for c in self.components.values() for n, items in c.enumerations(self.columns).items()})
 
     def _check_record(self, rows: int) -> None:
         """Refuse, before allocating, a record larger than MAX_RECORD_BYTES: the output blocks

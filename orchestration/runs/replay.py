@@ -110,7 +110,8 @@ def simulate(estimator_fmu: Path, inputs: ReplayInputs, step_size: float,
                     comp.do_step(k * step_size, step_size)
         except FmuError as failure:
             error = str(failure)
-        return Record(columns, units, np.array(rows), error, {"estimator": list(comp.messages)})
+        return Record(columns, units, np.array(rows), error, {"estimator": list(comp.messages)},
+                      comp.enumerations(columns))
     finally:
         comp.close()
 
