@@ -16,7 +16,7 @@ from functools import partial
 from pathlib import Path
 
 import numpy as np
-from fmpy import calloc, extract, free, read_model_description
+from fmpy import calloc, free, read_model_description
 from fmpy.fmi2 import (
     FMU2Slave,
     fmi2Boolean,
@@ -30,6 +30,7 @@ from fmpy.fmi2 import (
 )
 from fmpy.model_description import ModelDescription
 
+from .extraction import extract, release
 from .fmpy_compat import raw_function, status_functions
 
 # FMI 2.0 reads and writes an Enumeration with fmi2Get/SetInteger: it is grouped as an Integer.
@@ -80,14 +81,19 @@ class Component:
         self.description = read_model_description(str(self.path))
         self.variables = {v.name: v for v in self.description.modelVariables}
         self.messages: list[str] = []
-        self.unzipped = extract(str(self.path))
-        self.fmu = FMU2Slave(guid=self.description.guid, unzipDirectory=self.unzipped,
-                             modelIdentifier=self.description.coSimulation.modelIdentifier,
-                             instanceName=instance_name)
-        self._callbacks = self._make_callbacks()
-        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
-        self._functions = status_functions(self.fmu)
-        self._enter_initialization(start_values, start_time)
+        self.fmu: FMU2Slave | None = None
+        self.unzipped: Path | None = extract(self.path)  # this instance's own folder, until close
+        try:
+            self.fmu = FMU2Slave(guid=self.description.guid, unzipDirectory=str(self.unzipped),
+                                 modelIdentifier=self.description.coSimulation.modelIdentifier,
+                                 instanceName=instance_name)
+            self._callbacks = self._make_callbacks()
+            self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
+            self._functions = status_functions(self.fmu)
+            self._enter_initialization(start_values, start_time)
+        except BaseException:
+            self.close()
+            raise
 
     def _enter_initialization(self, start_values: dict[str, object] | None, start_time: float) -> None:
         self.call("fmi2SetupExperiment", self.fmu.component, 0, 0.0, start_time, 0, 0.0)
@@ -198,12 +204,18 @@ class Component:
                        ctypes.c_double(step), ctypes.c_int(1))
 
     def close(self) -> None:
-        if self.fmu.component is not None:
-            try:
-                self._functions["fmi2Terminate"](self.fmu.component)
-            finally:
-                self.fmu.freeInstance()
-                self.fmu.component = None
+        """Terminate and free the instance, then release its extracted folder (`extraction`)."""
+        try:
+            if getattr(self.fmu, "component", None) is not None:
+                try:
+                    self._functions["fmi2Terminate"](self.fmu.component)
+                finally:
+                    self.fmu.freeInstance()
+                    self.fmu.component = None
+        finally:
+            if self.unzipped is not None:
+                release(self.unzipped)
+                self.unzipped = None
 
 
 def access_type(fmi_type: str) -> str:

@@ -17,9 +17,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from fmpy.fmi3 import FMU3Slave
 
+from .extraction import extract, release
 from .fmi import FmuError
 from .master import ESTIMATOR, PLANT
 
@@ -53,12 +54,18 @@ class Component3:
         self.variables = {v.name: v for v in self.description.modelVariables}
         self.messages: list[str] = []
         self.failed = False
-        self.fmu = FMU3Slave(guid=self.description.guid, unzipDirectory=extract(str(path)),
-                             modelIdentifier=self.description.coSimulation.modelIdentifier,
-                             instanceName=instance_name)
-        self.fmu.instantiate(loggingOn=True, logMessage=self._log)
-        self._call(self.fmu.enterInitializationMode, startTime=0.0)
-        self.set_values(start_values or {})
+        self.fmu: FMU3Slave | None = None
+        self.unzipped: Path | None = extract(Path(path))  # this instance's own folder, until close
+        try:
+            self.fmu = FMU3Slave(guid=self.description.guid, unzipDirectory=str(self.unzipped),
+                                 modelIdentifier=self.description.coSimulation.modelIdentifier,
+                                 instanceName=instance_name)
+            self.fmu.instantiate(loggingOn=True, logMessage=self._log)
+            self._call(self.fmu.enterInitializationMode, startTime=0.0)
+            self.set_values(start_values or {})
+        except BaseException:
+            self.close()
+            raise
 
     def _log(self, environment, status, category, message) -> None:
         self.messages.append(message.decode("utf-8", "replace") if message else "")
@@ -125,15 +132,21 @@ class Component3:
     def close(self) -> None:
         """Terminate and free; after a failed call, free only: terminating a pythonfmu3 0.3.4
         instance whose doStep was discarded, then freeing it, corrupted the heap in 7 of 10
-        runs here (the process aborted at exit); freeing it directly did not in 10."""
-        if self.fmu.component is not None:
-            if not self.failed:
-                try:
-                    self.fmu.terminate()
-                except Exception:  # noqa: BLE001 - freeing matters more than a terminate status
-                    pass
-            self.fmu.freeInstance()
-            self.fmu.component = None
+        runs here (the process aborted at exit); freeing it directly did not in 10. Then the
+        extracted folder is released (`extraction`)."""
+        try:
+            if getattr(self.fmu, "component", None) is not None:
+                if not self.failed:
+                    try:
+                        self.fmu.terminate()
+                    except Exception:  # noqa: BLE001 - freeing matters more than a terminate status
+                        pass
+                self.fmu.freeInstance()
+                self.fmu.component = None
+        finally:
+            if self.unzipped is not None:
+                release(self.unzipped)
+                self.unzipped = None
 
 
 def _columns(component: Component3, group: Variables) -> list[str]:

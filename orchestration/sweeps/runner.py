@@ -57,9 +57,11 @@ class RunJob:
 
 # (plant path, estimator path, step size) -> the loop this process reuses
 _LOOPS: dict[tuple, CoSimulation] = {}
-# every FMU this process loaded, with its modification time then, and the folders its code came from
+# every FMU this process loaded, with its modification time then; and the folders its code came
+# from, each with the Python packages it held, listed at load: a closed instance's folder is
+# removed (orchestration.cosim.extraction) while the modules imported from it stay loaded
 _LOADED: dict[str, int] = {}
-_RESOURCES: set[Path] = set()
+_RESOURCES: dict[Path, list[str]] = {}
 
 
 def _check_unchanged(path: str) -> None:
@@ -77,13 +79,17 @@ def foreign_modules() -> list[str]:
     the FMU was built with, and its variables no longer match the model description.
     """
     foreign = set()
-    for folder in _RESOURCES:
-        for entry in folder.iterdir():
-            name = entry.stem if entry.suffix == ".py" else entry.name if (entry / "__init__.py").exists() else None
-            origin = getattr(sys.modules.get(name), "__file__", None) if name else None
-            if origin and not any(Path(origin).resolve().is_relative_to(r) for r in _RESOURCES):
-                foreign.add(f"{name} ({origin})")
+    for name in {name for names in _RESOURCES.values() for name in names}:
+        origin = getattr(sys.modules.get(name), "__file__", None)
+        if origin and not any(Path(origin).resolve().is_relative_to(r) for r in _RESOURCES):
+            foreign.add(f"{name} ({origin})")
     return sorted(foreign)
+
+
+def _packages(folder: Path) -> list[str]:
+    """The importable names in an FMU's resources folder: its modules and packages."""
+    return [entry.stem if entry.suffix == ".py" else entry.name for entry in folder.iterdir()
+            if entry.suffix == ".py" or (entry / "__init__.py").exists()]
 
 
 def _forget(key: tuple) -> None:
@@ -106,7 +112,8 @@ def run_job(job: RunJob) -> dict:
             cosim = CoSimulation(Path(job.plant_fmu), Path(job.estimator_fmu), job.plant_start,
                                  job.estimator_start, job.step_size)
             _LOOPS[key] = cosim
-            _RESOURCES.update((Path(c.unzipped) / "resources").resolve() for c in cosim.components.values())
+            for folder in ((Path(c.unzipped) / "resources").resolve() for c in cosim.components.values()):
+                _RESOURCES[folder] = _packages(folder)
             foreign = foreign_modules()
             if foreign:
                 raise RuntimeError("this worker imported the FMUs' packages from outside the FMUs, whose code would "
