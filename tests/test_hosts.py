@@ -42,6 +42,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -165,6 +166,17 @@ def test_libcosim_matches_the_master(ssp, reference, enumerations):
     record = run_host("libcosim", ssp)
     assert rows(record)[0] == 1 and rows(record)[-1] == 3000
     compare(ssp, reference, record, {}, 1e-9, missing=enumerations)
+
+
+def test_libcosim_says_why_it_cannot_load_a_broken_system_file(ssp, tmp_path):
+    run_host("libcosim", ssp)  # skips where libcosim cannot run
+    broken = tmp_path / "broken.ssp"  # the estimator FMU left out of the package
+    with zipfile.ZipFile(ssp) as source, zipfile.ZipFile(broken, "w") as target:
+        for item in source.infolist():
+            if not item.filename.endswith("HeartLanderEstimator.fmu"):
+                target.writestr(item, source.read(item.filename))
+    with pytest.raises(hosts.HostError, match="libcosim cannot load .*HeartLanderEstimator.fmu"):
+        hosts.run_libcosim(broken, STEP, STEP, SCENARIO)  # libcosim's own message (libcosim_compat)
 
 
 def test_ecospy_matches_the_master_after_t0(ssp, reference, enumerations):

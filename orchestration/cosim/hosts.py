@@ -46,6 +46,7 @@ import numpy as np
 from lxml import etree
 
 from .fmpy_compat import seeded_connectors
+from .libcosim_compat import last_error_message
 from .record import Record
 from .ssp import NS, SSD_NAME, read_parameter_set, read_ssd
 
@@ -300,7 +301,6 @@ def run_libcosim(ssp: Path, stop: float, step: float, parameter_set: str) -> Rec
     n = _steps(stop, step)
     read_parameter_set(ssp, parameter_set)  # KeyError if there is none of that name
     try:
-        from libcosimpy._internal import get_last_error_message
         from libcosimpy.CosimExecution import CosimExecution
         from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
         from libcosimpy.CosimObserver import CosimObserver
@@ -315,7 +315,7 @@ def run_libcosim(ssp: Path, stop: float, step: float, parameter_set: str) -> Rec
         try:
             execution = CosimExecution.from_ssp_file(folder, step_size=int(round(step * 1e9)))
         except AssertionError:
-            raise HostError(f"libcosim cannot load {ssp}: {get_last_error_message()}") from None
+            raise HostError(f"libcosim cannot load {ssp}: {last_error_message()}") from None
         try:
             observer = CosimObserver.create_last_value()
             execution.add_observer(observer)
@@ -331,7 +331,7 @@ def run_libcosim(ssp: Path, stop: float, step: float, parameter_set: str) -> Rec
             data = {name: np.empty(n) for _, name, _ in declared}
             for k in range(n):
                 if not execution.step(1):
-                    raise HostError(f"libcosim step {k + 1} failed: {get_last_error_message()}")
+                    raise HostError(f"libcosim step {k + 1} failed: {last_error_message()}")
                 for index, getter, references, names in reads:
                     for name, value in zip(names, getter(index, references)):
                         data[name][k] = value
