@@ -473,52 +473,36 @@ void fmi2FreeInstance(fmi2Component c) {
     free(s);
 }
 
-fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
-                               const fmi2String categories[]) {
-    shim_instance *s = c;
-    if (check_phase(s, ANY, "fmi2SetDebugLogging") != fmi2OK) return fmi2Error;
-    return track(s, inner.SetDebugLogging(s->inner, loggingOn, nCategories, categories));
-}
+/* The calls that only check the phase and forward. FORWARD defines fmi2<Name>(PARAMETERS), which
+ * runs in the phases `allowed` and passes ARGUMENTS on to pythonfmu's fmi2<Name>; TRANSITION
+ * defines a life-cycle call fmi2<Name>(c), which on success moves the instance to phase `next`. */
+#define FORWARD(Name, allowed, PARAMETERS, ARGUMENTS)                                            \
+    fmi2Status fmi2##Name PARAMETERS {                                                           \
+        shim_instance *s = c;                                                                    \
+        if (check_phase(s, allowed, "fmi2" #Name) != fmi2OK) return fmi2Error;                   \
+        return track(s, inner.Name ARGUMENTS);                                                   \
+    }
 
-fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
-                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
-    shim_instance *s = c;
-    if (check_phase(s, IN(INSTANTIATED), "fmi2SetupExperiment") != fmi2OK) return fmi2Error;
-    return track(s, inner.SetupExperiment(s->inner, toleranceDefined, tolerance, startTime,
-                                          stopTimeDefined, stopTime));
-}
+#define TRANSITION(Name, allowed, next)                                                          \
+    fmi2Status fmi2##Name(fmi2Component c) {                                                     \
+        shim_instance *s = c;                                                                    \
+        if (check_phase(s, allowed, "fmi2" #Name) != fmi2OK) return fmi2Error;                   \
+        fmi2Status status = track(s, inner.Name(s->inner));                                     \
+        if (status <= fmi2Warning) s->phase = next;                                              \
+        return status;                                                                           \
+    }
 
-fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
-    shim_instance *s = c;
-    if (check_phase(s, IN(INSTANTIATED), "fmi2EnterInitializationMode") != fmi2OK) return fmi2Error;
-    fmi2Status status = track(s, inner.EnterInitializationMode(s->inner));
-    if (status <= fmi2Warning) s->phase = INITIALIZATION;
-    return status;
-}
-
-fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
-    shim_instance *s = c;
-    if (check_phase(s, IN(INITIALIZATION), "fmi2ExitInitializationMode") != fmi2OK) return fmi2Error;
-    fmi2Status status = track(s, inner.ExitInitializationMode(s->inner));
-    if (status <= fmi2Warning) s->phase = STEPPING;
-    return status;
-}
-
-fmi2Status fmi2Terminate(fmi2Component c) {
-    shim_instance *s = c;
-    if (check_phase(s, ANY, "fmi2Terminate") != fmi2OK) return fmi2Error;
-    fmi2Status status = track(s, inner.Terminate(s->inner));
-    if (status <= fmi2Warning) s->phase = TERMINATED;
-    return status;
-}
-
-fmi2Status fmi2Reset(fmi2Component c) {
-    shim_instance *s = c;
-    if (check_phase(s, ANY, "fmi2Reset") != fmi2OK) return fmi2Error;
-    fmi2Status status = track(s, inner.Reset(s->inner));
-    if (status <= fmi2Warning) s->phase = INSTANTIATED;
-    return status;
-}
+FORWARD(SetDebugLogging, ANY,
+        (fmi2Component c, fmi2Boolean loggingOn, size_t nCategories, const fmi2String categories[]),
+        (s->inner, loggingOn, nCategories, categories))
+FORWARD(SetupExperiment, IN(INSTANTIATED),
+        (fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance, fmi2Real startTime,
+         fmi2Boolean stopTimeDefined, fmi2Real stopTime),
+        (s->inner, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime))
+TRANSITION(EnterInitializationMode, IN(INSTANTIATED), INITIALIZATION)
+TRANSITION(ExitInitializationMode, IN(INITIALIZATION), STEPPING)
+TRANSITION(Terminate, ANY, TERMINATED)
+TRANSITION(Reset, ANY, INSTANTIATED)
 
 /* --- get and set ------------------------------------------------------------------------------ */
 
@@ -786,49 +770,27 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
 
 /* --- stepping and status ------------------------------------------------------------------------ */
 
-fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
-                      fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
-    shim_instance *s = c;
-    if (check_phase(s, IN(STEPPING), "fmi2DoStep") != fmi2OK) return fmi2Error;
-    return track(s, inner.DoStep(s->inner, currentCommunicationPoint, communicationStepSize,
-                                 noSetFMUStatePriorToCurrentPoint));
-}
-
-fmi2Status fmi2CancelStep(fmi2Component c) {
-    shim_instance *s = c;
-    if (check_phase(s, ANY, "fmi2CancelStep") != fmi2OK) return fmi2Error;
-    return track(s, inner.CancelStep(s->inner));
-}
-
-fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[],
-                                        size_t nUnknown, const fmi2ValueReference vKnown_ref[],
-                                        size_t nKnown, const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
-    shim_instance *s = c;
-    if (check_phase(s, ANY, "fmi2GetDirectionalDerivative") != fmi2OK) return fmi2Error;
-    return track(s, inner.GetDirectionalDerivative(s->inner, vUnknown_ref, nUnknown, vKnown_ref,
-                                                   nKnown, dvKnown, dvUnknown));
-}
-
-fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                                       const fmi2Integer order[], const fmi2Real value[]) {
-    shim_instance *s = c;
-    if (check_phase(s, ANY, "fmi2SetRealInputDerivatives") != fmi2OK) return fmi2Error;
-    return track(s, inner.SetRealInputDerivatives(s->inner, vr, nvr, order, value));
-}
-
-fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                                        const fmi2Integer order[], fmi2Real value[]) {
-    shim_instance *s = c;
-    if (check_phase(s, ANY, "fmi2GetRealOutputDerivatives") != fmi2OK) return fmi2Error;
-    return track(s, inner.GetRealOutputDerivatives(s->inner, vr, nvr, order, value));
-}
+FORWARD(DoStep, IN(STEPPING),
+        (fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
+         fmi2Boolean noSetFMUStatePriorToCurrentPoint),
+        (s->inner, currentCommunicationPoint, communicationStepSize, noSetFMUStatePriorToCurrentPoint))
+FORWARD(CancelStep, ANY, (fmi2Component c), (s->inner))
+FORWARD(GetDirectionalDerivative, ANY,
+        (fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
+         const fmi2ValueReference vKnown_ref[], size_t nKnown, const fmi2Real dvKnown[],
+         fmi2Real dvUnknown[]),
+        (s->inner, vUnknown_ref, nUnknown, vKnown_ref, nKnown, dvKnown, dvUnknown))
+FORWARD(SetRealInputDerivatives, ANY,
+        (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[],
+         const fmi2Real value[]),
+        (s->inner, vr, nvr, order, value))
+FORWARD(GetRealOutputDerivatives, ANY,
+        (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[],
+         fmi2Real value[]),
+        (s->inner, vr, nvr, order, value))
 
 #define STATUS_GETTER(Name, Type)                                                                \
-    fmi2Status fmi2Get##Name(fmi2Component c, const fmi2StatusKind kind, Type *value) {         \
-        shim_instance *s = c;                                                                    \
-        if (check_phase(s, ANY, "fmi2Get" #Name) != fmi2OK) return fmi2Error;                    \
-        return track(s, inner.Get##Name(s->inner, kind, value));                                \
-    }
+    FORWARD(Get##Name, ANY, (fmi2Component c, const fmi2StatusKind kind, Type *value), (s->inner, kind, value))
 
 STATUS_GETTER(Status, fmi2Status)
 STATUS_GETTER(RealStatus, fmi2Real)
