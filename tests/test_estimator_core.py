@@ -14,7 +14,7 @@ from estimator_fmu.estimator import Estimator, Status
 from estimator_fmu.layout import Layout, Regressor
 from estimator_fmu.parameters import EstimatorParameters
 from estimator_fmu.phase import cycle_fraction
-from estimator_fmu.synchronizer import Synchronizer, cardiac_arc, respiration_arc
+from estimator_fmu.synchronizer import Arc, Synchronizer, cardiac_arc, respiration_arc
 from fmu_common.phase import respiration_phase
 from plant_fmu.parameters import PlantParameters
 from plant_fmu.plant import Plant
@@ -183,6 +183,17 @@ def test_windows_as_arcs_of_the_cycle():
     shrunk = card.shrunk(0.02)
     assert not shrunk.contains(0.18) and shrunk.contains(0.2)
     assert respiration_arc(-1.0, 1.0, 1.0).length == pytest.approx(1.0)
+
+
+def test_an_arc_with_a_margin_is_its_shrunk_arc_away_from_the_edges():
+    rng = np.random.default_rng(5)
+    for start, length, margin in zip(rng.random(200), 0.9 * rng.random(200), 0.05 * rng.random(200)):
+        arc, inner = Arc(start, length), Arc(start, length).shrunk(margin)
+        for fraction in rng.random(50):
+            from_edges = min((fraction - inner.start) % 1.0, (inner.start - fraction) % 1.0,
+                             abs((fraction - inner.start) % 1.0 - inner.length))
+            if from_edges > 1e-9:  # at an edge the two round differently (Arc.contains says why)
+                assert arc.contains(fraction, margin) == inner.contains(fraction)
 
 
 def make_synchronizer(enabled=True, delay=0.0):
