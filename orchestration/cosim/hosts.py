@@ -1,8 +1,8 @@
 """Run `HeartLander.ssp` in other co-simulation hosts and record the same variables.
 
 Each runner takes the SSP, a stop time and step [s] and the name of one of its parameter
-sets, and returns {"time": ..., output name: ...} as float arrays: every output of both
-FMUs, named as in the FMUs (`truth.E.x`, `E.x`, `step_command`, ...; no two outputs share
+sets, and returns a Record (`orchestration.cosim.record`) of `time` and the outputs, as float
+columns: every output of both FMUs, named as in the FMUs (`truth.E.x`, `E.x`, `step_command`, ...; no two outputs share
 a name), one row per communication point the host reports, `time` being the point the
 row's values belong to. A host that cannot load raises HostError with one line saying why.
 
