@@ -28,8 +28,8 @@ class Arc:
         # The window of self.shrunk(margin), not through it: this runs every step, where that
         # would make an Arc each time, and it moves the fraction where shrunk moves the start,
         # which rounds otherwise at the edges (a fraction there can fall the other way), so
-        # the records would change. Unlike shrunk, it keeps the margin on a whole circle.
-        if margin <= 0.0:
+        # the records would change. A whole circle has no edges: no margin applies, as in shrunk.
+        if margin <= 0.0 or self.length >= 1.0:
             return (fraction - self.start) % 1.0 <= self.length
         return (fraction - self.start - margin) % 1.0 <= self.length - 2.0 * margin
 

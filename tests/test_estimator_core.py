@@ -196,6 +196,14 @@ def test_an_arc_with_a_margin_is_its_shrunk_arc_away_from_the_edges():
                 assert arc.contains(fraction, margin) == inner.contains(fraction)
 
 
+def test_a_window_over_the_whole_cycle_holds_every_fraction_whatever_the_margin():
+    whole = cardiac_arc(0.0, 1.0)
+    assert whole.shrunk(0.1) is whole
+    assert all(whole.contains(f, margin) for f in np.linspace(0.0, 1.0, 101) for margin in (0.0, 0.05, 0.2))
+    sync = Synchronizer(respiration_arc(-1.0, 0.0, 1.0), whole, 0.0, 0.0, True)
+    assert all(sync.permitted(0.5, f, 0.25, 1.2, cardiac_spread=0.5) for f in np.linspace(0.0, 1.0, 41))
+
+
 def make_synchronizer(enabled=True, delay=0.0):
     return Synchronizer(respiration_arc(-0.75, 0.0, 1.0), cardiac_arc(0.17, 0.67), delay, 0.0, enabled)
 
