@@ -38,14 +38,8 @@ from .surface import Ellipsoid, cross, frame_matrix
 from .template import TemplateHeartbeat, systole_share
 from .tracker_noise import FieldBias, StudentStream
 
-_TRACKER = ("tracker.x", "tracker.y", "tracker.z", "tracker.qw", "tracker.qx", "tracker.qy", "tracker.qz")
-_TRUTH_E = ("truth.E.x", "truth.E.y", "truth.E.z")
-_TRUTH_F = ("truth.F.x", "truth.F.y", "truth.F.z")
-_TRUTH_C = ("truth.C.x", "truth.C.y", "truth.C.z")
-_TRUTH_Q = ("truth.qw", "truth.qx", "truth.qy", "truth.qz")
-_TRUTH_DISTORTION = ("truth.distortion.x", "truth.distortion.y", "truth.distortion.z")
-_TRUTH_R = ("truth.R.x", "truth.R.y", "truth.R.z")
-_TRUTH_DRIFT = ("truth.drift.x", "truth.drift.y", "truth.drift.z")
+# Outputs are written by name, several per line from an unpacked sequence: in CPython 3.11 a
+# store costs a fifth of what `dict.update(zip(names, values))` costs for three names.
 
 
 def slip_times(p: PlantParameters) -> tuple[float, ...]:
@@ -173,10 +167,8 @@ class Plant:
             u = self.surface.normalized(robot.location)
             self._local = self.heartbeat.locate(u)
             self._resp_offsets = axis_offsets(u) if p.respiration_offsets else None
-            for name, value in zip(_TRUTH_E, self._pose):
-                out[name] = value
-            for name, value in zip(_TRUTH_Q, self._quaternion):
-                out[name] = value
+            out["truth.E.x"], out["truth.E.y"], out["truth.E.z"] = self._pose
+            out["truth.qw"], out["truth.qx"], out["truth.qy"], out["truth.qz"] = self._quaternion
         share = systole_share(self.cardiac.cycle_frequency, p.cardiac_frequency, p.cardiac_systole_slope) \
             if p.cardiac_template else 0.0
         cardiac = self.heartbeat.displacement(theta_c, share, self._local)
@@ -192,14 +184,17 @@ class Plant:
         tracker = self.tracker
         measured_position, measured_q = tracker.measure(position, quaternion)
         measured_position, measured_q, valid = self.faults.apply(self.time, measured_position, measured_q)
-        out.update(zip(_TRACKER, measured_position + measured_q))
+        out["tracker.x"], out["tracker.y"], out["tracker.z"] = measured_position
+        out["tracker.qw"], out["tracker.qx"], out["tracker.qy"], out["tracker.qz"] = measured_q
         out["tracker.valid"] = valid
         out["truth.dropout"], out["truth.outlier"], out["truth.q_glitch"] = (
             self.faults.dropout, self.faults.outlier, self.faults.glitch)
-        out.update(zip(_TRUTH_DISTORTION, [d + b for d, b in zip(self.faults.distortion, tracker.bias)]))
-        out.update(zip(_TRUTH_F, position))
-        out.update(zip(_TRUTH_C, cardiac))
-        out.update(zip(_TRUTH_R, respiration))
+        distortion, bias = self.faults.distortion, tracker.bias
+        out["truth.distortion.x"], out["truth.distortion.y"], out["truth.distortion.z"] = (
+            distortion[0] + bias[0], distortion[1] + bias[1], distortion[2] + bias[2])
+        out["truth.F.x"], out["truth.F.y"], out["truth.F.z"] = position
+        out["truth.C.x"], out["truth.C.y"], out["truth.C.z"] = cardiac
+        out["truth.R.x"], out["truth.R.y"], out["truth.R.z"] = respiration
         ventilator, ecg = self.ventilator, self.ecg
         out["resp_rate"], out["heart_rate"] = ventilator.resp_rate, ecg.heart_rate
         out["ventilator.valid"], out["ecg.valid"] = ventilator.readout.valid, ecg.valid
@@ -234,8 +229,9 @@ class Plant:
             translation = [t + a - e for t, a, e in zip(translation, turned, E)]
             cardiac = rotate_vector(cardiac, alpha)
             quaternion = turn_about_x(quaternion, alpha)
-            self.outputs.update(zip(_TRUTH_Q, quaternion))
+            out = self.outputs
+            out["truth.qw"], out["truth.qx"], out["truth.qy"], out["truth.qz"] = quaternion
         drift = self.drift.value if self.drift is not None else (0.0, 0.0, 0.0)
-        self.outputs.update(zip(_TRUTH_DRIFT, drift))
+        self.outputs["truth.drift.x"], self.outputs["truth.drift.y"], self.outputs["truth.drift.z"] = drift
         position = [e + r + c + d for e, r, c, d in zip(E, translation, cardiac, drift)]
         return position, translation, cardiac, quaternion
