@@ -123,20 +123,25 @@ class Robot:
         end = t + dt
         while t < end - _EPS:
             segment = end - t
-            if not self.idle:
+            idle = self.phase == _IDLE  # no segment changes the phase before its end
+            if not idle:
                 segment = min(segment, self.phase_left)
-            segment = self._slip_segment(t, segment)
+            if self.slip_times:
+                segment = self._slip_segment(t, segment)
             self._move(t, segment)
             t += segment
-            if not self.idle:
+            if not idle:
                 self.phase_left -= segment
                 if self.phase_left <= _EPS:
                     self._next_phase()
-        self.slipping = self._slip_at(t + _EPS)
+        self.slipping = bool(self.slip_times) and self._slip_at(t + _EPS)
 
     def _slip_at(self, t: float) -> bool:
         """Whether a slip is under way at time t."""
-        return any(start - _EPS <= t < start + self.slip_duration - _EPS for start in self.slip_times)
+        for start in self.slip_times:  # a loop, not any(): this runs every step
+            if start - _EPS <= t < start + self.slip_duration - _EPS:
+                return True
+        return False
 
     def _slip_segment(self, t: float, segment: float) -> float:
         """Shorten a segment so that it does not straddle a slip's start or end."""
