@@ -76,7 +76,8 @@ class Tracker:
         if self.field is not None:
             self.bias = self.field.at(position)
             measured = [m + b for m, b in zip(measured, self.bias)]
-        return measured, perturb(quaternion, [self.orientation_noise * v for v in n[3:]])
+        sigma = self.orientation_noise
+        return measured, perturb(quaternion, [sigma * n[3], sigma * n[4], sigma * n[5]])
 
 
 class RateReadout:
