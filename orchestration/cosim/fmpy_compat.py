@@ -27,13 +27,17 @@ def status_functions(fmu: FMU2Slave) -> dict[str, Callable[..., int]]:
 
 
 def raw_function(fmu: FMU2Slave, name: str) -> ctypes._CFuncPtr:
-    """A fresh ctypes pointer to the FMU's function `name`: no argtypes, an int status.
+    """A fresh ctypes pointer to the FMU's function `name`: no argtypes, an int status, called
+    with the GIL held.
 
     fmpy's own pointers carry argtypes, whose conversions cost more than the call itself on
-    the master's per-step path; `fmu.dll` is the CDLL fmpy loaded, and item access on it makes
-    a new function object each time, so setting restype here leaves fmpy's own untouched.
+    the master's per-step path; `fmu.dll` is the CDLL fmpy loaded (`_name`, `_handle`). A CDLL
+    function releases the GIL for the call, and a Python FMU (pythonfmu's binary) takes it
+    back at once, in the same thread: a PyDLL over the same handle keeps it, which spares both
+    switches. That is safe for FMUs that call back (the logger) from the calling thread only,
+    as pythonfmu's and the shim do.
     """
-    raw = fmu.dll[name]
+    raw = ctypes.PyDLL(fmu.dll._name, handle=fmu.dll._handle)[name]
     raw.restype = ctypes.c_int
     return raw
 
