@@ -108,6 +108,7 @@ def model_header(description: bytes, inner: bytes = b"") -> tuple[str, str]:
         f"#define SHIM_GUID {json.dumps(root.get('guid'))}",
         f"#define SHIM_INNER_LIBRARY {json.dumps(identifier + '.pythonfmu.so')}",
         f"#define SHIM_FIXED_COUNT ((size_t){len(fixed)})",
+        f"#define SHIM_FIXED_MAX_VR {max((vr for _, vr, _ in fixed), default=0)}u",
         f"#define SHIM_INNER_FINALIZER ((size_t){local_function(inner, b'finalizePythonInterpreter')}u)",
         "static const shim_variable SHIM_FIXED[] = {", *rows, "};", ""])
     return identifier, header

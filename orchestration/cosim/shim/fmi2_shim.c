@@ -39,7 +39,7 @@ typedef struct {
     const char *name;
 } shim_variable;
 
-#include "shim_model.h" /* SHIM_MODEL_IDENTIFIER, SHIM_GUID, SHIM_INNER_LIBRARY, SHIM_FIXED[] */
+#include "shim_model.h" /* SHIM_MODEL_IDENTIFIER, SHIM_GUID, SHIM_INNER_LIBRARY, SHIM_FIXED[], SHIM_FIXED_MAX_VR */
 
 #define MESSAGE_SIZE 8192
 #define PATH_SIZE 4096
@@ -523,6 +523,9 @@ fmi2Status fmi2Reset(fmi2Component c) {
 /* --- get and set ------------------------------------------------------------------------------ */
 
 static const shim_variable *fixed_variable(char type, fmi2ValueReference vr) {
+    /* The inputs lie above every fixed parameter (the slaves declare them after the
+     * parameters): a set of inputs, every step, skips the table. */
+    if (vr > SHIM_FIXED_MAX_VR) return NULL;
     for (size_t i = 0; i < SHIM_FIXED_COUNT; i++) {
         if (SHIM_FIXED[i].type == type && SHIM_FIXED[i].vr == vr) return &SHIM_FIXED[i];
     }
