@@ -2,6 +2,7 @@
 recorded columns, agreement with the model cores called directly, and FMU errors."""
 from __future__ import annotations
 
+import ctypes
 from operator import itemgetter
 
 import numpy as np
@@ -186,6 +187,19 @@ def test_the_masters_shortcuts_do_not_change_the_results(fmus, stepping_12s, mon
     assert plain.error is None, plain.error
     assert plain.columns == stepping_12s.columns
     np.testing.assert_array_equal(plain.data, stepping_12s.data)
+
+
+def test_the_bound_calls_keep_the_gil_for_pythonfmu_fmus_only(fmus):
+    # A pythonfmu FMU runs its Python in the calling thread under the GIL: the master's bound
+    # calls keep it (a PyDLL function). Any other FMU's are plain CDLL calls, which release it.
+    component = Component(fmus[0], "plant")
+    try:
+        assert component.runs_python
+        assert component._raw("fmi2DoStep")._flags_ & ctypes._FUNCFLAG_PYTHONAPI
+        component.runs_python = False  # as for an FMU another tool generated
+        assert not component._raw("fmi2DoStep")._flags_ & ctypes._FUNCFLAG_PYTHONAPI
+    finally:
+        component.close()
 
 
 # --- FMU errors -----------------------------------------------------------------------------------

@@ -79,6 +79,8 @@ class Component:
         if not self.path.exists():
             raise FmuError(f"{instance_name}: FMU not found: {self.path} (run 'heartlander build')")
         self.description = read_model_description(str(self.path))
+        # a pythonfmu FMU runs Python under the GIL in the calling thread (fmpy_compat.raw_function)
+        self.runs_python = (self.description.generationTool or "").lower().startswith("pythonfmu")
         self.variables = {v.name: v for v in self.description.modelVariables}
         self.messages: list[str] = []
         self.fmu: FMU2Slave | None = None
@@ -183,8 +185,9 @@ class Component:
 
     # --- bound calls for the stepping loop: each returns the FMI status -----------------------
     def _raw(self, function: str):
-        """A ctypes pointer to the FMU's function, apart from fmpy's: no argtypes, int status."""
-        return raw_function(self.fmu, function)
+        """A ctypes pointer to the FMU's function, apart from fmpy's: no argtypes, int status;
+        called with the GIL held for a pythonfmu FMU (fmpy_compat.raw_function says why)."""
+        return raw_function(self.fmu, function, keep_gil=self.runs_python)
 
     def bind_get(self, group: Signals, into: ctypes._SimpleCData | None = None) -> Callable[[], int]:
         """fmi2Get<kind> of the group into its buffer, or into the memory `into` (a c_void_p,

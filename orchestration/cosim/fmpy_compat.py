@@ -26,18 +26,19 @@ def status_functions(fmu: FMU2Slave) -> dict[str, Callable[..., int]]:
     return fmu._functions
 
 
-def raw_function(fmu: FMU2Slave, name: str) -> ctypes._CFuncPtr:
-    """A fresh ctypes pointer to the FMU's function `name`: no argtypes, an int status, called
-    with the GIL held.
+def raw_function(fmu: FMU2Slave, name: str, keep_gil: bool = False) -> ctypes._CFuncPtr:
+    """A fresh ctypes pointer to the FMU's function `name`: no argtypes, an int status.
 
     fmpy's own pointers carry argtypes, whose conversions cost more than the call itself on
     the master's per-step path; `fmu.dll` is the CDLL fmpy loaded (`_name`, `_handle`). A CDLL
-    function releases the GIL for the call, and a Python FMU (pythonfmu's binary) takes it
-    back at once, in the same thread: a PyDLL over the same handle keeps it, which spares both
-    switches. That is safe for FMUs that call back (the logger) from the calling thread only,
-    as pythonfmu's and the shim do.
+    function releases the GIL for the call. `keep_gil`: a PyDLL over the same handle keeps it,
+    for a Python FMU (pythonfmu's binary), which takes it back at once in the same thread and
+    holds it for the whole call anyway: both switches are spared. Not for other FMUs: one that
+    calls back (the logger) from a thread of its own would wait for the GIL for ever, and a
+    long native doStep would stall the process's other Python threads.
     """
-    raw = ctypes.PyDLL(fmu.dll._name, handle=fmu.dll._handle)[name]
+    library = ctypes.PyDLL(fmu.dll._name, handle=fmu.dll._handle) if keep_gil else fmu.dll
+    raw = library[name]
     raw.restype = ctypes.c_int
     return raw
 
