@@ -20,8 +20,8 @@ class AxisBlocks:
 
     Prediction (eq. 5, 7): Edot <- u (the drive-wire velocity in the world frame),
     E <- E + dt u, the coefficients are random walks. Update (eq. 8): one scalar
-    position measurement per axis, z_j = H_j s_j + v_j, with the Joseph form
-    P <- (I - K H) P (I - K H)^T + r K K^T, which keeps P symmetric positive-definite.
+    position measurement per axis, z_j = H_j s_j + v_j, with K = P H^T / S the optimal gain,
+    for which the Joseph form (I - K H) P (I - K H)^T + r K K^T is P - K S K^T (`update`).
 
     Parameters
     ----------
@@ -72,20 +72,16 @@ class AxisBlocks:
         return z - (np.vecdot(H, self.x) if predicted is None else predicted), S, PHt
 
     def update(self, nu: np.ndarray, S: np.ndarray, PHt: np.ndarray) -> None:
-        """Joseph-form update, expanded for a scalar measurement per axis.
+        """The scalar update of each axis (eq. 8), in the form P - b b^T / S.
 
-        With b = P H^T and S = H P H^T + r, the Joseph form
-        (I - K H) P (I - K H)^T + r K K^T equals P - K b^T - b K^T + S K K^T for any gain K,
-        which is P + M + M^T with M = K w^T, w = S K / 2 - b: one outer product instead
-        of two matrix products, and exactly symmetric in floating point.
+        With b = P H^T, S = H P H^T + r and the gain K = b / S of that same S, the Joseph form
+        (I - K H) P (I - K H)^T + r K K^T equals P - K b^T - b K^T + S K K^T = P - b b^T / S.
+        With g = b / sqrt(S) that is P - g g^T: one outer product, exactly symmetric in
+        floating point (g_i g_j = g_j g_i).
         """
-        s = S[:, None]
-        K = PHt / s
-        self.x += K * nu[:, None]
-        w = 0.5 * s * K
-        w -= PHt
-        M = K[:, :, None] * w[:, None, :]
-        self.P += M + M.transpose(0, 2, 1)  # M + M^T first, so that the sum stays symmetric
+        self.x += PHt * (nu / S)[:, None]
+        g = PHt / np.sqrt(S)[:, None]
+        self.P -= g[:, :, None] * g[:, None, :]
 
     def inflate_gain(self, slots: slice, relative_variance: float) -> None:
         """Add relative_variance * s s^T over a group of slots of each axis: an uncertain
