@@ -127,13 +127,18 @@ class BeatClock:
 
     def rate(self) -> float:
         """The current beat's rate [Hz]."""
-        return 1.0 / self.length(self.since)
+        return self.rate_and_spread()[0]
 
     def relative_spread(self) -> float:
         """The predicted length's standard deviation relative to it; a beat that already runs
         past its prediction adds how far (its end is then less certain than the spread says)."""
+        return self.rate_and_spread()[1]
+
+    def rate_and_spread(self) -> tuple[float, float]:
+        """`rate` and `relative_spread` together, from one evaluation of the beat's length."""
         length = self.length(self.since)
-        return (self.spread + length - self.predicted) / length if length > self.predicted else self.spread / self.predicted
+        spread = (self.spread + length - self.predicted) / length if length > self.predicted else self.spread / self.predicted
+        return 1.0 / length, spread
 
 
 def _normal(lengths: list[float]) -> list[float]:

@@ -115,7 +115,8 @@ class Estimator:
         if position_ok and self.converged and not (read[0] and read[1] and self.stopped_readouts.idle):
             self.stopped_readouts.step(self.ekf, self.outputs, position, read, dt, counts=not front_free)
         wire_speed = 0.5 * (inputs["drive.vL"] + inputs["drive.vR"])
-        self.ekf.predict(dt, wire_speed, front_free, self._beat_phase(inputs, dt))
+        clock = self._beat_clock(inputs, dt)  # the beat clock's phase, rate and spread while it is live
+        self.ekf.predict(dt, wire_speed, front_free, None if clock is None else TWO_PI * clock[0])
         if front_free:
             if not self.converged:
                 self.held_E += dt * self.ekf.Edot
@@ -126,42 +127,42 @@ class Estimator:
         fourier = self._fractions(x)
         omega = self.ekf.frequencies.omega
         rates = (omega[0] / TWO_PI, omega[1] / TWO_PI)
-        fractions = self._physiological(inputs, fourier, rates, dt)
+        fractions = self._physiological(inputs, fourier, rates, dt, None if clock is None else clock[0])
         # the windows are judged on the physiological phases, advanced at the current cycle's rate
-        beat = self.beat
-        if self._clock_live():
-            rates, spread = (rates[0], beat.rate()), beat.relative_spread()
+        if clock is not None:
+            rates, spread = (rates[0], clock[1]), clock[2]
         else:
             spread = 0.0
         permitted = self.synchronizer.permitted(*fractions, *rates, spread)
         idle = bool(inputs["suction.front"]) and bool(inputs["suction.back"])
         command = self.synchronizer.command(bool(inputs["step_request"]), idle, permitted)
         self.status = status
-        if not self._write_outputs(permitted, command, fractions, x):
+        if not self._write_outputs(permitted, command, fractions, x, clock is not None):
             # A NaN or inf in the state or the covariance shows in the outputs within one step.
             self._restart(position, quaternion, rates)  # from these measurements where usable
             self.status = Status.RESTARTED
             self._write_outputs(False, False, self._fractions())
 
     def _physiological(self, inputs: dict, fourier: tuple[float, float], rates: tuple[float, float],
-                       dt: float) -> tuple[float, float]:
+                       dt: float, beat_phase: float | None) -> tuple[float, float]:
         """The cycle fractions tied to the ventilator's inspiration and the ECG's R wave: the
         cardiac one is the beat clock's while it is live (estimator_fmu.beat_clock), else
         each is the Fourier one less its offset where that is learned (estimator_fmu.physiology),
-        else the Fourier one. `fourier` is for t + dt, the events seen at t: the edge is
-        taken one step further back."""
+        else the Fourier one. `fourier` and `beat_phase` (the clock's, None while it is not live)
+        are for t + dt, the events seen at t: the edge is taken one step further back."""
         resp, cardiac = self.offsets
         delay = self.params.electromechanical_delay
         r_wave, r_wave_valid = bool(inputs.get("ecg.r_wave", False)), bool(inputs.get("ecg.r_wave_valid", False))
         resp.step(bool(inputs.get("ventilator.inspiration", False)), bool(inputs.get("ventilator.inspiration_valid", False)),
                   (fourier[0] - dt * rates[0]) % 1.0, 0.0, rates[0], dt)
         cardiac.step(r_wave, r_wave_valid, (fourier[1] - dt * rates[1]) % 1.0, (-delay * rates[1]) % 1.0, rates[1], dt)
-        heart = self.beat.phase(lag=dt) if self._clock_live() else cardiac.apply(fourier[1], rates[1])
+        heart = beat_phase if beat_phase is not None else cardiac.apply(fourier[1], rates[1])
         return resp.apply(fourier[0], rates[0]), heart
 
-    def _beat_phase(self, inputs: dict, dt: float) -> float | None:
-        """Step the beat clock with the R wave seen at t; its phase at t + dt [rad] while it is
-        live (the filter's heartbeat then runs on it: the positions do not time the heart), else None."""
+    def _beat_clock(self, inputs: dict, dt: float) -> tuple[float, float, float] | None:
+        """Step the beat clock with the R wave seen at t; while it is live (the filter's heartbeat
+        then runs on it: the positions do not time the heart), its phase at t + dt [cycle
+        fraction], the beat's rate [Hz] and its length's relative spread, else None."""
         beat = self.beat
         readout = float(inputs["heart_rate"]) if inputs.get("ecg.valid", True) else 0.0
         beat.step(bool(inputs.get("ecg.r_wave", False)), bool(inputs.get("ecg.r_wave_valid", False)), dt, dt,
@@ -172,12 +173,13 @@ class Estimator:
             self.phase_variance, self.clock_runs = 0.0, False
             return None
         theta = beat.phase(lag=dt)
+        rate, spread = beat.rate_and_spread()
         if not self.clock_runs:  # the clock takes over the heartbeat's phase: keep the waveform learned so far
             ekf = self.ekf
             ekf.shift_cardiac_phase(TWO_PI * theta - (ekf.phi[1] + dt * ekf.frequencies.omega[1]))
             self.clock_runs = True
-        self.phase_variance = (TWO_PI * theta * beat.relative_spread()) ** 2
-        return TWO_PI * theta
+        self.phase_variance = (TWO_PI * theta * spread) ** 2
+        return theta, rate, spread
 
     def _clock_live(self) -> bool:
         """Whether the beat clock gives the cardiac phase (not in the paper's filter, noise.preset 1)."""
@@ -261,10 +263,10 @@ class Estimator:
         return resp, cardiac
 
     def _write_outputs(self, permitted: bool, command: bool, fractions: tuple[float, float],
-                       x: list[list[float]] | None = None) -> bool:
+                       x: list[list[float]] | None = None, clock_live: bool | None = None) -> bool:
         """Write every output; returns whether they are all finite. `x`: the filter's axis blocks
         as lists (`_step` has them): E, Edot and C are a few floats each, cheaper so than by
-        numpy calls, and the same numbers."""
+        numpy calls, and the same numbers; `clock_live`: `_clock_live()`, where the caller has it."""
         out, ekf = self.outputs, self.ekf
         x = ekf.axes.x.tolist() if x is None else x
         F, respiration = ekf.predicted.tolist(), ekf.respiration(x)
@@ -288,7 +290,8 @@ class Estimator:
         out["status"] = int(self.status)
         resp_rate, heart_rate = out["resp_rate_est"], out["heart_rate_est"]
         out["resp_phase_from_ventilator"] = self.offsets[0].physiological(resp_rate)
-        out["cardiac_phase_from_ecg"] = self._clock_live() or self.offsets[1].physiological(heart_rate)
+        live = self._clock_live() if clock_live is None else clock_live
+        out["cardiac_phase_from_ecg"] = live or self.offsets[1].physiological(heart_rate)
         return finite
 
 
