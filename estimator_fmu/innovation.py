@@ -36,8 +36,11 @@ class InnovationMonitor:
             a = min(1.0, dt / self.time_constant)
             self._weights = (dt, a, 1.0 - a, (2.0 - a) / a)
         _, a, b, scale = self._weights
-        mean = self.mean = [b * m + a * n for m, n in zip(self.mean, nu)]
-        return sum(m * m / s for m, s in zip(mean, S)) * scale
+        mean, statistic = self.mean, 0.0
+        for j in range(len(mean)):  # in place, on floats: a comprehension costs more than the sums
+            m = mean[j] = b * mean[j] + a * nu[j]
+            statistic += m * m / S[j]
+        return statistic * scale
 
     def variance_scale(self) -> float:
         """a / (2 - a): the variance of the mean per unit variance of an innovation, at the last step size."""
