@@ -232,11 +232,13 @@ class FourierEKF:
 
     def _regress(self) -> None:
         """The regressor at the phases now (H) and one `prediction.horizon` on (`prediction.ahead`'s
-        row), in one evaluation; the position predicted, F = H s (eq. 1), and its respiration slots."""
+        row), in one evaluation; the position predicted, F = H s (eq. 1), and its respiration slots.
+        H is unmasked: the padded slots of the state and of its covariance are zero (layout), so
+        H s, P H^T and H P H^T are the masked regressor's, to the bit."""
         (phi_r, phi_c), (w_r, w_c) = self.phi, self.frequencies.omega
         horizon = self.params.prediction_horizon
         rows = self.regressor.rows((phi_r, phi_c), (phi_r + w_r * horizon, phi_c + w_c * horizon))
-        self.H = self.regressor.mask * rows[:3]
+        self.H = rows[:3]
         self.predicted = np.vecdot(self.H, self.axes.x)
         self._respiration_row = rows[0, self.layout.respiration_slots].tolist()
         rows[3, EDOT_SLOT] = horizon  # F_ahead = x . row: Edot's term, h Edot, in the same sum

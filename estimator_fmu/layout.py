@@ -161,7 +161,7 @@ class Regressor:
 
     def rows(self, now: tuple[float, float], ahead: tuple[float, float]) -> np.ndarray:
         """(6, n): every slot's unmasked regressor sin(angle) at the phases `now` (three times:
-        one row per axis, for H = mask * rows[:3]), at `ahead`, then twice at `now` a quarter
+        one row per axis, for H), at `ahead`, then twice at `now` a quarter
         turn on (the cosine of each slot's angle, for `derivative`). One evaluation: each slot
         has one harmonic, so the angles are exact products, and at n of 14 a numpy call costs
         more than its arithmetic (a broadcast costs twice a same-shape call), so few calls on
