@@ -65,8 +65,8 @@ class AxisBlocks:
 
     def innovation(self, z: np.ndarray, H: np.ndarray, r: float,
                    predicted: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Innovation nu (3,), its variance S (3,) and P H^T (3, n); `predicted`: H s (3,), where
-        the caller has it."""
+        """Innovation nu (3,), its variance S (3,) and P H^T (3, n), with H the regressor rows (3, n),
+        or (n,), one row for every axis; `predicted`: H s (3,), where the caller has it."""
         PHt = np.matvec(self.P, H)
         S = np.vecdot(H, PHt) + r
         return z - (np.vecdot(H, self.x) if predicted is None else predicted), S, PHt

@@ -233,17 +233,17 @@ class FourierEKF:
     def _regress(self) -> None:
         """The regressor at the phases now (H) and one `prediction.horizon` on (`prediction.ahead`'s
         row), in one evaluation; the position predicted, F = H s (eq. 1), and its respiration slots.
-        H is unmasked: the padded slots of the state and of its covariance are zero (layout), so
-        H s, P H^T and H P H^T are the masked regressor's, to the bit."""
+        H is one unmasked row for the three axes: the padded slots of the state and of its
+        covariance are zero (layout), so H s, P H^T and H P H^T are each axis's masked row's, to the bit."""
         (phi_r, phi_c), (w_r, w_c) = self.phi, self.frequencies.omega
         horizon = self.params.prediction_horizon
         rows = self.regressor.rows((phi_r, phi_c), (phi_r + w_r * horizon, phi_c + w_c * horizon))
-        self.H = rows[:3]
+        self.H = rows[0]
         self.predicted = np.vecdot(self.H, self.axes.x)
         self._respiration_row = rows[0, self.layout.respiration_slots].tolist()
-        rows[3, EDOT_SLOT] = horizon  # F_ahead = x . row: Edot's term, h Edot, in the same sum
-        self.ahead_row = ((horizon, phi_r, phi_c, w_r, w_c), rows[3])
-        self._cosines = rows[4:]
+        rows[1, EDOT_SLOT] = horizon  # F_ahead = x . row: Edot's term, h Edot, in the same sum
+        self.ahead_row = ((horizon, phi_r, phi_c, w_r, w_c), rows[1])
+        self._cosines = rows[2]
 
     def process_terms(self, dt: float, wire_speed: float, front_free: bool,
                       turn: TurnModel | None = None) -> ProcessNoise:
@@ -323,9 +323,10 @@ class FourierEKF:
         `mahalanobis`: here the squared distance y^T S^-1 y, which the gate compares with a
         chi-square level (`gated`)."""
         nu, S, PHt = self.axes.innovation(z, self.H, self.position_variance, self.predicted)
-        if phase_variance:
-            S = S + phase_variance * self.phase_gradient()[:, 1] ** 2
         self.y, self.S = nu.tolist(), S.tolist()
+        if phase_variance:  # on floats: three values
+            self.S = [s + phase_variance * (g * g) for s, g in zip(self.S, self.phase_gradient(1).tolist())]
+            S = np.array(self.S)
         (n0, n1, n2), (s0, s1, s2) = self.y, self.S
         self.mahalanobis = n0 * n0 / s0 + n1 * n1 / s1 + n2 * n2 / s2
         return nu, S, PHt
@@ -359,11 +360,10 @@ class FourierEKF:
         respiration, cardiac = follows(0), follows(1)
         if not (respiration or cardiac):
             return nu  # the readouts time both cycles this step: nothing to do
-        g0, g1, g2 = self.phase_gradient().tolist()
         (n0, n1, n2), (s0, s1, s2) = lists or (nu.tolist(), S.tolist())
         phi, dt = self.phi, self._dt
         for i in (0, 1) if respiration and cardiac else (0,) if respiration else (1,):
-            a0, a1, a2 = g0[i], g1[i], g2[i]
+            a0, a1, a2 = self.phase_gradient(i).tolist()
             w0, w1, w2 = a0 / s0, a1 / s1, a2 / s2
             info = a0 * w0 + a1 * w1 + a2 * w2
             if info > MIN_PHASE_INFORMATION:
@@ -388,9 +388,9 @@ class FourierEKF:
         P = T @ axes.P @ T.T
         axes.P[:] = 0.5 * (P + P.transpose(0, 2, 1))  # exactly symmetric; in place: the diagonal view stays P's
 
-    def phase_gradient(self) -> np.ndarray:
-        """(3, 2): dF_j/dphi_r and dF_j/dphi_c at the current phases (eq. 1-3)."""
-        return self.axes.x @ self.regressor.derivative(self._cosines).T
+    def phase_gradient(self, cycle: int) -> np.ndarray:
+        """(3,): dF_j/dphi of one cycle (0: respiration, 1: cardiac) at the current phases (eq. 1-3)."""
+        return self.axes.x @ self.regressor.derivative(self._cosines, cycle)
 
     def update_quaternion(self, z: list[float]) -> None:
         self.quaternion.update(z, self.quaternion_variance)

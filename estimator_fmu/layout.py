@@ -143,11 +143,11 @@ class Regressor:
         self.harmonics[s["c"], 1] = self.harmonics[s["d"], 1] = h[s["c"]]
         self.offset = np.zeros(n)
         self.offset[s["b"]] = self.offset[s["d"]] = self.offset[E_SLOT] = 0.5 * math.pi
-        # the same laid out for `rows`: by cycle, contiguous, the offsets of its six rows (no
-        # broadcasting), the last two a quarter turn on, and the rows' phases
+        # the same laid out for `rows`: by cycle, contiguous, the offsets of its three rows (no
+        # broadcasting), the last a quarter turn on, and the rows' phases
         self.harmonics_by_cycle = self.harmonics.T.copy()
-        self.offsets = np.stack([self.offset] * 4 + [self.offset + 0.5 * math.pi] * 2)
-        self.phases = np.zeros((6, 2))
+        self.offsets = np.stack([self.offset] * 2 + [self.offset + 0.5 * math.pi])
+        self.phases = np.zeros((3, 2))
 
     def __call__(self, phi_r: float, phi_c: float) -> np.ndarray:
         """(3, n) regressor rows H_j at the given accumulated phases, laid out as the axis blocks:
@@ -160,20 +160,20 @@ class Regressor:
         return np.sin(self.harmonics @ (phi_r, phi_c) + self.offset)
 
     def rows(self, now: tuple[float, float], ahead: tuple[float, float]) -> np.ndarray:
-        """(6, n): every slot's unmasked regressor sin(angle) at the phases `now` (three times:
-        one row per axis, for H), at `ahead`, then twice at `now` a quarter
-        turn on (the cosine of each slot's angle, for `derivative`). One evaluation: each slot
+        """(3, n): every slot's unmasked regressor sin(angle) at the phases `now` (H, one row for
+        the three axes), at `ahead`, then at `now` a quarter turn on (the cosine of each
+        slot's angle, for `derivative`). One evaluation: each slot
         has one harmonic, so the angles are exact products, and at n of 14 a numpy call costs
         more than its arithmetic (a broadcast costs twice a same-shape call), so few calls on
         arrays of one shape are what pays."""
         phi_r, phi_c = now
-        self.phases.ravel()[:] = (phi_r, phi_c, phi_r, phi_c, phi_r, phi_c, *ahead, phi_r, phi_c, phi_r, phi_c)
+        self.phases.ravel()[:] = (phi_r, phi_c, *ahead, phi_r, phi_c)
         angle = self.phases @ self.harmonics_by_cycle
         angle += self.offsets
         return np.sin(angle, out=angle)
 
-    def derivative(self, cosines: np.ndarray) -> np.ndarray:
-        """dH/dphi transposed (2, n) from `rows`' last two: the change of every slot's regressor
-        with phi_r and phi_c (h cos of its angle). dF_j/dphi = s_j . dH/dphi is the Jacobian of
+    def derivative(self, cosines: np.ndarray, cycle: int) -> np.ndarray:
+        """(n,) dH/dphi of one cycle (0: respiration, 1: cardiac) from `rows`' last: the change
+        of every slot's regressor with that cycle's phase (h cos of its angle). dF_j/dphi = s_j . dH/dphi is the Jacobian of
         eq. (1) on the phases, which the paper's dF/dw reaches through phi = sum w dt."""
-        return self.harmonics_by_cycle * cosines
+        return self.harmonics_by_cycle[cycle] * cosines
