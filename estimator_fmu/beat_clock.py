@@ -125,17 +125,10 @@ class BeatClock:
             return (1.0 + (since - self.delay) / (self.last_length or self.predicted)) % 1.0
         return ((since - self.delay) / self.length(since - ahead - lag)) % 1.0
 
-    def rate(self) -> float:
-        """The current beat's rate [Hz]."""
-        return self.rate_and_spread()[0]
-
-    def relative_spread(self) -> float:
-        """The predicted length's standard deviation relative to it; a beat that already runs
-        past its prediction adds how far (its end is then less certain than the spread says)."""
-        return self.rate_and_spread()[1]
-
     def rate_and_spread(self) -> tuple[float, float]:
-        """`rate` and `relative_spread` together, from one evaluation of the beat's length."""
+        """The current beat's rate [Hz] and the relative spread of its predicted length (its
+        standard deviation relative to it; a beat that already runs past its prediction adds how
+        far: its end is then less certain than the spread says), from one evaluation of its length."""
         length = self.length(self.since)
         spread = (self.spread + length - self.predicted) / length if length > self.predicted else self.spread / self.predicted
         return 1.0 / length, spread
