@@ -19,7 +19,11 @@ from __future__ import annotations
 import argparse
 import os
 import shlex
+import signal
 import sys
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from .cosim.fmi import FmuError
@@ -154,17 +158,49 @@ def _run_sweep(sweep, out: Path, args: argparse.Namespace):
     from .sweeps.runner import finished_runs, run_sweep
     try:
         table = run_sweep(sweep, out, scheduler=args.scheduler, workers=args.workers)
+        report = write_sweep_report(out, table, sweep.spec.name,
+                                    sweep.spec.description or sweep.scenario.description,
+                                    {v.key: v.distribution.text for v in sweep.variations})
     except KeyboardInterrupt:
         kept = len(finished_runs(out, sweep.spec.n))
         raise Interrupted(f"interrupted: {kept} of {sweep.spec.n} runs kept in {out / 'runs'}; "
                           "the same command resumes") from None
-    report = write_sweep_report(out, table, sweep.spec.name, sweep.spec.description or sweep.scenario.description,
-                                {v.key: v.distribution.text for v in sweep.variations})
     return table, report
 
 
 class Interrupted(RuntimeError):
     """Ctrl-C during a sweep: what was kept, reported in one line (exit status 130)."""
+
+
+SWEEP_COMMANDS = ("sweep", "robustness")
+
+
+@contextmanager
+def _sigint_raises() -> Iterator[None]:
+    """SIGINT raises KeyboardInterrupt inside, whatever disposition the process inherited.
+
+    Python installs that handler at startup only if SIGINT is at its default: a process
+    started with SIGINT ignored (as a shell without job control starts `cmd &`) keeps
+    ignoring it, and a sweep sent SIGINT would run to its end and exit 0.
+    """
+    if threading.current_thread() is not threading.main_thread():  # signal.signal works there only
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        if previous is not None:  # None: a handler set outside Python, which cannot be put back
+            signal.signal(signal.SIGINT, previous)
+
+
+def _interruptible(args: argparse.Namespace) -> int:
+    """A sweep command: Ctrl-C ends it with one line and exit status 130 wherever it comes."""
+    with _sigint_raises():
+        try:
+            return args.run(args)
+        except KeyboardInterrupt:  # outside the runs and the report: before the first run or after
+            raise Interrupted("interrupted") from None
 
 
 def _sweep(args: argparse.Namespace) -> int:
@@ -268,7 +304,7 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as done:  # --help (0) or a usage error (1), already printed
         return done.code if isinstance(done.code, int) else 1
     try:
-        return args.run(args)
+        return _interruptible(args) if args.command in SWEEP_COMMANDS else args.run(args)
     except (ScenarioError, FmuError, RuntimeError, ValueError, OSError, ArithmeticError, MemoryError) as error:
         message = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
         print(f"heartlander {args.command}: {message}", file=sys.stderr)

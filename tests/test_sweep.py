@@ -327,18 +327,33 @@ def test_a_folder_of_another_sweep_is_refused(fmus, tmp_path):
         claim(tmp_path, make_sweep(fmus, seed=1, vary=VARY[:2]))
 
 
+# the command after these starts with SIGINT ignored, as `cmd &` in a shell without job control
+# starts it: Python then installs no KeyboardInterrupt handler unless the program does
+SIGINT_IGNORED = [sys.executable, "-c", "import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_IGN); "
+                                        "os.execv(sys.argv[1], sys.argv[1:])"]
+
+
+def wait_for_rows(process: subprocess.Popen, runs: Path, count: int, patience: float = 600.0) -> None:
+    """Until `count` rows are written, failing should the sweep end first (or hang)."""
+    deadline = time.monotonic() + patience
+    while len(list(runs.glob("*.json"))) < count:
+        if process.poll() is not None:
+            pytest.fail(f"the sweep ended (status {process.returncode}) before it was interrupted: "
+                        f"{process.communicate()[1]}")
+        if time.monotonic() > deadline:
+            pytest.fail(f"fewer than {count} rows in {runs} after {patience} s")
+        time.sleep(0.05)
+
+
 def test_an_interrupted_sweep_resumes_with_the_missing_runs_only(fmu_dir, fmus, client, tmp_path):
     n, duration = 60, 6.0
     out = tmp_path / "interrupted"
-    command = [sys.executable, "-m", "orchestration.cli", "sweep", "crawl", "--n", str(n), "--duration", str(duration),
-               "--seed", "7", "--out", str(out), "--fmus", str(fmu_dir), "--workers", "2",
-               *(x for v in VARY for x in ("--vary", v))]
+    command = [*SIGINT_IGNORED, sys.executable, "-m", "orchestration.cli", "sweep", "crawl", "--n", str(n),
+               "--duration", str(duration), "--seed", "7", "--out", str(out), "--fmus", str(fmu_dir),
+               "--workers", "2", *(x for v in VARY for x in ("--vary", v))]
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        for _ in range(2400):
-            if len(list((out / RUNS_DIR).glob("*.json"))) >= 6 or process.poll() is not None:
-                break
-            time.sleep(0.05)
+        wait_for_rows(process, out / RUNS_DIR, 6)  # 54 runs still to go: seconds of work on 2 workers
         process.send_signal(signal.SIGINT)
         _, stderr = process.communicate(timeout=120)
     finally:
@@ -434,6 +449,37 @@ def test_the_robustness_command_prints_the_table_of_a_shipped_spec(fmu_dir, tmp_
     table = pq.read_table(tmp_path / "phantom" / TABLE_FILE)
     assert table.column("duration_s").to_pylist() == [30.0] * 4
     assert len(set(table.column("plant.respiration.frequency").to_pylist())) == 4
+
+
+def sigint_to_self(*_, **__) -> None:
+    """SIGINT to this process, then a wait as a run would: an ignored SIGINT lets it go on."""
+    os.kill(os.getpid(), signal.SIGINT)
+    for _ in range(100):
+        time.sleep(0.01)  # the handler raises KeyboardInterrupt between two of these
+    raise AssertionError("the SIGINT was ignored: the sweep would have gone on to its end and exit 0")
+
+
+@pytest.mark.parametrize("command, where, message", [
+    ("sweep", "runs", "heartlander sweep: interrupted: 0 of 3 runs kept in {out}/runs; the same command resumes"),
+    ("sweep", "setup", "heartlander sweep: interrupted"),
+    ("robustness", "runs", "heartlander robustness: interrupted: 0 of 3 runs kept in {out}/phantom/runs; "
+                           "the same command resumes"),
+])
+def test_sigint_ends_a_sweep_with_one_line_and_130_even_when_inherited_ignored(fmu_dir, tmp_path, capsys,
+                                                                               monkeypatch, command, where, message):
+    monkeypatch.setattr(*((sweep_runner, "run_sweep") if where == "runs" else (cli, "_sweep_of")), sigint_to_self)
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        arguments = ["sweep", "crawl"] if command == "sweep" else ["robustness", "--spec", "phantom"]
+        status = cli.main([*arguments, "--n", "3", "--out", str(tmp_path), "--fmus", str(fmu_dir)])
+        restored = signal.getsignal(signal.SIGINT)
+    except KeyboardInterrupt:  # (would stop pytest itself)
+        pytest.fail("KeyboardInterrupt escaped heartlander's main")
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert status == 130
+    assert capsys.readouterr().err.strip().splitlines()[-1] == message.format(out=tmp_path)
+    assert restored is signal.SIG_IGN, "the inherited disposition is put back"
 
 
 def test_a_failed_step_is_kept_as_inf_in_the_run_table_and_its_pooling():
