@@ -351,17 +351,20 @@ def test_an_interrupted_sweep_resumes_with_the_missing_runs_only(fmu_dir, fmus, 
     command = [*SIGINT_IGNORED, sys.executable, "-m", "orchestration.cli", "sweep", "crawl", "--n", str(n),
                "--duration", str(duration), "--seed", "7", "--out", str(out), "--fmus", str(fmu_dir),
                "--workers", "2", *(x for v in VARY for x in ("--vary", v))]
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # its own process group, which gets the SIGINT as a terminal's Ctrl-C: the workers too
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               start_new_session=True)
     try:
         wait_for_rows(process, out / RUNS_DIR, 6)  # 54 runs still to go: seconds of work on 2 workers
-        process.send_signal(signal.SIGINT)
+        os.killpg(process.pid, signal.SIGINT)
         _, stderr = process.communicate(timeout=120)
     finally:
         if process.poll() is None:
-            process.kill()
+            os.killpg(process.pid, signal.SIGKILL)
     kept = {p.name: p.stat().st_mtime_ns for p in (out / RUNS_DIR).glob("*.json")}
     assert process.returncode == 130, stderr
-    assert f"interrupted: {len(kept)} of {n} runs kept" in stderr.strip().splitlines()[-1]
+    lines = [line for line in stderr.strip().splitlines() if not line.startswith("building the FMUs")]
+    assert len(lines) == 1 and f"interrupted: {len(kept)} of {n} runs kept" in lines[0], stderr
     assert 6 <= len(kept) < n and not (out / TABLE_FILE).exists()
     sweep = make_sweep(fmus, n=n, duration=duration)
     resumed = run_sweep(sweep, out, client=client, show_progress=False)
@@ -449,6 +452,14 @@ def test_the_robustness_command_prints_the_table_of_a_shipped_spec(fmu_dir, tmp_
     table = pq.read_table(tmp_path / "phantom" / TABLE_FILE)
     assert table.column("duration_s").to_pylist() == [30.0] * 4
     assert len(set(table.column("plant.respiration.frequency").to_pylist())) == 4
+
+
+def test_the_embedded_workers_leave_sigint_to_the_client(client):
+    """A terminal's Ctrl-C goes to the whole process group: workers keep it blocked (each would
+    print a traceback), the client alone stops the sweep, and its own main thread gets it."""
+    masks = client.run(signal.pthread_sigmask, signal.SIG_BLOCK, [])
+    assert len(masks) == 2 and all(signal.SIGINT in mask for mask in masks.values()), masks
+    assert signal.SIGINT not in signal.pthread_sigmask(signal.SIG_BLOCK, [])
 
 
 def sigint_to_self(*_, **__) -> None:

@@ -24,12 +24,14 @@ from __future__ import annotations
 import json
 import logging
 import os
+import signal
 import sys
 import time
 import uuid
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
+from multiprocessing import resource_tracker
 from pathlib import Path
 
 from ..analysis.evaluate import evaluate
@@ -166,10 +168,26 @@ def client_for(scheduler: str | None = None, workers: int | None = None) -> Iter
     n_workers = workers if workers is not None else (os.cpu_count() or 1)
     if n_workers < 1:
         raise SweepError(f"--workers must be at least 1, got {n_workers}")
-    # dashboard_address ":0": the scheduler serves HTTP anyway; a free port, never a clash on 8787
-    with LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=":0",
-                      silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
-        yield client
+    with ExitStack() as stack:
+        with _sigint_held_back():  # from the cluster's threads and worker processes, made meanwhile
+            # dashboard_address ":0": the scheduler serves HTTP anyway; a free port, never a clash on 8787
+            cluster = stack.enter_context(LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                                                       dashboard_address=":0", silence_logs=logging.ERROR))
+        yield stack.enter_context(Client(cluster))
+
+
+@contextmanager
+def _sigint_held_back() -> Iterator[None]:
+    """SIGINT blocked in this thread meanwhile, and so in the threads it starts and the worker
+    processes they spawn: a terminal's Ctrl-C, sent to the whole process group, reaches the
+    client alone, which closes the cluster (each worker would print a traceback). One sent
+    meanwhile is delivered when unblocked, inside the caller's ExitStack."""
+    resource_tracker.ensure_running()  # started later, it would unblock SIGINT in the thread starting it
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 def finished_runs(out_dir: Path, n: int) -> dict[int, dict]:
