@@ -85,11 +85,20 @@ class Heartbeat:
         """C at phase theta_c for a location whose `gains` (3) are given (the waveform keeps its
         shape at any rate: systole's `share` is not used). Plain floats, the
         five harmonics' cosines and sines by angle addition, written out: at this size that
-        costs half of the same sum over numpy arrays."""
+        costs half of the same sum over numpy arrays. The axes are written out too: a list
+        comprehension would make a function and a closure cell for each of the ten terms it
+        reads, on every call."""
         c1, s1 = math.cos(2.0 * math.pi * theta_c), math.sin(2.0 * math.pi * theta_c)
         c2, s2 = c1 * c1 - s1 * s1, 2.0 * s1 * c1
         c3, s3 = c2 * c1 - s2 * s1, s2 * c1 + c2 * s1
         c4, s4 = c3 * c1 - s3 * s1, s3 * c1 + c3 * s1
         c5, s5 = c4 * c1 - s4 * s1, s4 * c1 + c4 * s1
-        return [g * (a1 * c1 + a2 * c2 + a3 * c3 + a4 * c4 + a5 * c5 - b1 * s1 - b2 * s2 - b3 * s3 - b4 * s4 - b5 * s5)
-                for g, (a1, a2, a3, a4, a5), (b1, b2, b3, b4, b5) in zip(gains, self._cosine_terms, self._sine_terms)]
+        (ax1, ax2, ax3, ax4, ax5), (ay1, ay2, ay3, ay4, ay5), (az1, az2, az3, az4, az5) = self._cosine_terms
+        (bx1, bx2, bx3, bx4, bx5), (by1, by2, by3, by4, by5), (bz1, bz2, bz3, bz4, bz5) = self._sine_terms
+        gx, gy, gz = gains
+        return [gx * (ax1 * c1 + ax2 * c2 + ax3 * c3 + ax4 * c4 + ax5 * c5
+                      - bx1 * s1 - bx2 * s2 - bx3 * s3 - bx4 * s4 - bx5 * s5),
+                gy * (ay1 * c1 + ay2 * c2 + ay3 * c3 + ay4 * c4 + ay5 * c5
+                      - by1 * s1 - by2 * s2 - by3 * s3 - by4 * s4 - by5 * s5),
+                gz * (az1 * c1 + az2 * c2 + az3 * c3 + az4 * c4 + az5 * c5
+                      - bz1 * s1 - bz2 * s2 - bz3 * s3 - bz4 * s4 - bz5 * s5)]
