@@ -4,15 +4,16 @@ pythonfmu's C++ side calls `get_real(vrs)` etc. by name, with a fresh list of va
 references, once per FMI call: its hot path. A variable declared with a `store` keeps its
 value in a dict attribute of the slave (`self.outputs[name]`); for each distinct tuple of
 value references the handlers compile, once, one accessor: `operator.itemgetter` over that
-dict for a get, a `dict.update` for a set, so that a batched get or set costs a few C calls
-whatever its length. Tuples that mix stores or name a variable without one take the
+dict for a get (a (source, pick) pair of C callables: `list(pick(source(self)))`, with no
+Python frame between), a `dict.update` for a set, so that a batched get or set costs a few
+C calls whatever its length. Tuples that mix stores or name a variable without one take the
 per-variable getters and setters. A bad reference or a failing accessor is logged and
 skipped (a zero in its place for a get); no exception leaves a handler, not even a
 BaseException such as SystemExit or KeyboardInterrupt.
 """
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from operator import attrgetter, itemgetter
 from typing import Any
 
@@ -35,54 +36,69 @@ class CompiledAccessors:
         self._getters: dict[str, dict[int, Callable[[], Any]]] = {k: {} for k in KINDS}
         self._setters: dict[str, dict[int, Callable[[Any], None]]] = {k: {} for k in KINDS}
         self._stores: dict[int, tuple[str, str]] = {}  # value reference -> (dict attribute, key)
-        self._compiled_get: dict[str, dict[tuple[int, ...], Callable[[], list]]] = {k: {} for k in KINDS}
-        self._compiled_set: dict[str, dict[tuple[int, ...], Callable[[list], None]]] = {k: {} for k in KINDS}
+        # A get accessor is (source, pick): the values are list(pick(source(self))).
+        self._compiled_get: dict[str, dict[tuple[int, ...], tuple[Callable, Callable]]] = {k: {} for k in KINDS}
+        # A set accessor is (target, keys, cast): target(self).update(zip(keys, map(cast, values))).
+        self._compiled_set: dict[str, dict[tuple[int, ...], tuple[Callable, list, Callable]]] = {k: {} for k in KINDS}
         # The last accessor compiled per type, with its references: a host repeats one batch per
         # type and step, and comparing the list it passes costs less than hashing it as a tuple.
-        self._recent_get: dict[str, tuple[list[int], Callable[[], list]]] = {k: ([], list) for k in KINDS}
-        self._recent_set: dict[str, tuple[list[int], Callable[[list], None]]] = {k: ([], _ignore) for k in KINDS}
+        self._recent_get: dict[str, tuple[list[int], Callable, Callable]] = {k: ([], _nothing, _nothing) for k in KINDS}
+        self._recent_set: dict[str, tuple[list[int], Callable, list, Callable]] = {
+            k: ([], _own_setters, [], _same) for k in KINDS}
 
     # Each handler returns a list as long as vrs (pythonfmu's C++ side reads it with
     # PyList_GetItem) and lets no exception out.
     def get_real(self, vrs: list[int]) -> list[float]:
         try:
-            recent, accessor = self._recent_get["Real"]
-            return accessor() if vrs == recent else self._compiled_get["Real"][tuple(vrs)]()
+            recent, source, pick = self._recent_get["Real"]
+            if vrs != recent:
+                source, pick = self._compiled_get["Real"][tuple(vrs)]
+            return list(pick(source(self)))
         except BaseException:  # noqa: BLE001 - not compiled yet, or a getter failed
             return self._get("Real", vrs)
 
     def get_integer(self, vrs: list[int]) -> list[int]:
         try:
-            recent, accessor = self._recent_get["Integer"]
-            return accessor() if vrs == recent else self._compiled_get["Integer"][tuple(vrs)]()
+            recent, source, pick = self._recent_get["Integer"]
+            if vrs != recent:
+                source, pick = self._compiled_get["Integer"][tuple(vrs)]
+            return list(pick(source(self)))
         except BaseException:  # noqa: BLE001
             return self._get("Integer", vrs)
 
     def get_boolean(self, vrs: list[int]) -> list[bool]:
         try:
-            recent, accessor = self._recent_get["Boolean"]
-            return accessor() if vrs == recent else self._compiled_get["Boolean"][tuple(vrs)]()
+            recent, source, pick = self._recent_get["Boolean"]
+            if vrs != recent:
+                source, pick = self._compiled_get["Boolean"][tuple(vrs)]
+            return list(pick(source(self)))
         except BaseException:  # noqa: BLE001
             return self._get("Boolean", vrs)
 
     def set_real(self, vrs: list[int], values: list[float]) -> None:
         try:
-            recent, accessor = self._recent_set["Real"]
-            (accessor if vrs == recent else self._compiled_set["Real"][tuple(vrs)])(values)
+            recent, target, keys, cast = self._recent_set["Real"]
+            if vrs != recent:
+                target, keys, cast = self._compiled_set["Real"][tuple(vrs)]
+            target(self).update(zip(keys, map(cast, values)))
         except BaseException:  # noqa: BLE001
             self._set("Real", vrs, values)
 
     def set_integer(self, vrs: list[int], values: list[int]) -> None:
         try:
-            recent, accessor = self._recent_set["Integer"]
-            (accessor if vrs == recent else self._compiled_set["Integer"][tuple(vrs)])(values)
+            recent, target, keys, cast = self._recent_set["Integer"]
+            if vrs != recent:
+                target, keys, cast = self._compiled_set["Integer"][tuple(vrs)]
+            target(self).update(zip(keys, map(cast, values)))
         except BaseException:  # noqa: BLE001
             self._set("Integer", vrs, values)
 
     def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
         try:
-            recent, accessor = self._recent_set["Boolean"]
-            (accessor if vrs == recent else self._compiled_set["Boolean"][tuple(vrs)])(values)
+            recent, target, keys, cast = self._recent_set["Boolean"]
+            if vrs != recent:
+                target, keys, cast = self._compiled_set["Boolean"][tuple(vrs)]
+            target(self).update(zip(keys, map(cast, values)))
         except BaseException:  # noqa: BLE001
             self._set("Boolean", vrs, values)
 
@@ -144,22 +160,22 @@ class CompiledAccessors:
         if key in compiled or len(compiled) >= self.MAX_COMPILED or not all(vr in getters for vr in key):
             return
         stores = {self._stores.get(vr, (None, None))[0] for vr in key}
+        source: Callable[[Any], Any] = _nothing
         if len(stores) == 1 and None not in stores:
             source = attrgetter(stores.pop())
             names = [self._stores[vr][1] for vr in key]
             if len(names) == 1:
                 name = names[0]
-                accessor = lambda: [source(self)[name]]  # noqa: E731
+                pick = lambda values: (values[name],)  # noqa: E731 - itemgetter of one name gives no tuple
             else:
                 pick = itemgetter(*names)
-                accessor = lambda: list(pick(source(self)))  # noqa: E731
         elif not key:
-            accessor = list
+            pick = _nothing
         else:
             chosen = [getters[vr] for vr in key]
-            accessor = lambda: [g() for g in chosen]  # noqa: E731
-        compiled[key] = accessor
-        self._recent_get[kind] = (list(key), accessor)
+            pick = lambda _: [g() for g in chosen]  # noqa: E731
+        compiled[key] = (source, pick)
+        self._recent_get[kind] = (list(key), source, pick)
 
     def _compile_set(self, kind: str, key: tuple[int, ...]) -> None:
         """One accessor for this tuple of value references, when all are settable of this kind."""
@@ -168,27 +184,37 @@ class CompiledAccessors:
         if key in compiled or len(compiled) >= self.MAX_COMPILED or not all(vr in setters for vr in key):
             return
         stores = {self._stores.get(vr, (None, None))[0] for vr in key}
-        cast = CAST[kind]
         if len(stores) == 1 and None not in stores:
-            target = attrgetter(stores.pop())
-            names = [self._stores[vr][1] for vr in key]
-            if len(names) == 1:
-                name = names[0]
-                accessor = lambda values: target(self).__setitem__(name, cast(values[0]))  # noqa: E731
-            else:
-                accessor = lambda values: target(self).update(zip(names, map(cast, values)))  # noqa: E731
+            accessor = (attrgetter(stores.pop()), [self._stores[vr][1] for vr in key], CAST[kind])
         else:
-            chosen = [setters[vr] for vr in key]
-
-            def accessor(values: list) -> None:
-                for setter, value in zip(chosen, values):
-                    setter(value)
+            accessor = (_own_setters, [setters[vr] for vr in key], _same)
         compiled[key] = accessor
-        self._recent_set[kind] = (list(key), accessor)
+        self._recent_set[kind] = (list(key), *accessor)
 
     def log_error(self, message: str) -> None:
         self.log(message, Fmi2Status.error)
 
 
-def _ignore(values: list) -> None:
-    """The set accessor of no references (an empty batch)."""
+class _OwnSetters:
+    """Stands in for a store's dict when variables have setters of their own: `update` calls
+    each setter with its value."""
+
+    @staticmethod
+    def update(pairs: Iterable[tuple[Callable[[Any], None], Any]]) -> None:
+        for setter, value in pairs:
+            setter(value)
+
+
+def _own_setters(_: object) -> type[_OwnSetters]:
+    """The set accessor's target of variables with setters of their own (or of none)."""
+    return _OwnSetters
+
+
+def _same(value: Any) -> Any:
+    """No cast: the setters cast themselves."""
+    return value
+
+
+def _nothing(_: object) -> tuple:
+    """The get accessor's source and pick of no references (an empty batch)."""
+    return ()
