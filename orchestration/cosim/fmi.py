@@ -37,6 +37,9 @@ from .fmpy_compat import raw_function, status_functions
 _ACCESS = {"Enumeration": "Integer"}
 _CTYPE = {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean}
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+# The C type of the address arguments of the bound calls: ctypes passes a pointer instance
+# with less work than a c_void_p, whose format it looks up in a table on every call.
+_ADDRESS = ctypes.POINTER(ctypes.c_char)
 
 
 class FmuError(RuntimeError):
@@ -189,22 +192,23 @@ class Component:
         called with the GIL held for a pythonfmu FMU (fmpy_compat.raw_function says why)."""
         return raw_function(self.fmu, function, keep_gil=self.runs_python)
 
-    def bind_get(self, group: Signals, into: ctypes._SimpleCData | None = None) -> Callable[[], int]:
-        """fmi2Get<kind> of the group into its buffer, or into the memory `into` (a c_void_p,
-        read at each call: move it to move the destination)."""
-        return partial(self._raw(f"fmi2Get{group.kind}"), ctypes.c_void_p(self.fmu.component),
+    def bind_get(self, group: Signals, into: ctypes._Pointer | None = None) -> Callable[[], int]:
+        """fmi2Get<kind> of the group into its buffer, or into the memory `into` (a pointer
+        argument, read at each call: `movable_argument` moves it to move the destination)."""
+        return partial(self._raw(f"fmi2Get{group.kind}"), address_argument(self.fmu.component),
                        group.vrs, ctypes.c_size_t(len(group.names)), group.values if into is None else into)
 
-    def bind_set(self, group: Signals, source: ctypes._SimpleCData | None = None) -> Callable[[], int]:
-        """fmi2Set<kind> of the group from its buffer, or from the memory `source` (a c_void_p
-        to len(group.names) values of the group's type, read at each call)."""
-        return partial(self._raw(f"fmi2Set{group.kind}"), ctypes.c_void_p(self.fmu.component),
+    def bind_set(self, group: Signals, source: ctypes._Pointer | None = None) -> Callable[[], int]:
+        """fmi2Set<kind> of the group from its buffer, or from the memory `source` (a pointer
+        argument to len(group.names) values of the group's type, read at each call)."""
+        return partial(self._raw(f"fmi2Set{group.kind}"), address_argument(self.fmu.component),
                        group.vrs, ctypes.c_size_t(len(group.names)), group.values if source is None else source)
 
     def bind_do_step(self, time: ctypes.c_double, step: float) -> Callable[[], int]:
-        """fmi2DoStep from the current value of `time` over `step` (no set of prior state)."""
-        return partial(self._raw("fmi2DoStep"), ctypes.c_void_p(self.fmu.component), time,
-                       ctypes.c_double(step), ctypes.c_int(1))
+        """fmi2DoStep from the current value of `time` over `step` (no set of prior state;
+        fmi2True passed as a Python int, which ctypes passes as a C int as it is)."""
+        return partial(self._raw("fmi2DoStep"), address_argument(self.fmu.component), time,
+                       ctypes.c_double(step), 1)
 
     def close(self) -> None:
         """Terminate and free the instance, then release its extracted folder (`extraction`)."""
@@ -219,6 +223,18 @@ class Component:
             if self.unzipped is not None:
                 release(self.unzipped)
                 self.unzipped = None
+
+
+def address_argument(address: int) -> ctypes._Pointer:
+    """A C pointer argument holding `address` (see _ADDRESS)."""
+    return ctypes.cast(address, _ADDRESS)
+
+
+def movable_argument(address: int) -> tuple[ctypes._Pointer, ctypes.c_void_p]:
+    """A pointer argument holding `address`, and a c_void_p over its own memory: setting the
+    c_void_p's value moves the argument."""
+    argument = address_argument(address)
+    return argument, ctypes.c_void_p.from_buffer(argument)
 
 
 def access_type(fmi_type: str) -> str:

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..limits import MAX_RECORD_BYTES, LimitError, check_points
-from .fmi import Component, FmuError, Signals
+from .fmi import Component, FmuError, Signals, movable_argument
 from .record import Record
 
 PLANT, ESTIMATOR = "plant", "estimator"
@@ -150,7 +150,7 @@ class CoSimulation:
                 for gather in gathers:
                     gather(k)
                 for call, comp, function, changed in sets:
-                    if k == 0 or changed is None or changed(k):
+                    if changed is None or changed(k):
                         status = call()
                         if status > 1:
                             comp.fail(function, status)
@@ -193,13 +193,15 @@ class _Plan:
     block of rows per output group, in the group's C type.
 
     `move(k)` points every get at row k of its block and every side-by-side set at row k
-    of its source's block (`pointers`: (c_void_p, base address, row stride)).
+    of its source's block (`pointers`: (c_void_p, base address, row stride); the c_void_p
+    is the address held by the pointer argument the calls pass, `fmi.movable_argument`).
     """
 
     def __init__(self, cosim: CoSimulation, rows: int, gets_of: tuple[str, ...] | None = None,
                  sets_of: tuple[str, ...] | None = None) -> None:
         self.blocks: dict[int, np.ndarray] = {}
         self.pointers: list[tuple[ctypes.c_void_p, int, int]] = []
+        self._arguments: dict[int, ctypes._Pointer] = {}  # by base address
         self.gets: list[tuple[Callable[[], int], Component, str]] = []
         self.gathers: list[Callable[[int], None]] = []
         self.sets: list[tuple[Callable[[], int], Component, str, Callable[[int], bool] | None]] = []
@@ -228,16 +230,15 @@ class _Plan:
                 call = comp.bind_set(group)
             self.sets.append((call, comp, f"fmi2Set{group.kind}", changed))
 
-    def _pointer(self, block: np.ndarray, column: int) -> ctypes.c_void_p:
-        """A pointer to block[k, column] that `move(k)` moves; calls reading or writing the
-        same place share one (a get and the set straight from its buffer)."""
+    def _pointer(self, block: np.ndarray, column: int) -> ctypes._Pointer:
+        """A pointer argument to block[k, column] that `move(k)` moves; calls reading or writing
+        the same place share one (a get and the set straight from its buffer)."""
         base = block.ctypes.data + column * block.itemsize
-        for pointer, known, _ in self.pointers:
-            if known == base:
-                return pointer
-        pointer = ctypes.c_void_p(base)
-        self.pointers.append((pointer, base, block.strides[0]))
-        return pointer
+        if base not in self._arguments:
+            argument, address = movable_argument(base)
+            self._arguments[base] = argument
+            self.pointers.append((address, base, block.strides[0]))
+        return self._arguments[base]
 
     def move(self, k: int) -> None:
         for pointer, base, stride in self.pointers:
@@ -269,9 +270,18 @@ def _check(calls) -> None:
 
 
 def _changed(source: np.ndarray) -> Callable[[int], bool]:
-    """Whether row k of a (rows, n) block differs from row k - 1."""
+    """Whether row k of a (rows, n) block differs from the row of the previous call (true on
+    the first): called at every step, that is row k - 1. The previous row's bytes are kept,
+    so that a step reads one row, not two."""
+    last = None
+
     def changed(k: int) -> bool:
-        return source[k].tobytes() != source[k - 1].tobytes()
+        nonlocal last
+        now = source[k].tobytes()
+        if now == last:
+            return False
+        last = now
+        return True
     return changed
 
 
