@@ -128,7 +128,8 @@ class Robot:
                 segment = min(segment, self.phase_left)
             if self.slip_times:
                 segment = self._slip_segment(t, segment)
-            self._move(t, segment)
+            if self.phase == _EXTEND or (self.slip_times and self._slip_at(t)):
+                self._move(t, segment)  # else the front foot holds: nothing moves (the common case, kept cheap)
             t += segment
             if not idle:
                 self.phase_left -= segment
@@ -152,9 +153,8 @@ class Robot:
         return segment
 
     def _move(self, t: float, segment: float) -> None:
+        """Move the front foot over a segment in which it extends or slips."""
         extending = self.phase == _EXTEND
-        if not extending and not (self.slip_times and self._slip_at(t)):
-            return  # the front foot holds: nothing moves (the common case, kept cheap)
         forward = 0.0
         yaw = 0.0
         if extending:
