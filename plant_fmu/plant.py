@@ -183,7 +183,9 @@ class Plant:
             respiration, quaternion = (0.0, resp_y, 0.0), self._quaternion
         tracker = self.tracker
         measured_position, measured_q = tracker.measure(position, quaternion)
-        measured_position, measured_q, valid = self.faults.apply(self.time, measured_position, measured_q)
+        valid = True
+        if self.faults.active:  # else apply() passes the sample through: the call is spared
+            measured_position, measured_q, valid = self.faults.apply(self.time, measured_position, measured_q)
         out["tracker.x"], out["tracker.y"], out["tracker.z"] = measured_position
         out["tracker.qw"], out["tracker.qx"], out["tracker.qy"], out["tracker.qz"] = measured_q
         out["tracker.valid"] = valid

@@ -28,11 +28,12 @@ class NoiseStream:
         self._next = 0
 
     def draw(self) -> list[float]:
-        if self._next == len(self._block):
+        i = self._next
+        if i == len(self._block):
             self._block = self.rng.standard_normal((BLOCK, self.width)).tolist()
-            self._next = 0
-        self._next += 1
-        return self._block[self._next - 1]
+            i = 0
+        self._next = i + 1
+        return self._block[i]
 
 
 class Tracker:
