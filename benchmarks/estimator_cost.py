@@ -82,10 +82,10 @@ def run_adaptive(inputs) -> np.ndarray:
     ekf = new_block(inputs, ecg_rr_interval=True)
     for position, quaternion, rates, speed, free in inputs[1:]:
         ekf.predict(DT, speed, free)
-        nu, S, PHt = ekf.position_innovation(position)
+        nu, S, MHt = ekf.position_innovation(position)
         lists = nu.tolist(), S.tolist()  # as the estimator has them for its gate
         ekf.learn_position_noise(*lists, DT)
-        ekf.update_position(nu, S, PHt, lists)
+        ekf.update_position(nu, S, MHt, lists)
         ekf.update_quaternion(quaternion)
         ekf.update_rates(rates, (False, True))
     return ekf.state_vector()

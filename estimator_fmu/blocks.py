@@ -14,6 +14,8 @@ from fmu_common.quaternion import exp_map, multiply
 from .innovation import InnovationMonitor
 from .layout import E_SLOT, EDOT_SLOT
 
+VIEWS = ("x", "P", "_diagonal", "_MHt", "_b", "_last", "_g", "_g_column", "_g_row")  # AxisBlocks' derived arrays
+
 
 class AxisBlocks:
     """Batched filter over the per-axis blocks [E, Edot, a, b, c, d] of x, y and z.
@@ -22,6 +24,10 @@ class AxisBlocks:
     E <- E + dt u, the coefficients are random walks. Update (eq. 8): one scalar
     position measurement per axis, z_j = H_j s_j + v_j, with K = P H^T / S the optimal gain,
     for which the Joseph form (I - K H) P (I - K H)^T + r K K^T is P - K S K^T (`update`).
+
+    Each axis keeps its covariance and its state in one (n + 1, n) matrix M = [P; x^T]:
+    `P` and `x` are views of it. Then M H^T = [P H^T; H x] is one product, and the update
+    of both is one rank-one change of M (`update`).
 
     Parameters
     ----------
@@ -32,19 +38,34 @@ class AxisBlocks:
     """
 
     def __init__(self, x: np.ndarray, P: np.ndarray) -> None:
-        self.x = x  # (3, n)
-        self.P = P  # (3, n, n), Edot's row and column zero; updated in place
+        n = x.shape[1]
+        self.M = np.empty((3, n + 1, n))  # [P; x^T] per axis; Edot's row and column of P zero
+        self.M[:, :n], self.M[:, n] = P, x
         self.moving = bool(np.any(x[:, EDOT_SLOT]))
-        self._diagonal = np.einsum("aii->ai", self.P)  # a writeable view of the diagonals
+        self._views()
+
+    def _views(self) -> None:
+        """x, P and P's diagonal as writeable views of M, updated in place with it; and the
+        update's work arrays with the views of them it takes (a view costs about what a
+        small array operation does: made once, not every step)."""
+        n = self.M.shape[2]
+        self.P = self.M[:, :n]  # (3, n, n)
+        self.x = self.M[:, n]   # (3, n)
+        self._diagonal = np.einsum("aii->ai", self.P)
+        self._MHt = np.zeros((3, n + 1))  # M H^T of the last innovation
+        self._b, self._last = self._MHt[:, :n], self._MHt[:, n]
+        self._g = np.zeros((3, n + 1))
+        self._g_column, self._g_row = self._g[:, :, None], self._g[:, None, :n]
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
-        del state["_diagonal"]  # a view of P: rebuilt on the restored P
+        for view in VIEWS:
+            del state[view]  # views of M and work arrays: rebuilt on the restored M
         return state
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
-        self._diagonal = np.einsum("aii->ai", self.P)
+        self._views()
 
     def predict(self, dt: float, velocity: np.ndarray | None, process: np.ndarray) -> None:
         """Advance by dt with world-frame velocity (3,), None when still, and per-slot process variances (3, n).
@@ -65,23 +86,32 @@ class AxisBlocks:
 
     def innovation(self, z: np.ndarray, H: np.ndarray, r: float,
                    predicted: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Innovation nu (3,), its variance S (3,) and P H^T (3, n), with H the regressor rows (3, n),
-        or (n,), one row for every axis; `predicted`: H s (3,), where the caller has it."""
-        PHt = np.matvec(self.P, H)
-        S = np.vecdot(H, PHt) + r
-        return z - (np.vecdot(H, self.x) if predicted is None else predicted), S, PHt
+        """Innovation nu (3,), its variance S (3,) and M H^T = [P H^T; H x] (3, n + 1), with H
+        the regressor rows (3, n), or (n,), one row for every axis; `predicted`: H x (3,),
+        where the caller has it."""
+        MHt = np.matvec(self.M, H, out=self._MHt)  # valid until the next innovation
+        S = np.vecdot(H, self._b) + r
+        return z - (MHt[:, -1] if predicted is None else predicted), S, MHt
 
-    def update(self, nu: np.ndarray, S: np.ndarray, PHt: np.ndarray) -> None:
-        """The scalar update of each axis (eq. 8), in the form P - b b^T / S.
+    def update(self, nu: np.ndarray, S: np.ndarray, MHt: np.ndarray) -> None:
+        """The scalar update of each axis (eq. 8), in the form P - b b^T / S, with b = P H^T
+        (`innovation`'s M H^T less its last item, which this overwrites); `nu` (3,) as an
+        array or as three floats.
 
-        With b = P H^T, S = H P H^T + r and the gain K = b / S of that same S, the Joseph form
-        (I - K H) P (I - K H)^T + r K K^T equals P - K b^T - b K^T + S K K^T = P - b b^T / S.
-        With g = b / sqrt(S) that is P - g g^T: one outer product, exactly symmetric in
-        floating point (g_i g_j = g_j g_i).
+        With S = H P H^T + r and the gain K = b / S of that same S, the Joseph form
+        (I - K H) P (I - K H)^T + r K K^T equals P - K b^T - b K^T + S K K^T = P - b b^T / S,
+        and x moves by K nu = b nu / S. With g = [b; -nu] / sqrt(S), both are M - g g[:n]^T:
+        one outer product; P's part is exactly symmetric in floating point (g_i g_j = g_j g_i).
         """
-        self.x += PHt * (nu / S)[:, None]
-        g = PHt / np.sqrt(S)[:, None]
-        self.P -= g[:, :, None] * g[:, None, :]
+        if MHt is not self._MHt:
+            raise ValueError("AxisBlocks.update takes the M H^T of its own last innovation")
+        if isinstance(nu, np.ndarray):
+            np.negative(nu, out=self._last)
+        else:
+            n0, n1, n2 = nu
+            self._last[...] = (-n0, -n1, -n2)
+        np.divide(MHt, np.sqrt(S)[:, None], out=self._g)
+        self.M -= self._g_column * self._g_row
 
     def inflate_gain(self, slots: slice, relative_variance: float) -> None:
         """Add relative_variance * s s^T over a group of slots of each axis: an uncertain

@@ -317,34 +317,35 @@ class FourierEKF:
 
     def position_innovation(self, z: np.ndarray, phase_variance: float = 0.0
                             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """nu = z - H s, S = H P H^T + r per axis, and P H^T (eq. 8). `phase_variance` [rad2]: the
+        """nu = z - H s, S = H P H^T + r per axis, and [P H^T; H s] (eq. 8; `AxisBlocks.innovation`),
+        which `update_position` takes. `phase_variance` [rad2]: the
         cardiac phase's own uncertainty where an outside clock sets it, which reaches the
         position through dF/dphi_c. Keeps, as FilterPy's filters do, `y` and `S` (as lists) and
         `mahalanobis`: here the squared distance y^T S^-1 y, which the gate compares with a
         chi-square level (`gated`)."""
-        nu, S, PHt = self.axes.innovation(z, self.H, self.position_variance, self.predicted)
+        nu, S, MHt = self.axes.innovation(z, self.H, self.position_variance, self.predicted)
         self.y, self.S = nu.tolist(), S.tolist()
         if phase_variance:  # on floats: three values
             self.S = [s + phase_variance * (g * g) for s, g in zip(self.S, self.phase_gradient(1).tolist())]
             S = np.array(self.S)
         (n0, n1, n2), (s0, s1, s2) = self.y, self.S
         self.mahalanobis = n0 * n0 / s0 + n1 * n1 / s1 + n2 * n2 / s2
-        return nu, S, PHt
+        return nu, S, MHt
 
     def gated(self) -> bool:
         """Whether the last position innovation lies beyond the gate (`gate.position`, a
         chi-square level with 3 degrees of freedom): the sample is then not used."""
         return self.mahalanobis > self.params.gate_position
 
-    def update_position(self, nu: np.ndarray, S: np.ndarray, PHt: np.ndarray,
+    def update_position(self, nu: np.ndarray, S: np.ndarray, MHt: np.ndarray,
                         lists: tuple[list[float], list[float]] | None = None) -> None:
         """The position update (eq. 8); `lists`: nu and S as lists, where the caller has them."""
         if self.track_phase:
             nu = self._update_phases(nu, S, lists)
-        self.axes.update(nu, S, PHt)
+        self.axes.update(nu, S, MHt)
 
     def _update_phases(self, nu: np.ndarray, S: np.ndarray,
-                       lists: tuple[list[float], list[float]] | None) -> np.ndarray:
+                       lists: tuple[list[float], list[float]] | None) -> np.ndarray | tuple[float, float, float]:
         """The phases of the cycles that the positions time, measured by the position
         innovations (dual filter, eq. 1-3).
 
@@ -352,8 +353,8 @@ class FourierEKF:
         var v_j = S_j, so the phase error is measured as delta = sum_j g_j nu_j / S_j / I
         with variance 1 / I, I = sum_j g_j^2 / S_j (the information of the three axes).
         The cycles are taken in turn, each on the innovation the previous one left;
-        returns what the phases leave to the coefficients and E. Plain floats: (3, 2) is
-        too small for numpy to pay.
+        returns what the phases leave to the coefficients and E (three floats, or `nu` itself
+        where the phases take nothing). Plain floats: (3, 2) is too small for numpy to pay.
         """
         frequencies = self.frequencies
         follows = frequencies.follows_motion
@@ -370,7 +371,7 @@ class FourierEKF:
                 shift = frequencies.measure_phase(i, (n0 * w0 + n1 * w1 + n2 * w2) / info, 1.0 / info, dt)
                 phi[i] = (phi[i] + shift) % TWO_PI
                 n0, n1, n2 = n0 - a0 * shift, n1 - a1 * shift, n2 - a2 * shift
-        return np.array((n0, n1, n2))
+        return n0, n1, n2
 
     def shift_cardiac_phase(self, delta: float) -> None:
         """Move the cardiac phase's zero by delta [rad] and keep the waveform: each harmonic's

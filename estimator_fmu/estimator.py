@@ -188,9 +188,9 @@ class Estimator:
     def _update_position(self, position: np.ndarray, dt: float) -> Status:
         ekf = self.ekf
         # the heartbeat's phase may be uncertain (the beat clock's spread): so is the position it predicts
-        nu, S, PHt = ekf.position_innovation(position, self.phase_variance)
+        nu, S, MHt = ekf.position_innovation(position, self.phase_variance)
         if self.params.noise_preset == 1:  # the paper's filter: no gate, no disturbance detection
-            ekf.update_position(nu, S, PHt)
+            ekf.update_position(nu, S, MHt)
             self._check_convergence()
             return Status.TRACKING if self.converged else Status.CONVERGING
         nu_list, S_list = ekf.y, ekf.S
@@ -208,7 +208,7 @@ class Estimator:
                 self._absorb(inflation)
             return Status.REJECTED
         self.rejected_for = 0.0
-        ekf.update_position(nu, S, PHt, (nu_list, S_list))
+        ekf.update_position(nu, S, MHt, (nu_list, S_list))
         self._check_convergence()
         inflation = self.detector.check(nu_list, S_list, dt)
         # while converging, unmodelled motion is the waveform not yet learned (or a beat that the

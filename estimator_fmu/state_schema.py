@@ -8,7 +8,7 @@ checks every class against running objects).
 from __future__ import annotations
 
 from estimator_fmu.beat_clock import BeatClock
-from estimator_fmu.blocks import AxisBlocks, FrequencyBlock, QuaternionBlock
+from estimator_fmu.blocks import VIEWS, AxisBlocks, FrequencyBlock, QuaternionBlock
 from estimator_fmu.disturbance import DisturbanceDetector, TurnDetector
 from estimator_fmu.ekf import FourierEKF, TurnModel
 from estimator_fmu.estimator import Estimator
@@ -33,7 +33,7 @@ SCHEMAS = (
                         "quaternion_variance", "rate_variances", "learn_noise", "_noise_rate", "_noise_samples",
                         "y", "S", "mahalanobis"),
            later=("_noise",)),  # with noise.learning
-    Schema(AxisBlocks, ("x", "P", "moving", "_diagonal")),
+    Schema(AxisBlocks, ("M", "moving", *VIEWS)),
     Schema(FrequencyBlock, ("omega", "P", "phase_variance", "cross", "threshold",
                             "readout_time_constant", "monitors", "readout_excess", "phase_diffusion",
                             "diffusion_time_constant", "_phase_mean", "_noise_mean", "_excess", "_excess_square",
