@@ -232,15 +232,15 @@ class FourierEKF:
 
     def _regress(self) -> None:
         """The regressor at the phases now (H) and one `prediction.horizon` on (`prediction.ahead`'s
-        row), in one evaluation; the position predicted, F = H s (eq. 1), and its respiration slots.
-        H is one unmasked row for the three axes: the padded slots of the state and of its
-        covariance are zero (layout), so H s, P H^T and H P H^T are each axis's masked row's, to the bit."""
+        row), in one evaluation, and the position predicted, F = H s (eq. 1). H is one unmasked
+        row for the three axes: the padded slots of the state and of its covariance are zero
+        (layout), so H s, P H^T and H P H^T are each axis's masked row's, to the bit. The rows
+        are views of the regressor's work array, valid until the next prediction."""
         (phi_r, phi_c), (w_r, w_c) = self.phi, self.frequencies.omega
         horizon = self.params.prediction_horizon
         rows = self.regressor.rows((phi_r, phi_c), (phi_r + w_r * horizon, phi_c + w_c * horizon))
         self.H = rows[0]
         self.predicted = np.vecdot(self.H, self.axes.x)
-        self._respiration_row = rows[0, self.layout.respiration_slots].tolist()
         rows[1, EDOT_SLOT] = horizon  # F_ahead = x . row: Edot's term, h Edot, in the same sum
         self.ahead_row = ((horizon, phi_r, phi_c, w_r, w_c), rows[1])
         self._cosines = rows[2]
@@ -434,7 +434,8 @@ class FourierEKF:
     def respiration(self, x: list[list[float]]) -> list[float]:
         """R per axis at the phases of the last prediction, from the axis blocks as lists: a sum
         over a few slots, cheaper on floats than a numpy call (the same sum, in the same order)."""
-        r, row = self.layout.respiration_slots, self._respiration_row
+        r = self.layout.respiration_slots
+        row = self.H[r].tolist()
         return [sum(map(mul, row, s[r])) for s in x]
 
     def harmonic_amplitudes(self, cycle: str) -> np.ndarray:

@@ -148,6 +148,20 @@ class Regressor:
         self.harmonics_by_cycle = self.harmonics.T.copy()
         self.offsets = np.stack([self.offset] * 2 + [self.offset + 0.5 * math.pi])
         self.phases = np.zeros((3, 2))
+        self.angles = np.zeros((3, n))  # `rows`' work array
+        self._views()
+
+    def _views(self) -> None:
+        self._phases_flat = self.phases.ravel()  # a view, made once: a view costs what a small operation does
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        del state["_phases_flat"]  # a view of phases: rebuilt on the restored phases
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._views()
 
     def __call__(self, phi_r: float, phi_c: float) -> np.ndarray:
         """(3, n) regressor rows H_j at the given accumulated phases, laid out as the axis blocks:
@@ -165,10 +179,11 @@ class Regressor:
         slot's angle, for `derivative`). One evaluation: each slot
         has one harmonic, so the angles are exact products, and at n of 14 a numpy call costs
         more than its arithmetic (a broadcast costs twice a same-shape call), so few calls on
-        arrays of one shape are what pays."""
+        arrays of one shape are what pays: into one work array, the result, valid until the next
+        call (np.dot: cheaper than @ at this size, and exact here, each slot having one harmonic)."""
         phi_r, phi_c = now
-        self.phases.ravel()[:] = (phi_r, phi_c, *ahead, phi_r, phi_c)
-        angle = self.phases @ self.harmonics_by_cycle
+        self._phases_flat[...] = (phi_r, phi_c, *ahead, phi_r, phi_c)
+        angle = np.dot(self.phases, self.harmonics_by_cycle, out=self.angles)
         angle += self.offsets
         return np.sin(angle, out=angle)
 
