@@ -199,10 +199,11 @@ class FourierEKF:
     # --- prediction (eq. 4, 5, 7) ---------------------------------------------------------------
     def velocity(self, wire_speed: float, front_free: bool) -> np.ndarray | None:
         """Edot of eq. (5): U along the robot's x axis in the world frame while the front foot
-        is free; None (zero) while it is attached."""
+        is free; None (zero) while it is attached. Scaled on floats: one numpy call, not two."""
         if not front_free:
             return None
-        return wire_speed * np.array(self.quaternion.forward_axis())
+        fx, fy, fz = self.quaternion.forward_axis()
+        return np.array((wire_speed * fx, wire_speed * fy, wire_speed * fz))
 
     def predict(self, dt: float, wire_speed: float, front_free: bool, cardiac_phase: float | None = None) -> None:
         """Advance by dt; `cardiac_phase` [rad]: the heart's phase at t + dt where it is known from
