@@ -8,7 +8,7 @@ checks every class against running objects).
 from __future__ import annotations
 
 from estimator_fmu.beat_clock import BeatClock
-from estimator_fmu.blocks import AxisBlocks, FrequencyBlock, QuaternionBlock
+from estimator_fmu.blocks import VIEWS, AxisBlocks, FrequencyBlock, QuaternionBlock
 from estimator_fmu.disturbance import DisturbanceDetector, TurnDetector
 from estimator_fmu.ekf import FourierEKF, TurnModel
 from estimator_fmu.estimator import Estimator
@@ -28,12 +28,12 @@ SCHEMAS = (
                        "converged", "held_E", "rejected_for", "status", "outputs")),
     Schema(FourierEKF, ("params", "layout", "regressor", "phi", "axes", "_process_unit", "_process_dt", "_process",
                         "_coefficients", "frequencies", "quaternion", "turn", "last_rotation", "H", "_cosines", "predicted",
-                        "_respiration_row", "ahead_row",
+                        "ahead_row",
                         "track_phase", "_phase_noise", "_phase_process", "_dt", "position_variance",
                         "quaternion_variance", "rate_variances", "learn_noise", "_noise_rate", "_noise_samples",
                         "y", "S", "mahalanobis"),
            later=("_noise",)),  # with noise.learning
-    Schema(AxisBlocks, ("x", "P", "moving", "_diagonal")),
+    Schema(AxisBlocks, ("M", "moving", *VIEWS)),
     Schema(FrequencyBlock, ("omega", "P", "phase_variance", "cross", "threshold",
                             "readout_time_constant", "monitors", "readout_excess", "phase_diffusion",
                             "diffusion_time_constant", "_phase_mean", "_noise_mean", "_excess", "_excess_square",
@@ -46,7 +46,8 @@ SCHEMAS = (
     Schema(TurnDetector, ("monitor",)),
     Schema(InnovationMonitor, ("time_constant", "mean", "_weights")),
     Schema(Layout, ("respiration", "cardiac"), later=("hr", "hc", "block_size", "respiration_slots", "cardiac_slots")),
-    Schema(Regressor, ("mask", "harmonics", "offset", "harmonics_by_cycle", "offsets", "phases")),
+    Schema(Regressor, ("mask", "harmonics", "offset", "harmonics_by_cycle", "offsets", "phases", "angles",
+                       "_phases_flat")),
     Schema(RateSearch, ("harmonics", "dt", "running"),
            later=("grid", "window", "_basis", "_turns", "_buffer", "_count", "_since", "_every")),
     Schema(StoppedReadouts, ("searches", "_suspected", "_templates", "_E", "timed")),
