@@ -1,6 +1,7 @@
 """The estimator core against hand-derived cases and against the textbook dense EKF."""
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -78,6 +79,36 @@ def test_scalar_update_matches_the_textbook_kalman_update():
         np.testing.assert_allclose(blocks.P[j], (np.eye(n) - K @ h) @ P[j] @ (np.eye(n) - K @ h).T + r * K @ K.T,
                                    atol=1e-12)
     assert np.array_equal(blocks.P, blocks.P.transpose(0, 2, 1))  # exactly symmetric
+
+
+def test_the_update_takes_the_corrected_innovation_as_floats_too_and_only_its_own_product():
+    rng = np.random.default_rng(4)
+    n = 6
+    A = rng.standard_normal((3, n, n))
+    P, x, H = A @ A.transpose(0, 2, 1) + np.eye(n), rng.standard_normal((3, n)), rng.standard_normal(n)
+    as_array, as_floats = AxisBlocks(x.copy(), P.copy()), AxisBlocks(x.copy(), P.copy())
+    nu, S, MHt = as_array.innovation(np.zeros(3), H, 0.5)
+    as_array.update(nu, S, MHt)
+    nu, S, MHt = as_floats.innovation(np.zeros(3), H, 0.5)
+    as_floats.update(tuple(nu.tolist()), S, MHt)
+    assert np.array_equal(as_array.M, as_floats.M)
+    with pytest.raises(ValueError, match="its own last innovation"):
+        as_floats.update(nu, S, MHt.copy())
+
+
+def test_state_and_covariance_stay_views_of_one_matrix_through_a_copy():
+    # a state restored by the FMU slave is deep-copied: x, P and the diagonal must be M's again,
+    # or the prediction's process noise and the update would reach a detached array
+    ekf = FourierEKF(EstimatorParameters(), np.array([1.0, 2.0, 3.0]), [1.0, 0.0, 0.0, 0.0], [0.25, 1.5])
+    blocks = copy.deepcopy(ekf.axes)
+    n = blocks.M.shape[2]
+    for view in (blocks.x, blocks.P, blocks._diagonal, blocks._b, blocks._g_row):
+        assert np.shares_memory(view, blocks.M) or np.shares_memory(view, blocks._MHt) or \
+            np.shares_memory(view, blocks._g)
+    blocks.predict(0.01, None, np.full((3, n), 0.5))
+    assert blocks.M[0, 0, 0] == ekf.axes.M[0, 0, 0] + 0.5 and blocks.x is not ekf.axes.x
+    blocks.x[:, 0] = 7.0
+    assert np.all(blocks.M[:, n, 0] == 7.0)
 
 
 PHASE_DIFFUSION = dict(process_cardiac_phase=0.3, process_respiration_phase=0.05, harmonics_respiration_x=2,
