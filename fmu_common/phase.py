@@ -16,7 +16,7 @@ def inspiration_fraction(ie_ratio: float) -> float:
 
 def respiration_phase(fraction: float, ie_ratio: float) -> float:
     """Shechter's theta_r from the cycle fraction psi since end-expiration (eq. 11)."""
-    f_i = ie_ratio / (1.0 + ie_ratio)  # inspiration_fraction, written out: this runs every step
+    f_i = inspiration_fraction(ie_ratio)
     if fraction < f_i:
         return fraction / f_i
     return (fraction - f_i) / (1.0 - f_i) - 1.0

@@ -55,26 +55,8 @@ def canonical(q: list[float]) -> list[float]:
 
 def perturb(q: list[float], rotation: list[float]) -> list[float]:
     """q * exp(rotation / 2) in the canonical form: q turned by a small rotation [rad] in the
-    robot frame (a sensor's orientation noise).
-
-    canonical(multiply(q, exp_map(rotation))) written out, the same operations in the same
-    order: it runs at every step, where the three calls and their lists cost more than the
-    arithmetic."""
-    rx, ry, rz = rotation
-    angle = math.sqrt(rx * rx + ry * ry + rz * rz)
-    if angle < 1e-12:
-        ew, ex, ey, ez = 1.0, 0.5 * rx, 0.5 * ry, 0.5 * rz
-    else:
-        scale = math.sin(0.5 * angle) / angle
-        ew, ex, ey, ez = math.cos(0.5 * angle), rx * scale, ry * scale, rz * scale
-    pw, px, py, pz = q
-    w = pw * ew - px * ex - py * ey - pz * ez
-    x = pw * ex + px * ew + py * ez - pz * ey
-    y = pw * ey - px * ez + py * ew + pz * ex
-    z = pw * ez + px * ey - py * ex + pz * ew
-    norm = math.sqrt(w * w + x * x + y * y + z * z)
-    scale = 1.0 / norm if w >= 0.0 else -1.0 / norm
-    return [w * scale, x * scale, y * scale, z * scale]
+    robot frame (a sensor's orientation noise)."""
+    return canonical(multiply(q, exp_map(rotation)))
 
 
 def turn_about_x(q: list[float], alpha: float) -> list[float]:

@@ -123,7 +123,7 @@ class Robot:
         end = t + dt
         while t < end - _EPS:
             segment = end - t
-            idle = self.phase == _IDLE  # no segment changes the phase before its end
+            idle = self.idle  # no segment changes the phase before its end
             if not idle:
                 segment = min(segment, self.phase_left)
             if self.slip_times:
