@@ -49,7 +49,7 @@ def record_inputs(steps: int) -> list[tuple]:
     o = plant.outputs
     inputs = []
     for _ in range(steps + 1):
-        inputs.append((np.array([o["tracker.x"], o["tracker.y"], o["tracker.z"]]),
+        inputs.append(([o["tracker.x"], o["tracker.y"], o["tracker.z"]],  # as the FMU passes them
                        [o["tracker.qw"], o["tracker.qx"], o["tracker.qy"], o["tracker.qz"]],
                        [o["resp_rate"], o["heart_rate"]],
                        0.5 * (o["drive.vL"] + o["drive.vR"]), not o["suction.front"]))
@@ -83,9 +83,8 @@ def run_adaptive(inputs) -> np.ndarray:
     for position, quaternion, rates, speed, free in inputs[1:]:
         ekf.predict(DT, speed, free)
         nu, S, MHt = ekf.position_innovation(position)
-        lists = nu.tolist(), S.tolist()  # as the estimator has them for its gate
-        ekf.learn_position_noise(*lists, DT)
-        ekf.update_position(nu, S, MHt, lists)
+        ekf.learn_position_noise(nu, S, DT)
+        ekf.update_position(nu, S, MHt)
         ekf.update_quaternion(quaternion)
         ekf.update_rates(rates, (False, True))
     return ekf.state_vector()

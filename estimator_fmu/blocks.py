@@ -6,6 +6,7 @@ with a block-diagonal covariance (see `layout` for why the blocks decouple).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -14,7 +15,8 @@ from fmu_common.quaternion import exp_map, multiply
 from .innovation import InnovationMonitor
 from .layout import E_SLOT, EDOT_SLOT
 
-VIEWS = ("x", "P", "_diagonal", "_MHt", "_b", "_last", "_g", "_g_column", "_g_row")  # AxisBlocks' derived arrays
+VIEWS = ("x", "P", "_diagonal", "_MHt", "_b", "_last", "_g", "_g_head", "_g_last", "_g_column", "_g_row",
+         "_root", "_root_flat")  # AxisBlocks' derived arrays
 
 
 class AxisBlocks:
@@ -55,7 +57,10 @@ class AxisBlocks:
         self._MHt = np.zeros((3, n + 1))  # M H^T of the last innovation
         self._b, self._last = self._MHt[:, :n], self._MHt[:, n]
         self._g = np.zeros((3, n + 1))
+        self._g_head, self._g_last = self._g[:, :n], self._g[:, n]
         self._g_column, self._g_row = self._g[:, :, None], self._g[:, None, :n]
+        self._root = np.ones((3, 1))  # sqrt(S) of the update
+        self._root_flat = self._root[:, 0]
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
@@ -84,19 +89,22 @@ class AxisBlocks:
         self._diagonal += process
         self._diagonal[:, EDOT_SLOT] = process[:, EDOT_SLOT]
 
-    def innovation(self, z: np.ndarray, H: np.ndarray, r: float,
-                   predicted: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Innovation nu (3,), its variance S (3,) and M H^T = [P H^T; H x] (3, n + 1), with H
-        the regressor rows (3, n), or (n,), one row for every axis; `predicted`: H x (3,),
-        where the caller has it."""
+    def innovation(self, z: Sequence[float], H: np.ndarray, r: float | Sequence[float],
+                   predicted: Sequence[float] | None = None) -> tuple[list[float], list[float], np.ndarray]:
+        """Innovation nu, its variance S (each three floats, x, y, z) and M H^T = [P H^T; H x]
+        (3, n + 1), with H the regressor rows (3, n), or (n,), one row for every axis; `z` (3)
+        the measurement, `r` its variance, one for every axis or one per axis; `predicted`: H x
+        (3), where the caller has it. Three values are cheaper on floats than by numpy calls."""
         MHt = np.matvec(self.M, H, out=self._MHt)  # valid until the next innovation
-        S = np.vecdot(H, self._b) + r
-        return z - (MHt[:, -1] if predicted is None else predicted), S, MHt
+        h0, h1, h2 = np.vecdot(H, self._b).tolist()
+        r0, r1, r2 = (r, r, r) if isinstance(r, float) else r
+        p0, p1, p2 = self._last.tolist() if predicted is None else predicted
+        z0, z1, z2 = z
+        return [z0 - p0, z1 - p1, z2 - p2], [h0 + r0, h1 + r1, h2 + r2], MHt
 
-    def update(self, nu: np.ndarray, S: np.ndarray, MHt: np.ndarray) -> None:
+    def update(self, nu: Sequence[float], S: Sequence[float], MHt: np.ndarray) -> None:
         """The scalar update of each axis (eq. 8), in the form P - b b^T / S, with b = P H^T
-        (`innovation`'s M H^T less its last item, which this overwrites); `nu` (3,) as an
-        array or as three floats.
+        (`innovation`'s M H^T less its last item); `nu` and `S` three values each (x, y, z).
 
         With S = H P H^T + r and the gain K = b / S of that same S, the Joseph form
         (I - K H) P (I - K H)^T + r K K^T equals P - K b^T - b K^T + S K K^T = P - b b^T / S,
@@ -105,12 +113,11 @@ class AxisBlocks:
         """
         if MHt is not self._MHt:
             raise ValueError("AxisBlocks.update takes the M H^T of its own last innovation")
-        if isinstance(nu, np.ndarray):
-            np.negative(nu, out=self._last)
-        else:
-            n0, n1, n2 = nu
-            self._last[...] = (-n0, -n1, -n2)
-        np.divide(MHt, np.sqrt(S)[:, None], out=self._g)
+        (n0, n1, n2), (s0, s1, s2) = nu, S
+        r0, r1, r2 = math.sqrt(s0), math.sqrt(s1), math.sqrt(s2)
+        self._g_last[...] = (-n0 / r0, -n1 / r1, -n2 / r2)
+        self._root_flat[...] = (r0, r1, r2)
+        np.divide(self._b, self._root, out=self._g_head)
         self.M -= self._g_column * self._g_row
 
     def inflate_gain(self, slots: slice, relative_variance: float) -> None:

@@ -30,7 +30,7 @@ The covariance is then block-diagonal: one block per axis, one per cycle's (phi,
 from __future__ import annotations
 
 import math
-from operator import mul
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -233,18 +233,21 @@ class FourierEKF:
 
     def _regress(self) -> None:
         """The regressor at the phases now (H) and one `prediction.horizon` on (`prediction.ahead`'s
-        row), in one evaluation, and the position predicted, F = H s (eq. 1). H is one unmasked
-        row for the three axes: the padded slots of the state and of its covariance are zero
-        (layout), so H s, P H^T and H P H^T are each axis's masked row's, to the bit. The rows
-        are views of the regressor's work array, valid until the next prediction."""
+        row) with its changes with the phases (`layout.Regressor.rows`), in one evaluation, and
+        their products with the state in one more: the position predicted, F = H s (eq. 1), F
+        ahead, dF/dphi of each cycle and R. H is one unmasked row for the three axes: the padded
+        slots of the state and of its covariance are zero (layout), so H s, P H^T and H P H^T
+        are each axis's masked row's. The rows are views of the regressor's work array, and
+        `readout` holds the products as lists, both valid until the next prediction (no
+        update changes s before the next prediction reads them)."""
         (phi_r, phi_c), (w_r, w_c) = self.phi, self.frequencies.omega
         horizon = self.params.prediction_horizon
         rows = self.regressor.rows((phi_r, phi_c), (phi_r + w_r * horizon, phi_c + w_c * horizon))
-        self.H = rows[0]
-        self.predicted = np.vecdot(self.H, self.axes.x)
         rows[1, EDOT_SLOT] = horizon  # F_ahead = x . row: Edot's term, h Edot, in the same sum
+        self.H = rows[0]
+        products = np.dot(rows, self.axes.x.T)  # (ROWS, 3): one row of products per axis
+        self.readout = products.tolist()  # F, F ahead, dF/dphi_r, dF/dphi_c, R, each (x, y, z)
         self.ahead_row = ((horizon, phi_r, phi_c, w_r, w_c), rows[1])
-        self._cosines = rows[2]
 
     def process_terms(self, dt: float, wire_speed: float, front_free: bool,
                       turn: TurnModel | None = None) -> ProcessNoise:
@@ -316,20 +319,20 @@ class FourierEKF:
         self._noise = learned
         self.position_variance[:] = learned
 
-    def position_innovation(self, z: np.ndarray, phase_variance: float = 0.0
-                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """nu = z - H s, S = H P H^T + r per axis, and [P H^T; H s] (eq. 8; `AxisBlocks.innovation`),
-        which `update_position` takes. `phase_variance` [rad2]: the
-        cardiac phase's own uncertainty where an outside clock sets it, which reaches the
-        position through dF/dphi_c. Keeps, as FilterPy's filters do, `y` and `S` (as lists) and
-        `mahalanobis`: here the squared distance y^T S^-1 y, which the gate compares with a
-        chi-square level (`gated`)."""
-        nu, S, MHt = self.axes.innovation(z, self.H, self.position_variance, self.predicted)
-        self.y, self.S = nu.tolist(), S.tolist()
-        if phase_variance:  # on floats: three values
-            self.S = [s + phase_variance * (g * g) for s, g in zip(self.S, self.phase_gradient(1).tolist())]
-            S = np.array(self.S)
-        (n0, n1, n2), (s0, s1, s2) = self.y, self.S
+    def position_innovation(self, z: Sequence[float], phase_variance: float = 0.0
+                            ) -> tuple[list[float], list[float], np.ndarray]:
+        """nu = z - H s, S = H P H^T + r per axis (three floats each) and [P H^T; H s] (eq. 8;
+        `AxisBlocks.innovation`), which `update_position` takes; `z`: the tracker position
+        (x, y, z) [mm]. `phase_variance` [rad2]: the cardiac phase's own uncertainty where an
+        outside clock sets it, which reaches the position through dF/dphi_c. Keeps, as
+        FilterPy's filters do, `y` and `S` and `mahalanobis`: here the squared distance
+        y^T S^-1 y, which the gate compares with a chi-square level (`gated`)."""
+        r = self._noise if self.learn_noise else self.position_variance
+        nu, S, MHt = self.axes.innovation(z, self.H, r, self.readout[0])
+        if phase_variance:
+            S = [s + phase_variance * (g * g) for s, g in zip(S, self.phase_gradient(1))]
+        self.y, self.S = nu, S
+        (n0, n1, n2), (s0, s1, s2) = nu, S
         self.mahalanobis = n0 * n0 / s0 + n1 * n1 / s1 + n2 * n2 / s2
         return nu, S, MHt
 
@@ -338,15 +341,13 @@ class FourierEKF:
         chi-square level with 3 degrees of freedom): the sample is then not used."""
         return self.mahalanobis > self.params.gate_position
 
-    def update_position(self, nu: np.ndarray, S: np.ndarray, MHt: np.ndarray,
-                        lists: tuple[list[float], list[float]] | None = None) -> None:
-        """The position update (eq. 8); `lists`: nu and S as lists, where the caller has them."""
+    def update_position(self, nu: list[float], S: list[float], MHt: np.ndarray) -> None:
+        """The position update (eq. 8) with `position_innovation`'s nu, S and M H^T."""
         if self.track_phase:
-            nu = self._update_phases(nu, S, lists)
+            nu = self._update_phases(nu, S)
         self.axes.update(nu, S, MHt)
 
-    def _update_phases(self, nu: np.ndarray, S: np.ndarray,
-                       lists: tuple[list[float], list[float]] | None) -> np.ndarray | tuple[float, float, float]:
+    def _update_phases(self, nu: list[float], S: list[float]) -> list[float] | tuple[float, float, float]:
         """The phases of the cycles that the positions time, measured by the position
         innovations (dual filter, eq. 1-3).
 
@@ -354,7 +355,7 @@ class FourierEKF:
         var v_j = S_j, so the phase error is measured as delta = sum_j g_j nu_j / S_j / I
         with variance 1 / I, I = sum_j g_j^2 / S_j (the information of the three axes).
         The cycles are taken in turn, each on the innovation the previous one left;
-        returns what the phases leave to the coefficients and E (three floats, or `nu` itself
+        returns what the phases leave to the coefficients and E (three floats: `nu` itself
         where the phases take nothing). Plain floats: (3, 2) is too small for numpy to pay.
         """
         frequencies = self.frequencies
@@ -362,10 +363,10 @@ class FourierEKF:
         respiration, cardiac = follows(0), follows(1)
         if not (respiration or cardiac):
             return nu  # the readouts time both cycles this step: nothing to do
-        (n0, n1, n2), (s0, s1, s2) = lists or (nu.tolist(), S.tolist())
+        (n0, n1, n2), (s0, s1, s2) = nu, S
         phi, dt = self.phi, self._dt
         for i in (0, 1) if respiration and cardiac else (0,) if respiration else (1,):
-            a0, a1, a2 = self.phase_gradient(i).tolist()
+            a0, a1, a2 = self.phase_gradient(i)
             w0, w1, w2 = a0 / s0, a1 / s1, a2 / s2
             info = a0 * w0 + a1 * w1 + a2 * w2
             if info > MIN_PHASE_INFORMATION:
@@ -390,9 +391,11 @@ class FourierEKF:
         P = T @ axes.P @ T.T
         axes.P[:] = 0.5 * (P + P.transpose(0, 2, 1))  # exactly symmetric; in place: the diagonal view stays P's
 
-    def phase_gradient(self, cycle: int) -> np.ndarray:
-        """(3,): dF_j/dphi of one cycle (0: respiration, 1: cardiac) at the current phases (eq. 1-3)."""
-        return self.axes.x @ self.regressor.derivative(self._cosines, cycle)
+    def phase_gradient(self, cycle: int) -> list[float]:
+        """dF_j/dphi (x, y, z) of one cycle (0: respiration, 1: cardiac) at the phases of the last
+        prediction (eq. 1-3): the Jacobian of eq. (1) on the phases, which the paper's dF/dw
+        reaches through phi = sum w dt."""
+        return self.readout[2 + cycle]
 
     def update_quaternion(self, z: list[float]) -> None:
         self.quaternion.update(z, self.quaternion_variance)
@@ -430,14 +433,11 @@ class FourierEKF:
 
     def position_and_respiration(self) -> tuple[np.ndarray, np.ndarray]:
         """(F, R) per axis at the phases of the last prediction: F = H s = E + R + C (eq. 1)."""
-        return self.predicted, np.array(self.respiration(self.axes.x.tolist()))
+        return np.array(self.readout[0]), np.array(self.respiration())
 
-    def respiration(self, x: list[list[float]]) -> list[float]:
-        """R per axis at the phases of the last prediction, from the axis blocks as lists: a sum
-        over a few slots, cheaper on floats than a numpy call (the same sum, in the same order)."""
-        r = self.layout.respiration_slots
-        row = self.H[r].tolist()
-        return [sum(map(mul, row, s[r])) for s in x]
+    def respiration(self) -> list[float]:
+        """R (x, y, z) at the phases of the last prediction (eq. 2)."""
+        return self.readout[4]
 
     def harmonic_amplitudes(self, cycle: str) -> np.ndarray:
         """(3, H) complex amplitudes b - i a (or d - i c) of a cycle's harmonics per axis: the

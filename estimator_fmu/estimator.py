@@ -185,7 +185,7 @@ class Estimator:
         """Whether the beat clock gives the cardiac phase (not in the paper's filter, noise.preset 1)."""
         return self.beat.live and self.params.beat_clock and self.params.noise_preset == 0
 
-    def _update_position(self, position: np.ndarray, dt: float) -> Status:
+    def _update_position(self, position: list[float], dt: float) -> Status:
         ekf = self.ekf
         # the heartbeat's phase may be uncertain (the beat clock's spread): so is the position it predicts
         nu, S, MHt = ekf.position_innovation(position, self.phase_variance)
@@ -193,24 +193,23 @@ class Estimator:
             ekf.update_position(nu, S, MHt)
             self._check_convergence()
             return Status.TRACKING if self.converged else Status.CONVERGING
-        nu_list, S_list = ekf.y, ekf.S
         if ekf.learn_noise and ekf.mahalanobis <= NOISE_GATE * self.params.gate_position:
             # beyond the gate, but not far: the noise may be larger than learned so far; far
             # beyond it, an outlier or a slip says nothing of the noise
-            ekf.learn_position_noise(nu_list, S_list, dt)
+            ekf.learn_position_noise(nu, S, dt)
         if ekf.gated():
             self.rejected_for += dt
             # A rejected position still counts toward unmodelled motion, clipped to the gate: a
             # slip that the gate keeps out shows as a run of same-sided innovations.
             scale = math.sqrt(self.params.gate_position / ekf.mahalanobis)
-            inflation = self.detector.check([n * scale for n in nu_list], S_list, dt)
+            inflation = self.detector.check([n * scale for n in nu], S, dt)
             if inflation is not None and self.converged:
                 self._absorb(inflation)
             return Status.REJECTED
         self.rejected_for = 0.0
-        ekf.update_position(nu, S, MHt, (nu_list, S_list))
+        ekf.update_position(nu, S, MHt)
         self._check_convergence()
-        inflation = self.detector.check(nu_list, S_list, dt)
+        inflation = self.detector.check(nu, S, dt)
         # while converging, unmodelled motion is the waveform not yet learned (or a beat that the
         # clock has not yet seen the like of), not a slip: E's variance is still wide anyway
         if inflation is not None and self.converged:
@@ -225,7 +224,7 @@ class Estimator:
         displacement_sq = float(inflation.sum()) / self.params.disturbance_inflation if self.params.disturbance_inflation else 0.0
         ekf.quaternion.p += self.params.disturbance_quaternion * displacement_sq
 
-    def _restart(self, position: np.ndarray, quaternion: list[float], rates: list[float]) -> None:
+    def _restart(self, position: list[float] | np.ndarray, quaternion: list[float], rates: list[float]) -> None:
         """Start the filter afresh from measurements (kept state where a measurement is unusable)."""
         old = self.ekf
         if not abs(position[0]) + abs(position[1]) + abs(position[2]) < POSITION_LIMIT:
@@ -269,7 +268,7 @@ class Estimator:
         numpy calls, and the same numbers; `clock_live`: `_clock_live()`, where the caller has it."""
         out, ekf = self.outputs, self.ekf
         x = ekf.axes.x.tolist() if x is None else x
-        F, respiration = ekf.predicted.tolist(), ekf.respiration(x)
+        F, respiration = ekf.readout[0], ekf.respiration()
         E = [s[E_SLOT] for s in x]
         cardiac = [f - e - r for f, e, r in zip(F, E, respiration)]
         if not self.converged:
@@ -318,8 +317,8 @@ def _usable_quaternion(q: list[float]) -> bool:
     return 0.25 < q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3] < 4.0
 
 
-def _measurements(inputs: dict) -> tuple[np.ndarray, list[float], list[float]]:
-    position = np.array([inputs["tracker.x"], inputs["tracker.y"], inputs["tracker.z"]], dtype=float)
+def _measurements(inputs: dict) -> tuple[list[float], list[float], list[float]]:
+    position = [float(inputs["tracker.x"]), float(inputs["tracker.y"]), float(inputs["tracker.z"])]
     quaternion = [float(inputs[n]) for n in ("tracker.qw", "tracker.qx", "tracker.qy", "tracker.qz")]
     rates = [float(inputs["resp_rate"]), float(inputs["heart_rate"])]
     return position, quaternion, rates

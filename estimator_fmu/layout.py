@@ -23,6 +23,7 @@ from functools import cached_property
 import numpy as np
 
 E_SLOT, EDOT_SLOT = 0, 1
+ROWS = 5  # Regressor.rows: H now and ahead, dH/dphi_r, dH/dphi_c, H on the respiration slots
 
 
 @dataclass(frozen=True)
@@ -143,20 +144,28 @@ class Regressor:
         self.harmonics[s["c"], 1] = self.harmonics[s["d"], 1] = h[s["c"]]
         self.offset = np.zeros(n)
         self.offset[s["b"]] = self.offset[s["d"]] = self.offset[E_SLOT] = 0.5 * math.pi
-        # the same laid out for `rows`: by cycle, contiguous, the offsets of its three rows (no
-        # broadcasting), the last a quarter turn on, and the rows' phases
+        # the same laid out for `rows`: by cycle, contiguous; the offsets of its five rows (no
+        # broadcasting): the derivatives' rows a quarter turn on (cosines); the weights that
+        # turn those cosines into dH/dphi (the harmonic numbers) and the last row into H on
+        # the respiration slots alone; and the rows' phases
         self.harmonics_by_cycle = self.harmonics.T.copy()
-        self.offsets = np.stack([self.offset] * 2 + [self.offset + 0.5 * math.pi])
-        self.phases = np.zeros((3, 2))
-        self.angles = np.zeros((3, n))  # `rows`' work array
+        quarter = self.offset + 0.5 * math.pi
+        self.offsets = np.stack([self.offset, self.offset, quarter, quarter, self.offset])
+        respiration = np.zeros(n)
+        respiration[layout.respiration_slots] = 1.0
+        self.weights = np.stack([self.harmonics_by_cycle[0], self.harmonics_by_cycle[1], respiration])
+        self.phases = np.zeros((ROWS, 2))
+        self.angles = np.zeros((ROWS, n))  # `rows`' work array
         self._views()
 
     def _views(self) -> None:
-        self._phases_flat = self.phases.ravel()  # a view, made once: a view costs what a small operation does
+        # views, made once: a view costs what a small operation does
+        self._phases_flat = self.phases.ravel()
+        self._weighted = self.angles[2:]
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
-        del state["_phases_flat"]  # a view of phases: rebuilt on the restored phases
+        del state["_phases_flat"], state["_weighted"]  # views of phases and angles: rebuilt on the restored ones
         return state
 
     def __setstate__(self, state: dict) -> None:
@@ -174,21 +183,23 @@ class Regressor:
         return np.sin(self.harmonics @ (phi_r, phi_c) + self.offset)
 
     def rows(self, now: tuple[float, float], ahead: tuple[float, float]) -> np.ndarray:
-        """(3, n): every slot's unmasked regressor sin(angle) at the phases `now` (H, one row for
-        the three axes), at `ahead`, then at `now` a quarter turn on (the cosine of each
-        slot's angle, for `derivative`). One evaluation: each slot
-        has one harmonic, so the angles are exact products, and at n of 14 a numpy call costs
-        more than its arithmetic (a broadcast costs twice a same-shape call), so few calls on
-        arrays of one shape are what pays: into one work array, the result, valid until the next
-        call (np.dot: cheaper than @ at this size, and exact here, each slot having one harmonic)."""
+        """(ROWS, n) unmasked rows, every slot's regressor at the phases `now` and `ahead` and its
+        changes with them (the padded slots of the state are zero, so one row serves the three
+        axes; `ekf.FourierEKF._regress` takes their products with the state in one call):
+
+            0  H at `now` (eq. 1-3)              2  dH/dphi_r at `now`
+            1  H at `ahead`                      3  dH/dphi_c at `now`
+                                                 4  H at `now` on the respiration slots (R = x . row)
+
+        A slot's change with a cycle's phase is h cos of its angle, the sine a quarter turn on.
+        One evaluation: each slot has one harmonic, so the angles are exact products (np.dot:
+        cheaper than @ at this size), and at n of 14 a numpy call costs more than its
+        arithmetic (a broadcast costs twice a same-shape call), so few calls on arrays of one
+        shape are what pays: into one work array, the result, valid until the next call."""
         phi_r, phi_c = now
-        self._phases_flat[...] = (phi_r, phi_c, *ahead, phi_r, phi_c)
+        self._phases_flat[...] = (phi_r, phi_c, *ahead, phi_r, phi_c, phi_r, phi_c, phi_r, phi_c)
         angle = np.dot(self.phases, self.harmonics_by_cycle, out=self.angles)
         angle += self.offsets
-        return np.sin(angle, out=angle)
-
-    def derivative(self, cosines: np.ndarray, cycle: int) -> np.ndarray:
-        """(n,) dH/dphi of one cycle (0: respiration, 1: cardiac) from `rows`' last: the change
-        of every slot's regressor with that cycle's phase (h cos of its angle). dF_j/dphi = s_j . dH/dphi is the Jacobian of
-        eq. (1) on the phases, which the paper's dF/dw reaches through phi = sum w dt."""
-        return self.harmonics_by_cycle[cycle] * cosines
+        np.sin(angle, out=angle)
+        self._weighted *= self.weights
+        return angle

@@ -31,12 +31,13 @@ def ahead(ekf, horizon: float) -> list[float]:
     The regressor of eq. (1)-(3) at the phases carried forward, without its mask: the padded
     slots of the state are zero (layout). Edot's slot of the row holds the horizon (its
     regressor is zero), so that one product x . row is the sum. The filter evaluates that row
-    for its own `prediction.horizon` with its prediction (`FourierEKF.ahead_row`); any other
-    horizon, or phases changed since, take a fresh evaluation.
+    and its product for its own `prediction.horizon` with its prediction (`FourierEKF.ahead_row`
+    and `readout`); any other horizon, or phases changed since, take a fresh evaluation.
     """
     (phi_r, phi_c), (w_r, w_c) = ekf.phi, ekf.frequencies.omega
-    at, row = ekf.ahead_row
-    if at != (horizon, phi_r, phi_c, w_r, w_c):
-        row = ekf.regressor.row(phi_r + w_r * horizon, phi_c + w_c * horizon)
-        row[EDOT_SLOT] = horizon
+    at, _ = ekf.ahead_row
+    if at == (horizon, phi_r, phi_c, w_r, w_c):
+        return list(ekf.readout[1])
+    row = ekf.regressor.row(phi_r + w_r * horizon, phi_c + w_c * horizon)
+    row[EDOT_SLOT] = horizon
     return (ekf.axes.x @ row).tolist()

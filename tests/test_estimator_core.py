@@ -88,9 +88,9 @@ def test_the_update_takes_the_corrected_innovation_as_floats_too_and_only_its_ow
     P, x, H = A @ A.transpose(0, 2, 1) + np.eye(n), rng.standard_normal((3, n)), rng.standard_normal(n)
     as_array, as_floats = AxisBlocks(x.copy(), P.copy()), AxisBlocks(x.copy(), P.copy())
     nu, S, MHt = as_array.innovation(np.zeros(3), H, 0.5)
-    as_array.update(nu, S, MHt)
-    nu, S, MHt = as_floats.innovation(np.zeros(3), H, 0.5)
-    as_floats.update(tuple(nu.tolist()), S, MHt)
+    as_array.update(np.array(nu), np.array(S), MHt)
+    nu, S, MHt = as_floats.innovation([0.0, 0.0, 0.0], H, 0.5)
+    as_floats.update(tuple(nu), S, MHt)
     assert np.array_equal(as_array.M, as_floats.M)
     with pytest.raises(ValueError, match="its own last innovation"):
         as_floats.update(nu, S, MHt.copy())
