@@ -125,6 +125,14 @@ class BeatClock:
             return (1.0 + (since - self.delay) / (self.last_length or self.predicted)) % 1.0
         return ((since - self.delay) / self.length(since - ahead - lag)) % 1.0
 
+    def rate(self) -> float:
+        """The rate [Hz] of the beat that `phase` is in: the last completed one, whose length
+        is known, until its end-diastole (the electromechanical delay after this R wave), then
+        this one's (1 / its length given that it lasts beyond the time since its R wave)."""
+        if self.since < self.delay and self.last_length:
+            return 1.0 / self.last_length
+        return 1.0 / self.length(self.since)
+
     def rate_and_spread(self) -> tuple[float, float]:
         """The current beat's rate [Hz] and the relative spread of its predicted length (its
         standard deviation relative to it; a beat that already runs past its prediction adds how

@@ -284,13 +284,15 @@ class Estimator:
         out["resp_phase"] = respiration_phase(resp, self.params.respiration_ie_ratio)
         out["cardiac_phase"] = cardiac_fraction
         out["resp_rate_est"] = float(ekf.frequencies.omega[0] / TWO_PI)
-        out["heart_rate_est"] = float(ekf.frequencies.omega[1] / TWO_PI)
+        live = self._clock_live() if clock_live is None else clock_live
+        # while the beat clock times the heart and the readout is a beat late (ecg.rr_interval), the
+        # rate of the clock's beat: the filter's follows the readout, the last beat's
+        out["heart_rate_est"] = self.beat.rate() if live and self.params.ecg_rr_interval else float(omega[1] / TWO_PI)
         out["step_permitted"] = permitted
         out["step_command"] = command
         out["status"] = int(self.status)
         resp_rate, heart_rate = out["resp_rate_est"], out["heart_rate_est"]
         out["resp_phase_from_ventilator"] = self.offsets[0].physiological(resp_rate)
-        live = self._clock_live() if clock_live is None else clock_live
         out["cardiac_phase_from_ecg"] = live or self.offsets[1].physiological(heart_rate)
         return finite
 

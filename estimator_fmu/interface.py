@@ -66,7 +66,9 @@ OUTPUTS: tuple[Variable, ...] = (
     output_variable("cardiac_phase", "Real", "1",
             "Estimated cardiac phase: 0 = end-diastole, systole 0..0.42, diastole 0.42..1"),
     output_variable("resp_rate_est", "Real", "Hz", "Estimated respiration rate"),
-    output_variable("heart_rate_est", "Real", "Hz", "Estimated heart rate"),
+    output_variable("heart_rate_est", "Real", "Hz",
+            "Estimated heart rate: while the R waves time the heart (the beat clock) and the readout is an R-R "
+            "interval (ecg.rr_interval), the rate of the beat cardiac_phase is in; else the filter's cardiac frequency"),
     output_variable("step_permitted", "Boolean", "", "A step commanded now would start inside both phase windows"),
     output_variable("step_command", "Boolean", "", "Step command to the robot: the request, passed once permitted"),
     enumeration_output("status", STATUS, "What the estimator is doing; when several apply, the highest value "

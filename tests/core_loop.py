@@ -60,6 +60,11 @@ def fields(cls, by_name: dict) -> dict:
 def shipped_scenario(name: str, seconds: float, seed: int, estimator: dict | None = None) -> dict:
     """A shipped scenario's plant and estimator start values in this loop (`estimator`: dataclass
     fields changed on top), for `seconds`: its metrics as `heartlander run` reports them."""
+    return shipped_run(name, seconds, seed, estimator)[1]
+
+
+def shipped_run(name: str, seconds: float, seed: int, estimator: dict | None = None) -> tuple[dict, dict]:
+    """`shipped_scenario`'s record (closed_loop's) and metrics."""
     document = tomllib.loads((SHIPPED / f"{name}.toml").read_text())
     settings = {**fields(EstimatorParameters, document.get("estimator", {})), **(estimator or {})}
     r = closed_loop(seconds, dict(fields(PlantParameters, document.get("plant", {})), seed=seed), settings)
@@ -67,7 +72,7 @@ def shipped_scenario(name: str, seconds: float, seed: int, estimator: dict | Non
     windows = (params.window_resp_lower, params.window_resp_upper, params.window_cardiac_lower,
                params.window_cardiac_upper)
     record = Record.from_columns({k: v for k, v in r.items() if k != "estimator"}, enumerations=ENUMERATIONS)
-    return evaluate(record, dict(zip(WINDOW_NAMES, windows)))
+    return r, evaluate(record, dict(zip(WINDOW_NAMES, windows)))
 
 
 # {variable: {item: value}} of both cores' Enumerations, as their FMUs declare them

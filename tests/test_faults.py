@@ -10,9 +10,11 @@ from orchestration.cosim.master import simulate
 
 def closed_loop(fmu_dir, stop, plant=None, estimator=None, dt=0.01):
     """The faults on the phantom read with the heart-rate oracle, as before the test bed: a rate
-    step is seen at once there, one R-R interval late with the default readout."""
+    step is seen at once there, one R-R interval late with the default readout. The estimator is
+    told so (ecg.rr_interval false: the readout is the current beat's rate)."""
     result = simulate(fmu_dir / "HeartLanderPlant.fmu", fmu_dir / "HeartLanderEstimator.fmu", stop, dt,
-                      plant_start={"ecg.oracle": True, **(plant or {})}, estimator_start=estimator)
+                      plant_start={"ecg.oracle": True, **(plant or {})},
+                      estimator_start={"ecg.rr_interval": False, **(estimator or {})})
     assert result.error is None, result.error
     return result
 

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from core_loop import DT, shipped_scenario
+from core_loop import DT, shipped_run, shipped_scenario
 
 from estimator_fmu.beat_clock import BeatClock
 from estimator_fmu.synchronizer import Arc, Synchronizer
@@ -23,8 +23,13 @@ def porcine_scenario(seconds: float, seed: int, estimator: dict | None = None) -
 
 
 @pytest.fixture(scope="module")
-def core_runs() -> dict[int, dict]:
-    return {seed: porcine_scenario(60.0, seed) for seed in (1, 2, 3)}
+def core_records() -> dict[int, tuple[dict, dict]]:
+    return {seed: shipped_run("porcine", 60.0, seed) for seed in (1, 2, 3)}
+
+
+@pytest.fixture(scope="module")
+def core_runs(core_records) -> dict[int, dict]:
+    return {seed: metrics for seed, (_, metrics) in core_records.items()}
 
 
 def test_porcine_phases_meet_the_goals_in_the_core_loop(core_runs):
@@ -39,6 +44,15 @@ def test_porcine_onsets_land_in_both_windows_in_the_core_loop(core_runs):
     for seed, metrics in core_runs.items():
         assert metrics["resp_window_share"] >= 0.95, (seed, metrics["resp_window_share"])
         assert metrics["cardiac_window_share"] >= 0.93, (seed, metrics["cardiac_window_share"])
+
+
+def test_heart_rate_est_is_the_current_beats_rate_on_the_porcine_heart(core_records):
+    """With the R-R readout the filter's rate is the last beat's, 9.1-9.8 % off the current
+    one (seeds 1-3, after 10 s); the beat clock's is 5.1-6.6 % off."""
+    for seed, (r, _) in core_records.items():
+        late = r["time"] > 10.0
+        error = np.abs(r["heart_rate_est"][late] / r["truth.heart_rate"][late] - 1.0).mean()
+        assert error <= 0.075, (seed, error)
 
 
 def test_the_beat_clock_beats_the_offset_of_the_fourier_phase():
