@@ -165,7 +165,9 @@ class FourierEKF:
         h = layout.harmonic_numbers()
         s = layout.slices()
         for group in ("a", "b"):
-            variance[s[group]] = p.init_respiration_std ** 2
+            # a breath's motion is continuous, its slope is not (at the switch of inspiration and
+            # expiration): its harmonics fall off as 1/h^2
+            variance[s[group]] = (p.init_respiration_std / h[s[group]] ** 2) ** 2
         for group in ("c", "d"):
             variance[s[group]] = (p.init_cardiac_std / h[s[group]]) ** 2
         variance = variance * layout.mask()

@@ -64,7 +64,7 @@ class EstimatorParameters:
     init_position_std: float = parameter(
         "init.position_std", 10.0, "mm", "Initial standard deviation of E (initialized to the first tracker position)", low=0.0, high=1e3, low_open=True)
     init_respiration_std: float = parameter(
-        "init.respiration_std", 2.5, "mm", "Initial standard deviation of each respiration coefficient (zero mean)", low=0.0, high=1e3, low_open=True)
+        "init.respiration_std", 2.5, "mm", "Initial standard deviation of the first respiration harmonic's coefficients (zero mean); harmonic h gets 1/h^2 of it", low=0.0, high=1e3, low_open=True)
     init_cardiac_std: float = parameter(
         "init.cardiac_std", 1.5, "mm", "Initial standard deviation of the first cardiac harmonic's coefficients; harmonic h gets 1/h of it", low=0.0, high=1e3, low_open=True)
     init_frequency_std: float = parameter(

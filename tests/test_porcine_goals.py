@@ -46,6 +46,13 @@ def test_porcine_onsets_land_in_both_windows_in_the_core_loop(core_runs):
         assert metrics["cardiac_window_share"] >= 0.93, (seed, metrics["cardiac_window_share"])
 
 
+def test_E_is_within_1_mm_after_2_5_s_on_every_seed_in_the_core_loop(core_runs):
+    """Until the robot first moves; seeds 4-8 over the first 6 s (the first step starts later)."""
+    settling = {seed: metrics["E_settling_1mm_s"] for seed, metrics in core_runs.items()}
+    settling.update({seed: porcine_scenario(6.0, seed)["E_settling_1mm_s"] for seed in range(4, 9)})
+    assert all(s is not None and s <= 2.5 for s in settling.values()), settling
+
+
 def test_heart_rate_est_is_the_current_beats_rate_on_the_porcine_heart(core_records):
     """With the R-R readout the filter's rate is the last beat's, 9.1-9.8 % off the current
     one (seeds 1-3, after 10 s); the beat clock's is 5.1-6.6 % off."""
