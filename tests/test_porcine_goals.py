@@ -165,3 +165,14 @@ def test_a_step_of_the_rate_is_a_new_rhythm_after_three_beats():
     r_waves += [r_waves[-1] + 0.8 * k for k in range(1, 5)]  # the rate falls by a quarter
     drive(clock, r_waves, r_waves[-1] + 0.05)
     assert clock.predicted == pytest.approx(0.8, abs=0.02)
+
+
+def test_the_clocks_rate_is_the_last_beats_until_its_end_diastole_then_this_ones():
+    clock = BeatClock(DELAY)
+    r_waves = [0.3 + 0.6 * k for k in range(20)] + [0.3 + 0.6 * 19 + 0.7]  # the last beat is long
+    drive(clock, r_waves, r_waves[-1] + 0.03)  # within the delay: the long beat ends at R + DELAY
+    assert clock.since < DELAY and clock.rate() == pytest.approx(1.0 / clock.last_length)
+    assert clock.last_length == pytest.approx(0.7, abs=DT)
+    drive(clock, [], 0.2)  # past end-diastole: the new beat, predicted from the beats before
+    assert clock.since > DELAY and clock.rate() == pytest.approx(1.0 / clock.length(clock.since))
+    assert 1.0 / 0.7 < clock.rate() < 1.0 / 0.6 + 0.01
