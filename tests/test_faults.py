@@ -10,13 +10,17 @@ from orchestration.cosim.master import simulate
 
 def closed_loop(fmu_dir, stop, plant=None, estimator=None, dt=0.01):
     """The faults on the phantom read with the heart-rate oracle, as before the test bed: a rate
-    step is seen at once there, one R-R interval late with the default readout. The estimator is
-    told so (ecg.rr_interval false: the readout is the current beat's rate)."""
+    step is seen at once there, one R-R interval late with the default readout."""
     result = simulate(fmu_dir / "HeartLanderPlant.fmu", fmu_dir / "HeartLanderEstimator.fmu", stop, dt,
-                      plant_start={"ecg.oracle": True, **(plant or {})},
-                      estimator_start={"ecg.rr_interval": False, **(estimator or {})})
+                      plant_start={"ecg.oracle": True, **(plant or {})}, estimator_start=estimator)
     assert result.error is None, result.error
     return result
+
+
+# The estimator told that its readout is the oracle's current-beat rate, not an R-R interval: its
+# heart_rate_est is then the filter's, which follows the readout (with an R-R interval it is the
+# beat clock's, which follows a step of the rate over several beats)
+ORACLE_READOUT = {"ecg.rr_interval": False}
 
 
 def status(result, name: str) -> int:
@@ -85,7 +89,7 @@ def test_stopped_readouts_hold_their_value_and_the_rates_are_kept(fmu_dir):
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_a_20_percent_heart_rate_step_with_the_ecg_stopped_is_followed_within_2_percent_in_5_s(fmu_dir, seed):
     plant = {"seed": seed, "ecg.stop_time": 10.0, "cardiac.step_time": 15.0, "cardiac.step_factor": 1.2}
-    result = closed_loop(fmu_dir, 30.0, plant)
+    result = closed_loop(fmu_dir, 30.0, plant, ORACLE_READOUT)
     assert not result["ecg.valid"][result.time >= 10.0].any()
     error = result["heart_rate_est"] / result["truth.heart_rate"] - 1.0
     assert np.abs(error[(result.time > 10.0) & (result.time < 15.0)]).max() <= 0.005  # no change: none found
@@ -123,7 +127,7 @@ def test_a_distortion_drift_moves_the_measurement_and_is_reported_in_truth(fmu_d
 
 @pytest.mark.parametrize("factor", [1.2, 0.8])
 def test_a_heart_rate_step_with_the_ecg_running_is_followed_at_once(fmu_dir, factor):
-    result = closed_loop(fmu_dir, 25.0, {"cardiac.step_time": 15.0, "cardiac.step_factor": factor})
+    result = closed_loop(fmu_dir, 25.0, {"cardiac.step_time": 15.0, "cardiac.step_factor": factor}, ORACLE_READOUT)
     after = result.time >= 15.5
     assert result["heart_rate_est"][after] == pytest.approx(1.16 * factor, rel=0.02)
     cardiac = m.cardiac_phase_error(result["cardiac_phase"], result["truth.cardiac_phase"])
