@@ -21,8 +21,9 @@ While the next R wave has not come, the beat is known to be longer than the time
 this one: the length used is the median of the prediction given that (a normal
 distribution truncated below), so that a long beat's phase approaches 1 but does not wrap.
 An R wave sooner than REFRACTORY of the predicted beat is no beat (a T wave or an artefact).
-CHANGE_RUN beats in a row beyond OUTLIER on one side are a new rhythm (a step of the rate):
-the older beats are dropped.
+CHANGE_RUN beats in a row beyond OUTLIER on one side (on a steady heart, beyond CHANGE_SPREADS
+of its beats' spread and at least CHANGE_FLOOR, where that is less) are a new rhythm (a step
+of the rate): the older beats are dropped.
 Until the first R-R interval is measured, the heart-rate readout gives the beat's length.
 `live` says whether the clock is usable: an R wave seen, the detection valid, and the last
 R wave within STALE beats.
@@ -41,6 +42,8 @@ MIN_SPREAD = 0.01  # relative: the spread of the predicted length stays above th
 REFRACTORY = 0.5   # of the predicted beat: an R wave sooner is rejected
 STALE = 2.5        # predicted beats without an R wave after which the clock is not used
 CHANGE_RUN = 3     # beats in a row off the normal ones, on one side, that make a new rhythm
+CHANGE_SPREADS = 4.0  # how far off (in the normal beats' spread) they are, if less than OUTLIER,
+CHANGE_FLOOR = 0.05   # and at least this (relative): a steady heart's beats differ by its sampling
 _NORMAL = NormalDist()
 
 
@@ -128,10 +131,10 @@ class BeatClock:
     def rate(self) -> float:
         """The rate [Hz] of the beat that `phase` is in: the last completed one, whose length
         is known, until its end-diastole (the electromechanical delay after this R wave), then
-        this one's (1 / its length given that it lasts beyond the time since its R wave)."""
+        this one's: 1 / its predicted length, or the time since its R wave once it outlasts that."""
         if self.since < self.delay and self.last_length:
             return 1.0 / self.last_length
-        return 1.0 / self.length(self.since)
+        return 1.0 / max(self.predicted, self.since)
 
     def rate_and_spread(self) -> tuple[float, float]:
         """The current beat's rate [Hz] and the relative spread of its predicted length (its
@@ -152,15 +155,21 @@ def _normal(lengths: list[float]) -> list[float]:
 
 def _changed(lengths: list[float]) -> bool:
     """Whether the last CHANGE_RUN beats all lie beyond OUTLIER of the others' median on the
-    same side, and within OUTLIER of each other: a new rhythm (a premature beat and its pause
-    lie on either side)."""
+    same side (or CHANGE_SPREADS of the others' spread, not less than CHANGE_FLOOR, where that
+    is less: a steady heart's step of its rate), and within as much of each other (the beat in
+    which the rate changed is not yet one of the new rhythm): a new rhythm (a premature beat and
+    its pause lie on either side)."""
     if len(lengths) < 2 * CHANGE_RUN:
         return False
     earlier, run = lengths[:-CHANGE_RUN], lengths[-CHANGE_RUN:]
     median = sorted(earlier)[len(earlier) // 2]
+    normal = [x / median for x in earlier if abs(x / median - 1.0) < OUTLIER]
+    mean = sum(normal) / len(normal)
+    sd = math.sqrt(sum((x - mean) ** 2 for x in normal) / max(len(normal) - 1, 1))
+    off = min(OUTLIER, max(CHANGE_SPREADS * sd, CHANGE_FLOOR))
     offs = [x / median - 1.0 for x in run]
-    same_side = all(o > OUTLIER for o in offs) or all(o < -OUTLIER for o in offs)
-    return same_side and max(run) < (1.0 + OUTLIER) * min(run)
+    same_side = all(o > off for o in offs) or all(o < -off for o in offs)
+    return same_side and max(run) < (1.0 + off) * min(run)
 
 
 def _correlation(lengths: list[float], mu: float, var: float) -> float:

@@ -125,6 +125,17 @@ def test_a_distortion_drift_moves_the_measurement_and_is_reported_in_truth(fmu_d
     assert outputs_are_finite(result)
 
 
+def test_a_20_percent_heart_rate_step_with_the_rr_readout_stopped_is_followed_by_the_r_waves(fmu_dir):
+    """The monitor's R-R readout (no oracle) stops at 10 s while the R waves go on: heart_rate_est
+    is the beat clock's, within 2 % in 5 s of the step (measured 2.54 s)."""
+    plant = {"ecg.stop_time": 10.0, "cardiac.step_time": 15.0, "cardiac.step_factor": 1.2}
+    result = simulate(fmu_dir / "HeartLanderPlant.fmu", fmu_dir / "HeartLanderEstimator.fmu", 25.0, 0.01, plant)
+    assert result.error is None, result.error
+    assert not result["ecg.valid"][result.time >= 10.0].any() and result["ecg.r_wave"][result.time >= 15.0].any()
+    error = result["heart_rate_est"] / result["truth.heart_rate"] - 1.0
+    assert np.abs(error[result.time >= 20.0]).max() <= 0.02
+
+
 @pytest.mark.parametrize("factor", [1.2, 0.8])
 def test_a_heart_rate_step_with_the_ecg_running_is_followed_at_once(fmu_dir, factor):
     result = closed_loop(fmu_dir, 25.0, {"cardiac.step_time": 15.0, "cardiac.step_factor": factor}, ORACLE_READOUT)

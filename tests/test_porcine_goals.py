@@ -55,7 +55,7 @@ def test_E_is_within_1_mm_after_2_5_s_on_every_seed_in_the_core_loop(core_runs):
 
 def test_heart_rate_est_is_the_current_beats_rate_on_the_porcine_heart(core_records):
     """With the R-R readout the filter's rate is the last beat's, 9.1-9.8 % off the current
-    one (seeds 1-3, after 10 s); the beat clock's is 5.1-6.6 % off."""
+    one (seeds 1-3, after 10 s); the beat clock's is 5.1-6.7 % off."""
     for seed, (r, _) in core_records.items():
         late = r["time"] > 10.0
         error = np.abs(r["heart_rate_est"][late] / r["truth.heart_rate"][late] - 1.0).mean()
@@ -174,5 +174,25 @@ def test_the_clocks_rate_is_the_last_beats_until_its_end_diastole_then_this_ones
     assert clock.since < DELAY and clock.rate() == pytest.approx(1.0 / clock.last_length)
     assert clock.last_length == pytest.approx(0.7, abs=DT)
     drive(clock, [], 0.2)  # past end-diastole: the new beat, predicted from the beats before
-    assert clock.since > DELAY and clock.rate() == pytest.approx(1.0 / clock.length(clock.since))
+    assert clock.since > DELAY and clock.rate() == pytest.approx(1.0 / clock.predicted)
     assert 1.0 / 0.7 < clock.rate() < 1.0 / 0.6 + 0.01
+    drive(clock, [], 0.6)  # beyond its predicted length: at most 1 / the time since its R wave
+    assert clock.rate() == pytest.approx(1.0 / clock.since)
+
+
+def test_a_steady_hearts_smaller_step_of_the_rate_is_a_new_rhythm_after_three_beats():
+    """A 20 % rise of a steady heart's rate shortens its beats by 17 %, within OUTLIER: far
+    beyond its spread, it is a new rhythm all the same; on a heart whose beats vary by 7 % it
+    is not (those beats are a run of short ones)."""
+    steady = BeatClock(DELAY)
+    r_waves = [0.3 + 0.6 * k for k in range(20)]
+    r_waves += [r_waves[-1] + 0.5 * k for k in range(1, 5)]
+    drive(steady, r_waves, r_waves[-1] + 0.05)
+    assert steady.predicted == pytest.approx(0.5, abs=0.01)
+    varied = BeatClock(DELAY)
+    rng = np.random.default_rng(3)
+    lengths = 0.6 * (1.0 + 0.07 * rng.standard_normal(24))
+    r_waves = list(0.3 + np.concatenate([[0.0], np.cumsum(lengths)]))
+    r_waves += [r_waves[-1] + 0.5 * k for k in range(1, 4)]
+    drive(varied, r_waves, r_waves[-1] + 0.05)
+    assert len(varied.lengths) > 20  # the older beats are kept
