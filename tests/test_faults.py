@@ -17,6 +17,12 @@ def closed_loop(fmu_dir, stop, plant=None, estimator=None, dt=0.01):
     return result
 
 
+# The estimator told that its readout is the oracle's current-beat rate, not an R-R interval: its
+# heart_rate_est is then the filter's, which follows the readout (with an R-R interval it is the
+# beat clock's, which follows a step of the rate over several beats)
+ORACLE_READOUT = {"ecg.rr_interval": False}
+
+
 def status(result, name: str) -> int:
     """The value of the estimator's status item `name`, as the run's record names it (from its FMU)."""
     return result.enumerations["status"][name]
@@ -83,7 +89,7 @@ def test_stopped_readouts_hold_their_value_and_the_rates_are_kept(fmu_dir):
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_a_20_percent_heart_rate_step_with_the_ecg_stopped_is_followed_within_2_percent_in_5_s(fmu_dir, seed):
     plant = {"seed": seed, "ecg.stop_time": 10.0, "cardiac.step_time": 15.0, "cardiac.step_factor": 1.2}
-    result = closed_loop(fmu_dir, 30.0, plant)
+    result = closed_loop(fmu_dir, 30.0, plant, ORACLE_READOUT)
     assert not result["ecg.valid"][result.time >= 10.0].any()
     error = result["heart_rate_est"] / result["truth.heart_rate"] - 1.0
     assert np.abs(error[(result.time > 10.0) & (result.time < 15.0)]).max() <= 0.005  # no change: none found
@@ -119,9 +125,20 @@ def test_a_distortion_drift_moves_the_measurement_and_is_reported_in_truth(fmu_d
     assert outputs_are_finite(result)
 
 
+def test_a_20_percent_heart_rate_step_with_the_rr_readout_stopped_is_followed_by_the_r_waves(fmu_dir):
+    """The monitor's R-R readout (no oracle) stops at 10 s while the R waves go on: heart_rate_est
+    is the beat clock's, within 2 % in 5 s of the step (measured 2.54 s)."""
+    plant = {"ecg.stop_time": 10.0, "cardiac.step_time": 15.0, "cardiac.step_factor": 1.2}
+    result = simulate(fmu_dir / "HeartLanderPlant.fmu", fmu_dir / "HeartLanderEstimator.fmu", 25.0, 0.01, plant)
+    assert result.error is None, result.error
+    assert not result["ecg.valid"][result.time >= 10.0].any() and result["ecg.r_wave"][result.time >= 15.0].any()
+    error = result["heart_rate_est"] / result["truth.heart_rate"] - 1.0
+    assert np.abs(error[result.time >= 20.0]).max() <= 0.02
+
+
 @pytest.mark.parametrize("factor", [1.2, 0.8])
 def test_a_heart_rate_step_with_the_ecg_running_is_followed_at_once(fmu_dir, factor):
-    result = closed_loop(fmu_dir, 25.0, {"cardiac.step_time": 15.0, "cardiac.step_factor": factor})
+    result = closed_loop(fmu_dir, 25.0, {"cardiac.step_time": 15.0, "cardiac.step_factor": factor}, ORACLE_READOUT)
     after = result.time >= 15.5
     assert result["heart_rate_est"][after] == pytest.approx(1.16 * factor, rel=0.02)
     cardiac = m.cardiac_phase_error(result["cardiac_phase"], result["truth.cardiac_phase"])
