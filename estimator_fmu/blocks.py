@@ -15,7 +15,7 @@ from fmu_common.quaternion import exp_map, multiply
 from .innovation import InnovationMonitor
 from .layout import E_SLOT, EDOT_SLOT
 
-VIEWS = ("x", "P", "_diagonal", "_MHt", "_b", "_last", "_g", "_g_head", "_g_last", "_g_column", "_g_row",
+VIEWS = ("x", "xT", "P", "_diagonal", "_MHt", "_b", "_last", "_g", "_g_head", "_g_last", "_g_column", "_g_row",
          "_root", "_root_flat")  # AxisBlocks' derived arrays
 
 
@@ -53,6 +53,7 @@ class AxisBlocks:
         n = self.M.shape[2]
         self.P = self.M[:, :n]  # (3, n, n)
         self.x = self.M[:, n]   # (3, n)
+        self.xT = self.x.T      # (n, 3), for products of rows with the state
         self._diagonal = np.einsum("aii->ai", self.P)
         self._MHt = np.zeros((3, n + 1))  # M H^T of the last innovation
         self._b, self._last = self._MHt[:, :n], self._MHt[:, n]

@@ -228,7 +228,8 @@ class FourierEKF:
         if self.last_rotation is not ZERO_ROTATION:
             self.quaternion.rotate(self.last_rotation)
         self.quaternion.predict(noise.quaternion)
-        self.phi = [(phi + omega * dt) % TWO_PI for phi, omega in zip(self.phi, self.frequencies.omega)]
+        (phi_r, phi_c), (w_r, w_c) = self.phi, self.frequencies.omega
+        self.phi = [(phi_r + w_r * dt) % TWO_PI, (phi_c + w_c * dt) % TWO_PI]
         if cardiac_phase is not None:
             self.phi[1] = cardiac_phase
         self._regress()
@@ -244,12 +245,13 @@ class FourierEKF:
         update changes s before the next prediction reads them)."""
         (phi_r, phi_c), (w_r, w_c) = self.phi, self.frequencies.omega
         horizon = self.params.prediction_horizon
-        rows = self.regressor.rows((phi_r, phi_c), (phi_r + w_r * horizon, phi_c + w_c * horizon))
-        rows[1, EDOT_SLOT] = horizon  # F_ahead = x . row: Edot's term, h Edot, in the same sum
-        self.H = rows[0]
-        products = np.dot(rows, self.axes.x.T)  # (ROWS, 3): one row of products per axis
-        self.readout = products.tolist()  # F, F ahead, dF/dphi_r, dF/dphi_c, R, each (x, y, z)
-        self.ahead_row = ((horizon, phi_r, phi_c, w_r, w_c), rows[1])
+        regressor = self.regressor
+        rows = regressor.rows((phi_r, phi_c), (phi_r + w_r * horizon, phi_c + w_c * horizon))
+        regressor.ahead[EDOT_SLOT] = horizon  # F_ahead = x . row: Edot's term, h Edot, in the same sum
+        self.H = regressor.now
+        # (ROWS, 3): one row of products per axis: F, F ahead, dF/dphi_r, dF/dphi_c, R, each (x, y, z)
+        self.readout = np.dot(rows, self.axes.xT).tolist()
+        self.ahead_row = ((horizon, phi_r, phi_c, w_r, w_c), regressor.ahead)
 
     def process_terms(self, dt: float, wire_speed: float, front_free: bool,
                       turn: TurnModel | None = None) -> ProcessNoise:
@@ -332,7 +334,8 @@ class FourierEKF:
         r = self._noise if self.learn_noise else self.position_variance
         nu, S, MHt = self.axes.innovation(z, self.H, r, self.readout[0])
         if phase_variance:
-            S = [s + phase_variance * (g * g) for s, g in zip(S, self.phase_gradient(1))]
+            (s0, s1, s2), (g0, g1, g2) = S, self.phase_gradient(1)
+            S = [s0 + phase_variance * (g0 * g0), s1 + phase_variance * (g1 * g1), s2 + phase_variance * (g2 * g2)]
         self.y, self.S = nu, S
         (n0, n1, n2), (s0, s1, s2) = nu, S
         self.mahalanobis = n0 * n0 / s0 + n1 * n1 / s1 + n2 * n2 / s2

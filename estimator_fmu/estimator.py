@@ -268,12 +268,13 @@ class Estimator:
         numpy calls, and the same numbers; `clock_live`: `_clock_live()`, where the caller has it."""
         out, ekf = self.outputs, self.ekf
         x = ekf.axes.x.tolist() if x is None else x
-        F, respiration = ekf.readout[0], ekf.respiration()
-        E = [s[E_SLOT] for s in x]
-        cardiac = [f - e - r for f, e, r in zip(F, E, respiration)]
+        (F0, F1, F2), respiration = F, (R0, R1, R2) = ekf.readout[0], ekf.respiration()
+        sx, sy, sz = x  # a list display each: a comprehension costs a function call in CPython 3.11
+        E0, E1, E2 = E = [sx[E_SLOT], sy[E_SLOT], sz[E_SLOT]]
+        cardiac = [F0 - E0 - R0, F1 - E1 - R1, F2 - E2 - R2]
         if not self.converged:
             E = self.held_E.tolist()
-        values = (E + F + respiration + cardiac + [s[EDOT_SLOT] for s in x]
+        values = (E + F + respiration + cardiac + [sx[EDOT_SLOT], sy[EDOT_SLOT], sz[EDOT_SLOT]]
                   + ekf.quaternion.q + ahead(ekf, self.params.prediction_horizon))
         out.update(zip(_VECTOR_OUTPUTS, values))
         # A NaN or inf in the state shows here; one in the covariance reaches the state in one update.
@@ -321,6 +322,7 @@ def _usable_quaternion(q: list[float]) -> bool:
 
 def _measurements(inputs: dict) -> tuple[list[float], list[float], list[float]]:
     position = [float(inputs["tracker.x"]), float(inputs["tracker.y"]), float(inputs["tracker.z"])]
-    quaternion = [float(inputs[n]) for n in ("tracker.qw", "tracker.qx", "tracker.qy", "tracker.qz")]
+    quaternion = [float(inputs["tracker.qw"]), float(inputs["tracker.qx"]), float(inputs["tracker.qy"]),
+                  float(inputs["tracker.qz"])]
     rates = [float(inputs["resp_rate"]), float(inputs["heart_rate"])]
     return position, quaternion, rates

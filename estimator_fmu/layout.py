@@ -24,6 +24,7 @@ import numpy as np
 
 E_SLOT, EDOT_SLOT = 0, 1
 ROWS = 5  # Regressor.rows: H now and ahead, dH/dphi_r, dH/dphi_c, H on the respiration slots
+ROW_VIEWS = ("_phases_flat", "_weighted", "now", "ahead")  # Regressor's views of its work arrays
 
 
 @dataclass(frozen=True)
@@ -162,10 +163,12 @@ class Regressor:
         # views, made once: a view costs what a small operation does
         self._phases_flat = self.phases.ravel()
         self._weighted = self.angles[2:]
+        self.now, self.ahead = self.angles[0], self.angles[1]  # `rows`' first two: H now and ahead
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
-        del state["_phases_flat"], state["_weighted"]  # views of phases and angles: rebuilt on the restored ones
+        for view in ROW_VIEWS:
+            del state[view]  # views of phases and angles: rebuilt on the restored ones
         return state
 
     def __setstate__(self, state: dict) -> None:

@@ -13,7 +13,7 @@ from estimator_fmu.disturbance import DisturbanceDetector, TurnDetector
 from estimator_fmu.ekf import FourierEKF, TurnModel
 from estimator_fmu.estimator import Estimator
 from estimator_fmu.innovation import InnovationMonitor
-from estimator_fmu.layout import Layout, Regressor
+from estimator_fmu.layout import ROW_VIEWS, Layout, Regressor
 from estimator_fmu.parameters import EstimatorParameters
 from estimator_fmu.physiology import PhaseOffset
 from estimator_fmu.rate_search import RateSearch
@@ -47,7 +47,7 @@ SCHEMAS = (
     Schema(InnovationMonitor, ("time_constant", "mean", "_weights")),
     Schema(Layout, ("respiration", "cardiac"), later=("hr", "hc", "block_size", "respiration_slots", "cardiac_slots")),
     Schema(Regressor, ("mask", "harmonics", "offset", "harmonics_by_cycle", "offsets", "weights", "phases",
-                       "angles", "_phases_flat", "_weighted")),
+                       "angles", *ROW_VIEWS)),
     Schema(RateSearch, ("harmonics", "dt", "running"),
            later=("grid", "window", "_basis", "_turns", "_buffer", "_count", "_since", "_every")),
     Schema(StoppedReadouts, ("searches", "_suspected", "_templates", "_E", "timed")),
