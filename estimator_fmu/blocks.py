@@ -98,7 +98,7 @@ class AxisBlocks:
         (3), where the caller has it. Three values are cheaper on floats than by numpy calls."""
         MHt = np.matvec(self.M, H, out=self._MHt)  # valid until the next innovation
         h0, h1, h2 = np.vecdot(H, self._b).tolist()
-        r0, r1, r2 = (r, r, r) if isinstance(r, float) else r
+        r0, r1, r2 = (r, r, r) if isinstance(r, (int, float)) else r
         p0, p1, p2 = self._last.tolist() if predicted is None else predicted
         z0, z1, z2 = z
         return [z0 - p0, z1 - p1, z2 - p2], [h0 + r0, h1 + r1, h2 + r2], MHt

@@ -251,7 +251,7 @@ class FourierEKF:
         self.H = regressor.now
         # (ROWS, 3): one row of products per axis: F, F ahead, dF/dphi_r, dF/dphi_c, R, each (x, y, z)
         self.readout = np.dot(rows, self.axes.xT).tolist()
-        self.ahead_row = ((horizon, phi_r, phi_c, w_r, w_c), regressor.ahead)
+        self.readout_at = (horizon, phi_r, phi_c, w_r, w_c)  # what `prediction.ahead` checks
 
     def process_terms(self, dt: float, wire_speed: float, front_free: bool,
                       turn: TurnModel | None = None) -> ProcessNoise:

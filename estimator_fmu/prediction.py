@@ -30,13 +30,13 @@ def ahead(ekf, horizon: float) -> list[float]:
 
     The regressor of eq. (1)-(3) at the phases carried forward, without its mask: the padded
     slots of the state are zero (layout). Edot's slot of the row holds the horizon (its
-    regressor is zero), so that one product x . row is the sum. The filter evaluates that row
-    and its product for its own `prediction.horizon` with its prediction (`FourierEKF.ahead_row`
-    and `readout`); any other horizon, or phases changed since, take a fresh evaluation.
+    regressor is zero), so that one product x . row is the sum. The filter evaluates that
+    product for its own `prediction.horizon` with each prediction (`FourierEKF.readout`, at
+    `readout_at`), and the estimator writes its outputs before any update changes the state;
+    any other horizon, or phases changed since, take a fresh evaluation.
     """
     (phi_r, phi_c), (w_r, w_c) = ekf.phi, ekf.frequencies.omega
-    at, _ = ekf.ahead_row
-    if at == (horizon, phi_r, phi_c, w_r, w_c):
+    if ekf.readout_at == (horizon, phi_r, phi_c, w_r, w_c):
         return list(ekf.readout[1])
     row = ekf.regressor.row(phi_r + w_r * horizon, phi_c + w_c * horizon)
     row[EDOT_SLOT] = horizon

@@ -28,7 +28,7 @@ SCHEMAS = (
                        "converged", "held_E", "rejected_for", "status", "outputs")),
     Schema(FourierEKF, ("params", "layout", "regressor", "phi", "axes", "_process_unit", "_process_dt", "_process",
                         "_coefficients", "frequencies", "quaternion", "turn", "last_rotation", "H", "readout",
-                        "ahead_row",
+                        "readout_at",
                         "track_phase", "_phase_noise", "_phase_process", "_dt", "position_variance",
                         "quaternion_variance", "rate_variances", "learn_noise", "_noise_rate", "_noise_samples",
                         "y", "S", "mahalanobis"),
