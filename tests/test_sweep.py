@@ -345,6 +345,25 @@ def wait_for_rows(process: subprocess.Popen, runs: Path, count: int, patience: f
         time.sleep(0.05)
 
 
+WORKER_ERROR = """
+import logging
+from orchestration.sweeps.runner import client_for
+def log_an_error():
+    logging.getLogger("distributed.worker").error("a worker's error log")
+    return 1
+with client_for(workers=1) as client:
+    assert client.submit(log_an_error).result() == 1
+"""
+
+
+def test_the_embedded_cluster_s_workers_print_no_error_logs():
+    # what a worker logs as an error is the cluster's teardown (a heartbeat to a closing scheduler,
+    # after an interrupt): it must not put a traceback beside the sweep's one line
+    done = subprocess.run([sys.executable, "-c", WORKER_ERROR], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert "a worker's error log" not in done.stderr, done.stderr
+
+
 def test_an_interrupted_sweep_resumes_with_the_missing_runs_only(fmu_dir, fmus, client, tmp_path):
     n, duration = 60, 6.0
     out = tmp_path / "interrupted"

@@ -170,9 +170,12 @@ def client_for(scheduler: str | None = None, workers: int | None = None) -> Iter
         raise SweepError(f"--workers must be at least 1, got {n_workers}")
     with ExitStack() as stack:
         with _sigint_held_back():  # from the cluster's threads and worker processes, made meanwhile
-            # dashboard_address ":0": the scheduler serves HTTP anyway; a free port, never a clash on 8787
+            # dashboard_address ":0": the scheduler serves HTTP anyway; a free port, never a clash on 8787.
+            # silence_logs CRITICAL: a run's failure reaches the client through its future, and what the
+            # workers log as errors is the cluster's own teardown (a heartbeat to a scheduler that is
+            # closing, after an interrupt), a traceback on the terminal where one line should stand
             cluster = stack.enter_context(LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                                                       dashboard_address=":0", silence_logs=logging.ERROR))
+                                                       dashboard_address=":0", silence_logs=logging.CRITICAL))
         yield stack.enter_context(Client(cluster))
 
 
