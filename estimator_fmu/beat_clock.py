@@ -163,7 +163,7 @@ def _changed(lengths: list[float]) -> bool:
         return False
     earlier, run = lengths[:-CHANGE_RUN], lengths[-CHANGE_RUN:]
     median = sorted(earlier)[len(earlier) // 2]
-    normal = [x / median for x in earlier if abs(x / median - 1.0) < OUTLIER]
+    normal = [x / median for x in _normal(earlier)]  # relative to the median
     mean = sum(normal) / len(normal)
     sd = math.sqrt(sum((x - mean) ** 2 for x in normal) / max(len(normal) - 1, 1))
     off = min(OUTLIER, max(CHANGE_SPREADS * sd, CHANGE_FLOOR))
