@@ -268,7 +268,8 @@ class Estimator:
         numpy calls, and the same numbers; `clock_live`: `_clock_live()`, where the caller has it."""
         out, ekf = self.outputs, self.ekf
         x = ekf.axes.x.tolist() if x is None else x
-        (F0, F1, F2), respiration = F, (R0, R1, R2) = ekf.readout[0], ekf.respiration()
+        F, respiration = ekf.readout[0], ekf.respiration()
+        (F0, F1, F2), (R0, R1, R2) = F, respiration
         sx, sy, sz = x  # a list display each: a comprehension costs a function call in CPython 3.11
         E0, E1, E2 = E = [sx[E_SLOT], sy[E_SLOT], sz[E_SLOT]]
         cardiac = [F0 - E0 - R0, F1 - E1 - R1, F2 - E2 - R2]
