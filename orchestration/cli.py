@@ -135,7 +135,8 @@ def _demo(args: argparse.Namespace) -> int:
 def _sweep_of(fmu_dir: Path, spec_name: str | None, scenario: str | None = None, vary: list[str] | None = None,
               **options):
     """The checked sweep to run: a spec file's (or the scenario's alone) with the options over it."""
-    from .sweeps.spec import SweepError, SweepSpec, load_spec, parse_vary, prepare
+    from .sweeps.prepare import prepare
+    from .sweeps.spec import SweepError, SweepSpec, load_spec, parse_vary
     variations = [parse_vary(text) for text in vary or []]  # syntax first: no build for a typo
     if spec_name is not None:
         spec = load_spec(spec_name)

@@ -61,7 +61,7 @@ def test_a_step_the_estimate_never_half_reaches_is_a_failed_step():
 
 
 def test_the_baseline_is_notched_at_the_ventilator_readout():
-    from orchestration.analysis.evaluate import respiration_rate
+    from orchestration.analysis.signals import respiration_rate
     table = {"resp_rate": np.array([0.3, 0.31, 0.29, 0.3, 0.9]), "ventilator.valid": np.array([1, 1, 1, 1, 0])}
     assert respiration_rate(table) == pytest.approx(0.3)
     (_, _), (b1, a1), _ = baseline.design(100.0, 0.3)

@@ -15,7 +15,7 @@ from scipy import signal
 
 from . import baseline
 from . import metrics as m
-from .evaluate import respiration_rate
+from .signals import respiration_rate
 
 DPI = 110
 WIDTH = 8.0
@@ -49,11 +49,8 @@ def fig2_tracker_spectrum(table: Mapping) -> Figure:
     fig, (top, bottom) = _figure("Fig. 2 - IS position of the robot on the beating heart", 2, sharex=False)
     top.plot(t, y, color="tab:blue", lw=0.7, label="tracker y (IS axis)")
     _labels(top, "Measured IS position", "time [s]", "position [mm]")
-    frequency, power = signal.periodogram(y, fs=1.0 / _step(t), window="hann", detrend="constant",
-                                          scaling="spectrum")
-    shown = (frequency > 0) & (frequency <= SPECTRUM_MAX_HZ)
-    bottom.semilogy(frequency[shown], power[shown], color="tab:blue", lw=0.9, label="tracker y")
-    resp, heart = _rate(table, "resp_rate"), _rate(table, "heart_rate")
+    frequency, power, resp, heart = spectrum(table)
+    bottom.semilogy(frequency, power, color="tab:blue", lw=0.9, label="tracker y")
     bottom.axvline(resp, color="tab:green", ls="--", lw=1.2, label=f"respiration {resp:.2f} Hz")
     for k in range(1, HARMONICS + 1):
         bottom.axvline(k * heart, color="tab:red", ls=":", lw=1.2,
@@ -63,9 +60,19 @@ def fig2_tracker_spectrum(table: Mapping) -> Figure:
     return fig
 
 
+def spectrum(table: Mapping) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """The IS position's power spectrum up to SPECTRUM_MAX_HZ (frequency, power) and the
+    respiration and heart rates [Hz]."""
+    t, y = np.asarray(table["time"]), np.asarray(table["tracker.y"])
+    frequency, power = signal.periodogram(y, fs=1.0 / _step(t), window="hann", detrend="constant",
+                                          scaling="spectrum")
+    shown = (frequency > 0) & (frequency <= SPECTRUM_MAX_HZ)
+    return frequency[shown], power[shown], _rate(table, "resp_rate"), _rate(table, "heart_rate")
+
+
 def fig3_stationary(table: Mapping, first: float = 10.0) -> Figure:
     """Fig. 3: IS measured, true and estimated position (top), reconstructed cycles (bottom)."""
-    part = _until(table, first)
+    part = until(table, first)
     t = part["time"]
     fig, (top, bottom) = _figure(f"Fig. 3 - Stationary robot, IS axis, first {first:g} s", 2)
     top.plot(t, part["tracker.y"], **MEASURED)
@@ -121,10 +128,10 @@ def fig6_ekf_vs_baseline(table: Mapping, metrics: Mapping | None = None, max_ste
     E, E_true = m.vectors(table, "E."), m.vectors(table, "truth.E.")
     tracker = m.vectors(table, "tracker.")
     filtered = baseline.apply(tracker, 1.0 / _step(t), respiration_rate(table))
-    steps = _steps(E_true, m.extending(table))
+    steps = steps_of(E_true, m.extending(table))
     if not steps:
         raise ValueError("fig6_ekf_vs_baseline: the run has no complete step")
-    ekf_lags, baseline_lags = _lags(metrics, len(steps), t, E, E_true, filtered, table)
+    ekf_lags, baseline_lags = lags_of(metrics, len(steps), t, E, E_true, filtered, table)
     shown = steps[:max_steps]
     fig = Figure(figsize=(WIDTH, 5.0), dpi=DPI, layout="constrained")
     axes = fig.subplots(1, len(shown), sharey=True, squeeze=False)[0]
@@ -187,17 +194,23 @@ def _figure_legend(fig: Figure, ax) -> None:
     fig.legend(handles, labels, loc="outside lower center", ncols=min(4, len(labels)), fontsize=9)
 
 
-def _shade_motion(ax, table: Mapping) -> None:
-    """Shade the steps (extension phases) and the slips."""
+def motion_spans(table: Mapping) -> list[tuple[str, str, list[tuple[float, float]]]]:
+    """(label, colour, [(start, end) time]) of the steps (extension phases) and of the slips."""
     t = np.asarray(table["time"])
     shading = ((m.extending(table), "tab:purple", "step (extension)"),
                (np.asarray(table["truth.slipping"]) > 0.5, "tab:red", "slip"))
-    for mask, color, label in shading:
-        for i, (start, stop) in enumerate(m.runs(mask)):
-            ax.axvspan(t[start], t[stop - 1], color=color, alpha=0.15, lw=0, label=label if i == 0 else None)
+    return [(label, color, [(float(t[start]), float(t[stop - 1])) for start, stop in m.runs(mask)])
+            for mask, color, label in shading]
 
 
-def _steps(E_true: np.ndarray, extension: np.ndarray) -> list[tuple[int, np.ndarray, np.ndarray, float]]:
+def _shade_motion(ax, table: Mapping) -> None:
+    """Shade the steps (extension phases) and the slips."""
+    for label, color, spans in motion_spans(table):
+        for i, (start, end) in enumerate(spans):
+            ax.axvspan(start, end, color=color, alpha=0.15, lw=0, label=label if i == 0 else None)
+
+
+def steps_of(E_true: np.ndarray, extension: np.ndarray) -> list[tuple[int, np.ndarray, np.ndarray, float]]:
     """(onset index, true E before, unit direction, length) of each step `metrics.step_lags` scores."""
     steps = []
     for start, stop in m.runs(extension):
@@ -210,7 +223,7 @@ def _steps(E_true: np.ndarray, extension: np.ndarray) -> list[tuple[int, np.ndar
     return steps
 
 
-def _lags(metrics: Mapping | None, count: int, t, E, E_true, filtered, table) -> tuple[list, list]:
+def lags_of(metrics: Mapping | None, count: int, t, E, E_true, filtered, table) -> tuple[list, list]:
     metrics = metrics or {}
     ekf, base = metrics.get("ekf_step_lags_s"), metrics.get("baseline_step_lags_s")
     if ekf is not None and base is not None and len(ekf) == len(base) == count:
@@ -234,7 +247,7 @@ def _percent(share: float) -> str:
     return f"{100 * share:.0f} %" if np.isfinite(share) else "no steps"
 
 
-def _until(table: Mapping, end: float) -> dict[str, np.ndarray]:
+def until(table: Mapping, end: float) -> dict[str, np.ndarray]:
     keep = np.asarray(table["time"]) <= end
     return {name: np.asarray(column)[keep] for name, column in table.items()}
 

@@ -109,3 +109,14 @@ def fourier_one_frame(t: np.ndarray, track: np.ndarray, split: int, hr: int = 3,
 def fourier_residual(t: np.ndarray, track: np.ndarray, hr: int = 3, hc: int = 5) -> float:
     """3-D RMS [mm] of the whole record about its own batch fit."""
     return rms3(track - fit_fourier(t, track, hr, hc)(t))
+
+
+def ahead_error(t: np.ndarray, track: np.ndarray, prediction: np.ndarray, horizon: float, start: int) -> float:
+    """3-D RMS of a prediction made at t_k (row k) against the record at t_k + horizon, over the
+    rows from `start` whose target lies inside the record. Between frames the record is
+    interpolated linearly, which averages two frames' noise: a horizon that is a whole number
+    of frames is scored against the frame itself."""
+    rows = np.arange(start, len(t))
+    rows = rows[t[rows] + horizon <= t[-1] + 1e-9]
+    target = np.column_stack([np.interp(t[rows] + horizon, t, track[:, j]) for j in range(3)])
+    return rms3(prediction[rows] - target)

@@ -1,7 +1,10 @@
 """The run report: one self-contained HTML page of a run directory's results beside the paper's.
 
-It reads only the run files (`<scenario>.csv`, `<scenario>.json`), writes the figures as
-PNGs into `<run>/figures/` and embeds them in `<run>/report.html` as data URIs.
+It reads only the run files (`<scenario>.csv`, `<scenario>.json`) and writes `<run>/report.html`:
+a contents list linking every section and each run's files, the paper comparison, and per
+scenario its facts, its metrics (rows as the declarations in metric_table.py label them) and
+its figures, zoomable (plotly, `interactive.py`) with the PNG (`figures.py`, also written to
+`<run>/figures/`) for print.
 """
 from __future__ import annotations
 
@@ -16,32 +19,11 @@ from pathlib import Path
 from matplotlib.figure import Figure
 
 from ..cosim.record import Record
-from . import figures, html_page, results
-from .evaluate import paper_value
+from . import figures, html_page, interactive, results
+from .metric_table import METRICS, NEVER_TEXT, Metric, UndeclaredMetric, declared
 
 SHIPPED_ORDER = ("stationary", "stepping", "sync-trial", "unsync-trial")
 DASH = "–"
-
-# (label, scenario, metric, scale): the "ours vs the paper" rows, shares and phase errors in %
-SUMMARY = (
-    ("E settling to 1 mm [s]", "stationary", "E_settling_1mm_s", 1.0),
-    ("E RMS after 10 s [mm]", "stationary", "E_rms_mm", 1.0),
-    ("F RMS after 10 s [mm]", "stationary", "F_rms_mm", 1.0),
-    ("respiration phase error [% of cycle]", "stationary", "resp_phase_error", 100.0),
-    ("cardiac phase error [% of cycle]", "stationary", "cardiac_phase_error", 100.0),
-    ("E error above its initial value, filter E = F - R - C [mm]", "stationary", "E_filter_rise_mm", 1.0),
-    ("cardiac phase error against the motion phase [% of cycle]", "stationary", "cardiac_phase_error_motion", 100.0),
-    ("EKF max step lag [s]", "stepping", "ekf_max_step_lag_s", 1.0),
-    ("EKF failed steps (never half way)", "stepping", "ekf_failed_steps", 1.0),
-    ("baseline min step lag [s]", "stepping", "baseline_min_step_lag_s", 1.0),
-    ("baseline / EKF lag ratio", "stepping", "lag_ratio", 1.0),
-    ("slip recovery to 1 mm [s]", "stepping", "slip_recovery_s", 1.0),
-    ("quaternion max error in a slip and the second after [deg]", "stepping", "quaternion_max_error_slip_deg", 1.0),
-    ("respiration window share at onset [%]", "sync-trial", "resp_window_share", 100.0),
-    ("cardiac window share at onset [%]", "sync-trial", "cardiac_window_share", 100.0),
-    ("respiration window share at onset [%]", "unsync-trial", "resp_window_share", 100.0),
-    ("cardiac window share at onset [%]", "unsync-trial", "cardiac_window_share", 100.0),
-)
 
 def number(value: object, scale: float = 1.0) -> str:
     """A metric value for display: three significant digits, a dash for none."""
@@ -86,27 +68,62 @@ def format_table(rows: list[tuple[str, str, str]]) -> str:
     return "\n".join(lines)
 
 
+def summary_metrics(scenario: str) -> list[Metric]:
+    """The metrics the paper comparison shows for the scenario, in declaration order."""
+    return [metric for metric in METRICS if scenario in metric.reported_for]
+
+
+def shown(metric: Metric, value: object) -> str:
+    """A metric's value in its shown unit; "never" for a value never reached; a list by its
+    count and range."""
+    if value is None and metric.never:
+        return NEVER_TEXT
+    if not isinstance(value, list):
+        return number(value, metric.scale)
+    present = sorted(v for v in value if v is not None)
+    never = len(value) - len(present)
+    if len(value) <= 4:
+        return ", ".join(shown(metric, v) for v in value) or DASH
+    text = f"{len(value)} values: min {number(present[0], metric.scale)}, " if present else f"{len(value)} values"
+    if present:
+        text += f"median {number(statistics.median(present), metric.scale)}, max {number(present[-1], metric.scale)}"
+    return text + (f", {never} {NEVER_TEXT}" if never else "")
+
+
 def write_report(run_dir: Path) -> Path:
     """Write `run_dir/report.html` (figures embedded) and the figures' PNGs into `run_dir/figures/`."""
     run_dir = Path(run_dir)
     summaries = load_summaries(run_dir)
     drawn = {need for entries in FIGURES.values() for *_, needs in entries for need in needs}
     tables = {name: _table(run_dir / f"{name}.csv") for name in summaries if name in drawn}
-    sections = [_section(name, summary, _figures(name, summaries, tables, run_dir / "figures"))
-                for name, summary in summaries.items()]
+    sections, entries = [], [("paper", "Ours vs the paper", [])]
+    for name, summary in summaries.items():
+        anchor = _anchor(name)
+        figs = _figures(name, summaries, tables, run_dir / "figures")
+        sections.append(_section(name, anchor, summary, figs, run_dir))
+        entries.append((anchor, name, _run_files(name, run_dir)))
     body = ["<h1>HeartLander co-simulation report</h1>",
             f"<p class=\"muted\">{html.escape(str(run_dir))} &middot; {datetime.now():%Y-%m-%d %H:%M}</p>",
-            "<h2>Ours vs the paper</h2>", html_page.table(("metric", "ours", "paper"), _summary_rows(summaries)),
-            *sections]
+            html_page.contents(entries), html_page.heading("paper", "Ours vs the paper"),
+            html_page.table(("metric", "ours", "paper"), _summary_rows(summaries)), *sections]
     path = run_dir / "report.html"
-    path.write_text(html_page.page("HeartLander report", body), encoding="utf-8")
+    path.write_text(html_page.page("HeartLander report", body, interactive=True), encoding="utf-8")
     return path
 
 
+def _anchor(name: str) -> str:
+    return name.replace(" ", "-")
+
+
+def _run_files(name: str, run_dir: Path) -> list[tuple[str, str]]:
+    """(relative link, text) of the run's files present in `run_dir`."""
+    return [(f"{name}{suffix}", suffix[1:].upper()) for suffix in (".json", ".csv") if (run_dir / f"{name}{suffix}").exists()]
+
+
 def _summary_rows(summaries: dict[str, dict]) -> list[tuple[str, str, str]]:
-    rows = [(f"{label} ({scenario})", number(summaries[scenario].get("metrics", {}).get(metric), scale),
-             number(paper_value(metric, scenario), scale))
-            for label, scenario, metric, scale in SUMMARY if scenario in summaries]
+    rows = [(f"{metric.heading} ({scenario})", shown(metric, (summary.get("metrics") or {}).get(metric.name)),
+             number(metric.paper_value(scenario), metric.scale))
+            for scenario, summary in summaries.items() for metric in summary_metrics(scenario)]
     rows += [(f"real-time factor ({name})", number(summary.get("real_time_factor")), DASH)
              for name, summary in summaries.items()]
     return rows
@@ -122,49 +139,54 @@ def _table(path: Path) -> Record | None:
     return Record.read_csv(path)
 
 
-# By scenario: (file stem, caption, drawing from (summaries, tables), the runs it needs)
-_Drawing = Callable[[dict, dict], Figure]
+# By scenario: (file stem, caption, drawing from (summaries, tables): the figures module, the PNG's
+# or the interactive one's, the runs it needs)
+_Drawing = Callable[[object, dict, dict], Figure]
 FIGURES: dict[str, list[tuple[str, str, _Drawing, tuple[str, ...]]]] = {
     "stationary": [
         ("fig2_tracker_spectrum", "Fig. 2: IS position of the robot on the beating heart (top) and its power "
          "spectrum (bottom): respiration one harmonic, the heartbeat several.",
-         lambda s, t: figures.fig2_tracker_spectrum(t["stationary"]), ("stationary",)),
+         lambda f, s, t: f.fig2_tracker_spectrum(t["stationary"]), ("stationary",)),
         ("fig3_stationary", "Fig. 3: IS measured and estimated position (top); respiration and cardiac cycles "
          "reconstructed from the estimated Fourier series (bottom).",
-         lambda s, t: figures.fig3_stationary(t["stationary"]), ("stationary",)),
+         lambda f, s, t: f.fig3_stationary(t["stationary"]), ("stationary",)),
     ],
     "stepping": [
         ("fig4_stepping_position", "Fig. 4: measured and estimated position while the robot steps, "
          "x, y and z; steps and the slip shaded.",
-         lambda s, t: figures.fig4_stepping_position(t["stepping"]), ("stepping",)),
+         lambda f, s, t: f.fig4_stepping_position(t["stepping"]), ("stepping",)),
         ("fig5_stepping_cycles", "Fig. 5: respiration and cardiac cycles reconstructed from the estimated "
          "Fourier series while the robot steps, x, y and z.",
-         lambda s, t: figures.fig5_stepping_cycles(t["stepping"]), ("stepping",)),
+         lambda f, s, t: f.fig5_stepping_cycles(t["stepping"]), ("stepping",)),
         ("fig6_ekf_vs_baseline", "Fig. 6: EKF estimate of E against the low-pass/notch filters around each "
          "step; the cascaded filters lag.",
-         lambda s, t: figures.fig6_ekf_vs_baseline(t["stepping"], s["stepping"].get("metrics")), ("stepping",)),
+         lambda f, s, t: f.fig6_ekf_vs_baseline(t["stepping"], s["stepping"].get("metrics")), ("stepping",)),
     ],
     "sync-trial": [
         ("fig7_phase_histograms", "Fig. 7: normalized histograms of the true respiration and cardiac phase at "
          "step onsets, unsynchronized (top) and synchronized (bottom); acceptable windows dashed.",
-         lambda s, t: figures.fig7_phase_histograms(t["unsync-trial"], t["sync-trial"], s["sync-trial"]["windows"]),
+         lambda f, s, t: f.fig7_phase_histograms(t["unsync-trial"], t["sync-trial"], s["sync-trial"]["windows"]),
          ("unsync-trial", "sync-trial")),
     ],
 }
 
 
-def _figures(name: str, summaries: dict, tables: dict, out_dir: Path) -> list[tuple[str, bytes]]:
-    """(caption, PNG bytes) of the scenario's figures whose runs are all present; PNGs saved too."""
+def _figures(name: str, summaries: dict, tables: dict, out_dir: Path) -> list[tuple[str, str, bytes, object]]:
+    """(file stem, caption, PNG bytes, plotly figure) of the scenario's figures whose runs are all
+    present; PNGs saved too."""
     drawn = []
     for stem, caption, draw, needs in FIGURES.get(name, []):
         if all(tables.get(need) is not None for need in needs):
-            path = figures.save(draw(summaries, tables), out_dir / f"{stem}.png")
-            drawn.append((caption, path.read_bytes()))
+            path = figures.save(draw(figures, summaries, tables), out_dir / f"{stem}.png")
+            drawn.append((stem, caption, path.read_bytes(), draw(interactive, summaries, tables)))
     return drawn
 
 
-def _section(name: str, summary: dict, drawn: list[tuple[str, bytes]]) -> str:
-    parts = [f"<h2 id=\"{html.escape(name)}\">{html.escape(name)}</h2>"]
+def _section(name: str, anchor: str, summary: dict, drawn: list, run_dir: Path) -> str:
+    parts = [html_page.heading(anchor, name)]
+    files = " ".join(f"<a href=\"{html.escape(href)}\">{text}</a>" for href, text in _run_files(name, run_dir))
+    if files:
+        parts.append(f"<p class=\"muted\">Run files: {files}</p>")
     if summary.get("description"):
         parts.append(f"<p>{html.escape(summary['description'])}</p>")
     if summary.get("error"):
@@ -175,12 +197,24 @@ def _section(name: str, summary: dict, drawn: list[tuple[str, bytes]]) -> str:
     if messages:
         parts.append("<details><summary>FMU messages</summary><pre>"
                      + html.escape("\n".join(messages)) + "</pre></details>")
-    metrics = summary.get("metrics") or {}
-    rows = [(*_metric_cell(key, value), number(paper_value(key, name), _scale(key))) for key, value in metrics.items()]
+    rows = _metric_rows(name, summary.get("metrics") or {})
     parts.append(html_page.table(("metric", "ours", "paper"), rows) if rows else "<p class=\"muted\">No metrics.</p>")
-    for caption, png in drawn:
-        parts.append(html_page.figure(caption, png))
+    for stem, caption, png, plot in drawn:
+        parts.append(html_page.figure(caption, png, plot, anchor=f"{anchor}-{stem}", png_href=f"figures/{stem}.png"))
     return "<section>\n" + "\n".join(parts) + "\n</section>"
+
+
+def _metric_rows(scenario: str, metrics: dict) -> list[tuple]:
+    """(metric heading with its name and description on hover, ours, the paper's) per metric."""
+    rows = []
+    for key, value in metrics.items():
+        try:
+            metric = declared(key)
+        except UndeclaredMetric as error:
+            raise UndeclaredMetric(f"{scenario}.json: {error}") from None
+        rows.append((html_page.cell(metric.heading, title=f"{metric.name}: {metric.description}"),
+                     shown(metric, value), number(metric.paper_value(scenario), metric.scale)))
+    return rows
 
 
 def _run_facts(summary: dict) -> str:
@@ -190,20 +224,3 @@ def _run_facts(summary: dict) -> str:
     return (f"duration {number(summary.get('duration_s'))} s, step {number(summary.get('step_size_s'))} s, "
             f"seed {summary.get('seed')}, wall time {number(summary.get('wall_time_s'))} s, "
             f"real-time factor {number(summary.get('real_time_factor'))}; start values: {values}")
-
-
-def _scale(key: str) -> float:
-    return 100.0 if key.endswith(("_share", "_phase_error")) else 1.0
-
-
-def _metric_cell(key: str, value: object) -> tuple[str, str]:
-    """The metric's label and its value; lists shown by their count and range."""
-    label = f"{key} [%]" if _scale(key) != 1.0 else key
-    if not isinstance(value, list):
-        return label, number(value, _scale(key))
-    present = sorted(v for v in value if v is not None)
-    if len(present) <= 4:
-        return label, ", ".join(number(v) for v in value) or DASH
-    return label, (f"{len(value)} values: min {number(present[0])}, median {number(statistics.median(present))}, "
-                   f"max {number(present[-1])}")
-

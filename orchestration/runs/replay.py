@@ -19,7 +19,9 @@ from pathlib import Path
 import numpy as np
 from fmpy import read_model_description
 
-from ..analysis import predictors
+from ..analysis import metric_table
+from ..analysis.predictors import ahead_error  # noqa: F401 - the replay's scoring, named here too
+from ..analysis.signals import ReplayRun
 from ..cosim.fmi import Component, FmuError
 from ..cosim.record import Record
 from .recorded_motion import DATA
@@ -133,37 +135,6 @@ def horizon_of(scenario: Scenario, estimator_fmu: Path) -> float | None:
 
 
 def evaluate(table, horizon: float | None = None, fitted: float = 0.8) -> dict[str, object]:
-    """One-frame-ahead scores on the last (1 - fitted) of the frames, against the record itself:
-    the estimator's F, holding the last frame, and an AR(12) fitted on the frames before."""
-    t = np.asarray(table["time"])
-    track = np.column_stack([np.asarray(table[n]) for n in POSITION])
-    F = np.column_stack([np.asarray(table[f"F.{a}"]) for a in "xyz"])
-    split = predictors.split_index(len(t), fitted)
-    truth = track[split:]
-    f_rms = predictors.rms3(F[split:] - truth)
-    hold = predictors.rms3(predictors.hold_one_frame(track, split) - truth)
-    ar = predictors.rms3(predictors.ar_one_frame(track, split) - truth)
-    out: dict[str, object] = {
-        "frames": int(len(t)), "scored_from_s": float(t[split]),
-        "F_one_frame_rms_mm": f_rms, "hold_one_frame_rms_mm": hold, "ar12_one_frame_rms_mm": ar,
-        "F_to_hold": f_rms / hold, "F_to_ar12": f_rms / ar,
-        "heart_rate_est_final_hz": float(np.asarray(table["heart_rate_est"])[-1]),
-        "resp_rate_est_final_hz": float(np.asarray(table["resp_rate_est"])[-1]),
-    }
-    if horizon is not None and "F_ahead.x" in table:
-        ahead = np.column_stack([np.asarray(table[f"F_ahead.{a}"]) for a in "xyz"])
-        out["prediction_horizon_s"] = horizon
-        out["F_ahead_rms_mm"] = ahead_error(t, track, ahead, horizon, split)
-        out["hold_ahead_rms_mm"] = ahead_error(t, track, np.roll(track, 1, axis=0), horizon, split)
-    return out
-
-
-def ahead_error(t: np.ndarray, track: np.ndarray, prediction: np.ndarray, horizon: float, start: int) -> float:
-    """3-D RMS of a prediction made at t_k (row k) against the record at t_k + horizon, over the
-    rows from `start` whose target lies inside the record. Between frames the record is
-    interpolated linearly, which averages two frames' noise: a horizon that is a whole number
-    of frames is scored against the frame itself."""
-    rows = np.arange(start, len(t))
-    rows = rows[t[rows] + horizon <= t[-1] + 1e-9]
-    target = np.column_stack([np.interp(t[rows] + horizon, t, track[:, j]) for j in range(3)])
-    return predictors.rms3(prediction[rows] - target)
+    """One-frame-ahead scores on the last (1 - fitted) of the frames, against the record itself
+    (the metrics of metric_table.REPLAY_METRICS)."""
+    return metric_table.computed(ReplayRun(table, POSITION, horizon, fitted), metric_table.REPLAY_METRICS)

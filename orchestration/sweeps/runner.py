@@ -37,7 +37,9 @@ from pathlib import Path
 from ..analysis.evaluate import evaluate
 from ..cosim.master import CoSimulation
 from ..progress import progress_bar
-from .spec import Sweep, SweepError, arrow_table, row_of
+from .errors import SweepError
+from .prepare import Sweep
+from .table import arrow_table, row_of
 
 SPEC_FILE, RUNS_DIR, TABLE_FILE = "spec.json", "runs", "sweep.parquet"
 
