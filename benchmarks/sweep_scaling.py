@@ -35,8 +35,8 @@ from contextlib import ExitStack
 from pathlib import Path
 
 from orchestration.runs.runner import fmu_paths
-from orchestration.sweeps.runner import client_for, run_sweep
 from orchestration.sweeps.prepare import prepare
+from orchestration.sweeps.runner import client_for, run_sweep
 from orchestration.sweeps.spec import load_spec
 
 MAX_FULL_S = 600.0   # 1000 runs of 30 s

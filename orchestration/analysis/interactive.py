@@ -160,7 +160,7 @@ def fig7_phase_histograms(unsync_table: Mapping, sync_table: Mapping, windows: M
                                    windows[f"window.{key}.upper"])
             titles.append(f"{cycle}, {label}: {_percent(share)} in window")
     fig = make_subplots(rows=2, cols=2, subplot_titles=titles)
-    for row, (label, table) in enumerate(runs, start=1):
+    for row, (_, table) in enumerate(runs, start=1):
         starts = m.onsets(m.extending(table))
         for col, (cycle, column, span, key) in enumerate(cycles, start=1):
             phases = np.asarray(table[column])[starts]

@@ -39,9 +39,9 @@ from ..cosim.master import CoSimulation
 from ..progress import progress_bar
 from .errors import SweepError
 from .prepare import Sweep
-from .table import arrow_table, row_of
+from .table import RUNS_DIR, arrow_table, row_file, row_of
 
-SPEC_FILE, RUNS_DIR, TABLE_FILE = "spec.json", "runs", "sweep.parquet"
+SPEC_FILE, TABLE_FILE = "spec.json", "sweep.parquet"
 
 
 # --- the worker side ----------------------------------------------------------------------------
@@ -268,7 +268,7 @@ def _submit_all(client, sweep: Sweep, pending: list[int], out_dir: Path, done: d
         except Exception as failure:  # noqa: BLE001 - e.g. the worker died (KilledWorker): recorded
             row = row_of(job.index, job.values, None, float("nan"), f"{type(failure).__name__}: {failure}")
         future.release()
-        _write_atomically(Path(out_dir) / RUNS_DIR / f"{job.index:06d}.json", json.dumps(row) + "\n")
+        _write_atomically(Path(out_dir) / row_file(job.index), json.dumps(row) + "\n")
         done[job.index] = row
         bar.update(1)
 

@@ -9,6 +9,12 @@ from .errors import SweepError
 from .prepare import Sweep
 
 RUN, WALL_TIME, ERROR = "run", "wall_time_s", "error"  # the run table's columns beside values and metrics
+RUNS_DIR = "runs"  # a sweep folder's one JSON file per finished row
+
+
+def row_file(index: int) -> str:
+    """The path of run `index`'s row file, relative to the sweep's folder."""
+    return f"{RUNS_DIR}/{index:06d}.json"
 
 
 def row_of(index: int, values: dict[str, object], metrics: dict[str, object] | None, wall_time: float,
