@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from orchestration.analysis import report
+from orchestration.analysis.metric_table import declared
 from orchestration.analysis.results import read_summary
 from orchestration.runs.runner import run_scenario
 from orchestration.runs.scenarios import Scenario
@@ -26,6 +27,11 @@ SCENARIOS = [
 ]
 FIGURES = 6  # Figs. 2 and 3 (stationary), 4-6 (stepping), 7 (both trials)
 PNG = "data:image/png;base64,"
+
+
+def images(page: str) -> int:
+    """The PNGs embedded as images."""
+    return len(re.findall(r'<img[^>]*\bsrc="' + re.escape(PNG), page))
 
 
 @pytest.fixture(scope="module")
@@ -50,22 +56,48 @@ def summary_table(page: str) -> dict[str, tuple[str, str]]:
 
 def test_the_report_embeds_every_figure_and_writes_the_pngs(run_dir, page):
     assert (run_dir / "report.html").exists()
-    assert page.count(PNG) == FIGURES
+    assert images(page) == FIGURES
     assert len(list((run_dir / "figures").glob("*.png"))) == FIGURES
 
 
 def test_the_report_is_self_contained(page):
-    assert not re.search(r"https?://", page)
-    assert "<link" not in page and "<script" not in page
-    assert all(src.startswith(PNG) for src in re.findall(r'src="([^"]*)"', page))
+    """Nothing loaded from elsewhere: no linked style sheet, every script inline, every image a data URI."""
+    assert "<link" not in page and "@import" not in page
+    assert re.findall(r"<script[^>]*\bsrc=", page) == []
+    assert all(src.startswith(PNG) for src in re.findall(r'<img[^>]*\bsrc="([^"]*)"', page))
+    assert page.count("<script>") == 1 + FIGURES, "plotly.js once, then one script per figure"
+    assert page.count('class="plotly-graph-div"') == FIGURES
+
+
+def test_the_contents_link_every_section_and_each_run_s_files(run_dir, page):
+    contents = page.split('<nav id="contents">', 1)[1].split("</nav>", 1)[0]
+    anchors = re.findall(r'<a href="#([^"]+)">', contents)
+    assert anchors == ["paper", *(scenario.name for scenario in SCENARIOS)]
+    for anchor in anchors:
+        assert f'id="{anchor}"' in page
+    for scenario in SCENARIOS:
+        for suffix in (".json", ".csv"):
+            assert f'href="{scenario.name}{suffix}"' in contents and (run_dir / f"{scenario.name}{suffix}").exists()
+    for png in (run_dir / "figures").glob("*.png"):
+        assert f'href="figures/{png.name}"' in page
+
+
+def test_metric_rows_have_their_units_in_one_form(page):
+    stationary = page.split('<h2 id="stationary">', 1)[1].split("</table>", 1)[0]
+    labels = re.findall(r'<td><span title="([^:"]+): [^"]*">([^<]*)</span></td>', stationary)
+    assert ("resp_phase_error", "respiration phase error [% of cycle]") in labels
+    assert ("resp_phase_error_motion", "respiration phase error against the motion phase [% of cycle]") in labels
+    for name, label in labels:
+        assert label == declared(name).heading
 
 
 def test_the_summary_table_shows_the_run_metrics_and_the_papers(run_dir, page):
     rows = summary_table(page)
-    for label, scenario, metric, scale in report.SUMMARY:
-        value = read_summary(run_dir / f"{scenario}.json")["metrics"][metric]
-        ours, _ = rows[f"{label} ({scenario})"]
-        assert float(ours) == pytest.approx(value * scale, rel=0.01, abs=1e-9), label
+    for scenario in ("stationary", "stepping", "sync-trial", "unsync-trial"):
+        for metric in report.summary_metrics(scenario):
+            value = read_summary(run_dir / f"{scenario}.json")["metrics"][metric.name]
+            ours, _ = rows[f"{metric.heading} ({scenario})"]
+            assert float(ours) == pytest.approx(value * metric.scale, rel=0.01, abs=1e-9), metric.name
     for scenario in ("stationary", "stepping", "sync-trial", "unsync-trial"):
         factor = read_summary(run_dir / f"{scenario}.json")["real_time_factor"]
         assert float(rows[f"real-time factor ({scenario})"][0]) == pytest.approx(factor, rel=0.01)
@@ -92,7 +124,7 @@ def test_a_run_error_is_shown_in_red(run_dir, tmp_path):
     (tmp_path / "stationary.json").write_text(json.dumps(summary))
     page = report.write_report(tmp_path).read_text(encoding="utf-8")
     assert '<p class="error">Run error: fmi2DoStep failed at t = 3.2 s &lt;plant&gt;</p>' in page
-    assert page.count(PNG) == 2  # Figs. 2 and 3 only
+    assert images(page) == 2  # Figs. 2 and 3 only
 
 
 def test_summary_rows_of_hand_written_summaries(tmp_path):

@@ -17,23 +17,16 @@ import pyarrow.parquet as pq
 import pytest
 
 from orchestration import cli
+from orchestration.analysis.metric_table import METRICS, declared
 from orchestration.cosim.master import CoSimulation
 from orchestration.runs.runner import fmu_paths, run_scenario
 from orchestration.runs.scenarios import apply_override, load
 from orchestration.sweeps import runner as sweep_runner
-from orchestration.sweeps.report import STATISTICS, markdown_table, percentile, statistics, write_sweep_report
+from orchestration.sweeps.distributions import parse_distribution
+from orchestration.sweeps.prepare import prepare
+from orchestration.sweeps.report import markdown_table, percentile, rows_of, statistics, write_sweep_report
 from orchestration.sweeps.runner import RUNS_DIR, TABLE_FILE, claim, client_for, run_sweep
-from orchestration.sweeps.spec import (
-    METRICS,
-    NEVER_AS_INF,
-    SweepError,
-    SweepSpec,
-    load_spec,
-    parse_distribution,
-    parse_vary,
-    prepare,
-    shipped_specs,
-)
+from orchestration.sweeps.spec import SweepError, SweepSpec, load_spec, parse_vary, shipped_specs
 
 DURATION = 12.0  # s: one step onset after 5 s, and steady-state metrics after 10 s
 VARY = ["plant.cardiac.frequency=uniform(1.0,1.4)", "plant.respiration.frequency=normal(0.25,0.02)",
@@ -245,7 +238,7 @@ def test_a_local_sweep_writes_a_typed_table_of_every_run(local_table, fmus):
     sweep = make_sweep(fmus)
     assert table.num_rows == N and table.column("run").to_pylist() == list(range(N))
     assert table.column("error").null_count == N, table.column("error").to_pylist()
-    expected = ["run", *(v.key for v in sweep.variations), *(name for name, _ in METRICS), "wall_time_s", "error"]
+    expected = ["run", *(v.key for v in sweep.variations), *(metric.name for metric in METRICS), "wall_time_s", "error"]
     assert table.column_names == expected
     assert pq.read_table(out / TABLE_FILE).equals(table)
     assert len(list((out / RUNS_DIR).glob("*.json"))) == N
@@ -408,7 +401,7 @@ def test_a_run_reproduced_alone_has_the_metrics_of_its_row(local_table, fmu_dir,
     assert alone["error"] is None
     assert alone["start_values"]["plant"]["seed"] == row["plant.seed"]
     for name, value in alone["metrics"].items():
-        expected = math.inf if name in NEVER_AS_INF and value is None else value
+        expected = math.inf if declared(name).never and value is None else value
         assert row[name] == expected, name
 
 
@@ -437,13 +430,16 @@ def test_the_report_and_the_markdown_table_give_median_and_95th_percentile(local
     assert any(line.startswith("| cardiac window share") and "(5th pct " in line for line in markdown)
     assert markdown[0] == "| metric | crawl median | crawl 95th pct |"
     assert markdown[2] == f"| runs | {N} (0 failed) |  |"
-    assert len(markdown) == 3 + len(STATISTICS)
+    assert len(markdown) == 3 + len(rows_of())
     assert all(line.count("|") == 4 for line in markdown)
+    assert [line.split(" | ")[0][2:] for line in markdown[3:]] == [row.heading for row in rows_of()]
     report = write_sweep_report(tmp_path, table, "test")
     page = report.read_text()
-    assert page.count("data:image/png;base64,") == 4 and "95th percentile" in page
-    assert sorted(p.name for p in (tmp_path / "figures").iterdir()) == [
-        "sweep_convergence.png", "sweep_phase_errors.png", "sweep_step_lag.png", "sweep_window_shares.png"]
+    figures = sorted(p.name for p in (tmp_path / "figures").iterdir())
+    assert page.count("data:image/png;base64,") == len(figures) and "95th percentile" in page
+    assert {"sweep_s.png", "sweep_mm.png"} <= set(figures)
+    for index in range(N):  # every run's row linked
+        assert f'href="runs/{index:06d}.json"' in page
 
 
 # --- the command line -------------------------------------------------------------------------
@@ -516,7 +512,7 @@ def test_a_failed_step_is_kept_as_inf_in_the_run_table_and_its_pooling():
     import pyarrow as pa
 
     from orchestration.sweeps.report import column_values
-    from orchestration.sweeps.spec import row_of
+    from orchestration.sweeps.table import row_of
     metrics = {"ekf_step_lags_s": [0.001, None], "ekf_max_step_lag_s": None, "ekf_failed_steps": 1}
     row = row_of(0, {}, metrics, 1.0, None)
     assert row["ekf_step_lags_s"] == [0.001, math.inf] and row["ekf_max_step_lag_s"] == math.inf

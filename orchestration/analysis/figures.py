@@ -15,7 +15,7 @@ from scipy import signal
 
 from . import baseline
 from . import metrics as m
-from .signals import respiration_rate
+from .signals import Run, respiration_rate
 
 DPI = 110
 WIDTH = 8.0
@@ -117,12 +117,12 @@ def _per_axis(table: Mapping, title: str, lines) -> Figure:
     return fig
 
 
-def fig6_ekf_vs_baseline(table: Mapping, metrics: Mapping | None = None, max_steps: int = 4,
+def fig6_ekf_vs_baseline(table: Mapping, max_steps: int = 4,
                          before: float = 0.8, after: float = 2.4) -> Figure:
     """Fig. 6: displacement along each step of true E, EKF E and the baseline filter, lags annotated.
 
-    Lags are the summary's `ekf_step_lags_s` / `baseline_step_lags_s` when given (and one
-    per step), else computed here as `evaluate` does.
+    Lags are the run's step lags as its metrics have them (`signals.Run`) when they are one
+    per step, else (a step left out for a slip) every step's, slips not excluded.
     """
     t = np.asarray(table["time"])
     E, E_true = m.vectors(table, "E."), m.vectors(table, "truth.E.")
@@ -131,7 +131,7 @@ def fig6_ekf_vs_baseline(table: Mapping, metrics: Mapping | None = None, max_ste
     steps = steps_of(E_true, m.extending(table))
     if not steps:
         raise ValueError("fig6_ekf_vs_baseline: the run has no complete step")
-    ekf_lags, baseline_lags = lags_of(metrics, len(steps), t, E, E_true, filtered, table)
+    ekf_lags, baseline_lags = lags_of(table, len(steps), t, E, E_true, filtered)
     shown = steps[:max_steps]
     fig = Figure(figsize=(WIDTH, 5.0), dpi=DPI, layout="constrained")
     axes = fig.subplots(1, len(shown), sharey=True, squeeze=False)[0]
@@ -223,12 +223,10 @@ def steps_of(E_true: np.ndarray, extension: np.ndarray) -> list[tuple[int, np.nd
     return steps
 
 
-def lags_of(metrics: Mapping | None, count: int, t, E, E_true, filtered, table) -> tuple[list, list]:
-    metrics = metrics or {}
-    ekf, base = metrics.get("ekf_step_lags_s"), metrics.get("baseline_step_lags_s")
-    if ekf is not None and base is not None and len(ekf) == len(base) == count:
-        never = float("inf")  # a failed step (its lag is written as null)
-        return [never if v is None else v for v in ekf], [never if v is None else v for v in base]
+def lags_of(table: Mapping, count: int, t, E, E_true, filtered) -> tuple[list, list]:
+    run = Run(table, {})
+    if len(run.ekf_lags) == len(run.baseline_lags) == count:
+        return run.ekf_lags, run.baseline_lags
     extension = m.extending(table)
     return m.step_lags(t, E, E_true, extension), m.step_lags(t, filtered, E_true, extension, after=5.0)
 

@@ -121,7 +121,7 @@ def fig5_stepping_cycles(table: Mapping) -> go.Figure:
         (f"C.{axis}", figures.EST_C)))
 
 
-def fig6_ekf_vs_baseline(table: Mapping, metrics: Mapping | None = None, max_steps: int = 4,
+def fig6_ekf_vs_baseline(table: Mapping, max_steps: int = 4,
                          before: float = 0.8, after: float = 2.4) -> go.Figure:
     t = np.asarray(table["time"])
     E, E_true, tracker = m.vectors(table, "E."), m.vectors(table, "truth.E."), m.vectors(table, "tracker.")
@@ -129,7 +129,7 @@ def fig6_ekf_vs_baseline(table: Mapping, metrics: Mapping | None = None, max_ste
     steps = figures.steps_of(E_true, m.extending(table))
     if not steps:
         raise ValueError("fig6_ekf_vs_baseline: the run has no complete step")
-    ekf_lags, baseline_lags = figures.lags_of(metrics, len(steps), t, E, E_true, filtered, table)
+    ekf_lags, baseline_lags = figures.lags_of(table, len(steps), t, E, E_true, filtered)
     shown = steps[:max_steps]
     fig = make_subplots(rows=1, cols=len(shown), shared_yaxes=True,
                         subplot_titles=[f"Step {k + 1} at {t[start]:.1f} s" for k, (start, *_) in enumerate(shown)])

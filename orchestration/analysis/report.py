@@ -160,7 +160,7 @@ FIGURES: dict[str, list[tuple[str, str, _Drawing, tuple[str, ...]]]] = {
          lambda f, s, t: f.fig5_stepping_cycles(t["stepping"]), ("stepping",)),
         ("fig6_ekf_vs_baseline", "Fig. 6: EKF estimate of E against the low-pass/notch filters around each "
          "step; the cascaded filters lag.",
-         lambda f, s, t: f.fig6_ekf_vs_baseline(t["stepping"], s["stepping"].get("metrics")), ("stepping",)),
+         lambda f, s, t: f.fig6_ekf_vs_baseline(t["stepping"]), ("stepping",)),
     ],
     "sync-trial": [
         ("fig7_phase_histograms", "Fig. 7: normalized histograms of the true respiration and cardiac phase at "
