@@ -7,6 +7,7 @@ import shutil
 from pathlib import Path
 
 import pytest
+from browser import Page, find_chromium
 
 from orchestration.analysis import report
 from orchestration.analysis.metric_table import declared
@@ -153,3 +154,64 @@ def test_format_table_aligns_the_columns():
     assert lines[0].split() == ["metric", "ours", "paper"]
     assert len({len(line) for line in lines}) == 1
     assert lines[3].startswith("a longer metric") and lines[3].endswith("100      –")
+
+
+# --- in a real browser ----------------------------------------------------------------------------
+needs_browser = pytest.mark.skipif(find_chromium() is None, reason="no Chromium installed (apt-get install chromium)")
+FIRST_PLOT = "document.querySelector('.plotly-graph-div')"
+
+
+def _plot_area(browser: Page) -> list[float]:
+    """The first figure scrolled into view; its first plot area's box (left, top, width, height)."""
+    return browser.evaluate(f"""(() => {{ const d = {FIRST_PLOT}; d.scrollIntoView();
+        const r = d.querySelector('.nsewdrag').getBoundingClientRect(); return [r.left, r.top, r.width, r.height]; }})()""")
+
+
+def _hover_text(browser: Page) -> str:
+    return browser.evaluate(f"{FIRST_PLOT}.querySelector('.hoverlayer').textContent")
+
+
+def _pause(browser: Page, ms: int = 400) -> None:
+    browser.evaluate(f"new Promise(done => setTimeout(done, {ms}))")
+
+
+@needs_browser
+def test_the_report_loads_without_a_script_error_and_its_figures_answer_the_pointer(run_dir, page):
+    with Page(run_dir / "report.html") as browser:
+        drawn = browser.evaluate("[...document.querySelectorAll('.plotly-graph-div')]"
+                                 ".filter(d => d._fullLayout && d.querySelector('svg.main-svg')).length")
+        assert drawn == FIGURES
+        left, top, width, height = _plot_area(browser)
+        browser.mouse_move(left + width / 2, top + height / 2)
+        _pause(browser)
+        assert "tracker y (IS axis)" in _hover_text(browser), "the values under the pointer"
+        before = browser.evaluate(f"{FIRST_PLOT}._fullLayout.xaxis.range")
+        browser.drag((left + 0.4 * width, top + height / 2), (left + 0.6 * width, top + height / 2))
+        _pause(browser)
+        after = browser.evaluate(f"{FIRST_PLOT}._fullLayout.xaxis.range")
+        span = before[1] - before[0]
+        assert after[1] - after[0] == pytest.approx(0.2 * span, rel=0.1), (before, after)
+        assert browser.errors == []
+
+
+@needs_browser
+def test_the_sweep_report_loads_without_a_script_error_with_only_panels_of_values(tmp_path):
+    import pyarrow as pa
+
+    from orchestration.sweeps import report as sweep_report
+    from orchestration.sweeps.table import row_of
+    rows = [row_of(i, {}, {"E_settling_1mm_s": 1.0 + 0.1 * i, "E_rms_mm": 0.2 + 0.01 * i, "onsets": 0}, 0.5 + i, None)
+            for i in range(8)]
+    table = pa.Table.from_pylist(rows)
+    page = sweep_report.write_sweep_report(tmp_path, table, "test").read_text(encoding="utf-8")
+    assert "0 values" not in page and "step onsets [" not in page
+    with Page(tmp_path / "report.html") as browser:
+        titles = browser.evaluate("[...document.querySelectorAll('.plotly-graph-div')]"
+                                  ".map(d => d.layout.annotations.filter(a => a.text.includes('values')).map(a => a.text))")
+        assert titles == [["E settling to 1 mm [s], 8 values", "wall time per run [s], 8 values"],
+                          ["E RMS after 10 s [mm], 8 values"]]
+        left, top, width, height = _plot_area(browser)
+        browser.mouse_move(left + width / 2, top + height / 2)
+        _pause(browser)
+        assert "runs" in _hover_text(browser)
+        assert browser.errors == []
