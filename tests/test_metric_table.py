@@ -133,3 +133,20 @@ def test_no_module_but_the_table_names_a_metric():
 def _tiny_table():
     rows = [row_of(i, {}, {"E_settling_1mm_s": 1.0 + i, "onsets": 3}, 0.5, None) for i in range(3)]
     return arrow_table(SimpleNamespace(variations=[], types={}), rows)
+
+
+def test_a_700_s_series_is_decimated_keeping_every_bucket_s_extremes_and_a_step_s_shape():
+    import numpy as np
+
+    from orchestration.analysis.interactive import MAX_POINTS, decimated
+    t = np.arange(70_000) * 0.01
+    rng = np.random.default_rng(1)
+    y = np.where(t > 350.0, 8.0, 0.0) + rng.normal(0.0, 0.5, len(t))  # a step of 8 mm at 350 s
+    x, values = decimated(t, y)
+    assert len(x) <= MAX_POINTS and np.all(np.diff(x) >= 0)
+    assert values.max() == np.float32(y.max()) and values.min() == np.float32(y.min())
+    bucket = 700.0 / (MAX_POINTS // 2)
+    assert np.max(np.diff(x)) < 2 * bucket + 0.01, "no gap wider than two buckets"
+    near = (x > 349.0) & (x < 351.0)
+    assert near.sum() >= 2 * 2.0 / bucket - 2, "both extremes of every bucket around the step"
+    assert decimated(t[:3000], y[:3000])[0].size == 3000, "a 30 s run is drawn at full resolution"

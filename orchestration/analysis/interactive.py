@@ -49,9 +49,9 @@ def _series(fig: go.Figure, t, y, style: Mapping, row: int, col: int = 1, first:
 
 
 def _layout(fig: go.Figure, title: str, rows: int) -> go.Figure:
-    fig.update_layout(title=title, height=120 + HEIGHT_PER_ROW * rows, template="plotly_white",
+    fig.update_layout(title=title, height=round(120 + HEIGHT_PER_ROW * rows), template="plotly_white",
                       hovermode="x unified", hoverlabel={"namelength": -1}, margin={"l": 60, "r": 20, "t": 80, "b": 50},
-                      legend={"orientation": "h", "y": -0.08 if rows > 1 else -0.2})
+                      legend={"orientation": "h", "y": -75 / (HEIGHT_PER_ROW * rows), "yanchor": "top"})
     return fig
 
 

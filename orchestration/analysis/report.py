@@ -20,9 +20,10 @@ from matplotlib.figure import Figure
 
 from ..cosim.record import Record
 from . import figures, html_page, interactive, results
-from .metric_table import METRICS, NEVER_TEXT, Metric, UndeclaredMetric, declared
+from .metric_table import BY_NAME, METRICS, NEVER_TEXT, Metric, UndeclaredMetric, declared
 
 SHIPPED_ORDER = ("stationary", "stepping", "sync-trial", "unsync-trial")
+ORDER = {name: i for i, name in enumerate(BY_NAME)}  # the metrics' declaration order
 DASH = "–"
 
 def number(value: object, scale: float = 1.0) -> str:
@@ -205,16 +206,15 @@ def _section(name: str, anchor: str, summary: dict, drawn: list, run_dir: Path) 
 
 
 def _metric_rows(scenario: str, metrics: dict) -> list[tuple]:
-    """(metric heading with its name and description on hover, ours, the paper's) per metric."""
-    rows = []
-    for key, value in metrics.items():
-        try:
-            metric = declared(key)
-        except UndeclaredMetric as error:
-            raise UndeclaredMetric(f"{scenario}.json: {error}") from None
-        rows.append((html_page.cell(metric.heading, title=f"{metric.name}: {metric.description}"),
-                     shown(metric, value), number(metric.paper_value(scenario), metric.scale)))
-    return rows
+    """(metric heading with its name and description on hover, ours, the paper's) per metric, in
+    declaration order."""
+    try:
+        declarations = sorted((declared(key) for key in metrics), key=lambda metric: ORDER[metric.name])
+    except UndeclaredMetric as error:
+        raise UndeclaredMetric(f"{scenario}.json: {error}") from None
+    return [(html_page.cell(metric.heading, title=f"{metric.name}: {metric.description}"),
+             shown(metric, metrics[metric.name]), number(metric.paper_value(scenario), metric.scale))
+            for metric in declarations]
 
 
 def _run_facts(summary: dict) -> str:
