@@ -56,13 +56,20 @@ def _layout(fig: go.Figure, title: str, rows: int) -> go.Figure:
 
 
 def _shade(fig: go.Figure, table: Mapping, rows: int) -> None:
+    """The steps and slips as shaded spans on every row (one list of shapes: adding them one by
+    one takes plotly a time that grows with their square)."""
+    shapes = []
     for label, color, spans in figures.motion_spans(table):
         for start, end in spans:
             for row in range(1, rows + 1):
-                fig.add_vrect(x0=start, x1=end, fillcolor=to_hex(color), opacity=0.15, line_width=0, row=row, col=1)
+                axis = "" if row == 1 else str(row)
+                shapes.append({"type": "rect", "xref": f"x{axis}", "yref": f"y{axis} domain", "x0": start, "x1": end,
+                               "y0": 0, "y1": 1, "fillcolor": to_hex(color), "opacity": 0.15, "line": {"width": 0},
+                               "layer": "below"})
         if spans:  # a legend entry for the shading
             fig.add_trace(go.Scatter(x=[None], y=[None], mode="markers", name=label,
                                      marker={"color": to_hex(color), "symbol": "square", "opacity": 0.4}), row=1, col=1)
+    fig.update_layout(shapes=[*fig.layout.shapes, *shapes])
 
 
 def fig2_tracker_spectrum(table: Mapping) -> go.Figure:
