@@ -81,6 +81,8 @@ def test_the_contents_link_every_section_and_each_run_s_files(run_dir, page):
             assert f'href="{scenario.name}{suffix}"' in contents and (run_dir / f"{scenario.name}{suffix}").exists()
     for png in (run_dir / "figures").glob("*.png"):
         assert f'href="figures/{png.name}"' in page
+    figure_links = re.findall(r'<a class="file" href="#([^"]+)">Fig\. \d</a>', contents)
+    assert len(figure_links) == FIGURES and all(f'<figure id="{anchor}"' in page for anchor in figure_links)
 
 
 def test_metric_rows_have_their_units_in_one_form(page):

@@ -102,7 +102,8 @@ def write_report(run_dir: Path) -> Path:
         anchor = _anchor(name)
         figs = _figures(name, summaries, tables, run_dir / "figures")
         sections.append(_section(name, anchor, summary, figs, run_dir))
-        entries.append((anchor, name, _run_files(name, run_dir)))
+        figure_links = [(f"#{anchor}-{stem}", caption.split(":")[0]) for stem, caption, *_ in figs]
+        entries.append((anchor, name, _run_files(name, run_dir) + figure_links))
     body = ["<h1>HeartLander co-simulation report</h1>",
             f"<p class=\"muted\">{html.escape(str(run_dir))} &middot; {datetime.now():%Y-%m-%d %H:%M}</p>",
             html_page.contents(entries), html_page.heading("paper", "Ours vs the paper"),
