@@ -12,6 +12,7 @@ from types import SimpleNamespace
 import pyarrow as pa
 import pytest
 
+from orchestration import cli
 from orchestration.analysis import metric_table, report
 from orchestration.analysis.metric_table import METRICS, REPLAY_METRICS, UndeclaredMetric, declared
 from orchestration.runs.runner import fmu_paths, run_scenario
@@ -105,7 +106,7 @@ def test_every_declared_metric_has_its_row_in_both_reports(tmp_path):
         assert f'title="{metric.name}: ' in page and f">{metric.heading}<" in page.replace("&#x27;", "'"), metric.name
 
 
-def test_an_undeclared_metric_is_refused_by_the_table_and_the_reports(tmp_path):
+def test_an_undeclared_metric_is_refused_by_the_table_and_the_reports(tmp_path, capsys):
     with pytest.raises(UndeclaredMetric, match="metric 'E_wobble_mm' is not declared"):
         row_of(0, {}, {"E_wobble_mm": 1.0}, 1.0, None)
     with pytest.raises(SweepError, match="E_wobble_mm not in the run table"):
@@ -113,6 +114,9 @@ def test_an_undeclared_metric_is_refused_by_the_table_and_the_reports(tmp_path):
     (tmp_path / "custom.json").write_text(json.dumps({"scenario": "custom", "metrics": {"E_wobble_mm": 1.0}}))
     with pytest.raises(UndeclaredMetric, match=r"custom.json: metric 'E_wobble_mm' is not declared"):
         report.write_report(tmp_path)
+    assert cli.main(["report", str(tmp_path)]) == 1
+    assert capsys.readouterr().err.strip() == ("heartlander report: custom.json: metric 'E_wobble_mm' is not declared "
+                                               "in orchestration/analysis/metric_table.py")
 
 
 def test_no_module_but_the_table_names_a_metric():

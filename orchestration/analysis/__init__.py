@@ -1,2 +1,3 @@
-"""Analysis of a run's record: metrics, the paper's evaluation and baseline, predictors,
-run summaries (results), figures and the HTML report."""
+"""Analysis of a run's record: the metric declarations (metric_table) and the signals they are
+computed from, the paper's evaluation and baseline, predictors, run summaries (results),
+figures (PNG and zoomable) and the HTML report."""

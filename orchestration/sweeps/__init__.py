@@ -1,2 +1,3 @@
-"""Monte Carlo sweeps: the spec and its draws (spec), the runs on Dask (runner), the
-report (report); the shipped specs are this folder's TOML files."""
+"""Monte Carlo sweeps: the spec (spec), the distributions (distributions), the check against the
+FMUs (prepare), the run table (table), the runs on Dask (runner), the report (report); the
+shipped specs are this folder's TOML files."""
