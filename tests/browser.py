@@ -1,6 +1,7 @@
 """A real headless browser for the report tests: Chromium driven over its DevTools protocol.
 
 `find_chromium()` gives the browser's path, or None where none is installed (the tests skip).
+The DevTools connection is a websocket made with tornado (installed with dask's distributed).
 `Page(path)` opens a local HTML file in a fresh headless Chromium and collects every script
 error (uncaught exceptions and console errors); `evaluate` runs JavaScript in the page and
 `mouse_move` sends a real pointer event, as a person's mouse would.

@@ -1,6 +1,7 @@
 """The HTML report and its summary table, built from short real runs."""
 from __future__ import annotations
 
+import importlib.util
 import json
 import re
 import shutil
@@ -159,7 +160,8 @@ def test_format_table_aligns_the_columns():
 
 
 # --- in a real browser ----------------------------------------------------------------------------
-needs_browser = pytest.mark.skipif(find_chromium() is None, reason="no Chromium installed (apt-get install chromium)")
+needs_browser = pytest.mark.skipif(find_chromium() is None or importlib.util.find_spec("tornado") is None,
+                                   reason="no Chromium installed (apt-get install chromium), or no tornado to drive it")
 FIRST_PLOT = "document.querySelector('.plotly-graph-div')"
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -436,7 +437,8 @@ def test_the_report_and_the_markdown_table_give_median_and_95th_percentile(local
     report = write_sweep_report(tmp_path, table, "test")
     page = report.read_text()
     figures = sorted(p.name for p in (tmp_path / "figures").iterdir())
-    assert page.count("data:image/png;base64,") == len(figures) and "95th percentile" in page
+    assert len(re.findall(r'<img[^>]*src="data:image/png;base64,', page)) == len(figures) and "95th percentile" in page
+    assert page.count('class="plotly-graph-div"') == len(figures)
     assert {"sweep_s.png", "sweep_mm.png"} <= set(figures)
     for index in range(N):  # every run's row linked
         assert f'href="runs/{index:06d}.json"' in page
