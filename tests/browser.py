@@ -121,6 +121,10 @@ class Page:
                                                           "button": "left", "buttons": 0, "clickCount": 1})
         self._loop.run_until_complete(drag())
 
+    def emulate_print(self) -> None:
+        """Lay the page out as for print (CSS media `print`)."""
+        self._loop.run_until_complete(self._call("Emulation.setEmulatedMedia", {"media": "print"}))
+
     def screenshot(self, path: Path) -> Path:
         import base64
         data = self._loop.run_until_complete(self._call("Page.captureScreenshot", {"format": "png"}))["data"]

@@ -195,6 +195,11 @@ def test_the_report_loads_without_a_script_error_and_its_figures_answer_the_poin
         after = browser.evaluate(f"{FIRST_PLOT}._fullLayout.xaxis.range")
         span = before[1] - before[0]
         assert after[1] - after[0] == pytest.approx(0.2 * span, rel=0.1), (before, after)
+        shown = ("[...document.querySelectorAll('figure.interactive')].map(f => "
+                 "[getComputedStyle(f.querySelector('.plot')).display, getComputedStyle(f.querySelector('.static')).display])")
+        assert browser.evaluate(shown) == [["block", "none"]] * FIGURES, "the plot on screen"
+        browser.emulate_print()
+        assert browser.evaluate(shown) == [["none", "block"]] * FIGURES, "the PNG in print"
         assert browser.errors == []
 
 
