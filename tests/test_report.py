@@ -1,14 +1,17 @@
 """The HTML report and its summary table, built from short real runs."""
 from __future__ import annotations
 
+import importlib.util
 import json
 import re
 import shutil
 from pathlib import Path
 
 import pytest
+from browser import Page, find_chromium
 
 from orchestration.analysis import report
+from orchestration.analysis.metric_table import declared
 from orchestration.analysis.results import read_summary
 from orchestration.runs.runner import run_scenario
 from orchestration.runs.scenarios import Scenario
@@ -26,6 +29,11 @@ SCENARIOS = [
 ]
 FIGURES = 6  # Figs. 2 and 3 (stationary), 4-6 (stepping), 7 (both trials)
 PNG = "data:image/png;base64,"
+
+
+def images(page: str) -> int:
+    """The PNGs embedded as images."""
+    return len(re.findall(r'<img[^>]*\bsrc="' + re.escape(PNG), page))
 
 
 @pytest.fixture(scope="module")
@@ -50,22 +58,50 @@ def summary_table(page: str) -> dict[str, tuple[str, str]]:
 
 def test_the_report_embeds_every_figure_and_writes_the_pngs(run_dir, page):
     assert (run_dir / "report.html").exists()
-    assert page.count(PNG) == FIGURES
+    assert images(page) == FIGURES
     assert len(list((run_dir / "figures").glob("*.png"))) == FIGURES
 
 
 def test_the_report_is_self_contained(page):
-    assert not re.search(r"https?://", page)
-    assert "<link" not in page and "<script" not in page
-    assert all(src.startswith(PNG) for src in re.findall(r'src="([^"]*)"', page))
+    """Nothing loaded from elsewhere: no linked style sheet, every script inline, every image a data URI."""
+    assert "<link" not in page and "@import" not in page
+    assert re.findall(r"<script[^>]*\bsrc=", page) == []
+    assert all(src.startswith(PNG) for src in re.findall(r'<img[^>]*\bsrc="([^"]*)"', page))
+    assert page.count("<script>") == 1 + FIGURES, "plotly.js once, then one script per figure"
+    assert page.count('class="plotly-graph-div"') == FIGURES
+
+
+def test_the_contents_link_every_section_and_each_run_s_files(run_dir, page):
+    contents = page.split('<nav id="contents">', 1)[1].split("</nav>", 1)[0]
+    anchors = re.findall(r'<a href="#([^"]+)">', contents)
+    assert anchors == ["paper", *(scenario.name for scenario in SCENARIOS)]
+    for anchor in anchors:
+        assert f'id="{anchor}"' in page
+    for scenario in SCENARIOS:
+        for suffix in (".json", ".csv"):
+            assert f'href="{scenario.name}{suffix}"' in contents and (run_dir / f"{scenario.name}{suffix}").exists()
+    for png in (run_dir / "figures").glob("*.png"):
+        assert f'href="figures/{png.name}"' in page
+    figure_links = re.findall(r'<a class="file" href="#([^"]+)">Fig\. \d</a>', contents)
+    assert len(figure_links) == FIGURES and all(f'<figure id="{anchor}"' in page for anchor in figure_links)
+
+
+def test_metric_rows_have_their_units_in_one_form(page):
+    stationary = page.split('<h2 id="stationary">', 1)[1].split("</table>", 1)[0]
+    labels = re.findall(r'<td><span title="([^:"]+): [^"]*">([^<]*)</span></td>', stationary)
+    assert ("resp_phase_error", "respiration phase error [% of cycle]") in labels
+    assert ("resp_phase_error_motion", "respiration phase error against the motion phase [% of cycle]") in labels
+    for name, label in labels:
+        assert label == declared(name).heading
 
 
 def test_the_summary_table_shows_the_run_metrics_and_the_papers(run_dir, page):
     rows = summary_table(page)
-    for label, scenario, metric, scale in report.SUMMARY:
-        value = read_summary(run_dir / f"{scenario}.json")["metrics"][metric]
-        ours, _ = rows[f"{label} ({scenario})"]
-        assert float(ours) == pytest.approx(value * scale, rel=0.01, abs=1e-9), label
+    for scenario in ("stationary", "stepping", "sync-trial", "unsync-trial"):
+        for metric in report.summary_metrics(scenario):
+            value = read_summary(run_dir / f"{scenario}.json")["metrics"][metric.name]
+            ours, _ = rows[f"{metric.heading} ({scenario})"]
+            assert float(ours) == pytest.approx(value * metric.scale, rel=0.01, abs=1e-9), metric.name
     for scenario in ("stationary", "stepping", "sync-trial", "unsync-trial"):
         factor = read_summary(run_dir / f"{scenario}.json")["real_time_factor"]
         assert float(rows[f"real-time factor ({scenario})"][0]) == pytest.approx(factor, rel=0.01)
@@ -92,7 +128,7 @@ def test_a_run_error_is_shown_in_red(run_dir, tmp_path):
     (tmp_path / "stationary.json").write_text(json.dumps(summary))
     page = report.write_report(tmp_path).read_text(encoding="utf-8")
     assert '<p class="error">Run error: fmi2DoStep failed at t = 3.2 s &lt;plant&gt;</p>' in page
-    assert page.count(PNG) == 2  # Figs. 2 and 3 only
+    assert images(page) == 2  # Figs. 2 and 3 only
 
 
 def test_summary_rows_of_hand_written_summaries(tmp_path):
@@ -121,3 +157,70 @@ def test_format_table_aligns_the_columns():
     assert lines[0].split() == ["metric", "ours", "paper"]
     assert len({len(line) for line in lines}) == 1
     assert lines[3].startswith("a longer metric") and lines[3].endswith("100      –")
+
+
+# --- in a real browser ----------------------------------------------------------------------------
+needs_browser = pytest.mark.skipif(find_chromium() is None or importlib.util.find_spec("tornado") is None,
+                                   reason="no Chromium installed (apt-get install chromium), or no tornado to drive it")
+FIRST_PLOT = "document.querySelector('.plotly-graph-div')"
+
+
+def _plot_area(browser: Page) -> list[float]:
+    """The first figure scrolled into view; its first plot area's box (left, top, width, height)."""
+    return browser.evaluate(f"""(() => {{ const d = {FIRST_PLOT}; d.scrollIntoView();
+        const r = d.querySelector('.nsewdrag').getBoundingClientRect(); return [r.left, r.top, r.width, r.height]; }})()""")
+
+
+def _hover_text(browser: Page) -> str:
+    return browser.evaluate(f"{FIRST_PLOT}.querySelector('.hoverlayer').textContent")
+
+
+def _pause(browser: Page, ms: int = 400) -> None:
+    browser.evaluate(f"new Promise(done => setTimeout(done, {ms}))")
+
+
+@needs_browser
+def test_the_report_loads_without_a_script_error_and_its_figures_answer_the_pointer(run_dir, page):
+    with Page(run_dir / "report.html") as browser:
+        drawn = browser.evaluate("[...document.querySelectorAll('.plotly-graph-div')]"
+                                 ".filter(d => d._fullLayout && d.querySelector('svg.main-svg')).length")
+        assert drawn == FIGURES
+        left, top, width, height = _plot_area(browser)
+        browser.mouse_move(left + width / 2, top + height / 2)
+        _pause(browser)
+        assert "tracker y (IS axis)" in _hover_text(browser), "the values under the pointer"
+        before = browser.evaluate(f"{FIRST_PLOT}._fullLayout.xaxis.range")
+        browser.drag((left + 0.4 * width, top + height / 2), (left + 0.6 * width, top + height / 2))
+        _pause(browser)
+        after = browser.evaluate(f"{FIRST_PLOT}._fullLayout.xaxis.range")
+        span = before[1] - before[0]
+        assert after[1] - after[0] == pytest.approx(0.2 * span, rel=0.1), (before, after)
+        shown = ("[...document.querySelectorAll('figure.interactive')].map(f => "
+                 "[getComputedStyle(f.querySelector('.plot')).display, getComputedStyle(f.querySelector('.static')).display])")
+        assert browser.evaluate(shown) == [["block", "none"]] * FIGURES, "the plot on screen"
+        browser.emulate_print()
+        assert browser.evaluate(shown) == [["none", "block"]] * FIGURES, "the PNG in print"
+        assert browser.errors == []
+
+
+@needs_browser
+def test_the_sweep_report_loads_without_a_script_error_with_only_panels_of_values(tmp_path):
+    import pyarrow as pa
+
+    from orchestration.sweeps import report as sweep_report
+    from orchestration.sweeps.table import row_of
+    rows = [row_of(i, {}, {"E_settling_1mm_s": 1.0 + 0.1 * i, "E_rms_mm": 0.2 + 0.01 * i, "onsets": 0}, 0.5 + i, None)
+            for i in range(8)]
+    table = pa.Table.from_pylist(rows)
+    page = sweep_report.write_sweep_report(tmp_path, table, "test").read_text(encoding="utf-8")
+    assert "0 values" not in page and "step onsets [" not in page
+    with Page(tmp_path / "report.html") as browser:
+        titles = browser.evaluate("[...document.querySelectorAll('.plotly-graph-div')]"
+                                  ".map(d => d.layout.annotations.filter(a => a.text.includes('values')).map(a => a.text))")
+        assert titles == [["E settling to 1 mm [s], 8 values", "wall time per run [s], 8 values"],
+                          ["E RMS after 10 s [mm], 8 values"]]
+        left, top, width, height = _plot_area(browser)
+        browser.mouse_move(left + width / 2, top + height / 2)
+        _pause(browser)
+        assert "runs" in _hover_text(browser)
+        assert browser.errors == []
