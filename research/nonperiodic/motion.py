@@ -35,16 +35,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .pitch import PitchTracker
+from .pitch import PitchTracker, _octave_apart
 
 TWO_PI = 2.0 * math.pi
 NOISE_FLOOR, NOISE_CEILING = 1e-4, 100.0  # mm2: the learned tracker variance (0.01-10 mm)
 CLIP = 9.0  # an innovation counts for the learning up to 3 standard deviations
+READOUT_TIME_CONSTANT = 5.0  # s: of a readout's learned variance
 
 
 @dataclass
 class Settings:
-    harmonics_cardiac: int = 6
+    harmonics_cardiac: int = 8
     harmonics_respiration: int = 2
     process_position: float = 1e-4      # mm2/s: E's random walk
     process_respiration: float = 1e-4   # mm2/s per coefficient
@@ -53,12 +54,12 @@ class Settings:
     coefficient_time_constant: float = 5.0  # s
     aperiodic: bool = True
     damping: float = 5.6                # 1/s: beta of D
-    resonance: float = 1.0              # f_D / the cardiac fundamental
+    resonance: float = 2.0              # f_D / the cardiac fundamental
     process_aperiodic: float = 0.25     # mm2/s: D's driving variance rate to start from (and without learning)
     learn: bool = True                  # learn q_D
     aperiodic_gain: float = 2.0         # of log q_D per unit lag-1 correlation and time constant
     aperiodic_time_constant: float = 5.0  # s
-    slow: bool = True                   # a second, slow component (the respiration band)
+    slow: bool = False                  # a second, slow component (the respiration band)
     slow_frequency: float = 0.2         # Hz
     slow_damping: float = 1.0           # 1/s
     process_slow: float = 0.05          # mm2/s
@@ -73,11 +74,11 @@ class Settings:
     process_cardiac_phase: float = 0.05  # rad2/s: the heart's phase diffusion
     pitch: bool = True                  # rates from the motion
     respiration_pitch: bool = True      # the respiration's too (else its start rate, the coefficients following)
-    pitch_change: float = 0.08          # a pitch this far off the filter's rate resets it
+    pitch_change: float = 0.2           # a pitch this far off the filter's rate resets it
     pitch_precision: float = 0.01       # the floor of a pitch's relative standard deviation
-    gate: float = 16.0                  # squared Mahalanobis distance (3 degrees of freedom)
+    gate: float = 25.0                  # squared Mahalanobis distance (3 degrees of freedom: 1e-5 of Gaussian samples)
     gate_nis: bool = True               # S scaled by the averaged NIS / 3 where it exceeds 1
-    nis_time_constant: float = 2.0      # s
+    nis_time_constant: float = 0.5      # s
     heart_min_rate: float = 1.0         # Hz: a motion pitch below this is reported as a beat pair (x 2)
 
 
@@ -125,6 +126,9 @@ class MotionFilter:
         self.samples = 0
         self.rejected = 0
         self.locked = False  # the pitch has confirmed the cardiac rate
+        self.read = False  # a heart-rate readout has been fused
+        self.beat_ratio = 1  # heart beats per period of the motion's fundamental (readout-given)
+        self.readout_var = [0.0, 0.0]  # learned readout variances [rad2/s2]
         self.cardiac_pitch = PitchTracker(dt) if s.pitch else None
         self.resp_pitch = PitchTracker(dt, low=0.1, high=0.6, window=20.0, top=1.0, subharmonic=0.0,
                                        min_window=12.0, agree=6) if s.pitch and s.respiration_pitch else None
@@ -185,7 +189,7 @@ class MotionFilter:
         scale = max(1.0, self.nis / 3.0) if s.gate_nis else 1.0
         self.mahalanobis = d2 / scale
         a = min(1.0, dt / s.nis_time_constant)
-        self.nis += a * (min(d2, 4.0 * s.gate) - self.nis)
+        self.nis += a * (min(d2, s.gate) - self.nis)  # clipped at the gate: an outlier burst does not open it
         self.samples += 1
         if self.samples > 1.0 / a and self.mahalanobis > s.gate:  # after the first average, as the EKF's hold
             self.rejected += 1
@@ -248,9 +252,13 @@ class MotionFilter:
     def _rates(self, z: np.ndarray, heart_rate: float | None, resp_rate: float | None) -> None:
         s = self.settings
         if heart_rate is not None:
-            self._measure_rate(1, self._fundamental(heart_rate), 0.01 * heart_rate)
+            ratio = self.beat_ratio
+            fundamental = self._fundamental(heart_rate)
+            if ratio != self.beat_ratio or not self.read:
+                self._reset_rate(1, fundamental)  # the first readout, or the pitch has shown a beat pair
+            self._readout(1, fundamental)
         if resp_rate is not None:
-            self._measure_rate(0, resp_rate, 0.01 * resp_rate)
+            self._readout(0, resp_rate)
         if not s.pitch:
             return
         if self.cardiac_pitch.add(z - self.x[:, 0]) and self.cardiac_pitch.estimate:
@@ -262,14 +270,27 @@ class MotionFilter:
 
     def _fundamental(self, heart_rate: float) -> float:
         """The motion's fundamental a heart-rate readout stands for: the readout, or its half where
-        the motion's pitch is a beat pair (the rate an integer ratio of 2 from the readout)."""
+        the motion's pitch is a beat pair (within 20 % of half the readout); sets `beat_ratio`."""
         pitch = self.cardiac_pitch.estimate if self.cardiac_pitch else None
-        if pitch and abs(2.0 * pitch[0] / heart_rate - 1.0) < 0.2:
-            return 0.5 * heart_rate
-        return heart_rate
+        self.beat_ratio = 2 if pitch and abs(2.0 * pitch[0] / heart_rate - 1.0) < 0.2 else 1
+        return heart_rate / self.beat_ratio
+
+    def _readout(self, cycle: int, f: float) -> None:
+        """A rate readout fused with the motion: its variance learned by covariance matching
+        (E[nu^2] = P_w + r), never below 1 % of the rate, so that a readout that the motion
+        contradicts (a heart whose rate varies about a fixed readout) weighs what it deserves."""
+        nu = TWO_PI * f - self.w[cycle]
+        floor = (TWO_PI * 0.01 * f) ** 2
+        a = self.dt / READOUT_TIME_CONSTANT
+        self.readout_var[cycle] = max(floor, self.readout_var[cycle] + a * (nu * nu - self.C[cycle][1, 1] - self.readout_var[cycle]))
+        self._measure_rate(cycle, f, math.sqrt(self.readout_var[cycle]) / TWO_PI)
+        if cycle == 1:
+            self.read = True
 
     def _pitch(self, cycle: int, f: float, precision: float) -> None:
         now = self.w[cycle] / TWO_PI
+        if cycle == 1 and self.read and _octave_apart(f, now):
+            return  # a readout has chosen the octave
         if abs(f / now - 1.0) > self.settings.pitch_change:
             self._reset_rate(cycle, f)
         else:
@@ -359,6 +380,8 @@ class MotionFilter:
     def heart_rate(self) -> float:
         """heart_rate_est [Hz]: the fundamental, doubled where it lies below heart_min_rate (a beat pair)."""
         f = self.pitch_rate
+        if self.read:
+            return self.beat_ratio * f
         return 2.0 * f if f < self.settings.heart_min_rate else f
 
     @property
