@@ -59,7 +59,7 @@ def porcine_settings() -> dict:
     return plant
 
 
-def _porcine_truth(seed: int) -> tuple[np.ndarray, np.ndarray]:
+def _porcine_truth(seed: int, frame_step: float) -> tuple[np.ndarray, np.ndarray]:
     from plant_fmu.parameters import PlantParameters
     from plant_fmu.plant import Plant
     params = PlantParameters()
@@ -67,7 +67,7 @@ def _porcine_truth(seed: int) -> tuple[np.ndarray, np.ndarray]:
     for name, value in {**porcine_settings(), "seed": seed}.items():
         setattr(params, names[name], value)
     plant = Plant(params)
-    every = int(round(FRAME_STEP / PLANT_STEP))
+    every = int(round(frame_step / PLANT_STEP))
     F, rate = [], []
     for i in range(int(round(PORCINE_SECONDS / PLANT_STEP))):
         if i % every == 0:
@@ -77,16 +77,18 @@ def _porcine_truth(seed: int) -> tuple[np.ndarray, np.ndarray]:
     return np.array(F), np.array(rate)
 
 
-def porcine(seeds: range = range(1, 9)) -> list[Track]:
+def porcine(seeds: range = range(1, 9), frame_step: float = FRAME_STEP) -> list[Track]:
+    """The porcine test bed sampled every `frame_step` s (25 fps by default; 0.01: 100 Hz)."""
     CACHE.mkdir(exist_ok=True)
     tracks = []
+    rate_tag = "" if frame_step == FRAME_STEP else f"-{int(round(1 / frame_step))}hz"
     for seed in seeds:
-        path = CACHE / f"porcine-seed{seed}.npz"
+        path = CACHE / f"porcine-seed{seed}{rate_tag}.npz"
         if not path.exists():
-            F, rate = _porcine_truth(seed)
+            F, rate = _porcine_truth(seed, frame_step)
             noise = np.random.default_rng(1000 + seed).normal(0.0, PORCINE_NOISE, F.shape)
             np.savez(path, F=F, z=F + noise, heart_rate=rate)
         data = np.load(path)
-        tracks.append(Track(f"porcine{seed}", data["z"], split=_split(len(data["z"])),
+        tracks.append(Track(f"porcine{seed}{rate_tag}", data["z"], dt=frame_step, split=_split(len(data["z"])),
                             heart_rate=data["heart_rate"], info={"truth_F": data["F"]}))
     return tracks
