@@ -16,7 +16,7 @@ frames up to k - L, L = 1 (one frame ahead), 3 (F_ahead 0.12 s past the last fra
 frames before the scored ones. heart_rate_est after 10 s: its mean relative distance to the
 reference (in vivo: the interval 1.66-1.73 Hz; phantom 1.49 Hz; porcine: truth.heart_rate
 sample by sample, and the error of its mean), and whether any sample after 10 s is an octave
-error (below 0.75 or above 1.33 of the reference). The share of frames rejected by the gate;
+error (below 0.75 or above 1.33 of the reference, the truth's median on the porcine heart). The share of frames rejected by the gate;
 E's RMS about its mean after 10 s.
 
     python benchmarks/realheart_candidates.py [--json PATH] [--only NAME ...] [--quick]
@@ -58,9 +58,10 @@ def rate_errors(rate: np.ndarray, dt: float, reference) -> dict:
     else:
         truth = np.broadcast_to(reference, rate.shape)[int(round(LATE / dt)):]
         distance = np.abs(late / truth - 1.0)
-        ratio = late / truth
+        ratio = late / np.median(truth)  # an ectopic beat is no octave of the heart's rate
         mean_error = float(abs(np.mean(late) / np.mean(truth) - 1.0))
-    return {"mae": float(np.mean(distance)), "mean_error": mean_error,
+        spread = float(np.mean(np.abs(truth / np.median(truth) - 1.0)))
+    return {"truth_spread": spread if not isinstance(reference, tuple) else 0.0,"mae": float(np.mean(distance)), "mean_error": mean_error,
             "octave_error": bool(np.any((ratio < OCTAVE[0]) | (ratio > OCTAVE[1]))),
             "min_hz": float(late.min()), "max_hz": float(late.max())}
 
@@ -134,17 +135,22 @@ def goals(results: dict, name: str) -> list[tuple[str, bool, str]]:
     rows.append(("porcine 25 fps, every seed: F one frame <= 1.1 x AR(12)", all(x <= 1.1 for x in to_ar),
                  f"x AR {min(to_ar):.3f}-{max(to_ar):.3f}"))
     mae = [v["rate"]["mae"] for v in g]
+    floor = [v["rate"]["truth_spread"] for v in g]
     rows.append(("porcine 25 fps, every seed: heart_rate_est within 3 % of truth.heart_rate (mean per sample)",
-                 all(m <= 0.03 for m in mae), f"{100 * min(mae):.2f}-{100 * max(mae):.2f} %"))
+                 all(m <= 0.03 for m in mae), f"{100 * min(mae):.2f}-{100 * max(mae):.2f} % (the truth's own mean "
+                 f"distance from its median: {100 * min(floor):.2f}-{100 * max(floor):.2f} %)"))
     bias = [v["rate"]["mean_error"] for v in g]
     rows.append(("porcine 25 fps, every seed: mean heart_rate_est within 3 % of the mean truth", all(b <= 0.03 for b in bias),
                  f"{100 * min(bias):.2f}-{100 * max(bias):.2f} %"))
     if "rates_100hz" in r:
         h = r["rates_100hz"]
-        rows.append(("porcine 100 Hz, same defaults: heart_rate_est within 3 % (mean per sample); no octave error",
-                     all(v["mae"] <= 0.03 and not v["octave_error"] for v in h),
-                     f"{100 * min(v['mae'] for v in h):.2f}-{100 * max(v['mae'] for v in h):.2f} %, octave errors "
-                     f"{sum(v['octave_error'] for v in h)}"))
+        rows.append(("porcine 100 Hz, same defaults: heart_rate_est within 3 % (mean per sample)",
+                     all(v["mae"] <= 0.03 for v in h),
+                     f"{100 * min(v['mae'] for v in h):.2f}-{100 * max(v['mae'] for v in h):.2f} %"))
+        rows.append(("porcine 100 Hz, same defaults: mean heart_rate_est within 3 % of the mean truth; no octave error",
+                     all(v["mean_error"] <= 0.03 and not v["octave_error"] for v in h),
+                     f"{100 * min(v['mean_error'] for v in h):.2f}-{100 * max(v['mean_error'] for v in h):.2f} %, "
+                     f"octave errors {sum(v['octave_error'] for v in h)}"))
     g = group("invivo")
     mae = [v["rate"]["mae"] for v in g]
     rows.append(("in vivo, no readouts: heart_rate_est within 3 % of 1.66-1.73 Hz after 10 s (mean per sample)",

@@ -41,6 +41,7 @@ TWO_PI = 2.0 * math.pi
 NOISE_FLOOR, NOISE_CEILING = 1e-4, 100.0  # mm2: the learned tracker variance (0.01-10 mm)
 CLIP = 9.0  # an innovation counts for the learning up to 3 standard deviations
 READOUT_TIME_CONSTANT = 5.0  # s: of a readout's learned variance
+RATE_TIME_CONSTANT = 2.0  # s: heart_rate_est's average of the pitch
 
 
 @dataclass
@@ -129,6 +130,7 @@ class MotionFilter:
         self.read = False  # a heart-rate readout has been fused
         self.beat_ratio = 1  # heart beats per period of the motion's fundamental (readout-given)
         self.readout_var = [0.0, 0.0]  # learned readout variances [rad2/s2]
+        self._smoothed_pitch = 0.0  # Hz
         self.cardiac_pitch = PitchTracker(dt) if s.pitch else None
         self.resp_pitch = PitchTracker(dt, low=0.1, high=0.6, window=20.0, top=1.0, subharmonic=0.0,
                                        min_window=12.0, agree=6) if s.pitch and s.respiration_pitch else None
@@ -264,6 +266,13 @@ class MotionFilter:
         if self.cardiac_pitch.add(z - self.x[:, 0]) and self.cardiac_pitch.estimate:
             f, precision = self.cardiac_pitch.estimate
             self._pitch(1, f, precision)
+        if self.cardiac_pitch.estimate:  # heart_rate_est: the pitch averaged in log over RATE_TIME_CONSTANT
+            f = self.cardiac_pitch.estimate[0]
+            if not self._smoothed_pitch or _octave_apart(f, self._smoothed_pitch):
+                self._smoothed_pitch = f
+            else:
+                a = self.dt / RATE_TIME_CONSTANT
+                self._smoothed_pitch *= math.exp(a * math.log(f / self._smoothed_pitch))
         if self.resp_pitch and self.resp_pitch.add(z - self.x[:, 0]) and self.resp_pitch.estimate and resp_rate is None:
             f, precision = self.resp_pitch.estimate
             self._pitch(0, f, precision)
@@ -378,10 +387,13 @@ class MotionFilter:
 
     @property
     def heart_rate(self) -> float:
-        """heart_rate_est [Hz]: the fundamental, doubled where it lies below heart_min_rate (a beat pair)."""
-        f = self.pitch_rate
+        """heart_rate_est [Hz]: the motion's fundamental times the beats per period (with a readout,
+        the readout's choice; without, doubled where it lies below heart_min_rate: a beat pair)."""
         if self.read:
-            return self.beat_ratio * f
+            return self.beat_ratio * self.pitch_rate
+        # without a readout, the pitch tracker's own estimate: the phase-tracked w follows each
+        # beat's timing and averages low on a varying heart (porcine: 2-7 % below the truth's mean)
+        f = self._smoothed_pitch or self.pitch_rate
         return 2.0 * f if f < self.settings.heart_min_rate else f
 
     @property
