@@ -36,9 +36,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from research.nonperiodic import current, records, scoring  # noqa: E402
-from research.nonperiodic.candidates import CANDIDATES, CHOSEN  # noqa: E402
-from research.nonperiodic.replay import replay  # noqa: E402
+from research.nonperiodic import current, records, scoring
+from research.nonperiodic.candidates import CANDIDATES, CHOSEN
+from research.nonperiodic.motion import MotionFilter
+from research.nonperiodic.replay import replay
 
 INVIVO_BAND = (1.66, 1.73)  # Hz: the reference heart rate
 PHANTOM_RATE = 1.49         # Hz: the phantom's batch-fit heart rate
@@ -102,7 +103,6 @@ def rates_at_100hz(candidate, quick: bool) -> list[dict]:
     seeds = range(1, 3) if quick else range(1, 9)
     out = []
     for track in records.porcine(seeds, frame_step=0.01):
-        from research.nonperiodic.motion import MotionFilter
         f = MotionFilter(candidate.settings, track.z[0], track.dt)
         rate = np.zeros(len(track.z))
         for k, z in enumerate(track.z):
