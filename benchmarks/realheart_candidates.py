@@ -112,6 +112,28 @@ def rates_at_100hz(candidate, quick: bool) -> list[dict]:
     return out
 
 
+def outliers_at_100hz(candidate, quick: bool) -> list[dict]:
+    """The outlier fault on a magnetic tracker: the porcine truth at 100 Hz with 1.4 mm of Gaussian
+    noise and, in 5 % of the samples, a 10 mm jump in a random direction (plant_fmu.faults' outlier
+    burst at the faults table's setting); the share of outliers and of clean samples rejected after 2 s."""
+    seeds = range(1, 3) if quick else range(1, 5)
+    out = []
+    for track in records.porcine(seeds, frame_step=0.01):
+        rng = np.random.default_rng(track.info.get("seed", 7))
+        F = track.info["truth_F"]
+        z = F + rng.normal(0.0, 1.4, F.shape)
+        jumps = rng.random(len(z)) < 0.05
+        direction = rng.normal(size=F.shape)
+        direction /= np.linalg.norm(direction, axis=1)[:, None]
+        z = z + np.where(jumps[:, None], 10.0 * direction, 0.0)
+        f = MotionFilter(candidate.settings, z[0], track.dt)
+        used = np.array([f.step(sample, track.dt) for sample in z])
+        late = np.arange(len(z)) >= int(round(2.0 / track.dt))
+        out.append({"outliers_rejected": float(1.0 - used[jumps & late].mean()),
+                    "clean_rejected": float(1.0 - used[~jumps & late].mean())})
+    return out
+
+
 def goals(results: dict, name: str) -> list[tuple[str, bool, str]]:
     r = results[name]
     rows = []
@@ -151,6 +173,12 @@ def goals(results: dict, name: str) -> list[tuple[str, bool, str]]:
                      all(v["mean_error"] <= 0.03 and not v["octave_error"] for v in h),
                      f"{100 * min(v['mean_error'] for v in h):.2f}-{100 * max(v['mean_error'] for v in h):.2f} %, "
                      f"octave errors {sum(v['octave_error'] for v in h)}"))
+    if "outliers_100hz" in r:
+        o = r["outliers_100hz"]
+        rows.append(("gate, outlier fault proxy (porcine 100 Hz, 1.4 mm noise, 10 mm jumps in 5 %): every outlier rejected",
+                     all(v["outliers_rejected"] >= 1.0 for v in o),
+                     f"{100 * min(v['outliers_rejected'] for v in o):.1f}-{100 * max(v['outliers_rejected'] for v in o):.1f} % "
+                     f"rejected, clean samples {100 * max(v['clean_rejected'] for v in o):.2f} % at most"))
     g = group("invivo")
     mae = [v["rate"]["mae"] for v in g]
     rows.append(("in vivo, no readouts: heart_rate_est within 3 % of 1.66-1.73 Hz after 10 s (mean per sample)",
@@ -214,6 +242,7 @@ def main() -> int:
         results[name] = {"cases": rows, "us_per_step": 1e6 * (time.perf_counter() - started) / steps}
         if candidate is not None and name == CHOSEN:
             results[name]["rates_100hz"] = rates_at_100hz(candidate, args.quick)
+            results[name]["outliers_100hz"] = outliers_at_100hz(candidate, args.quick)
         print(f"ran {name} ({time.perf_counter() - started:.0f} s)", file=sys.stderr, flush=True)
     table(results)
     verdicts = {}

@@ -191,11 +191,13 @@ class MotionFilter:
         scale = max(1.0, self.nis / 3.0) if s.gate_nis else 1.0
         self.mahalanobis = d2 / scale
         a = min(1.0, dt / s.nis_time_constant)
-        self.nis += a * (min(d2, s.gate) - self.nis)  # clipped at the gate: an outlier burst does not open it
         self.samples += 1
-        if self.samples > 1.0 / a and self.mahalanobis > s.gate:  # after the first average, as the EKF's hold
+        beyond = self.mahalanobis > s.gate
+        if self.samples > 1.0 / a and beyond:  # after the first average, as the EKF's hold
             self.rejected += 1
             return False
+        # the accepted samples' average, clipped at the gate: outliers do not open the gate
+        self.nis += a * (min(d2, s.gate) - self.nis)
         self._learn_noise(nu, S, dt)
         if self.locked and p_phi >= 0.0:
             nu = self._update_phase(nu, S, g)
