@@ -191,8 +191,9 @@ def goals(results: dict, name: str) -> list[tuple[str, bool, str]]:
     ok = all(v["F"][1] <= 0.9 * v["hold"][1] and v["F"][1] <= 1.1 * v["AR(12)"][1] for v in g)
     rows.append(("phantom: F one frame <= 0.9 x hold and <= 1.1 x AR(12), every point", ok,
                  "x AR " + ", ".join(f"{v['F'][1] / v['AR(12)'][1]:.3f}" for v in g)))
-    rejected = [v["rejected"] for v in r["cases"] if v["case"] in ("invivo", "phantom")]
-    rows.append(("gate: at most 1 % of frames rejected, in vivo and phantom", all(x <= 0.01 for x in rejected),
+    rejected = [v["rejected"] for v in r["cases"] if v["case"] in ("invivo", "invivo+readouts", "phantom")]
+    rows.append(("gate: at most 1 % of frames rejected, in vivo (with and without readouts) and phantom",
+                 all(x <= 0.01 for x in rejected),
                  f"{100 * max(rejected):.2f} % at most"))
     e = [v["E_rms_mm"] for v in group("invivo")]
     rows.append(("in vivo: a still robot's E RMS about its mean after 10 s <= 0.10 mm (today's)", all(x <= 0.10 for x in e),
