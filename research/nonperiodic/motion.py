@@ -80,6 +80,10 @@ class Settings:
     gate: float = 25.0                  # squared Mahalanobis distance (3 degrees of freedom: 1e-5 of Gaussian samples)
     gate_nis: bool = True               # S scaled by the averaged NIS / 3 where it exceeds 1
     nis_time_constant: float = 0.5      # s
+    gate_outlier_range: float = 20.0    # mm: > 0, the gate is the likelihood ratio's level (_likelihood_gate); 0: `gate`
+    gate_outlier_share: float = 0.05
+    gate_min: float = 12.0
+    gate_max: float = 36.0
     heart_min_rate: float = 1.0         # Hz: a motion pitch below this is reported as a beat pair (x 2)
 
 
@@ -192,7 +196,7 @@ class MotionFilter:
         self.mahalanobis = d2 / scale
         a = min(1.0, dt / s.nis_time_constant)
         self.samples += 1
-        beyond = self.mahalanobis > s.gate
+        beyond = self.mahalanobis > (self._likelihood_gate(S * scale) if s.gate_outlier_range else s.gate)
         if self.samples > 1.0 / a and beyond:  # after the first average, as the EKF's hold
             self.rejected += 1
             return False
@@ -210,6 +214,17 @@ class MotionFilter:
         self.x += K * nu[:, None]
         self.P -= K[:, :, None] * b[:, None, :]
         return True
+
+    def _likelihood_gate(self, S: np.ndarray) -> float:
+        """The level of d2 beyond which an outlier (uniform over a ball of radius
+        gate_outlier_range, prior probability gate_outlier_share) is likelier than the Gaussian
+        inlier N(0, S): 2 ln((1 - e) / e * V / ((2 pi)^(3/2) sqrt(prod S))). It depends on the
+        tracker's scale: a precise track tolerates more standard deviations than a coarse one."""
+        s = self.settings
+        e = s.gate_outlier_share
+        volume = 4.0 / 3.0 * math.pi * s.gate_outlier_range ** 3
+        level = 2.0 * math.log((1.0 - e) / e * volume / (TWO_PI ** 1.5 * math.sqrt(float(np.prod(S)))))
+        return min(max(level, s.gate_min), s.gate_max)
 
     def _learn_noise(self, nu: np.ndarray, S: np.ndarray, dt: float) -> None:
         """Covariance matching of r (the EKF's learn_position_noise): r + (r / S)^2 (nu^2 - S)."""
