@@ -21,9 +21,10 @@ with the state of each axis block s_j = [E, a (Hr), b (Hr), c (Hc), d (Hc), D, D
   with the positions' phase measurement (the dual filter's dF/dphi, as the EKF has it) and
   with a heart-rate readout where there is one; the respiration's rate from the same tracker
   on its band.
-* a gate on the squared Mahalanobis distance with S scaled by the innovations' own average
-  (an averaged NIS above its 3 degrees of freedom widens S), so that a real track's model
-  error is not taken for an outlier.
+* a gate on the squared Mahalanobis distance at the level where a uniform outlier (over
+  `gate_outlier_range` mm) is likelier than the Gaussian inlier, so set by the tracker's scale,
+  with S scaled by the accepted innovations' own average (an averaged NIS above its 3 degrees
+  of freedom widens S), so that a real track's model error is not taken for an outlier.
 
 E is a random walk of `process_position` only: D is zero-mean and stationary, so what the heart
 does beyond the series goes to D and the coefficients, not to E.
