@@ -18,7 +18,7 @@ from .replay import replay
 
 VARIANTS = {
     "damping": "settings", "resonance": "settings", "harmonics_cardiac": "settings",
-    "aperiodic_time_constant": "settings", "process_cardiac": "settings", "gate": "settings",
+    "aperiodic_time_constant": "settings", "process_cardiac": "settings", "gate_outlier_range": "settings",
     "order": "direct", "memory": "direct", "blend_time": "direct",
 }
 DIRECT_DEFAULTS = {"order": 12, "memory": 60.0, "blend_time": 5.0}
