@@ -18,7 +18,7 @@ import numpy as np
 
 from orchestration.analysis import metrics as m
 from orchestration.build import build_all, stale
-from orchestration.cosim.master import simulate
+from orchestration.runs.simulation import simulate
 
 RATES = {"100 Hz": 0.01, "68 Hz": 1.0 / 68.0}
 
@@ -28,10 +28,7 @@ PLANT_DEFAULTS: dict = {}
 
 def run(fmus: Path, stop: float, dt: float, plant: dict, estimator: dict | None = None):
     plant = {**PLANT_DEFAULTS, **plant}
-    result = simulate(fmus / "HeartLanderPlant.fmu", fmus / "HeartLanderEstimator.fmu", stop, dt, plant, estimator)
-    if result.error:
-        raise SystemExit(result.error)
-    return result
+    return simulate(fmus / "HeartLanderPlant.fmu", fmus / "HeartLanderEstimator.fmu", stop, dt, plant, estimator)
 
 
 def stationary(fmus: Path, dt: float, seed: int) -> dict[str, float]:

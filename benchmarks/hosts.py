@@ -44,9 +44,9 @@ from fmu_common.arrays import group
 from orchestration.build import FMI3_DIR, build_all
 from orchestration.cosim import hosts, master3
 from orchestration.cosim.hosts import HOSTS, HostError
-from orchestration.cosim.master import simulate
 from orchestration.cosim.ssp import write_ssp
 from orchestration.runs.scenarios import load
+from orchestration.runs.simulation import RunError, simulate
 from plant_fmu import interface as plant_interface
 
 PERIODS = {"truth.resp_phase": 2.0, "resp_phase": 2.0, "truth.cardiac_phase": 1.0, "cardiac_phase": 1.0}
@@ -91,10 +91,11 @@ def master_runner(fmu_dir: Path):
     """Our fmpy master as a runner with the hosts' signature (the set is the scenario of that name)."""
     def run(ssp: Path, stop: float, step: float, parameter_set: str) -> dict[str, np.ndarray]:
         scenario = load(parameter_set)
-        result = simulate(fmu_dir / "HeartLanderPlant.fmu", fmu_dir / "HeartLanderEstimator.fmu", stop, step,
-                          scenario.start_values("plant"), scenario.start_values("estimator"))
-        if result.error:
-            raise HostError(result.error)
+        try:
+            result = simulate(fmu_dir / "HeartLanderPlant.fmu", fmu_dir / "HeartLanderEstimator.fmu", stop, step,
+                              scenario.start_values("plant"), scenario.start_values("estimator"))
+        except RunError as failure:
+            raise HostError(str(failure)) from None
         return {name: result[name] for name in result.columns}
     return run
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from orchestration.analysis import metrics as m
 from orchestration.build import build_all, stale
-from orchestration.cosim.master import simulate
+from orchestration.runs.simulation import simulate
 
 LIMIT_S, TOLERANCE = 5.0, 0.02
 CASES = {
@@ -70,8 +70,6 @@ def main() -> None:
             stop = STOP[cycle]
             result = simulate(args.fmus / "HeartLanderPlant.fmu", args.fmus / "HeartLanderEstimator.fmu", stop, 0.01,
                               {**plant, "seed": seed})
-            if result.error:
-                raise SystemExit(result.error)
             times.append(time_to_tolerance(result, cycle, step_time))
             phases.append(phase_error_after(result, cycle, stop - 10.0))
         within = sum(t <= LIMIT_S for t in times)

@@ -21,9 +21,9 @@ import numpy as np
 from fmpy import read_model_description
 
 from orchestration.cli import ensure_fmus
-from orchestration.cosim.master import simulate
 from orchestration.cosim.record import Record
 from orchestration.runs import replay, runner, scenarios
+from orchestration.runs.simulation import RunError, simulate
 
 RESULTS = Path(__file__).parent / "results" / "record_digests.json"
 SAMPLE_EVERY = 500
@@ -40,9 +40,10 @@ def digest(record: Record) -> str:
 def run_all(fmu_dir: Path) -> dict[str, dict]:
     out = {}
     for name in scenarios.shipped():
-        record = run(scenarios.load(name), fmu_dir)
-        if record.error:
-            raise SystemExit(f"record_digests: scenario {name} failed: {record.error}")
+        try:
+            record = run(scenarios.load(name), fmu_dir)
+        except RunError as failure:
+            raise SystemExit(f"record_digests: scenario {name} failed: {failure}") from None
         out[name] = {"rows": int(record.data.shape[0]), "sha256": digest(record),
                      "columns": {c: _column_digest(record[c]) for c in record.columns},
                      "sample": {c: record[c][::SAMPLE_EVERY].tolist() for c in record.columns}}
@@ -54,7 +55,7 @@ def _column_digest(values: np.ndarray) -> str:
 
 
 def run(scenario: scenarios.Scenario, fmu_dir: Path) -> Record:
-    """The run's record at full precision (its CSV keeps ten digits, so it is not read back)."""
+    """The run's record as the library's simulate gives it (RunError if an FMU stopped it)."""
     fmus = runner.fmu_paths(fmu_dir)
     if scenario.kind == "replay":
         names = [v.name for v in read_model_description(str(fmus["estimator"])).modelVariables

@@ -39,11 +39,11 @@ from fmpy import read_model_description
 from orchestration.analysis import predictors as p
 from orchestration.analysis.metrics import vectors
 from orchestration.build import build_all
-from orchestration.cosim.master import simulate
 from orchestration.cosim.record import Record
 from orchestration.runs import replay
 from orchestration.runs.recorded_motion import DATA, read
 from orchestration.runs.scenarios import Scenario
+from orchestration.runs.simulation import simulate
 
 MAX_TO_HOLD, MAX_TO_AR = 0.9, 1.1  # the issue's goal
 HORIZONS = (0.04, 0.08, 0.1, 0.12, 0.15, 0.16)  # s: the issue's 0.04, 0.1, 0.15 and whole frames beside
@@ -58,8 +58,6 @@ def replay_point(estimator_fmu: Path, point: int, estimator: dict | None = None)
     names = [v.name for v in read_model_description(str(estimator_fmu)).modelVariables if v.causality == "input"]
     result = replay.simulate(estimator_fmu, replay.replay_inputs(scenario, names), scenario.step_size,
                              scenario.start_values("estimator"))
-    if result.error:
-        raise SystemExit(f"point {point}: {result.error}")
     return result
 
 
@@ -86,8 +84,6 @@ def plant_ahead(fmus: Path, horizon: float) -> dict[str, float]:
     """Closed loop on the phantom: F_ahead at t and F at t against truth.F at t + h, after 10 s."""
     result = simulate(fmus / "HeartLanderPlant.fmu", fmus / "HeartLanderEstimator.fmu", 30.0, PLANT_STEP,
                       plant_start={"seed": 1}, estimator_start={"prediction.horizon": horizon})
-    if result.error:
-        raise SystemExit(result.error)
     shift = int(round(horizon / PLANT_STEP))
     late = np.nonzero(result.time > 10.0)[0]
     late = late[late + shift < len(result.time)]

@@ -9,14 +9,20 @@
     heartlander sweep SCENARIO --n N --vary plant.NAME=DIST ... [--out DIR] [--scheduler ADDRESS]
                       [--workers W] [--seed S] [--duration D] [--spec SPEC] [--fmus DIR]
     heartlander robustness [--n 1000] [--out DIR] [--spec SPEC ...] [--scheduler ADDRESS] [--workers W]
+    heartlander --version
 
 Errors are reported in one line on stderr, with exit status 1 (130 for an interrupted
-sweep): a bad option as well as a bad value or a run beyond a bound of
-orchestration.limits (docs/bad-input.md).
+sweep): a bad option as well as a bad value, a run beyond a bound of orchestration.limits
+(docs/bad-input.md), a malformed file (named in the line) or a run an FMU stopped. What a
+person needs goes to stdout ("wrote ..." once a file is written) and stderr (progress,
+what failed); the library's own messages go through the `heartlander` logger, shown from
+WARNING up (from INFO with --verbose).
 """
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
+import logging
 import os
 import shlex
 import signal
@@ -27,8 +33,11 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from .cosim.fmi import FmuError
+from .cosim.record import MissingColumn, RecordError
+from .limits import LimitError
 from .runs.runner import fmu_paths, run_scenario
 from .runs.scenarios import ScenarioError, apply_override, check_against, load, shipped
+from .runs.simulation import RunError
 
 DEMO_SCENARIOS = ("stationary", "stepping", "sync-trial", "unsync-trial")
 
@@ -88,14 +97,17 @@ def _run(args: argparse.Namespace) -> int:
     for assignment in args.set or []:
         apply_override(scenario, assignment)
     scenario = _checked(scenario, fmu_dir)
-    summary = run_scenario(scenario, fmu_dir, Path(args.out))
-    print(f"wrote {Path(args.out) / (scenario.name + '.csv')} and {scenario.name}.json "
+    out = Path(args.out)
+    try:
+        summary = run_scenario(scenario, fmu_dir, out)
+    except RunError as failure:
+        first = str(failure).strip().splitlines()[0] if str(failure).strip() else "the run failed"
+        raise RunError(f"{first} (the run up to there: {out / scenario.name}.csv and .json)", failure.record) from None
+    print(f"wrote {out / (scenario.name + '.csv')} and {scenario.name}.json "
           f"({summary['real_time_factor']:.0f}x real time)")
     for name, value in summary["metrics"].items():
         if not isinstance(value, list):
             print(f"  {name:34s} {_format(value)}")
-    if summary["error"]:
-        raise FmuError(summary["error"])
     return 0
 
 
@@ -105,11 +117,15 @@ def _checked(scenario, fmu_dir: Path):
 
 
 def _report(args: argparse.Namespace) -> int:
+    from .runs.run_files import check_run_dir
     run_dir = Path(args.dir)
-    if not any(run_dir.glob("*.json")):
-        raise ScenarioError(f"no run summaries (*.json) in {run_dir}")
+    check_run_dir(run_dir)  # every summary and CSV, before the report reads them
     from .analysis.report import write_report  # matplotlib is loaded only when a report is made
-    print(f"wrote {write_report(run_dir)}")
+    try:
+        report = write_report(run_dir)
+    except MissingColumn as missing:  # a column a figure needs, named with its file
+        raise RecordError(str(missing)) from None
+    print(f"wrote {report}")
     return 0
 
 
@@ -119,7 +135,7 @@ def _demo(args: argparse.Namespace) -> int:
     ensure_fmus(fmu_dir)
     failed = []
     for name in DEMO_SCENARIOS:
-        summary = run_scenario(load(name, fmu_paths(fmu_dir)), fmu_dir, out)
+        summary = run_scenario(load(name, fmu_paths(fmu_dir)), fmu_dir, out, raise_on_error=False)
         print(f"ran {name}: {summary['duration_s']:.0f} s simulated, {summary['real_time_factor']:.0f}x real time",
               file=sys.stderr)
         if summary["error"]:
@@ -239,6 +255,31 @@ class _Parser(argparse.ArgumentParser):
         sys.exit(1)
 
 
+def _folder(text: str) -> str:
+    """A folder to write into or read from: a non-empty path that is not an existing file."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("must name a folder, got an empty path")
+    if any(ord(c) < 32 for c in text):
+        raise argparse.ArgumentTypeError(f"must name a folder, got a path with a control character: {text!r}")
+    if Path(text).exists() and not Path(text).is_dir():
+        raise argparse.ArgumentTypeError(f"{text} is a file, not a folder")
+    return text
+
+
+def _assignment(text: str) -> str:
+    """One `--set` value: a single NAME=VALUE (checked in full by scenarios.apply_override)."""
+    if any(ord(c) < 32 or ord(c) == 127 for c in text):
+        raise argparse.ArgumentTypeError(f"takes one NAME=VALUE and nothing else, got {text!r}")
+    return text
+
+
+def _version() -> str:
+    try:
+        return importlib.metadata.version("heartlander")
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown (not installed: pip install -e .)"
+
+
 def _workers(text: str) -> int:
     value = int(text)
     if not 1 <= value <= 1024:
@@ -248,9 +289,11 @@ def _workers(text: str) -> int:
 
 def make_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="heartlander", description="HeartLander co-simulation: FMUs, runs, reports")
+    parser.add_argument("--version", action="version", version=f"heartlander {_version()}")
+    parser.add_argument("--verbose", "-v", action="store_true", help="also show the library's INFO messages")
     commands = parser.add_subparsers(dest="command", required=True)
     build = commands.add_parser("build", help="build the FMUs, HeartLander.ssp and HeartLanderClosedLoop.fmu")
-    build.add_argument("--out", default="fmus", help="destination folder (default: fmus)")
+    build.add_argument("--out", type=_folder, default="fmus", help="destination folder (default: fmus)")
     build.add_argument("--fmi", type=int, choices=(2, 3), default=2,
                        help="FMI version: 2 (default) or 3 (the FMI 3.0 twins, into OUT/fmi3)")
     build.set_defaults(run=_build)
@@ -258,17 +301,17 @@ def make_parser() -> argparse.ArgumentParser:
     host_env.set_defaults(run=_host_env)
     run = commands.add_parser("run", help="run one scenario through the FMUs")
     run.add_argument("scenario", help=f"a shipped scenario ({', '.join(shipped())}) or a TOML file")
-    run.add_argument("--out", default="out", help="folder for <scenario>.csv and .json (default: out)")
-    run.add_argument("--set", action="append", metavar="FMU.NAME=VALUE",
+    run.add_argument("--out", type=_folder, default="out", help="folder for <scenario>.csv and .json (default: out)")
+    run.add_argument("--set", action="append", type=_assignment, metavar="FMU.NAME=VALUE",
                      help="override a start value, e.g. plant.seed=3 or estimator.synchronize=false")
-    run.add_argument("--fmus", default="fmus", help="folder of the FMUs (default: fmus)")
+    run.add_argument("--fmus", type=_folder, default="fmus", help="folder of the FMUs (default: fmus)")
     run.set_defaults(run=_run)
     report = commands.add_parser("report", help="write report.html for a folder of runs")
-    report.add_argument("dir")
+    report.add_argument("dir", type=_folder, help="the folder of the runs")
     report.set_defaults(run=_report)
     demo = commands.add_parser("demo", help="build, run the paper's scenarios, write the report")
-    demo.add_argument("--out", default="out/demo", help="folder for the runs and the report (default: out/demo)")
-    demo.add_argument("--fmus", default="fmus", help="folder of the FMUs (default: fmus)")
+    demo.add_argument("--out", type=_folder, default="out/demo", help="folder for the runs and the report (default: out/demo)")
+    demo.add_argument("--fmus", type=_folder, default="fmus", help="folder of the FMUs (default: fmus)")
     demo.set_defaults(run=_demo)
     sweep = commands.add_parser("sweep", help="run a scenario N times with varied start values, on Dask")
     sweep.add_argument("scenario", nargs="?", help="a shipped scenario or a TOML file (default: the --spec's)")
@@ -279,12 +322,12 @@ def make_parser() -> argparse.ArgumentParser:
                             "estimator.gate.position=choice(8,12,16), normal(m,s), loguniform(a,b) or a constant")
     sweep.add_argument("--seed", type=int, help="the sweep seed (default: the spec's, else 1)")
     sweep.add_argument("--duration", type=float, help="simulated seconds per run (default: the scenario's)")
-    sweep.add_argument("--out", help="folder for runs/, sweep.parquet, report.html (default: out/sweeps/NAME)")
+    sweep.add_argument("--out", type=_folder, help="folder for runs/, sweep.parquet, report.html (default: out/sweeps/NAME)")
     _cluster_options(sweep)
     sweep.set_defaults(run=_sweep)
     robustness = commands.add_parser("robustness", help="run the shipped sweep specs, print the robustness table")
     robustness.add_argument("--n", type=int, default=1000, help="runs per spec (default: 1000)")
-    robustness.add_argument("--out", default="out/robustness", help="folder of one folder per spec (default: out/robustness)")
+    robustness.add_argument("--out", type=_folder, default="out/robustness", help="folder of one folder per spec (default: out/robustness)")
     robustness.add_argument("--spec", action="append", help="only these specs (default: all shipped)")
     _cluster_options(robustness)
     robustness.set_defaults(run=_robustness)
@@ -295,7 +338,18 @@ def _cluster_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scheduler", help="address (tcp://host:port) or scheduler file of a running Dask cluster "
                                             "(default: an embedded LocalCluster)")
     parser.add_argument("--workers", type=_workers, help="worker processes of the embedded cluster (default: CPU count)")
-    parser.add_argument("--fmus", default="fmus", help="folder of the FMUs (default: fmus)")
+    parser.add_argument("--fmus", type=_folder, default="fmus", help="folder of the FMUs (default: fmus)")
+
+
+def _show_library_messages(verbose: bool) -> None:
+    """The `heartlander` logger's messages on stderr, one line each, as the CLI's own."""
+    logger = logging.getLogger("heartlander")
+    if not any(getattr(h, "heartlander_cli", False) for h in logger.handlers):
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("heartlander: %(message)s"))
+        handler.heartlander_cli = True
+        logger.addHandler(handler)
+    logger.setLevel(logging.INFO if verbose else logging.WARNING)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -303,9 +357,11 @@ def main(argv: list[str] | None = None) -> int:
         args = make_parser().parse_args(argv)
     except SystemExit as done:  # --help (0) or a usage error (1), already printed
         return done.code if isinstance(done.code, int) else 1
+    _show_library_messages(args.verbose)
     try:
         return _interruptible(args) if args.command in SWEEP_COMMANDS else args.run(args)
-    except (ScenarioError, FmuError, RuntimeError, ValueError, OSError, ArithmeticError, MemoryError) as error:
+    except (ScenarioError, FmuError, RuntimeError, ValueError, OSError, ArithmeticError, MemoryError,
+            LimitError, MissingColumn) as error:
         message = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
         print(f"heartlander {args.command}: {message}", file=sys.stderr)
         return 130 if isinstance(error, Interrupted) else 1

@@ -6,15 +6,31 @@ the estimator together. MAX_POINTS bounds a run at 1.4 GB: 10,000 s (2.8 h) at t
 100 Hz; a longer study is a sweep of shorter runs, or a loop of its own that keeps sums
 (tests/test_long_run.py). Integer start values and seeds must fit FMI 2.0's fmi2Integer
 (32-bit signed): a larger one would wrap silently in the C call.
+
+Every file the command line reads (scenario and sweep TOML, a replay's CSV, a run's CSV and
+JSON, the FMUs) is opened through `open_bounded`: only a regular file outside /dev, no larger
+than its kind's bound, checked on the open descriptor before a byte is read. A CSV's bound
+holds a run of MAX_POINTS rows of both FMUs' outputs (about 110 columns, up to 19 characters
+a value).
 """
 from __future__ import annotations
 
 import math
+import os
+import stat
+from pathlib import Path
+from typing import BinaryIO
 
 MAX_POINTS = 1_000_000          # communication points per run (duration / step_size + 1)
 MAX_RECORD_BYTES = 2 * 2**30    # the run's record, checked with the FMUs' real column count
 MAX_RUNS = 1_000_000            # runs per sweep (each keeps a summary file and a table row)
 INT32 = (-2**31, 2**31 - 1)     # fmi2Integer
+MAX_FILE_BYTES = {              # by what the file is
+    "toml": 1 * 2**20,          # a scenario or a sweep spec
+    "json": 64 * 2**20,         # a run's summary (its metrics, the FMUs' messages)
+    "csv": 2 * 2**30,           # a run's record or a replay's frames
+    "fmu": 1 * 2**30,
+}
 
 
 class LimitError(ValueError):
@@ -41,3 +57,59 @@ def check_int32(value: int, where: str) -> int:
     if not INT32[0] <= value <= INT32[1]:
         raise LimitError(f"{where}: {value} does not fit FMI's 32-bit Integer ({INT32[0]} .. {INT32[1]})")
     return value
+
+
+def _kind_of(mode: int) -> str:
+    for test, name in ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a character device"),
+                       (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return name
+    return "not a regular file"
+
+
+def open_bounded(path: Path, kind: str) -> BinaryIO:
+    """`path` opened for reading in binary, once it is known to be a regular file outside
+    /dev no larger than MAX_FILE_BYTES[kind]; LimitError (naming the file) otherwise,
+    OSError (naming it) if it cannot be opened. A FIFO is opened without blocking."""
+    path = Path(path)
+    if str(path.resolve()).startswith("/dev/"):
+        raise LimitError(f"{path}: a device file, not a {kind.upper()} file")
+    descriptor = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    try:
+        status = os.fstat(descriptor)
+        if not stat.S_ISREG(status.st_mode):
+            raise LimitError(f"{path}: {_kind_of(status.st_mode)}, not a {kind.upper()} file")
+        bound = MAX_FILE_BYTES[kind]
+        if status.st_size > bound:
+            raise LimitError(f"{path}: {status.st_size:,} bytes; a {kind.upper()} file may hold at most {bound:,} "
+                             "(docs/bad-input.md)")
+        os.set_blocking(descriptor, True)
+        return os.fdopen(descriptor, "rb")
+    except BaseException:
+        os.close(descriptor)
+        raise
+
+
+def read_bounded(path: Path, kind: str) -> bytes:
+    """The bytes of a file that `open_bounded` accepts."""
+    bound = MAX_FILE_BYTES[kind]
+    with open_bounded(path, kind) as file:
+        data = file.read(bound + 1)
+    if len(data) > bound:  # it grew after it was opened
+        raise LimitError(f"{Path(path)}: more than {bound:,} bytes; a {kind.upper()} file may hold at most that")
+    return data
+
+
+def read_text(path: Path, kind: str) -> str:
+    """The UTF-8 text of a file that `open_bounded` accepts; ValueError naming the file if it is not text."""
+    data = read_bounded(path, kind)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise ValueError(f"{Path(path)}: not a UTF-8 text file (byte {error.start} is {data[error.start]:#04x})") from None
+
+
+def check_file(path: Path, kind: str) -> Path:
+    """`path`, once `open_bounded` accepts it (for files that another library opens: the FMUs)."""
+    open_bounded(path, kind).close()
+    return Path(path)

@@ -15,9 +15,9 @@ from estimator_fmu import interface as estimator_interface
 from estimator_fmu.status import Status
 from orchestration.analysis import metrics as m
 from orchestration.cosim.fmi import enumeration_items
-from orchestration.cosim.master import simulate
 from orchestration.cosim.record import Record
 from orchestration.cosim.ssp import NS, SSD_NAME, write_ssp
+from orchestration.runs.simulation import simulate
 from plant_fmu import interface as plant_interface
 from plant_fmu.robot import GaitPhase
 

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from orchestration.analysis import metrics as m
-from orchestration.cosim.master import simulate
 from orchestration.runs.recording import DATA
+from orchestration.runs.simulation import simulate
 
 RATES = {"100 Hz": 0.01, "68 Hz": 1.0 / 68.0}
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from orchestration.analysis import metrics as m
-from orchestration.cosim.master import simulate
+from orchestration.runs.simulation import simulate
 
 
 def closed_loop(fmu_dir, stop, plant=None, estimator=None, dt=0.01):

@@ -51,10 +51,10 @@ from fmpy import read_model_description
 
 from orchestration.cli import main
 from orchestration.cosim import hosts
-from orchestration.cosim.master import simulate
 from orchestration.cosim.shim import has_shim
 from orchestration.cosim.ssp import write_ssp
 from orchestration.runs.scenarios import load
+from orchestration.runs.simulation import simulate
 
 SCENARIO, STOP, STEP = "stepping", 30.0, 0.01
 REQUIRE = os.environ.get("HEARTLANDER_REQUIRE_HOSTS") == "1"

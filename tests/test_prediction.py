@@ -14,7 +14,7 @@ from estimator_fmu.prediction import ahead
 from orchestration.analysis import metrics as m
 from orchestration.analysis.predictors import rms3
 from orchestration.cosim.fmi import Component
-from orchestration.cosim.master import simulate
+from orchestration.runs.simulation import simulate
 from plant_fmu.parameters import PlantParameters
 from plant_fmu.plant import Plant
 

@@ -30,10 +30,10 @@ import numpy as np
 import pytest
 
 from orchestration.cosim import hosts
-from orchestration.cosim.master import simulate
 from orchestration.cosim.shim import HEADERS, compiler, has_shim
 from orchestration.cosim.ssp import write_ssp
 from orchestration.runs.scenarios import load
+from orchestration.runs.simulation import simulate
 
 HERE = Path(__file__).parent
 FMUSIM = os.environ.get("HEARTLANDER_FMUSIM")

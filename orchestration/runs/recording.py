@@ -1,5 +1,7 @@
 """The recorded tracker run shipped in orchestration/runs/data: a closed loop of the two FMUs whose
-estimator inputs (and the plant's truth, for scoring) drive the estimator FMU alone:
+estimator inputs (and the plant's truth, for scoring) drive the estimator FMU alone, a CSV in
+the hosts' convention as a run's is (`Record.write_csv`: names alone in the header, Integer,
+Boolean and Enumeration columns as integers; units and items in `stepping_tracker.json`):
 
     fmpy simulate fmus/HeartLanderEstimator.fmu --input-file orchestration/runs/data/stepping_tracker.csv \\
         --stop-time 20 --output-interval 0.01
@@ -8,14 +10,15 @@ Regenerate it with `python -m orchestration.runs.recording` (after `heartlander 
 """
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
 import numpy as np
 from fmpy import read_model_description
 
-from ..cosim.master import simulate
-from ..cosim.record import Record
+from ..cosim.record import Record, sidecar_path
+from .simulation import simulate
 
 DATA = Path(__file__).parent / "data" / "stepping_tracker.csv"
 TRUTH = ("truth.E.x", "truth.E.y", "truth.E.z", "truth.F.x", "truth.F.y", "truth.F.z",
@@ -30,7 +33,7 @@ def record(fmu_dir: Path, stop_time: float = 20.0) -> Record:
 
 def write_inputs(result: Record, path: Path, fmu_dir: Path) -> None:
     """CSV with `time` and the estimator's inputs (fmpy's input-file format), then the truth;
-    Integer, Enumeration and Boolean columns as integers."""
+    Integer, Enumeration and Boolean columns as integers; their units and items beside it."""
     inputs = [v for v in read_model_description(str(fmu_dir / "HeartLanderEstimator.fmu")).modelVariables
               if v.causality == "input" and v.name in result.columns]  # the events may lack a source
     plant = {v.name: v for v in read_model_description(str(fmu_dir / "HeartLanderPlant.fmu")).modelVariables}
@@ -40,6 +43,8 @@ def write_inputs(result: Record, path: Path, fmu_dir: Path) -> None:
     discrete = {v.name for v in inputs if v.type != "Real"} | {c for c in TRUTH if plant[c].type != "Real"}
     formats = ["%.2f"] + ["%d" if c in discrete else "%.5f" for c in columns[1:]]
     np.savetxt(path, table, delimiter=",", header=",".join(columns), comments="", fmt=formats)
+    kept = Record.from_columns({c: result[c] for c in columns}, result.units, result.enumerations)
+    sidecar_path(path).write_text(json.dumps(kept.sidecar(), indent=1) + "\n")
 
 
 if __name__ == "__main__":

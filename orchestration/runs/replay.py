@@ -21,9 +21,11 @@ from fmpy import read_model_description
 
 from ..analysis import predictors
 from ..cosim.fmi import Component, FmuError
-from ..cosim.record import Record
+from ..cosim.record import Record, RecordError
+from ..limits import LimitError
 from .recorded_motion import DATA
 from .scenarios import Scenario, ScenarioError
+from .simulation import checked
 
 DATA_DIR = DATA.parent
 POSITION = ("tracker.x", "tracker.y", "tracker.z")
@@ -50,12 +52,13 @@ def locate(name: str, folder: Path | None) -> Path:
 
 
 def read_table(path: Path) -> dict[str, np.ndarray]:
-    with open(path) as f:
-        header = f.readline().strip().split(",")
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    if data.shape[1] != len(header) or header[0] != "time":
-        raise ScenarioError(f"{path.name}: expected a CSV whose first column is 'time', one value per column")
-    return {name: data[:, i] for i, name in enumerate(header)}
+    """The replay file's columns by name: a CSV in the hosts' convention (`Record.read_csv`),
+    size-checked before it is read; ScenarioError naming the file if it is none."""
+    try:
+        record = Record.read_csv(path)
+    except (RecordError, LimitError, OSError) as error:
+        raise ScenarioError(f"replay file {error}" if isinstance(error, RecordError) else str(error)) from None
+    return {name: record[name] for name in record.columns}
 
 
 def replay_inputs(scenario: Scenario, input_names: list[str]) -> ReplayInputs:
@@ -89,8 +92,9 @@ def replay_inputs(scenario: Scenario, input_names: list[str]) -> ReplayInputs:
 
 
 def simulate(estimator_fmu: Path, inputs: ReplayInputs, step_size: float,
-             start_values: dict[str, object] | None = None) -> Record:
-    """Step the estimator FMU over the frames; on an FMU error, stop and return what was recorded."""
+             start_values: dict[str, object] | None = None, raise_on_error: bool = True) -> Record:
+    """Step the estimator FMU over the frames; on an FMU error, stop and raise RunError with what
+    was recorded (or, with `raise_on_error` false, return it with `error` set)."""
     comp = Component(estimator_fmu, "estimator", start_values)
     try:
         names = list(inputs.columns)
@@ -110,10 +114,11 @@ def simulate(estimator_fmu: Path, inputs: ReplayInputs, step_size: float,
                     comp.do_step(k * step_size, step_size)
         except FmuError as failure:
             error = str(failure)
-        return Record(columns, units, np.array(rows), error, {"estimator": list(comp.messages)},
-                      comp.enumerations(columns))
+        record = Record(columns, units, np.array(rows).reshape(len(rows), len(columns)), error,
+                        {"estimator": list(comp.messages)}, comp.enumerations(columns))
     finally:
         comp.close()
+    return checked(record, raise_on_error)
 
 
 def _set_frame(comp: Component, groups, columns: dict[str, np.ndarray], k: int) -> None:

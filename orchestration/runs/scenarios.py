@@ -30,13 +30,14 @@ Integers within FMI's 32 bits, finite Reals), before any FMU is loaded.
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from fmpy import read_model_description
 
-from ..limits import check_int32, check_points
+from ..limits import LimitError, check_file, check_int32, check_points, read_text
 
 SHIPPED = Path(__file__).parent / "scenarios"
 TOP_LEVEL = {"kind": str, "description": str, "duration": float, "step_size": float, "seed": int, "plant": dict,
@@ -147,6 +148,10 @@ def check_start_values(source: str, component: str, values: dict[str, object], f
     """Every start value names a parameter of the FMU and has its type."""
     if not Path(fmu).exists():
         raise ScenarioError(f"{source}: the {component} FMU is missing: {fmu} (run 'heartlander build')")
+    try:
+        check_file(fmu, "fmu")
+    except LimitError as problem:
+        raise ScenarioError(str(problem)) from None
     variables = {v.name: v for v in read_model_description(str(fmu)).modelVariables}
     for name, value in values.items():
         variable = variables.get(name)
@@ -176,30 +181,42 @@ def check_inputs(source: str, values: dict[str, object], fmu: Path) -> None:
 
 
 def apply_override(scenario: Scenario, assignment: str) -> None:
-    """Apply one `--set component.variable=value` (value parsed as TOML: 3, 0.5, true); a
-    replay also takes replay.point=K and inputs.NAME=VALUE."""
+    """Apply one `--set component.variable=value`: one name, one value (a number or
+    true/false, read as TOML reads it: 3, 0.5, 1e-3, nan, true) and nothing else; a replay
+    also takes replay.point=K and inputs.NAME=VALUE."""
     target, sep, text = assignment.partition("=")
     component, dot, name = target.partition(".")
     known = COMPONENTS + (("replay", "inputs") if scenario.kind == "replay" else ())
-    if not sep or not dot or component not in known or not name:
+    if not sep or not dot or component not in known or not _NAME.fullmatch(name):
         extra = ", replay.point=K or inputs.NAME=VALUE" if scenario.kind == "replay" else ""
-        raise ScenarioError(f"--set {assignment}: expected plant.NAME=VALUE or estimator.NAME=VALUE{extra}")
+        raise ScenarioError(f"--set {assignment!r}: expected plant.NAME=VALUE or estimator.NAME=VALUE{extra}")
+    if not _VALUE.fullmatch(text.strip()):
+        raise ScenarioError(f"--set {assignment!r}: {text.strip()!r} is not one number or true/false")
     try:
         value = tomllib.loads(f"v = {text.strip()}")["v"]
     except tomllib.TOMLDecodeError:
-        raise ScenarioError(f"--set {assignment}: '{text}' is not a number or true/false") from None
+        raise ScenarioError(f"--set {assignment!r}: {text.strip()!r} is not one number or true/false") from None
     getattr(scenario, component)[name] = value
     if scenario.kind == "replay":  # a plant value or a bad [replay] key is refused here too
         check_kind(f"--set {assignment}", scenario)
+
+
+# An FMI variable's name as ours are written (`operator.step_interval`, `window.cardiac.lower`), and one
+# TOML number or Boolean: a newline, a comment or a second key is no part of either.
+_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*|\[[0-9]+\])*")
+_VALUE = re.compile(r"[+-]?(inf|nan|(0|[1-9](_?[0-9])*)(\.[0-9](_?[0-9])*)?([eE][+-]?[0-9](_?[0-9])*)?)|true|false")
 
 
 def read_document(path: Path, known: dict[str, type], error: type[ScenarioError] = ScenarioError) -> dict:
     """A TOML file's top-level table, every key among `known` and of its type (a float
     takes an int; a bool is no number); each error names the file and the key."""
     try:
-        document = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as problem:
-        raise error(f"{path.name}: not valid TOML: {problem}") from None
+        document = tomllib.loads(read_text(path, "toml"))
+    except (LimitError, OSError) as problem:
+        raise error(str(problem)) from None
+    except ValueError as problem:  # TOMLDecodeError, or bytes that are no UTF-8 text
+        detail = str(problem).removeprefix(f"{path}: ")
+        raise error(f"{path.name}: not valid TOML: {detail}") from None
     for key, value in document.items():
         if key not in known:
             raise error(f"{path.name}: unknown key '{key}' (known: {', '.join(known)})")
