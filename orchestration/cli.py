@@ -5,6 +5,8 @@
     heartlander host-env                       (shell exports for a native host such as `ecos`)
     heartlander run SCENARIO [--out DIR] [--set plant.NAME=VALUE ...] [--fmus DIR]
     heartlander report DIR
+    heartlander inputs RUN.csv [--fmu fmus/HeartLanderEstimator.fmu] [--out FILE]
+                                               (the FMU's inputs alone, as fmusim's --input-file takes them)
     heartlander demo [--out DIR] [--fmus DIR]
     heartlander sweep SCENARIO --n N --vary plant.NAME=DIST ... [--out DIR] [--scheduler ADDRESS]
                       [--workers W] [--seed S] [--duration D] [--spec SPEC] [--fmus DIR]
@@ -126,6 +128,26 @@ def _report(args: argparse.Namespace) -> int:
     except MissingColumn as missing:  # a column a figure needs, named with its file
         raise RecordError(str(missing)) from None
     print(f"wrote {report}")
+    return 0
+
+
+def _inputs(args: argparse.Namespace) -> int:
+    """Write `time` and the FMU's input columns of a run's CSV: fmusim refuses a column that
+    names no input (fmpy ignores it, so it takes the run's CSV as it is)."""
+    from fmpy import read_model_description
+
+    from .cosim.record import Record
+    from .limits import check_file
+    fmu, run = check_file(Path(args.fmu), "fmu"), Path(args.csv)
+    names = [v.name for v in read_model_description(str(fmu)).modelVariables if v.causality == "input"]
+    record = Record.read_csv(run)
+    missing = [n for n in names if n not in record]
+    if len(missing) == len(names):
+        raise RecordError(f"{run}: no column names an input of {fmu.name}")
+    out = Path(args.out) if args.out else run.with_name(f"{run.stem}-inputs.csv")
+    record.select(names).write_csv(out, sidecar=False)
+    print(f"wrote {out} (time and {len(names) - len(missing)} inputs of {fmu.name}"
+          + (f"; not in the run, left at their start values: {', '.join(missing)})" if missing else ")"))
     return 0
 
 
@@ -309,6 +331,12 @@ def make_parser() -> argparse.ArgumentParser:
     report = commands.add_parser("report", help="write report.html for a folder of runs")
     report.add_argument("dir", type=_folder, help="the folder of the runs")
     report.set_defaults(run=_report)
+    inputs = commands.add_parser("inputs", help="write a run's CSV as an FMU's input file (for fmusim)")
+    inputs.add_argument("csv", help="a run's CSV, e.g. out/stepping.csv")
+    inputs.add_argument("--fmu", default="fmus/HeartLanderEstimator.fmu",
+                        help="the FMU whose inputs to keep (default: fmus/HeartLanderEstimator.fmu)")
+    inputs.add_argument("--out", help="the input file to write (default: RUN-inputs.csv beside the run)")
+    inputs.set_defaults(run=_inputs)
     demo = commands.add_parser("demo", help="build, run the paper's scenarios, write the report")
     demo.add_argument("--out", type=_folder, default="out/demo", help="folder for the runs and the report (default: out/demo)")
     demo.add_argument("--fmus", type=_folder, default="fmus", help="folder of the FMUs (default: fmus)")

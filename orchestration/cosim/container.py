@@ -8,9 +8,7 @@ JSON form, made from the SSP:
 
 * the FMUs, plant first, and every connection of the SSD as a link;
 * outputs: every estimator output and every plant `truth.*` output (the ground truth a user
-  compares the estimates with), under their own names (`E.x`, `truth.E.x`, ...), the
-  Enumerations (`status`, `truth.gait_phase`) from the FMUs, since the SSD has no connector
-  for them;
+  compares the estimates with), under their own names (`E.x`, `truth.E.x`, `status`, ...);
 * parameters: every parameter that a parameter set of the SSP (a shipped scenario) sets, as
   `plant.<name>` and `estimator.<name>` (the SSP's component names, as fmpy's `simulate_ssp`
   names them: `plant.seed`, `estimator.synchronize`). A run of a scenario sets those.
@@ -20,7 +18,6 @@ at build time (the SSP's default step, 0.01 s).
 """
 from __future__ import annotations
 
-import io
 import json
 import shutil
 import subprocess
@@ -29,10 +26,9 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-from fmpy import read_model_description
 from lxml import etree
 
-from .ssp import FMU_FILES, NS, read_ssd
+from .ssp import FMU_FILES, NS, parameter_set_names, read_parameter_set, read_ssd
 
 CONTAINER_NAME = "HeartLanderClosedLoop.fmu"
 
@@ -49,27 +45,18 @@ def _components(ssp: Path) -> dict[str, dict[str, list[tuple[str, str]]]]:
         for connector in component.iterfind("ssd:Connectors/ssd:Connector", NS):
             entry.setdefault(connector.get("kind"), []).append(
                 (connector.get("name"), etree.QName(connector[0]).localname))
-        seen = {name for name, _ in entry["parameters"]}
-        for parameter in component.iterfind("ssd:ParameterBindings/ssd:ParameterBinding/ssd:ParameterValues/"
-                                            "ssv:ParameterSet/ssv:Parameters/ssv:Parameter", NS):
-            if parameter.get("name") not in seen:
-                seen.add(parameter.get("name"))
-                entry["parameters"].append((parameter.get("name"), etree.QName(parameter[0]).localname))
+    for set_name in parameter_set_names(ssp):  # resources/<scenario>.ssv
+        for component, values in read_parameter_set(ssp, set_name).items():
+            entry = found[component]
+            seen = {name for name, _ in entry["parameters"]}
+            entry["parameters"] += [(name, kind) for name, (kind, _) in values.items() if name not in seen]
     return found
-
-
-def _enumeration_outputs(ssp: Path, component: str) -> list[tuple[str, str]]:
-    """(output, "Enumeration") of the component's FMU: they are no connectors of the SSD."""
-    with zipfile.ZipFile(ssp) as archive:
-        fmu = io.BytesIO(archive.read(f"resources/{FMU_FILES[component]}"))
-    return [(v.name, v.type) for v in read_model_description(fmu).modelVariables
-            if v.causality == "output" and v.type == "Enumeration"]
 
 
 def exposed_outputs(ssp: Path) -> list[tuple[str, str, str]]:
     """(component, output, type) of every output the container exposes, in its order."""
     components = _components(ssp)
-    outputs = {c: components[c]["output"] + _enumeration_outputs(ssp, c) for c in ("estimator", "plant")}
+    outputs = {c: components[c]["output"] for c in ("estimator", "plant")}
     chosen = [("estimator", name, kind) for name, kind in outputs["estimator"]]
     chosen += [("plant", name, kind) for name, kind in outputs["plant"] if name.startswith("truth.")]
     return chosen

@@ -48,7 +48,7 @@ from lxml import etree
 from .fmpy_compat import seeded_connectors
 from .libcosim_compat import last_error_message
 from .record import Record
-from .ssp import NS, SSD_NAME, read_parameter_set, read_ssd
+from .ssp import NS, SSD_NAME, host_variant, read_parameter_set, read_ssd, variant_copy
 
 
 class HostError(RuntimeError):
@@ -57,13 +57,15 @@ class HostError(RuntimeError):
 
 # --- what the SSP declares -------------------------------------------------------------------
 
-def outputs(ssp: Path) -> list[tuple[str, str, str]]:
-    """(component, connector, type) of every output connector in the SSD, in document order."""
+def outputs(ssp: Path, enumerations: bool = True) -> list[tuple[str, str, str]]:
+    """(component, connector, type) of every output connector in the SSD, in document order
+    (without the Enumerations, which libcosim and Ecos do not read, unless `enumerations`)."""
     found = []
     for component in read_ssd(ssp).iterfind("ssd:System/ssd:Elements/ssd:Component", NS):
         for connector in component.iterfind("ssd:Connectors/ssd:Connector", NS):
-            if connector.get("kind") == "output":
-                found.append((component.get("name"), connector.get("name"), etree.QName(connector[0]).localname))
+            kind = etree.QName(connector[0]).localname
+            if connector.get("kind") == "output" and (enumerations or kind != "Enumeration"):
+                found.append((component.get("name"), connector.get("name"), kind))
     return found
 
 
@@ -282,22 +284,10 @@ def run_fmusim(ssp: Path, stop: float, step: float, parameter_set: str, prepared
 
 # --- libcosim -----------------------------------------------------------------------------------
 
-def _parameter_set_first(ssd: Path, name: str) -> None:
-    """Move each component's binding of parameter set `name` first (libcosim applies the first)."""
-    tree = etree.parse(str(ssd))
-    for bindings in tree.iterfind(".//ssd:Component/ssd:ParameterBindings", NS):
-        for binding in bindings.iterfind("ssd:ParameterBinding", NS):
-            names = [s.get("name") for s in binding.iterfind("ssd:ParameterValues/ssv:ParameterSet", NS)]
-            if name in names:
-                bindings.remove(binding)
-                bindings.insert(0, binding)
-    tree.write(str(ssd), xml_declaration=True, encoding="UTF-8")
-
-
 def run_libcosim(ssp: Path, stop: float, step: float, parameter_set: str) -> Record:
-    """libcosim through libcosimpy: `from_ssp_file` on the unpacked SSP, the named set moved first.
-
-    The system file runs as shipped (the named set moved first, the only change)."""
+    """libcosim through libcosimpy: `from_ssp_file` on the unpacked SSP, its SSD made into the
+    variant libcosim reads (`ssp.host_variant`: no Enumeration connectors, the named set as
+    inline bindings on the components)."""
     n = _steps(stop, step)
     read_parameter_set(ssp, parameter_set)  # KeyError if there is none of that name
     try:
@@ -307,11 +297,11 @@ def run_libcosim(ssp: Path, stop: float, step: float, parameter_set: str) -> Rec
     except (ImportError, OSError) as error:
         raise HostError(f"libcosim cannot load (pip install libcosimpy): {_one_line(error)}") from None
     log_output_level(CosimLogLevel.ERROR)
-    declared = outputs(ssp)
+    declared = outputs(ssp, enumerations=False)
     with tempfile.TemporaryDirectory(prefix="heartlander-libcosim-") as folder:
         with zipfile.ZipFile(ssp) as archive:
             archive.extractall(folder)
-        _parameter_set_first(Path(folder) / SSD_NAME, parameter_set)
+        host_variant(Path(folder) / SSD_NAME, parameter_set, "libcosim")
         try:
             execution = CosimExecution.from_ssp_file(folder, step_size=int(round(step * 1e9)))
         except AssertionError:
@@ -352,10 +342,12 @@ def run_ecospy(ssp: Path, stop: float, step: float, parameter_set: str) -> Recor
     except (ImportError, OSError) as error:
         raise HostError(f"ecospy cannot load (pip install ecospy tbb): {_one_line(error)}") from None
     EcosLib.set_log_level("err")
-    declared = outputs(ssp)
+    declared = outputs(ssp, enumerations=False)
+    folder = tempfile.TemporaryDirectory(prefix="heartlander-ecospy-")
     try:
-        sim = EcosSimulation(step_size=step, ssp_path=str(ssp))
+        sim = EcosSimulation(step_size=step, ssp_path=str(variant_copy(ssp, parameter_set, "ecos", Path(folder.name))))
     except Exception as error:  # noqa: BLE001 - as above
+        folder.cleanup()
         raise HostError(f"Ecos cannot load {ssp}: {_one_line(error)}") from None
     try:
         getters = {"Real": sim.get_real, "Integer": sim.get_integer, "Boolean": sim.get_bool}
@@ -375,6 +367,7 @@ def run_ecospy(ssp: Path, stop: float, step: float, parameter_set: str) -> Recor
         raise HostError(f"Ecos failed: {_one_line(error)}") from None
     finally:
         sim.free()
+        folder.cleanup()
     return Record.from_columns({"time": np.arange(n + 1) * step, **data})
 
 
@@ -413,18 +406,18 @@ def run_ecos_cli(ssp: Path, stop: float, step: float, parameter_set: str, timeou
     for name in ("PYTHONPATH", "LD_LIBRARY_PATH"):
         if name in needed and os.environ.get(name):
             env[name] = needed[name] + os.pathsep + os.environ[name]
-    system = read_ssd(ssp).find("ssd:System", NS).get("name")
     with tempfile.TemporaryDirectory(prefix="heartlander-ecos-") as folder:
         executable = Path(folder) / "ecos"
         shutil.copy(ecos_executable(), executable)
         executable.chmod(0o755)
-        command = [str(executable), "simulate", "--path", str(Path(ssp).resolve()), "--stopTime", repr(n * step + step / 2),
+        variant = variant_copy(ssp, parameter_set, "ecos", Path(folder))
+        command = [str(executable), "simulate", "--path", str(variant), "--stopTime", repr(n * step + step / 2),
                    "--stepSize", repr(float(step)), "--parameterSet", parameter_set, "--logLevel", "err"]
         try:
             done = subprocess.run(command, cwd=folder, env=env, capture_output=True, text=True, timeout=timeout)
         except subprocess.TimeoutExpired:
             raise HostError(f"ecos simulate did not finish in {timeout:g} s") from None
-        csv = Path(folder) / f"{system}.csv"
+        csv = Path(folder) / f"{variant.stem}.csv"  # Ecos names it after the file
         if done.returncode != 0 or not csv.exists():
             lines = (done.stderr.strip() or done.stdout.strip()).splitlines()
             detail = lines[-1] if lines else ("killed by a signal (segfault?)" if done.returncode < 0 or
@@ -442,7 +435,7 @@ def _read_ecos_csv(csv: Path, ssp: Path, step: float) -> dict[str, np.ndarray]:
     table = np.loadtxt(csv, delimiter=",", skiprows=1, ndmin=2)
     column = {h.rsplit("[", 1)[0]: i for i, h in enumerate(header)}  # "plant::truth.E.x[REAL]"
     record = {"time": table[:, column["iterations"]] * step}
-    for component, name, _ in outputs(ssp):
+    for component, name, _ in outputs(ssp, enumerations=False):
         record[name] = table[:, column[f"{component}::{name}"]]
     return record
 

@@ -86,6 +86,12 @@ class Record(Mapping):
     def time(self) -> np.ndarray:
         return self["time"]
 
+    def select(self, names: list[str]) -> Record:
+        """A record of `time` and those of `names` it has, in that order, with their units and items."""
+        kept = ["time"] + [n for n in names if n in self._index and n != "time"]
+        return Record(kept, {n: self.units.get(n, "") for n in kept}, self.data[:, [self._index[n] for n in kept]],
+                      self.error, self.messages, {n: i for n, i in self.enumerations.items() if n in kept})
+
     def sidecar(self) -> dict[str, dict]:
         """What the CSV header leaves out: {"units": {column: unit}, "enumerations": {column: {item: value}}}."""
         return {"units": {n: self.units.get(n, "") for n in self.columns},
