@@ -10,9 +10,9 @@ so they take the same steps; what differs, and the tolerance that implies:
   the master's doubles exactly; it reports no row at t = 0. Tolerance 1e-9.
 * libcosim: its times are integer nanoseconds, so the t and h the FMUs get differ from
   k*0.01 in the last bits (measured: about 4e-12 on positions in mm). Tolerance 1e-9.
-* The FMUs' two Enumeration outputs (status, truth.gait_phase) are no connectors of the
-  system file, so no SSP host records them (libcosim 0.0.6 and Ecos 0.7.2 ignore FMI 2.0
-  Enumeration variables anyway).
+* The FMUs' two Enumeration outputs (status, truth.gait_phase) are Enumeration connectors of
+  the system file: fmpy records them; libcosim 0.0.6 and Ecos 0.7.2 ignore FMI 2.0
+  Enumeration variables, and run variants of the system file (orchestration.cosim.ssp).
 * Ecos (Python API and command line): it initializes the estimator without passing the
   plant's outputs at t0 first, so the estimator's outputs in the t = 0 row come from its
   own input start values (E = 0 where the master holds the first tracker position); from
@@ -119,15 +119,14 @@ def compare(ssp, reference, record, from_step: dict[str, int], real_tolerance: f
         period = PERIODS.get(name)
         difference = np.abs(a - b) if period is None else np.abs((a - b + period / 2) % period - period / 2)
         differences[name] = float(np.max(difference))
-        tolerance = real_tolerance if types.get(name) == "Real" else 0.0  # an Enumeration is no connector
+        tolerance = real_tolerance if types[name] == "Real" else 0.0
         assert differences[name] <= tolerance, (name, differences[name], tolerance)
     return differences
 
 
 @pytest.fixture(scope="module")
 def enumerations(plant_fmu, estimator_fmu) -> frozenset[str]:
-    """The FMUs' Enumeration outputs: no connectors of the system (orchestration.cosim.ssp), so
-    the SSP hosts record every output but these."""
+    """The FMUs' Enumeration outputs, which libcosim and Ecos do not record."""
     names = frozenset(v.name for fmu in (plant_fmu, estimator_fmu) for v in read_model_description(str(fmu)).modelVariables
                       if v.type == "Enumeration" and v.causality == "output")
     assert names == {"status", "truth.gait_phase"}
@@ -146,7 +145,8 @@ def test_master_runs_the_scenario(reference):
 def test_fmpy_simulate_ssp_matches_the_master(ssp, reference, enumerations):
     record = run_host("fmpy_ssp", ssp)
     assert rows(record)[0] == 1 and rows(record)[-1] == 3000  # no row at t = 0
-    compare(ssp, reference, record, {}, 1e-9, missing=enumerations)
+    compare(ssp, reference, record, {}, 1e-9)  # every output, the Enumerations too
+    assert enumerations <= set(record) and set(record["status"]) > {0.0}
 
 
 def test_fmpy_simulate_ssp_as_is_starts_the_filter_one_step_late(ssp, reference):
@@ -247,6 +247,23 @@ def test_a_host_that_cannot_load_is_skipped_or_with_require_fails(monkeypatch, r
 def test_a_missing_parameter_set_is_refused_before_the_host_runs(ssp, host):
     with pytest.raises(KeyError, match="no parameter set named 'no-such-set'"):
         hosts.HOSTS[host](ssp, STEP, STEP, "no-such-set")
+
+
+@pytest.mark.parametrize("host", ["fmpy_ssp", "libcosim", "ecospy", "ecos_cli", "container"])
+def test_a_parameter_set_other_than_the_default_is_the_one_applied(ssp, plant_fmu, estimator_fmu, host):
+    # The system binds `stepping`; each runner selects another set its own way (ssp.variant_copy,
+    # or the .ssv's values passed by the runner). porcine changes the heart at once.
+    run_host(host, ssp)  # skips (fails with REQUIRE) where the host cannot run
+    scenario = load("porcine")
+    master = simulate(plant_fmu, estimator_fmu, 0.5, STEP, scenario.start_values("plant"),
+                      scenario.start_values("estimator"))
+    default = simulate(plant_fmu, estimator_fmu, 0.5, STEP, load(SCENARIO).start_values("plant"))
+    record = hosts.HOSTS[host](ssp, 0.5, STEP, "porcine")
+    k = rows(record)
+    tolerance = CSV_DECIMALS + 1e-9 if host == "ecos_cli" else 1e-9
+    for name in ("truth.F.x", "truth.heart_rate", "F.x"):
+        assert np.max(np.abs(record[name] - master[name][k])) <= tolerance, name
+    assert np.max(np.abs(record["truth.F.x"] - default["truth.F.x"][k])) > 0.1  # not the default set's run
 
 
 def test_ecos_command_line_without_libpython_preloaded(ssp, fmu_dir, monkeypatch):

@@ -1,4 +1,5 @@
-"""HeartLander.ssp: schema-valid SSP 1.0, the master's connections, a parameter set per shipped scenario."""
+"""HeartLander.ssp: schema-valid SSP 1.0, connectors with units and Enumerations, the master's
+connections, one .ssv parameter set per shipped scenario bound once, and the per-host variants."""
 from __future__ import annotations
 
 import zipfile
@@ -11,7 +12,17 @@ from lxml import etree
 
 from estimator_fmu.interface import EVENT_INPUTS
 from orchestration.cli import main
-from orchestration.cosim.ssp import NS, SSD_NAME, read_parameter_set, read_ssd, write_ssp
+from orchestration.cosim.ssp import (
+    DEFAULT_SET,
+    NS,
+    SSD_NAME,
+    default_set,
+    parameter_set_names,
+    read_parameter_set,
+    read_ssd,
+    variant_copy,
+    write_ssp,
+)
 from orchestration.runs.scenarios import load, shipped
 
 COMPONENTS = {"plant": "HeartLanderPlant.fmu", "estimator": "HeartLanderEstimator.fmu"}
@@ -52,19 +63,24 @@ def test_validates_against_the_ssp_1_0_schema_fmpy_ships(ssp, ssd):
     fmpy_ssd.read_ssd(str(ssp), validate=True)  # fmpy's own reader and validation
 
 
-def test_inline_parameter_sets_validate_against_the_parameter_values_schema(ssd):
-    # The SSD schema takes ParameterValues' content laxly: check each ParameterSet by itself.
-    schema = _schema("SystemStructureParameterValues.xsd")
-    sets = list(ssd.iterfind(".//ssd:ParameterValues/ssv:ParameterSet", NS))
-    assert len(sets) == 2 * len(shipped("closed-loop"))
-    for parameter_set in sets:
-        alone = etree.fromstring(etree.tostring(parameter_set))
-        assert schema.validate(alone), (parameter_set.get("name"), schema.error_log)
-
-
-def test_archive_holds_the_ssd_and_both_fmus_unchanged(ssp, fmu_dir, ssd):
+def _ssv(ssp, name) -> etree._Element:
     with zipfile.ZipFile(ssp) as archive:
-        assert set(archive.namelist()) == {SSD_NAME, *(f"resources/{f}" for f in COMPONENTS.values())}
+        return etree.fromstring(archive.read(f"resources/{name}.ssv"))
+
+
+def test_every_parameter_set_validates_against_the_parameter_values_schema(ssp):
+    schema = _schema("SystemStructureParameterValues.xsd")
+    assert parameter_set_names(ssp) == shipped("closed-loop")
+    for name in parameter_set_names(ssp):
+        document = _ssv(ssp, name)
+        assert schema.validate(document), (name, schema.error_log)
+        assert document.get("name") == name
+
+
+def test_archive_holds_the_ssd_both_fmus_unchanged_and_one_ssv_per_scenario(ssp, fmu_dir, ssd):
+    with zipfile.ZipFile(ssp) as archive:
+        assert set(archive.namelist()) == {SSD_NAME, *(f"resources/{f}" for f in COMPONENTS.values()),
+                                           *(f"resources/{n}.ssv" for n in shipped("closed-loop"))}
         for file in COMPONENTS.values():
             assert archive.read(f"resources/{file}") == (fmu_dir / file).read_bytes()
     for name, component in _components(ssd).items():
@@ -72,13 +88,38 @@ def test_archive_holds_the_ssd_and_both_fmus_unchanged(ssp, fmu_dir, ssd):
         assert component.get("type") == "application/x-fmu-sharedlibrary"
 
 
-def test_every_input_and_output_but_the_enumerations_is_a_connector_with_its_kind_and_type(ssd, variables):
+def test_every_parameter_input_and_output_is_a_connector_with_its_kind_type_and_unit(ssd, variables):
     components = _components(ssd)
     assert set(components) == set(COMPONENTS)
     for name, component in components.items():
         expected = {v.name: (v.causality, v.type) for v in variables[name].values()
-                    if v.causality in ("input", "output") and v.type != "Enumeration"}
+                    if v.causality in ("parameter", "input", "output")}
         assert _connectors(component) == expected
+        for connector in component.iterfind("ssd:Connectors/ssd:Connector", NS):
+            variable = variables[name][connector.get("name")]
+            typed = connector[0]
+            if variable.type == "Real":
+                assert typed.get("unit") == (variable.unit or None), connector.get("name")
+            if variable.type == "Enumeration":
+                assert typed.get("name") == variable.declaredType.name
+    kinds = {n: _connectors(components["estimator"])[n] for n in ("status", "tracker.x", "synchronize")}
+    assert kinds == {"status": ("output", "Enumeration"), "tracker.x": ("input", "Real"),
+                     "synchronize": ("parameter", "Boolean")}
+    assert _connectors(components["plant"])["truth.gait_phase"] == ("output", "Enumeration")
+
+
+def test_units_and_enumerations_are_defined_as_the_fmus_define_them(ssd, variables):
+    units = {u.get("name"): u.find("ssc:BaseUnit", NS) for u in ssd.iterfind("ssd:Units/ssc:Unit", NS)}
+    used = {c.get("unit") for c in ssd.iterfind(".//ssd:Connector/ssc:Real", NS) if c.get("unit")}
+    assert used and set(units) == used  # every unit a connector names, and no other
+    assert units["mm"].get("m") == "1" and float(units["mm"].get("factor")) == 0.001
+    assert units["Hz"].get("s") == "-1" and units["Hz"].get("factor") is None
+    enumerations = {e.get("name"): {i.get("name"): int(i.get("value")) for i in e.iterfind("ssc:Item", NS)}
+                    for e in ssd.iterfind("ssd:Enumerations/ssc:Enumeration", NS)}
+    for component, name in (("plant", "truth.gait_phase"), ("estimator", "status")):
+        declared = variables[component][name].declaredType
+        assert enumerations[declared.name] == {i.name: int(i.value) for i in declared.items}
+    assert enumerations["GaitPhase"]["ATTACH_BACK"] == 6 and enumerations["Status"]["COASTING"] == 6
 
 
 def test_every_closed_loop_connection_is_present_and_well_typed(ssd, variables):
@@ -116,16 +157,20 @@ def test_every_shipped_scenario_has_a_parameter_set_with_its_start_values(ssp, v
     assert read_parameter_set(ssp, "stepping")["plant"]["operator.steps"] == ("Integer", 2)
     assert variables["plant"]["operator.direct"].start in (False, "false")
     assert read_parameter_set(ssp, "stepping")["estimator"] == {"synchronize": ("Boolean", False)}
+    names = [p.get("name") for p in _ssv(ssp, "stepping").iterfind("ssv:Parameters/ssv:Parameter", NS)]
+    assert "plant.seed" in names and "estimator.synchronize" in names  # hierarchical: element.connector
+    with pytest.raises(KeyError, match="no parameter set named 'nosuch'"):
+        read_parameter_set(ssp, "nosuch")
 
 
-def test_bindings_are_on_both_components_in_the_same_order(ssd):
-    # libcosim applies each component's first set: the sets must line up across components.
-    orders = [[s.get("name") for s in c.iterfind("ssd:ParameterBindings/ssd:ParameterBinding/ssd:ParameterValues/"
-                                                  "ssv:ParameterSet", NS)] for c in _components(ssd).values()]
-    assert orders == [shipped("closed-loop"), shipped("closed-loop")]
+def test_one_parameter_binding_on_the_system_to_the_default_set(ssd, ssp):
+    bindings = ssd.findall(".//ssd:ParameterBinding", NS)
+    assert len(bindings) == 1 and bindings[0].getparent().getparent().tag == f"{{{NS['ssd']}}}System"
+    assert bindings[0].get("source") == f"resources/{DEFAULT_SET}.ssv" and default_set(ssp) == DEFAULT_SET
+    assert not ssd.findall(".//ssd:ParameterValues", NS)  # no inline sets for a tool to mix
 
 
-def test_default_experiment_with_the_step_size_libcosim_reads(ssd):
+def test_default_experiment_with_the_step_size_libcosim_reads(ssd, variables):
     experiment = ssd.find("ssd:DefaultExperiment", NS)
     assert float(experiment.get("startTime")) == 0.0 and float(experiment.get("stopTime")) == 30.0
     annotation = experiment.find("ssd:Annotations/ssc:Annotation", NS)
@@ -134,11 +179,32 @@ def test_default_experiment_with_the_step_size_libcosim_reads(ssd):
     assert float(algorithm.get("baseStepSize")) == 0.01
 
 
+def test_the_fmus_declare_the_step_that_ssp_1_0_has_no_attribute_for(fmu_dir):
+    for file in COMPONENTS.values():
+        experiment = read_model_description(str(fmu_dir / file)).defaultExperiment
+        assert float(experiment.stepSize) == 0.01 and float(experiment.stopTime) == 30.0
+
+
+@pytest.mark.parametrize("host", ["libcosim", "ecos"])
+def test_a_host_variant_binds_the_chosen_set_on_each_component(ssp, tmp_path, host):
+    variant = read_ssd(variant_copy(ssp, "porcine", host, tmp_path))
+    assert variant.find("ssd:System/ssd:ParameterBindings", NS) is None
+    chosen = read_parameter_set(ssp, "porcine")
+    for component in _components(variant).values():
+        sets = component.findall("ssd:ParameterBindings/ssd:ParameterBinding/ssd:ParameterValues/ssv:ParameterSet", NS)
+        assert [s.get("name") for s in sets] == ["porcine"]
+        names = {p.get("name") for p in sets[0].iterfind("ssv:Parameters/ssv:Parameter", NS)}
+        assert names == set(chosen.get(component.get("name"), {}))  # bare names, as these hosts match them
+        has_enumerations = component.find("ssd:Connectors/ssd:Connector/ssc:Enumeration", NS) is not None
+        assert has_enumerations == (host == "ecos")  # libcosim 0.0.6 aborts on one
+    assert _schema("SystemStructureDescription.xsd").validate(variant)
+
+
 def test_prefixes_are_the_ones_libcosim_and_ecos_match_literally(ssp):
     with zipfile.ZipFile(ssp) as archive:
         text = archive.read(SSD_NAME).decode()
-    for tag in ("<ssd:SystemStructureDescription", "<ssd:Component", "<ssc:Real/>", "<ssv:ParameterSet",
-                "<ssc:Annotation", "<osp:FixedStepAlgorithm"):
+    for tag in ("<ssd:SystemStructureDescription", "<ssd:Component", '<ssc:Real unit="mm"/>', "<ssc:Boolean/>",
+                "<ssd:ParameterBinding", "<ssc:Annotation", "<osp:FixedStepAlgorithm"):
         assert tag in text
 
 

@@ -15,10 +15,12 @@ row's values belong to. A host that cannot load raises HostError with one line s
 | `run_container` | HeartLanderClosedLoop.fmu (fmu-manipulation-toolbox) in fmpy | 0, h, ..., stop | the same doubles, on the outputs it exposes (the estimator's, the plant's truth.*) |
 | `run_fmusim` | HeartLanderClosedLoop.fmu in fmusim (HEARTLANDER_FMUSIM) | 0, h, ..., stop | as the container, within its CSV's 16 digits |
 
-The SSP hosts record the system's output connectors: every output but the two Enumerations
-(`status`, `truth.gait_phase`), which are no connectors (`orchestration.cosim.ssp`). libcosim
-0.0.6 and Ecos 0.7.2 could not read them anyway: they ignore FMI 2.0 Enumeration variables
-("FMI 2.0 Enumeration variable type not supported", "No int property ... found!").
+The SSP hosts record the system's output connectors: fmpy every output, libcosim and Ecos
+every output but the two Enumerations (`status`, `truth.gait_phase`), since libcosim 0.0.6 and
+Ecos 0.7.2 ignore FMI 2.0 Enumeration variables ("FMI 2.0 Enumeration variable type not
+supported", "No int property ... found!"). libcosim and Ecos run the SSP's variant for them
+(`ssp.variant_copy`: the named parameter set bound on each component, and for libcosim no
+Enumeration connector); fmpy and the container take the named set's values from its .ssv.
 
 Our FMUs run Python inside the host process. In the Python hosts they find it there;
 ecospy's library also needs libtbb.so.12, which `run_ecospy` loads from the `tbb` wheel (or
@@ -333,7 +335,7 @@ def run_libcosim(ssp: Path, stop: float, step: float, parameter_set: str) -> Rec
 # --- Ecos: Python API ---------------------------------------------------------------------------
 
 def run_ecospy(ssp: Path, stop: float, step: float, parameter_set: str) -> Record:
-    """Ecos through ecospy's EcosSimulation, initialized with the named parameter set."""
+    """Ecos through ecospy's EcosSimulation on the SSP's Ecos variant, initialized with the named set."""
     n = _steps(stop, step)
     read_parameter_set(ssp, parameter_set)  # KeyError if there is none of that name
     _load_libtbb()
@@ -387,7 +389,8 @@ def ecos_executable() -> Path:
 
 def run_ecos_cli(ssp: Path, stop: float, step: float, parameter_set: str, timeout: float = 300.0,
                  prepared: bool = True) -> Record:
-    """`ecos simulate --path SSP --parameterSet NAME` in a child process with `host_env()`; reads its CSV.
+    """`ecos simulate --path SSP --parameterSet NAME` (the SSP's Ecos variant) in a child process with
+    `host_env()`; reads its CSV.
 
     Ecos stops when the next step would pass the stop time in float arithmetic (30 s at
     0.01 s takes 2999 steps): it is asked for n steps and half a step more. Without
