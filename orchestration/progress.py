@@ -2,8 +2,9 @@
 
 On a terminal it is a tqdm bar (`sweep phantom ████▌   3 of 8 run 0.52 run/s 00:09 left`);
 when stderr is not a terminal (a pipe, a file, a CI log) it is a line every few seconds
-(`sweep phantom: 3 of 8 run (38%), 0.52 run/s, 00:09 left`) and one at the end, so that a log
-shows how far it got. HEARTLANDER_PROGRESS_SECONDS sets the seconds between lines (default 5).
+(`sweep phantom: 3 of 8 run (38%), 0.52 run/s, 00:09 left`), and one at the end after any
+such line, so that a log shows how far it got; a task done within the first few seconds
+writes none. HEARTLANDER_PROGRESS_SECONDS sets the seconds between lines (default 5).
 """
 from __future__ import annotations
 
@@ -28,13 +29,12 @@ class Progress:
         self.n = self.initial = initial
         self.file = file if file is not None else sys.stderr
         self._started = self._last = time.monotonic()
+        self._lines = 0
         self._bar = None
         if mode == "bar":
             self._bar = tqdm(total=total, initial=initial, desc=label, unit=unit, leave=False, file=self.file,
                              bar_format=BAR_FORMAT)
             self._bar.refresh()
-        elif mode == "lines":
-            self._write()
 
     def update(self, k: float = 1) -> None:
         if k:
@@ -60,6 +60,7 @@ class Progress:
 
     def _write(self) -> None:
         self._last = time.monotonic()
+        self._lines += 1
         print(self.line(), file=self.file, flush=True)
 
     def close(self) -> None:
@@ -67,7 +68,8 @@ class Progress:
             self._bar.close()
             self._bar = None
         elif self.mode == "lines":
-            self._write()
+            if self._lines:
+                self._write()
             self.mode = "closed"
 
     def __enter__(self) -> Progress:

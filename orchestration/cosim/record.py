@@ -126,7 +126,8 @@ class Record(Mapping):
             except RecordError:
                 raise
             except ValueError as error:  # a value that is no number, a row too short, bytes that are no text
-                raise RecordError(f"{path}: {str(error).strip().splitlines()[0]}") from None
+                detail = str(error).strip().splitlines()[0].split("; use `usecols`")[0]  # numpy's advice
+                raise RecordError(f"{path}: {detail}") from None
         if data.size == 0:
             data = np.empty((0, len(columns)))
         if data.shape[1] != len(columns):
