@@ -8,10 +8,10 @@ the estimator together. MAX_POINTS bounds a run at 1.4 GB: 10,000 s (2.8 h) at t
 (32-bit signed): a larger one would wrap silently in the C call.
 
 Every file the command line reads (scenario and sweep TOML, a replay's CSV, a run's CSV and
-JSON, the FMUs) is opened through `open_bounded`: only a regular file outside /dev, no larger
-than its kind's bound, checked on the open descriptor before a byte is read. A CSV's bound
-holds a run of MAX_POINTS rows of both FMUs' outputs (about 110 columns, up to 19 characters
-a value).
+JSON, the FMUs) is opened through `open_bounded`: only a regular file outside /dev, /proc and
+/sys, no larger than its kind's bound, checked on the open descriptor before a byte is read
+(a FIFO is refused without waiting for a writer). A CSV's bound holds a run of MAX_POINTS
+rows of both FMUs' outputs (91 columns, up to 22 characters a value with its comma).
 """
 from __future__ import annotations
 
@@ -31,6 +31,7 @@ MAX_FILE_BYTES = {              # by what the file is
     "csv": 2 * 2**30,           # a run's record or a replay's frames
     "fmu": 1 * 2**30,
 }
+PSEUDO_FOLDERS = ("/dev/", "/proc/", "/sys/")  # files whose size says nothing of what a read returns
 
 
 class LimitError(ValueError):
@@ -72,8 +73,8 @@ def open_bounded(path: Path, kind: str) -> BinaryIO:
     /dev no larger than MAX_FILE_BYTES[kind]; LimitError (naming the file) otherwise,
     OSError (naming it) if it cannot be opened. A FIFO is opened without blocking."""
     path = Path(path)
-    if str(path.resolve()).startswith("/dev/"):
-        raise LimitError(f"{path}: a device file, not a {kind.upper()} file")
+    if str(path.resolve()).startswith(PSEUDO_FOLDERS):
+        raise LimitError(f"{path}: a device or kernel file, not a {kind.upper()} file")
     descriptor = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     try:
         status = os.fstat(descriptor)

@@ -1,14 +1,21 @@
 """The command line's bounds: a bad value, a run too large for memory, an Integer beyond
-FMI's 32 bits: one line on stderr, exit status 1, refused before anything is allocated."""
+FMI's 32 bits, a file that is too large or no regular file (/dev/zero, a FIFO): one line on
+stderr, exit status 1, refused before anything is allocated or read."""
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import tracemalloc
+from pathlib import Path
 
 import pytest
 
 from orchestration import cli
 from orchestration.cosim.master import CoSimulation
-from orchestration.limits import MAX_POINTS, LimitError, check_points, points
+from orchestration.limits import MAX_FILE_BYTES, MAX_POINTS, LimitError, check_points, open_bounded, points
+
+ROOT = Path(__file__).parent.parent
 
 
 def run_cli(argv: list[str], capsys) -> tuple[int, list[str]]:
@@ -68,3 +75,124 @@ def test_the_master_refuses_a_record_too_large_before_allocating_it(plant_fmu, e
         assert peak < 10 * 2**20, f"{peak / 2**20:.0f} MiB allocated before refusing"
         cosim.step_size = 0.01
         assert cosim.run(0.5).error is None  # and the loop still runs
+
+
+# --- files: bounded, regular, read only once checked ----------------------------------------------
+
+REPLAY = 'kind = "replay"\ndescription = "x"\nduration = 10.0\nstep_size = 0.04\n[replay]\nfile = "{file}"\npoint = 0\n'
+
+
+def heartlander(*args: str, cwd: Path, timeout: float = 60) -> subprocess.CompletedProcess:
+    """The CLI in its own process, with a timeout: a read that hangs or grows fails the test."""
+    return subprocess.run([sys.executable, "-m", "orchestration.cli", *args], capture_output=True, text=True,
+                          cwd=cwd, timeout=timeout, env={**os.environ, "PYTHONPATH": str(ROOT)})
+
+
+def refused(done: subprocess.CompletedProcess, *words: str) -> str:
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 1 and len(lines) == 1 and "Traceback" not in done.stderr, done.stderr
+    assert all(word in lines[0] for word in words), lines[0]
+    return lines[0]
+
+
+@pytest.fixture
+def fifo(tmp_path) -> Path:
+    path = tmp_path / "pipe.csv"
+    os.mkfifo(path)
+    return path
+
+
+def test_a_replay_file_that_is_dev_zero_is_refused_before_a_byte_is_read(fmu_dir, tmp_path):
+    scenario = tmp_path / "zero.toml"
+    scenario.write_text(REPLAY.format(file="/dev/zero"))
+    done = heartlander("run", str(scenario), "--fmus", str(fmu_dir), "--out", str(tmp_path), cwd=tmp_path)
+    refused(done, "/dev/zero", "device")
+
+
+def test_a_replay_file_that_is_a_fifo_is_refused_without_waiting_for_a_writer(fmu_dir, tmp_path, fifo):
+    scenario = tmp_path / "fifo.toml"
+    scenario.write_text(REPLAY.format(file=fifo))
+    refused(heartlander("run", str(scenario), "--fmus", str(fmu_dir), "--out", str(tmp_path), cwd=tmp_path),
+            str(fifo), "a FIFO")
+
+
+@pytest.mark.parametrize("target", ["/dev/zero", "fifo", "/proc/self/status"])
+def test_a_scenario_file_that_is_no_regular_file_is_refused(fmu_dir, tmp_path, fifo, target):
+    path = str(fifo) if target == "fifo" else target
+    link = tmp_path / "link.toml"
+    link.symlink_to(path)  # by a name that looks like a scenario, too
+    for name in (path, str(link)):
+        refused(heartlander("run", name, "--fmus", str(fmu_dir), "--out", str(tmp_path), cwd=tmp_path), name)
+
+
+def test_a_file_beyond_its_bound_is_refused_by_size(fmu_dir, tmp_path, monkeypatch, capsys):
+    big = tmp_path / "big.csv"
+    big.write_text("time,point0.x,point0.y,point0.z\n" + "0,0,0,0\n" * 1000)
+    scenario = tmp_path / "big.toml"
+    scenario.write_text(REPLAY.format(file=big))
+    monkeypatch.setitem(MAX_FILE_BYTES, "csv", 4096)
+    tracemalloc.start()
+    try:
+        assert cli.main(["run", str(scenario), "--fmus", str(fmu_dir), "--out", str(tmp_path)]) == 1
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "big.csv: 8,032 bytes; a CSV file may hold at most 4,096" in err[0], err
+    monkeypatch.setitem(MAX_FILE_BYTES, "toml", 16)
+    assert cli.main(["run", str(scenario), "--fmus", str(fmu_dir), "--out", str(tmp_path)]) == 1
+    assert "big.toml" in capsys.readouterr().err and peak < 10 * 2**20
+
+
+def test_open_bounded_checks_the_open_descriptor(tmp_path, fifo):
+    (tmp_path / "ok.json").write_text("{}")
+    with open_bounded(tmp_path / "ok.json", "json") as file:
+        assert file.read() == b"{}"
+    for path, words in ((fifo, "a FIFO"), (tmp_path, "a folder"), (Path("/dev/null"), "device")):
+        with pytest.raises(LimitError, match=words):
+            open_bounded(path, "csv")
+    with pytest.raises(FileNotFoundError, match="nosuch.csv"):
+        open_bounded(tmp_path / "nosuch.csv", "csv")
+
+
+def test_report_refuses_run_files_that_are_fifos_or_devices(tmp_path, fifo):
+    (tmp_path / "a.json").write_text('{"scenario": "pipe"}')  # its CSV is the FIFO pipe.csv
+    refused(heartlander("report", str(tmp_path), cwd=tmp_path), "pipe.csv", "a FIFO")
+    (tmp_path / "a.json").unlink()
+    (tmp_path / "b.json").symlink_to("/dev/zero")
+    refused(heartlander("report", str(tmp_path), cwd=tmp_path), "b.json", "device")
+
+
+def test_inputs_and_sweep_specs_are_bounded_too(fmu_dir, tmp_path, fifo):
+    refused(heartlander("inputs", "/dev/zero", "--fmu", str(fmu_dir / "HeartLanderEstimator.fmu"), cwd=tmp_path),
+            "/dev/zero")
+    spec = tmp_path / "spec.toml"
+    os.mkfifo(spec)
+    refused(heartlander("sweep", "--spec", str(spec), "--fmus", str(fmu_dir), cwd=tmp_path), "spec.toml", "a FIFO")
+
+
+def test_an_fmu_that_is_a_fifo_is_refused(fmu_dir, tmp_path):
+    fmus = tmp_path / "fmus"
+    fmus.mkdir()
+    (fmus / "HeartLanderEstimator.fmu").symlink_to(fmu_dir / "HeartLanderEstimator.fmu")
+    os.mkfifo(fmus / "HeartLanderPlant.fmu")
+    refused(heartlander("run", "stationary", "--fmus", str(fmus), "--out", str(tmp_path), cwd=tmp_path),
+            "HeartLanderPlant.fmu", "a FIFO")
+
+
+@pytest.mark.parametrize("content, says", [(b"\x00\xff\xfe binary", "not valid TOML"),
+                                           (b"duration = [\n", "not valid TOML")])
+def test_a_bad_toml_file_is_named(fmu_dir, tmp_path, content, says):
+    scenario = tmp_path / "bad.toml"
+    scenario.write_bytes(content)
+    refused(heartlander("run", str(scenario), "--fmus", str(fmu_dir), "--out", str(tmp_path), cwd=tmp_path),
+            "bad.toml", says)
+
+
+def test_a_bad_replay_csv_is_named(fmu_dir, tmp_path):
+    bad = tmp_path / "frames.csv"
+    bad.write_text("time,point0.x,point0.y,point0.z\n0,1,2,x\n")
+    scenario = tmp_path / "frames.toml"
+    scenario.write_text(REPLAY.format(file=bad))
+    refused(heartlander("run", str(scenario), "--fmus", str(fmu_dir), "--out", str(tmp_path), cwd=tmp_path),
+            "frames.csv", "could not convert")
