@@ -1,6 +1,7 @@
 """The shipped scenarios through the FMUs, scored as the paper scores them; scenario checks."""
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -118,6 +119,10 @@ def test_overrides_are_parsed_as_toml_values():
     assert scenario.plant == {"seed": 3, "respiration.frequency": 0.2} and scenario.estimator == {"synchronize": False}
     with pytest.raises(ScenarioError, match="expected plant.NAME=VALUE"):
         apply_override(scenario, "seed=3")
+    for text in ("plant.seed=1\nplant.x=2", "plant.seed=1 # a comment", "plant.seed=[1]", "plant.seed=0x10"):
+        with pytest.raises(ScenarioError, match="is not one number or true/false"):
+            apply_override(scenario, text)
+    assert scenario.plant == {"seed": 3, "respiration.frequency": 0.2}
 
 
 def heartlander(*args: str, cwd: Path) -> subprocess.CompletedProcess:
@@ -141,7 +146,9 @@ def test_command_line_run_writes_the_run_files(fmu_dir, tmp_path):
                        cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     header = (tmp_path / "stationary.csv").read_text().splitlines()[0].split(",")
-    assert header[0] == "time [s]" and "tracker.x [mm]" in header and "E.x [mm]" in header
-    status = next(h for h in header if h.startswith("status"))  # an Enumeration: its items, by name
-    assert status.startswith("status {") and "TRACKING=" in status and "COASTING=" in status, status
-    assert '"seed": 2' in (tmp_path / "stationary.json").read_text()
+    assert header[0] == "time" and "tracker.x" in header and "E.x" in header and "status" in header  # names alone
+    summary = json.loads((tmp_path / "stationary.json").read_text())
+    assert summary["units"]["tracker.x"] == "mm" and summary["units"]["E.x"] == "mm"
+    items = summary["enumerations"]["status"]  # an Enumeration: its items, by name, beside the CSV
+    assert items["TRACKING"] == 1 and items["COASTING"] == 6
+    assert summary["seed"] == 2 and done.stdout.startswith(f"wrote {tmp_path / 'stationary.csv'}")
