@@ -1,22 +1,21 @@
 """The gait phases and status codes are FMI Enumerations: their types are in the model
 description, hosts read the items' names, and the values a run records are items of their
-type. They are no connectors of the system file (orchestration.cosim.ssp says why)."""
+type. They are Enumeration connectors of the system file, but of the copy libcosim runs
+(orchestration.cosim.ssp says why)."""
 from __future__ import annotations
 
 import csv
-import zipfile
 
 import numpy as np
 import pytest
 from fmpy import read_model_description
-from lxml import etree
 
 from estimator_fmu import interface as estimator_interface
 from estimator_fmu.status import Status
 from orchestration.analysis import metrics as m
 from orchestration.cosim.fmi import enumeration_items
 from orchestration.cosim.record import Record
-from orchestration.cosim.ssp import NS, SSD_NAME, write_ssp
+from orchestration.cosim.ssp import NS, read_ssd, variant_copy, write_ssp
 from orchestration.runs.simulation import simulate
 from plant_fmu import interface as plant_interface
 from plant_fmu.robot import GaitPhase
@@ -42,17 +41,23 @@ def test_a_variable_that_is_no_enumeration_has_no_items(plant_fmu):
         enumeration_items(read_model_description(str(plant_fmu)), "truth.step_count")
 
 
-def test_the_enumerations_are_no_connectors_of_the_system_file(fmu_dir, tmp_path, request):
-    # libcosim 0.0.6's SSP parser aborts the host process on an ssc:Enumeration connector
+def test_the_enumerations_are_enumeration_connectors_of_the_system_file_but_of_libcosims_copy(fmu_dir, tmp_path,
+                                                                                              request):
     ssp = write_ssp(fmu_dir, tmp_path / "HeartLander.ssp")
-    with zipfile.ZipFile(ssp) as archive:
-        root = etree.fromstring(archive.read(SSD_NAME))
-    assert root.find(".//ssc:Enumeration", NS) is None and root.find("ssd:Enumerations", NS) is None
-    for component in CASES:
+    root = read_ssd(ssp)
+    # libcosim 0.0.6's SSP parser aborts the host process on an ssc:Enumeration connector: its copy has none
+    (tmp_path / "libcosim").mkdir()
+    variant = read_ssd(variant_copy(ssp, "stepping", "libcosim", tmp_path / "libcosim"))
+    assert variant.find(".//ssd:Connector/ssc:Enumeration", NS) is None
+    for component, (_, name, members) in CASES.items():
         description = read_model_description(str(request.getfixturevalue(f"{component}_fmu")))
+        connector = root.find(f".//ssd:Component[@name='{component}']/ssd:Connectors/ssd:Connector[@name='{name}']", NS)
+        assert connector.get("kind") == "output" and connector[0].get("name") == members.__name__
+        items = root.find(f"ssd:Enumerations/ssc:Enumeration[@name='{members.__name__}']", NS)
+        assert {i.get("name"): int(i.get("value")) for i in items} == enumeration_items(description, name)
         others = {v.name for v in description.modelVariables
-                  if v.causality in ("input", "output") and v.type != "Enumeration"}
-        connectors = root.find(f".//ssd:Component[@name='{component}']/ssd:Connectors", NS)
+                  if v.causality in ("parameter", "input", "output") and v.type != "Enumeration"}
+        connectors = variant.find(f".//ssd:Component[@name='{component}']/ssd:Connectors", NS)
         assert {c.get("name") for c in connectors.iterfind("ssd:Connector", NS)} == others
 
 
