@@ -151,4 +151,4 @@ def test_command_line_run_writes_the_run_files(fmu_dir, tmp_path):
     assert summary["units"]["tracker.x"] == "mm" and summary["units"]["E.x"] == "mm"
     items = summary["enumerations"]["status"]  # an Enumeration: its items, by name, beside the CSV
     assert items["TRACKING"] == 1 and items["COASTING"] == 6
-    assert summary["seed"] == 2 and done.stdout.startswith(f"wrote {tmp_path / 'stationary.csv'}")
+    assert summary["start_values"]["plant"]["seed"] == 2 and done.stdout.startswith(f"wrote {tmp_path / 'stationary.csv'}")
