@@ -134,12 +134,10 @@ def _report(args: argparse.Namespace) -> int:
 def _inputs(args: argparse.Namespace) -> int:
     """Write `time` and the FMU's input columns of a run's CSV: fmusim refuses a column that
     names no input (fmpy ignores it, so it takes the run's CSV as it is)."""
-    from fmpy import read_model_description
-
     from .cosim.record import Record
-    from .limits import check_file
-    fmu, run = check_file(Path(args.fmu), "fmu"), Path(args.csv)
-    names = [v.name for v in read_model_description(str(fmu)).modelVariables if v.causality == "input"]
+    from .runs.scenarios import model_description
+    fmu, run = Path(args.fmu), Path(args.csv)
+    names = [v.name for v in model_description(fmu).modelVariables if v.causality == "input"]
     record = Record.read_csv(run)
     missing = [n for n in names if n not in record]
     if len(missing) == len(names):

@@ -196,3 +196,13 @@ def test_a_bad_replay_csv_is_named(fmu_dir, tmp_path):
     scenario.write_text(REPLAY.format(file=bad))
     refused(heartlander("run", str(scenario), "--fmus", str(fmu_dir), "--out", str(tmp_path), cwd=tmp_path),
             "frames.csv", "could not convert")
+
+
+def test_an_fmu_that_is_no_fmu_is_named(fmu_dir, tmp_path, capsys):
+    fmus = tmp_path / "fmus"
+    fmus.mkdir()
+    (fmus / "HeartLanderEstimator.fmu").symlink_to(fmu_dir / "HeartLanderEstimator.fmu")
+    (fmus / "HeartLanderPlant.fmu").write_bytes(b"not a zip")
+    assert cli.main(["run", "stationary", "--fmus", str(fmus), "--out", str(tmp_path)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "HeartLanderPlant.fmu: not an FMU fmpy can read" in err[0], err

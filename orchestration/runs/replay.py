@@ -17,14 +17,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from fmpy import read_model_description
 
 from ..analysis import predictors
 from ..cosim.fmi import Component, FmuError
 from ..cosim.record import Record, RecordError
 from ..limits import LimitError
 from .recorded_motion import DATA
-from .scenarios import Scenario, ScenarioError
+from .scenarios import Scenario, ScenarioError, model_description
 from .simulation import checked
 
 DATA_DIR = DATA.parent
@@ -131,7 +130,7 @@ def _set_frame(comp: Component, groups, columns: dict[str, np.ndarray], k: int) 
 
 def horizon_of(scenario: Scenario, estimator_fmu: Path) -> float | None:
     """The prediction horizon the run used (None if the FMU has no F_ahead)."""
-    starts = {v.name: v.start for v in read_model_description(str(estimator_fmu)).modelVariables}
+    starts = {v.name: v.start for v in model_description(estimator_fmu).modelVariables}
     if HORIZON not in starts:
         return None
     return float(scenario.estimator.get(HORIZON, starts[HORIZON]))

@@ -12,15 +12,12 @@ import logging
 import time
 from pathlib import Path
 
-from fmpy import read_model_description
-
 from ..analysis import results
 from ..analysis.evaluate import evaluate, phase_windows
 from ..cosim.record import Record
-from ..limits import check_file
 from ..progress import progress_bar
 from . import replay
-from .scenarios import Scenario
+from .scenarios import Scenario, model_description
 from .simulation import RunError, simulate
 
 PLANT_FMU, ESTIMATOR_FMU = "HeartLanderPlant.fmu", "HeartLanderEstimator.fmu"
@@ -38,7 +35,9 @@ def run_scenario(scenario: Scenario, fmu_dir: Path, out_dir: Path, show_progress
     `raise_on_error` false returns the summary with its "error"."""
     if scenario.kind == "replay":
         return run_replay(scenario, fmu_dir, out_dir, raise_on_error)
-    fmus = {name: check_file(path, "fmu") for name, path in fmu_paths(fmu_dir).items()}
+    fmus = fmu_paths(fmu_dir)
+    model_description(fmus["plant"])  # both bounded and readable before a run starts
+    estimator = model_description(fmus["estimator"])
     started = time.perf_counter()
     with progress_bar(scenario.name, scenario.duration, "s", show_progress) as bar:
         result = simulate(fmus["plant"], fmus["estimator"], scenario.duration, scenario.step_size,
@@ -47,7 +46,7 @@ def run_scenario(scenario: Scenario, fmu_dir: Path, out_dir: Path, show_progress
                           progress=lambda t: bar.to(int(t)),
                           raise_on_error=False)
     wall = time.perf_counter() - started
-    windows = phase_windows(read_model_description(str(fmus["estimator"])), scenario.estimator)
+    windows = phase_windows(estimator, scenario.estimator)
     summary = {
         "scenario": scenario.name, "description": scenario.description,
         "duration_s": scenario.duration, "step_size_s": scenario.step_size, "seed": scenario.seed,
@@ -61,8 +60,8 @@ def run_scenario(scenario: Scenario, fmu_dir: Path, out_dir: Path, show_progress
 
 def run_replay(scenario: Scenario, fmu_dir: Path, out_dir: Path, raise_on_error: bool = True) -> dict:
     """A replay scenario through the estimator FMU alone, written as a closed-loop run is."""
-    estimator_fmu = check_file(fmu_paths(fmu_dir)["estimator"], "fmu")
-    names = [v.name for v in read_model_description(str(estimator_fmu)).modelVariables if v.causality == "input"]
+    estimator_fmu = fmu_paths(fmu_dir)["estimator"]
+    names = [v.name for v in model_description(estimator_fmu).modelVariables if v.causality == "input"]
     frames = replay.replay_inputs(scenario, names)
     started = time.perf_counter()
     result = replay.simulate(estimator_fmu, frames, scenario.step_size, scenario.start_values("estimator"),

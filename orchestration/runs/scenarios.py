@@ -148,11 +148,7 @@ def check_start_values(source: str, component: str, values: dict[str, object], f
     """Every start value names a parameter of the FMU and has its type."""
     if not Path(fmu).exists():
         raise ScenarioError(f"{source}: the {component} FMU is missing: {fmu} (run 'heartlander build')")
-    try:
-        check_file(fmu, "fmu")
-    except LimitError as problem:
-        raise ScenarioError(str(problem)) from None
-    variables = {v.name: v for v in read_model_description(str(fmu)).modelVariables}
+    variables = {v.name: v for v in model_description(fmu).modelVariables}
     for name, value in values.items():
         variable = variables.get(name)
         if variable is None or variable.causality != "parameter":
@@ -168,7 +164,7 @@ def check_start_values(source: str, component: str, values: dict[str, object], f
 
 def check_inputs(source: str, values: dict[str, object], fmu: Path) -> None:
     """Every [inputs] value names an estimator input other than the tracked position, with its type."""
-    variables = {v.name: v for v in read_model_description(str(fmu)).modelVariables}
+    variables = {v.name: v for v in model_description(fmu).modelVariables}
     for name, value in values.items():
         variable = variables.get(name)
         if variable is None or variable.causality != "input":
@@ -178,6 +174,19 @@ def check_inputs(source: str, values: dict[str, object], fmu: Path) -> None:
         expected = {"Real": float, "Integer": int, "Boolean": bool}[variable.type]
         if not _is_a(value, expected):
             raise ScenarioError(f"{source}: [inputs] '{name}' must be {variable.type}, got {value!r}")
+
+
+def model_description(fmu: Path):
+    """The FMU's model description, once its file is bounded (orchestration.limits); ScenarioError
+    naming the file if it is none or no FMU."""
+    try:
+        check_file(fmu, "fmu")
+        return read_model_description(str(fmu))
+    except (LimitError, OSError) as problem:
+        raise ScenarioError(str(problem)) from None
+    except Exception as problem:  # noqa: BLE001 - fmpy's error for a zip, XML or schema problem
+        text = str(problem).strip().splitlines()[0] if str(problem).strip() else type(problem).__name__
+        raise ScenarioError(f"{fmu}: not an FMU fmpy can read: {text}") from None
 
 
 def apply_override(scenario: Scenario, assignment: str) -> None:
