@@ -19,14 +19,20 @@ hierarchical names (`plant.seed`, `estimator.synchronize`); the system has one
 time; SSP 1.0 has no step size, so the step is the FMUs' own DefaultExperiment stepSize and,
 for libcosim, an `osp:FixedStepAlgorithm baseStepSize` annotation.
 
-How the hosts read that (`host_variant` makes what each needs in its own copy):
+How the hosts read that (`variant_copy` and `host_variant` make what libcosim and Ecos need
+in a copy of their own):
 
-* fmpy's `simulate_ssp` reads the connectors and connections and applies no binding: the
-  caller passes the set (`read_parameter_set`), as `hosts.run_fmpy_ssp` does.
+* fmpy's `simulate_ssp` reads the connectors (the Enumerations too) and connections and
+  applies no binding: the caller passes the set (`read_parameter_set`), as
+  `hosts.run_fmpy_ssp` does.
 * libcosim 0.0.6 aborts the process on an `ssc:Enumeration` connector ("Don't know how to
-  handle Enumeration type!") and applies only bindings on components, with bare names: its
-  copy has no Enumeration connectors and the chosen set as one inline binding per component.
-* Ecos 0.7.2 ... (see `host_variant`).
+  handle Enumeration type!") and applies only bindings on components, with bare names (the
+  first one): its copy has no Enumeration connectors and the chosen set as one inline
+  binding per component.
+* Ecos 0.7.2 loads the Enumeration connectors (and reads no FMI 2.0 Enumeration variable),
+  applies only bindings on components, under bare names, and only the set it is told
+  (`--parameterSet NAME`, `init(parameter_set=NAME)`): its copy has the chosen set as one
+  inline binding per component.
 
 Both libcosim's and Ecos's readers match element names with their prefixes as written
 (`ssd:`, `ssc:`, `ssv:`, `osp:`), so the files use exactly those.
