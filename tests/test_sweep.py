@@ -382,7 +382,8 @@ def test_an_interrupted_sweep_resumes_with_the_missing_runs_only(fmu_dir, fmus, 
             os.killpg(process.pid, signal.SIGKILL)
     kept = {p.name: p.stat().st_mtime_ns for p in (out / RUNS_DIR).glob("*.json")}
     assert process.returncode == 130, stderr
-    lines = [line for line in stderr.strip().splitlines() if not line.startswith("building the FMUs")]
+    lines = [line for line in stderr.strip().splitlines()
+             if not line.startswith(("building the FMUs", "sweep crawl: "))]  # nor the progress lines of a pipe
     assert len(lines) == 1 and f"interrupted: {len(kept)} of {n} runs kept" in lines[0], stderr
     assert 6 <= len(kept) < n and not (out / TABLE_FILE).exists()
     sweep = make_sweep(fmus, n=n, duration=duration)

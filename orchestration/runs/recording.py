@@ -1,7 +1,8 @@
 """The recorded tracker run shipped in orchestration/runs/data: a closed loop of the two FMUs whose
-estimator inputs (and the plant's truth, for scoring) drive the estimator FMU alone, a CSV in
-the hosts' convention as a run's is (`Record.write_csv`: names alone in the header, Integer,
-Boolean and Enumeration columns as integers; units and items in `stepping_tracker.json`):
+estimator inputs (and the plant's truth, for scoring) drive the estimator FMU alone. It is in
+the convention of a run's CSV (`Record.write_csv`): names alone in the header, Integer, Boolean
+and Enumeration columns as integers, the units and items in `stepping_tracker.json` beside it;
+its Reals are rounded to 5 decimals (10 nm, far below the tracker's noise):
 
     fmpy simulate fmus/HeartLanderEstimator.fmu --input-file orchestration/runs/data/stepping_tracker.csv \\
         --stop-time 20 --output-interval 0.01
