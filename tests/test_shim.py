@@ -31,7 +31,7 @@ import pytest
 
 from orchestration.cosim import hosts
 from orchestration.cosim.shim import HEADERS, compiler, has_shim
-from orchestration.cosim.ssp import write_ssp
+from orchestration.cosim.ssp import variant_copy, write_ssp
 from orchestration.runs.scenarios import load
 from orchestration.runs.simulation import simulate
 
@@ -119,8 +119,9 @@ def test_ecos_runs_each_fmu_without_preparation_as_fmpy_does(fmus, bare_path, na
 
 def test_ecos_runs_the_ssp_without_preparation_as_the_master(fmus, bare_path, tmp_path):
     stop, step = 5.0, 0.01
-    ssp = write_ssp(fmus, tmp_path / "HeartLander.ssp")
-    done = run_ecos(ssp, stop, step, bare_env(bare_path), tmp_path, "--parameterSet", "stepping")
+    ssp = write_ssp(fmus, tmp_path / "shipped" / "HeartLander.ssp")
+    variant = variant_copy(ssp, "stepping", "ecos", tmp_path)  # the set bound as Ecos applies one
+    done = run_ecos(variant, stop, step, bare_env(bare_path), tmp_path, "--parameterSet", "stepping")
     assert done.returncode == 0, done.stderr[-2000:] + done.stdout[-2000:]
     record = hosts._read_ecos_csv(tmp_path / "HeartLander.csv", ssp, step)
     scenario = load("stepping")
@@ -129,8 +130,8 @@ def test_ecos_runs_the_ssp_without_preparation_as_the_master(fmus, bare_path, tm
     assert master.error is None
     n = int(round(stop / step))
     assert len(record["time"]) == n + 1
-    assert {name for _, name, _ in hosts.outputs(ssp)} <= set(record)  # every connector (no Enumeration is one)
-    for _, name, _ in hosts.outputs(ssp):
+    assert {name for _, name, _ in hosts.outputs(ssp, enumerations=False)} <= set(record)  # Ecos reads no Enumeration
+    for _, name, _ in hosts.outputs(ssp, enumerations=False):
         difference = np.abs(record[name][1:] - master[name][1:n + 1])
         if name in PERIODS:
             difference = np.minimum(difference, np.abs(difference - PERIODS[name]))
