@@ -17,15 +17,16 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from fmpy import read_model_description
 
 from ..analysis import metric_table
 from ..analysis.predictors import ahead_error  # noqa: F401 - the replay's scoring, named here too
 from ..analysis.signals import ReplayRun
 from ..cosim.fmi import Component, FmuError
-from ..cosim.record import Record
+from ..cosim.record import Record, RecordError
+from ..limits import LimitError
 from .recorded_motion import DATA
-from .scenarios import Scenario, ScenarioError
+from .scenarios import Scenario, ScenarioError, model_description
+from .simulation import checked
 
 DATA_DIR = DATA.parent
 POSITION = ("tracker.x", "tracker.y", "tracker.z")
@@ -52,12 +53,13 @@ def locate(name: str, folder: Path | None) -> Path:
 
 
 def read_table(path: Path) -> dict[str, np.ndarray]:
-    with open(path) as f:
-        header = f.readline().strip().split(",")
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    if data.shape[1] != len(header) or header[0] != "time":
-        raise ScenarioError(f"{path.name}: expected a CSV whose first column is 'time', one value per column")
-    return {name: data[:, i] for i, name in enumerate(header)}
+    """The replay file's columns by name: a CSV in the hosts' convention (`Record.read_csv`),
+    size-checked before it is read; ScenarioError naming the file if it is none."""
+    try:
+        record = Record.read_csv(path)
+    except (RecordError, LimitError, OSError) as error:
+        raise ScenarioError(f"replay file {error}" if isinstance(error, RecordError) else str(error)) from None
+    return {name: record[name] for name in record.columns}
 
 
 def replay_inputs(scenario: Scenario, input_names: list[str]) -> ReplayInputs:
@@ -91,8 +93,9 @@ def replay_inputs(scenario: Scenario, input_names: list[str]) -> ReplayInputs:
 
 
 def simulate(estimator_fmu: Path, inputs: ReplayInputs, step_size: float,
-             start_values: dict[str, object] | None = None) -> Record:
-    """Step the estimator FMU over the frames; on an FMU error, stop and return what was recorded."""
+             start_values: dict[str, object] | None = None, raise_on_error: bool = True) -> Record:
+    """Step the estimator FMU over the frames; on an FMU error, stop and raise RunError with what
+    was recorded (or, with `raise_on_error` false, return it with `error` set)."""
     comp = Component(estimator_fmu, "estimator", start_values)
     try:
         names = list(inputs.columns)
@@ -112,10 +115,11 @@ def simulate(estimator_fmu: Path, inputs: ReplayInputs, step_size: float,
                     comp.do_step(k * step_size, step_size)
         except FmuError as failure:
             error = str(failure)
-        return Record(columns, units, np.array(rows), error, {"estimator": list(comp.messages)},
-                      comp.enumerations(columns))
+        record = Record(columns, units, np.array(rows).reshape(len(rows), len(columns)), error,
+                        {"estimator": list(comp.messages)}, comp.enumerations(columns))
     finally:
         comp.close()
+    return checked(record, raise_on_error)
 
 
 def _set_frame(comp: Component, groups, columns: dict[str, np.ndarray], k: int) -> None:
@@ -128,7 +132,7 @@ def _set_frame(comp: Component, groups, columns: dict[str, np.ndarray], k: int) 
 
 def horizon_of(scenario: Scenario, estimator_fmu: Path) -> float | None:
     """The prediction horizon the run used (None if the FMU has no F_ahead)."""
-    starts = {v.name: v.start for v in read_model_description(str(estimator_fmu)).modelVariables}
+    starts = {v.name: v.start for v in model_description(estimator_fmu).modelVariables}
     if HORIZON not in starts:
         return None
     return float(scenario.estimator.get(HORIZON, starts[HORIZON]))
