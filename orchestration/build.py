@@ -19,6 +19,7 @@ import plant_fmu
 
 from .cosim.shim import HERE as SHIM_DIR
 from .cosim.shim import ShimError, install_shim
+from .extras import require
 
 
 @dataclass(frozen=True)
@@ -69,6 +70,8 @@ def build_fmu(recipe: FmuRecipe, out_dir: Path) -> Path:
 
 def build_all(out_dir: Path, fmi: int = 2) -> list[Path]:
     """Build both FMUs into out_dir (FMI 2.0) or out_dir/fmi3 (FMI 3.0)."""
+    if fmi == 3:
+        require("pythonfmu3", "fmi3")
     target = Path(out_dir) if fmi == 2 else Path(out_dir) / FMI3_DIR
     return [build_fmu(recipe, target) for recipe in recipes(fmi)]
 

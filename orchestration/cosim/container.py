@@ -32,6 +32,7 @@ from pathlib import Path
 from fmpy import read_model_description
 from lxml import etree
 
+from ..extras import install_command
 from .ssp import FMU_FILES, NS, read_ssd
 
 CONTAINER_NAME = "HeartLanderClosedLoop.fmu"
@@ -100,7 +101,7 @@ def fmucontainer() -> list[str]:
     """The command that runs fmu-manipulation-toolbox's fmucontainer in this environment."""
     executable = shutil.which("fmucontainer", path=str(Path(sys.executable).parent))
     if executable is None:
-        raise ContainerError("fmucontainer not found: pip install fmu-manipulation-toolbox")
+        raise ContainerError(f"fmucontainer not found: {install_command('container')}")
     return [executable]
 
 

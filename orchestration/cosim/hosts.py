@@ -45,6 +45,7 @@ from pathlib import Path
 import numpy as np
 from lxml import etree
 
+from ..extras import install_command
 from .fmpy_compat import seeded_connectors
 from .libcosim_compat import last_error_message
 from .record import Record
@@ -305,7 +306,7 @@ def run_libcosim(ssp: Path, stop: float, step: float, parameter_set: str) -> Rec
         from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
         from libcosimpy.CosimObserver import CosimObserver
     except (ImportError, OSError) as error:
-        raise HostError(f"libcosim cannot load (pip install libcosimpy): {_one_line(error)}") from None
+        raise HostError(f"libcosim cannot load ({install_command('hosts')}): {_one_line(error)}") from None
     log_output_level(CosimLogLevel.ERROR)
     declared = outputs(ssp)
     with tempfile.TemporaryDirectory(prefix="heartlander-libcosim-") as folder:
@@ -350,7 +351,7 @@ def run_ecospy(ssp: Path, stop: float, step: float, parameter_set: str) -> Recor
     try:
         from ecospy import EcosLib, EcosSimulation
     except (ImportError, OSError) as error:
-        raise HostError(f"ecospy cannot load (pip install ecospy tbb): {_one_line(error)}") from None
+        raise HostError(f"ecospy cannot load ({install_command('hosts')}): {_one_line(error)}") from None
     EcosLib.set_log_level("err")
     declared = outputs(ssp)
     try:

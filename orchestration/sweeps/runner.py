@@ -36,6 +36,7 @@ from pathlib import Path
 
 from ..analysis.evaluate import evaluate
 from ..cosim.master import CoSimulation
+from ..extras import require
 from ..progress import progress_bar
 from .spec import Sweep, SweepError, arrow_table, row_of
 
@@ -151,6 +152,7 @@ def jobs(sweep: Sweep, indices: list[int]) -> list[RunJob]:
 def client_for(scheduler: str | None = None, workers: int | None = None) -> Iterator:
     """A dask Client: on the cluster at `scheduler` (an address or a scheduler file), or on
     an embedded LocalCluster of `workers` processes (default: the CPU count), 1 thread each."""
+    require("distributed", "sweep")
     from distributed import Client, LocalCluster
     if scheduler is not None:
         if workers is not None:
@@ -273,6 +275,7 @@ def _submit_all(client, sweep: Sweep, pending: list[int], out_dir: Path, done: d
 
 def consolidate(sweep: Sweep, out_dir: Path):
     """Write `out_dir/sweep.parquet` from the rows in `out_dir/runs/` and return the table."""
+    require("pyarrow", "sweep")
     import pyarrow.parquet as pq
     rows = finished_runs(out_dir, sweep.spec.n)
     missing = [i for i in range(sweep.spec.n) if i not in rows]

@@ -35,6 +35,7 @@ import numpy as np
 from fmpy import read_model_description
 
 from ..analysis.evaluate import phase_windows
+from ..extras import require
 from ..limits import MAX_RUNS, check_int32, check_points
 from ..runs.scenarios import COMPONENTS, Scenario, ScenarioError, load, read_document
 
@@ -330,6 +331,7 @@ def row_of(index: int, values: dict[str, object], metrics: dict[str, object] | N
 
 def arrow_table(sweep: Sweep, rows: list[dict[str, object]]):
     """The run table (pyarrow), one row per run in index order, typed columns."""
+    require("pyarrow", "sweep")
     import pyarrow as pa
     kinds = {"Real": pa.float64(), "Integer": pa.int64(), "Boolean": pa.bool_()}
     metric_types = {"float": pa.float64(), "int": pa.int64(), "list": pa.list_(pa.float64())}
