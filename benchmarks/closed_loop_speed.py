@@ -55,7 +55,7 @@ PLANT_START = {"operator.start_time": 10.0, "operator.step_interval": 7.9, "oper
 ESTIMATOR_START = {"synchronize": False}
 STEP = 0.01
 TOLERANCE = 1e-9
-# The issue's requirement.
+# The requirements, judged on the fastest rounds.
 MIN_REAL_TIME_FACTOR = 100.0
 MAX_RATIO = 1.7
 

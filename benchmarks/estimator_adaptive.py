@@ -8,8 +8,8 @@ master steps the FMUs), estimator at defaults unless a case says otherwise:
 * phases and rates against the plant's physiological truth (end-diastole = R wave +
   electromechanical delay, end-expiration = inspiration start), with heart-rate readouts of
   every kind and with or without the ECG's and the ventilator's events, beside the
-  readout-only filter (rate_from_motion off, the filter before this change);
-* the shipped porcine scenario (tracker noise, synchronized steps; issue 12's goals) with
+  readout-only filter (rate_from_motion off);
+* the shipped porcine scenario (tracker noise, synchronized steps; the porcine goals) with
   the beat clock and with the Fourier phase less its offset at the R waves (`ecg.beat_clock` off).
 
     python benchmarks/estimator_adaptive.py [--seeds 4] [--json PATH]

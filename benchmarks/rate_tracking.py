@@ -2,7 +2,7 @@
 
 The readout stops at 10 s and the rate steps at 15 s (heart) or 20 s (respiration); the
 time to within 2 % is the time after the step from which the estimate stays within 2 %
-of the truth to the end of the run. The issue's requirement is the first line: a 20 %
+of the truth to the end of the run. The requirement is the first line: a 20 %
 heart-rate step with the ECG stopped, within 2 % in 5 s (the suite asserts it on three
 seeds, tests/test_faults.py).
 

@@ -9,7 +9,7 @@ record (3-D RMS against the recorded frame, mm):
   AR(12)   per axis, fitted by least squares on the first four fifths
   Fourier  a batch fit (3 respiration, 5 cardiac harmonics, both frequencies fitted) of the
            first four fifths, extrapolated; and the whole record's residual about its own fit
-The issue's goal on every point: F <= 0.9 x hold and F <= 1.1 x AR(12). The baselines are
+The goal on every point: F <= 0.9 x hold and F <= 1.1 x AR(12). The baselines are
 checked against the data README's (hold 0.82-1.19 mm, AR(12) 0.35-0.57 mm, Fourier residual
 0.36-0.80 mm).
 
@@ -45,8 +45,8 @@ from orchestration.runs import replay
 from orchestration.runs.recorded_motion import DATA, read
 from orchestration.runs.scenarios import Scenario
 
-MAX_TO_HOLD, MAX_TO_AR = 0.9, 1.1  # the goal
-HORIZONS = (0.04, 0.08, 0.1, 0.12, 0.15, 0.16)  # s: the 0.04, 0.1, 0.15 and whole frames beside
+MAX_TO_HOLD, MAX_TO_AR = 0.9, 1.1  # the goal
+HORIZONS = (0.04, 0.08, 0.1, 0.12, 0.15, 0.16)  # s: the required 0.04, 0.1, 0.15 and whole frames beside
 PLANT_STEP = 0.01  # s
 README = {"hold": (0.82, 1.19), "AR(12)": (0.35, 0.57), "Fourier residual": (0.36, 0.80)}
 

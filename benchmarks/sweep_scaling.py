@@ -9,7 +9,7 @@
   full     `heartlander sweep --spec phantom` as a user runs it: N runs (default 1000) on
            the default embedded cluster (one worker per CPU), cluster start included.
 
-Requirements (the issue's): the full sweep of 1000 runs of 30 s within 10 minutes on
+Requirements: the full sweep of 1000 runs of 30 s within 10 minutes on
 this 2-core machine; 2 workers at least 1.8 times faster than 1 (median of the rounds'
 ratios). Prints a table, writes JSON (default benchmarks/results/sweep_scaling.json) and
 exits 1, printing FAIL, when a requirement is missed.

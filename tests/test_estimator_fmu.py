@@ -21,9 +21,9 @@ from orchestration.runs.recording import DATA
 RATES = {"100 Hz": 0.01, "68 Hz": 1.0 / 68.0}
 
 
-# The estimator's requirements as met on the phantom read with the heart-rate oracle (the
-# current beat's true rate at every sample), as before the test bed; with the R-R readout,
-# the default, some miss (docs/testbed.md).
+# The estimator's requirements are asserted on the phantom read with the heart-rate oracle (the
+# current beat's true rate at every sample); with the R-R readout, the default, some miss
+# (docs/validation.md).
 ORACLE = {"ecg.oracle": True}
 
 

@@ -2,7 +2,7 @@
 
 The recorded phantom (orchestration/data/heart-phantom-stereo.csv) beats at 1.49 Hz; with no
 ECG the filter starts at 1.16 Hz and learns its coefficients at that rate until the rate
-search finds the heart (estimator_fmu.stopped_readouts). The issue's goal on the record,
+search finds the heart (estimator_fmu.stopped_readouts). The goal on the record,
 default settings, no readouts: F one frame ahead at most 0.9 x holding the last frame and at
 most 1.1 x an AR(12) predictor on every point. benchmarks/recorded_motion.py measures it
 through the FMU; here the core runs the same frames.
@@ -21,7 +21,7 @@ from orchestration.analysis import predictors as p
 from orchestration.runs.recorded_motion import read
 from orchestration.runs.replay import STILL_NO_READOUTS
 
-MAX_TO_HOLD, MAX_TO_AR = 0.9, 1.1  # the goal
+MAX_TO_HOLD, MAX_TO_AR = 0.9, 1.1  # the goal
 
 
 def replayed_F(track: np.ndarray, frame_step: float) -> np.ndarray:

@@ -24,7 +24,7 @@ from orchestration.cosim.master import simulate
 from orchestration.runs.scenarios import load
 from plant_fmu import interface as plant_interface
 
-ARRAYS = {  # the vectors: (FMU, FMI 3.0 name) -> (elements, unit)
+ARRAYS = {  # the vectors the twins declare: (FMU, FMI 3.0 name) -> (elements, unit)
     ("plant", "tracker.position"): (3, "mm"), ("plant", "tracker.q"): (4, "1"),
     ("plant", "truth.E"): (3, "mm"), ("plant", "truth.F"): (3, "mm"), ("plant", "truth.R"): (3, "mm"),
     ("plant", "truth.C"): (3, "mm"), ("plant", "truth.q"): (4, "1"),

@@ -143,9 +143,9 @@ def test_the_breath_fundamental_peaks_where_the_phase_map_expects(ratio):
 
 
 # --- the scenario through the FMUs --------------------------------------------------------------
-# The estimator's porcine limits hold on the heart as it was built before the test bed
-# (the phantom's five-harmonic heartbeat, axes in phase, the oracle heart rate, the tracker
-# noise the estimator assumes); on the test bed they miss (docs/testbed.md).
+# The estimator's porcine limits asserted on the phantom's heart with the porcine preset (the
+# five-harmonic heartbeat, axes in phase, the oracle heart rate, the tracker noise the
+# estimator assumes); the test bed's porcine scenario is tests/test_porcine_goals.py's.
 ESTIMATOR_ASSUMPTIONS = {"cardiac.template": False, "respiration.offsets": False, "ecg.oracle": True,
                          "tracker.position_noise.x": 1.4, "tracker.position_noise.y": 1.4,
                          "tracker.position_noise.z": 1.4, "tracker.noise_dof": 0.0}
@@ -165,7 +165,7 @@ def porcine_runs(fmu_dir, tmp_path_factory):
     return runs
 
 
-def test_porcine_phases_hold_within_the_issue_limits(porcine_runs):
+def test_porcine_phases_hold_within_their_limits(porcine_runs):
     for metrics in porcine_runs:
         assert metrics["resp_phase_error"] <= 0.02
         assert metrics["cardiac_phase_error"] <= 0.04

@@ -1,4 +1,4 @@
-"""Issue 12's porcine goals on the test bed's porcine preset (the shipped `porcine` scenario:
+"""The porcine goals on the test bed's porcine preset (the shipped `porcine` scenario:
 physiological heartbeat, per-axis offsets, R-R readout, R-wave events, 7 % variability,
 a tracker noisier than the estimator assumes, synchronized steps), and the beat clock that
 meets them (estimator_fmu.beat_clock; docs/estimator-adaptive.md)."""
@@ -63,8 +63,8 @@ def test_heart_rate_est_is_the_current_beats_rate_on_the_porcine_heart(core_reco
 
 
 def test_the_beat_clock_beats_the_offset_of_the_fourier_phase():
-    """The same loop with the cardiac phase as before (the Fourier phase less the offset
-    learned at the R waves): the clock is what meets the goal."""
+    """The same loop with the cardiac phase from the Fourier phase less the offset learned at
+    the R waves (`beat_clock` off): the clock is what meets the goal."""
     before = porcine_scenario(30.0, 1, {"beat_clock": False})
     after = porcine_scenario(30.0, 1)
     assert before["cardiac_phase_error"] > 0.03 and before["cardiac_window_share"] < 0.93

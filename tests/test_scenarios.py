@@ -51,8 +51,8 @@ def test_ekf_has_no_lag_at_the_steps_and_the_baseline_lags_half_a_second(shipped
 @pytest.fixture(scope="module")
 def oracle_sync_trial(fmu_dir, tmp_path_factory):
     """The synchronized trial with the heart-rate oracle (the current beat's true rate at every
-    sample), as the phantom was read before the test bed; with the R-R readout, the default,
-    the cardiac share misses 0.95 (docs/testbed.md)."""
+    sample); with the R-R readout, the default, the cardiac share misses 0.95 on an estimator
+    without the beat clock (docs/testbed.md)."""
     scenario = load("sync-trial", fmu_paths(fmu_dir))
     scenario.plant["ecg.oracle"] = True
     summary = run_scenario(scenario, fmu_dir, tmp_path_factory.mktemp("oracle"), show_progress=False)

@@ -207,7 +207,7 @@ RATE = st.one_of(st.floats(0.1, 3.0), st.sampled_from([1e155, 1e308, -1.0, 0.0, 
 @given(st.lists(st.tuples(RATE, RATE, st.integers(1, 30)), min_size=1, max_size=6))
 def test_no_rate_reading_poisons_the_estimator(readings):
     """60 random sequences of rate readings, absurd ones among them: after clean readings
-    again every output is finite and the rates come back (the issue saw 13 of 60 fail)."""
+    again every output is finite and the rates come back."""
     estimator = Estimator(EstimatorParameters(), clean_inputs())
     for resp, heart, repeat in readings:
         for _ in range(repeat):

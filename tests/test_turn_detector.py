@@ -11,7 +11,7 @@ from estimator_fmu.blocks import exp_map, multiply
 from estimator_fmu.disturbance import TurnDetector
 from orchestration.analysis import metrics as m
 
-QUATERNION_LIMIT = 2.0  # deg: q's error in a slip and the second after it (issue 12)
+QUATERNION_LIMIT = 2.0  # deg: q's error in a slip and the second after it
 SLIP = dict(operator_start_time=10.0, operator_step_interval=8.0, slip_time=15.0, slip_distance=3.0)
 
 
