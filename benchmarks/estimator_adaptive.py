@@ -1,7 +1,7 @@
 """The adaptive estimator's numbers: learned tracker noise, rates timed by the motion, and
 phases tied to the ECG and the ventilator (docs/estimator-adaptive.md).
 
-Runs the plant and estimator cores in one closed loop (tests/core_loop.py, stepped as the
+Runs the plant and estimator cores in one closed loop (tests/closed_loop.py, stepped as the
 master steps the FMUs), estimator at defaults unless a case says otherwise:
 
 * noise: tracker noise from a stereo endoscope's 0.2 mm to a magnetic tracker's 2.5 mm;
@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from core_loop import closed_loop, fields, shipped_scenario
+from closed_loop import closed_loop, fields, shipped_scenario
 
 from estimator_fmu.parameters import EstimatorParameters
 from estimator_fmu.presets import PORCINE as ESTIMATOR_PORCINE

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 import pytest
-from core_loop import DT, closed_loop
+from closed_loop import DT, closed_loop
 
 from estimator_fmu.blocks import FrequencyBlock
 from estimator_fmu.parameters import EstimatorParameters

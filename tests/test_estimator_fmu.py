@@ -13,9 +13,9 @@ from pathlib import Path
 import fmpy
 import numpy as np
 import pytest
+from closed_loop import closed_loop
 
 from orchestration.analysis import metrics as m
-from orchestration.cosim.master import simulate
 from orchestration.runs.recording import DATA
 
 RATES = {"100 Hz": 0.01, "68 Hz": 1.0 / 68.0}
@@ -25,14 +25,6 @@ RATES = {"100 Hz": 0.01, "68 Hz": 1.0 / 68.0}
 # current beat's true rate at every sample); with the R-R readout, the default, some miss
 # (docs/validation.md).
 ORACLE = {"ecg.oracle": True}
-
-
-def closed_loop(fmu_dir: Path, stop_time: float, dt: float = 0.01, plant: dict | None = None,
-                estimator: dict | None = None):
-    result = simulate(fmu_dir / "HeartLanderPlant.fmu", fmu_dir / "HeartLanderEstimator.fmu", stop_time, dt,
-                      plant_start={**ORACLE, **(plant or {})}, estimator_start=estimator)
-    assert result.error is None, result.error
-    return result
 
 
 def position_error(result, estimate="E.", truth="truth.E."):
@@ -47,9 +39,8 @@ CONVERGENCE_CASES = [(rate, seed, phase) for rate in RATES for seed, phase in
 
 @pytest.fixture(scope="module")
 def convergence_runs(fmu_dir):
-    return {case: closed_loop(fmu_dir, 4.0, RATES[case[0]],
-                              {"seed": case[1], "respiration.start_phase": case[2],
-                               "cardiac.start_phase": (0.37 * case[1]) % 1.0})
+    return {case: closed_loop(4.0, {**ORACLE, "seed": case[1], "respiration.start_phase": case[2],
+                                    "cardiac.start_phase": (0.37 * case[1]) % 1.0}, fmus=fmu_dir, dt=RATES[case[0]])
             for case in CONVERGENCE_CASES}
 
 
@@ -67,9 +58,8 @@ def test_E_converges_within_1mm_in_2s_and_half_a_mm_in_3s(convergence_runs, case
 
 @pytest.fixture(scope="module")
 def stationary_runs(fmu_dir):
-    return {(rate, seed): closed_loop(fmu_dir, 60.0, RATES[rate],
-                                      {"seed": seed, "respiration.start_phase": (0.29 * seed) % 1.0,
-                                       "cardiac.start_phase": (0.37 * seed) % 1.0})
+    return {(rate, seed): closed_loop(60.0, {**ORACLE, "seed": seed, "respiration.start_phase": (0.29 * seed) % 1.0,
+                                             "cardiac.start_phase": (0.37 * seed) % 1.0}, fmus=fmu_dir, dt=RATES[rate])
             for rate in RATES for seed in (1, 2, 3)}
 
 
@@ -110,7 +100,8 @@ def test_phase_errors_after_convergence_robot_still(stationary_runs, rate):
 
 @pytest.fixture(scope="module", params=list(RATES))
 def stepping_run(fmu_dir, request):
-    return closed_loop(fmu_dir, 40.0, RATES[request.param], {"operator.step_interval": 3.0, "operator.start_time": 5.0})
+    return closed_loop(40.0, {**ORACLE, "operator.step_interval": 3.0, "operator.start_time": 5.0}, fmus=fmu_dir,
+                       dt=RATES[request.param])
 
 
 def test_E_follows_steps_without_lag(stepping_run):
@@ -143,8 +134,8 @@ def test_phases_hold_while_the_robot_crawls_and_its_cardiac_motion_changes(stepp
 
 @pytest.fixture(scope="module")
 def slip_run(fmu_dir):
-    return closed_loop(fmu_dir, 30.0, plant={"operator.start_time": 10.0, "operator.step_interval": 8.0,
-                                             "slip.time": 15.0, "slip.distance": 3.0})
+    return closed_loop(30.0, {**ORACLE, "operator.start_time": 10.0, "operator.step_interval": 8.0,
+                              "slip.time": 15.0, "slip.distance": 3.0}, fmus=fmu_dir)
 
 
 def test_E_recovers_within_1s_of_the_slip_and_the_filter_never_restarts(slip_run):

@@ -3,18 +3,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from closed_loop import closed_loop
 
 from orchestration.analysis import metrics as m
-from orchestration.cosim.master import simulate
 
-
-def closed_loop(fmu_dir, stop, plant=None, estimator=None, dt=0.01):
-    """The faults on the phantom read with the heart-rate oracle, as before the test bed: a rate
-    step is seen at once there, one R-R interval late with the default readout."""
-    result = simulate(fmu_dir / "HeartLanderPlant.fmu", fmu_dir / "HeartLanderEstimator.fmu", stop, dt,
-                      plant_start={"ecg.oracle": True, **(plant or {})}, estimator_start=estimator)
-    assert result.error is None, result.error
-    return result
+# The faults on the phantom read with the heart-rate oracle: a rate step is seen at once there,
+# one R-R interval late with the default readout.
+ORACLE = {"ecg.oracle": True}
 
 
 # The estimator told that its readout is the oracle's current-beat rate, not an R-R interval: its
@@ -34,7 +29,7 @@ def outputs_are_finite(result) -> bool:
 
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_a_2s_dropout_while_still_keeps_E_within_half_a_mm_and_the_phases_within_3_percent(fmu_dir, seed):
-    result = closed_loop(fmu_dir, 20.0, {"seed": seed, "dropout.time": 10.0, "dropout.duration": 2.0})
+    result = closed_loop(20.0, {**ORACLE, "seed": seed, "dropout.time": 10.0, "dropout.duration": 2.0}, fmus=fmu_dir)
     dropout = result["truth.dropout"] > 0.5
     assert dropout.sum() == 200 and not result["tracker.valid"][dropout].any()
     after = result.time >= 5.0  # converged before the dropout
@@ -50,8 +45,8 @@ def test_a_2s_dropout_while_still_keeps_E_within_half_a_mm_and_the_phases_within
 
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_outlier_bursts_are_gated_and_cost_little_accuracy(fmu_dir, seed):
-    clean = closed_loop(fmu_dir, 40.0, {"seed": seed})
-    dirty = closed_loop(fmu_dir, 40.0, {"seed": seed, "outlier.probability": 0.05, "outlier.magnitude": 10.0})
+    clean = closed_loop(40.0, {**ORACLE, "seed": seed}, fmus=fmu_dir)
+    dirty = closed_loop(40.0, {**ORACLE, "seed": seed, "outlier.probability": 0.05, "outlier.magnitude": 10.0}, fmus=fmu_dir)
     late = dirty.time > 10.0
 
     def E_rms(result):
@@ -65,7 +60,7 @@ def test_outlier_bursts_are_gated_and_cost_little_accuracy(fmu_dir, seed):
 
 def test_quaternion_glitches_do_not_turn_the_estimate(fmu_dir):
     plant = {"quaternion.glitch_probability": 0.05, "operator.step_interval": 3.0, "operator.start_time": 5.0}
-    result = closed_loop(fmu_dir, 30.0, plant)
+    result = closed_loop(30.0, {**ORACLE, **plant}, fmus=fmu_dir)
     glitches = result["truth.q_glitch"] > 0.5
     assert glitches.sum() > 50
     measured = m.vectors(result, "tracker.q", "wxyz")
@@ -77,7 +72,7 @@ def test_quaternion_glitches_do_not_turn_the_estimate(fmu_dir):
 
 
 def test_stopped_readouts_hold_their_value_and_the_rates_are_kept(fmu_dir):
-    result = closed_loop(fmu_dir, 20.0, {"ecg.stop_time": 5.0, "ventilator.stop_time": 5.0})
+    result = closed_loop(20.0, {**ORACLE, "ecg.stop_time": 5.0, "ventilator.stop_time": 5.0}, fmus=fmu_dir)
     stopped = result.time >= 5.0
     assert not result["ecg.valid"][stopped].any() and result["ecg.valid"][~stopped].all()
     assert np.ptp(result["heart_rate"][stopped]) == 0.0 and np.ptp(result["resp_rate"][stopped]) == 0.0
@@ -89,7 +84,7 @@ def test_stopped_readouts_hold_their_value_and_the_rates_are_kept(fmu_dir):
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_a_20_percent_heart_rate_step_with_the_ecg_stopped_is_followed_within_2_percent_in_5_s(fmu_dir, seed):
     plant = {"seed": seed, "ecg.stop_time": 10.0, "cardiac.step_time": 15.0, "cardiac.step_factor": 1.2}
-    result = closed_loop(fmu_dir, 30.0, plant, ORACLE_READOUT)
+    result = closed_loop(30.0, {**ORACLE, **plant}, ORACLE_READOUT, fmus=fmu_dir)
     assert not result["ecg.valid"][result.time >= 10.0].any()
     error = result["heart_rate_est"] / result["truth.heart_rate"] - 1.0
     assert np.abs(error[(result.time > 10.0) & (result.time < 15.0)]).max() <= 0.005  # no change: none found
@@ -101,7 +96,7 @@ def test_a_20_percent_heart_rate_step_with_the_ecg_stopped_is_followed_within_2_
 
 def test_a_respiration_rate_step_with_the_ventilator_stopped_is_followed(fmu_dir):
     plant = {"ventilator.stop_time": 10.0, "respiration.step_time": 20.0, "respiration.step_factor": 1.2}
-    result = closed_loop(fmu_dir, 60.0, plant)
+    result = closed_loop(60.0, {**ORACLE, **plant}, fmus=fmu_dir)
     error = result["resp_rate_est"] / result["truth.resp_rate"] - 1.0
     assert np.abs(error[result.time >= 40.0]).max() <= 0.02  # four breaths' window, then confirmed
     phase = m.respiration_phase_error(result["resp_phase"], result["truth.resp_phase"])
@@ -109,7 +104,7 @@ def test_a_respiration_rate_step_with_the_ventilator_stopped_is_followed(fmu_dir
 
 
 def test_several_slips_are_each_recovered(fmu_dir):
-    result = closed_loop(fmu_dir, 30.0, {"slip.time": 8.0, "slip.count": 3, "slip.interval": 6.0, "slip.distance": 3.0})
+    result = closed_loop(30.0, {**ORACLE, "slip.time": 8.0, "slip.count": 3, "slip.interval": 6.0, "slip.distance": 3.0}, fmus=fmu_dir)
     error = m.distance(m.vectors(result, "E."), m.vectors(result, "truth.E."))
     slips = m.runs(result["truth.slipping"] > 0.5)
     assert len(slips) == 3
@@ -119,7 +114,7 @@ def test_several_slips_are_each_recovered(fmu_dir):
 
 
 def test_a_distortion_drift_moves_the_measurement_and_is_reported_in_truth(fmu_dir):
-    result = closed_loop(fmu_dir, 20.0, {"distortion.time": 5.0, "distortion.rate": 0.2})
+    result = closed_loop(20.0, {**ORACLE, "distortion.time": 5.0, "distortion.rate": 0.2}, fmus=fmu_dir)
     drift = m.vectors(result, "truth.distortion.")
     assert np.linalg.norm(drift[-1]) == pytest.approx(0.2 * 15.0, rel=1e-6)
     assert outputs_are_finite(result)
@@ -129,7 +124,7 @@ def test_a_20_percent_heart_rate_step_with_the_rr_readout_stopped_is_followed_by
     """The monitor's R-R readout (no oracle) stops at 10 s while the R waves go on: heart_rate_est
     is the beat clock's, within 2 % in 5 s of the step (measured 2.54 s)."""
     plant = {"ecg.stop_time": 10.0, "cardiac.step_time": 15.0, "cardiac.step_factor": 1.2}
-    result = simulate(fmu_dir / "HeartLanderPlant.fmu", fmu_dir / "HeartLanderEstimator.fmu", 25.0, 0.01, plant)
+    result = closed_loop(25.0, plant, fmus=fmu_dir)
     assert result.error is None, result.error
     assert not result["ecg.valid"][result.time >= 10.0].any() and result["ecg.r_wave"][result.time >= 15.0].any()
     error = result["heart_rate_est"] / result["truth.heart_rate"] - 1.0
@@ -138,7 +133,7 @@ def test_a_20_percent_heart_rate_step_with_the_rr_readout_stopped_is_followed_by
 
 @pytest.mark.parametrize("factor", [1.2, 0.8])
 def test_a_heart_rate_step_with_the_ecg_running_is_followed_at_once(fmu_dir, factor):
-    result = closed_loop(fmu_dir, 25.0, {"cardiac.step_time": 15.0, "cardiac.step_factor": factor}, ORACLE_READOUT)
+    result = closed_loop(25.0, {**ORACLE, "cardiac.step_time": 15.0, "cardiac.step_factor": factor}, ORACLE_READOUT, fmus=fmu_dir)
     after = result.time >= 15.5
     assert result["heart_rate_est"][after] == pytest.approx(1.16 * factor, rel=0.02)
     cardiac = m.cardiac_phase_error(result["cardiac_phase"], result["truth.cardiac_phase"])

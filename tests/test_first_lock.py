@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from core_loop import closed_loop
+from closed_loop import closed_loop
 
 from estimator_fmu.ekf import FourierEKF
 from estimator_fmu.estimator import Estimator

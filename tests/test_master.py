@@ -3,24 +3,19 @@ recorded columns, agreement with the model cores called directly, and FMU errors
 from __future__ import annotations
 
 import ctypes
-from operator import itemgetter
 
 import numpy as np
 import pytest
+from closed_loop import closed_loop
 from fmpy import read_model_description
 
-from estimator_fmu.estimator import Estimator
-from estimator_fmu.interface import EVENT_INPUTS, INPUT_NAMES, INPUT_STARTS
+from estimator_fmu.interface import EVENT_INPUTS, INPUT_NAMES
 from estimator_fmu.interface import OUTPUT_NAMES as ESTIMATOR_OUTPUTS
-from estimator_fmu.parameters import EstimatorParameters
-from fmu_common.parameters import declared
 from orchestration.cosim import master
 from orchestration.cosim.fmi import Component, Signals
 from orchestration.cosim.master import CoSimulation, simulate
 from orchestration.cosim.shim import has_shim
 from plant_fmu.interface import OUTPUT_NAMES as PLANT_OUTPUTS
-from plant_fmu.parameters import PlantParameters
-from plant_fmu.plant import Plant
 
 # The stepping scenario's settings (orchestration/runs/scenarios/stepping.toml); a step near 10 s.
 PLANT_START = {"operator.start_time": 10.0, "operator.step_interval": 7.9, "operator.steps": 2,
@@ -42,36 +37,12 @@ def names(fmu, causality: str) -> list[str]:
     return [name for name, v in variables(fmu).items() if v.causality == causality]
 
 
-def with_start(cls, start: dict):
-    """A core parameter dataclass with FMU start values applied by their dotted names."""
-    params = cls()
-    fields = {meta["name"]: f for f, meta in declared(params)}
-    for name, value in start.items():
-        setattr(params, fields[name].name, value)
-    return params
-
-
 def cores_loop(stop_time: float, plant_start: dict, estimator_start: dict) -> tuple[list[str], np.ndarray]:
-    """The master's data flow with the cores in one Python loop: outputs at t feed the inputs
-    at t, then both step; the estimator starts from the plant's outputs at t0."""
-    plant_params = with_start(PlantParameters, plant_start)
-    plant_params.operator_direct = False  # the estimator drives step_command
-    plant = Plant(plant_params)
-    estimator = Estimator(with_start(EstimatorParameters, estimator_start),
-                          {n: plant.outputs.get(n, INPUT_STARTS[n]) for n in INPUT_NAMES})
-    steps = int(round(stop_time / STEP))
+    """The master's data flow with the cores in one Python loop (tests/closed_loop.py), its record
+    as the master's columns: the master records the point at stop_time too."""
     columns = ["time", *PLANT_OUTPUTS, *ESTIMATOR_OUTPUTS]
-    data = np.empty((steps + 1, len(columns)))
-    plant_values, estimator_values = itemgetter(*PLANT_OUTPUTS), itemgetter(*ESTIMATOR_OUTPUTS)
-    for k in range(steps + 1):
-        data[k] = (k * STEP, *plant_values(plant.outputs), *estimator_values(estimator.outputs))
-        if k == steps:
-            break
-        inputs = {n: plant.outputs.get(n, INPUT_STARTS[n]) for n in INPUT_NAMES}
-        command = estimator.outputs["step_command"]
-        estimator.step(inputs, STEP)
-        plant.step(STEP, command)
-    return columns, data
+    record = closed_loop(stop_time + STEP, plant_start, estimator_start, dt=STEP)
+    return columns, np.column_stack([record[c] for c in columns])
 
 
 def in_order(result, columns: list[str]) -> np.ndarray:

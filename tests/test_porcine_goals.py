@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from core_loop import DT, shipped_run, shipped_scenario
+from closed_loop import DT, shipped_run, shipped_scenario
 
 from estimator_fmu.beat_clock import BeatClock
 from estimator_fmu.synchronizer import Arc, Synchronizer

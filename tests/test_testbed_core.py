@@ -7,8 +7,8 @@ import signal
 
 import numpy as np
 import pytest
+from closed_loop import fields
 
-from fmu_common.parameters import declared
 from plant_fmu.cycles import SYSTOLE_END, CycleClock
 from plant_fmu.parameters import PlantParameters
 from plant_fmu.plant import Plant
@@ -22,11 +22,7 @@ ANTERIOR = np.array([0.0, 0.0, 1.0])
 
 
 def params(**values) -> PlantParameters:
-    p = PlantParameters()
-    fields = {meta["name"]: f.name for f, meta in declared(p)}
-    for name, value in values.items():
-        setattr(p, fields[name], value)
-    return p
+    return PlantParameters(**fields(PlantParameters, values))
 
 
 def record(p: PlantParameters, seconds: float, names: list[str], dt: float = DT) -> dict[str, np.ndarray]:

@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 import pytest
-from core_loop import DT, closed_loop
+from closed_loop import DT, closed_loop
 
 from estimator_fmu.blocks import exp_map, multiply
 from estimator_fmu.disturbance import TurnDetector
