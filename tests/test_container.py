@@ -71,7 +71,7 @@ def test_fmutool_finds_both_fmus_clean_with_their_dependencies(which, request):
 def test_without_fmucontainer_the_build_says_why(monkeypatch, built):
     ssp, _ = built
     monkeypatch.setattr(container.shutil, "which", lambda *args, **kwargs: None)
-    with pytest.raises(container.ContainerError, match="pip install fmu-manipulation-toolbox"):
+    with pytest.raises(container.ContainerError, match=r"^fmucontainer not found: pip install 'heartlander\[container\]'$"):
         container.build_container(ssp, ssp.parent / "absent")
 
 

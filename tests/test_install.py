@@ -189,13 +189,6 @@ def test_a_host_without_its_extra_says_to_install_it(host, fmu_dir, tmp_path):
     assert len(done.stdout.splitlines()) == 1 and "(pip install 'heartlander[hosts]')" in done.stdout
 
 
-def test_the_container_without_its_extra_says_to_install_it(monkeypatch):
-    from orchestration.cosim import container
-    monkeypatch.setattr(container.shutil, "which", lambda *args, **kwargs: None)
-    with pytest.raises(container.ContainerError, match=r"^fmucontainer not found: pip install 'heartlander\[container\]'$"):
-        container.fmucontainer()
-
-
 def test_an_unknown_extra_is_refused():
     from orchestration.extras import install_command, require
     with pytest.raises(ValueError, match="no extra named 'plots'"):
