@@ -4,6 +4,7 @@ says which to install, in one line, when its package is missing."""
 from __future__ import annotations
 
 import ast
+import json
 import re
 import subprocess
 import sys
@@ -127,66 +128,78 @@ def _without_extras(code: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
                           cwd=cwd, timeout=300)
 
 
-def test_every_module_of_orchestration_imports_on_the_core_install():
-    modules = sorted(".".join(p.relative_to(ROOT).with_suffix("").parts) for p in (ROOT / "orchestration").rglob("*.py")
-                     if p.name != "__main__.py")
+# What code that needs an extra does without it, each case one call in one child interpreter
+# (the interpreter's start and the imports cost more than the calls).
+CASES = {
+    "dask": "from orchestration.sweeps.runner import client_for\nclient_for().__enter__()",
+    "arrow-table": "from orchestration.sweeps.spec import arrow_table\narrow_table(None, [])",
+    "parquet": "from orchestration.sweeps.runner import consolidate\nconsolidate(None, '.')",
+    "libcosim": "HOSTS['libcosim'](SSP, 0.02, 0.01, 'stepping')",
+    "ecospy": "HOSTS['ecospy'](SSP, 0.02, 0.01, 'stepping')",
+}
+
+
+@pytest.fixture(scope="module")
+def without_extras(fmu_dir, tmp_path_factory) -> dict:
+    """{case: the one-line error it gave} for CASES, "modules": every orchestration module
+    imported, "hidden": an extra's package could not be, "build": `heartlander build --fmi 3`'s
+    exit status and stderr."""
+    from orchestration.cosim.ssp import write_ssp
+    folder = tmp_path_factory.mktemp("extras")
+    ssp = write_ssp(fmu_dir, folder / "HeartLander.ssp")
+    modules = sorted(".".join(p.relative_to(ROOT).with_suffix("").parts) for p in (ROOT / "orchestration").rglob("*.py"))
     done = _without_extras(f"""
-        import importlib
+        import contextlib, importlib, io, json
+        from pathlib import Path
+        found = {{}}
         for name in {modules!r}:
             importlib.import_module(name)
+        found["modules"] = True
         try:
             import pyarrow
+            found["hidden"] = False
         except ImportError:
-            print("hidden")
-    """)
-    assert (done.returncode, done.stdout) == (0, "hidden\n"), done.stderr  # an extra's package is hidden there
-
-
-def _one_line_error(code: str) -> str:
-    done = _without_extras(f"""
+            found["hidden"] = True
+        from orchestration.cosim.hosts import HOSTS, HostError
         from orchestration.extras import MissingExtra
-        try:
-{textwrap.indent(textwrap.dedent(code), " " * 12)}
-        except MissingExtra as error:
-            print(error)
+        SSP = Path({str(ssp)!r})
+        for case, code in {CASES!r}.items():
+            try:
+                exec(code)
+                found[case] = None
+            except (MissingExtra, HostError) as error:
+                found[case] = str(error)
+        from orchestration.cli import main
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err):
+            status = main(["build", "--fmi", "3", "--out", {str(folder / "build")!r}])
+        found["build"] = [status, err.getvalue()]
+        print(json.dumps(found))
     """)
     assert done.returncode == 0, done.stderr
-    return done.stdout
+    return {**json.loads(done.stdout.strip().splitlines()[-1]), "folder": folder}
 
 
-@pytest.mark.parametrize("code", [
-    "from orchestration.sweeps.runner import client_for\nclient_for().__enter__()",
-    "from orchestration.sweeps.spec import arrow_table\narrow_table(None, [])",
-    "from orchestration.sweeps.runner import consolidate\nconsolidate(None, '.')",
-], ids=["dask", "arrow-table", "parquet"])
-def test_a_sweep_without_its_extra_says_to_install_it(code):
-    assert re.fullmatch(r"(distributed|pyarrow) is not installed \(.+\): pip install 'heartlander\[sweep\]'\n",
-                        _one_line_error(code))
+def test_every_module_of_orchestration_imports_on_the_core_install(without_extras):
+    assert without_extras["modules"] and without_extras["hidden"]  # and the extras were hidden there
 
 
-def test_the_fmi3_build_without_its_extra_exits_1_with_one_line(tmp_path):
-    done = _without_extras(f"import sys\nfrom orchestration.cli import main\nsys.exit(main(['build', '--fmi', '3', "
-                           f"'--out', {str(tmp_path)!r}]))")
-    assert done.returncode == 1
-    assert done.stderr == ("heartlander build: pythonfmu3 is not installed (the FMI 3.0 twins): "
-                           "pip install 'heartlander[fmi3]'\n")
-    assert not (tmp_path / "fmi3").exists()
+@pytest.mark.parametrize("case", ["dask", "arrow-table", "parquet"])
+def test_a_sweep_without_its_extra_says_to_install_it(without_extras, case):
+    assert re.fullmatch(r"(distributed|pyarrow) is not installed \(.+\): pip install 'heartlander\[sweep\]'",
+                        without_extras[case])
+
+
+def test_the_fmi3_build_without_its_extra_exits_1_with_one_line(without_extras):
+    assert without_extras["build"] == [1, "heartlander build: pythonfmu3 is not installed (the FMI 3.0 twins): "
+                                          "pip install 'heartlander[fmi3]'\n"]
+    assert not (without_extras["folder"] / "build" / "fmi3").exists()
 
 
 @pytest.mark.parametrize("host", ["libcosim", "ecospy"])
-def test_a_host_without_its_extra_says_to_install_it(host, fmu_dir, tmp_path):
-    from orchestration.cosim.ssp import write_ssp
-    ssp = write_ssp(fmu_dir, tmp_path / "HeartLander.ssp")
-    done = _without_extras(f"""
-        from pathlib import Path
-        from orchestration.cosim.hosts import HOSTS, HostError
-        try:
-            HOSTS[{host!r}](Path({str(ssp)!r}), 0.02, 0.01, "stepping")
-        except HostError as error:
-            print(error)
-    """)
-    assert done.returncode == 0, done.stderr
-    assert len(done.stdout.splitlines()) == 1 and "(pip install 'heartlander[hosts]')" in done.stdout
+def test_a_host_without_its_extra_says_to_install_it(without_extras, host):
+    message = without_extras[host]
+    assert len(message.splitlines()) == 1 and "(pip install 'heartlander[hosts]')" in message
 
 
 def test_an_unknown_extra_is_refused():
