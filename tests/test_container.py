@@ -25,6 +25,7 @@ def built(fmu_dir, tmp_path_factory) -> tuple[Path, Path]:
     return ssp, container.build_container(ssp)
 
 
+@pytest.mark.slow
 def test_build_writes_the_closed_loop_fmu_beside_the_ssp(tmp_path, capsys):
     assert main(["build", "--out", str(tmp_path)]) == 0
     assert f"wrote {tmp_path / 'HeartLanderClosedLoop.fmu'}" in capsys.readouterr().out

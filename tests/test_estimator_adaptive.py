@@ -69,6 +69,7 @@ def noise_runs() -> dict[tuple[float, int], dict]:
             for noise in NOISE_LEVELS for seed in SEEDS}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("noise", NOISE_LEVELS)
 def test_defaults_hold_from_stereo_endoscope_to_magnetic_tracker_noise(noise_runs, noise):
     for seed in SEEDS:
@@ -82,6 +83,7 @@ def test_defaults_hold_from_stereo_endoscope_to_magnetic_tracker_noise(noise_run
         np.testing.assert_allclose(learned, noise, rtol=0.1)  # the plant's noise, learned per axis
 
 
+@pytest.mark.slow
 def test_E_error_grows_no_faster_than_the_noise(noise_runs):
     def rms(noise):
         return np.mean([m.rms((m.vectors(r, "E.") - m.vectors(r, "truth.E."))[r["time"] > 10.0])
@@ -94,6 +96,7 @@ def test_E_error_grows_no_faster_than_the_noise(noise_runs):
 
 # --- frequencies from the motion --------------------------------------------------------------
 
+@pytest.mark.slow
 def test_a_heart_rate_far_from_the_default_is_found_without_any_readout():
     # recorded motion of a heart at 1.49 Hz, no ECG and no ventilator from the start
     for seed in (1, 2):
@@ -105,6 +108,7 @@ def test_a_heart_rate_far_from_the_default_is_found_without_any_readout():
         assert np.mean(cardiac_error(r["cardiac_phase"], r["truth.cardiac_phase"])[late]) < 0.03
 
 
+@pytest.mark.slow
 def test_an_rr_readout_on_a_varying_heart_is_timed_by_the_motion():
     """7 % beat-to-beat variability, the ECG reporting the last beat's rate (and no R-wave
     events, so that the phase is the motion's alone): the positions time the heart. The
@@ -173,6 +177,7 @@ def physiological_errors(r: dict, offset_at, after: float) -> tuple[float, float
             float(np.mean(cardiac_error(r["cardiac_phase"], cardiac_truth)[late])))
 
 
+@pytest.mark.slow
 def test_phases_are_tied_to_the_r_wave_and_the_inspiration():
     def constant(t):
         return CARDIAC_OFFSET

@@ -67,6 +67,7 @@ def after(result, start: float = 10.0) -> np.ndarray:
     return result.time > start
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("rate", RATES)
 @pytest.mark.parametrize("seed", (1, 2, 3))
 def test_steady_state_rms_of_E_and_F(stationary_runs, rate, seed):
@@ -80,6 +81,7 @@ def test_steady_state_rms_of_E_and_F(stationary_runs, rate, seed):
     assert m.rms(raw[late]) == pytest.approx(2.4, abs=0.1)  # the raw 3-D tracker noise it is judged against
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("rate", RATES)
 def test_phase_errors_after_convergence_robot_still(stationary_runs, rate):
     resp, cardiac = [], []
@@ -169,6 +171,7 @@ def read_csv(path: Path) -> dict[str, np.ndarray]:
     return {name: data[:, i] for i, name in enumerate(rows[0])}
 
 
+@pytest.mark.slow
 def test_recorded_run_drives_the_estimator_alone_on_the_command_line(estimator_fmu, tmp_path):
     out = tmp_path / "estimate.csv"
     command = [str(Path(sys.executable).with_name("fmpy")), "simulate", str(estimator_fmu), "--input-file", str(DATA),

@@ -43,6 +43,7 @@ def test_a_2s_dropout_while_still_keeps_E_within_half_a_mm_and_the_phases_within
     assert outputs_are_finite(result)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_outlier_bursts_are_gated_and_cost_little_accuracy(fmu_dir, seed):
     clean = closed_loop(40.0, {**ORACLE, "seed": seed}, fmus=fmu_dir)
@@ -71,6 +72,7 @@ def test_quaternion_glitches_do_not_turn_the_estimate(fmu_dir):
     assert np.allclose(np.linalg.norm(m.vectors(result, "q.", "wxyz"), axis=1), 1.0)
 
 
+@pytest.mark.slow
 def test_stopped_readouts_hold_their_value_and_the_rates_are_kept(fmu_dir):
     result = closed_loop(20.0, {**ORACLE, "ecg.stop_time": 5.0, "ventilator.stop_time": 5.0}, fmus=fmu_dir)
     stopped = result.time >= 5.0
@@ -81,6 +83,7 @@ def test_stopped_readouts_hold_their_value_and_the_rates_are_kept(fmu_dir):
     assert outputs_are_finite(result)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_a_20_percent_heart_rate_step_with_the_ecg_stopped_is_followed_within_2_percent_in_5_s(fmu_dir, seed):
     plant = {"seed": seed, "ecg.stop_time": 10.0, "cardiac.step_time": 15.0, "cardiac.step_factor": 1.2}
@@ -94,6 +97,7 @@ def test_a_20_percent_heart_rate_step_with_the_ecg_stopped_is_followed_within_2_
     assert outputs_are_finite(result)
 
 
+@pytest.mark.slow
 def test_a_respiration_rate_step_with_the_ventilator_stopped_is_followed(fmu_dir):
     plant = {"ventilator.stop_time": 10.0, "respiration.step_time": 20.0, "respiration.step_factor": 1.2}
     result = closed_loop(60.0, {**ORACLE, **plant}, fmus=fmu_dir)
@@ -120,6 +124,7 @@ def test_a_distortion_drift_moves_the_measurement_and_is_reported_in_truth(fmu_d
     assert outputs_are_finite(result)
 
 
+@pytest.mark.slow
 def test_a_20_percent_heart_rate_step_with_the_rr_readout_stopped_is_followed_by_the_r_waves(fmu_dir):
     """The monitor's R-R readout (no oracle) stops at 10 s while the R waves go on: heart_rate_est
     is the beat clock's, within 2 % in 5 s of the step (measured 2.54 s)."""

@@ -121,6 +121,7 @@ def test_fmpy_simulates_the_estimator_twin(fmi3_dir):
     assert len(run) == 51 and set(run["status"]) == {Status.CONVERGING}  # no tracker sample: it waits, converging
 
 
+@pytest.mark.slow
 def test_the_fmi3_closed_loop_equals_the_fmi2_loop_bit_for_bit(fmi3_dir, plant_fmu, estimator_fmu):
     scenario = load("stepping")
     starts = scenario.start_values("plant"), scenario.start_values("estimator")
@@ -138,6 +139,7 @@ def test_the_fmi3_closed_loop_equals_the_fmi2_loop_bit_for_bit(fmi3_dir, plant_f
     assert three["truth.step_count"][-1] == 2 and np.ptp(three["E[1]"]) > 1.0  # the run did something
 
 
+@pytest.mark.slow
 def test_a_bad_parameter_fails_the_first_step_naming_it_and_the_host_survives(fmi3_dir):
     # In a fresh process, which goes on to run a good loop after the failed one: the host
     # survives the discard. It then leaves by os._exit: pythonfmu3 0.3.4's own teardown at

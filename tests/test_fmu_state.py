@@ -112,6 +112,7 @@ def test_both_fmus_declare_state_handling(fmu_dir):
         assert cosim.canGetAndSetFMUstate and cosim.canSerializeFMUstate, name
 
 
+@pytest.mark.slow
 def test_restoring_a_state_replays_bit_identically(loop):
     loop.run(10.0)
     saved = [i.slave.getFMUstate() for i in loop.instances()]
@@ -130,6 +131,7 @@ def test_restoring_a_state_replays_bit_identically(loop):
     assert np.array_equal(loop.run(20.0), first)
 
 
+@pytest.mark.slow
 def test_a_serialized_state_restores_in_a_fresh_instance(fmu_dir, loop):
     loop.run(10.0)
     blobs = []
@@ -159,6 +161,7 @@ def test_reset_returns_an_instance_to_its_initial_state(fmu_dir, loop):
     assert np.array_equal(loop.run(6.0), reference)
 
 
+@pytest.mark.slow
 def test_two_estimators_on_one_plant_do_not_interfere(fmu_dir):
     # the same requests pass at once in both (no synchronization), so either could drive the plant
     settings = [{"synchronize": False}, {"synchronize": False, "harmonics.cardiac.x": 3, "process.position": 1e-3}]

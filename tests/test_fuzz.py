@@ -130,6 +130,7 @@ def set_call(name: str, kind, value) -> list:
     return [op, [name], [value]]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("component", list(FMUS))
 @FUZZ
 @given(data=st.data())
@@ -162,6 +163,7 @@ def estimator_inputs() -> st.SearchStrategy:
                                          + ([["setBoolean", [n for n, _ in rb[1]], [v for _, v in rb[1]]]] if rb[1] else []))
 
 
+@pytest.mark.slow
 @FUZZ
 @given(first=estimator_inputs(), sequence=st.lists(st.tuples(estimator_inputs(), st.integers(1, 40), STEP),
                                                     min_size=1, max_size=8))
@@ -221,6 +223,7 @@ def any_call(component: str) -> st.SearchStrategy:
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("component", list(FMUS))
 @FUZZ
 @given(data=st.data())
@@ -262,6 +265,7 @@ def started(component: str, steps: int = 30) -> list[list]:
     return [["setup", 0.0], ["enter"], *START[component], ["exit"], *CLEAN[component], *[["step", 0.01]] * steps]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("component", list(FMUS))
 @FUZZ
 @given(damage=st.one_of(st.tuples(st.just("flip"), st.integers(0, 2**40)),

@@ -143,12 +143,14 @@ def test_master_runs_the_scenario(reference):
     assert reference["truth.step_count"][-1] == 2  # the scenario's two steps (and a slip)
 
 
+@pytest.mark.slow
 def test_fmpy_simulate_ssp_matches_the_master(ssp, reference, enumerations):
     record = run_host("fmpy_ssp", ssp)
     assert rows(record)[0] == 1 and rows(record)[-1] == 3000  # no row at t = 0
     compare(ssp, reference, record, {}, 1e-9, missing=enumerations)
 
 
+@pytest.mark.slow
 def test_fmpy_simulate_ssp_as_is_starts_the_filter_one_step_late(ssp, reference):
     # Its connectors start at 0.0: the estimator waits for a tracker sample, which arrives
     # with the first step's inputs; so its filter starts one step later than the master's.
@@ -162,6 +164,7 @@ def test_fmpy_simulate_ssp_as_is_starts_the_filter_one_step_late(ssp, reference)
         assert record[f"truth.E.{axis}"][-1] == pytest.approx(reference[f"truth.E.{axis}"][-1], abs=1e-9)
 
 
+@pytest.mark.slow
 def test_libcosim_matches_the_master(ssp, reference, enumerations):
     record = run_host("libcosim", ssp)
     assert rows(record)[0] == 1 and rows(record)[-1] == 3000
@@ -179,6 +182,7 @@ def test_libcosim_says_why_it_cannot_load_a_broken_system_file(ssp, tmp_path):
         hosts.run_libcosim(broken, STEP, STEP, SCENARIO)  # libcosim's own message (libcosim_compat)
 
 
+@pytest.mark.slow
 def test_ecospy_matches_the_master_after_t0(ssp, reference, enumerations):
     record = run_host("ecospy", ssp)
     assert rows(record)[0] == 0 and rows(record)[-1] == 3000
@@ -186,12 +190,14 @@ def test_ecospy_matches_the_master_after_t0(ssp, reference, enumerations):
     assert record["E.x"][0] != reference["E.x"][0]  # the stated t = 0 difference, still there
 
 
+@pytest.mark.slow
 def test_ecos_command_line_matches_the_master_to_its_csv_decimals(ssp, reference, enumerations):
     record = run_host("ecos_cli", ssp)
     assert rows(record)[0] == 0 and rows(record)[-1] == 3000
     compare(ssp, reference, record, estimator_outputs(ssp), CSV_DECIMALS + 1e-9, missing=enumerations)
 
 
+@pytest.mark.slow
 def test_the_closed_loop_fmu_matches_the_master(ssp, reference):
     record = run_host("container", ssp)
     assert rows(record)[0] == 0 and rows(record)[-1] == 3000
@@ -203,6 +209,7 @@ def test_the_closed_loop_fmu_matches_the_master(ssp, reference):
     assert record["truth.step_count"][-1] == 2  # the stepping set's operator.* parameters took effect
 
 
+@pytest.mark.slow
 def test_fmusim_on_the_closed_loop_fmu_matches_the_master(ssp, reference):
     record = run_host("fmusim", ssp)
     assert rows(record)[0] == 0 and rows(record)[-1] == 3000
@@ -220,6 +227,7 @@ def test_fmusim_is_skipped_with_its_reason_where_it_is_not_installed(monkeypatch
         run_host("fmusim", Path("unused.ssp"))
 
 
+@pytest.mark.slow
 def test_libcosim_and_ecospy_agree_with_each_other(ssp):
     # The two native engines, each on its own parameter-set mechanism, from t = h on.
     libcosim, ecos = run_host("libcosim", ssp), run_host("ecospy", ssp)

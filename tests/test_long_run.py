@@ -10,9 +10,12 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from estimator_fmu.status import Status
 from orchestration.cosim.fmi import Component
+
+pytestmark = pytest.mark.slow  # an hour of simulated time
 
 DT = 0.01
 MINUTES = 60

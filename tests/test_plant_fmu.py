@@ -483,6 +483,7 @@ print(run_good_instance(fmu))  # ... and runs another instance
 """
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, value", BAD_PARAMETERS)
 def test_host_survives_freeing_an_instance_with_a_bad_parameter(plant_fmu, name, value):
     tests = Path(__file__).parent

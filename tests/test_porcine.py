@@ -94,6 +94,7 @@ def test_ectopic_beats_are_premature_with_a_compensatory_pause():
     np.testing.assert_allclose(lengths[after], PAUSE_LENGTH * normal, atol=DT)
 
 
+@pytest.mark.slow
 def test_heart_rate_varies_from_beat_to_beat_with_the_set_spread_and_correlation():
     params = porcine(**{"cardiac.rsa": 0.0, "cardiac.ectopic_probability": 0.0,
                         "cardiac.variability_correlation": 0.8})
@@ -115,6 +116,7 @@ def test_sinus_arrhythmia_modulates_the_rate_with_respiration():
     np.testing.assert_allclose(modulation, 0.03 * np.sin(2 * np.pi * np.asarray(fractions)), atol=2e-3)
 
 
+@pytest.mark.slow
 def test_drift_is_slow_with_the_set_spread():
     params = porcine(**{"drift.time_constant": 5.0})
     run = record(params, 600.0, ["truth.drift.x", "truth.drift.y", "truth.drift.z"])
@@ -165,12 +167,14 @@ def porcine_runs(fmu_dir, tmp_path_factory):
     return runs
 
 
+@pytest.mark.slow
 def test_porcine_phases_hold_within_their_limits(porcine_runs):
     for metrics in porcine_runs:
         assert metrics["resp_phase_error"] <= 0.02
         assert metrics["cardiac_phase_error"] <= 0.04
 
 
+@pytest.mark.slow
 def test_porcine_synchronized_steps_land_in_the_windows(porcine_runs):
     for metrics in porcine_runs:
         assert metrics["onsets"] >= 30
@@ -178,6 +182,7 @@ def test_porcine_synchronized_steps_land_in_the_windows(porcine_runs):
         assert metrics["cardiac_window_share"] >= 0.90
 
 
+@pytest.mark.slow
 def test_porcine_position_converges_within_2_5_s(porcine_runs):
     for metrics in porcine_runs:
         assert metrics["E_settling_1mm_s"] is not None and metrics["E_settling_1mm_s"] <= 2.5

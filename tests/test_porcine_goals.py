@@ -32,12 +32,14 @@ def core_runs(core_records) -> dict[int, dict]:
     return {seed: metrics for seed, (_, metrics) in core_records.items()}
 
 
+@pytest.mark.slow
 def test_porcine_phases_meet_the_goals_in_the_core_loop(core_runs):
     for seed, metrics in core_runs.items():
         assert metrics["cardiac_phase_error"] <= 0.03, (seed, metrics["cardiac_phase_error"])
         assert metrics["resp_phase_error"] <= 0.02, (seed, metrics["resp_phase_error"])
 
 
+@pytest.mark.slow
 def test_porcine_onsets_land_in_both_windows_in_the_core_loop(core_runs):
     onsets = sum(metrics["onsets"] for metrics in core_runs.values())
     assert onsets >= 40
@@ -46,6 +48,7 @@ def test_porcine_onsets_land_in_both_windows_in_the_core_loop(core_runs):
         assert metrics["cardiac_window_share"] >= 0.93, (seed, metrics["cardiac_window_share"])
 
 
+@pytest.mark.slow
 def test_E_is_within_1_mm_after_2_5_s_on_every_seed_in_the_core_loop(core_runs):
     """Until the robot first moves; seeds 4-8 over the first 6 s (the first step starts later)."""
     settling = {seed: metrics["E_settling_1mm_s"] for seed, metrics in core_runs.items()}
@@ -53,6 +56,7 @@ def test_E_is_within_1_mm_after_2_5_s_on_every_seed_in_the_core_loop(core_runs):
     assert all(s is not None and s <= 2.5 for s in settling.values()), settling
 
 
+@pytest.mark.slow
 def test_heart_rate_est_is_the_current_beats_rate_on_the_porcine_heart(core_records):
     """With the R-R readout the filter's rate is the last beat's, 9.1-9.8 % off the current
     one (seeds 1-3, after 10 s); the beat clock's is 5.1-6.7 % off."""
@@ -62,6 +66,7 @@ def test_heart_rate_est_is_the_current_beats_rate_on_the_porcine_heart(core_reco
         assert error <= 0.075, (seed, error)
 
 
+@pytest.mark.slow
 def test_the_beat_clock_beats_the_offset_of_the_fourier_phase():
     """The same loop with the cardiac phase from the Fourier phase less the offset learned at
     the R waves (`beat_clock` off): the clock is what meets the goal."""
@@ -80,6 +85,7 @@ def fmu_run(fmu_dir, tmp_path_factory) -> dict:
     return summary["metrics"]
 
 
+@pytest.mark.slow
 def test_the_shipped_porcine_scenario_meets_the_goals_through_the_fmus(fmu_run):
     assert fmu_run["duration_s"] >= 119.0 and fmu_run["onsets"] >= 30
     assert fmu_run["cardiac_phase_error"] <= 0.03

@@ -216,6 +216,7 @@ def test_replays_are_not_closed_loops():
     assert set(shipped("closed-loop")) | set(shipped("replay")) == set(shipped())
 
 
+@pytest.mark.slow
 def test_command_line_runs_a_replay_and_rejects_a_bad_point(fmu_dir, tmp_path):
     def heartlander(*args):
         return subprocess.run([sys.executable, "-m", "orchestration.cli", *args, "--fmus", str(fmu_dir)],

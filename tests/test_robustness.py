@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -74,6 +75,7 @@ def run(plant_kw: dict, estimator_kw: dict, stop: float):
     return rows
 
 
+@pytest.mark.slow
 @settings(max_examples=30, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(faults, estimator_settings)
 def test_random_faults_keep_the_invariants_and_are_recovered(plant_kw, estimator_kw):

@@ -25,6 +25,7 @@ def test_the_paper_scenarios_are_shipped():
     assert {"stationary", "stepping", "sync-trial", "unsync-trial"} <= set(shipped())
 
 
+@pytest.mark.slow
 def test_stationary_run_converges_like_the_paper_and_better(shipped_runs):
     metrics = shipped_runs["stationary"]["metrics"]
     assert metrics["E_settling_1mm_s"] <= 2.0 and metrics["E_settling_05mm_s"] <= 3.0
@@ -33,6 +34,7 @@ def test_stationary_run_converges_like_the_paper_and_better(shipped_runs):
     assert metrics["onsets"] == 0
 
 
+@pytest.mark.slow
 def test_stepping_run_has_two_steps_and_a_slip(shipped_runs):
     metrics = shipped_runs["stepping"]["metrics"]
     assert metrics["steps"] == 2 and metrics["onsets"] == 2
@@ -40,6 +42,7 @@ def test_stepping_run_has_two_steps_and_a_slip(shipped_runs):
     assert metrics["quaternion_max_error_stepping_deg"] <= 2.0
 
 
+@pytest.mark.slow
 def test_ekf_has_no_lag_at_the_steps_and_the_baseline_lags_half_a_second(shipped_runs):
     metrics = shipped_runs["stepping"]["metrics"]
     assert len(metrics["ekf_step_lags_s"]) == 2
@@ -60,6 +63,7 @@ def oracle_sync_trial(fmu_dir, tmp_path_factory):
     return summary
 
 
+@pytest.mark.slow
 def test_synchronized_trial_steps_inside_the_windows(oracle_sync_trial):
     metrics = oracle_sync_trial["metrics"]
     assert metrics["onsets"] == 150
@@ -67,6 +71,7 @@ def test_synchronized_trial_steps_inside_the_windows(oracle_sync_trial):
     assert metrics["cardiac_window_share"] >= 0.95  # the paper: 0.77
 
 
+@pytest.mark.slow
 def test_unsynchronized_trial_steps_at_chance(shipped_runs):
     # chance: the windows cover 0.375 of the respiration cycle and 0.5 of the cardiac;
     # with 150 steps the share's standard deviation is about 0.04
@@ -76,6 +81,7 @@ def test_unsynchronized_trial_steps_at_chance(shipped_runs):
     assert abs(metrics["cardiac_window_share"] - 0.5) <= 0.12
 
 
+@pytest.mark.slow
 def test_runs_write_csv_with_units_and_a_json_summary(shipped_runs, tmp_path_factory):
     summary = shipped_runs["stationary"]
     assert summary["start_values"]["plant"]["seed"] == 1

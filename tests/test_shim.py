@@ -255,6 +255,7 @@ def test_the_life_cycle_refuses_what_fmi_forbids_and_the_instance_goes_on(fmus, 
     assert values["step_failures"] == "0"
 
 
+@pytest.mark.slow
 def test_the_state_calls_follow_fmi_in_a_native_host(fmus, native_host, tmp_path):
     code, values, log = run_native(native_host, fmus / "HeartLanderPlant.fmu", "states", "truth.E.x", tmp_path)
     assert code == 0 and values["done"] == "1", log
@@ -279,6 +280,7 @@ def test_python_hosts_use_their_own_interpreter(fmus, tmp_path):
     assert done.stdout.split() == ["11", "None"]
 
 
+@pytest.mark.slow
 def test_the_state_calls_follow_fmi_in_a_python_host(fmus):
     script = f"""
 import ctypes, json, fmpy

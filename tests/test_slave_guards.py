@@ -203,6 +203,7 @@ def test_an_unusable_first_sample_is_refused_by_the_core():
 RATE = st.one_of(st.floats(0.1, 3.0), st.sampled_from([1e155, 1e308, -1.0, 0.0, 0.019, 5.01, math.nan, math.inf]))
 
 
+@pytest.mark.slow
 @settings(max_examples=60, derandomize=True, database=None, deadline=None)
 @given(st.lists(st.tuples(RATE, RATE, st.integers(1, 30)), min_size=1, max_size=6))
 def test_no_rate_reading_poisons_the_estimator(readings):

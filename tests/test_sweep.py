@@ -240,6 +240,7 @@ def test_a_worker_that_imported_the_fmus_sources_refuses_to_run(fmus):
 
 
 # --- sweeps on clusters -----------------------------------------------------------------------
+@pytest.mark.slow
 def test_a_local_sweep_writes_a_typed_table_of_every_run(local_table, fmus):
     table, out = local_table
     sweep = make_sweep(fmus)
@@ -259,6 +260,7 @@ def test_a_local_sweep_writes_a_typed_table_of_every_run(local_table, fmus):
     assert len(set(table.column("E_rms_mm").to_pylist())) == N
 
 
+@pytest.mark.slow
 def test_an_external_cluster_gives_the_same_table(local_table, fmus, tmp_path):
     table, _ = local_table
     scheduler_file = tmp_path / "scheduler.json"
@@ -296,6 +298,7 @@ def test_an_external_cluster_gives_the_same_table(local_table, fmus, tmp_path):
     assert without_wall_time(elsewhere).equals(without_wall_time(table))
 
 
+@pytest.mark.slow
 def test_a_failing_run_is_recorded_and_the_others_are_unaffected(fmus, client, tmp_path):
     # choice(1.4, -1.0) and choice(1.4, 1.4) draw the same index, so every other value matches
     failing = make_sweep(fmus, vary=["plant.tracker.position_noise.y=choice(1.4, -1.0)"], n=10, duration=3.0)
@@ -356,6 +359,7 @@ with client_for(workers=1) as client:
 """
 
 
+@pytest.mark.slow
 def test_the_embedded_cluster_s_workers_print_no_error_logs():
     # what a worker logs as an error is the cluster's teardown (a heartbeat to a closing scheduler,
     # after an interrupt): it must not put a traceback beside the sweep's one line
@@ -364,6 +368,7 @@ def test_the_embedded_cluster_s_workers_print_no_error_logs():
     assert "a worker's error log" not in done.stderr, done.stderr
 
 
+@pytest.mark.slow
 def test_an_interrupted_sweep_resumes_with_the_missing_runs_only(fmu_dir, fmus, client, tmp_path):
     n, duration = 60, 6.0
     out = tmp_path / "interrupted"
@@ -395,6 +400,7 @@ def test_an_interrupted_sweep_resumes_with_the_missing_runs_only(fmu_dir, fmus, 
     assert without_wall_time(resumed).equals(without_wall_time(uninterrupted))
 
 
+@pytest.mark.slow
 def test_a_run_reproduced_alone_has_the_metrics_of_its_row(local_table, fmu_dir, tmp_path):
     table, out = local_table
     row = table.to_pylist()[5]
@@ -421,6 +427,7 @@ def test_percentiles_count_never_settled_runs_as_infinite():
     assert math.isnan(percentile(np.empty(0), 50.0))
 
 
+@pytest.mark.slow
 def test_the_report_and_the_markdown_table_give_median_and_95th_percentile(local_table, tmp_path):
     table, _ = local_table
     rows = {r["column"]: r for r in statistics(table)}
@@ -461,6 +468,7 @@ def test_a_bad_vary_on_the_command_line_is_one_line_and_exit_1(fmu_dir, capsys, 
     assert all(line.startswith("building the FMUs") for line in lines[:-1]), lines
 
 
+@pytest.mark.slow
 def test_the_robustness_command_prints_the_table_of_a_shipped_spec(fmu_dir, tmp_path, capsys):
     status = cli.main(["robustness", "--n", "4", "--spec", "phantom", "--out", str(tmp_path), "--workers", "2",
                        "--fmus", str(fmu_dir)])
@@ -473,6 +481,7 @@ def test_the_robustness_command_prints_the_table_of_a_shipped_spec(fmu_dir, tmp_
     assert len(set(table.column("plant.respiration.frequency").to_pylist())) == 4
 
 
+@pytest.mark.slow
 def test_the_embedded_workers_leave_sigint_to_the_client(client):
     """A terminal's Ctrl-C goes to the whole process group: workers keep it blocked (each would
     print a traceback), the client alone stops the sweep, and its own main thread gets it."""

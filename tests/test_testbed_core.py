@@ -169,6 +169,7 @@ def test_the_r_wave_and_the_inspiration_are_true_in_the_step_that_holds_them():
     assert run["ecg.r_wave_valid"].all() and run["ventilator.inspiration_valid"].all()
 
 
+@pytest.mark.slow
 def test_the_r_r_readout_follows_beat_to_beat_variability_one_beat_late():
     run = record(params(**{"cardiac.variability": 0.1, "ecg.rate_noise": 0.0}), 60.0,
                  ["ecg.r_wave", "heart_rate", "truth.heart_rate", "truth.cardiac_phase"], dt=0.001)
