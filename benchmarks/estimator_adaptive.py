@@ -1,15 +1,15 @@
 """The adaptive estimator's numbers: learned tracker noise, rates timed by the motion, and
 phases tied to the ECG and the ventilator (docs/estimator-adaptive.md).
 
-Runs the plant and estimator cores in one closed loop (tests/core_loop.py, stepped as the
+Runs the plant and estimator cores in one closed loop (tests/closed_loop.py, stepped as the
 master steps the FMUs), estimator at defaults unless a case says otherwise:
 
 * noise: tracker noise from a stereo endoscope's 0.2 mm to a magnetic tracker's 2.5 mm;
 * phases and rates against the plant's physiological truth (end-diastole = R wave +
   electromechanical delay, end-expiration = inspiration start), with heart-rate readouts of
   every kind and with or without the ECG's and the ventilator's events, beside the
-  readout-only filter (rate_from_motion off, the filter before this change);
-* the shipped porcine scenario (tracker noise, synchronized steps; issue 12's goals) with
+  readout-only filter (rate_from_motion off);
+* the shipped porcine scenario (tracker noise, synchronized steps; the porcine goals) with
   the beat clock and with the Fourier phase less its offset at the R waves (`ecg.beat_clock` off).
 
     python benchmarks/estimator_adaptive.py [--seeds 4] [--json PATH]
@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from core_loop import closed_loop, fields, shipped_scenario
+from closed_loop import closed_loop, fields, shipped_scenario
 
 from estimator_fmu.parameters import EstimatorParameters
 from estimator_fmu.presets import PORCINE as ESTIMATOR_PORCINE

@@ -25,6 +25,7 @@ def built(fmu_dir, tmp_path_factory) -> tuple[Path, Path]:
     return ssp, container.build_container(ssp)
 
 
+@pytest.mark.slow
 def test_build_writes_the_closed_loop_fmu_beside_the_ssp(tmp_path, capsys):
     assert main(["build", "--out", str(tmp_path)]) == 0
     assert f"wrote {tmp_path / 'HeartLanderClosedLoop.fmu'}" in capsys.readouterr().out
@@ -71,7 +72,7 @@ def test_fmutool_finds_both_fmus_clean_with_their_dependencies(which, request):
 def test_without_fmucontainer_the_build_says_why(monkeypatch, built):
     ssp, _ = built
     monkeypatch.setattr(container.shutil, "which", lambda *args, **kwargs: None)
-    with pytest.raises(container.ContainerError, match="pip install fmu-manipulation-toolbox"):
+    with pytest.raises(container.ContainerError, match=r"^fmucontainer not found: pip install 'heartlander\[container\]'$"):
         container.build_container(ssp, ssp.parent / "absent")
 
 

@@ -7,8 +7,8 @@ import signal
 
 import numpy as np
 import pytest
+from closed_loop import fields
 
-from fmu_common.parameters import declared
 from plant_fmu.cycles import SYSTOLE_END, CycleClock
 from plant_fmu.parameters import PlantParameters
 from plant_fmu.plant import Plant
@@ -22,11 +22,7 @@ ANTERIOR = np.array([0.0, 0.0, 1.0])
 
 
 def params(**values) -> PlantParameters:
-    p = PlantParameters()
-    fields = {meta["name"]: f.name for f, meta in declared(p)}
-    for name, value in values.items():
-        setattr(p, fields[name], value)
-    return p
+    return PlantParameters(**fields(PlantParameters, values))
 
 
 def record(p: PlantParameters, seconds: float, names: list[str], dt: float = DT) -> dict[str, np.ndarray]:
@@ -173,6 +169,7 @@ def test_the_r_wave_and_the_inspiration_are_true_in_the_step_that_holds_them():
     assert run["ecg.r_wave_valid"].all() and run["ventilator.inspiration_valid"].all()
 
 
+@pytest.mark.slow
 def test_the_r_r_readout_follows_beat_to_beat_variability_one_beat_late():
     run = record(params(**{"cardiac.variability": 0.1, "ecg.rate_noise": 0.0}), 60.0,
                  ["ecg.r_wave", "heart_rate", "truth.heart_rate", "truth.cardiac_phase"], dt=0.001)

@@ -28,6 +28,7 @@ from pathlib import Path
 
 from lxml import etree
 
+from ..extras import install_command
 from .ssp import FMU_FILES, NS, parameter_set_names, read_parameter_set, read_ssd
 
 CONTAINER_NAME = "HeartLanderClosedLoop.fmu"
@@ -87,7 +88,7 @@ def fmucontainer() -> list[str]:
     """The command that runs fmu-manipulation-toolbox's fmucontainer in this environment."""
     executable = shutil.which("fmucontainer", path=str(Path(sys.executable).parent))
     if executable is None:
-        raise ContainerError("fmucontainer not found: pip install fmu-manipulation-toolbox")
+        raise ContainerError(f"fmucontainer not found: {install_command('container')}")
     return [executable]
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 from ..analysis.metric_table import METRICS, declared
+from ..extras import require
 from .errors import SweepError
 from .prepare import Sweep
 
@@ -39,6 +40,7 @@ def _never_as_inf(metric, value):
 
 def schema(sweep: Sweep):
     """The run table's Arrow schema: the run, the varied values, every declared metric, wall time, error."""
+    require("pyarrow", "sweep")
     import pyarrow as pa
     kinds = {"Real": pa.float64(), "Integer": pa.int64(), "Boolean": pa.bool_()}
     metric_types = {"float": pa.float64(), "int": pa.int64(), "list": pa.list_(pa.float64())}
