@@ -19,7 +19,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
 PACKAGES = ("plant_fmu", "estimator_fmu", "fmu_common", "orchestration")
-FOLDERS = (*PACKAGES, "tests", "benchmarks", "docs")
+FOLDERS = (*PACKAGES, "tests", "benchmarks", "docs", "research")
 # modules that run inside an FMI 3.0 FMU, which only the fmi3 extra builds
 FMI3_ONLY = {"fmu_common/slave3.py", "plant_fmu/heartlander_plant_fmi3.py", "estimator_fmu/heartlander_estimator_fmi3.py"}
 # every extra's import names, hidden from a child interpreter to stand for an install without them
@@ -132,7 +132,7 @@ def _without_extras(code: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
 # (the interpreter's start and the imports cost more than the calls).
 CASES = {
     "dask": "from orchestration.sweeps.runner import client_for\nclient_for().__enter__()",
-    "arrow-table": "from orchestration.sweeps.spec import arrow_table\narrow_table(None, [])",
+    "arrow-table": "from orchestration.sweeps.table import arrow_table\narrow_table(None, [])",
     "parquet": "from orchestration.sweeps.runner import consolidate\nconsolidate(None, '.')",
     "libcosim": "HOSTS['libcosim'](SSP, 0.02, 0.01, 'stepping')",
     "ecospy": "HOSTS['ecospy'](SSP, 0.02, 0.01, 'stepping')",

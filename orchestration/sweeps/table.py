@@ -54,6 +54,7 @@ def schema(sweep: Sweep):
 def arrow_table(sweep: Sweep, rows: list[dict[str, object]]):
     """The run table (pyarrow), one row per run in index order, typed columns. A row holding a
     column the schema lacks (a metric no longer declared) is a SweepError naming it."""
+    require("pyarrow", "sweep")
     import pyarrow as pa
     table_schema = schema(sweep)
     known = set(table_schema.names)
