@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 from statistics import NormalDist
+from typing import NamedTuple
 
 WINDOW = 32        # normal beats the prediction is learned from
 FIRST_SPREAD = 0.1  # relative spread of a beat's length before the beats have shown theirs
@@ -45,6 +46,13 @@ CHANGE_RUN = 3     # beats in a row off the normal ones, on one side, that make 
 CHANGE_SPREADS = 4.0  # how far off (in the normal beats' spread) they are, if less than OUTLIER,
 CHANGE_FLOOR = 0.05   # and at least this (relative): a steady heart's beats differ by its sampling
 _NORMAL = NormalDist()
+
+
+class ClockReading(NamedTuple):
+    """What the beat clock says at the output."""
+    phase: float   # theta_c [cycle fraction]
+    rate: float    # the current beat's rate [Hz] (`BeatClock.rate_and_spread`)
+    spread: float  # the relative spread of its length [1]
 
 
 class BeatClock:
@@ -127,6 +135,12 @@ class BeatClock:
         if since < self.delay:  # the last beat's end, whose length is known (after one interval)
             return (1.0 + (since - self.delay) / (self.last_length or self.predicted)) % 1.0
         return ((since - self.delay) / self.length(since - ahead - lag)) % 1.0
+
+    def reading(self, lag: float) -> ClockReading:
+        """The phase at the output, the R waves seen up to `lag` before it, with the current beat's
+        rate and spread."""
+        rate, spread = self.rate_and_spread()
+        return ClockReading(self.phase(lag=lag), rate, spread)
 
     def rate(self) -> float:
         """The rate [Hz] of the beat that `phase` is in: the last completed one, whose length

@@ -38,6 +38,7 @@ import numpy as np
 from fmu_common.quaternion import conjugate, log_map, multiply
 
 from .blocks import AxisBlocks, FrequencyBlock, QuaternionBlock
+from .cycles import CYCLES, Cycle
 from .layout import E_SLOT, EDOT_SLOT, Layout, Regressor
 from .parameters import PAPER_PRESET, EstimatorParameters
 
@@ -48,7 +49,7 @@ NOISE_CLIP = 9.0       # a position innovation counts for the noise up to 3 stan
 NOISE_FLOOR, NOISE_CEILING = 0.01, 100.0  # mm2: the learned tracker variance stays within 0.1-10 mm
 PHASE_DIFFUSION_TIME = 10.0  # s: time constant of the learned phase diffusion
 MIN_PHASE_INFORMATION = 1e-6  # rad^-2: below this the positions say nothing of a cycle's phase
-COEFFICIENT_GROUPS = {"respiration": ("a", "b"), "cardiac": ("c", "d")}  # layout slot groups
+COEFFICIENT_GROUPS = {Cycle.RESPIRATION: ("a", "b"), Cycle.CARDIAC: ("c", "d")}  # layout slot groups
 # Rate readouts outside this range [Hz] are no physiology (3 breaths to 300 beats a minute):
 # they are skipped like a NaN, so that a finite but absurd reading cannot reach the filter.
 RATE_LOW, RATE_HIGH = 0.02, 5.0
@@ -132,7 +133,6 @@ class FourierEKF:
                                           params.disturbance_time_constant, params.disturbance_threshold)
         self.quaternion = QuaternionBlock([float(c) for c in quaternion], params.init_quaternion_std ** 2)
         self.turn = TurnModel()
-        self.last_rotation = [0.0, 0.0, 0.0]
         self.track_phase = params.rate_from_motion and params.noise_preset == 0
         self._regress()
         self._phase_noise = [] if self.track_phase else self._phase_diffusion()
@@ -140,9 +140,7 @@ class FourierEKF:
         self._dt = 0.0
         # the heart varies from beat to beat; a ventilator times its breaths
         self.frequencies.diffusion_time_constant = [0.0, PHASE_DIFFUSION_TIME if self.track_phase else 0.0]
-        # the heart only: a breath is too slow for its phase to be measured sample by sample
-        # (a stopped ventilator is stood in for by the rate search, StoppedReadouts)
-        self.frequencies.tracking = [False, self.track_phase]
+        self.time_heart_by_motion(True)
         self.frequencies.lagging = [False, params.ecg_rr_interval]
         # Fixed parameters: the measurement variances of eq. (8), computed once.
         self.position_variance, self.quaternion_variance, self.rate_variances = self._measurement_variances()
@@ -181,7 +179,7 @@ class FourierEKF:
         p, h = self.params, self.layout.harmonic_numbers()
         if p.noise_preset == 1:
             return []
-        rates = {"respiration": p.process_respiration_phase, "cardiac": p.process_cardiac_phase}
+        rates = {Cycle.RESPIRATION: p.process_respiration_phase, Cycle.CARDIAC: p.process_cardiac_phase}
         return [(sines, cosines, h[sines], rates[cycle]) for cycle, (sines, cosines) in self._coefficients.items()
                 if rates[cycle] > 0.0 and sines.stop > sines.start]
 
@@ -224,9 +222,9 @@ class FourierEKF:
             self._dt = dt
         else:
             self.frequencies.predict(noise.frequencies)
-        self.last_rotation = self.turn.rotation(self.quaternion.q, wire_speed * dt if front_free else 0.0)
-        if self.last_rotation is not ZERO_ROTATION:
-            self.quaternion.rotate(self.last_rotation)
+        rotation = self.turn.rotation(self.quaternion.q, wire_speed * dt if front_free else 0.0)
+        if rotation is not ZERO_ROTATION:
+            self.quaternion.rotate(rotation)
         self.quaternion.predict(noise.quaternion)
         (phi_r, phi_c), (w_r, w_c) = self.phi, self.frequencies.omega
         self.phi = [(phi_r + w_r * dt) % TWO_PI, (phi_c + w_c * dt) % TWO_PI]
@@ -334,7 +332,7 @@ class FourierEKF:
         r = self._noise if self.learn_noise else self.position_variance
         nu, S, MHt = self.axes.innovation(z, self.H, r, self.readout[0])
         if phase_variance:
-            (s0, s1, s2), (g0, g1, g2) = S, self.phase_gradient(1)
+            (s0, s1, s2), (g0, g1, g2) = S, self.phase_gradient(Cycle.CARDIAC)
             S = [s0 + phase_variance * (g0 * g0), s1 + phase_variance * (g1 * g1), s2 + phase_variance * (g2 * g2)]
         self.y, self.S = nu, S
         (n0, n1, n2), (s0, s1, s2) = nu, S
@@ -365,12 +363,12 @@ class FourierEKF:
         """
         frequencies = self.frequencies
         follows = frequencies.follows_motion
-        respiration, cardiac = follows(0), follows(1)
-        if not (respiration or cardiac):
+        timed = [cycle for cycle in CYCLES if follows(cycle)]
+        if not timed:
             return nu  # the readouts time both cycles this step: nothing to do
         (n0, n1, n2), (s0, s1, s2) = nu, S
         phi, dt = self.phi, self._dt
-        for i in (0, 1) if respiration and cardiac else (0,) if respiration else (1,):
+        for i in timed:
             a0, a1, a2 = self.phase_gradient(i)
             w0, w1, w2 = a0 / s0, a1 / s1, a2 / s2
             info = a0 * w0 + a1 * w1 + a2 * w2
@@ -384,7 +382,7 @@ class FourierEKF:
         """Move the cardiac phase's zero by delta [rad] and keep the waveform: each harmonic's
         (c, d) turns by -h delta (the heartbeat is then a function of phi_c + delta; once, when
         an outside clock takes over the phase, `predict`'s cardiac_phase)."""
-        sines, cosines = self._coefficients["cardiac"]
+        sines, cosines = self._coefficients[Cycle.CARDIAC]
         h = self.layout.harmonic_numbers()[sines]
         cos, sin = np.cos(h * delta), np.sin(h * delta)
         n = self.layout.block_size
@@ -396,11 +394,18 @@ class FourierEKF:
         P = T @ axes.P @ T.T
         axes.P[:] = 0.5 * (P + P.transpose(0, 2, 1))  # exactly symmetric; in place: the diagonal view stays P's
 
-    def phase_gradient(self, cycle: int) -> list[float]:
-        """dF_j/dphi (x, y, z) of one cycle (0: respiration, 1: cardiac) at the phases of the last
+    def phase_gradient(self, cycle: Cycle) -> list[float]:
+        """dF_j/dphi (x, y, z) of one cycle at the phases of the last
         prediction (eq. 1-3): the Jacobian of eq. (1) on the phases, which the paper's dF/dw
         reaches through phi = sum w dt."""
         return self.readout[2 + cycle]
+
+    def time_heart_by_motion(self, allowed: bool) -> None:
+        """Whether the positions may time the heart (where `rate_from_motion` lets them): the one
+        writer of `frequencies.tracking`. The heart only: a breath is too slow for its phase to be
+        measured sample by sample (a stopped ventilator is stood in for by the rate search,
+        StoppedReadouts)."""
+        self.frequencies.tracking = [False, allowed and self.track_phase]
 
     def update_quaternion(self, z: list[float]) -> None:
         self.quaternion.update(z, self.quaternion_variance)
@@ -417,10 +422,10 @@ class FourierEKF:
             self.phi = [(phi_r + shift_r) % TWO_PI, (phi_c + shift_c) % TWO_PI]
         return usable
 
-    def reopen(self, cycle: str) -> None:
+    def reopen(self, cycle: Cycle) -> None:
         """A cycle's coefficients back to their prior variances (section III-A), uncorrelated
         with the rest, their values kept: learned at a rate found wrong, they are relearned."""
-        slots = self.layout.cardiac_slots if cycle == "cardiac" else self.layout.respiration_slots
+        slots = self.layout.cardiac_slots if cycle == Cycle.CARDIAC else self.layout.respiration_slots
         prior = self._initial_axes(self.E)[1][:, slots, slots]
         P = self.axes.P  # in place: AxisBlocks keeps a view of its diagonal
         P[:, slots, :] = 0.0
@@ -444,14 +449,14 @@ class FourierEKF:
         """R (x, y, z) at the phases of the last prediction (eq. 2)."""
         return self.readout[4]
 
-    def harmonic_amplitudes(self, cycle: str) -> np.ndarray:
+    def harmonic_amplitudes(self, cycle: Cycle) -> np.ndarray:
         """(3, H) complex amplitudes b - i a (or d - i c) of a cycle's harmonics per axis: the
         displacement is sum_h Re(A_h e^(i h phi))."""
         sines, cosines = self._coefficients[cycle]
         x = self.axes.x
         return x[:, cosines] - 1j * x[:, sines]
 
-    def fundamental(self, cycle: str, axis: int, x: list[list[float]] | None = None) -> tuple[float, float]:
+    def fundamental(self, cycle: Cycle, axis: int, x: list[list[float]] | None = None) -> tuple[float, float]:
         """(sine, cosine) coefficients of a cycle's first harmonic on one axis; `x`: the axis
         blocks as lists, where the caller has them."""
         sines, cosines = self._coefficients[cycle]

@@ -7,7 +7,9 @@ import numpy as np
 
 from fmu_common.phase import respiration_phase
 
-from .beat_clock import BeatClock
+from . import core_state
+from .beat_clock import BeatClock, ClockReading
+from .cycles import CYCLES, Cycle
 from .disturbance import DisturbanceDetector, TurnDetector
 from .ekf import RATE_HIGH, RATE_LOW, TWO_PI, FourierEKF
 from .interface import OUTPUT_NAMES
@@ -15,17 +17,20 @@ from .layout import E_SLOT, EDOT_SLOT
 from .parameters import EstimatorParameters
 from .phase import cycle_fraction, fundamental_peak
 from .physiology import PhaseOffset
-from .prediction import ahead, check_horizon
+from .prediction import ahead
 from .status import CONVERGED_STD, Status
 from .stopped_readouts import StoppedReadouts
 from .synchronizer import Synchronizer, cardiac_arc, respiration_arc
+from .true_state import StateSchema
 
-_VECTOR_OUTPUTS = OUTPUT_NAMES[:OUTPUT_NAMES.index("F_ahead.z") + 1]  # E, F, R, C, Edot, q, F_ahead
 NOISE_GATE = 2.0  # the noise is learned from positions within this many times the gate
 
 # A tracker position whose |x| + |y| + |z| reaches this [mm] is no measurement: it is
 # treated as missing, like a NaN (its square would overflow the filter's arithmetic).
 POSITION_LIMIT = 1e6
+# A drive-wire speed beyond this [mm/s] is no measurement (the robot crawls at a few mm/s): the
+# step is taken as one without wire motion, as a NaN speed is.
+DRIVE_SPEED_LIMIT = 1e4
 DEFAULT_RATES = (0.25, 1.16)  # [Hz] a restart's rates when neither readout nor estimate is usable
 
 
@@ -58,9 +63,8 @@ class Estimator:
         if not can_start(inputs):
             raise ValueError("the filter starts only from a valid tracker sample: finite position, usable quaternion")
         self.params = params
-        position, quaternion, rates = _measurements(inputs)
-        self.ekf = FourierEKF(params, position, quaternion, _usable_rates(rates, DEFAULT_RATES))
-        self.ekf.frequencies.tracking[1] = False  # from convergence on (_check_convergence)
+        position, quaternion, readouts = _measurements(inputs)
+        self.ekf = self._new_filter(position, quaternion, _usable_rates(readouts, DEFAULT_RATES))
         self.synchronizer = Synchronizer(
             respiration_arc(params.window_resp_lower, params.window_resp_upper, params.respiration_ie_ratio),
             cardiac_arc(params.window_cardiac_lower, params.window_cardiac_upper),
@@ -69,7 +73,7 @@ class Estimator:
                                             params.disturbance_inflation)
         self.turn_detector = TurnDetector(params.disturbance_time_constant)
         self._resp_offset = fundamental_peak(params.respiration_ie_ratio)
-        self.offsets = [PhaseOffset("respiration"), PhaseOffset("cardiac")]  # respiration, cardiac (physiology)
+        self.offsets = [PhaseOffset(cycle) for cycle in CYCLES]  # physiology: by Cycle
         self.beat = BeatClock(params.electromechanical_delay)
         self.phase_variance = 0.0  # of the beat clock's phase at the filter's next update [rad2]
         self.clock_runs = False  # the beat clock gives the filter's cardiac phase
@@ -77,6 +81,7 @@ class Estimator:
         self.converged = False
         self.held_E = self.ekf.E.copy()  # the E reported while converging
         self.rejected_for = 0.0  # time since the last accepted position [s]
+        self.unseen_for = 0.0  # time since the last valid position [s]
         self.status = Status.CONVERGING
         self.outputs: dict[str, float | bool | int] = dict.fromkeys(OUTPUT_NAMES, 0.0)
         self._write_outputs(False, False, self._fractions())
@@ -84,64 +89,95 @@ class Estimator:
     def step(self, inputs: dict, dt: float) -> None:
         """One step; an arithmetic failure (an overflow in the state) restarts the filter from
         these measurements, as a non-finite state does: no input leaves it failing for good."""
-        check_horizon(self.params.prediction_horizon)  # tunable: before any state changes
         try:
             self._step(inputs, dt)
         except (ArithmeticError, np.linalg.LinAlgError):
-            position, quaternion, rates = _measurements(inputs)
-            self._restart(position, quaternion, rates)
+            self._restart(*_measurements(inputs))
             self.status = Status.RESTARTED
             self._write_outputs(False, False, self._fractions())
 
+    def state_schema(self) -> StateSchema:
+        """The fields of `state()`, their shapes from the parameters (estimator_fmu.core_state)."""
+        return core_state.schema(self)
+
+    def state(self) -> dict[str, object]:
+        """The true state by public dotted names, copies: what the filter has learned, no caches."""
+        return core_state.state(self)
+
+    def load_state(self, values: dict[str, object]) -> None:
+        """Take a state of `state()`'s fields, from a core with these parameters; caches are
+        recomputed, and the core then steps on as the one the state was taken from."""
+        core_state.load(self, values)
+
     def _step(self, inputs: dict, dt: float) -> None:
-        position, quaternion, rates = _measurements(inputs)
+        position, quaternion, readouts = _measurements(inputs)
         valid = bool(inputs.get("tracker.valid", True))
         position_ok = valid and _usable_position(inputs)
         quaternion_ok = valid and _usable_quaternion(quaternion)
-        status = self._update_position(position, dt) if position_ok else Status.COASTING
-        if status == Status.REJECTED and self.rejected_for >= self.params.gate_reinit_time:
-            self._restart(position, quaternion, rates)
-            status = Status.RESTARTED
+        status = self._take_position(position, quaternion, readouts, dt) if position_ok else self._coast(dt)
         if quaternion_ok:
             if self.params.noise_preset == 0:  # the paper's filter detects no disturbance
                 block = self.ekf.quaternion
                 block.p += self.turn_detector.check(block.q, quaternion, block.p + self.ekf.quaternion_variance, dt)
             self.ekf.update_quaternion(quaternion)
         read = self.ekf.update_rates(
-            rates, [bool(inputs.get("ventilator.valid", True)), bool(inputs.get("ecg.valid", True))], dt)
+            readouts, [bool(inputs.get("ventilator.valid", True)), bool(inputs.get("ecg.valid", True))], dt)
+        read_resp, read_cardiac = read
         front_free = not inputs["suction.front"]
         timed = self.stopped_readouts.timed  # a readout read times its cycle's waveform
-        timed[0], timed[1] = timed[0] or read[0], timed[1] or read[1]
-        if position_ok and self.converged and not (read[0] and read[1] and self.stopped_readouts.idle):
+        timed[Cycle.RESPIRATION] = timed[Cycle.RESPIRATION] or read_resp
+        timed[Cycle.CARDIAC] = timed[Cycle.CARDIAC] or read_cardiac
+        if position_ok and self.converged and not (read_resp and read_cardiac and self.stopped_readouts.idle):
             self.stopped_readouts.step(self.ekf, self.outputs, position, read, dt, counts=not front_free)
-        wire_speed = 0.5 * (inputs["drive.vL"] + inputs["drive.vR"])
-        clock = self._beat_clock(inputs, dt)  # the beat clock's phase, rate and spread while it is live
-        self.ekf.predict(dt, wire_speed, front_free, None if clock is None else TWO_PI * clock[0])
+        wire_speed = _wire_speed(inputs)
+        clock = self._beat_clock(inputs, dt)  # while it is live, None otherwise
+        self.ekf.predict(dt, wire_speed, front_free, None if clock is None else TWO_PI * clock.phase)
         if front_free:
             if not self.converged:
                 self.held_E += dt * self.ekf.Edot
             self.stopped_readouts.moved(dt * self.ekf.Edot)
-            self.offsets[0].moved = self.offsets[1].moved = True
+            for offset in self.offsets:
+                offset.moved = True
             status = max(status, Status.STEPPING)
         x = self.ekf.axes.x.tolist()  # for the outputs' few values of it (_write_outputs)
         fourier = self._fractions(x)
-        omega = self.ekf.frequencies.omega
-        rates = (omega[0] / TWO_PI, omega[1] / TWO_PI)
-        fractions = self._physiological(inputs, fourier, rates, dt, None if clock is None else clock[0])
+        omega_r, omega_c = self.ekf.frequencies.omega
+        resp_rate, heart_rate = omega_r / TWO_PI, omega_c / TWO_PI
+        fractions = self._physiological(inputs, fourier, (resp_rate, heart_rate), dt,
+                                        None if clock is None else clock.phase)
         # the windows are judged on the physiological phases, advanced at the current cycle's rate
         if clock is not None:
-            rates, spread = (rates[0], clock[1]), clock[2]
+            heart_rate, spread = clock.rate, clock.spread
         else:
             spread = 0.0
-        permitted = self.synchronizer.permitted(*fractions, *rates, spread)
+        permitted = self.synchronizer.permitted(*fractions, resp_rate, heart_rate, spread)
         idle = bool(inputs["suction.front"]) and bool(inputs["suction.back"])
         command = self.synchronizer.command(bool(inputs["step_request"]), idle, permitted)
         self.status = status
         if not self._write_outputs(permitted, command, fractions, x, clock is not None):
             # A NaN or inf in the state or the covariance shows in the outputs within one step.
-            self._restart(position, quaternion, rates)  # from these measurements where usable
+            self._restart(position, quaternion, readouts)  # from these measurements where usable
             self.status = Status.RESTARTED
             self._write_outputs(False, False, self._fractions())
+
+    def _take_position(self, position: list[float], quaternion: list[float], readouts: list[float],
+                       dt: float) -> Status:
+        """A valid tracker position: the update, or a restart from it after gate.reinit_time of
+        rejected positions or gate.cold_start_time without any."""
+        if self.unseen_for >= self.params.gate_cold_start_time:
+            self._cold_start(position, quaternion, readouts)
+            return Status.RESTARTED
+        self.unseen_for = 0.0
+        status = self._update_position(position, dt)
+        if status == Status.REJECTED and self.rejected_for >= self.params.gate_reinit_time:
+            self._restart(position, quaternion, readouts)
+            status = Status.RESTARTED
+        return status
+
+    def _coast(self, dt: float) -> Status:
+        """No valid tracker position: the filter runs on its model."""
+        self.unseen_for += dt
+        return Status.COASTING
 
     def _physiological(self, inputs: dict, fourier: tuple[float, float], rates: tuple[float, float],
                        dt: float, beat_phase: float | None) -> tuple[float, float]:
@@ -151,35 +187,36 @@ class Estimator:
         else the Fourier one. `fourier` and `beat_phase` (the clock's, None while it is not live)
         are for t + dt, the events seen at t: the edge is taken one step further back."""
         resp, cardiac = self.offsets
+        (resp_fourier, cardiac_fourier), (resp_rate, heart_rate) = fourier, rates
         delay = self.params.electromechanical_delay
         r_wave, r_wave_valid = bool(inputs.get("ecg.r_wave", False)), bool(inputs.get("ecg.r_wave_valid", False))
         resp.step(bool(inputs.get("ventilator.inspiration", False)), bool(inputs.get("ventilator.inspiration_valid", False)),
-                  (fourier[0] - dt * rates[0]) % 1.0, 0.0, rates[0], dt)
-        cardiac.step(r_wave, r_wave_valid, (fourier[1] - dt * rates[1]) % 1.0, (-delay * rates[1]) % 1.0, rates[1], dt)
-        heart = beat_phase if beat_phase is not None else cardiac.apply(fourier[1], rates[1])
-        return resp.apply(fourier[0], rates[0]), heart
+                  (resp_fourier - dt * resp_rate) % 1.0, 0.0, resp_rate, dt)
+        cardiac.step(r_wave, r_wave_valid, (cardiac_fourier - dt * heart_rate) % 1.0, (-delay * heart_rate) % 1.0,
+                     heart_rate, dt)
+        heart = beat_phase if beat_phase is not None else cardiac.apply(cardiac_fourier, heart_rate)
+        return resp.apply(resp_fourier, resp_rate), heart
 
-    def _beat_clock(self, inputs: dict, dt: float) -> tuple[float, float, float] | None:
+    def _beat_clock(self, inputs: dict, dt: float) -> ClockReading | None:
         """Step the beat clock with the R wave seen at t; while it is live (the filter's heartbeat
-        then runs on it: the positions do not time the heart), its phase at t + dt [cycle
-        fraction], the beat's rate [Hz] and its length's relative spread, else None."""
+        then runs on it: the positions do not time the heart), its reading at t + dt, else None."""
         beat = self.beat
         readout = float(inputs["heart_rate"]) if inputs.get("ecg.valid", True) else 0.0
         beat.step(bool(inputs.get("ecg.r_wave", False)), bool(inputs.get("ecg.r_wave_valid", False)), dt, dt,
                   readout if RATE_LOW <= readout <= RATE_HIGH else 0.0)
         live = self._clock_live()
-        self.ekf.frequencies.tracking[1] = self.converged and self.ekf.track_phase and not live
+        # until convergence the waveform is not yet known: its phase says little of the heart's
+        self.ekf.time_heart_by_motion(self.converged and not live)
         if not live:
             self.phase_variance, self.clock_runs = 0.0, False
             return None
-        theta = beat.phase(lag=dt)
-        rate, spread = beat.rate_and_spread()
+        clock = beat.reading(lag=dt)
         if not self.clock_runs:  # the clock takes over the heartbeat's phase: keep the waveform learned so far
             ekf = self.ekf
-            ekf.shift_cardiac_phase(TWO_PI * theta - (ekf.phi[1] + dt * ekf.frequencies.omega[1]))
+            ekf.shift_cardiac_phase(TWO_PI * clock.phase - (ekf.phi[Cycle.CARDIAC] + dt * ekf.frequencies.omega[Cycle.CARDIAC]))
             self.clock_runs = True
-        self.phase_variance = (TWO_PI * theta * spread) ** 2
-        return theta, rate, spread
+        self.phase_variance = (TWO_PI * clock.phase * clock.spread) ** 2
+        return clock
 
     def _clock_live(self) -> bool:
         """Whether the beat clock gives the cardiac phase (not in the paper's filter, noise.preset 1)."""
@@ -224,7 +261,15 @@ class Estimator:
         displacement_sq = float(inflation.sum()) / self.params.disturbance_inflation if self.params.disturbance_inflation else 0.0
         ekf.quaternion.p += self.params.disturbance_quaternion * displacement_sq
 
-    def _restart(self, position: list[float] | np.ndarray, quaternion: list[float], rates: list[float]) -> None:
+    def _new_filter(self, position: list[float] | np.ndarray, quaternion: list[float],
+                    rates: list[float]) -> FourierEKF:
+        """A filter started from measurements (section III-A); the positions time its heart only
+        once E has converged (`_beat_clock`)."""
+        ekf = FourierEKF(self.params, np.asarray(position, dtype=float), quaternion, rates)
+        ekf.time_heart_by_motion(False)
+        return ekf
+
+    def _restart(self, position: list[float] | np.ndarray, quaternion: list[float], readouts: list[float]) -> None:
         """Start the filter afresh from measurements (kept state where a measurement is unusable)."""
         old = self.ekf
         if not abs(position[0]) + abs(position[1]) + abs(position[2]) < POSITION_LIMIT:
@@ -235,66 +280,80 @@ class Estimator:
         if not _usable_quaternion(quaternion):
             quaternion = old.quaternion.q if _usable_quaternion(old.quaternion.q) else [1.0, 0.0, 0.0, 0.0]
         estimates = _usable_rates([w / TWO_PI for w in old.frequencies.omega], DEFAULT_RATES)
-        self.ekf = FourierEKF(self.params, np.asarray(position, dtype=float), quaternion,
-                              _usable_rates(rates, estimates))
-        self.ekf.frequencies.tracking[1] = False
-        self.offsets = [PhaseOffset("respiration"), PhaseOffset("cardiac")]  # the new filter's phases start afresh
+        self.ekf = self._new_filter(position, quaternion, _usable_rates(readouts, estimates))
+        self.offsets = [PhaseOffset(cycle) for cycle in CYCLES]  # the new filter's phases start afresh
         # the beat clock is the ECG's alone: the filter's restart leaves it running, and it takes
         # over the new filter's phase
         self.clock_runs = False
-        self.converged, self.rejected_for = False, 0.0
+        self.converged, self.rejected_for, self.unseen_for = False, 0.0, 0.0
         self.held_E = self.ekf.E.copy()
+
+    def _cold_start(self, position: list[float], quaternion: list[float], readouts: list[float]) -> None:
+        """After gate.cold_start_time without a position the model has drifted beyond resuming:
+        everything the positions taught starts afresh, as at the first sample (the beat clock,
+        the ECG's own, and a pending step request are kept)."""
+        p = self.params
+        self._restart(position, quaternion, readouts)
+        self.detector = DisturbanceDetector(p.disturbance_time_constant, p.disturbance_threshold,
+                                            p.disturbance_inflation)
+        self.turn_detector = TurnDetector(p.disturbance_time_constant)
+        self.stopped_readouts = StoppedReadouts(p.harmonics(), p.rate_search and p.noise_preset == 0)
 
     def _check_convergence(self) -> None:
         if not self.converged:
             self.converged = float(self.ekf.axes.P[:, 0, 0].max()) < CONVERGED_STD**2
-            # until then the waveform is not yet known: its phase says little of the heart's
-            self.ekf.frequencies.tracking[1] = self.converged and self.ekf.track_phase
 
     def _fractions(self, x: list[list[float]] | None = None) -> tuple[float, float]:
         """Cycle fractions psi_r, psi_c from the fundamentals on the phase axes (eq. 9-10); psi_r
         counts from end-expiration, which the fundamental's peak precedes or follows with an
         unequal I:E ratio (phase.fundamental_peak)."""
         p, ekf = self.params, self.ekf
-        resp = (cycle_fraction(ekf.phi[0], *ekf.fundamental("respiration", p.phase_axis_respiration, x))
+        phi_r, phi_c = ekf.phi
+        resp = (cycle_fraction(phi_r, *ekf.fundamental(Cycle.RESPIRATION, p.phase_axis_respiration, x))
                 + self._resp_offset) % 1.0
-        cardiac = cycle_fraction(ekf.phi[1], *ekf.fundamental("cardiac", p.phase_axis_cardiac, x))
+        cardiac = cycle_fraction(phi_c, *ekf.fundamental(Cycle.CARDIAC, p.phase_axis_cardiac, x))
         return resp, cardiac
 
     def _write_outputs(self, permitted: bool, command: bool, fractions: tuple[float, float],
                        x: list[list[float]] | None = None, clock_live: bool | None = None) -> bool:
-        """Write every output; returns whether they are all finite. `x`: the filter's axis blocks
-        as lists (`_step` has them): E, Edot and C are a few floats each, cheaper so than by
-        numpy calls, and the same numbers; `clock_live`: `_clock_live()`, where the caller has it."""
-        out, ekf = self.outputs, self.ekf
-        x = ekf.axes.x.tolist() if x is None else x
-        F, respiration = ekf.readout[0], ekf.respiration()
-        (F0, F1, F2), (R0, R1, R2) = F, respiration
-        sx, sy, sz = x  # a list display each: a comprehension costs a function call in CPython 3.11
-        E0, E1, E2 = E = [sx[E_SLOT], sy[E_SLOT], sz[E_SLOT]]
-        cardiac = [F0 - E0 - R0, F1 - E1 - R1, F2 - E2 - R2]
+        """Write every output by name; returns whether they are all finite. `x`: the filter's axis
+        blocks as lists, where the caller has them; `clock_live`: `_clock_live()`, where the caller has it."""
+        out, ekf, p = self.outputs, self.ekf, self.params
+        sx, sy, sz = ekf.axes.x.tolist() if x is None else x
+        F0, F1, F2 = ekf.readout[0]
+        R0, R1, R2 = ekf.respiration()
+        E0, E1, E2 = sx[E_SLOT], sy[E_SLOT], sz[E_SLOT]
+        C0, C1, C2 = F0 - E0 - R0, F1 - E1 - R1, F2 - E2 - R2
         if not self.converged:
-            E = self.held_E.tolist()
-        values = (E + F + respiration + cardiac + [sx[EDOT_SLOT], sy[EDOT_SLOT], sz[EDOT_SLOT]]
-                  + ekf.quaternion.q + ahead(ekf, self.params.prediction_horizon))
-        out.update(zip(_VECTOR_OUTPUTS, values))
+            E0, E1, E2 = self.held_E.tolist()
+        V0, V1, V2 = sx[EDOT_SLOT], sy[EDOT_SLOT], sz[EDOT_SLOT]
+        qw, qx, qy, qz = ekf.quaternion.q
+        A0, A1, A2 = ahead(ekf, p.prediction_horizon)
+        out["E.x"], out["E.y"], out["E.z"] = E0, E1, E2
+        out["F.x"], out["F.y"], out["F.z"] = F0, F1, F2
+        out["R.x"], out["R.y"], out["R.z"] = R0, R1, R2
+        out["C.x"], out["C.y"], out["C.z"] = C0, C1, C2
+        out["Edot.x"], out["Edot.y"], out["Edot.z"] = V0, V1, V2
+        out["q.w"], out["q.x"], out["q.y"], out["q.z"] = qw, qx, qy, qz
+        out["F_ahead.x"], out["F_ahead.y"], out["F_ahead.z"] = A0, A1, A2
+        resp, cardiac = fractions
+        omega_r, omega_c = ekf.frequencies.omega
         # A NaN or inf in the state shows here; one in the covariance reaches the state in one update.
-        omega = ekf.frequencies.omega
-        finite = math.isfinite(sum(values) + fractions[0] + fractions[1] + omega[0] + omega[1])
-        resp, cardiac_fraction = fractions
-        out["resp_phase"] = respiration_phase(resp, self.params.respiration_ie_ratio)
-        out["cardiac_phase"] = cardiac_fraction
-        out["resp_rate_est"] = float(ekf.frequencies.omega[0] / TWO_PI)
+        finite = math.isfinite(E0 + E1 + E2 + F0 + F1 + F2 + R0 + R1 + R2 + C0 + C1 + C2 + V0 + V1 + V2
+                               + qw + qx + qy + qz + A0 + A1 + A2 + resp + cardiac + omega_r + omega_c)
+        out["resp_phase"] = respiration_phase(resp, p.respiration_ie_ratio)
+        out["cardiac_phase"] = cardiac
+        out["resp_rate_est"] = resp_rate = omega_r / TWO_PI
         live = self._clock_live() if clock_live is None else clock_live
         # while the beat clock times the heart and the readout is a beat late (ecg.rr_interval), the
         # rate of the clock's beat: the filter's follows the readout, the last beat's
-        out["heart_rate_est"] = self.beat.rate() if live and self.params.ecg_rr_interval else float(omega[1] / TWO_PI)
+        out["heart_rate_est"] = heart_rate = self.beat.rate() if live and p.ecg_rr_interval else omega_c / TWO_PI
         out["step_permitted"] = permitted
         out["step_command"] = command
         out["status"] = int(self.status)
-        resp_rate, heart_rate = out["resp_rate_est"], out["heart_rate_est"]
-        out["resp_phase_from_ventilator"] = self.offsets[0].physiological(resp_rate)
-        out["cardiac_phase_from_ecg"] = live or self.offsets[1].physiological(heart_rate)
+        resp_offset, cardiac_offset = self.offsets
+        out["resp_phase_from_ventilator"] = resp_offset.physiological(resp_rate)
+        out["cardiac_phase_from_ecg"] = live or cardiac_offset.physiological(heart_rate)
         return finite
 
 
@@ -319,6 +378,15 @@ def _usable_quaternion(q: list[float]) -> bool:
     """Finite and not far from the unit sphere (q and -q alike; a scaled q is renormalized):
     a NaN or inf component makes the squared norm NaN or inf, which fails the comparison."""
     return 0.25 < q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3] < 4.0
+
+
+def _wire_speed(inputs: dict) -> float:
+    """U = (vL + vR) / 2 (eq. 5); 0 where either speed is no measurement (beyond DRIVE_SPEED_LIMIT,
+    NaN included)."""
+    left, right = inputs["drive.vL"], inputs["drive.vR"]
+    if not (abs(left) <= DRIVE_SPEED_LIMIT and abs(right) <= DRIVE_SPEED_LIMIT):
+        return 0.0
+    return 0.5 * (left + right)
 
 
 def _measurements(inputs: dict) -> tuple[list[float], list[float], list[float]]:

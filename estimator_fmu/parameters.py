@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 from fmu_common.parameters import check_ranges, parameter
 
+from .cycles import Cycle
+
 AXES = ("x", "y", "z")
 
 
@@ -76,6 +78,8 @@ class EstimatorParameters:
         "gate.position", 12.0, "1", "Innovation gate: a tracker position whose squared Mahalanobis distance exceeds this is rejected", low=0.0, high=1e9, low_open=True)
     gate_reinit_time: float = parameter(
         "gate.reinit_time", 0.25, "s", "After this long with every position rejected, the filter restarts from the measurements", low=0.0, high=1e6, low_open=True)
+    gate_cold_start_time: float = parameter(
+        "gate.cold_start_time", 10.0, "s", "After this long without a valid tracker position, the filter starts afresh from the next one, as at the first sample (status RESTARTED)", low=0.0, high=1e6, low_open=True)
     disturbance_threshold: float = parameter(
         "disturbance.threshold", 35.0, "1", "Statistic of the averaged innovation above which unmodelled motion (a slip) is declared", low=0.0, high=1e9, low_open=True)
     disturbance_time_constant: float = parameter(
@@ -104,7 +108,7 @@ class EstimatorParameters:
     electromechanical_delay: float = parameter(
         "cardiac.electromechanical_delay", 0.06, "s", "Time from the ECG's R wave to end-diastole (the onset of contraction), the cardiac phase's zero", low=0.0, high=0.2)
     prediction_horizon: float = parameter(
-        "prediction.horizon", 0.15, "s", "How far ahead F_ahead predicts F (a follower's latency); tunable: it changes no state",
+        "prediction.horizon", 0.15, "s", "How far ahead F_ahead predicts F (a follower's latency; beyond a couple of heartbeats the held coefficients say little); tunable: it changes no state",
         low=0.0, high=2.0, tunable=True)
 
     rate_search: bool = parameter(
@@ -116,7 +120,7 @@ class EstimatorParameters:
         "respiration.ie_ratio", 1.0, "1", "Inspiration:expiration time ratio used to map the respiration phase", low=0.1, high=10.0)
 
     def harmonics(self) -> tuple[tuple[int, int, int], tuple[int, int, int]]:
-        """(respiration, cardiac) harmonic counts per axis."""
+        """The harmonic counts per axis (x, y, z) of each cycle, by `Cycle`."""
         return ((self.harmonics_respiration_x, self.harmonics_respiration_y, self.harmonics_respiration_z),
                 (self.harmonics_cardiac_x, self.harmonics_cardiac_y, self.harmonics_cardiac_z))
 
@@ -130,10 +134,11 @@ class EstimatorParameters:
                                    ("window.cardiac", self.window_cardiac_lower, self.window_cardiac_upper)):
             if lower > upper:
                 raise ValueError(f"parameter '{name}.lower' = {lower:g} is above '{name}.upper' = {upper:g}")
-        for cycle, counts, axis in (("respiration", respiration, self.phase_axis_respiration),
-                                    ("cardiac", cardiac, self.phase_axis_cardiac)):
+        for cycle, counts, axis in ((Cycle.RESPIRATION, respiration, self.phase_axis_respiration),
+                                    (Cycle.CARDIAC, cardiac, self.phase_axis_cardiac)):
             if counts[axis] < 1:
-                raise ValueError(f"parameter 'phase_axis.{cycle}' = {axis} names an axis with no {cycle} harmonic")
+                raise ValueError(f"parameter 'phase_axis.{cycle.label}' = {axis} names an axis with no "
+                                 f"{cycle.label} harmonic")
 
 
 # The paper's section III-A variances, applied per filter step (noise_preset = 1).

@@ -28,10 +28,12 @@ from __future__ import annotations
 import cmath
 import math
 
+from .cycles import Cycle
+
 TWO_PI = 2.0 * math.pi
 # Weight of a new event in the offset's average, once learned: breaths are few and the
 # ventilator times them exactly; beats are many, and their offset scatters more.
-EVENT_WEIGHT = {"respiration": 0.7, "cardiac": 0.25}
+EVENT_WEIGHT = {Cycle.RESPIRATION: 0.7, Cycle.CARDIAC: 0.25}
 MOVED_WEIGHT = 0.6     # the same for the first events after the front foot travelled
 MIN_EVENTS = 2         # events before the offset is used
 STALE_CYCLES = 3.0     # cycles without an event after which the offset is no longer used
@@ -42,11 +44,11 @@ class PhaseOffset:
 
     Parameters
     ----------
-    cycle : str
-        "respiration" or "cardiac" (its event weight, EVENT_WEIGHT).
+    cycle : Cycle
+        Whose events these are (their weight, EVENT_WEIGHT).
     """
 
-    def __init__(self, cycle: str) -> None:
+    def __init__(self, cycle: Cycle) -> None:
         self.weight = EVENT_WEIGHT[cycle]
         self.mean = 0j        # averaged exp(2 pi i o)
         self.events = 0

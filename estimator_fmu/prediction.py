@@ -11,18 +11,7 @@ At h = 0 it is F itself. One regressor evaluation per step: cheap enough for eve
 """
 from __future__ import annotations
 
-import math
-
 from .layout import EDOT_SLOT
-
-MAX_HORIZON = 2.0  # s: beyond a couple of heartbeats the held coefficients say little
-
-
-def check_horizon(horizon: float) -> None:
-    """Raise ValueError naming the parameter when the horizon is out of range (it is tunable,
-    so it is checked at each step, not only at initialization)."""
-    if not (math.isfinite(horizon) and 0.0 <= horizon <= MAX_HORIZON):
-        raise ValueError(f"parameter 'prediction.horizon' must be in 0..{MAX_HORIZON:g} s, got {horizon!r}")
 
 
 def ahead(ekf, horizon: float) -> list[float]:

@@ -62,9 +62,20 @@ class RateSearch:
         """Begin a search around `frequency` [Hz], keeping the newest `keep` of the window,
         with a window of PERIODS periods of `window_rate` (default: `frequency`)."""
         kept = self.recent(keep) if self.running and keep > 0.0 else np.zeros((0, 4))
+        self.build(frequency, max(8, int(round(PERIODS / ((window_rate or frequency) * self.dt)))))
+        self._buffer = np.zeros((self.window, 4))  # y (3) and whether the sample counts
+        kept = kept[-self.window:]
+        self._buffer[:len(kept)] = kept
+        self._count = len(kept)
+        self._since = 0
+        self.running = True
+
+    def build(self, frequency: float, window: int) -> None:
+        """The grid around `frequency` [Hz] and the Fourier basis of a window of `window` samples."""
+        self.frequency = frequency
         n = int(round(math.log(SPAN) / RESOLUTION))
         self.grid = frequency * np.exp(RESOLUTION * np.arange(-n, n + 1))
-        self.window = max(8, int(round(PERIODS / ((window_rate or frequency) * self.dt))))
+        self.window = window
         h = np.arange(1, self.harmonics + 1)
         lines = np.outer(self.grid, h).ravel()  # (grid x H,)
         angles = 2.0 * math.pi * self.dt * np.outer(np.arange(self.window), lines)  # (window, grid x H)
@@ -72,13 +83,7 @@ class RateSearch:
         self._basis = np.ascontiguousarray(np.hstack((np.cos(angles), -np.sin(angles))))
         theta = np.linspace(0.0, 2.0 * math.pi, PHASES, endpoint=False)
         self._turns = np.exp(1j * np.outer(h, theta))  # (H, PHASES): e^(i h theta_0)
-        self._buffer = np.zeros((self.window, 4))  # y (3) and whether the sample counts
-        kept = kept[-self.window:]
-        self._buffer[:len(kept)] = kept
-        self._count = len(kept)
-        self._since = 0
         self._every = max(1, int(round(INTERVAL / self.dt)))
-        self.running = True
 
     def recent(self, fraction: float) -> np.ndarray:
         """The newest samples (y and whether each counts), a fraction of the window, oldest first."""

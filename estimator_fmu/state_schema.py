@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from estimator_fmu.beat_clock import BeatClock
 from estimator_fmu.blocks import VIEWS, AxisBlocks, FrequencyBlock, QuaternionBlock
+from estimator_fmu.cycles import Cycle
 from estimator_fmu.disturbance import DisturbanceDetector, TurnDetector
 from estimator_fmu.ekf import FourierEKF, TurnModel
 from estimator_fmu.estimator import Estimator
@@ -25,9 +26,9 @@ from fmu_common.state import Registry, Schema
 SCHEMAS = (
     Schema(Estimator, ("params", "ekf", "synchronizer", "detector", "turn_detector", "_resp_offset", "offsets", "beat",
                        "phase_variance", "clock_runs", "stopped_readouts",
-                       "converged", "held_E", "rejected_for", "status", "outputs")),
+                       "converged", "held_E", "rejected_for", "unseen_for", "status", "outputs")),
     Schema(FourierEKF, ("params", "layout", "regressor", "phi", "axes", "_process_unit", "_process_dt", "_process",
-                        "_coefficients", "frequencies", "quaternion", "turn", "last_rotation", "H", "readout",
+                        "_coefficients", "frequencies", "quaternion", "turn", "H", "readout",
                         "readout_at",
                         "track_phase", "_phase_noise", "_phase_process", "_dt", "position_variance",
                         "quaternion_variance", "rate_variances", "learn_noise", "_noise_rate", "_noise_samples",
@@ -49,11 +50,11 @@ SCHEMAS = (
     Schema(Regressor, ("mask", "harmonics", "offset", "harmonics_by_cycle", "offsets", "weights", "phases",
                        "angles", *ROW_VIEWS)),
     Schema(RateSearch, ("harmonics", "dt", "running"),
-           later=("grid", "window", "_basis", "_turns", "_buffer", "_count", "_since", "_every")),
+           later=("frequency", "grid", "window", "_basis", "_turns", "_buffer", "_count", "_since", "_every")),
     Schema(StoppedReadouts, ("searches", "_suspected", "_templates", "_E", "timed")),
     Schema(Synchronizer, ("respiration", "cardiac", "onset_delay", "enabled", "waiting")),
     Schema(Arc, ("start", "length")),
     Schema(EstimatorParameters, tuple(EstimatorParameters.__dataclass_fields__)),
 )
 
-REGISTRY = Registry(SCHEMAS, enums=(Status,))
+REGISTRY = Registry(SCHEMAS, enums=(Status, Cycle))

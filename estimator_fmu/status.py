@@ -25,7 +25,7 @@ DESCRIPTIONS = {
     Status.STEPPING: "Front foot free: the motion model moves E",
     Status.DISTURBANCE: "Unmodelled motion (a slip) detected this step: E's variance inflated",
     Status.REJECTED: "The tracker position failed the innovation gate and was not used",
-    Status.RESTARTED: "Positions were rejected for gate.reinit_time, or the state turned non-finite: "
-                      "the filter restarted from the measurements",
+    Status.RESTARTED: "Positions were rejected for gate.reinit_time, none came for gate.cold_start_time, or the "
+                      "state turned non-finite: the filter restarted from the measurements",
     Status.COASTING: "No valid tracker position (a dropout): the filter runs on its model",
 }

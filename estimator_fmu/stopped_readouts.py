@@ -27,10 +27,10 @@ import math
 
 import numpy as np
 
+from .cycles import CYCLES, Cycle
 from .ekf import TWO_PI, FourierEKF
 from .rate_search import RateSearch
 
-CYCLES = ("respiration", "cardiac")
 RATE_CHANGE = 0.05  # relative difference of a found rate that suggests a change
 CHANGE_SEEN = 0.25  # the newest part of a window that shows a change when it is first suspected
 PHASE_GAIN = 0.5    # share of the phase difference found that a search within RATE_CHANGE applies
@@ -80,7 +80,7 @@ class StoppedReadouts:
         if self.idle:
             self._E = ekf.E.copy()
         E = self._E
-        for cycle, search in enumerate(self.searches):
+        for cycle, search in zip(CYCLES, self.searches):
             if search is None:
                 continue
             if read[cycle]:
@@ -91,13 +91,13 @@ class StoppedReadouts:
                 search.dt = dt
                 search.start(ekf.frequencies.omega[cycle] / TWO_PI)
                 self._suspected[cycle] = False
-                self._templates[cycle] = ekf.harmonic_amplitudes(CYCLES[cycle])
-            other = "C." if cycle == 0 else "R."
+                self._templates[cycle] = ekf.harmonic_amplitudes(cycle)
+            other = "C." if cycle == Cycle.RESPIRATION else "R."  # the other cycle's displacement
             search.add([position[j] - E[j] - predicted[other + a] for j, a in enumerate("xyz")], counts)
             if search.due():
                 self._judge(ekf, cycle, search)
 
-    def _judge(self, ekf: FourierEKF, cycle: int, search: RateSearch) -> None:
+    def _judge(self, ekf: FourierEKF, cycle: Cycle, search: RateSearch) -> None:
         frequencies = ekf.frequencies
         frequency = frequencies.omega[cycle] / TWO_PI
         found, relative_std, phase = search.estimate(self._templates[cycle])
@@ -109,7 +109,7 @@ class StoppedReadouts:
             if not self.timed[cycle]:
                 # the waveform was learned at a rate never confirmed, now found wrong: its
                 # coefficients followed a sliding phase, and their variance does not say so
-                ekf.reopen(CYCLES[cycle])
+                ekf.reopen(cycle)
         elif changed:
             self._suspected[cycle] = True
             search.start(frequency, keep=CHANGE_SEEN, window_rate=found)
@@ -120,6 +120,6 @@ class StoppedReadouts:
             ekf.phi[cycle] = (ekf.phi[cycle] + PHASE_GAIN * lag) % TWO_PI
             if abs(lag) < LOCKED:  # locked on: the filter's waveform and E are the ones to go by
                 self.timed[cycle] = True
-                self._templates[cycle] = ekf.harmonic_amplitudes(CYCLES[cycle])
+                self._templates[cycle] = ekf.harmonic_amplitudes(cycle)
                 self._E = ekf.E.copy()
         self._suspected[cycle] = False

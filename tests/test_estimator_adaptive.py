@@ -16,6 +16,7 @@ import pytest
 from core_loop import DT, closed_loop
 
 from estimator_fmu.blocks import FrequencyBlock
+from estimator_fmu.cycles import Cycle
 from estimator_fmu.parameters import EstimatorParameters
 from estimator_fmu.phase import respiration_unwrapped
 from estimator_fmu.physiology import PhaseOffset
@@ -120,7 +121,7 @@ def test_an_rr_readout_on_a_varying_heart_is_timed_by_the_motion():
 # --- phases tied to physiology ----------------------------------------------------------------
 
 def test_the_offset_is_a_circular_mean_and_falls_back_when_events_stop():
-    offset = PhaseOffset("cardiac")
+    offset = PhaseOffset(Cycle.CARDIAC)
     for sample in (0.98, 0.02, 0.99, 0.01):  # either side of the wrap
         offset.learn(sample)
     assert min(offset.offset, 1.0 - offset.offset) < 1e-3
@@ -130,7 +131,7 @@ def test_the_offset_is_a_circular_mean_and_falls_back_when_events_stop():
 
 
 def test_an_event_learns_from_its_rising_edge_only_while_valid():
-    offset = PhaseOffset("cardiac")
+    offset = PhaseOffset(Cycle.CARDIAC)
     offset.step(True, False, 0.4, 0.0, 1.0, DT)  # not valid: ignored
     offset.step(False, True, 0.4, 0.0, 1.0, DT)
     offset.step(True, True, 0.4, 0.0, 1.0, DT)   # the edge, half a step back

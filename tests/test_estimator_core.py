@@ -12,9 +12,11 @@ from estimator_fmu.blocks import AxisBlocks, QuaternionBlock
 from estimator_fmu.disturbance import DisturbanceDetector
 from estimator_fmu.ekf import FourierEKF
 from estimator_fmu.estimator import Estimator, Status
+from estimator_fmu.interface import OUTPUT_NAMES
 from estimator_fmu.layout import Layout, Regressor
 from estimator_fmu.parameters import EstimatorParameters
 from estimator_fmu.phase import cycle_fraction
+from estimator_fmu.prediction import ahead
 from estimator_fmu.synchronizer import Arc, Synchronizer, cardiac_arc, respiration_arc
 from fmu_common.phase import respiration_phase
 from plant_fmu.parameters import PlantParameters
@@ -366,3 +368,48 @@ def test_a_slip_too_fast_for_the_gate_is_absorbed_without_a_restart(seed):
                                 [plant.outputs[f"truth.E.{a}"] for a in "xyz"]))
     assert Status.RESTARTED not in statuses and Status.REJECTED in statuses[1000:1020]
     assert max(errors[1030:]) <= 1.0  # within 1 mm by 0.2 s after the slip ends (a restart takes 1.7 s)
+
+
+def _tracking(**settings) -> tuple[Estimator, Plant]:
+    plant = Plant(PlantParameters(operator_start_time=2.0, operator_steps=1))
+    estimator = Estimator(EstimatorParameters(**settings), dict(plant.outputs))
+    for _ in range(250):
+        estimator.step(dict(plant.outputs), 0.01)
+        plant.step(0.01, bool(estimator.outputs["step_command"]))
+    return estimator, plant
+
+
+def test_every_vector_output_is_its_named_source_in_the_filter():
+    estimator, _ = _tracking()
+    out, ekf = estimator.outputs, estimator.ekf
+    assert estimator.converged and list(out) == list(OUTPUT_NAMES)  # no name but the interface's written
+    F, R = ekf.position_and_respiration()
+    sources = {"E": ekf.E, "F": F, "R": R, "C": F - ekf.E - R, "Edot": ekf.Edot,
+               "F_ahead": ahead(ekf, estimator.params.prediction_horizon)}
+    for vector, values in sources.items():
+        assert [out[f"{vector}.{a}"] for a in "xyz"] == list(values), vector
+    assert [out[f"q.{c}"] for c in "wxyz"] == ekf.quaternion.q
+    assert out["resp_rate_est"] == ekf.frequencies.omega[0] / (2 * math.pi)
+    assert out["status"] == estimator.status
+
+
+def test_the_outputs_do_not_depend_on_the_interface_s_order(monkeypatch):
+    # the core imported anew from an interface whose outputs are in another order
+    import importlib
+
+    import estimator_fmu.estimator as core
+    import estimator_fmu.interface as interface
+    reference, _ = _tracking()
+    permuted = tuple(OUTPUT_NAMES[i] for i in np.random.default_rng(0).permutation(len(OUTPUT_NAMES)))
+    monkeypatch.setattr(interface, "OUTPUT_NAMES", permuted)
+    try:
+        importlib.reload(core)
+        plant = Plant(PlantParameters(operator_start_time=2.0, operator_steps=1))
+        shuffled = core.Estimator(EstimatorParameters(), dict(plant.outputs))
+        for _ in range(250):
+            shuffled.step(dict(plant.outputs), 0.01)
+            plant.step(0.01, bool(shuffled.outputs["step_command"]))
+    finally:
+        monkeypatch.undo()
+        importlib.reload(core)
+    assert list(shuffled.outputs) == list(permuted) and shuffled.outputs == reference.outputs

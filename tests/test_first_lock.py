@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from core_loop import closed_loop
 
+from estimator_fmu.cycles import Cycle
 from estimator_fmu.ekf import FourierEKF
 from estimator_fmu.estimator import Estimator
 from estimator_fmu.interface import INPUT_NAMES, INPUT_STARTS
@@ -55,7 +56,7 @@ def test_reopen_sends_one_cycles_coefficients_back_to_their_prior():
     A = rng.standard_normal((3, ekf.layout.block_size, ekf.layout.block_size))
     ekf.axes.P[:] = 1e-3 * A @ A.transpose(0, 2, 1)  # learned: small and correlated
     learned, values = ekf.axes.P.copy(), ekf.axes.x.copy()
-    ekf.reopen("cardiac")
+    ekf.reopen(Cycle.CARDIAC)
     c, r = ekf.layout.cardiac_slots, np.r_[:ekf.layout.cardiac_slots.start]
     np.testing.assert_array_equal(ekf.axes.P[:, c, c], prior[:, c, c])
     assert not ekf.axes.P[:, c][:, :, r].any() and not ekf.axes.P[:, r][:, :, c].any()

@@ -11,6 +11,7 @@ from estimator_fmu.estimator import Estimator
 from estimator_fmu.layout import EDOT_SLOT
 from estimator_fmu.parameters import EstimatorParameters
 from estimator_fmu.prediction import ahead
+from fmu_common.parameters import declared
 from orchestration.analysis import metrics as m
 from orchestration.analysis.predictors import rms3
 from orchestration.cosim.fmi import Component
@@ -55,16 +56,14 @@ def test_a_moving_robot_is_carried_on_by_its_velocity():
     assert np.array(ahead(ekf, 0.1)) == pytest.approx(still + 0.1 * np.array([2.0, -1.0, 0.5]), abs=1e-12)
 
 
-def test_a_bad_horizon_is_refused_before_the_state_changes():
-    estimator = tracking_estimator()
-    before = estimator.ekf.axes.x.copy()
-    estimator.params.prediction_horizon = 2.5
+def test_the_horizon_s_bound_is_its_declaration_s_and_a_bad_one_is_refused_at_the_start():
+    field = next(meta for f, meta in declared(EstimatorParameters()) if meta["name"] == "prediction.horizon")
+    assert (field["low"], field["high"], field["tunable"]) == (0.0, 2.0, True)
     plant = Plant(PlantParameters())
-    with pytest.raises(ValueError, match="prediction.horizon"):
-        estimator.step(dict(plant.outputs), 0.01)
-    assert np.array_equal(estimator.ekf.axes.x, before)
-    with pytest.raises(ValueError, match="prediction.horizon"):
-        EstimatorParameters(prediction_horizon=-0.1).validate()
+    for horizon in (-0.1, 2.5, float("nan")):
+        with pytest.raises(ValueError, match="prediction.horizon"):
+            Estimator(EstimatorParameters(prediction_horizon=horizon), dict(plant.outputs))
+    Estimator(EstimatorParameters(prediction_horizon=2.0), dict(plant.outputs))  # the bound itself is in range
 
 
 # --- through the FMUs ----------------------------------------------------------------------------

@@ -1,0 +1,249 @@
+"""The estimator core's true state, by public dotted names (`Estimator.state`, `load_state`).
+
+Only what the filter has learned or is in the middle of: the axes' x and P, the cycles'
+phases, rates and their covariances, the quaternion and its variance, the monitors' running
+averages, the beat clock, the phase offsets, the synchronizer's waiting request, the rate
+searches' buffers, the status and the outputs of the last step (which the next step reads,
+and a host reads before it). Whatever follows from the parameters (layout, regressor, process
+noise, arcs) or from this state (the regressor's rows, the predicted readout, the searches'
+Fourier basis) is rebuilt, not saved.
+"""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .beat_clock import WINDOW
+from .cycles import CYCLES, Cycle
+from .interface import OUTPUTS
+from .status import Status
+from .true_state import Field, StateSchema
+
+if TYPE_CHECKING:
+    from .estimator import Estimator
+
+NAME, VERSION = "HeartLanderEstimator", 1
+_PAIRS = {  # FrequencyBlock's per-cycle lists, by state name
+    "omega": "omega", "omega_variance": "P", "phase_variance": "phase_variance", "phase_omega_covariance": "cross",
+    "readout_excess": "readout_excess", "phase_diffusion": "phase_diffusion",
+    "phase_innovation_mean": "_phase_mean", "phase_noise_mean": "_noise_mean",
+    "diffusion_excess": "_excess", "diffusion_excess_square": "_excess_square",
+}
+_NONNEGATIVE = ("omega_variance", "phase_variance", "phase_noise_mean", "phase_diffusion", "diffusion_excess_square")
+_OUTPUT_KINDS = {"Real": "float", "Boolean": "bool", "Integer": "int", "Enumeration": "int"}
+
+
+def schema(core: Estimator) -> StateSchema:
+    """The fields of `core`'s state: their shapes follow its parameters."""
+    ekf = core.ekf
+    n = ekf.layout.block_size
+    fields = [
+        Field("status", "int", low=min(Status), high=max(Status)),
+        Field("converged", "bool"),
+        Field("held_E", "array", (3,)),
+        Field("rejected_for", "float", low=0.0),
+        Field("unseen_for", "float", low=0.0),
+        Field("synchronizer.waiting", "bool"),
+        Field("detector.mean", "array", (3,)),
+        Field("turn_detector.mean", "array", (3,)),
+        Field("filter.x", "array", (3, n)),
+        Field("filter.P", "array", (3, n, n)),
+        Field("filter.moving", "bool"),
+        Field("filter.phi", "array", (2,), low=0.0, high=2.0 * np.pi),
+        Field("filter.dt", "float", low=0.0),
+        *(Field(f"filter.{name}", "array", (2,), low=0.0 if name in _NONNEGATIVE else None) for name in _PAIRS),
+        Field("filter.rate_innovation_mean", "array", (2,)),
+        Field("filter.readout_live", "array", (2,), dtype="?"),
+        Field("filter.q", "array", (4,)),
+        Field("filter.q_variance", "float", low=0.0),
+        Field("filter.turn.per_mm", "array", (3,)),
+        Field("filter.turn.learned", "bool"),
+        Field("filter.turn.started", "bool"),
+        Field("filter.turn.start", "array", (4,)),
+        Field("filter.turn.travel", "float"),
+        Field("filter.noise_samples", "int", low=0),
+        Field("clock.phase_variance", "float", low=0.0),
+        Field("clock.runs", "bool"),
+        Field("beat.lengths", "array", (WINDOW,), low=0.0),
+        Field("beat.count", "int", low=0, high=WINDOW),
+        Field("beat.since", "float", finite=False),
+        Field("beat.last_length", "float", low=0.0),
+        Field("beat.predicted", "float", low=0.0),
+        Field("beat.spread", "float", low=0.0),
+        Field("beat.last_level", "bool"),
+        Field("beat.valid", "bool"),
+        Field("searches.suspected", "array", (2,), dtype="?"),
+        Field("searches.timed", "array", (2,), dtype="?"),
+        Field("searches.has_E", "bool"),
+        Field("searches.E", "array", (3,)),
+    ]
+    if ekf.learn_noise:
+        fields.append(Field("filter.position_noise", "array", (3,), low=0.0))
+    for cycle in CYCLES:
+        prefix = f"offsets.{cycle.label}"
+        fields += [Field(f"{prefix}.mean", "array", (2,), low=-1.0, high=1.0), Field(f"{prefix}.events", "int", low=0),
+                   Field(f"{prefix}.since", "float", finite=False), Field(f"{prefix}.last_level", "bool"),
+                   Field(f"{prefix}.moved", "bool")]
+    for cycle, search in zip(CYCLES, core.stopped_readouts.searches):
+        if search is None:
+            continue
+        prefix, width = f"searches.{cycle.label}", _template_width(core, cycle)
+        fields += [Field(f"{prefix}.running", "bool"), Field(f"{prefix}.dt", "float", low=0.0),
+                   Field(f"{prefix}.frequency", "float", low=0.0), Field(f"{prefix}.window", "int", low=0),
+                   Field(f"{prefix}.buffer", "array", (None, 4)), Field(f"{prefix}.count", "int", low=0),
+                   Field(f"{prefix}.since", "int", low=0), Field(f"{prefix}.has_template", "bool"),
+                   Field(f"{prefix}.template", "array", (2, 3, width))]
+    fields += [Field(f"outputs.{v.name}", _OUTPUT_KINDS[v.kind]) for v in OUTPUTS]
+    return StateSchema(NAME, VERSION, tuple(fields))
+
+
+def _template_width(core: Estimator, cycle: Cycle) -> int:
+    layout = core.ekf.layout
+    return layout.hr if cycle == Cycle.RESPIRATION else layout.hc
+
+
+def state(core: Estimator) -> dict[str, object]:
+    """The values of `schema(core)`'s fields, copies."""
+    ekf, frequencies, turn, beat, readouts = core.ekf, core.ekf.frequencies, core.ekf.turn, core.beat, core.stopped_readouts
+    values: dict[str, object] = {
+        "status": int(core.status), "converged": bool(core.converged), "held_E": np.array(core.held_E, dtype=float),
+        "rejected_for": float(core.rejected_for), "unseen_for": float(core.unseen_for),
+        "synchronizer.waiting": bool(core.synchronizer.waiting),
+        "detector.mean": np.array(core.detector.monitor.mean), "turn_detector.mean": np.array(core.turn_detector.monitor.mean),
+        "filter.x": ekf.axes.x.copy(), "filter.P": ekf.axes.P.copy(), "filter.moving": bool(ekf.axes.moving),
+        "filter.phi": np.array(ekf.phi), "filter.dt": float(ekf._dt),
+        **{f"filter.{name}": np.array(getattr(frequencies, attribute)) for name, attribute in _PAIRS.items()},
+        "filter.rate_innovation_mean": np.array([m.mean[0] for m in frequencies.monitors]),
+        "filter.readout_live": np.array(frequencies.live, dtype=bool),
+        "filter.q": np.array(ekf.quaternion.q), "filter.q_variance": float(ekf.quaternion.p),
+        "filter.turn.per_mm": np.array(turn.per_mm), "filter.turn.learned": bool(turn.learned),
+        "filter.turn.started": turn._start is not None,
+        "filter.turn.start": np.array(turn._start if turn._start is not None else [0.0] * 4),
+        "filter.turn.travel": float(turn._travel), "filter.noise_samples": int(ekf._noise_samples),
+        "clock.phase_variance": float(core.phase_variance), "clock.runs": bool(core.clock_runs),
+        "beat.lengths": np.array(beat.lengths + [0.0] * (WINDOW - len(beat.lengths))),
+        "beat.count": len(beat.lengths), "beat.since": float(beat.since), "beat.last_length": float(beat.last_length),
+        "beat.predicted": float(beat.predicted), "beat.spread": float(beat.spread),
+        "beat.last_level": bool(beat.last_level), "beat.valid": bool(beat.valid),
+        "searches.suspected": np.array(readouts._suspected, dtype=bool), "searches.timed": np.array(readouts.timed, dtype=bool),
+        "searches.has_E": readouts._E is not None,
+        "searches.E": np.array(readouts._E if readouts._E is not None else np.zeros(3)),
+    }
+    if ekf.learn_noise:
+        values["filter.position_noise"] = np.array(ekf._noise)
+    for cycle, offset in zip(CYCLES, core.offsets):
+        prefix = f"offsets.{cycle.label}"
+        values.update({f"{prefix}.mean": np.array([offset.mean.real, offset.mean.imag]), f"{prefix}.events": int(offset.events),
+                       f"{prefix}.since": float(offset.since), f"{prefix}.last_level": bool(offset.last_level),
+                       f"{prefix}.moved": bool(offset.moved)})
+    for cycle, search in zip(CYCLES, readouts.searches):
+        if search is None:
+            continue
+        prefix, template = f"searches.{cycle.label}", readouts._templates[cycle]
+        running = search.running
+        values.update({
+            f"{prefix}.running": running, f"{prefix}.dt": float(search.dt),
+            f"{prefix}.frequency": float(search.frequency) if running else 0.0,
+            f"{prefix}.window": int(search.window) if running else 0,
+            f"{prefix}.buffer": search._buffer.copy() if running else np.zeros((0, 4)),
+            f"{prefix}.count": int(search._count) if running else 0,
+            f"{prefix}.since": int(search._since) if running else 0,
+            f"{prefix}.has_template": template is not None,
+            f"{prefix}.template": (np.array([template.real, template.imag]) if template is not None
+                                   else np.zeros((2, 3, _template_width(core, cycle)))),
+        })
+    values.update({f"outputs.{name}": value for name, value in core.outputs.items()})
+    return values
+
+
+def load(core: Estimator, values: dict[str, object]) -> None:
+    """Set `core` (built from the parameters the state was taken with) to the state `values`;
+    what follows from it is recomputed."""
+    v = values
+    _check_names(core, v)
+    core.status = Status(int(v["status"]))
+    core.converged, core.held_E = bool(v["converged"]), np.array(v["held_E"], dtype=float)
+    core.rejected_for, core.unseen_for = float(v["rejected_for"]), float(v["unseen_for"])
+    core.synchronizer.waiting = bool(v["synchronizer.waiting"])
+    core.detector.monitor.mean = _floats(v["detector.mean"])
+    core.turn_detector.monitor.mean = _floats(v["turn_detector.mean"])
+    core.phase_variance, core.clock_runs = float(v["clock.phase_variance"]), bool(v["clock.runs"])
+    _load_filter(core, v)
+    beat = core.beat
+    beat.lengths = _floats(v["beat.lengths"])[:int(v["beat.count"])]
+    beat.since, beat.last_length = float(v["beat.since"]), float(v["beat.last_length"])
+    beat.predicted, beat.spread = float(v["beat.predicted"]), float(v["beat.spread"])
+    beat.last_level, beat.valid = bool(v["beat.last_level"]), bool(v["beat.valid"])
+    for cycle, offset in zip(CYCLES, core.offsets):
+        prefix = f"offsets.{cycle.label}"
+        re, im = _floats(v[f"{prefix}.mean"])
+        offset.mean, offset.events = complex(re, im), int(v[f"{prefix}.events"])
+        offset.since, offset.last_level = float(v[f"{prefix}.since"]), bool(v[f"{prefix}.last_level"])
+        offset.moved = bool(v[f"{prefix}.moved"])
+    _load_searches(core, v)
+    for name in core.outputs:
+        core.outputs[name] = _output(v[f"outputs.{name}"])
+
+
+def _load_filter(core: Estimator, v: dict[str, object]) -> None:
+    ekf = core.ekf
+    axes, frequencies, turn = ekf.axes, ekf.frequencies, ekf.turn
+    axes.x[:], axes.P[:] = v["filter.x"], v["filter.P"]  # in place: x and P are views of one matrix
+    axes.moving = bool(v["filter.moving"])
+    ekf.phi, ekf._dt = _floats(v["filter.phi"]), float(v["filter.dt"])
+    for name, attribute in _PAIRS.items():
+        setattr(frequencies, attribute, _floats(v[f"filter.{name}"]))
+    for monitor, mean in zip(frequencies.monitors, _floats(v["filter.rate_innovation_mean"])):
+        monitor.mean = [mean]
+    frequencies.live = [bool(b) for b in np.asarray(v["filter.readout_live"])]
+    ekf.quaternion.q, ekf.quaternion.p = _floats(v["filter.q"]), float(v["filter.q_variance"])
+    turn.per_mm, turn.learned = _floats(v["filter.turn.per_mm"]), bool(v["filter.turn.learned"])
+    turn._start = _floats(v["filter.turn.start"]) if v["filter.turn.started"] else None
+    turn._travel = float(v["filter.turn.travel"])
+    ekf._noise_samples = int(v["filter.noise_samples"])
+    if ekf.learn_noise:
+        ekf._noise = _floats(v["filter.position_noise"])
+        ekf.position_variance[:] = ekf._noise
+    ekf.time_heart_by_motion(core.converged and not core.clock_runs)  # as the last step left it
+    ekf._regress()
+
+
+def _load_searches(core: Estimator, v: dict[str, object]) -> None:
+    readouts = core.stopped_readouts
+    readouts._suspected = [bool(b) for b in np.asarray(v["searches.suspected"])]
+    readouts.timed = [bool(b) for b in np.asarray(v["searches.timed"])]
+    readouts._E = np.array(v["searches.E"], dtype=float) if v["searches.has_E"] else None
+    for cycle, search in zip(CYCLES, readouts.searches):
+        if search is None:
+            continue
+        prefix = f"searches.{cycle.label}"
+        template = np.asarray(v[f"{prefix}.template"], dtype=float)
+        readouts._templates[cycle] = template[0] + 1j * template[1] if v[f"{prefix}.has_template"] else None
+        search.dt = float(v[f"{prefix}.dt"])
+        if not v[f"{prefix}.running"]:
+            search.stop()
+            continue
+        search.build(float(v[f"{prefix}.frequency"]), int(v[f"{prefix}.window"]))
+        search._buffer = np.array(v[f"{prefix}.buffer"], dtype=float).reshape(search.window, 4)
+        search._count, search._since = int(v[f"{prefix}.count"]), int(v[f"{prefix}.since"])
+        search.running = True
+
+
+def _check_names(core: Estimator, values: dict[str, object]) -> None:
+    expected = set(schema(core).names())
+    if set(values) != expected:
+        missing, unknown = sorted(expected - set(values)), sorted(set(values) - expected)
+        raise ValueError(f"estimator state: fields not as the schema says (missing {missing}, unknown {unknown})")
+
+
+def _floats(values: object) -> list[float]:
+    return [float(x) for x in np.asarray(values, dtype=float).ravel()]
+
+
+def _output(value: object) -> float | bool | int:
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    return float(value)

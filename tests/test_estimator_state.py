@@ -1,0 +1,143 @@
+"""The estimator core's true state (Estimator.state, load_state): a fresh core given it steps on
+bit-identically, at moments where each part of the state is busy."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from estimator_fmu.estimator import Estimator
+from estimator_fmu.interface import INPUT_NAMES, INPUT_STARTS, OUTPUT_NAMES
+from estimator_fmu.parameters import EstimatorParameters
+from estimator_fmu.status import Status
+from plant_fmu.parameters import PlantParameters
+from plant_fmu.plant import Plant
+
+DT = 0.01
+STEPPING = dict(operator_start_time=3.0, operator_step_interval=2.0, operator_steps=3, seed=2)
+
+
+class Loop:
+    """A plant and an estimator in a closed loop; `fault(inputs, t)` may change the estimator's inputs."""
+
+    def __init__(self, plant: dict, estimator: dict | None = None, fault=None) -> None:
+        self.plant = Plant(PlantParameters(operator_direct=False, **plant))
+        self.params = EstimatorParameters(**(estimator or {}))
+        self.fault, self.t = fault, 0.0
+        self.estimator = Estimator(self.params, self.inputs())
+
+    def inputs(self) -> dict:
+        inputs = {name: self.plant.outputs.get(name, INPUT_STARTS[name]) for name in INPUT_NAMES}
+        if self.fault:
+            self.fault(inputs, self.t)
+        return inputs
+
+    def step(self, *others: Estimator) -> dict:
+        inputs = self.inputs()
+        command = bool(self.estimator.outputs["step_command"])
+        for estimator in (self.estimator, *others):
+            estimator.step(dict(inputs), DT)
+        self.plant.step(DT, command)
+        self.t += DT
+        return inputs
+
+
+def _equal(a: dict, b: dict) -> bool:
+    if set(a) != set(b):
+        return False
+    for name in a:
+        x, y = np.asarray(a[name]), np.asarray(b[name])
+        if x.shape != y.shape or x.tobytes() != y.tobytes():
+            return False
+    return True
+
+
+def _continues_identically(loop: Loop, steps: int) -> Estimator:
+    """A fresh core loaded with the state steps on as the original, outputs and state alike."""
+    original = loop.estimator
+    fresh = Estimator(loop.params, loop.inputs())  # built from the parameters, at another moment
+    fresh.load_state(original.state())
+    assert fresh.outputs == original.outputs
+    assert _equal(fresh.state(), original.state())
+    for _ in range(steps):
+        loop.step(fresh)
+        assert fresh.outputs == original.outputs, f"t = {loop.t:.2f} s"
+    assert _equal(fresh.state(), original.state())
+    return fresh
+
+
+def _run_until(loop: Loop, seconds: float) -> None:
+    while loop.t < seconds - 1e-9:
+        loop.step()
+
+
+def test_while_converging():
+    loop = Loop(STEPPING)
+    _run_until(loop, 0.6)
+    assert loop.estimator.status == Status.CONVERGING
+    _continues_identically(loop, 300)
+
+
+def test_while_the_robot_steps():
+    loop = Loop(STEPPING)
+    _run_until(loop, 3.0)
+    while not loop.estimator.ekf.axes.moving and loop.t < 8.0:
+        loop.step()
+    loop.step()
+    assert loop.estimator.status == Status.STEPPING
+    _continues_identically(loop, 400)
+
+
+def test_after_a_restart():
+    loop = Loop({"seed": 2})
+    _run_until(loop, 4.0)
+    loop.estimator.ekf.frequencies.omega[1] = math.inf  # a non-finite state: the filter restarts
+    loop.step()
+    assert loop.estimator.status == Status.RESTARTED
+    _continues_identically(loop, 400)
+
+
+def test_with_a_rate_search_running_and_the_heart_timed_by_the_motion():
+    def no_ecg(inputs, t):  # the heart-rate readout and the R waves stop: the search stands in
+        if t >= 2.0:
+            inputs["ecg.valid"] = inputs["ecg.r_wave_valid"] = False
+    loop = Loop({"seed": 3, "cardiac_frequency": 1.4}, fault=no_ecg)
+    _run_until(loop, 6.0)
+    search = loop.estimator.stopped_readouts.searches[1]
+    assert search.running and search._count > 0 and loop.estimator.ekf.frequencies.follows_motion(1)
+    _continues_identically(loop, 300)
+
+
+def test_the_state_is_its_schemas_fields_with_no_cache():
+    loop = Loop(STEPPING)
+    _run_until(loop, 2.0)
+    estimator = loop.estimator
+    values, schema = estimator.state(), estimator.state_schema()
+    assert list(values) == list(schema.names())
+    for field in schema.fields:
+        value = np.asarray(values[field.name])
+        if field.kind == "array":
+            assert len(value.shape) == len(field.shape), field.name
+            assert all(d is None or d == s for d, s in zip(field.shape, value.shape)), field.name
+        if field.finite and value.dtype.kind == "f":
+            assert np.isfinite(value).all(), field.name
+        if field.low is not None and value.size:
+            assert value.min() >= field.low, field.name
+        if field.high is not None and value.size:
+            assert value.max() <= field.high, field.name
+    assert not any(name.rsplit(".", 1)[-1].startswith("_") for name in values)
+    assert {f"outputs.{n}" for n in OUTPUT_NAMES} <= set(values)
+    assert not {"filter.H", "filter.readout", "filter.readout_at"} & set(values)
+    values["filter.x"][0, 0] = math.nan  # a copy: the core is unchanged
+    assert math.isfinite(estimator.ekf.axes.x[0, 0])
+
+
+def test_a_state_with_a_missing_or_unknown_field_is_refused():
+    loop = Loop(STEPPING)
+    values = loop.estimator.state()
+    del values["filter.phi"]
+    with pytest.raises(ValueError, match="filter.phi"):
+        loop.estimator.load_state(values)
+    with pytest.raises(ValueError, match="filter.extra"):
+        loop.estimator.load_state({**loop.estimator.state(), "filter.extra": 1.0})
