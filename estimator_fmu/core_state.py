@@ -15,10 +15,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .beat_clock import WINDOW
+from .blocks import MAX_DIFFUSION
 from .cycles import CYCLES, Cycle
+from .ekf import NOISE_CEILING, NOISE_FLOOR
 from .interface import OUTPUTS
 from .status import Status
-from .true_state import Field, StateSchema
+from .true_state import Field, StateError, StateSchema
 
 if TYPE_CHECKING:
     from .estimator import Estimator
@@ -32,6 +34,8 @@ _PAIRS = {  # FrequencyBlock's per-cycle lists, by state name
 }
 _NONNEGATIVE = ("omega_variance", "phase_variance", "phase_noise_mean", "phase_diffusion", "diffusion_excess_square")
 _OUTPUT_KINDS = {"Real": "float", "Boolean": "bool", "Integer": "int", "Enumeration": "int"}
+MAX_WINDOW = 100_000  # samples of a rate search's window (4 periods of 0.02 Hz at 2 ms)
+UNIT_TOLERANCE = 1e-6  # how far a saved quaternion's norm may be from 1
 
 
 def schema(core: Estimator) -> StateSchema:
@@ -39,7 +43,7 @@ def schema(core: Estimator) -> StateSchema:
     ekf = core.ekf
     n = ekf.layout.block_size
     fields = [
-        Field("status", "int", low=min(Status), high=max(Status)),
+        Field("status", "int", choices=tuple(int(s) for s in Status)),
         Field("converged", "bool"),
         Field("held_E", "array", (3,)),
         Field("rejected_for", "float", low=0.0),
@@ -47,27 +51,27 @@ def schema(core: Estimator) -> StateSchema:
         Field("synchronizer.waiting", "bool"),
         Field("detector.mean", "array", (3,)),
         Field("turn_detector.mean", "array", (3,)),
-        Field("filter.x", "array", (3, n)),
-        Field("filter.P", "array", (3, n, n)),
-        Field("filter.moving", "bool"),
-        Field("filter.phi", "array", (2,), low=0.0, high=2.0 * np.pi),
-        Field("filter.dt", "float", low=0.0),
-        *(Field(f"filter.{name}", "array", (2,), low=0.0 if name in _NONNEGATIVE else None) for name in _PAIRS),
-        Field("filter.rate_innovation_mean", "array", (2,)),
-        Field("filter.readout_live", "array", (2,), dtype="?"),
-        Field("filter.q", "array", (4,)),
-        Field("filter.q_variance", "float", low=0.0),
-        Field("filter.turn.per_mm", "array", (3,)),
-        Field("filter.turn.learned", "bool"),
-        Field("filter.turn.started", "bool"),
-        Field("filter.turn.start", "array", (4,)),
-        Field("filter.turn.travel", "float"),
-        Field("filter.noise_samples", "int", low=0),
+        Field("ekf.axes.x", "array", (3, n)),
+        Field("ekf.axes.P", "array", (3, n, n)),
+        Field("ekf.axes.moving", "bool"),
+        Field("ekf.phi", "array", (2,), low=0.0, high=2.0 * np.pi),
+        Field("ekf.dt", "float", low=0.0),
+        *(Field(f"ekf.frequencies.{name}", "array", (2,), low=0.0 if name in _NONNEGATIVE else None,
+                high=MAX_DIFFUSION if name == "phase_diffusion" else None) for name in _PAIRS),
+        Field("ekf.frequencies.rate_innovation_mean", "array", (2,)),
+        Field("ekf.frequencies.live", "array", (2,), dtype="?"),
+        Field("ekf.quaternion.q", "array", (4,), low=-1.0 - UNIT_TOLERANCE, high=1.0 + UNIT_TOLERANCE),
+        Field("ekf.quaternion.variance", "float", low=0.0),
+        Field("ekf.turn.per_mm", "array", (3,), low=-np.pi, high=np.pi),
+        Field("ekf.turn.learned", "bool"),
+        Field("ekf.turn.start", "array", (4,), low=-1.0 - UNIT_TOLERANCE, high=1.0 + UNIT_TOLERANCE, optional=True),
+        Field("ekf.turn.travel", "float"),
+        Field("ekf.noise_samples", "int", low=0),
         Field("clock.phase_variance", "float", low=0.0),
         Field("clock.runs", "bool"),
         Field("beat.lengths", "array", (WINDOW,), low=0.0),
         Field("beat.count", "int", low=0, high=WINDOW),
-        Field("beat.since", "float", finite=False),
+        Field("beat.since", "float", finite=False, low=0.0),
         Field("beat.last_length", "float", low=0.0),
         Field("beat.predicted", "float", low=0.0),
         Field("beat.spread", "float", low=0.0),
@@ -75,25 +79,24 @@ def schema(core: Estimator) -> StateSchema:
         Field("beat.valid", "bool"),
         Field("searches.suspected", "array", (2,), dtype="?"),
         Field("searches.timed", "array", (2,), dtype="?"),
-        Field("searches.has_E", "bool"),
-        Field("searches.E", "array", (3,)),
+        Field("searches.E", "array", (3,), optional=True),
     ]
     if ekf.learn_noise:
-        fields.append(Field("filter.position_noise", "array", (3,), low=0.0))
+        fields.append(Field("ekf.position_noise", "array", (3,), low=NOISE_FLOOR, high=NOISE_CEILING))
     for cycle in CYCLES:
         prefix = f"offsets.{cycle.label}"
         fields += [Field(f"{prefix}.mean", "array", (2,), low=-1.0, high=1.0), Field(f"{prefix}.events", "int", low=0),
-                   Field(f"{prefix}.since", "float", finite=False), Field(f"{prefix}.last_level", "bool"),
+                   Field(f"{prefix}.since", "float", finite=False, low=0.0), Field(f"{prefix}.last_level", "bool"),
                    Field(f"{prefix}.moved", "bool")]
     for cycle, search in zip(CYCLES, core.stopped_readouts.searches):
         if search is None:
             continue
-        prefix, width = f"searches.{cycle.label}", _template_width(core, cycle)
+        prefix = f"searches.{cycle.label}"
         fields += [Field(f"{prefix}.running", "bool"), Field(f"{prefix}.dt", "float", low=0.0),
-                   Field(f"{prefix}.frequency", "float", low=0.0), Field(f"{prefix}.window", "int", low=0),
+                   Field(f"{prefix}.frequency", "float", low=0.0), Field(f"{prefix}.window", "int", low=0, high=MAX_WINDOW),
                    Field(f"{prefix}.buffer", "array", (None, 4)), Field(f"{prefix}.count", "int", low=0),
-                   Field(f"{prefix}.since", "int", low=0), Field(f"{prefix}.has_template", "bool"),
-                   Field(f"{prefix}.template", "array", (2, 3, width))]
+                   Field(f"{prefix}.since", "int", low=0),
+                   Field(f"{prefix}.template", "array", (2, 3, _template_width(core, cycle)), optional=True)]
     fields += [Field(f"outputs.{v.name}", _OUTPUT_KINDS[v.kind]) for v in OUTPUTS]
     return StateSchema(NAME, VERSION, tuple(fields))
 
@@ -111,27 +114,25 @@ def state(core: Estimator) -> dict[str, object]:
         "rejected_for": float(core.rejected_for), "unseen_for": float(core.unseen_for),
         "synchronizer.waiting": bool(core.synchronizer.waiting),
         "detector.mean": np.array(core.detector.monitor.mean), "turn_detector.mean": np.array(core.turn_detector.monitor.mean),
-        "filter.x": ekf.axes.x.copy(), "filter.P": ekf.axes.P.copy(), "filter.moving": bool(ekf.axes.moving),
-        "filter.phi": np.array(ekf.phi), "filter.dt": float(ekf._dt),
-        **{f"filter.{name}": np.array(getattr(frequencies, attribute)) for name, attribute in _PAIRS.items()},
-        "filter.rate_innovation_mean": np.array([m.mean[0] for m in frequencies.monitors]),
-        "filter.readout_live": np.array(frequencies.live, dtype=bool),
-        "filter.q": np.array(ekf.quaternion.q), "filter.q_variance": float(ekf.quaternion.p),
-        "filter.turn.per_mm": np.array(turn.per_mm), "filter.turn.learned": bool(turn.learned),
-        "filter.turn.started": turn._start is not None,
-        "filter.turn.start": np.array(turn._start if turn._start is not None else [0.0] * 4),
-        "filter.turn.travel": float(turn._travel), "filter.noise_samples": int(ekf._noise_samples),
+        "ekf.axes.x": ekf.axes.x.copy(), "ekf.axes.P": ekf.axes.P.copy(), "ekf.axes.moving": bool(ekf.axes.moving),
+        "ekf.phi": np.array(ekf.phi), "ekf.dt": float(ekf._dt),
+        **{f"ekf.frequencies.{name}": np.array(getattr(frequencies, attribute)) for name, attribute in _PAIRS.items()},
+        "ekf.frequencies.rate_innovation_mean": np.array([m.mean[0] for m in frequencies.monitors]),
+        "ekf.frequencies.live": np.array(frequencies.live, dtype=bool),
+        "ekf.quaternion.q": np.array(ekf.quaternion.q), "ekf.quaternion.variance": float(ekf.quaternion.p),
+        "ekf.turn.per_mm": np.array(turn.per_mm), "ekf.turn.learned": bool(turn.learned),
+        "ekf.turn.start": None if turn._start is None else np.array(turn._start),
+        "ekf.turn.travel": float(turn._travel), "ekf.noise_samples": int(ekf._noise_samples),
         "clock.phase_variance": float(core.phase_variance), "clock.runs": bool(core.clock_runs),
         "beat.lengths": np.array(beat.lengths + [0.0] * (WINDOW - len(beat.lengths))),
         "beat.count": len(beat.lengths), "beat.since": float(beat.since), "beat.last_length": float(beat.last_length),
         "beat.predicted": float(beat.predicted), "beat.spread": float(beat.spread),
         "beat.last_level": bool(beat.last_level), "beat.valid": bool(beat.valid),
         "searches.suspected": np.array(readouts._suspected, dtype=bool), "searches.timed": np.array(readouts.timed, dtype=bool),
-        "searches.has_E": readouts._E is not None,
-        "searches.E": np.array(readouts._E if readouts._E is not None else np.zeros(3)),
+        "searches.E": None if readouts._E is None else np.array(readouts._E, dtype=float),
     }
     if ekf.learn_noise:
-        values["filter.position_noise"] = np.array(ekf._noise)
+        values["ekf.position_noise"] = np.array(ekf._noise)
     for cycle, offset in zip(CYCLES, core.offsets):
         prefix = f"offsets.{cycle.label}"
         values.update({f"{prefix}.mean": np.array([offset.mean.real, offset.mean.imag]), f"{prefix}.events": int(offset.events),
@@ -140,8 +141,7 @@ def state(core: Estimator) -> dict[str, object]:
     for cycle, search in zip(CYCLES, readouts.searches):
         if search is None:
             continue
-        prefix, template = f"searches.{cycle.label}", readouts._templates[cycle]
-        running = search.running
+        prefix, template, running = f"searches.{cycle.label}", readouts._templates[cycle], search.running
         values.update({
             f"{prefix}.running": running, f"{prefix}.dt": float(search.dt),
             f"{prefix}.frequency": float(search.frequency) if running else 0.0,
@@ -149,9 +149,7 @@ def state(core: Estimator) -> dict[str, object]:
             f"{prefix}.buffer": search._buffer.copy() if running else np.zeros((0, 4)),
             f"{prefix}.count": int(search._count) if running else 0,
             f"{prefix}.since": int(search._since) if running else 0,
-            f"{prefix}.has_template": template is not None,
-            f"{prefix}.template": (np.array([template.real, template.imag]) if template is not None
-                                   else np.zeros((2, 3, _template_width(core, cycle)))),
+            f"{prefix}.template": None if template is None else np.array([template.real, template.imag]),
         })
     values.update({f"outputs.{name}": value for name, value in core.outputs.items()})
     return values
@@ -159,10 +157,13 @@ def state(core: Estimator) -> dict[str, object]:
 
 def load(core: Estimator, values: dict[str, object]) -> None:
     """Set `core` (built from the parameters the state was taken with) to the state `values`;
-    what follows from it is recomputed."""
+    what follows from it is recomputed. StateError naming the field where a value is not as its
+    field says, or where the values do not go together (a covariance that is not positive
+    semi-definite, a quaternion off the unit sphere, a beat of no length)."""
     v = values
-    _check_names(core, v)
-    core.status = Status(int(v["status"]))
+    schema(core).check(v)
+    _check_consistent(core, v)
+    core.status = Status(v["status"])
     core.converged, core.held_E = bool(v["converged"]), np.array(v["held_E"], dtype=float)
     core.rejected_for, core.unseen_for = float(v["rejected_for"]), float(v["unseen_for"])
     core.synchronizer.waiting = bool(v["synchronizer.waiting"])
@@ -171,7 +172,7 @@ def load(core: Estimator, values: dict[str, object]) -> None:
     core.phase_variance, core.clock_runs = float(v["clock.phase_variance"]), bool(v["clock.runs"])
     _load_filter(core, v)
     beat = core.beat
-    beat.lengths = _floats(v["beat.lengths"])[:int(v["beat.count"])]
+    beat.lengths = _floats(v["beat.lengths"])[:v["beat.count"]]
     beat.since, beat.last_length = float(v["beat.since"]), float(v["beat.last_length"])
     beat.predicted, beat.spread = float(v["beat.predicted"]), float(v["beat.spread"])
     beat.last_level, beat.valid = bool(v["beat.last_level"]), bool(v["beat.valid"])
@@ -186,24 +187,47 @@ def load(core: Estimator, values: dict[str, object]) -> None:
         core.outputs[name] = _output(v[f"outputs.{name}"])
 
 
+def _check_consistent(core: Estimator, v: dict[str, object]) -> None:
+    """What no single field's bounds can say."""
+    for axis, P in enumerate(np.asarray(v["ekf.axes.P"])):
+        if not (np.array_equal(P, P.T) and np.linalg.eigvalsh(P).min() >= -1e-9 * max(1.0, float(np.abs(P).max()))):
+            raise StateError(f"field 'ekf.axes.P': axis {axis}'s covariance is not symmetric positive semi-definite")
+    for name in ("ekf.quaternion.q", "ekf.turn.start"):
+        q = v[name]
+        if q is not None and abs(float(np.sqrt(np.dot(q, q))) - 1.0) > UNIT_TOLERANCE:
+            raise StateError(f"field '{name}': not a unit quaternion")
+    count = v["beat.count"]
+    if count and not (np.asarray(v["beat.lengths"])[:count].min() > 0.0 and v["beat.predicted"] > 0.0
+                      and v["beat.spread"] > 0.0):
+        raise StateError("field 'beat.lengths': a beat of no length, or its prediction none")
+    for cycle, search in zip(CYCLES, core.stopped_readouts.searches):
+        prefix = f"searches.{cycle.label}"
+        if search is None or not v[f"{prefix}.running"]:
+            continue
+        window, buffer = v[f"{prefix}.window"], np.asarray(v[f"{prefix}.buffer"])
+        if not (window >= 8 and buffer.shape[0] == window and v[f"{prefix}.dt"] > 0.0 and v[f"{prefix}.frequency"] > 0.0):
+            raise StateError(f"field '{prefix}.buffer': a running search needs a window of 8 samples or more, "
+                             "its buffer as long, a step and a frequency")
+
+
 def _load_filter(core: Estimator, v: dict[str, object]) -> None:
     ekf = core.ekf
     axes, frequencies, turn = ekf.axes, ekf.frequencies, ekf.turn
-    axes.x[:], axes.P[:] = v["filter.x"], v["filter.P"]  # in place: x and P are views of one matrix
-    axes.moving = bool(v["filter.moving"])
-    ekf.phi, ekf._dt = _floats(v["filter.phi"]), float(v["filter.dt"])
+    axes.x[:], axes.P[:] = v["ekf.axes.x"], v["ekf.axes.P"]  # in place: x and P are views of one matrix
+    axes.moving = bool(v["ekf.axes.moving"])
+    ekf.phi, ekf._dt = _floats(v["ekf.phi"]), float(v["ekf.dt"])
     for name, attribute in _PAIRS.items():
-        setattr(frequencies, attribute, _floats(v[f"filter.{name}"]))
-    for monitor, mean in zip(frequencies.monitors, _floats(v["filter.rate_innovation_mean"])):
+        setattr(frequencies, attribute, _floats(v[f"ekf.frequencies.{name}"]))
+    for monitor, mean in zip(frequencies.monitors, _floats(v["ekf.frequencies.rate_innovation_mean"])):
         monitor.mean = [mean]
-    frequencies.live = [bool(b) for b in np.asarray(v["filter.readout_live"])]
-    ekf.quaternion.q, ekf.quaternion.p = _floats(v["filter.q"]), float(v["filter.q_variance"])
-    turn.per_mm, turn.learned = _floats(v["filter.turn.per_mm"]), bool(v["filter.turn.learned"])
-    turn._start = _floats(v["filter.turn.start"]) if v["filter.turn.started"] else None
-    turn._travel = float(v["filter.turn.travel"])
-    ekf._noise_samples = int(v["filter.noise_samples"])
+    frequencies.live = [bool(b) for b in np.asarray(v["ekf.frequencies.live"])]
+    ekf.quaternion.q, ekf.quaternion.p = _floats(v["ekf.quaternion.q"]), float(v["ekf.quaternion.variance"])
+    turn.per_mm, turn.learned = _floats(v["ekf.turn.per_mm"]), bool(v["ekf.turn.learned"])
+    turn._start = None if v["ekf.turn.start"] is None else _floats(v["ekf.turn.start"])
+    turn._travel = float(v["ekf.turn.travel"])
+    ekf._noise_samples = int(v["ekf.noise_samples"])
     if ekf.learn_noise:
-        ekf._noise = _floats(v["filter.position_noise"])
+        ekf._noise = _floats(v["ekf.position_noise"])
         ekf.position_variance[:] = ekf._noise
     ekf.time_heart_by_motion(core.converged and not core.clock_runs)  # as the last step left it
     ekf._regress()
@@ -213,28 +237,20 @@ def _load_searches(core: Estimator, v: dict[str, object]) -> None:
     readouts = core.stopped_readouts
     readouts._suspected = [bool(b) for b in np.asarray(v["searches.suspected"])]
     readouts.timed = [bool(b) for b in np.asarray(v["searches.timed"])]
-    readouts._E = np.array(v["searches.E"], dtype=float) if v["searches.has_E"] else None
+    readouts._E = None if v["searches.E"] is None else np.array(v["searches.E"], dtype=float)
     for cycle, search in zip(CYCLES, readouts.searches):
         if search is None:
             continue
-        prefix = f"searches.{cycle.label}"
-        template = np.asarray(v[f"{prefix}.template"], dtype=float)
-        readouts._templates[cycle] = template[0] + 1j * template[1] if v[f"{prefix}.has_template"] else None
+        prefix, template = f"searches.{cycle.label}", v[f"searches.{cycle.label}.template"]
+        readouts._templates[cycle] = None if template is None else template[0] + 1j * template[1]
         search.dt = float(v[f"{prefix}.dt"])
         if not v[f"{prefix}.running"]:
             search.stop()
             continue
         search.build(float(v[f"{prefix}.frequency"]), int(v[f"{prefix}.window"]))
-        search._buffer = np.array(v[f"{prefix}.buffer"], dtype=float).reshape(search.window, 4)
+        search._buffer = np.array(v[f"{prefix}.buffer"], dtype=float)
         search._count, search._since = int(v[f"{prefix}.count"]), int(v[f"{prefix}.since"])
         search.running = True
-
-
-def _check_names(core: Estimator, values: dict[str, object]) -> None:
-    expected = set(schema(core).names())
-    if set(values) != expected:
-        missing, unknown = sorted(expected - set(values)), sorted(set(values) - expected)
-        raise ValueError(f"estimator state: fields not as the schema says (missing {missing}, unknown {unknown})")
 
 
 def _floats(values: object) -> list[float]:

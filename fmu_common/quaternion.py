@@ -26,11 +26,14 @@ def conjugate(q: list[float]) -> list[float]:
 
 
 def exp_map(rotation: list[float]) -> list[float]:
-    """The unit quaternion of a rotation vector [rad] (axis times angle)."""
+    """The unit quaternion of a rotation vector [rad] (axis times angle); NaN where the angle
+    is not finite (math.sin refuses inf): no rotation is known."""
     rx, ry, rz = rotation
     angle = math.sqrt(rx * rx + ry * ry + rz * rz)
     if angle < 1e-12:
         return [1.0, 0.5 * rx, 0.5 * ry, 0.5 * rz]
+    if not angle < math.inf:
+        return [math.nan] * 4
     scale = math.sin(0.5 * angle) / angle
     return [math.cos(0.5 * angle), rx * scale, ry * scale, rz * scale]
 

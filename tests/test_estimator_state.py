@@ -11,6 +11,7 @@ from estimator_fmu.estimator import Estimator
 from estimator_fmu.interface import INPUT_NAMES, INPUT_STARTS, OUTPUT_NAMES
 from estimator_fmu.parameters import EstimatorParameters
 from estimator_fmu.status import Status
+from estimator_fmu.true_state import StateError
 from plant_fmu.parameters import PlantParameters
 from plant_fmu.plant import Plant
 
@@ -114,30 +115,32 @@ def test_the_state_is_its_schemas_fields_with_no_cache():
     _run_until(loop, 2.0)
     estimator = loop.estimator
     values, schema = estimator.state(), estimator.state_schema()
-    assert list(values) == list(schema.names())
-    for field in schema.fields:
-        value = np.asarray(values[field.name])
-        if field.kind == "array":
-            assert len(value.shape) == len(field.shape), field.name
-            assert all(d is None or d == s for d, s in zip(field.shape, value.shape)), field.name
-        if field.finite and value.dtype.kind == "f":
-            assert np.isfinite(value).all(), field.name
-        if field.low is not None and value.size:
-            assert value.min() >= field.low, field.name
-        if field.high is not None and value.size:
-            assert value.max() <= field.high, field.name
-    assert not any(name.rsplit(".", 1)[-1].startswith("_") for name in values)
+    assert list(values) == [f.name for f in schema.fields]
+    schema.check(values)  # every value of its kind, shape, dtype, finiteness and bounds
+    assert not any(part.startswith("_") for name in values for part in name.split("."))
     assert {f"outputs.{n}" for n in OUTPUT_NAMES} <= set(values)
-    assert not {"filter.H", "filter.readout", "filter.readout_at"} & set(values)
-    values["filter.x"][0, 0] = math.nan  # a copy: the core is unchanged
+    assert not {"ekf.H", "ekf.readout", "ekf.readout_at", "ekf.regressor", "ekf.frequencies.tracking"} & set(values)
+    values["ekf.axes.x"][0, 0] = math.nan  # a copy: the core is unchanged
     assert math.isfinite(estimator.ekf.axes.x[0, 0])
 
 
-def test_a_state_with_a_missing_or_unknown_field_is_refused():
+def test_a_state_with_a_missing_unknown_or_bad_field_is_refused_and_the_core_is_unchanged():
     loop = Loop(STEPPING)
-    values = loop.estimator.state()
-    del values["filter.phi"]
-    with pytest.raises(ValueError, match="filter.phi"):
-        loop.estimator.load_state(values)
-    with pytest.raises(ValueError, match="filter.extra"):
-        loop.estimator.load_state({**loop.estimator.state(), "filter.extra": 1.0})
+    _run_until(loop, 2.0)
+    estimator = loop.estimator
+    before = estimator.state()
+    cases = {"ekf.phi": None, "ekf.extra": 1.0, "ekf.axes.x": np.zeros((3, 2)), "ekf.quaternion.q": np.array([0.5, 0, 0, 0]),
+             "beat.since": math.nan, "status": 9}
+    for name, value in cases.items():
+        values = estimator.state()
+        if value is None:
+            del values[name]
+        else:
+            values[name] = value
+        with pytest.raises(StateError, match=name):
+            estimator.load_state(values)
+    P = estimator.state()
+    P["ekf.axes.P"][1, 2, 2] = -1.0  # not a covariance
+    with pytest.raises(StateError, match="ekf.axes.P"):
+        estimator.load_state(P)
+    assert _equal(estimator.state(), before)
