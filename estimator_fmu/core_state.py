@@ -82,7 +82,7 @@ def schema(core: Estimator) -> StateSchema:
         Field("searches.E", "array", (3,), optional=True),
     ]
     if ekf.learn_noise:
-        fields.append(Field("ekf.position_noise", "array", (3,), low=NOISE_FLOOR, high=NOISE_CEILING))
+        fields.append(Field("ekf.position_variance", "array", (3,), low=NOISE_FLOOR, high=NOISE_CEILING))
     for cycle in CYCLES:
         prefix = f"offsets.{cycle.label}"
         fields += [Field(f"{prefix}.mean", "array", (2,), low=-1.0, high=1.0), Field(f"{prefix}.events", "int", low=0),
@@ -132,7 +132,7 @@ def state(core: Estimator) -> dict[str, object]:
         "searches.E": None if readouts._E is None else np.array(readouts._E, dtype=float),
     }
     if ekf.learn_noise:
-        values["ekf.position_noise"] = np.array(ekf._noise)
+        values["ekf.position_variance"] = np.array(ekf.position_variance)
     for cycle, offset in zip(CYCLES, core.offsets):
         prefix = f"offsets.{cycle.label}"
         values.update({f"{prefix}.mean": np.array([offset.mean.real, offset.mean.imag]), f"{prefix}.events": int(offset.events),
@@ -227,8 +227,7 @@ def _load_filter(core: Estimator, v: dict[str, object]) -> None:
     turn._travel = float(v["ekf.turn.travel"])
     ekf._noise_samples = int(v["ekf.noise_samples"])
     if ekf.learn_noise:
-        ekf._noise = _floats(v["ekf.position_noise"])
-        ekf.position_variance[:] = ekf._noise
+        ekf.position_variance = _floats(v["ekf.position_variance"])
     ekf.time_heart_by_motion(core.converged and not core.clock_runs)  # as the last step left it
     ekf._regress()
 

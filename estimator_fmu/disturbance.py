@@ -74,7 +74,7 @@ class TurnDetector:
         the innovations are within the model)."""
         qw, qx, qy, qz = q
         zw, zx, zy, zz = z
-        w = qw * zw + qx * zx + qy * zy + qz * zz  # q* z, written out
+        w = qw * zw + qx * zx + qy * zy + qz * zz  # the Hamilton product q* z
         x = qw * zx - qx * zw - qy * zz + qz * zy
         y = qw * zy + qx * zz - qy * zw - qz * zx
         v = qw * zz - qx * zy + qy * zx - qz * zw

@@ -38,7 +38,7 @@ import numpy as np
 from fmu_common.quaternion import conjugate, log_map, multiply
 
 from .blocks import AxisBlocks, FrequencyBlock, QuaternionBlock
-from .cycles import CYCLES, Cycle
+from .cycles import CARDIAC, CYCLES, Cycle
 from .layout import E_SLOT, EDOT_SLOT, Layout, Regressor
 from .parameters import PAPER_PRESET, EstimatorParameters
 
@@ -146,8 +146,7 @@ class FourierEKF:
         self.position_variance, self.quaternion_variance, self.rate_variances = self._measurement_variances()
         self.learn_noise = params.noise_learning and params.noise_preset == 0
         if self.learn_noise:
-            self.position_variance = np.full(3, self.position_variance)  # per axis, learned
-            self._noise = self.position_variance.tolist()
+            self.position_variance = [self.position_variance] * 3  # per axis, learned
         self._noise_rate = 1.0 / params.noise_time_constant
         self._noise_samples = 0
         self.y, self.S, self.mahalanobis = [0.0] * 3, [1.0] * 3, 0.0  # of the last position innovation
@@ -199,7 +198,7 @@ class FourierEKF:
     # --- prediction (eq. 4, 5, 7) ---------------------------------------------------------------
     def velocity(self, wire_speed: float, front_free: bool) -> np.ndarray | None:
         """Edot of eq. (5): U along the robot's x axis in the world frame while the front foot
-        is free; None (zero) while it is attached. Scaled on floats: one numpy call, not two."""
+        is free; None (zero) while it is attached."""
         if not front_free:
             return None
         fx, fy, fz = self.quaternion.forward_axis()
@@ -216,9 +215,9 @@ class FourierEKF:
         for sines, cosines, harmonics, rate in self._phase_noise:
             self.axes.inflate_phase(sines, cosines, harmonics, rate * dt)
         if self.track_phase:
-            # each cycle's phase diffusion: max(set, learned) [rad2/s], written out on floats
+            # each cycle's phase diffusion [rad2/s]: the learned one, the set one its floor
             (q0, q1), (w0, w1) = self._phase_process, self.frequencies.phase_diffusion
-            self.frequencies.predict(noise.frequencies, dt, ((w0 if w0 > q0 else q0) * dt, (w1 if w1 > q1 else q1) * dt))
+            self.frequencies.predict(noise.frequencies, dt, (max(w0, q0) * dt, max(w1, q1) * dt))
             self._dt = dt
         else:
             self.frequencies.predict(noise.frequencies)
@@ -312,14 +311,13 @@ class FourierEKF:
         if a * self._noise_samples < 1.0:
             a = 1.0 / self._noise_samples
         learned = []
-        for rj, sj, nj in zip(self._noise, S, nu):
+        for rj, sj, nj in zip(self.position_variance, S, nu):
             g = rj / sj
             square = nj * nj
             clip = NOISE_CLIP * sj
             rj += a * g * g * ((square if square < clip else clip) - sj)
             learned.append(NOISE_FLOOR if rj < NOISE_FLOOR else (NOISE_CEILING if rj > NOISE_CEILING else rj))
-        self._noise = learned
-        self.position_variance[:] = learned
+        self.position_variance = learned
 
     def position_innovation(self, z: Sequence[float], phase_variance: float = 0.0
                             ) -> tuple[list[float], list[float], np.ndarray]:
@@ -329,10 +327,9 @@ class FourierEKF:
         outside clock sets it, which reaches the position through dF/dphi_c. Keeps, as
         FilterPy's filters do, `y` and `S` and `mahalanobis`: here the squared distance
         y^T S^-1 y, which the gate compares with a chi-square level (`gated`)."""
-        r = self._noise if self.learn_noise else self.position_variance
-        nu, S, MHt = self.axes.innovation(z, self.H, r, self.readout[0])
+        nu, S, MHt = self.axes.innovation(z, self.H, self.position_variance, self.readout[0])
         if phase_variance:
-            (s0, s1, s2), (g0, g1, g2) = S, self.phase_gradient(Cycle.CARDIAC)
+            (s0, s1, s2), (g0, g1, g2) = S, self.phase_gradient(CARDIAC)
             S = [s0 + phase_variance * (g0 * g0), s1 + phase_variance * (g1 * g1), s2 + phase_variance * (g2 * g2)]
         self.y, self.S = nu, S
         (n0, n1, n2), (s0, s1, s2) = nu, S
@@ -350,7 +347,7 @@ class FourierEKF:
             nu = self._update_phases(nu, S)
         self.axes.update(nu, S, MHt)
 
-    def _update_phases(self, nu: list[float], S: list[float]) -> list[float] | tuple[float, float, float]:
+    def _update_phases(self, nu: list[float], S: list[float]) -> tuple[float, float, float]:
         """The phases of the cycles that the positions time, measured by the position
         innovations (dual filter, eq. 1-3).
 
@@ -358,17 +355,14 @@ class FourierEKF:
         var v_j = S_j, so the phase error is measured as delta = sum_j g_j nu_j / S_j / I
         with variance 1 / I, I = sum_j g_j^2 / S_j (the information of the three axes).
         The cycles are taken in turn, each on the innovation the previous one left;
-        returns what the phases leave to the coefficients and E (three floats: `nu` itself
-        where the phases take nothing). Plain floats: (3, 2) is too small for numpy to pay.
+        returns what the phases leave to the coefficients and E (x, y, z).
         """
         frequencies = self.frequencies
-        follows = frequencies.follows_motion
-        timed = [cycle for cycle in CYCLES if follows(cycle)]
-        if not timed:
-            return nu  # the readouts time both cycles this step: nothing to do
         (n0, n1, n2), (s0, s1, s2) = nu, S
         phi, dt = self.phi, self._dt
-        for i in timed:
+        for i in CYCLES:
+            if not frequencies.follows_motion(i):
+                continue  # its readout times it
             a0, a1, a2 = self.phase_gradient(i)
             w0, w1, w2 = a0 / s0, a1 / s1, a2 / s2
             info = a0 * w0 + a1 * w1 + a2 * w2
@@ -405,7 +399,7 @@ class FourierEKF:
         writer of `frequencies.tracking`. The heart only: a breath is too slow for its phase to be
         measured sample by sample (a stopped ventilator is stood in for by the rate search,
         StoppedReadouts)."""
-        self.frequencies.tracking = [False, allowed and self.track_phase]
+        self.frequencies.tracking[CARDIAC] = allowed and self.track_phase
 
     def update_quaternion(self, z: list[float]) -> None:
         self.quaternion.update(z, self.quaternion_variance)

@@ -9,7 +9,7 @@ from fmu_common.phase import respiration_phase
 
 from . import core_state
 from .beat_clock import BeatClock, ClockReading
-from .cycles import CYCLES, Cycle
+from .cycles import CARDIAC, CYCLES, RESPIRATION
 from .disturbance import DisturbanceDetector, TurnDetector
 from .ekf import RATE_HIGH, RATE_LOW, TWO_PI, FourierEKF
 from .interface import OUTPUT_NAMES
@@ -125,8 +125,8 @@ class Estimator:
         read_resp, read_cardiac = read
         front_free = not inputs["suction.front"]
         timed = self.stopped_readouts.timed  # a readout read times its cycle's waveform
-        timed[Cycle.RESPIRATION] = timed[Cycle.RESPIRATION] or read_resp
-        timed[Cycle.CARDIAC] = timed[Cycle.CARDIAC] or read_cardiac
+        timed[RESPIRATION] = timed[RESPIRATION] or read_resp
+        timed[CARDIAC] = timed[CARDIAC] or read_cardiac
         if position_ok and self.converged and not (read_resp and read_cardiac and self.stopped_readouts.idle):
             self.stopped_readouts.step(self.ekf, self.outputs, position, read, dt, counts=not front_free)
         wire_speed = _wire_speed(inputs)
@@ -213,7 +213,7 @@ class Estimator:
         clock = beat.reading(lag=dt)
         if not self.clock_runs:  # the clock takes over the heartbeat's phase: keep the waveform learned so far
             ekf = self.ekf
-            ekf.shift_cardiac_phase(TWO_PI * clock.phase - (ekf.phi[Cycle.CARDIAC] + dt * ekf.frequencies.omega[Cycle.CARDIAC]))
+            ekf.shift_cardiac_phase(TWO_PI * clock.phase - (ekf.phi[CARDIAC] + dt * ekf.frequencies.omega[CARDIAC]))
             self.clock_runs = True
         self.phase_variance = (TWO_PI * clock.phase * clock.spread) ** 2
         return clock
@@ -309,9 +309,9 @@ class Estimator:
         unequal I:E ratio (phase.fundamental_peak)."""
         p, ekf = self.params, self.ekf
         phi_r, phi_c = ekf.phi
-        resp = (cycle_fraction(phi_r, *ekf.fundamental(Cycle.RESPIRATION, p.phase_axis_respiration, x))
+        resp = (cycle_fraction(phi_r, *ekf.fundamental(RESPIRATION, p.phase_axis_respiration, x))
                 + self._resp_offset) % 1.0
-        cardiac = cycle_fraction(phi_c, *ekf.fundamental(Cycle.CARDIAC, p.phase_axis_cardiac, x))
+        cardiac = cycle_fraction(phi_c, *ekf.fundamental(CARDIAC, p.phase_axis_cardiac, x))
         return resp, cardiac
 
     def _write_outputs(self, permitted: bool, command: bool, fractions: tuple[float, float],
@@ -384,7 +384,7 @@ def _wire_speed(inputs: dict) -> float:
     """U = (vL + vR) / 2 (eq. 5); 0 where either speed is no measurement (beyond DRIVE_SPEED_LIMIT,
     NaN included)."""
     left, right = inputs["drive.vL"], inputs["drive.vR"]
-    if not (abs(left) <= DRIVE_SPEED_LIMIT and abs(right) <= DRIVE_SPEED_LIMIT):
+    if not (-DRIVE_SPEED_LIMIT <= left <= DRIVE_SPEED_LIMIT and -DRIVE_SPEED_LIMIT <= right <= DRIVE_SPEED_LIMIT):
         return 0.0
     return 0.5 * (left + right)
 

@@ -37,7 +37,7 @@ class InnovationMonitor:
             self._weights = (dt, a, 1.0 - a, (2.0 - a) / a)
         _, a, b, scale = self._weights
         mean, statistic = self.mean, 0.0
-        for j in range(len(mean)):  # in place, on floats: a comprehension costs more than the sums
+        for j in range(len(mean)):
             m = mean[j] = b * mean[j] + a * nu[j]
             statistic += m * m / S[j]
         return statistic * scale

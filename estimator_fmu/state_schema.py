@@ -32,8 +32,7 @@ SCHEMAS = (
                         "readout_at",
                         "track_phase", "_phase_noise", "_phase_process", "_dt", "position_variance",
                         "quaternion_variance", "rate_variances", "learn_noise", "_noise_rate", "_noise_samples",
-                        "y", "S", "mahalanobis"),
-           later=("_noise",)),  # with noise.learning
+                        "y", "S", "mahalanobis")),
     Schema(AxisBlocks, ("M", "moving", *VIEWS)),
     Schema(FrequencyBlock, ("omega", "P", "phase_variance", "cross", "threshold",
                             "readout_time_constant", "monitors", "readout_excess", "phase_diffusion",

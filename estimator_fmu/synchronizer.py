@@ -25,10 +25,9 @@ class Arc:
 
     def contains(self, fraction: float, margin: float = 0.0) -> bool:
         """Whether the fraction lies inside, `margin` (a cycle fraction) away from either edge."""
-        # The window of self.shrunk(margin), not through it: this runs every step, where that
-        # would make an Arc each time, and it moves the fraction where shrunk moves the start,
-        # which rounds otherwise at the edges (a fraction there can fall the other way), so
-        # the records would change. A whole circle has no edges: no margin applies, as in shrunk.
+        # The window of self.shrunk(margin), with the margin taken off the fraction where shrunk
+        # moves the start: the two round differently at the edges (a fraction there can fall the
+        # other way). A whole circle has no edges: no margin applies, as in shrunk.
         if margin <= 0.0 or self.length >= 1.0:
             return (fraction - self.start) % 1.0 <= self.length
         return (fraction - self.start - margin) % 1.0 <= self.length - 2.0 * margin

@@ -1,9 +1,8 @@
 """Unit quaternions (w, x, y, z), scalar first, shared by the plant and the estimator.
 
 A quaternion q gives the sensor's orientation, R(q) taking the robot frame to the tracker
-frame (paper eq. 5); q and -q are the same rotation. These run once or twice per step on
-four numbers, so they are written out on plain floats: numpy's or scipy's per-call
-overhead (1-10 us) is larger than the arithmetic.
+frame (paper eq. 5); q and -q are the same rotation. They take and give lists of four
+floats, written out component by component.
 """
 from __future__ import annotations
 
