@@ -49,7 +49,7 @@ class AxisBlocks:
     def _views(self) -> None:
         """x, P and P's diagonal as writeable views of M, updated in place with it; and the
         update's work arrays with the views of them that `innovation` and `update` write into."""
-        # work arrays and views made once: saves 36 k of 577 k instructions a step
+        # work arrays and views made once: saves 36 k of 572 k instructions a step
         n = self.M.shape[2]
         self.P = self.M[:, :n]  # (3, n, n)
         self.x = self.M[:, n]   # (3, n)

@@ -160,7 +160,7 @@ class Regressor:
         self._views()
 
     def _views(self) -> None:
-        # work arrays and views made once: saves 12 k of 577 k instructions a step
+        # work arrays and views made once: saves 12 k of 572 k instructions a step
         self._phases_flat = self.phases.ravel()
         self._weighted = self.angles[2:]
         self.now, self.ahead = self.angles[0], self.angles[1]  # `rows`' first two: H now and ahead
