@@ -33,8 +33,10 @@ _PAIRS = {  # FrequencyBlock's per-cycle lists, by state name
     "diffusion_excess": "_excess", "diffusion_excess_square": "_excess_square",
 }
 _NONNEGATIVE = ("omega_variance", "phase_variance", "phase_noise_mean", "phase_diffusion", "diffusion_excess_square")
+_LOW = {**dict.fromkeys(_NONNEGATIVE, 0.0), "omega": 2.0 * np.pi * 0.01}  # rad/s: half the readouts' lowest
+_HIGH = {"phase_diffusion": MAX_DIFFUSION, "omega": 2.0 * np.pi * 10.0}  # twice their highest
 _OUTPUT_KINDS = {"Real": "float", "Boolean": "bool", "Integer": "int", "Enumeration": "int"}
-MAX_WINDOW = 100_000  # samples of a rate search's window (4 periods of 0.02 Hz at 2 ms)
+MAX_WINDOW = 10_000  # samples of a rate search's window (4 periods of 0.04 Hz at 10 ms)
 UNIT_TOLERANCE = 1e-6  # how far a saved quaternion's norm may be from 1
 
 
@@ -56,8 +58,7 @@ def schema(core: Estimator) -> StateSchema:
         Field("ekf.axes.moving", "bool"),
         Field("ekf.phi", "array", (2,), low=0.0, high=2.0 * np.pi),
         Field("ekf.dt", "float", low=0.0),
-        *(Field(f"ekf.frequencies.{name}", "array", (2,), low=0.0 if name in _NONNEGATIVE else None,
-                high=MAX_DIFFUSION if name == "phase_diffusion" else None) for name in _PAIRS),
+        *(Field(f"ekf.frequencies.{name}", "array", (2,), low=_LOW.get(name), high=_HIGH.get(name)) for name in _PAIRS),
         Field("ekf.frequencies.rate_innovation_mean", "array", (2,)),
         Field("ekf.frequencies.live", "array", (2,), dtype="?"),
         Field("ekf.quaternion.q", "array", (4,), low=-1.0 - UNIT_TOLERANCE, high=1.0 + UNIT_TOLERANCE),
