@@ -38,6 +38,7 @@ import numpy as np
 from fmu_common.quaternion import conjugate, log_map, multiply
 
 from .blocks import AxisBlocks, FrequencyBlock, QuaternionBlock
+from .cycles import CARDIAC, CYCLES, Cycle
 from .layout import E_SLOT, EDOT_SLOT, Layout, Regressor
 from .parameters import PAPER_PRESET, EstimatorParameters
 
@@ -48,7 +49,7 @@ NOISE_CLIP = 9.0       # a position innovation counts for the noise up to 3 stan
 NOISE_FLOOR, NOISE_CEILING = 0.01, 100.0  # mm2: the learned tracker variance stays within 0.1-10 mm
 PHASE_DIFFUSION_TIME = 10.0  # s: time constant of the learned phase diffusion
 MIN_PHASE_INFORMATION = 1e-6  # rad^-2: below this the positions say nothing of a cycle's phase
-COEFFICIENT_GROUPS = {"respiration": ("a", "b"), "cardiac": ("c", "d")}  # layout slot groups
+COEFFICIENT_GROUPS = {Cycle.RESPIRATION: ("a", "b"), Cycle.CARDIAC: ("c", "d")}  # layout slot groups
 # Rate readouts outside this range [Hz] are no physiology (3 breaths to 300 beats a minute):
 # they are skipped like a NaN, so that a finite but absurd reading cannot reach the filter.
 RATE_LOW, RATE_HIGH = 0.02, 5.0
@@ -132,7 +133,6 @@ class FourierEKF:
                                           params.disturbance_time_constant, params.disturbance_threshold)
         self.quaternion = QuaternionBlock([float(c) for c in quaternion], params.init_quaternion_std ** 2)
         self.turn = TurnModel()
-        self.last_rotation = [0.0, 0.0, 0.0]
         self.track_phase = params.rate_from_motion and params.noise_preset == 0
         self._regress()
         self._phase_noise = [] if self.track_phase else self._phase_diffusion()
@@ -140,16 +140,13 @@ class FourierEKF:
         self._dt = 0.0
         # the heart varies from beat to beat; a ventilator times its breaths
         self.frequencies.diffusion_time_constant = [0.0, PHASE_DIFFUSION_TIME if self.track_phase else 0.0]
-        # the heart only: a breath is too slow for its phase to be measured sample by sample
-        # (a stopped ventilator is stood in for by the rate search, StoppedReadouts)
-        self.frequencies.tracking = [False, self.track_phase]
+        self.time_heart_by_motion(True)
         self.frequencies.lagging = [False, params.ecg_rr_interval]
         # Fixed parameters: the measurement variances of eq. (8), computed once.
         self.position_variance, self.quaternion_variance, self.rate_variances = self._measurement_variances()
         self.learn_noise = params.noise_learning and params.noise_preset == 0
         if self.learn_noise:
-            self.position_variance = np.full(3, self.position_variance)  # per axis, learned
-            self._noise = self.position_variance.tolist()
+            self.position_variance = [self.position_variance] * 3  # per axis, learned
         self._noise_rate = 1.0 / params.noise_time_constant
         self._noise_samples = 0
         self.y, self.S, self.mahalanobis = [0.0] * 3, [1.0] * 3, 0.0  # of the last position innovation
@@ -181,7 +178,7 @@ class FourierEKF:
         p, h = self.params, self.layout.harmonic_numbers()
         if p.noise_preset == 1:
             return []
-        rates = {"respiration": p.process_respiration_phase, "cardiac": p.process_cardiac_phase}
+        rates = {Cycle.RESPIRATION: p.process_respiration_phase, Cycle.CARDIAC: p.process_cardiac_phase}
         return [(sines, cosines, h[sines], rates[cycle]) for cycle, (sines, cosines) in self._coefficients.items()
                 if rates[cycle] > 0.0 and sines.stop > sines.start]
 
@@ -201,7 +198,7 @@ class FourierEKF:
     # --- prediction (eq. 4, 5, 7) ---------------------------------------------------------------
     def velocity(self, wire_speed: float, front_free: bool) -> np.ndarray | None:
         """Edot of eq. (5): U along the robot's x axis in the world frame while the front foot
-        is free; None (zero) while it is attached. Scaled on floats: one numpy call, not two."""
+        is free; None (zero) while it is attached."""
         if not front_free:
             return None
         fx, fy, fz = self.quaternion.forward_axis()
@@ -218,15 +215,15 @@ class FourierEKF:
         for sines, cosines, harmonics, rate in self._phase_noise:
             self.axes.inflate_phase(sines, cosines, harmonics, rate * dt)
         if self.track_phase:
-            # each cycle's phase diffusion: max(set, learned) [rad2/s], written out on floats
+            # each cycle's phase diffusion [rad2/s]: the learned one, the set one its floor
             (q0, q1), (w0, w1) = self._phase_process, self.frequencies.phase_diffusion
-            self.frequencies.predict(noise.frequencies, dt, ((w0 if w0 > q0 else q0) * dt, (w1 if w1 > q1 else q1) * dt))
+            self.frequencies.predict(noise.frequencies, dt, (max(w0, q0) * dt, max(w1, q1) * dt))
             self._dt = dt
         else:
             self.frequencies.predict(noise.frequencies)
-        self.last_rotation = self.turn.rotation(self.quaternion.q, wire_speed * dt if front_free else 0.0)
-        if self.last_rotation is not ZERO_ROTATION:
-            self.quaternion.rotate(self.last_rotation)
+        rotation = self.turn.rotation(self.quaternion.q, wire_speed * dt if front_free else 0.0)
+        if rotation is not ZERO_ROTATION:
+            self.quaternion.rotate(rotation)
         self.quaternion.predict(noise.quaternion)
         (phi_r, phi_c), (w_r, w_c) = self.phi, self.frequencies.omega
         self.phi = [(phi_r + w_r * dt) % TWO_PI, (phi_c + w_c * dt) % TWO_PI]
@@ -314,14 +311,13 @@ class FourierEKF:
         if a * self._noise_samples < 1.0:
             a = 1.0 / self._noise_samples
         learned = []
-        for rj, sj, nj in zip(self._noise, S, nu):
+        for rj, sj, nj in zip(self.position_variance, S, nu):
             g = rj / sj
             square = nj * nj
             clip = NOISE_CLIP * sj
             rj += a * g * g * ((square if square < clip else clip) - sj)
             learned.append(NOISE_FLOOR if rj < NOISE_FLOOR else (NOISE_CEILING if rj > NOISE_CEILING else rj))
-        self._noise = learned
-        self.position_variance[:] = learned
+        self.position_variance = learned
 
     def position_innovation(self, z: Sequence[float], phase_variance: float = 0.0
                             ) -> tuple[list[float], list[float], np.ndarray]:
@@ -331,10 +327,9 @@ class FourierEKF:
         outside clock sets it, which reaches the position through dF/dphi_c. Keeps, as
         FilterPy's filters do, `y` and `S` and `mahalanobis`: here the squared distance
         y^T S^-1 y, which the gate compares with a chi-square level (`gated`)."""
-        r = self._noise if self.learn_noise else self.position_variance
-        nu, S, MHt = self.axes.innovation(z, self.H, r, self.readout[0])
+        nu, S, MHt = self.axes.innovation(z, self.H, self.position_variance, self.readout[0])
         if phase_variance:
-            (s0, s1, s2), (g0, g1, g2) = S, self.phase_gradient(1)
+            (s0, s1, s2), (g0, g1, g2) = S, self.phase_gradient(CARDIAC)
             S = [s0 + phase_variance * (g0 * g0), s1 + phase_variance * (g1 * g1), s2 + phase_variance * (g2 * g2)]
         self.y, self.S = nu, S
         (n0, n1, n2), (s0, s1, s2) = nu, S
@@ -352,7 +347,7 @@ class FourierEKF:
             nu = self._update_phases(nu, S)
         self.axes.update(nu, S, MHt)
 
-    def _update_phases(self, nu: list[float], S: list[float]) -> list[float] | tuple[float, float, float]:
+    def _update_phases(self, nu: list[float], S: list[float]) -> tuple[float, float, float]:
         """The phases of the cycles that the positions time, measured by the position
         innovations (dual filter, eq. 1-3).
 
@@ -360,17 +355,14 @@ class FourierEKF:
         var v_j = S_j, so the phase error is measured as delta = sum_j g_j nu_j / S_j / I
         with variance 1 / I, I = sum_j g_j^2 / S_j (the information of the three axes).
         The cycles are taken in turn, each on the innovation the previous one left;
-        returns what the phases leave to the coefficients and E (three floats: `nu` itself
-        where the phases take nothing). Plain floats: (3, 2) is too small for numpy to pay.
+        returns what the phases leave to the coefficients and E (x, y, z).
         """
         frequencies = self.frequencies
-        follows = frequencies.follows_motion
-        respiration, cardiac = follows(0), follows(1)
-        if not (respiration or cardiac):
-            return nu  # the readouts time both cycles this step: nothing to do
         (n0, n1, n2), (s0, s1, s2) = nu, S
         phi, dt = self.phi, self._dt
-        for i in (0, 1) if respiration and cardiac else (0,) if respiration else (1,):
+        for i in CYCLES:
+            if not frequencies.follows_motion(i):
+                continue  # its readout times it
             a0, a1, a2 = self.phase_gradient(i)
             w0, w1, w2 = a0 / s0, a1 / s1, a2 / s2
             info = a0 * w0 + a1 * w1 + a2 * w2
@@ -384,7 +376,7 @@ class FourierEKF:
         """Move the cardiac phase's zero by delta [rad] and keep the waveform: each harmonic's
         (c, d) turns by -h delta (the heartbeat is then a function of phi_c + delta; once, when
         an outside clock takes over the phase, `predict`'s cardiac_phase)."""
-        sines, cosines = self._coefficients["cardiac"]
+        sines, cosines = self._coefficients[Cycle.CARDIAC]
         h = self.layout.harmonic_numbers()[sines]
         cos, sin = np.cos(h * delta), np.sin(h * delta)
         n = self.layout.block_size
@@ -396,11 +388,18 @@ class FourierEKF:
         P = T @ axes.P @ T.T
         axes.P[:] = 0.5 * (P + P.transpose(0, 2, 1))  # exactly symmetric; in place: the diagonal view stays P's
 
-    def phase_gradient(self, cycle: int) -> list[float]:
-        """dF_j/dphi (x, y, z) of one cycle (0: respiration, 1: cardiac) at the phases of the last
+    def phase_gradient(self, cycle: Cycle) -> list[float]:
+        """dF_j/dphi (x, y, z) of one cycle at the phases of the last
         prediction (eq. 1-3): the Jacobian of eq. (1) on the phases, which the paper's dF/dw
         reaches through phi = sum w dt."""
         return self.readout[2 + cycle]
+
+    def time_heart_by_motion(self, allowed: bool) -> None:
+        """Whether the positions may time the heart (where `rate_from_motion` lets them): the one
+        writer of `frequencies.tracking`. The heart only: a breath is too slow for its phase to be
+        measured sample by sample (a stopped ventilator is stood in for by the rate search,
+        StoppedReadouts)."""
+        self.frequencies.tracking[CARDIAC] = allowed and self.track_phase
 
     def update_quaternion(self, z: list[float]) -> None:
         self.quaternion.update(z, self.quaternion_variance)
@@ -417,10 +416,10 @@ class FourierEKF:
             self.phi = [(phi_r + shift_r) % TWO_PI, (phi_c + shift_c) % TWO_PI]
         return usable
 
-    def reopen(self, cycle: str) -> None:
+    def reopen(self, cycle: Cycle) -> None:
         """A cycle's coefficients back to their prior variances (section III-A), uncorrelated
         with the rest, their values kept: learned at a rate found wrong, they are relearned."""
-        slots = self.layout.cardiac_slots if cycle == "cardiac" else self.layout.respiration_slots
+        slots = self.layout.cardiac_slots if cycle == Cycle.CARDIAC else self.layout.respiration_slots
         prior = self._initial_axes(self.E)[1][:, slots, slots]
         P = self.axes.P  # in place: AxisBlocks keeps a view of its diagonal
         P[:, slots, :] = 0.0
@@ -444,14 +443,14 @@ class FourierEKF:
         """R (x, y, z) at the phases of the last prediction (eq. 2)."""
         return self.readout[4]
 
-    def harmonic_amplitudes(self, cycle: str) -> np.ndarray:
+    def harmonic_amplitudes(self, cycle: Cycle) -> np.ndarray:
         """(3, H) complex amplitudes b - i a (or d - i c) of a cycle's harmonics per axis: the
         displacement is sum_h Re(A_h e^(i h phi))."""
         sines, cosines = self._coefficients[cycle]
         x = self.axes.x
         return x[:, cosines] - 1j * x[:, sines]
 
-    def fundamental(self, cycle: str, axis: int, x: list[list[float]] | None = None) -> tuple[float, float]:
+    def fundamental(self, cycle: Cycle, axis: int, x: list[list[float]] | None = None) -> tuple[float, float]:
         """(sine, cosine) coefficients of a cycle's first harmonic on one axis; `x`: the axis
         blocks as lists, where the caller has them."""
         sines, cosines = self._coefficients[cycle]

@@ -1,9 +1,8 @@
 """Unit quaternions (w, x, y, z), scalar first, shared by the plant and the estimator.
 
 A quaternion q gives the sensor's orientation, R(q) taking the robot frame to the tracker
-frame (paper eq. 5); q and -q are the same rotation. These run once or twice per step on
-four numbers, so they are written out on plain floats: numpy's or scipy's per-call
-overhead (1-10 us) is larger than the arithmetic.
+frame (paper eq. 5); q and -q are the same rotation. They take and give lists of four
+floats, written out component by component.
 """
 from __future__ import annotations
 
@@ -26,11 +25,14 @@ def conjugate(q: list[float]) -> list[float]:
 
 
 def exp_map(rotation: list[float]) -> list[float]:
-    """The unit quaternion of a rotation vector [rad] (axis times angle)."""
+    """The unit quaternion of a rotation vector [rad] (axis times angle); NaN where the angle
+    is not finite (math.sin refuses inf): no rotation is known."""
     rx, ry, rz = rotation
     angle = math.sqrt(rx * rx + ry * ry + rz * rz)
     if angle < 1e-12:
         return [1.0, 0.5 * rx, 0.5 * ry, 0.5 * rz]
+    if not angle < math.inf:
+        return [math.nan] * 4
     scale = math.sin(0.5 * angle) / angle
     return [math.cos(0.5 * angle), rx * scale, ry * scale, rz * scale]
 
