@@ -11,7 +11,7 @@ from pythonfmu.default_experiment import DefaultExperiment
 
 from estimator_fmu.adapter import EstimatorModel
 from estimator_fmu.interface import INPUTS, OUTPUTS
-from estimator_fmu.state_schema import REGISTRY as ESTIMATOR_STATE
+from estimator_fmu.state_schema import ESTIMATOR_STATE
 from fmu_common.slave import DeclaredSlave
 
 
@@ -20,8 +20,7 @@ class HeartLanderEstimator(EstimatorModel, DeclaredSlave):
     description = ("Fourier-series Extended Kalman Filter of respiratory and cardiac motion with HeartLander's "
                    "motion model, phase estimation and a step synchronizer")
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=30.0, step_size=0.01)
-    STATE_ATTRIBUTES = DeclaredSlave.STATE_ATTRIBUTES + ("estimator",)
-    STATE_REGISTRY = ESTIMATOR_STATE
+    STATE = ESTIMATOR_STATE
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)

@@ -11,6 +11,7 @@ from pythonfmu3.default_experiment import DefaultExperiment
 
 from estimator_fmu.adapter import EstimatorModel
 from estimator_fmu.interface import INPUTS, OUTPUTS
+from estimator_fmu.state_schema import ESTIMATOR_STATE
 from fmu_common.slave3 import DeclaredSlave3
 
 
@@ -18,6 +19,7 @@ class HeartLanderEstimator(EstimatorModel, DeclaredSlave3, Fmi3Slave):  # python
     author = "HeartLander project"
     description = ("Fourier-series Extended Kalman Filter of respiratory and cardiac motion with HeartLander's "
                    "motion model, phase estimation and a step synchronizer (FMI 3.0)")
+    STATE = ESTIMATOR_STATE
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)

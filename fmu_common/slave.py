@@ -2,14 +2,12 @@
 description; the life cycle with its error policy; the FMU state.
 
 Its jobs are split by module: `model_description` adds what pythonfmu leaves out of the
-model description, `accessors` holds the batched get/set, and this module the rest.
+model description, `accessors` holds the batched get/set, `fmu_state` the FMU state hooks,
+and this module the rest.
 """
 from __future__ import annotations
 
-import copy
-import re
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 from xml.etree.ElementTree import Element
 
@@ -18,15 +16,15 @@ from pythonfmu.enums import Fmi2Initial
 from pythonfmu.variables import Boolean, Integer, Real
 
 from .accessors import CAST, CompiledAccessors
+from .fmu_state import FmuState
 from .interface import Enumeration, Variable
 from .life_cycle import MAX_START_TIME, MAX_STEP_SIZE, NOT_INITIALIZED, LifeCycle  # noqa: F401 - the bounds
 from .model_description import check_unit, complete
 from .parameters import declared
-from .state import Registry, StateError, decode, encode
 
 _KINDS = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 
-class DeclaredSlave(LifeCycle, CompiledAccessors, Fmi2Slave):
+class DeclaredSlave(LifeCycle, CompiledAccessors, FmuState, Fmi2Slave):
     """Fmi2Slave whose variables carry units; subclasses call `declare` in __init__ and
     implement `start` (build the model at exitInitializationMode) and `step`.
 
@@ -36,7 +34,8 @@ class DeclaredSlave(LifeCycle, CompiledAccessors, Fmi2Slave):
     Instead, the life cycle (fmu_common.life_cycle, shared with the FMI 3.0 base) logs a
     failure and refuses the steps after it, and a bad get/set is logged and ignored.
 
-    The batched get/set handlers are `accessors.CompiledAccessors`'.
+    The batched get/set handlers are `accessors.CompiledAccessors`', the FMU state hooks
+    `fmu_state.FmuState`'s (the subclass sets STATE).
     """
 
     def __init__(self, **kwargs: Any) -> None:
@@ -117,97 +116,6 @@ class DeclaredSlave(LifeCycle, CompiledAccessors, Fmi2Slave):
 
     def setup_experiment(self, start_time: float, stop_time: float | None, tolerance: float | None) -> None:
         self.take_start_time(start_time)
-
-    # --- FMU state: get/set and serialize ----------------------------------------------------
-    # The whole model is saved: the cores' arrays, random generators, gait and filter state.
-    # Subclasses name the attributes that hold it and the schema table of their cores'
-    # classes (fmu_common.state). In memory a state is a dict holding deep copies, so that it
-    # restores again and again and a running instance never shares objects with it; serialized,
-    # it is data only (format 2, docs/fmu-state.md).
-    #
-    # The contract with the binary shim (orchestration/cosim/shim): every state object is a dict,
-    # and a non-empty "refused" string in it says why it cannot be used: a damaged or foreign
-    # byte string, a failed save, or a failed restore (which leaves the instance unchanged).
-    # The shim then returns fmi2Error. No exception, BaseException included, leaves a hook:
-    # pythonfmu would turn it into fmi2Fatal and free the Python instance under the host.
-    STATE_ATTRIBUTES: tuple[str, ...] = ("params", "inputs", "outputs", "start_time", "failure")
-    STATE_REGISTRY: Registry = Registry(())
-    _guid = ""  # this FMU's guid, from its model description (class-wide: deserializing has no instance)
-
-    def _read_guid(self) -> None:
-        try:
-            text = (Path(self.resources).parent / "modelDescription.xml").read_text()[:4096]
-            found = re.search(r'\sguid="([^"]*)"', text)
-            if found:
-                type(self)._guid = found.group(1)
-        except BaseException:  # noqa: BLE001 - at build time there is no model description yet
-            pass
-
-    def _get_fmu_state(self) -> dict[str, Any]:
-        try:
-            return {"refused": "", "class": type(self).__name__,
-                    "attributes": copy.deepcopy({name: getattr(self, name) for name in self.STATE_ATTRIBUTES})}
-        except BaseException as error:  # noqa: BLE001 - see above
-            reason = f"cannot save the FMU state: {type(error).__name__}: {error}"
-            self._log_state_error(reason)
-            return {"refused": reason}
-
-    def _set_fmu_state(self, state: dict[str, Any]) -> None:
-        try:
-            reason = self._restore(state)
-        except BaseException as error:  # noqa: BLE001 - see above
-            reason = f"{type(error).__name__}: {error}"
-        if reason:
-            self._log_state_error(f"FMU state not restored: {reason}; the instance is unchanged")
-            try:
-                state["refused"] = reason
-            except BaseException:  # noqa: BLE001 - not a dict: the shim refused it already
-                pass
-
-    def _restore(self, state: Any) -> str:
-        """Restores a state; '' when done, else why not (the instance then is unchanged)."""
-        if type(state) is not dict:
-            return "not a state of this FMU"
-        if state.get("refused"):
-            return str(state["refused"])
-        if state.get("class") != type(self).__name__:
-            return f"a state of {state.get('class')!r}, not of {type(self).__name__}"
-        attributes = state.get("attributes")
-        if type(attributes) is not dict or set(attributes) != set(self.STATE_ATTRIBUTES):
-            return "a state without the attributes this FMU saves"
-        restored = copy.deepcopy(attributes)  # all or nothing: the copy is made before any is set
-        for name in self.STATE_ATTRIBUTES:
-            setattr(self, name, restored[name])
-        return ""
-
-    def _log_state_error(self, message: str) -> None:
-        try:
-            self.log_error(message)
-        except BaseException:  # noqa: BLE001 - see above
-            pass
-
-    @classmethod
-    def _fmu_state_to_bytes(cls, state: dict[str, Any]) -> bytes:
-        """The state serialized (cached in it: pythonfmu asks for the size, then the bytes);
-        b"" when it cannot be, which the shim reports as an error."""
-        try:
-            if type(state) is not dict or state.get("refused") or state.get("class") != cls.__name__:
-                return b""
-            if "bytes" not in state:
-                state["bytes"] = encode(cls.__name__, cls._guid, state["attributes"], cls.STATE_REGISTRY)
-            return state["bytes"]
-        except BaseException:  # noqa: BLE001 - see above
-            return b""
-
-    @classmethod
-    def _fmu_state_from_bytes(cls, data: bytes) -> dict[str, Any]:
-        try:
-            attributes = decode(bytes(data), cls.__name__, cls._guid, cls.STATE_ATTRIBUTES, cls.STATE_REGISTRY)
-            return {"refused": "", "class": cls.__name__, "attributes": attributes}
-        except StateError as error:
-            return {"refused": f"state refused: {error}"}
-        except BaseException as error:  # noqa: BLE001 - see above
-            return {"refused": f"state refused: malformed: {type(error).__name__}"}
 
     # --- model description ------------------------------------------------------------------
     # The inputs that exit_initialization_mode computes the outputs from (besides the

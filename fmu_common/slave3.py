@@ -38,6 +38,7 @@ from pythonfmu3.enums import Fmi3Initial
 from pythonfmu3.unit import Unit
 
 from .arrays import SIZES, Grouped, group
+from .fmu_state import FmuState
 from .interface import Enumeration as EnumerationDeclaration
 from .interface import Variable, enumerations
 from .life_cycle import NOT_INITIALIZED, LifeCycle
@@ -48,10 +49,11 @@ _KINDS = {"Real": Float64, "Integer": Int32, "Boolean": Boolean}
 _CAST = {"Real": float, "Integer": int, "Boolean": bool}
 
 
-class DeclaredSlave3(LifeCycle, Fmi3Slave):
+class DeclaredSlave3(LifeCycle, FmuState, Fmi3Slave):
     """Fmi3Slave whose variables come from the interface files; subclasses (with a model mixin
     giving `start`, `step` and the `params`, `inputs` and `outputs` they hold) call
-    `declare_parameters` and `declare_interface` in __init__."""
+    `declare_parameters` and `declare_interface` in __init__; the FMU state hooks are
+    `fmu_state.FmuState`'s (the subclass sets STATE), as for the FMI 2.0 base."""
 
     INITIAL_INPUTS: tuple[str, ...] = ()
 
@@ -61,6 +63,7 @@ class DeclaredSlave3(LifeCycle, Fmi3Slave):
         self.failure: str | None = NOT_INITIALIZED
         self._grouped: dict[str, Grouped] = {}
         self._size_references: dict[str, int] = {}
+        self._read_guid()
         self.time = 0.0  # the independent variable: the current communication point
         self.register_variable(Float64("time", causality=Fmi3Causality.independent,
                                        variability=Fmi3Variability.continuous, description="Simulation time",

@@ -1,370 +1,352 @@
-"""The serialized FMU state as data only (format 2; docs/fmu-state.md).
+"""The FMU state as data: a versioned schema of named fields, and its byte format (format 3).
 
-    b"HeartLander FMU state 2\\n"
-    header: one line of JSON, {"format", "fmu", "guid", "tree_bytes", "array_bytes", "sha256"}
-    payload: tree_bytes of JSON (the object tree), then array_bytes of raw array data
+A state is a flat dict of values by public dotted name ("plant.respiration.fraction",
+"parameter.seed"). Its schema, `StateSchema`, lists each `Field`: its kind, shape, dtype,
+finiteness and bounds; `check` refuses a value that is not as its field says, naming the
+field. The cores write and read their own fields (`state_schema`, `state`, `load_state`);
+fmu_common.fmu_state adds the slave's (parameters, inputs, outputs, life cycle).
 
-The tree holds only numbers, strings, lists and tagged JSON objects: `$tuple`, `$dict` (a list
-of key/value pairs, in order), `$obj` (a class named in the FMU's schema table, with exactly the
-attributes its `Schema` lists), `$enum`, `$scalar` (a numpy scalar), `$complex`, `$slice`,
-`$rng` (a numpy Generator as its bit generator's `state` dict), `$array` (an index into the
-tree's array table: dtype, shape, order; its bytes in the array part, in table order), `$id`
-and `$ref` (an object, list, dict or array referenced more than once is written once).
+Serialized (docs/fmu-state.md):
 
-Restoring looks every name up in closed tables written in code (the schemas, the enums, the
-dtypes, the bit generators); it creates objects with `object.__new__` and fills their
-`__dict__`: it never imports, and never calls anything the data names. Every check fails with
-StateError, whose message says why the state is refused.
+    b"HeartLander FMU state 3\\n"
+    header: one line of JSON {"format", "fmu", "guid", "schema", "version", "body_bytes", "array_bytes", "sha256"}
+    body:   body_bytes of JSON {"values": {name: number, string, bool, null or object}, "arrays": [[name, dtype, shape], ...]}
+    arrays: array_bytes of the arrays' raw little-endian data, in the order of "arrays"
+
+Reading parses JSON and copies bytes into numpy arrays of a few plain dtypes: it never imports,
+never calls anything the data names, and never builds an object other than numbers, strings,
+lists, dicts and arrays. Every failure is a StateError, whose message says why.
 """
 from __future__ import annotations
 
 import hashlib
 import json
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
-from enum import Enum
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
-FORMAT = 2
+FORMAT = 3
 PREFIX = b"HeartLander FMU state "
 MAGIC = PREFIX + str(FORMAT).encode() + b"\n"
-MAX_HEADER = 4096
-HEADER_KEYS = {"format": int, "fmu": str, "guid": str, "tree_bytes": int, "array_bytes": int, "sha256": str}
-DTYPES = frozenset(np.dtype(t).str for t in ("f8", "f4", "i8", "i4", "i2", "i1", "u8", "u4", "u2", "u1", "?", "c16"))
-BIT_GENERATORS = {"PCG64": np.random.PCG64, "PCG64DXSM": np.random.PCG64DXSM, "MT19937": np.random.MT19937,
-                  "Philox": np.random.Philox, "SFC64": np.random.SFC64}
-_TAGS = ("$tuple", "$list", "$dict", "$obj", "$enum", "$scalar", "$complex", "$slice", "$rng", "$array", "$ref")
+MAX_HEADER = 4096  # bytes of the header line
+MAX_STATE = 1 << 26  # bytes of a whole state (64 MiB): a larger one is refused before it is parsed
+MAX_TEXT = 4096  # characters of a "str" field
+HEADER_KEYS = {"format": int, "fmu": str, "guid": str, "schema": str, "version": int, "body_bytes": int,
+               "array_bytes": int, "sha256": str}
+KINDS = ("array", "float", "int", "bool", "str", "rng")
+DTYPES = {"f8": "<f8", "i8": "<i8", "?": "|b1"}  # the dtypes a state's arrays have
+# numpy's PCG64 bit-generator state: the only generator the cores use (numpy.random.default_rng)
+PCG64_KEYS = {"bit_generator", "state", "has_uint32", "uinteger"}
 
 
 class StateError(ValueError):
-    """A state that cannot be saved or restored; the message says why."""
+    """A state that cannot be saved or restored; the message says why (naming the field)."""
 
 
 @dataclass(frozen=True)
-class Schema:
-    """What a state saves of one class: the attributes every instance has (`always`) and those
-    set later in its life (`later`). Restoring makes the object with object.__new__ and fills
-    its __dict__ with exactly these, so no constructor and no setter runs."""
-    cls: type
-    always: tuple[str, ...]
-    later: tuple[str, ...] = ()
+class Field:
+    """One named value of a state.
 
-    @property
-    def name(self) -> str:
-        return f"{self.cls.__module__}.{self.cls.__qualname__}"
+    kind: "array" (a numpy array of `dtype` and `shape`, a dimension None of any length),
+    "float", "int", "bool", "str" (at most MAX_TEXT characters) or "rng" (a numpy Generator's
+    `bit_generator.state`, a PCG64's). `finite`: no NaN or inf (floats and float arrays);
+    `low`, `high`: inclusive bounds (elementwise for an array; a NaN is outside any bound);
+    `choices`: the values an int or str may take; `optional`: None is a value too.
+    """
+    name: str
+    kind: str
+    shape: tuple[int | None, ...] = ()
+    dtype: str = "f8"
+    finite: bool = True
+    low: float | None = None
+    high: float | None = None
+    optional: bool = False
+    choices: tuple = ()
 
-    def check(self, names: set[str], where: str) -> None:
-        missing = set(self.always) - names
-        unknown = names - set(self.always) - set(self.later)
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS or self.dtype not in DTYPES:
+            raise ValueError(f"field {self.name!r}: kind {self.kind!r}, dtype {self.dtype!r} not known")
+
+    def problem(self, value: Any) -> str:
+        """Why `value` is not a value of this field ('' if it is)."""
+        if value is None:
+            return "" if self.optional else "missing (None)"
+        return getattr(self, "_" + self.kind)(value)
+
+    def _array(self, value: Any) -> str:
+        if type(value) is not np.ndarray or value.dtype != np.dtype(DTYPES[self.dtype]):
+            return f"must be an array of dtype {self.dtype}, got {_kind_of(value)}"
+        if value.ndim != len(self.shape) or any(n is not None and n != m for n, m in zip(self.shape, value.shape)):
+            return f"must have shape {_shape_text(self.shape)}, got {value.shape}"
+        if self.dtype == "?" or value.size == 0:
+            return ""
+        if self.finite and not np.isfinite(value).all():
+            return "must be finite (holds NaN or inf)"
+        return self._bounds(value.min(), value.max()) if self.dtype == "i8" else self._bounds_array(value)
+
+    def _bounds_array(self, value: np.ndarray) -> str:
+        if self.low is not None and not (value >= self.low).all():
+            return f"must be >= {self.low!r}, holds {value.min()!r}"
+        if self.high is not None and not (value <= self.high).all():
+            return f"must be <= {self.high!r}, holds {value.max()!r}"
+        return ""
+
+    def _float(self, value: Any) -> str:
+        if not isinstance(value, float):
+            return f"must be a float, got {_kind_of(value)}"
+        if self.finite and not math.isfinite(value):
+            return f"must be finite, got {value!r}"
+        return self._bounds(value, value)
+
+    def _int(self, value: Any) -> str:
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+            return f"must be an int, got {_kind_of(value)}"
+        if self.choices and value not in self.choices:
+            return f"must be one of {list(self.choices)[:16]}, got {value!r}"
+        return self._bounds(value, value)
+
+    def _bounds(self, least: Any, most: Any) -> str:
+        if self.low is not None and not least >= self.low:
+            return f"must be >= {self.low!r}, got {least!r}"
+        if self.high is not None and not most <= self.high:
+            return f"must be <= {self.high!r}, got {most!r}"
+        return ""
+
+    @staticmethod
+    def _bool(value: Any) -> str:
+        return "" if isinstance(value, (bool, np.bool_)) else f"must be a bool, got {_kind_of(value)}"
+
+    def _str(self, value: Any) -> str:
+        if type(value) is not str or len(value) > MAX_TEXT:
+            return f"must be a str of at most {MAX_TEXT} characters, got {_kind_of(value)}"
+        if self.choices and value not in self.choices:
+            return f"must be one of {list(self.choices)[:16]}, got {value[:80]!r}"
+        return ""
+
+    @staticmethod
+    def _rng(value: Any) -> str:
+        """A PCG64 state as numpy writes it, read as data: its keys and integer ranges."""
+        if type(value) is not dict or set(value) != PCG64_KEYS or value["bit_generator"] != "PCG64":
+            return "must be a PCG64 bit-generator state {bit_generator, state, has_uint32, uinteger}"
+        inner = value["state"]
+        if type(inner) is not dict or set(inner) != {"state", "inc"} \
+                or not all(type(inner[k]) is int and 0 <= inner[k] < 1 << 128 for k in ("state", "inc")):
+            return "must hold 'state' and 'inc', each an int in [0, 2**128)"
+        if value["has_uint32"] not in (0, 1) or type(value["has_uint32"]) is not int \
+                or type(value["uinteger"]) is not int or not 0 <= value["uinteger"] < 1 << 32:
+            return "must hold has_uint32 in {0, 1} and uinteger in [0, 2**32)"
+        return ""
+
+
+@dataclass(frozen=True)
+class StateSchema:
+    """The fields of one kind of state (a core's, or a whole FMU's), under a name and a version
+    that the serialized state's header carries."""
+    name: str
+    version: int
+    fields: tuple[Field, ...]
+
+    def __post_init__(self) -> None:
+        names = [f.name for f in self.fields]
+        if len(set(names)) != len(names):
+            raise ValueError(f"schema {self.name}: field names repeat")
+
+    def check(self, values: Any) -> None:
+        """None if `values` holds exactly these fields, each as its field says; else StateError
+        naming the first field that is not."""
+        if type(values) is not dict:
+            raise StateError(f"{self.name}: the values are not a dict")
+        names = {f.name for f in self.fields}
+        missing, unknown = sorted(names - set(values)), sorted(set(values) - names, key=str)
         if missing or unknown:
-            raise StateError(f"{where}: {self.name} attributes not as its schema says "
-                             f"(missing {sorted(missing)}, unknown {sorted(unknown)})")
+            raise StateError(f"{self.name}: fields not as the schema says (missing {missing[:8]}, "
+                             f"unknown {[str(n)[:80] for n in unknown[:8]]})")
+        for f in self.fields:
+            problem = f.problem(values[f.name])
+            if problem:
+                raise StateError(f"field '{f.name}': {problem}")
+
+    def prefixed(self, prefix: str) -> StateSchema:
+        """The same fields named `prefix` + name."""
+        return StateSchema(self.name, self.version, prefixed(prefix, self.fields))
 
 
-class Registry:
-    """The closed tables of one FMU: its schemas and enums, by type and by name."""
+def prefixed(prefix: str, fields: Iterable[Field]) -> tuple[Field, ...]:
+    """Fields renamed `prefix` + name (a part's fields under its owner's name)."""
+    return tuple(Field(prefix + f.name, f.kind, f.shape, f.dtype, f.finite, f.low, f.high, f.optional, f.choices)
+                 for f in fields)
 
-    def __init__(self, schemas: tuple[Schema, ...], enums: tuple[type[Enum], ...] = ()) -> None:
-        self.by_type = {s.cls: s for s in schemas}
-        self.by_name = {s.name: s for s in schemas}
-        self.enums = {f"{e.__module__}.{e.__qualname__}": e for e in enums}
-        self.enum_names = {e: name for name, e in self.enums.items()}
+
+def nested(prefix: str, values: dict[str, Any]) -> dict[str, Any]:
+    """A part's values named `prefix` + name."""
+    return {prefix + name: value for name, value in values.items()}
+
+
+def part(prefix: str, values: dict[str, Any]) -> dict[str, Any]:
+    """The values whose names start with `prefix`, without it."""
+    n = len(prefix)
+    return {name[n:]: value for name, value in values.items() if name.startswith(prefix)}
+
+
+def rng_state(generator: np.random.Generator) -> dict[str, Any]:
+    """A copy of a Generator's bit-generator state (the "rng" kind)."""
+    return copy_rng(generator.bit_generator.state)
+
+
+def copy_rng(state: dict[str, Any]) -> dict[str, Any]:
+    return {**state, "state": dict(state["state"])}
+
+
+def _kind_of(value: Any) -> str:
+    if isinstance(value, np.ndarray):
+        return f"an array of dtype {value.dtype} and shape {value.shape}"
+    return f"a {type(value).__name__}"
+
+
+def _shape_text(shape: tuple[int | None, ...]) -> str:
+    return "(" + ", ".join("any" if n is None else str(n) for n in shape) + ("," if len(shape) == 1 else "") + ")"
 
 
 # --- writing -----------------------------------------------------------------------------------
 
-class _Writer:
-    def __init__(self, registry: Registry, shared: set[int]) -> None:
-        self.registry, self.shared = registry, shared
-        self.ids: dict[int, int] = {}
-        self.arrays: list[dict[str, Any]] = []
-        self.blobs: list[bytes] = []
-
-    def node(self, value: Any) -> Any:
-        kind = type(value)
-        if value is None or kind in (bool, int, str, float):
-            return value
-        if id(value) in self.ids:
-            return {"$ref": self.ids[id(value)]}
-        return self._tagged(value, kind)
-
-    def _mark(self, value: Any, tagged: dict[str, Any]) -> dict[str, Any]:
-        if id(value) in self.shared:
-            tagged["$id"] = self.ids[id(value)] = len(self.ids)
-        return tagged
-
-    def _tagged(self, value: Any, kind: type) -> Any:
-        if kind is list:
-            tagged = self._mark(value, {"$list": None})
-            tagged["$list"] = [self.node(v) for v in value]
-            return tagged
-        if kind is dict:
-            tagged = self._mark(value, {"$dict": None})
-            tagged["$dict"] = [[self.node(k), self.node(v)] for k, v in value.items()]
-            return tagged
-        if kind is np.ndarray:
-            return self._mark(value, {"$array": self._array(value)})
-        if kind in self.registry.by_type:
-            schema = self.registry.by_type[kind]
-            attributes = vars(value)
-            schema.check(set(attributes), "saving")
-            tagged = self._mark(value, {"$obj": schema.name, "attrs": None})
-            tagged["attrs"] = {name: self.node(v) for name, v in attributes.items()}
-            return tagged
-        if kind is tuple:
-            return {"$tuple": [self.node(v) for v in value]}
-        if kind in self.registry.enum_names:
-            return {"$enum": self.registry.enum_names[kind], "value": value.value}
-        if isinstance(value, np.generic) and value.dtype.str in DTYPES:
-            return {"$scalar": value.dtype.str, "value": self.node(value.item())}
-        if kind is complex:
-            return {"$complex": [value.real, value.imag]}
-        if kind is slice:
-            return {"$slice": [self.node(value.start), self.node(value.stop), self.node(value.step)]}
-        if kind is np.random.Generator and type(value.bit_generator).__name__ in BIT_GENERATORS:
-            return {"$rng": type(value.bit_generator).__name__, "state": self.node(value.bit_generator.state)}
-        raise StateError(f"saving: a {kind.__module__}.{kind.__qualname__} has no schema")
-
-    def _array(self, array: np.ndarray) -> int:
-        if array.dtype.str not in DTYPES:
-            raise StateError(f"saving: arrays of dtype {array.dtype} are not saved")
-        order = "F" if array.flags.f_contiguous and not array.flags.c_contiguous else "C"
-        self.blobs.append(array.tobytes(order=order))
-        self.arrays.append({"dtype": array.dtype.str, "shape": list(array.shape), "order": order})
-        return len(self.arrays) - 1
+def encode(schema: StateSchema, values: dict[str, Any], fmu: str, guid: str) -> bytes:
+    """The serialized state: the header names the FMU, its build (guid) and the schema's name
+    and version; the values are written as they are (checking them is the reader's job): arrays
+    of the dtypes in DTYPES as raw bytes, everything else as JSON. StateError for a value that
+    has no such form."""
+    plain: dict[str, Any] = {}
+    table: list[list[Any]] = []
+    blobs: list[bytes] = []
+    for name, value in values.items():
+        if type(name) is not str:
+            raise StateError(f"saving: a field name {name!r} is not a str")
+        if isinstance(value, np.ndarray):
+            code = next((c for c, d in DTYPES.items() if value.dtype == np.dtype(d)), None)
+            if code is None:
+                raise StateError(f"saving: field '{name}' is an array of dtype {value.dtype}")
+            table.append([name, code, list(value.shape)])
+            blobs.append(np.ascontiguousarray(value, dtype=DTYPES[code]).tobytes())
+        else:
+            plain[name] = _json_value(value, name)
+    body = json.dumps({"values": plain, "arrays": table}, separators=(",", ":"), allow_nan=True).encode()
+    data = b"".join(blobs)
+    header = {"format": FORMAT, "fmu": fmu, "guid": guid, "schema": schema.name, "version": schema.version,
+              "body_bytes": len(body), "array_bytes": len(data), "sha256": hashlib.sha256(body + data).hexdigest()}
+    return MAGIC + json.dumps(header, separators=(",", ":")).encode() + b"\n" + body + data
 
 
-def _shared(root: Any, registry: Registry) -> set[int]:
-    """ids of the lists, dicts, arrays and schema objects reachable more than once from root."""
-    seen: set[int] = set()
-    shared: set[int] = set()
-    stack = [root]
-    while stack:
-        value = stack.pop()
-        kind = type(value)
-        if kind in (list, dict, np.ndarray) or kind in registry.by_type:
-            if id(value) in seen:
-                shared.add(id(value))
-                continue
-            seen.add(id(value))
-        if kind in (list, tuple):
-            stack.extend(value)
-        elif kind is dict:
-            stack.extend(value.keys())
-            stack.extend(value.values())
-        elif kind in registry.by_type:
-            stack.extend(vars(value).values())
-    return shared
-
-
-def encode(fmu: str, guid: str, attributes: dict[str, Any], registry: Registry) -> bytes:
-    """The serialized state of a slave's saved attributes (StateError if one has no schema)."""
-    writer = _Writer(registry, _shared(attributes, registry))
-    tree = {"attributes": {name: writer.node(value) for name, value in attributes.items()},
-            "arrays": writer.arrays}
-    tree_bytes = json.dumps(tree, separators=(",", ":"), allow_nan=True).encode()
-    array_bytes = b"".join(writer.blobs)
-    payload = tree_bytes + array_bytes
-    header = {"format": FORMAT, "fmu": fmu, "guid": guid, "tree_bytes": len(tree_bytes),
-              "array_bytes": len(array_bytes), "sha256": hashlib.sha256(payload).hexdigest()}
-    return MAGIC + json.dumps(header, separators=(",", ":")).encode() + b"\n" + payload
+def _json_value(value: Any, name: str) -> Any:
+    if value is None or type(value) in (bool, int, float, str):
+        return value
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value)
+    if type(value) is dict:
+        return {str(k): _json_value(v, name) for k, v in value.items()}
+    if type(value) in (list, tuple):
+        return [_json_value(v, name) for v in value]
+    raise StateError(f"saving: field '{name}' holds a {type(value).__name__}")
 
 
 # --- reading -----------------------------------------------------------------------------------
 
-def read_header(data: bytes, fmu: str, guid: str) -> tuple[dict[str, Any], bytes]:
-    """(header, payload) of a state for this FMU; StateError saying why it is not one."""
+class Decoded(NamedTuple):
+    """What a serialized state holds: its schema's name and version, and its values."""
+    schema: str
+    version: int
+    values: dict[str, Any]
+
+
+def read(data: bytes, fmu: str, guid: str) -> Decoded:
+    """The values of a serialized state of this FMU, as data: JSON values and arrays, not yet
+    checked against a schema. StateError saying why it is not one."""
+    if len(data) > MAX_STATE:
+        raise StateError(f"too large: {len(data)} bytes (at most {MAX_STATE})")
+    header, body, arrays = _split(data, fmu, guid)
+    try:
+        tree = json.loads(body)
+    except (ValueError, RecursionError):
+        raise StateError("malformed: the body is not JSON") from None
+    if type(tree) is not dict or set(tree) != {"values", "arrays"} or type(tree["values"]) is not dict \
+            or type(tree["arrays"]) is not list:
+        raise StateError("malformed: the body is not {values, arrays}")
+    values = dict(tree["values"])
+    offset = 0
+    for entry in tree["arrays"]:
+        name, array, offset = _array(entry, arrays, offset)
+        if name in values:
+            raise StateError(f"malformed: field '{name[:80]}' given twice")
+        values[name] = array
+    if offset != len(arrays):
+        raise StateError("malformed: array data not covered by the array table")
+    return Decoded(header["schema"], header["version"], values)
+
+
+def decode(data: bytes, schema: StateSchema, fmu: str, guid: str) -> dict[str, Any]:
+    """The values of a serialized state of this FMU and schema, checked; StateError saying why not."""
+    decoded = read(data, fmu, guid)
+    check_version(decoded, schema)
+    schema.check(decoded.values)
+    return decoded.values
+
+
+def check_version(decoded: Decoded, schema: StateSchema) -> None:
+    if (decoded.schema, decoded.version) != (schema.name, schema.version):
+        raise StateError(f"a state of schema {decoded.schema[:64]!r} version {decoded.version}; this FMU reads "
+                         f"{schema.name!r} version {schema.version}")
+
+
+def _split(data: bytes, fmu: str, guid: str) -> tuple[dict[str, Any], bytes, bytes]:
+    """(header, body, array bytes) of a state of this FMU, its checksum verified."""
     if not data.startswith(PREFIX):
         raise StateError("not a HeartLander FMU state (no header)")
-    version, _, rest = data[len(PREFIX):].partition(b"\n")
+    version, _, rest = data[len(PREFIX):len(PREFIX) + MAX_HEADER].partition(b"\n")
     if version != str(FORMAT).encode():
+        if version in (b"1", b"2"):
+            raise StateError(f"a state of format {version.decode()}, written by an older build; "
+                             f"this FMU reads format {FORMAT}")
         raise StateError(f"a state of format {version[:16].decode(errors='replace')!r}; this FMU reads format {FORMAT}")
-    line, newline, payload = rest[:MAX_HEADER + 1].partition(b"\n")
+    start = len(MAGIC)
+    line, newline, _ = data[start:start + MAX_HEADER + 1].partition(b"\n")
     if not newline:
         raise StateError("truncated or damaged header")
     try:
         header = json.loads(line)
     except ValueError:
         raise StateError("damaged header") from None
-    if not isinstance(header, dict) or set(header) != set(HEADER_KEYS) or \
+    if type(header) is not dict or set(header) != set(HEADER_KEYS) or \
             any(type(header[k]) is not t for k, t in HEADER_KEYS.items()) or header["format"] != FORMAT:
         raise StateError("damaged header")
     if header["fmu"] != fmu:
         raise StateError(f"a state of {header['fmu'][:64]!r}, not of {fmu}")
     if guid and header["guid"] and header["guid"] != guid:
         raise StateError(f"a state of another build of {fmu} (guid {header['guid'][:64]}, this FMU's is {guid})")
-    payload = rest[len(line) + 1:]
-    expected = header["tree_bytes"] + header["array_bytes"]
-    if min(header["tree_bytes"], header["array_bytes"]) < 0 or len(payload) != expected:
-        raise StateError(f"truncated or padded: {len(payload)} payload bytes, the header announces {expected}")
+    payload = data[start + len(line) + 1:]
+    body_bytes, array_bytes = header["body_bytes"], header["array_bytes"]
+    if min(body_bytes, array_bytes) < 0 or len(payload) != body_bytes + array_bytes:
+        raise StateError(f"truncated or padded: {len(payload)} payload bytes, the header announces "
+                         f"{body_bytes + array_bytes}")
     if hashlib.sha256(payload).hexdigest() != header["sha256"]:
         raise StateError("damaged: the payload does not match its SHA-256 checksum")
-    return header, payload
+    return header, payload[:body_bytes], payload[body_bytes:]
 
 
-class _Reader:
-    def __init__(self, registry: Registry, table: Any, blob: bytes) -> None:
-        self.registry = registry
-        self.objects: list[Any] = []
-        self.arrays = self._arrays(table, blob)
-
-    @staticmethod
-    def _arrays(table: Any, blob: bytes) -> list[np.ndarray]:
-        if type(table) is not list:
-            raise StateError("malformed: no array table")
-        arrays, offset = [], 0
-        for entry in table:
-            if type(entry) is not dict or set(entry) != {"dtype", "shape", "order"} or entry["dtype"] not in DTYPES \
-                    or entry["order"] not in ("C", "F") or type(entry["shape"]) is not list or len(entry["shape"]) > 32 \
-                    or any(type(n) is not int or n < 0 for n in entry["shape"]):
-                raise StateError("malformed: a bad array table entry")
-            dtype = np.dtype(entry["dtype"])
-            size = math.prod(entry["shape"]) * dtype.itemsize
-            if offset + size > len(blob):
-                raise StateError("malformed: the array table exceeds the array data")
-            flat = np.frombuffer(blob, dtype=dtype, count=size // dtype.itemsize, offset=offset)
-            arrays.append(flat.reshape(entry["shape"], order=entry["order"]).copy(order=entry["order"]))
-            offset += size
-        if offset != len(blob):
-            raise StateError("malformed: array data not covered by the array table")
-        return arrays
-
-    def node(self, value: Any) -> Any:
-        kind = type(value)
-        if value is None or kind in (bool, int, str, float):
-            return value
-        if kind is not dict:
-            raise StateError(f"malformed: an untagged {kind.__name__}")
-        tags = [t for t in _TAGS if t in value]
-        if len(tags) != 1:
-            raise StateError("malformed: a node without exactly one tag")
-        return getattr(self, "_" + tags[0][1:])(value)
-
-    def _keys(self, value: dict, *keys: str) -> None:
-        allowed = set(keys) | {"$id"}
-        if not set(value) <= allowed or not set(keys) <= set(value):
-            raise StateError(f"malformed: {keys[0]} node with keys {sorted(value)[:8]}")
-
-    def _register(self, value: dict, made: Any) -> None:
-        if "$id" in value:
-            if value["$id"] != len(self.objects):
-                raise StateError("malformed: ids out of order")
-            self.objects.append(made)
-
-    def _list(self, value: dict) -> list:
-        self._keys(value, "$list")
-        items = self._typed(value["$list"], list)
-        made: list = []
-        self._register(value, made)
-        made.extend(self.node(v) for v in items)
-        return made
-
-    def _dict(self, value: dict) -> dict:
-        self._keys(value, "$dict")
-        made: dict = {}
-        self._register(value, made)
-        for pair in self._typed(value["$dict"], list):
-            if type(pair) is not list or len(pair) != 2:
-                raise StateError("malformed: a dict entry is not a pair")
-            key = self.node(pair[0])
-            if type(key) not in (str, int, float, bool, tuple) and not isinstance(key, Enum) and key is not None:
-                raise StateError("malformed: an unhashable dict key")
-            made[key] = self.node(pair[1])
-        return made
-
-    def _array(self, value: dict) -> np.ndarray:
-        self._keys(value, "$array")
-        index = value["$array"]
-        if type(index) is not int or not 0 <= index < len(self.arrays):
-            raise StateError("malformed: a bad array index")
-        made = self.arrays[index]
-        self._register(value, made)
-        return made
-
-    def _obj(self, value: dict) -> Any:
-        self._keys(value, "$obj", "attrs")
-        schema = self.registry.by_name.get(value["$obj"]) if type(value["$obj"]) is str else None
-        if schema is None:
-            raise StateError(f"malformed: no schema named {str(value['$obj'])[:80]!r}")
-        attributes = self._typed(value["attrs"], dict)
-        schema.check(set(attributes), "restoring")
-        made = object.__new__(schema.cls)
-        self._register(value, made)
-        vars(made).update({name: self.node(v) for name, v in attributes.items()})
-        return made
-
-    def _ref(self, value: dict) -> Any:
-        if set(value) != {"$ref"} or type(value["$ref"]) is not int or not 0 <= value["$ref"] < len(self.objects):
-            raise StateError("malformed: a bad reference")
-        return self.objects[value["$ref"]]
-
-    def _tuple(self, value: dict) -> tuple:
-        self._keys(value, "$tuple")
-        return tuple(self.node(v) for v in self._typed(value["$tuple"], list))
-
-    def _enum(self, value: dict) -> Enum:
-        self._keys(value, "$enum", "value")
-        enum = self.registry.enums.get(value["$enum"]) if type(value["$enum"]) is str else None
-        if enum is None or type(value["value"]) not in (int, str):
-            raise StateError("malformed: an unknown enum")
-        return enum(value["value"])
-
-    def _scalar(self, value: dict) -> np.generic:
-        self._keys(value, "$scalar", "value")
-        item = self.node(value["value"]) if type(value["value"]) is dict else value["value"]
-        if value["$scalar"] not in DTYPES or type(item) not in (bool, int, float, complex):
-            raise StateError("malformed: a bad numpy scalar")
-        return np.dtype(value["$scalar"]).type(item)
-
-    def _complex(self, value: dict) -> complex:
-        self._keys(value, "$complex")
-        parts = self._typed(value["$complex"], list)
-        if len(parts) != 2 or any(type(p) not in (int, float) for p in parts):
-            raise StateError("malformed: a bad complex number")
-        return complex(parts[0], parts[1])
-
-    def _slice(self, value: dict) -> slice:
-        self._keys(value, "$slice")
-        parts = self._typed(value["$slice"], list)
-        if len(parts) != 3 or any(p is not None and type(p) is not int for p in parts):
-            raise StateError("malformed: a bad slice")
-        return slice(*parts)
-
-    def _rng(self, value: dict) -> np.random.Generator:
-        self._keys(value, "$rng", "state")
-        maker = BIT_GENERATORS.get(value["$rng"]) if type(value["$rng"]) is str else None
-        if maker is None:
-            raise StateError("malformed: an unknown bit generator")
-        bit_generator = maker()
-        bit_generator.state = self.node(value["state"])  # numpy checks its keys and types
-        return np.random.Generator(bit_generator)
-
-    @staticmethod
-    def _typed(value: Any, kind: type) -> Any:
-        if type(value) is not kind:
-            raise StateError(f"malformed: expected a {kind.__name__}")
-        return value
-
-
-def decode(data: bytes, fmu: str, guid: str, names: tuple[str, ...], registry: Registry) -> dict[str, Any]:
-    """The saved attributes in a serialized state of this FMU; StateError saying why not."""
-    header, payload = read_header(data, fmu, guid)
-    try:
-        tree = json.loads(payload[:header["tree_bytes"]])
-    except (ValueError, RecursionError):
-        raise StateError("malformed: the tree is not JSON") from None
-    if type(tree) is not dict or set(tree) != {"attributes", "arrays"} or type(tree["attributes"]) is not dict:
-        raise StateError("malformed: no attributes")
-    if set(tree["attributes"]) != set(names):
-        raise StateError(f"malformed: saved attributes {sorted(tree['attributes'])[:16]}, expected {sorted(names)}")
-    try:
-        reader = _Reader(registry, tree["arrays"], payload[header["tree_bytes"]:])
-        return {name: reader.node(tree["attributes"][name]) for name in names}
-    except StateError:
-        raise
-    except RecursionError:
-        raise StateError("malformed: nested too deeply") from None
-    except (TypeError, ValueError, KeyError, OverflowError, MemoryError) as error:
-        raise StateError(f"malformed: {type(error).__name__}: {error}") from None
+def _array(entry: Any, data: bytes, offset: int) -> tuple[str, np.ndarray, int]:
+    """One array table entry [name, dtype, shape] and its bytes from `offset`; the next offset."""
+    if type(entry) is not list or len(entry) != 3 or type(entry[0]) is not str or entry[1] not in DTYPES \
+            or type(entry[2]) is not list or len(entry[2]) > 8 \
+            or any(type(n) is not int or not 0 <= n <= MAX_STATE for n in entry[2]):
+        raise StateError("malformed: a bad array table entry")
+    name, code, shape = entry
+    dtype = np.dtype(DTYPES[code])
+    size = math.prod(shape) * dtype.itemsize
+    if offset + size > len(data):
+        raise StateError(f"malformed: array '{name[:80]}' exceeds the array data")
+    array = np.frombuffer(data, dtype=dtype, count=size // dtype.itemsize, offset=offset).reshape(shape).copy()
+    return name, array, offset + size

@@ -23,6 +23,8 @@ import math
 
 import numpy as np
 
+from fmu_common.state import Field, rng_state
+
 SYSTOLE_END = 0.42
 
 
@@ -121,6 +123,37 @@ class CycleClock:
             self.cycles += 1
             self.frequency = self.cycle_frequency = self._draw_frequency()
             self.announced = False
+
+    # --- state (fmu_common.state); `events` is set by every advance --------------------------------
+    def rate_range(self, factors: tuple[float, float]) -> tuple[float, float]:
+        """The range of the rates [Hz] the clock can run at, given the range of its rate factor:
+        the variability's clip and an ectopic beat's or a pause's length around the set rate
+        (with a margin for the rounding of successive factor changes)."""
+        low = self.base_frequency * factors[0] * 0.5 / PAUSE_LENGTH
+        high = self.base_frequency * factors[1] * 1.5 / PREMATURE_LENGTH
+        return low * (1.0 - 1e-9), high * (1.0 + 1e-9)
+
+    def state_fields(self, factors: tuple[float, float]) -> tuple[Field, ...]:
+        low, high = self.rate_range(factors)
+        rate = {"low": low, "high": high}
+        return (Field("fraction", "float", low=0.0, high=1.0), Field("frequency", "float", **rate),
+                Field("cycle_frequency", "float", **rate), Field("locked_frequency", "float", **rate),
+                Field("factor", "float", low=factors[0], high=factors[1]), Field("deviation", "float"),
+                Field("cycles", "int", low=0, high=2**62), Field("announced", "bool"), Field("ectopic", "bool"),
+                Field("pause", "bool"), Field("rng", "rng"))
+
+    def state(self) -> dict:
+        return {"fraction": self.fraction, "frequency": self.frequency, "cycle_frequency": self.cycle_frequency,
+                "locked_frequency": self._locked, "factor": self.factor, "deviation": self._deviation,
+                "cycles": self.cycles, "announced": self.announced, "ectopic": self.ectopic, "pause": self._pause,
+                "rng": rng_state(self.rng)}
+
+    def load_state(self, values: dict) -> None:
+        self.fraction, self.frequency = values["fraction"], values["frequency"]
+        self.cycle_frequency, self._locked = values["cycle_frequency"], values["locked_frequency"]
+        self.factor, self._deviation, self.cycles = values["factor"], values["deviation"], values["cycles"]
+        self.announced, self.ectopic, self._pause = values["announced"], values["ectopic"], values["pause"]
+        self.rng.bit_generator.state = values["rng"]
 
     def _skip(self, remaining: float) -> float:
         """Skip the whole cycles of a long step at the current rate; the time left to run

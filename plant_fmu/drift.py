@@ -14,7 +14,12 @@ import math
 
 import numpy as np
 
-from .sensors import NoiseStream
+from fmu_common.state import Field, nested, part, prefixed
+
+from .sensors import NoiseStream, block_fields
+
+# A drift beyond this many standard deviations is no state of the process.
+MAX_DEVIATIONS = 100.0
 
 
 class Drift:
@@ -36,6 +41,18 @@ class Drift:
         self.noise = NoiseStream(rng, 3)
         self.value = [0.0, 0.0, 0.0]
         self._dt = None
+
+    # --- state (fmu_common.state): the displacement and the noise; the step's factors are recomputed
+    def state_fields(self) -> tuple[Field, ...]:
+        reach = MAX_DEVIATIONS * self.sigma
+        return Field("value", "array", (3,), low=-reach, high=reach), *prefixed("noise.", block_fields())
+
+    def state(self) -> dict:
+        return {"value": np.array(self.value), **nested("noise.", self.noise.state())}
+
+    def load_state(self, values: dict) -> None:
+        self.value = values["value"].tolist()
+        self.noise.load_state(part("noise.", values))
 
     def advance(self, dt: float) -> None:
         if dt != self._dt:

@@ -19,8 +19,10 @@ import math
 
 import numpy as np
 
+from fmu_common.state import Field, StateError, nested, part, prefixed
+
 from .parameters import PlantParameters
-from .sensors import NoiseStream
+from .sensors import NoiseStream, block_fields
 
 DISTORTION_DIRECTION = (math.sqrt(0.5), math.sqrt(0.5), 0.0)
 _NO_DRAW = [0.0] * 6
@@ -58,6 +60,26 @@ class TrackerFaults:
         self.held: tuple[list[float], list[float]] | None = None
         self.dropout = self.outlier = self.glitch = False
         self.distortion = [0.0, 0.0, 0.0]
+
+    # --- state (fmu_common.state): the sample held, the glitch count, the draws; the flags and the
+    # distortion are set by every apply
+    @staticmethod
+    def state_fields() -> tuple[Field, ...]:
+        return (Field("held.position", "array", (3,), optional=True), Field("held.quaternion", "array", (4,), optional=True),
+                Field("glitches", "int", low=0, high=2**62), *prefixed("draws.", block_fields()))
+
+    def state(self) -> dict:
+        held = (None, None) if self.held is None else (np.array(self.held[0]), np.array(self.held[1]))
+        return {"held.position": held[0], "held.quaternion": held[1], "glitches": self.glitches,
+                **nested("draws.", self.draws.state())}
+
+    def load_state(self, values: dict) -> None:
+        position, q = values["held.position"], values["held.quaternion"]
+        if (position is None) != (q is None):
+            raise StateError("field 'faults.held.quaternion': a held sample has a position and a quaternion, or neither")
+        self.held = None if position is None else (position.tolist(), q.tolist())
+        self.glitches = values["glitches"]
+        self.draws.load_state(part("draws.", values))
 
     def apply(self, t: float, position: list[float], q: list[float]) -> tuple[list[float], list[float], bool]:
         """(position, quaternion, valid) as the tracker reports them at time t."""

@@ -13,7 +13,7 @@ from pythonfmu.default_experiment import DefaultExperiment
 from fmu_common.slave import DeclaredSlave
 from plant_fmu.adapter import PlantModel
 from plant_fmu.interface import INPUTS, OUTPUTS
-from plant_fmu.state_schema import REGISTRY as PLANT_STATE
+from plant_fmu.state_schema import PLANT_STATE
 
 
 class HeartLanderPlant(PlantModel, DeclaredSlave):
@@ -22,8 +22,7 @@ class HeartLanderPlant(PlantModel, DeclaredSlave):
                    "inchworm robot, its magnetic tracker, ventilator/ECG rate readouts and the operator's joystick, "
                    "with ground truth")
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=30.0, step_size=0.01)
-    STATE_ATTRIBUTES = DeclaredSlave.STATE_ATTRIBUTES + ("plant",)
-    STATE_REGISTRY = PLANT_STATE
+    STATE = PLANT_STATE
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)

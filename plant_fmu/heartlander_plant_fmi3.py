@@ -12,6 +12,7 @@ from pythonfmu3.default_experiment import DefaultExperiment
 from fmu_common.slave3 import DeclaredSlave3
 from plant_fmu.adapter import PlantModel
 from plant_fmu.interface import INPUTS, OUTPUTS
+from plant_fmu.state_schema import PLANT_STATE
 
 
 class HeartLanderPlant(PlantModel, DeclaredSlave3, Fmi3Slave):  # pythonfmu3 finds the class by "Fmi3Slave"
@@ -19,6 +20,7 @@ class HeartLanderPlant(PlantModel, DeclaredSlave3, Fmi3Slave):  # pythonfmu3 fin
     description = ("Physiological motion phantom (beating heart on a respiration slide) with the HeartLander "
                    "inchworm robot, its magnetic tracker, ventilator/ECG rate readouts and the operator's joystick, "
                    "with ground truth (FMI 3.0)")
+    STATE = PLANT_STATE
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)

@@ -1,7 +1,11 @@
 """The operator's joystick: step requests at a set interval, each waiting until served."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+from fmu_common.state import Field, rng_state
 
 
 class Joystick:
@@ -33,6 +37,21 @@ class Joystick:
         self.next_request = start_time if interval > 0.0 else float("inf")
         self.pending = False
         self.requests = 0
+
+    # --- state (fmu_common.state) -----------------------------------------------------------------
+    @staticmethod
+    def state_fields() -> tuple[Field, ...]:
+        # inf: no request to come
+        return (Field("next_request", "float", finite=False, low=-math.inf, high=math.inf),
+                Field("pending", "bool"), Field("requests", "int", low=0, high=2**62), Field("rng", "rng"))
+
+    def state(self) -> dict:
+        return {"next_request": self.next_request, "pending": self.pending, "requests": self.requests,
+                "rng": rng_state(self.rng)}
+
+    def load_state(self, values: dict) -> None:
+        self.next_request, self.pending, self.requests = values["next_request"], values["pending"], values["requests"]
+        self.rng.bit_generator.state = values["rng"]
 
     def update(self, t: float) -> None:
         if self.limit and self.requests >= self.limit:

@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from fmu_common.state import Field, nested, part, prefixed, rng_state
+
 from .parameters import PlantParameters
 from .sensors import RateReadout
 
@@ -49,6 +51,18 @@ class EventDetector:
         self.miss, self.extra, self.stop_time = miss, extra, stop_time
         self.scheduled: list[float] = []  # spurious events to come
         self.valid = True
+
+    # --- state (fmu_common.state): the spurious events to come; `valid` is set by every detect ------
+    @staticmethod
+    def state_fields() -> tuple[Field, ...]:
+        return Field("scheduled", "array", (None,)), Field("rng", "rng")
+
+    def state(self) -> dict:
+        return {"scheduled": np.array(self.scheduled, dtype=float), "rng": rng_state(self.rng)}
+
+    def load_state(self, values: dict) -> None:
+        self.scheduled = values["scheduled"].tolist()
+        self.rng.bit_generator.state = values["rng"]
 
     def detect(self, start: float, dt: float, offsets: list[float], period: float):
         """The reported event times in (start, start + dt], given the true events' offsets
@@ -101,6 +115,21 @@ class ECG:
         self.heart_rate = self.readout.measure(time, rate)
         self.valid = self.readout.valid
 
+    # --- state (fmu_common.state); the events, the readout's value and validity are set by every update
+    def state_fields(self) -> tuple[Field, ...]:
+        return (Field("last_r_wave", "float", optional=True), Field("interval_rate", "float", low=0.0),
+                *prefixed("detector.", self.detector.state_fields()),
+                *prefixed("readout.", self.readout.state_fields()))
+
+    def state(self) -> dict:
+        return {"last_r_wave": self.last_r_wave, "interval_rate": self.interval_rate,
+                **nested("detector.", self.detector.state()), **nested("readout.", self.readout.state())}
+
+    def load_state(self, values: dict) -> None:
+        self.last_r_wave, self.interval_rate = values["last_r_wave"], values["interval_rate"]
+        self.detector.load_state(part("detector.", values))
+        self.readout.load_state(part("readout.", values))
+
     def update(self, start: float, dt: float, offsets: list[float], rate: float) -> None:
         """Step from `start` by dt with the true R waves at `offsets` and the beat's true rate."""
         found = self.detector.detect(start, dt, offsets, 1.0 / rate)
@@ -139,6 +168,17 @@ class Ventilator:
         self.readout = RateReadout(p.ventilator_rate_noise, noise, p.ventilator_stop_time)
         self.inspiration = False
         self.resp_rate = self.readout.measure(time, rate)
+
+    # --- state (fmu_common.state); the event and the rate shown are set by every update ---------------
+    def state_fields(self) -> tuple[Field, ...]:
+        return (*prefixed("detector.", self.detector.state_fields()), *prefixed("readout.", self.readout.state_fields()))
+
+    def state(self) -> dict:
+        return {**nested("detector.", self.detector.state()), **nested("readout.", self.readout.state())}
+
+    def load_state(self, values: dict) -> None:
+        self.detector.load_state(part("detector.", values))
+        self.readout.load_state(part("readout.", values))
 
     def update(self, start: float, dt: float, offsets: list[float], rate: float) -> None:
         self.inspiration = bool(self.detector.detect(start, dt, offsets, 1.0 / rate))

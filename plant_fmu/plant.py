@@ -20,8 +20,10 @@ import math
 
 import numpy as np
 
+from fmu_common.parameters import declared
 from fmu_common.phase import respiration_phase
 from fmu_common.quaternion import from_matrix, turn_about_x
+from fmu_common.state import Field, StateSchema, nested, part, prefixed
 
 from .cycles import CycleClock, respiration_displacement
 from .drift import Drift
@@ -40,6 +42,20 @@ from .tracker_noise import FieldBias, StudentStream
 
 # Outputs are written by name, several per line from an unpacked sequence: in CPython 3.11 a
 # store costs a fifth of what `dict.update(zip(names, values))` costs for three names.
+
+STATE_VERSION = 1  # of Plant.state_schema: a change of its fields is a new version
+
+
+def factor_range(p: PlantParameters, cycle: str) -> tuple[float, float]:
+    """The range of a cycle's rate factor (plant_fmu.faults.rate_factor: a step times a ramp, the
+    heart's with its sinus arrhythmia), from the ranges the parameters declare."""
+    meta = {m["name"]: m for _, m in declared(p)}
+    step, ramp = meta[f"{cycle}.step_factor"], meta[f"{cycle}.ramp_factor"]
+    low, high = min(1.0, step["low"] * ramp["low"]), max(1.0, step["high"] * ramp["high"])
+    if cycle == "cardiac":
+        rsa = meta["cardiac.rsa"]["high"]
+        low, high = low * (1.0 - rsa), high * (1.0 + rsa)
+    return low, high
 
 
 def slip_times(p: PlantParameters) -> tuple[float, ...]:
@@ -161,12 +177,7 @@ class Plant:
         theta_r = respiration_phase(fraction, p.respiration_ie_ratio)
         theta_c = self.cardiac.fraction
         if self._pose_moves != robot.moves:  # the pose changes only while the front foot moves
-            self._pose_moves = robot.moves
-            self._pose = robot.location.tolist()
-            self._quaternion = from_matrix(frame_matrix(robot.heading, robot.normal)).tolist()
-            u = self.surface.normalized(robot.location)
-            self._local = self.heartbeat.locate(u)
-            self._resp_offsets = axis_offsets(u) if p.respiration_offsets else None
+            self._locate()
             out["truth.E.x"], out["truth.E.y"], out["truth.E.z"] = self._pose
             out["truth.qw"], out["truth.qx"], out["truth.qy"], out["truth.qz"] = self._quaternion
         share = systole_share(self.cardiac.cycle_frequency, p.cardiac_frequency, p.cardiac_systole_slope) \
@@ -219,6 +230,55 @@ class Plant:
         out["truth.step_count"] = robot.step_count
         out["truth.gait_phase"] = int(robot.phase)
         out["truth.ectopic"] = self.cardiac.ectopic
+
+    def _locate(self) -> None:
+        """What depends on the front foot's pose alone: E, q, and the motion's place on the heart."""
+        robot = self.robot
+        self._pose_moves = robot.moves
+        self._pose = robot.location.tolist()
+        self._quaternion = from_matrix(frame_matrix(robot.heading, robot.normal)).tolist()
+        u = self.surface.normalized(robot.location)
+        self._local = self.heartbeat.locate(u)
+        self._resp_offsets = axis_offsets(u) if self.params.respiration_offsets else None
+
+    # --- state (fmu_common.state) ---------------------------------------------------------------
+    # The true state: the time, the cycles' phases and rates, the gait and the front foot's place,
+    # the drift, the operator's requests, the devices' held readings and scheduled events, every
+    # random stream. The rest is built from the parameters (the heart, the field bias, the slips)
+    # or recomputed (the pose's caches); the outputs are the FMU's to save.
+    def _parts(self) -> dict[str, object]:
+        parts = {"robot.": self.robot, "joystick.": self.joystick, "tracker.": self.tracker,
+                 "ventilator.": self.ventilator, "ecg.": self.ecg, "faults.": self.faults}
+        if self.drift is not None:
+            parts["drift."] = self.drift
+        return parts
+
+    def state_schema(self) -> StateSchema:
+        """The fields of `state`, with the bounds the parameters give (the cycles' rates)."""
+        p = self.params
+        fields = [Field("time", "float"), Field("last_command", "bool"),
+                  *prefixed("respiration.", self.respiration.state_fields(factor_range(p, "respiration"))),
+                  *prefixed("cardiac.", self.cardiac.state_fields(factor_range(p, "cardiac")))]
+        for prefix, owner in self._parts().items():
+            fields += prefixed(prefix, owner.state_fields())
+        return StateSchema("Plant", STATE_VERSION, tuple(fields))
+
+    def state(self) -> dict[str, object]:
+        values = {"time": self.time, "last_command": self.last_command,
+                  **nested("respiration.", self.respiration.state()), **nested("cardiac.", self.cardiac.state())}
+        for prefix, owner in self._parts().items():
+            values.update(nested(prefix, owner.state()))
+        return values
+
+    def load_state(self, values: dict[str, object]) -> None:
+        """Set the true state (values that passed `state_schema().check`) on a plant built from the
+        same parameters; the caches follow. StateError for a front foot off the surface."""
+        self.time, self.last_command = values["time"], values["last_command"]
+        self.respiration.load_state(part("respiration.", values))
+        self.cardiac.load_state(part("cardiac.", values))
+        for prefix, owner in self._parts().items():
+            owner.load_state(part(prefix, values))
+        self._locate()
 
     def _moved_heart(self, theta_r: float, thetas: list[float], E: list[float], cardiac: list[float]):
         """F, R, C and the sensor's q on a heart that translates on three axes, turns and drifts."""

@@ -22,9 +22,12 @@ from enum import IntEnum
 
 import numpy as np
 
+from fmu_common.state import Field, StateError
+
 from .surface import Ellipsoid, rotate_about, tangent_heading
 
 _EPS = 1e-9
+ON_SURFACE = 1e-9  # relative: how far a loaded location may be off the surface, a heading off unit and tangent
 
 
 class GaitPhase(IntEnum):
@@ -100,6 +103,33 @@ class Robot:
     @property
     def back_attached(self) -> bool:
         return self.phase in _BACK_ATTACHED
+
+    # --- state (fmu_common.state): the front foot's place and the gait; the normal follows the place,
+    # `slipping` is set by every advance
+    def state_fields(self) -> tuple[Field, ...]:
+        return (Field("location", "array", (3,)), Field("heading", "array", (3,)),
+                Field("phase", "int", choices=tuple(int(p) for p in GaitPhase)),
+                Field("phase_left", "float", low=-1.0, high=max(self.durations.values(), default=0.0)),
+                Field("step_count", "int", low=0, high=2**62), Field("onsets", "int", low=0, high=2**62),
+                Field("moves", "int", low=0, high=2**62))
+
+    def state(self) -> dict:
+        return {"location": self.location.copy(), "heading": self.heading.copy(), "phase": int(self.phase),
+                "phase_left": self.phase_left, "step_count": self.step_count, "onsets": self.onsets,
+                "moves": self.moves}
+
+    def load_state(self, values: dict) -> None:
+        """(A negative phase_left, as rounding leaves one, ends its phase at the next advance.)"""
+        location, heading = values["location"].copy(), values["heading"].copy()
+        u = self.surface.normalized(location)
+        if abs(math.sqrt(u @ u) - 1.0) > ON_SURFACE:
+            raise StateError(f"field 'robot.location': {location.tolist()} is not on the heart's surface")
+        normal = self.surface.normal(location)
+        if abs(math.sqrt(heading @ heading) - 1.0) > ON_SURFACE or abs(heading @ normal) > ON_SURFACE:
+            raise StateError("field 'robot.heading': not a unit vector tangent to the surface at the location")
+        self.location, self.normal, self.heading = location, normal, heading
+        self.phase, self.phase_left = GaitPhase(values["phase"]), values["phase_left"]
+        self.step_count, self.onsets, self.moves = values["step_count"], values["onsets"], values["moves"]
 
     def wire_velocities(self) -> tuple[float, float]:
         """Drive-wire velocities (vL, vR) [mm/s] of the current gait phase."""

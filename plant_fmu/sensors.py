@@ -6,6 +6,7 @@ import math
 import numpy as np
 
 from fmu_common.quaternion import perturb
+from fmu_common.state import Field, copy_rng, nested, part, prefixed, rng_state
 
 BLOCK = 1024  # noise samples drawn at a time: one generator call per block, not per step
 
@@ -25,15 +26,53 @@ class NoiseStream:
         self.rng = rng
         self.width = width
         self._block: list[list[float]] = []
+        self._block_start: dict = {}  # the generator's state the block was drawn from
         self._next = 0
 
     def draw(self) -> list[float]:
         i = self._next
         if i == len(self._block):
-            self._block = self.rng.standard_normal((BLOCK, self.width)).tolist()
+            self._refill()
             i = 0
         self._next = i + 1
         return self._block[i]
+
+    def _refill(self) -> None:
+        self._block_start = self.rng.bit_generator.state
+        self._block = self.rng.standard_normal((BLOCK, self.width)).tolist()
+
+    # --- state (fmu_common.state): the block is redrawn from the state it was drawn from ------------
+    @staticmethod
+    def state_fields() -> tuple[Field, ...]:
+        return block_fields()
+
+    def state(self) -> dict:
+        return block_state(self)
+
+    def load_state(self, values: dict) -> None:
+        load_block(self, values)
+
+
+def block_fields() -> tuple[Field, ...]:
+    """A block stream's true state: its generator's state when the current block was drawn
+    (or now, before the first) and how many of the block's samples were drawn."""
+    return Field("rng", "rng"), Field("drawn", "int", low=0, high=BLOCK)
+
+
+def block_state(stream) -> dict:
+    if stream._block:
+        return {"rng": copy_rng(stream._block_start), "drawn": stream._next}
+    return {"rng": rng_state(stream.rng), "drawn": 0}
+
+
+def load_block(stream, values: dict) -> None:
+    """Set a block stream (NoiseStream, tracker_noise.StudentStream) to `block_state`'s values:
+    the block redrawn, the generator after it, as they were."""
+    stream.rng.bit_generator.state = values["rng"]
+    stream._block, stream._next = [], 0
+    if values["drawn"]:
+        stream._refill()
+        stream._next = values["drawn"]
 
 
 class Tracker:
@@ -69,6 +108,20 @@ class Tracker:
         self.field = bias
         self.bias = [0.0, 0.0, 0.0]
 
+    # --- state (fmu_common.state): the noise streams; `bias` is set at every measurement ----------
+    def state_fields(self) -> tuple[Field, ...]:
+        heavy = prefixed("heavy_tails.", block_fields()) if self.heavy_tails is not None else ()
+        return (*prefixed("noise.", block_fields()), *heavy)
+
+    def state(self) -> dict:
+        heavy = nested("heavy_tails.", block_state(self.heavy_tails)) if self.heavy_tails is not None else {}
+        return {**nested("noise.", self.noise.state()), **heavy}
+
+    def load_state(self, values: dict) -> None:
+        self.noise.load_state(part("noise.", values))
+        if self.heavy_tails is not None:
+            load_block(self.heavy_tails, part("heavy_tails.", values))
+
     def measure(self, position: list[float], quaternion: list[float]) -> tuple[list[float], list[float]]:
         n = self.noise.draw()
         sx, sy, sz = self.position_noise
@@ -102,6 +155,18 @@ class RateReadout:
         self.stop_time = stop_time
         self.value = float("nan")
         self.valid = True
+
+    def state_fields(self) -> tuple[Field, ...]:
+        """The reading held (finite: one is taken at the start) and the noise stream; `valid`
+        is set at every reading."""
+        return (Field("value", "float"), *prefixed("noise.", block_fields()))
+
+    def state(self) -> dict:
+        return {"value": self.value, **nested("noise.", self.noise.state())}
+
+    def load_state(self, values: dict) -> None:
+        self.value = values["value"]
+        self.noise.load_state(part("noise.", values))
 
     def measure(self, t: float, rate: float, fresh: bool = True) -> float:
         stopped = 0.0 <= self.stop_time <= t + 1e-9  # times accumulate in floats

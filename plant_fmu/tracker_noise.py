@@ -44,14 +44,19 @@ class StudentStream:
         self.dof = dof
         self.scale = math.sqrt((dof - 2.0) / dof)
         self._block: list[list[float]] = []
+        self._block_start: dict = {}  # the generator's state the block was drawn from
         self._next = 0
 
     def draw(self) -> list[float]:
         if self._next == len(self._block):
-            self._block = (self.scale * self.rng.standard_t(self.dof, (BLOCK, 3))).tolist()
+            self._refill()
             self._next = 0
         self._next += 1
         return self._block[self._next - 1]
+
+    def _refill(self) -> None:
+        self._block_start = self.rng.bit_generator.state
+        self._block = (self.scale * self.rng.standard_t(self.dof, (BLOCK, 3))).tolist()
 
 
 class FieldBias:

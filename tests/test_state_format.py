@@ -1,4 +1,4 @@
-"""The serialized FMU state as data (fmu_common.state, format 2; docs/fmu-state.md).
+"""The FMU state as data (fmu_common.state, fmu_common.fmu_state, format 3; docs/fmu-state.md).
 
 In process, the slaves are driven as pythonfmu's binary drives them (their `setup_experiment`,
 `exit_initialization_mode`, `do_step` and state hooks); through the FMUs, each risky case runs
@@ -6,8 +6,10 @@ in its own process with fmpy's low-level API, with the binary shim in front of p
 """
 from __future__ import annotations
 
+import gzip
 import hashlib
 import json
+import math
 import pickle
 import random
 import subprocess
@@ -24,8 +26,11 @@ from fmu_common.parameters import declared
 from orchestration.cosim.shim import has_shim
 from orchestration.runs.scenarios import load, shipped
 from plant_fmu.heartlander_plant import HeartLanderPlant
+from plant_fmu.plant import Plant
+from plant_fmu.presets import PORCINE
 
 DT = 0.01
+DATA = Path(__file__).with_name("data")
 
 
 class Pair:
@@ -75,7 +80,57 @@ def restore(slave, data: bytes) -> str:
     return state["refused"]
 
 
-def test_serialized_states_replay_bit_identically_and_keep_shared_objects():
+def plant_slave(start: dict | None = None) -> HeartLanderPlant:
+    slave = HeartLanderPlant(instance_name="plant")
+    for f, meta in declared(slave.params):
+        if meta["name"] in (start or {}):
+            setattr(slave.params, f.name, type(getattr(slave.params, f.name))(start[meta["name"]]))
+    slave.setup_experiment(0.0, None, None)
+    return slave
+
+
+def plant_run(slave: HeartLanderPlant, steps: int, first: int = 0) -> np.ndarray:
+    rows = []
+    for k in range(first, first + steps):
+        slave.inputs["step_command"] = k % 250 < 3
+        assert slave.do_step(k * DT, DT)
+        rows.append(list(slave.outputs.values()))
+    return np.array(rows, dtype=float)
+
+
+# --- the round trip ------------------------------------------------------------------------------
+
+# The plant's every part at once: drift, heavy tails, a field bias, faults of every kind, steps, slips.
+EVERYTHING = {**PORCINE, "tracker.noise_dof": 5.0, "tracker.field_bias": 1.0, "dropout.probability": 0.1,
+              "outlier.probability": 0.05, "quaternion.glitch_probability": 0.05, "ecg.extra_r_wave_probability": 0.3,
+              "ecg.missed_r_wave_probability": 0.2, "ventilator.extra_inspiration_probability": 0.3,
+              "operator.step_interval": 2.0, "operator.start_time": 1.0, "operator.jitter": 0.3, "slip.time": 3.0,
+              "dropout.time": 2.0, "distortion.time": 1.0, "cardiac.step_time": 2.0}
+
+
+@pytest.mark.parametrize("start", [{}, EVERYTHING], ids=["phantom", "everything"])
+def test_the_plant_core_saves_only_its_true_state_and_continues_bit_identically(start):
+    params = plant_slave(start).params
+    core = Plant(params)
+    for k in range(1234):
+        core.step(DT, k % 250 < 3)
+    saved = core.state()
+    core.state_schema().check(saved)
+    assert not any(part.startswith("_") for name in saved for part in name.split("."))
+    # the noise blocks are not saved: a block stream is its generator's state at the block and a count
+    assert all(not isinstance(v, np.ndarray) or v.size <= 4 for v in saved.values())
+    fresh = Plant(params)
+    fresh.load_state(saved)
+    fresh.outputs.update(core.outputs)  # the outputs are the slave's to save
+    mine, theirs = [], []
+    for k in range(1234, 3234):
+        core.step(DT, k % 250 < 3), fresh.step(DT, k % 250 < 3)
+        mine.append(list(core.outputs.values())), theirs.append(list(fresh.outputs.values()))
+    assert np.array_equal(np.array(mine, float), np.array(theirs, float))
+    assert np.ptp(np.array(mine, float)[:, 0]) > 1.0
+
+
+def test_serialized_states_replay_bit_identically():
     pair = Pair("stepping")
     pair.run(500)
     saved = [serialized(pair.plant), serialized(pair.estimator)]
@@ -91,9 +146,7 @@ def test_serialized_states_replay_bit_identically_and_keep_shared_objects():
 
 
 @pytest.mark.parametrize("scenario", shipped())
-def test_every_shipped_scenario_saves_and_restores_with_its_schema(scenario):
-    # each scenario brings other sub-objects and attributes (slips, dropouts, rate searches, ...):
-    # saving refuses an attribute that its class's schema does not list
+def test_every_shipped_scenario_saves_and_restores(scenario):
     pair = Pair(scenario)
     pair.run(1500)
     saved = [serialized(pair.plant), serialized(pair.estimator)]
@@ -104,54 +157,90 @@ def test_every_shipped_scenario_saves_and_restores_with_its_schema(scenario):
     assert np.array_equal(fresh.run(100), expected)
 
 
-def test_the_header_names_the_fmu_its_build_and_the_payload_checksum():
-    pair = Pair()
-    pair.run(10)
+def test_a_state_taken_before_initialization_restores_before_initialization():
+    slave = plant_slave({"respiration.frequency": math.nan})  # any value of its type, until exitInitializationMode
+    data = serialized(slave)
+    running = plant_slave()
+    running.exit_initialization_mode()
+    plant_run(running, 10)
+    assert restore(running, data) == ""
+    assert running.plant is None and running.failure is not None and math.isnan(running.params.respiration_frequency)
+    running.exit_initialization_mode()  # refused now, naming the parameter, as it would have been
+    assert "respiration.frequency" in running.failure
+    assert not running.do_step(0.0, DT)
+
+
+def test_the_header_names_the_fmu_its_build_the_schema_and_the_payload_checksum():
+    slave = plant_slave()
+    slave.exit_initialization_mode()
+    plant_run(slave, 10)
     HeartLanderPlant._guid = "guid-of-this-build"
     try:
-        data = serialized(pair.plant)
+        data = serialized(slave)
     finally:
         HeartLanderPlant._guid = ""
     line, _, payload = data[len(fmt.MAGIC):].partition(b"\n")
     header = json.loads(line)
-    assert header["format"] == 2 and header["fmu"] == "HeartLanderPlant" and header["guid"] == "guid-of-this-build"
+    assert header["format"] == 3 and header["fmu"] == "HeartLanderPlant" and header["guid"] == "guid-of-this-build"
+    assert (header["schema"], header["version"]) == ("HeartLanderPlant", slave.plant.state_schema().version)
     assert header["sha256"] == hashlib.sha256(payload).hexdigest()
-    assert header["tree_bytes"] + header["array_bytes"] == len(payload)
-    tree = json.loads(payload[:header["tree_bytes"]])
-    assert set(tree) == {"attributes", "arrays"} and set(tree["attributes"]) == set(HeartLanderPlant.STATE_ATTRIBUTES)
+    assert header["body_bytes"] + header["array_bytes"] == len(payload)
+    body = json.loads(payload[:header["body_bytes"]])
+    names = set(body["values"]) | {entry[0] for entry in body["arrays"]}
+    assert {"parameter.respiration.frequency", "input.step_command", "output.truth.E.x", "start_time",
+            "plant.respiration.fraction", "plant.tracker.noise.rng"} <= names
+    assert not any(part.startswith("_") for name in names for part in name.split("."))  # no private names
+    assert len(data) < 20_000
+
+
+@pytest.mark.parametrize("name", ["format2_plant_instantiated.state", "format2_plant_stepping.state.gz"])
+def test_a_format_2_state_is_refused_with_a_clear_message_and_the_instance_is_unchanged(name):
+    data = (DATA / name).read_bytes()
+    data = gzip.decompress(data) if name.endswith(".gz") else data
+    assert data.startswith(b"HeartLander FMU state 2\n")
+    slave, twin = plant_slave(), plant_slave()
+    for s in (slave, twin):
+        s.exit_initialization_mode()
+        plant_run(s, 20)
+    assert restore(slave, data) == ("state refused: a state of format 2, written by an older build; "
+                                    "this FMU reads format 3")
+    assert np.array_equal(plant_run(slave, 50, 20), plant_run(twin, 50, 20))
+
+
+def test_a_format_2_estimator_state_is_refused():
+    data = (DATA / "format2_estimator_stepping.state").read_bytes()
+    state = HeartLanderEstimator._fmu_state_from_bytes(data)
+    assert state == {"refused": "state refused: a state of format 2, written by an older build; "
+                                "this FMU reads format 3"}
 
 
 def test_restoring_loads_no_module_even_one_the_data_names():
-    pair = Pair()
-    pair.run(50)
-    genuine = serialized(pair.estimator)
-    HeartLanderEstimator._fmu_state_from_bytes(genuine)  # numpy's own lazy imports, once
-    named = craft({"attributes": {name: {"$obj": "antigravity.fly", "attrs": {}} if name == "estimator" else None
-                                  for name in HeartLanderEstimator.STATE_ATTRIBUTES}, "arrays": []},
-                  fmu="HeartLanderEstimator")
+    slave = plant_slave()
+    slave.exit_initialization_mode()
+    genuine = serialized(slave)
+    HeartLanderPlant._fmu_state_from_bytes(genuine)  # numpy's own lazy imports, once
+    named = mutated(genuine, {"plant.tracker.noise.rng": {"bit_generator": "antigravity", "state": {}},
+                              "antigravity": "antigravity.fly"})
     before = set(sys.modules)
-    assert HeartLanderEstimator._fmu_state_from_bytes(genuine)["refused"] == ""
-    refusal = HeartLanderEstimator._fmu_state_from_bytes(named)["refused"]
-    assert "no schema named 'antigravity.fly'" in refusal
+    assert HeartLanderPlant._fmu_state_from_bytes(genuine)["refused"] == ""
+    assert "unknown ['antigravity']" in HeartLanderPlant._fmu_state_from_bytes(named)["refused"]
     assert set(sys.modules) == before and "antigravity" not in sys.modules
 
 
 # --- refused states: the instance stays as it was --------------------------------------------
 
-def craft(tree: dict, fmu: str = "HeartLanderPlant", guid: str = "") -> bytes:
-    """A format-2 state with this tree and a valid checksum (what an attacker can write)."""
-    payload = json.dumps(tree).encode()
-    header = {"format": 2, "fmu": fmu, "guid": guid, "tree_bytes": len(payload), "array_bytes": 0,
-              "sha256": hashlib.sha256(payload).hexdigest()}
-    return fmt.MAGIC + json.dumps(header).encode() + b"\n" + payload
+def mutated(data: bytes, changes: dict, drop: tuple[str, ...] = (), fmu: str = "HeartLanderPlant",
+            guid: str = "") -> bytes:
+    """The state with some values changed, added or dropped, written by the project's own encoder
+    with a valid checksum (what an attacker can write)."""
+    decoded = fmt.read(data, fmu, "")
+    values = {name: value for name, value in decoded.values.items() if name not in drop}
+    values.update(changes)
+    return fmt.encode(fmt.StateSchema(decoded.schema, decoded.version, ()), values, fmu, guid)
 
 
-def attributes_with(value) -> dict:
-    names = HeartLanderPlant.STATE_ATTRIBUTES
-    return {"attributes": {name: (value if name == "plant" else None) for name in names}, "arrays": []}
-
-
-def bad_states(data: bytes, other: bytes) -> dict[str, tuple[bytes, str]]:
+def bad_states(data: bytes, other: bytes, before: bytes) -> dict[str, tuple[bytes, str]]:
+    """Each bad state and a part of its refusal."""
     rng = random.Random(7)
     flips = {}
     for _ in range(24):
@@ -159,7 +248,8 @@ def bad_states(data: bytes, other: bytes) -> dict[str, tuple[bytes, str]]:
         flipped = bytearray(data)
         flipped[position] ^= 1 << rng.randrange(8)
         flips[f"bit {position}"] = (bytes(flipped), "")
-    system = {"$obj": "posix.system", "attrs": {}}
+    values = fmt.read(data, "HeartLanderPlant", "").values
+    rng_value = values["plant.tracker.noise.rng"]
     return {
         "empty": (b"", "no header"),
         "random": (bytes(rng.randrange(256) for _ in range(5000)), "no header"),
@@ -167,64 +257,117 @@ def bad_states(data: bytes, other: bytes) -> dict[str, tuple[bytes, str]]:
         "truncated payload": (data[:len(data) // 2], "truncated"),
         "padded": (data + b"\0", "truncated or padded"),
         "another FMU": (other, "not of HeartLanderPlant"),
-        "format 1 (pickle)": (b"HeartLander FMU state 1\n" + pickle.dumps({"class": "HeartLanderPlant"}), "format '1'"),
-        "format 3": (data.replace(b"state 2\n", b"state 3\n", 1), "format '3'"),
-        "another build": (craft(attributes_with(None), guid="another-guid"), "another build"),
-        "a class outside the schema": (craft(attributes_with(system)), "no schema named 'posix.system'"),
-        "missing attributes": (craft({"attributes": {}, "arrays": []}), "saved attributes"),
-        "an attribute outside the schema": (
-            craft(attributes_with({"$obj": "plant_fmu.surface.Ellipsoid", "attrs": {"center": None, "radii": None,
-                                                                                      "__class__": None}})),
-            "not as its schema says"),
-        "an unknown bit generator": (craft(attributes_with({"$rng": "os.system", "state": None})), "bit generator"),
-        "a bad array index": (craft(attributes_with({"$array": 3})), "array index"),
+        "format 1 (pickle)": (b"HeartLander FMU state 1\n" + pickle.dumps({"class": "HeartLanderPlant"}),
+                              "format 1, written by an older build"),
+        "format 4": (data.replace(b"state 3\n", b"state 4\n", 1), "format '4'; this FMU reads format 3"),
+        "another build": (mutated(data, {}, guid="another-guid"), "another build"),
+        "another schema version": (data.replace(b'"version":1', b'"version":7', 1), "version 7"),
+        "a missing field": (mutated(data, {}, drop=("plant.cardiac.fraction",)), "missing ['plant.cardiac.fraction']"),
+        "an unknown field": (mutated(data, {"plant._cache": 1.0}), "unknown ['plant._cache']"),
+        # the issue's hang: a NaN rate made the cycle clock loop for ever
+        "a NaN rate": (mutated(data, {"plant.respiration.frequency": math.nan}), "'plant.respiration.frequency': must be finite"),
+        "an infinite rate": (mutated(data, {"plant.cardiac.frequency": math.inf}), "'plant.cardiac.frequency': must be finite"),
+        "a zero rate": (mutated(data, {"plant.respiration.frequency": 0.0}), "'plant.respiration.frequency': must be >="),
+        "a rate beyond what the parameters allow": (mutated(data, {"plant.cardiac.locked_frequency": 1e3}), "must be <="),
+        "a phase beyond a cycle": (mutated(data, {"plant.cardiac.fraction": 1.5}), "'plant.cardiac.fraction': must be <= 1.0"),
+        "a str for a float input": (mutated(data, {"input.step_command": "yes"}), "'input.step_command': must be a bool"),
+        "a list for a float parameter": (mutated(data, {"parameter.respiration.amplitude": [4.0]}),
+                                         "'parameter.respiration.amplitude': must be a float"),
+        "a float for an int parameter": (mutated(data, {"parameter.seed": 1.0}), "'parameter.seed': must be an int"),
+        "a parameter out of its range": (mutated(data, {"parameter.respiration.ie_ratio": 100.0}),
+                                         "'parameter.respiration.ie_ratio': must be <= 10.0"),
+        "parameters that do not validate": (mutated(data, {"parameter.tracker.noise_dof": 1.5}), "tracker.noise_dof"),
+        "a non-finite output": (mutated(data, {"output.truth.E.x": math.nan}), "'output.truth.E.x': must be finite"),
+        "an output of the wrong type": (mutated(data, {"output.truth.step_count": "3"}), "'output.truth.step_count': must be an int"),
+        "an enumeration output off its items": (mutated(data, {"output.truth.gait_phase": 9}), "'output.truth.gait_phase': must be one of"),
+        "an array of the wrong shape": (mutated(data, {"plant.robot.location": np.zeros(4)}), "must have shape (3,)"),
+        "an array of the wrong dtype": (mutated(data, {"plant.robot.location": np.zeros(3, dtype=np.int64)}), "dtype f8"),
+        "a front foot off the heart": (mutated(data, {"plant.robot.location": np.zeros(3)}),
+                                       "'plant.robot.location': [0.0, 0.0, 0.0] is not on the heart's surface"),
+        "a gait phase that is none": (mutated(data, {"plant.robot.phase": 7}), "'plant.robot.phase': must be one of"),
+        "a bit generator that is not PCG64": (mutated(data, {"plant.tracker.noise.rng": {**rng_value, "bit_generator": "MT19937"}}),
+                                              "'plant.tracker.noise.rng': must be a PCG64"),
+        "a bit generator state out of range": (
+            mutated(data, {"plant.tracker.noise.rng": {**rng_value, "state": {"state": -1, "inc": 1}}}), "in [0, 2**128)"),
+        "a count beyond the noise block": (mutated(data, {"plant.tracker.noise.drawn": 5000}), "must be <= 1024"),
+        "a core before initialization": (mutated(before, {"core": True}), "'core': a core in a state that is not initialized"),
+        "no core after initialization": (
+            mutated(data, {"core": False}, drop=tuple(n for n in values if n.startswith("plant."))), "without its core"),
+        "a start time beyond the bound": (mutated(data, {"start_time": 1e300}), "'start_time': must be <="),
+        "an int for a float": (mutated(data, {"plant.time": 10**4000}), "'plant.time': must be a float"),
         **flips,
     }
 
 
 def test_damaged_foreign_and_crafted_states_are_refused_and_the_instance_is_unchanged():
-    pair, twin = Pair(), Pair()
-    pair.run(100), twin.run(100)
+    slave, twin = plant_slave(), plant_slave()
+    before = serialized(plant_slave())
+    for s in (slave, twin):
+        s.exit_initialization_mode()
+        plant_run(s, 100)
     HeartLanderPlant._guid = "this-build"
     try:
-        cases = bad_states(serialized(pair.plant), serialized(pair.estimator))
+        other = serialized(HeartLanderEstimator(instance_name="estimator"))
+        cases = bad_states(mutated(serialized(slave), {}, guid="this-build"), other, before)
         messages = []
-        pair.plant.log_queue.clear()
+        slave.log_queue.clear()
         for name, (data, reason) in cases.items():
-            refusal = restore(pair.plant, data)
+            refusal = restore(slave, data)
             assert refusal.startswith("state refused: ") and reason in refusal, (name, refusal)
-            messages.append(pair.plant.log_queue[-1].msg)
+            messages.append(slave.log_queue[-1].msg)
     finally:
         HeartLanderPlant._guid = ""
     assert all("not restored" in m and "the instance is unchanged" in m for m in messages)
-    assert np.array_equal(pair.run(200), twin.run(200))
+    assert np.array_equal(plant_run(slave, 200, 100), plant_run(twin, 200, 100))
+
+
+def test_an_in_memory_state_is_checked_as_a_serialized_one_is():
+    slave, twin = plant_slave(), plant_slave()
+    for s in (slave, twin):
+        s.exit_initialization_mode()
+        plant_run(s, 30)
+    state = slave._get_fmu_state()
+    state["values"]["plant.respiration.frequency"] = math.nan
+    slave._set_fmu_state(state)
+    assert "'plant.respiration.frequency': must be finite" in state["refused"]
+    assert np.array_equal(plant_run(slave, 50, 30), plant_run(twin, 50, 30))
+
+
+class Raises(float):
+    """A float whose comparisons and conversion raise the given BaseException."""
+    error: type[BaseException] = SystemExit
+
+    def __float__(self):
+        raise self.error("raised while converting")
+
+    def __ge__(self, other):
+        raise self.error("raised while comparing")
+
+    __le__ = __ge__
 
 
 def test_no_exception_leaves_a_state_hook_even_a_base_exception():
-    class Raises:
-        def __init__(self, error: type[BaseException]) -> None:
-            self.error = error
-
-        def __deepcopy__(self, memo):
-            raise self.error("raised while copying")
-
-        def __bytes__(self):
-            raise self.error("raised while reading")
-
-    pair, twin = Pair(), Pair()
-    pair.run(20), twin.run(20)
-    plant = pair.plant
+    slave, twin = plant_slave(), plant_slave()
+    for s in (slave, twin):
+        s.exit_initialization_mode()
+        plant_run(s, 20)
     for error in (SystemExit, KeyboardInterrupt, GeneratorExit, MemoryError):
-        state = {"refused": "", "class": "HeartLanderPlant",
-                 "attributes": {name: Raises(error) for name in plant.STATE_ATTRIBUTES}}
-        plant._set_fmu_state(state)
+        raising = type("Raising", (Raises,), {"error": error})(1.0)
+        state = slave._get_fmu_state()
+        state["values"]["start_time"] = raising
+        slave._set_fmu_state(state)
         assert error.__name__ in state["refused"]
-        assert HeartLanderPlant._fmu_state_from_bytes(Raises(error))["refused"].startswith("state refused")
+        assert HeartLanderPlant._fmu_state_from_bytes(raising)["refused"].startswith("state refused")
+        state = slave._get_fmu_state()
+        state["values"]["plant.time"] = raising
         assert HeartLanderPlant._fmu_state_to_bytes(state) == b""
-        saved, plant.params = plant.params, Raises(error)
-        assert error.__name__ in plant._get_fmu_state()["refused"]
-        plant.params = saved
-    assert np.array_equal(pair.run(50), twin.run(50))
+
+        def raise_it(error=error):
+            raise error("raised while saving")
+        slave.plant.state = raise_it
+        assert error.__name__ in slave._get_fmu_state()["refused"]
+        del slave.plant.state
+    assert np.array_equal(plant_run(slave, 50, 20), plant_run(twin, 50, 20))
 
 
 # --- through the FMUs, each case in its own process -----------------------------------------------
@@ -324,9 +467,9 @@ def test_a_bad_state_file_gets_fmi2error_runs_no_code_and_the_instance_steps_on(
     assert output.count("fmi2DeSerializeFMUstate: refused: state refused: ") == len(result["statuses"])
 
 
-# A state whose object graph holds an attribute its schema does not list cannot be serialized. In
-# one process that had made and freed many instances of both FMUs (the test suite), asking its size
-# crashed the host; the child does the same, then asks for the bytes with a guessed buffer anyway.
+# A state holding a value with no serialized form cannot be serialized. In one process that had
+# made and freed many instances of both FMUs (the test suite), asking its size crashed the host;
+# the child does the same, then asks for the bytes with a guessed buffer anyway.
 UNSERIALIZABLE = textwrap.dedent('''
     import ctypes, gc, json, sys, fmpy
     from fmpy.fmi2 import FMU2Slave
@@ -354,9 +497,9 @@ UNSERIALIZABLE = textwrap.dedent('''
     plant = new("HeartLanderPlant", "plant")
     for i in range(50):
         plant.doStep(currentCommunicationPoint=i * 0.01, communicationStepSize=0.01)
-    # the slave runs in this interpreter: give its core an attribute the plant's schema does not list
+    # the slave runs in this interpreter: make its core's state hold an object
     cores = [o.plant for o in gc.get_objects() if type(o).__name__ == "HeartLanderPlant" and o.instance_name == "plant"]
-    cores[0].unlisted_by_the_schema = 1.0
+    cores[0].state = lambda: {"time": object()}
     result = {"cores": len(cores), "statuses": []}
     state = plant.getFMUstate()
     for attempt in range(3):
@@ -371,7 +514,7 @@ UNSERIALIZABLE = textwrap.dedent('''
     buffer = ctypes.create_string_buffer(1 << 20)  # a host that ignores the error and guesses a size
     result["bytes_status"] = plant.dll.fmi2SerializeFMUstate(plant.component, state, buffer, len(buffer))
     plant.freeFMUstate(state)
-    del cores[0].unlisted_by_the_schema
+    del cores[0].state
     state = plant.getFMUstate()  # serializable again
     small = ctypes.create_string_buffer(100)
     result["small_status"] = plant.dll.fmi2SerializeFMUstate(plant.component, state, small, len(small))
