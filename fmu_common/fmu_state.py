@@ -26,10 +26,11 @@ from typing import Any
 from .interface import Variable
 from .life_cycle import MAX_START_TIME
 from .parameters import declared
-from .state import MAX_TEXT, Decoded, Field, StateError, StateSchema, check_version, encode, nested, part, prefixed, read
+from .state import MAX_TEXT, Decoded, Field, StateError, StateSchema, check_version, encode, nested, part, read
 
 _KIND = {"Real": "float", "Integer": "int", "Boolean": "bool"}
 _CAST = {"Real": float, "Integer": int, "Boolean": bool}
+INT32 = {"low": -2**31, "high": 2**31 - 1}  # an FMI Integer's range: a get of a larger int raises in pythonfmu
 
 
 @dataclass(frozen=True)
@@ -94,14 +95,15 @@ class FmuState:
             s = cls.STATE
             common = [Field("core", "bool"), Field("start_time", "float", low=-MAX_START_TIME, high=MAX_START_TIME),
                       *cls.life_cycle_fields(),
-                      *(Field("input." + v.name, _KIND[v.kind], finite=False) for v in s.inputs),
+                      *(_variable_field("input.", v, finite=False) for v in s.inputs),
                       *(_output_field(v) for v in s.outputs)]
             loose, ranged = [], []
             for f, meta in declared(s.parameters()):
                 kind = _parameter_kind(f.type)
-                loose.append(Field("parameter." + meta["name"], kind, finite=False))
-                ranged.append(Field("parameter." + meta["name"], kind, low=meta["low"], high=meta["high"])
-                              if kind != "bool" else loose[-1])
+                name, ints = "parameter." + meta["name"], INT32 if kind == "int" else {}
+                loose.append(Field(name, kind, finite=False, **ints))
+                ranged.append(loose[-1] if kind == "bool" else Field(name, kind, low=_tighter(meta["low"], ints.get("low"), max),
+                                                                     high=_tighter(meta["high"], ints.get("high"), min)))
             name = cls.__name__
             FmuState._schemas[cls] = (StateSchema(name, 0, (*common, *loose)), StateSchema(name, 0, (*common, *ranged)))
         return FmuState._schemas[cls]
@@ -267,7 +269,15 @@ def _output_field(v: Variable) -> Field:
     """An output: finite, an enumeration's one of its items."""
     if v.enumeration is not None:
         return Field("output." + v.name, "int", choices=tuple(value for _, value, _ in v.enumeration.items))
-    return Field("output." + v.name, _KIND[v.kind])
+    return _variable_field("output.", v, finite=True)
 
 
-__all__ = ["FmuState", "SlaveState", "prefixed"]
+def _variable_field(prefix: str, v: Variable, finite: bool) -> Field:
+    return Field(prefix + v.name, _KIND[v.kind], finite=finite, **(INT32 if v.kind == "Integer" else {}))
+
+
+def _tighter(declared: float | None, limit: float | None, pick: Callable[[float, float], float]) -> float | None:
+    return declared if limit is None else limit if declared is None else pick(declared, limit)
+
+
+__all__ = ["FmuState", "SlaveState"]

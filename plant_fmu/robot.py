@@ -110,7 +110,8 @@ class Robot:
         return (Field("location", "array", (3,)), Field("heading", "array", (3,)),
                 Field("phase", "int", choices=tuple(int(p) for p in GaitPhase)),
                 Field("phase_left", "float", low=-1.0, high=max(self.durations.values(), default=0.0)),
-                Field("step_count", "int", low=0, high=2**62), Field("onsets", "int", low=0, high=2**62),
+                Field("step_count", "int", low=0, high=2**31 - 1),  # an output: an FMI Integer
+                Field("onsets", "int", low=0, high=2**62),
                 Field("moves", "int", low=0, high=2**62))
 
     def state(self) -> dict:

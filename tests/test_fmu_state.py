@@ -59,7 +59,8 @@ class Instance:
 class Loop:
     """A plant driving one or more estimators; the first estimator's step_command drives the plant."""
 
-    def __init__(self, fmu_dir: Path, estimators: list[dict], plant: dict | None = None) -> None:
+    def __init__(self, fmu_dir: Path, estimators: list[dict], plant: dict | None = None,
+                 initialize: bool = True) -> None:
         self.plant = Instance(fmu_dir / "HeartLanderPlant.fmu", "plant", {**STEPPING, **(plant or {})})
         self.estimators = [Instance(fmu_dir / "HeartLanderEstimator.fmu", f"estimator{i}", start)
                            for i, start in enumerate(estimators)]
@@ -68,7 +69,8 @@ class Loop:
         self.inputs = [v.name for v in self.estimators[0].description.modelVariables
                        if v.causality == "input" and v.name in outputs]
         self.t = 0.0
-        self.initialize()
+        if initialize:
+            self.initialize()
 
     def initialize(self) -> None:
         self.plant.slave.exitInitializationMode()
@@ -93,6 +95,28 @@ class Loop:
 
     def instances(self) -> list[Instance]:
         return [self.plant, *self.estimators]
+
+    def serialized(self) -> list[bytes]:
+        blobs = []
+        for instance in self.instances():
+            state = instance.slave.getFMUstate()
+            blobs.append(instance.slave.serializeFMUstate(state))
+            instance.slave.freeFMUstate(state)
+        return blobs
+
+    def restore(self, blobs: list[bytes], t: float) -> None:
+        for instance, blob in zip(self.instances(), blobs):
+            state = instance.slave.deSerializeFMUstate(blob)
+            instance.slave.setFMUstate(state)
+            instance.slave.freeFMUstate(state)
+        self.t = t
+
+    def reset(self) -> None:
+        for instance in self.instances():
+            instance.slave.reset()
+            instance.enter()
+        self.t = 0.0
+        self.initialize()
 
     def close(self) -> None:
         for instance in self.instances():
@@ -147,6 +171,46 @@ def test_a_serialized_state_restores_in_a_fresh_instance(fmu_dir, loop):
     finally:
         fresh.close()
     assert all(len(blob) > 1000 for blob in blobs)
+
+
+def converging(loop: Loop) -> None:
+    loop.run(0.3)  # the estimator's E not yet converged
+
+
+def stepping(loop: Loop) -> None:
+    loop.run(4.3)  # the first step's extension (the operator asks at 4 s)
+
+
+def restarted(loop: Loop) -> None:
+    loop.run(1.0)
+    loop.reset()
+    loop.run(2.0)
+
+
+@pytest.mark.parametrize("moment", [None, converging, stepping, restarted],
+                         ids=["before initialization", "converging", "stepping", "after a reset"])
+def test_a_serialized_state_continues_bit_identically_from_any_moment(fmu_dir, moment):
+    # the loop that saved goes on; a fresh loop, elsewhere in its own run, restores and goes on alike
+    original = Loop(fmu_dir, [{}], initialize=moment is not None)
+    fresh = Loop(fmu_dir, [{}], initialize=moment is not None)
+    try:
+        if moment is None:
+            blobs = original.serialized()
+            original.initialize()
+        else:
+            moment(original)
+            blobs = original.serialized()
+            fresh.run(1.5)
+        t = original.t
+        expected = original.run(t + 8.0)
+        fresh.restore(blobs, t)
+        if moment is None:
+            fresh.initialize()
+        assert np.array_equal(fresh.run(t + 8.0), expected)
+        assert np.ptp(expected[:, 0]) > 5.0  # the robot stepped in the part compared
+    finally:
+        original.close()
+        fresh.close()
 
 
 def test_reset_returns_an_instance_to_its_initial_state(fmu_dir, loop):

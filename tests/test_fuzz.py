@@ -20,12 +20,15 @@ from dataclasses import replace
 from pathlib import Path
 
 import fmpy
+import numpy as np
 import pytest
+from fuzz_driver import changed
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from estimator_fmu.parameters import EstimatorParameters
 from estimator_fmu.status import Status
+from fmu_common import state as fmt
 from fmu_common.parameters import declared
 from plant_fmu.parameters import PlantParameters
 
@@ -308,3 +311,127 @@ def test_a_crafted_state_file_runs_no_code(unzipped, component, tmp_path):
         outcome = run_case(unzipped, component, started(component) + [["restore", data.hex()], ["step", 0.01]])
         assert not (tmp_path / "trace").exists(), f"crafted state {number} ran code on restore"
         assert_invariants(outcome, clean_tail=1)
+
+
+# --- state values: mutated fields, written by the project's own encoder -----------------------------
+# Each FMU's genuine states at a few moments are decoded (fmu_common.state.read), one to three of
+# their fields changed, dropped or added, re-encoded with a valid checksum (fmu_common.state.encode)
+# and perhaps damaged at the byte level, then restored into a running instance in a child process:
+# restored or refused, no call hangs, raises into the host or gives a non-finite output after OK.
+STATE_FUZZ = settings(FUZZ, max_examples=12)  # about 2 s a case: the default run stays under a minute
+STATE_FUZZ_LONG = settings(FUZZ, max_examples=300)
+MOMENTS = {  # calls after which a state is saved: instantiated, running, stepping (the plant's robot)
+    "plant": [[], [["exit"], *[["step", 0.01]] * 30],
+              [["setBoolean", ["step_command"], [True]], *[["step", 0.01]] * 25]],
+    "estimator": [[], [["exit"], *CLEAN["estimator"], *[["step", 0.01]] * 30],
+                  [["setBoolean", ["suction.front"], [False]], ["setReal", ["drive.vL", "drive.vR"], [10.0, 12.0]],
+                   *[["step", 0.01]] * 25]],
+}
+
+
+@pytest.fixture(scope="module")
+def genuine_states(unzipped) -> dict[str, list[bytes]]:
+    """Each FMU's serialized states at MOMENTS, from one run."""
+    out = {}
+    for component in FMUS:
+        calls = [["setup", 0.0], ["enter"], *START[component]]
+        for moment in MOMENTS[component]:
+            calls += [*moment, ["serialize"], ["getSaved"]]
+        outcome = run_case(unzipped, component, calls)
+        out[component] = [bytes.fromhex(e["value"]) for e in outcome["results"] if e["call"] == "getSaved"]
+        assert len(out[component]) == len(MOMENTS[component]) and all(out[component]), outcome["messages"][-5:]
+    return out
+
+
+OTHER_TYPES = st.sampled_from(["text", [1.0], {}, None, True, 1, 1.5, -0.0])
+
+
+def array_mutation(array: np.ndarray) -> st.SearchStrategy:
+    def at(index: int, value: float) -> np.ndarray:
+        changed = array.astype(float) if array.dtype != float else array.copy()
+        if changed.size:
+            changed.flat[index % changed.size] = value
+        return changed.astype(array.dtype) if array.dtype == bool else changed
+    return st.one_of(st.tuples(st.integers(0, 2**16), NASTY).map(lambda iv: at(*iv)),
+                     st.sampled_from([np.append(array, 0), array[:-1], array.astype(np.int64), array * 1e6,
+                                      np.zeros((0,)), -array, array.reshape(-1, 1)]))
+
+
+def rng_mutation(value: dict) -> st.SearchStrategy:
+    inner = value["state"]
+    return st.one_of(
+        st.integers(0, 2**128 - 1).map(lambda s: {**value, "state": {**inner, "state": s}}),  # another valid state
+        st.sampled_from([{**value, "bit_generator": "MT19937"}, {**value, "state": {"state": -1, "inc": 0}},
+                         {**value, "state": {"state": 2**128, "inc": 1}}, {**value, "has_uint32": 2},
+                         {k: value[k] for k in list(value)[:2]}, {**value, "uinteger": 1.5}]))
+
+
+def replacement(value) -> st.SearchStrategy:
+    """Values for a field that held `value`: near it, at IEEE's and int64's edges, of other types."""
+    if isinstance(value, bool):
+        kind = st.sampled_from([not value, 0, 1])
+    elif isinstance(value, int):
+        kind = st.sampled_from([-1, value + 1, value - 1, 0, 2**31, -2**31 - 1, 2**40, 2**63, -2**63, 10**30])
+    elif isinstance(value, float):
+        kind = st.one_of(NASTY, st.sampled_from([-value, 1e6 * value, value + 1.0, value * (1 + 1e-12), 0.0]))
+    elif isinstance(value, str):
+        kind = st.text(max_size=40)
+    elif isinstance(value, np.ndarray):
+        kind = array_mutation(value)
+    elif isinstance(value, dict):
+        kind = rng_mutation(value)
+    else:  # None
+        kind = st.sampled_from([0.0, np.zeros(3), np.zeros(4), "x"])
+    return st.one_of(kind, kind, kind, OTHER_TYPES)
+
+
+def mutations(values: dict) -> st.SearchStrategy:
+    names = sorted(values)
+    one = st.one_of(st.sampled_from(names).flatmap(lambda n: replacement(values[n]).map(lambda v: ("set", n, v))),
+                    st.sampled_from(names).map(lambda n: ("drop", n, None)),
+                    st.sampled_from(["plant._cache", "estimator.extra", "parameter.unknown"]).map(
+                        lambda n: ("set", n, 1.0)))
+    return st.lists(one, min_size=1, max_size=3)
+
+
+def mutated_state(data, genuine: list[bytes], component: str) -> tuple[bytes, list]:
+    """A genuine state (drawn), its fields mutated and re-encoded, perhaps damaged at the byte level."""
+    name = FMUS[component][0]
+    source = genuine[data.draw(st.integers(0, len(genuine) - 1), label="moment")]
+    decoded = fmt.read(source, name, "")
+    values = dict(decoded.values)
+    changes = data.draw(mutations(values), label="changes")
+    for how, field, value in changes:
+        if how == "drop":
+            values.pop(field, None)
+        else:
+            values[field] = value
+    encoded = fmt.encode(fmt.StateSchema(decoded.schema, decoded.version, ()), values, name, "")
+    damage = data.draw(st.one_of(st.none(), st.tuples(st.just("flip"), st.integers(0, 8 * len(encoded) - 1)),
+                                 st.tuples(st.just("truncate"), st.integers(0, len(encoded)))), label="damage")
+    if damage is not None:
+        encoded = changed(encoded, *damage)
+    return encoded, changes
+
+
+def check_mutated_state(unzipped, genuine_states, component: str, data) -> None:
+    encoded, _ = mutated_state(data, genuine_states[component], component)
+    tail = fresh_run(component)
+    calls = started(component) + [["restore", encoded.hex()], *CLEAN[component], *[["step", 0.01]] * 20]
+    outcome = run_case(unzipped, component, calls + tail)
+    assert_invariants(outcome, clean_tail=len(tail))
+
+
+@pytest.mark.parametrize("component", list(FMUS))
+@STATE_FUZZ
+@given(data=st.data())
+def test_mutated_state_values_never_hang_raise_or_poison(unzipped, genuine_states, component, data):
+    check_mutated_state(unzipped, genuine_states, component, data)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("component", list(FMUS))
+@STATE_FUZZ_LONG
+@given(data=st.data())
+def test_mutated_state_values_never_hang_raise_or_poison_long(unzipped, genuine_states, component, data):
+    check_mutated_state(unzipped, genuine_states, component, data)

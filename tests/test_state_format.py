@@ -279,6 +279,10 @@ def bad_states(data: bytes, other: bytes, before: bytes) -> dict[str, tuple[byte
         "parameters that do not validate": (mutated(data, {"parameter.tracker.noise_dof": 1.5}), "tracker.noise_dof"),
         "a non-finite output": (mutated(data, {"output.truth.E.x": math.nan}), "'output.truth.E.x': must be finite"),
         "an output of the wrong type": (mutated(data, {"output.truth.step_count": "3"}), "'output.truth.step_count': must be an int"),
+        # a get of an int beyond an FMI Integer raises in pythonfmu, into the host
+        "an Integer output beyond int32": (mutated(data, {"output.truth.step_count": 2**40}), "must be <= 2147483647"),
+        "a step count beyond int32": (mutated(data, {"plant.robot.step_count": 2**40}), "'plant.robot.step_count'"),
+        "an Integer parameter beyond int32": (mutated(before, {"parameter.seed": 2**40}), "'parameter.seed': must be <="),
         "an enumeration output off its items": (mutated(data, {"output.truth.gait_phase": 9}), "'output.truth.gait_phase': must be one of"),
         "an array of the wrong shape": (mutated(data, {"plant.robot.location": np.zeros(4)}), "must have shape (3,)"),
         "an array of the wrong dtype": (mutated(data, {"plant.robot.location": np.zeros(3, dtype=np.int64)}), "dtype f8"),
