@@ -26,10 +26,12 @@ from fuzz_driver import changed
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from estimator_fmu.heartlander_estimator import HeartLanderEstimator
 from estimator_fmu.parameters import EstimatorParameters
 from estimator_fmu.status import Status
 from fmu_common import state as fmt
 from fmu_common.parameters import declared
+from plant_fmu.heartlander_plant import HeartLanderPlant
 from plant_fmu.parameters import PlantParameters
 
 DRIVER = Path(__file__).with_name("fuzz_driver.py")
@@ -385,13 +387,69 @@ def replacement(value) -> st.SearchStrategy:
     return st.one_of(kind, kind, kind, OTHER_TYPES)
 
 
-def mutations(values: dict) -> st.SearchStrategy:
+def within(field: fmt.Field, value) -> st.SearchStrategy:
+    """Values that pass the field's check, at its edges and extremes: such a state is restored, and
+    the core must take it in its stride."""
+    low = field.low if field.low is not None else -1e308
+    high = field.high if field.high is not None else 1e308
+    if field.kind == "float":
+        edges = [low, high, math.nextafter(low, math.inf), math.nextafter(high, -math.inf), 0.0, -0.0, 5e-324,
+                 -5e-324, 1e-300, 1e150, -1e150]
+        return st.one_of(st.floats(low, high), st.sampled_from([v for v in edges if low <= v <= high]))
+    if field.kind == "int":
+        if field.choices:
+            return st.sampled_from(field.choices)
+        return st.one_of(st.sampled_from([int(max(low, -2**63)), int(min(high, 2**63 - 1))]),
+                         st.integers(int(max(low, -2**63)), int(min(high, 2**63 - 1))))
+    if field.kind == "bool":
+        return st.booleans()
+    if field.kind == "array" and isinstance(value, np.ndarray) and value.dtype == float and value.size:
+        return st.tuples(st.integers(0, value.size - 1), within(fmt.Field("", "float", low=field.low, high=field.high),
+                                                                   0.0)).map(lambda iv: _set_flat(value, *iv))
+    if field.kind == "rng" and isinstance(value, dict):
+        return rng_mutation(value)
+    return st.just(value)
+
+
+def _set_flat(array: np.ndarray, index: int, item: float) -> np.ndarray:
+    changed = array.copy()
+    changed.flat[index] = item
+    return changed
+
+
+def mutations(values: dict, fields: dict[str, fmt.Field], core: str) -> st.SearchStrategy:
+    """One to three changes of values, most of them the core's: to a value its check refuses or to
+    one it passes (at its bounds); or, in one case of ten, a field dropped or added."""
     names = sorted(values)
-    one = st.one_of(st.sampled_from(names).flatmap(lambda n: replacement(values[n]).map(lambda v: ("set", n, v))),
-                    st.sampled_from(names).map(lambda n: ("drop", n, None)),
-                    st.sampled_from(["plant._cache", "estimator.extra", "parameter.unknown"]).map(
-                        lambda n: ("set", n, 1.0)))
-    return st.lists(one, min_size=1, max_size=3)
+    checked = sorted(set(names) & set(fields))
+    cores = [n for n in checked if n.startswith(core + ".")] or checked
+
+    def refused(pool: list[str]) -> st.SearchStrategy:
+        return st.sampled_from(pool).flatmap(lambda n: replacement(values[n]).map(lambda v: ("set", n, v)))
+
+    def passed(pool: list[str]) -> st.SearchStrategy:
+        return st.sampled_from(pool).flatmap(lambda n: within(fields[n], values[n]).map(lambda v: ("set", n, v)))
+
+    change = st.one_of(passed(cores), passed(cores), passed(cores), refused(cores), refused(cores),
+                       passed(checked), refused(names))
+    structural = st.one_of(st.sampled_from(names).map(lambda n: ("drop", n, None)),
+                           st.sampled_from([f"{core}._cache", "parameter.unknown"]).map(lambda n: ("set", n, 1.0)))
+    changes = st.lists(change, min_size=1, max_size=3)
+    return st.one_of(*[changes] * 9, st.lists(structural, min_size=1, max_size=1))
+
+
+SLAVES = {"plant": HeartLanderPlant, "estimator": HeartLanderEstimator}
+
+
+def schema_fields(component: str, decoded: fmt.Decoded) -> dict[str, fmt.Field]:
+    """The fields a genuine state is checked against: the slave's, and its core's (built as
+    restoring builds it)."""
+    slave = SLAVES[component]
+    fields = {f.name: f for f in slave._slave_schemas()[1].fields}
+    params, core = slave._prepare(decoded)
+    if core is not None:
+        fields.update((f.name, f) for f in core.state_schema().prefixed(slave.STATE.core + ".").fields)
+    return fields
 
 
 def mutated_state(data, genuine: list[bytes], component: str) -> tuple[bytes, list]:
@@ -400,14 +458,15 @@ def mutated_state(data, genuine: list[bytes], component: str) -> tuple[bytes, li
     source = genuine[data.draw(st.integers(0, len(genuine) - 1), label="moment")]
     decoded = fmt.read(source, name, "")
     values = dict(decoded.values)
-    changes = data.draw(mutations(values), label="changes")
+    changes = data.draw(mutations(values, schema_fields(component, decoded), SLAVES[component].STATE.core),
+                        label="changes")
     for how, field, value in changes:
         if how == "drop":
             values.pop(field, None)
         else:
             values[field] = value
     encoded = fmt.encode(fmt.StateSchema(decoded.schema, decoded.version, ()), values, name, "")
-    damage = data.draw(st.one_of(st.none(), st.tuples(st.just("flip"), st.integers(0, 8 * len(encoded) - 1)),
+    damage = data.draw(st.one_of(*[st.none()] * 8, st.tuples(st.just("flip"), st.integers(0, 8 * len(encoded) - 1)),
                                  st.tuples(st.just("truncate"), st.integers(0, len(encoded)))), label="damage")
     if damage is not None:
         encoded = changed(encoded, *damage)
