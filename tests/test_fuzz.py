@@ -340,6 +340,7 @@ def genuine_states(unzipped) -> dict[str, list[bytes]]:
         for moment in MOMENTS[component]:
             calls += [*moment, ["serialize"], ["getSaved"]]
         outcome = run_case(unzipped, component, calls)
+        assert all(e["status"] == 0 for e in outcome["results"] if e["call"] == "serialize"), outcome["messages"][-5:]
         out[component] = [bytes.fromhex(e["value"]) for e in outcome["results"] if e["call"] == "getSaved"]
         assert len(out[component]) == len(MOMENTS[component]) and all(out[component]), outcome["messages"][-5:]
     return out
