@@ -177,7 +177,12 @@ class Plant:
         theta_r = respiration_phase(fraction, p.respiration_ie_ratio)
         theta_c = self.cardiac.fraction
         if self._pose_moves != robot.moves:  # the pose changes only while the front foot moves
-            self._locate()
+            self._pose_moves = robot.moves
+            self._pose = robot.location.tolist()
+            self._quaternion = from_matrix(frame_matrix(robot.heading, robot.normal)).tolist()
+            u = self.surface.normalized(robot.location)
+            self._local = self.heartbeat.locate(u)
+            self._resp_offsets = axis_offsets(u) if p.respiration_offsets else None
             out["truth.E.x"], out["truth.E.y"], out["truth.E.z"] = self._pose
             out["truth.qw"], out["truth.qx"], out["truth.qy"], out["truth.qz"] = self._quaternion
         share = systole_share(self.cardiac.cycle_frequency, p.cardiac_frequency, p.cardiac_systole_slope) \
@@ -231,21 +236,12 @@ class Plant:
         out["truth.gait_phase"] = int(robot.phase)
         out["truth.ectopic"] = self.cardiac.ectopic
 
-    def _locate(self) -> None:
-        """What depends on the front foot's pose alone: E, q, and the motion's place on the heart."""
-        robot = self.robot
-        self._pose_moves = robot.moves
-        self._pose = robot.location.tolist()
-        self._quaternion = from_matrix(frame_matrix(robot.heading, robot.normal)).tolist()
-        u = self.surface.normalized(robot.location)
-        self._local = self.heartbeat.locate(u)
-        self._resp_offsets = axis_offsets(u) if self.params.respiration_offsets else None
-
     # --- state (fmu_common.state) ---------------------------------------------------------------
     # The true state: the time, the cycles' phases and rates, the gait and the front foot's place,
     # the drift, the operator's requests, the devices' held readings and scheduled events, every
     # random stream. The rest is built from the parameters (the heart, the field bias, the slips)
-    # or recomputed (the pose's caches); the outputs are the FMU's to save.
+    # or recomputed (the pose's caches, at the next step, which writes E and q as they were); the
+    # outputs are the FMU's to save.
     def _parts(self) -> dict[str, object]:
         parts = {"robot.": self.robot, "joystick.": self.joystick, "tracker.": self.tracker,
                  "ventilator.": self.ventilator, "ecg.": self.ecg, "faults.": self.faults}
@@ -278,7 +274,7 @@ class Plant:
         self.cardiac.load_state(part("cardiac.", values))
         for prefix, owner in self._parts().items():
             owner.load_state(part(prefix, values))
-        self._locate()
+        self._pose_moves = -1  # the pose's caches follow at the next step
 
     def _moved_heart(self, theta_r: float, thetas: list[float], E: list[float], cardiac: list[float]):
         """F, R, C and the sensor's q on a heart that translates on three axes, turns and drifts."""
