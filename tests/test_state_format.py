@@ -157,6 +157,30 @@ def test_every_shipped_scenario_saves_and_restores(scenario):
     assert np.array_equal(fresh.run(100), expected)
 
 
+def test_the_fmi3_twin_saves_and_restores_with_the_same_hooks():
+    from plant_fmu.heartlander_plant_fmi3 import HeartLanderPlant as Plant3
+
+    def started(name: str) -> Plant3:
+        slave = Plant3(instance_name=name)
+        slave.setup_experiment(0.0)
+        slave.enter_initialization_mode()
+        slave.exit_initialization_mode()
+        return slave
+
+    def rows(slave: Plant3, first: int, steps: int) -> np.ndarray:
+        out = []
+        for k in range(first, first + steps):
+            assert slave.do_step(k * DT, DT)
+            out.append(list(slave.outputs.values()))
+        return np.array(out, dtype=float)
+
+    saved, fresh = started("saved"), started("fresh")
+    rows(saved, 0, 100)
+    data = Plant3._fmu_state_to_bytes(saved._get_fmu_state())
+    assert restore(fresh, data) == "" and fresh.plant is not saved.plant
+    assert np.array_equal(rows(fresh, 100, 300), rows(saved, 100, 300))
+
+
 def test_a_state_taken_before_initialization_restores_before_initialization():
     slave = plant_slave({"respiration.frequency": math.nan})  # any value of its type, until exitInitializationMode
     data = serialized(slave)
