@@ -102,8 +102,8 @@ class FmuState:
                 kind = _parameter_kind(f.type)
                 name, ints = "parameter." + meta["name"], INT32 if kind == "int" else {}
                 loose.append(Field(name, kind, finite=False, **ints))
-                ranged.append(loose[-1] if kind == "bool" else Field(name, kind, low=_tighter(meta["low"], ints.get("low"), max),
-                                                                     high=_tighter(meta["high"], ints.get("high"), min)))
+                low, high = _tighter(meta["low"], ints.get("low"), max), _tighter(meta["high"], ints.get("high"), min)
+                ranged.append(loose[-1] if kind == "bool" else Field(name, kind, low=low, high=high))
             name = cls.__name__
             FmuState._schemas[cls] = (StateSchema(name, 0, (*common, *loose)), StateSchema(name, 0, (*common, *ranged)))
         return FmuState._schemas[cls]
