@@ -14,13 +14,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from fmu_common.state import Field, StateError, StateSchema
+
 from .beat_clock import WINDOW
 from .blocks import MAX_DIFFUSION
 from .cycles import CYCLES, Cycle
 from .ekf import NOISE_CEILING, NOISE_FLOOR
 from .interface import OUTPUTS
 from .status import Status
-from .true_state import Field, StateError, StateSchema
 
 if TYPE_CHECKING:
     from .estimator import Estimator

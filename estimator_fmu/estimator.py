@@ -6,6 +6,7 @@ import math
 import numpy as np
 
 from fmu_common.phase import respiration_phase
+from fmu_common.state import StateSchema
 
 from . import core_state
 from .beat_clock import BeatClock, ClockReading
@@ -21,7 +22,6 @@ from .prediction import ahead
 from .status import CONVERGED_STD, Status
 from .stopped_readouts import StoppedReadouts
 from .synchronizer import Synchronizer, cardiac_arc, respiration_arc
-from .true_state import StateSchema
 
 NOISE_GATE = 2.0  # the noise is learned from positions within this many times the gate
 

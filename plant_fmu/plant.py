@@ -20,8 +20,10 @@ import math
 
 import numpy as np
 
+from fmu_common.parameters import declared
 from fmu_common.phase import respiration_phase
 from fmu_common.quaternion import from_matrix, turn_about_x
+from fmu_common.state import Field, StateSchema, nested, part, prefixed
 
 from .cycles import CycleClock, respiration_displacement
 from .drift import Drift
@@ -40,6 +42,20 @@ from .tracker_noise import FieldBias, StudentStream
 
 # Outputs are written by name, several per line from an unpacked sequence: in CPython 3.11 a
 # store costs a fifth of what `dict.update(zip(names, values))` costs for three names.
+
+STATE_VERSION = 1  # of Plant.state_schema: a change of its fields is a new version
+
+
+def factor_range(p: PlantParameters, cycle: str) -> tuple[float, float]:
+    """The range of a cycle's rate factor (plant_fmu.faults.rate_factor: a step times a ramp, the
+    heart's with its sinus arrhythmia), from the ranges the parameters declare."""
+    meta = {m["name"]: m for _, m in declared(p)}
+    step, ramp = meta[f"{cycle}.step_factor"], meta[f"{cycle}.ramp_factor"]
+    low, high = min(1.0, step["low"] * ramp["low"]), max(1.0, step["high"] * ramp["high"])
+    if cycle == "cardiac":
+        rsa = meta["cardiac.rsa"]["high"]
+        low, high = low * (1.0 - rsa), high * (1.0 + rsa)
+    return low, high
 
 
 def slip_times(p: PlantParameters) -> tuple[float, ...]:
@@ -219,6 +235,46 @@ class Plant:
         out["truth.step_count"] = robot.step_count
         out["truth.gait_phase"] = int(robot.phase)
         out["truth.ectopic"] = self.cardiac.ectopic
+
+    # --- state (fmu_common.state) ---------------------------------------------------------------
+    # The true state: the time, the cycles' phases and rates, the gait and the front foot's place,
+    # the drift, the operator's requests, the devices' held readings and scheduled events, every
+    # random stream. The rest is built from the parameters (the heart, the field bias, the slips)
+    # or recomputed (the pose's caches, at the next step, which writes E and q as they were); the
+    # outputs are the FMU's to save.
+    def _parts(self) -> dict[str, object]:
+        parts = {"robot.": self.robot, "joystick.": self.joystick, "tracker.": self.tracker,
+                 "ventilator.": self.ventilator, "ecg.": self.ecg, "faults.": self.faults}
+        if self.drift is not None:
+            parts["drift."] = self.drift
+        return parts
+
+    def state_schema(self) -> StateSchema:
+        """The fields of `state`, with the bounds the parameters give (the cycles' rates)."""
+        p = self.params
+        fields = [Field("time", "float"), Field("last_command", "bool"),
+                  *prefixed("respiration.", self.respiration.state_fields(factor_range(p, "respiration"))),
+                  *prefixed("cardiac.", self.cardiac.state_fields(factor_range(p, "cardiac")))]
+        for prefix, owner in self._parts().items():
+            fields += prefixed(prefix, owner.state_fields())
+        return StateSchema("Plant", STATE_VERSION, tuple(fields))
+
+    def state(self) -> dict[str, object]:
+        values = {"time": self.time, "last_command": self.last_command,
+                  **nested("respiration.", self.respiration.state()), **nested("cardiac.", self.cardiac.state())}
+        for prefix, owner in self._parts().items():
+            values.update(nested(prefix, owner.state()))
+        return values
+
+    def load_state(self, values: dict[str, object]) -> None:
+        """Set the true state (values that passed `state_schema().check`) on a plant built from the
+        same parameters; the caches follow. StateError for a front foot off the surface."""
+        self.time, self.last_command = values["time"], values["last_command"]
+        self.respiration.load_state(part("respiration.", values))
+        self.cardiac.load_state(part("cardiac.", values))
+        for prefix, owner in self._parts().items():
+            owner.load_state(part(prefix, values))
+        self._pose_moves = -1  # the pose's caches follow at the next step
 
     def _moved_heart(self, theta_r: float, thetas: list[float], E: list[float], cardiac: list[float]):
         """F, R, C and the sensor's q on a heart that translates on three axes, turns and drifts."""

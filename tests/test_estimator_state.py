@@ -11,7 +11,7 @@ from estimator_fmu.estimator import Estimator
 from estimator_fmu.interface import INPUT_NAMES, INPUT_STARTS, OUTPUT_NAMES
 from estimator_fmu.parameters import EstimatorParameters
 from estimator_fmu.status import Status
-from estimator_fmu.true_state import StateError
+from fmu_common.state import StateError
 from plant_fmu.parameters import PlantParameters
 from plant_fmu.plant import Plant
 
