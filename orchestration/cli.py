@@ -122,12 +122,13 @@ def _report(args: argparse.Namespace) -> int:
     from .runs.run_files import RunFileError, check_run_dir
     run_dir = Path(args.dir)
     check_run_dir(run_dir)  # every summary and CSV, before the report reads them
+    from .analysis.metric_table import UndeclaredMetric
     from .analysis.report import write_report  # matplotlib is loaded only when a report is made
     try:
         report = write_report(run_dir)
     except MissingColumn as missing:  # a column a figure needs, named with its file
         raise RecordError(str(missing)) from None
-    except (RecordError, LimitError, OSError):
+    except (RecordError, LimitError, OSError, UndeclaredMetric):  # their message names the file
         raise
     except (KeyError, TypeError, AttributeError, IndexError, ValueError) as error:  # what no check foresaw
         raise RunFileError(f"{run_dir}: the run files lack what the report needs: {type(error).__name__}: "
