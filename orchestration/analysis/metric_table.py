@@ -71,6 +71,10 @@ def _has_onsets(run: Run) -> bool:
     return len(run.onsets) > 0
 
 
+def _has_waits(run: Run) -> bool:
+    return len(run.waits) > 0
+
+
 def _motion_phase(cycle: str) -> Callable[[Run], bool]:
     return lambda run: run.has(f"truth.motion_{cycle}_phase")
 
@@ -162,6 +166,21 @@ METRICS: tuple[Metric, ...] = (
            paper={"sync-trial": 0.77, "unsync-trial": 0.63}, reported_for=("sync-trial", "unsync-trial")),
     Metric("onsets", "", "step onsets", "The number of step onsets (starts of an extension).",
            lambda r: int(len(r.onsets)), better=None, kind="int"),
+    Metric("step_requests", "", "step requests", "The number of the operator's step requests (rises of step_request).",
+           lambda r: int(len(r.requests)), lambda r: r.has("step_request"), better=None, kind="int"),
+    Metric("step_waits_s", "s", "wait from request to onset per step",
+           "Per request: the time from the operator's step request to the onset of the step it leads to (a "
+           "request still waiting at the end is left out).", lambda r: r.waits, _has_waits, better=None, kind="list"),
+    Metric("step_wait_mean_s", "s", "mean wait from request to onset",
+           "The mean of the waits from a step request to its onset: what synchronizing costs.",
+           lambda r: float(np.mean(r.waits)), _has_waits, reported_for=("sync-trial", "unsync-trial")),
+    Metric("step_wait_p95_s", "s", "95th-percentile wait from request to onset",
+           "The 95th percentile of the waits from a step request to its onset.",
+           lambda r: float(np.percentile(r.waits, 95)), _has_waits, reported_for=("sync-trial", "unsync-trial")),
+    Metric("steps_per_minute", "1/min", "steps per minute",
+           "The step onsets from the first request to the last onset, over that span, a minute.",
+           lambda r: m.steps_per_minute(r.t, r.requests, r.onsets), _has_waits, better="higher",
+           reported_for=("sync-trial", "unsync-trial")),
 )
 
 

@@ -168,3 +168,36 @@ def window_share(phase: np.ndarray, lower: float, upper: float) -> float:
     """The share of phase values inside [lower, upper] (nan for no values)."""
     phase = np.asarray(phase)
     return float(np.mean(in_window(phase, lower, upper))) if len(phase) else float("nan")
+
+
+def requests(pending: np.ndarray) -> np.ndarray:
+    """Indices of step requests: the first sample of each run of True in the operator's
+    `step_request` (pending until the robot accepts a step command)."""
+    return np.array([start for start, _ in runs(pending)], dtype=int)
+
+
+def request_waits(t: np.ndarray, request_indices: np.ndarray, onset_indices: np.ndarray) -> list[float]:
+    """Per request: the time from the request to the onset of the step it leads to, the first
+    onset at or after it. A request still waiting when the record ends has no wait of its own
+    (its step is not in the record) and is left out."""
+    t = np.asarray(t)
+    onset_indices = np.asarray(onset_indices, dtype=int)
+    waits = []
+    for i in request_indices:
+        later = onset_indices[onset_indices >= i]
+        if len(later):
+            waits.append(float(t[later[0]] - t[i]))
+    return waits
+
+
+def steps_per_minute(t: np.ndarray, request_indices: np.ndarray, onset_indices: np.ndarray) -> float:
+    """Steps a minute over the trial: the onsets from the first request to the last onset,
+    over that span (nan with no onset after a request)."""
+    t = np.asarray(t)
+    if not len(request_indices):
+        return float("nan")
+    first = int(request_indices[0])
+    served = np.asarray(onset_indices, dtype=int)
+    served = served[served >= first]
+    span = float(t[served[-1]] - t[first]) if len(served) else 0.0
+    return 60.0 * len(served) / span if span > 0.0 else float("nan")

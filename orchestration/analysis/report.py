@@ -23,6 +23,17 @@ from . import figures, html_page, interactive, results
 from .metric_table import BY_NAME, METRICS, NEVER_TEXT, Metric, UndeclaredMetric, declared
 
 SHIPPED_ORDER = ("stationary", "stepping", "sync-trial", "unsync-trial")
+PAPER_FILTER = "paper-"  # the prefix of a scenario run with the paper's own filter (paper-stationary, ...)
+SUMMARY_HEADER = ("metric", "paper", "paper's filter here", "ours")
+TRIALS = ("sync-trial", "unsync-trial")
+TRIAL_METRICS = ("step_requests", "onsets", "step_wait_mean_s", "step_wait_p95_s", "steps_per_minute",
+                 "resp_window_share", "cardiac_window_share")
+# What the paper says of the trade between a step's wait and its timing (its section I, reference [2])
+TRADE_TEXT = ("The paper times each step to the phases of least intrapericardial pressure because that pressure, "
+              "varying with the heartbeat and respiration, \"significantly affects locomotion efficiency\" "
+              "(its reference [2], Patronik et al., Int J Med Robot Comput Assist Surg): a step in the windows "
+              "is the more efficient, \"thereby maximizing efficiency\". It gives no wait and no steps per "
+              "minute; the rows above are what the trade costs here, the window shares what it buys.")
 ORDER = {name: i for i, name in enumerate(BY_NAME)}  # the metrics' declaration order
 DASH = "–"
 
@@ -54,19 +65,19 @@ def load_summaries(run_dir: Path) -> dict[str, dict]:
     return dict(sorted(found.items(), key=lambda item: (rank.get(item[0], len(rank)), item[0])))
 
 
-def summary_rows(run_dir: Path) -> list[tuple[str, str, str]]:
-    """(metric label, ours, the paper's) for the scenarios present, then each run's real-time factor."""
+def summary_rows(run_dir: Path) -> list[tuple[str, str, str, str]]:
+    """(metric label, the paper's, the paper's filter here, ours) for the scenarios present,
+    then each run's real-time factor."""
     return _summary_rows(load_summaries(run_dir))
 
 
-def format_table(rows: list[tuple[str, str, str]]) -> str:
-    """The summary rows as a plain-text table."""
-    header = ("metric", "ours", "paper")
-    widths = [max(len(row[i]) for row in (header, *rows)) for i in range(3)]
-    lines = [f"{header[0]:<{widths[0]}}  {header[1]:>{widths[1]}}  {header[2]:>{widths[2]}}",
-             "  ".join("-" * w for w in widths)]
-    lines += [f"{a:<{widths[0]}}  {b:>{widths[1]}}  {c:>{widths[2]}}" for a, b, c in rows]
-    return "\n".join(lines)
+def format_table(rows: list[tuple[str, ...]], header: tuple[str, ...] = SUMMARY_HEADER) -> str:
+    """The summary rows as a plain-text table: the first column left-aligned, the numbers right."""
+    widths = [max(len(row[i]) for row in (header, *rows)) for i in range(len(header))]
+
+    def line(cells: tuple[str, ...]) -> str:
+        return "  ".join(f"{c:<{w}}" if i == 0 else f"{c:>{w}}" for i, (c, w) in enumerate(zip(cells, widths)))
+    return "\n".join([line(header), "  ".join("-" * w for w in widths), *(line(row) for row in rows)])
 
 
 def summary_metrics(scenario: str) -> list[Metric]:
@@ -98,6 +109,8 @@ def write_report(run_dir: Path) -> Path:
     drawn = {need for entries in FIGURES.values() for *_, needs in entries for need in needs}
     tables = {name: _table(run_dir / f"{name}.csv") for name in summaries if name in drawn}
     sections, entries = [], [("paper", "Ours vs the paper", [])]
+    if _trials(summaries):
+        entries.append(("trials", "What synchronizing costs", []))
     for name, summary in summaries.items():
         anchor = _anchor(name)
         figs = _figures(name, summaries, tables, run_dir / "figures")
@@ -107,7 +120,7 @@ def write_report(run_dir: Path) -> Path:
     body = ["<h1>HeartLander co-simulation report</h1>",
             f"<p class=\"muted\">{html.escape(str(run_dir))} &middot; {datetime.now():%Y-%m-%d %H:%M}</p>",
             html_page.contents(entries), html_page.heading("paper", "Ours vs the paper"),
-            html_page.table(("metric", "ours", "paper"), _summary_rows(summaries)), *sections]
+            html_page.table(SUMMARY_HEADER, _summary_rows(summaries)), *_trials(summaries), *sections]
     path = run_dir / "report.html"
     path.write_text(html_page.page("HeartLander report", body, interactive=True), encoding="utf-8")
     return path
@@ -122,13 +135,45 @@ def _run_files(name: str, run_dir: Path) -> list[tuple[str, str]]:
     return [(f"{name}{suffix}", suffix[1:].upper()) for suffix in (".json", ".csv") if (run_dir / f"{name}{suffix}").exists()]
 
 
-def _summary_rows(summaries: dict[str, dict]) -> list[tuple[str, str, str]]:
-    rows = [(f"{metric.heading} ({scenario})", shown(metric, (summary.get("metrics") or {}).get(metric.name)),
-             number(metric.paper_value(scenario), metric.scale))
-            for scenario, summary in summaries.items() for metric in summary_metrics(scenario)]
-    rows += [(f"real-time factor ({name})", number(summary.get("real_time_factor")), DASH)
-             for name, summary in summaries.items()]
+def paper_filter_of(scenario: str) -> str | None:
+    """The scenario a paper's-filter run (`paper-stationary`) is the paper's filter of, else None."""
+    return scenario[len(PAPER_FILTER):] if scenario.startswith(PAPER_FILTER) else None
+
+
+def _metric_value(summary: dict | None, metric: Metric) -> str:
+    return shown(metric, (summary.get("metrics") or {}).get(metric.name)) if summary is not None else DASH
+
+
+def _summary_rows(summaries: dict[str, dict]) -> list[tuple[str, str, str, str]]:
+    """Per scenario (a paper's-filter run beside the scenario it is the paper's filter of) and
+    metric it reports: the paper's number, the paper's filter here, ours; then the real-time factors."""
+    ours = {name: summary for name, summary in summaries.items() if paper_filter_of(name) is None}
+    paper = {paper_filter_of(name): summary for name, summary in summaries.items() if paper_filter_of(name)}
+    scenarios = [*ours, *(name for name in paper if name not in ours)]
+    rows = [(f"{metric.heading} ({scenario})", number(metric.paper_value(scenario), metric.scale),
+             _metric_value(paper.get(scenario), metric), _metric_value(ours.get(scenario), metric))
+            for scenario in scenarios for metric in summary_metrics(scenario)]
+    rows += [(f"real-time factor ({scenario})", DASH,
+              number(paper[scenario].get("real_time_factor")) if scenario in paper else DASH,
+              number(ours[scenario].get("real_time_factor")) if scenario in ours else DASH)
+             for scenario in scenarios]
     return rows
+
+
+def trial_rows(summaries: dict[str, dict]) -> list[tuple[str, ...]]:
+    """The synchronized and unsynchronized trials side by side, ours and (where run) the paper's
+    filter's: (metric heading, then a value per trial run present)."""
+    runs = [name for prefix in ("", PAPER_FILTER) for name in (prefix + trial for trial in TRIALS) if name in summaries]
+    return [(declared(name).heading, *(_metric_value(summaries[run], declared(name)) for run in runs))
+            for name in TRIAL_METRICS]
+
+
+def _trials(summaries: dict[str, dict]) -> list[str]:
+    runs = [name for prefix in ("", PAPER_FILTER) for name in (prefix + trial for trial in TRIALS) if name in summaries]
+    if not runs:
+        return []
+    return [html_page.heading("trials", "What synchronizing costs"),
+            html_page.table(("metric", *runs), trial_rows(summaries)), f"<p>{html.escape(TRADE_TEXT)}</p>"]
 
 
 def _table(path: Path) -> Record | None:
@@ -214,7 +259,7 @@ def _metric_rows(scenario: str, metrics: dict) -> list[tuple]:
     except UndeclaredMetric as error:
         raise UndeclaredMetric(f"{scenario}.json: {error}") from None
     return [(html_page.cell(metric.heading, title=f"{metric.name}: {metric.description}"),
-             shown(metric, metrics[metric.name]), number(metric.paper_value(scenario), metric.scale))
+             shown(metric, metrics[metric.name]), number(metric.paper_value(paper_filter_of(scenario) or scenario), metric.scale))
             for metric in declarations]
 
 

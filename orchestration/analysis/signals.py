@@ -144,6 +144,16 @@ class Run:
     def onsets(self) -> np.ndarray:
         return m.onsets(self.extension)
 
+    @cached_property
+    def requests(self) -> np.ndarray:
+        """Indices of the operator's step requests (rises of `step_request`)."""
+        return m.requests(self.column("step_request") > 0.5) if self.has("step_request") else np.array([], dtype=int)
+
+    @cached_property
+    def waits(self) -> list[float]:
+        """Per served request: the time to the onset of its step [s]."""
+        return m.request_waits(self.t, self.requests, self.onsets)
+
     def window_share(self, cycle: str) -> float:
         """The share of step onsets whose true `cycle` phase (resp, cardiac) is in its window."""
         phases = self.column(f"truth.{cycle}_phase")[self.onsets]
