@@ -30,7 +30,8 @@ from .cosim.fmi import FmuError
 from .runs.runner import fmu_paths, run_scenario
 from .runs.scenarios import ScenarioError, apply_override, check_against, load, shipped
 
-DEMO_SCENARIOS = ("stationary", "stepping", "sync-trial", "unsync-trial")
+DEMO_SCENARIOS = ("stationary", "stepping", "sync-trial", "unsync-trial",
+                  "paper-stationary", "paper-stepping", "paper-sync-trial", "paper-unsync-trial")
 
 
 def _build(args: argparse.Namespace) -> int:

@@ -210,6 +210,13 @@ REPLAY_METRICS: tuple[Metric, ...] = (
            lambda r: r.final("heart_rate_est"), better=None),
     Metric("resp_rate_est_final_hz", "Hz", "final respiration rate estimate",
            "The estimator's respiration rate at the end.", lambda r: r.final("resp_rate_est"), better=None),
+    Metric("resp_phase_error_labels", "cycle", "respiration phase error against the track's labels",
+           "The mean absolute error of the estimated respiration phase after 10 s against the phases labelled "
+           "from the track as the paper labelled its trials (phase_labels.py: zero-phase filtering, "
+           "end-expiration picked).", lambda r: r.label_error("resp"), lambda r: r.has("resp_phase")),
+    Metric("cardiac_phase_error_labels", "cycle", "cardiac phase error against the track's labels",
+           "As the respiration phase error against the track's labels, for the cardiac phase (end-diastole "
+           "picked).", lambda r: r.label_error("cardiac"), lambda r: r.has("cardiac_phase")),
     Metric("prediction_horizon_s", "s", "prediction horizon", "The horizon of F_ahead.",
            lambda r: r.horizon, _ahead, better=None),
     Metric("F_ahead_rms_mm", "mm", "F_ahead RMS at the horizon",

@@ -14,7 +14,9 @@ On the axis the phases are read from (y, the paper's IS axis and the estimator's
   (theta_c = 0: the fundamental of the heartbeat on y peaks there), theta_c runs 0 -> 1
   linearly from one end-diastole to the next.
 
-The rates, where not given, are the track's spectral peaks. Samples before the first and
+The slide's waveform is a cosine in time at I:E 1:1 (the phantom's); at another ratio its
+low-passed extremes move off end-expiration and end-inspiration (by about 2 % of a breath at
+1:2). The rates, where not given, are the track's spectral peaks. Samples before the first and
 after the last picked event have no label (nan).
 """
 from __future__ import annotations

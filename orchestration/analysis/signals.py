@@ -11,10 +11,11 @@ from functools import cached_property
 
 import numpy as np
 
-from . import baseline, predictors
+from . import baseline, phase_labels, predictors
 from . import metrics as m
 
 STEADY_AFTER = 10.0  # s: steady-state metrics start here
+PHASE_AXIS = 1  # y: the axis the phases are read from (the paper's IS axis)
 
 
 def respiration_rate(table) -> float:
@@ -209,6 +210,21 @@ class ReplayRun:
 
     def ahead_rms(self, prediction: np.ndarray) -> float:
         return predictors.ahead_error(self.t, self.track, prediction, self.horizon, self.split)
+
+    @cached_property
+    def labels(self) -> phase_labels.PhaseLabels:
+        """The true phases labelled from the track on y (the estimator's default phase axis), as
+        the paper labelled its trials."""
+        return phase_labels.label(self.t, self.track[:, PHASE_AXIS])
+
+    def label_error(self, cycle: str) -> float:
+        """The mean absolute error of the estimated `cycle` phase against the track's labels,
+        after STEADY_AFTER where labelled."""
+        labelled = self.labels.resp_phase if cycle == "resp" else self.labels.cardiac_phase
+        error = m.respiration_phase_error if cycle == "resp" else m.cardiac_phase_error
+        scored = (self.t > STEADY_AFTER) & np.isfinite(labelled)
+        estimate = np.asarray(self.table[f"{cycle}_phase"])
+        return float(np.mean(np.abs(error(estimate[scored], labelled[scored])))) if scored.any() else float("nan")
 
     @property
     def predicts_ahead(self) -> bool:
