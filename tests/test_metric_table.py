@@ -41,7 +41,7 @@ def test_the_declarations_are_well_formed():
         assert metric.better in ("lower", "higher", None), metric.name
         assert metric.kind in ("float", "int", "list"), metric.name
         assert metric.label and metric.description.endswith("."), metric.name
-        assert metric.unit in ("", "s", "mm", "deg", "Hz", "cycle", "fraction"), metric.name
+        assert metric.unit in ("", "s", "mm", "deg", "Hz", "1/min", "cycle", "fraction"), metric.name
         assert not metric.never or metric.unit == "s", f"{metric.name}: only a time is never reached"
         assert set(metric.reported_for) <= shipped, metric.name
         if isinstance(metric.paper, dict):

@@ -144,3 +144,16 @@ def test_baseline_lags_a_step_by_more_than_half_a_second_and_is_causal():
     later = step.copy()
     later[t > 6.0] += 5.0
     np.testing.assert_array_equal(baseline.apply(later, 100.0)[t <= 6.0], filtered[t <= 6.0])
+
+
+def test_each_request_waits_for_the_onset_of_its_step():
+    """Requests at 1, 4 and 9 s (the last never served), onsets at 1.1 and 5.5 s: waits 0.1 and
+    1.5 s; two steps from the first request at 1 s to the last onset at 5.5 s, 26.7 a minute."""
+    t = np.arange(0.0, 10.0, 0.01)
+    pending = ((t >= 1.0) & (t < 1.05)) | ((t >= 4.0) & (t < 5.4)) | (t >= 9.0)
+    requests = m.requests(pending)
+    onsets = m.onsets(extension(t, 1.1, 5.5))
+    assert list(t[requests]) == pytest.approx([1.0, 4.0, 9.0])
+    assert m.request_waits(t, requests, onsets) == pytest.approx([0.1, 1.5])
+    assert m.steps_per_minute(t, requests, onsets) == pytest.approx(60.0 * 2 / 4.5)
+    assert np.isnan(m.steps_per_minute(t, requests[2:], onsets)), "no onset after the request"

@@ -26,8 +26,6 @@ SHIPPED_ORDER = ("stationary", "stepping", "sync-trial", "unsync-trial")
 PAPER_FILTER = "paper-"  # the prefix of a scenario run with the paper's own filter (paper-stationary, ...)
 SUMMARY_HEADER = ("metric", "paper", "paper's filter here", "ours")
 TRIALS = ("sync-trial", "unsync-trial")
-TRIAL_METRICS = ("step_requests", "onsets", "step_wait_mean_s", "step_wait_p95_s", "steps_per_minute",
-                 "resp_window_share", "cardiac_window_share")
 # What the paper says of the trade between a step's wait and its timing (its section I, reference [2])
 TRADE_TEXT = ("The paper times each step to the phases of least intrapericardial pressure because that pressure, "
               "varying with the heartbeat and respiration, \"significantly affects locomotion efficiency\" "
@@ -164,8 +162,8 @@ def trial_rows(summaries: dict[str, dict]) -> list[tuple[str, ...]]:
     """The synchronized and unsynchronized trials side by side, ours and (where run) the paper's
     filter's: (metric heading, then a value per trial run present)."""
     runs = [name for prefix in ("", PAPER_FILTER) for name in (prefix + trial for trial in TRIALS) if name in summaries]
-    return [(declared(name).heading, *(_metric_value(summaries[run], declared(name)) for run in runs))
-            for name in TRIAL_METRICS]
+    return [(metric.heading, *(_metric_value(summaries[run], metric) for run in runs))
+            for metric in summary_metrics(TRIALS[0])]
 
 
 def _trials(summaries: dict[str, dict]) -> list[str]:
