@@ -49,11 +49,15 @@ def page(run_dir) -> str:
     return report.write_report(run_dir).read_text(encoding="utf-8")
 
 
-def summary_table(page: str) -> dict[str, tuple[str, str]]:
-    """The first table's rows: label -> (ours, paper)."""
-    table = page.split("<table>", 1)[1].split("</table>", 1)[0]
-    cells = re.findall(r"<tr><td>(.*?)</td><td class=\"number\">(.*?)</td><td class=\"number\">(.*?)</td></tr>", table)
-    return {label: (ours, paper) for label, ours, paper in cells}
+def table_rows(table: str) -> dict[str, tuple[str, ...]]:
+    """A table's rows: label -> its numbers."""
+    return {row[0]: tuple(row[1:]) for row in (re.findall(r"<td[^>]*>(.*?)</td>", tr) for tr in
+                                                 re.findall(r"<tr>(.*?)</tr>", table)) if row}
+
+
+def summary_table(page: str) -> dict[str, tuple[str, ...]]:
+    """The first table's rows: label -> (paper, the paper's filter here, ours)."""
+    return table_rows(page.split("<table>", 1)[1].split("</table>", 1)[0])
 
 
 def test_the_report_embeds_every_figure_and_writes_the_pngs(run_dir, page):
@@ -74,7 +78,7 @@ def test_the_report_is_self_contained(page):
 def test_the_contents_link_every_section_and_each_run_s_files(run_dir, page):
     contents = page.split('<nav id="contents">', 1)[1].split("</nav>", 1)[0]
     anchors = re.findall(r'<a href="#([^"]+)">', contents)
-    assert anchors == ["paper", *(scenario.name for scenario in SCENARIOS)]
+    assert anchors == ["paper", "trials", *(scenario.name for scenario in SCENARIOS)]
     for anchor in anchors:
         assert f'id="{anchor}"' in page
     for scenario in SCENARIOS:
@@ -100,17 +104,37 @@ def test_the_summary_table_shows_the_run_metrics_and_the_papers(run_dir, page):
     for scenario in ("stationary", "stepping", "sync-trial", "unsync-trial"):
         for metric in report.summary_metrics(scenario):
             value = read_summary(run_dir / f"{scenario}.json")["metrics"][metric.name]
-            ours, _ = rows[f"{metric.heading} ({scenario})"]
+            paper, paper_filter, ours = rows[f"{metric.heading} ({scenario})"]
+            assert paper_filter == "–", "no paper's-filter run in the folder"
             assert float(ours) == pytest.approx(value * metric.scale, rel=0.01, abs=1e-9), metric.name
     for scenario in ("stationary", "stepping", "sync-trial", "unsync-trial"):
         factor = read_summary(run_dir / f"{scenario}.json")["real_time_factor"]
-        assert float(rows[f"real-time factor ({scenario})"][0]) == pytest.approx(factor, rel=0.01)
-    assert rows["respiration window share at onset [%] (sync-trial)"][1] == "94"
-    assert rows["cardiac window share at onset [%] (sync-trial)"][1] == "77"
-    assert rows["respiration window share at onset [%] (unsync-trial)"][1] == "35"
-    assert rows["baseline min step lag [s] (stepping)"][1] == "0.6"
-    assert rows["E settling to 1 mm [s] (stationary)"][1] == "2"
-    assert rows["E RMS after 10 s [mm] (stationary)"][1] == "–"
+        assert float(rows[f"real-time factor ({scenario})"][2]) == pytest.approx(factor, rel=0.01)
+    assert rows["respiration window share at onset [%] (sync-trial)"][0] == "94"
+    assert rows["cardiac window share at onset [%] (sync-trial)"][0] == "77"
+    assert rows["respiration window share at onset [%] (unsync-trial)"][0] == "35"
+    assert rows["baseline min step lag [s] (stepping)"][0] == "0.6"
+    assert rows["E settling to 1 mm [s] (stationary)"][0] == "2"
+    assert rows["E RMS after 10 s [mm] (stationary)"][0] == "–"
+
+
+def test_the_trials_stand_side_by_side_with_what_synchronizing_costs(run_dir, page):
+    """The synchronized request waits for the windows, the unsynchronized one only the onset
+    delay; the fewer steps a minute follow; the paper's words on the trade stand beside them."""
+    section = page.split('<h2 id="trials">', 1)[1].split("</table>", 1)[0]
+    assert re.findall(r"<th>(.*?)</th>", section) == ["metric", "sync-trial", "unsync-trial"]
+    rows = table_rows(section)
+    summaries = {name: read_summary(run_dir / f"{name}.json")["metrics"] for name in ("sync-trial", "unsync-trial")}
+    for name in ("step_wait_mean_s", "step_wait_p95_s", "steps_per_minute", "cardiac_window_share"):
+        metric = declared(name)
+        assert [float(v) for v in rows[metric.heading]] == pytest.approx(
+            [summaries[trial][name] * metric.scale for trial in ("sync-trial", "unsync-trial")], rel=0.01)
+    sync, unsync = summaries["sync-trial"], summaries["unsync-trial"]
+    assert sync["step_wait_mean_s"] > 3 * unsync["step_wait_mean_s"] > 0.0
+    assert unsync["step_wait_p95_s"] < 0.2, "unsynchronized: the command's onset delay alone"
+    assert sync["steps_per_minute"] < unsync["steps_per_minute"]
+    assert len(sync["step_waits_s"]) == sync["onsets"] <= sync["step_requests"]
+    assert report.TRADE_TEXT in page.replace("&quot;", '"')
 
 
 def test_each_scenario_has_its_section_with_its_description(page):
@@ -137,26 +161,31 @@ def test_summary_rows_of_hand_written_summaries(tmp_path):
                                                            "error": None, "metrics": metrics}))
     write("stepping", {"ekf_max_step_lag_s": 0.0, "baseline_min_step_lag_s": 0.6866, "lag_ratio": 68.65,
                        "slip_recovery_s": None}, 47.78)
-    write("unsync-trial", {"resp_window_share": 0.40667, "cardiac_window_share": 0.5}, 1234.4)
+    write("unsync-trial", {"resp_window_share": 0.40667, "cardiac_window_share": 0.5, "step_wait_mean_s": 0.11,
+                           "step_wait_p95_s": 0.12, "steps_per_minute": 19.9}, 1234.4)
+    write("paper-stepping", {"ekf_max_step_lag_s": 0.004, "baseline_min_step_lag_s": 0.6866}, 9.5)
     assert report.summary_rows(tmp_path) == [
-        ("EKF max step lag [s] (stepping)", "0", "0"),
-        ("EKF failed steps (never half way) (stepping)", "–", "–"),
-        ("baseline min step lag [s] (stepping)", "0.687", "0.6"),
-        ("baseline / EKF lag ratio (stepping)", "68.7", "–"),
-        ("slip recovery to 1 mm [s] (stepping)", "–", "–"),
-        ("quaternion max error in a slip and the second after [deg] (stepping)", "–", "–"),
-        ("respiration window share at onset [%] (unsync-trial)", "40.7", "35"),
-        ("cardiac window share at onset [%] (unsync-trial)", "50", "63"),
-        ("real-time factor (stepping)", "47.8", "–"),
-        ("real-time factor (unsync-trial)", "1234", "–"),
+        ("EKF max step lag [s] (stepping)", "0", "4.00e-03", "0"),
+        ("EKF failed steps (never half way) (stepping)", "–", "–", "–"),
+        ("baseline min step lag [s] (stepping)", "0.6", "0.687", "0.687"),
+        ("baseline / EKF lag ratio (stepping)", "–", "–", "68.7"),
+        ("slip recovery to 1 mm [s] (stepping)", "–", "–", "–"),
+        ("quaternion max error in a slip and the second after [deg] (stepping)", "–", "–", "–"),
+        ("respiration window share at onset [%] (unsync-trial)", "35", "–", "40.7"),
+        ("cardiac window share at onset [%] (unsync-trial)", "63", "–", "50"),
+        ("mean wait from request to onset [s] (unsync-trial)", "–", "–", "0.11"),
+        ("95th-percentile wait from request to onset [s] (unsync-trial)", "–", "–", "0.12"),
+        ("steps per minute [1/min] (unsync-trial)", "–", "–", "19.9"),
+        ("real-time factor (stepping)", "–", "9.5", "47.8"),
+        ("real-time factor (unsync-trial)", "–", "–", "1234"),
     ]
 
 
 def test_format_table_aligns_the_columns():
-    lines = report.format_table([("a metric", "1.5", "2"), ("a longer metric", "100", "–")]).splitlines()
-    assert lines[0].split() == ["metric", "ours", "paper"]
+    lines = report.format_table([("a metric", "2", "1.4", "1.5"), ("a longer metric", "–", "90", "100")]).splitlines()
+    assert lines[0].split("  ")[0].strip() == "metric" and lines[0].endswith("paper's filter here  ours")
     assert len({len(line) for line in lines}) == 1
-    assert lines[3].startswith("a longer metric") and lines[3].endswith("100      –")
+    assert lines[3].startswith("a longer metric") and lines[3].endswith("–                   90   100")
 
 
 # --- in a real browser ----------------------------------------------------------------------------

@@ -27,7 +27,7 @@ import numpy as np
 from scipy import signal
 
 RESPIRATION_BAND = (0.1, 0.7)  # Hz: where the respiration rate is looked for
-CARDIAC_BAND = (0.7, 3.0)  # Hz: where the heart rate is looked for
+CARDIAC_BAND = (1.0, 3.0)  # Hz: where the heart rate is looked for (above the in vivo record's breath harmonics, 5 x 0.17 Hz)
 # Butterworth orders (filtfilt doubles each, with no phase lag) and the cardiac band-pass in
 # multiples of the heart rate: narrow, since the tracker's noise (1.4 mm on the test bed) is of
 # the heartbeat's size (2 mm peak to peak) and each end-diastole is picked from one beat
