@@ -5,8 +5,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from orchestration.cosim.record import Record
 from orchestration.runs.runner import fmu_paths, run_scenario
 from orchestration.runs.scenarios import Scenario, ScenarioError, apply_override, load, shipped
 
@@ -23,6 +25,34 @@ def shipped_runs(fmu_dir, tmp_path_factory):
 
 def test_the_paper_scenarios_are_shipped():
     assert {"stationary", "stepping", "sync-trial", "unsync-trial"} <= set(shipped())
+
+
+PAPER_FILTER = {"noise_preset": 1, "rate_from_motion": False, "ecg.beat_clock": False, "ecg.rr_interval": False,
+                "noise.learning": False, "rate_search": False}
+PAPER_PHANTOM = {"cardiac.template": False, "ecg.r_wave_stop_time": 0.0, "ventilator.inspiration_stop_time": 0.0}
+
+
+@pytest.mark.parametrize("name", ["stationary", "stepping", "sync-trial", "unsync-trial"])
+def test_each_paper_scenario_has_its_paper_s_filter_twin(fmu_dir, name):
+    """paper-<name>: the same plant and trial, on the paper's phantom with no R waves or
+    inspirations, through the paper's filter."""
+    ours, paper = load(name, fmu_paths(fmu_dir)), load(f"paper-{name}", fmu_paths(fmu_dir))
+    assert paper.duration == ours.duration and paper.step_size == ours.step_size and paper.seed == ours.seed
+    assert paper.plant == {**ours.plant, **PAPER_PHANTOM}
+    assert paper.estimator == {**PAPER_FILTER, **{k: v for k, v in ours.estimator.items() if k == "synchronize"}}
+
+
+def test_the_paper_s_filter_converges_as_the_paper_s_and_has_no_events(fmu_dir, tmp_path):
+    summary = run_scenario(load("paper-stationary", fmu_paths(fmu_dir)), fmu_dir, tmp_path, show_progress=False)
+    assert summary["error"] is None, summary["error"]
+    metrics = summary["metrics"]
+    assert metrics["E_settling_1mm_s"] <= 2.0  # the paper: "approximately two seconds"
+    assert metrics["cardiac_phase_error_motion"] <= 0.03 and metrics["resp_phase_error"] <= 0.015
+    record = Record.read_csv(tmp_path / "paper-stationary.csv")
+    for column in ("ecg.r_wave", "ventilator.inspiration"):
+        assert not np.asarray(record[column]).any(), column
+    for column in ("ecg.r_wave_valid", "ventilator.inspiration_valid"):  # off from the first detection on
+        assert not np.asarray(record[column])[1:].any(), column
 
 
 def test_stationary_run_converges_like_the_paper_and_better(shipped_runs):
@@ -65,6 +95,10 @@ def test_synchronized_trial_steps_inside_the_windows(oracle_sync_trial):
     assert metrics["onsets"] == 150
     assert metrics["resp_window_share"] >= 0.98  # the paper: 0.94
     assert metrics["cardiac_window_share"] >= 0.95  # the paper: 0.77
+    # what it costs: each request waits for the windows, about a second, and the robot makes
+    # fewer steps a minute than unsynchronized (about 20, the operator's 3 s after each onset)
+    assert 0.5 <= metrics["step_wait_mean_s"] <= 2.0 and metrics["step_wait_p95_s"] <= 3.0
+    assert metrics["steps_per_minute"] <= 17.0
 
 
 def test_unsynchronized_trial_steps_at_chance(shipped_runs):
@@ -74,6 +108,8 @@ def test_unsynchronized_trial_steps_at_chance(shipped_runs):
     assert metrics["onsets"] == 150
     assert abs(metrics["resp_window_share"] - 0.375) <= 0.12
     assert abs(metrics["cardiac_window_share"] - 0.5) <= 0.12
+    assert metrics["step_wait_p95_s"] <= 0.15  # the onset delay after the command alone
+    assert metrics["steps_per_minute"] >= 19.0
 
 
 def test_runs_write_csv_with_units_and_a_json_summary(shipped_runs, tmp_path_factory):
