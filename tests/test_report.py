@@ -173,6 +173,8 @@ def test_summary_rows_of_hand_written_summaries(tmp_path):
         ("quaternion max error in a slip and the second after [deg] (stepping)", "–", "–", "–"),
         ("respiration window share at onset [%] (unsync-trial)", "35", "–", "40.7"),
         ("cardiac window share at onset [%] (unsync-trial)", "63", "–", "50"),
+        ("respiration window share at onset, labelled from the track [%] (unsync-trial)", "35", "–", "–"),
+        ("cardiac window share at onset, labelled from the track [%] (unsync-trial)", "63", "–", "–"),
         ("mean wait from request to onset [s] (unsync-trial)", "–", "–", "0.11"),
         ("95th-percentile wait from request to onset [s] (unsync-trial)", "–", "–", "0.12"),
         ("steps per minute [1/min] (unsync-trial)", "–", "–", "19.9"),

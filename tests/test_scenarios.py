@@ -99,6 +99,10 @@ def test_synchronized_trial_steps_inside_the_windows(oracle_sync_trial):
     # fewer steps a minute than unsynchronized (about 20, the operator's 3 s after each onset)
     assert 0.5 <= metrics["step_wait_mean_s"] <= 2.0 and metrics["step_wait_p95_s"] <= 3.0
     assert metrics["steps_per_minute"] <= 17.0
+    # labelled from the track as the paper did, the onsets at the cardiac window's opening
+    # (the requests wait for it) fall out of it by the labels' error while stepping
+    assert 0.8 <= metrics["resp_window_share_labelled"] <= 0.97
+    assert 0.6 <= metrics["cardiac_window_share_labelled"] <= 0.9
 
 
 def test_unsynchronized_trial_steps_at_chance(shipped_runs):

@@ -160,6 +160,19 @@ class Run:
         phases = self.column(f"truth.{cycle}_phase")[self.onsets]
         return m.window_share(phases, self.windows[f"window.{cycle}.lower"], self.windows[f"window.{cycle}.upper"])
 
+    @cached_property
+    def labels(self) -> phase_labels.PhaseLabels:
+        """The phases labelled from the tracker on y as the paper labelled its trials, the filters
+        set to the monitors' rates (the ventilator's, the ECG's median readouts)."""
+        heart = float(np.median(self.column("heart_rate"))) if self.has("heart_rate") else None
+        return phase_labels.label(self.t, self.tracker[:, PHASE_AXIS], self.rate, heart)
+
+    def labelled_window_share(self, cycle: str) -> float:
+        """The share of labelled step onsets whose `cycle` phase labelled from the track is in its window."""
+        labelled = (self.labels.resp_phase if cycle == "resp" else self.labels.cardiac_phase)[self.onsets]
+        labelled = labelled[np.isfinite(labelled)]
+        return m.window_share(labelled, self.windows[f"window.{cycle}.lower"], self.windows[f"window.{cycle}.upper"])
+
     def phase_error(self, cycle: str, truth: str) -> float:
         """The mean absolute error of the estimated `cycle` phase against the column `truth`."""
         error = m.respiration_phase_error if cycle == "resp" else m.cardiac_phase_error
