@@ -7,6 +7,7 @@ import pytest
 
 from orchestration.analysis import metrics as m
 from orchestration.analysis import phase_labels
+from orchestration.analysis.signals import Run
 from orchestration.cosim.master import simulate
 
 TOLERANCE = 0.02  # of a cycle: the labels' mean absolute error on the phantom
@@ -56,3 +57,23 @@ def test_the_labels_from_the_tracker_are_within_2_percent_of_the_plants_truth_on
     assert resp < TOLERANCE, resp
     assert cardiac < TOLERANCE, cardiac
     assert len(labels.end_diastole) > 60 and len(labels.end_expiration) >= 13
+
+
+def test_a_record_too_short_or_without_a_heart_rate_is_refused_in_one_line():
+    t = np.arange(0.0, 5.0, 0.01)
+    with pytest.raises(ValueError, match="shorter than two breaths"):
+        phase_labels.label(t, np.cos(2 * np.pi * 0.25 * t), 0.25, 1.2)
+    with pytest.raises(ValueError, match="must be positive"):
+        phase_labels.label(np.arange(0.0, 20.0, 0.01), np.zeros(2000), 0.25, 0.0)
+
+
+def test_a_short_run_has_no_labelled_share_and_its_share_by_the_truth_stands():
+    """Two seconds with a step: too short to label; the share by the truth stands."""
+    t = np.arange(0.0, 2.0, 0.01)
+    table = {"time": t, "truth.gait_phase": np.where((t > 1.0) & (t < 1.5), 2, 0), "heart_rate": np.full_like(t, 1.2),
+             "resp_rate": np.full_like(t, 0.25), "truth.resp_phase": np.zeros_like(t), "truth.cardiac_phase": np.zeros_like(t),
+             **{f"tracker.{a}": np.zeros_like(t) for a in "xyz"}}
+    windows = {"window.resp.lower": -0.75, "window.resp.upper": 0.0, "window.cardiac.lower": 0.17, "window.cardiac.upper": 0.67}
+    run = Run(table, windows)
+    assert run.labels is None and np.isnan(run.labelled_window_share("cardiac"))
+    assert run.window_share("resp") == 1.0

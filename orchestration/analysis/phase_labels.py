@@ -104,8 +104,13 @@ def label(t: np.ndarray, x: np.ndarray, resp_rate: float | None = None, heart_ra
     """The Shechter phases of the motion `x` (the track on the phase axis) sampled at times `t`."""
     t, x = np.asarray(t, dtype=float), np.asarray(x, dtype=float)
     fs = 1.0 / float(np.median(np.diff(t)))
-    resp_rate = resp_rate or dominant_rate(x, fs, RESPIRATION_BAND)
-    heart_rate = heart_rate or dominant_rate(x, fs, CARDIAC_BAND)
+    resp_rate = dominant_rate(x, fs, RESPIRATION_BAND) if resp_rate is None else resp_rate
+    heart_rate = dominant_rate(x, fs, CARDIAC_BAND) if heart_rate is None else heart_rate
+    if not (0.0 < resp_rate < heart_rate < 0.45 * fs):
+        raise ValueError(f"cannot label: rates {resp_rate:g} Hz (respiration) and {heart_rate:g} Hz (heart) "
+                         f"must be positive, in that order, and below the sampling's {0.45 * fs:g} Hz")
+    if t[-1] - t[0] < 2.0 / resp_rate:
+        raise ValueError(f"cannot label: the record's {t[-1] - t[0]:g} s is shorter than two breaths")
     resp, expiration_ends = respiration_labels(x, fs, resp_rate, heart_rate)
     cardiac, diastole_ends = cardiac_labels(x, fs, resp_rate, heart_rate)
     return PhaseLabels(resp, cardiac, resp_rate, heart_rate, expiration_ends, diastole_ends)

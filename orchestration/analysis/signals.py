@@ -161,14 +161,21 @@ class Run:
         return m.window_share(phases, self.windows[f"window.{cycle}.lower"], self.windows[f"window.{cycle}.upper"])
 
     @cached_property
-    def labels(self) -> phase_labels.PhaseLabels:
+    def labels(self) -> phase_labels.PhaseLabels | None:
         """The phases labelled from the tracker on y as the paper labelled its trials, the filters
-        set to the monitors' rates (the ventilator's, the ECG's median readouts)."""
+        set to the monitors' rates (the ventilator's, the ECG's median readouts); None for a
+        record too short for them, or without a heart rate."""
         heart = float(np.median(self.column("heart_rate"))) if self.has("heart_rate") else None
-        return phase_labels.label(self.t, self.tracker[:, PHASE_AXIS], self.rate, heart)
+        try:
+            return phase_labels.label(self.t, self.tracker[:, PHASE_AXIS], self.rate, heart)
+        except ValueError:
+            return None
 
     def labelled_window_share(self, cycle: str) -> float:
-        """The share of labelled step onsets whose `cycle` phase labelled from the track is in its window."""
+        """The share of labelled step onsets whose `cycle` phase labelled from the track is in its
+        window (nan without labels)."""
+        if self.labels is None:
+            return float("nan")
         labelled = (self.labels.resp_phase if cycle == "resp" else self.labels.cardiac_phase)[self.onsets]
         labelled = labelled[np.isfinite(labelled)]
         return m.window_share(labelled, self.windows[f"window.{cycle}.lower"], self.windows[f"window.{cycle}.upper"])
@@ -225,14 +232,19 @@ class ReplayRun:
         return predictors.ahead_error(self.t, self.track, prediction, self.horizon, self.split)
 
     @cached_property
-    def labels(self) -> phase_labels.PhaseLabels:
+    def labels(self) -> phase_labels.PhaseLabels | None:
         """The true phases labelled from the track on y (the estimator's default phase axis), as
-        the paper labelled its trials."""
-        return phase_labels.label(self.t, self.track[:, PHASE_AXIS])
+        the paper labelled its trials; None for a record too short for them."""
+        try:
+            return phase_labels.label(self.t, self.track[:, PHASE_AXIS])
+        except ValueError:
+            return None
 
     def label_error(self, cycle: str) -> float:
         """The mean absolute error of the estimated `cycle` phase against the track's labels,
-        after STEADY_AFTER where labelled."""
+        after STEADY_AFTER where labelled (nan without labels)."""
+        if self.labels is None:
+            return float("nan")
         labelled = self.labels.resp_phase if cycle == "resp" else self.labels.cardiac_phase
         error = m.respiration_phase_error if cycle == "resp" else m.cardiac_phase_error
         scored = (self.t > STEADY_AFTER) & np.isfinite(labelled)
