@@ -41,7 +41,8 @@ from .runs.runner import fmu_paths, run_scenario
 from .runs.scenarios import ScenarioError, apply_override, check_against, load, shipped
 from .runs.simulation import RunError
 
-DEMO_SCENARIOS = ("stationary", "stepping", "sync-trial", "unsync-trial")
+DEMO_SCENARIOS = ("stationary", "stepping", "sync-trial", "unsync-trial",
+                  "paper-stationary", "paper-stepping", "paper-sync-trial", "paper-unsync-trial")
 
 
 def _build(args: argparse.Namespace) -> int:

@@ -71,6 +71,10 @@ def _has_onsets(run: Run) -> bool:
     return len(run.onsets) > 0
 
 
+def _has_waits(run: Run) -> bool:
+    return len(run.waits) > 0
+
+
 def _motion_phase(cycle: str) -> Callable[[Run], bool]:
     return lambda run: run.has(f"truth.motion_{cycle}_phase")
 
@@ -160,8 +164,32 @@ METRICS: tuple[Metric, ...] = (
            "The share of step onsets whose true cardiac phase is inside the estimator's window.",
            lambda r: r.window_share("cardiac"), _has_onsets, better="higher",
            paper={"sync-trial": 0.77, "unsync-trial": 0.63}, reported_for=("sync-trial", "unsync-trial")),
+    Metric("resp_window_share_labelled", "fraction", "respiration window share at onset, labelled from the track",
+           "As the respiration window share, the phase at each onset labelled from the tracker as the paper labelled "
+           "its trials (phase_labels.py), not the plant's truth.", lambda r: r.labelled_window_share("resp"),
+           _has_onsets, better="higher", paper={"sync-trial": 0.94, "unsync-trial": 0.35},
+           reported_for=("sync-trial", "unsync-trial")),
+    Metric("cardiac_window_share_labelled", "fraction", "cardiac window share at onset, labelled from the track",
+           "As the respiration window share labelled from the track, for the cardiac phase.",
+           lambda r: r.labelled_window_share("cardiac"), _has_onsets, better="higher",
+           paper={"sync-trial": 0.77, "unsync-trial": 0.63}, reported_for=("sync-trial", "unsync-trial")),
     Metric("onsets", "", "step onsets", "The number of step onsets (starts of an extension).",
            lambda r: int(len(r.onsets)), better=None, kind="int"),
+    Metric("step_requests", "", "step requests", "The number of the operator's step requests (rises of step_request).",
+           lambda r: int(len(r.requests)), lambda r: r.has("step_request"), better=None, kind="int"),
+    Metric("step_waits_s", "s", "wait from request to onset per step",
+           "Per request: the time from the operator's step request to the onset of the step it leads to (a "
+           "request still waiting at the end is left out).", lambda r: r.waits, _has_waits, better=None, kind="list"),
+    Metric("step_wait_mean_s", "s", "mean wait from request to onset",
+           "The mean of the waits from a step request to its onset: what synchronizing costs.",
+           lambda r: float(np.mean(r.waits)), _has_waits, reported_for=("sync-trial", "unsync-trial")),
+    Metric("step_wait_p95_s", "s", "95th-percentile wait from request to onset",
+           "The 95th percentile of the waits from a step request to its onset.",
+           lambda r: float(np.percentile(r.waits, 95)), _has_waits, reported_for=("sync-trial", "unsync-trial")),
+    Metric("steps_per_minute", "1/min", "steps per minute",
+           "The step onsets from the first request to the last onset, over that span, a minute.",
+           lambda r: m.steps_per_minute(r.t, r.requests, r.onsets), _has_waits, better="higher",
+           reported_for=("sync-trial", "unsync-trial")),
 )
 
 
@@ -191,6 +219,13 @@ REPLAY_METRICS: tuple[Metric, ...] = (
            lambda r: r.final("heart_rate_est"), better=None),
     Metric("resp_rate_est_final_hz", "Hz", "final respiration rate estimate",
            "The estimator's respiration rate at the end.", lambda r: r.final("resp_rate_est"), better=None),
+    Metric("resp_phase_error_labels", "cycle", "respiration phase error against the track's labels",
+           "The mean absolute error of the estimated respiration phase after 10 s against the phases labelled "
+           "from the track as the paper labelled its trials (phase_labels.py: zero-phase filtering, "
+           "end-expiration picked).", lambda r: r.label_error("resp"), lambda r: r.has("resp_phase")),
+    Metric("cardiac_phase_error_labels", "cycle", "cardiac phase error against the track's labels",
+           "As the respiration phase error against the track's labels, for the cardiac phase (end-diastole "
+           "picked).", lambda r: r.label_error("cardiac"), lambda r: r.has("cardiac_phase")),
     Metric("prediction_horizon_s", "s", "prediction horizon", "The horizon of F_ahead.",
            lambda r: r.horizon, _ahead, better=None),
     Metric("F_ahead_rms_mm", "mm", "F_ahead RMS at the horizon",

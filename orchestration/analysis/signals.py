@@ -11,10 +11,11 @@ from functools import cached_property
 
 import numpy as np
 
-from . import baseline, predictors
+from . import baseline, phase_labels, predictors
 from . import metrics as m
 
 STEADY_AFTER = 10.0  # s: steady-state metrics start here
+PHASE_AXIS = 1  # y: the axis the phases are read from (the paper's IS axis)
 
 
 def respiration_rate(table) -> float:
@@ -144,10 +145,40 @@ class Run:
     def onsets(self) -> np.ndarray:
         return m.onsets(self.extension)
 
+    @cached_property
+    def requests(self) -> np.ndarray:
+        """Indices of the operator's step requests (rises of `step_request`)."""
+        return m.requests(self.column("step_request") > 0.5) if self.has("step_request") else np.array([], dtype=int)
+
+    @cached_property
+    def waits(self) -> list[float]:
+        """Per served request: the time to the onset of its step [s]."""
+        return m.request_waits(self.t, self.requests, self.onsets)
+
     def window_share(self, cycle: str) -> float:
         """The share of step onsets whose true `cycle` phase (resp, cardiac) is in its window."""
         phases = self.column(f"truth.{cycle}_phase")[self.onsets]
         return m.window_share(phases, self.windows[f"window.{cycle}.lower"], self.windows[f"window.{cycle}.upper"])
+
+    @cached_property
+    def labels(self) -> phase_labels.PhaseLabels | None:
+        """The phases labelled from the tracker on y as the paper labelled its trials, the filters
+        set to the monitors' rates (the ventilator's, the ECG's median readouts); None for a
+        record too short for them, or without a heart rate."""
+        heart = float(np.median(self.column("heart_rate"))) if self.has("heart_rate") else None
+        try:
+            return phase_labels.label(self.t, self.tracker[:, PHASE_AXIS], self.rate, heart)
+        except ValueError:
+            return None
+
+    def labelled_window_share(self, cycle: str) -> float:
+        """The share of labelled step onsets whose `cycle` phase labelled from the track is in its
+        window (nan without labels)."""
+        if self.labels is None:
+            return float("nan")
+        labelled = (self.labels.resp_phase if cycle == "resp" else self.labels.cardiac_phase)[self.onsets]
+        labelled = labelled[np.isfinite(labelled)]
+        return m.window_share(labelled, self.windows[f"window.{cycle}.lower"], self.windows[f"window.{cycle}.upper"])
 
     def phase_error(self, cycle: str, truth: str) -> float:
         """The mean absolute error of the estimated `cycle` phase against the column `truth`."""
@@ -199,6 +230,26 @@ class ReplayRun:
 
     def ahead_rms(self, prediction: np.ndarray) -> float:
         return predictors.ahead_error(self.t, self.track, prediction, self.horizon, self.split)
+
+    @cached_property
+    def labels(self) -> phase_labels.PhaseLabels | None:
+        """The true phases labelled from the track on y (the estimator's default phase axis), as
+        the paper labelled its trials; None for a record too short for them."""
+        try:
+            return phase_labels.label(self.t, self.track[:, PHASE_AXIS])
+        except ValueError:
+            return None
+
+    def label_error(self, cycle: str) -> float:
+        """The mean absolute error of the estimated `cycle` phase against the track's labels,
+        after STEADY_AFTER where labelled (nan without labels)."""
+        if self.labels is None:
+            return float("nan")
+        labelled = self.labels.resp_phase if cycle == "resp" else self.labels.cardiac_phase
+        error = m.respiration_phase_error if cycle == "resp" else m.cardiac_phase_error
+        scored = (self.t > STEADY_AFTER) & np.isfinite(labelled)
+        estimate = np.asarray(self.table[f"{cycle}_phase"])
+        return float(np.mean(np.abs(error(estimate[scored], labelled[scored])))) if scored.any() else float("nan")
 
     @property
     def predicts_ahead(self) -> bool:
