@@ -4,7 +4,8 @@ subnormals, +-0}: every doStep returns fmi2OK and no Real output is NaN or inf a
 Each input runs in its own child process with a timeout (a hang or a crash of the host shows
 as its exit code), each value on a fresh instance: the robot's first motion teaches the turn per
 mm, then the value is fed for half a second while the front foot is free (the drive speeds
-reach the prediction only then), and the run goes on for half a second more.
+reach the prediction only then), and the run goes on for half a second more. The plant's one
+input, the Boolean step_command, is flipped at random for 20 s (below).
 """
 from __future__ import annotations
 
@@ -84,3 +85,55 @@ def test_an_input_fuzzed_gets_fmi2ok_and_finite_outputs(estimator_fmu, name):
     results = json.loads(child.stdout.strip().splitlines()[-1])
     assert len(results) == len(values)
     assert [r for r in results if r[1]] == []
+
+
+# The plant's one input is the Boolean step_command: fuzzed as a command that flips at random
+# (a seeded draw per step), so that steps are started, cut short by a new edge and refused
+# while one is under way. Every doStep must return fmi2OK, every Real output stay finite.
+PLANT_CHILD = r"""
+import json, math, random, sys
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+path, seed = sys.argv[1], int(sys.argv[2])
+md = read_model_description(path)
+variables = {v.name: v for v in md.modelVariables}
+reals = [v for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+gait = variables["truth.gait_phase"].valueReference
+fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier=md.coSimulation.modelIdentifier,
+                instanceName="fuzz")
+fmu.instantiate()
+fmu.setupExperiment(startTime=0.0)
+fmu.enterInitializationMode()
+fmu.exitInitializationMode()
+draw = random.Random(seed)
+command, bad, phases = False, "", set()
+for i in range(2000):
+    t = 0.01 * i
+    if draw.random() < 0.2:
+        command = not command
+    fmu.setBoolean([variables["step_command"].valueReference], [command])
+    try:
+        fmu.doStep(currentCommunicationPoint=t, communicationStepSize=0.01)
+    except Exception as error:
+        bad = f"t = {t:.2f}: {type(error).__name__}: {error}"
+        break
+    wrong = [v.name for v, x in zip(reals, fmu.getReal([v.valueReference for v in reals])) if not math.isfinite(x)]
+    if wrong:
+        bad = f"t = {t:.2f}: non-finite {wrong}"
+        break
+    phases.add(fmu.getInteger([gait])[0])
+fmu.terminate()
+fmu.freeInstance()
+print(json.dumps({"bad": bad, "phases": sorted(phases)}))
+"""
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_the_plant_s_step_command_flipped_at_random_gets_fmi2ok_and_finite_outputs(plant_fmu, seed):
+    child = subprocess.run([sys.executable, "-c", PLANT_CHILD, str(plant_fmu), str(seed)],
+                           capture_output=True, text=True, timeout=CASE_TIMEOUT)
+    assert child.returncode == 0, child.stderr[-2000:]
+    result = json.loads(child.stdout.strip().splitlines()[-1])
+    assert result["bad"] == ""
+    assert len(result["phases"]) > 2  # the commands did start steps: the gait went through its phases
