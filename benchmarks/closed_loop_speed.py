@@ -42,8 +42,8 @@ from estimator_fmu.estimator import Estimator
 from estimator_fmu.interface import INPUT_NAMES, INPUT_STARTS
 from estimator_fmu.interface import OUTPUT_NAMES as ESTIMATOR_OUTPUTS
 from estimator_fmu.parameters import EstimatorParameters
+from fmu_common.build import build_all
 from fmu_common.parameters import declared
-from orchestration.build import build_all
 from orchestration.cosim.master import CoSimulation
 from plant_fmu.interface import OUTPUT_NAMES as PLANT_OUTPUTS
 from plant_fmu.parameters import PlantParameters

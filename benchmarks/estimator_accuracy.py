@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from fmu_common.build import build_all, stale
 from orchestration.analysis import metrics as m
-from orchestration.build import build_all, stale
 from orchestration.cosim.master import simulate
 
 RATES = {"100 Hz": 0.01, "68 Hz": 1.0 / 68.0}

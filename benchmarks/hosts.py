@@ -41,8 +41,8 @@ import numpy as np
 
 from estimator_fmu import interface as estimator_interface
 from fmu_common.arrays import group
-from orchestration.build import FMI3_DIR, build_all
-from orchestration.cosim import hosts, master3
+from fmu_common.build import FMI3_DIR, build_all
+from orchestration.cosim import master3, native_hosts
 from orchestration.cosim.hosts import HOSTS, HostError
 from orchestration.cosim.master import simulate
 from orchestration.cosim.ssp import write_ssp
@@ -50,7 +50,7 @@ from orchestration.runs.scenarios import load
 from plant_fmu import interface as plant_interface
 
 PERIODS = {"truth.resp_phase": 2.0, "resp_phase": 2.0, "truth.cardiac_phase": 1.0, "cardiac_phase": 1.0}
-NATIVE = {"ecos_cli": hosts.run_ecos_cli, "fmusim": hosts.run_fmusim}
+NATIVE = {"ecos_cli": native_hosts.run_ecos_cli, "fmusim": native_hosts.run_fmusim}
 PREPARATION = {"ecos_cli": "host-env (LD_PRELOAD=libpython, PYTHONPATH=site-packages)",
                "fmusim": "host-env (LD_PRELOAD=libpython, PYTHONPATH=site-packages), and PYTHONHOME where "
                          "another python3 comes first on PATH"}
@@ -65,7 +65,7 @@ def _version(package: str) -> str:
 
 def _fmusim_version() -> str:
     try:
-        done = subprocess.run([str(hosts.fmusim_executable()), "--version"], capture_output=True, text=True, timeout=30)
+        done = subprocess.run([str(native_hosts.fmusim_executable()), "--version"], capture_output=True, text=True, timeout=30)
         return (done.stdout.strip() or done.stderr.strip()).splitlines()[0]
     except (HostError, OSError, subprocess.TimeoutExpired):
         return "fmusim"

@@ -36,9 +36,9 @@ from pathlib import Path
 import numpy as np
 from fmpy import read_model_description
 
+from fmu_common.build import build_all
 from orchestration.analysis import predictors as p
 from orchestration.analysis.metrics import vectors
-from orchestration.build import build_all
 from orchestration.cosim.master import simulate
 from orchestration.cosim.record import Record
 from orchestration.runs import replay

@@ -65,7 +65,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as folder:
         fmu_dir = args.fmus
         if fmu_dir is None:
-            from orchestration.build import build_all
+            from fmu_common.build import build_all
             fmu_dir = Path(folder)
             build_all(fmu_dir)
         result = {loop: per_step(loop, args.short, args.long, fmu_dir) for loop in LOOPS}

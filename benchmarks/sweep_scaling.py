@@ -67,7 +67,7 @@ def main() -> None:
         if fmu_dir is None:
             # imported here: the workers import this script again, and the builder imports the
             # FMUs' source packages, which would then run instead of the code inside the FMUs
-            from orchestration.build import build_all
+            from fmu_common.build import build_all
             fmu_dir = scratch / "fmus"
             build_all(fmu_dir)
         fmus = fmu_paths(fmu_dir)

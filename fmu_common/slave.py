@@ -125,7 +125,7 @@ class DeclaredSlave(LifeCycle, CompiledAccessors, Fmi2Slave):
     # restores again and again and a running instance never shares objects with it; serialized,
     # it is data only (format 2, docs/fmu-state.md).
     #
-    # The contract with the binary shim (orchestration/cosim/shim): every state object is a dict,
+    # The contract with the binary shim (fmu_common/shim): every state object is a dict,
     # and a non-empty "refused" string in it says why it cannot be used: a damaged or foreign
     # byte string, a failed save, or a failed restore (which leaves the instance unchanged).
     # The shim then returns fmi2Error. No exception, BaseException included, leaves a hook:

@@ -35,7 +35,8 @@ DEMO_SCENARIOS = ("stationary", "stepping", "sync-trial", "unsync-trial")
 
 def _build(args: argparse.Namespace) -> int:
     """FMI 2.0: both FMUs, HeartLander.ssp and HeartLanderClosedLoop.fmu; FMI 3.0: both twins in <out>/fmi3."""
-    from .build import build_all
+    from fmu_common.build import build_all
+
     from .cosim.container import ContainerError, build_container
     from .cosim.ssp import write_ssp
     try:
@@ -52,7 +53,9 @@ def _build(args: argparse.Namespace) -> int:
 
 
 def _host_env(args: argparse.Namespace) -> int:
-    from .cosim.hosts import ecos_executable, host_env
+    from fmu_common.host_env import host_env
+
+    from .cosim.native_hosts import ecos_executable
     env = host_env()
     for name in ("LD_PRELOAD", "PYTHONHOME"):
         print(f"export {name}={shlex.quote(env[name])}")
@@ -75,7 +78,7 @@ def ensure_fmus(fmu_dir: Path) -> None:
     top: a sweep's worker processes import this module again, and a source package
     imported there would run instead of the code inside the FMU.
     """
-    from .build import build_all, stale
+    from fmu_common.build import build_all, stale
     if stale(fmu_dir):
         print(f"building the FMUs into {fmu_dir} ...", file=sys.stderr)
         build_all(fmu_dir)

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from orchestration.build import build_all
+from fmu_common.build import build_all
 
 
 @pytest.fixture(scope="session")

@@ -17,7 +17,7 @@ from fmpy.validation import validate_fmu
 from estimator_fmu import interface as estimator_interface
 from estimator_fmu.status import Status
 from fmu_common.arrays import group
-from orchestration.build import build_all
+from fmu_common.build import build_all
 from orchestration.cli import main
 from orchestration.cosim import master3
 from orchestration.cosim.master import simulate
@@ -180,7 +180,8 @@ def test_a_structural_parameter_keeps_its_size_and_says_why(fmi3_dir):
 def test_fmusim_runs_the_plant_twin_as_an_fmi3_host(fmi3_dir, plant_fmu, tmp_path):
     # A native FMI 3.0 host (skipped with its reason where HEARTLANDER_FMUSIM is not set):
     # prepared as for the FMI 2.0 FMUs; it writes an array as its elements separated by spaces.
-    from orchestration.cosim import hosts
+    from fmu_common.host_env import native_env
+    from orchestration.cosim import native_hosts as hosts
     try:
         fmusim = hosts.fmusim_executable()
     except hosts.HostError as error:
@@ -188,7 +189,7 @@ def test_fmusim_runs_the_plant_twin_as_an_fmi3_host(fmi3_dir, plant_fmu, tmp_pat
     out = tmp_path / "plant3.csv"
     done = subprocess.run([str(fmusim), "--interface-type", "cs", "--stop-time", "2", "--output-interval", "0.01",
                            "--start-value", "seed", "3", "--output-file", str(out), str(fmu3(fmi3_dir, "plant"))],
-                          env=hosts.native_env(), capture_output=True, text=True, timeout=120)
+                          env=native_env(), capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr + done.stdout
     rows = [line.split(",") for line in out.read_text().splitlines()]
     header = [h.strip('"') for h in rows[0]]

@@ -49,10 +49,11 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 
+from fmu_common import host_env
+from fmu_common.shim import has_shim
 from orchestration.cli import main
-from orchestration.cosim import hosts
+from orchestration.cosim import hosts, native_hosts
 from orchestration.cosim.master import simulate
-from orchestration.cosim.shim import has_shim
 from orchestration.cosim.ssp import write_ssp
 from orchestration.runs.scenarios import load
 
@@ -211,9 +212,9 @@ def test_fmusim_on_the_closed_loop_fmu_matches_the_master(ssp, reference):
 
 
 def test_fmusim_is_skipped_with_its_reason_where_it_is_not_installed(monkeypatch):
-    monkeypatch.delenv(hosts.FMUSIM_VARIABLE, raising=False)
+    monkeypatch.delenv(native_hosts.FMUSIM_VARIABLE, raising=False)
     with pytest.raises(hosts.HostError, match="fmusim is not installed here: set HEARTLANDER_FMUSIM"):
-        hosts.fmusim_executable()
+        native_hosts.fmusim_executable()
     monkeypatch.setattr(sys.modules[__name__], "REQUIRE", True)
     monkeypatch.setitem(_runs, "fmusim", "fmusim cannot run here: not installed")
     with pytest.raises(pytest.skip.Exception):
@@ -254,8 +255,8 @@ def test_ecos_command_line_without_libpython_preloaded(ssp, fmu_dir, monkeypatch
     # command line dies from a signal, which run_ecos_cli reports in one line. (Under 10 steps
     # the command line itself dies of SIGFPE, FMUs or not: 0.1 s is 10 steps.)
     run_host("ecos_cli", ssp)  # skips where the command line cannot run at all
-    needed = {k: v for k, v in hosts.host_env().items() if k != "LD_PRELOAD"}
-    monkeypatch.setattr(hosts, "host_env", lambda: needed)
+    needed = {k: v for k, v in host_env.host_env().items() if k != "LD_PRELOAD"}
+    monkeypatch.setattr(native_hosts, "host_env", lambda: needed)
     monkeypatch.delenv("LD_PRELOAD", raising=False)
     if has_shim(fmu_dir / "HeartLanderPlant.fmu"):
         assert len(hosts.run_ecos_cli(ssp, 0.1, STEP, SCENARIO)["time"]) == 11
@@ -283,13 +284,13 @@ def test_host_env_is_shell_that_sets_the_environment():
                           cwd=Path(__file__).parent.parent)
     assert done.returncode == 0, done.stderr
     preload, path = done.stdout.splitlines()
-    assert preload == str(hosts.libpython())
-    assert path.split(os.pathsep) == [*map(str, hosts.site_packages()), "/x"]
+    assert preload == str(host_env.libpython())
+    assert path.split(os.pathsep) == [*map(str, host_env.site_packages()), "/x"]
 
 
 def test_host_env_fails_in_one_line_without_a_shared_libpython(monkeypatch, capsys):
-    real = hosts.sysconfig.get_config_var
-    monkeypatch.setattr(hosts.sysconfig, "get_config_var",
+    real = host_env.sysconfig.get_config_var
+    monkeypatch.setattr(host_env.sysconfig, "get_config_var",
                         lambda name: 0 if name == "Py_ENABLE_SHARED" else real(name))
     assert main(["host-env"]) == 1
     captured = capsys.readouterr()

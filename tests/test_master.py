@@ -14,10 +14,10 @@ from estimator_fmu.interface import EVENT_INPUTS, INPUT_NAMES, INPUT_STARTS
 from estimator_fmu.interface import OUTPUT_NAMES as ESTIMATOR_OUTPUTS
 from estimator_fmu.parameters import EstimatorParameters
 from fmu_common.parameters import declared
+from fmu_common.shim import has_shim
 from orchestration.cosim import master
 from orchestration.cosim.fmi import Component, Signals
 from orchestration.cosim.master import CoSimulation, simulate
-from orchestration.cosim.shim import has_shim
 from plant_fmu.interface import OUTPUT_NAMES as PLANT_OUTPUTS
 from plant_fmu.parameters import PlantParameters
 from plant_fmu.plant import Plant

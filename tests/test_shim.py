@@ -1,4 +1,4 @@
-"""The FMU binary shim (orchestration/cosim/shim) in native hosts with no environment prepared.
+"""The FMU binary shim (fmu_common/shim) in native hosts with no environment prepared.
 
 Native hosts run in child processes whose environment holds only PATH (no LD_PRELOAD,
 PYTHONPATH or PYTHONHOME), once with the system's folders and once with a folder first on
@@ -29,9 +29,10 @@ import fmpy
 import numpy as np
 import pytest
 
-from orchestration.cosim import hosts
+from fmu_common.host_env import libtbb_dir
+from fmu_common.shim import HEADERS, compiler, has_shim
+from orchestration.cosim import host_common, native_hosts
 from orchestration.cosim.master import simulate
-from orchestration.cosim.shim import HEADERS, compiler, has_shim
 from orchestration.cosim.ssp import write_ssp
 from orchestration.runs.scenarios import load
 
@@ -70,9 +71,9 @@ def bare_env(path: str) -> dict[str, str]:
 def ecos(tmp: Path) -> tuple[Path, dict[str, str]]:
     """A runnable copy of the ecos command line and the library path it needs for itself."""
     executable = tmp / "ecos"
-    shutil.copy(hosts.ecos_executable(), executable)
+    shutil.copy(native_hosts.ecos_executable(), executable)
     executable.chmod(0o755)
-    tbb = hosts.libtbb_dir()
+    tbb = libtbb_dir()
     return executable, ({"LD_LIBRARY_PATH": str(tbb)} if tbb else {})
 
 
@@ -122,15 +123,15 @@ def test_ecos_runs_the_ssp_without_preparation_as_the_master(fmus, bare_path, tm
     ssp = write_ssp(fmus, tmp_path / "HeartLander.ssp")
     done = run_ecos(ssp, stop, step, bare_env(bare_path), tmp_path, "--parameterSet", "stepping")
     assert done.returncode == 0, done.stderr[-2000:] + done.stdout[-2000:]
-    record = hosts._read_ecos_csv(tmp_path / "HeartLander.csv", ssp, step)
+    record = native_hosts._read_ecos_csv(tmp_path / "HeartLander.csv", ssp, step)
     scenario = load("stepping")
     master = simulate(fmus / "HeartLanderPlant.fmu", fmus / "HeartLanderEstimator.fmu", stop, step,
                       scenario.start_values("plant"), scenario.start_values("estimator"))
     assert master.error is None
     n = int(round(stop / step))
     assert len(record["time"]) == n + 1
-    assert {name for _, name, _ in hosts.outputs(ssp)} <= set(record)  # every connector (no Enumeration is one)
-    for _, name, _ in hosts.outputs(ssp):
+    assert {name for _, name, _ in host_common.outputs(ssp)} <= set(record)  # every connector (no Enumeration is one)
+    for _, name, _ in host_common.outputs(ssp):
         difference = np.abs(record[name][1:] - master[name][1:n + 1])
         if name in PERIODS:
             difference = np.minimum(difference, np.abs(difference - PERIODS[name]))
@@ -315,8 +316,8 @@ print(json.dumps(out))
 
 def test_without_a_compiler_the_fmu_keeps_pythonfmus_binary_and_with_one_only_the_binary_changes(tmp_path,
                                                                                                  monkeypatch):
-    from orchestration.build import build_fmu, recipes
-    from orchestration.cosim.shim import install_shim
+    from fmu_common.build import build_fmu, recipes
+    from fmu_common.shim import install_shim
 
     monkeypatch.setenv("HEARTLANDER_NO_SHIM", "1")
     assert compiler() is None

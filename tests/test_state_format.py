@@ -21,7 +21,7 @@ import pytest
 from estimator_fmu.heartlander_estimator import HeartLanderEstimator
 from fmu_common import state as fmt
 from fmu_common.parameters import declared
-from orchestration.cosim.shim import has_shim
+from fmu_common.shim import has_shim
 from orchestration.runs.scenarios import load, shipped
 from plant_fmu.heartlander_plant import HeartLanderPlant
 

@@ -22,22 +22,16 @@ The SSP hosts record the system's output connectors: every output but the two En
 
 Our FMUs run Python inside the host process. In the Python hosts they find it there;
 ecospy's library also needs libtbb.so.12, which `run_ecospy` loads from the `tbb` wheel (or
-the system). FMUs that carry the binary shim (orchestration/cosim/shim) run in the native hosts as
-they are; with pythonfmu's binary alone the command line needs `host_env()`: libpython
-preloaded, the interpreter's home (PYTHONHOME), this environment's site-packages on PYTHONPATH,
-the wheel's libtbb on the library path (a need of `ecos` itself); fmusim the same
-(`native_env`). The container and fmusim record only the closed-loop FMU's outputs.
+the system). FMUs that carry the binary shim (fmu_common/shim) run in the native hosts as they are; with
+pythonfmu's binary alone the native hosts (`orchestration.cosim.native_hosts`) need
+`fmu_common.host_env.host_env()`: libpython preloaded, the interpreter's home (PYTHONHOME), this
+environment's site-packages on PYTHONPATH, the wheel's libtbb on the library path (a need of
+`ecos` itself). The container and fmusim record only the closed-loop FMU's outputs.
 """
 from __future__ import annotations
 
 import contextlib
 import ctypes
-import importlib.metadata
-import os
-import shutil
-import subprocess
-import sys
-import sysconfig
 import tempfile
 import zipfile
 from pathlib import Path
@@ -45,83 +39,14 @@ from pathlib import Path
 import numpy as np
 from lxml import etree
 
+from fmu_common.host_env import libtbb_dir
+
 from .fmpy_compat import seeded_connectors
+from .host_common import HostError, _one_line, _steps, outputs
 from .libcosim_compat import last_error_message
+from .native_hosts import run_ecos_cli, run_fmusim
 from .record import Record
-from .ssp import NS, SSD_NAME, read_parameter_set, read_ssd
-
-
-class HostError(RuntimeError):
-    """A host that cannot load or run the SSP; the message says which and why, in one line."""
-
-
-# --- what the SSP declares -------------------------------------------------------------------
-
-def outputs(ssp: Path) -> list[tuple[str, str, str]]:
-    """(component, connector, type) of every output connector in the SSD, in document order."""
-    found = []
-    for component in read_ssd(ssp).iterfind("ssd:System/ssd:Elements/ssd:Component", NS):
-        for connector in component.iterfind("ssd:Connectors/ssd:Connector", NS):
-            if connector.get("kind") == "output":
-                found.append((component.get("name"), connector.get("name"), etree.QName(connector[0]).localname))
-    return found
-
-
-def _steps(stop: float, step: float) -> int:
-    if not (step > 0.0 and stop > 0.0):
-        raise ValueError(f"stop time and step must be positive, got {stop} and {step}")
-    return int(round(stop / step))
-
-
-def _one_line(error: BaseException) -> str:
-    text = str(error).strip()
-    return text.splitlines()[0] if text else type(error).__name__
-
-
-# --- the environment a native host needs ------------------------------------------------------
-
-def libpython() -> Path:
-    """This interpreter's shared libpython; HostError if it was built without one."""
-    if not sysconfig.get_config_var("Py_ENABLE_SHARED"):
-        raise HostError(f"{sys.executable} was built without a shared libpython (Py_ENABLE_SHARED=0): "
-                        "a native host cannot run our FMUs with it")
-    name = sysconfig.get_config_var("INSTSONAME") or sysconfig.get_config_var("LDLIBRARY")
-    for folder in (sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("LIBPL")):
-        if folder and name and (Path(folder) / name).exists():
-            return Path(folder) / name
-    raise HostError(f"the shared libpython {name} of {sys.executable} is not in {sysconfig.get_config_var('LIBDIR')}")
-
-
-def site_packages() -> list[Path]:
-    """This environment's site-packages folders (where numpy and the hosts' packages are)."""
-    paths = {sysconfig.get_paths()[key] for key in ("purelib", "platlib")}
-    return sorted(Path(p) for p in paths if Path(p).is_dir())
-
-
-def libtbb_dir() -> Path | None:
-    """The folder of libtbb.so.12 from the PyPI `tbb` wheel, if installed (None: rely on the system's)."""
-    try:
-        files = importlib.metadata.files("tbb") or []
-    except importlib.metadata.PackageNotFoundError:
-        return None
-    for file in files:
-        if file.name == "libtbb.so.12":
-            return Path(file.locate()).resolve().parent
-    return None
-
-
-def host_env() -> dict[str, str]:
-    """LD_PRELOAD, PYTHONHOME, PYTHONPATH and (with the tbb wheel) LD_LIBRARY_PATH for a native host.
-
-    PYTHONHOME is the interpreter's base prefix, never a venv (there the embedded interpreter
-    would not find its standard library), so that another python3 first on PATH is not taken.
-    """
-    env = {"LD_PRELOAD": str(libpython()), "PYTHONHOME": sys.base_prefix,
-           "PYTHONPATH": os.pathsep.join(map(str, site_packages()))}
-    tbb = libtbb_dir()
-    if tbb is not None:
-        env["LD_LIBRARY_PATH"] = str(tbb)
-    return env
+from .ssp import NS, SSD_NAME, read_parameter_set
 
 
 def _load_libtbb() -> None:
@@ -204,80 +129,6 @@ def run_container(ssp: Path, stop: float, step: float, parameter_set: str) -> Re
         except FmuError as error:
             raise HostError(f"the container failed: {_one_line(error)}") from None
     return Record.from_columns({"time": np.arange(n + 1) * step, **data})
-
-
-# --- fmusim (the Reference FMUs' native simulator) on the closed-loop FMU ------------------------
-
-FMUSIM_VARIABLE = "HEARTLANDER_FMUSIM"
-
-
-def fmusim_executable() -> Path:
-    """fmusim from HEARTLANDER_FMUSIM (it is not on PyPI: built from the Reference FMUs' sources)."""
-    configured = os.environ.get(FMUSIM_VARIABLE)
-    if not configured:
-        raise HostError(f"fmusim is not installed here: set {FMUSIM_VARIABLE} to its path")
-    if not (Path(configured).is_file() and os.access(configured, os.X_OK)):
-        raise HostError(f"{FMUSIM_VARIABLE}={configured} is not an executable file")
-    return Path(configured)
-
-
-def native_env(prepared: bool = True) -> dict[str, str]:
-    """The environment of a native host: this one plus host_env() and PYTHONHOME (the base
-    interpreter's prefix: a venv's would hide the standard library), or, unprepared, this one
-    without any of them."""
-    env = {k: v for k, v in os.environ.items() if k not in ("LD_PRELOAD", "PYTHONHOME")}
-    if prepared:
-        needed = host_env()
-        env.update(needed, PYTHONHOME=sys.base_prefix)
-        for name in ("PYTHONPATH", "LD_LIBRARY_PATH"):
-            if name in needed and os.environ.get(name):
-                env[name] = needed[name] + os.pathsep + os.environ[name]
-    return env
-
-
-def run_fmusim(ssp: Path, stop: float, step: float, parameter_set: str, prepared: bool = True,
-               timeout: float = 300.0) -> Record:
-    """fmusim on HeartLanderClosedLoop.fmu built from the SSP (one FMU: fmusim hosts no system),
-    the named set as `--start-value <component>.<name> <value>`; reads its CSV (rows 0, h, ..., stop).
-
-    With `prepared` it runs with native_env() (what `heartlander host-env` exports and
-    PYTHONHOME); without, as a user starts it.
-    """
-    n = _steps(stop, step)
-    chosen = read_parameter_set(ssp, parameter_set)
-    executable = fmusim_executable()
-    from .container import ContainerError, build_container, exposed_outputs
-    starts = []
-    for component, values in chosen.items():
-        for name, (kind, value) in values.items():
-            text = repr(float(value)) if kind == "Real" else str(int(value)) if kind == "Integer" else \
-                ("true" if value else "false")
-            starts += ["--start-value", f"{component}.{name}", text]
-    with tempfile.TemporaryDirectory(prefix="heartlander-fmusim-") as folder:
-        try:
-            path = build_container(ssp, Path(folder), step)
-        except ContainerError as error:
-            raise HostError(str(error)) from None
-        csv = Path(folder) / "out.csv"
-        command = [str(executable), "--interface-type", "cs", "--stop-time", repr(n * step),
-                   "--output-interval", repr(float(step)), *starts, "--output-file", str(csv), str(path)]
-        try:
-            done = subprocess.run(command, cwd=folder, env=native_env(prepared), capture_output=True, text=True,
-                                  timeout=timeout)
-        except subprocess.TimeoutExpired:
-            raise HostError(f"fmusim did not finish in {timeout:g} s") from None
-        if done.returncode != 0 or not csv.exists():
-            lines = [line for line in (done.stderr + done.stdout).splitlines() if line.strip()]
-            raise HostError(f"fmusim exited {done.returncode}: {lines[-1] if lines else 'no output'}")
-        with csv.open() as lines:
-            header = [h.strip().strip('"') for h in lines.readline().split(",")]
-        table = np.loadtxt(csv, delimiter=",", skiprows=1, ndmin=2)
-    record = {"time": table[:, header.index("time")]}
-    for _, name, _ in exposed_outputs(ssp):
-        record[name] = table[:, header.index(name)]
-    if len(record["time"]) != n + 1:
-        raise HostError(f"fmusim wrote {len(record['time'])} rows, expected {n + 1}")
-    return Record.from_columns(record)
 
 
 # --- libcosim -----------------------------------------------------------------------------------
@@ -378,79 +229,10 @@ def run_ecospy(ssp: Path, stop: float, step: float, parameter_set: str) -> Recor
     return Record.from_columns({"time": np.arange(n + 1) * step, **data})
 
 
-# --- Ecos: the native command line --------------------------------------------------------------
-
-def ecos_executable() -> Path:
-    """The `ecos` command line shipped in the ecospy wheel (pip leaves it without its execute bit)."""
-    try:
-        files = importlib.metadata.files("ecospy") or []
-    except importlib.metadata.PackageNotFoundError:
-        raise HostError("the ecos command line comes with ecospy: pip install ecospy") from None
-    for file in files:
-        if file.name == "ecos" and file.parent.name == "binaries":
-            return Path(file.locate()).resolve()
-    raise HostError("the ecospy package has no binaries/ecos")
-
-
-def run_ecos_cli(ssp: Path, stop: float, step: float, parameter_set: str, timeout: float = 300.0,
-                 prepared: bool = True) -> Record:
-    """`ecos simulate --path SSP --parameterSet NAME` in a child process with `host_env()`; reads its CSV.
-
-    Ecos stops when the next step would pass the stop time in float arithmetic (30 s at
-    0.01 s takes 2999 steps): it is asked for n steps and half a step more. Without
-    `prepared`, it runs with nothing of host_env() for Python (only Ecos's own libtbb on the
-    library path), as a user would start it.
-    """
-    n = _steps(stop, step)
-    read_parameter_set(ssp, parameter_set)  # KeyError if there is none of that name
-    needed = host_env()
-    if not prepared:
-        needed = {k: v for k, v in needed.items() if k == "LD_LIBRARY_PATH"}
-    env = {**os.environ, **needed}
-    if not prepared:
-        env.pop("LD_PRELOAD", None)
-        env.pop("PYTHONHOME", None)
-    for name in ("PYTHONPATH", "LD_LIBRARY_PATH"):
-        if name in needed and os.environ.get(name):
-            env[name] = needed[name] + os.pathsep + os.environ[name]
-    system = read_ssd(ssp).find("ssd:System", NS).get("name")
-    with tempfile.TemporaryDirectory(prefix="heartlander-ecos-") as folder:
-        executable = Path(folder) / "ecos"
-        shutil.copy(ecos_executable(), executable)
-        executable.chmod(0o755)
-        command = [str(executable), "simulate", "--path", str(Path(ssp).resolve()), "--stopTime", repr(n * step + step / 2),
-                   "--stepSize", repr(float(step)), "--parameterSet", parameter_set, "--logLevel", "err"]
-        try:
-            done = subprocess.run(command, cwd=folder, env=env, capture_output=True, text=True, timeout=timeout)
-        except subprocess.TimeoutExpired:
-            raise HostError(f"ecos simulate did not finish in {timeout:g} s") from None
-        csv = Path(folder) / f"{system}.csv"
-        if done.returncode != 0 or not csv.exists():
-            lines = (done.stderr.strip() or done.stdout.strip()).splitlines()
-            detail = lines[-1] if lines else ("killed by a signal (segfault?)" if done.returncode < 0 or
-                                              done.returncode > 128 else "no output")
-            raise HostError(f"ecos simulate exited {done.returncode}: {detail}")
-        record = _read_ecos_csv(csv, ssp, step)
-    if len(record["time"]) != n + 1:
-        raise HostError(f"ecos simulate wrote {len(record['time'])} rows, expected {n + 1}")
-    return Record.from_columns(record)
-
-
-def _read_ecos_csv(csv: Path, ssp: Path, step: float) -> dict[str, np.ndarray]:
-    with csv.open() as lines:
-        header = [h.strip() for h in lines.readline().split(",")]
-    table = np.loadtxt(csv, delimiter=",", skiprows=1, ndmin=2)
-    column = {h.rsplit("[", 1)[0]: i for i, h in enumerate(header)}  # "plant::truth.E.x[REAL]"
-    record = {"time": table[:, column["iterations"]] * step}
-    for component, name, _ in outputs(ssp):
-        record[name] = table[:, column[f"{component}::{name}"]]
-    return record
-
-
 HOSTS = {"fmpy_ssp": run_fmpy_ssp, "libcosim": run_libcosim, "ecospy": run_ecospy, "ecos_cli": run_ecos_cli,
          "container": run_container, "fmusim": run_fmusim}
 # Hosts that are not installed from PyPI: skipped with their reason even where every other host is required.
 NOT_FROM_PYPI = {"fmusim"}
 
-__all__ = ["HOSTS", "HostError", "NOT_FROM_PYPI", "host_env", "libpython", "native_env", "outputs", "run_container",
-           "run_ecos_cli", "run_ecospy", "run_fmpy_ssp", "run_fmusim", "run_libcosim", "site_packages"]
+__all__ = ["HOSTS", "HostError", "NOT_FROM_PYPI", "outputs", "run_container",
+           "run_ecos_cli", "run_ecospy", "run_fmpy_ssp", "run_fmusim", "run_libcosim"]

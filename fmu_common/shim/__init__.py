@@ -18,12 +18,12 @@ import os
 import shutil
 import struct
 import subprocess
-import sys
-import sysconfig
 import tempfile
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree
+
+from ..host_env import python_env
 
 HERE = Path(__file__).resolve().parent
 SOURCE = HERE / "fmi2_shim.c"
@@ -46,18 +46,6 @@ def compiler() -> str | None:
         if found:
             return found
     return None
-
-
-def python_env() -> dict[str, str]:
-    """What the shim needs to start this interpreter in a native host (resources/python-env.txt)."""
-    from orchestration.cosim.hosts import HostError, libpython, site_packages
-
-    try:
-        library = str(libpython())
-    except HostError:
-        library = ""  # no shared libpython: the shim says so in a native host
-    return {"libpython": library, "home": sys.base_prefix, "stdlib": sysconfig.get_paths()["stdlib"],
-            "path": os.pathsep.join(map(str, site_packages())), "version": sys.version.split()[0]}
 
 
 def env_file_text(env: dict[str, str]) -> str:
@@ -103,7 +91,7 @@ def model_header(description: bytes, inner: bytes = b"") -> tuple[str, str]:
             fixed.append((_TYPE_LETTERS[kind], int(variable.get("valueReference")), variable.get("name")))
     rows = [f"    {{'{t}', {vr}u, {json.dumps(name)}}}," for t, vr, name in fixed] or ["    {'R', 0u, \"\"},"]
     header = "\n".join([
-        "/* Written by orchestration/cosim/shim from the FMU's model description. */",
+        "/* Written by fmu_common/shim from the FMU's model description. */",
         f"#define SHIM_MODEL_IDENTIFIER {json.dumps(identifier)}",
         f"#define SHIM_GUID {json.dumps(root.get('guid'))}",
         f"#define SHIM_INNER_LIBRARY {json.dumps(identifier + '.pythonfmu.so')}",

@@ -1,24 +1,35 @@
-"""Build the FMUs with pythonfmu (FMI 2.0) or their twins with pythonfmu3 (FMI 3.0), each in a
+"""Build FMUs with pythonfmu (FMI 2.0) or their twins with pythonfmu3 (FMI 3.0), each in a
 fresh interpreter. The FMI 3.0 twins go to `<out>/fmi3/` under the same FMU names.
+
+A recipe names an FMU, its slave script and the packages that travel in its resources: the
+script's own package and the run-time part of this kit (everything but the build, the shim
+and the host environment, which only build FMUs). `RECIPES` lists the project's FMUs by
+package and script name; the kit imports none of them.
 
 pythonfmu's builder imports the slave script with its folder first on sys.path and
 leaves it there; a child process keeps that away from the caller. Where a C compiler is
-present, `orchestration.cosim.shim` then puts its binary in front of pythonfmu's in the FMI 2.0 FMUs
+present, `fmu_common.shim` then puts its binary in front of pythonfmu's in the FMI 2.0 FMUs
 (so that native hosts run them without preparation); elsewhere they keep pythonfmu's binary.
 """
 from __future__ import annotations
 
+import importlib.util
+import shutil
 import subprocess
 import sys
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-import estimator_fmu
-import fmu_common
-import plant_fmu
+from .shim import HERE as SHIM_DIR
+from .shim import ShimError, install_shim
 
-from .cosim.shim import HERE as SHIM_DIR
-from .cosim.shim import ShimError, install_shim
+KIT = Path(__file__).resolve().parent
+# The kit's modules that build FMUs and stay out of them.
+BUILD_ONLY = ("build.py", "host_env.py", "shim", "__pycache__")
+# The project's FMUs: (FMU name, package, slave script's stem; FMI 3.0: the stem + "_fmi3").
+RECIPES = (("HeartLanderPlant", "plant_fmu", "heartlander_plant"),
+           ("HeartLanderEstimator", "estimator_fmu", "heartlander_estimator"))
 
 
 @dataclass(frozen=True)
@@ -29,8 +40,12 @@ class FmuRecipe:
     fmi: int = 2
 
 
-def _package_dir(module) -> Path:
-    return Path(module.__file__).resolve().parent
+def _package_dir(name: str) -> Path:
+    """The folder of an importable package, found without importing it."""
+    spec = importlib.util.find_spec(name)
+    if spec is None or not spec.submodule_search_locations:
+        raise RuntimeError(f"no package named {name!r} to build an FMU from")
+    return Path(next(iter(spec.submodule_search_locations))).resolve()
 
 
 FMI3_DIR = "fmi3"  # the FMI 3.0 twins' subfolder of the FMU folder
@@ -39,22 +54,24 @@ FMI3_DIR = "fmi3"  # the FMI 3.0 twins' subfolder of the FMU folder
 def recipes(fmi: int = 2) -> list[FmuRecipe]:
     if fmi not in (2, 3):
         raise ValueError(f"FMI version must be 2 or 3, got {fmi}")
-    common = _package_dir(fmu_common)
-    plant, estimator = _package_dir(plant_fmu), _package_dir(estimator_fmu)
     suffix = "" if fmi == 2 else "_fmi3"
-    found = [FmuRecipe("HeartLanderPlant", plant / f"heartlander_plant{suffix}.py", (plant, common), fmi)]
-    script = estimator / f"heartlander_estimator{suffix}.py"
-    if script.exists():
-        found.append(FmuRecipe("HeartLanderEstimator", script, (estimator, common), fmi))
+    found = []
+    for name, package, stem in RECIPES:
+        folder = _package_dir(package)
+        script = folder / f"{stem}{suffix}.py"
+        if script.exists():
+            found.append(FmuRecipe(name, script, (folder, KIT), fmi))
     return found
 
 
 def build_fmu(recipe: FmuRecipe, out_dir: Path) -> Path:
     """Build one FMU into out_dir; raises RuntimeError with the builder's last line on failure."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    command = [sys.executable, "-m", "orchestration.build", str(recipe.fmi), str(recipe.script), str(out_dir),
-               *map(str, recipe.packages)]
-    done = subprocess.run(command, capture_output=True, text=True)
+    with tempfile.TemporaryDirectory(prefix="heartlander-build-") as folder:
+        packages = [_run_time_kit(Path(folder)) if p == KIT else p for p in recipe.packages]
+        command = [sys.executable, "-m", "fmu_common.build", str(recipe.fmi), str(recipe.script), str(out_dir),
+                   *map(str, packages)]
+        done = subprocess.run(command, capture_output=True, text=True)
     if done.returncode != 0:
         lines = (done.stderr or done.stdout).strip().splitlines() or ["no output"]
         raise RuntimeError(f"building {recipe.name}.fmu failed: {lines[-1]}")
@@ -65,6 +82,11 @@ def build_fmu(recipe: FmuRecipe, out_dir: Path) -> Path:
     except ShimError as error:
         raise RuntimeError(f"building {recipe.name}.fmu failed: {error}") from None
     return fmu
+
+
+def _run_time_kit(folder: Path) -> Path:
+    """A copy of the kit without its build-only modules, in `folder`/fmu_common."""
+    return Path(shutil.copytree(KIT, folder / KIT.name, ignore=lambda _, names: [n for n in names if n in BUILD_ONLY]))
 
 
 def build_all(out_dir: Path, fmi: int = 2) -> list[Path]:
