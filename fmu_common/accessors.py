@@ -7,9 +7,9 @@ value references the handlers compile, once, one accessor: `operator.itemgetter`
 dict for a get (a (source, pick) pair of C callables: `list(pick(source(self)))`, with no
 Python frame between), a `dict.update` for a set, so that a batched get or set costs a few
 C calls whatever its length. Tuples that mix stores or name a variable without one take the
-per-variable getters and setters. A bad reference or a failing accessor is logged and
-skipped (a zero in its place for a get); no exception leaves a handler, not even a
-BaseException such as SystemExit or KeyboardInterrupt.
+per-variable getters and setters. A bad reference is logged and skipped (a zero in its place
+for a get); a failing accessor fails the call, which the life cycle's guard logs (a get then
+gives zeros), so that no exception leaves a handler.
 """
 from __future__ import annotations
 
@@ -19,9 +19,46 @@ from typing import Any
 
 from pythonfmu.enums import Fmi2Status
 
+from .life_cycle import guarded
+
 KINDS = ("Real", "Integer", "Boolean")
 ZERO = {"Real": 0.0, "Integer": 0, "Boolean": False}
 CAST = {"Real": float, "Integer": int, "Boolean": bool}
+
+
+def _getter(kind: str) -> Callable[[Any, list[int]], list[Any]]:
+    """get_<kind>: the last batch's accessor, else the one compiled for this batch, else the
+    per-variable path; a failure gives a zero for each value (logged by the guard)."""
+    zero = ZERO[kind]
+
+    @guarded("Get", lambda vrs: [zero] * len(vrs), f"get{kind}")
+    def get(self, vrs: list[int]) -> list[Any]:
+        recent, source, pick = self._recent_get[kind]
+        if vrs != recent:
+            compiled = self._compiled_get[kind].get(tuple(vrs))
+            if compiled is None:
+                return self._get(kind, vrs)
+            source, pick = compiled
+        return list(pick(source(self)))
+    get.__name__ = f"get_{kind.lower()}"
+    return get
+
+
+def _setter(kind: str) -> Callable[[Any, list[int], list[Any]], None]:
+    """set_<kind>: as _getter, for a set; a failure is logged by the guard."""
+
+    @guarded("Set", None, f"set{kind}")
+    def set_(self, vrs: list[int], values: list[Any]) -> None:
+        recent, target, keys, cast = self._recent_set[kind]
+        if vrs != recent:
+            compiled = self._compiled_set[kind].get(tuple(vrs))
+            if compiled is None:
+                self._set(kind, vrs, values)
+                return
+            target, keys, cast = compiled
+        target(self).update(zip(keys, map(cast, values)))
+    set_.__name__ = f"set_{kind.lower()}"
+    return set_
 
 
 class CompiledAccessors:
@@ -47,111 +84,51 @@ class CompiledAccessors:
             k: ([], _own_setters, [], _same) for k in KINDS}
 
     # Each handler returns a list as long as vrs (pythonfmu's C++ side reads it with
-    # PyList_GetItem) and lets no exception out.
-    def get_real(self, vrs: list[int]) -> list[float]:
-        try:
-            recent, source, pick = self._recent_get["Real"]
-            if vrs != recent:
-                source, pick = self._compiled_get["Real"][tuple(vrs)]
-            return list(pick(source(self)))
-        except BaseException:  # noqa: BLE001 - not compiled yet, or a getter failed
-            return self._get("Real", vrs)
+    # PyList_GetItem); the guard (fmu_common.life_cycle) keeps every exception in.
+    get_real = _getter("Real")
+    get_integer = _getter("Integer")
+    get_boolean = _getter("Boolean")
+    set_real = _setter("Real")
+    set_integer = _setter("Integer")
+    set_boolean = _setter("Boolean")
 
-    def get_integer(self, vrs: list[int]) -> list[int]:
-        try:
-            recent, source, pick = self._recent_get["Integer"]
-            if vrs != recent:
-                source, pick = self._compiled_get["Integer"][tuple(vrs)]
-            return list(pick(source(self)))
-        except BaseException:  # noqa: BLE001
-            return self._get("Integer", vrs)
-
-    def get_boolean(self, vrs: list[int]) -> list[bool]:
-        try:
-            recent, source, pick = self._recent_get["Boolean"]
-            if vrs != recent:
-                source, pick = self._compiled_get["Boolean"][tuple(vrs)]
-            return list(pick(source(self)))
-        except BaseException:  # noqa: BLE001
-            return self._get("Boolean", vrs)
-
-    def set_real(self, vrs: list[int], values: list[float]) -> None:
-        try:
-            recent, target, keys, cast = self._recent_set["Real"]
-            if vrs != recent:
-                target, keys, cast = self._compiled_set["Real"][tuple(vrs)]
-            target(self).update(zip(keys, map(cast, values)))
-        except BaseException:  # noqa: BLE001
-            self._set("Real", vrs, values)
-
-    def set_integer(self, vrs: list[int], values: list[int]) -> None:
-        try:
-            recent, target, keys, cast = self._recent_set["Integer"]
-            if vrs != recent:
-                target, keys, cast = self._compiled_set["Integer"][tuple(vrs)]
-            target(self).update(zip(keys, map(cast, values)))
-        except BaseException:  # noqa: BLE001
-            self._set("Integer", vrs, values)
-
-    def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
-        try:
-            recent, target, keys, cast = self._recent_set["Boolean"]
-            if vrs != recent:
-                target, keys, cast = self._compiled_set["Boolean"][tuple(vrs)]
-            target(self).update(zip(keys, map(cast, values)))
-        except BaseException:  # noqa: BLE001
-            self._set("Boolean", vrs, values)
-
+    @guarded("Get", lambda vrs: [""] * len(vrs), "getString")
     def get_string(self, vrs: list[int]) -> list[str]:
         for vr in vrs:
             self.log_error(f"value reference {vr} is not a String variable")
         return [""] * len(vrs)
 
+    @guarded("Set", None, "setString")
     def set_string(self, vrs: list[int], values: list[str]) -> None:
         for vr in vrs:
             self.log_error(f"value reference {vr} is not a settable String variable")
 
     def _get(self, kind: str, vrs: list[int]) -> list[Any]:
-        """Per-variable get: compiles an accessor for next time; logs a bad reference or a
-        failing getter and gives a zero in its place."""
-        try:
-            getters = self._getters[kind]
-            values = []
-            for vr in vrs:
-                getter = getters.get(vr)
-                if getter is None:
-                    self.log_error(f"value reference {vr} is not a {kind} variable")
-                    values.append(ZERO[kind])
-                    continue
-                try:
-                    values.append(getter())
-                except BaseException as error:  # noqa: BLE001 - see the module docstring
-                    self.log_error(f"getting value reference {vr} ({kind}) failed: {type(error).__name__}: {error}")
-                    values.append(ZERO[kind])
-            self._compile_get(kind, tuple(vrs))
-            return values
-        except BaseException as error:  # noqa: BLE001
-            self.log_error(f"get {kind} failed: {type(error).__name__}: {error}")
-            return [ZERO[kind]] * len(vrs)
+        """Per-variable get, for a batch not compiled yet: compiles an accessor for next time; a
+        bad reference is logged and gets a zero in its place."""
+        getters = self._getters[kind]
+        values = []
+        for vr in vrs:
+            getter = getters.get(vr)
+            if getter is None:
+                self.log_error(f"value reference {vr} is not a {kind} variable")
+                values.append(ZERO[kind])
+            else:
+                values.append(getter())
+        self._compile_get(kind, tuple(vrs))
+        return values
 
     def _set(self, kind: str, vrs: list[int], values: list[Any]) -> None:
-        """Per-variable set: compiles an accessor for next time; logs a bad reference or a
-        failing setter and skips it."""
-        try:
-            setters = self._setters[kind]
-            for vr, value in zip(vrs, values):
-                setter = setters.get(vr)
-                if setter is None:
-                    self.log_error(f"value reference {vr} is not a settable {kind} variable")
-                    continue
-                try:
-                    setter(value)
-                except BaseException as error:  # noqa: BLE001 - see the module docstring
-                    self.log_error(f"setting value reference {vr} ({kind}) to {value!r} failed: "
-                                   f"{type(error).__name__}: {error}")
-            self._compile_set(kind, tuple(vrs))
-        except BaseException as error:  # noqa: BLE001
-            self.log_error(f"set {kind} failed: {type(error).__name__}: {error}")
+        """Per-variable set, for a batch not compiled yet: compiles an accessor for next time; a
+        bad reference is logged and skipped."""
+        setters = self._setters[kind]
+        for vr, value in zip(vrs, values):
+            setter = setters.get(vr)
+            if setter is None:
+                self.log_error(f"value reference {vr} is not a settable {kind} variable")
+            else:
+                setter(value)
+        self._compile_set(kind, tuple(vrs))
 
     def _compile_get(self, kind: str, key: tuple[int, ...]) -> None:
         """One accessor for this tuple of value references, when all are of this kind."""

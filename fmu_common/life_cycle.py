@@ -1,50 +1,161 @@
-"""The life cycle and error policy of both slave bases (fmu_common.slave for FMI 2.0,
-fmu_common.slave3 for FMI 3.0): bounded work, late parameter sets, and no exception out.
+"""The FMI life cycle of both slave bases (fmu_common.slave for FMI 2.0, fmu_common.slave3 for
+FMI 3.0) and its error policy: one phase, the phases each call is allowed in, one guard.
 
-No exception leaves a life-cycle call, not even a BaseException (SystemExit,
-KeyboardInterrupt): pythonfmu turns one into a fatal status and releases the Python
-instance, and the host's freeInstance then releases it again and crashes the host.
-Instead:
+`Phase` is the instance's place in the FMI life cycle, `ALLOWED` the phases each call may run
+in (the Reference FMUs' state mask per function). The binary shim (fmu_common/shim) enforces
+the same table before Python is called: its C `enum phase` and masks are written from these
+two at build time (`c_header`).
 
-- a ValueError from `start` (a bad parameter) is logged at exitInitializationMode as an
-  error naming it, and every doStep then returns Discard with that message; any other
-  failure there, or in a step, is logged and the step returns Discard;
-- doStep before exitInitializationMode, and a step size outside (0, MAX_STEP_SIZE], are
-  refused with Discard and a logged message; a start time beyond MAX_START_TIME is
-  logged and not taken;
-- after exitInitializationMode a fixed parameter keeps its value (the set is logged as
-  an error), and a tunable one takes a new value only when the parameters with it pass
-  their validation.
+`guarded` is the one guard of every slave method a host reaches: outside its phases a call is
+refused (logged; doStep gives Discard), and no exception leaves it, not even a BaseException
+(SystemExit, KeyboardInterrupt): pythonfmu turns one into a fatal status and releases the
+Python instance, and the host's freeInstance then releases it again and crashes the host.
+Instead the guard logs it and returns the call's refusal value. Besides:
+
+- a ValueError from `start` (a bad parameter) is logged at exitInitializationMode as an error
+  naming it and puts the instance in Phase.ERROR, where every doStep returns Discard with that
+  message; any other failure there does the same;
+- a step size outside [MIN_STEP_SIZE, MAX_STEP_SIZE] is refused with Discard and a message; a
+  start time beyond MAX_START_TIME is logged and not taken;
+- after exitInitializationMode a fixed parameter keeps its value (the set is logged as an
+  error), and a tunable one takes a new value only when the parameters with it pass their
+  validation.
+
+The phase, the time (the end of the last step) and the failure are one saved value of the FMU
+state (`life_cycle`): a restored state brings back the phase it was taken in, and the shim
+asks `saved_life_cycle` for it after fmi2SetFMUstate.
 
 The base gives `log_error`; the model mixin gives `start` and `step`.
 """
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+import math
+from collections.abc import Callable
+from enum import IntEnum
+from typing import Any, TypeVar
 
 # The longest communication step a slave takes [s] (11.6 days): the cores' work per step is
 # bounded, so that a host's typo cannot make one step run for hours.
 MAX_STEP_SIZE = 1e6
+# The shortest communication step a slave takes [s]: below it, rates over the step (a speed from
+# two positions) leave the range of a double.
+MIN_STEP_SIZE = 1e-9
 # The largest start time a slave takes [s] (31 years): the plant's clock stays exact to far
 # below a step.
 MAX_START_TIME = 1e9
-# `failure` until exitInitializationMode has built the model: doStep is refused.
-NOT_INITIALIZED = "exitInitializationMode has not been called"
+
+
+class Phase(IntEnum):
+    """Where an instance is in the FMI life cycle."""
+
+    INSTANTIATED = 0    # after instantiate or reset: setupExperiment, start values
+    INITIALIZATION = 1  # between enter- and exitInitializationMode
+    STEPPING = 2        # after exitInitializationMode
+    TERMINATED = 3      # after terminate: only reset, free and reading values
+    ERROR = 4           # its initialization failed: every doStep is refused naming why; reset it
+    FATAL = 5           # the shim's only: pythonfmu returned fmi2Fatal, its Python object is gone
+
+    @property
+    def text(self) -> str:
+        return _TEXT[self]
+
+
+_TEXT = {Phase.INSTANTIATED: "instantiated (exitInitializationMode has not been called)",
+         Phase.INITIALIZATION: "in initialization mode", Phase.STEPPING: "stepping", Phase.TERMINATED: "terminated",
+         Phase.ERROR: "failed to initialize", Phase.FATAL: "failed fatally"}
+
+_LIVE = frozenset(Phase) - {Phase.FATAL}
+# The phases each call may run in, by its FMI 2.0 name without the prefix (FMI 3.0 calls by the
+# same names). "Get"/"Set" are the variables' get and set calls; "FMUstate" the state calls;
+# "Other" every call not named (logging, status, derivatives, cancelStep).
+ALLOWED: dict[str, frozenset[Phase]] = {
+    "SetupExperiment": frozenset({Phase.INSTANTIATED}),
+    "EnterInitializationMode": frozenset({Phase.INSTANTIATED}),
+    "ExitInitializationMode": frozenset({Phase.INITIALIZATION}),
+    "DoStep": frozenset({Phase.STEPPING, Phase.ERROR}),  # in ERROR: Discard naming why
+    "Terminate": _LIVE,
+    "Reset": _LIVE,
+    "Get": _LIVE,
+    "Set": frozenset({Phase.INSTANTIATED, Phase.INITIALIZATION, Phase.STEPPING, Phase.ERROR}),
+    "FMUstate": _LIVE,
+    "Other": _LIVE,
+}
+
+Method = TypeVar("Method", bound=Callable[..., Any])
+
+
+def guarded(call: str, refused: Callable[..., Any] | None = None, name: str = "") -> Callable[[Method], Method]:
+    """The guard of a slave method that runs FMI call `call` (a key of ALLOWED; `name` in
+    messages, default the call's): outside its phases, or when it raises anything, the call is
+    logged and returns `refused(*args)` (None without one) instead; an ExitInitializationMode
+    that raises leaves the instance in ERROR."""
+    allowed = ALLOWED[call]
+    name = name or call[0].lower() + call[1:]
+
+    def guard(method: Method) -> Method:
+        def checked(self, *args):
+            try:
+                if self.phase in allowed:
+                    return method(self, *args)
+                why = f"{name} refused: not allowed while the instance is {self.phase.text}; it is unchanged"
+            except BaseException as error:  # noqa: BLE001 - the one place: see the module docstring
+                why = f"{name} failed: {type(error).__name__}: {error}"
+                if call == "ExitInitializationMode":
+                    self.phase, self.failure = Phase.ERROR, f"initialization failed: {type(error).__name__}: {error}"
+            _log(self, why)
+            return None if refused is None else refused(*args)
+        checked.__name__, checked.__doc__, checked.__wrapped__ = method.__name__, method.__doc__, method
+        return checked  # type: ignore[return-value]
+    return guard
+
+
+def _log(slave: Any, message: str) -> None:
+    """log_error, whatever it raises (a host's logger may fail too)."""
+    try:
+        slave.log_error(message)
+    except BaseException:  # noqa: BLE001 - nothing may leave the guard
+        pass
+
+
+def _discard(*_: Any) -> bool:
+    return False
 
 
 class LifeCycle:
-    """Mixin of setup, initialization, step and terminate; `failure` holds why steps are refused."""
+    """Mixin of setup, initialization, step and terminate: `phase` is where the instance is,
+    `time` the end of its last step, `failure` why it failed to initialize (in Phase.ERROR)."""
 
-    failure: str | None = NOT_INITIALIZED
+    phase: Phase = Phase.INSTANTIATED
     start_time: float = 0.0
+    time: float = 0.0
+    failure: str | None = None
+
+    def init_life_cycle(self) -> None:
+        self.phase, self.start_time, self.time, self.failure = Phase.INSTANTIATED, 0.0, 0.0, None
+
+    # The life cycle as one saved value of the FMU state (see STATE_ATTRIBUTES): plain data.
+    @property
+    def life_cycle(self) -> tuple[str, float, str | None]:
+        return self.phase.name, self.time, self.failure
+
+    @life_cycle.setter
+    def life_cycle(self, saved: tuple[str, float, str | None]) -> None:
+        phase, time, failure = saved
+        if type(phase) is not str or phase not in Phase.__members__ or Phase[phase] is Phase.FATAL:
+            raise ValueError(f"life cycle: no phase {phase!r}")
+        if type(time) is not float or not math.isfinite(time):
+            raise ValueError(f"life cycle: time {time!r} is not a finite float")
+        if (failure is None) != (Phase[phase] is not Phase.ERROR) or not (failure is None or type(failure) is str):
+            raise ValueError(f"life cycle: failure {failure!r} does not go with phase {phase}")
+        self.phase, self.time, self.failure = Phase[phase], time, failure
 
     def _set_parameter(self, attribute: str, field: str, meta: dict, value: Any) -> None:
         """Before exitInitializationMode any value is taken (`start` validates them all);
         after it a fixed parameter is refused, and a tunable one validated first: a refused
         set is logged as an error and leaves the value as it was."""
         params = getattr(self, attribute)
-        if self.failure == NOT_INITIALIZED:
+        if self.phase in (Phase.INSTANTIATED, Phase.INITIALIZATION):
             setattr(params, field, value)
             return
         name = meta["name"]
@@ -62,52 +173,64 @@ class LifeCycle:
 
     def take_start_time(self, start_time: float) -> bool:
         """setupExperiment's start time, if finite and within MAX_START_TIME; whether taken."""
-        try:
-            if not abs(start_time) <= MAX_START_TIME:  # NaN fails it too
-                self.log_error(f"setupExperiment: start time {start_time} refused (|t| <= {MAX_START_TIME:g} s); "
-                               f"it stays {self.start_time:g}")
-                return False
-            self.start_time = float(start_time)
-            return True
-        except BaseException as error:  # noqa: BLE001 - see the module docstring
-            self.log_error(f"setupExperiment failed: {type(error).__name__}: {error}")
+        if not abs(start_time) <= MAX_START_TIME:  # NaN fails it too
+            self.log_error(f"setupExperiment: start time {start_time} refused (|t| <= {MAX_START_TIME:g} s); "
+                           f"it stays {self.start_time:g}")
             return False
+        self.start_time = self.time = float(start_time)
+        return True
 
+    @guarded("EnterInitializationMode")
     def enter_initialization_mode(self) -> None:
-        try:
-            super().enter_initialization_mode()
-        except BaseException as error:  # noqa: BLE001 - see the module docstring
-            self.log_error(f"enterInitializationMode failed: {type(error).__name__}: {error}")
+        super().enter_initialization_mode()
+        self.phase = Phase.INITIALIZATION
 
+    @guarded("ExitInitializationMode")
     def exit_initialization_mode(self) -> None:
-        if self.failure != NOT_INITIALIZED:
-            self.log_error("exitInitializationMode refused: the instance is initialized already (reset it first)")
-            return
         try:
             self.start()
-            self.failure = None
-        except ValueError as error:
-            self.failure = str(error)
+        except ValueError as error:  # a bad parameter, named
+            self.phase, self.failure = Phase.ERROR, str(error)
             self.log_error(self.failure)
-        except BaseException as error:  # noqa: BLE001 - see the module docstring
-            self.failure = f"initialization failed: {type(error).__name__}: {error}"
-            self.log_error(self.failure)
+            return
+        self.phase = Phase.STEPPING
 
+    @guarded("DoStep", _discard)
     def do_step(self, current_time: float, step_size: float) -> bool:
-        if self.failure is not None:
+        if self.phase is Phase.ERROR:
             self.log_error(f"doStep refused: {self.failure}")
             return False
-        if not 0.0 < step_size <= MAX_STEP_SIZE:  # NaN fails it too
-            self.log_error(f"doStep refused: the step size must be in (0, {MAX_STEP_SIZE:g}] s, got {step_size}")
+        if not MIN_STEP_SIZE <= step_size <= MAX_STEP_SIZE:  # NaN fails it too
+            self.log_error(f"doStep refused: the step size must be in [{MIN_STEP_SIZE:g}, {MAX_STEP_SIZE:g}] s, "
+                           f"got {step_size}")
             return False
-        try:
-            return self.step(current_time, step_size)
-        except BaseException as error:  # noqa: BLE001 - see the module docstring
-            self.log_error(f"step at t = {current_time:g} failed: {type(error).__name__}: {error}")
-            return False
+        done = self.step(current_time, step_size)
+        if done:
+            self.time = current_time + step_size
+        return done
 
+    @guarded("Terminate")
     def terminate(self) -> None:
-        try:
-            super().terminate()
-        except BaseException as error:  # noqa: BLE001 - see the module docstring
-            self.log_error(f"terminate failed: {type(error).__name__}: {error}")
+        super().terminate()
+        self.phase = Phase.TERMINATED
+
+
+def saved_life_cycle(state: Any) -> tuple[int, float]:
+    """(phase, time) that restoring `state`, an FMU state of a slave's hooks, gave the instance:
+    the shim asks it after fmi2SetFMUstate. (-1, nan) for anything else."""
+    attributes = state.get("attributes") if type(state) is dict else None
+    saved = attributes.get("life_cycle") if type(attributes) is dict else None
+    if type(saved) is not tuple or len(saved) != 3 or saved[0] not in Phase.__members__ or type(saved[1]) is not float:
+        return -1, math.nan
+    return int(Phase[saved[0]]), saved[1]
+
+
+def c_header() -> str:
+    """The shim's C declarations of Phase and ALLOWED (shim_life_cycle.h)."""
+    lines = ["/* Written by fmu_common/shim from fmu_common/life_cycle.py: Phase and ALLOWED. */",
+             "enum phase { " + ", ".join(f"{p.name} = {p.value}" for p in Phase) + " };",
+             "static const char *PHASE_NAMES[] = {" + ", ".join(f'"{p.text}"' for p in Phase) + "};"]
+    for call, phases in ALLOWED.items():
+        mask = sum(1 << p for p in phases)
+        lines.append(f"#define ALLOWED_{call} 0x{mask:02x}u /* {', '.join(p.name for p in sorted(phases))} */")
+    return "\n".join(lines) + "\n"

@@ -19,7 +19,7 @@ from pythonfmu.variables import Boolean, Integer, Real
 
 from .accessors import CAST, CompiledAccessors
 from .interface import Enumeration, Variable
-from .life_cycle import MAX_START_TIME, MAX_STEP_SIZE, NOT_INITIALIZED, LifeCycle  # noqa: F401 - the bounds
+from .life_cycle import MAX_START_TIME, MAX_STEP_SIZE, MIN_STEP_SIZE, LifeCycle, _log, guarded  # noqa: F401 - the bounds
 from .model_description import check_unit, complete
 from .parameters import declared
 from .state import Registry, StateError, decode, encode
@@ -33,16 +33,16 @@ class DeclaredSlave(LifeCycle, CompiledAccessors, Fmi2Slave):
     No exception leaves a slave method, not even a BaseException (SystemExit,
     KeyboardInterrupt): pythonfmu turns one into fmi2Fatal and releases the Python
     instance, and the host's fmi2FreeInstance then releases it again and crashes the host.
-    Instead, the life cycle (fmu_common.life_cycle, shared with the FMI 3.0 base) logs a
-    failure and refuses the steps after it, and a bad get/set is logged and ignored.
+    Instead, the life cycle's guard (fmu_common.life_cycle, shared with the FMI 3.0 base)
+    logs it, a failed initialization refuses the steps after it, and a bad get/set is logged
+    and ignored.
 
     The batched get/set handlers are `accessors.CompiledAccessors`'.
     """
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
-        self.start_time = 0.0
-        self.failure: str | None = NOT_INITIALIZED
+        self.init_life_cycle()
         self._units: dict[str, str] = {}
         self._enumerations: dict[str, Enumeration] = {}
         self.init_accessors()
@@ -115,6 +115,7 @@ class DeclaredSlave(LifeCycle, CompiledAccessors, Fmi2Slave):
     def step(self, current_time: float, step_size: float) -> bool:
         raise NotImplementedError
 
+    @guarded("SetupExperiment")
     def setup_experiment(self, start_time: float, stop_time: float | None, tolerance: float | None) -> None:
         self.take_start_time(start_time)
 
@@ -130,18 +131,20 @@ class DeclaredSlave(LifeCycle, CompiledAccessors, Fmi2Slave):
     # byte string, a failed save, or a failed restore (which leaves the instance unchanged).
     # The shim then returns fmi2Error. No exception, BaseException included, leaves a hook:
     # pythonfmu would turn it into fmi2Fatal and free the Python instance under the host.
-    STATE_ATTRIBUTES: tuple[str, ...] = ("params", "inputs", "outputs", "start_time", "failure")
+    # `life_cycle` (the phase, the time and the failure, fmu_common.life_cycle) comes first: a bad one
+    # is refused before anything else is set, and the shim reads the phase from it after a set.
+    STATE_ATTRIBUTES: tuple[str, ...] = ("life_cycle", "params", "inputs", "outputs", "start_time")
     STATE_REGISTRY: Registry = Registry(())
     _guid = ""  # this FMU's guid, from its model description (class-wide: deserializing has no instance)
 
     def _read_guid(self) -> None:
-        try:
-            text = (Path(self.resources).parent / "modelDescription.xml").read_text()[:4096]
-            found = re.search(r'\sguid="([^"]*)"', text)
-            if found:
-                type(self)._guid = found.group(1)
-        except BaseException:  # noqa: BLE001 - at build time there is no model description yet
-            pass
+        description = Path(self.resources).parent / "modelDescription.xml" if self.resources else None
+        if description is None or not description.is_file():  # at build time there is none yet
+            return
+        with description.open(errors="replace") as text:
+            found = re.search(r'\sguid="([^"]*)"', text.read(4096))
+        if found:
+            type(self)._guid = found.group(1)
 
     def _get_fmu_state(self) -> dict[str, Any]:
         try:
@@ -181,10 +184,7 @@ class DeclaredSlave(LifeCycle, CompiledAccessors, Fmi2Slave):
         return ""
 
     def _log_state_error(self, message: str) -> None:
-        try:
-            self.log_error(message)
-        except BaseException:  # noqa: BLE001 - see above
-            pass
+        _log(self, message)
 
     @classmethod
     def _fmu_state_to_bytes(cls, state: dict[str, Any]) -> bytes:

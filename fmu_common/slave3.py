@@ -12,8 +12,8 @@ initial outputs depend on, as the FMI 2.0 one does (see fmu_common.model_descrip
 
 The life cycle and its error policy are fmu_common.life_cycle's, as for the FMI 2.0 base: no
 exception leaves a life-cycle call; a bad parameter, doStep before initialization or a step
-size outside (0, 1e6 s] give fmi3Discard with a logged message; a fixed parameter set after
-initialization keeps its value.
+size outside [1e-9 s, 1e6 s] give fmi3Discard with a logged message; a fixed parameter set after
+initialization keeps its value. `time` is the independent variable.
 """
 from __future__ import annotations
 
@@ -40,7 +40,7 @@ from pythonfmu3.unit import Unit
 from .arrays import SIZES, Grouped, group
 from .interface import Enumeration as EnumerationDeclaration
 from .interface import Variable, enumerations
-from .life_cycle import NOT_INITIALIZED, LifeCycle
+from .life_cycle import LifeCycle, guarded
 from .model_description import UNITS, check_unit
 from .parameters import declared
 
@@ -57,11 +57,9 @@ class DeclaredSlave3(LifeCycle, Fmi3Slave):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
-        self.start_time = 0.0
-        self.failure: str | None = NOT_INITIALIZED
+        self.init_life_cycle()
         self._grouped: dict[str, Grouped] = {}
         self._size_references: dict[str, int] = {}
-        self.time = 0.0  # the independent variable: the current communication point
         self.register_variable(Float64("time", causality=Fmi3Causality.independent,
                                        variability=Fmi3Variability.continuous, description="Simulation time",
                                        unit=self._unit("time", "s"), getter=lambda: self.time))
@@ -141,15 +139,9 @@ class DeclaredSlave3(LifeCycle, Fmi3Slave):
         self.log(message, Fmi3Status.error)
 
     # --- life cycle (fmu_common.life_cycle; the model mixin gives start and step) -------------------
+    @guarded("SetupExperiment")
     def setup_experiment(self, start_time: float) -> None:
-        if self.take_start_time(start_time):
-            self.time = self.start_time
-
-    def do_step(self, current_time: float, step_size: float) -> bool:
-        done = super().do_step(current_time, step_size)
-        if done:
-            self.time = current_time + step_size
-        return done
+        self.take_start_time(start_time)
 
     # --- model description ------------------------------------------------------------------------
     def to_xml(self, model_options: dict[str, str] | None = None) -> Element:

@@ -19,6 +19,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -356,9 +357,12 @@ def test_host_env_exports_the_interpreters_home_for_pythonfmus_binary_alone(caps
     assert (Path(sys.base_prefix) / "lib" / f"python{sys.version_info[0]}.{sys.version_info[1]}" / "os.py").exists()
 
 
-def test_a_state_taken_in_initialization_mode_restores_that_mode(fmus):
-    # the shim records the phase with an in-memory state: after restoring it, doStep is refused
-    # with a message until the host leaves initialization mode again, and then the run goes on
+@pytest.mark.parametrize("taken", ["instantiated", "initialization"])
+@pytest.mark.parametrize("kept", ["memory", "serialized"])
+def test_a_state_restores_the_life_cycle_phase_it_was_taken_in(fmus, taken, kept):
+    # A state taken before exitInitializationMode, set into a stepping instance (in memory, or
+    # serialized and deserialized), brings back its phase in the shim and in Python alike: doStep
+    # is refused with fmi2Error and a message until the host initializes again, then the run goes on.
     script = f"""
 import json, fmpy
 from fmpy.fmi1 import FMICallException
@@ -366,21 +370,46 @@ path = {str(fmus / 'HeartLanderPlant.fmu')!r}
 md = fmpy.read_model_description(path)
 slave = fmpy.fmi2.FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(path),
                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName="p")
-slave.instantiate(); slave.setupExperiment(startTime=0.0); slave.enterInitializationMode()
+slave.instantiate(); slave.setupExperiment(startTime=0.0)
+if {taken!r} == "initialization":
+    slave.enterInitializationMode()
 early = slave.getFMUstate()
+if {kept!r} == "serialized":
+    data = slave.serializeFMUstate(early)
+    slave.freeFMUstate(early)
+if {taken!r} == "instantiated":
+    slave.enterInitializationMode()
 slave.exitInitializationMode()
 slave.doStep(0.0, 0.01)
-slave.setFMUstate(early)
+state = slave.deSerializeFMUstate(data) if {kept!r} == "serialized" else early
+slave.setFMUstate(state)
 try:
     slave.doStep(0.01, 0.01)
     refused = None
 except FMICallException as error:
     refused = error.status
+if {taken!r} == "instantiated":
+    slave.enterInitializationMode()
 slave.exitInitializationMode()
 slave.doStep(0.0, 0.01)
-print(json.dumps({{"refused": refused}}))
+slave.doStep(0.01, 0.01)
+print(json.dumps({{"refused": refused, "x": slave.getReal([0])[0]}}))
 """
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
-    assert json.loads(done.stdout.strip().splitlines()[-1]) == {"refused": 3}
-    assert "fmi2DoStep: refused: not allowed while the instance is initialization mode" in done.stdout
+    assert json.loads(done.stdout.strip().splitlines()[-1])["refused"] == 3  # fmi2Error
+    phase = "instantiated" if taken == "instantiated" else "in initialization mode"
+    assert f"fmi2DoStep: refused: not allowed while the instance is {phase}" in done.stdout
+
+
+def test_the_shims_phases_and_masks_are_the_slaves_life_cycle():
+    # the C enum and masks are written from fmu_common.life_cycle; the source defines none of its own
+    from fmu_common.life_cycle import ALLOWED, Phase, c_header
+    header = c_header()
+    assert f"enum phase {{ {', '.join(f'{p.name} = {p.value}' for p in Phase)} }};" in header
+    for call, phases in ALLOWED.items():
+        assert f"#define ALLOWED_{call} 0x{sum(1 << p for p in phases):02x}u" in header
+    source = (Path(HEADERS).parent / "fmi2_shim.c").read_text()
+    assert "enum phase {" not in source and "PHASE_NAMES[] =" not in source
+    used = set(re.findall(r"ALLOWED_(\w+)", source))
+    assert used == set(ALLOWED), used ^ set(ALLOWED)

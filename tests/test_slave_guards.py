@@ -15,8 +15,8 @@ from estimator_fmu.heartlander_estimator import HeartLanderEstimator
 from estimator_fmu.interface import INPUT_NAMES
 from estimator_fmu.parameters import EstimatorParameters
 from estimator_fmu.status import Status
+from fmu_common.life_cycle import MAX_STEP_SIZE, MIN_STEP_SIZE, Phase
 from fmu_common.parameters import declared
-from fmu_common.slave import MAX_STEP_SIZE, NOT_INITIALIZED
 from plant_fmu.heartlander_plant import HeartLanderPlant
 
 ESCAPES = [SystemExit(3), KeyboardInterrupt(), GeneratorExit(), RuntimeError("boom")]
@@ -29,7 +29,7 @@ def ready(cls):
     if cls is HeartLanderEstimator:
         slave.inputs["tracker.qw"] = 1.0
     slave.exit_initialization_mode()
-    assert slave.failure is None
+    assert slave.phase is Phase.STEPPING and slave.failure is None
     return slave
 
 
@@ -65,8 +65,10 @@ def test_no_exception_leaves_a_step_or_the_initialization(cls, error):
     assert type(error).__name__ in errors(slave)[-1]
     fresh = cls(instance_name="guards")
     fresh.start = raiser(error)
+    fresh.enter_initialization_mode()
     fresh.exit_initialization_mode()  # returns: pythonfmu then reports fmi2OK
-    assert type(error).__name__ in fresh.failure and fresh.do_step(0.0, 0.01) is False
+    assert fresh.phase is Phase.ERROR and type(error).__name__ in fresh.failure
+    assert fresh.do_step(0.0, 0.01) is False and fresh.failure in errors(fresh)[-1]
 
 
 @pytest.mark.parametrize("cls", [HeartLanderPlant, HeartLanderEstimator])
@@ -106,15 +108,16 @@ def test_no_exception_leaves_setup_enter_or_terminate(cls, error, monkeypatch):
 @pytest.mark.parametrize("cls", [HeartLanderPlant, HeartLanderEstimator])
 def test_steps_before_initialization_and_beyond_the_limit_are_refused(cls):
     slave = cls(instance_name="guards")
-    assert slave.failure == NOT_INITIALIZED and slave.do_step(0.0, 0.01) is False
+    assert slave.phase is Phase.INSTANTIATED and slave.do_step(0.0, 0.01) is False
+    assert "exitInitializationMode has not been called" in errors(slave)[-1]
     slave = ready(cls)
-    for h in (MAX_STEP_SIZE * 1.0000001, 1e9, math.inf, math.nan, 0.0, -0.01):
+    for h in (MAX_STEP_SIZE * 1.0000001, 1e9, math.inf, math.nan, 0.0, -0.01, 5e-324, MIN_STEP_SIZE / 2):
         assert slave.do_step(0.0, h) is False, h
         assert "step size" in errors(slave)[-1]
     assert slave.do_step(0.0, MAX_STEP_SIZE) is True  # the limit itself is taken, in bounded time
     assert all(math.isfinite(v) for v in slave.outputs.values() if isinstance(v, float))
     slave.exit_initialization_mode()  # twice: refused, the model kept
-    assert "initialized already" in errors(slave)[-1] and slave.do_step(0.0, 0.01) is True
+    assert "not allowed while the instance is stepping" in errors(slave)[-1] and slave.do_step(0.0, 0.01) is True
 
 
 @pytest.mark.parametrize("cls", [HeartLanderPlant, HeartLanderEstimator])
@@ -239,3 +242,33 @@ def test_the_fmi3_twins_share_the_life_cycle(module, name):
     assert slave.params.respiration_ie_ratio == 1.0 and "is fixed" in errors(slave)[-1]
     slave.step = raiser(SystemExit(2))
     assert slave.do_step(0.01, 0.01) is False and "SystemExit" in errors(slave)[-1]
+
+
+@pytest.mark.parametrize("kept", ["memory", "serialized"])
+def test_a_state_taken_before_initialization_brings_its_phase_back(kept):
+    slave = HeartLanderPlant(instance_name="guards")
+    slave.setup_experiment(0.0, None, None)
+    early = slave._get_fmu_state()
+    if kept == "serialized":
+        early = HeartLanderPlant._fmu_state_from_bytes(HeartLanderPlant._fmu_state_to_bytes(early))
+    slave.enter_initialization_mode()
+    slave.exit_initialization_mode()
+    assert slave.do_step(0.0, 0.01) and slave.time == 0.01
+    slave._set_fmu_state(early)
+    assert not early["refused"] and (slave.phase, slave.time) == (Phase.INSTANTIATED, 0.0)
+    assert slave.do_step(0.0, 0.01) is False and "has not been called" in errors(slave)[-1]
+    slave.enter_initialization_mode()
+    slave.exit_initialization_mode()
+    assert slave.phase is Phase.STEPPING and slave.do_step(0.0, 0.01) and slave.do_step(0.01, 0.01)
+
+
+@pytest.mark.parametrize("saved", [("FATAL", 0.0, None), ("NOWHERE", 0.0, None), ("STEPPING", math.nan, None),
+                                   ("STEPPING", "0", None), ("ERROR", 0.0, None), ("STEPPING", 0.0, "why")])
+def test_a_state_with_a_bad_life_cycle_is_refused_and_changes_nothing(saved):
+    slave = ready(HeartLanderPlant)
+    state = slave._get_fmu_state()
+    state["attributes"]["life_cycle"] = saved
+    before = slave.params, slave.inputs, slave.outputs
+    slave._set_fmu_state(state)
+    assert "life cycle" in state["refused"] and "life cycle" in errors(slave)[-1]
+    assert slave.phase is Phase.STEPPING and (slave.params, slave.inputs, slave.outputs) == before

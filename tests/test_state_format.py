@@ -41,6 +41,7 @@ class Pair:
                 if meta["name"] in values:
                     setattr(slave.params, f.name, type(getattr(slave.params, f.name))(values[meta["name"]]))
             slave.setup_experiment(0.0, None, None)
+            slave.enter_initialization_mode()
         self.plant.exit_initialization_mode()
         self._feed()
         self.estimator.exit_initialization_mode()

@@ -24,6 +24,7 @@ from pathlib import Path
 from xml.etree import ElementTree
 
 from ..host_env import python_env
+from ..life_cycle import c_header
 
 HERE = Path(__file__).resolve().parent
 SOURCE = HERE / "fmi2_shim.c"
@@ -105,6 +106,7 @@ def model_header(description: bytes, inner: bytes = b"") -> tuple[str, str]:
 def compile_shim(header: str, out: Path, cc: str) -> None:
     with tempfile.TemporaryDirectory(prefix="heartlander-shim-") as folder:
         (Path(folder) / "shim_model.h").write_text(header)
+        (Path(folder) / "shim_life_cycle.h").write_text(c_header())
         command = [cc, "-std=gnu11", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall",
                    "-Wl,-Bsymbolic", f"-I{folder}", f"-I{HEADERS}", str(SOURCE), "-o", str(out),
                    "-ldl", "-lpthread"]

@@ -14,9 +14,12 @@
  *    fmi2FreeFMUstate sets the caller's pointer to NULL and ignores NULL or unknown states,
  *    fmi2GetFMUstate/fmi2DeSerializeFMUstate into an existing state replace its content (no
  *    leak), and a refused state reaches the host as fmi2Error (see state_refusal).
- * 3. The life cycle: calls that FMI 2.0 forbids in the current state and pythonfmu would accept
+ * 3. The life cycle: calls that FMI 2.0 forbids in the current phase and pythonfmu would accept
  *    (doStep before fmi2ExitInitializationMode, a fixed parameter set after it, ...) are refused
- *    with fmi2Error and a logged message; the instance stays usable.
+ *    with fmi2Error and a logged message; the instance stays usable. The phases and the phases
+ *    each call is allowed in are the slaves' own (fmu_common/life_cycle.py: Phase and ALLOWED,
+ *    written into shim_life_cycle.h at build time); after fmi2SetFMUstate the instance takes the
+ *    phase Python restored with the state (saved_life_cycle).
  *
  * The model's guid, identifier and fixed variables come from shim_model.h, written at build
  * time from the model description.
@@ -40,6 +43,7 @@ typedef struct {
 } shim_variable;
 
 #include "shim_model.h" /* SHIM_MODEL_IDENTIFIER, SHIM_GUID, SHIM_INNER_LIBRARY, SHIM_FIXED[], SHIM_FIXED_MAX_VR */
+#include "shim_life_cycle.h" /* enum phase, PHASE_NAMES[], ALLOWED_<call> */
 
 #define MESSAGE_SIZE 8192
 #define PATH_SIZE 4096
@@ -97,15 +101,9 @@ static void arrange_finalizer(void *handle) {
 
 /* --- instances and states ------------------------------------------------------------------ */
 
-enum phase { INSTANTIATED, INITIALIZATION, STEPPING, TERMINATED, FATAL, UNKNOWN };
-
-static const char *PHASE_NAMES[] = {"instantiated", "initialization mode", "stepping",
-                                    "terminated", "failed fatally", "unknown"};
-
 typedef struct shim_state {
     struct shim_state *next;
     fmi2FMUstate inner;
-    enum phase phase; /* the instance's phase when saved; UNKNOWN for a deserialized state */
 } shim_state;
 
 typedef struct {
@@ -188,8 +186,6 @@ static fmi2Status check_phase(shim_instance *s, unsigned allowed, const char *fu
     return fmi2Error;
 }
 
-#define IN(p) (1u << (p))
-#define ANY (IN(INSTANTIATED) | IN(INITIALIZATION) | IN(STEPPING) | IN(TERMINATED))
 
 /* --- Python C-API, looked up in the process (present once Python runs) ---------------------- */
 
@@ -204,13 +200,19 @@ typedef struct {
     const char *(*utf8)(py_object);
     int (*is_true)(py_object);
     void (*clear_error)(void);
+    py_object (*import)(const char *);
+    py_object (*attribute)(py_object, const char *);
+    py_object (*call)(py_object, ...);
+    int (*parse)(py_object, const char *, ...);
 } python_api;
 
 static int python_api_of(python_api *api) {
     void **slots = (void **)api;
     static const char *names[] = {"PyGILState_Ensure", "PyGILState_Release", "PyObject_Type",
                                   "PyType_GetFlags", "Py_DecRef", "PyDict_GetItemString",
-                                  "PyUnicode_AsUTF8", "PyObject_IsTrue", "PyErr_Clear"};
+                                  "PyUnicode_AsUTF8", "PyObject_IsTrue", "PyErr_Clear",
+                                  "PyImport_ImportModule", "PyObject_GetAttrString",
+                                  "PyObject_CallFunctionObjArgs", "PyArg_ParseTuple"};
     for (size_t i = 0; i < sizeof names / sizeof names[0]; i++) {
         slots[i] = dlsym(RTLD_DEFAULT, names[i]);
         if (slots[i] == NULL) return 0;
@@ -248,6 +250,28 @@ static int state_refusal(fmi2FMUstate state, char *reason, size_t size) {
     py.clear_error();
     py.gil_release(gil);
     return refused;
+}
+
+/* After a restored state: the instance takes the phase and time Python restored with it, as
+ * fmu_common.life_cycle.saved_life_cycle(state) gives them; unchanged when it cannot say. */
+static void restored_life_cycle(shim_instance *s, fmi2FMUstate state) {
+    python_api py;
+    int phase = -1;
+    double time = 0.0;
+    if (state == NULL || !python_api_of(&py)) return;
+    int gil = py.gil_ensure();
+    py_object module = py.import("fmu_common.life_cycle");
+    py_object function = module ? py.attribute(module, "saved_life_cycle") : NULL;
+    py_object result = function ? py.call(function, (py_object)state, NULL) : NULL;
+    if (result == NULL || !py.parse(result, "id", &phase, &time)) phase = -1;
+    if (result) py.decref(result);
+    if (function) py.decref(function);
+    if (module) py.decref(module);
+    py.clear_error();
+    py.gil_release(gil);
+    if (phase < 0 || phase >= FATAL) return;
+    s->phase = (enum phase)phase;
+    (void)time;
 }
 
 /* --- starting Python in a native host ------------------------------------------------------ */
@@ -492,17 +516,17 @@ void fmi2FreeInstance(fmi2Component c) {
         return status;                                                                           \
     }
 
-FORWARD(SetDebugLogging, ANY,
+FORWARD(SetDebugLogging, ALLOWED_Other,
         (fmi2Component c, fmi2Boolean loggingOn, size_t nCategories, const fmi2String categories[]),
         (s->inner, loggingOn, nCategories, categories))
-FORWARD(SetupExperiment, IN(INSTANTIATED),
+FORWARD(SetupExperiment, ALLOWED_SetupExperiment,
         (fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance, fmi2Real startTime,
          fmi2Boolean stopTimeDefined, fmi2Real stopTime),
         (s->inner, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime))
-TRANSITION(EnterInitializationMode, IN(INSTANTIATED), INITIALIZATION)
-TRANSITION(ExitInitializationMode, IN(INITIALIZATION), STEPPING)
-TRANSITION(Terminate, ANY, TERMINATED)
-TRANSITION(Reset, ANY, INSTANTIATED)
+TRANSITION(EnterInitializationMode, ALLOWED_EnterInitializationMode, INITIALIZATION)
+TRANSITION(ExitInitializationMode, ALLOWED_ExitInitializationMode, STEPPING)
+TRANSITION(Terminate, ALLOWED_Terminate, TERMINATED)
+TRANSITION(Reset, ALLOWED_Reset, INSTANTIATED)
 
 /* --- get and set ------------------------------------------------------------------------------ */
 
@@ -519,13 +543,12 @@ static const shim_variable *fixed_variable(char type, fmi2ValueReference vr) {
 /* fmi2OK when a set of these variables is allowed now; the whole call is refused otherwise. */
 static fmi2Status check_set(shim_instance *s, char type, const fmi2ValueReference vr[], size_t nvr,
                             const void *values, const char *function) {
-    if (check_phase(s, IN(INSTANTIATED) | IN(INITIALIZATION) | IN(STEPPING), function) != fmi2OK)
-        return fmi2Error;
+    if (check_phase(s, ALLOWED_Set, function) != fmi2OK) return fmi2Error;
     if (nvr > 0 && (vr == NULL || values == NULL)) {
         LOG_ERROR(s, "%s: refused: NULL value references or values", function);
         return fmi2Error;
     }
-    if (s->phase != STEPPING) return fmi2OK;
+    if (s->phase != STEPPING && s->phase != ERROR) return fmi2OK; /* before the end of initialization */
     for (size_t i = 0; i < nvr; i++) {
         const shim_variable *fixed = fixed_variable(type, vr[i]);
         if (fixed != NULL) {
@@ -540,7 +563,7 @@ static fmi2Status check_set(shim_instance *s, char type, const fmi2ValueReferenc
 
 static fmi2Status check_get(shim_instance *s, const fmi2ValueReference vr[], size_t nvr,
                             const void *values, const char *function) {
-    if (check_phase(s, ANY, function) != fmi2OK) return fmi2Error;
+    if (check_phase(s, ALLOWED_Get, function) != fmi2OK) return fmi2Error;
     if (nvr > 0 && (vr == NULL || values == NULL)) {
         LOG_ERROR(s, "%s: refused: NULL value references or values", function);
         return fmi2Error;
@@ -602,7 +625,7 @@ static int target_state(shim_instance *s, fmi2FMUstate *state, shim_state **foun
 /* Puts the fresh inner state into *state: into the existing wrapper (freeing its old content)
  * or into a new one. */
 static fmi2Status store_state(shim_instance *s, fmi2FMUstate *state, shim_state *existing,
-                              fmi2FMUstate fresh, enum phase phase, const char *function) {
+                              fmi2FMUstate fresh, const char *function) {
     if (existing == NULL) {
         existing = calloc(1, sizeof *existing);
         if (existing == NULL) {
@@ -617,7 +640,6 @@ static fmi2Status store_state(shim_instance *s, fmi2FMUstate *state, shim_state 
         inner.FreeFMUstate(s->inner, &existing->inner);
     }
     existing->inner = fresh;
-    existing->phase = phase;
     return fmi2OK;
 }
 
@@ -642,18 +664,18 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     shim_instance *s = c;
     shim_state *existing;
     fmi2FMUstate fresh = NULL;
-    if (check_phase(s, ANY, "fmi2GetFMUstate") != fmi2OK) return fmi2Error;
+    if (check_phase(s, ALLOWED_FMUstate, "fmi2GetFMUstate") != fmi2OK) return fmi2Error;
     if (!target_state(s, FMUstate, &existing, "fmi2GetFMUstate")) return fmi2Error;
     fmi2Status status = track(s, inner.GetFMUstate(s->inner, &fresh));
     /* a failed save: the slave logged why */
     if ((status = accept_state(s, status, fresh, "fmi2GetFMUstate", 1)) != fmi2OK) return status;
-    return store_state(s, FMUstate, existing, fresh, s->phase, "fmi2GetFMUstate");
+    return store_state(s, FMUstate, existing, fresh, "fmi2GetFMUstate");
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     shim_instance *s = c;
     char reason[MESSAGE_SIZE];
-    if (check_phase(s, ANY, "fmi2SetFMUstate") != fmi2OK) return fmi2Error;
+    if (check_phase(s, ALLOWED_FMUstate, "fmi2SetFMUstate") != fmi2OK) return fmi2Error;
     shim_state *state = FMUstate ? find_state(s, FMUstate) : NULL;
     if (state == NULL) {
         LOG_ERROR(s, "fmi2SetFMUstate: refused: not a live state of this instance (NULL, freed "
@@ -663,7 +685,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     fmi2Status status = track(s, inner.SetFMUstate(s->inner, state->inner));
     if (status > fmi2Warning) return status;
     if (state_refusal(state->inner, reason, sizeof reason)) return fmi2Error; /* the slave logged it */
-    if (state->phase != UNKNOWN) s->phase = state->phase;
+    restored_life_cycle(s, state->inner);
     return status;
 }
 
@@ -689,7 +711,7 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
 /* The state FMUstate names, if it is ours and usable; logs why not. */
 static shim_state *usable_state(shim_instance *s, fmi2FMUstate FMUstate, const char *function) {
     char reason[MESSAGE_SIZE];
-    if (check_phase(s, ANY, function) != fmi2OK) return NULL;
+    if (check_phase(s, ALLOWED_FMUstate, function) != fmi2OK) return NULL;
     shim_state *state = FMUstate ? find_state(s, FMUstate) : NULL;
     if (state == NULL) {
         LOG_ERROR(s, "%s: refused: not a live state of this instance", function);
@@ -756,7 +778,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
     shim_state *existing;
     fmi2FMUstate fresh = NULL;
     static const fmi2Byte empty[1] = {0};
-    if (check_phase(s, ANY, "fmi2DeSerializeFMUstate") != fmi2OK) return fmi2Error;
+    if (check_phase(s, ALLOWED_FMUstate, "fmi2DeSerializeFMUstate") != fmi2OK) return fmi2Error;
     if (!target_state(s, FMUstate, &existing, "fmi2DeSerializeFMUstate")) return fmi2Error;
     if (serializedState == NULL) {
         if (size > 0) {
@@ -768,32 +790,32 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
     fmi2Status status = track(s, inner.DeSerializeFMUstate(s->inner, serializedState, size, &fresh));
     /* a refused byte string: deserializing has no instance in Python, so the shim logs why */
     if ((status = accept_state(s, status, fresh, "fmi2DeSerializeFMUstate", 0)) != fmi2OK) return status;
-    return store_state(s, FMUstate, existing, fresh, UNKNOWN, "fmi2DeSerializeFMUstate");
+    return store_state(s, FMUstate, existing, fresh, "fmi2DeSerializeFMUstate");
 }
 
 /* --- stepping and status ------------------------------------------------------------------------ */
 
-FORWARD(DoStep, IN(STEPPING),
+FORWARD(DoStep, ALLOWED_DoStep,
         (fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
          fmi2Boolean noSetFMUStatePriorToCurrentPoint),
         (s->inner, currentCommunicationPoint, communicationStepSize, noSetFMUStatePriorToCurrentPoint))
-FORWARD(CancelStep, ANY, (fmi2Component c), (s->inner))
-FORWARD(GetDirectionalDerivative, ANY,
+FORWARD(CancelStep, ALLOWED_Other, (fmi2Component c), (s->inner))
+FORWARD(GetDirectionalDerivative, ALLOWED_Other,
         (fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
          const fmi2ValueReference vKnown_ref[], size_t nKnown, const fmi2Real dvKnown[],
          fmi2Real dvUnknown[]),
         (s->inner, vUnknown_ref, nUnknown, vKnown_ref, nKnown, dvKnown, dvUnknown))
-FORWARD(SetRealInputDerivatives, ANY,
+FORWARD(SetRealInputDerivatives, ALLOWED_Other,
         (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[],
          const fmi2Real value[]),
         (s->inner, vr, nvr, order, value))
-FORWARD(GetRealOutputDerivatives, ANY,
+FORWARD(GetRealOutputDerivatives, ALLOWED_Other,
         (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[],
          fmi2Real value[]),
         (s->inner, vr, nvr, order, value))
 
 #define STATUS_GETTER(Name, Type)                                                                \
-    FORWARD(Get##Name, ANY, (fmi2Component c, const fmi2StatusKind kind, Type *value), (s->inner, kind, value))
+    FORWARD(Get##Name, ALLOWED_Other, (fmi2Component c, const fmi2StatusKind kind, Type *value), (s->inner, kind, value))
 
 STATUS_GETTER(Status, fmi2Status)
 STATUS_GETTER(RealStatus, fmi2Real)
