@@ -170,8 +170,8 @@ def test_a_structural_parameter_keeps_its_size_and_says_why(fmi3_dir):
         assert "structural parameter 'axes' is 3, got 4" in " ".join(component.messages)
         component.exit_initialization()
         component.do_step(0.0, 0.01)
-        (sizes,) = component.group(["axes"])
-        (position,) = component.group(["truth.E"])
+        (sizes,) = component.signals(["axes"])
+        (position,) = component.signals(component.elements("truth.E"))
         assert component.get(sizes) == [3] and len(component.get(position)) == 3
     finally:
         component.close()

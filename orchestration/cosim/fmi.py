@@ -75,6 +75,8 @@ class Component:
     """An instantiated FMU in initialization mode with its start values applied;
     `exit_initialization` makes it ready to step."""
 
+    prefix = "fmi2"
+
     def __init__(self, path: Path, instance_name: str, start_values: dict[str, object] | None = None,
                  start_time: float = 0.0) -> None:
         self.path = Path(path)
@@ -157,6 +159,13 @@ class Component:
 
     def names(self, causality: str) -> list[str]:
         return [v.name for v in self.description.modelVariables if v.causality == causality]
+
+    def unit(self, name: str) -> str:
+        return self.variables[name].unit or ""
+
+    def function(self, action: str, group: Signals) -> str:
+        """The FMI function that does `action` ("Get", "Set") on the group."""
+        return f"fmi2{action}{group.kind}"
 
     def signals(self, names: Iterable[str]) -> list[Signals]:
         """Group names by FMI type into bound buffers (Real, Integer, Boolean order)."""

@@ -1,4 +1,5 @@
-"""The closed loop: plant and estimator FMUs connected by their shared variable names.
+"""The closed loop: plant and estimator FMUs connected by their shared variable names, for FMI
+2.0 and 3.0 alike.
 
 Every estimator input with a plant output of the same name is connected, and every plant
 input with an estimator output of the same name (the step command). Each communication
@@ -9,6 +10,11 @@ t + h is its prediction given measurements up to t.
 The plant's robot moves only when step_command rises (`operator.direct` is false by
 default), so the estimator's synchronizer decides every step, as in any host that
 connects the FMUs by name.
+
+The loop talks to each FMU through a binding, one class per FMI version with the same methods:
+`fmi.Component` (FMI 2.0, the default) and `fmi3.Component3` (FMI 3.0: signals are array
+elements, `name[i]`). A binding groups signals by type into buffers and binds each FMI call of
+a step once (`bind_get`, `bind_set`, `bind_do_step`).
 """
 from __future__ import annotations
 
@@ -59,14 +65,14 @@ class CoSimulation:
     """
 
     def __init__(self, plant_fmu: Path, estimator_fmu: Path, plant_start: dict | None = None,
-                 estimator_start: dict | None = None, step_size: float = 0.01) -> None:
+                 estimator_start: dict | None = None, step_size: float = 0.01, binding: type = Component) -> None:
         if not step_size > 0.0:
             raise ValueError(f"step size must be positive, got {step_size}")
         self.step_size = step_size
         self.components: dict[str, Component] = {}
         try:
-            self.components[PLANT] = Component(plant_fmu, PLANT, plant_start)
-            self.components[ESTIMATOR] = Component(estimator_fmu, ESTIMATOR, estimator_start)
+            self.components[PLANT] = binding(plant_fmu, PLANT, plant_start)
+            self.components[ESTIMATOR] = binding(estimator_fmu, ESTIMATOR, estimator_start)
             self.connections = find_connections(self.components)
             self._outputs = {name: comp.signals(comp.names("output")) for name, comp in self.components.items()}
             self.columns = ["time"] + [n for groups in self._outputs.values() for g in groups for n in g.names]
@@ -118,7 +124,7 @@ class CoSimulation:
         units = {"time": "s"}
         for comp in self.components.values():
             for name in comp.names("output"):
-                units[name] = comp.variables[name].unit or ""
+                units[name] = comp.unit(name)
         return units
 
     def run(self, stop_time: float, progress: Callable[[float], None] | None = None) -> Record:
@@ -131,7 +137,7 @@ class CoSimulation:
         plan = _Plan(self, rows=steps + 1)
         pointers, gets, gathers, sets = plan.pointers, plan.gets, plan.gathers, plan.sets
         time = ctypes.c_double(0.0)
-        do_steps = [(comp.bind_do_step(time, h), comp, "fmi2DoStep") for comp in self.components.values()]
+        do_steps = [(comp.bind_do_step(time, h), comp, f"{comp.prefix}DoStep") for comp in self.components.values()]
         error = None
         done = 0
         try:
@@ -213,7 +219,7 @@ class _Plan:
                 self.blocks[id(group)] = block
                 self._groups.append(group)
                 if gets_of is None or name in gets_of:
-                    self.gets.append((comp.bind_get(group, self._pointer(block, 0)), comp, f"fmi2Get{group.kind}"))
+                    self.gets.append((comp.bind_get(group, self._pointer(block, 0)), comp, comp.function("Get", group)))
         for target, group, sources in cosim._inputs:
             if sets_of is not None and target not in sets_of:
                 continue
@@ -223,12 +229,12 @@ class _Plan:
             if _side_by_side(group, sources):
                 block = self.blocks[id(first)]
                 call = comp.bind_set(group, self._pointer(block, offset))
-                if group.kind != "Real":
-                    changed = _changed(block[:, offset:offset + len(group.names)])
+                if group.dtype.kind != "f":  # an Integer or Boolean input: set when its source changed
+                    changed = _changed(block, offset, len(group.names))
             else:
                 self.gathers.append(_gather(group, [(self.blocks[id(g)], i) for g, i in sources]))
                 call = comp.bind_set(group)
-            self.sets.append((call, comp, f"fmi2Set{group.kind}", changed))
+            self.sets.append((call, comp, comp.function("Set", group), changed))
 
     def _pointer(self, block: np.ndarray, column: int) -> ctypes._Pointer:
         """A pointer argument to block[k, column] that `move(k)` moves; calls reading or writing
@@ -269,15 +275,19 @@ def _check(calls) -> None:
             comp.fail(function, status)
 
 
-def _changed(source: np.ndarray) -> Callable[[int], bool]:
-    """Whether row k of a (rows, n) block differs from the row of the previous call (true on
-    the first): called at every step, that is row k - 1. The previous row's bytes are kept,
-    so that a step reads one row, not two."""
+def _changed(block: np.ndarray, first: int, count: int) -> Callable[[int], bool]:
+    """Whether columns first .. first + count - 1 of row k of a block differ from those of the
+    row of the previous call (true on the first): called at every step, that is row k - 1,
+    which stays as it was written. The rows are compared as byte views of the block (a view
+    costs less than a numpy row and its bytes)."""
+    flat = memoryview(block).cast("B")
+    stride, start, width = block.strides[0], first * block.itemsize, count * block.itemsize
     last = None
 
     def changed(k: int) -> bool:
         nonlocal last
-        now = source[k].tobytes()
+        at = k * stride + start
+        now = flat[at:at + width]
         if now == last:
             return False
         last = now
@@ -287,14 +297,14 @@ def _changed(source: np.ndarray) -> Callable[[int], bool]:
 
 def _gather(group: Signals, sources: list[tuple[np.ndarray, int]]) -> Callable[[int], None]:
     """Copy each input's source output at row k into the group's buffer, converted as the
-    FMI types take them (Real as is, Integer and Boolean truncated to int)."""
+    FMI types take them (a float as is, an integer or Boolean truncated to int)."""
     by_block: dict[int, tuple[np.ndarray, list[int], list[int]]] = {}
     for j, (block, i) in enumerate(sources):
         entry = by_block.setdefault(id(block), (block, [], []))
         entry[1].append(i)
         entry[2].append(j)
     moves = [(block, np.array(columns), np.array(targets)) for block, columns, targets in by_block.values()]
-    destination, real = group.array, group.kind == "Real"
+    destination, real = group.array, group.dtype.kind == "f"
 
     def gather(k: int) -> None:
         for block, columns, targets in moves:
