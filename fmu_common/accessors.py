@@ -19,7 +19,7 @@ from typing import Any
 
 from pythonfmu.enums import Fmi2Status
 
-from .life_cycle import guarded
+from .life_cycle import ALLOWED, guarded, refuse
 
 KINDS = ("Real", "Integer", "Boolean")
 ZERO = {"Real": 0.0, "Integer": 0, "Boolean": False}
@@ -28,35 +28,42 @@ CAST = {"Real": float, "Integer": int, "Boolean": bool}
 
 def _getter(kind: str) -> Callable[[Any, list[int]], list[Any]]:
     """get_<kind>: the last batch's accessor, else the one compiled for this batch, else the
-    per-variable path; a failure gives a zero for each value (logged by the guard)."""
-    zero = ZERO[kind]
+    per-variable path; a failure gives a zero for each value, logged. The life cycle's guard
+    inlined (fmu_common.life_cycle: a get runs in every phase a slave can be in)."""
+    zero, name = ZERO[kind], f"get{kind}"
 
-    @guarded("Get", lambda vrs: [zero] * len(vrs), f"get{kind}")
     def get(self, vrs: list[int]) -> list[Any]:
-        recent, source, pick = self._recent_get[kind]
-        if vrs != recent:
-            compiled = self._compiled_get[kind].get(tuple(vrs))
-            if compiled is None:
-                return self._get(kind, vrs)
-            source, pick = compiled
-        return list(pick(source(self)))
+        try:
+            recent, source, pick = self._recent[name]
+            if vrs != recent:
+                compiled = self._compiled[name].get(tuple(vrs))
+                if compiled is None:
+                    return self._get(kind, vrs)
+                source, pick = compiled
+            return list(pick(source(self)))
+        except BaseException as error:  # noqa: BLE001 - the guard, inlined
+            return refuse(self, name, error, [zero] * len(vrs))
     get.__name__ = f"get_{kind.lower()}"
     return get
 
 
 def _setter(kind: str) -> Callable[[Any, list[int], list[Any]], None]:
-    """set_<kind>: as _getter, for a set; a failure is logged by the guard."""
+    """set_<kind>: as _getter, for a set, in the phases ALLOWED["Set"]; a failure is logged."""
+    allowed, name = ALLOWED["Set"], f"set{kind}"
 
-    @guarded("Set", None, f"set{kind}")
     def set_(self, vrs: list[int], values: list[Any]) -> None:
-        recent, target, keys, cast = self._recent_set[kind]
-        if vrs != recent:
-            compiled = self._compiled_set[kind].get(tuple(vrs))
-            if compiled is None:
-                self._set(kind, vrs, values)
-                return
-            target, keys, cast = compiled
-        target(self).update(zip(keys, map(cast, values)))
+        try:
+            if self.phase not in allowed:
+                return refuse(self, name, None, None)
+            recent, target, keys = self._recent[name]
+            if vrs != recent:
+                compiled = self._compiled[name].get(tuple(vrs))
+                if compiled is None:
+                    return self._set(kind, vrs, values)
+                target, keys = compiled
+            target(self).update(zip(keys, values))
+        except BaseException as error:  # noqa: BLE001 - the guard, inlined
+            return refuse(self, name, error, None)
     set_.__name__ = f"set_{kind.lower()}"
     return set_
 
@@ -73,15 +80,18 @@ class CompiledAccessors:
         self._getters: dict[str, dict[int, Callable[[], Any]]] = {k: {} for k in KINDS}
         self._setters: dict[str, dict[int, Callable[[Any], None]]] = {k: {} for k in KINDS}
         self._stores: dict[int, tuple[str, str]] = {}  # value reference -> (dict attribute, key)
-        # A get accessor is (source, pick): the values are list(pick(source(self))).
-        self._compiled_get: dict[str, dict[tuple[int, ...], tuple[Callable, Callable]]] = {k: {} for k in KINDS}
-        # A set accessor is (target, keys, cast): target(self).update(zip(keys, map(cast, values))).
-        self._compiled_set: dict[str, dict[tuple[int, ...], tuple[Callable, list, Callable]]] = {k: {} for k in KINDS}
-        # The last accessor compiled per type, with its references: a host repeats one batch per
+        # By handler ("getReal", "setReal", ...), the accessors compiled per tuple of value references:
+        # a get accessor is (source, pick): the values are list(pick(source(self))); a set accessor
+        # is (target, keys): target(self).update(zip(keys, values)), the values as pythonfmu passes
+        # them, each of its FMI type's Python type already (PyFloat_FromDouble, PyLong_FromLong,
+        # PyBool_FromLong); the per-variable path casts.
+        self._compiled: dict[str, dict[tuple[int, ...], tuple]] = {f"{a}{k}": {} for a in ("get", "set") for k in KINDS}
+        # The last accessor compiled per handler, with its references: a host repeats one batch per
         # type and step, and comparing the list it passes costs less than hashing it as a tuple.
-        self._recent_get: dict[str, tuple[list[int], Callable, Callable]] = {k: ([], _nothing, _nothing) for k in KINDS}
-        self._recent_set: dict[str, tuple[list[int], Callable, list, Callable]] = {
-            k: ([], _own_setters, [], _same) for k in KINDS}
+        # (Two dicts for the four kinds of tables keep a slave's attributes within the 30 of a
+        # split-keys instance dict: beyond them every attribute lookup costs more.)
+        self._recent: dict[str, tuple] = {**{f"get{k}": ([], _nothing, _nothing) for k in KINDS},
+                                          **{f"set{k}": ([], _own_setters, []) for k in KINDS}}
 
     # Each handler returns a list as long as vrs (pythonfmu's C++ side reads it with
     # PyList_GetItem); the guard (fmu_common.life_cycle) keeps every exception in.
@@ -132,7 +142,7 @@ class CompiledAccessors:
 
     def _compile_get(self, kind: str, key: tuple[int, ...]) -> None:
         """One accessor for this tuple of value references, when all are of this kind."""
-        compiled = self._compiled_get[kind]
+        compiled = self._compiled[f"get{kind}"]
         getters = self._getters[kind]
         if key in compiled or len(compiled) >= self.MAX_COMPILED or not all(vr in getters for vr in key):
             return
@@ -152,21 +162,21 @@ class CompiledAccessors:
             chosen = [getters[vr] for vr in key]
             pick = lambda _: [g() for g in chosen]  # noqa: E731
         compiled[key] = (source, pick)
-        self._recent_get[kind] = (list(key), source, pick)
+        self._recent[f"get{kind}"] = (list(key), source, pick)
 
     def _compile_set(self, kind: str, key: tuple[int, ...]) -> None:
         """One accessor for this tuple of value references, when all are settable of this kind."""
-        compiled = self._compiled_set[kind]
+        compiled = self._compiled[f"set{kind}"]
         setters = self._setters[kind]
         if key in compiled or len(compiled) >= self.MAX_COMPILED or not all(vr in setters for vr in key):
             return
         stores = {self._stores.get(vr, (None, None))[0] for vr in key}
         if len(stores) == 1 and None not in stores:
-            accessor = (attrgetter(stores.pop()), [self._stores[vr][1] for vr in key], CAST[kind])
+            accessor = (attrgetter(stores.pop()), [self._stores[vr][1] for vr in key])
         else:
-            accessor = (_own_setters, [setters[vr] for vr in key], _same)
+            accessor = (_own_setters, [setters[vr] for vr in key])
         compiled[key] = accessor
-        self._recent_set[kind] = (list(key), *accessor)
+        self._recent[f"set{kind}"] = (list(key), *accessor)
 
     def log_error(self, message: str) -> None:
         self.log(message, Fmi2Status.error)
@@ -185,11 +195,6 @@ class _OwnSetters:
 def _own_setters(_: object) -> type[_OwnSetters]:
     """The set accessor's target of variables with setters of their own (or of none)."""
     return _OwnSetters
-
-
-def _same(value: Any) -> Any:
-    """No cast: the setters cast themselves."""
-    return value
 
 
 def _nothing(_: object) -> tuple:

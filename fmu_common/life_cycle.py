@@ -10,7 +10,10 @@ two at build time (`c_header`).
 refused (logged; doStep gives Discard), and no exception leaves it, not even a BaseException
 (SystemExit, KeyboardInterrupt): pythonfmu turns one into a fatal status and releases the
 Python instance, and the host's freeInstance then releases it again and crashes the host.
-Instead the guard logs it and returns the call's refusal value. Besides:
+Instead the guard logs it (`refuse`) and returns the call's refusal value. The calls of every
+step (doStep here, get and set in fmu_common.accessors) hold the same check and `refuse` in
+their own body: a guard's frame around them costs 24.8 k of a closed-loop step's 576 k
+instructions (4 %, benchmarks/step_instructions.py). Besides:
 
 - a ValueError from `start` (a bad parameter) is logged at exitInitializationMode as an error
   naming it and puts the instance in Phase.ERROR, where every doStep returns Discard with that
@@ -61,6 +64,8 @@ class Phase(IntEnum):
         return _TEXT[self]
 
 
+# Module constants for the calls of every step: Phase.STEPPING costs an enum lookup (6x an `is`).
+_STEPPING, _ERROR = Phase.STEPPING, Phase.ERROR
 _TEXT = {Phase.INSTANTIATED: "instantiated (exitInitializationMode has not been called)",
          Phase.INITIALIZATION: "in initialization mode", Phase.STEPPING: "stepping", Phase.TERMINATED: "terminated",
          Phase.ERROR: "failed to initialize", Phase.FATAL: "failed fatally"}
@@ -98,28 +103,27 @@ def guarded(call: str, refused: Callable[..., Any] | None = None, name: str = ""
             try:
                 if self.phase in allowed:
                     return method(self, *args)
-                why = f"{name} refused: not allowed while the instance is {self.phase.text}; it is unchanged"
-            except BaseException as error:  # noqa: BLE001 - the one place: see the module docstring
-                why = f"{name} failed: {type(error).__name__}: {error}"
+                return refuse(self, name, None, None if refused is None else refused(*args))
+            except BaseException as error:  # noqa: BLE001 - the guard: see the module docstring
                 if call == "ExitInitializationMode":
                     self.phase, self.failure = Phase.ERROR, f"initialization failed: {type(error).__name__}: {error}"
-            _log(self, why)
-            return None if refused is None else refused(*args)
+                return refuse(self, name, error, None if refused is None else refused(*args))
         checked.__name__, checked.__doc__, checked.__wrapped__ = method.__name__, method.__doc__, method
         return checked  # type: ignore[return-value]
     return guard
 
 
-def _log(slave: Any, message: str) -> None:
-    """log_error, whatever it raises (a host's logger may fail too)."""
+def refuse(slave: Any, name: str, error: BaseException | None, refusal: Any) -> Any:
+    """The error policy: logs why call `name` is refused (its phase, or the exception it raised)
+    and gives `refusal`, whatever the logging raises (a host's logger may fail too)."""
     try:
-        slave.log_error(message)
+        if error is None:
+            slave.log_error(f"{name} refused: not allowed while the instance is {slave.phase.text}; it is unchanged")
+        else:
+            slave.log_error(f"{name} failed: {type(error).__name__}: {error}")
     except BaseException:  # noqa: BLE001 - nothing may leave the guard
         pass
-
-
-def _discard(*_: Any) -> bool:
-    return False
+    return refusal
 
 
 class LifeCycle:
@@ -195,19 +199,24 @@ class LifeCycle:
             return
         self.phase = Phase.STEPPING
 
-    @guarded("DoStep", _discard)
     def do_step(self, current_time: float, step_size: float) -> bool:
-        if self.phase is Phase.ERROR:
-            self.log_error(f"doStep refused: {self.failure}")
+        """The guard inlined (see the module docstring)."""
+        try:
+            if self.phase is _STEPPING and MIN_STEP_SIZE <= step_size <= MAX_STEP_SIZE:  # NaN fails it too
+                done = self.step(current_time, step_size)
+                if done:
+                    self.time = current_time + step_size
+                return done
+            if self.phase is _ERROR:
+                self.log_error(f"doStep refused: {self.failure}")
+            elif self.phase is not _STEPPING:
+                return refuse(self, "doStep", None, False)
+            else:
+                self.log_error(f"doStep refused: the step size must be in [{MIN_STEP_SIZE:g}, {MAX_STEP_SIZE:g}] s, "
+                               f"got {step_size}")
             return False
-        if not MIN_STEP_SIZE <= step_size <= MAX_STEP_SIZE:  # NaN fails it too
-            self.log_error(f"doStep refused: the step size must be in [{MIN_STEP_SIZE:g}, {MAX_STEP_SIZE:g}] s, "
-                           f"got {step_size}")
-            return False
-        done = self.step(current_time, step_size)
-        if done:
-            self.time = current_time + step_size
-        return done
+        except BaseException as error:  # noqa: BLE001 - the guard, inlined
+            return refuse(self, "doStep", error, False)
 
     @guarded("Terminate")
     def terminate(self) -> None:

@@ -18,8 +18,8 @@ from pythonfmu.enums import Fmi2Initial
 from pythonfmu.variables import Boolean, Integer, Real
 
 from .accessors import CAST, CompiledAccessors
-from .interface import Enumeration, Variable
-from .life_cycle import MAX_START_TIME, MAX_STEP_SIZE, MIN_STEP_SIZE, LifeCycle, _log, guarded  # noqa: F401 - the bounds
+from .interface import Variable
+from .life_cycle import MAX_START_TIME, MAX_STEP_SIZE, MIN_STEP_SIZE, LifeCycle, guarded  # noqa: F401 - the bounds
 from .model_description import check_unit, complete
 from .parameters import declared
 from .state import Registry, StateError, decode, encode
@@ -43,8 +43,7 @@ class DeclaredSlave(LifeCycle, CompiledAccessors, Fmi2Slave):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self.init_life_cycle()
-        self._units: dict[str, str] = {}
-        self._enumerations: dict[str, Enumeration] = {}
+        self._declared: dict[str, dict] = {"units": {}, "enumerations": {}}  # for the model description
         self.init_accessors()
         self._read_guid()
 
@@ -85,7 +84,7 @@ class DeclaredSlave(LifeCycle, CompiledAccessors, Fmi2Slave):
             self._stores[var.value_reference] = (store, name)
         if unit:
             check_unit(name, unit)
-            self._units[name] = unit
+            self._declared["units"][name] = unit
 
     def declare_variables(self, variables: tuple[Variable, ...], store: str) -> None:
         """Register the interface's inputs or outputs, their values kept in the dict attribute
@@ -93,7 +92,7 @@ class DeclaredSlave(LifeCycle, CompiledAccessors, Fmi2Slave):
         for v in variables:
             self.declare(v.name, v.kind, v.causality, v.description, unit=v.unit, store=store)
             if v.enumeration is not None:
-                self._enumerations[v.name] = v.enumeration
+                self._declared["enumerations"][v.name] = v.enumeration
 
     def declare_parameters(self, attribute: str = "params") -> None:
         """Register every declared field of the parameter dataclass held in `attribute` under
@@ -184,7 +183,10 @@ class DeclaredSlave(LifeCycle, CompiledAccessors, Fmi2Slave):
         return ""
 
     def _log_state_error(self, message: str) -> None:
-        _log(self, message)
+        try:
+            self.log_error(message)
+        except BaseException:  # noqa: BLE001 - a hook's: see above
+            pass
 
     @classmethod
     def _fmu_state_to_bytes(cls, state: dict[str, Any]) -> bytes:
@@ -222,4 +224,5 @@ class DeclaredSlave(LifeCycle, CompiledAccessors, Fmi2Slave):
         outputs = [i + 1 for i, v in enumerate(variables) if v.causality == Fmi2Causality.output]
         knowns = [i + 1 for i, v in enumerate(variables)
                   if v.causality == Fmi2Causality.parameter or v.name in self.INITIAL_INPUTS]
-        return complete(super().to_xml(model_options or {}), self._units, outputs, knowns, self._enumerations)
+        return complete(super().to_xml(model_options or {}), self._declared["units"], outputs, knowns,
+                        self._declared["enumerations"])

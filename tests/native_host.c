@@ -9,8 +9,12 @@
  *   lifecycle  doStep before initialization; REAL_VR, a fixed parameter, set in and after it
  *   states     double free through a copied pointer; set of a freed state; 300 gets into one
  *              existing state (resident memory before and after); the instance still steps
+ *   time       doStep at NaN, inf, back, ahead, within rounding, and after a state set back
+ *   tiny       doStep of 5e-324 s and of 1e-9 s, then the state from before them set back
+ *   freed      doStep, fmi2GetReal and fmi2FreeInstance again on a freed instance (no steps after)
  */
 #include <dlfcn.h>
+#include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -86,6 +90,35 @@ int main(int argc, char **argv) {
         printf("get_into_existing_failures=%d rss_growth_kb=%ld\n", failures, resident_kb() - before);
         printf("set_kept=%d\n", SetFMUstate(c, kept));
         FreeFMUstate(c, &kept);
+    }
+    if (strcmp(what, "time") == 0 || strcmp(what, "tiny") == 0) {
+        fmi2FMUstate start = NULL;
+        GetFMUstate(c, &start);
+        if (strcmp(what, "time") == 0) {
+            printf("nan=%d\n", DoStep(c, NAN, 0.01, fmi2True));
+            printf("inf=%d\n", DoStep(c, INFINITY, 0.01, fmi2True));
+            printf("first=%d\n", DoStep(c, 0.0, 0.01, fmi2True));
+            printf("back=%d\n", DoStep(c, 0.0, 0.01, fmi2True));
+            printf("ahead=%d\n", DoStep(c, 0.02, 0.01, fmi2True));
+            printf("rounded=%d\n", DoStep(c, 0.01 + 1e-15, 0.01, fmi2True));
+            printf("set=%d\n", SetFMUstate(c, start));
+            printf("after_set_at_old_end=%d\n", DoStep(c, 0.02, 0.01, fmi2True));
+        } else {
+            printf("subnormal=%d\n", DoStep(c, 0.0, 5e-324, fmi2True));
+            printf("minimum=%d\n", DoStep(c, 0.0, 1e-9, fmi2True));
+            printf("set=%d\n", SetFMUstate(c, start));
+        }
+        FreeFMUstate(c, &start);
+    }
+    if (strcmp(what, "freed") == 0) {
+        printf("step=%d\n", DoStep(c, 0.0, 0.01, fmi2True));
+        FreeInstance(c);
+        printf("step_after_free=%d get_after_free=%d\n", DoStep(c, 0.01, 0.01, fmi2True),
+               GetReal(c, &probe, 1, &value));
+        fflush(stdout);
+        FreeInstance(c);
+        printf("done=1\n");
+        return 0;
     }
     int failures = 0;
     for (int k = 0; k < 100; k++) failures += DoStep(c, k * 0.01, 0.01, fmi2True) != fmi2OK;

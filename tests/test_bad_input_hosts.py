@@ -4,6 +4,7 @@ Each case runs in a child process, so that a crash of the host would show as its
 """
 from __future__ import annotations
 
+import json
 import math
 import os
 import subprocess
@@ -14,6 +15,8 @@ import fmpy
 import numpy as np
 import pytest
 from fmpy.fmi2 import FMU2Slave
+
+from estimator_fmu.status import Status
 
 LIBCOSIM_CASE = textwrap.dedent("""
     import math, sys
@@ -108,3 +111,46 @@ def test_fmpy_host_survives_non_finite_inputs_and_a_step_size_that_changes(fmu_d
 
 
 
+
+TINY_STEPS = textwrap.dedent("""
+    import json, math, sys
+    import fmpy
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import FMU2Slave
+    path = sys.argv[1]
+    description = fmpy.read_model_description(path)
+    vr = {v.name: v.valueReference for v in description.modelVariables}
+    slave = FMU2Slave(guid=description.guid, unzipDirectory=fmpy.extract(path),
+                      modelIdentifier=description.coSimulation.modelIdentifier, instanceName="e")
+    slave.instantiate(loggingOn=True)
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.setReal([vr["tracker.x"], vr["tracker.qw"], vr["resp_rate"], vr["heart_rate"]], [3.0, 1.0, 0.25, 1.16])
+    slave.exitInitializationMode()
+    t, statuses, refused = 0.0, set(), []
+    def step(h):
+        global t
+        try:
+            slave.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+            t += h
+        except FMICallException as error:
+            refused.append([h, error.status])
+        statuses.add(slave.getInteger([vr["status"]])[0])
+    for h in [0.01] * 300 + [1e-9, 0.01, 1e-7, 0.01, 1e-5, 0.01, 1e-3] + [0.01] * 20 + [5e-324, 1e-10] + [0.01] * 20:
+        step(h)
+    values = slave.getReal([vr["E.x"], vr["F.x"], vr["heart_rate_est"]])
+    print("RESULT", json.dumps({"statuses": sorted(statuses), "refused": refused,
+                                "finite": all(math.isfinite(v) for v in values)}))
+    slave.terminate()
+    slave.freeInstance()
+""")
+
+
+def test_any_step_from_the_minimum_up_is_taken_without_a_restart_and_a_shorter_one_is_refused(fmu_dir):
+    done = subprocess.run([sys.executable, "-c", TINY_STEPS, str(fmu_dir / "HeartLanderEstimator.fmu")],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-1500:]
+    result = json.loads(next(line for line in done.stdout.splitlines() if line.startswith("RESULT "))[7:])
+    assert result["refused"] == [[5e-324, 2], [1e-10, 2]] and result["finite"]  # fmi2Discard
+    assert Status.RESTARTED not in result["statuses"], result
+    assert done.stdout.count("doStep refused: the step size must be in [1e-09, 1e+06] s") == 2, done.stdout[-2000:]

@@ -264,9 +264,36 @@ def test_the_state_calls_follow_fmi_in_a_native_host(fmus, native_host, tmp_path
     assert values["free_again"] == "0"  # a NULL state is ignored
     assert values["free_copy"] == "3" and values["set_freed"] == "3"  # a freed state is refused, no crash
     assert values["get_into_existing_failures"] == "0"
-    # 300 plant states of ~0.4 MB each leaked 100 MB or more before; reused, memory stays flat
+    # 300 plant states of ~0.4 MB each would take 100 MB or more if leaked; reused, memory stays flat
     assert int(values["rss_growth_kb"]) < 20_000, values["rss_growth_kb"]
     assert values["set_kept"] == "0" and values["step_failures"] == "0"
+
+
+@pytest.mark.parametrize("name", ["HeartLanderPlant", "HeartLanderEstimator"])
+def test_a_step_must_start_where_the_last_one_ended(fmus, native_host, tmp_path, name):
+    code, values, log = run_native(native_host, fmus / f"{name}.fmu", "time", "tracker.x" if name == "HeartLanderEstimator"
+                                   else "truth.E.x", tmp_path)
+    assert code == 0 and values["done"] == "1", log
+    assert values["nan"] == values["inf"] == "3" and values["first"] == "0"  # fmi2Error, then OK
+    assert values["back"] == values["ahead"] == "3" and values["rounded"] == "0"
+    assert values["set"] == "0" and values["after_set_at_old_end"] == "3"  # the restored time counts
+    assert sum("currentCommunicationPoint" in line for line in log) == 5, log
+    assert any("nan is not finite" in line for line in log) and any("0 is not 0.01, where the last step ended" in line for line in log)
+    assert values["step_failures"] == "0"  # from the restored time 0 the run goes on
+
+
+def test_a_step_below_the_minimum_is_refused_and_the_minimum_is_taken_in_a_native_host(fmus, native_host, tmp_path):
+    # the message is the slave's (tests/test_bad_input_hosts.py reads it): this host turns logging off
+    code, values, log = run_native(native_host, fmus / "HeartLanderEstimator.fmu", "tiny", "tracker.x", tmp_path)
+    assert code == 0 and values["done"] == "1", log
+    assert values["subnormal"] == "2" and values["minimum"] == "0" and values["set"] == "0"  # Discard, OK
+    assert values["step_failures"] == "0"
+
+
+def test_calls_on_a_freed_instance_are_refused(fmus, native_host, tmp_path):
+    code, values, log = run_native(native_host, fmus / "HeartLanderPlant.fmu", "freed", "truth.E.x", tmp_path)
+    assert code == 0 and values["done"] == "1", (code, values, log)
+    assert values["step"] == "0" and values["step_after_free"] == "3" and values["get_after_free"] == "3"
 
 
 # --- in a Python host nothing changes ------------------------------------------------------------

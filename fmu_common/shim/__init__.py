@@ -109,7 +109,7 @@ def compile_shim(header: str, out: Path, cc: str) -> None:
         (Path(folder) / "shim_life_cycle.h").write_text(c_header())
         command = [cc, "-std=gnu11", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall",
                    "-Wl,-Bsymbolic", f"-I{folder}", f"-I{HEADERS}", str(SOURCE), "-o", str(out),
-                   "-ldl", "-lpthread"]
+                   "-ldl", "-lpthread", "-lm"]
         done = subprocess.run(command, capture_output=True, text=True)
         if done.returncode != 0:
             lines = (done.stderr or done.stdout).strip().splitlines() or ["no output"]

@@ -20,6 +20,10 @@
  *    each call is allowed in are the slaves' own (fmu_common/life_cycle.py: Phase and ALLOWED,
  *    written into shim_life_cycle.h at build time); after fmi2SetFMUstate the instance takes the
  *    phase Python restored with the state (saved_life_cycle).
+ * 4. Time: fmi2DoStep's currentCommunicationPoint must be finite and the end of the last step
+ *    (the start time before the first, the restored time after fmi2SetFMUstate), within
+ *    TIME_TOLERANCE, else fmi2Error with a message. A call on a freed instance is refused: a
+ *    freed instance keeps a small tombstone (its name and a flag) for the life of the process.
  *
  * The model's guid, identifier and fixed variables come from shim_model.h, written at build
  * time from the model description.
@@ -27,6 +31,7 @@
 #define _GNU_SOURCE
 #include <dlfcn.h>
 #include <link.h>
+#include <math.h>
 #include <pthread.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -46,6 +51,9 @@ typedef struct {
 #include "shim_life_cycle.h" /* enum phase, PHASE_NAMES[], ALLOWED_<call> */
 
 #define MESSAGE_SIZE 8192
+/* How far currentCommunicationPoint may be from the end of the last step, relative to the larger
+ * of that time and the step: hosts compute it as k * h, or in integer nanoseconds. */
+#define TIME_TOLERANCE 1e-9
 #define PATH_SIZE 4096
 
 /* --- pythonfmu's binary -------------------------------------------------------------------- */
@@ -113,6 +121,10 @@ typedef struct {
     char *name;
     enum phase phase;
     shim_state *states; /* the live states of this instance */
+    double time;        /* where the next step starts, when time_known */
+    double after_discard; /* taken too after a discarded step (a host may go on or retry) */
+    int time_known, discarded;
+    int freed;          /* fmi2FreeInstance was called: every later call is refused */
 } shim_instance;
 
 /* FMI 2.0 passes the logger's `message` as a printf format string, and hosts format it (fmpy's
@@ -173,8 +185,15 @@ static fmi2Status track(shim_instance *s, fmi2Status status) {
 
 /* fmi2OK when `function` may run in the current phase (a bit of `allowed` per phase), else
  * logs why and gives fmi2Error. */
+/* Whether s was freed, saying so: the host's callbacks may be gone with it, so to stderr. */
+static int freed(const shim_instance *s, const char *function) {
+    if (!s->freed) return 0;
+    fprintf(stderr, "%s: %s: refused: the instance was freed (fmi2FreeInstance)\n", s->name, function);
+    return 1;
+}
+
 static fmi2Status check_phase(shim_instance *s, unsigned allowed, const char *function) {
-    if (s == NULL) return fmi2Error;
+    if (s == NULL || freed(s, function)) return fmi2Error;
     if (s->phase == FATAL) {
         LOG_ERROR(s, "%s: refused: the instance failed fatally earlier; only fmi2FreeInstance "
                      "is allowed", function);
@@ -271,7 +290,9 @@ static void restored_life_cycle(shim_instance *s, fmi2FMUstate state) {
     py.gil_release(gil);
     if (phase < 0 || phase >= FATAL) return;
     s->phase = (enum phase)phase;
-    (void)time;
+    s->time = time;
+    s->time_known = 1;
+    s->discarded = 0;
 }
 
 /* --- starting Python in a native host ------------------------------------------------------ */
@@ -483,7 +504,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
 
 void fmi2FreeInstance(fmi2Component c) {
     shim_instance *s = c;
-    if (s == NULL) return;
+    if (s == NULL || freed(s, "fmi2FreeInstance")) return;
     for (shim_state *state = s->states, *next; state != NULL; state = next) {
         next = state->next;
         if (state->inner != NULL) inner.FreeFMUstate(s->inner, &state->inner);
@@ -493,8 +514,10 @@ void fmi2FreeInstance(fmi2Component c) {
      * would crash the host, so that instance is left (a small leak instead of a crash) */
     if (s->phase != FATAL) inner.FreeInstance(s->inner);
     free(s->callbacks);
-    free(s->name);
-    free(s);
+    s->callbacks = NULL;
+    s->states = NULL;
+    s->inner = NULL;
+    s->freed = 1; /* the tombstone: s and its name stay, so that a later call is refused */
 }
 
 /* The calls that only check the phase and forward. FORWARD defines fmi2<Name>(PARAMETERS), which
@@ -512,17 +535,29 @@ void fmi2FreeInstance(fmi2Component c) {
         shim_instance *s = c;                                                                    \
         if (check_phase(s, allowed, "fmi2" #Name) != fmi2OK) return fmi2Error;                   \
         fmi2Status status = track(s, inner.Name(s->inner));                                     \
-        if (status <= fmi2Warning) s->phase = next;                                              \
+        if (status <= fmi2Warning) {                                                             \
+            s->phase = next;                                                                     \
+            if (next == INSTANTIATED) s->time_known = 0; /* a reset: the start time comes anew */ \
+        }                                                                                        \
         return status;                                                                           \
     }
 
 FORWARD(SetDebugLogging, ALLOWED_Other,
         (fmi2Component c, fmi2Boolean loggingOn, size_t nCategories, const fmi2String categories[]),
         (s->inner, loggingOn, nCategories, categories))
-FORWARD(SetupExperiment, ALLOWED_SetupExperiment,
-        (fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance, fmi2Real startTime,
-         fmi2Boolean stopTimeDefined, fmi2Real stopTime),
-        (s->inner, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime))
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
+                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    shim_instance *s = c;
+    if (check_phase(s, ALLOWED_SetupExperiment, "fmi2SetupExperiment") != fmi2OK) return fmi2Error;
+    fmi2Status status = track(s, inner.SetupExperiment(s->inner, toleranceDefined, tolerance, startTime,
+                                                       stopTimeDefined, stopTime));
+    if (status <= fmi2Warning && isfinite(startTime)) { /* the first step starts here */
+        s->time = startTime;
+        s->time_known = 1;
+        s->discarded = 0;
+    }
+    return status;
+}
 TRANSITION(EnterInitializationMode, ALLOWED_EnterInitializationMode, INITIALIZATION)
 TRANSITION(ExitInitializationMode, ALLOWED_ExitInitializationMode, STEPPING)
 TRANSITION(Terminate, ALLOWED_Terminate, TERMINATED)
@@ -691,6 +726,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     shim_instance *s = c;
+    if (s != NULL && freed(s, "fmi2FreeFMUstate")) return fmi2Error;
     if (FMUstate == NULL || *FMUstate == NULL) return fmi2OK;
     if (s == NULL) return fmi2Error;
     shim_state **link = &s->states;
@@ -795,10 +831,42 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
 
 /* --- stepping and status ------------------------------------------------------------------------ */
 
-FORWARD(DoStep, ALLOWED_DoStep,
-        (fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
-         fmi2Boolean noSetFMUStatePriorToCurrentPoint),
-        (s->inner, currentCommunicationPoint, communicationStepSize, noSetFMUStatePriorToCurrentPoint))
+static int near(double t, double expected, double h) {
+    return fabs(t - expected) <= TIME_TOLERANCE * fmax(fabs(expected), fabs(h));
+}
+
+/* fmi2OK when the step may start at t: finite, and where the last one ended (see the top). */
+static fmi2Status check_time(shim_instance *s, double t, double h) {
+    if (!isfinite(t)) {
+        LOG_ERROR(s, "fmi2DoStep: refused: currentCommunicationPoint %g is not finite; the instance is "
+                     "unchanged", t);
+        return fmi2Error;
+    }
+    if (!s->time_known || near(t, s->time, h) || (s->discarded && near(t, s->after_discard, h))) return fmi2OK;
+    LOG_ERROR(s, "fmi2DoStep: refused: currentCommunicationPoint %.17g is not %.17g, where the last step "
+                 "ended (or the start time, or the time of the state set last); the instance is unchanged",
+              t, s->time);
+    return fmi2Error;
+}
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
+                      fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+    shim_instance *s = c;
+    if (check_phase(s, ALLOWED_DoStep, "fmi2DoStep") != fmi2OK) return fmi2Error;
+    if (check_time(s, currentCommunicationPoint, communicationStepSize) != fmi2OK) return fmi2Error;
+    fmi2Status status = track(s, inner.DoStep(s->inner, currentCommunicationPoint, communicationStepSize,
+                                              noSetFMUStatePriorToCurrentPoint));
+    double end = currentCommunicationPoint + communicationStepSize;
+    if (status <= fmi2Warning) {
+        s->time = end;
+        s->time_known = 1;
+        s->discarded = 0;
+    } else if (status == fmi2Discard && isfinite(end)) { /* not taken: the same point, or the next */
+        s->after_discard = end;
+        s->discarded = 1;
+    }
+    return status;
+}
 FORWARD(CancelStep, ALLOWED_Other, (fmi2Component c), (s->inner))
 FORWARD(GetDirectionalDerivative, ALLOWED_Other,
         (fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
