@@ -26,7 +26,7 @@ from typing import Any
 from .interface import Variable
 from .life_cycle import MAX_START_TIME
 from .parameters import declared
-from .state import MAX_TEXT, Decoded, Field, StateError, StateSchema, check_version, encode, nested, part, read
+from .state import Decoded, Field, StateError, StateSchema, check_version, encode, nested, part, read
 
 _KIND = {"Real": "float", "Integer": "int", "Boolean": "bool"}
 _CAST = {"Real": float, "Integer": int, "Boolean": bool}
@@ -61,30 +61,16 @@ class FmuState:
     _schemas: dict[type, tuple[StateSchema, StateSchema]] = {}
 
     def _read_guid(self) -> None:
-        try:
-            text = (Path(self.resources).parent / "modelDescription.xml").read_text()[:4096]
-            found = re.search(r'\sguid="([^"]*)"', text)
-            if found:
-                type(self)._guid = found.group(1)
-        except BaseException:  # noqa: BLE001 - at build time there is no model description yet
-            pass
+        description = Path(self.resources).parent / "modelDescription.xml" if self.resources else None
+        if description is None or not description.is_file():  # at build time there is none yet
+            return
+        with description.open(errors="replace") as text:
+            found = re.search(r'\sguid="([^"]*)"', text.read(4096))
+        if found:
+            type(self)._guid = found.group(1)
 
-    # --- the life cycle's values (the life cycle may define these itself) --------------------------
-    @classmethod
-    def life_cycle_fields(cls) -> tuple[Field, ...]:
-        return (Field("life_cycle.failure", "str", optional=True),)
-
-    def life_cycle_state(self) -> dict[str, Any]:
-        failure = self.failure
-        return {"life_cycle.failure": failure if failure is None else failure[:MAX_TEXT]}
-
-    def load_life_cycle(self, values: dict[str, Any]) -> None:
-        self.failure = values["life_cycle.failure"]
-
-    @classmethod
-    def life_cycle_initialized(cls, values: dict[str, Any]) -> bool:
-        """Whether the saved instance was initialized and stepping: its parameters passed validation."""
-        return values["life_cycle.failure"] is None
+    # The life cycle's values (life_cycle_fields, life_cycle_state, load_life_cycle,
+    # life_cycle_initialized) are the life cycle's own: fmu_common.life_cycle.LifeCycle.
 
     # --- the schema of the slave's values -----------------------------------------------------------
     @classmethod

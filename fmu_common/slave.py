@@ -17,8 +17,8 @@ from pythonfmu.variables import Boolean, Integer, Real
 
 from .accessors import CAST, CompiledAccessors
 from .fmu_state import FmuState
-from .interface import Enumeration, Variable
-from .life_cycle import MAX_START_TIME, MAX_STEP_SIZE, NOT_INITIALIZED, LifeCycle  # noqa: F401 - the bounds
+from .interface import Variable
+from .life_cycle import MAX_START_TIME, MAX_STEP_SIZE, MIN_STEP_SIZE, LifeCycle, guarded  # noqa: F401 - the bounds
 from .model_description import check_unit, complete
 from .parameters import declared
 
@@ -31,8 +31,9 @@ class DeclaredSlave(LifeCycle, CompiledAccessors, FmuState, Fmi2Slave):
     No exception leaves a slave method, not even a BaseException (SystemExit,
     KeyboardInterrupt): pythonfmu turns one into fmi2Fatal and releases the Python
     instance, and the host's fmi2FreeInstance then releases it again and crashes the host.
-    Instead, the life cycle (fmu_common.life_cycle, shared with the FMI 3.0 base) logs a
-    failure and refuses the steps after it, and a bad get/set is logged and ignored.
+    Instead, the life cycle's guard (fmu_common.life_cycle, shared with the FMI 3.0 base)
+    logs it, a failed initialization refuses the steps after it, and a bad get/set is logged
+    and ignored.
 
     The batched get/set handlers are `accessors.CompiledAccessors`', the FMU state hooks
     `fmu_state.FmuState`'s (the subclass sets STATE).
@@ -40,10 +41,8 @@ class DeclaredSlave(LifeCycle, CompiledAccessors, FmuState, Fmi2Slave):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
-        self.start_time = 0.0
-        self.failure: str | None = NOT_INITIALIZED
-        self._units: dict[str, str] = {}
-        self._enumerations: dict[str, Enumeration] = {}
+        self.init_life_cycle()
+        self._declared: dict[str, dict] = {"units": {}, "enumerations": {}}  # for the model description
         self.init_accessors()
         self._read_guid()
 
@@ -84,7 +83,7 @@ class DeclaredSlave(LifeCycle, CompiledAccessors, FmuState, Fmi2Slave):
             self._stores[var.value_reference] = (store, name)
         if unit:
             check_unit(name, unit)
-            self._units[name] = unit
+            self._declared["units"][name] = unit
 
     def declare_variables(self, variables: tuple[Variable, ...], store: str) -> None:
         """Register the interface's inputs or outputs, their values kept in the dict attribute
@@ -92,7 +91,7 @@ class DeclaredSlave(LifeCycle, CompiledAccessors, FmuState, Fmi2Slave):
         for v in variables:
             self.declare(v.name, v.kind, v.causality, v.description, unit=v.unit, store=store)
             if v.enumeration is not None:
-                self._enumerations[v.name] = v.enumeration
+                self._declared["enumerations"][v.name] = v.enumeration
 
     def declare_parameters(self, attribute: str = "params") -> None:
         """Register every declared field of the parameter dataclass held in `attribute` under
@@ -114,6 +113,7 @@ class DeclaredSlave(LifeCycle, CompiledAccessors, FmuState, Fmi2Slave):
     def step(self, current_time: float, step_size: float) -> bool:
         raise NotImplementedError
 
+    @guarded("SetupExperiment")
     def setup_experiment(self, start_time: float, stop_time: float | None, tolerance: float | None) -> None:
         self.take_start_time(start_time)
 
@@ -130,4 +130,5 @@ class DeclaredSlave(LifeCycle, CompiledAccessors, FmuState, Fmi2Slave):
         outputs = [i + 1 for i, v in enumerate(variables) if v.causality == Fmi2Causality.output]
         knowns = [i + 1 for i, v in enumerate(variables)
                   if v.causality == Fmi2Causality.parameter or v.name in self.INITIAL_INPUTS]
-        return complete(super().to_xml(model_options or {}), self._units, outputs, knowns, self._enumerations)
+        return complete(super().to_xml(model_options or {}), self._declared["units"], outputs, knowns,
+                        self._declared["enumerations"])

@@ -11,10 +11,10 @@ from fmpy import read_model_description
 
 from estimator_fmu.interface import EVENT_INPUTS, INPUT_NAMES
 from estimator_fmu.interface import OUTPUT_NAMES as ESTIMATOR_OUTPUTS
+from fmu_common.shim import has_shim
 from orchestration.cosim import master
 from orchestration.cosim.fmi import Component, Signals
 from orchestration.cosim.master import CoSimulation, simulate
-from orchestration.cosim.shim import has_shim
 from plant_fmu.interface import OUTPUT_NAMES as PLANT_OUTPUTS
 
 # The stepping scenario's settings (orchestration/runs/scenarios/stepping.toml); a step near 10 s.

@@ -21,8 +21,9 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 
+from fmu_common.host_env import native_env
 from orchestration import cli
-from orchestration.cosim import hosts
+from orchestration.cosim import native_hosts
 from orchestration.cosim.record import MissingColumn, Record, RecordError
 from orchestration.runs import replay
 from orchestration.runs.recording import DATA
@@ -132,8 +133,8 @@ def test_fmpy_simulate_on_a_runs_csv_gives_the_runs_estimator_outputs(stepping_r
 
 def test_fmusim_on_the_runs_input_file_gives_the_runs_estimator_outputs(stepping_run, estimator_fmu, tmp_path):
     try:
-        fmusim = hosts.fmusim_executable()
-    except hosts.HostError as error:
+        fmusim = native_hosts.fmusim_executable()
+    except native_hosts.HostError as error:
         pytest.skip(str(error))
     inputs = tmp_path / "inputs.csv"
     assert cli.main(["inputs", str(stepping_run / "stepping.csv"), "--fmu", str(estimator_fmu),
@@ -145,13 +146,13 @@ def test_fmusim_on_the_runs_input_file_gives_the_runs_estimator_outputs(stepping
     done = subprocess.run([str(fmusim), "--interface-type", "cs", "--stop-time", str(STOP), "--output-interval", "0.01",
                            "--start-value", "synchronize", "false", "--input-file", str(inputs),
                            "--output-file", str(out), str(estimator_fmu)],
-                          env=hosts.native_env(), capture_output=True, text=True, timeout=600)
+                          env=native_env(), capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr + done.stdout
     assert_same_outputs(Record.read_csv(stepping_run / "stepping.csv"), Record.read_csv(out),
                         estimator_outputs(estimator_fmu))
     refused = subprocess.run([str(fmusim), "--interface-type", "cs", "--stop-time", "0.1", "--input-file",
                               str(stepping_run / "stepping.csv"), str(estimator_fmu)],
-                             env=hosts.native_env(), capture_output=True, text=True, timeout=600)
+                             env=native_env(), capture_output=True, text=True, timeout=600)
     assert refused.returncode != 0 and "not found" in refused.stderr + refused.stdout  # why the inputs file
 
 

@@ -1,4 +1,4 @@
-"""The FMU binary shim (orchestration/cosim/shim) in native hosts with no environment prepared.
+"""The FMU binary shim (fmu_common/shim) in native hosts with no environment prepared.
 
 Native hosts run in child processes whose environment holds only PATH (no LD_PRELOAD,
 PYTHONPATH or PYTHONHOME), once with the system's folders and once with a folder first on
@@ -19,6 +19,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -29,8 +30,9 @@ import fmpy
 import numpy as np
 import pytest
 
-from orchestration.cosim import hosts
-from orchestration.cosim.shim import HEADERS, compiler, has_shim
+from fmu_common.host_env import libtbb_dir
+from fmu_common.shim import HEADERS, compiler, has_shim
+from orchestration.cosim import host_common, native_hosts
 from orchestration.cosim.ssp import variant_copy, write_ssp
 from orchestration.runs.scenarios import load
 from orchestration.runs.simulation import simulate
@@ -70,9 +72,9 @@ def bare_env(path: str) -> dict[str, str]:
 def ecos(tmp: Path) -> tuple[Path, dict[str, str]]:
     """A runnable copy of the ecos command line and the library path it needs for itself."""
     executable = tmp / "ecos"
-    shutil.copy(hosts.ecos_executable(), executable)
+    shutil.copy(native_hosts.ecos_executable(), executable)
     executable.chmod(0o755)
-    tbb = hosts.libtbb_dir()
+    tbb = libtbb_dir()
     return executable, ({"LD_LIBRARY_PATH": str(tbb)} if tbb else {})
 
 
@@ -123,15 +125,15 @@ def test_ecos_runs_the_ssp_without_preparation_as_the_master(fmus, bare_path, tm
     variant = variant_copy(ssp, "stepping", "ecos", tmp_path)  # the set bound as Ecos applies one
     done = run_ecos(variant, stop, step, bare_env(bare_path), tmp_path, "--parameterSet", "stepping")
     assert done.returncode == 0, done.stderr[-2000:] + done.stdout[-2000:]
-    record = hosts._read_ecos_csv(tmp_path / "HeartLander.csv", ssp, step)
+    record = native_hosts._read_ecos_csv(tmp_path / "HeartLander.csv", ssp, step)
     scenario = load("stepping")
     master = simulate(fmus / "HeartLanderPlant.fmu", fmus / "HeartLanderEstimator.fmu", stop, step,
                       scenario.start_values("plant"), scenario.start_values("estimator"))
     assert master.error is None
     n = int(round(stop / step))
     assert len(record["time"]) == n + 1
-    assert {name for _, name, _ in hosts.outputs(ssp, enumerations=False)} <= set(record)  # Ecos reads no Enumeration
-    for _, name, _ in hosts.outputs(ssp, enumerations=False):
+    assert {name for _, name, _ in host_common.outputs(ssp, enumerations=False)} <= set(record)  # Ecos reads no Enumeration
+    for _, name, _ in host_common.outputs(ssp, enumerations=False):
         difference = np.abs(record[name][1:] - master[name][1:n + 1])
         if name in PERIODS:
             difference = np.minimum(difference, np.abs(difference - PERIODS[name]))
@@ -264,9 +266,36 @@ def test_the_state_calls_follow_fmi_in_a_native_host(fmus, native_host, tmp_path
     assert values["free_again"] == "0"  # a NULL state is ignored
     assert values["free_copy"] == "3" and values["set_freed"] == "3"  # a freed state is refused, no crash
     assert values["get_into_existing_failures"] == "0"
-    # 300 plant states of ~0.4 MB each leaked 100 MB or more before; reused, memory stays flat
+    # 300 plant states of ~0.4 MB each would take 100 MB or more if leaked; reused, memory stays flat
     assert int(values["rss_growth_kb"]) < 20_000, values["rss_growth_kb"]
     assert values["set_kept"] == "0" and values["step_failures"] == "0"
+
+
+@pytest.mark.parametrize("name", ["HeartLanderPlant", "HeartLanderEstimator"])
+def test_a_step_must_start_where_the_last_one_ended(fmus, native_host, tmp_path, name):
+    code, values, log = run_native(native_host, fmus / f"{name}.fmu", "time", "tracker.x" if name == "HeartLanderEstimator"
+                                   else "truth.E.x", tmp_path)
+    assert code == 0 and values["done"] == "1", log
+    assert values["nan"] == values["inf"] == "3" and values["first"] == "0"  # fmi2Error, then OK
+    assert values["back"] == values["ahead"] == "3" and values["rounded"] == "0"
+    assert values["set"] == "0" and values["after_set_at_old_end"] == "3"  # the restored time counts
+    assert sum("currentCommunicationPoint" in line for line in log) == 5, log
+    assert any("nan is not finite" in line for line in log) and any("0 is not 0.01, where the last step ended" in line for line in log)
+    assert values["step_failures"] == "0"  # from the restored time 0 the run goes on
+
+
+def test_a_step_below_the_minimum_is_refused_and_the_minimum_is_taken_in_a_native_host(fmus, native_host, tmp_path):
+    # the message is the slave's (tests/test_bad_input_hosts.py reads it): this host turns logging off
+    code, values, log = run_native(native_host, fmus / "HeartLanderEstimator.fmu", "tiny", "tracker.x", tmp_path)
+    assert code == 0 and values["done"] == "1", log
+    assert values["subnormal"] == "2" and values["minimum"] == "0" and values["set"] == "0"  # Discard, OK
+    assert values["step_failures"] == "0"
+
+
+def test_calls_on_a_freed_instance_are_refused(fmus, native_host, tmp_path):
+    code, values, log = run_native(native_host, fmus / "HeartLanderPlant.fmu", "freed", "truth.E.x", tmp_path)
+    assert code == 0 and values["done"] == "1", (code, values, log)
+    assert values["step"] == "0" and values["step_after_free"] == "3" and values["get_after_free"] == "3"
 
 
 # --- in a Python host nothing changes ------------------------------------------------------------
@@ -318,8 +347,8 @@ print(json.dumps(out))
 
 def test_without_a_compiler_the_fmu_keeps_pythonfmus_binary_and_with_one_only_the_binary_changes(tmp_path,
                                                                                                  monkeypatch):
-    from orchestration.build import build_fmu, recipes
-    from orchestration.cosim.shim import install_shim
+    from fmu_common.build import build_fmu, recipes
+    from fmu_common.shim import install_shim
 
     monkeypatch.setenv("HEARTLANDER_NO_SHIM", "1")
     assert compiler() is None
@@ -358,9 +387,12 @@ def test_host_env_exports_the_interpreters_home_for_pythonfmus_binary_alone(caps
     assert (Path(sys.base_prefix) / "lib" / f"python{sys.version_info[0]}.{sys.version_info[1]}" / "os.py").exists()
 
 
-def test_a_state_taken_in_initialization_mode_restores_that_mode(fmus):
-    # the shim records the phase with an in-memory state: after restoring it, doStep is refused
-    # with a message until the host leaves initialization mode again, and then the run goes on
+@pytest.mark.parametrize("taken", ["instantiated", "initialization"])
+@pytest.mark.parametrize("kept", ["memory", "serialized"])
+def test_a_state_restores_the_life_cycle_phase_it_was_taken_in(fmus, taken, kept):
+    # A state taken before exitInitializationMode, set into a stepping instance (in memory, or
+    # serialized and deserialized), brings back its phase in the shim and in Python alike: doStep
+    # is refused with fmi2Error and a message until the host initializes again, then the run goes on.
     script = f"""
 import json, fmpy
 from fmpy.fmi1 import FMICallException
@@ -368,21 +400,46 @@ path = {str(fmus / 'HeartLanderPlant.fmu')!r}
 md = fmpy.read_model_description(path)
 slave = fmpy.fmi2.FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(path),
                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName="p")
-slave.instantiate(); slave.setupExperiment(startTime=0.0); slave.enterInitializationMode()
+slave.instantiate(); slave.setupExperiment(startTime=0.0)
+if {taken!r} == "initialization":
+    slave.enterInitializationMode()
 early = slave.getFMUstate()
+if {kept!r} == "serialized":
+    data = slave.serializeFMUstate(early)
+    slave.freeFMUstate(early)
+if {taken!r} == "instantiated":
+    slave.enterInitializationMode()
 slave.exitInitializationMode()
 slave.doStep(0.0, 0.01)
-slave.setFMUstate(early)
+state = slave.deSerializeFMUstate(data) if {kept!r} == "serialized" else early
+slave.setFMUstate(state)
 try:
     slave.doStep(0.01, 0.01)
     refused = None
 except FMICallException as error:
     refused = error.status
+if {taken!r} == "instantiated":
+    slave.enterInitializationMode()
 slave.exitInitializationMode()
 slave.doStep(0.0, 0.01)
-print(json.dumps({{"refused": refused}}))
+slave.doStep(0.01, 0.01)
+print(json.dumps({{"refused": refused, "x": slave.getReal([0])[0]}}))
 """
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
-    assert json.loads(done.stdout.strip().splitlines()[-1]) == {"refused": 3}
-    assert "fmi2DoStep: refused: not allowed while the instance is initialization mode" in done.stdout
+    assert json.loads(done.stdout.strip().splitlines()[-1])["refused"] == 3  # fmi2Error
+    phase = "instantiated" if taken == "instantiated" else "in initialization mode"
+    assert f"fmi2DoStep: refused: not allowed while the instance is {phase}" in done.stdout
+
+
+def test_the_shims_phases_and_masks_are_the_slaves_life_cycle():
+    # the C enum and masks are written from fmu_common.life_cycle; the source defines none of its own
+    from fmu_common.life_cycle import ALLOWED, Phase, c_header
+    header = c_header()
+    assert f"enum phase {{ {', '.join(f'{p.name} = {p.value}' for p in Phase)} }};" in header
+    for call, phases in ALLOWED.items():
+        assert f"#define ALLOWED_{call} 0x{sum(1 << p for p in phases):02x}u" in header
+    source = (Path(HEADERS).parent / "fmi2_shim.c").read_text()
+    assert "enum phase {" not in source and "PHASE_NAMES[] =" not in source
+    used = set(re.findall(r"ALLOWED_(\w+)", source))
+    assert used == set(ALLOWED), used ^ set(ALLOWED)

@@ -23,7 +23,7 @@ import pytest
 from estimator_fmu.heartlander_estimator import HeartLanderEstimator
 from fmu_common import state as fmt
 from fmu_common.parameters import declared
-from orchestration.cosim.shim import has_shim
+from fmu_common.shim import has_shim
 from orchestration.runs.scenarios import load, shipped
 from plant_fmu.heartlander_plant import HeartLanderPlant
 from plant_fmu.plant import Plant
@@ -46,6 +46,7 @@ class Pair:
                 if meta["name"] in values:
                     setattr(slave.params, f.name, type(getattr(slave.params, f.name))(values[meta["name"]]))
             slave.setup_experiment(0.0, None, None)
+            slave.enter_initialization_mode()
         self.plant.exit_initialization_mode()
         self._feed()
         self.estimator.exit_initialization_mode()
