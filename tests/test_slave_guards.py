@@ -268,8 +268,8 @@ def test_a_state_taken_before_initialization_brings_its_phase_back(kept):
 def test_a_state_with_a_bad_life_cycle_is_refused_and_changes_nothing(saved):
     slave = ready(HeartLanderPlant)
     state = slave._get_fmu_state()
-    state["attributes"]["life_cycle"] = saved
+    state["values"].update(zip(("life_cycle.phase", "life_cycle.time", "life_cycle.failure"), saved))
     before = slave.params, slave.inputs, slave.outputs
     slave._set_fmu_state(state)
-    assert "life cycle" in state["refused"] and "life cycle" in errors(slave)[-1]
+    assert "life_cycle." in state["refused"] and "life_cycle." in errors(slave)[-1]
     assert slave.phase is Phase.STEPPING and (slave.params, slave.inputs, slave.outputs) == before

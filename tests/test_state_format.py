@@ -22,6 +22,7 @@ import pytest
 
 from estimator_fmu.heartlander_estimator import HeartLanderEstimator
 from fmu_common import state as fmt
+from fmu_common.life_cycle import Phase
 from fmu_common.parameters import declared
 from fmu_common.shim import has_shim
 from orchestration.runs.scenarios import load, shipped
@@ -87,6 +88,7 @@ def plant_slave(start: dict | None = None) -> HeartLanderPlant:
         if meta["name"] in (start or {}):
             setattr(slave.params, f.name, type(getattr(slave.params, f.name))(start[meta["name"]]))
     slave.setup_experiment(0.0, None, None)
+    slave.enter_initialization_mode()
     return slave
 
 
@@ -189,7 +191,8 @@ def test_a_state_taken_before_initialization_restores_before_initialization():
     running.exit_initialization_mode()
     plant_run(running, 10)
     assert restore(running, data) == ""
-    assert running.plant is None and running.failure is not None and math.isnan(running.params.respiration_frequency)
+    assert running.plant is None and running.phase is Phase.INITIALIZATION
+    assert math.isnan(running.params.respiration_frequency)
     running.exit_initialization_mode()  # refused now, naming the parameter, as it would have been
     assert "respiration.frequency" in running.failure
     assert not running.do_step(0.0, DT)
