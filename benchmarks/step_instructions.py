@@ -39,9 +39,13 @@ def count(loop: str, duration: float, fmu_dir: Path) -> int:
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", PYTHONHASHSEED="0")
     with tempfile.TemporaryDirectory() as folder:
         out = Path(folder) / "callgrind.out"
-        subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", sys.executable, "-c",
-                        _CHILD.format(here=str(HERE)), loop, str(duration), str(fmu_dir)],
-                       env=env, check=True, capture_output=True)
+        done = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", sys.executable, "-c",
+                               _CHILD.format(here=str(HERE)), loop, str(duration), str(fmu_dir)],
+                              env=env, capture_output=True, text=True)
+        if done.returncode != 0:
+            lines = [line for line in done.stderr.splitlines() if line.strip() and not line.startswith("==")]
+            raise RuntimeError(f"the {loop} loop under callgrind exited {done.returncode}: "
+                               f"{lines[-1] if lines else 'no output'}")
         found = re.search(r"^summary:\s+(\d+)", out.read_text(), re.MULTILINE)
     if not found:
         raise RuntimeError(f"no summary line in callgrind's output for the {loop} loop")
