@@ -24,9 +24,10 @@ instructions (4 %, benchmarks/step_instructions.py). Besides:
   error), and a tunable one takes a new value only when the parameters with it pass their
   validation.
 
-The phase, the time (the end of the last step) and the failure are one saved value of the FMU
-state (`life_cycle`): a restored state brings back the phase it was taken in, and the shim
-asks `saved_life_cycle` for it after fmi2SetFMUstate.
+The phase, the time (the end of the last step) and the failure are saved in the FMU state as
+the fields `life_cycle.phase`, `.time` and `.failure` (`LifeCycle.life_cycle_fields`): a
+restored state brings back the phase it was taken in, and the shim asks `saved_life_cycle`
+for it after fmi2SetFMUstate.
 
 The base gives `log_error`; the model mixin gives `start` and `step`.
 """
