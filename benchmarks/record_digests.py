@@ -29,11 +29,15 @@ RESULTS = Path(__file__).parent / "results" / "record_digests.json"
 SAMPLE_EVERY = 500
 
 
+def _bytes(values: np.ndarray) -> bytes:
+    return np.ascontiguousarray(values, dtype=np.float64).tobytes()
+
+
 def digest(record: Record) -> str:
     h = hashlib.sha256()
     for name in sorted(record.columns):
         h.update(name.encode())
-        h.update(np.ascontiguousarray(record[name], dtype=np.float64).tobytes())
+        h.update(_bytes(record[name]))
     return h.hexdigest()
 
 
@@ -51,7 +55,7 @@ def run_all(fmu_dir: Path) -> dict[str, dict]:
 
 
 def _column_digest(values: np.ndarray) -> str:
-    return hashlib.sha256(np.ascontiguousarray(values, dtype=np.float64).tobytes()).hexdigest()[:16]
+    return hashlib.sha256(_bytes(values)).hexdigest()[:16]
 
 
 def run(scenario: scenarios.Scenario, fmu_dir: Path) -> Record:
