@@ -1,4 +1,4 @@
-"""Put the C shim (fmi2_shim.c) in front of pythonfmu's binary in a built FMU.
+"""Put the C shim (fmi2_shim.c with python_loader.c) in front of pythonfmu's binary in a built FMU.
 
 `install_shim(fmu)` compiles the shim with the FMU's guid, model identifier and fixed
 variables (from its model description), and rewrites the zip:
@@ -28,6 +28,7 @@ from ..life_cycle import c_header
 
 HERE = Path(__file__).resolve().parent
 SOURCE = HERE / "fmi2_shim.c"
+LOADER = HERE / "python_loader.c"  # compiled into every shim
 HEADERS = HERE / "fmi2"
 ENV_FILE = "resources/python-env.txt"
 _TYPE_LETTERS = {"Real": "R", "Integer": "I", "Enumeration": "I", "Boolean": "B", "String": "S"}  # an Enumeration is an Integer
@@ -108,8 +109,8 @@ def compile_shim(header: str, out: Path, cc: str) -> None:
         (Path(folder) / "shim_model.h").write_text(header)
         (Path(folder) / "shim_life_cycle.h").write_text(c_header())
         command = [cc, "-std=gnu11", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall",
-                   "-Wl,-Bsymbolic", f"-I{folder}", f"-I{HEADERS}", str(SOURCE), "-o", str(out),
-                   "-ldl", "-lpthread", "-lm"]
+                   "-Wl,-Bsymbolic", f"-I{folder}", f"-I{HEADERS}", f"-I{HERE}", str(SOURCE), str(LOADER),
+                   "-o", str(out), "-ldl", "-lpthread", "-lm"]
         done = subprocess.run(command, capture_output=True, text=True)
         if done.returncode != 0:
             lines = (done.stderr or done.stdout).strip().splitlines() or ["no output"]

@@ -4,12 +4,8 @@
  * pythonfmu's own binary beside it (SHIM_INNER_LIBRARY), which this shim loads with dlopen and
  * calls for every FMI function. It adds three things:
  *
- * 1. Python for native hosts. pythonfmu's binary leaves the Python C-API undefined and takes it
- *    from the host process. Before Python runs (Py_IsInitialized absent or false), the shim
- *    loads the libpython recorded at build time in resources/python-env.txt with RTLD_GLOBAL
- *    (numpy's extension modules need its symbols in the global scope), and sets PYTHONHOME and
- *    PYTHONPATH to the build interpreter's home and the build environment's site-packages for
- *    the interpreter's start. A process that runs Python already is left as it is.
+ * 1. Python for native hosts: before pythonfmu's binary runs, python_loader.c makes the Python
+ *    C-API it takes from the host process available (python_loader.h).
  * 2. The FMU state calls as FMI 2.0 says: states are wrapped and tracked per instance, so that
  *    fmi2FreeFMUstate sets the caller's pointer to NULL and ignores NULL or unknown states,
  *    fmi2GetFMUstate/fmi2DeSerializeFMUstate into an existing state replace its content (no
@@ -40,6 +36,7 @@
 #include <unistd.h>
 
 #include "fmi2Functions.h"
+#include "python_loader.h"
 
 typedef struct {
     char type; /* 'R', 'I', 'B', 'S' */
@@ -206,38 +203,7 @@ static fmi2Status check_phase(shim_instance *s, unsigned allowed, const char *fu
 }
 
 
-/* --- Python C-API, looked up in the process (present once Python runs) ---------------------- */
-
-typedef void *py_object;
-typedef struct {
-    int (*gil_ensure)(void);
-    void (*gil_release)(int);
-    py_object (*type_of)(py_object);
-    unsigned long (*type_flags)(py_object);
-    void (*decref)(py_object);
-    py_object (*dict_item)(py_object, const char *);
-    const char *(*utf8)(py_object);
-    int (*is_true)(py_object);
-    void (*clear_error)(void);
-    py_object (*import)(const char *);
-    py_object (*attribute)(py_object, const char *);
-    py_object (*call)(py_object, ...);
-    int (*parse)(py_object, const char *, ...);
-} python_api;
-
-static int python_api_of(python_api *api) {
-    void **slots = (void **)api;
-    static const char *names[] = {"PyGILState_Ensure", "PyGILState_Release", "PyObject_Type",
-                                  "PyType_GetFlags", "Py_DecRef", "PyDict_GetItemString",
-                                  "PyUnicode_AsUTF8", "PyObject_IsTrue", "PyErr_Clear",
-                                  "PyImport_ImportModule", "PyObject_GetAttrString",
-                                  "PyObject_CallFunctionObjArgs", "PyArg_ParseTuple"};
-    for (size_t i = 0; i < sizeof names / sizeof names[0]; i++) {
-        slots[i] = dlsym(RTLD_DEFAULT, names[i]);
-        if (slots[i] == NULL) return 0;
-    }
-    return 1;
-}
+/* --- the slaves' states, through the Python C-API (python_loader.h) ------------------------ */
 
 #define PY_TPFLAGS_DICT_SUBCLASS (1UL << 29)
 
@@ -251,7 +217,7 @@ static int state_refusal(fmi2FMUstate state, char *reason, size_t size) {
         snprintf(reason, size, "no state was returned");
         return 1;
     }
-    if (!python_api_of(&py)) return 0;
+    if (!shim_python_api(&py)) return 0;
     int gil = py.gil_ensure();
     py_object type = py.type_of(state);
     if (type != NULL) {
@@ -277,7 +243,7 @@ static void restored_life_cycle(shim_instance *s, fmi2FMUstate state) {
     python_api py;
     int phase = -1;
     double time = 0.0;
-    if (state == NULL || !python_api_of(&py)) return;
+    if (state == NULL || !shim_python_api(&py)) return;
     int gil = py.gil_ensure();
     py_object module = py.import("fmu_common.life_cycle");
     py_object function = module ? py.attribute(module, "saved_life_cycle") : NULL;
@@ -295,14 +261,7 @@ static void restored_life_cycle(shim_instance *s, fmi2FMUstate state) {
     s->discarded = 0;
 }
 
-/* --- starting Python in a native host ------------------------------------------------------ */
-
-typedef struct {
-    char libpython[PATH_SIZE];
-    char home[PATH_SIZE];
-    char stdlib[PATH_SIZE];
-    char path[4 * PATH_SIZE]; /* site-packages folders, ':'-separated */
-} python_env;
+/* --- loading pythonfmu's binary ------------------------------------------------------------ */
 
 /* The folder this shim was loaded from (binaries/linux64), without a trailing slash. */
 static int own_folder(char *folder, size_t size) {
@@ -312,115 +271,6 @@ static int own_folder(char *folder, size_t size) {
     char *slash = strrchr(folder, '/');
     if (slash == NULL) snprintf(folder, size, ".");
     else *slash = '\0';
-    return 1;
-}
-
-static int read_python_env(const char *file, python_env *env) {
-    FILE *f = fopen(file, "r");
-    char line[4 * PATH_SIZE + 64];
-    memset(env, 0, sizeof *env);
-    if (f == NULL) return 0;
-    while (fgets(line, sizeof line, f) != NULL) {
-        line[strcspn(line, "\r\n")] = '\0';
-        char *value = strchr(line, '=');
-        if (line[0] == '#' || value == NULL) continue;
-        *value++ = '\0';
-        if (strcmp(line, "libpython") == 0) snprintf(env->libpython, PATH_SIZE, "%s", value);
-        else if (strcmp(line, "home") == 0) snprintf(env->home, PATH_SIZE, "%s", value);
-        else if (strcmp(line, "stdlib") == 0) snprintf(env->stdlib, PATH_SIZE, "%s", value);
-        else if (strcmp(line, "path") == 0) snprintf(env->path, sizeof env->path, "%s", value);
-    }
-    fclose(f);
-    return 1;
-}
-
-/* Whether every ':'-separated folder in `path` exists; names the first missing one. */
-static int folders_exist(const char *path, char *missing, size_t size) {
-    char copy[4 * PATH_SIZE];
-    snprintf(copy, sizeof copy, "%s", path);
-    for (char *save = NULL, *part = strtok_r(copy, ":", &save); part; part = strtok_r(NULL, ":", &save)) {
-        if (access(part, R_OK | X_OK) != 0) {
-            snprintf(missing, size, "%s", part);
-            return 0;
-        }
-    }
-    return 1;
-}
-
-typedef struct {
-    char name[32];
-    char value[4 * PATH_SIZE];
-    int had;
-} saved_variable;
-
-static void set_variable(saved_variable *saved, const char *name, const char *value, int prepend) {
-    const char *old = getenv(name);
-    char joined[8 * PATH_SIZE];
-    snprintf(saved->name, sizeof saved->name, "%s", name);
-    saved->had = old != NULL;
-    snprintf(saved->value, sizeof saved->value, "%s", old ? old : "");
-    if (prepend && old && *old) snprintf(joined, sizeof joined, "%s:%s", value, old);
-    else snprintf(joined, sizeof joined, "%s", value);
-    setenv(name, joined, 1);
-}
-
-static void restore_variable(const saved_variable *saved) {
-    if (saved->name[0] == '\0') return;
-    if (saved->had) setenv(saved->name, saved->value, 1);
-    else unsetenv(saved->name);
-}
-
-/* Makes Python loadable for pythonfmu's binary. Returns 1 when ready, else 0 with `why` naming
- * what is missing. When Python will start in this process, `saved` receives the environment
- * variables set for its start, to be restored once it runs. */
-static int prepare_python(const char *folder, char *why, size_t size, saved_variable saved[2]) {
-    int (*is_initialized)(void) = (int (*)(void))dlsym(RTLD_DEFAULT, "Py_IsInitialized");
-    if (is_initialized != NULL && is_initialized()) return 1; /* a Python host: nothing to do */
-
-    char file[PATH_SIZE + 64];
-    python_env env;
-    snprintf(file, sizeof file, "%s/../../resources/python-env.txt", folder);
-    if (!read_python_env(file, &env)) {
-        snprintf(why, size, "no Python is running in this process and %s cannot be read", file);
-        return 0;
-    }
-    if (env.libpython[0] == '\0') {
-        snprintf(why, size, "no Python is running in this process and the interpreter this FMU "
-                            "was built with has no shared libpython (see resources/python-env.txt)");
-        return 0;
-    }
-    if (is_initialized == NULL) {
-        if (access(env.libpython, R_OK) != 0) {
-            snprintf(why, size, "the Python this FMU was built with is missing: %s not found "
-                                "(recorded in resources/python-env.txt)", env.libpython);
-            return 0;
-        }
-        if (dlopen(env.libpython, RTLD_NOW | RTLD_GLOBAL) == NULL) {
-            snprintf(why, size, "cannot load %s: %s", env.libpython, dlerror());
-            return 0;
-        }
-    } else if (dlopen(env.libpython, RTLD_NOW | RTLD_GLOBAL | RTLD_NOLOAD) == NULL) {
-        Dl_info info; /* a libpython is loaded but not started: it must be the recorded one */
-        const char *loaded = dladdr((void *)is_initialized, &info) ? info.dli_fname : "another one";
-        snprintf(why, size, "this process has loaded a libpython (%s) that is not %s, the one this "
-                            "FMU was built with", loaded, env.libpython);
-        return 0;
-    }
-    char stdlib_os[PATH_SIZE + 16];
-    snprintf(stdlib_os, sizeof stdlib_os, "%s/os.py", env.stdlib);
-    if (access(stdlib_os, R_OK) != 0) {
-        snprintf(why, size, "the standard library of the Python this FMU was built with is "
-                            "missing: %s not found (recorded in resources/python-env.txt)", stdlib_os);
-        return 0;
-    }
-    char missing[PATH_SIZE];
-    if (!folders_exist(env.path, missing, sizeof missing)) {
-        snprintf(why, size, "the packages this FMU was built with are missing: folder %s not found "
-                            "(recorded in resources/python-env.txt)", missing);
-        return 0;
-    }
-    set_variable(&saved[0], "PYTHONHOME", env.home, 0);
-    set_variable(&saved[1], "PYTHONPATH", env.path, 1);
     return 1;
 }
 
@@ -453,9 +303,7 @@ const char *fmi2GetVersion(void) { return fmi2Version; }
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
-    char why[MESSAGE_SIZE] = "", folder[PATH_SIZE];
-    saved_variable saved[2];
-    memset(saved, 0, sizeof saved);
+    char why[MESSAGE_SIZE] = "", folder[PATH_SIZE], resources[PATH_SIZE + 32];
     if (functions == NULL) return NULL;
     if (fmuGUID != NULL && strcmp(fmuGUID, SHIM_GUID) != 0) {
         log_to(functions, instanceName, fmi2Error, "fmi2Instantiate: guid %s is not this FMU's (%s)",
@@ -464,7 +312,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     }
     pthread_mutex_lock(&load_lock);
     int ready = own_folder(folder, sizeof folder) || (snprintf(why, sizeof why, "cannot locate the FMU's binary"), 0);
-    ready = ready && prepare_python(folder, why, sizeof why, saved);
+    snprintf(resources, sizeof resources, "%s/../../resources", folder);
+    ready = ready && shim_prepare_python(resources, why, sizeof why);
     ready = ready && (inner_loaded || load_inner(folder, why, sizeof why));
     shim_instance *s = NULL;
     if (ready) {
@@ -487,8 +336,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                                          &s->inner_callbacks, visible, loggingOn);
         }
     }
-    restore_variable(&saved[0]);
-    restore_variable(&saved[1]);
+    shim_restore_environment();
     pthread_mutex_unlock(&load_lock);
     if (!ready) {
         log_to(functions, instanceName, fmi2Error, "fmi2Instantiate: %s", why);
