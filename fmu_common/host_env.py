@@ -50,13 +50,15 @@ def libtbb_dir() -> Path | None:
 
 
 def host_env() -> dict[str, str]:
-    """LD_PRELOAD, PYTHONHOME, PYTHONPATH and (with the tbb wheel) LD_LIBRARY_PATH for a native host.
+    """LD_PRELOAD, PYTHONHOME, PYTHONPATH and (with the tbb wheel) LD_LIBRARY_PATH for a native host,
+    and HEARTLANDER_PYTHON/HEARTLANDER_SITE_PACKAGES, which the shim takes first (python_loader.c).
 
     PYTHONHOME is the interpreter's base prefix, never a venv (there the embedded interpreter
     would not find its standard library), so that another python3 first on PATH is not taken.
     """
-    env = {"LD_PRELOAD": str(libpython()), "PYTHONHOME": sys.base_prefix,
-           "PYTHONPATH": os.pathsep.join(map(str, site_packages()))}
+    packages = os.pathsep.join(map(str, site_packages()))
+    env = {"LD_PRELOAD": str(libpython()), "PYTHONHOME": sys.base_prefix, "PYTHONPATH": packages,
+           "HEARTLANDER_PYTHON": str(libpython()), "HEARTLANDER_SITE_PACKAGES": packages}
     tbb = libtbb_dir()
     if tbb is not None:
         env["LD_LIBRARY_PATH"] = str(tbb)

@@ -69,7 +69,7 @@ def _host_env(args: argparse.Namespace) -> int:
 
     from .cosim.native_hosts import ecos_executable
     env = host_env()
-    for name in ("LD_PRELOAD", "PYTHONHOME"):
+    for name in ("LD_PRELOAD", "PYTHONHOME", "HEARTLANDER_PYTHON", "HEARTLANDER_SITE_PACKAGES"):
         print(f"export {name}={shlex.quote(env[name])}")
     for name in ("PYTHONPATH", "LD_LIBRARY_PATH"):
         if name in env:  # ahead of what the caller has
