@@ -10,6 +10,7 @@ pythonfmu's builder imports the slave script with its folder first on sys.path a
 leaves it there; a child process keeps that away from the caller. Where a C compiler is
 present, `fmu_common.shim` then puts its binary in front of pythonfmu's in the FMI 2.0 FMUs
 (so that native hosts run them without preparation); elsewhere they keep pythonfmu's binary.
+With `standalone`, `fmu_common.standalone` then puts the build interpreter inside each FMU.
 """
 from __future__ import annotations
 
@@ -22,11 +23,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .shim import HERE as SHIM_DIR
-from .shim import ShimError, install_shim
+from .shim import ShimError, has_shim, install_shim
+from .standalone import StandaloneError, make_standalone
 
 KIT = Path(__file__).resolve().parent
 # The kit's modules that build FMUs and stay out of them.
-BUILD_ONLY = ("build.py", "host_env.py", "shim", "__pycache__")
+BUILD_ONLY = ("build.py", "host_env.py", "standalone.py", "shim", "__pycache__")
 # The project's FMUs: (FMU name, package, slave script's stem; FMI 3.0: the stem + "_fmi3").
 RECIPES = (("HeartLanderPlant", "plant_fmu", "heartlander_plant"),
            ("HeartLanderEstimator", "estimator_fmu", "heartlander_estimator"))
@@ -97,12 +99,22 @@ def _require_fmi3() -> None:
         raise RuntimeError("pythonfmu3 is not installed (the FMI 3.0 twins): pip install 'heartlander[fmi3]'") from None
 
 
-def build_all(out_dir: Path, fmi: int = 2) -> list[Path]:
-    """Build both FMUs into out_dir (FMI 2.0) or out_dir/fmi3 (FMI 3.0)."""
+def build_all(out_dir: Path, fmi: int = 2, standalone: bool = False) -> list[Path]:
+    """Build both FMUs into out_dir (FMI 2.0) or out_dir/fmi3 (FMI 3.0); `standalone`: each
+    carrying its own interpreter."""
     if fmi == 3:
         _require_fmi3()
     target = Path(out_dir) if fmi == 2 else Path(out_dir) / FMI3_DIR
-    return [build_fmu(recipe, target) for recipe in recipes(fmi)]
+    fmus = [build_fmu(recipe, target) for recipe in recipes(fmi)]
+    if standalone:
+        try:
+            if not all(has_shim(fmu) for fmu in fmus):
+                raise StandaloneError("a standalone FMU needs the binary shim: a C compiler, HEARTLANDER_NO_SHIM "
+                                      "unset, and an FMI version whose FMUs get the shim")
+            make_standalone(fmus)
+        except StandaloneError as error:
+            raise RuntimeError(f"building standalone FMUs failed: {error}") from None
+    return fmus
 
 
 def stale(out_dir: Path) -> bool:

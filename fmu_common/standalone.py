@@ -4,18 +4,19 @@ A standalone FMU carries what its Python needs, under `resources/python3.X/` (a 
 
     lib/libpython3.X.so.1.0            the shared libpython, its debug symbols stripped
     lib/python3X.zip                   the standard library the models import, byte-compiled
-    lib/python3.X/lib-dynload/         the standard library's extension modules they import
-    lib/python3.X/site-packages/       numpy and numpy.libs, without tests or headers
+    lib/python3.X/lib-dynload/         the standard library's extension modules they import, stripped
+    lib/python3.X/site-packages/       numpy and numpy.libs, without tests, headers, f2py, distutils
     licenses/                          Python's LICENSE.txt, numpy's (OpenBLAS, LAPACK, GCC runtime)
 
 `resources/python-env.txt` then says `standalone=python3.X`: the shim loads that libpython with
 that prefix as PYTHONHOME when the host process has no Python (a Python host keeps its own),
 and the model description declares `needsExecutionTool="false"`.
 
-Which modules: a child process imports the FMU's slave from its own resources, runs it through
-its life cycle (steps, gets, a state saved, serialized and restored) and reports `sys.modules`;
-the standard library's modules and packages among them go in whole, numpy goes in whole, any
-other third-party package is refused (a standalone FMU can carry numpy only).
+Which modules: for each FMU of a build, a child process imports its slave from its own resources,
+runs it through its life cycle (steps, gets, a state saved, serialized and restored) and reports
+`sys.modules`; the standard library's modules and packages among them, for all the FMUs of the
+build together, go in whole (the first FMU's Python serves all in one process), numpy goes in
+whole, any other third-party package is refused (a standalone FMU can carry numpy only).
 """
 from __future__ import annotations
 
@@ -43,7 +44,8 @@ ENV_FILE = "resources/python-env.txt"
 CARRIED = ("numpy",)  # the third-party packages a standalone FMU carries
 # Modules a failing call imports (an exception's traceback, a warning) though a good run may not.
 ON_ERROR = ("traceback", "linecache", "tokenize", "warnings", "encodings")
-LEFT_OUT = ("tests", "__pycache__", "include", "_pyinstaller")  # folders of numpy left out
+# Folders of numpy left out: tests, C headers, and the build tools (f2py, distutils) a model never runs.
+LEFT_OUT = ("tests", "__pycache__", "include", "_pyinstaller", "f2py", "distutils")
 
 _DRIVER = r"""
 import importlib, json, sys
@@ -141,9 +143,9 @@ def stdlib_zip(sources: set[Path]) -> bytes:
     return buffer.getvalue()
 
 
-def stripped_libpython(folder: Path) -> Path:
-    """A copy of this interpreter's libpython in `folder`, without debug symbols where `strip` exists."""
-    copy = Path(shutil.copy2(libpython().resolve(), folder / f"libpython{VERSION}.so.1.0"))
+def stripped(library: Path, folder: Path, name: str | None = None) -> Path:
+    """A copy of a shared library in `folder`, without debug symbols where `strip` exists."""
+    copy = Path(shutil.copy2(library.resolve(), folder / (name or library.name)))
     strip = shutil.which("strip")
     if strip is not None:
         subprocess.run([strip, "--strip-debug", str(copy)], check=True, capture_output=True)
@@ -187,10 +189,18 @@ def no_execution_tool(description: bytes) -> bytes:
     return changed
 
 
-def make_standalone(fmu: Path) -> Path:
-    """Rewrite a built FMU (with the shim) in place so that it carries its own interpreter."""
-    fmu = Path(fmu)
-    sources, extensions = stdlib_files(imported_modules(fmu))
+def make_standalone(fmus: list[Path]) -> list[Path]:
+    """Rewrite built FMUs (with the shim) in place so that each carries its own interpreter, with
+    the standard library that all of them import: in one process the first one's Python serves
+    them all (a container of both, say)."""
+    modules: dict[str, str | None] = {}
+    for fmu in fmus:
+        modules.update(imported_modules(Path(fmu)))
+    files = stdlib_files(modules)
+    return [_bundle(Path(fmu), *files) for fmu in fmus]
+
+
+def _bundle(fmu: Path, sources: set[Path], extensions: set[Path]) -> Path:
     with tempfile.TemporaryDirectory(prefix="heartlander-standalone-") as folder:
         rewritten = Path(folder) / fmu.name
         with zipfile.ZipFile(fmu) as archive, zipfile.ZipFile(rewritten, "w", zipfile.ZIP_DEFLATED) as out:
@@ -200,10 +210,11 @@ def make_standalone(fmu: Path) -> Path:
                 elif info.filename != ENV_FILE and not info.filename.startswith(PREFIX + "/"):
                     out.writestr(info, archive.read(info))
             out.writestr(ENV_FILE, standalone_env())
-            out.write(stripped_libpython(Path(folder)), f"{PREFIX}/lib/libpython{VERSION}.so.1.0")
+            out.write(stripped(libpython(), Path(folder), f"libpython{VERSION}.so.1.0"),
+                      f"{PREFIX}/lib/libpython{VERSION}.so.1.0")
             out.writestr(f"{PREFIX}/{STDLIB_ZIP}", stdlib_zip(sources))
             for extension in sorted(extensions):
-                out.write(extension, f"{PREFIX}/{DYNLOAD}/{extension.name}")
+                out.write(stripped(extension, Path(folder)), f"{PREFIX}/{DYNLOAD}/{extension.name}")
             for name, path in sorted(carried_packages().items()):
                 out.write(path, f"{PREFIX}/{SITE}/{name}")
             for name, text in licences().items():

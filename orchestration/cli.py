@@ -1,7 +1,9 @@
 """The `heartlander` command line: build the FMUs, run scenarios, write reports.
 
-    heartlander build [--out fmus] [--fmi 3]   (the FMUs, HeartLander.ssp, HeartLanderClosedLoop.fmu;
-                                               --fmi 3: the FMI 3.0 twins in fmus/fmi3)
+    heartlander build [--out fmus] [--fmi 3] [--standalone]
+                                               (the FMUs, HeartLander.ssp, HeartLanderClosedLoop.fmu;
+                                               --fmi 3: the FMI 3.0 twins in fmus/fmi3; --standalone:
+                                               FMUs that carry their own Python and numpy)
     heartlander host-env                       (shell exports for a native host such as `ecos`)
     heartlander run SCENARIO [--out DIR] [--set plant.NAME=VALUE ...] [--fmus DIR]
     heartlander report DIR
@@ -52,7 +54,7 @@ def _build(args: argparse.Namespace) -> int:
     from .cosim.container import ContainerError, build_container
     from .cosim.ssp import write_ssp
     try:
-        for path in build_all(Path(args.out), args.fmi):
+        for path in build_all(Path(args.out), args.fmi, args.standalone):
             print(f"wrote {path}")
         if args.fmi == 2:
             ssp = write_ssp(Path(args.out))
@@ -327,6 +329,8 @@ def make_parser() -> argparse.ArgumentParser:
     build.add_argument("--out", type=_folder, default="fmus", help="destination folder (default: fmus)")
     build.add_argument("--fmi", type=int, choices=(2, 3), default=2,
                        help="FMI version: 2 (default) or 3 (the FMI 3.0 twins, into OUT/fmi3)")
+    build.add_argument("--standalone", action="store_true",
+                       help="FMUs carrying their own Python and numpy (about 21 MB each), for machines without Python")
     build.set_defaults(run=_build)
     host_env = commands.add_parser("host-env", help="print the environment a native host needs for our FMUs")
     host_env.set_defaults(run=_host_env)
