@@ -6,7 +6,8 @@ A standalone FMU carries what its Python needs, under `resources/python3.X/` (a 
     lib/python3X.zip                   the standard library the models import, byte-compiled
     lib/python3.X/lib-dynload/         the standard library's extension modules they import, stripped
     lib/python3.X/site-packages/       numpy and numpy.libs, without tests, headers, f2py, distutils
-    licenses/                          Python's LICENSE.txt, numpy's (OpenBLAS, LAPACK, GCC runtime)
+    licenses/                          Python's LICENSE.txt; numpy/: numpy's (OpenBLAS, LAPACK, GCC
+                                       runtime included) and its vendored code's
 
 `resources/python-env.txt` then says `standalone=python3.X`: the shim loads that libpython with
 that prefix as PYTHONHOME when the host process has no Python (a Python host keeps its own),
@@ -166,13 +167,18 @@ def carried_packages() -> dict[str, Path]:
 
 
 def licences() -> dict[str, bytes]:
-    """{name under licenses/: text}: Python's licence and numpy's (with its bundled libraries')."""
+    """{path under licenses/: text}: Python's licence, and numpy's licence files (its own, with the
+    bundled OpenBLAS, LAPACK and GCC runtime's, and those of the code it vendors) under numpy/."""
     found = {"python-LICENSE.txt": (_stdlib()[0] / "LICENSE.txt").read_bytes()}
     for file in importlib.metadata.files("numpy") or []:
-        if file.name.startswith(("LICENSE", "COPYING")) and ".dist-info" in file.parts[0]:
-            found[f"numpy-{file.name}"] = Path(file.locate()).read_bytes()
-    if len(found) < 2:
-        raise StandaloneError("numpy's installed metadata holds no LICENSE file to ship with it")
+        parts = file.parts
+        if not parts[0].endswith(".dist-info"):
+            continue
+        if "licenses" in parts[1:-1] or file.name.startswith(("LICENSE", "COPYING")):
+            inner = parts[parts.index("licenses") + 1:] if "licenses" in parts else parts[1:]
+            found["numpy/" + "/".join(inner)] = Path(file.locate()).read_bytes()
+    if "numpy/LICENSE.txt" not in found:
+        raise StandaloneError("numpy's installed metadata holds no LICENSE.txt to ship with it")
     return found
 
 

@@ -1,0 +1,160 @@
+"""`heartlander build --standalone`: FMUs that carry their own Python (fmu_common/standalone.py).
+
+The slow tests build the standalone FMUs once, then run them in fmusim (HEARTLANDER_FMUSIM) in a
+mount namespace where every Python on the machine is hidden (tests/hidden_python.py), against
+fmpy in this process to 1e-12; and in a Python host, which keeps its own interpreter.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import fmpy
+import numpy as np
+import pytest
+
+from fmu_common.host_env import libpython
+from fmu_common.shim import compiler
+from fmu_common.standalone import (PREFIX, SITE, STDLIB_ZIP, VERSION, StandaloneError, no_execution_tool,
+                                   stdlib_files)
+from hidden_python import can_hide, without_python
+from test_shim import read_fmusim
+
+FMUSIM = os.environ.get("HEARTLANDER_FMUSIM")
+MAX_SIZE = 40e6  # bytes, per FMU file
+STOP, STEP = 2.0, 0.01
+
+
+def test_the_model_description_declares_no_execution_tool():
+    description = b'<fmiModelDescription><CoSimulation needsExecutionTool="true" modelIdentifier="X"/>'
+    assert no_execution_tool(description) == description.replace(b'"true"', b'"false"')
+    bare = b'<fmiModelDescription><CoSimulation modelIdentifier="X"/>'
+    assert b'needsExecutionTool="false"' in no_execution_tool(bare)
+
+
+def test_a_model_importing_another_third_party_package_is_refused():
+    with pytest.raises(StandaloneError, match="scipy"):
+        stdlib_files({"scipy": "/some/venv/lib/python3.11/site-packages/scipy/__init__.py"})
+
+
+def test_the_standard_library_goes_in_by_whole_packages_with_its_extension_modules():
+    import json.decoder
+    sources, extensions = stdlib_files({"json.decoder": json.decoder.__file__, "math": getattr(math, "__file__", None),
+                                        "numpy": np.__file__})
+    names = {p.relative_to(Path(json.__file__).parent.parent).as_posix() for p in sources}
+    assert {"json/__init__.py", "json/decoder.py", "json/encoder.py"} <= names
+    if getattr(math, "__file__", None):  # math is an extension module in most builds
+        assert {p.name for p in extensions} == {Path(math.__file__).name}
+
+
+def test_the_small_build_needs_its_execution_tool(plant_fmu):
+    assert fmpy.read_model_description(str(plant_fmu)).coSimulation.needsExecutionTool
+
+
+# --- the standalone build ----------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def standalone(tmp_path_factory) -> Path:
+    if compiler() is None:
+        pytest.skip("a standalone FMU needs the shim: no C compiler")
+    from fmu_common.build import build_all
+    from orchestration.cosim.container import ContainerError, build_container
+    from orchestration.cosim.ssp import write_ssp
+    out = tmp_path_factory.mktemp("standalone")
+    build_all(out, standalone=True)
+    try:
+        build_container(write_ssp(out))
+    except ContainerError:
+        pass  # the closed-loop cases skip
+    return out
+
+
+NAMES = ["HeartLanderPlant", "HeartLanderEstimator", "HeartLanderClosedLoop"]
+
+
+def fmu_file(folder: Path, name: str) -> Path:
+    path = folder / f"{name}.fmu"
+    if not path.exists():
+        pytest.skip(f"{path.name} was not built (fmu-manipulation-toolbox missing)")
+    return path
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", NAMES)
+def test_each_standalone_fmu_is_within_40_mb(standalone, name):
+    size = fmu_file(standalone, name).stat().st_size
+    print(f"{name}.fmu: {size / 1e6:.1f} MB")
+    assert size <= MAX_SIZE
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", NAMES[:2])
+def test_a_standalone_fmu_carries_its_python_numpy_and_their_licences(standalone, name):
+    fmu = fmu_file(standalone, name)
+    with zipfile.ZipFile(fmu) as archive:
+        names = set(archive.namelist())
+        library = archive.getinfo(f"{PREFIX}/lib/libpython{VERSION}.so.1.0")
+        licences = {n.removeprefix(f"{PREFIX}/licenses/"): archive.read(n) for n in names
+                    if n.startswith(f"{PREFIX}/licenses/")}
+        env = archive.read("resources/python-env.txt").decode()
+    assert {f"{PREFIX}/{STDLIB_ZIP}", f"{PREFIX}/{SITE}/numpy/__init__.py"} <= names
+    assert any(n.startswith(f"{PREFIX}/{SITE}/numpy.libs/") for n in names)
+    assert not any("/tests/" in n for n in names)
+    assert library.file_size < libpython().resolve().stat().st_size or b"debug_info" not in libpython().read_bytes()
+    assert b"PYTHON SOFTWARE FOUNDATION LICENSE" in licences["python-LICENSE.txt"]
+    assert b"OpenBLAS" in licences["numpy/LICENSE.txt"] and b"GCC" in licences["numpy/LICENSE.txt"]
+    assert len([k for k in licences if k.startswith("numpy/")]) > 1  # the vendored code's too
+    assert f"standalone=python{VERSION}" in env.splitlines()
+    assert fmpy.read_model_description(str(fmu)).coSimulation.needsExecutionTool is False
+
+
+def hidden_check() -> None:
+    """In the namespace the build interpreter and the system's Python are gone."""
+    probe = f"test ! -e {sys.base_prefix}/lib/python{VERSION}/os.py && ! test -s {libpython()} && " \
+            "! /usr/bin/python3 -c pass 2>/dev/null && ! python3 -c pass 2>/dev/null"
+    done = subprocess.run(without_python(["sh", "-c", probe]), capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+
+
+def fmpy_record(fmu: Path) -> np.ndarray:
+    return fmpy.simulate_fmu(str(fmu), stop_time=STOP, output_interval=STEP, validate=False)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not FMUSIM, reason="fmusim not installed: set HEARTLANDER_FMUSIM to its path")
+@pytest.mark.skipif(not can_hide(), reason="needs a mount namespace (unshare -m as root)")
+@pytest.mark.parametrize("name", NAMES)
+def test_fmusim_runs_a_standalone_fmu_with_no_python_on_the_machine(standalone, name, tmp_path):
+    fmu = fmu_file(standalone, name)
+    hidden_check()
+    out = tmp_path / "out.csv"
+    command = [FMUSIM, "--interface-type", "cs", "--stop-time", str(STOP), "--output-interval", str(STEP),
+               "--output-file", str(out), str(fmu)]
+    done = subprocess.run(without_python(command), capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr + done.stdout
+    record, reference = read_fmusim(out), fmpy_record(fmu)
+    assert len(record["time"]) == len(reference) > 100
+    for column in reference.dtype.names[1:]:
+        assert np.allclose(record[column], reference[column].astype(float), rtol=1e-12, atol=1e-12), column
+
+
+@pytest.mark.slow
+def test_a_python_host_keeps_its_own_interpreter_and_loads_no_bundled_one(standalone, plant_fmu):
+    fmu = fmu_file(standalone, "HeartLanderPlant")
+    script = f"""
+import json, fmpy, numpy
+r = fmpy.simulate_fmu({str(fmu)!r}, stop_time=0.5, output_interval=0.01, validate=False)
+maps = {{line.split()[-1] for line in open("/proc/self/maps") if "libpython" in line}}
+print(json.dumps({{"libpython": sorted(maps), "x": r["tracker.x"].tolist()}}))
+"""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    out = json.loads(done.stdout.strip().splitlines()[-1])
+    assert out["libpython"] == [str(libpython().resolve())]  # the host's, not the FMU's copy
+    small = fmpy.simulate_fmu(str(plant_fmu), stop_time=0.5, output_interval=0.01, validate=False)
+    assert out["x"] == small["tracker.x"].tolist()
