@@ -64,3 +64,16 @@ def hidden(command: list[str], env: dict[str, str] | None = None, folders: tuple
 def without_python(command: list[str], env: dict[str, str] | None = None) -> list[str]:
     """`command` with every Python on the machine hidden."""
     return hidden(command, env, tuple(python_folders()), tuple(python_files()))
+
+
+def machine_pythons_with_numpy() -> list[str]:
+    """The places the shim searches that hold a Python of this minor version with numpy."""
+    minor = f"{sys.version_info[0]}.{sys.version_info[1]}"
+    found = []
+    for prefix in ["/usr/local", "/usr"]:
+        libraries = glob.glob(f"{prefix}/lib/libpython{minor}.so.1.0") + glob.glob(f"{prefix}/lib/*/libpython{minor}.so.1.0")
+        sites = [f"{prefix}/lib/python{minor}/site-packages", f"{prefix}/local/lib/python{minor}/dist-packages",
+                 f"{prefix}/lib/python3/dist-packages"]
+        if libraries and any(Path(s, "numpy", "__init__.py").is_file() for s in sites):
+            found.append(prefix)
+    return found

@@ -18,8 +18,7 @@ from pathlib import Path
 import fmpy
 import numpy as np
 import pytest
-
-from hidden_python import BARE_PATH, can_hide, hidden
+from hidden_python import BARE_PATH, can_hide, hidden, machine_pythons_with_numpy
 from test_shim import read_fmusim
 
 FMUSIM = os.environ.get("HEARTLANDER_FMUSIM")
@@ -57,18 +56,6 @@ def assert_as_fmpy(fmu: Path, out: Path) -> None:
     assert len(record["time"]) == len(reference) > 50
     for column in reference.dtype.names[1:]:
         assert np.allclose(record[column], reference[column].astype(float), rtol=1e-12, atol=1e-12), column
-
-
-def machine_pythons_with_numpy() -> list[str]:
-    """The places the shim searches that hold a Python of this minor version with numpy."""
-    found = []
-    for prefix in ["/usr/local", "/usr"]:
-        libraries = glob.glob(f"{prefix}/lib/libpython{MINOR}.so.1.0") + glob.glob(f"{prefix}/lib/*/libpython{MINOR}.so.1.0")
-        sites = [f"{prefix}/lib/python{MINOR}/site-packages", f"{prefix}/local/lib/python{MINOR}/dist-packages",
-                 f"{prefix}/lib/python3/dist-packages"]
-        if libraries and any(Path(s, "numpy", "__init__.py").is_file() for s in sites):
-            found.append(prefix)
-    return found
 
 
 @pytest.mark.slow

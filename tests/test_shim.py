@@ -29,6 +29,7 @@ from pathlib import Path
 import fmpy
 import numpy as np
 import pytest
+from hidden_python import machine_pythons_with_numpy
 
 from fmu_common.host_env import libtbb_dir
 from fmu_common.shim import HEADERS, compiler, has_shim
@@ -191,13 +192,14 @@ def native_host(tmp_path_factory) -> Path:
     return out
 
 
-def run_native(native_host: Path, fmu: Path, case: str, real: str, tmp: Path, path: str = SYSTEM_PATH):
-    """native_host on the unzipped FMU in a bare environment: (exit code, {key: value}, log lines)."""
+def run_native(native_host: Path, fmu: Path, case: str, real: str, tmp: Path, path: str = SYSTEM_PATH,
+               env: dict[str, str] | None = None):
+    """native_host on the unzipped FMU in a bare environment (or `env`): (exit code, {key: value}, log lines)."""
     folder = Path(fmpy.extract(str(fmu), unzipdir=str(tmp / ("unzipped-" + fmu.stem))))
     description = fmpy.read_model_description(str(fmu))
     vr = {v.name: v.valueReference for v in description.modelVariables}[real]
     done = subprocess.run([str(native_host), str(folder), description.coSimulation.modelIdentifier, description.guid,
-                           case, str(vr)], env=bare_env(path), capture_output=True, text=True, timeout=600)
+                           case, str(vr)], env=env or bare_env(path), capture_output=True, text=True, timeout=600)
     values, log = {}, []
     for line in done.stdout.splitlines():
         for part in line.split(" ") if not line.startswith("log=") else []:
@@ -208,28 +210,53 @@ def run_native(native_host: Path, fmu: Path, case: str, real: str, tmp: Path, pa
     return done.returncode, values, log
 
 
-@pytest.mark.parametrize("key, named", [("libpython", "/nonexistent/libpython"), ("stdlib", "/nonexistent/stdlib/os.py"),
-                                        ("path", "/nonexistent/path")])
-def test_a_missing_interpreter_fails_instantiate_with_a_message_naming_it(fmus, native_host, key, named, tmp_path):
+@pytest.fixture
+def no_search(tmp_path) -> dict[str, str]:
+    """A bare environment in which the shim's search finds no other Python: pyenv's folder empty,
+    and none with numpy in /usr/local or /usr (else the test skips)."""
+    if machine_pythons_with_numpy():
+        pytest.skip(f"{machine_pythons_with_numpy()} would serve a broken FMU")
+    (tmp_path / "no-pyenv").mkdir()
+    return {"PATH": SYSTEM_PATH, "PYENV_ROOT": str(tmp_path / "no-pyenv")}
+
+
+@pytest.mark.parametrize("key, named", [("libpython", "/nonexistent/libpython not found"),
+                                        ("stdlib", "no standard library at /nonexistent/stdlib"),
+                                        ("path", "no numpy in /nonexistent/path")])
+def test_a_missing_interpreter_fails_instantiate_with_a_message_naming_it(fmus, native_host, key, named, tmp_path,
+                                                                          no_search):
     broken = broken_copy(fmus / "HeartLanderPlant.fmu", key, tmp_path)
-    code, values, log = run_native(native_host, broken, "run", "truth.E.x", tmp_path)
+    code, values, log = run_native(native_host, broken, "run", "truth.E.x", tmp_path, env=no_search)
     assert code == 0 and values["instantiated"] == "0"
-    assert any(line.startswith("3:fmi2Instantiate: ") and named in line for line in log), log
+    assert any(line.startswith("3:fmi2Instantiate: ") and named in line and "heartlander host-env" in line
+               for line in log), log
 
 
-def test_a_missing_interpreter_in_the_ecos_command_line_is_logged_without_a_crash(fmus, tmp_path):
+def test_a_missing_interpreter_is_replaced_by_one_found_on_the_machine(fmus, native_host, tmp_path):
+    pyenv = Path(os.environ.get("PYENV_ROOT", Path.home() / ".pyenv"))
+    minor = f"{sys.version_info[0]}.{sys.version_info[1]}"
+    found = [p for p in sorted(pyenv.glob(f"versions/{minor}.*")) if (p / "lib" / f"libpython{minor}.so.1.0").exists()
+             and (p / "lib" / f"python{minor}" / "site-packages" / "numpy").is_dir()] + machine_pythons_with_numpy()
+    if not found:
+        pytest.skip(f"no Python {minor} with numpy in pyenv, /usr/local or /usr")
     broken = broken_copy(fmus / "HeartLanderPlant.fmu", "libpython", tmp_path)
-    done = run_ecos(broken, 0.1, 0.01, bare_env(SYSTEM_PATH), tmp_path, "--logLevel", "debug")
+    code, values, log = run_native(native_host, broken, "run", "truth.E.x", tmp_path)
+    assert code == 0 and values["instantiated"] == "1", log
+
+
+def test_a_missing_interpreter_in_the_ecos_command_line_is_logged_without_a_crash(fmus, tmp_path, no_search):
+    broken = broken_copy(fmus / "HeartLanderPlant.fmu", "libpython", tmp_path)
+    done = run_ecos(broken, 0.1, 0.01, no_search, tmp_path, "--logLevel", "debug")
     assert 0 <= done.returncode < 128, done.returncode
-    assert "the Python this FMU was built with is missing: /nonexistent/libpython" in done.stdout + done.stderr
+    assert "/nonexistent/libpython not found" in done.stdout + done.stderr
 
 
 @pytest.mark.skipif(not FMUSIM, reason="fmusim not installed: set HEARTLANDER_FMUSIM to its path")
-def test_a_missing_interpreter_in_fmusim_is_logged_without_a_crash(fmus, tmp_path):
+def test_a_missing_interpreter_in_fmusim_is_logged_without_a_crash(fmus, tmp_path, no_search):
     broken = broken_copy(fmus / "HeartLanderPlant.fmu", "libpython", tmp_path)
     done = subprocess.run([FMUSIM, "--interface-type", "cs", "--stop-time", "0.1", "--output-interval", "0.01",
                            "--output-file", str(tmp_path / "out.csv"), str(broken)],
-                          env=bare_env(SYSTEM_PATH), capture_output=True, text=True, timeout=600)
+                          env=no_search, capture_output=True, text=True, timeout=600)
     assert 0 < done.returncode < 128
     assert "/nonexistent/libpython" in done.stdout + done.stderr
 

@@ -17,13 +17,12 @@ from pathlib import Path
 import fmpy
 import numpy as np
 import pytest
+from hidden_python import can_hide, without_python
+from test_shim import read_fmusim
 
 from fmu_common.host_env import libpython
 from fmu_common.shim import compiler
-from fmu_common.standalone import (PREFIX, SITE, STDLIB_ZIP, VERSION, StandaloneError, no_execution_tool,
-                                   stdlib_files)
-from hidden_python import can_hide, without_python
-from test_shim import read_fmusim
+from fmu_common.standalone import PREFIX, SITE, STDLIB_ZIP, VERSION, StandaloneError, no_execution_tool, stdlib_files
 
 FMUSIM = os.environ.get("HEARTLANDER_FMUSIM")
 MAX_SIZE = 40e6  # bytes, per FMU file
