@@ -53,20 +53,22 @@ import importlib, json, sys
 startup = sorted(sys.modules)
 resources = sys.argv[1]
 sys.path.insert(0, resources)
-from pythonfmu import Fmi2Slave
 name = open(resources + "/slavemodule.txt").read().strip()
 module = importlib.import_module(name)
 cls = next(c for c in vars(module).values()
-           if isinstance(c, type) and issubclass(c, Fmi2Slave) and c.__module__ == module.__name__)
+           if isinstance(c, type) and c.__module__ == module.__name__ and hasattr(c, "do_step"))
 slave = cls(instance_name="record", resources=resources, visible=False)
-slave.setup_experiment(0.0, None, None)
+fmi3 = hasattr(slave, "get_float64")  # pythonfmu3's Fmi3Slave, else pythonfmu's Fmi2Slave
+slave.setup_experiment(0.0) if fmi3 else slave.setup_experiment(0.0, None, None)
 slave.enter_initialization_mode()
 slave.exit_initialization_mode()
+get = slave.get_float64 if fmi3 else slave.get_real
+reals = [v.value_reference for v in slave.vars.values() if type(v).__name__ in ("Real", "Float64")]
 t = 0.0
 for _ in range(20):
     slave.do_step(t, 0.001)
     t += 0.001
-    slave.get_real([v.value_reference for v in slave.vars.values() if type(v).__name__ == "Real"])
+    get(reals)
 state = slave._get_fmu_state()
 slave._set_fmu_state(cls._fmu_state_from_bytes(cls._fmu_state_to_bytes(state)))
 slave.do_step(t, 0.001)

@@ -330,7 +330,7 @@ def make_parser() -> argparse.ArgumentParser:
     build.add_argument("--fmi", type=int, choices=(2, 3), default=2,
                        help="FMI version: 2 (default) or 3 (the FMI 3.0 twins, into OUT/fmi3)")
     build.add_argument("--standalone", action="store_true",
-                       help="FMUs carrying their own Python and numpy (about 21 MB each), for machines without Python")
+                       help="FMUs carrying their own Python and numpy (about 20 MB each), for machines without Python")
     build.set_defaults(run=_build)
     host_env = commands.add_parser("host-env", help="print the environment a native host needs for our FMUs")
     host_env.set_defaults(run=_host_env)
