@@ -1,6 +1,6 @@
 /* A minimal native FMI 2.0 host for tests/test_shim.py: no Python of its own.
  *
- *   native_host DIR MODEL_IDENTIFIER GUID CASE REAL_VR
+ *   native_host DIR MODEL_IDENTIFIER GUID CASE REAL_VR [RESOURCE_LOCATION]
  *
  * DIR is an unzipped FMU. It prints one `key=value` line per result; the logger prints
  * `log=<status>:<message>`. Every case ends with 100 steps of 0.01 s and prints the Real
@@ -12,6 +12,11 @@
  *   time       doStep at NaN, inf, back, ahead, within rounding, and after a state set back
  *   tiny       doStep of 5e-324 s and of 1e-9 s, then the state from before them set back
  *   freed      doStep, fmi2GetReal and fmi2FreeInstance again on a freed instance (no steps after)
+ *   location   instantiate with RESOURCE_LOCATION as given, then run (no steps if it is refused)
+ *   nulls      fmi2Instantiate with a NULL or empty location, a non-file URI, a NULL name, guid,
+ *              callbacks, logger or allocateMemory (each printed, `null_<what>=1` for a NULL
+ *              instance); then run, with fmi2SetDebugLogging(c, true, 5, NULL) first
+ * Every case prints whether PYTHONPATH is, after fmi2Instantiate, exactly what it was before.
  */
 #include <dlfcn.h>
 #include <math.h>
@@ -54,11 +59,41 @@ int main(int argc, char **argv) {
     LOAD(ExitInitializationMode); LOAD(DoStep); LOAD(GetReal); LOAD(SetReal); LOAD(Terminate);
     LOAD(GetFMUstate); LOAD(SetFMUstate); LOAD(FreeFMUstate);
     fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
+    const char *what = argv[4];
+    if (strcmp(what, "location") == 0 && argc > 6) snprintf(resources, sizeof resources, "%s", argv[6]);
+    if (strcmp(what, "nulls") == 0) {
+        fmi2CallbackFunctions no_logger = {NULL, calloc, free, NULL, NULL};
+        fmi2CallbackFunctions no_memory = {logger, NULL, free, NULL, NULL};
+#define REFUSED(what, name, guid, location, functions)                                              \
+        printf("null_" what "=%d\n", Instantiate(name, fmi2CoSimulation, guid, location, functions, \
+                                                 fmi2False, fmi2False) == NULL);                     \
+        fflush(stdout);
+        REFUSED("location", "native", argv[3], NULL, &callbacks)
+        REFUSED("empty_location", "native", argv[3], "", &callbacks)
+        REFUSED("http_location", "native", argv[3], "http://example.org/resources", &callbacks)
+        REFUSED("relative_location", "native", argv[3], "file:resources", &callbacks)
+        REFUSED("remote_location", "native", argv[3], "file://elsewhere/tmp", &callbacks)
+        REFUSED("missing_folder", "native", argv[3], "file:///no/such/folder", &callbacks)
+        REFUSED("name", NULL, argv[3], resources, &callbacks)
+        REFUSED("guid", "native", NULL, resources, &callbacks)
+        REFUSED("callbacks", "native", argv[3], resources, NULL)
+        REFUSED("logger", "native", argv[3], resources, &no_logger)
+        REFUSED("allocate", "native", argv[3], resources, &no_memory)
+    }
+    const char *before = getenv("PYTHONPATH"); /* the shim sets it for Python's start, and restores it */
+    char *kept = before ? strdup(before) : NULL;
     fmi2Component c = Instantiate("native", fmi2CoSimulation, argv[3], resources, &callbacks,
                                   fmi2False, fmi2False);
+    const char *after = getenv("PYTHONPATH");
     printf("instantiated=%d\n", c != NULL);
+    printf("pythonpath_kept=%d pythonpath_length=%zu\n",
+           kept == NULL ? after == NULL : after != NULL && strcmp(kept, after) == 0, after ? strlen(after) : 0);
+    free(kept);
     if (c == NULL) return 0;
-    const char *what = argv[4];
+    if (strcmp(what, "nulls") == 0) {
+        fmi2SetDebugLoggingTYPE *SetDebugLogging = (fmi2SetDebugLoggingTYPE *)dlsym(lib, "fmi2SetDebugLogging");
+        printf("debug_logging_null_categories=%d\n", SetDebugLogging(c, fmi2True, 5, NULL));
+    }
     fmi2ValueReference probe = (fmi2ValueReference)atoi(argv[5]);
     fmi2Real value = 0.0;
     if (strcmp(what, "lifecycle") == 0) {

@@ -28,7 +28,8 @@ from ..life_cycle import c_header
 
 HERE = Path(__file__).resolve().parent
 SOURCE = HERE / "fmi2_shim.c"
-LOADER = HERE / "python_loader.c"  # compiled into every shim
+LOADER = HERE / "python_loader.c"
+COMMON = (LOADER, HERE / "resource_uri.c")  # compiled into every shim
 HEADERS = HERE / "fmi2"
 ENV_FILE = "resources/python-env.txt"
 _TYPE_LETTERS = {"Real": "R", "Integer": "I", "Enumeration": "I", "Boolean": "B", "String": "S"}  # an Enumeration is an Integer
@@ -109,7 +110,7 @@ def compile_shim(header: str, out: Path, cc: str) -> None:
         (Path(folder) / "shim_model.h").write_text(header)
         (Path(folder) / "shim_life_cycle.h").write_text(c_header())
         command = [cc, "-std=gnu11", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall",
-                   "-Wl,-Bsymbolic", f"-I{folder}", f"-I{HEADERS}", f"-I{HERE}", str(SOURCE), str(LOADER),
+                   "-Wl,-Bsymbolic", f"-I{folder}", f"-I{HEADERS}", f"-I{HERE}", str(SOURCE), *map(str, COMMON),
                    "-o", str(out), "-ldl", "-lpthread", "-lm"]
         done = subprocess.run(command, capture_output=True, text=True)
         if done.returncode != 0:

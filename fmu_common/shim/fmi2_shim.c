@@ -26,6 +26,7 @@
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
+#include <fcntl.h>
 #include <link.h>
 #include <math.h>
 #include <pthread.h>
@@ -37,6 +38,7 @@
 
 #include "fmi2Functions.h"
 #include "python_loader.h"
+#include "resource_uri.h"
 
 typedef struct {
     char type; /* 'R', 'I', 'B', 'S' */
@@ -122,6 +124,7 @@ typedef struct {
     double after_discard; /* taken too after a discarded step (a host may go on or retry) */
     int time_known, discarded;
     int freed;          /* fmi2FreeInstance was called: every later call is refused */
+    int resources_fd;   /* the folder pythonfmu's resource location goes through, or -1 */
 } shim_instance;
 
 /* FMI 2.0 passes the logger's `message` as a printf format string, and hosts format it (fmpy's
@@ -300,14 +303,62 @@ static int load_inner(const char *folder, char *why, size_t size) {
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
+/* What is wrong with fmi2Instantiate's arguments (the resource location aside), NULL if nothing.
+ * pythonfmu takes the name and the memory callbacks as given and would crash on a NULL. */
+static const char *bad_argument(fmi2String instanceName, fmi2String fmuGUID,
+                                const fmi2CallbackFunctions *functions) {
+    if (functions == NULL) return "the callback functions are NULL";
+    if (functions->logger == NULL) return "the callback functions' logger is NULL";
+    if (functions->allocateMemory == NULL || functions->freeMemory == NULL)
+        return "the callback functions' allocateMemory or freeMemory is NULL";
+    if (instanceName == NULL) return "instanceName is NULL";
+    if (fmuGUID == NULL) return "fmuGUID is NULL";
+    return NULL;
+}
+
+/* The resource location pythonfmu gets. It removes "file://" and turns "%20" into a space, and
+ * decodes nothing else: it gets file:// and the real path as it is. A real path holding "%20"
+ * goes by a descriptor of the folder above it (kept in *fd until fmi2FreeInstance), so that the
+ * resources folder's parent is still the unzipped FMU. */
+static int pythonfmu_location(const char *folder, char *uri, size_t size, int *fd, char *why, size_t why_size) {
+    char parent[PATH_SIZE];
+    *fd = -1;
+    if (strstr(folder, "%20") == NULL) {
+        snprintf(uri, size, "file://%s", folder);
+        return 1;
+    }
+    snprintf(parent, sizeof parent, "%s", folder);
+    char *name = strrchr(parent, '/');
+    *name++ = '\0';
+    if (strstr(name, "%20") == NULL && (*fd = open(parent[0] ? parent : "/", O_PATH | O_DIRECTORY | O_CLOEXEC)) >= 0) {
+        snprintf(uri, size, "file:///proc/self/fd/%d/%s", *fd, name);
+        return 1;
+    }
+    snprintf(why, why_size, "the resources folder %s cannot be passed to pythonfmu (it reads \"%%20\" as a space)",
+             folder);
+    return 0;
+}
+
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
     char why[MESSAGE_SIZE] = "", folder[PATH_SIZE], resources[PATH_SIZE + 32];
-    if (functions == NULL) return NULL;
-    if (fmuGUID != NULL && strcmp(fmuGUID, SHIM_GUID) != 0) {
+    char given[PATH_SIZE], location[PATH_SIZE + 64];
+    int fd = -1;
+    const char *bad = bad_argument(instanceName, fmuGUID, functions);
+    if (bad != NULL) { /* without a logger, to stderr */
+        log_to(functions != NULL && functions->logger != NULL ? functions : NULL, instanceName, fmi2Error,
+               "fmi2Instantiate: refused: %s; no instance was made", bad);
+        return NULL;
+    }
+    if (strcmp(fmuGUID, SHIM_GUID) != 0) {
         log_to(functions, instanceName, fmi2Error, "fmi2Instantiate: guid %s is not this FMU's (%s)",
                fmuGUID, SHIM_GUID);
+        return NULL;
+    }
+    if (!shim_resource_folder(fmuResourceLocation, 0, given, sizeof given, why, sizeof why) ||
+        !pythonfmu_location(given, location, sizeof location, &fd, why, sizeof why)) {
+        log_to(functions, instanceName, fmi2Error, "fmi2Instantiate: refused: %s; no instance was made", why);
         return NULL;
     }
     pthread_mutex_lock(&load_lock);
@@ -320,7 +371,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         s = calloc(1, sizeof *s);
         if (s != NULL) {
             s->callbacks = malloc(sizeof *functions);
-            s->name = strdup(instanceName ? instanceName : SHIM_MODEL_IDENTIFIER);
+            s->name = strdup(instanceName);
+            s->resources_fd = fd;
         }
         if (s == NULL || s->callbacks == NULL || s->name == NULL) {
             snprintf(why, sizeof why, "out of memory");
@@ -332,8 +384,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
             s->inner_callbacks.stepFinished = NULL; /* pythonfmu never steps asynchronously */
             s->inner_callbacks.componentEnvironment = s;
             /* pythonfmu starts Python here, the first time */
-            s->inner = inner.Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation,
-                                         &s->inner_callbacks, visible, loggingOn);
+            s->inner = inner.Instantiate(instanceName, fmuType, fmuGUID, location, &s->inner_callbacks, visible,
+                                         loggingOn);
         }
     }
     shim_restore_environment();
@@ -341,10 +393,13 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     if (!ready) {
         log_to(functions, instanceName, fmi2Error, "fmi2Instantiate: %s", why);
     }
-    if (s != NULL && s->inner == NULL) { /* pythonfmu logged why */
-        free(s->callbacks);
-        free(s->name);
-        free(s);
+    if (!ready || s->inner == NULL) { /* pythonfmu logged why */
+        if (fd >= 0) close(fd);
+        if (s != NULL) {
+            free(s->callbacks);
+            free(s->name);
+            free(s);
+        }
         s = NULL;
     }
     return s;
@@ -362,6 +417,8 @@ void fmi2FreeInstance(fmi2Component c) {
      * would crash the host, so that instance is left (a small leak instead of a crash) */
     if (s->phase != FATAL) inner.FreeInstance(s->inner);
     free(s->callbacks);
+    if (s->resources_fd >= 0) close(s->resources_fd);
+    s->resources_fd = -1;
     s->callbacks = NULL;
     s->states = NULL;
     s->inner = NULL;
@@ -390,9 +447,19 @@ void fmi2FreeInstance(fmi2Component c) {
         return status;                                                                           \
     }
 
-FORWARD(SetDebugLogging, ALLOWED_Other,
-        (fmi2Component c, fmi2Boolean loggingOn, size_t nCategories, const fmi2String categories[]),
-        (s->inner, loggingOn, nCategories, categories))
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[]) {
+    shim_instance *s = c;
+    if (check_phase(s, ALLOWED_Other, "fmi2SetDebugLogging") != fmi2OK) return fmi2Error;
+    for (size_t i = 0; i < nCategories; i++) {
+        if (categories == NULL || categories[i] == NULL) {
+            LOG_ERROR(s, "fmi2SetDebugLogging: refused: %s with nCategories = %zu; logging is unchanged",
+                      categories == NULL ? "categories is NULL" : "a category is NULL", nCategories);
+            return fmi2Error;
+        }
+    }
+    return track(s, inner.SetDebugLogging(s->inner, loggingOn, nCategories, categories));
+}
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     shim_instance *s = c;
