@@ -14,7 +14,6 @@ With `standalone`, `fmu_common.standalone` then puts the build interpreter insid
 """
 from __future__ import annotations
 
-import importlib.util
 import shutil
 import subprocess
 import sys
@@ -43,11 +42,18 @@ class FmuRecipe:
 
 
 def _package_dir(name: str) -> Path:
-    """The folder of an importable package, found without importing it."""
-    spec = importlib.util.find_spec(name)
-    if spec is None or not spec.submodule_search_locations:
-        raise RuntimeError(f"no package named {name!r} to build an FMU from")
-    return Path(next(iter(spec.submodule_search_locations))).resolve()
+    """The folder of an importable package, found without importing it, and never an FMU's copy:
+    an FMU run in this process (fmpy) leaves its resources' packages in sys.modules and its
+    resources folder (holding slavemodule.txt) on sys.path."""
+    for finder in sys.meta_path:
+        find = getattr(finder, "find_spec", None)
+        spec = find(name, None) if find is not None else None
+        if spec is None or not spec.submodule_search_locations:
+            continue
+        folder = Path(next(iter(spec.submodule_search_locations))).resolve()
+        if not (folder.parent / "slavemodule.txt").exists():
+            return folder
+    raise RuntimeError(f"no package named {name!r} to build an FMU from")
 
 
 FMI3_DIR = "fmi3"  # the FMI 3.0 twins' subfolder of the FMU folder

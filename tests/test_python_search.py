@@ -95,7 +95,7 @@ def other_venv(tmp_path_factory) -> Path:
         pytest.skip(f"{OTHER} has no shared libpython")
     venv = tmp_path_factory.mktemp("other") / "venv"
     subprocess.run([str(OTHER), "-m", "venv", str(venv)], check=True, timeout=300)
-    done = subprocess.run([str(venv / "bin" / "pip"), "install", "-q", str(ROOT)], capture_output=True, text=True,
+    done = subprocess.run([str(venv / "bin" / "pip"), "install", "-q", "-e", str(ROOT)], capture_output=True, text=True,
                           timeout=1800)
     if done.returncode != 0:
         pytest.skip(f"could not install the package into a venv of {OTHER}: {done.stderr.strip().splitlines()[-1:]}")

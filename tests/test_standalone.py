@@ -59,18 +59,16 @@ def test_the_small_build_needs_its_execution_tool(plant_fmu):
 
 @pytest.fixture(scope="module")
 def standalone(tmp_path_factory) -> Path:
+    """`heartlander build --standalone` in a child process: an FMU that fmpy ran in this process
+    leaves its own copy of the model packages in sys.modules, which a build here would find."""
     if compiler() is None:
         pytest.skip("a standalone FMU needs the shim: no C compiler")
-    from fmu_common.build import build_all
-    from orchestration.cosim.container import ContainerError, build_container
-    from orchestration.cosim.ssp import write_ssp
     out = tmp_path_factory.mktemp("standalone")
-    build_all(out, standalone=True)
-    try:
-        build_container(write_ssp(out))
-    except ContainerError:
-        pass  # the closed-loop cases skip
-    return out
+    done = subprocess.run([sys.executable, "-c", "import sys; from orchestration.cli import main; "
+                           f"sys.exit(main(['build', '--standalone', '--out', {str(out)!r}]))"],
+                          capture_output=True, text=True, timeout=1800)
+    assert (out / "HeartLanderPlant.fmu").exists() and (out / "HeartLanderEstimator.fmu").exists(), done.stderr
+    return out  # without fmu-manipulation-toolbox the build stops before the closed loop, whose cases skip
 
 
 NAMES = ["HeartLanderPlant", "HeartLanderEstimator", "HeartLanderClosedLoop"]
