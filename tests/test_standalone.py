@@ -6,6 +6,7 @@ fmpy in this process to 1e-12; and in a Python host, which keeps its own interpr
 """
 from __future__ import annotations
 
+import glob
 import json
 import math
 import os
@@ -17,7 +18,7 @@ from pathlib import Path
 import fmpy
 import numpy as np
 import pytest
-from hidden_python import can_hide, without_python
+from hidden_python import can_hide, hidden, python_folders, without_python
 from test_shim import read_fmusim
 
 from fmu_common.host_env import libpython
@@ -155,3 +156,28 @@ print(json.dumps({{"libpython": sorted(maps), "x": r["tracker.x"].tolist()}}))
     assert out["libpython"] == [str(libpython().resolve())]  # the host's, not the FMU's copy
     small = fmpy.simulate_fmu(str(plant_fmu), stop_time=0.5, output_interval=0.01, validate=False)
     assert out["x"] == small["tracker.x"].tolist()
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not FMUSIM, reason="fmusim not installed: set HEARTLANDER_FMUSIM to its path")
+@pytest.mark.skipif(not can_hide(), reason="needs a mount namespace (unshare -m as root)")
+def test_a_preloaded_libpython_of_the_same_minor_version_runs_a_standalone_fmu_with_its_numpy(standalone,
+                                                                                             tmp_path):
+    """A host that preloaded another build of Python 3.X (Debian's), with no numpy anywhere else:
+    the shim keeps that libpython and takes the FMU's numpy."""
+    others = [p for p in glob.glob(f"/usr/lib/*/libpython{VERSION}.so.1.0")
+              if Path(p).resolve() != libpython().resolve()]
+    if not others or not Path(f"/usr/lib/python{VERSION}/os.py").exists():
+        pytest.skip(f"no other Python {VERSION} with its standard library in /usr")
+    fmu = fmu_file(standalone, "HeartLanderPlant")
+    # all but Debian's standard library: pyenv, the venvs, dist-packages (in /usr/lib/python3), /usr/local's
+    folders = tuple(f for f in python_folders() if f != f"/usr/lib/python{VERSION}")
+    out = tmp_path / "out.csv"
+    command = [FMUSIM, "--interface-type", "cs", "--stop-time", str(STOP), "--output-interval", str(STEP),
+               "--output-file", str(out), str(fmu)]
+    env = {"PATH": "/usr/bin:/bin", "LD_PRELOAD": others[0]}
+    done = subprocess.run(hidden(command, env, folders), capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr + done.stdout
+    record, reference = read_fmusim(out), fmpy_record(fmu)
+    for column in reference.dtype.names[1:]:
+        assert np.allclose(record[column], reference[column].astype(float), rtol=1e-12, atol=1e-12), column

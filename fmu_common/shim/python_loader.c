@@ -11,8 +11,9 @@
  *
  * A libpython already loaded but not started (LD_PRELOAD) is used when it is of that minor
  * version, with the home of the first candidate holding that very file (or the prefix it lies
- * in). The chosen libpython is loaded (or promoted) with RTLD_GLOBAL (numpy's extension modules
- * need its symbols in the global scope), PYTHONHOME set to its home and its site-packages (after
+ * in, with the recorded site-packages: a standalone FMU's numpy serves any build of 3.X).
+ * The chosen libpython is loaded (or promoted) with RTLD_GLOBAL (numpy's extension modules need
+ * its symbols in the global scope), PYTHONHOME set to its home and its site-packages (after
  * HEARTLANDER_SITE_PACKAGES) put first on PYTHONPATH for the interpreter's start;
  * shim_restore_environment puts them back. A process that runs Python already is left as it is.
  * When none serves, the message names each Python tried, why it did not, and the fixes.
@@ -302,8 +303,11 @@ static int find_python(search *q, const python_env *env, const char *resources_d
         }
     }
     globfree(&found);
-    if (!served && q->loaded[0] != '\0') {
+    if (!served && q->loaded[0] != '\0') { /* its own prefix, with the recorded site-packages too */
+        static candidate record;
+        from_record(env, resources_dir, q->minor, &record);
         from_libpython(q->loaded, q->minor, c);
+        append(c->path, sizeof c->path, "%s%s", c->path[0] && record.path[0] ? ":" : "", record.path);
         served = usable(q, "the libpython loaded already", c);
     }
     return served;
