@@ -181,3 +181,10 @@ def test_a_preloaded_libpython_of_the_same_minor_version_runs_a_standalone_fmu_w
     record, reference = read_fmusim(out), fmpy_record(fmu)
     for column in reference.dtype.names[1:]:
         assert np.allclose(record[column], reference[column].astype(float), rtol=1e-12, atol=1e-12), column
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", NAMES[:2])
+def test_fmpy_finds_a_standalone_fmu_valid(standalone, name):
+    from fmpy.validation import validate_fmu
+    assert validate_fmu(str(fmu_file(standalone, name))) == []
