@@ -8,7 +8,7 @@ package and script name; the kit imports none of them.
 
 pythonfmu's builder imports the slave script with its folder first on sys.path and
 leaves it there; a child process keeps that away from the caller. Where a C compiler is
-present, `fmu_common.shim` then puts its binary in front of pythonfmu's in the FMI 2.0 FMUs
+present, `fmu_common.shim` then puts its binary in front of pythonfmu's (pythonfmu3's) in every FMU
 (so that native hosts run them without preparation); elsewhere they keep pythonfmu's binary.
 """
 from __future__ import annotations
@@ -77,8 +77,7 @@ def build_fmu(recipe: FmuRecipe, out_dir: Path) -> Path:
         raise RuntimeError(f"building {recipe.name}.fmu failed: {lines[-1]}")
     fmu = out_dir / f"{recipe.name}.fmu"
     try:
-        if recipe.fmi == 2:
-            install_shim(fmu)
+        install_shim(fmu)
     except ShimError as error:
         raise RuntimeError(f"building {recipe.name}.fmu failed: {error}") from None
     return fmu
@@ -122,7 +121,8 @@ def stale(out_dir: Path) -> bool:
 def _child(fmi: str, script: str, out_dir: str, *packages: str) -> None:
     if fmi == "3":
         from pythonfmu3.builder import FmuBuilder as Builder3
-        Builder3.build_FMU(script, dest=out_dir, project_files=list(packages))
+        Builder3.build_FMU(script, dest=out_dir, project_files=list(packages), canGetAndSetFMUState=True,
+                           canSerializeFMUState=True, canHandleVariableCommunicationStepSize=True)
         return
     from pythonfmu.builder import FmuBuilder
 

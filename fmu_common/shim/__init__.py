@@ -1,10 +1,11 @@
-"""Put the C shim (fmi2_shim.c with python_loader.c) in front of pythonfmu's binary in a built FMU.
+"""Put the C shim (fmi2_shim.c, or fmi3_shim.c for FMI 3.0; each with python_loader.c and
+resource_uri.c) in front of pythonfmu's (or pythonfmu3's) binary in a built FMU.
 
 `install_shim(fmu)` compiles the shim with the FMU's guid, model identifier and fixed
 variables (from its model description), and rewrites the zip:
 
-    binaries/linux64/<id>.so             the shim
-    binaries/linux64/<id>.pythonfmu.so   pythonfmu's binary, loaded by the shim
+    binaries/linux64/<id>.so             the shim (FMI 3.0: binaries/x86_64-linux/)
+    binaries/linux64/<id>.pythonfmu.so   pythonfmu's (pythonfmu3's) binary, loaded by the shim
     resources/python-env.txt             the interpreter and packages this FMU was built with
 
 Everything else, the model description and its guid included, is copied unchanged. Without a
@@ -25,6 +26,7 @@ from xml.etree import ElementTree
 
 from ..host_env import python_env
 from ..life_cycle import c_header
+from . import fmi3
 
 HERE = Path(__file__).resolve().parent
 SOURCE = HERE / "fmi2_shim.c"
@@ -105,12 +107,19 @@ def model_header(description: bytes, inner: bytes = b"") -> tuple[str, str]:
     return identifier, header
 
 
-def compile_shim(header: str, out: Path, cc: str) -> None:
+def compile_shim(header: str, out: Path, cc: str, fmi: int = 2) -> None:
+    """Compile the FMI 2.0 (fmi2_shim.c) or FMI 3.0 (fmi3_shim.c) shim with the model's header."""
     with tempfile.TemporaryDirectory(prefix="heartlander-shim-") as folder:
         (Path(folder) / "shim_model.h").write_text(header)
         (Path(folder) / "shim_life_cycle.h").write_text(c_header())
+        sources, headers = [SOURCE, *COMMON], HEADERS
+        if fmi == 3:
+            inner, calls = fmi3.forward_headers()
+            (Path(folder) / "shim_forward3.h").write_text(inner)
+            (Path(folder) / "shim_forward3_calls.h").write_text(calls)
+            sources, headers = [fmi3.SOURCE, *COMMON, HERE / "slave_state.c"], fmi3.HEADERS
         command = [cc, "-std=gnu11", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall",
-                   "-Wl,-Bsymbolic", f"-I{folder}", f"-I{HEADERS}", f"-I{HERE}", str(SOURCE), *map(str, COMMON),
+                   "-Wl,-Bsymbolic", f"-I{folder}", f"-I{headers}", f"-I{HERE}", *map(str, sources),
                    "-o", str(out), "-ldl", "-lpthread", "-lm"]
         done = subprocess.run(command, capture_output=True, text=True)
         if done.returncode != 0:
@@ -118,26 +127,44 @@ def compile_shim(header: str, out: Path, cc: str) -> None:
             raise ShimError(f"compiling the FMU binary shim failed: {lines[0]}")
 
 
+def fmi_version(description: bytes) -> int:
+    """2 or 3, from a model description's fmiVersion."""
+    return 3 if ElementTree.fromstring(description).get("fmiVersion", "").startswith("3") else 2
+
+
+def _shim_header(description: bytes, archive: zipfile.ZipFile, original: str, fmi: int) -> str:
+    if fmi == 2:
+        return model_header(description, archive.read(original))[1]
+    try:
+        return fmi3.model_header(description)[1]
+    except ValueError as error:
+        raise ShimError(str(error)) from None
+
+
 def install_shim(fmu: Path, cc: str | None = None) -> bool:
-    """Put the shim into the FMU (in place); False, leaving it unchanged, without a compiler."""
+    """Put the shim into the FMU, FMI 2.0 or 3.0 (in place); False, leaving it unchanged, without a
+    compiler."""
     cc = cc or compiler()
     if cc is None:
         return False
     fmu = Path(fmu)
     with zipfile.ZipFile(fmu) as archive:
-        identifier = model_header(archive.read("modelDescription.xml"))[0]
-        original = f"binaries/linux64/{identifier}.so"
+        description = archive.read("modelDescription.xml")
+        fmi = fmi_version(description)
+        identifier = (model_header if fmi == 2 else fmi3.model_header)(description)[0]
+        binaries = "binaries/linux64" if fmi == 2 else fmi3.BINARIES
+        original = f"{binaries}/{identifier}.so"
         if original not in archive.namelist():
             raise ShimError(f"{fmu.name} has no {original}")
-        header = model_header(archive.read("modelDescription.xml"), archive.read(original))[1]
+        header = _shim_header(description, archive, original, fmi)
         with tempfile.TemporaryDirectory(prefix="heartlander-shim-") as folder:
             shim = Path(folder) / f"{identifier}.so"
-            compile_shim(header, shim, cc)
+            compile_shim(header, shim, cc, fmi)
             rewritten = Path(folder) / fmu.name
             with zipfile.ZipFile(rewritten, "w", zipfile.ZIP_DEFLATED) as out:
                 for info in archive.infolist():
                     if info.filename == original:
-                        out.writestr(f"binaries/linux64/{identifier}.pythonfmu.so", archive.read(info))
+                        out.writestr(f"{binaries}/{identifier}.pythonfmu.so", archive.read(info))
                         out.write(shim, original)
                     elif info.filename != ENV_FILE:
                         out.writestr(info, archive.read(info))

@@ -316,29 +316,6 @@ static const char *bad_argument(fmi2String instanceName, fmi2String fmuGUID,
     return NULL;
 }
 
-/* The resource location pythonfmu gets. It removes "file://" and turns "%20" into a space, and
- * decodes nothing else: it gets file:// and the real path as it is. A real path holding "%20"
- * goes by a descriptor of the folder above it (kept in *fd until fmi2FreeInstance), so that the
- * resources folder's parent is still the unzipped FMU. */
-static int pythonfmu_location(const char *folder, char *uri, size_t size, int *fd, char *why, size_t why_size) {
-    char parent[PATH_SIZE];
-    *fd = -1;
-    if (strstr(folder, "%20") == NULL) {
-        snprintf(uri, size, "file://%s", folder);
-        return 1;
-    }
-    snprintf(parent, sizeof parent, "%s", folder);
-    char *name = strrchr(parent, '/');
-    *name++ = '\0';
-    if (strstr(name, "%20") == NULL && (*fd = open(parent[0] ? parent : "/", O_PATH | O_DIRECTORY | O_CLOEXEC)) >= 0) {
-        snprintf(uri, size, "file:///proc/self/fd/%d/%s", *fd, name);
-        return 1;
-    }
-    snprintf(why, why_size, "the resources folder %s cannot be passed to pythonfmu (it reads \"%%20\" as a space)",
-             folder);
-    return 0;
-}
-
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
@@ -357,7 +334,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     if (!shim_resource_folder(fmuResourceLocation, 0, given, sizeof given, why, sizeof why) ||
-        !pythonfmu_location(given, location, sizeof location, &fd, why, sizeof why)) {
+        !shim_pythonfmu_location(given, location, sizeof location, &fd, why, sizeof why)) {
         log_to(functions, instanceName, fmi2Error, "fmi2Instantiate: refused: %s; no instance was made", why);
         return NULL;
     }

@@ -15,6 +15,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <strings.h>
+#include <fcntl.h>
 #include <sys/stat.h>
 
 static int hex_value(char c) {
@@ -96,5 +97,28 @@ int shim_resource_folder(const char *location, int plain_path_allowed, char *fol
     }
     if (real_folder(decoded, folder, size) || real_folder(path, folder, size)) return 1;
     snprintf(why, why_size, "the resource location \"%s\" names no folder (%s)", location, decoded);
+    return 0;
+}
+
+/* pythonfmu's binary (0.7.0, and pythonfmu3's) removes "file://" and turns "%20" into a space, and
+ * decodes nothing else: it gets file:// and the real path as it is. A real path holding "%20"
+ * goes by a descriptor of the folder above it (kept in *fd until the instance is freed), so that the
+ * resources folder's parent is still the unzipped FMU. */
+int shim_pythonfmu_location(const char *folder, char *uri, size_t size, int *fd, char *why, size_t why_size) {
+    char parent[PATH_MAX];
+    *fd = -1;
+    if (strstr(folder, "%20") == NULL) {
+        snprintf(uri, size, "file://%s", folder);
+        return 1;
+    }
+    snprintf(parent, sizeof parent, "%s", folder);
+    char *name = strrchr(parent, '/');
+    *name++ = '\0';
+    if (strstr(name, "%20") == NULL && (*fd = open(parent[0] ? parent : "/", O_PATH | O_DIRECTORY | O_CLOEXEC)) >= 0) {
+        snprintf(uri, size, "file:///proc/self/fd/%d/%s", *fd, name);
+        return 1;
+    }
+    snprintf(why, why_size, "the resources folder %s cannot be passed to pythonfmu (it reads \"%%20\" as a space)",
+             folder);
     return 0;
 }

@@ -10,4 +10,9 @@
 int shim_resource_folder(const char *location, int plain_path_allowed, char *folder, size_t size,
                          char *why, size_t why_size);
 
+/* The resource location to hand pythonfmu's binary for the real folder `folder` (see
+ * resource_uri.c); *fd is a descriptor to close at the instance's end, or -1. 0 with `why`
+ * when the folder cannot be passed. */
+int shim_pythonfmu_location(const char *folder, char *uri, size_t size, int *fd, char *why, size_t why_size);
+
 #endif
