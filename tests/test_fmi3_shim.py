@@ -70,6 +70,7 @@ def fmusim_columns(csv: Path) -> dict[str, np.ndarray]:
 
 SIMULATE_CHILD = """
 import json, sys
+import fmpy
 result = fmpy.simulate_fmu(sys.argv[1], stop_time=1.0, output_interval=0.01, start_values=json.loads(sys.argv[3]),
                            output=[sys.argv[2]])
 print(json.dumps(result[sys.argv[2]].tolist()))
@@ -101,13 +102,16 @@ def test_bare_fmusim_runs_each_twin_and_agrees_with_fmpy(fmi3_dir, fmusim, tmp_p
 
 STATE_CHILD = """
 import json, sys
+import fmpy
 from fmpy.fmi3 import FMU3Slave
 path, signal = sys.argv[1], sys.argv[2]
 md = fmpy.read_model_description(path)
 vrs = {v.name: v.valueReference for v in md.modelVariables}
 slave = FMU3Slave(guid=md.guid, unzipDirectory=fmpy.extract(path),
                   modelIdentifier=md.coSimulation.modelIdentifier, instanceName="state")
-slave.instantiate()
+logged = []
+slave.instantiate(logMessage=lambda env, status, category, message: logged.append(message.decode()))
+early = slave.getFMUState()  # taken before initialization
 slave.enterInitializationMode(startTime=0.0)
 slave.exitInitializationMode()
 t = 0.0
@@ -136,10 +140,18 @@ try:
     slave.doStep(start + 0.2, 0.01)
 except Exception as error:
     wrong_time = str(error)
-slave.freeFMUState(restored); slave.freeFMUState(late); slave.freeFMUState(state)
+slave.setFMUState(early)  # back to instantiated: a step is refused until initialized again
+before_init = None
+try:
+    slave.doStep(0.0, 0.01)
+except Exception as error:
+    before_init = str(error)
+slave.enterInitializationMode(startTime=0.0); slave.exitInitializationMode()
+slave.doStep(0.0, 0.01); t = 0.01
+slave.freeFMUState(restored); slave.freeFMUState(late); slave.freeFMUState(state); slave.freeFMUState(early)
 slave.terminate(); slave.freeInstance()
 print(json.dumps({"first": first, "again": again, "from_bytes": from_bytes, "bytes": len(blob),
-                  "wrong_time": wrong_time, "end": t}))
+                  "wrong_time": wrong_time, "before_init": before_init, "end": t, "logged": logged}))
 """
 
 
@@ -154,11 +166,15 @@ def test_fmu_state_get_set_and_serialize_round_trip_through_fmpy(fmi3_dir, which
     assert len({tuple(row) for row in out["first"]}) > 1 or which == "Estimator"  # the plant moves
     # after the set, the next step starts at the restored state's time: a later one is refused
     assert out["wrong_time"] is not None and "fmi3DoStep failed" in out["wrong_time"]
+    # a state taken before initialization brings that phase back (the shim asks the slave's life cycle)
+    assert out["before_init"] is not None and "fmi3DoStep failed" in out["before_init"]
+    assert any("fmi3DoStep: refused: not allowed while the instance is instantiated" in m for m in out["logged"])
 
 
 VARIABLE_STEPS = (0.01, 0.005, 0.02, 0.001, 1e-9, 0.0125, 0.5, 0.003)
 STEPS_CHILD = """
 import json, sys
+import fmpy
 from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
 path, version, steps = sys.argv[1], sys.argv[2], json.loads(sys.argv[3])
@@ -198,6 +214,7 @@ def test_a_varying_step_size_is_taken_as_the_fmi2_plant_takes_it(fmi3_dir, plant
 
 CHECKS_CHILD = """
 import ctypes, json, sys
+import fmpy
 from fmpy.fmi3 import FMU3Slave, fmi3IntermediateUpdateCallback, fmi3LogMessageCallback
 path = sys.argv[1]
 md = fmpy.read_model_description(path)

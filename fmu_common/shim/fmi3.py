@@ -64,8 +64,9 @@ def forward_headers() -> tuple[str, str]:
     return inner, "\n".join(calls)
 
 
-def model_header(description: bytes) -> tuple[str, str]:
-    """(model identifier, C header) for the FMI 3.0 shim from a model description."""
+def model_header(description: bytes, life_cycle: str = "fmu_common.life_cycle") -> tuple[str, str]:
+    """(model identifier, C header) for the FMI 3.0 shim from a model description; `life_cycle`
+    is the module the FMU's slave has fmu_common.life_cycle as."""
     root = ElementTree.fromstring(description)
     cosim = root.find("CoSimulation")
     if cosim is None:
@@ -79,6 +80,7 @@ def model_header(description: bytes) -> tuple[str, str]:
         f"#define SHIM_MODEL_IDENTIFIER {json.dumps(identifier)}",
         f"#define SHIM_GUID {json.dumps(root.get('instantiationToken'))}",
         f"#define SHIM_INNER_LIBRARY {json.dumps(identifier + '.pythonfmu.so')}",
+        f"#define SHIM_LIFE_CYCLE_MODULE {json.dumps(life_cycle)}",
         f"#define SHIM_FIXED_COUNT ((size_t){len(fixed)})",
         "static const shim_variable SHIM_FIXED[] = {", *rows, "};", ""])
     return identifier, header

@@ -44,7 +44,7 @@ typedef struct {
     const char *name;
 } shim_variable;
 
-#include "shim_model.h" /* SHIM_MODEL_IDENTIFIER, SHIM_GUID, SHIM_INNER_LIBRARY, SHIM_FIXED[] */
+#include "shim_model.h" /* SHIM_MODEL_IDENTIFIER, SHIM_GUID, SHIM_INNER_LIBRARY, SHIM_LIFE_CYCLE_MODULE, SHIM_FIXED[] */
 #include "shim_life_cycle.h" /* enum phase, PHASE_NAMES[], ALLOWED_<call> */
 #include "shim_forward3.h" /* INNER_FUNCTIONS(X): the calls taken from pythonfmu3's binary */
 
@@ -162,7 +162,7 @@ static fmi3Status check_phase(shim_instance *s, unsigned allowed, const char *fu
 static void restored_life_cycle(shim_instance *s, fmi3FMUState state) {
     int phase = -1;
     double time = 0.0;
-    if (!shim_saved_life_cycle(state, &phase, &time) || phase >= FATAL) return;
+    if (!shim_saved_life_cycle(state, SHIM_LIFE_CYCLE_MODULE, &phase, &time) || phase >= FATAL) return;
     s->phase = (enum phase)phase;
     s->time = time;
     s->time_known = 1;

@@ -38,14 +38,12 @@ int shim_state_refusal(void *state, char *reason, size_t size) {
     return refused;
 }
 
-/* The phase and time a state restored, as fmu_common.life_cycle.saved_life_cycle(state) gives
- * them (module: SHIM_LIFE_CYCLE_MODULE); 0 when it cannot say. */
-int shim_saved_life_cycle(void *state, int *phase, double *time) {
+int shim_saved_life_cycle(void *state, const char *life_cycle, int *phase, double *time) {
     python_api py;
     *phase = -1;
     if (state == NULL || !shim_python_api(&py)) return 0;
     int gil = py.gil_ensure();
-    py_object module = py.import(SHIM_LIFE_CYCLE_MODULE);
+    py_object module = py.import(life_cycle);
     py_object function = module ? py.attribute(module, "saved_life_cycle") : NULL;
     py_object result = function ? py.call(function, (py_object)state, NULL) : NULL;
     if (result == NULL || !py.parse(result, "id", phase, time)) *phase = -1;
