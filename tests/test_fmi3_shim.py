@@ -251,13 +251,21 @@ out["nan_time"] = status(slave.doStep, float("nan"), 0.01)
 out["ahead"] = status(slave.doStep, 0.5, 0.01)
 out["good"] = status(slave.doStep, 0.0, 0.01)
 out["null_categories"] = status(slave.fmi3SetDebugLogging, slave.component, 1, 5, None)
+state = slave.getFMUState()
+copy = ctypes.c_void_p(state.value)
+slave.freeFMUState(state)
+out["null_after_free"] = state.value is None
+out["free_copy"] = status(slave.freeFMUState, copy)  # freed already, through a copy of the pointer
+out["set_freed"] = status(slave.setFMUState, copy)
+out["damaged_bytes"] = status(slave.deserializeFMUState, b"not a state at all")
+out["good_after"] = status(slave.doStep, 0.01, 0.01)
 slave.terminate(); slave.freeInstance()
 out["logged"] = logged
 print(json.dumps(out))
 """
 
 
-def test_the_shim_refuses_bad_arguments_calls_out_of_order_and_steps_at_the_wrong_time(fmi3_dir):
+def test_the_shim_refuses_bad_arguments_states_calls_out_of_order_and_steps_at_the_wrong_time(fmi3_dir):
     done = subprocess.run([sys.executable, "-c", CHECKS_CHILD, str(twin(fmi3_dir, "Plant"))],
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-3000:]
@@ -277,6 +285,11 @@ def test_the_shim_refuses_bad_arguments_calls_out_of_order_and_steps_at_the_wron
     assert out["good"] == "ok"
     assert "fmi3SetDebugLogging failed with status 3" in out["null_categories"]  # fmi3Error
     assert "categories is NULL with nCategories = 5" in log
+    assert out["null_after_free"] is True
+    assert "fmi3FreeFMUState failed" in out["free_copy"] and "not a live state of this instance" in log
+    assert "fmi3SetFMUState failed" in out["set_freed"]
+    assert "fmi3DeserializeFMUState failed" in out["damaged_bytes"]
+    assert out["good_after"] == "ok"  # the instance steps on
 
 
 def test_a_bare_host_exits_with_code_0_after_both_twins(fmi3_dir, fmusim, tmp_path):
