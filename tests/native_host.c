@@ -14,8 +14,8 @@
  *   freed      doStep, fmi2GetReal and fmi2FreeInstance again on a freed instance (no steps after)
  *   location   instantiate with RESOURCE_LOCATION as given, then run (no steps if it is refused)
  *   nulls      fmi2Instantiate with a NULL or empty location, a non-file URI, a NULL name, guid,
- *              callbacks, logger or allocateMemory (each printed, `null_<what>=1` for a NULL
- *              instance); then run, with fmi2SetDebugLogging(c, true, 5, NULL) first
+ *              callbacks or logger (each printed, `null_<what>=1` for a NULL instance), and with
+ *              no allocateMemory (an instance); then run, with fmi2SetDebugLogging(c, true, 5, NULL)
  * Every case prints whether PYTHONPATH is, after fmi2Instantiate, exactly what it was before.
  */
 #include <dlfcn.h>
@@ -78,7 +78,11 @@ int main(int argc, char **argv) {
         REFUSED("guid", "native", NULL, resources, &callbacks)
         REFUSED("callbacks", "native", argv[3], resources, NULL)
         REFUSED("logger", "native", argv[3], resources, &no_logger)
-        REFUSED("allocate", "native", argv[3], resources, &no_memory)
+        fmi2Component own = Instantiate("native", fmi2CoSimulation, argv[3], resources, &no_memory, fmi2False,
+                                        fmi2False); /* the shim gives pythonfmu calloc and free */
+        printf("instance_without_allocator=%d\n", own != NULL);
+        fmi2FreeInstanceTYPE *Free = (fmi2FreeInstanceTYPE *)dlsym(lib, "fmi2FreeInstance");
+        if (own != NULL) Free(own);
     }
     const char *before = getenv("PYTHONPATH"); /* the shim sets it for Python's start, and restores it */
     char *kept = before ? strdup(before) : NULL;

@@ -92,13 +92,17 @@ def test_every_form_of_a_file_uri_runs_the_same(native_host, unzipped):
     ("missing_folder", "names no folder"),
     ("name", "instanceName is NULL"),
     ("guid", "fmuGUID is NULL"),
-    ("allocate", "allocateMemory or freeMemory is NULL"),
 ])
 def test_a_bad_argument_is_a_logged_error_and_a_null_instance(native_host, unzipped, case, message):
     code, values, log = run_host(native_host, unzipped, "nulls")
     assert code == 0, log
     assert values.get(f"null_{case}") == "1", values
     assert any(message in line and line.startswith("3:fmi2Instantiate: refused:") for line in log), log
+
+
+def test_a_host_without_memory_callbacks_gets_an_instance(native_host, unzipped):
+    code, values, log = run_host(native_host, unzipped, "nulls")
+    assert code == 0 and values["instance_without_allocator"] == "1", log
 
 
 def test_no_callbacks_or_no_logger_is_refused_on_stderr_and_the_host_goes_on(native_host, unzipped):

@@ -304,13 +304,11 @@ const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
 /* What is wrong with fmi2Instantiate's arguments (the resource location aside), NULL if nothing.
- * pythonfmu takes the name and the memory callbacks as given and would crash on a NULL. */
+ * pythonfmu takes the name as given and would crash on a NULL. */
 static const char *bad_argument(fmi2String instanceName, fmi2String fmuGUID,
                                 const fmi2CallbackFunctions *functions) {
     if (functions == NULL) return "the callback functions are NULL";
     if (functions->logger == NULL) return "the callback functions' logger is NULL";
-    if (functions->allocateMemory == NULL || functions->freeMemory == NULL)
-        return "the callback functions' allocateMemory or freeMemory is NULL";
     if (instanceName == NULL) return "instanceName is NULL";
     if (fmuGUID == NULL) return "fmuGUID is NULL";
     return NULL;
@@ -358,6 +356,10 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
             memcpy(s->callbacks, functions, sizeof *functions);
             s->inner_callbacks = *functions;
             s->inner_callbacks.logger = inner_logger;
+            if (functions->allocateMemory == NULL || functions->freeMemory == NULL) { /* a host that has none */
+                s->inner_callbacks.allocateMemory = calloc;
+                s->inner_callbacks.freeMemory = free;
+            }
             s->inner_callbacks.stepFinished = NULL; /* pythonfmu never steps asynchronously */
             s->inner_callbacks.componentEnvironment = s;
             /* pythonfmu starts Python here, the first time */
