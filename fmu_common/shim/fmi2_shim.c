@@ -304,39 +304,14 @@ const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
 /* What is wrong with fmi2Instantiate's arguments (the resource location aside), NULL if nothing.
- * pythonfmu takes the name and the memory callbacks as given and would crash on a NULL. */
+ * pythonfmu takes the name as given and would crash on a NULL. */
 static const char *bad_argument(fmi2String instanceName, fmi2String fmuGUID,
                                 const fmi2CallbackFunctions *functions) {
     if (functions == NULL) return "the callback functions are NULL";
     if (functions->logger == NULL) return "the callback functions' logger is NULL";
-    if (functions->allocateMemory == NULL || functions->freeMemory == NULL)
-        return "the callback functions' allocateMemory or freeMemory is NULL";
     if (instanceName == NULL) return "instanceName is NULL";
     if (fmuGUID == NULL) return "fmuGUID is NULL";
     return NULL;
-}
-
-/* The resource location pythonfmu gets. It removes "file://" and turns "%20" into a space, and
- * decodes nothing else: it gets file:// and the real path as it is. A real path holding "%20"
- * goes by a descriptor of the folder above it (kept in *fd until fmi2FreeInstance), so that the
- * resources folder's parent is still the unzipped FMU. */
-static int pythonfmu_location(const char *folder, char *uri, size_t size, int *fd, char *why, size_t why_size) {
-    char parent[PATH_SIZE];
-    *fd = -1;
-    if (strstr(folder, "%20") == NULL) {
-        snprintf(uri, size, "file://%s", folder);
-        return 1;
-    }
-    snprintf(parent, sizeof parent, "%s", folder);
-    char *name = strrchr(parent, '/');
-    *name++ = '\0';
-    if (strstr(name, "%20") == NULL && (*fd = open(parent[0] ? parent : "/", O_PATH | O_DIRECTORY | O_CLOEXEC)) >= 0) {
-        snprintf(uri, size, "file:///proc/self/fd/%d/%s", *fd, name);
-        return 1;
-    }
-    snprintf(why, why_size, "the resources folder %s cannot be passed to pythonfmu (it reads \"%%20\" as a space)",
-             folder);
-    return 0;
 }
 
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
@@ -357,7 +332,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     if (!shim_resource_folder(fmuResourceLocation, 0, given, sizeof given, why, sizeof why) ||
-        !pythonfmu_location(given, location, sizeof location, &fd, why, sizeof why)) {
+        !shim_pythonfmu_location(given, location, sizeof location, &fd, why, sizeof why)) {
         log_to(functions, instanceName, fmi2Error, "fmi2Instantiate: refused: %s; no instance was made", why);
         return NULL;
     }
@@ -381,6 +356,10 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
             memcpy(s->callbacks, functions, sizeof *functions);
             s->inner_callbacks = *functions;
             s->inner_callbacks.logger = inner_logger;
+            if (functions->allocateMemory == NULL || functions->freeMemory == NULL) { /* a host that has none */
+                s->inner_callbacks.allocateMemory = calloc;
+                s->inner_callbacks.freeMemory = free;
+            }
             s->inner_callbacks.stepFinished = NULL; /* pythonfmu never steps asynchronously */
             s->inner_callbacks.componentEnvironment = s;
             /* pythonfmu starts Python here, the first time */
