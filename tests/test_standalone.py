@@ -188,3 +188,48 @@ def test_a_preloaded_libpython_of_the_same_minor_version_runs_a_standalone_fmu_w
 def test_fmpy_finds_a_standalone_fmu_valid(standalone, name):
     from fmpy.validation import validate_fmu
     assert validate_fmu(str(fmu_file(standalone, name))) == []
+
+
+@pytest.fixture(scope="module")
+def standalone3(tmp_path_factory) -> Path:
+    """`heartlander build --fmi 3 --standalone` in a child process."""
+    pytest.importorskip("pythonfmu3")
+    if compiler() is None:
+        pytest.skip("a standalone FMU needs the shim: no C compiler")
+    out = tmp_path_factory.mktemp("standalone3")
+    done = subprocess.run([sys.executable, "-c", "import sys; from orchestration.cli import main; "
+                           f"sys.exit(main(['build', '--fmi', '3', '--standalone', '--out', {str(out)!r}]))"],
+                          capture_output=True, text=True, timeout=1800)
+    assert done.returncode == 0, done.stderr
+    return out / "fmi3"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not FMUSIM, reason="fmusim not installed: set HEARTLANDER_FMUSIM to its path")
+@pytest.mark.skipif(not can_hide(), reason="needs a mount namespace (unshare -m as root)")
+@pytest.mark.parametrize("name", NAMES[:2])
+def test_fmusim_runs_a_standalone_fmi3_fmu_with_no_python_on_the_machine(standalone3, name, tmp_path):
+    fmu = standalone3 / f"{name}.fmu"
+    assert fmu.stat().st_size <= MAX_SIZE
+    assert fmpy.read_model_description(str(fmu)).coSimulation.needsExecutionTool is False
+    out = tmp_path / "out.csv"
+    command = [FMUSIM, "--interface-type", "cs", "--stop-time", str(STOP), "--output-interval", str(STEP),
+               "--output-file", str(out), str(fmu)]
+    done = subprocess.run(without_python(command), capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr + done.stdout
+    script = (f"import fmpy, numpy; r = fmpy.simulate_fmu({str(fmu)!r}, stop_time={STOP}, output_interval={STEP}, "
+              f"validate=False); numpy.save({str(tmp_path / 'ref.npy')!r}, r)")
+    reference_run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600)
+    assert reference_run.returncode == 0, reference_run.stderr[-2000:]
+    record, reference = read_fmusim_arrays(out), np.load(tmp_path / "ref.npy")
+    assert len(record["time"]) == len(reference) > 100
+    for column in reference.dtype.names[1:]:
+        expected = reference[column].astype(float).reshape(len(reference), -1)
+        assert np.allclose(record[column], expected, rtol=1e-12, atol=1e-12), column
+
+
+def read_fmusim_arrays(csv_file: Path) -> dict[str, np.ndarray]:
+    """fmusim's CSV of an FMI 3.0 FMU: an array's elements are separated by spaces in its cell."""
+    rows = [line.split(",") for line in csv_file.read_text().splitlines()]
+    names = [n.strip().strip('"') for n in rows[0]]
+    return {name: np.array([[float(x) for x in row[i].split()] for row in rows[1:]]) for i, name in enumerate(names)}
