@@ -207,3 +207,12 @@ def test_an_unknown_extra_is_refused():
     with pytest.raises(ValueError, match="no extra named 'plots'"):
         install_command("plots")
     assert require("numpy", "sweep").__name__ == "numpy"  # present: the module itself
+
+
+def test_every_shim_source_is_package_data():
+    """A wheel install builds the shim too: every C source and header it compiles is shipped."""
+    import fnmatch
+    patterns = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]["fmu_common.shim"]
+    shim = ROOT / "fmu_common" / "shim"
+    sources = [p.relative_to(shim).as_posix() for p in shim.rglob("*") if p.suffix in (".c", ".h")]
+    assert sources and all(any(fnmatch.fnmatch(s, pattern) for pattern in patterns) for s in sources), sources
