@@ -262,34 +262,13 @@ static int usable(search *q, const char *label, candidate *c) {
     return 0;
 }
 
-/* The first Python that serves, in the order of the file's comment; 0 when none does. */
-static int find_python(search *q, const python_env *env, const char *resources_dir, candidate *c) {
-    const char *setting = getenv("HEARTLANDER_PYTHON");
-    char label[PATH_SIZE + 64];
-    if (setting != NULL && setting[0] != '\0') {
-        from_setting(setting, q->minor, c);
-        snprintf(label, sizeof label, "HEARTLANDER_PYTHON=%s", setting);
-        return usable(q, label, c);
-    }
-    from_record(env, resources_dir, q->minor, c);
-    snprintf(label, sizeof label, "%s (resources/python-env.txt)",
-             env->standalone[0] ? "the Python this FMU carries" : "the Python this FMU was built with");
-    if (usable(q, label, c)) return 1;
-    const char *venv = getenv("VIRTUAL_ENV");
-    if (venv != NULL && venv[0] != '\0' && from_venv(venv, q->minor, c)) {
-        snprintf(label, sizeof label, "VIRTUAL_ENV=%s", venv);
-        if (usable(q, label, c)) return 1;
-    }
-    const char *prefixes[] = {"/usr/local", "/usr"};
-    for (size_t i = 0; i < sizeof prefixes / sizeof prefixes[0]; i++) {
-        from_prefix(prefixes[i], q->minor, c);
-        if (usable(q, prefixes[i], c)) return 1;
-    }
-    const char *home = getenv("PYENV_ROOT");
+/* pyenv's versions of the minor version: under PYENV_ROOT, else ~/.pyenv (HOME, else the user's). */
+static int from_pyenv(search *q, candidate *c) {
+    const char *root = getenv("PYENV_ROOT");
     char pattern[PATH_SIZE + 64];
-    if (home != NULL && home[0] != '\0') snprintf(pattern, sizeof pattern, "%s/versions/%s.*", home, q->minor);
+    if (root != NULL && root[0] != '\0') snprintf(pattern, sizeof pattern, "%s/versions/%s.*", root, q->minor);
     else {
-        home = getenv("HOME");
+        const char *home = getenv("HOME");
         struct passwd *user = (home == NULL || home[0] == '\0') ? getpwuid(getuid()) : NULL;
         if (user != NULL) home = user->pw_dir;
         snprintf(pattern, sizeof pattern, "%s/.pyenv/versions/%s.*", home ? home : "", q->minor);
@@ -303,14 +282,49 @@ static int find_python(search *q, const python_env *env, const char *resources_d
         }
     }
     globfree(&found);
-    if (!served && q->loaded[0] != '\0') { /* its own prefix, with the recorded site-packages too */
-        static candidate record;
-        from_record(env, resources_dir, q->minor, &record);
-        from_libpython(q->loaded, q->minor, c);
-        append(c->path, sizeof c->path, "%s%s", c->path[0] && record.path[0] ? ":" : "", record.path);
-        served = usable(q, "the libpython loaded already", c);
-    }
     return served;
+}
+
+/* A Python found on the machine: the venv named by VIRTUAL_ENV, /usr/local, /usr, pyenv's. */
+static int from_machine(search *q, candidate *c) {
+    const char *venv = getenv("VIRTUAL_ENV");
+    char label[PATH_SIZE + 64];
+    if (venv != NULL && venv[0] != '\0' && from_venv(venv, q->minor, c)) {
+        snprintf(label, sizeof label, "VIRTUAL_ENV=%s", venv);
+        if (usable(q, label, c)) return 1;
+    }
+    const char *prefixes[] = {"/usr/local", "/usr"};
+    for (size_t i = 0; i < sizeof prefixes / sizeof prefixes[0]; i++) {
+        from_prefix(prefixes[i], q->minor, c);
+        if (usable(q, prefixes[i], c)) return 1;
+    }
+    return from_pyenv(q, c);
+}
+
+/* The libpython loaded already, in the prefix it lies in, with the recorded site-packages too
+ * (a standalone FMU's numpy serves any build of its minor version). */
+static int from_loaded(search *q, const python_env *env, const char *resources_dir, candidate *c) {
+    static candidate record;
+    from_record(env, resources_dir, q->minor, &record);
+    from_libpython(q->loaded, q->minor, c);
+    append(c->path, sizeof c->path, "%s%s", c->path[0] && record.path[0] ? ":" : "", record.path);
+    return usable(q, "the libpython loaded already", c);
+}
+
+/* The first Python that serves, in the order of the file's comment; 0 when none does. */
+static int find_python(search *q, const python_env *env, const char *resources_dir, candidate *c) {
+    const char *setting = getenv("HEARTLANDER_PYTHON");
+    char label[PATH_SIZE + 64];
+    if (setting != NULL && setting[0] != '\0') {
+        from_setting(setting, q->minor, c);
+        snprintf(label, sizeof label, "HEARTLANDER_PYTHON=%s", setting);
+        return usable(q, label, c);
+    }
+    from_record(env, resources_dir, q->minor, c);
+    snprintf(label, sizeof label, "%s (resources/python-env.txt)",
+             env->standalone[0] ? "the Python this FMU carries" : "the Python this FMU was built with");
+    if (usable(q, label, c) || from_machine(q, c)) return 1;
+    return q->loaded[0] != '\0' && from_loaded(q, env, resources_dir, c);
 }
 
 /* A variable set for Python's start and what it was before: `value` is a heap copy of the old
