@@ -28,7 +28,11 @@ from pathlib import Path
 
 from lxml import etree
 
+from fmu_common.shim import ShimError, compiler
+
 from ..extras import install_command
+from .container_description import complete
+from .container_guard import compile_guard, guard_header, inner_library
 from .ssp import FMU_FILES, NS, parameter_set_names, read_parameter_set, read_ssd
 
 CONTAINER_NAME = "HeartLanderClosedLoop.fmu"
@@ -109,10 +113,42 @@ def build_container(ssp: Path, out_dir: Path | None = None, step_size: float = 0
         if done.returncode != 0 or not built.exists():
             lines = [line for line in (done.stdout + done.stderr).splitlines() if "ERROR" in line or "CRITICAL" in line]
             raise ContainerError(f"fmucontainer failed: {(lines or ['no output'])[-1].strip()}")
+        inner = {file: _model_description(work / file) for file in FMU_FILES.values()}
         out_dir.mkdir(parents=True, exist_ok=True)
         target = out_dir / CONTAINER_NAME
-        shutil.copy(built, target)
+        finish(built, target, inner, json.loads(spec.read_text()), step_size)
     return target
+
+
+def _model_description(fmu: Path) -> bytes:
+    with zipfile.ZipFile(fmu) as archive:
+        return archive.read("modelDescription.xml")
+
+
+def finish(built: Path, target: Path, inner: dict[str, bytes], spec: dict, step_size: float) -> None:
+    """Write `built` to `target` with its model description completed and, where a C compiler is,
+    the guard in front of its binary (container_guard.py)."""
+    with zipfile.ZipFile(built) as archive:
+        description = complete(archive.read("modelDescription.xml"), inner, spec)
+        identifier, header = guard_header(description, step_size)
+        binary = f"binaries/linux64/{identifier}.so"
+        cc = compiler()
+        with tempfile.TemporaryDirectory(prefix="heartlander-guard-") as folder:
+            guard = Path(folder) / f"{identifier}.so"
+            if cc is not None:
+                try:
+                    compile_guard(header, guard, cc)
+                except ShimError as error:
+                    raise ContainerError(str(error)) from None
+            with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as out:
+                for info in archive.infolist():
+                    if info.filename == "modelDescription.xml":
+                        out.writestr(info, description)
+                    elif info.filename == binary and cc is not None:
+                        out.writestr(f"binaries/linux64/{inner_library(identifier)}", archive.read(info))
+                        out.write(guard, binary)
+                    else:
+                        out.writestr(info, archive.read(info))
 
 
 __all__ = ["CONTAINER_NAME", "ContainerError", "build_container", "description", "exposed_outputs",
