@@ -19,6 +19,10 @@
  *   small tombstone (its name and a flag) for the life of the process;
  * - the FMU state and derivative calls, which the container does not provide.
  *
+ * A host that gives no allocateMemory/freeMemory (this FMU declares
+ * canNotUseMemoryManagementFunctions) has calloc and free passed on in their place: container.so
+ * hands them to the FMUs inside, and calls through a NULL one otherwise.
+ *
  * container.so's messages reach the host through fmi2_log.h (every '%' escaped), except the
  * "Solver configure...." line its solver_new logs at error level each time it is instantiated
  * before anything is configured: it reports no error.
@@ -205,6 +209,12 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     g->inner_callbacks.logger = inner_logger;
     g->inner_callbacks.stepFinished = NULL;
     g->inner_callbacks.componentEnvironment = g;
+    if (functions->allocateMemory == NULL || functions->freeMemory == NULL) {
+        /* container.so hands them on to the FMUs inside, which call them; this FMU needs none
+         * from the host (canNotUseMemoryManagementFunctions) */
+        g->inner_callbacks.allocateMemory = calloc;
+        g->inner_callbacks.freeMemory = free;
+    }
     g->phase = INSTANTIATED;
     g->inner = inner.Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &g->inner_callbacks,
                                  visible, loggingOn);
