@@ -13,8 +13,10 @@ JSON form, made from the SSP:
   `plant.<name>` and `estimator.<name>` (the SSP's component names, as fmpy's `simulate_ssp`
   names them: `plant.seed`, `estimator.synchronize`). A run of a scenario sets those.
 
-The container's variables carry no units (the toolbox writes none); its step size is fixed
-at build time (the SSP's default step, 0.01 s).
+Its step size is fixed at build time (the SSP's default step, 0.01 s). `finish` completes what
+the toolbox writes: the model description gets the FMUs' units, types and dependencies and the
+project's metadata (container_description.py), and a C guard goes in front of the toolbox's
+container.so, which trusts its caller (container_guard.py, container_guard.c).
 """
 from __future__ import annotations
 
