@@ -183,6 +183,18 @@ def case_phases():
     library.fmi2FreeInstance(c)
 
 
+def case_reset():
+    c = started()
+    run_good(c, 3)
+    call("reset", "fmi2Reset", c)
+    step(c, 0.03, 0.01, "step_after_reset")
+    call("setup", "fmi2SetupExperiment", c, 0, 0.0, 0.0, 0, 0.0)
+    call("enter", "fmi2EnterInitializationMode", c)
+    call("exit", "fmi2ExitInitializationMode", c)
+    run_good(c, 3)
+    library.fmi2FreeInstance(c)
+
+
 def case_nulls():
     resources = (folder / "resources").as_uri().encode()
     print_extra["instances"] = {

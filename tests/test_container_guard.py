@@ -145,6 +145,14 @@ def test_calls_out_of_the_life_cycle_are_refused(unzipped, variables):
     refused(result, "state_call", "fmi2GetFMUstate: refused: the container FMU does not provide it")
 
 
+def test_after_a_reset_it_steps_again_only_after_initialization(unzipped):
+    result = run_case(unzipped, "reset")
+    assert result["status"]["reset"] == 0
+    refused(result, "step_after_reset", "not allowed while the instance is instantiated")
+    good_steps_pass(result)  # from 0 again, after setup, enter and exit
+    assert [label for label, _ in result["calls"]].count("good_step") == 6
+
+
 def test_null_and_bad_instantiation_arguments_are_refused(unzipped):
     result = run_case(unzipped, "nulls")
     assert not any(result["instances"].values()), result["instances"]  # every one a NULL instance
