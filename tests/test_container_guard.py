@@ -184,7 +184,7 @@ def test_fmusim_runs_it_bare_without_an_error_line(built, tmp_path):
 
 # --- the model description -----------------------------------------------------------------------
 
-def test_its_reals_carry_the_units_of_the_variables_they_stand_for(built, variables, plant_fmu, estimator_fmu):
+def test_its_reals_carry_the_units_and_every_variable_a_description(built, variables, plant_fmu, estimator_fmu):
     plant = {v.name: v for v in read_model_description(str(plant_fmu)).modelVariables}
     estimator = {v.name: v for v in read_model_description(str(estimator_fmu)).modelVariables}
     assert variables["time"].unit == "s"
@@ -200,6 +200,7 @@ def test_its_reals_carry_the_units_of_the_variables_they_stand_for(built, variab
             assert variable.unit == inners[variable.causality](name).unit, name
             checked += 1
     assert checked > 60
+    assert all(variable.description for variable in variables.values())
     units = {u.name for u in read_model_description(str(built)).unitDefinitions}
     assert {v.unit for v in variables.values() if v.unit} <= units
 
