@@ -7,7 +7,9 @@ and the host environment, which only build FMUs). `RECIPES` lists the project's 
 package and script name; the kit imports none of them.
 
 pythonfmu's builder imports the slave script with its folder first on sys.path and
-leaves it there; a child process keeps that away from the caller. Where a C compiler is
+leaves it there; a child process keeps that away from the caller. What an FMU carries is
+staged under a package of its own (`fmu_common.namespace`), so that FMUs in one process each
+run their own Python. Where a C compiler is
 present, `fmu_common.shim` then puts its binary in front of pythonfmu's in the FMI 2.0 FMUs
 (so that native hosts run them without preparation); elsewhere they keep pythonfmu's binary.
 """
@@ -21,12 +23,13 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from .namespace import SLAVE_SUFFIX, stage
 from .shim import HERE as SHIM_DIR
 from .shim import ShimError, install_shim
 
 KIT = Path(__file__).resolve().parent
 # The kit's modules that build FMUs and stay out of them.
-BUILD_ONLY = ("build.py", "host_env.py", "shim", "__pycache__")
+BUILD_ONLY = ("build.py", "host_env.py", "namespace.py", "shim", "__pycache__")
 # The project's FMUs: (FMU name, package, slave script's stem; FMI 3.0: the stem + "_fmi3").
 RECIPES = (("HeartLanderPlant", "plant_fmu", "heartlander_plant"),
            ("HeartLanderEstimator", "estimator_fmu", "heartlander_estimator"))
@@ -68,9 +71,10 @@ def build_fmu(recipe: FmuRecipe, out_dir: Path) -> Path:
     """Build one FMU into out_dir; raises RuntimeError with the builder's last line on failure."""
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="heartlander-build-") as folder:
-        packages = [_run_time_kit(Path(folder)) if p == KIT else p for p in recipe.packages]
-        command = [sys.executable, "-m", "fmu_common.build", str(recipe.fmi), str(recipe.script), str(out_dir),
-                   *map(str, packages)]
+        packages = [_run_time_kit(Path(folder) / "kit") if p == KIT else p for p in recipe.packages]
+        script = stage(recipe.script, packages, Path(folder) / "staged")
+        namespace = script.parent / script.stem.removesuffix(SLAVE_SUFFIX)
+        command = [sys.executable, "-m", "fmu_common.build", str(recipe.fmi), str(script), str(out_dir), str(namespace)]
         done = subprocess.run(command, capture_output=True, text=True)
     if done.returncode != 0:
         lines = (done.stderr or done.stdout).strip().splitlines() or ["no output"]

@@ -25,6 +25,7 @@ from xml.etree import ElementTree
 
 from ..host_env import python_env
 from ..life_cycle import c_header
+from ..namespace import carried_module
 
 HERE = Path(__file__).resolve().parent
 SOURCE = HERE / "fmi2_shim.c"
@@ -78,8 +79,10 @@ def local_function(elf: bytes, name: bytes) -> int:
     return 0
 
 
-def model_header(description: bytes, inner: bytes = b"") -> tuple[str, str]:
-    """(model identifier, C header) for the shim from a model description."""
+def model_header(description: bytes, inner: bytes = b"",
+                 life_cycle: str = "fmu_common.life_cycle") -> tuple[str, str]:
+    """(model identifier, C header) for the shim from a model description; `life_cycle` is the
+    name the FMU's slave imports fmu_common.life_cycle by (under its namespace)."""
     root = ElementTree.fromstring(description)
     cosim = root.find("CoSimulation")
     if cosim is None:
@@ -96,6 +99,7 @@ def model_header(description: bytes, inner: bytes = b"") -> tuple[str, str]:
         f"#define SHIM_MODEL_IDENTIFIER {json.dumps(identifier)}",
         f"#define SHIM_GUID {json.dumps(root.get('guid'))}",
         f"#define SHIM_INNER_LIBRARY {json.dumps(identifier + '.pythonfmu.so')}",
+        f"#define SHIM_LIFE_CYCLE_MODULE {json.dumps(life_cycle)}",
         f"#define SHIM_FIXED_COUNT ((size_t){len(fixed)})",
         f"#define SHIM_FIXED_MAX_VR {max((vr for _, vr, _ in fixed), default=0)}u",
         f"#define SHIM_INNER_FINALIZER ((size_t){local_function(inner, b'finalizePythonInterpreter')}u)",
@@ -127,7 +131,11 @@ def install_shim(fmu: Path, cc: str | None = None) -> bool:
         original = f"binaries/linux64/{identifier}.so"
         if original not in archive.namelist():
             raise ShimError(f"{fmu.name} has no {original}")
-        header = model_header(archive.read("modelDescription.xml"), archive.read(original))[1]
+        try:
+            life_cycle = carried_module(archive.namelist(), "fmu_common.life_cycle")
+        except LookupError as error:
+            raise ShimError(f"{fmu.name}: {error}") from None
+        header = model_header(archive.read("modelDescription.xml"), archive.read(original), life_cycle)[1]
         with tempfile.TemporaryDirectory(prefix="heartlander-shim-") as folder:
             shim = Path(folder) / f"{identifier}.so"
             compile_shim(header, shim, cc)

@@ -47,7 +47,7 @@ typedef struct {
     const char *name;
 } shim_variable;
 
-#include "shim_model.h" /* SHIM_MODEL_IDENTIFIER, SHIM_GUID, SHIM_INNER_LIBRARY, SHIM_FIXED[], SHIM_FIXED_MAX_VR */
+#include "shim_model.h" /* SHIM_MODEL_IDENTIFIER, SHIM_GUID, SHIM_INNER_LIBRARY, SHIM_LIFE_CYCLE_MODULE, SHIM_FIXED[], ... */
 #include "shim_life_cycle.h" /* enum phase, PHASE_NAMES[], ALLOWED_<call> */
 
 #define MESSAGE_SIZE 8192
@@ -272,14 +272,15 @@ static int state_refusal(fmi2FMUstate state, char *reason, size_t size) {
 }
 
 /* After a restored state: the instance takes the phase and time Python restored with it, as
- * fmu_common.life_cycle.saved_life_cycle(state) gives them; unchanged when it cannot say. */
+ * fmu_common.life_cycle.saved_life_cycle(state) gives them (the FMU's own copy, imported under
+ * its namespace: SHIM_LIFE_CYCLE_MODULE); unchanged when it cannot say. */
 static void restored_life_cycle(shim_instance *s, fmi2FMUstate state) {
     python_api py;
     int phase = -1;
     double time = 0.0;
     if (state == NULL || !python_api_of(&py)) return;
     int gil = py.gil_ensure();
-    py_object module = py.import("fmu_common.life_cycle");
+    py_object module = py.import(SHIM_LIFE_CYCLE_MODULE);
     py_object function = module ? py.attribute(module, "saved_life_cycle") : NULL;
     py_object result = function ? py.call(function, (py_object)state, NULL) : NULL;
     if (result == NULL || !py.parse(result, "id", &phase, &time)) phase = -1;
