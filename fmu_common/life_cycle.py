@@ -20,6 +20,10 @@ instructions (4 %, benchmarks/step_instructions.py). Besides:
   message; any other failure there does the same;
 - a step size outside [MIN_STEP_SIZE, MAX_STEP_SIZE] is refused with Discard and a message; a
   start time beyond MAX_START_TIME is logged and not taken;
+- a parameter set outside its declared range (fmu_common.parameters) is logged as an error
+  naming it and not taken, before initialization too; exitInitializationMode then fails naming
+  it (Phase.ERROR) unless a valid value was set since. (The shim refuses such a set with
+  fmi2Error before Python sees it; this is the rule for a host without the shim.)
 - after exitInitializationMode a fixed parameter keeps its value (the set is logged as an
   error), and a tunable one takes a new value only when the parameters with it pass their
   validation.
@@ -39,6 +43,7 @@ from collections.abc import Callable
 from enum import IntEnum
 from typing import Any, TypeVar
 
+from .parameters import check_value
 from .state import MAX_TEXT, Field, StateError
 
 # The longest communication step a slave takes [s] (11.6 days): the cores' work per step is
@@ -141,6 +146,7 @@ class LifeCycle:
 
     def init_life_cycle(self) -> None:
         self.phase, self.start_time, self.time, self.failure = Phase.INSTANTIATED, 0.0, 0.0, None
+        self.refused: dict[str, str] = {}  # parameter name -> why its last set was refused
 
     # The life cycle's values in the FMU state (fmu_common.fmu_state): the phase by name, the
     # time and the failure. A restored state brings them back, and the shim asks
@@ -157,7 +163,7 @@ class LifeCycle:
 
     def load_life_cycle(self, values: dict[str, Any]) -> None:
         self.phase, self.time = Phase[values["life_cycle.phase"]], values["life_cycle.time"]
-        self.failure = values["life_cycle.failure"]
+        self.failure, self.refused = values["life_cycle.failure"], {}  # the state's parameters replace any refused
 
     @classmethod
     def life_cycle_initialized(cls, values: dict[str, Any]) -> bool:
@@ -169,14 +175,21 @@ class LifeCycle:
         return phase in (Phase.STEPPING, Phase.TERMINATED)
 
     def _set_parameter(self, attribute: str, field: str, meta: dict, value: Any) -> None:
-        """Before exitInitializationMode any value is taken (`start` validates them all);
-        after it a fixed parameter is refused, and a tunable one validated first: a refused
-        set is logged as an error and leaves the value as it was."""
+        """Before exitInitializationMode a value within its range is taken (`start` validates
+        them together), one outside it refused and remembered until a valid one comes; after
+        it a fixed parameter is refused, and a tunable one validated first: a refused set is
+        logged as an error and leaves the value as it was."""
         params = getattr(self, attribute)
+        name = meta["name"]
         if self.phase in (Phase.INSTANTIATED, Phase.INITIALIZATION):
+            problem = check_value(meta, value)
+            if problem:
+                self.refused[name] = f"{problem} (refused at the set; it stays {getattr(params, field)!r})"
+                self.log_error(self.refused[name])
+                return
+            self.refused.pop(name, None)
             setattr(params, field, value)
             return
-        name = meta["name"]
         if not meta["tunable"]:
             self.log_error(f"parameter '{name}' is fixed: set to {value!r} after initialization, refused "
                            f"(it stays {getattr(params, field)!r})")
@@ -206,6 +219,8 @@ class LifeCycle:
     @guarded("ExitInitializationMode")
     def exit_initialization_mode(self) -> None:
         try:
+            if self.refused:
+                raise ValueError(next(iter(self.refused.values())))
             self.start()
         except ValueError as error:  # a bad parameter, named
             self.phase, self.failure = Phase.ERROR, str(error)

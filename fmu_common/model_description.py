@@ -1,8 +1,12 @@
 """What pythonfmu 0.7 leaves out of a model description, added to the tree it builds.
 
-pythonfmu writes neither units nor type definitions nor enumerations nor InitialUnknowns
-nor output dependencies; `complete` adds them (the guid is untouched), so that the FMUs
-follow the Modelica Reference FMUs' conventions and `fmpy validate` is clean.
+pythonfmu writes neither units nor type definitions nor enumerations nor bounds nor
+InitialUnknowns nor output dependencies; `complete` adds them (the guid is untouched), so that
+the FMUs follow the Modelica Reference FMUs' conventions and `fmpy validate` is clean.
+
+Bounds: each bounded Real or Integer parameter declares `min` and `max` from its declaration
+(fmu_common.parameters.fmi_bounds); the binary shim refuses a value outside them at the set
+call, from the same attributes (fmu_common/shim).
 
 Enumerations (FMI 2.0, section 2.2.3): pythonfmu registers an enumerated output as an
 Integer, which is how a host accesses it (fmi2GetInteger); `complete` declares its type, a
@@ -54,13 +58,16 @@ def check_unit(name: str, unit: str) -> None:
 
 
 def complete(root: Element, units: dict[str, str], output_indices: list[int],
-             initial_dependencies: list[int] = (), enumerations: Mapping[str, Enumeration] | None = None) -> Element:
+             initial_dependencies: list[int] = (), enumerations: Mapping[str, Enumeration] | None = None,
+             bounds: Mapping[str, tuple] | None = None) -> Element:
     """Add the unit and type definitions, each Real's unit and declared type, the enumerated
-    variables' types (`enumerations`: variable name -> Enumeration), no direct feedthrough on
-    the Outputs, and the InitialUnknowns (the outputs, by their 1-based index, each depending
-    on the knowns at `initial_dependencies`) to pythonfmu's model description."""
+    variables' types (`enumerations`: variable name -> Enumeration), the bounds (`bounds`:
+    variable name -> (min, max), None for no bound), no direct feedthrough on the Outputs, and
+    the InitialUnknowns (the outputs, by their 1-based index, each depending on the knowns at
+    `initial_dependencies`) to pythonfmu's model description."""
     _add_unit_definitions(root, units)
     _add_units_to_variables(root, units)
+    add_bounds(root.find("ModelVariables"), bounds or {})
     _add_enumerations(root, enumerations or {})
     _declare_no_feedthrough(root)
     _add_initial_unknowns(root, output_indices, initial_dependencies)
@@ -94,6 +101,19 @@ def _add_units_to_variables(root: Element, units: dict[str, str]) -> None:
         if unit and real is not None:
             real.set("declaredType", UNITS[unit][0])
             real.set("unit", unit)
+
+
+def add_bounds(variables: Element, bounds: Mapping[str, tuple]) -> None:
+    """Set `min` and `max` on the type element of each variable in `bounds` (FMI 2.0's
+    ScalarVariable/Real, FMI 3.0's Float64 or Int32 itself)."""
+    for node in variables:
+        found = bounds.get(node.get("name"))
+        if found is None:
+            continue
+        typed = node if node.tag != "ScalarVariable" else next(iter(node))
+        for attribute, value in zip(("min", "max"), found):
+            if value is not None:
+                typed.set(attribute, repr(value) if isinstance(value, float) else str(value))
 
 
 def _add_enumerations(root: Element, enumerations: Mapping[str, Enumeration]) -> None:

@@ -1,8 +1,10 @@
 """Declared parameters: one dotted name, unit, description and valid range per setting.
 
 The model cores declare their settings as dataclass fields made with `parameter`;
-the FMU adapters register them under the same names, and `check_ranges` gives the
-one error message format for a bad value: it names the parameter.
+the FMU adapters register them under the same names, and `check_value` gives the one
+error message format for a bad value: it names the parameter. `fmi_bounds` is the range as
+the model description declares it (`min` and `max`, both inclusive in FMI: an open lower
+end is declared as the next double above it).
 """
 from __future__ import annotations
 
@@ -25,17 +27,36 @@ def declared(params: Any) -> list[tuple[dataclasses.Field, dict]]:
     return [(f, f.metadata) for f in dataclasses.fields(params) if "name" in f.metadata]
 
 
+def check_value(meta: dict, value: Any) -> str | None:
+    """Why `value` is not valid for the parameter declared with `meta` (naming it), or None."""
+    if isinstance(value, bool):
+        return None
+    if not math.isfinite(value):
+        return f"parameter '{meta['name']}' must be finite, got {value}"
+    low, high = meta["low"], meta["high"]
+    if low is not None and (value <= low if meta["low_open"] else value < low):
+        relation = ">" if meta["low_open"] else ">="
+        return f"parameter '{meta['name']}' must be {relation} {low:g}, got {value:g}"
+    if high is not None and value > high:
+        return f"parameter '{meta['name']}' must be <= {high:g}, got {value:g}"
+    return None
+
+
 def check_ranges(params: Any) -> None:
     """Raise ValueError naming the first parameter outside its declared range."""
     for f, meta in declared(params):
-        value = getattr(params, f.name)
-        if isinstance(value, bool):
-            continue
-        if not math.isfinite(value):
-            raise ValueError(f"parameter '{meta['name']}' must be finite, got {value}")
-        low, high = meta["low"], meta["high"]
-        if low is not None and (value <= low if meta["low_open"] else value < low):
-            relation = ">" if meta["low_open"] else ">="
-            raise ValueError(f"parameter '{meta['name']}' must be {relation} {low:g}, got {value:g}")
-        if high is not None and value > high:
-            raise ValueError(f"parameter '{meta['name']}' must be <= {high:g}, got {value:g}")
+        problem = check_value(meta, getattr(params, f.name))
+        if problem:
+            raise ValueError(problem)
+
+
+def fmi_bounds(meta: dict, kind: str) -> tuple[float | int | None, float | int | None]:
+    """(min, max) of a Real or Integer parameter as the model description declares them,
+    None where it has no bound: FMI's min is inclusive, so an open lower end is the next
+    value above it (the next double, or the next integer)."""
+    low, high = meta["low"], meta["high"]
+    if low is not None and meta["low_open"]:
+        low = math.nextafter(low, math.inf) if kind == "Real" else math.floor(low) + 1
+    if kind == "Integer":
+        return (None if low is None else math.ceil(low)), (None if high is None else math.floor(high))
+    return (None if low is None else float(low)), (None if high is None else float(high))

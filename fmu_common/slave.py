@@ -20,7 +20,7 @@ from .fmu_state import FmuState
 from .interface import Variable
 from .life_cycle import MAX_START_TIME, MAX_STEP_SIZE, MIN_STEP_SIZE, LifeCycle, guarded  # noqa: F401 - the bounds
 from .model_description import check_unit, complete
-from .parameters import declared
+from .parameters import declared, fmi_bounds
 
 _KINDS = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 
@@ -42,7 +42,7 @@ class DeclaredSlave(LifeCycle, CompiledAccessors, FmuState, Fmi2Slave):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self.init_life_cycle()
-        self._declared: dict[str, dict] = {"units": {}, "enumerations": {}}  # for the model description
+        self._declared: dict[str, dict] = {"units": {}, "enumerations": {}, "bounds": {}}  # for the model description
         self.init_accessors()
         self._read_guid()
 
@@ -104,6 +104,8 @@ class DeclaredSlave(LifeCycle, CompiledAccessors, FmuState, Fmi2Slave):
                          setter=lambda v, f=f, meta=meta, cast=cast: self._set_parameter(attribute, f.name, meta, cast(v)),
                          unit="" if kind != "Real" else meta["unit"] or "1",
                          variability="tunable" if meta["tunable"] else "fixed")
+            if kind != "Boolean":
+                self._declared["bounds"][meta["name"]] = fmi_bounds(meta, kind)
 
     # --- life cycle ---------------------------------------------------------------------------
     def start(self) -> None:
@@ -131,4 +133,4 @@ class DeclaredSlave(LifeCycle, CompiledAccessors, FmuState, Fmi2Slave):
         knowns = [i + 1 for i, v in enumerate(variables)
                   if v.causality == Fmi2Causality.parameter or v.name in self.INITIAL_INPUTS]
         return complete(super().to_xml(model_options or {}), self._declared["units"], outputs, knowns,
-                        self._declared["enumerations"])
+                        self._declared["enumerations"], self._declared["bounds"])

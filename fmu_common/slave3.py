@@ -42,8 +42,8 @@ from .fmu_state import FmuState
 from .interface import Enumeration as EnumerationDeclaration
 from .interface import Variable, enumerations
 from .life_cycle import LifeCycle, guarded
-from .model_description import UNITS, check_unit
-from .parameters import declared
+from .model_description import UNITS, add_bounds, check_unit
+from .parameters import declared, fmi_bounds
 
 _KINDS = {"Real": Float64, "Integer": Int32, "Boolean": Boolean}
 _CAST = {"Real": float, "Integer": int, "Boolean": bool}
@@ -62,6 +62,7 @@ class DeclaredSlave3(LifeCycle, FmuState, Fmi3Slave):
         self.init_life_cycle()
         self._grouped: dict[str, Grouped] = {}
         self._size_references: dict[str, int] = {}
+        self._bounds: dict[str, tuple] = {}  # parameter name -> (min, max), for the model description
         self._read_guid()
         self.register_variable(Float64("time", causality=Fmi3Causality.independent,
                                        variability=Fmi3Variability.continuous, description="Simulation time",
@@ -97,6 +98,8 @@ class DeclaredSlave3(LifeCycle, FmuState, Fmi3Slave):
                                setter=lambda v, f=f, meta=meta, cast=_CAST[kind]:
                                    self._set_parameter(attribute, f.name, meta, cast(v)))
             self.register_variable(var)
+            if kind != "Boolean":
+                self._bounds[meta["name"]] = fmi_bounds(meta, kind)
 
     def declare_interface(self, variables: tuple[Variable, ...], store: str) -> None:
         """The interface's inputs or outputs, vectors as arrays, values kept by scalar name in the
@@ -149,6 +152,7 @@ class DeclaredSlave3(LifeCycle, FmuState, Fmi3Slave):
     # --- model description ------------------------------------------------------------------------
     def to_xml(self, model_options: dict[str, str] | None = None) -> Element:
         root = super().to_xml(model_options or {})
+        add_bounds(root.find("ModelVariables"), self._bounds)
         variables = list(self.vars.values())
         initial_inputs = {g.name for g in self._grouped.values() if set(g.members) & set(self.INITIAL_INPUTS)}
         knowns = sorted(v.value_reference for v in variables

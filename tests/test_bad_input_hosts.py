@@ -7,9 +7,11 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 import textwrap
+import zipfile
 
 import fmpy
 import numpy as np
@@ -69,9 +71,28 @@ def libcosim_available():
         pytest.skip(f"libcosim cannot load: {error}")
 
 
-@pytest.mark.parametrize("fmu, case", [("HeartLanderPlant", "bad-parameter"), ("HeartLanderEstimator", "bad-window")])
-def test_libcosim_survives_a_bad_parameter(fmu_dir, libcosim_available, fmu, case):
-    assert run_child(LIBCOSIM_CASE, str(fmu_dir / f"{fmu}.fmu"), case) == ["refused", "freed"]  # discarded, freed
+def test_libcosim_survives_a_bad_parameter(fmu_dir, libcosim_available):
+    # within its bounds, refused at exitInitializationMode: every step is discarded
+    assert run_child(LIBCOSIM_CASE, str(fmu_dir / "HeartLanderEstimator.fmu"), "bad-window") == ["refused", "freed"]
+
+
+def test_the_libcosim_runner_refuses_a_parameter_set_out_of_bounds_before_libcosim_sees_it(fmu_dir, tmp_path):
+    # The FMU refuses such a value with fmi2Error at the set call, which libcosim 0.0.6 turns
+    # into an exception that escapes its worker thread and aborts the process.
+    from orchestration.cosim.host_common import HostError
+    from orchestration.cosim.hosts import run_libcosim
+    from orchestration.cosim.ssp import write_ssp
+
+    ssp = write_ssp(fmu_dir, tmp_path / "HeartLander.ssp")
+    bad = tmp_path / "bad.ssp"
+    with zipfile.ZipFile(ssp) as source, zipfile.ZipFile(bad, "w") as copy:
+        for info in source.infolist():
+            data = source.read(info)
+            if info.filename == "resources/stepping.ssv":
+                data = re.sub(rb'(name="plant.operator.start_time">\s*<ssv:Real value=")[^"]*', rb"\g<1>-1", data)
+            copy.writestr(info, data)
+    with pytest.raises(HostError, match=r"'stepping': plant.operator.start_time = -1.0 is outside its range \[0, 1e\+09\]"):
+        run_libcosim(bad, 0.1, 0.01, "stepping")
 
 
 def test_libcosim_survives_non_finite_inputs_and_the_outputs_stay_finite(fmu_dir, libcosim_available):

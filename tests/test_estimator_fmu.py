@@ -223,9 +223,10 @@ def test_every_variable_is_described_and_every_real_has_a_defined_unit(estimator
         assert name in names, name
 
 
-@pytest.mark.parametrize("name, value", [("window.cardiac.lower", 0.9), ("measurement.position", -1.0),
-                                         ("process.cardiac", -1e-3), ("window.resp.lower", 0.5)])
+@pytest.mark.parametrize("name, value", [("window.cardiac.lower", 0.9), ("window.resp.lower", 0.5)])
 def test_bad_parameters_discard_the_first_step_naming_the_parameter(estimator_fmu, name, value):
+    """Values within their bounds that the parameters' own checks refuse (out of bounds, a
+    value is refused at the set call: tests/test_parameter_bounds.py)."""
     messages = []
     result = fmpy.simulate_fmu(str(estimator_fmu), stop_time=0.1, output_interval=0.01, start_values={name: value},
                                debug_logging=True, logger=lambda *args: messages.append(str(args[-1])))

@@ -416,7 +416,10 @@ def test_start_phases_set_the_initial_phases(plant_fmu):
 
 # --- 7. bad parameters -------------------------------------------------------------------------
 
-BAD_PARAMETERS = [("respiration.frequency", -0.25), ("tracker.position_noise.x", -0.5), ("robot.step_length", 30.0)]
+# Within their declared bounds, refused by the parameters' own checks at exitInitializationMode
+# (out of bounds, a value is refused at the set call: tests/test_parameter_bounds.py).
+BAD_PARAMETERS = [("robot.step_length", 30.0), ("tracker.noise_dof", 1.5)]
+OUT_OF_BOUNDS = [("respiration.frequency", -0.25), ("tracker.position_noise.x", -0.5)]
 
 
 def start_with(fmu: Path, values: dict, logger=None):
@@ -496,11 +499,26 @@ def test_host_survives_freeing_an_instance_with_a_bad_parameter(plant_fmu, name,
 
 def test_bad_parameter_stops_fmpy_simulate_at_the_start(plant_fmu):
     messages = []
-    result = simulate(plant_fmu, 1.0, {"tracker.position_noise.x": -1.0}, debug_logging=True,
+    result = simulate(plant_fmu, 1.0, {"robot.step_length": 30.0}, debug_logging=True,
                       logger=lambda *args: messages.append(args[-1].decode() if isinstance(args[-1], bytes) else str(args[-1])))
     assert len(result) <= 2, "fmpy stops at the first discarded step"
-    assert any("tracker.position_noise.x" in m for m in messages), messages
+    assert any("robot.step_length" in m for m in messages), messages
     assert len(simulate(plant_fmu, 0.1)) == 11, "the host can simulate again"
+
+
+@pytest.mark.parametrize("name, value", OUT_OF_BOUNDS)
+def test_a_parameter_out_of_bounds_is_refused_at_the_set_and_the_host_goes_on(plant_fmu, name, value):
+    messages = []
+    slave = new_slave(plant_fmu, "plant", logger=lambda status, text: messages.append((status, text)))
+    try:
+        slave.setupExperiment(startTime=0.0)
+        with pytest.raises(FMICallException) as refused:
+            set_parameters(slave, plant_fmu, {name: value})
+        assert refused.value.function == "fmi2SetReal" and refused.value.status == 3, "fmi2Error"
+        assert any(f"{name} = {value:g} is outside its range" in text and status == 3 for status, text in messages)
+    finally:
+        slave.freeInstance()
+    assert all(math.isfinite(v) for v in run_good_instance(plant_fmu))
 
 
 # --- 8. model description ----------------------------------------------------------------------

@@ -14,6 +14,7 @@ native host needs `heartlander host-env`.
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import struct
@@ -94,6 +95,7 @@ def model_header(description: bytes, inner: bytes = b"",
             kind = next(iter(variable)).tag
             fixed.append((_TYPE_LETTERS[kind], int(variable.get("valueReference")), variable.get("name")))
     rows = [f"    {{'{t}', {vr}u, {json.dumps(name)}}}," for t, vr, name in fixed] or ["    {'R', 0u, \"\"},"]
+    bounds = bounds_rows(root)
     header = "\n".join([
         "/* Written by fmu_common/shim from the FMU's model description. */",
         f"#define SHIM_MODEL_IDENTIFIER {json.dumps(identifier)}",
@@ -103,8 +105,42 @@ def model_header(description: bytes, inner: bytes = b"",
         f"#define SHIM_FIXED_COUNT ((size_t){len(fixed)})",
         f"#define SHIM_FIXED_MAX_VR {max((vr for _, vr, _ in fixed), default=0)}u",
         f"#define SHIM_INNER_FINALIZER ((size_t){local_function(inner, b'finalizePythonInterpreter')}u)",
-        "static const shim_variable SHIM_FIXED[] = {", *rows, "};", ""])
+        "static const shim_variable SHIM_FIXED[] = {", *rows, "};",
+        "/* The declared min and max of each bounded Real and Integer, indexed by value reference. */",
+        f"#define SHIM_BOUNDED_COUNT ((size_t){len(bounds)})",
+        "static const shim_bound SHIM_BOUNDS[] = {", *(bounds or ["    {0, 0.0, 0.0, \"\", \"\"},"]), "};", ""])
     return identifier, header
+
+
+def _c_double(text: str | None, missing: str) -> str:
+    return missing if text is None else float(text).hex()
+
+
+def _shown(value: float) -> str:
+    return repr(value).removesuffix(".0")
+
+
+def range_text(low: float, high: float) -> str:
+    """A declared [min, max] as a message shows it: an open end where min is the next double
+    above a shorter number ("(0, 5]" for min = 5e-324), an infinite end for none."""
+    below = math.nextafter(low, -math.inf)
+    start = f"({_shown(below)}" if math.isfinite(low) and len(_shown(below)) < len(_shown(low)) else f"[{_shown(low)}"
+    return f"{start}, {_shown(high)}]"
+
+
+def bounds_rows(root: ElementTree.Element) -> list[str]:
+    """The C rows of SHIM_BOUNDS: {type, min, max, range shown, name} per value reference up to
+    the largest bounded one; {0, ...} for a value reference without bounds."""
+    found = {}
+    for variable in root.iterfind("ModelVariables/ScalarVariable"):
+        typed = next(iter(variable))
+        if typed.tag in ("Real", "Integer") and (typed.get("min") or typed.get("max")):
+            low, high = typed.get("min"), typed.get("max")
+            shown = range_text(-math.inf if low is None else float(low), math.inf if high is None else float(high))
+            found[int(variable.get("valueReference"))] = (
+                f"    {{'{_TYPE_LETTERS[typed.tag]}', {_c_double(low, '-INFINITY')}, {_c_double(high, 'INFINITY')}, "
+                f"{json.dumps(shown)}, {json.dumps(variable.get('name'))}}},")
+    return [found.get(vr, '    {0, 0.0, 0.0, "", ""},') for vr in range(max(found, default=-1) + 1)]
 
 
 def compile_shim(header: str, out: Path, cc: str) -> None:

@@ -47,6 +47,12 @@ typedef struct {
     const char *name;
 } shim_variable;
 
+typedef struct {
+    char type; /* 'R', 'I'; 0: no bounds at this value reference */
+    double min, max; /* modelDescription.xml's, inclusive */
+    const char *range, *name;
+} shim_bound;
+
 #include "shim_model.h" /* SHIM_MODEL_IDENTIFIER, SHIM_GUID, SHIM_INNER_LIBRARY, SHIM_LIFE_CYCLE_MODULE, SHIM_FIXED[], ... */
 #include "shim_life_cycle.h" /* enum phase, PHASE_NAMES[], ALLOWED_<call> */
 
@@ -607,6 +613,27 @@ static fmi2Status check_get(shim_instance *s, const fmi2ValueReference vr[], siz
     return fmi2OK;
 }
 
+/* fmi2OK when every value is within its variable's declared min and max (NaN is not); the whole
+ * call is refused otherwise, before pythonfmu sees a value. */
+static fmi2Status check_bounds(shim_instance *s, char type, const fmi2ValueReference vr[], size_t nvr,
+                               const fmi2Real reals[], const fmi2Integer integers[], const char *function) {
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] >= SHIM_BOUNDED_COUNT || SHIM_BOUNDS[vr[i]].type != type) continue; /* the inputs lie above */
+        const shim_bound *b = &SHIM_BOUNDS[vr[i]];
+        double value = reals != NULL ? reals[i] : (double)integers[i];
+        if (value >= b->min && value <= b->max) continue;
+        LOG_ERROR(s, "%s: refused: %s = %.17g is outside its range %s (min and max in modelDescription.xml); "
+                     "nothing was set", function, b->name, value, b->range);
+        return fmi2Error;
+    }
+    return fmi2OK;
+}
+
+#define CHECK_BOUNDS_Real(s, vr, nvr, value, f) check_bounds(s, 'R', vr, nvr, value, NULL, f)
+#define CHECK_BOUNDS_Integer(s, vr, nvr, value, f) check_bounds(s, 'I', vr, nvr, NULL, value, f)
+#define CHECK_BOUNDS_Boolean(s, vr, nvr, value, f) fmi2OK
+#define CHECK_BOUNDS_String(s, vr, nvr, value, f) fmi2OK
+
 #define GETTER(Name, Type)                                                                       \
     fmi2Status fmi2Get##Name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,        \
                              Type value[]) {                                                    \
@@ -620,6 +647,7 @@ static fmi2Status check_get(shim_instance *s, const fmi2ValueReference vr[], siz
                              const Type value[]) {                                              \
         shim_instance *s = c;                                                                    \
         if (check_set(s, Letter, vr, nvr, value, "fmi2Set" #Name) != fmi2OK) return fmi2Error;   \
+        if (CHECK_BOUNDS_##Name(s, vr, nvr, value, "fmi2Set" #Name) != fmi2OK) return fmi2Error; \
         return track(s, inner.Set##Name(s->inner, vr, nvr, value));                             \
     }
 

@@ -1,11 +1,14 @@
 """What every host runner shares: its error, the SSP's outputs it records, the step count."""
 from __future__ import annotations
 
+import io
+import math
+import zipfile
 from pathlib import Path
 
 from lxml import etree
 
-from .ssp import NS, read_ssd
+from .ssp import FMU_FILES, NS, read_parameter_set, read_ssd
 
 
 class HostError(RuntimeError):
@@ -24,6 +27,26 @@ def outputs(ssp: Path, enumerations: bool = True) -> list[tuple[str, str, str]]:
             if connector.get("kind") == "output" and (enumerations or kind != "Enumeration"):
                 found.append((component.get("name"), connector.get("name"), kind))
     return found
+
+
+def check_parameter_bounds(ssp: Path, parameter_set: str) -> None:
+    """HostError naming the first value of the parameter set outside its variable's declared
+    min and max. The FMUs refuse one with fmi2Error at the set call; libcosim 0.0.6 aborts the
+    process on an fmi2Error during initialization (its exception escapes a worker thread), so
+    its runner refuses the set first."""
+    values = read_parameter_set(ssp, parameter_set)
+    with zipfile.ZipFile(ssp) as archive:
+        for component, file in FMU_FILES.items():
+            if f"resources/{file}" not in archive.namelist():
+                continue  # the host's own loading says what is missing
+            with zipfile.ZipFile(io.BytesIO(archive.read(f"resources/{file}"))) as fmu:
+                root = etree.fromstring(fmu.read("modelDescription.xml"))
+            typed = {v.get("name"): v[0] for v in root.iterfind("ModelVariables/ScalarVariable")}
+            for name, (_, value) in values.get(component, {}).items():
+                low, high = (float(typed[name].get(a, d)) for a, d in (("min", "-inf"), ("max", "inf")))
+                if isinstance(value, float | int) and not isinstance(value, bool) and not low <= value <= high:
+                    raise HostError(f"parameter set '{parameter_set}': {component}.{name} = {value} is outside its "
+                                    f"range [{low:g}, {high:g}]" + ("" if math.isfinite(value) else " (not finite)"))
 
 
 def _steps(stop: float, step: float) -> int:

@@ -44,7 +44,7 @@ from fmu_common.host_env import libtbb_dir
 
 from ..extras import install_command
 from .fmpy_compat import seeded_connectors
-from .host_common import HostError, _one_line, _steps, outputs
+from .host_common import HostError, _one_line, _steps, check_parameter_bounds, outputs
 from .libcosim_compat import last_error_message
 from .native_hosts import run_ecos_cli, run_fmusim
 from .record import Record
@@ -140,7 +140,7 @@ def run_libcosim(ssp: Path, stop: float, step: float, parameter_set: str) -> Rec
     variant libcosim reads (`ssp.host_variant`: no Enumeration connectors, the named set as
     inline bindings on the components)."""
     n = _steps(stop, step)
-    read_parameter_set(ssp, parameter_set)  # KeyError if there is none of that name
+    check_parameter_bounds(ssp, parameter_set)  # KeyError if there is no set of that name
     try:
         from libcosimpy.CosimExecution import CosimExecution
         from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
