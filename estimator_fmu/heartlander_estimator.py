@@ -16,7 +16,6 @@ from fmu_common.slave import DeclaredSlave
 
 
 class HeartLanderEstimator(EstimatorModel, DeclaredSlave):
-    author = "HeartLander project"
     description = ("Fourier-series Extended Kalman Filter of respiratory and cardiac motion with HeartLander's "
                    "motion model, phase estimation and a step synchronizer")
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=30.0, step_size=0.01)

@@ -16,14 +16,12 @@ from fmu_common.slave3 import DeclaredSlave3
 
 
 class HeartLanderEstimator(EstimatorModel, DeclaredSlave3, Fmi3Slave):  # pythonfmu3 finds the class by "Fmi3Slave"
-    author = "HeartLander project"
     description = ("Fourier-series Extended Kalman Filter of respiratory and cardiac motion with HeartLander's "
                    "motion model, phase estimation and a step synchronizer (FMI 3.0)")
     STATE = ESTIMATOR_STATE
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
-        self.author = HeartLanderEstimator.author
         self.description = HeartLanderEstimator.description
         self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=30.0, step_size=0.01)
         self.setup_model()

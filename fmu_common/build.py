@@ -12,6 +12,8 @@ staged under a package of its own (`fmu_common.namespace`), so that FMUs in one 
 run their own Python. Where a C compiler is
 present, `fmu_common.shim` then puts its binary in front of pythonfmu's in the FMI 2.0 FMUs
 (so that native hosts run them without preparation); elsewhere they keep pythonfmu's binary.
+Each FMU then documents itself (`fmu_common.documentation`: its pages, picture, licences and
+the model description's version, author, copyright and licence).
 """
 from __future__ import annotations
 
@@ -23,13 +25,14 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from .documentation import carried_licences, document, project_metadata
 from .namespace import SLAVE_SUFFIX, stage
 from .shim import HERE as SHIM_DIR
 from .shim import ShimError, install_shim
 
 KIT = Path(__file__).resolve().parent
 # The kit's modules that build FMUs and stay out of them.
-BUILD_ONLY = ("build.py", "host_env.py", "namespace.py", "shim", "__pycache__")
+BUILD_ONLY = ("build.py", "documentation.py", "host_env.py", "namespace.py", "shim", "__pycache__")
 # The project's FMUs: (FMU name, package, slave script's stem; FMI 3.0: the stem + "_fmi3").
 RECIPES = (("HeartLanderPlant", "plant_fmu", "heartlander_plant"),
            ("HeartLanderEstimator", "estimator_fmu", "heartlander_estimator"))
@@ -80,6 +83,7 @@ def build_fmu(recipe: FmuRecipe, out_dir: Path) -> Path:
         lines = (done.stderr or done.stdout).strip().splitlines() or ["no output"]
         raise RuntimeError(f"building {recipe.name}.fmu failed: {lines[-1]}")
     fmu = out_dir / f"{recipe.name}.fmu"
+    document(fmu, project_metadata(recipe.packages[0].name), carried_licences(recipe.fmi))
     try:
         if recipe.fmi == 2:
             install_shim(fmu)

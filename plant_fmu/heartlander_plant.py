@@ -17,7 +17,6 @@ from plant_fmu.state_schema import PLANT_STATE
 
 
 class HeartLanderPlant(PlantModel, DeclaredSlave):
-    author = "HeartLander project"
     description = ("Physiological motion phantom (beating heart on a respiration slide) with the HeartLander "
                    "inchworm robot, its magnetic tracker, ventilator/ECG rate readouts and the operator's joystick, "
                    "with ground truth")

@@ -16,7 +16,6 @@ from plant_fmu.state_schema import PLANT_STATE
 
 
 class HeartLanderPlant(PlantModel, DeclaredSlave3, Fmi3Slave):  # pythonfmu3 finds the class by "Fmi3Slave"
-    author = "HeartLander project"
     description = ("Physiological motion phantom (beating heart on a respiration slide) with the HeartLander "
                    "inchworm robot, its magnetic tracker, ventilator/ECG rate readouts and the operator's joystick, "
                    "with ground truth (FMI 3.0)")
@@ -24,7 +23,6 @@ class HeartLanderPlant(PlantModel, DeclaredSlave3, Fmi3Slave):  # pythonfmu3 fin
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
-        self.author = HeartLanderPlant.author
         self.description = HeartLanderPlant.description
         self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=30.0, step_size=0.01)
         self.setup_model()

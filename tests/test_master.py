@@ -175,11 +175,12 @@ def test_the_bound_calls_keep_the_gil_for_pythonfmu_fmus_only(fmus):
 
 # --- FMU errors -----------------------------------------------------------------------------------
 def test_a_bad_parameter_stops_the_run_at_the_first_step_with_the_fmus_message(fmus):
-    result = simulate(*fmus, 2.0, STEP, plant_start={"tracker.position_noise.x": -1.0})
+    # within its bounds, refused by the plant's own check at exitInitializationMode
+    result = simulate(*fmus, 2.0, STEP, plant_start={"robot.step_length": 30.0})
     assert result.error is not None
     assert "plant" in result.error and "fmi2DoStep" in result.error and "Discard" in result.error
-    assert "tracker.position_noise.x" in result.error, result.error
-    assert any("tracker.position_noise.x" in m and m.startswith("[Error]") for m in result.messages["plant"])
+    assert "robot.step_length" in result.error, result.error
+    assert any("robot.step_length" in m and m.startswith("[Error]") for m in result.messages["plant"])
     assert result.data.shape == (1, len(result.columns)), "the initial row is kept"
     assert result.time[0] == 0.0
 
@@ -233,9 +234,17 @@ def test_a_fixed_parameter_set_midway_is_refused(fmus):
     assert any("'phase_axis.cardiac' is fixed" in m for m in result.messages["estimator"])
 
 
+def test_a_parameter_out_of_bounds_stops_the_run_before_it_starts_naming_it(fmus):
+    with pytest.raises(master.FmuError, match=r"plant: fmi2SetReal returned fmi2Error: .*tracker.position_noise.x = -1 "
+                                              r"is outside its range \[0, 100\]"):
+        simulate(*fmus, 1.0, STEP, plant_start={"tracker.position_noise.x": -1.0})
+
+
 def test_the_host_runs_on_after_an_fmu_error(fmus):
-    failed = simulate(*fmus, 1.0, STEP, plant_start={"tracker.position_noise.x": -1.0})
+    failed = simulate(*fmus, 1.0, STEP, plant_start={"robot.step_length": 30.0})
     assert failed.error is not None
+    with pytest.raises(master.FmuError):
+        simulate(*fmus, 1.0, STEP, plant_start={"tracker.position_noise.x": -1.0})
     again = simulate(*fmus, 1.0, STEP, plant_start=PLANT_START, estimator_start=ESTIMATOR_START)
     assert again.error is None and len(again.data) == 101
 

@@ -14,7 +14,7 @@ from estimator_fmu.prediction import ahead
 from fmu_common.parameters import declared
 from orchestration.analysis import metrics as m
 from orchestration.analysis.predictors import rms3
-from orchestration.cosim.fmi import Component
+from orchestration.cosim.fmi import Component, FmuError
 from orchestration.runs.simulation import simulate
 from plant_fmu.parameters import PlantParameters
 from plant_fmu.plant import Plant
@@ -120,8 +120,8 @@ def test_the_horizon_can_change_during_a_run_and_a_bad_one_is_discarded(estimato
         t += 0.01
         now = list(comp.get(outputs))
         assert now[0] == pytest.approx(now[1], abs=1e-9) and abs(at_default[0] - at_default[1]) > 1e-3
-        comp.set_values({"prediction.horizon": 5.0})  # out of range: refused at the set, logged, value kept
-        assert any("prediction.horizon" in m for m in comp.messages), comp.messages
+        with pytest.raises(FmuError, match="prediction.horizon = 5 is outside its range"):
+            comp.set_values({"prediction.horizon": 5.0})  # out of range: refused at the set (fmi2Error), value kept
         comp.do_step(t, 0.01)
         t += 0.01
         kept = list(comp.get(outputs))

@@ -158,11 +158,11 @@ def test_fmusim_on_the_runs_input_file_gives_the_runs_estimator_outputs(stepping
 
 # --- the library: a failed run raises ----------------------------------------------------------
 
-BAD_PLANT = {"respiration.frequency": -1.0}  # refused by the plant at its first step
+BAD_PLANT = {"robot.step_length": 30.0}  # within its bounds, refused by the plant at its first step
 
 
 def test_a_failed_run_raises_with_the_partial_record_unless_asked_for_it(plant_fmu, estimator_fmu):
-    with pytest.raises(RunError, match="respiration.frequency") as failure:
+    with pytest.raises(RunError, match="robot.step_length") as failure:
         simulate(plant_fmu, estimator_fmu, 1.0, 0.01, BAD_PLANT)
     assert isinstance(failure.value.record, Record) and len(failure.value.record.time) == 1
     assert failure.value.record.error == str(failure.value)
@@ -224,15 +224,22 @@ def test_set_takes_one_name_and_value_and_nothing_else(fmu_dir, tmp_path, capsys
 
 def test_a_failed_run_says_so_in_one_line_and_never_wrote(fmu_dir, tmp_path):
     done = heartlander("run", "stationary", "--fmus", str(fmu_dir), "--out", str(tmp_path),
-                       "--set", "plant.respiration.frequency=-1", cwd=tmp_path)
+                       "--set", "plant.robot.step_length=30", cwd=tmp_path)
     line = one_line(done)
-    assert "respiration.frequency" in line and "stationary.csv" in line
+    assert "robot.step_length" in line and "stationary.csv" in line
+    assert "wrote" not in done.stdout
+
+
+def test_a_start_value_out_of_bounds_is_refused_in_one_line_before_the_run(fmu_dir, tmp_path):
+    done = heartlander("run", "stationary", "--fmus", str(fmu_dir), "--out", str(tmp_path),
+                       "--set", "plant.cardiac.frequency=-1", cwd=tmp_path)
+    assert "cardiac.frequency = -1 is outside its range (0, 5]" in one_line(done)
     assert "wrote" not in done.stdout
 
 
 def test_verbose_shows_the_librarys_messages(fmu_dir, tmp_path):
     done = heartlander("--verbose", "run", "stationary", "--fmus", str(fmu_dir), "--out", str(tmp_path),
-                       "--set", "plant.respiration.frequency=-1", cwd=tmp_path)
+                       "--set", "plant.robot.step_length=30", cwd=tmp_path)
     assert done.returncode == 1 and "heartlander: stationary failed" in done.stderr
 
 

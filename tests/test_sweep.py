@@ -208,9 +208,9 @@ def test_a_reset_and_rerun_equals_fresh_instances_bit_for_bit(fmus):
 
 
 def test_a_reset_after_a_failed_run_runs_clean(fmus):
-    with CoSimulation(fmus["plant"], fmus["estimator"], {"tracker.position_noise.y": -1.0}) as cosim:
+    with CoSimulation(fmus["plant"], fmus["estimator"], {"robot.step_length": 30.0}) as cosim:
         failed = cosim.run(1.0)
-        assert failed.error is not None and "tracker.position_noise.y" in failed.error
+        assert failed.error is not None and "robot.step_length" in failed.error
         cosim.reset({"seed": 4}, {})
         result = cosim.run(2.0)
     fresh = CoSimulation(fmus["plant"], fmus["estimator"], {"seed": 4}, {})
@@ -221,14 +221,17 @@ def test_a_reset_after_a_failed_run_runs_clean(fmus):
     assert np.array_equal(result.data, expected.data)
 
 
-def test_a_worker_that_imported_the_fmus_sources_refuses_to_run(fmus):
-    # this test process imported plant_fmu and estimator_fmu from the tree (conftest builds the
-    # FMUs, test_master imports the cores): an FMU loaded here would run that code, not its own
-    import estimator_fmu
+def test_a_worker_that_imported_a_package_the_fmus_carry_by_its_plain_name_refuses_to_run(fmus):
+    # The FMUs carry their own code under a package of their build (fmu_common/namespace.py):
+    # the tree's estimator_fmu, imported here, is no concern. pythonfmu they carry by its plain
+    # name, and this process imported it from the environment: an FMU loaded here would run that.
+    import pythonfmu
+
+    import estimator_fmu  # noqa: F401
     sweep = make_sweep(fmus, n=1, duration=1.0)
     row = sweep_runner.run_job(sweep_runner.jobs(sweep, [0])[0])
     assert row["error"].startswith("RuntimeError: this worker imported the FMUs' packages from outside the FMUs")
-    assert f"estimator_fmu ({estimator_fmu.__file__})" in row["error"]
+    assert f"pythonfmu ({pythonfmu.__file__})" in row["error"] and "estimator_fmu" not in row["error"]
     assert "E_settling_1mm_s" not in row, "no metrics for a refused run"
     assert not sweep_runner._LOOPS, "the refused instances are freed"
 
@@ -294,7 +297,8 @@ def test_an_external_cluster_gives_the_same_table(local_table, fmus, tmp_path):
 
 @pytest.mark.slow
 def test_a_failing_run_is_recorded_and_the_others_are_unaffected(fmus, client, tmp_path):
-    # choice(1.4, -1.0) and choice(1.4, 1.4) draw the same index, so every other value matches
+    # choice(1.4, -1.0) and choice(1.4, 1.4) draw the same index, so every other value matches;
+    # -1 is out of bounds, refused at the set
     failing = make_sweep(fmus, vary=["plant.tracker.position_noise.y=choice(1.4, -1.0)"], n=10, duration=3.0)
     reference = make_sweep(fmus, vary=["plant.tracker.position_noise.y=choice(1.4, 1.4)"], n=10, duration=3.0)
     bad = [i for i in range(10) if failing.values(i)["plant.tracker.position_noise.y"] < 0]
@@ -303,7 +307,7 @@ def test_a_failing_run_is_recorded_and_the_others_are_unaffected(fmus, client, t
     good = run_sweep(reference, tmp_path / "reference", client=client, show_progress=False).to_pylist()
     for i, (row, expected) in enumerate(zip(table, good)):
         if i in bad:
-            assert "fmi2Discard" in row["error"] and "tracker.position_noise.y" in row["error"], row["error"]
+            assert "fmi2Error" in row["error"] and "tracker.position_noise.y = -1 is outside" in row["error"], row["error"]
             assert row["E_settling_1mm_s"] is None and row["plant.tracker.position_noise.y"] == -1.0
         else:
             assert row["error"] is None
