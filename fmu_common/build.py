@@ -83,12 +83,11 @@ def build_fmu(recipe: FmuRecipe, out_dir: Path) -> Path:
         lines = (done.stderr or done.stdout).strip().splitlines() or ["no output"]
         raise RuntimeError(f"building {recipe.name}.fmu failed: {lines[-1]}")
     fmu = out_dir / f"{recipe.name}.fmu"
-    document(fmu, project_metadata(recipe.packages[0].name), carried_licences(recipe.fmi))
     try:
-        if recipe.fmi == 2:
-            install_shim(fmu)
+        shimmed = recipe.fmi == 2 and install_shim(fmu)
     except ShimError as error:
         raise RuntimeError(f"building {recipe.name}.fmu failed: {error}") from None
+    document(fmu, project_metadata(recipe.packages[0].name), carried_licences(recipe.fmi, shimmed))
     return fmu
 
 

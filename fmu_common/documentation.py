@@ -11,7 +11,8 @@ and the model description's `version`, `author`, `copyright` and `license`, from
 metadata (`project_metadata`: pyproject.toml, or the installed distribution's metadata; the
 copyright is the licence's copyright line). The pages are generated from the FMU's own model
 description, so they list exactly what a host sees. Only the root element's attributes of the
-model description change: its guid and everything else stay as they are.
+model description change: its guid and everything else stay as they are. It runs after the
+shim is installed (which reads the model description's variables, never these attributes).
 """
 from __future__ import annotations
 
@@ -210,13 +211,13 @@ def model_picture(root: ElementTree.Element) -> bytes:
     return buffer.getvalue()
 
 
-def carried_licences(fmi: int) -> dict[str, str]:
-    """{file name: text} of the licences of what every FMU carries besides the project: the
-    pythonfmu package and binary (pythonfmu3 for FMI 3.0) and the FMI headers the shim is
-    compiled with."""
+def carried_licences(fmi: int, shim: bool) -> dict[str, str]:
+    """{file name: text} of the licences of what an FMU carries besides the project: the
+    pythonfmu package and binary (pythonfmu3 for FMI 3.0) and, with the `shim`, the FMI
+    headers it is compiled with."""
     library = "pythonfmu" if fmi == 2 else "pythonfmu3"
     files = importlib.metadata.distribution(library).files or []
     found = {f"{library}.txt": next(f for f in files if f.name.startswith("LICENSE")).read_text()}
-    if fmi == 2:
+    if shim:
         found["fmi2-headers.txt"] = (HEADERS / "LICENSE.txt").read_text()
     return found

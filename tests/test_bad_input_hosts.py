@@ -76,11 +76,14 @@ def test_libcosim_survives_a_bad_parameter(fmu_dir, libcosim_available):
     assert run_child(LIBCOSIM_CASE, str(fmu_dir / "HeartLanderEstimator.fmu"), "bad-window") == ["refused", "freed"]
 
 
-def test_the_libcosim_runner_refuses_a_parameter_set_out_of_bounds_before_libcosim_sees_it(fmu_dir, tmp_path):
+@pytest.mark.parametrize("host", ["libcosim", "ecospy", "ecos_cli"])
+def test_the_libcosim_and_ecos_runners_refuse_a_parameter_set_out_of_bounds_before_the_host_sees_it(
+        fmu_dir, tmp_path, host):
     # The FMU refuses such a value with fmi2Error at the set call, which libcosim 0.0.6 turns
-    # into an exception that escapes its worker thread and aborts the process.
+    # into an exception that escapes its worker thread and aborts the process, and which Ecos
+    # 0.7.2 passes over, running on with the default value.
     from orchestration.cosim.host_common import HostError
-    from orchestration.cosim.hosts import run_libcosim
+    from orchestration.cosim.hosts import HOSTS
     from orchestration.cosim.ssp import write_ssp
 
     ssp = write_ssp(fmu_dir, tmp_path / "HeartLander.ssp")
@@ -92,7 +95,7 @@ def test_the_libcosim_runner_refuses_a_parameter_set_out_of_bounds_before_libcos
                 data = re.sub(rb'(name="plant.operator.start_time">\s*<ssv:Real value=")[^"]*', rb"\g<1>-1", data)
             copy.writestr(info, data)
     with pytest.raises(HostError, match=r"'stepping': plant.operator.start_time = -1.0 is outside its range \[0, 1e\+09\]"):
-        run_libcosim(bad, 0.1, 0.01, "stepping")
+        HOSTS[host](bad, 0.1, 0.01, "stepping")
 
 
 def test_libcosim_survives_non_finite_inputs_and_the_outputs_stay_finite(fmu_dir, libcosim_available):

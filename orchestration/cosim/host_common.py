@@ -31,9 +31,9 @@ def outputs(ssp: Path, enumerations: bool = True) -> list[tuple[str, str, str]]:
 
 def check_parameter_bounds(ssp: Path, parameter_set: str) -> None:
     """HostError naming the first value of the parameter set outside its variable's declared
-    min and max. The FMUs refuse one with fmi2Error at the set call; libcosim 0.0.6 aborts the
-    process on an fmi2Error during initialization (its exception escapes a worker thread), so
-    its runner refuses the set first."""
+    min and max. The FMUs refuse one with fmi2Error at the set call, but libcosim 0.0.6 aborts
+    the process on an fmi2Error during initialization (its exception escapes a worker thread)
+    and Ecos 0.7.2 runs on with the default value: their runners refuse the set first."""
     values = read_parameter_set(ssp, parameter_set)
     with zipfile.ZipFile(ssp) as archive:
         for component, file in FMU_FILES.items():

@@ -186,7 +186,7 @@ def run_libcosim(ssp: Path, stop: float, step: float, parameter_set: str) -> Rec
 def run_ecospy(ssp: Path, stop: float, step: float, parameter_set: str) -> Record:
     """Ecos through ecospy's EcosSimulation on the SSP's Ecos variant, initialized with the named set."""
     n = _steps(stop, step)
-    read_parameter_set(ssp, parameter_set)  # KeyError if there is none of that name
+    check_parameter_bounds(ssp, parameter_set)  # KeyError if there is no set of that name
     _load_libtbb()
     try:
         from ecospy import EcosLib, EcosSimulation

@@ -15,7 +15,7 @@ import numpy as np
 
 from fmu_common.host_env import host_env, native_env
 
-from .host_common import HostError, _steps, outputs
+from .host_common import HostError, _steps, check_parameter_bounds, outputs
 from .record import Record
 from .ssp import read_parameter_set, variant_copy
 
@@ -103,7 +103,7 @@ def run_ecos_cli(ssp: Path, stop: float, step: float, parameter_set: str, timeou
     library path), as a user would start it.
     """
     n = _steps(stop, step)
-    read_parameter_set(ssp, parameter_set)  # KeyError if there is none of that name
+    check_parameter_bounds(ssp, parameter_set)  # KeyError if there is no set of that name
     env = native_env(prepared, host_env())
     with tempfile.TemporaryDirectory(prefix="heartlander-ecos-") as folder:
         executable = Path(folder) / "ecos"

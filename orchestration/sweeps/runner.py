@@ -86,9 +86,16 @@ def foreign_modules() -> list[str]:
     foreign = set()
     for name in {name for names in _RESOURCES.values() for name in names}:
         origin = getattr(sys.modules.get(name), "__file__", None)
-        if origin and not any(Path(origin).resolve().is_relative_to(r) for r in _RESOURCES):
+        if origin and not _in_an_fmu(Path(origin).resolve()):
             foreign.add(f"{name} ({origin})")
     return sorted(foreign)
+
+
+def _in_an_fmu(origin: Path) -> bool:
+    """Whether a module's file lies in an FMU's resources (one this process extracted, also of a
+    run that failed before its folders were listed)."""
+    return any(origin.is_relative_to(r) for r in _RESOURCES) or any(
+        folder.name == "resources" and (folder.parent / "modelDescription.xml").is_file() for folder in origin.parents)
 
 
 def _packages(folder: Path) -> list[str]:
