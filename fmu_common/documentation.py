@@ -46,24 +46,26 @@ def project_metadata(package: str) -> dict[str, str]:
     if (root / "pyproject.toml").is_file():
         project = tomllib.loads((root / "pyproject.toml").read_text())["project"]
         license_text = (root / "LICENSE").read_text()
+        declared = project["license"]  # {text = "MIT"}, or an SPDX expression "MIT"
         about = {"version": project["version"], "author": ", ".join(a["name"] for a in project["authors"]),
-                 "license": project["license"]["text"]}
+                 "license": declared["text"] if isinstance(declared, dict) else declared}
     else:
         name = importlib.metadata.packages_distributions()[package][0]
         meta = importlib.metadata.metadata(name)
         files = importlib.metadata.distribution(name).files or []
         license_text = next(f for f in files if f.name == "LICENSE").read_text()
-        about = {"version": meta["Version"], "author": meta["Author"], "license": meta["License"]}
+        about = {"version": meta["Version"], "author": meta["Author"],
+                 "license": meta["License-Expression"] or meta["License"]}
     found = re.search(r"^Copyright .*$", license_text, re.MULTILINE)
     if found is None:
         raise ValueError("the project's LICENSE has no copyright line")
     return {**about, "copyright": found.group(0), "license_text": license_text}
 
 
-def document(fmu: Path, about: Mapping[str, str], carried: Mapping[str, str] = ()) -> None:
+def document(fmu: Path, about: Mapping[str, str], carried: Mapping[str, str] | None = None) -> None:
     """Write the documentation, the icon, the licences and the `about` attributes into the FMU
     (in place); `carried`: {file name: licence text} of what else the FMU carries."""
-    fmu = Path(fmu)
+    fmu, carried = Path(fmu), carried or {}
     with zipfile.ZipFile(fmu) as archive:
         description = archive.read(DESCRIPTION)
         root = ElementTree.fromstring(description)

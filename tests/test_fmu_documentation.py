@@ -135,3 +135,15 @@ def test_the_fmi3_twins_document_themselves(tmp_path):
             page = archive.read("documentation/index.html").decode()
         assert all(root.get(name) for name in ABOUT)
         assert all(f"<code>{v.get('name')}</code>" in page for v in root.find("ModelVariables"))
+
+
+def test_the_installed_metadata_says_what_pyproject_says(monkeypatch, tmp_path):
+    from types import SimpleNamespace
+
+    from fmu_common import documentation
+
+    from_source = project_metadata("plant_fmu")
+    (tmp_path / "plant_fmu").mkdir()  # a package folder with no pyproject.toml beside it: an installed one
+    monkeypatch.setattr(documentation.importlib.util, "find_spec",
+                        lambda name: SimpleNamespace(origin=str(tmp_path / "plant_fmu" / "__init__.py")))
+    assert project_metadata("plant_fmu") == from_source
