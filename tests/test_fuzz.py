@@ -30,7 +30,8 @@ from estimator_fmu.heartlander_estimator import HeartLanderEstimator
 from estimator_fmu.parameters import EstimatorParameters
 from estimator_fmu.status import Status
 from fmu_common import state as fmt
-from fmu_common.parameters import declared
+from fmu_common.parameters import check_value, declared
+from fmu_common.shim import has_shim
 from plant_fmu.heartlander_plant import HeartLanderPlant
 from plant_fmu.parameters import PlantParameters
 
@@ -118,11 +119,22 @@ def parameter_values(params_class) -> st.SearchStrategy:
         lambda settings: [(fields[i][1]["name"], fields[i][0].name, fields[i][0].type, v) for i, v in settings])
 
 
+def cast(kind, value):
+    return bool(value) if kind in ("bool", bool) else int(value) if kind in ("int", int) else float(value)
+
+
+def out_of_bounds(params_class, setting: tuple) -> bool:
+    """Whether the setting's value is outside its parameter's declared range (or not finite):
+    the shim refuses it at the set, and the slave never takes it."""
+    name, _, kind, value = setting
+    meta = next(meta for _, meta in declared(params_class()) if meta["name"] == name)
+    return check_value(meta, cast(kind, value)) is not None
+
+
 def expected_valid(params_class, settings_: list) -> bool:
     params = params_class()
     for _, field, kind, value in settings_:
-        value = bool(value) if kind in ("bool", bool) else int(value) if kind in ("int", int) else float(value)
-        params = replace(params, **{field: value})
+        params = replace(params, **{field: cast(kind, value)})
     try:
         params.validate()
     except ValueError:
@@ -146,9 +158,15 @@ def test_random_parameters_get_the_verdict_of_validate(unzipped, component, data
              *CLEAN[component], *[["step", 0.01]] * 20]
     outcome = run_case(unzipped, component, calls + fresh_run(component))
     steps = [e for e in outcome["results"][:len(calls)] if e["call"] == "step"]
-    valid = expected_valid(params_class, settings_)
+    # A value out of bounds is refused at its set and never taken: with the shim the others
+    # decide; without it the slave's initialization fails on the refused one.
+    refused = [s for s in settings_ if out_of_bounds(params_class, s)]
+    shim = has_shim(Path(unzipped[component][0]))
+    valid = expected_valid(params_class, [s for s in settings_ if s not in refused]) and (shim or not refused)
     assert all(e["status"] == 0 for e in steps) == valid and any(e["status"] == 0 for e in steps) == valid, \
         f"{settings_}: validate() says {'valid' if valid else 'invalid'}; {outcome['messages'][-3:]}"
+    for name, *_ in refused:
+        assert any(name in m and ("outside its range" in m or "must be" in m) for m in outcome["messages"]), name
     if not valid:
         assert any(n in " ".join(outcome["messages"]) for n, *_ in settings_), "the refusal names no parameter"
     assert_invariants(outcome, clean_tail=len(fresh_run(component)))
