@@ -174,7 +174,7 @@ def _causality_order(causality: str) -> int:
 # --- model.png ----------------------------------------------------------------------------------
 
 def _grouped(names: list[str]) -> list[str]:
-    """Names grouped by their first dotted part: `truth.* (23)` for a group, the name alone."""
+    """Names grouped by their first dotted part: `truth.* (38)` for a group, else the name alone."""
     groups: dict[str, list[str]] = {}
     for name in names:
         groups.setdefault(name.split(".")[0], []).append(name)
