@@ -209,3 +209,15 @@ def test_fmutool_check_finds_nothing(which, request):
                           capture_output=True, text=True, timeout=120)
     log = done.stdout + done.stderr
     assert done.returncode == 0 and "No semantic error" in log and "WARNING" not in log and "ERROR" not in log, log
+
+
+def test_the_shims_bounds_table_is_read_from_either_fmi_version(plant_fmu, tmp_path):
+    from fmu_common.shim import bounds_rows
+    from orchestration.cli import main
+
+    assert main(["build", "--out", str(tmp_path), "--fmi", "3"]) == 0
+    for fmu in (plant_fmu, tmp_path / "fmi3" / "HeartLanderPlant.fmu"):
+        with zipfile.ZipFile(fmu) as archive:
+            root = ElementTree.fromstring(archive.read("modelDescription.xml"))
+        rows = [row for row in bounds_rows(root) if '"cardiac.frequency"' in row]
+        assert len(rows) == 1 and f"{math.nextafter(0.0, 1.0).hex()}, {5.0.hex()}, \"(0, 5]\"" in rows[0], rows

@@ -128,17 +128,21 @@ def range_text(low: float, high: float) -> str:
     return f"{start}, {_shown(high)}]"
 
 
+_BOUNDED = {"Real": "R", "Integer": "I", "Float64": "R", "Int32": "I"}  # FMI 2.0's types, FMI 3.0's
+
+
 def bounds_rows(root: ElementTree.Element) -> list[str]:
     """The C rows of SHIM_BOUNDS: {type, min, max, range shown, name} per value reference up to
-    the largest bounded one; {0, ...} for a value reference without bounds."""
+    the largest bounded one; {0, ...} for a value reference without bounds. From an FMI 2.0
+    model description (ScalarVariable/Real) or an FMI 3.0 one (Float64 itself)."""
     found = {}
-    for variable in root.iterfind("ModelVariables/ScalarVariable"):
-        typed = next(iter(variable))
-        if typed.tag in ("Real", "Integer") and (typed.get("min") or typed.get("max")):
+    for variable in root.find("ModelVariables"):
+        typed = next(iter(variable)) if variable.tag == "ScalarVariable" else variable
+        if typed.tag in _BOUNDED and (typed.get("min") or typed.get("max")):
             low, high = typed.get("min"), typed.get("max")
             shown = range_text(-math.inf if low is None else float(low), math.inf if high is None else float(high))
             found[int(variable.get("valueReference"))] = (
-                f"    {{'{_TYPE_LETTERS[typed.tag]}', {_c_double(low, '-INFINITY')}, {_c_double(high, 'INFINITY')}, "
+                f"    {{'{_BOUNDED[typed.tag]}', {_c_double(low, '-INFINITY')}, {_c_double(high, 'INFINITY')}, "
                 f"{json.dumps(shown)}, {json.dumps(variable.get('name'))}}},")
     return [found.get(vr, '    {0, 0.0, 0.0, "", ""},') for vr in range(max(found, default=-1) + 1)]
 
