@@ -7,10 +7,14 @@ and the host environment, which only build FMUs). `RECIPES` lists the project's 
 package and script name; the kit imports none of them.
 
 pythonfmu's builder imports the slave script with its folder first on sys.path and
-leaves it there; a child process keeps that away from the caller. Where a C compiler is
-present, `fmu_common.shim` then puts its binary in front of pythonfmu's (pythonfmu3's) in every FMU
-(so that native hosts run them without preparation); elsewhere they keep pythonfmu's binary.
-With `standalone`, `fmu_common.standalone` then puts the build interpreter inside each FMU.
+leaves it there; a child process keeps that away from the caller. What an FMU carries is
+staged under a package of its own (`fmu_common.namespace`), so that FMUs in one process each
+run their own Python. Where a C compiler is present, `fmu_common.shim` then puts its binary in
+front of pythonfmu's (pythonfmu3's) in every FMU (so that native hosts run them without
+preparation); elsewhere they keep pythonfmu's binary. Each FMU then documents itself
+(`fmu_common.documentation`: its pages, picture, licences and the model description's version,
+author, copyright and licence). With `standalone`, `fmu_common.standalone` then puts the build
+interpreter inside each FMU.
 """
 from __future__ import annotations
 
@@ -21,13 +25,15 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from .documentation import carried_licences, document, project_metadata
+from .namespace import SLAVE_SUFFIX, stage
 from .shim import HERE as SHIM_DIR
 from .shim import ShimError, has_shim, install_shim
 from .standalone import StandaloneError, make_standalone
 
 KIT = Path(__file__).resolve().parent
 # The kit's modules that build FMUs and stay out of them.
-BUILD_ONLY = ("build.py", "host_env.py", "standalone.py", "shim", "__pycache__")
+BUILD_ONLY = ("build.py", "documentation.py", "host_env.py", "namespace.py", "standalone.py", "shim", "__pycache__")
 # The project's FMUs: (FMU name, package, slave script's stem; FMI 3.0: the stem + "_fmi3").
 RECIPES = (("HeartLanderPlant", "plant_fmu", "heartlander_plant"),
            ("HeartLanderEstimator", "estimator_fmu", "heartlander_estimator"))
@@ -76,18 +82,20 @@ def build_fmu(recipe: FmuRecipe, out_dir: Path) -> Path:
     """Build one FMU into out_dir; raises RuntimeError with the builder's last line on failure."""
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="heartlander-build-") as folder:
-        packages = [_run_time_kit(Path(folder)) if p == KIT else p for p in recipe.packages]
-        command = [sys.executable, "-m", "fmu_common.build", str(recipe.fmi), str(recipe.script), str(out_dir),
-                   *map(str, packages)]
+        packages = [_run_time_kit(Path(folder) / "kit") if p == KIT else p for p in recipe.packages]
+        script = stage(recipe.script, packages, Path(folder) / "staged")
+        namespace = script.parent / script.stem.removesuffix(SLAVE_SUFFIX)
+        command = [sys.executable, "-m", "fmu_common.build", str(recipe.fmi), str(script), str(out_dir), str(namespace)]
         done = subprocess.run(command, capture_output=True, text=True)
     if done.returncode != 0:
         lines = (done.stderr or done.stdout).strip().splitlines() or ["no output"]
         raise RuntimeError(f"building {recipe.name}.fmu failed: {lines[-1]}")
     fmu = out_dir / f"{recipe.name}.fmu"
     try:
-        install_shim(fmu)
+        shimmed = install_shim(fmu)
     except ShimError as error:
         raise RuntimeError(f"building {recipe.name}.fmu failed: {error}") from None
+    document(fmu, project_metadata(recipe.packages[0].name), carried_licences(recipe.fmi, shimmed))
     return fmu
 
 

@@ -15,6 +15,7 @@ native host needs `heartlander host-env`.
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import struct
@@ -26,6 +27,7 @@ from xml.etree import ElementTree
 
 from ..host_env import python_env
 from ..life_cycle import c_header
+from ..namespace import carried_module
 from . import fmi3
 
 HERE = Path(__file__).resolve().parent
@@ -82,8 +84,10 @@ def local_function(elf: bytes, name: bytes) -> int:
     return 0
 
 
-def model_header(description: bytes, inner: bytes = b"") -> tuple[str, str]:
-    """(model identifier, C header) for the shim from a model description."""
+def model_header(description: bytes, inner: bytes = b"",
+                 life_cycle: str = "fmu_common.life_cycle") -> tuple[str, str]:
+    """(model identifier, C header) for the shim from a model description; `life_cycle` is the
+    name the FMU's slave imports fmu_common.life_cycle by (under its namespace)."""
     root = ElementTree.fromstring(description)
     cosim = root.find("CoSimulation")
     if cosim is None:
@@ -95,16 +99,56 @@ def model_header(description: bytes, inner: bytes = b"") -> tuple[str, str]:
             kind = next(iter(variable)).tag
             fixed.append((_TYPE_LETTERS[kind], int(variable.get("valueReference")), variable.get("name")))
     rows = [f"    {{'{t}', {vr}u, {json.dumps(name)}}}," for t, vr, name in fixed] or ["    {'R', 0u, \"\"},"]
+    bounds = bounds_rows(root)
     header = "\n".join([
         "/* Written by fmu_common/shim from the FMU's model description. */",
         f"#define SHIM_MODEL_IDENTIFIER {json.dumps(identifier)}",
         f"#define SHIM_GUID {json.dumps(root.get('guid'))}",
         f"#define SHIM_INNER_LIBRARY {json.dumps(identifier + '.pythonfmu.so')}",
+        f"#define SHIM_LIFE_CYCLE_MODULE {json.dumps(life_cycle)}",
         f"#define SHIM_FIXED_COUNT ((size_t){len(fixed)})",
         f"#define SHIM_FIXED_MAX_VR {max((vr for _, vr, _ in fixed), default=0)}u",
         f"#define SHIM_INNER_FINALIZER ((size_t){local_function(inner, b'finalizePythonInterpreter')}u)",
-        "static const shim_variable SHIM_FIXED[] = {", *rows, "};", ""])
+        "static const shim_variable SHIM_FIXED[] = {", *rows, "};",
+        "/* The declared min and max of each bounded Real and Integer, indexed by value reference. */",
+        f"#define SHIM_BOUNDED_COUNT ((size_t){len(bounds)})",
+        "static const shim_bound SHIM_BOUNDS[] = {", *(bounds or ["    {0, 0.0, 0.0, \"\", \"\"},"]), "};", ""])
     return identifier, header
+
+
+def _c_double(text: str | None, missing: str) -> str:
+    return missing if text is None else float(text).hex()
+
+
+def _shown(value: float) -> str:
+    return repr(value).removesuffix(".0")
+
+
+def range_text(low: float, high: float) -> str:
+    """A declared [min, max] as a message shows it: an open end where min is the next double
+    above a shorter number ("(0, 5]" for min = 5e-324), an infinite end for none."""
+    below = math.nextafter(low, -math.inf)
+    start = f"({_shown(below)}" if math.isfinite(low) and len(_shown(below)) < len(_shown(low)) else f"[{_shown(low)}"
+    return f"{start}, {_shown(high)}]"
+
+
+_BOUNDED = {"Real": "R", "Integer": "I", "Float64": "R", "Int32": "I"}  # FMI 2.0's types, FMI 3.0's
+
+
+def bounds_rows(root: ElementTree.Element) -> list[str]:
+    """The C rows of SHIM_BOUNDS: {type, min, max, range shown, name} per value reference up to
+    the largest bounded one; {0, ...} for a value reference without bounds. From an FMI 2.0
+    model description (ScalarVariable/Real) or an FMI 3.0 one (Float64 itself)."""
+    found = {}
+    for variable in root.find("ModelVariables"):
+        typed = next(iter(variable)) if variable.tag == "ScalarVariable" else variable
+        if typed.tag in _BOUNDED and (typed.get("min") or typed.get("max")):
+            low, high = typed.get("min"), typed.get("max")
+            shown = range_text(-math.inf if low is None else float(low), math.inf if high is None else float(high))
+            found[int(variable.get("valueReference"))] = (
+                f"    {{'{_BOUNDED[typed.tag]}', {_c_double(low, '-INFINITY')}, {_c_double(high, 'INFINITY')}, "
+                f"{json.dumps(shown)}, {json.dumps(variable.get('name'))}}},")
+    return [found.get(vr, '    {0, 0.0, 0.0, "", ""},') for vr in range(max(found, default=-1) + 1)]
 
 
 def compile_shim(header: str, out: Path, cc: str, fmi: int = 2) -> None:
@@ -132,11 +176,11 @@ def fmi_version(description: bytes) -> int:
     return 3 if ElementTree.fromstring(description).get("fmiVersion", "").startswith("3") else 2
 
 
-def _shim_header(description: bytes, archive: zipfile.ZipFile, original: str, fmi: int) -> str:
+def _shim_header(description: bytes, archive: zipfile.ZipFile, original: str, fmi: int, life_cycle: str) -> str:
     if fmi == 2:
-        return model_header(description, archive.read(original))[1]
+        return model_header(description, archive.read(original), life_cycle)[1]
     try:
-        return fmi3.model_header(description)[1]
+        return fmi3.model_header(description, life_cycle)[1]
     except ValueError as error:
         raise ShimError(str(error)) from None
 
@@ -156,7 +200,11 @@ def install_shim(fmu: Path, cc: str | None = None) -> bool:
         original = f"{binaries}/{identifier}.so"
         if original not in archive.namelist():
             raise ShimError(f"{fmu.name} has no {original}")
-        header = _shim_header(description, archive, original, fmi)
+        try:
+            life_cycle = carried_module(archive.namelist(), "fmu_common.life_cycle")
+        except LookupError as error:
+            raise ShimError(f"{fmu.name}: {error}") from None
+        header = _shim_header(description, archive, original, fmi, life_cycle)
         with tempfile.TemporaryDirectory(prefix="heartlander-shim-") as folder:
             shim = Path(folder) / f"{identifier}.so"
             compile_shim(header, shim, cc, fmi)
