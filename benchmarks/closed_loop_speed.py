@@ -71,13 +71,22 @@ def parameters(cls, start: dict[str, object]):
     return params
 
 
+def _collected() -> float:
+    """perf_counter after a full collection: the objects made before the loop (instantiation, the
+    cores' construction) are collected here, not by the loop's first collections, so that the
+    stepping is timed and counted (step_instructions) without them."""
+    gc.collect()
+    return time.perf_counter()
+
+
 # --- (a) through the FMUs --------------------------------------------------------------------
 def run_fmi(fmu_dir: Path, duration: float, step: float) -> dict:
     gc.collect()
     started = time.perf_counter()
     cosim = CoSimulation(fmu_dir / "HeartLanderPlant.fmu", fmu_dir / "HeartLanderEstimator.fmu",
                          PLANT_START, ESTIMATOR_START, step)
-    ready = time.perf_counter()
+    setup = time.perf_counter() - started
+    ready = _collected()
     try:
         result = cosim.run(duration)
         done = time.perf_counter()
@@ -86,7 +95,7 @@ def run_fmi(fmu_dir: Path, duration: float, step: float) -> dict:
     closed = time.perf_counter()
     if result.error:
         raise SystemExit(f"the FMI loop failed: {result.error}")
-    return dict(columns=result.columns, data=result.data, setup=ready - started, run=done - ready,
+    return dict(columns=result.columns, data=result.data, setup=setup, run=done - ready,
                 teardown=closed - done)
 
 
@@ -100,7 +109,8 @@ def run_cores(duration: float, step: float) -> dict:
     estimator = Estimator(parameters(EstimatorParameters, ESTIMATOR_START),
                           {name: plant_out.get(name, INPUT_STARTS[name]) for name in INPUT_NAMES})
     estimator_out = estimator.outputs
-    ready = time.perf_counter()
+    setup = time.perf_counter() - started
+    ready = _collected()
 
     steps = int(round(duration / step))
     n_plant = len(PLANT_OUTPUTS)
@@ -122,7 +132,7 @@ def run_cores(duration: float, step: float) -> dict:
         estimator.step(inputs, step)
         plant.step(step, command)
     done = time.perf_counter()
-    return dict(columns=columns, data=data, setup=ready - started, run=done - ready, teardown=0.0)
+    return dict(columns=columns, data=data, setup=setup, run=done - ready, teardown=0.0)
 
 
 def compare(fmi: dict, cores: dict) -> dict:

@@ -3,7 +3,9 @@ cost that repeats to within a few instructions (OPENBLAS_NUM_THREADS=1, PYTHONHA
 
 Each loop of `closed_loop_speed` (the `stepping` scenario's settings) runs twice under
 callgrind, for a short and a long duration; the difference of the two counts over the
-difference of their steps is the cost of one step, without start-up and instantiation.
+difference of their steps is the cost of one step, without start-up and instantiation (each
+loop collects its garbage before its first step, so that no collection of the start-up's
+objects falls between the two runs' ends).
 
     python benchmarks/step_instructions.py [--short 4] [--long 12] [--fmus DIR] [--json PATH]
 
