@@ -5,6 +5,9 @@ FMI calls read as JSON from stdin, and prints what each call returned as JSON on
      [VALUE, ...]], ["exit"], ["step", H], ["getState"], ["setState"], ["serialize"],
      ["restore", HEX], ["restoreSaved", "flip", BIT] ...]}
 
+With --serve it reads such programs one a line and answers each with one line, each program on
+a fresh instance of its FMU, until stdin ends.
+
 After every call that returns fmi2OK, every Real output is read: the result lists the
 outputs that were not finite. A crash or a hang of this process is the suite's failure.
 """
@@ -113,12 +116,21 @@ def changed(data: bytes, how: str = "same", where: int = 0) -> bytes:
     return data
 
 
-def main() -> None:
-    program = json.load(sys.stdin)
+def outcome(program: dict) -> dict:
+    """The results of one program's calls on a fresh instance, and the FMU's messages."""
     driver = Driver(program["fmu"], program["unzipdir"])
     results = driver.run(program["calls"])
     driver.slave.freeInstance()
-    json.dump({"results": results, "messages": driver.messages}, sys.stdout)
+    return {"results": results, "messages": driver.messages}
+
+
+def main() -> None:
+    """One program on stdin; with --serve, programs one a line, each answered by a line."""
+    if sys.argv[1:] == ["--serve"]:
+        for line in sys.stdin:
+            print(json.dumps(outcome(json.loads(line))), flush=True)
+    else:
+        json.dump(outcome(json.load(sys.stdin)), sys.stdout)
 
 
 if __name__ == "__main__":

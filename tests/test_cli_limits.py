@@ -4,18 +4,15 @@ stderr, exit status 1, refused before anything is allocated or read."""
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 import tracemalloc
 from pathlib import Path
 
 import pytest
+from command_line import heartlander, one_line
 
 from orchestration import cli
 from orchestration.cosim.master import CoSimulation
 from orchestration.limits import MAX_FILE_BYTES, MAX_POINTS, LimitError, check_points, open_bounded, points
-
-ROOT = Path(__file__).parent.parent
 
 
 def run_cli(argv: list[str], capsys) -> tuple[int, list[str]]:
@@ -82,19 +79,6 @@ def test_the_master_refuses_a_record_too_large_before_allocating_it(plant_fmu, e
 REPLAY = 'kind = "replay"\ndescription = "x"\nduration = 10.0\nstep_size = 0.04\n[replay]\nfile = "{file}"\npoint = 0\n'
 
 
-def heartlander(*args: str, cwd: Path, timeout: float = 60) -> subprocess.CompletedProcess:
-    """The CLI in its own process, with a timeout: a read that hangs or grows fails the test."""
-    return subprocess.run([sys.executable, "-m", "orchestration.cli", *args], capture_output=True, text=True,
-                          cwd=cwd, timeout=timeout, env={**os.environ, "PYTHONPATH": str(ROOT)})
-
-
-def refused(done: subprocess.CompletedProcess, *words: str) -> str:
-    lines = done.stderr.strip().splitlines()
-    assert done.returncode == 1 and len(lines) == 1 and "Traceback" not in done.stderr, done.stderr
-    assert all(word in lines[0] for word in words), lines[0]
-    return lines[0]
-
-
 @pytest.fixture
 def fifo(tmp_path) -> Path:
     path = tmp_path / "pipe.csv"
@@ -102,27 +86,27 @@ def fifo(tmp_path) -> Path:
     return path
 
 
-def test_a_replay_file_that_is_dev_zero_is_refused_before_a_byte_is_read(fmu_dir, tmp_path):
+def test_a_replay_file_that_is_dev_zero_is_refused_before_a_byte_is_read(fmu_dir, tmp_path, capfd):
     scenario = tmp_path / "zero.toml"
     scenario.write_text(REPLAY.format(file="/dev/zero"))
-    done = heartlander("run", str(scenario), "--fmus", str(fmu_dir), "--out", str(tmp_path), cwd=tmp_path)
-    refused(done, "/dev/zero", "device")
+    done = heartlander(capfd, "run", str(scenario), "--fmus", str(fmu_dir), "--out", str(tmp_path), cwd=tmp_path)
+    one_line(done, "/dev/zero", "device")
 
 
-def test_a_replay_file_that_is_a_fifo_is_refused_without_waiting_for_a_writer(fmu_dir, tmp_path, fifo):
+def test_a_replay_file_that_is_a_fifo_is_refused_without_waiting_for_a_writer(fmu_dir, tmp_path, fifo, capfd):
     scenario = tmp_path / "fifo.toml"
     scenario.write_text(REPLAY.format(file=fifo))
-    refused(heartlander("run", str(scenario), "--fmus", str(fmu_dir), "--out", str(tmp_path), cwd=tmp_path),
+    one_line(heartlander(capfd, "run", str(scenario), "--fmus", str(fmu_dir), "--out", str(tmp_path), cwd=tmp_path),
             str(fifo), "a FIFO")
 
 
 @pytest.mark.parametrize("target", ["/dev/zero", "fifo", "/proc/self/status"])
-def test_a_scenario_file_that_is_no_regular_file_is_refused(fmu_dir, tmp_path, fifo, target):
+def test_a_scenario_file_that_is_no_regular_file_is_refused(fmu_dir, tmp_path, fifo, target, capfd):
     path = str(fifo) if target == "fifo" else target
     link = tmp_path / "link.toml"
     link.symlink_to(path)  # by a name that looks like a scenario, too
     for name in (path, str(link)):
-        refused(heartlander("run", name, "--fmus", str(fmu_dir), "--out", str(tmp_path), cwd=tmp_path), name)
+        one_line(heartlander(capfd, "run", name, "--fmus", str(fmu_dir), "--out", str(tmp_path), cwd=tmp_path), name)
 
 
 def test_a_file_beyond_its_bound_is_refused_by_size(fmu_dir, tmp_path, monkeypatch, capsys):
@@ -155,46 +139,46 @@ def test_open_bounded_checks_the_open_descriptor(tmp_path, fifo):
         open_bounded(tmp_path / "nosuch.csv", "csv")
 
 
-def test_report_refuses_run_files_that_are_fifos_or_devices(tmp_path, fifo):
+def test_report_refuses_run_files_that_are_fifos_or_devices(tmp_path, fifo, capfd):
     (tmp_path / "a.json").write_text('{"scenario": "pipe"}')  # its CSV is the FIFO pipe.csv
-    refused(heartlander("report", str(tmp_path), cwd=tmp_path), "pipe.csv", "a FIFO")
+    one_line(heartlander(capfd, "report", str(tmp_path), cwd=tmp_path), "pipe.csv", "a FIFO")
     (tmp_path / "a.json").unlink()
     (tmp_path / "b.json").symlink_to("/dev/zero")
-    refused(heartlander("report", str(tmp_path), cwd=tmp_path), "b.json", "device")
+    one_line(heartlander(capfd, "report", str(tmp_path), cwd=tmp_path), "b.json", "device")
 
 
-def test_inputs_and_sweep_specs_are_bounded_too(fmu_dir, tmp_path, fifo):
-    refused(heartlander("inputs", "/dev/zero", "--fmu", str(fmu_dir / "HeartLanderEstimator.fmu"), cwd=tmp_path),
+def test_inputs_and_sweep_specs_are_bounded_too(fmu_dir, tmp_path, fifo, capfd):
+    one_line(heartlander(capfd, "inputs", "/dev/zero", "--fmu", str(fmu_dir / "HeartLanderEstimator.fmu"), cwd=tmp_path),
             "/dev/zero")
     spec = tmp_path / "spec.toml"
     os.mkfifo(spec)
-    refused(heartlander("sweep", "--spec", str(spec), "--fmus", str(fmu_dir), cwd=tmp_path), "spec.toml", "a FIFO")
+    one_line(heartlander(capfd, "sweep", "--spec", str(spec), "--fmus", str(fmu_dir), cwd=tmp_path), "spec.toml", "a FIFO")
 
 
-def test_an_fmu_that_is_a_fifo_is_refused(fmu_dir, tmp_path):
+def test_an_fmu_that_is_a_fifo_is_refused(fmu_dir, tmp_path, capfd):
     fmus = tmp_path / "fmus"
     fmus.mkdir()
     (fmus / "HeartLanderEstimator.fmu").symlink_to(fmu_dir / "HeartLanderEstimator.fmu")
     os.mkfifo(fmus / "HeartLanderPlant.fmu")
-    refused(heartlander("run", "stationary", "--fmus", str(fmus), "--out", str(tmp_path), cwd=tmp_path),
+    one_line(heartlander(capfd, "run", "stationary", "--fmus", str(fmus), "--out", str(tmp_path), cwd=tmp_path),
             "HeartLanderPlant.fmu", "a FIFO")
 
 
 @pytest.mark.parametrize("content, says", [(b"\x00\xff\xfe binary", "not valid TOML"),
                                            (b"duration = [\n", "not valid TOML")])
-def test_a_bad_toml_file_is_named(fmu_dir, tmp_path, content, says):
+def test_a_bad_toml_file_is_named(fmu_dir, tmp_path, content, says, capfd):
     scenario = tmp_path / "bad.toml"
     scenario.write_bytes(content)
-    refused(heartlander("run", str(scenario), "--fmus", str(fmu_dir), "--out", str(tmp_path), cwd=tmp_path),
+    one_line(heartlander(capfd, "run", str(scenario), "--fmus", str(fmu_dir), "--out", str(tmp_path), cwd=tmp_path),
             "bad.toml", says)
 
 
-def test_a_bad_replay_csv_is_named(fmu_dir, tmp_path):
+def test_a_bad_replay_csv_is_named(fmu_dir, tmp_path, capfd):
     bad = tmp_path / "frames.csv"
     bad.write_text("time,point0.x,point0.y,point0.z\n0,1,2,x\n")
     scenario = tmp_path / "frames.toml"
     scenario.write_text(REPLAY.format(file=bad))
-    refused(heartlander("run", str(scenario), "--fmus", str(fmu_dir), "--out", str(tmp_path), cwd=tmp_path),
+    one_line(heartlander(capfd, "run", str(scenario), "--fmus", str(fmu_dir), "--out", str(tmp_path), cwd=tmp_path),
             "frames.csv", "could not convert")
 
 

@@ -1,8 +1,9 @@
 """Fuzzing both FMUs through fmpy's FMU2Slave, as a sloppy but real host would drive them.
 
-Hypothesis draws parameters, inputs, call orders, step sizes and state bytes; each case
-runs in its own child process (tests/fuzz_driver.py), so that a crash of the host shows
-as the child's exit code and a hang as its timeout. The invariants, for every case:
+Hypothesis draws parameters, inputs, call orders, step sizes and state bytes; the cases run
+one after another in a child process (tests/fuzz_driver.py --serve), each on a fresh
+instance, so that a crash of the host shows as the child's exit code and a hang as the case's
+timeout; the case after either starts a new child. The invariants, for every case:
 the host survives; every call returns (the child finishes within CASE_TIMEOUT); no output
 is NaN or inf after a call that returned fmi2OK; a refused call leaves the instance
 usable (a clean run after it steps with fmi2OK). Restoring a crafted state file runs
@@ -14,6 +15,7 @@ from __future__ import annotations
 import json
 import math
 import pickle
+import select
 import subprocess
 import sys
 from dataclasses import replace
@@ -53,28 +55,61 @@ STEP = st.one_of(st.just(0.01), st.floats(1e-6, 2.0),
                  st.sampled_from([0.0, -0.01, math.nan, math.inf, 5e-324, 1e6, 1e9, 1e300]))
 
 
+class Host:
+    """The child that runs the cases: started for the first case and again after one that
+    ended it, stopped when the module's tests are done."""
+
+    def __init__(self, folder: Path) -> None:
+        self.child: subprocess.Popen | None = None
+        self.stderr = folder / "host-stderr.txt"
+
+    def run(self, program: str) -> dict:
+        """The outcome of one program; fails the test when the host dies or hangs on it."""
+        if self.child is None:
+            with self.stderr.open("w") as stderr:  # a file: a pipe nobody reads could fill and stall it
+                self.child = subprocess.Popen([sys.executable, str(DRIVER), "--serve"], stdin=subprocess.PIPE,
+                                              stdout=subprocess.PIPE, stderr=stderr, text=True)
+        self.child.stdin.write(program + "\n")
+        self.child.stdin.flush()
+        if not select.select([self.child.stdout], [], [], CASE_TIMEOUT)[0]:
+            self.stop()
+            pytest.fail(f"the host hung (> {CASE_TIMEOUT:g} s): {program[:2000]}")
+        line = self.child.stdout.readline()
+        if not line:
+            code = self.child.wait()
+            self.child = None
+            pytest.fail(f"the host died (exit code {code}): {self.stderr.read_text()[-1500:]}\nprogram: {program[:2000]}")
+        return json.loads(line)
+
+    def stop(self) -> None:
+        if self.child is not None:
+            self.child.kill()
+            self.child.wait()
+            self.child = None
+
+
 @pytest.fixture(scope="module")
-def unzipped(fmu_dir, tmp_path_factory) -> dict[str, tuple[str, str]]:
-    """Each FMU's path and extracted folder, shared by the cases (each child loads its own copy)."""
+def host(tmp_path_factory) -> Host:
+    running = Host(tmp_path_factory.mktemp("host"))
+    yield running
+    running.stop()
+
+
+@pytest.fixture(scope="module")
+def unzipped(fmu_dir, tmp_path_factory, host) -> dict[str, tuple[str, str, Host]]:
+    """Each FMU's path and extracted folder, shared by the cases (the child loads each once), and
+    the host that runs them."""
     out = {}
     for component, (name, _) in FMUS.items():
         path = fmu_dir / f"{name}.fmu"
-        out[component] = (str(path), str(fmpy.extract(str(path), str(tmp_path_factory.mktemp(name)))))
+        out[component] = (str(path), str(fmpy.extract(str(path), str(tmp_path_factory.mktemp(name)))), host)
     return out
 
 
 def run_case(unzipped, component: str, calls: list[list]) -> dict:
-    """Run one program of calls in a child; fail on a crash or a hang of the host."""
-    fmu, unzipdir = unzipped[component]
-    program = json.dumps({"fmu": fmu, "unzipdir": unzipdir, "calls": calls})
-    try:
-        done = subprocess.run([sys.executable, str(DRIVER)], input=program, capture_output=True, text=True,
-                              timeout=CASE_TIMEOUT)
-    except subprocess.TimeoutExpired:
-        pytest.fail(f"the host hung (> {CASE_TIMEOUT:g} s) on {component}: {program[:2000]}")
-    assert done.returncode == 0, (f"the host died (exit code {done.returncode}) on {component}: "
-                                  f"{done.stderr[-1500:]}\nprogram: {program[:2000]}")
-    return json.loads(done.stdout)
+    """Run one program of calls on a fresh instance in the host; fail on a crash or a hang."""
+    fmu, unzipdir, host = unzipped[component]
+    return host.run(json.dumps({"fmu": fmu, "unzipdir": unzipdir, "calls": calls}))
 
 
 def assert_invariants(outcome: dict, clean_tail: int = 0) -> None:

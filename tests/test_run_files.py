@@ -12,13 +12,13 @@ again, but for the last bits: measured 1.6e-13 mm).
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from command_line import heartlander, one_line
 from fmpy import read_model_description
 
 from fmu_common.host_env import native_env
@@ -31,7 +31,6 @@ from orchestration.runs.runner import run_scenario
 from orchestration.runs.scenarios import load
 from orchestration.runs.simulation import RunError, simulate
 
-ROOT = Path(__file__).parent.parent
 STOP = 30.0
 
 
@@ -41,17 +40,6 @@ def stepping_run(fmu_dir, tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("stepping")
     assert cli.main(["run", "stepping", "--fmus", str(fmu_dir), "--out", str(out)]) == 0
     return out
-
-
-def heartlander(*args: str, cwd: Path, timeout: float = 120) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "orchestration.cli", *args], capture_output=True, text=True,
-                          cwd=cwd, timeout=timeout, env={**os.environ, "PYTHONPATH": str(ROOT)})
-
-
-def one_line(done: subprocess.CompletedProcess) -> str:
-    lines = done.stderr.strip().splitlines()
-    assert done.returncode == 1 and len(lines) == 1 and "Traceback" not in done.stderr, done.stderr
-    return lines[0]
 
 
 def estimator_outputs(fmu: Path) -> dict[str, str]:
@@ -222,16 +210,16 @@ def test_set_takes_one_name_and_value_and_nothing_else(fmu_dir, tmp_path, capsys
     assert not (tmp_path / "stationary.csv").exists()
 
 
-def test_a_failed_run_says_so_in_one_line_and_never_wrote(fmu_dir, tmp_path):
-    done = heartlander("run", "stationary", "--fmus", str(fmu_dir), "--out", str(tmp_path),
+def test_a_failed_run_says_so_in_one_line_and_never_wrote(fmu_dir, tmp_path, capfd):
+    done = heartlander(capfd, "run", "stationary", "--fmus", str(fmu_dir), "--out", str(tmp_path),
                        "--set", "plant.respiration.frequency=-1", cwd=tmp_path)
     line = one_line(done)
     assert "respiration.frequency" in line and "stationary.csv" in line
     assert "wrote" not in done.stdout
 
 
-def test_verbose_shows_the_librarys_messages(fmu_dir, tmp_path):
-    done = heartlander("--verbose", "run", "stationary", "--fmus", str(fmu_dir), "--out", str(tmp_path),
+def test_verbose_shows_the_librarys_messages(fmu_dir, tmp_path, capfd):
+    done = heartlander(capfd, "--verbose", "run", "stationary", "--fmus", str(fmu_dir), "--out", str(tmp_path),
                        "--set", "plant.respiration.frequency=-1", cwd=tmp_path)
     assert done.returncode == 1 and "heartlander: stationary failed" in done.stderr
 
@@ -268,7 +256,7 @@ def _summary(run_dir: Path, **changes) -> None:
     ("a value no number", "stepping.csv", "could not convert"),
     ("a row too long", "stepping.csv", "the number of columns changed"),
 ])
-def test_report_answers_a_malformed_run_file_in_one_line_naming_it(run_dir, case, named, says):
+def test_report_answers_a_malformed_run_file_in_one_line_naming_it(run_dir, case, named, says, capfd):
     csv, summary = run_dir / "stepping.csv", run_dir / "stepping.json"
     if case.startswith("missing column"):
         _drop_column(csv, "E.x")
@@ -293,12 +281,12 @@ def test_report_answers_a_malformed_run_file_in_one_line_naming_it(run_dir, case
     else:
         csv.write_text(csv.read_text().replace("\n0.01,", "\nabc,", 1))
         _summary(run_dir, units={})
-    line = one_line(heartlander("report", str(run_dir), cwd=run_dir))
+    line = one_line(heartlander(capfd, "report", str(run_dir), cwd=run_dir))
     assert named in line and says in line, line
 
 
-def test_report_of_the_intact_run_files_is_written(run_dir):
-    done = heartlander("report", str(run_dir), cwd=run_dir, timeout=600)
+def test_report_of_the_intact_run_files_is_written(run_dir, capfd):
+    done = heartlander(capfd, "report", str(run_dir), cwd=run_dir, timeout=600)
     assert done.returncode == 0, done.stderr
     assert (run_dir / "report.html").exists() and done.stdout.startswith("wrote ")
 

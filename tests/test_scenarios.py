@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from command_line import heartlander, one_line
 
 from orchestration.cosim.record import Record
 from orchestration.runs.runner import fmu_paths, run_scenario
@@ -171,25 +172,30 @@ def test_overrides_are_parsed_as_toml_values():
     assert scenario.plant == {"seed": 3, "respiration.frequency": 0.2}
 
 
-def heartlander(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "orchestration.cli", *args], capture_output=True, text=True, cwd=cwd)
+def in_a_process(*command: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(list(command), capture_output=True, text=True, cwd=cwd)
 
 
 @pytest.mark.parametrize("args, message", [
-    (("run", "nosuch"), "unknown scenario 'nosuch'"),
     (("run", "stationary", "--set", "plant.nosuch=1"), "has no parameter 'nosuch'"),
     (("report", "."), "no run summaries"),
 ])
-def test_command_line_errors_are_one_line_with_a_non_zero_exit(fmu_dir, tmp_path, args, message):
-    done = heartlander(*args, "--fmus", str(fmu_dir), cwd=tmp_path) if args[0] == "run" else heartlander(*args, cwd=tmp_path)
+def test_command_line_errors_are_one_line_with_a_non_zero_exit(fmu_dir, tmp_path, args, message, capfd):
+    fmus = ("--fmus", str(fmu_dir)) if args[0] == "run" else ()
+    one_line(heartlander(capfd, *args, *fmus, cwd=tmp_path), message)
+
+
+def test_the_module_exits_1_with_one_line(fmu_dir, tmp_path):
+    done = in_a_process(sys.executable, "-m", "orchestration.cli", "run", "nosuch", "--fmus", str(fmu_dir), cwd=tmp_path)
     assert done.returncode == 1
     lines = done.stderr.strip().splitlines()
-    assert len(lines) == 1 and message in lines[0], done.stderr
+    assert len(lines) == 1 and "unknown scenario 'nosuch'" in lines[0], done.stderr
 
 
-def test_command_line_run_writes_the_run_files(fmu_dir, tmp_path):
-    done = heartlander("run", "stationary", "--fmus", str(fmu_dir), "--out", str(tmp_path), "--set", "plant.seed=2",
-                       cwd=tmp_path)
+def test_the_console_script_runs_a_scenario_and_writes_the_run_files(fmu_dir, tmp_path):
+    script = Path(sys.executable).with_name("heartlander")  # installed by pip beside the interpreter
+    done = in_a_process(str(script), "run", "stationary", "--fmus", str(fmu_dir), "--out", str(tmp_path),
+                        "--set", "plant.seed=2", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     header = (tmp_path / "stationary.csv").read_text().splitlines()[0].split(",")
     assert header[0] == "time" and "tracker.x" in header and "E.x" in header and "status" in header  # names alone
