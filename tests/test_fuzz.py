@@ -8,7 +8,7 @@ the host survives; every call returns (the child finishes within CASE_TIMEOUT); 
 is NaN or inf after a call that returned fmi2OK; a refused call leaves the instance
 usable (a clean run after it steps with fmi2OK). Restoring a crafted state file runs
 no code. The examples are derandomized and no database is kept: every run tries the same
-cases, in a few minutes at most.
+cases, all of them in about a minute.
 """
 from __future__ import annotations
 
@@ -359,7 +359,7 @@ def test_a_crafted_state_file_runs_no_code(unzipped, component, tmp_path):
 # their fields changed, dropped or added, re-encoded with a valid checksum (fmu_common.state.encode)
 # and perhaps damaged at the byte level, then restored into a running instance in a child process:
 # restored or refused, no call hangs, raises into the host or gives a non-finite output after OK.
-STATE_FUZZ = settings(FUZZ, max_examples=12)  # about 2 s a case: the default run stays under a minute
+STATE_FUZZ = settings(FUZZ, max_examples=12)  # a case takes about 0.1 s in the host child
 STATE_FUZZ_LONG = settings(FUZZ, max_examples=300)
 MOMENTS = {  # calls after which a state is saved: instantiated, running, stepping (the plant's robot)
     "plant": [[], [["exit"], *[["step", 0.01]] * 30],
@@ -396,7 +396,8 @@ def array_mutation(array: np.ndarray) -> st.SearchStrategy:
         return changed.astype(array.dtype) if array.dtype == bool else changed
     return st.one_of(st.tuples(st.integers(0, 2**16), NASTY).map(lambda iv: at(*iv)),
                      st.sampled_from([np.append(array, 0), array[:-1], array.astype(np.int64), array * 1e6,
-                                      np.zeros((0,)), -array, array.reshape(-1, 1)]))
+                                      np.zeros((0,)), ~array if array.dtype == bool else -array,
+                                      array.reshape(-1, 1)]))
 
 
 def rng_mutation(value: dict) -> st.SearchStrategy:
