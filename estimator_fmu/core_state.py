@@ -2,7 +2,7 @@
 
 Only what the filter has learned or is in the middle of: the axes' x and P, the cycles'
 phases, rates and their covariances, the quaternion and its variance, the monitors' running
-averages, the beat clock, the phase offsets, the synchronizer's waiting request, the rate
+averages and the learned model error, the beat clock, the phase offsets, the synchronizer's waiting request, the rate
 searches' buffers, the status and the outputs of the last step (which the next step reads,
 and a host reads before it). Whatever follows from the parameters (layout, regressor, process
 noise, arcs) or from this state (the regressor's rows, the predicted readout, the searches'
@@ -71,6 +71,9 @@ def schema(core: Estimator) -> StateSchema:
         Field("ekf.noise_samples", "int", low=0),
         Field("clock.phase_variance", "float", low=0.0),
         Field("clock.runs", "bool"),
+        Field("clock.rate_std", "float", low=0.0),
+        Field("model_error.mean", "array", (3,)),
+        Field("model_error.last", "array", (3,), optional=True),
         Field("beat.lengths", "array", (WINDOW,), low=0.0),
         Field("beat.count", "int", low=0, high=WINDOW),
         Field("beat.since", "float", finite=False, low=0.0),
@@ -126,6 +129,8 @@ def state(core: Estimator) -> dict[str, object]:
         "ekf.turn.start": None if turn._start is None else np.array(turn._start),
         "ekf.turn.travel": float(turn._travel), "ekf.noise_samples": int(ekf._noise_samples),
         "clock.phase_variance": float(core.phase_variance), "clock.runs": bool(core.clock_runs),
+        "clock.rate_std": float(core.clock_rate_std), "model_error.mean": np.array(core.model_error.mean),
+        "model_error.last": None if core.model_error.last is None else np.array(core.model_error.last, dtype=float),
         "beat.lengths": np.array(beat.lengths + [0.0] * (WINDOW - len(beat.lengths))),
         "beat.count": len(beat.lengths), "beat.since": float(beat.since), "beat.last_length": float(beat.last_length),
         "beat.predicted": float(beat.predicted), "beat.spread": float(beat.spread),
@@ -172,6 +177,9 @@ def load(core: Estimator, values: dict[str, object]) -> None:
     core.detector.monitor.mean = _floats(v["detector.mean"])
     core.turn_detector.monitor.mean = _floats(v["turn_detector.mean"])
     core.phase_variance, core.clock_runs = float(v["clock.phase_variance"]), bool(v["clock.runs"])
+    core.clock_rate_std = float(v["clock.rate_std"])
+    core.model_error.mean = _floats(v["model_error.mean"])
+    core.model_error.last = None if v["model_error.last"] is None else _floats(v["model_error.last"])
     _load_filter(core, v)
     beat = core.beat
     beat.lengths = _floats(v["beat.lengths"])[:v["beat.count"]]

@@ -22,6 +22,7 @@ from .prediction import ahead
 from .status import CONVERGED_STD, Status
 from .stopped_readouts import StoppedReadouts
 from .synchronizer import Synchronizer, cardiac_arc, respiration_arc
+from .uncertainty import ModelError, angle_variance, cycle_std, fundamental_slots, position_variances
 
 NOISE_GATE = 2.0  # the noise is learned from positions within this many times the gate
 
@@ -76,6 +77,10 @@ class Estimator:
         self.offsets = [PhaseOffset(cycle) for cycle in CYCLES]  # physiology: by Cycle
         self.beat = BeatClock(params.electromechanical_delay)
         self.phase_variance = 0.0  # of the beat clock's phase at the filter's next update [rad2]
+        self.clock_rate_std = 0.0  # [Hz] of the clock's beat's rate, while the clock is live
+        self.model_error = ModelError()  # U of the outputs' variances (estimator_fmu.uncertainty)
+        self._fundamental_slots = fundamental_slots(self.ekf.layout, params.phase_axis_respiration,
+                                                    params.phase_axis_cardiac)
         self.clock_runs = False  # the beat clock gives the filter's cardiac phase
         self.stopped_readouts = StoppedReadouts(params.harmonics(), params.rate_search and params.noise_preset == 0)
         self.converged = False
@@ -177,6 +182,7 @@ class Estimator:
     def _coast(self, dt: float) -> Status:
         """No valid tracker position: the filter runs on its model."""
         self.unseen_for += dt
+        self.model_error.skip()
         return Status.COASTING
 
     def _physiological(self, inputs: dict, fourier: tuple[float, float], rates: tuple[float, float],
@@ -216,6 +222,7 @@ class Estimator:
             ekf.shift_cardiac_phase(TWO_PI * clock.phase - (ekf.phi[CARDIAC] + dt * ekf.frequencies.omega[CARDIAC]))
             self.clock_runs = True
         self.phase_variance = (TWO_PI * clock.phase * clock.spread) ** 2
+        self.clock_rate_std = clock.rate * clock.spread
         return clock
 
     def _clock_live(self) -> bool:
@@ -228,6 +235,7 @@ class Estimator:
         nu, S, MHt = ekf.position_innovation(position, self.phase_variance)
         if self.params.noise_preset == 1:  # the paper's filter: no gate, no disturbance detection
             ekf.update_position(nu, S, MHt)
+            self.model_error.add(nu, S, dt)
             self._check_convergence()
             return Status.TRACKING if self.converged else Status.CONVERGING
         if ekf.learn_noise and ekf.mahalanobis <= NOISE_GATE * self.params.gate_position:
@@ -236,6 +244,7 @@ class Estimator:
             ekf.learn_position_noise(nu, S, dt)
         if ekf.gated():
             self.rejected_for += dt
+            self.model_error.skip()
             # A rejected position still counts toward unmodelled motion, clipped to the gate: a
             # slip that the gate keeps out shows as a run of same-sided innovations.
             scale = math.sqrt(self.params.gate_position / ekf.mahalanobis)
@@ -245,6 +254,7 @@ class Estimator:
             return Status.REJECTED
         self.rejected_for = 0.0
         ekf.update_position(nu, S, MHt)
+        self.model_error.add(nu, S, dt)
         self._check_convergence()
         inflation = self.detector.check(nu, S, dt)
         # while converging, unmodelled motion is the waveform not yet learned (or a beat that the
@@ -285,6 +295,7 @@ class Estimator:
         # the beat clock is the ECG's alone: the filter's restart leaves it running, and it takes
         # over the new filter's phase
         self.clock_runs = False
+        self.model_error.skip()  # the model error learned is the heart's: kept
         self.converged, self.rejected_for, self.unseen_for = False, 0.0, 0.0
         self.held_E = self.ekf.E.copy()
 
@@ -298,6 +309,7 @@ class Estimator:
                                             p.disturbance_inflation)
         self.turn_detector = TurnDetector(p.disturbance_time_constant)
         self.stopped_readouts = StoppedReadouts(p.harmonics(), p.rate_search and p.noise_preset == 0)
+        self.model_error = ModelError()
 
     def _check_convergence(self) -> None:
         if not self.converged:
@@ -354,7 +366,51 @@ class Estimator:
         resp_offset, cardiac_offset = self.offsets
         out["resp_phase_from_ventilator"] = resp_offset.physiological(resp_rate)
         out["cardiac_phase_from_ecg"] = live or cardiac_offset.physiological(heart_rate)
+        self._write_deviations(sx, sy, sz, live)
         return finite
+
+    def _write_deviations(self, sx: list[float], sy: list[float], sz: list[float], live: bool) -> None:
+        """The outputs' standard deviations (estimator_fmu.uncertainty, eq. 1-4 there)."""
+        out, ekf, p = self.outputs, self.ekf, self.params
+        frequencies, h, clock = ekf.frequencies, p.prediction_horizon, self.phase_variance
+        (P0, A0), (P1, A1), (P2, A2) = position_variances(ekf.axes.P, ekf.regressor.angles[:2])
+        # each cycle's phase variance now and one horizon on (eq. 2-3); the beat clock's while it runs
+        (vr, vc), (cr, cc), (wr, wc) = frequencies.phase_variance, frequencies.cross, frequencies.P
+        if not frequencies.follows_motion(0):
+            vr = cr = 0.0  # the coefficients time it: its phase is theirs (their covariance has it)
+        if self.clock_runs:
+            vc, cc = clock, 0.0
+        elif not frequencies.follows_motion(1):
+            vc = cc = 0.0
+        vr_h, vc_h = vr + h * (2.0 * cr + h * wr), vc + h * (2.0 * cc + h * wc)
+        (r0, r1, r2), (c0, c1, c2) = ekf.readout[2], ekf.readout[3]
+        u0, u1, u2 = self.model_error.variances()
+        rr, cc_ = r0 * r0, c0 * c0
+        out["F_std.x"] = math.sqrt(P0 + rr * vr + cc_ * vc + u0)
+        out["F_ahead_std.x"] = math.sqrt(A0 + rr * vr_h + cc_ * vc_h + u0)
+        rr, cc_ = r1 * r1, c1 * c1
+        out["F_std.y"] = math.sqrt(P1 + rr * vr + cc_ * vc + u1)
+        out["F_ahead_std.y"] = math.sqrt(A1 + rr * vr_h + cc_ * vc_h + u1)
+        rr, cc_ = r2 * r2, c2 * c2
+        out["F_std.z"] = math.sqrt(P2 + rr * vr + cc_ * vc + u2)
+        out["F_ahead_std.z"] = math.sqrt(A2 + rr * vr_h + cc_ * vc_h + u2)
+        if self.converged:
+            drift = p.uncertainty_drift * p.uncertainty_drift
+            e0, e1, e2 = ekf.axes.P[:, E_SLOT, E_SLOT].tolist()
+            out["E_std.x"], out["E_std.y"], out["E_std.z"] = (
+                math.sqrt(e0 + drift), math.sqrt(e1 + drift), math.sqrt(e2 + drift))
+        else:  # E holds the first position: the prior of its distance from E
+            out["E_std.x"] = out["E_std.y"] = out["E_std.z"] = p.init_position_std
+        # the fundamentals' angles on the phase axes (eq. 4)
+        ss_r, sc_r, cc_r, ss_c, sc_c, cc_c = ekf.axes.P[self._fundamental_slots].tolist()
+        x = (sx, sy, sz)
+        resp = vr + angle_variance(*ekf.fundamental(RESPIRATION, p.phase_axis_respiration, x), ss_r, sc_r, cc_r)
+        out["resp_phase_std"] = cycle_std(resp)
+        cardiac = clock if self.clock_runs else (
+            vc + angle_variance(*ekf.fundamental(CARDIAC, p.phase_axis_cardiac, x), ss_c, sc_c, cc_c))
+        out["cardiac_phase_std"] = cycle_std(cardiac)
+        out["resp_rate_std"] = math.sqrt(wr) / TWO_PI
+        out["heart_rate_std"] = self.clock_rate_std if live and p.ecg_rr_interval else math.sqrt(wc) / TWO_PI
 
 
 def can_start(inputs: dict) -> bool:

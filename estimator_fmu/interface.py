@@ -77,6 +77,15 @@ OUTPUTS: tuple[Variable, ...] = (
             "resp_phase is tied to the ventilator's inspiration (false: the Shechter phase of the motion)"),
     output_variable("cardiac_phase_from_ecg", "Boolean", "",
             "cardiac_phase is tied to the ECG's R wave (false: the Shechter phase of the motion)"),
+    # the standard deviations of the outputs above, from the filter's covariance (estimator_fmu.uncertainty)
+    *per_axis("E_std", "Standard deviation of E (its covariance, and uncertainty.drift)", "mm", AXIS),
+    *per_axis("F_std", "Standard deviation of F (its covariance and the learned model error)", "mm", AXIS),
+    *per_axis("F_ahead_std", "Standard deviation of F_ahead (its covariance over the horizon and the learned model error)",
+              "mm", AXIS),
+    output_variable("resp_phase_std", "Real", "1", "Standard deviation of the respiration cycle fraction behind resp_phase"),
+    output_variable("cardiac_phase_std", "Real", "1", "Standard deviation of cardiac_phase, a fraction of a cycle"),
+    output_variable("resp_rate_std", "Real", "Hz", "Standard deviation of resp_rate_est"),
+    output_variable("heart_rate_std", "Real", "Hz", "Standard deviation of heart_rate_est"),
 )
 
 INPUT_NAMES = names(INPUTS)

@@ -107,6 +107,9 @@ class EstimatorParameters:
         "ecg.beat_clock", True, "", "The cardiac phase is a clock reset at each R wave and run at the beat's predicted length (estimator_fmu.beat_clock), and the filter's heartbeat runs on it (not in the paper's filter, noise.preset = 1); false: the Fourier phase less the offset learned at the R waves")
     electromechanical_delay: float = parameter(
         "cardiac.electromechanical_delay", 0.06, "s", "Time from the ECG's R wave to end-diastole (the onset of contraction), the cardiac phase's zero", low=0.0, high=0.2)
+    uncertainty_drift: float = parameter(
+        "uncertainty.drift", 0.0, "mm", "Standard deviation of the heart's slow drift per axis, which the positions cannot tell from E: added to E_std (estimator_fmu.uncertainty)",
+        low=0.0, high=50.0)
     prediction_horizon: float = parameter(
         "prediction.horizon", 0.15, "s", "How far ahead F_ahead predicts F (a follower's latency; beyond a couple of heartbeats the held coefficients say little); tunable: it changes no state",
         low=0.0, high=2.0, tunable=True)

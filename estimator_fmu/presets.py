@@ -8,7 +8,8 @@ PORCINE (plant_fmu.presets.PORCINE):
   ratio (estimator_fmu.phase);
 * a cardiac prior wide enough for a 10 mm heartbeat;
 * a faster random walk of E, which must follow the heart's slow drift (a drift of the
-  whole heart cannot be told from the robot's position on it);
+  whole heart cannot be told from the robot's position on it), and that drift's size,
+  0.5 mm per axis, in E's standard deviation (`uncertainty.drift`);
 * a slip threshold (`disturbance.threshold`) of 150: the heartbeat's content beyond five
   harmonics and the heavy-tailed tracker noise push the averaged innovations past the
   default 35 about thirteen times a minute with no slip, each time letting E jump by a
@@ -24,5 +25,6 @@ PORCINE: dict[str, float] = {
     "respiration.ie_ratio": 0.5,
     "init.cardiac_std": 5.0,
     "process.position": 0.01,
+    "uncertainty.drift": 0.5,
     "disturbance.threshold": 150.0,
 }
