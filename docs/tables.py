@@ -196,6 +196,32 @@ def recorded_ahead(results: Path) -> str:
             "linearly there, which averages two frames' noise (those rows read low).")
 
 
+def uncertainty(results: Path) -> str:
+    """benchmarks/uncertainty.py: the coverage of the deviations on the test bed and the recorded tracks."""
+    r = _load(results, "uncertainty")
+    low, high = r["coverage_goal"]
+
+    def cells(values: list[float]) -> str:
+        marked = [f"{100 * v:.1f}" if low <= v <= high else f"**{100 * v:.1f}**" for v in values]
+        return " / ".join(marked)
+    rows = []
+    for name, row in r["testbed"].items():
+        nees = row["E NEES"]
+        rows.append([name, *(cells(row[q]) for q in ("E", "F", "F_ahead")),
+                     f"{nees:.2f}" if r["nees_goal"][0] <= nees <= r["nees_goal"][1] else f"**{nees:.2f}**",
+                     f"{100 * row['cardiac_phase']:.1f}", f"{100 * row['heart_rate']:.1f}"])
+    bed = _table(["test bed", "E [%]", "F [%]", "F_ahead [%]", "E NEES", "cardiac phase [%]", "heart rate [%]"], rows)
+    horizons = list(next(iter(r["recorded"].values()))["per_horizon"])
+    rows = [[name, *(cells(row["per_horizon"][h]) for h in horizons), cells(row["pooled"])]
+            for name, row in r["recorded"].items()]
+    record = _table(["record", *(f"h = {h} s [%]" for h in horizons), "pooled [%]"], rows)
+    failed = [goal for goal, ok in r["goals"].items() if not ok]
+    return (bed + "\n\n" + record + f"\n\nShare within 1.96 sigma, x / y / z, {r['seeds']} seeds, after "
+            f"{r['after_s']:g} s; goal {100 * low:g}-{100 * high:g} % (bold: outside), E NEES "
+            f"{r['nees_goal'][0]:g}-{r['nees_goal'][1]:g}. Goals failing: "
+            + ("none" if not failed else "; ".join(failed)) + ".")
+
+
 def signals(results: Path) -> str:
     """The closed loop's connections, by shared name as the master and the SSP make them."""
     from estimator_fmu import interface as estimator
@@ -213,7 +239,7 @@ def signals(results: Path) -> str:
 
 TABLES: dict[str, Callable[[Path], str]] = {f.__name__: f for f in (
     estimator_cost, estimator_accuracy, rate_tracking, closed_loop_speed, hosts, sweep_scaling, recorded_motion,
-    recorded_ahead, signals)}
+    recorded_ahead, uncertainty, signals)}
 
 
 def _load(results: Path, name: str) -> dict:
