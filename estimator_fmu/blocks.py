@@ -16,7 +16,7 @@ from .innovation import InnovationMonitor
 from .layout import E_SLOT, EDOT_SLOT
 
 VIEWS = ("x", "xT", "P", "_diagonal", "_MHt", "_b", "_last", "_g", "_g_head", "_g_last", "_g_column", "_g_row",
-         "_root", "_root_flat")  # AxisBlocks' derived arrays
+         "_root", "_root_flat", "flat")  # AxisBlocks' derived arrays
 
 
 class AxisBlocks:
@@ -52,6 +52,7 @@ class AxisBlocks:
         # work arrays and views made once: saves 36 k of 572 k instructions a step
         n = self.M.shape[2]
         self.P = self.M[:, :n]  # (3, n, n)
+        self.flat = memoryview(self.M).cast("B").cast("d")  # M's items in order: a few read without numpy
         self.x = self.M[:, n]   # (3, n)
         self.xT = self.x.T      # (n, 3), for products of rows with the state
         self._diagonal = np.einsum("aii->ai", self.P)
@@ -61,6 +62,7 @@ class AxisBlocks:
         self._g_head, self._g_last = self._g[:, :n], self._g[:, n]
         self._g_column, self._g_row = self._g[:, :, None], self._g[:, None, :n]
         self._root = np.ones((3, 1))  # sqrt(S) of the update
+        self.projected = [0.0, 0.0, 0.0]  # H P H^T of the last innovation
         self._root_flat = self._root[:, 0]
 
     def __getstate__(self) -> dict:
@@ -97,7 +99,7 @@ class AxisBlocks:
         the measurement, `r` its variance, one for every axis or one per axis; `predicted`: H x
         (3), where the caller has it."""
         MHt = np.matvec(self.M, H, out=self._MHt)  # valid until the next innovation
-        h0, h1, h2 = np.vecdot(H, self._b).tolist()
+        h0, h1, h2 = self.projected = np.vecdot(H, self._b).tolist()  # H P H^T, kept for the outputs' deviations
         r0, r1, r2 = (r, r, r) if isinstance(r, (int, float)) else r
         p0, p1, p2 = self._last.tolist() if predicted is None else predicted
         z0, z1, z2 = z

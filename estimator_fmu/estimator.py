@@ -22,7 +22,7 @@ from .prediction import ahead
 from .status import CONVERGED_STD, Status
 from .stopped_readouts import StoppedReadouts
 from .synchronizer import Synchronizer, cardiac_arc, respiration_arc
-from .uncertainty import ModelError, angle_variance, cycle_std, fundamental_slots, position_variances
+from .uncertainty import ModelError, phase_std, picks, projected
 
 NOISE_GATE = 2.0  # the noise is learned from positions within this many times the gate
 
@@ -79,8 +79,8 @@ class Estimator:
         self.phase_variance = 0.0  # of the beat clock's phase at the filter's next update [rad2]
         self.clock_rate_std = 0.0  # [Hz] of the clock's beat's rate, while the clock is live
         self.model_error = ModelError()  # U of the outputs' variances (estimator_fmu.uncertainty)
-        self._fundamental_slots = fundamental_slots(self.ekf.layout, params.phase_axis_respiration,
-                                                    params.phase_axis_cardiac)
+        self._picks = picks(self.ekf.layout, params.phase_axis_respiration, params.phase_axis_cardiac)
+        self._projected: list[float] | None = None  # H P H^T of this step's position innovation, if any
         self.clock_runs = False  # the beat clock gives the filter's cardiac phase
         self.stopped_readouts = StoppedReadouts(params.harmonics(), params.rate_search and params.noise_preset == 0)
         self.converged = False
@@ -115,6 +115,7 @@ class Estimator:
         core_state.load(self, values)
 
     def _step(self, inputs: dict, dt: float) -> None:
+        self._projected = None
         position, quaternion, readouts = _measurements(inputs)
         valid = bool(inputs.get("tracker.valid", True))
         position_ok = valid and _usable_position(inputs)
@@ -233,6 +234,7 @@ class Estimator:
         ekf = self.ekf
         # the heartbeat's phase may be uncertain (the beat clock's spread): so is the position it predicts
         nu, S, MHt = ekf.position_innovation(position, self.phase_variance)
+        self._projected = ekf.axes.projected
         if self.params.noise_preset == 1:  # the paper's filter: no gate, no disturbance detection
             ekf.update_position(nu, S, MHt)
             self.model_error.add(nu, S, dt)
@@ -268,6 +270,10 @@ class Estimator:
         """Widen E's variance (and q's: moving over the curved surface turns the robot)."""
         ekf = self.ekf
         ekf.axes.inflate_position(inflation)
+        if self._projected is not None:  # E's inflation is H P H^T's too (H_E = 1)
+            i0, i1, i2 = inflation.tolist()
+            v0, v1, v2 = self._projected
+            self._projected = [v0 + i0, v1 + i1, v2 + i2]
         displacement_sq = float(inflation.sum()) / self.params.disturbance_inflation if self.params.disturbance_inflation else 0.0
         ekf.quaternion.p += self.params.disturbance_quaternion * displacement_sq
 
@@ -296,6 +302,7 @@ class Estimator:
         # over the new filter's phase
         self.clock_runs = False
         self.model_error.skip()  # the model error learned is the heart's: kept
+        self._projected = None  # the new filter's covariance: evaluated at the next outputs
         self.converged, self.rejected_for, self.unseen_for = False, 0.0, 0.0
         self.held_E = self.ekf.E.copy()
 
@@ -366,51 +373,47 @@ class Estimator:
         resp_offset, cardiac_offset = self.offsets
         out["resp_phase_from_ventilator"] = resp_offset.physiological(resp_rate)
         out["cardiac_phase_from_ecg"] = live or cardiac_offset.physiological(heart_rate)
-        self._write_deviations(sx, sy, sz, live)
+        self._write_deviations(live)
         return finite
 
-    def _write_deviations(self, sx: list[float], sy: list[float], sz: list[float], live: bool) -> None:
-        """The outputs' standard deviations (estimator_fmu.uncertainty, eq. 1-4 there)."""
-        out, ekf, p = self.outputs, self.ekf, self.params
+    def _write_deviations(self, live: bool) -> None:
+        """The outputs' standard deviations (estimator_fmu.uncertainty, eq. 1-4 there). H P H^T is
+        this step's position innovation's (before its update, which takes it down by the gain's
+        share, K h = h^2 / S, a few per cent: the deviation errs wide), carried over the
+        prediction; without an innovation this step, evaluated. Respiration's phase is its
+        coefficients' (the positions time the heart alone, `FourierEKF.time_heart_by_motion`),
+        and its frequency's variance over the horizon (g_r^2 h^2 P_w,r, below 1e-4 mm2) is left out."""
+        out, ekf, p, sqrt = self.outputs, self.ekf, self.params, math.sqrt
         frequencies, h, clock = ekf.frequencies, p.prediction_horizon, self.phase_variance
-        (P0, A0), (P1, A1), (P2, A2) = position_variances(ekf.axes.P, ekf.regressor.angles[:2])
-        # each cycle's phase variance now and one horizon on (eq. 2-3); the beat clock's while it runs
-        (vr, vc), (cr, cc), (wr, wc) = frequencies.phase_variance, frequencies.cross, frequencies.P
-        if not frequencies.follows_motion(0):
-            vr = cr = 0.0  # the coefficients time it: its phase is theirs (their covariance has it)
+        P0, P1, P2 = self._projected or projected(ekf.axes.P, ekf.H)
+        u0, u1, u2 = self.model_error.mean
+        # the model error (eq. 2-3), negative averages as zero
+        P0, P1, P2 = P0 + (u0 if u0 > 0.0 else 0.0), P1 + (u1 if u1 > 0.0 else 0.0), P2 + (u2 if u2 > 0.0 else 0.0)
+        # the heart's phase variance now and one horizon on: the beat clock's while it runs
+        wr, wc = frequencies.P
         if self.clock_runs:
-            vc, cc = clock, 0.0
-        elif not frequencies.follows_motion(1):
-            vc = cc = 0.0
-        vr_h, vc_h = vr + h * (2.0 * cr + h * wr), vc + h * (2.0 * cc + h * wc)
-        (r0, r1, r2), (c0, c1, c2) = ekf.readout[2], ekf.readout[3]
-        u0, u1, u2 = self.model_error.variances()
-        rr, cc_ = r0 * r0, c0 * c0
-        out["F_std.x"] = math.sqrt(P0 + rr * vr + cc_ * vc + u0)
-        out["F_ahead_std.x"] = math.sqrt(A0 + rr * vr_h + cc_ * vc_h + u0)
-        rr, cc_ = r1 * r1, c1 * c1
-        out["F_std.y"] = math.sqrt(P1 + rr * vr + cc_ * vc + u1)
-        out["F_ahead_std.y"] = math.sqrt(A1 + rr * vr_h + cc_ * vc_h + u1)
-        rr, cc_ = r2 * r2, c2 * c2
-        out["F_std.z"] = math.sqrt(P2 + rr * vr + cc_ * vc + u2)
-        out["F_ahead_std.z"] = math.sqrt(A2 + rr * vr_h + cc_ * vc_h + u2)
+            vc = vc_h = clock
+        elif frequencies.follows_motion(1):
+            vc, cc = frequencies.phase_variance[1], frequencies.cross[1]
+            vc_h = vc + h * (2.0 * cc + h * wc)
+        else:
+            vc, vc_h = 0.0, h * h * wc
+        c0, c1, c2 = ekf.readout[3]
+        c0, c1, c2 = c0 * c0, c1 * c1, c2 * c2
+        out["F_std.x"], out["F_std.y"], out["F_std.z"] = sqrt(P0 + c0 * vc), sqrt(P1 + c1 * vc), sqrt(P2 + c2 * vc)
+        out["F_ahead_std.x"], out["F_ahead_std.y"], out["F_ahead_std.z"] = (
+            sqrt(P0 + c0 * vc_h), sqrt(P1 + c1 * vc_h), sqrt(P2 + c2 * vc_h))
+        e0, e1, e2, *respiration, ss_c, sc_c, cc_c, s_c, c_c = self._picks(ekf.axes.flat)
         if self.converged:
             drift = p.uncertainty_drift * p.uncertainty_drift
-            e0, e1, e2 = ekf.axes.P[:, E_SLOT, E_SLOT].tolist()
-            out["E_std.x"], out["E_std.y"], out["E_std.z"] = (
-                math.sqrt(e0 + drift), math.sqrt(e1 + drift), math.sqrt(e2 + drift))
+            out["E_std.x"], out["E_std.y"], out["E_std.z"] = sqrt(e0 + drift), sqrt(e1 + drift), sqrt(e2 + drift)
         else:  # E holds the first position: the prior of its distance from E
             out["E_std.x"] = out["E_std.y"] = out["E_std.z"] = p.init_position_std
-        # the fundamentals' angles on the phase axes (eq. 4)
-        ss_r, sc_r, cc_r, ss_c, sc_c, cc_c = ekf.axes.P[self._fundamental_slots].tolist()
-        x = (sx, sy, sz)
-        resp = vr + angle_variance(*ekf.fundamental(RESPIRATION, p.phase_axis_respiration, x), ss_r, sc_r, cc_r)
-        out["resp_phase_std"] = cycle_std(resp)
-        cardiac = clock if self.clock_runs else (
-            vc + angle_variance(*ekf.fundamental(CARDIAC, p.phase_axis_cardiac, x), ss_c, sc_c, cc_c))
-        out["cardiac_phase_std"] = cycle_std(cardiac)
-        out["resp_rate_std"] = math.sqrt(wr) / TWO_PI
-        out["heart_rate_std"] = self.clock_rate_std if live and p.ecg_rr_interval else math.sqrt(wc) / TWO_PI
+        # the phases: the fundamentals' angles on the phase axes (eq. 4); the beat clock's own
+        out["resp_phase_std"] = phase_std(*respiration, 0.0)
+        out["cardiac_phase_std"] = sqrt(clock) / TWO_PI if self.clock_runs else phase_std(ss_c, sc_c, cc_c, s_c, c_c, vc)
+        out["resp_rate_std"] = sqrt(wr) / TWO_PI
+        out["heart_rate_std"] = self.clock_rate_std if live and p.ecg_rr_interval else sqrt(wc) / TWO_PI
 
 
 def can_start(inputs: dict) -> bool:

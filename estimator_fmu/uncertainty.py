@@ -30,18 +30,22 @@ fundamental (s, c) on the phase axis, has
     var psi = (P_phi + p_clock + (c^2 P_ss - 2 s c P_sc + s^2 P_cc) / (s^2 + c^2)^2) / (2 pi)^2,   (4)
 
 and while the beat clock gives the cardiac phase, its own (estimator_fmu.beat_clock); a
-phase is never less known than one drawn at random (var psi <= 1/12, `cycle_std`). The
+phase is never less known than one drawn at random (var psi <= 1/12, `phase_std`). The
 rates: sqrt(P_w) / 2 pi, or the clock's beat's rate times its length's relative spread.
 """
 from __future__ import annotations
 
 import math
+import operator
 
 import numpy as np
+
+from .layout import E_SLOT
 
 TWO_PI = 2.0 * math.pi
 MODEL_ERROR_TIME = 5.0  # s: the averaging time of the innovations' lag-one products
 UNIFORM_PHASE = TWO_PI * TWO_PI / 12.0  # rad2: the variance of a phase drawn at random over a turn
+UNIFORM_STD = math.sqrt(1.0 / 12.0)  # the same as a standard deviation [fraction of a cycle]
 PRODUCT_CLIP = 9.0      # a product counts up to 9 times the innovations' variance (3 sigma each)
 
 
@@ -49,24 +53,30 @@ class ModelError:
     """U_j of eq. (2)-(3): the exponential average (MODEL_ERROR_TIME) of the products of
     consecutive accepted position innovations, per axis, each clipped to PRODUCT_CLIP S_j so
     that an outlier or a slip moves it by a bounded amount; negative averages count as zero.
-    A step without an accepted position breaks the pairs (`skip`)."""
+    A step without an accepted position breaks the pairs (`skip`). The beat clock's phase
+    error, which the samples of a beat share, shows in it too: the filter takes it as white
+    (it widens S), and U_j then holds it as the error it is."""
 
     def __init__(self) -> None:
         self.mean = [0.0, 0.0, 0.0]
         self.last: list[float] | None = None  # the last accepted innovation, while the next may pair with it
 
     def add(self, nu: list[float], S: list[float], dt: float) -> None:
+        """An accepted innovation nu (x, y, z) of variances S."""
         last, self.last = self.last, nu
         if last is None:
             return
         a = dt / MODEL_ERROR_TIME
         if a > 1.0:
             a = 1.0
-        mean = self.mean
-        for j in (0, 1, 2):
-            product, clip = nu[j] * last[j], PRODUCT_CLIP * S[j]
-            product = clip if product > clip else (-clip if product < -clip else product)
-            mean[j] += a * (product - mean[j])
+        (n0, n1, n2), (l0, l1, l2), (s0, s1, s2) = nu, last, S
+        m0, m1, m2 = n0 * l0, n1 * l1, n2 * l2
+        s0, s1, s2 = PRODUCT_CLIP * s0, PRODUCT_CLIP * s1, PRODUCT_CLIP * s2
+        m0 = s0 if m0 > s0 else (-s0 if m0 < -s0 else m0)
+        m1 = s1 if m1 > s1 else (-s1 if m1 < -s1 else m1)
+        m2 = s2 if m2 > s2 else (-s2 if m2 < -s2 else m2)
+        u0, u1, u2 = self.mean
+        self.mean = [u0 + a * (m0 - u0), u1 + a * (m1 - u1), u2 + a * (m2 - u2)]
 
     def skip(self) -> None:
         self.last = None
@@ -76,36 +86,30 @@ class ModelError:
         return [u0 if u0 > 0.0 else 0.0, u1 if u1 > 0.0 else 0.0, u2 if u2 > 0.0 else 0.0]
 
 
-def fundamental_slots(layout, respiration_axis: int, cardiac_axis: int) -> tuple[np.ndarray, ...]:
-    """(axis, row, column) index arrays of P that pick, in one call, each cycle's fundamental's
-    P_ss, P_sc, P_cc on its phase axis (eq. 4): respiration's three, then the heartbeat's."""
+def projected(P: np.ndarray, H: np.ndarray) -> list[float]:
+    """H P_j H^T of each axis block (3, n, n) for the row H (n,), in two numpy calls."""
+    return np.vecdot(np.matvec(P, H), H).tolist()
+
+
+def picks(layout, respiration_axis: int, cardiac_axis: int) -> operator.itemgetter:
+    """Reads, from the axis blocks' [P; x^T] matrix M (3, n + 1, n) as its flat items
+    (`AxisBlocks.flat`), P_j[E, E] (x, y, z), then for each cycle, respiration first, its
+    fundamental's P_ss, P_sc, P_cc and (s, c) on its phase axis (eq. 1, 4): thirteen floats."""
+    n = layout.block_size
     s = layout.slices()
-    axes, rows, columns = [], [], []
+    entries = [(axis, E_SLOT, E_SLOT) for axis in (0, 1, 2)]
     for axis, (sine, cosine) in ((respiration_axis, (s["a"].start, s["b"].start)),
                                  (cardiac_axis, (s["c"].start, s["d"].start))):
-        for row, column in ((sine, sine), (sine, cosine), (cosine, cosine)):
-            axes.append(axis)
-            rows.append(row)
-            columns.append(column)
-    return np.array(axes), np.array(rows), np.array(columns)
+        entries += [(axis, sine, sine), (axis, sine, cosine), (axis, cosine, cosine), (axis, n, sine), (axis, n, cosine)]
+    return operator.itemgetter(*((axis * (n + 1) + row) * n + column for axis, row, column in entries))
 
 
-def position_variances(P: np.ndarray, rows: np.ndarray) -> list[list[float]]:
-    """r P_j r^T for each of `rows` (k, n) and each axis block P_j (3, n, n): (3, k) as lists,
-    in two numpy calls (eq. 2-3's first terms)."""
-    return np.vecdot(np.matmul(rows, P), rows).tolist()
-
-
-def angle_variance(sine: float, cosine: float, p_ss: float, p_sc: float, p_cc: float) -> float:
-    """var theta of the fundamental (sine, cosine) from its covariance (eq. 4) [rad2]; a
-    fundamental of no amplitude says nothing of the phase: a full turn's uniform variance."""
+def phase_std(p_ss: float, p_sc: float, p_cc: float, sine: float, cosine: float, phase_variance: float) -> float:
+    """The standard deviation [fraction of a cycle] of a cycle fraction (eq. 4): the fundamental's
+    angle from its covariance plus the phase state's variance [rad2], at most a random phase's.
+    A fundamental of no amplitude says nothing of the phase."""
     norm = sine * sine + cosine * cosine
     if norm <= 0.0:
-        return UNIFORM_PHASE
-    return (cosine * cosine * p_ss - 2.0 * sine * cosine * p_sc + sine * sine * p_cc) / (norm * norm)
-
-
-def cycle_std(variance: float) -> float:
-    """The standard deviation [fraction of a cycle] of a phase of this variance [rad2], at most
-    a random phase's (eq. 4)."""
-    return math.sqrt(variance if variance < UNIFORM_PHASE else UNIFORM_PHASE) / TWO_PI
+        return UNIFORM_STD
+    variance = (cosine * cosine * p_ss - 2.0 * sine * cosine * p_sc + sine * sine * p_cc) / (norm * norm) + phase_variance
+    return math.sqrt(variance) / TWO_PI if variance < UNIFORM_PHASE else UNIFORM_STD

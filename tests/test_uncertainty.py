@@ -14,7 +14,7 @@ from estimator_fmu.estimator import Estimator
 from estimator_fmu.interface import INPUT_NAMES, INPUT_STARTS, OUTPUT_NAMES
 from estimator_fmu.parameters import EstimatorParameters
 from estimator_fmu.status import Status
-from estimator_fmu.uncertainty import UNIFORM_PHASE, ModelError, angle_variance, cycle_std, position_variances
+from estimator_fmu.uncertainty import UNIFORM_STD, ModelError, phase_std, projected
 from plant_fmu.parameters import PlantParameters
 from plant_fmu.plant import Plant
 
@@ -53,19 +53,20 @@ def test_a_skip_breaks_the_pairs():
     assert error.variances() == pytest.approx([a, 0.0, 9.0 * a])
 
 
-def test_the_quadratic_forms_are_each_axis_and_rows():
+def test_the_projected_variance_is_each_axis():
     rng = np.random.default_rng(2)
     L = rng.normal(size=(3, 6, 6))
-    P, rows = L @ L.transpose(0, 2, 1), rng.normal(size=(2, 6))
-    assert np.allclose(position_variances(P, rows), np.einsum("ri,aij,rj->ar", rows, P, rows))
+    P, H = L @ L.transpose(0, 2, 1), rng.normal(size=6)
+    assert np.allclose(projected(P, H), np.einsum("i,aij,j->a", H, P, H))
 
 
-def test_the_angle_variance_is_the_linearized_one():
+def test_the_phase_deviation_is_the_linearized_angles_and_the_phase_states():
     s, c, cov = 0.8, -1.3, np.array([[0.02, 0.005], [0.005, 0.03]])
     gradient = np.array([c, -s]) / (s * s + c * c)  # d atan2(s, c) / d(s, c)
-    assert angle_variance(s, c, cov[0, 0], cov[0, 1], cov[1, 1]) == pytest.approx(gradient @ cov @ gradient)
-    assert angle_variance(0.0, 0.0, 1.0, 0.0, 1.0) == UNIFORM_PHASE
-    assert cycle_std(1e9) == pytest.approx(math.sqrt(1.0 / 12.0))
+    expected = math.sqrt(gradient @ cov @ gradient + 0.01) / (2 * math.pi)
+    assert phase_std(cov[0, 0], cov[0, 1], cov[1, 1], s, c, 0.01) == pytest.approx(expected)
+    assert phase_std(1.0, 0.0, 1.0, 0.0, 0.0, 0.0) == UNIFORM_STD  # no fundamental: no phase
+    assert phase_std(1e9, 0.0, 1e9, 0.1, 0.1, 0.0) == UNIFORM_STD == pytest.approx(math.sqrt(1.0 / 12.0))
 
 
 def _loop(seconds: float, plant: dict, estimator: dict | None = None, valid=lambda t: True):
