@@ -2,16 +2,19 @@
 
 From the filter's covariance (block-diagonal, ekf), at the phases of the last prediction:
 
-    var E_j       = P_j[E, E] + s_D^2                                               (1)
-    var F_j       = H P_j H^T + g_rj^2 P_phi,r + g_cj^2 (P_phi,c + p_clock) + U_j    (2)
-    var F_ahead_j = A P_j A^T + g_rj^2 P_phi,r(h) + g_cj^2 (P_phi,c(h) + p_clock) + U_j,
-                    P_phi(h) = P_phi + 2 h P_phi,w + h^2 P_w                         (3)
+    var E_j       = P_j[E, E] + s_D^2                                          (1)
+    var F_j       = H P_j H^T + g_cj^2 P_phi,c + U_j                           (2)
+    var F_ahead_j = H P_j H^T + g_cj^2 P_phi,c(h) + U_j,
+                    P_phi(h) = P_phi + 2 h P_phi,w + h^2 P_w                   (3)
 
-with H and A the regressor rows now and one horizon h on (eq. 1-3; A's Edot slot holds h),
-g = dF/dphi of each cycle (the rows the filter evaluates with every prediction), the phases'
-variances and covariances with the frequencies (`blocks.FrequencyBlock`) and p_clock the
-beat clock's phase variance while the ECG times the heart. g is taken at the phases now for
-A too: over a horizon of a fraction of a beat it changes, and U_j covers what that misses.
+with H the regressor row (eq. 1-3), g_c = dF/dphi_c (a row the filter evaluates with every
+prediction), the heart's phase variance and its covariance with the frequency
+(`blocks.FrequencyBlock`), or the beat clock's phase variance while the ECG times the heart.
+H P H^T is the position innovation's, S - r, which the filter computes anyway (evaluated
+only in a step without one). F_ahead takes it too: a harmonic's two coefficients are about
+equally uncertain once learned, so the row one horizon on, A, gives about the same A P A^T;
+what differs, the phase carried over the horizon, is in P_phi(h). Respiration's phase is its
+coefficients' (the positions time the heart alone), and g_r^2 h^2 P_w,r is below 1e-4 mm2.
 
 U_j is the model error, learned online (`ModelError`): a heart that is not the filter's
 model (content beyond the harmonics, per-axis offsets, beat-to-beat variability) leaves an
