@@ -80,6 +80,7 @@ class Estimator:
         self.clock_rate_std = 0.0  # [Hz] of the clock's beat's rate, while the clock is live
         self.model_error = ModelError()  # U of the outputs' variances (estimator_fmu.uncertainty)
         self._picks = picks(self.ekf.layout, params.phase_axis_respiration, params.phase_axis_cardiac)
+        self._drift_variance = params.uncertainty_drift * params.uncertainty_drift  # [mm2] E's, beside its covariance
         self._projected: list[float] | None = None  # H P H^T of this step's position innovation, if any
         self.clock_runs = False  # the beat clock gives the filter's cardiac phase
         self.stopped_readouts = StoppedReadouts(params.harmonics(), params.rate_search and params.noise_preset == 0)
@@ -403,14 +404,14 @@ class Estimator:
         out["F_std.x"], out["F_std.y"], out["F_std.z"] = sqrt(P0 + c0 * vc), sqrt(P1 + c1 * vc), sqrt(P2 + c2 * vc)
         out["F_ahead_std.x"], out["F_ahead_std.y"], out["F_ahead_std.z"] = (
             sqrt(P0 + c0 * vc_h), sqrt(P1 + c1 * vc_h), sqrt(P2 + c2 * vc_h))
-        e0, e1, e2, *respiration, ss_c, sc_c, cc_c, s_c, c_c = self._picks(ekf.axes.flat)
+        e0, e1, e2, ss_r, sc_r, cc_r, s_r, c_r, ss_c, sc_c, cc_c, s_c, c_c = self._picks(ekf.axes.flat)
         if self.converged:
-            drift = p.uncertainty_drift * p.uncertainty_drift
+            drift = self._drift_variance
             out["E_std.x"], out["E_std.y"], out["E_std.z"] = sqrt(e0 + drift), sqrt(e1 + drift), sqrt(e2 + drift)
         else:  # E holds the first position: the prior of its distance from E
             out["E_std.x"] = out["E_std.y"] = out["E_std.z"] = p.init_position_std
         # the phases: the fundamentals' angles on the phase axes (eq. 4); the beat clock's own
-        out["resp_phase_std"] = phase_std(*respiration, 0.0)
+        out["resp_phase_std"] = phase_std(ss_r, sc_r, cc_r, s_r, c_r, 0.0)
         out["cardiac_phase_std"] = sqrt(clock) / TWO_PI if self.clock_runs else phase_std(ss_c, sc_c, cc_c, s_c, c_c, vc)
         out["resp_rate_std"] = sqrt(wr) / TWO_PI
         out["heart_rate_std"] = self.clock_rate_std if live and p.ecg_rr_interval else sqrt(wc) / TWO_PI

@@ -63,15 +63,17 @@ class ModelError:
     def __init__(self) -> None:
         self.mean = [0.0, 0.0, 0.0]
         self.last: list[float] | None = None  # the last accepted innovation, while the next may pair with it
+        self._weight = (0.0, 0.0)  # (dt, its averaging weight): computed once per step size
 
     def add(self, nu: list[float], S: list[float], dt: float) -> None:
         """An accepted innovation nu (x, y, z) of variances S."""
         last, self.last = self.last, nu
         if last is None:
             return
-        a = dt / MODEL_ERROR_TIME
-        if a > 1.0:
-            a = 1.0
+        step, a = self._weight
+        if dt != step:
+            a = min(1.0, dt / MODEL_ERROR_TIME)
+            self._weight = (dt, a)
         (n0, n1, n2), (l0, l1, l2), (s0, s1, s2) = nu, last, S
         m0, m1, m2 = n0 * l0, n1 * l1, n2 * l2
         s0, s1, s2 = PRODUCT_CLIP * s0, PRODUCT_CLIP * s1, PRODUCT_CLIP * s2
