@@ -78,6 +78,7 @@ class Estimator:
         self.beat = BeatClock(params.electromechanical_delay)
         self.phase_variance = 0.0  # of the beat clock's phase at the filter's next update [rad2]
         self.clock_rate_std = 0.0  # [Hz] of the clock's beat's rate, while the clock is live
+        self.clock_variance_ahead = 0.0  # [rad2] of the clock's phase one prediction.horizon on
         self.model_error = ModelError()  # U of the outputs' variances (estimator_fmu.uncertainty)
         self._picks = picks(self.ekf.layout, params.phase_axis_respiration, params.phase_axis_cardiac)
         self._drift_variance = params.uncertainty_drift * params.uncertainty_drift  # [mm2] E's, beside its covariance
@@ -225,6 +226,9 @@ class Estimator:
             self.clock_runs = True
         self.phase_variance = (TWO_PI * clock.phase * clock.spread) ** 2
         self.clock_rate_std = clock.rate * clock.spread
+        # one horizon on, the beat is further from its R wave: its phase as much less known
+        ahead = TWO_PI * (clock.phase + self.params.prediction_horizon * clock.rate) * clock.spread
+        self.clock_variance_ahead = ahead * ahead
         return clock
 
     def _clock_live(self) -> bool:
@@ -393,7 +397,7 @@ class Estimator:
         # the heart's phase variance now and one horizon on: the beat clock's while it runs
         wr, wc = frequencies.P
         if self.clock_runs:
-            vc = vc_h = clock
+            vc, vc_h = clock, self.clock_variance_ahead
         elif frequencies.follows_motion(1):
             vc, cc = frequencies.phase_variance[1], frequencies.cross[1]
             vc_h = vc + h * (2.0 * cc + h * wc)

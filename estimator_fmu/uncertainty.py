@@ -9,7 +9,9 @@ From the filter's covariance (block-diagonal, ekf), at the phases of the last pr
 
 with H the regressor row (eq. 1-3), g_c = dF/dphi_c (a row the filter evaluates with every
 prediction), the heart's phase variance and its covariance with the frequency
-(`blocks.FrequencyBlock`), or the beat clock's phase variance while the ECG times the heart.
+(`blocks.FrequencyBlock`), or while the ECG times the heart the beat clock's phase variance,
+(2 pi psi sigma)^2 for a beat psi of the way through whose length has the relative spread sigma,
+and one horizon on (2 pi (psi + h f) sigma)^2 (estimator_fmu.beat_clock).
 H P H^T is the position innovation's, S - r, which the filter computes anyway (evaluated
 only in a step without one). F_ahead takes it too: a harmonic's two coefficients are about
 equally uncertain once learned, so the row one horizon on, A, gives about the same A P A^T;

@@ -120,7 +120,7 @@ def test_the_deviations_cover_the_truth_on_the_test_bed():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="porcine F_ahead covers 85-90 %, the phantom's E y 99.4 % and F and F_ahead z 99 %, "
+@pytest.mark.xfail(strict=True, reason="porcine F_ahead z covers 89.1 %, the phantom's E y 99.4 % and F and F_ahead z 99 %, "
                    "E NEES 2.36 and 2.47 (docs/validation.md)")
 def test_every_test_bed_goal_holds():
     import uncertainty as u
