@@ -1,0 +1,122 @@
+"""What the estimator knows of its own error: the standard deviations of its outputs.
+
+From the filter's covariance (block-diagonal, ekf), at the phases of the last prediction:
+
+    var E_j       = P_j[E, E] + s_D^2                                          (1)
+    var F_j       = H P_j H^T + g_cj^2 P_phi,c + U_j                           (2)
+    var F_ahead_j = H P_j H^T + g_cj^2 P_phi,c(h) + U_j,
+                    P_phi(h) = P_phi + 2 h P_phi,w + h^2 P_w                   (3)
+
+with H the regressor row (eq. 1-3), g_c = dF/dphi_c (a row the filter evaluates with every
+prediction), the heart's phase variance and its covariance with the frequency
+(`blocks.FrequencyBlock`), or while the ECG times the heart the beat clock's phase variance,
+(2 pi psi sigma)^2 for a beat psi of the way through whose length has the relative spread sigma,
+and one horizon on (2 pi (psi + h f) sigma)^2 (estimator_fmu.beat_clock).
+H P H^T is the position innovation's, S - r, which the filter computes anyway (evaluated
+only in a step without one). F_ahead takes it too: a harmonic's two coefficients are about
+equally uncertain once learned, so the row one horizon on, A, gives about the same A P A^T;
+what differs, the phase carried over the horizon, is in P_phi(h). Respiration's phase is its
+coefficients' (the positions time the heart alone), and g_r^2 h^2 P_w,r is below 1e-4 mm2.
+
+U_j is the model error, learned online (`ModelError`): a heart that is not the filter's
+model (content beyond the harmonics, per-axis offsets, beat-to-beat variability) leaves an
+error in F that varies slowly against the tracker's white noise. Then consecutive position
+innovations nu_k = e_k + v_k share it: E[nu_k nu_(k-1)] = E[e_k e_(k-1)] - K_F r, which is
+zero under the model and, beyond it, the variance of the error the model does not know of.
+s_D (`uncertainty.drift`) is the heart's slow drift, which the positions cannot tell from E
+(the drift moves the whole heart, E with it): no innovation shows it, so it is a prior.
+
+While converging the E output holds the first tracker position (estimator.Estimator): its
+variance is then the filter's prior of that position's distance from E, init.position_std^2.
+
+The phases (eq. 9-10): a cycle fraction psi = (phi + theta) / 2 pi, theta the angle of the
+fundamental (s, c) on the phase axis, has
+
+    var psi = (P_phi + p_clock + (c^2 P_ss - 2 s c P_sc + s^2 P_cc) / (s^2 + c^2)^2) / (2 pi)^2,   (4)
+
+and while the beat clock gives the cardiac phase, its own (estimator_fmu.beat_clock); a
+phase is never less known than one drawn at random (var psi <= 1/12, `phase_std`). The
+rates: sqrt(P_w) / 2 pi, or the clock's beat's rate times its length's relative spread.
+"""
+from __future__ import annotations
+
+import math
+import operator
+
+import numpy as np
+
+from .layout import E_SLOT
+
+TWO_PI = 2.0 * math.pi
+MODEL_ERROR_TIME = 5.0  # s: the averaging time of the innovations' lag-one products
+UNIFORM_PHASE = TWO_PI * TWO_PI / 12.0  # rad2: the variance of a phase drawn at random over a turn
+UNIFORM_STD = math.sqrt(1.0 / 12.0)  # the same as a standard deviation [fraction of a cycle]
+PRODUCT_CLIP = 9.0      # a product counts up to 9 times the innovations' variance (3 sigma each)
+
+
+class ModelError:
+    """U_j of eq. (2)-(3): the exponential average (MODEL_ERROR_TIME) of the products of
+    consecutive accepted position innovations, per axis, each clipped to PRODUCT_CLIP S_j so
+    that an outlier or a slip moves it by a bounded amount; negative averages count as zero.
+    A step without an accepted position breaks the pairs (`skip`). The beat clock's phase
+    error, which the samples of a beat share, shows in it too: the filter takes it as white
+    (it widens S), and U_j then holds it as the error it is."""
+
+    def __init__(self) -> None:
+        self.mean = [0.0, 0.0, 0.0]
+        self.last: list[float] | None = None  # the last accepted innovation, while the next may pair with it
+        self._weight = (0.0, 0.0)  # (dt, its averaging weight): computed once per step size
+
+    def add(self, nu: list[float], S: list[float], dt: float) -> None:
+        """An accepted innovation nu (x, y, z) of variances S."""
+        last, self.last = self.last, nu
+        if last is None:
+            return
+        step, a = self._weight
+        if dt != step:
+            a = min(1.0, dt / MODEL_ERROR_TIME)
+            self._weight = (dt, a)
+        (n0, n1, n2), (l0, l1, l2), (s0, s1, s2) = nu, last, S
+        m0, m1, m2 = n0 * l0, n1 * l1, n2 * l2
+        s0, s1, s2 = PRODUCT_CLIP * s0, PRODUCT_CLIP * s1, PRODUCT_CLIP * s2
+        m0 = s0 if m0 > s0 else (-s0 if m0 < -s0 else m0)
+        m1 = s1 if m1 > s1 else (-s1 if m1 < -s1 else m1)
+        m2 = s2 if m2 > s2 else (-s2 if m2 < -s2 else m2)
+        u0, u1, u2 = self.mean
+        self.mean = [u0 + a * (m0 - u0), u1 + a * (m1 - u1), u2 + a * (m2 - u2)]
+
+    def skip(self) -> None:
+        self.last = None
+
+    def variances(self) -> list[float]:
+        u0, u1, u2 = self.mean
+        return [u0 if u0 > 0.0 else 0.0, u1 if u1 > 0.0 else 0.0, u2 if u2 > 0.0 else 0.0]
+
+
+def projected(P: np.ndarray, H: np.ndarray) -> list[float]:
+    """H P_j H^T of each axis block (3, n, n) for the row H (n,), in two numpy calls."""
+    return np.vecdot(np.matvec(P, H), H).tolist()
+
+
+def picks(layout, respiration_axis: int, cardiac_axis: int) -> operator.itemgetter:
+    """Reads, from the axis blocks' [P; x^T] matrix M (3, n + 1, n) as its flat items
+    (`AxisBlocks.flat`), P_j[E, E] (x, y, z), then for each cycle, respiration first, its
+    fundamental's P_ss, P_sc, P_cc and (s, c) on its phase axis (eq. 1, 4): thirteen floats."""
+    n = layout.block_size
+    s = layout.slices()
+    entries = [(axis, E_SLOT, E_SLOT) for axis in (0, 1, 2)]
+    for axis, (sine, cosine) in ((respiration_axis, (s["a"].start, s["b"].start)),
+                                 (cardiac_axis, (s["c"].start, s["d"].start))):
+        entries += [(axis, sine, sine), (axis, sine, cosine), (axis, cosine, cosine), (axis, n, sine), (axis, n, cosine)]
+    return operator.itemgetter(*((axis * (n + 1) + row) * n + column for axis, row, column in entries))
+
+
+def phase_std(p_ss: float, p_sc: float, p_cc: float, sine: float, cosine: float, phase_variance: float) -> float:
+    """The standard deviation [fraction of a cycle] of a cycle fraction (eq. 4): the fundamental's
+    angle from its covariance plus the phase state's variance [rad2], at most a random phase's.
+    A fundamental of no amplitude says nothing of the phase."""
+    norm = sine * sine + cosine * cosine
+    if norm <= 0.0:
+        return UNIFORM_STD
+    variance = (cosine * cosine * p_ss - 2.0 * sine * cosine * p_sc + sine * sine * p_cc) / (norm * norm) + phase_variance
+    return math.sqrt(variance) / TWO_PI if variance < UNIFORM_PHASE else UNIFORM_STD
