@@ -1,5 +1,5 @@
-"""Put the C shim (fmi2_shim.c, or fmi3_shim.c for FMI 3.0; each with python_loader.c and
-resource_uri.c) in front of pythonfmu's (or pythonfmu3's) binary in a built FMU.
+"""Put the C shim (fmi2_shim.c, or fmi3_shim.c for FMI 3.0; each with python_loader.c,
+resource_uri.c and slave_state.c) in front of pythonfmu's (or pythonfmu3's) binary in a built FMU.
 
 `install_shim(fmu)` compiles the shim with the FMU's guid, model identifier and fixed
 variables (from its model description), and rewrites the zip:
@@ -33,7 +33,7 @@ from . import fmi3
 HERE = Path(__file__).resolve().parent
 SOURCE = HERE / "fmi2_shim.c"
 LOADER = HERE / "python_loader.c"
-COMMON = (LOADER, HERE / "resource_uri.c")  # compiled into every shim
+COMMON = (LOADER, HERE / "resource_uri.c", HERE / "slave_state.c")  # compiled into every shim
 HEADERS = HERE / "fmi2"
 ENV_FILE = "resources/python-env.txt"
 _TYPE_LETTERS = {"Real": "R", "Integer": "I", "Enumeration": "I", "Boolean": "B", "String": "S"}  # an Enumeration is an Integer
@@ -161,7 +161,7 @@ def compile_shim(header: str, out: Path, cc: str, fmi: int = 2) -> None:
             inner, calls = fmi3.forward_headers()
             (Path(folder) / "shim_forward3.h").write_text(inner)
             (Path(folder) / "shim_forward3_calls.h").write_text(calls)
-            sources, headers = [fmi3.SOURCE, *COMMON, HERE / "slave_state.c"], fmi3.HEADERS
+            sources, headers = [fmi3.SOURCE, *COMMON], fmi3.HEADERS
         command = [cc, "-std=gnu11", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall",
                    "-Wl,-Bsymbolic", f"-I{folder}", f"-I{headers}", f"-I{HERE}", *map(str, sources),
                    "-o", str(out), "-ldl", "-lpthread", "-lm"]

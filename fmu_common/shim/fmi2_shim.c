@@ -9,7 +9,7 @@
  * 2. The FMU state calls as FMI 2.0 says: states are wrapped and tracked per instance, so that
  *    fmi2FreeFMUstate sets the caller's pointer to NULL and ignores NULL or unknown states,
  *    fmi2GetFMUstate/fmi2DeSerializeFMUstate into an existing state replace its content (no
- *    leak), and a refused state reaches the host as fmi2Error (see state_refusal).
+ *    leak), and a refused state reaches the host as fmi2Error (slave_state.c).
  * 3. The life cycle: calls that FMI 2.0 forbids in the current phase and pythonfmu would accept
  *    (doStep before fmi2ExitInitializationMode, a fixed parameter set after it, ...) are refused
  *    with fmi2Error and a logged message; the instance stays usable. The phases and the phases
@@ -37,8 +37,10 @@
 #include <unistd.h>
 
 #include "fmi2Functions.h"
+#include "fmi2_log.h"
 #include "python_loader.h"
 #include "resource_uri.h"
+#include "slave_state.h"
 
 typedef struct {
     char type; /* 'R', 'I', 'B', 'S' */
@@ -55,7 +57,7 @@ typedef struct {
 #include "shim_model.h" /* SHIM_MODEL_IDENTIFIER, SHIM_GUID, SHIM_INNER_LIBRARY, SHIM_LIFE_CYCLE_MODULE, SHIM_FIXED[], ... */
 #include "shim_life_cycle.h" /* enum phase, PHASE_NAMES[], ALLOWED_<call> */
 
-#define MESSAGE_SIZE 8192
+#define MESSAGE_SIZE FMI2_LOG_MESSAGE_SIZE
 /* How far currentCommunicationPoint may be from the end of the last step, relative to the larger
  * of that time and the step: hosts compute it as k * h, or in integer nanoseconds. */
 #define TIME_TOLERANCE 1e-9
@@ -133,54 +135,16 @@ typedef struct {
     int resources_fd;   /* the folder pythonfmu's resource location goes through, or -1 */
 } shim_instance;
 
-/* FMI 2.0 passes the logger's `message` as a printf format string, and hosts format it (fmpy's
- * logger proxy calls vsnprintf on it). A message holding text from outside, such as a refused
- * state's header or a Python error, must reach the host with every '%' doubled: a "%s" or "%n"
- * in it would otherwise make the host read or write through arguments that were never passed,
- * and crash. */
-static void escape_percent(const char *text, char *out, size_t size) {
-    size_t n = 0;
-    for (; text != NULL && *text != '\0' && n + 2 < size; text++) {
-        if (*text == '%') out[n++] = '%';
-        out[n++] = *text;
-    }
-    out[n] = '\0';
-}
-
-static void pass_message(const fmi2CallbackFunctions *callbacks, const char *name, fmi2Status status,
-                         const char *category, const char *text) {
-    char escaped[2 * MESSAGE_SIZE];
-    escape_percent(text, escaped, sizeof escaped);
-    if (callbacks != NULL && callbacks->logger != NULL) {
-        /* the message is the format itself, with no arguments, as pythonfmu passes it */
-        callbacks->logger(callbacks->componentEnvironment, name ? name : SHIM_MODEL_IDENTIFIER,
-                          status, category ? category : "", escaped);
-    } else {
-        fprintf(stderr, "%s: %s\n", name ? name : SHIM_MODEL_IDENTIFIER, text ? text : "");
-    }
-}
-
-static void log_to(const fmi2CallbackFunctions *callbacks, const char *name, fmi2Status status,
-                   const char *format, ...) {
-    char message[MESSAGE_SIZE];
-    va_list args;
-    va_start(args, format);
-    vsnprintf(message, sizeof message, format, args);
-    va_end(args);
-    pass_message(callbacks, name, status, status >= fmi2Error ? "logStatusError" : "logStatusWarning",
-                 message);
-}
-
-#define LOG_ERROR(s, ...) log_to((s)->callbacks, (s)->name, fmi2Error, __VA_ARGS__)
+#define LOG_ERROR(s, ...) fmi2_log((s)->callbacks, (s)->name, fmi2Error, __VA_ARGS__)
 
 /* The logger pythonfmu calls (its componentEnvironment is our instance). pythonfmu hands on the
  * slave's messages and its own error texts as they are, as the format string: they go to the
- * host escaped (see escape_percent). */
+ * host escaped (fmi2_log.h). */
 static void inner_logger(fmi2ComponentEnvironment environment, fmi2String instanceName,
                          fmi2Status status, fmi2String category, fmi2String message, ...) {
     const shim_instance *s = environment;
     if (s == NULL) return;
-    pass_message(s->callbacks, instanceName ? instanceName : s->name, status, category, message);
+    fmi2_pass_message(s->callbacks, instanceName ? instanceName : s->name, status, category, message);
 }
 
 /* A status from pythonfmu: after fmi2Fatal its Python object is gone, so it is never called again. */
@@ -212,59 +176,13 @@ static fmi2Status check_phase(shim_instance *s, unsigned allowed, const char *fu
 }
 
 
-/* --- the slaves' states, through the Python C-API (python_loader.h) ------------------------ */
-
-#define PY_TPFLAGS_DICT_SUBCLASS (1UL << 29)
-
-/* The Python/C contract of our slaves: a state is a dict; a non-empty string under "refused"
- * says why it cannot be used (a damaged or foreign byte string, a failed save or restore).
- * Copies that reason into `reason` and gives 1, else 0. */
-static int state_refusal(fmi2FMUstate state, char *reason, size_t size) {
-    python_api py;
-    int refused = 0;
-    if (state == NULL) {
-        snprintf(reason, size, "no state was returned");
-        return 1;
-    }
-    if (!shim_python_api(&py)) return 0;
-    int gil = py.gil_ensure();
-    py_object type = py.type_of(state);
-    if (type != NULL) {
-        unsigned long flags = py.type_flags(type);
-        py.decref(type);
-        if (flags & PY_TPFLAGS_DICT_SUBCLASS) {
-            py_object why = py.dict_item(state, "refused"); /* borrowed */
-            if (why != NULL && py.is_true(why) == 1) {
-                const char *text = py.utf8(why);
-                snprintf(reason, size, "%s", text ? text : "refused");
-                refused = 1;
-            }
-        }
-    }
-    py.clear_error();
-    py.gil_release(gil);
-    return refused;
-}
-
 /* After a restored state: the instance takes the phase and time Python restored with it, as
  * fmu_common.life_cycle.saved_life_cycle(state) gives them (the FMU's own copy, imported under
  * its namespace: SHIM_LIFE_CYCLE_MODULE); unchanged when it cannot say. */
 static void restored_life_cycle(shim_instance *s, fmi2FMUstate state) {
-    python_api py;
     int phase = -1;
     double time = 0.0;
-    if (state == NULL || !shim_python_api(&py)) return;
-    int gil = py.gil_ensure();
-    py_object module = py.import(SHIM_LIFE_CYCLE_MODULE);
-    py_object function = module ? py.attribute(module, "saved_life_cycle") : NULL;
-    py_object result = function ? py.call(function, (py_object)state, NULL) : NULL;
-    if (result == NULL || !py.parse(result, "id", &phase, &time)) phase = -1;
-    if (result) py.decref(result);
-    if (function) py.decref(function);
-    if (module) py.decref(module);
-    py.clear_error();
-    py.gil_release(gil);
-    if (phase < 0 || phase >= FATAL) return;
+    if (!shim_saved_life_cycle(state, SHIM_LIFE_CYCLE_MODULE, &phase, &time) || phase >= FATAL) return;
     s->phase = (enum phase)phase;
     s->time = time;
     s->time_known = 1;
@@ -329,18 +247,19 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     int fd = -1;
     const char *bad = bad_argument(instanceName, fmuGUID, functions);
     if (bad != NULL) { /* without a logger, to stderr */
-        log_to(functions != NULL && functions->logger != NULL ? functions : NULL, instanceName, fmi2Error,
-               "fmi2Instantiate: refused: %s; no instance was made", bad);
+        fmi2_log(functions != NULL && functions->logger != NULL ? functions : NULL,
+                 instanceName ? instanceName : SHIM_MODEL_IDENTIFIER, fmi2Error,
+                 "fmi2Instantiate: refused: %s; no instance was made", bad);
         return NULL;
     }
     if (strcmp(fmuGUID, SHIM_GUID) != 0) {
-        log_to(functions, instanceName, fmi2Error, "fmi2Instantiate: guid %s is not this FMU's (%s)",
+        fmi2_log(functions, instanceName, fmi2Error, "fmi2Instantiate: guid %s is not this FMU's (%s)",
                fmuGUID, SHIM_GUID);
         return NULL;
     }
     if (!shim_resource_folder(fmuResourceLocation, 0, given, sizeof given, why, sizeof why) ||
         !shim_pythonfmu_location(given, location, sizeof location, &fd, why, sizeof why)) {
-        log_to(functions, instanceName, fmi2Error, "fmi2Instantiate: refused: %s; no instance was made", why);
+        fmi2_log(functions, instanceName, fmi2Error, "fmi2Instantiate: refused: %s; no instance was made", why);
         return NULL;
     }
     pthread_mutex_lock(&load_lock);
@@ -377,7 +296,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     shim_restore_environment();
     pthread_mutex_unlock(&load_lock);
     if (!ready) {
-        log_to(functions, instanceName, fmi2Error, "fmi2Instantiate: %s", why);
+        fmi2_log(functions, instanceName, fmi2Error, "fmi2Instantiate: %s", why);
     }
     if (!ready || s->inner == NULL) { /* pythonfmu logged why */
         if (fd >= 0) close(fd);
@@ -610,7 +529,7 @@ static fmi2Status accept_state(shim_instance *s, fmi2Status status, fmi2FMUstate
         if (status != fmi2Fatal && fresh != NULL) inner.FreeFMUstate(s->inner, &fresh);
         return status;
     }
-    if (state_refusal(fresh, reason, sizeof reason)) {
+    if (shim_state_refusal(fresh, reason, sizeof reason)) {
         if (fresh != NULL) inner.FreeFMUstate(s->inner, &fresh);
         if (!logged) LOG_ERROR(s, "%s: refused: %s; the instance is unchanged", function, reason);
         return fmi2Error;
@@ -642,7 +561,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     }
     fmi2Status status = track(s, inner.SetFMUstate(s->inner, state->inner));
     if (status > fmi2Warning) return status;
-    if (state_refusal(state->inner, reason, sizeof reason)) return fmi2Error; /* the slave logged it */
+    if (shim_state_refusal(state->inner, reason, sizeof reason)) return fmi2Error; /* the slave logged it */
     restored_life_cycle(s, state->inner);
     return status;
 }
@@ -676,7 +595,7 @@ static shim_state *usable_state(shim_instance *s, fmi2FMUstate FMUstate, const c
         LOG_ERROR(s, "%s: refused: not a live state of this instance", function);
         return NULL;
     }
-    if (state_refusal(state->inner, reason, sizeof reason)) {
+    if (shim_state_refusal(state->inner, reason, sizeof reason)) {
         LOG_ERROR(s, "%s: refused: %s", function, reason);
         return NULL;
     }

@@ -1,4 +1,4 @@
-/* The Python/C contract of the slaves' FMU states, for the FMI 3.0 shim (slave_state.h). */
+/* The Python/C contract of the slaves' FMU states, for both shims (slave_state.h). */
 #define _GNU_SOURCE
 #include "slave_state.h"
 
