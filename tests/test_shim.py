@@ -466,7 +466,8 @@ def test_the_shims_phases_and_masks_are_the_slaves_life_cycle():
     assert f"enum phase {{ {', '.join(f'{p.name} = {p.value}' for p in Phase)} }};" in header
     for call, phases in ALLOWED.items():
         assert f"#define ALLOWED_{call} 0x{sum(1 << p for p in phases):02x}u" in header
-    source = (Path(HEADERS).parent / "fmi2_shim.c").read_text()
+    source = "".join((Path(HEADERS).parent / name).read_text()
+                     for name in ("fmi2_shim.c", "shim_tracking.h", "call_checks.h"))
     assert "enum phase {" not in source and "PHASE_NAMES[] =" not in source
     used = set(re.findall(r"ALLOWED_(\w+)", source))
     assert used == set(ALLOWED), used ^ set(ALLOWED)

@@ -2,7 +2,7 @@
  *
  * `heartlander build` compiles this file into binaries/linux64/<modelIdentifier>.so and keeps
  * pythonfmu's own binary beside it (SHIM_INNER_LIBRARY), which this shim loads with dlopen and
- * calls for every FMI function. It adds three things:
+ * calls for every FMI function. It adds four things:
  *
  * 1. Python for native hosts: before pythonfmu's binary runs, python_loader.c makes the Python
  *    C-API it takes from the host process available (python_loader.h).
@@ -21,7 +21,9 @@
  *    TIME_TOLERANCE, else fmi2Error with a message. A call on a freed instance is refused: a
  *    freed instance keeps a small tombstone (its name and a flag) for the life of the process.
  *
- * The model's guid, identifier and fixed variables come from shim_model.h, written at build
+ * The phase checks, the FMU state calls and the time of each step are written once for both
+ * shims in shim_tracking.h (with call_checks.h, shared with the container guard); this file
+ * includes it in FMI 2.0's names. The model's guid, identifier and fixed variables come from shim_model.h, written at build
  * time from the model description.
  */
 #define _GNU_SOURCE
@@ -58,9 +60,6 @@ typedef struct {
 #include "shim_life_cycle.h" /* enum phase, PHASE_NAMES[], ALLOWED_<call> */
 
 #define MESSAGE_SIZE FMI2_LOG_MESSAGE_SIZE
-/* How far currentCommunicationPoint may be from the end of the last step, relative to the larger
- * of that time and the step: hosts compute it as k * h, or in integer nanoseconds. */
-#define TIME_TOLERANCE 1e-9
 #define PATH_SIZE 4096
 
 /* --- pythonfmu's binary -------------------------------------------------------------------- */
@@ -147,47 +146,9 @@ static void inner_logger(fmi2ComponentEnvironment environment, fmi2String instan
     fmi2_pass_message(s->callbacks, instanceName ? instanceName : s->name, status, category, message);
 }
 
-/* A status from pythonfmu: after fmi2Fatal its Python object is gone, so it is never called again. */
-static fmi2Status track(shim_instance *s, fmi2Status status) {
-    if (status == fmi2Fatal) s->phase = FATAL;
-    return status;
-}
-
-/* fmi2OK when `function` may run in the current phase (a bit of `allowed` per phase), else
- * logs why and gives fmi2Error. */
-/* Whether s was freed, saying so: the host's callbacks may be gone with it, so to stderr. */
-static int freed(const shim_instance *s, const char *function) {
-    if (!s->freed) return 0;
-    fprintf(stderr, "%s: %s: refused: the instance was freed (fmi2FreeInstance)\n", s->name, function);
-    return 1;
-}
-
-static fmi2Status check_phase(shim_instance *s, unsigned allowed, const char *function) {
-    if (s == NULL || freed(s, function)) return fmi2Error;
-    if (s->phase == FATAL) {
-        LOG_ERROR(s, "%s: refused: the instance failed fatally earlier; only fmi2FreeInstance "
-                     "is allowed", function);
-        return fmi2Error;
-    }
-    if (allowed & (1u << s->phase)) return fmi2OK;
-    LOG_ERROR(s, "%s: refused: not allowed while the instance is %s (FMI 2.0 life cycle); the "
-                 "instance is unchanged", function, PHASE_NAMES[s->phase]);
-    return fmi2Error;
-}
-
-
-/* After a restored state: the instance takes the phase and time Python restored with it, as
- * fmu_common.life_cycle.saved_life_cycle(state) gives them (the FMU's own copy, imported under
- * its namespace: SHIM_LIFE_CYCLE_MODULE); unchanged when it cannot say. */
-static void restored_life_cycle(shim_instance *s, fmi2FMUstate state) {
-    int phase = -1;
-    double time = 0.0;
-    if (!shim_saved_life_cycle(state, SHIM_LIFE_CYCLE_MODULE, &phase, &time) || phase >= FATAL) return;
-    s->phase = (enum phase)phase;
-    s->time = time;
-    s->time_known = 1;
-    s->discarded = 0;
-}
+/* The phases, the FMU states and the time of each step, as the FMI 3.0 shim tracks them. */
+#define FMI_NAME(fmi2_name, fmi3_name) fmi2_name
+#include "shim_tracking.h"
 
 /* --- loading pythonfmu's binary ------------------------------------------------------------ */
 
@@ -205,19 +166,9 @@ static int own_folder(char *folder, size_t size) {
 static int load_inner(const char *folder, char *why, size_t size) {
     char file[PATH_SIZE + 256];
     snprintf(file, sizeof file, "%s/%s", folder, SHIM_INNER_LIBRARY);
-    void *handle = dlopen(file, RTLD_NOW | RTLD_LOCAL);
-    if (handle == NULL) {
-        snprintf(why, size, "cannot load pythonfmu's binary: %s", dlerror());
-        return 0;
-    }
-#define X(name)                                                                               \
-    inner.name = (fmi2##name##TYPE *)dlsym(handle, "fmi2" #name);                              \
-    if (inner.name == NULL) {                                                                  \
-        snprintf(why, size, "%s has no fmi2" #name, file);                                    \
-        return 0;                                                                              \
-    }
-    INNER_FUNCTIONS(X)
-#undef X
+    void *handle = open_inner(file, "pythonfmu's binary", why, size);
+    if (handle == NULL) return 0;
+    INNER_FUNCTIONS(RESOLVE_FMI2)
     inner_loaded = 1;
     arrange_finalizer(handle);
     return 1;
@@ -313,11 +264,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
 void fmi2FreeInstance(fmi2Component c) {
     shim_instance *s = c;
     if (s == NULL || freed(s, "fmi2FreeInstance")) return;
-    for (shim_state *state = s->states, *next; state != NULL; state = next) {
-        next = state->next;
-        if (state->inner != NULL) inner.FreeFMUstate(s->inner, &state->inner);
-        free(state);
-    }
+    free_states(s);
     /* after fmi2Fatal pythonfmu has released the Python instance already; freeing it again
      * would crash the host, so that instance is left (a small leak instead of a crash) */
     if (s->phase != FATAL) inner.FreeInstance(s->inner);
@@ -325,7 +272,6 @@ void fmi2FreeInstance(fmi2Component c) {
     if (s->resources_fd >= 0) close(s->resources_fd);
     s->resources_fd = -1;
     s->callbacks = NULL;
-    s->states = NULL;
     s->inner = NULL;
     s->freed = 1; /* the tombstone: s and its name stay, so that a later call is refused */
 }
@@ -352,19 +298,6 @@ void fmi2FreeInstance(fmi2Component c) {
         return status;                                                                           \
     }
 
-fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
-                               const fmi2String categories[]) {
-    shim_instance *s = c;
-    if (check_phase(s, ALLOWED_Other, "fmi2SetDebugLogging") != fmi2OK) return fmi2Error;
-    for (size_t i = 0; i < nCategories; i++) {
-        if (categories == NULL || categories[i] == NULL) {
-            LOG_ERROR(s, "fmi2SetDebugLogging: refused: %s with nCategories = %zu; logging is unchanged",
-                      categories == NULL ? "categories is NULL" : "a category is NULL", nCategories);
-            return fmi2Error;
-        }
-    }
-    return track(s, inner.SetDebugLogging(s->inner, loggingOn, nCategories, categories));
-}
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     shim_instance *s = c;
@@ -473,223 +406,7 @@ SETTER(Integer, fmi2Integer, 'I')
 SETTER(Boolean, fmi2Boolean, 'B')
 SETTER(String, fmi2String, 'S')
 
-/* --- FMU state ---------------------------------------------------------------------------------- */
-
-static shim_state *find_state(shim_instance *s, fmi2FMUstate state) {
-    for (shim_state *known = s->states; known != NULL; known = known->next) {
-        if ((fmi2FMUstate)known == state) return known;
-    }
-    return NULL;
-}
-
-/* The existing state *state names (NULL if none); 0 when *state is neither NULL nor ours. */
-static int target_state(shim_instance *s, fmi2FMUstate *state, shim_state **found, const char *function) {
-    *found = NULL;
-    if (state == NULL) {
-        LOG_ERROR(s, "%s: refused: FMUstate is NULL", function);
-        return 0;
-    }
-    if (*state == NULL) return 1;
-    *found = find_state(s, *state);
-    if (*found == NULL) {
-        LOG_ERROR(s, "%s: refused: *FMUstate is not a live state of this instance (freed "
-                     "already, or from another instance)", function);
-        return 0;
-    }
-    return 1;
-}
-
-/* Puts the fresh inner state into *state: into the existing wrapper (freeing its old content)
- * or into a new one. */
-static fmi2Status store_state(shim_instance *s, fmi2FMUstate *state, shim_state *existing,
-                              fmi2FMUstate fresh, const char *function) {
-    if (existing == NULL) {
-        existing = calloc(1, sizeof *existing);
-        if (existing == NULL) {
-            inner.FreeFMUstate(s->inner, &fresh);
-            LOG_ERROR(s, "%s: out of memory", function);
-            return fmi2Error;
-        }
-        existing->next = s->states;
-        s->states = existing;
-        *state = existing;
-    } else if (existing->inner != NULL) {
-        inner.FreeFMUstate(s->inner, &existing->inner);
-    }
-    existing->inner = fresh;
-    return fmi2OK;
-}
-
-/* After a pythonfmu call that made `fresh`: fmi2OK when it is a usable state, else frees it and
- * logs why unless the slave `logged` it (the instance and any existing state are unchanged). */
-static fmi2Status accept_state(shim_instance *s, fmi2Status status, fmi2FMUstate fresh,
-                               const char *function, int logged) {
-    char reason[MESSAGE_SIZE];
-    if (status > fmi2Warning) {
-        if (status != fmi2Fatal && fresh != NULL) inner.FreeFMUstate(s->inner, &fresh);
-        return status;
-    }
-    if (shim_state_refusal(fresh, reason, sizeof reason)) {
-        if (fresh != NULL) inner.FreeFMUstate(s->inner, &fresh);
-        if (!logged) LOG_ERROR(s, "%s: refused: %s; the instance is unchanged", function, reason);
-        return fmi2Error;
-    }
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
-    shim_instance *s = c;
-    shim_state *existing;
-    fmi2FMUstate fresh = NULL;
-    if (check_phase(s, ALLOWED_FMUstate, "fmi2GetFMUstate") != fmi2OK) return fmi2Error;
-    if (!target_state(s, FMUstate, &existing, "fmi2GetFMUstate")) return fmi2Error;
-    fmi2Status status = track(s, inner.GetFMUstate(s->inner, &fresh));
-    /* a failed save: the slave logged why */
-    if ((status = accept_state(s, status, fresh, "fmi2GetFMUstate", 1)) != fmi2OK) return status;
-    return store_state(s, FMUstate, existing, fresh, "fmi2GetFMUstate");
-}
-
-fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
-    shim_instance *s = c;
-    char reason[MESSAGE_SIZE];
-    if (check_phase(s, ALLOWED_FMUstate, "fmi2SetFMUstate") != fmi2OK) return fmi2Error;
-    shim_state *state = FMUstate ? find_state(s, FMUstate) : NULL;
-    if (state == NULL) {
-        LOG_ERROR(s, "fmi2SetFMUstate: refused: not a live state of this instance (NULL, freed "
-                     "already, or from another instance); the instance is unchanged");
-        return fmi2Error;
-    }
-    fmi2Status status = track(s, inner.SetFMUstate(s->inner, state->inner));
-    if (status > fmi2Warning) return status;
-    if (shim_state_refusal(state->inner, reason, sizeof reason)) return fmi2Error; /* the slave logged it */
-    restored_life_cycle(s, state->inner);
-    return status;
-}
-
-fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
-    shim_instance *s = c;
-    if (s != NULL && freed(s, "fmi2FreeFMUstate")) return fmi2Error;
-    if (FMUstate == NULL || *FMUstate == NULL) return fmi2OK;
-    if (s == NULL) return fmi2Error;
-    shim_state **link = &s->states;
-    while (*link != NULL && (fmi2FMUstate)*link != *FMUstate) link = &(*link)->next;
-    if (*link == NULL) {
-        LOG_ERROR(s, "fmi2FreeFMUstate: ignored: not a live state of this instance (freed "
-                     "already, or from another instance)");
-        return fmi2Error;
-    }
-    shim_state *state = *link;
-    *link = state->next;
-    if (state->inner != NULL) inner.FreeFMUstate(s->inner, &state->inner);
-    free(state);
-    *FMUstate = NULL;
-    return fmi2OK;
-}
-
-/* The state FMUstate names, if it is ours and usable; logs why not. */
-static shim_state *usable_state(shim_instance *s, fmi2FMUstate FMUstate, const char *function) {
-    char reason[MESSAGE_SIZE];
-    if (check_phase(s, ALLOWED_FMUstate, function) != fmi2OK) return NULL;
-    shim_state *state = FMUstate ? find_state(s, FMUstate) : NULL;
-    if (state == NULL) {
-        LOG_ERROR(s, "%s: refused: not a live state of this instance", function);
-        return NULL;
-    }
-    if (shim_state_refusal(state->inner, reason, sizeof reason)) {
-        LOG_ERROR(s, "%s: refused: %s", function, reason);
-        return NULL;
-    }
-    return state;
-}
-
-/* The length of the state's byte string, from pythonfmu; 0 with a logged message when it cannot
- * be serialized (the slave gives b"" then). */
-static size_t serialized_size(shim_instance *s, shim_state *state, const char *function,
-                              fmi2Status *status) {
-    size_t size = 0; /* pythonfmu leaves it unset when it fails */
-    *status = track(s, inner.SerializedFMUstateSize(s->inner, state->inner, &size));
-    if (*status > fmi2Warning) return 0;
-    if (size == 0) {
-        LOG_ERROR(s, "%s: the state could not be serialized", function);
-        *status = fmi2Error;
-    }
-    return size;
-}
-
-fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
-    shim_instance *s = c;
-    fmi2Status status;
-    if (size != NULL) *size = 0;
-    shim_state *state = usable_state(s, FMUstate, "fmi2SerializedFMUstateSize");
-    if (state == NULL || size == NULL) return fmi2Error;
-    size_t found = serialized_size(s, state, "fmi2SerializedFMUstateSize", &status);
-    if (status <= fmi2Warning) *size = found;
-    return status;
-}
-
-/* pythonfmu copies `size` bytes out of the state's byte string without looking at its length:
- * the length is asked first (the slave caches the bytes in the state), a smaller buffer is
- * refused, and only the string itself is copied into a larger one. */
-fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[],
-                                 size_t size) {
-    shim_instance *s = c;
-    fmi2Status status;
-    shim_state *state = usable_state(s, FMUstate, "fmi2SerializeFMUstate");
-    if (state == NULL) return fmi2Error;
-    if (serializedState == NULL) {
-        LOG_ERROR(s, "fmi2SerializeFMUstate: refused: NULL buffer");
-        return fmi2Error;
-    }
-    size_t needed = serialized_size(s, state, "fmi2SerializeFMUstate", &status);
-    if (status > fmi2Warning) return status;
-    if (size < needed) {
-        LOG_ERROR(s, "fmi2SerializeFMUstate: refused: a buffer of %zu bytes; the state needs %zu "
-                     "(fmi2SerializedFMUstateSize)", size, needed);
-        return fmi2Error;
-    }
-    return track(s, inner.SerializeFMUstate(s->inner, state->inner, serializedState, needed));
-}
-
-fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
-                                   fmi2FMUstate *FMUstate) {
-    shim_instance *s = c;
-    shim_state *existing;
-    fmi2FMUstate fresh = NULL;
-    static const fmi2Byte empty[1] = {0};
-    if (check_phase(s, ALLOWED_FMUstate, "fmi2DeSerializeFMUstate") != fmi2OK) return fmi2Error;
-    if (!target_state(s, FMUstate, &existing, "fmi2DeSerializeFMUstate")) return fmi2Error;
-    if (serializedState == NULL) {
-        if (size > 0) {
-            LOG_ERROR(s, "fmi2DeSerializeFMUstate: refused: NULL bytes");
-            return fmi2Error;
-        }
-        serializedState = empty;
-    }
-    fmi2Status status = track(s, inner.DeSerializeFMUstate(s->inner, serializedState, size, &fresh));
-    /* a refused byte string: deserializing has no instance in Python, so the shim logs why */
-    if ((status = accept_state(s, status, fresh, "fmi2DeSerializeFMUstate", 0)) != fmi2OK) return status;
-    return store_state(s, FMUstate, existing, fresh, "fmi2DeSerializeFMUstate");
-}
-
 /* --- stepping and status ------------------------------------------------------------------------ */
-
-static int near(double t, double expected, double h) {
-    return fabs(t - expected) <= TIME_TOLERANCE * fmax(fabs(expected), fabs(h));
-}
-
-/* fmi2OK when the step may start at t: finite, and where the last one ended (see the top). */
-static fmi2Status check_time(shim_instance *s, double t, double h) {
-    if (!isfinite(t)) {
-        LOG_ERROR(s, "fmi2DoStep: refused: currentCommunicationPoint %g is not finite; the instance is "
-                     "unchanged", t);
-        return fmi2Error;
-    }
-    if (!s->time_known || near(t, s->time, h) || (s->discarded && near(t, s->after_discard, h))) return fmi2OK;
-    LOG_ERROR(s, "fmi2DoStep: refused: currentCommunicationPoint %.17g is not %.17g, where the last step "
-                 "ended (or the start time, or the time of the state set last); the instance is unchanged",
-              t, s->time);
-    return fmi2Error;
-}
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
@@ -698,15 +415,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     if (check_time(s, currentCommunicationPoint, communicationStepSize) != fmi2OK) return fmi2Error;
     fmi2Status status = track(s, inner.DoStep(s->inner, currentCommunicationPoint, communicationStepSize,
                                               noSetFMUStatePriorToCurrentPoint));
-    double end = currentCommunicationPoint + communicationStepSize;
-    if (status <= fmi2Warning) {
-        s->time = end;
-        s->time_known = 1;
-        s->discarded = 0;
-    } else if (status == fmi2Discard && isfinite(end)) { /* not taken: the same point, or the next */
-        s->after_discard = end;
-        s->discarded = 1;
-    }
+    step_taken(s, status, currentCommunicationPoint + communicationStepSize);
     return status;
 }
 FORWARD(CancelStep, ALLOWED_Other, (fmi2Component c), (s->inner))

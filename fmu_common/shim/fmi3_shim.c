@@ -16,6 +16,7 @@
  *    and the time of each step (finite, the end of the last one within TIME_TOLERANCE).
  * 5. No abort at exit: see finalize_inner.
  *
+ * 3 and 4 are the FMI 2.0 shim's own code, shim_tracking.h, included here in FMI 3.0's names.
  * The calls that only check the phase (and their value arguments) and forward are written at
  * build time from the FMI 3.0 headers (fmu_common/shim/fmi3.py: shim_forward3.h,
  * shim_forward3_calls.h); the model's token, identifier and fixed variables come from
@@ -36,7 +37,6 @@
 #include "fmi3Functions.h"
 #include "python_loader.h"
 #include "resource_uri.h"
-#include "slave_state.h"
 
 typedef struct {
     const char *type; /* the FMI 3.0 setter's type: "Float64", "Int32", "UInt64", "Boolean", ... */
@@ -49,7 +49,6 @@ typedef struct {
 #include "shim_forward3.h" /* INNER_FUNCTIONS(X): the calls taken from pythonfmu3's binary */
 
 #define MESSAGE_SIZE 8192
-#define TIME_TOLERANCE 1e-9 /* as in fmi2_shim.c */
 #define PATH_SIZE 4096
 
 /* --- pythonfmu3's binary -------------------------------------------------------------------- */
@@ -135,39 +134,9 @@ static void inner_logger(fmi3InstanceEnvironment environment, fmi3Status status,
     if (s != NULL) pass_message(s->log, s->environment, s->name, status, category, message);
 }
 
-static fmi3Status track(shim_instance *s, fmi3Status status) {
-    if (status == fmi3Fatal) s->phase = FATAL;
-    return status;
-}
-
-static int freed(const shim_instance *s, const char *function) {
-    if (!s->freed) return 0;
-    fprintf(stderr, "%s: %s: refused: the instance was freed (fmi3FreeInstance)\n", s->name, function);
-    return 1;
-}
-
-static fmi3Status check_phase(shim_instance *s, unsigned allowed, const char *function) {
-    if (s == NULL || freed(s, function)) return fmi3Error;
-    if (s->phase == FATAL) {
-        LOG_ERROR(s, "%s: refused: the instance failed fatally earlier; only fmi3FreeInstance is allowed",
-                  function);
-        return fmi3Error;
-    }
-    if (allowed & (1u << s->phase)) return fmi3OK;
-    LOG_ERROR(s, "%s: refused: not allowed while the instance is %s (FMI 3.0 life cycle); the instance is "
-                 "unchanged", function, PHASE_NAMES[s->phase]);
-    return fmi3Error;
-}
-
-static void restored_life_cycle(shim_instance *s, fmi3FMUState state) {
-    int phase = -1;
-    double time = 0.0;
-    if (!shim_saved_life_cycle(state, SHIM_LIFE_CYCLE_MODULE, &phase, &time) || phase >= FATAL) return;
-    s->phase = (enum phase)phase;
-    s->time = time;
-    s->time_known = 1;
-    s->discarded = 0;
-}
+/* The phases, the FMU states and the time of each step, as the FMI 2.0 shim tracks them. */
+#define FMI_NAME(fmi2_name, fmi3_name) fmi3_name
+#include "shim_tracking.h"
 
 /* --- loading ---------------------------------------------------------------------------------- */
 
@@ -184,19 +153,9 @@ static int own_folder(char *folder, size_t size) {
 static int load_inner(const char *folder, char *why, size_t size) {
     char file[PATH_SIZE + 256];
     snprintf(file, sizeof file, "%s/%s", folder, SHIM_INNER_LIBRARY);
-    void *handle = dlopen(file, RTLD_NOW | RTLD_LOCAL);
-    if (handle == NULL) {
-        snprintf(why, size, "cannot load pythonfmu3's binary: %s", dlerror());
-        return 0;
-    }
-#define X(name)                                                                               \
-    inner.name = (fmi3##name##TYPE *)dlsym(handle, "fmi3" #name);                              \
-    if (inner.name == NULL) {                                                                  \
-        snprintf(why, size, "%s has no fmi3" #name, file);                                    \
-        return 0;                                                                              \
-    }
-    INNER_FUNCTIONS(X)
-#undef X
+    void *handle = open_inner(file, "pythonfmu3's binary", why, size);
+    if (handle == NULL) return 0;
+    INNER_FUNCTIONS(RESOLVE_FMI3)
     inner_loaded = 1;
     arrange_finalizer(handle);
     return 1;
@@ -306,32 +265,13 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
 void fmi3FreeInstance(fmi3Instance instance) {
     shim_instance *s = instance;
     if (s == NULL || freed(s, "fmi3FreeInstance")) return;
-    for (shim_state *state = s->states, *next; state != NULL; state = next) {
-        next = state->next;
-        if (state->inner != NULL) inner.FreeFMUState(s->inner, &state->inner);
-        free(state);
-    }
+    free_states(s);
     if (s->phase != FATAL) inner.FreeInstance(s->inner);
     if (s->resources_fd >= 0) close(s->resources_fd);
     s->resources_fd = -1;
     s->log = NULL;
-    s->states = NULL;
     s->inner = NULL;
     s->freed = 1; /* the tombstone, as in fmi2_shim.c */
-}
-
-fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
-                               const fmi3String categories[]) {
-    shim_instance *s = instance;
-    if (check_phase(s, ALLOWED_Other, "fmi3SetDebugLogging") != fmi3OK) return fmi3Error;
-    for (size_t i = 0; i < nCategories; i++) {
-        if (categories == NULL || categories[i] == NULL) {
-            LOG_ERROR(s, "fmi3SetDebugLogging: refused: %s with nCategories = %zu; logging is unchanged",
-                      categories == NULL ? "categories is NULL" : "a category is NULL", nCategories);
-            return fmi3Error;
-        }
-    }
-    return track(s, inner.SetDebugLogging(s->inner, loggingOn, nCategories, categories));
 }
 
 /* --- life cycle ------------------------------------------------------------------------------ */
@@ -407,206 +347,7 @@ static fmi3Status check_set(shim_instance *s, const char *type, const fmi3ValueR
     return fmi3OK;
 }
 
-/* --- FMU state ------------------------------------------------------------------------------- */
-
-static shim_state *find_state(shim_instance *s, fmi3FMUState state) {
-    for (shim_state *known = s->states; known != NULL; known = known->next) {
-        if ((fmi3FMUState)known == state) return known;
-    }
-    return NULL;
-}
-
-static int target_state(shim_instance *s, fmi3FMUState *state, shim_state **found, const char *function) {
-    *found = NULL;
-    if (state == NULL) {
-        LOG_ERROR(s, "%s: refused: FMUState is NULL", function);
-        return 0;
-    }
-    if (*state == NULL) return 1;
-    if ((*found = find_state(s, *state)) == NULL) {
-        LOG_ERROR(s, "%s: refused: *FMUState is not a live state of this instance (freed already, or from "
-                     "another instance)", function);
-        return 0;
-    }
-    return 1;
-}
-
-static fmi3Status store_state(shim_instance *s, fmi3FMUState *state, shim_state *existing, fmi3FMUState fresh,
-                              const char *function) {
-    if (existing == NULL) {
-        if ((existing = calloc(1, sizeof *existing)) == NULL) {
-            inner.FreeFMUState(s->inner, &fresh);
-            LOG_ERROR(s, "%s: out of memory", function);
-            return fmi3Error;
-        }
-        existing->next = s->states;
-        s->states = existing;
-        *state = existing;
-    } else if (existing->inner != NULL) {
-        inner.FreeFMUState(s->inner, &existing->inner);
-    }
-    existing->inner = fresh;
-    return fmi3OK;
-}
-
-static fmi3Status accept_state(shim_instance *s, fmi3Status status, fmi3FMUState fresh, const char *function,
-                               int logged) {
-    char reason[MESSAGE_SIZE];
-    if (status > fmi3Warning) {
-        if (status != fmi3Fatal && fresh != NULL) inner.FreeFMUState(s->inner, &fresh);
-        return status;
-    }
-    if (shim_state_refusal(fresh, reason, sizeof reason)) {
-        if (fresh != NULL) inner.FreeFMUState(s->inner, &fresh);
-        if (!logged) LOG_ERROR(s, "%s: refused: %s; the instance is unchanged", function, reason);
-        return fmi3Error;
-    }
-    return fmi3OK;
-}
-
-fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
-    shim_instance *s = instance;
-    shim_state *existing;
-    fmi3FMUState fresh = NULL;
-    if (check_phase(s, ALLOWED_FMUstate, "fmi3GetFMUState") != fmi3OK) return fmi3Error;
-    if (!target_state(s, FMUState, &existing, "fmi3GetFMUState")) return fmi3Error;
-    fmi3Status status = track(s, inner.GetFMUState(s->inner, &fresh));
-    if ((status = accept_state(s, status, fresh, "fmi3GetFMUState", 1)) != fmi3OK) return status;
-    return store_state(s, FMUState, existing, fresh, "fmi3GetFMUState");
-}
-
-fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
-    shim_instance *s = instance;
-    char reason[MESSAGE_SIZE];
-    if (check_phase(s, ALLOWED_FMUstate, "fmi3SetFMUState") != fmi3OK) return fmi3Error;
-    shim_state *state = FMUState ? find_state(s, FMUState) : NULL;
-    if (state == NULL) {
-        LOG_ERROR(s, "fmi3SetFMUState: refused: not a live state of this instance (NULL, freed already, or from "
-                     "another instance); the instance is unchanged");
-        return fmi3Error;
-    }
-    fmi3Status status = track(s, inner.SetFMUState(s->inner, state->inner));
-    if (status > fmi3Warning) return status;
-    if (shim_state_refusal(state->inner, reason, sizeof reason)) return fmi3Error; /* the slave logged it */
-    restored_life_cycle(s, state->inner);
-    return status;
-}
-
-fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
-    shim_instance *s = instance;
-    if (s != NULL && freed(s, "fmi3FreeFMUState")) return fmi3Error;
-    if (FMUState == NULL || *FMUState == NULL) return fmi3OK;
-    if (s == NULL) return fmi3Error;
-    shim_state **link = &s->states;
-    while (*link != NULL && (fmi3FMUState)*link != *FMUState) link = &(*link)->next;
-    if (*link == NULL) {
-        LOG_ERROR(s, "fmi3FreeFMUState: ignored: not a live state of this instance (freed already, or from "
-                     "another instance)");
-        return fmi3Error;
-    }
-    shim_state *state = *link;
-    *link = state->next;
-    if (state->inner != NULL) inner.FreeFMUState(s->inner, &state->inner);
-    free(state);
-    *FMUState = NULL;
-    return fmi3OK;
-}
-
-static shim_state *usable_state(shim_instance *s, fmi3FMUState FMUState, const char *function) {
-    char reason[MESSAGE_SIZE];
-    if (check_phase(s, ALLOWED_FMUstate, function) != fmi3OK) return NULL;
-    shim_state *state = FMUState ? find_state(s, FMUState) : NULL;
-    if (state == NULL) {
-        LOG_ERROR(s, "%s: refused: not a live state of this instance", function);
-        return NULL;
-    }
-    if (shim_state_refusal(state->inner, reason, sizeof reason)) {
-        LOG_ERROR(s, "%s: refused: %s", function, reason);
-        return NULL;
-    }
-    return state;
-}
-
-static size_t serialized_size(shim_instance *s, shim_state *state, const char *function, fmi3Status *status) {
-    size_t size = 0;
-    *status = track(s, inner.SerializedFMUStateSize(s->inner, state->inner, &size));
-    if (*status > fmi3Warning) return 0;
-    if (size == 0) {
-        LOG_ERROR(s, "%s: the state could not be serialized", function);
-        *status = fmi3Error;
-    }
-    return size;
-}
-
-fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState, size_t *size) {
-    shim_instance *s = instance;
-    fmi3Status status;
-    if (size != NULL) *size = 0;
-    shim_state *state = usable_state(s, FMUState, "fmi3SerializedFMUStateSize");
-    if (state == NULL || size == NULL) return fmi3Error;
-    size_t found = serialized_size(s, state, "fmi3SerializedFMUStateSize", &status);
-    if (status <= fmi3Warning) *size = found;
-    return status;
-}
-
-/* pythonfmu3 copies `size` bytes out of the state's byte string without looking at its length,
- * as pythonfmu does: see fmi2SerializeFMUstate. */
-fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[],
-                                 size_t size) {
-    shim_instance *s = instance;
-    fmi3Status status;
-    shim_state *state = usable_state(s, FMUState, "fmi3SerializeFMUState");
-    if (state == NULL) return fmi3Error;
-    if (serializedState == NULL) {
-        LOG_ERROR(s, "fmi3SerializeFMUState: refused: NULL buffer");
-        return fmi3Error;
-    }
-    size_t needed = serialized_size(s, state, "fmi3SerializeFMUState", &status);
-    if (status > fmi3Warning) return status;
-    if (size < needed) {
-        LOG_ERROR(s, "fmi3SerializeFMUState: refused: a buffer of %zu bytes; the state needs %zu "
-                     "(fmi3SerializedFMUStateSize)", size, needed);
-        return fmi3Error;
-    }
-    return track(s, inner.SerializeFMUState(s->inner, state->inner, serializedState, needed));
-}
-
-fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[], size_t size,
-                                   fmi3FMUState *FMUState) {
-    shim_instance *s = instance;
-    shim_state *existing;
-    fmi3FMUState fresh = NULL;
-    static const fmi3Byte empty[1] = {0};
-    if (check_phase(s, ALLOWED_FMUstate, "fmi3DeserializeFMUState") != fmi3OK) return fmi3Error;
-    if (!target_state(s, FMUState, &existing, "fmi3DeserializeFMUState")) return fmi3Error;
-    if (serializedState == NULL) {
-        if (size > 0) {
-            LOG_ERROR(s, "fmi3DeserializeFMUState: refused: NULL bytes");
-            return fmi3Error;
-        }
-        serializedState = empty;
-    }
-    fmi3Status status = track(s, inner.DeserializeFMUState(s->inner, serializedState, size, &fresh));
-    if ((status = accept_state(s, status, fresh, "fmi3DeserializeFMUState", 0)) != fmi3OK) return status;
-    return store_state(s, FMUState, existing, fresh, "fmi3DeserializeFMUState");
-}
-
 /* --- stepping -------------------------------------------------------------------------------- */
-
-static int near(double t, double expected, double h) {
-    return fabs(t - expected) <= TIME_TOLERANCE * fmax(fabs(expected), fabs(h));
-}
-
-static fmi3Status check_time(shim_instance *s, double t, double h) {
-    if (!isfinite(t)) {
-        LOG_ERROR(s, "fmi3DoStep: refused: currentCommunicationPoint %g is not finite; the instance is unchanged", t);
-        return fmi3Error;
-    }
-    if (!s->time_known || near(t, s->time, h) || (s->discarded && near(t, s->after_discard, h))) return fmi3OK;
-    LOG_ERROR(s, "fmi3DoStep: refused: currentCommunicationPoint %.17g is not %.17g, where the last step ended "
-                 "(or the start time, or the time of the state set last); the instance is unchanged", t, s->time);
-    return fmi3Error;
-}
 
 fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoint,
                       fmi3Float64 communicationStepSize, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
@@ -623,15 +364,7 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     fmi3Status status = track(s, inner.DoStep(s->inner, currentCommunicationPoint, communicationStepSize,
                                               noSetFMUStatePriorToCurrentPoint, eventHandlingNeeded,
                                               terminateSimulation, earlyReturn, lastSuccessfulTime));
-    double end = currentCommunicationPoint + communicationStepSize;
-    if (status <= fmi3Warning) {
-        s->time = end;
-        s->time_known = 1;
-        s->discarded = 0;
-    } else if (status == fmi3Discard && isfinite(end)) {
-        s->after_discard = end;
-        s->discarded = 1;
-    }
+    step_taken(s, status, currentCommunicationPoint + communicationStepSize);
     return status;
 }
 

@@ -1,0 +1,61 @@
+/* What the FMU shims (fmi2_shim.c, fmi3_shim.c, through shim_tracking.h) and the container guard
+ * (orchestration/cosim/container_guard.c) check alike, model-free and for either FMI version:
+ * the phase a call may run in, a freed instance's tombstone, the time a step starts at, and the
+ * binary behind them. Included after shim_life_cycle.h (enum phase, PHASE_NAMES[]).
+ */
+#ifndef SHIM_CALL_CHECKS_H
+#define SHIM_CALL_CHECKS_H
+
+#include <dlfcn.h>
+#include <math.h>
+#include <stdio.h>
+
+/* How far currentCommunicationPoint may be from the end of the last step, relative to the larger
+ * of that time and the step: hosts compute it as k * h, or in integer nanoseconds. */
+#define TIME_TOLERANCE 1e-9
+
+static int near(double t, double expected, double h) {
+    return fabs(t - expected) <= TIME_TOLERANCE * fmax(fabs(expected), fabs(h));
+}
+
+/* A call on a freed instance, refused: the instance is a tombstone (its name and a flag kept for
+ * the life of the process), and the host's callbacks may be gone with it, so this goes to stderr. */
+static void say_freed(const char *name, const char *function, const char *free_call) {
+    fprintf(stderr, "%s: %s: refused: the instance was freed (%s)\n", name, function, free_call);
+}
+
+/* Why a call allowed in the phases `allowed` (a bit per phase) may not run in `phase`, written
+ * into `why`; NULL when it may. After Fatal only `free_call` is; `version` is "FMI 2.0" or "3.0". */
+static const char *phase_refusal(enum phase phase, unsigned allowed, const char *free_call, const char *version,
+                                 char *why, size_t size) {
+    if (phase == FATAL) {
+        snprintf(why, size, "the instance failed fatally earlier; only %s is allowed", free_call);
+    } else if (!(allowed & (1u << phase))) {
+        snprintf(why, size, "not allowed while the instance is %s (%s life cycle); the instance is unchanged",
+                 PHASE_NAMES[phase], version);
+    } else {
+        return NULL;
+    }
+    return why;
+}
+
+/* The binary behind, loaded; NULL with why (`what` names it in the message). */
+static void *open_inner(const char *file, const char *what, char *why, size_t size) {
+    void *handle = dlopen(file, RTLD_NOW | RTLD_LOCAL);
+    if (handle == NULL) snprintf(why, size, "cannot load %s: %s", what, dlerror());
+    return handle;
+}
+
+/* In a loader that gives 0 on failure, with `handle`, `file`, `why` and `size` in scope:
+ * INNER_FUNCTIONS(RESOLVE_FMI2) takes each inner.<name> from `handle` as the symbol fmi2<name>
+ * (RESOLVE_FMI3: fmi3<name>); a missing one is said in `why`. */
+#define RESOLVE_FMI2(name) RESOLVE_ONE(fmi2, name)
+#define RESOLVE_FMI3(name) RESOLVE_ONE(fmi3, name)
+#define RESOLVE_ONE(PREFIX, name)                                                              \
+    inner.name = (PREFIX##name##TYPE *)dlsym(handle, #PREFIX #name);                           \
+    if (inner.name == NULL) {                                                                  \
+        snprintf(why, size, "%s has no " #PREFIX #name, file);                                \
+        return 0;                                                                              \
+    }
+
+#endif
