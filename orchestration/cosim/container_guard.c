@@ -52,10 +52,8 @@ typedef struct {
 
 #include "guard_model.h" /* GUARD_MODEL_IDENTIFIER, GUARD_GUID, GUARD_INNER_LIBRARY, GUARD_<TYPE>S[] */
 #include "shim_life_cycle.h" /* enum phase, PHASE_NAMES[], ALLOWED_<call> */
+#include "call_checks.h"     /* as the FMUs' shims: phases, tombstones, TIME_TOLERANCE, loading */
 
-/* As the FMUs' shim: how far currentCommunicationPoint may be from the end of the last step,
- * relative to the larger of that time and the step. */
-#define TIME_TOLERANCE 1e-9
 #define PATH_SIZE 4096
 #define SOLVER_NOTICE "Solver configure...."
 
@@ -88,19 +86,9 @@ static int load_inner(char *why, size_t size) {
     char *slash = strrchr(file, '/');
     snprintf(slash ? slash + 1 : file, sizeof file - (slash ? (size_t)(slash + 1 - file) : 0), "%s",
              GUARD_INNER_LIBRARY);
-    void *handle = dlopen(file, RTLD_NOW | RTLD_LOCAL);
-    if (handle == NULL) {
-        snprintf(why, size, "cannot load the container's binary: %s", dlerror());
-        return 0;
-    }
-#define X(name)                                                                               \
-    inner.name = (fmi2##name##TYPE *)dlsym(handle, "fmi2" #name);                              \
-    if (inner.name == NULL) {                                                                  \
-        snprintf(why, size, "%s has no fmi2" #name, file);                                    \
-        return 0;                                                                              \
-    }
-    INNER_FUNCTIONS(X)
-#undef X
+    void *handle = open_inner(file, "the container's binary", why, size);
+    if (handle == NULL) return 0;
+    INNER_FUNCTIONS(RESOLVE_FMI2)
     /* Pinned: a host that unloads the FMU after fmi2FreeInstance (fmpy does) and calls it again
      * reaches the tombstone instead of unmapped code. */
     if (dlopen(info.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE) == NULL) {
@@ -147,22 +135,17 @@ static fmi2Status track(guard_instance *g, fmi2Status status) {
 /* Whether g is usable by `function` now; logs why not (a freed instance's host callbacks may be
  * gone with it, so that goes to stderr). */
 static int allowed(guard_instance *g, unsigned phases, const char *function) {
+    char why[256];
     if (g == NULL) {
         fprintf(stderr, "%s: %s: refused: the instance is NULL\n", GUARD_MODEL_IDENTIFIER, function);
         return 0;
     }
     if (g->freed) {
-        fprintf(stderr, "%s: %s: refused: the instance was freed (fmi2FreeInstance)\n", g->name, function);
+        say_freed(g->name, function, "fmi2FreeInstance");
         return 0;
     }
-    if (g->phase == FATAL) {
-        LOG_ERROR(g, "%s: refused: the instance failed fatally earlier; only fmi2FreeInstance is allowed",
-                  function);
-        return 0;
-    }
-    if (phases & (1u << g->phase)) return 1;
-    LOG_ERROR(g, "%s: refused: not allowed while the instance is %s (FMI 2.0 life cycle); the instance "
-                 "is unchanged", function, PHASE_NAMES[g->phase]);
+    if (phase_refusal(g->phase, phases, "fmi2FreeInstance", "FMI 2.0", why, sizeof why) == NULL) return 1;
+    LOG_ERROR(g, "%s: refused: %s", function, why);
     return 0;
 }
 
@@ -360,10 +343,6 @@ ACCESSORS(String, fmi2String, GUARD_STRINGS)
 
 /* --- stepping and status ------------------------------------------------------------------------ */
 
-static int near(double t, double expected, double h) {
-    return fabs(t - expected) <= TIME_TOLERANCE * fmax(fabs(expected), fabs(h));
-}
-
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     guard_instance *g = c;
@@ -387,25 +366,20 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     return status;
 }
 
-fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Real *value) {
-    guard_instance *g = c;
-    if (!allowed(g, ALLOWED_Other, "fmi2GetRealStatus")) return fmi2Error;
-    if (kind != fmi2LastSuccessfulTime || value == NULL) {
-        LOG_ERROR(g, "fmi2GetRealStatus: refused: only fmi2LastSuccessfulTime, into a non-NULL value");
-        return fmi2Error;
+/* fmi2Get<Name>Status(c, kind, value): container.so answers only the one status kind KIND. */
+#define STATUS_CALL(Name, Type, KIND)                                                            \
+    fmi2Status fmi2Get##Name##Status(fmi2Component c, const fmi2StatusKind kind, Type *value) {  \
+        guard_instance *g = c;                                                                   \
+        if (!allowed(g, ALLOWED_Other, "fmi2Get" #Name "Status")) return fmi2Error;              \
+        if (kind != KIND || value == NULL) {                                                     \
+            LOG_ERROR(g, "fmi2Get" #Name "Status: refused: only " #KIND ", into a non-NULL value"); \
+            return fmi2Error;                                                                    \
+        }                                                                                        \
+        return track(g, inner.Get##Name##Status(g->inner, kind, value));                        \
     }
-    return track(g, inner.GetRealStatus(g->inner, kind, value));
-}
 
-fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind kind, fmi2Boolean *value) {
-    guard_instance *g = c;
-    if (!allowed(g, ALLOWED_Other, "fmi2GetBooleanStatus")) return fmi2Error;
-    if (kind != fmi2Terminated || value == NULL) {
-        LOG_ERROR(g, "fmi2GetBooleanStatus: refused: only fmi2Terminated, into a non-NULL value");
-        return fmi2Error;
-    }
-    return track(g, inner.GetBooleanStatus(g->inner, kind, value));
-}
+STATUS_CALL(Real, fmi2Real, fmi2LastSuccessfulTime)
+STATUS_CALL(Boolean, fmi2Boolean, fmi2Terminated)
 
 /* The calls the container does not provide (its model description says so): refused here, so that
  * no argument reaches container.so. */
