@@ -14,10 +14,11 @@ from xml.etree import ElementTree
 
 import numpy as np
 import pytest
+import shim_builds
 from fmpy.validation import validate_fmu
 
 from fmu_common.build import build_all
-from fmu_common.shim import compiler, has_shim
+from fmu_common.shim import has_shim
 from orchestration.cosim import native_hosts
 
 BARE = {"PATH": "/usr/bin:/bin"}
@@ -25,9 +26,7 @@ BARE = {"PATH": "/usr/bin:/bin"}
 
 @pytest.fixture(scope="module")
 def fmi3_dir(tmp_path_factory) -> Path:
-    pytest.importorskip("pythonfmu3")
-    if compiler() is None:
-        pytest.skip("no C compiler: the twins keep pythonfmu3's binary alone")
+    shim_builds.require_shim(3, "no C compiler: the twins keep pythonfmu3's binary alone")
     out = tmp_path_factory.mktemp("fmus3-shim")
     return build_all(out, 3)[0].parent
 

@@ -16,21 +16,16 @@ from urllib.parse import quote
 
 import fmpy
 import pytest
+import shim_builds
 
-from fmu_common.shim import HEADERS, compiler, has_shim
+from fmu_common.shim import has_shim
 
-HERE = Path(__file__).resolve().parent
 STRANGE = "x_ü %20#?%"  # every character a resource URI has to carry
 
 
 @pytest.fixture(scope="module")
 def native_host(tmp_path_factory) -> Path:
-    cc = compiler()
-    if cc is None:
-        pytest.skip("no C compiler")
-    out = tmp_path_factory.mktemp("native") / "native_host"
-    subprocess.run([cc, "-O1", f"-I{HEADERS}", str(HERE / "native_host.c"), "-o", str(out), "-ldl"], check=True)
-    return out
+    return shim_builds.native_host(tmp_path_factory.mktemp("native"))
 
 
 @pytest.fixture(scope="module")

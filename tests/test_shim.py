@@ -29,6 +29,7 @@ from pathlib import Path
 import fmpy
 import numpy as np
 import pytest
+import shim_builds
 from hidden_python import machine_pythons_with_numpy
 
 from fmu_common.host_env import libtbb_dir
@@ -38,7 +39,6 @@ from orchestration.cosim.ssp import variant_copy, write_ssp
 from orchestration.runs.scenarios import load
 from orchestration.runs.simulation import simulate
 
-HERE = Path(__file__).parent
 FMUSIM = os.environ.get("HEARTLANDER_FMUSIM")
 CSV_DECIMALS = 5e-7
 SYSTEM_PATH = "/usr/local/bin:/usr/bin:/bin"
@@ -184,12 +184,7 @@ def broken_copy(fmu: Path, key: str, tmp: Path) -> Path:
 
 @pytest.fixture(scope="module")
 def native_host(tmp_path_factory) -> Path:
-    cc = compiler()
-    if cc is None:
-        pytest.skip("no C compiler")
-    out = tmp_path_factory.mktemp("native") / "native_host"
-    subprocess.run([cc, "-O1", f"-I{HEADERS}", str(HERE / "native_host.c"), "-o", str(out), "-ldl"], check=True)
-    return out
+    return shim_builds.native_host(tmp_path_factory.mktemp("native"))
 
 
 def run_native(native_host: Path, fmu: Path, case: str, real: str, tmp: Path, path: str = SYSTEM_PATH,

@@ -18,11 +18,11 @@ from pathlib import Path
 import fmpy
 import numpy as np
 import pytest
+import shim_builds
 from hidden_python import can_hide, hidden, python_folders, without_python
 from test_shim import read_fmusim
 
 from fmu_common.host_env import libpython
-from fmu_common.shim import compiler
 from fmu_common.standalone import PREFIX, SITE, STDLIB_ZIP, VERSION, StandaloneError, no_execution_tool, stdlib_files
 
 FMUSIM = os.environ.get("HEARTLANDER_FMUSIM")
@@ -60,14 +60,10 @@ def test_the_small_build_needs_its_execution_tool(plant_fmu):
 
 @pytest.fixture(scope="module")
 def standalone(tmp_path_factory) -> Path:
-    """`heartlander build --standalone` in a child process: an FMU that fmpy ran in this process
-    leaves its own copy of the model packages in sys.modules, which a build here would find."""
-    if compiler() is None:
-        pytest.skip("a standalone FMU needs the shim: no C compiler")
+    """`heartlander build --standalone` in a child process (shim_builds.cli_build)."""
+    shim_builds.require_shim(2, "a standalone FMU needs the shim: no C compiler")
     out = tmp_path_factory.mktemp("standalone")
-    done = subprocess.run([sys.executable, "-c", "import sys; from orchestration.cli import main; "
-                           f"sys.exit(main(['build', '--standalone', '--out', {str(out)!r}]))"],
-                          capture_output=True, text=True, timeout=1800)
+    done = shim_builds.cli_build(out, "--standalone")
     assert (out / "HeartLanderPlant.fmu").exists() and (out / "HeartLanderEstimator.fmu").exists(), done.stderr
     return out  # without fmu-manipulation-toolbox the build stops before the closed loop, whose cases skip
 
@@ -193,13 +189,9 @@ def test_fmpy_finds_a_standalone_fmu_valid(standalone, name):
 @pytest.fixture(scope="module")
 def standalone3(tmp_path_factory) -> Path:
     """`heartlander build --fmi 3 --standalone` in a child process."""
-    pytest.importorskip("pythonfmu3")
-    if compiler() is None:
-        pytest.skip("a standalone FMU needs the shim: no C compiler")
+    shim_builds.require_shim(3, "a standalone FMU needs the shim: no C compiler")
     out = tmp_path_factory.mktemp("standalone3")
-    done = subprocess.run([sys.executable, "-c", "import sys; from orchestration.cli import main; "
-                           f"sys.exit(main(['build', '--fmi', '3', '--standalone', '--out', {str(out)!r}]))"],
-                          capture_output=True, text=True, timeout=1800)
+    done = shim_builds.cli_build(out, "--fmi", "3", "--standalone")
     assert done.returncode == 0, done.stderr
     return out / "fmi3"
 
