@@ -8,6 +8,7 @@
 
 #include <dlfcn.h>
 #include <math.h>
+#include <pthread.h>
 #include <stdio.h>
 
 /* How far currentCommunicationPoint may be from the end of the last step, relative to the larger
@@ -38,6 +39,18 @@ static const char *phase_refusal(enum phase phase, unsigned allowed, const char 
     }
     return why;
 }
+
+/* The calls of the binary behind: inner.<name> for each of INNER_FUNCTIONS' names, of the type
+ * PREFIX<name>TYPE (PREFIX fmi2 or fmi3), taken once (inner_loaded) under load_lock. */
+#define INNER_API(PREFIX)                                                                      \
+    typedef struct {                                                                           \
+        INNER_FUNCTIONS(INNER_FIELD_##PREFIX)                                                  \
+    } inner_api;                                                                               \
+    static inner_api inner;                                                                    \
+    static int inner_loaded = 0;                                                               \
+    static pthread_mutex_t load_lock = PTHREAD_MUTEX_INITIALIZER
+#define INNER_FIELD_fmi2(name) fmi2##name##TYPE *name;
+#define INNER_FIELD_fmi3(name) fmi3##name##TYPE *name;
 
 /* The binary behind, loaded; NULL with why (`what` names it in the message). */
 static void *open_inner(const char *file, const char *what, char *why, size_t size) {

@@ -23,8 +23,8 @@
  *
  * The phase checks, the FMU state calls and the time of each step are written once for both
  * shims in shim_tracking.h (with call_checks.h, shared with the container guard); this file
- * includes it in FMI 2.0's names. The model's guid, identifier and fixed variables come from shim_model.h, written at build
- * time from the model description.
+ * includes it in FMI 2.0's names. The model's guid, identifier and fixed variables come from
+ * shim_model.h, written at build time from the model description.
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -58,6 +58,7 @@ typedef struct {
 
 #include "shim_model.h" /* SHIM_MODEL_IDENTIFIER, SHIM_GUID, SHIM_INNER_LIBRARY, SHIM_LIFE_CYCLE_MODULE, SHIM_FIXED[], ... */
 #include "shim_life_cycle.h" /* enum phase, PHASE_NAMES[], ALLOWED_<call> */
+#include "call_checks.h"     /* INNER_API, TIME_TOLERANCE, the tombstone */
 
 #define MESSAGE_SIZE FMI2_LOG_MESSAGE_SIZE
 #define PATH_SIZE 4096
@@ -73,15 +74,7 @@ typedef struct {
     X(SetRealInputDerivatives) X(GetRealOutputDerivatives) X(DoStep) X(CancelStep)             \
     X(GetStatus) X(GetRealStatus) X(GetIntegerStatus) X(GetBooleanStatus) X(GetStringStatus)
 
-typedef struct {
-#define X(name) fmi2##name##TYPE *name;
-    INNER_FUNCTIONS(X)
-#undef X
-} inner_api;
-
-static inner_api inner;
-static int inner_loaded = 0;
-static pthread_mutex_t load_lock = PTHREAD_MUTEX_INITIALIZER;
+INNER_API(fmi2); /* call_checks.h */
 
 /* pythonfmu 0.7.0's binary keeps its Python state in a static shared_ptr and releases it again
  * from a library destructor (finalizePythonInterpreter): at exit() the static is destroyed
@@ -149,30 +142,6 @@ static void inner_logger(fmi2ComponentEnvironment environment, fmi2String instan
 /* The phases, the FMU states and the time of each step, as the FMI 3.0 shim tracks them. */
 #define FMI_NAME(fmi2_name, fmi3_name) fmi2_name
 #include "shim_tracking.h"
-
-/* --- loading pythonfmu's binary ------------------------------------------------------------ */
-
-/* The folder this shim was loaded from (binaries/linux64), without a trailing slash. */
-static int own_folder(char *folder, size_t size) {
-    Dl_info info;
-    if (!dladdr((void *)&own_folder, &info) || info.dli_fname == NULL) return 0;
-    snprintf(folder, size, "%s", info.dli_fname);
-    char *slash = strrchr(folder, '/');
-    if (slash == NULL) snprintf(folder, size, ".");
-    else *slash = '\0';
-    return 1;
-}
-
-static int load_inner(const char *folder, char *why, size_t size) {
-    char file[PATH_SIZE + 256];
-    snprintf(file, sizeof file, "%s/%s", folder, SHIM_INNER_LIBRARY);
-    void *handle = open_inner(file, "pythonfmu's binary", why, size);
-    if (handle == NULL) return 0;
-    INNER_FUNCTIONS(RESOLVE_FMI2)
-    inner_loaded = 1;
-    arrange_finalizer(handle);
-    return 1;
-}
 
 /* --- FMI functions --------------------------------------------------------------------------- */
 

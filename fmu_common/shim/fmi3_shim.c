@@ -47,21 +47,14 @@ typedef struct {
 #include "shim_model.h" /* SHIM_MODEL_IDENTIFIER, SHIM_GUID, SHIM_INNER_LIBRARY, SHIM_LIFE_CYCLE_MODULE, SHIM_FIXED[] */
 #include "shim_life_cycle.h" /* enum phase, PHASE_NAMES[], ALLOWED_<call> */
 #include "shim_forward3.h" /* INNER_FUNCTIONS(X): the calls taken from pythonfmu3's binary */
+#include "call_checks.h"   /* INNER_API, TIME_TOLERANCE, the tombstone */
 
 #define MESSAGE_SIZE 8192
 #define PATH_SIZE 4096
 
 /* --- pythonfmu3's binary -------------------------------------------------------------------- */
 
-typedef struct {
-#define X(name) fmi3##name##TYPE *name;
-    INNER_FUNCTIONS(X) /* shim_forward3.h */
-#undef X
-} inner_api;
-
-static inner_api inner;
-static int inner_loaded = 0;
-static pthread_mutex_t load_lock = PTHREAD_MUTEX_INITIALIZER;
+INNER_API(fmi3); /* call_checks.h, with shim_forward3.h's INNER_FUNCTIONS */
 
 /* pythonfmu3's binary keeps its Python state (PyState, whose thread starts and ends the
  * interpreter) in a static shared_ptr and releases it again from a library destructor
@@ -137,29 +130,6 @@ static void inner_logger(fmi3InstanceEnvironment environment, fmi3Status status,
 /* The phases, the FMU states and the time of each step, as the FMI 2.0 shim tracks them. */
 #define FMI_NAME(fmi2_name, fmi3_name) fmi3_name
 #include "shim_tracking.h"
-
-/* --- loading ---------------------------------------------------------------------------------- */
-
-static int own_folder(char *folder, size_t size) {
-    Dl_info info;
-    if (!dladdr((void *)&own_folder, &info) || info.dli_fname == NULL) return 0;
-    snprintf(folder, size, "%s", info.dli_fname);
-    char *slash = strrchr(folder, '/');
-    if (slash == NULL) snprintf(folder, size, ".");
-    else *slash = '\0';
-    return 1;
-}
-
-static int load_inner(const char *folder, char *why, size_t size) {
-    char file[PATH_SIZE + 256];
-    snprintf(file, sizeof file, "%s/%s", folder, SHIM_INNER_LIBRARY);
-    void *handle = open_inner(file, "pythonfmu3's binary", why, size);
-    if (handle == NULL) return 0;
-    INNER_FUNCTIONS(RESOLVE_FMI3)
-    inner_loaded = 1;
-    arrange_finalizer(handle);
-    return 1;
-}
 
 /* --- instantiation --------------------------------------------------------------------------- */
 

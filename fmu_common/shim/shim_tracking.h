@@ -1,8 +1,8 @@
 /* The instance tracking of the FMI 2.0 and 3.0 shims (fmi2_shim.c, fmi3_shim.c), written once.
  *
- * Each shim includes this file once, after its shim_state, shim_instance, inner and LOG_ERROR,
- * with FMI_NAME(fmi2_name, fmi3_name) defined to pick its own version's name of a type, status,
- * call or message word. The two versions' calls have the same arguments and rules; only the
+ * Each shim includes this file once, after call_checks.h (its INNER_API) and its shim_state,
+ * shim_instance, LOG_ERROR and arrange_finalizer, with FMI_NAME(fmi2_name, fmi3_name) defined to
+ * pick its own version's name of a type, status, call or message word. The two versions' calls have the same arguments and rules; only the
  * names differ. It holds:
  *
  * - the phase each call is allowed in (check_phase), and Fatal from the binary behind (track);
@@ -11,12 +11,14 @@
  *   existing state replaces its content (no leak), a refused state reaches the host as Error
  *   (slave_state.c), and a set takes the phase and time Python restored with the state;
  * - the time each step starts at (check_time, step_taken);
- * - SetDebugLogging, which refuses a NULL category before the binary behind reads it.
+ * - SetDebugLogging, which refuses a NULL category before the binary behind reads it;
+ * - loading the binary behind from the shim's own folder.
  */
 #ifndef SHIM_TRACKING_H
 #define SHIM_TRACKING_H
 
 #include <stdlib.h>
+#include <string.h>
 
 #include "call_checks.h"
 #include "slave_state.h"
@@ -35,6 +37,32 @@ typedef FMI_NAME(fmi2Component, fmi3Instance) fmi_instance;
 #define STATE_WORD FMI_NAME("FMUstate", "FMUState")
 #define FREE_INSTANCE FMI_NAME("fmi2FreeInstance", "fmi3FreeInstance")
 #define FREE_INNER_STATE INNER_STATE_CALL(FreeFMUstate, FreeFMUState)
+
+/* --- the binary behind --------------------------------------------------------------------- */
+
+/* The folder this shim was loaded from (binaries/<platform>), without a trailing slash. */
+static int own_folder(char *folder, size_t size) {
+    Dl_info info;
+    if (!dladdr((void *)&own_folder, &info) || info.dli_fname == NULL) return 0;
+    snprintf(folder, size, "%s", info.dli_fname);
+    char *slash = strrchr(folder, '/');
+    if (slash == NULL) snprintf(folder, size, ".");
+    else *slash = '\0';
+    return 1;
+}
+
+/* pythonfmu's (pythonfmu3's) binary, SHIM_INNER_LIBRARY in `folder`, with its finalizer arranged
+ * (the shim's arrange_finalizer); 0 with why. */
+static int load_inner(const char *folder, char *why, size_t size) {
+    char file[PATH_SIZE + 256];
+    snprintf(file, sizeof file, "%s/%s", folder, SHIM_INNER_LIBRARY);
+    void *handle = open_inner(file, FMI_NAME("pythonfmu's binary", "pythonfmu3's binary"), why, size);
+    if (handle == NULL) return 0;
+    INNER_FUNCTIONS(FMI_NAME(RESOLVE_FMI2, RESOLVE_FMI3))
+    inner_loaded = 1;
+    arrange_finalizer(handle);
+    return 1;
+}
 
 /* --- phases --------------------------------------------------------------------------------- */
 

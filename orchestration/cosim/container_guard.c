@@ -65,15 +65,7 @@ typedef struct {
     X(GetInteger) X(GetBoolean) X(GetString) X(SetReal) X(SetInteger) X(SetBoolean)            \
     X(SetString) X(DoStep) X(GetRealStatus) X(GetBooleanStatus)
 
-typedef struct {
-#define X(name) fmi2##name##TYPE *name;
-    INNER_FUNCTIONS(X)
-#undef X
-} inner_api;
-
-static inner_api inner;
-static int inner_loaded = 0;
-static pthread_mutex_t load_lock = PTHREAD_MUTEX_INITIALIZER;
+INNER_API(fmi2); /* call_checks.h */
 
 static int load_inner(char *why, size_t size) {
     Dl_info info;
