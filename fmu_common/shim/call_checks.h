@@ -52,6 +52,9 @@ static const char *phase_refusal(enum phase phase, unsigned allowed, const char 
 #define INNER_FIELD_fmi2(name) fmi2##name##TYPE *name;
 #define INNER_FIELD_fmi3(name) fmi3##name##TYPE *name;
 
+/* A library's finalizer, which the FMU shims call at exit themselves (shim_tracking.h). */
+typedef void (*shim_finalizer)(void);
+
 /* The binary behind, loaded; NULL with why (`what` names it in the message). */
 static void *open_inner(const char *file, const char *what, char *why, size_t size) {
     void *handle = dlopen(file, RTLD_NOW | RTLD_LOCAL);

@@ -84,26 +84,14 @@ INNER_API(fmi2); /* call_checks.h */
  * RTLD_NODELETE). The shim calls that finalizer itself from an exit handler registered after
  * the binary's, hence run before it: the static is then empty, and both later releases do
  * nothing. Its offset in this very binary is found at build time (SHIM_INNER_FINALIZER, 0 if
- * absent); the shim pins itself so that its handler runs at exit only, not when a host
- * unloads it. */
-static void (*inner_finalizer)(void) = NULL;
-
-static void finalize_inner(void) {
-    void (*finalizer)(void) = inner_finalizer;
-    inner_finalizer = NULL;
-    if (finalizer != NULL) finalizer();
-}
-
-static void arrange_finalizer(void *handle) {
+ * absent); shim_tracking.h calls it at exit (arrange_finalizer). */
+static shim_finalizer find_finalizer(void *handle) {
     struct link_map *map = NULL;
-    Dl_info found, self;
-    if (SHIM_INNER_FINALIZER == 0 || dlinfo(handle, RTLD_DI_LINKMAP, &map) != 0 || map == NULL) return;
+    Dl_info found;
+    if (SHIM_INNER_FINALIZER == 0 || dlinfo(handle, RTLD_DI_LINKMAP, &map) != 0 || map == NULL) return NULL;
     void *address = (void *)(map->l_addr + SHIM_INNER_FINALIZER);
-    if (!dladdr(address, &found) || found.dli_fbase != (void *)map->l_addr) return; /* not in that binary */
-    if (!dladdr((void *)&finalize_inner, &self) ||
-        dlopen(self.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE) == NULL) return;
-    inner_finalizer = (void (*)(void))address;
-    atexit(finalize_inner);
+    if (!dladdr(address, &found) || found.dli_fbase != (void *)map->l_addr) return NULL; /* not in that binary */
+    return (shim_finalizer)address;
 }
 
 /* --- instances and states ------------------------------------------------------------------ */

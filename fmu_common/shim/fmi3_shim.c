@@ -14,7 +14,7 @@
  * 4. The life cycle (the slaves' phases, shim_life_cycle.h; fmi3EnterInitializationMode takes
  *    the start time as fmi2SetupExperiment does), the fixed parameters after initialization,
  *    and the time of each step (finite, the end of the last one within TIME_TOLERANCE).
- * 5. No abort at exit: see finalize_inner.
+ * 5. No abort at exit: see find_finalizer.
  *
  * 3 and 4 are the FMI 2.0 shim's own code, shim_tracking.h, included here in FMI 3.0's names.
  * The calls that only check the phase (and their value arguments) and forward are written at
@@ -63,22 +63,9 @@ INNER_API(fmi3); /* call_checks.h, with shim_forward3.h's INNER_FUNCTIONS */
  * block twice (the process aborts, "free(): double free detected" or a corrupted heap). The shim
  * calls the finalizer itself from an exit handler registered after the binary's static
  * constructor, hence run before its destructor: the static is then empty, and both later
- * releases do nothing. The shim pins itself so that its handler runs at exit only. */
-static void (*inner_finalizer)(void) = NULL;
-
-static void finalize_inner(void) {
-    void (*finalizer)(void) = inner_finalizer;
-    inner_finalizer = NULL;
-    if (finalizer != NULL) finalizer();
-}
-
-static void arrange_finalizer(void *handle) {
-    Dl_info self;
-    void (*finalizer)(void) = (void (*)(void))dlsym(handle, "finalizePythonInterpreter");
-    if (finalizer == NULL || !dladdr((void *)&finalize_inner, &self) ||
-        dlopen(self.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE) == NULL) return;
-    inner_finalizer = finalizer;
-    atexit(finalize_inner);
+ * releases do nothing (shim_tracking.h: arrange_finalizer). */
+static shim_finalizer find_finalizer(void *handle) {
+    return (shim_finalizer)dlsym(handle, "finalizePythonInterpreter");
 }
 
 /* --- instances and states ------------------------------------------------------------------ */

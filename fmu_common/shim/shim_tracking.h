@@ -1,7 +1,7 @@
 /* The instance tracking of the FMI 2.0 and 3.0 shims (fmi2_shim.c, fmi3_shim.c), written once.
  *
  * Each shim includes this file once, after call_checks.h (its INNER_API) and its shim_state,
- * shim_instance, LOG_ERROR and arrange_finalizer, with FMI_NAME(fmi2_name, fmi3_name) defined to
+ * shim_instance, LOG_ERROR and find_finalizer, with FMI_NAME(fmi2_name, fmi3_name) defined to
  * pick its own version's name of a type, status, call or message word. The two versions' calls have the same arguments and rules; only the
  * names differ. It holds:
  *
@@ -51,8 +51,27 @@ static int own_folder(char *folder, size_t size) {
     return 1;
 }
 
-/* pythonfmu's (pythonfmu3's) binary, SHIM_INNER_LIBRARY in `folder`, with its finalizer arranged
- * (the shim's arrange_finalizer); 0 with why. */
+static shim_finalizer inner_finalizer = NULL;
+
+static void finalize_inner(void) {
+    shim_finalizer finalizer = inner_finalizer;
+    inner_finalizer = NULL;
+    if (finalizer != NULL) finalizer();
+}
+
+/* `finalizer` (the shim's find_finalizer: the binary behind would release its Python state twice
+ * at exit) called from an exit handler registered after the binary's, hence run before it. The
+ * shim pins itself so that its handler runs at exit only, not when a host unloads it. */
+static void arrange_finalizer(shim_finalizer finalizer) {
+    Dl_info self;
+    if (finalizer == NULL || !dladdr((void *)&finalize_inner, &self) ||
+        dlopen(self.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE) == NULL) return;
+    inner_finalizer = finalizer;
+    atexit(finalize_inner);
+}
+
+/* pythonfmu's (pythonfmu3's) binary, SHIM_INNER_LIBRARY in `folder`, with its finalizer arranged;
+ * 0 with why. */
 static int load_inner(const char *folder, char *why, size_t size) {
     char file[PATH_SIZE + 256];
     snprintf(file, sizeof file, "%s/%s", folder, SHIM_INNER_LIBRARY);
@@ -60,7 +79,7 @@ static int load_inner(const char *folder, char *why, size_t size) {
     if (handle == NULL) return 0;
     INNER_FUNCTIONS(FMI_NAME(RESOLVE_FMI2, RESOLVE_FMI3))
     inner_loaded = 1;
-    arrange_finalizer(handle);
+    arrange_finalizer(find_finalizer(handle));
     return 1;
 }
 
