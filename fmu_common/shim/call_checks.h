@@ -52,6 +52,23 @@ static const char *phase_refusal(enum phase phase, unsigned allowed, const char 
 #define INNER_FIELD_fmi2(name) fmi2##name##TYPE *name;
 #define INNER_FIELD_fmi3(name) fmi3##name##TYPE *name;
 
+/* A life-cycle call PREFIX<Name>(instance) (PREFIX fmi2 or fmi3; fmi2Component and fmi3Instance
+ * are both void *) on an INSTANCE with phase and time_known: runs in the phases `allowed` and on
+ * success moves the instance to phase `next`. The includer gives check_phase(instance, allowed,
+ * function) and track(instance, status) in its version's statuses. */
+#define TRANSITION_CALL(PREFIX, INSTANCE, Name, allowed, next) TRANSITION_CALL_(PREFIX, INSTANCE, Name, allowed, next)
+#define TRANSITION_CALL_(PREFIX, INSTANCE, Name, allowed, next)                                  \
+    PREFIX##Status PREFIX##Name(void *instance) {                                                \
+        INSTANCE *s = instance;                                                                  \
+        if (check_phase(s, allowed, #PREFIX #Name) != PREFIX##OK) return PREFIX##Error;          \
+        PREFIX##Status status = track(s, inner.Name(s->inner));                                  \
+        if (status <= PREFIX##Warning) {                                                         \
+            s->phase = next;                                                                     \
+            if (next == INSTANTIATED) s->time_known = 0; /* a reset: the start time comes anew */ \
+        }                                                                                        \
+        return status;                                                                           \
+    }
+
 /* A library's finalizer, which the FMU shims call at exit themselves (shim_tracking.h). */
 typedef void (*shim_finalizer)(void);
 

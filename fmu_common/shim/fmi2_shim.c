@@ -235,24 +235,13 @@ void fmi2FreeInstance(fmi2Component c) {
 
 /* The calls that only check the phase and forward. FORWARD defines fmi2<Name>(PARAMETERS), which
  * runs in the phases `allowed` and passes ARGUMENTS on to pythonfmu's fmi2<Name>; TRANSITION
- * defines a life-cycle call fmi2<Name>(c), which on success moves the instance to phase `next`. */
+ * (shim_tracking.h) defines a life-cycle call fmi2<Name>(c), which on success moves the instance
+ * to phase `next`. */
 #define FORWARD(Name, allowed, PARAMETERS, ARGUMENTS)                                            \
     fmi2Status fmi2##Name PARAMETERS {                                                           \
         shim_instance *s = c;                                                                    \
         if (check_phase(s, allowed, "fmi2" #Name) != fmi2OK) return fmi2Error;                   \
         return track(s, inner.Name ARGUMENTS);                                                   \
-    }
-
-#define TRANSITION(Name, allowed, next)                                                          \
-    fmi2Status fmi2##Name(fmi2Component c) {                                                     \
-        shim_instance *s = c;                                                                    \
-        if (check_phase(s, allowed, "fmi2" #Name) != fmi2OK) return fmi2Error;                   \
-        fmi2Status status = track(s, inner.Name(s->inner));                                     \
-        if (status <= fmi2Warning) {                                                             \
-            s->phase = next;                                                                     \
-            if (next == INSTANTIATED) s->time_known = 0; /* a reset: the start time comes anew */ \
-        }                                                                                        \
-        return status;                                                                           \
     }
 
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,

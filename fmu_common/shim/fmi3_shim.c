@@ -248,18 +248,6 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
     return status;
 }
 
-#define TRANSITION(Name, allowed, next)                                                          \
-    fmi3Status fmi3##Name(fmi3Instance instance) {                                               \
-        shim_instance *s = instance;                                                             \
-        if (check_phase(s, allowed, "fmi3" #Name) != fmi3OK) return fmi3Error;                   \
-        fmi3Status status = track(s, inner.Name(s->inner));                                     \
-        if (status <= fmi3Warning) {                                                             \
-            s->phase = next;                                                                     \
-            if (next == INSTANTIATED) s->time_known = 0;                                         \
-        }                                                                                        \
-        return status;                                                                           \
-    }
-
 TRANSITION(ExitInitializationMode, ALLOWED_ExitInitializationMode, STEPPING)
 TRANSITION(Terminate, ALLOWED_Terminate, TERMINATED)
 TRANSITION(Reset, ALLOWED_Reset, INSTANTIATED)

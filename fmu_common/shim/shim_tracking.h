@@ -38,6 +38,9 @@ typedef FMI_NAME(fmi2Component, fmi3Instance) fmi_instance;
 #define FREE_INSTANCE FMI_NAME("fmi2FreeInstance", "fmi3FreeInstance")
 #define FREE_INNER_STATE INNER_STATE_CALL(FreeFMUstate, FreeFMUState)
 
+/* A life-cycle call in the shim's FMI version (call_checks.h: TRANSITION_CALL). */
+#define TRANSITION(Name, allowed, next) TRANSITION_CALL(FMI_NAME(fmi2, fmi3), shim_instance, Name, allowed, next)
+
 /* --- the binary behind --------------------------------------------------------------------- */
 
 /* The folder this shim was loaded from (binaries/<platform>), without a trailing slash. */

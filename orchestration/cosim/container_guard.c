@@ -252,18 +252,13 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
     return status;
 }
 
+/* allowed() in the statuses TRANSITION_CALL (call_checks.h) takes. */
+static fmi2Status check_phase(guard_instance *g, unsigned phases, const char *function) {
+    return allowed(g, phases, function) ? fmi2OK : fmi2Error;
+}
+
 /* A life-cycle call fmi2<Name>(c), which on success moves the instance to phase `next`. */
-#define TRANSITION(Name, phases, next)                                                           \
-    fmi2Status fmi2##Name(fmi2Component c) {                                                     \
-        guard_instance *g = c;                                                                   \
-        if (!allowed(g, phases, "fmi2" #Name)) return fmi2Error;                                 \
-        fmi2Status status = track(g, inner.Name(g->inner));                                     \
-        if (status <= fmi2Warning) {                                                             \
-            g->phase = next;                                                                     \
-            if (next == INSTANTIATED) g->time_known = 0; /* a reset: the start time comes anew */ \
-        }                                                                                        \
-        return status;                                                                           \
-    }
+#define TRANSITION(Name, phases, next) TRANSITION_CALL(fmi2, guard_instance, Name, phases, next)
 
 TRANSITION(EnterInitializationMode, ALLOWED_EnterInitializationMode, INITIALIZATION)
 TRANSITION(ExitInitializationMode, ALLOWED_ExitInitializationMode, STEPPING)
