@@ -23,6 +23,9 @@
  * canNotUseMemoryManagementFunctions) has calloc and free passed on in their place: container.so
  * hands them to the FMUs inside, and calls through a NULL one otherwise.
  *
+ * The phase check, the tombstone, the time tolerance, the life-cycle transitions and the loading
+ * of container.so are the FMUs' shims' own (fmu_common/shim/call_checks.h).
+ *
  * container.so's messages reach the host through fmi2_log.h (every '%' escaped), except the
  * "Solver configure...." line its solver_new logs at error level each time it is instantiated
  * before anything is configured: it reports no error.

@@ -4,8 +4,8 @@
 description: its guid and identifier, every declared value reference of each type (sorted, with
 whether it may be set and whether it is fixed), and the bounds of a step and of the start time.
 `compile_guard` compiles the guard with it, the kit's life-cycle header
-(fmu_common.life_cycle.c_header) and its model-free logging (fmu_common/shim/fmi2_log.h), in
-the way fmu_common.shim compiles the FMUs' shim. In the FMU:
+(fmu_common.life_cycle.c_header), its model-free logging (fmu_common/shim/fmi2_log.h) and
+checks (fmu_common/shim/call_checks.h), in the way fmu_common.shim compiles the FMUs' shim. In the FMU:
 
     binaries/linux64/<id>.so             the guard
     binaries/linux64/<id>.container.so   fmu-manipulation-toolbox's container binary, loaded by it
@@ -24,7 +24,7 @@ from fmu_common.shim import HEADERS, ShimError
 from ..limits import MAX_POINTS
 
 SOURCE = Path(__file__).resolve().with_name("container_guard.c")
-LOG_HEADER_FOLDER = HEADERS.parent  # fmu_common/shim: fmi2_log.h
+SHIM_FOLDER = HEADERS.parent  # fmu_common/shim: fmi2_log.h, call_checks.h
 TABLES = {"Real": "GUARD_REALS", "Integer": "GUARD_INTEGERS", "Enumeration": "GUARD_INTEGERS",
           "Boolean": "GUARD_BOOLEANS", "String": "GUARD_STRINGS"}
 
@@ -76,7 +76,7 @@ def compile_guard(header: str, out: Path, cc: str) -> None:
         (Path(folder) / "guard_model.h").write_text(header)
         (Path(folder) / "shim_life_cycle.h").write_text(c_header())
         command = [cc, "-std=gnu11", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall",
-                   "-Wl,-Bsymbolic", f"-I{folder}", f"-I{HEADERS}", f"-I{LOG_HEADER_FOLDER}", str(SOURCE),
+                   "-Wl,-Bsymbolic", f"-I{folder}", f"-I{HEADERS}", f"-I{SHIM_FOLDER}", str(SOURCE),
                    "-o", str(out), "-ldl", "-lpthread", "-lm"]
         done = subprocess.run(command, capture_output=True, text=True)
         if done.returncode != 0:
