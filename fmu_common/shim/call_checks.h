@@ -1,7 +1,8 @@
-/* What the FMU shims (fmi2_shim.c, fmi3_shim.c, through shim_tracking.h) and the container guard
- * (orchestration/cosim/container_guard.c) check alike, model-free and for either FMI version:
- * the phase a call may run in, a freed instance's tombstone, the time a step starts at, and the
- * binary behind them. Included after shim_life_cycle.h (enum phase, PHASE_NAMES[]).
+/* What the FMU shims (fmi2_shim.c, fmi3_shim.c, also through shim_tracking.h) and the container
+ * guard (orchestration/cosim/container_guard.c) do alike, model-free and for either FMI version:
+ * the phase a call may run in, a freed instance's tombstone, the time a step starts at, the
+ * life-cycle transitions, and the table and loading of the binary behind them. Included after
+ * shim_life_cycle.h (enum phase, PHASE_NAMES[]).
  */
 #ifndef SHIM_CALL_CHECKS_H
 #define SHIM_CALL_CHECKS_H
