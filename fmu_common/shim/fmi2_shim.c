@@ -2,14 +2,14 @@
  *
  * `heartlander build` compiles this file into binaries/linux64/<modelIdentifier>.so and keeps
  * pythonfmu's own binary beside it (SHIM_INNER_LIBRARY), which this shim loads with dlopen and
- * calls for every FMI function. It adds three things:
+ * calls for every FMI function. It adds four things:
  *
  * 1. Python for native hosts: before pythonfmu's binary runs, python_loader.c makes the Python
  *    C-API it takes from the host process available (python_loader.h).
  * 2. The FMU state calls as FMI 2.0 says: states are wrapped and tracked per instance, so that
  *    fmi2FreeFMUstate sets the caller's pointer to NULL and ignores NULL or unknown states,
  *    fmi2GetFMUstate/fmi2DeSerializeFMUstate into an existing state replace its content (no
- *    leak), and a refused state reaches the host as fmi2Error (see state_refusal).
+ *    leak), and a refused state reaches the host as fmi2Error (slave_state.c).
  * 3. The life cycle: calls that FMI 2.0 forbids in the current phase and pythonfmu would accept
  *    (doStep before fmi2ExitInitializationMode, a fixed parameter set after it, ...) are refused
  *    with fmi2Error and a logged message; the instance stays usable. The phases and the phases
@@ -21,8 +21,10 @@
  *    TIME_TOLERANCE, else fmi2Error with a message. A call on a freed instance is refused: a
  *    freed instance keeps a small tombstone (its name and a flag) for the life of the process.
  *
- * The model's guid, identifier and fixed variables come from shim_model.h, written at build
- * time from the model description.
+ * The phase checks, the FMU state calls and the time of each step are written once for both
+ * shims in shim_tracking.h (with call_checks.h, shared with the container guard); this file
+ * includes it in FMI 2.0's names. The model's guid, identifier and fixed variables come from
+ * shim_model.h, written at build time from the model description.
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -37,8 +39,10 @@
 #include <unistd.h>
 
 #include "fmi2Functions.h"
+#include "fmi2_log.h"
 #include "python_loader.h"
 #include "resource_uri.h"
+#include "slave_state.h"
 
 typedef struct {
     char type; /* 'R', 'I', 'B', 'S' */
@@ -54,11 +58,9 @@ typedef struct {
 
 #include "shim_model.h" /* SHIM_MODEL_IDENTIFIER, SHIM_GUID, SHIM_INNER_LIBRARY, SHIM_LIFE_CYCLE_MODULE, SHIM_FIXED[], ... */
 #include "shim_life_cycle.h" /* enum phase, PHASE_NAMES[], ALLOWED_<call> */
+#include "call_checks.h"     /* INNER_API, TIME_TOLERANCE, the tombstone */
 
-#define MESSAGE_SIZE 8192
-/* How far currentCommunicationPoint may be from the end of the last step, relative to the larger
- * of that time and the step: hosts compute it as k * h, or in integer nanoseconds. */
-#define TIME_TOLERANCE 1e-9
+#define MESSAGE_SIZE FMI2_LOG_MESSAGE_SIZE
 #define PATH_SIZE 4096
 
 /* --- pythonfmu's binary -------------------------------------------------------------------- */
@@ -72,15 +74,7 @@ typedef struct {
     X(SetRealInputDerivatives) X(GetRealOutputDerivatives) X(DoStep) X(CancelStep)             \
     X(GetStatus) X(GetRealStatus) X(GetIntegerStatus) X(GetBooleanStatus) X(GetStringStatus)
 
-typedef struct {
-#define X(name) fmi2##name##TYPE *name;
-    INNER_FUNCTIONS(X)
-#undef X
-} inner_api;
-
-static inner_api inner;
-static int inner_loaded = 0;
-static pthread_mutex_t load_lock = PTHREAD_MUTEX_INITIALIZER;
+INNER_API(fmi2); /* call_checks.h */
 
 /* pythonfmu 0.7.0's binary keeps its Python state in a static shared_ptr and releases it again
  * from a library destructor (finalizePythonInterpreter): at exit() the static is destroyed
@@ -90,26 +84,14 @@ static pthread_mutex_t load_lock = PTHREAD_MUTEX_INITIALIZER;
  * RTLD_NODELETE). The shim calls that finalizer itself from an exit handler registered after
  * the binary's, hence run before it: the static is then empty, and both later releases do
  * nothing. Its offset in this very binary is found at build time (SHIM_INNER_FINALIZER, 0 if
- * absent); the shim pins itself so that its handler runs at exit only, not when a host
- * unloads it. */
-static void (*inner_finalizer)(void) = NULL;
-
-static void finalize_inner(void) {
-    void (*finalizer)(void) = inner_finalizer;
-    inner_finalizer = NULL;
-    if (finalizer != NULL) finalizer();
-}
-
-static void arrange_finalizer(void *handle) {
+ * absent); shim_tracking.h calls it at exit (arrange_finalizer). */
+static shim_finalizer find_finalizer(void *handle) {
     struct link_map *map = NULL;
-    Dl_info found, self;
-    if (SHIM_INNER_FINALIZER == 0 || dlinfo(handle, RTLD_DI_LINKMAP, &map) != 0 || map == NULL) return;
+    Dl_info found;
+    if (SHIM_INNER_FINALIZER == 0 || dlinfo(handle, RTLD_DI_LINKMAP, &map) != 0 || map == NULL) return NULL;
     void *address = (void *)(map->l_addr + SHIM_INNER_FINALIZER);
-    if (!dladdr(address, &found) || found.dli_fbase != (void *)map->l_addr) return; /* not in that binary */
-    if (!dladdr((void *)&finalize_inner, &self) ||
-        dlopen(self.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE) == NULL) return;
-    inner_finalizer = (void (*)(void))address;
-    atexit(finalize_inner);
+    if (!dladdr(address, &found) || found.dli_fbase != (void *)map->l_addr) return NULL; /* not in that binary */
+    return (shim_finalizer)address;
 }
 
 /* --- instances and states ------------------------------------------------------------------ */
@@ -133,177 +115,21 @@ typedef struct {
     int resources_fd;   /* the folder pythonfmu's resource location goes through, or -1 */
 } shim_instance;
 
-/* FMI 2.0 passes the logger's `message` as a printf format string, and hosts format it (fmpy's
- * logger proxy calls vsnprintf on it). A message holding text from outside, such as a refused
- * state's header or a Python error, must reach the host with every '%' doubled: a "%s" or "%n"
- * in it would otherwise make the host read or write through arguments that were never passed,
- * and crash. */
-static void escape_percent(const char *text, char *out, size_t size) {
-    size_t n = 0;
-    for (; text != NULL && *text != '\0' && n + 2 < size; text++) {
-        if (*text == '%') out[n++] = '%';
-        out[n++] = *text;
-    }
-    out[n] = '\0';
-}
-
-static void pass_message(const fmi2CallbackFunctions *callbacks, const char *name, fmi2Status status,
-                         const char *category, const char *text) {
-    char escaped[2 * MESSAGE_SIZE];
-    escape_percent(text, escaped, sizeof escaped);
-    if (callbacks != NULL && callbacks->logger != NULL) {
-        /* the message is the format itself, with no arguments, as pythonfmu passes it */
-        callbacks->logger(callbacks->componentEnvironment, name ? name : SHIM_MODEL_IDENTIFIER,
-                          status, category ? category : "", escaped);
-    } else {
-        fprintf(stderr, "%s: %s\n", name ? name : SHIM_MODEL_IDENTIFIER, text ? text : "");
-    }
-}
-
-static void log_to(const fmi2CallbackFunctions *callbacks, const char *name, fmi2Status status,
-                   const char *format, ...) {
-    char message[MESSAGE_SIZE];
-    va_list args;
-    va_start(args, format);
-    vsnprintf(message, sizeof message, format, args);
-    va_end(args);
-    pass_message(callbacks, name, status, status >= fmi2Error ? "logStatusError" : "logStatusWarning",
-                 message);
-}
-
-#define LOG_ERROR(s, ...) log_to((s)->callbacks, (s)->name, fmi2Error, __VA_ARGS__)
+#define LOG_ERROR(s, ...) fmi2_log((s)->callbacks, (s)->name, fmi2Error, __VA_ARGS__)
 
 /* The logger pythonfmu calls (its componentEnvironment is our instance). pythonfmu hands on the
  * slave's messages and its own error texts as they are, as the format string: they go to the
- * host escaped (see escape_percent). */
+ * host escaped (fmi2_log.h). */
 static void inner_logger(fmi2ComponentEnvironment environment, fmi2String instanceName,
                          fmi2Status status, fmi2String category, fmi2String message, ...) {
     const shim_instance *s = environment;
     if (s == NULL) return;
-    pass_message(s->callbacks, instanceName ? instanceName : s->name, status, category, message);
+    fmi2_pass_message(s->callbacks, instanceName ? instanceName : s->name, status, category, message);
 }
 
-/* A status from pythonfmu: after fmi2Fatal its Python object is gone, so it is never called again. */
-static fmi2Status track(shim_instance *s, fmi2Status status) {
-    if (status == fmi2Fatal) s->phase = FATAL;
-    return status;
-}
-
-/* fmi2OK when `function` may run in the current phase (a bit of `allowed` per phase), else
- * logs why and gives fmi2Error. */
-/* Whether s was freed, saying so: the host's callbacks may be gone with it, so to stderr. */
-static int freed(const shim_instance *s, const char *function) {
-    if (!s->freed) return 0;
-    fprintf(stderr, "%s: %s: refused: the instance was freed (fmi2FreeInstance)\n", s->name, function);
-    return 1;
-}
-
-static fmi2Status check_phase(shim_instance *s, unsigned allowed, const char *function) {
-    if (s == NULL || freed(s, function)) return fmi2Error;
-    if (s->phase == FATAL) {
-        LOG_ERROR(s, "%s: refused: the instance failed fatally earlier; only fmi2FreeInstance "
-                     "is allowed", function);
-        return fmi2Error;
-    }
-    if (allowed & (1u << s->phase)) return fmi2OK;
-    LOG_ERROR(s, "%s: refused: not allowed while the instance is %s (FMI 2.0 life cycle); the "
-                 "instance is unchanged", function, PHASE_NAMES[s->phase]);
-    return fmi2Error;
-}
-
-
-/* --- the slaves' states, through the Python C-API (python_loader.h) ------------------------ */
-
-#define PY_TPFLAGS_DICT_SUBCLASS (1UL << 29)
-
-/* The Python/C contract of our slaves: a state is a dict; a non-empty string under "refused"
- * says why it cannot be used (a damaged or foreign byte string, a failed save or restore).
- * Copies that reason into `reason` and gives 1, else 0. */
-static int state_refusal(fmi2FMUstate state, char *reason, size_t size) {
-    python_api py;
-    int refused = 0;
-    if (state == NULL) {
-        snprintf(reason, size, "no state was returned");
-        return 1;
-    }
-    if (!shim_python_api(&py)) return 0;
-    int gil = py.gil_ensure();
-    py_object type = py.type_of(state);
-    if (type != NULL) {
-        unsigned long flags = py.type_flags(type);
-        py.decref(type);
-        if (flags & PY_TPFLAGS_DICT_SUBCLASS) {
-            py_object why = py.dict_item(state, "refused"); /* borrowed */
-            if (why != NULL && py.is_true(why) == 1) {
-                const char *text = py.utf8(why);
-                snprintf(reason, size, "%s", text ? text : "refused");
-                refused = 1;
-            }
-        }
-    }
-    py.clear_error();
-    py.gil_release(gil);
-    return refused;
-}
-
-/* After a restored state: the instance takes the phase and time Python restored with it, as
- * fmu_common.life_cycle.saved_life_cycle(state) gives them (the FMU's own copy, imported under
- * its namespace: SHIM_LIFE_CYCLE_MODULE); unchanged when it cannot say. */
-static void restored_life_cycle(shim_instance *s, fmi2FMUstate state) {
-    python_api py;
-    int phase = -1;
-    double time = 0.0;
-    if (state == NULL || !shim_python_api(&py)) return;
-    int gil = py.gil_ensure();
-    py_object module = py.import(SHIM_LIFE_CYCLE_MODULE);
-    py_object function = module ? py.attribute(module, "saved_life_cycle") : NULL;
-    py_object result = function ? py.call(function, (py_object)state, NULL) : NULL;
-    if (result == NULL || !py.parse(result, "id", &phase, &time)) phase = -1;
-    if (result) py.decref(result);
-    if (function) py.decref(function);
-    if (module) py.decref(module);
-    py.clear_error();
-    py.gil_release(gil);
-    if (phase < 0 || phase >= FATAL) return;
-    s->phase = (enum phase)phase;
-    s->time = time;
-    s->time_known = 1;
-    s->discarded = 0;
-}
-
-/* --- loading pythonfmu's binary ------------------------------------------------------------ */
-
-/* The folder this shim was loaded from (binaries/linux64), without a trailing slash. */
-static int own_folder(char *folder, size_t size) {
-    Dl_info info;
-    if (!dladdr((void *)&own_folder, &info) || info.dli_fname == NULL) return 0;
-    snprintf(folder, size, "%s", info.dli_fname);
-    char *slash = strrchr(folder, '/');
-    if (slash == NULL) snprintf(folder, size, ".");
-    else *slash = '\0';
-    return 1;
-}
-
-static int load_inner(const char *folder, char *why, size_t size) {
-    char file[PATH_SIZE + 256];
-    snprintf(file, sizeof file, "%s/%s", folder, SHIM_INNER_LIBRARY);
-    void *handle = dlopen(file, RTLD_NOW | RTLD_LOCAL);
-    if (handle == NULL) {
-        snprintf(why, size, "cannot load pythonfmu's binary: %s", dlerror());
-        return 0;
-    }
-#define X(name)                                                                               \
-    inner.name = (fmi2##name##TYPE *)dlsym(handle, "fmi2" #name);                              \
-    if (inner.name == NULL) {                                                                  \
-        snprintf(why, size, "%s has no fmi2" #name, file);                                    \
-        return 0;                                                                              \
-    }
-    INNER_FUNCTIONS(X)
-#undef X
-    inner_loaded = 1;
-    arrange_finalizer(handle);
-    return 1;
-}
+/* The phases, the FMU states and the time of each step, as the FMI 3.0 shim tracks them. */
+#define FMI_NAME(fmi2_name, fmi3_name) fmi2_name
+#include "shim_tracking.h"
 
 /* --- FMI functions --------------------------------------------------------------------------- */
 
@@ -329,18 +155,19 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     int fd = -1;
     const char *bad = bad_argument(instanceName, fmuGUID, functions);
     if (bad != NULL) { /* without a logger, to stderr */
-        log_to(functions != NULL && functions->logger != NULL ? functions : NULL, instanceName, fmi2Error,
-               "fmi2Instantiate: refused: %s; no instance was made", bad);
+        fmi2_log(functions != NULL && functions->logger != NULL ? functions : NULL,
+                 instanceName ? instanceName : SHIM_MODEL_IDENTIFIER, fmi2Error,
+                 "fmi2Instantiate: refused: %s; no instance was made", bad);
         return NULL;
     }
     if (strcmp(fmuGUID, SHIM_GUID) != 0) {
-        log_to(functions, instanceName, fmi2Error, "fmi2Instantiate: guid %s is not this FMU's (%s)",
+        fmi2_log(functions, instanceName, fmi2Error, "fmi2Instantiate: guid %s is not this FMU's (%s)",
                fmuGUID, SHIM_GUID);
         return NULL;
     }
     if (!shim_resource_folder(fmuResourceLocation, 0, given, sizeof given, why, sizeof why) ||
         !shim_pythonfmu_location(given, location, sizeof location, &fd, why, sizeof why)) {
-        log_to(functions, instanceName, fmi2Error, "fmi2Instantiate: refused: %s; no instance was made", why);
+        fmi2_log(functions, instanceName, fmi2Error, "fmi2Instantiate: refused: %s; no instance was made", why);
         return NULL;
     }
     pthread_mutex_lock(&load_lock);
@@ -377,7 +204,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     shim_restore_environment();
     pthread_mutex_unlock(&load_lock);
     if (!ready) {
-        log_to(functions, instanceName, fmi2Error, "fmi2Instantiate: %s", why);
+        fmi2_log(functions, instanceName, fmi2Error, "fmi2Instantiate: %s", why);
     }
     if (!ready || s->inner == NULL) { /* pythonfmu logged why */
         if (fd >= 0) close(fd);
@@ -394,11 +221,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
 void fmi2FreeInstance(fmi2Component c) {
     shim_instance *s = c;
     if (s == NULL || freed(s, "fmi2FreeInstance")) return;
-    for (shim_state *state = s->states, *next; state != NULL; state = next) {
-        next = state->next;
-        if (state->inner != NULL) inner.FreeFMUstate(s->inner, &state->inner);
-        free(state);
-    }
+    free_states(s);
     /* after fmi2Fatal pythonfmu has released the Python instance already; freeing it again
      * would crash the host, so that instance is left (a small leak instead of a crash) */
     if (s->phase != FATAL) inner.FreeInstance(s->inner);
@@ -406,14 +229,14 @@ void fmi2FreeInstance(fmi2Component c) {
     if (s->resources_fd >= 0) close(s->resources_fd);
     s->resources_fd = -1;
     s->callbacks = NULL;
-    s->states = NULL;
     s->inner = NULL;
     s->freed = 1; /* the tombstone: s and its name stay, so that a later call is refused */
 }
 
 /* The calls that only check the phase and forward. FORWARD defines fmi2<Name>(PARAMETERS), which
  * runs in the phases `allowed` and passes ARGUMENTS on to pythonfmu's fmi2<Name>; TRANSITION
- * defines a life-cycle call fmi2<Name>(c), which on success moves the instance to phase `next`. */
+ * (shim_tracking.h) defines a life-cycle call fmi2<Name>(c), which on success moves the instance
+ * to phase `next`. */
 #define FORWARD(Name, allowed, PARAMETERS, ARGUMENTS)                                            \
     fmi2Status fmi2##Name PARAMETERS {                                                           \
         shim_instance *s = c;                                                                    \
@@ -421,31 +244,6 @@ void fmi2FreeInstance(fmi2Component c) {
         return track(s, inner.Name ARGUMENTS);                                                   \
     }
 
-#define TRANSITION(Name, allowed, next)                                                          \
-    fmi2Status fmi2##Name(fmi2Component c) {                                                     \
-        shim_instance *s = c;                                                                    \
-        if (check_phase(s, allowed, "fmi2" #Name) != fmi2OK) return fmi2Error;                   \
-        fmi2Status status = track(s, inner.Name(s->inner));                                     \
-        if (status <= fmi2Warning) {                                                             \
-            s->phase = next;                                                                     \
-            if (next == INSTANTIATED) s->time_known = 0; /* a reset: the start time comes anew */ \
-        }                                                                                        \
-        return status;                                                                           \
-    }
-
-fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
-                               const fmi2String categories[]) {
-    shim_instance *s = c;
-    if (check_phase(s, ALLOWED_Other, "fmi2SetDebugLogging") != fmi2OK) return fmi2Error;
-    for (size_t i = 0; i < nCategories; i++) {
-        if (categories == NULL || categories[i] == NULL) {
-            LOG_ERROR(s, "fmi2SetDebugLogging: refused: %s with nCategories = %zu; logging is unchanged",
-                      categories == NULL ? "categories is NULL" : "a category is NULL", nCategories);
-            return fmi2Error;
-        }
-    }
-    return track(s, inner.SetDebugLogging(s->inner, loggingOn, nCategories, categories));
-}
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     shim_instance *s = c;
@@ -554,223 +352,7 @@ SETTER(Integer, fmi2Integer, 'I')
 SETTER(Boolean, fmi2Boolean, 'B')
 SETTER(String, fmi2String, 'S')
 
-/* --- FMU state ---------------------------------------------------------------------------------- */
-
-static shim_state *find_state(shim_instance *s, fmi2FMUstate state) {
-    for (shim_state *known = s->states; known != NULL; known = known->next) {
-        if ((fmi2FMUstate)known == state) return known;
-    }
-    return NULL;
-}
-
-/* The existing state *state names (NULL if none); 0 when *state is neither NULL nor ours. */
-static int target_state(shim_instance *s, fmi2FMUstate *state, shim_state **found, const char *function) {
-    *found = NULL;
-    if (state == NULL) {
-        LOG_ERROR(s, "%s: refused: FMUstate is NULL", function);
-        return 0;
-    }
-    if (*state == NULL) return 1;
-    *found = find_state(s, *state);
-    if (*found == NULL) {
-        LOG_ERROR(s, "%s: refused: *FMUstate is not a live state of this instance (freed "
-                     "already, or from another instance)", function);
-        return 0;
-    }
-    return 1;
-}
-
-/* Puts the fresh inner state into *state: into the existing wrapper (freeing its old content)
- * or into a new one. */
-static fmi2Status store_state(shim_instance *s, fmi2FMUstate *state, shim_state *existing,
-                              fmi2FMUstate fresh, const char *function) {
-    if (existing == NULL) {
-        existing = calloc(1, sizeof *existing);
-        if (existing == NULL) {
-            inner.FreeFMUstate(s->inner, &fresh);
-            LOG_ERROR(s, "%s: out of memory", function);
-            return fmi2Error;
-        }
-        existing->next = s->states;
-        s->states = existing;
-        *state = existing;
-    } else if (existing->inner != NULL) {
-        inner.FreeFMUstate(s->inner, &existing->inner);
-    }
-    existing->inner = fresh;
-    return fmi2OK;
-}
-
-/* After a pythonfmu call that made `fresh`: fmi2OK when it is a usable state, else frees it and
- * logs why unless the slave `logged` it (the instance and any existing state are unchanged). */
-static fmi2Status accept_state(shim_instance *s, fmi2Status status, fmi2FMUstate fresh,
-                               const char *function, int logged) {
-    char reason[MESSAGE_SIZE];
-    if (status > fmi2Warning) {
-        if (status != fmi2Fatal && fresh != NULL) inner.FreeFMUstate(s->inner, &fresh);
-        return status;
-    }
-    if (state_refusal(fresh, reason, sizeof reason)) {
-        if (fresh != NULL) inner.FreeFMUstate(s->inner, &fresh);
-        if (!logged) LOG_ERROR(s, "%s: refused: %s; the instance is unchanged", function, reason);
-        return fmi2Error;
-    }
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
-    shim_instance *s = c;
-    shim_state *existing;
-    fmi2FMUstate fresh = NULL;
-    if (check_phase(s, ALLOWED_FMUstate, "fmi2GetFMUstate") != fmi2OK) return fmi2Error;
-    if (!target_state(s, FMUstate, &existing, "fmi2GetFMUstate")) return fmi2Error;
-    fmi2Status status = track(s, inner.GetFMUstate(s->inner, &fresh));
-    /* a failed save: the slave logged why */
-    if ((status = accept_state(s, status, fresh, "fmi2GetFMUstate", 1)) != fmi2OK) return status;
-    return store_state(s, FMUstate, existing, fresh, "fmi2GetFMUstate");
-}
-
-fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
-    shim_instance *s = c;
-    char reason[MESSAGE_SIZE];
-    if (check_phase(s, ALLOWED_FMUstate, "fmi2SetFMUstate") != fmi2OK) return fmi2Error;
-    shim_state *state = FMUstate ? find_state(s, FMUstate) : NULL;
-    if (state == NULL) {
-        LOG_ERROR(s, "fmi2SetFMUstate: refused: not a live state of this instance (NULL, freed "
-                     "already, or from another instance); the instance is unchanged");
-        return fmi2Error;
-    }
-    fmi2Status status = track(s, inner.SetFMUstate(s->inner, state->inner));
-    if (status > fmi2Warning) return status;
-    if (state_refusal(state->inner, reason, sizeof reason)) return fmi2Error; /* the slave logged it */
-    restored_life_cycle(s, state->inner);
-    return status;
-}
-
-fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
-    shim_instance *s = c;
-    if (s != NULL && freed(s, "fmi2FreeFMUstate")) return fmi2Error;
-    if (FMUstate == NULL || *FMUstate == NULL) return fmi2OK;
-    if (s == NULL) return fmi2Error;
-    shim_state **link = &s->states;
-    while (*link != NULL && (fmi2FMUstate)*link != *FMUstate) link = &(*link)->next;
-    if (*link == NULL) {
-        LOG_ERROR(s, "fmi2FreeFMUstate: ignored: not a live state of this instance (freed "
-                     "already, or from another instance)");
-        return fmi2Error;
-    }
-    shim_state *state = *link;
-    *link = state->next;
-    if (state->inner != NULL) inner.FreeFMUstate(s->inner, &state->inner);
-    free(state);
-    *FMUstate = NULL;
-    return fmi2OK;
-}
-
-/* The state FMUstate names, if it is ours and usable; logs why not. */
-static shim_state *usable_state(shim_instance *s, fmi2FMUstate FMUstate, const char *function) {
-    char reason[MESSAGE_SIZE];
-    if (check_phase(s, ALLOWED_FMUstate, function) != fmi2OK) return NULL;
-    shim_state *state = FMUstate ? find_state(s, FMUstate) : NULL;
-    if (state == NULL) {
-        LOG_ERROR(s, "%s: refused: not a live state of this instance", function);
-        return NULL;
-    }
-    if (state_refusal(state->inner, reason, sizeof reason)) {
-        LOG_ERROR(s, "%s: refused: %s", function, reason);
-        return NULL;
-    }
-    return state;
-}
-
-/* The length of the state's byte string, from pythonfmu; 0 with a logged message when it cannot
- * be serialized (the slave gives b"" then). */
-static size_t serialized_size(shim_instance *s, shim_state *state, const char *function,
-                              fmi2Status *status) {
-    size_t size = 0; /* pythonfmu leaves it unset when it fails */
-    *status = track(s, inner.SerializedFMUstateSize(s->inner, state->inner, &size));
-    if (*status > fmi2Warning) return 0;
-    if (size == 0) {
-        LOG_ERROR(s, "%s: the state could not be serialized", function);
-        *status = fmi2Error;
-    }
-    return size;
-}
-
-fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
-    shim_instance *s = c;
-    fmi2Status status;
-    if (size != NULL) *size = 0;
-    shim_state *state = usable_state(s, FMUstate, "fmi2SerializedFMUstateSize");
-    if (state == NULL || size == NULL) return fmi2Error;
-    size_t found = serialized_size(s, state, "fmi2SerializedFMUstateSize", &status);
-    if (status <= fmi2Warning) *size = found;
-    return status;
-}
-
-/* pythonfmu copies `size` bytes out of the state's byte string without looking at its length:
- * the length is asked first (the slave caches the bytes in the state), a smaller buffer is
- * refused, and only the string itself is copied into a larger one. */
-fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[],
-                                 size_t size) {
-    shim_instance *s = c;
-    fmi2Status status;
-    shim_state *state = usable_state(s, FMUstate, "fmi2SerializeFMUstate");
-    if (state == NULL) return fmi2Error;
-    if (serializedState == NULL) {
-        LOG_ERROR(s, "fmi2SerializeFMUstate: refused: NULL buffer");
-        return fmi2Error;
-    }
-    size_t needed = serialized_size(s, state, "fmi2SerializeFMUstate", &status);
-    if (status > fmi2Warning) return status;
-    if (size < needed) {
-        LOG_ERROR(s, "fmi2SerializeFMUstate: refused: a buffer of %zu bytes; the state needs %zu "
-                     "(fmi2SerializedFMUstateSize)", size, needed);
-        return fmi2Error;
-    }
-    return track(s, inner.SerializeFMUstate(s->inner, state->inner, serializedState, needed));
-}
-
-fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
-                                   fmi2FMUstate *FMUstate) {
-    shim_instance *s = c;
-    shim_state *existing;
-    fmi2FMUstate fresh = NULL;
-    static const fmi2Byte empty[1] = {0};
-    if (check_phase(s, ALLOWED_FMUstate, "fmi2DeSerializeFMUstate") != fmi2OK) return fmi2Error;
-    if (!target_state(s, FMUstate, &existing, "fmi2DeSerializeFMUstate")) return fmi2Error;
-    if (serializedState == NULL) {
-        if (size > 0) {
-            LOG_ERROR(s, "fmi2DeSerializeFMUstate: refused: NULL bytes");
-            return fmi2Error;
-        }
-        serializedState = empty;
-    }
-    fmi2Status status = track(s, inner.DeSerializeFMUstate(s->inner, serializedState, size, &fresh));
-    /* a refused byte string: deserializing has no instance in Python, so the shim logs why */
-    if ((status = accept_state(s, status, fresh, "fmi2DeSerializeFMUstate", 0)) != fmi2OK) return status;
-    return store_state(s, FMUstate, existing, fresh, "fmi2DeSerializeFMUstate");
-}
-
 /* --- stepping and status ------------------------------------------------------------------------ */
-
-static int near(double t, double expected, double h) {
-    return fabs(t - expected) <= TIME_TOLERANCE * fmax(fabs(expected), fabs(h));
-}
-
-/* fmi2OK when the step may start at t: finite, and where the last one ended (see the top). */
-static fmi2Status check_time(shim_instance *s, double t, double h) {
-    if (!isfinite(t)) {
-        LOG_ERROR(s, "fmi2DoStep: refused: currentCommunicationPoint %g is not finite; the instance is "
-                     "unchanged", t);
-        return fmi2Error;
-    }
-    if (!s->time_known || near(t, s->time, h) || (s->discarded && near(t, s->after_discard, h))) return fmi2OK;
-    LOG_ERROR(s, "fmi2DoStep: refused: currentCommunicationPoint %.17g is not %.17g, where the last step "
-                 "ended (or the start time, or the time of the state set last); the instance is unchanged",
-              t, s->time);
-    return fmi2Error;
-}
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
@@ -779,15 +361,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     if (check_time(s, currentCommunicationPoint, communicationStepSize) != fmi2OK) return fmi2Error;
     fmi2Status status = track(s, inner.DoStep(s->inner, currentCommunicationPoint, communicationStepSize,
                                               noSetFMUStatePriorToCurrentPoint));
-    double end = currentCommunicationPoint + communicationStepSize;
-    if (status <= fmi2Warning) {
-        s->time = end;
-        s->time_known = 1;
-        s->discarded = 0;
-    } else if (status == fmi2Discard && isfinite(end)) { /* not taken: the same point, or the next */
-        s->after_discard = end;
-        s->discarded = 1;
-    }
+    step_taken(s, status, currentCommunicationPoint + communicationStepSize);
     return status;
 }
 FORWARD(CancelStep, ALLOWED_Other, (fmi2Component c), (s->inner))
