@@ -103,7 +103,8 @@ def recorded(estimator_fmu: Path, name: str) -> dict:
             late = np.nonzero(np.asarray(table.time) > AFTER)[0]
             late = late[late + frames < len(track.time)]
             error = m.vectors(table, "F_ahead.")[late] - track.point(point)[late + frames]
-            covered.append(_within(error, m.vectors(table, "F_ahead_std.")[late]))
+            # the frame carries the tracker's noise: F_ahead's predictive interval for it
+            covered.append(_within(error, m.vectors(table, "F_ahead_predictive_std.")[late]))
         joined = np.concatenate(covered)
         per_horizon[f"{horizon:.2f}"] = [float(c) for c in joined.mean(axis=0)]
         hits.append(joined)

@@ -10,6 +10,7 @@ Fourier basis) is rebuilt, not saved.
 """
 from __future__ import annotations
 
+from collections import deque
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -22,6 +23,7 @@ from .cycles import CYCLES, Cycle
 from .ekf import NOISE_CEILING, NOISE_FLOOR
 from .interface import OUTPUTS
 from .status import Status
+from .uncertainty import AheadError
 
 if TYPE_CHECKING:
     from .estimator import Estimator
@@ -74,6 +76,8 @@ def schema(core: Estimator) -> StateSchema:
         Field("clock.rate_std", "float", low=0.0),
         Field("model_error.mean", "array", (3,)),
         Field("model_error.last", "array", (3,), optional=True),
+        Field("ahead_error.predictive", "array", (3,)),
+        Field("ahead_error.written", "array", (None, 6)),
         Field("beat.lengths", "array", (WINDOW,), low=0.0),
         Field("beat.count", "int", low=0, high=WINDOW),
         Field("beat.since", "float", finite=False, low=0.0),
@@ -131,6 +135,8 @@ def state(core: Estimator) -> dict[str, object]:
         "clock.phase_variance": float(core.phase_variance), "clock.runs": bool(core.clock_runs),
         "clock.rate_std": float(core.clock_rate_std), "model_error.mean": np.array(core.model_error.mean),
         "model_error.last": None if core.model_error.last is None else np.array(core.model_error.last, dtype=float),
+        "ahead_error.predictive": np.array(core.ahead_error.predictive),
+        "ahead_error.written": np.array(list(core.ahead_error.written), dtype=float).reshape(-1, 6),
         "beat.lengths": np.array(beat.lengths + [0.0] * (WINDOW - len(beat.lengths))),
         "beat.count": len(beat.lengths), "beat.since": float(beat.since), "beat.last_length": float(beat.last_length),
         "beat.predicted": float(beat.predicted), "beat.spread": float(beat.spread),
@@ -180,6 +186,7 @@ def load(core: Estimator, values: dict[str, object]) -> None:
     core.clock_rate_std = float(v["clock.rate_std"])
     core.model_error.mean = _floats(v["model_error.mean"])
     core.model_error.last = None if v["model_error.last"] is None else _floats(v["model_error.last"])
+    _load_ahead_error(core.ahead_error, v)
     _load_filter(core, v)
     beat = core.beat
     beat.lengths = _floats(v["beat.lengths"])[:v["beat.count"]]
@@ -272,3 +279,11 @@ def _output(value: object) -> float | bool | int:
     if isinstance(value, (int, np.integer)):
         return int(value)
     return float(value)
+
+
+def _load_ahead_error(ahead: AheadError, v: dict) -> None:
+    """The F_ahead kept for the positions one horizon on: the next step sets their lag (`pace`)."""
+    ahead.predictive = _floats(v["ahead_error.predictive"])
+    rows = [tuple(float(c) for c in row) for row in v["ahead_error.written"]]
+    ahead.written = deque(rows, maxlen=len(rows) + 1)
+    ahead.lag, ahead._pace = max(1, len(rows) - 1), (0.0, 0.0)

@@ -22,7 +22,7 @@ from .prediction import ahead
 from .status import CONVERGED_STD, Status
 from .stopped_readouts import StoppedReadouts
 from .synchronizer import Synchronizer, cardiac_arc, respiration_arc
-from .uncertainty import ModelError, phase_std, picks, projected
+from .uncertainty import AheadError, ModelError, phase_std, picks, projected
 
 NOISE_GATE = 2.0  # the noise is learned from positions within this many times the gate
 
@@ -80,6 +80,7 @@ class Estimator:
         self.clock_rate_std = 0.0  # [Hz] of the clock's beat's rate, while the clock is live
         self.clock_variance_ahead = 0.0  # [rad2] of the clock's phase one prediction.horizon on
         self.model_error = ModelError()  # U of the outputs' variances (estimator_fmu.uncertainty)
+        self.ahead_error = AheadError()  # W of F_ahead's variances (estimator_fmu.uncertainty)
         self._picks = picks(self.ekf.layout, params.phase_axis_respiration, params.phase_axis_cardiac)
         self._drift_variance = params.uncertainty_drift * params.uncertainty_drift  # [mm2] E's, beside its covariance
         self._projected: list[float] | None = None  # H P H^T of this step's position innovation, if any
@@ -118,6 +119,7 @@ class Estimator:
 
     def _step(self, inputs: dict, dt: float) -> None:
         self._projected = None
+        self.ahead_error.pace(self.params.prediction_horizon, dt)
         position, quaternion, readouts = _measurements(inputs)
         valid = bool(inputs.get("tracker.valid", True))
         position_ok = valid and _usable_position(inputs)
@@ -243,6 +245,7 @@ class Estimator:
         if self.params.noise_preset == 1:  # the paper's filter: no gate, no disturbance detection
             ekf.update_position(nu, S, MHt)
             self.model_error.add(nu, S, dt)
+            self.ahead_error.add(position, dt)
             self._check_convergence()
             return Status.TRACKING if self.converged else Status.CONVERGING
         if ekf.learn_noise and ekf.mahalanobis <= NOISE_GATE * self.params.gate_position:
@@ -262,6 +265,7 @@ class Estimator:
         self.rejected_for = 0.0
         ekf.update_position(nu, S, MHt)
         self.model_error.add(nu, S, dt)
+        self.ahead_error.add(position, dt)
         self._check_convergence()
         inflation = self.detector.check(nu, S, dt)
         # while converging, unmodelled motion is the waveform not yet learned (or a beat that the
@@ -307,6 +311,7 @@ class Estimator:
         # over the new filter's phase
         self.clock_runs = False
         self.model_error.skip()  # the model error learned is the heart's: kept
+        self.ahead_error.clear()  # the old filter's predictions are not the new one's
         self._projected = None  # the new filter's covariance: evaluated at the next outputs
         self.converged, self.rejected_for, self.unseen_for = False, 0.0, 0.0
         self.held_E = self.ekf.E.copy()
@@ -322,6 +327,7 @@ class Estimator:
         self.turn_detector = TurnDetector(p.disturbance_time_constant)
         self.stopped_readouts = StoppedReadouts(p.harmonics(), p.rate_search and p.noise_preset == 0)
         self.model_error = ModelError()
+        self.ahead_error = AheadError()
 
     def _check_convergence(self) -> None:
         if not self.converged:
@@ -378,10 +384,10 @@ class Estimator:
         resp_offset, cardiac_offset = self.offsets
         out["resp_phase_from_ventilator"] = resp_offset.physiological(resp_rate)
         out["cardiac_phase_from_ecg"] = live or cardiac_offset.physiological(heart_rate)
-        self._write_deviations(live)
+        self._write_deviations(live, A0, A1, A2)
         return finite
 
-    def _write_deviations(self, live: bool) -> None:
+    def _write_deviations(self, live: bool, A0: float, A1: float, A2: float) -> None:
         """The outputs' standard deviations (estimator_fmu.uncertainty, eq. 1-4 there). H P H^T is
         this step's position innovation's (before its update, which takes it down by the gain's
         share, K h = h^2 / S, a few per cent: the deviation errs wide), carried over the
@@ -391,9 +397,6 @@ class Estimator:
         out, ekf, p, sqrt = self.outputs, self.ekf, self.params, math.sqrt
         frequencies, h, clock = ekf.frequencies, p.prediction_horizon, self.phase_variance
         P0, P1, P2 = self._projected or projected(ekf.axes.P, ekf.H)
-        u0, u1, u2 = self.model_error.mean
-        # the model error (eq. 2-3), negative averages as zero
-        P0, P1, P2 = P0 + (u0 if u0 > 0.0 else 0.0), P1 + (u1 if u1 > 0.0 else 0.0), P2 + (u2 if u2 > 0.0 else 0.0)
         # the heart's phase variance now and one horizon on: the beat clock's while it runs
         wr, wc = frequencies.P
         if self.clock_runs:
@@ -405,9 +408,23 @@ class Estimator:
             vc, vc_h = 0.0, h * h * wc
         c0, c1, c2 = ekf.readout[3]
         c0, c1, c2 = c0 * c0, c1 * c1, c2 * c2
-        out["F_std.x"], out["F_std.y"], out["F_std.z"] = sqrt(P0 + c0 * vc), sqrt(P1 + c1 * vc), sqrt(P2 + c2 * vc)
-        out["F_ahead_std.x"], out["F_ahead_std.y"], out["F_ahead_std.z"] = (
-            sqrt(P0 + c0 * vc_h), sqrt(P1 + c1 * vc_h), sqrt(P2 + c2 * vc_h))
+        # the model errors (eq. 2-3), negative averages as zero
+        u0, u1, u2 = self.model_error.mean
+        u0, u1, u2 = u0 if u0 > 0.0 else 0.0, u1 if u1 > 0.0 else 0.0, u2 if u2 > 0.0 else 0.0
+        out["F_std.x"], out["F_std.y"], out["F_std.z"] = (
+            sqrt(P0 + u0 + c0 * vc), sqrt(P1 + u1 + c1 * vc), sqrt(P2 + u2 + c2 * vc))
+        # F_ahead's: the model error grown over the horizon, W - r (eq. 3, 5), and the frame's (eq. 6)
+        V0, V1, V2 = P0 + c0 * vc_h, P1 + c1 * vc_h, P2 + c2 * vc_h
+        self.ahead_error.write((A0, A1, A2, V0, V1, V2))
+        r = ekf.position_variance
+        r0, r1, r2 = r if ekf.learn_noise else (r, r, r)
+        w0, w1, w2 = self.ahead_error.predictive
+        g0, g1, g2 = w0 - r0, w1 - r1, w2 - r2
+        out["F_ahead_std.x"], out["F_ahead_std.y"], out["F_ahead_std.z"] = (sqrt(V0 + u0 + (g0 if g0 > 0.0 else 0.0)),
+                                                                            sqrt(V1 + u1 + (g1 if g1 > 0.0 else 0.0)),
+                                                                            sqrt(V2 + u2 + (g2 if g2 > 0.0 else 0.0)))
+        out["F_ahead_predictive_std.x"], out["F_ahead_predictive_std.y"], out["F_ahead_predictive_std.z"] = (
+            sqrt(V0 + (w0 if w0 > 0.0 else 0.0)), sqrt(V1 + (w1 if w1 > 0.0 else 0.0)), sqrt(V2 + (w2 if w2 > 0.0 else 0.0)))
         e0, e1, e2, ss_r, sc_r, cc_r, s_r, c_r, ss_c, sc_c, cc_c, s_c, c_c = self._picks(ekf.axes.flat)
         if self.converged:
             drift = self._drift_variance

@@ -82,6 +82,8 @@ OUTPUTS: tuple[Variable, ...] = (
     *per_axis("F_std", "Standard deviation of F (its covariance and the learned model error)", "mm", AXIS),
     *per_axis("F_ahead_std", "Standard deviation of F_ahead (its covariance over the horizon and the learned model error)",
               "mm", AXIS),
+    *per_axis("F_ahead_predictive_std", "Standard deviation of the tracker position prediction.horizon ahead about "
+              "F_ahead (F_ahead's error and the tracker's noise, learned from the positions F_ahead predicted)", "mm", AXIS),
     output_variable("resp_phase_std", "Real", "1", "Standard deviation of the respiration cycle fraction behind resp_phase"),
     output_variable("cardiac_phase_std", "Real", "1", "Standard deviation of cardiac_phase, a fraction of a cycle"),
     output_variable("resp_rate_std", "Real", "Hz", "Standard deviation of resp_rate_est"),

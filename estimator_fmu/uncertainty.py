@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import math
 import operator
+from collections import deque
 
 import numpy as np
 
@@ -49,6 +50,7 @@ from .layout import E_SLOT
 
 TWO_PI = 2.0 * math.pi
 MODEL_ERROR_TIME = 5.0  # s: the averaging time of the innovations' lag-one products
+PREDICTIVE_TIME = 1.0  # s: of F_ahead's squared misses, about a heartbeat (their level changes beat to beat)
 UNIFORM_PHASE = TWO_PI * TWO_PI / 12.0  # rad2: the variance of a phase drawn at random over a turn
 UNIFORM_STD = math.sqrt(1.0 / 12.0)  # the same as a standard deviation [fraction of a cycle]
 PRODUCT_CLIP = 9.0      # a product counts up to 9 times the innovations' variance (3 sigma each)
@@ -91,6 +93,52 @@ class ModelError:
     def variances(self) -> list[float]:
         u0, u1, u2 = self.mean
         return [u0 if u0 > 0.0 else 0.0, u1 if u1 > 0.0 else 0.0, u2 if u2 > 0.0 else 0.0]
+
+
+class AheadError:
+    """W of eq. (5)-(6): the mean square of F_ahead's misses of the tracker positions it
+    predicted, beyond its variance from the covariance alone.
+
+    Each write keeps F_ahead and that variance, V (x, y, z), for `lag` + 1 steps (the horizon in
+    steps, at least one); an accepted position y at t is then compared with the F_ahead written
+    lag steps earlier, the one that predicted it, d = y - F_ahead, and W is the exponential
+    average (PREDICTIVE_TIME) of d^2 - V per axis. A restarted filter's predictions start
+    afresh (`clear`); negative averages count as zero where W is used."""
+
+    def __init__(self) -> None:
+        self.predictive = [0.0, 0.0, 0.0]  # W (x, y, z) [mm2]
+        self.written: deque = deque(maxlen=2)  # (F_ahead x, y, z, V x, y, z) of the last lag + 1 writes
+        self.lag = 1
+        self._pace = (0.0, 0.0)  # (horizon, dt) of `lag`
+        self._weight = (0.0, 0.0)  # (dt, its averaging weight): computed once per step size
+
+    def pace(self, horizon: float, dt: float) -> None:
+        """The lag, in steps, of a horizon at this step size (at least one step)."""
+        if (horizon, dt) != self._pace:
+            self._pace = (horizon, dt)
+            self.lag = max(1, round(horizon / dt)) if dt > 0.0 else 1
+            self.written = deque(self.written, maxlen=self.lag + 1)
+
+    def write(self, entry: tuple[float, float, float, float, float, float]) -> None:
+        self.written.append(entry)
+
+    def add(self, position: list[float], dt: float) -> None:
+        """An accepted tracker position (x, y, z)."""
+        written = self.written
+        if len(written) <= self.lag:
+            return
+        a0, a1, a2, v0, v1, v2 = written[0]
+        y0, y1, y2 = position
+        d0, d1, d2 = y0 - a0, y1 - a1, y2 - a2
+        step, a = self._weight
+        if dt != step:
+            a = min(1.0, dt / PREDICTIVE_TIME)
+            self._weight = (dt, a)
+        w0, w1, w2 = self.predictive
+        self.predictive = [w0 + a * (d0 * d0 - v0 - w0), w1 + a * (d1 * d1 - v1 - w1), w2 + a * (d2 * d2 - v2 - w2)]
+
+    def clear(self) -> None:
+        self.written.clear()
 
 
 def projected(P: np.ndarray, H: np.ndarray) -> list[float]:
