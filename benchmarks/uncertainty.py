@@ -10,8 +10,10 @@
 * The recorded tracks: the estimator FMU over the four points of the phantom and of the in vivo
   record (orchestration/runs/data, replayed as benchmarks/recorded_motion.py does: a still
   robot, no rate readouts), prediction.horizon one to four frames (0.04-0.16 s): the share of
-  frames after 10 s that F_ahead's 95 % interval, written h earlier, covers. Goal 90-98 % on
-  each record, pooled over its points and horizons.
+  frames after 10 s that F_ahead's 95 % predictive interval, written h earlier, covers: 1.96
+  F_ahead_predictive_std, the spread of the tracker position about F_ahead (a frame carries the
+  tracker's noise, which F_ahead_std, the true position's, leaves out). Goal 90-98 % on each
+  record, pooled over its points and horizons.
 
     python benchmarks/uncertainty.py [--seeds 8] [--fmus DIR] [--json PATH] [--strict]
 
@@ -153,7 +155,7 @@ def main() -> int:
     for name, row in bed.items():
         print(f"{name:<10}" + "".join(f"{_cells(row[q]):>18}" for q in QUANTITIES)
               + f"{row['E NEES']:>8.2f}{100 * row['cardiac_phase']:>15.1f}{100 * row['heart_rate']:>12.1f}")
-    print("\nrecorded tracks, after 10 s: F_ahead's 95 % interval covering the frame h later [%] (x y z)")
+    print("\nrecorded tracks, after 10 s: F_ahead's 95 % predictive interval covering the frame h later [%] (x y z)")
     print(f"{'':<10}" + "".join(f"{f'h = {k * 0.04:.2f} s':>18}" for k in FRAMES) + f"{'pooled':>18}")
     for name, row in records.items():
         print(f"{name:<10}" + "".join(f"{_cells(v):>18}" for v in row["per_horizon"].values())

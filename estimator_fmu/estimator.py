@@ -415,7 +415,7 @@ class Estimator:
             sqrt(P0 + u0 + c0 * vc), sqrt(P1 + u1 + c1 * vc), sqrt(P2 + u2 + c2 * vc))
         # F_ahead's: the model error grown over the horizon, W - r (eq. 3, 5), and the frame's (eq. 6)
         V0, V1, V2 = P0 + c0 * vc_h, P1 + c1 * vc_h, P2 + c2 * vc_h
-        self.ahead_error.write((A0, A1, A2, V0, V1, V2))
+        self.ahead_error.write(A0, A1, A2, V0, V1, V2)
         r = ekf.position_variance
         r0, r1, r2 = r if ekf.learn_noise else (r, r, r)
         w0, w1, w2 = self.ahead_error.predictive

@@ -4,7 +4,8 @@ From the filter's covariance (block-diagonal, ekf), at the phases of the last pr
 
     var E_j       = P_j[E, E] + s_D^2                                          (1)
     var F_j       = H P_j H^T + g_cj^2 P_phi,c + U_j                           (2)
-    var F_ahead_j = H P_j H^T + g_cj^2 P_phi,c(h) + U_j,
+    var F_ahead_j = V_j + U_j + max(0, W_j - r_j),
+          V_j     = H P_j H^T + g_cj^2 P_phi,c(h),
                     P_phi(h) = P_phi + 2 h P_phi,w + h^2 P_w                   (3)
 
 with H the regressor row (eq. 1-3), g_c = dF/dphi_c (a row the filter evaluates with every
@@ -26,6 +27,25 @@ zero under the model and, beyond it, the variance of the error the model does no
 s_D (`uncertainty.drift`) is the heart's slow drift, which the positions cannot tell from E
 (the drift moves the whole heart, E with it): no innovation shows it, so it is a prior.
 
+The model error grows over the horizon: a heart that is not the model's drifts away from what
+the filter has learned of it, by a share the lag-one products (U, one step) cannot see.
+F_ahead's misses of the positions it predicted show it (`AheadError`): a position y_k is
+compared with the F_ahead written one horizon (L = h / dt steps) before, d_j = y_j - F_ahead_j,
+whose mean square beyond the covariance's share is
+
+    W_j = < d_j^2 - V_j >  (the exponential average over PREDICTIVE_TIME)                 (5)
+        = var(F_ahead_j's error beyond V_j) + r_j,
+
+r_j the tracker's noise. W_j - r_j, with r_j the noise the filter learns (ekf.learn_position_noise,
+which holds the one-step model error too), is then the model error's growth over the horizon
+in eq. (3). The F_ahead_predictive_std output is the spread of the tracker position one horizon
+on about F_ahead, the quantity a recorded frame is compared with:
+
+    var(y(t + h) - F_ahead_j) = V_j + max(0, W_j).                                       (6)
+
+F_ahead_std is the true position's (eq. 3), without the tracker's noise. W is averaged over
+about a heartbeat: the misses' level changes from beat to beat.
+
 While converging the E output holds the first tracker position (estimator.Estimator): its
 variance is then the filter's prior of that position's distance from E, init.position_std^2.
 
@@ -42,7 +62,6 @@ from __future__ import annotations
 
 import math
 import operator
-from collections import deque
 
 import numpy as np
 
@@ -100,15 +119,18 @@ class AheadError:
     predicted, beyond its variance from the covariance alone.
 
     Each write keeps F_ahead and that variance, V (x, y, z), for `lag` + 1 steps (the horizon in
-    steps, at least one); an accepted position y at t is then compared with the F_ahead written
-    lag steps earlier, the one that predicted it, d = y - F_ahead, and W is the exponential
-    average (PREDICTIVE_TIME) of d^2 - V per axis. A restarted filter's predictions start
-    afresh (`clear`); negative averages count as zero where W is used."""
+    steps, at least one), in a ring of floats (no object made per step); an accepted position y
+    at t is then compared with the F_ahead written lag steps earlier, the one that predicted it,
+    d = y - F_ahead, and W is the exponential average (PREDICTIVE_TIME) of d^2 - V per axis. A
+    restarted filter's predictions start afresh (`clear`); negative averages count as zero
+    where W is used."""
 
     def __init__(self) -> None:
-        self.predictive = [0.0, 0.0, 0.0]  # W (x, y, z) [mm2]
-        self.written: deque = deque(maxlen=2)  # (F_ahead x, y, z, V x, y, z) of the last lag + 1 writes
+        self.predictive = [0.0, 0.0, 0.0]  # W (x, y, z) [mm2], updated in place
         self.lag = 1
+        self.ring = [0.0] * 12  # (F_ahead x, y, z, V x, y, z) of the last lag + 1 writes
+        self.at = 0  # where the next write goes: the oldest write once the ring is full
+        self.count = 0  # writes held, at most lag + 1
         self._pace = (0.0, 0.0)  # (horizon, dt) of `lag`
         self._weight = (0.0, 0.0)  # (dt, its averaging weight): computed once per step size
 
@@ -116,29 +138,47 @@ class AheadError:
         """The lag, in steps, of a horizon at this step size (at least one step)."""
         if (horizon, dt) != self._pace:
             self._pace = (horizon, dt)
-            self.lag = max(1, round(horizon / dt)) if dt > 0.0 else 1
-            self.written = deque(self.written, maxlen=self.lag + 1)
+            self.keep(self.written(), max(1, round(horizon / dt)) if dt > 0.0 else 1)
 
-    def write(self, entry: tuple[float, float, float, float, float, float]) -> None:
-        self.written.append(entry)
+    def keep(self, rows: list[list[float]], lag: int) -> None:
+        """Hold `rows` (oldest first, the last lag + 1 of them) in a ring for `lag`."""
+        rows = rows[-(lag + 1):]
+        self.lag, self.count = lag, len(rows)
+        self.ring = [c for row in rows for c in row] + [0.0] * (6 * (lag + 1 - len(rows)))
+        self.at = 0 if len(rows) == lag + 1 else 6 * len(rows)
+
+    def written(self) -> list[list[float]]:
+        """The writes held, oldest first."""
+        ring, n = self.ring, len(self.ring)
+        start = self.at if self.count == self.lag + 1 else 0
+        return [ring[(start + 6 * k) % n:(start + 6 * k) % n + 6] for k in range(self.count)]
+
+    def write(self, a0: float, a1: float, a2: float, v0: float, v1: float, v2: float) -> None:
+        ring, i = self.ring, self.at
+        ring[i], ring[i + 1], ring[i + 2], ring[i + 3], ring[i + 4], ring[i + 5] = a0, a1, a2, v0, v1, v2
+        i += 6
+        self.at = 0 if i == len(ring) else i
+        if self.count <= self.lag:
+            self.count += 1
 
     def add(self, position: list[float], dt: float) -> None:
         """An accepted tracker position (x, y, z)."""
-        written = self.written
-        if len(written) <= self.lag:
+        if self.count <= self.lag:
             return
-        a0, a1, a2, v0, v1, v2 = written[0]
+        ring, i = self.ring, self.at
+        a0, a1, a2, v0, v1, v2 = ring[i:i + 6]
         y0, y1, y2 = position
         d0, d1, d2 = y0 - a0, y1 - a1, y2 - a2
         step, a = self._weight
         if dt != step:
             a = min(1.0, dt / PREDICTIVE_TIME)
             self._weight = (dt, a)
-        w0, w1, w2 = self.predictive
-        self.predictive = [w0 + a * (d0 * d0 - v0 - w0), w1 + a * (d1 * d1 - v1 - w1), w2 + a * (d2 * d2 - v2 - w2)]
+        w = self.predictive
+        w0, w1, w2 = w
+        w[0], w[1], w[2] = w0 + a * (d0 * d0 - v0 - w0), w1 + a * (d1 * d1 - v1 - w1), w2 + a * (d2 * d2 - v2 - w2)
 
     def clear(self) -> None:
-        self.written.clear()
+        self.count = self.at = 0
 
 
 def projected(P: np.ndarray, H: np.ndarray) -> list[float]:

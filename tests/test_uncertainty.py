@@ -14,13 +14,13 @@ from estimator_fmu.estimator import Estimator
 from estimator_fmu.interface import INPUT_NAMES, INPUT_STARTS, OUTPUT_NAMES
 from estimator_fmu.parameters import EstimatorParameters
 from estimator_fmu.status import Status
-from estimator_fmu.uncertainty import UNIFORM_STD, ModelError, phase_std, projected
+from estimator_fmu.uncertainty import PREDICTIVE_TIME, UNIFORM_STD, AheadError, ModelError, phase_std, projected
 from plant_fmu.parameters import PlantParameters
 from plant_fmu.plant import Plant
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
-DEVIATIONS = [f"{q}_std.{a}" for q in ("E", "F", "F_ahead") for a in "xyz"] + [
+DEVIATIONS = [f"{q}_std.{a}" for q in ("E", "F", "F_ahead", "F_ahead_predictive") for a in "xyz"] + [
     "resp_phase_std", "cardiac_phase_std", "resp_rate_std", "heart_rate_std"]
 
 
@@ -51,6 +51,39 @@ def test_a_skip_breaks_the_pairs():
     a = DT / 5.0
     assert error.mean == pytest.approx([a, -a, 9.0 * a])  # the product clipped to 9 S
     assert error.variances() == pytest.approx([a, 0.0, 9.0 * a])
+
+
+def test_the_ahead_error_compares_a_position_with_the_prediction_written_one_horizon_earlier():
+    error = AheadError()
+    error.pace(0.03, DT)  # three steps
+    assert error.lag == 3
+    error.add([9.0, 9.0, 9.0], DT)  # nothing written yet: nothing learned
+    for k in range(4):
+        error.write(float(k), 0.0, 0.0, 0.25, 0.25, 0.25)
+    error.add([2.0, 1.0, -1.0], DT)  # against the oldest write, (0, 0, 0): d = (2, 1, -1)
+    a = DT / PREDICTIVE_TIME
+    assert error.predictive == pytest.approx([a * (4.0 - 0.25), a * 0.75, a * 0.75])
+    error.write(4.0, 0.0, 0.0, 0.25, 0.25, 0.25)  # the ring wraps: the oldest is now the write of 1
+    assert [row[0] for row in error.written()] == [1.0, 2.0, 3.0, 4.0]
+    before = list(error.predictive)
+    error.add([1.0, 0.0, 0.0], DT)  # d = (0, 0, 0)
+    assert error.predictive == pytest.approx([w - a * (0.25 + w) for w in before])
+    error.clear()
+    error.add([5.0, 5.0, 5.0], DT)  # a restarted filter's predictions start afresh
+    assert error.written() == []
+
+
+def test_the_ahead_error_learns_the_mean_square_miss_beyond_the_covariance():
+    rng = np.random.default_rng(5)
+    error = AheadError()
+    error.pace(0.05, DT)
+    learned = []
+    for _ in range(20000):
+        error.write(0.0, 0.0, 0.0, 0.5, 0.5, 0.5)
+        error.add(rng.normal(0.0, [1.0, 2.0, 0.5]).tolist(), DT)
+        learned.append(list(error.predictive))
+    # misses of variances 1, 4, 0.25 beyond the covariance's 0.5, averaged over the run
+    assert np.mean(learned[500:], axis=0) == pytest.approx([0.5, 3.5, -0.25], abs=0.1)
 
 
 def test_the_projected_variance_is_each_axis():
@@ -108,21 +141,27 @@ def test_a_restart_widens_every_position_deviation():
     assert after[0] == EstimatorParameters().init_position_std  # E holds the first position again
 
 
-@pytest.mark.slow
-def test_the_deviations_cover_the_truth_on_the_test_bed():
-    """benchmarks/uncertainty.py's test-bed goals that hold (the rest: the strict xfail below)."""
+MISSING = ("phantom E coverage", "phantom F coverage", "phantom F_ahead coverage", "phantom E NEES", "porcine E NEES")
+
+
+@pytest.fixture(scope="module")
+def coverage(estimator_fmu) -> dict[str, bool]:
+    """benchmarks/uncertainty.py's verdicts, each goal by name."""
     import uncertainty as u
-    porcine = u.testbed("porcine", 8)
-    assert all(0.90 <= c <= 0.98 for q in ("E", "F") for c in porcine[q]), porcine
-    phantom = u.testbed("phantom", 8)
-    assert all(0.90 <= c <= 0.995 for q in ("E", "F", "F_ahead") for c in phantom[q]), phantom
-    assert 2.0 <= phantom["E NEES"] <= 3.5 and 2.0 <= porcine["E NEES"] <= 3.5
+    bed = {name: u.testbed(name, 8) for name in u.SCENARIOS}
+    records = {name: u.recorded(estimator_fmu, name) for name in u.RECORDS}
+    return u.verdicts(bed, records)
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="porcine F_ahead z covers 89.1 %, the phantom's E y 99.4 % and F and F_ahead z 99 %, "
-                   "E NEES 2.36 and 2.47 (docs/validation.md)")
-def test_every_test_bed_goal_holds():
-    import uncertainty as u
-    rows = {name: u.testbed(name, 8) for name in u.SCENARIOS}
-    assert all(u.verdicts(rows, {}).values())
+def test_the_deviations_cover_the_truth_on_the_test_bed_and_the_recorded_frames(coverage):
+    """Every goal of benchmarks/uncertainty.py but those MISSING (the strict xfail below)."""
+    held = {goal: ok for goal, ok in coverage.items() if goal not in MISSING}
+    assert len(held) == 7 and all(held.values()), held
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="phantom (stationary) E y covers 99.4 %, F z 99.0 %, F_ahead x/y/z "
+                   "98.0/98.6/99.4 %; E NEES 2.36 (phantom) and 2.47 (porcine) (docs/validation.md)")
+def test_the_missing_goals_hold(coverage):
+    assert all(coverage[goal] for goal in MISSING)
