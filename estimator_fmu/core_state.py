@@ -10,6 +10,7 @@ Fourier basis) is rebuilt, not saved.
 """
 from __future__ import annotations
 
+from collections import deque
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -135,7 +136,7 @@ def state(core: Estimator) -> dict[str, object]:
         "clock.rate_std": float(core.clock_rate_std), "model_error.mean": np.array(core.model_error.mean),
         "model_error.last": None if core.model_error.last is None else np.array(core.model_error.last, dtype=float),
         "ahead_error.predictive": np.array(core.ahead_error.predictive),
-        "ahead_error.written": np.array(core.ahead_error.written(), dtype=float).reshape(-1, 6),
+        "ahead_error.written": np.array(core.ahead_error.rows(), dtype=float).reshape(-1, 6),
         "beat.lengths": np.array(beat.lengths + [0.0] * (WINDOW - len(beat.lengths))),
         "beat.count": len(beat.lengths), "beat.since": float(beat.since), "beat.last_length": float(beat.last_length),
         "beat.predicted": float(beat.predicted), "beat.spread": float(beat.spread),
@@ -283,6 +284,6 @@ def _output(value: object) -> float | bool | int:
 def _load_ahead_error(ahead: AheadError, v: dict) -> None:
     """The F_ahead kept for the positions one horizon on: the next step sets their lag (`pace`)."""
     ahead.predictive = _floats(v["ahead_error.predictive"])
-    rows = [[float(c) for c in row] for row in v["ahead_error.written"]]
-    ahead.keep(rows, max(1, len(rows) - 1))
-    ahead._pace = (0.0, 0.0)
+    rows = [tuple(float(c) for c in row) for row in v["ahead_error.written"]]
+    ahead.written = deque(rows, maxlen=len(rows) + 1)
+    ahead.lag, ahead._pace = max(1, len(rows) - 1), (0.0, 0.0)

@@ -119,7 +119,6 @@ class Estimator:
 
     def _step(self, inputs: dict, dt: float) -> None:
         self._projected = None
-        self.ahead_error.pace(self.params.prediction_horizon, dt)
         position, quaternion, readouts = _measurements(inputs)
         valid = bool(inputs.get("tracker.valid", True))
         position_ok = valid and _usable_position(inputs)
@@ -245,7 +244,7 @@ class Estimator:
         if self.params.noise_preset == 1:  # the paper's filter: no gate, no disturbance detection
             ekf.update_position(nu, S, MHt)
             self.model_error.add(nu, S, dt)
-            self.ahead_error.add(position, dt)
+            self.ahead_error.add(position, dt, self.params.prediction_horizon)
             self._check_convergence()
             return Status.TRACKING if self.converged else Status.CONVERGING
         if ekf.learn_noise and ekf.mahalanobis <= NOISE_GATE * self.params.gate_position:
@@ -265,7 +264,7 @@ class Estimator:
         self.rejected_for = 0.0
         ekf.update_position(nu, S, MHt)
         self.model_error.add(nu, S, dt)
-        self.ahead_error.add(position, dt)
+        self.ahead_error.add(position, dt, self.params.prediction_horizon)
         self._check_convergence()
         inflation = self.detector.check(nu, S, dt)
         # while converging, unmodelled motion is the waveform not yet learned (or a beat that the
@@ -415,7 +414,7 @@ class Estimator:
             sqrt(P0 + u0 + c0 * vc), sqrt(P1 + u1 + c1 * vc), sqrt(P2 + u2 + c2 * vc))
         # F_ahead's: the model error grown over the horizon, W - r (eq. 3, 5), and the frame's (eq. 6)
         V0, V1, V2 = P0 + c0 * vc_h, P1 + c1 * vc_h, P2 + c2 * vc_h
-        self.ahead_error.write(A0, A1, A2, V0, V1, V2)
+        self.ahead_error.write((A0, A1, A2, V0, V1, V2))
         r = ekf.position_variance
         r0, r1, r2 = r if ekf.learn_noise else (r, r, r)
         w0, w1, w2 = self.ahead_error.predictive

@@ -62,6 +62,7 @@ from __future__ import annotations
 
 import math
 import operator
+from collections import deque
 
 import numpy as np
 
@@ -119,66 +120,50 @@ class AheadError:
     predicted, beyond its variance from the covariance alone.
 
     Each write keeps F_ahead and that variance, V (x, y, z), for `lag` + 1 steps (the horizon in
-    steps, at least one), in a ring of floats (no object made per step); an accepted position y
-    at t is then compared with the F_ahead written lag steps earlier, the one that predicted it,
-    d = y - F_ahead, and W is the exponential average (PREDICTIVE_TIME) of d^2 - V per axis. A
-    restarted filter's predictions start afresh (`clear`); negative averages count as zero
-    where W is used."""
+    steps, at least one); an accepted position y at t is then compared with the F_ahead written
+    lag steps earlier, the one that predicted it, d = y - F_ahead, and W is the exponential
+    average (PREDICTIVE_TIME) of d^2 - V per axis. A restarted filter's predictions start
+    afresh (`clear`); negative averages count as zero where W is used. (A deque of tuples costs
+    fewer instructions a step than a ring of floats written item by item.)"""
 
     def __init__(self) -> None:
-        self.predictive = [0.0, 0.0, 0.0]  # W (x, y, z) [mm2], updated in place
+        self.predictive = [0.0, 0.0, 0.0]  # W (x, y, z) [mm2]
+        self.written: deque = deque(maxlen=2)  # (F_ahead x, y, z, V x, y, z) of the last lag + 1 writes
         self.lag = 1
-        self.ring = [0.0] * 12  # (F_ahead x, y, z, V x, y, z) of the last lag + 1 writes
-        self.at = 0  # where the next write goes: the oldest write once the ring is full
-        self.count = 0  # writes held, at most lag + 1
-        self._pace = (0.0, 0.0)  # (horizon, dt) of `lag`
-        self._weight = (0.0, 0.0)  # (dt, its averaging weight): computed once per step size
+        self._pace = (0.0, 0.0)  # (horizon, dt) of `lag` and `weight`
+        self.weight = 0.0  # of a step in the average
 
     def pace(self, horizon: float, dt: float) -> None:
-        """The lag, in steps, of a horizon at this step size (at least one step)."""
-        if (horizon, dt) != self._pace:
-            self._pace = (horizon, dt)
-            self.keep(self.written(), max(1, round(horizon / dt)) if dt > 0.0 else 1)
+        """The lag, in steps, of a horizon at this step size (at least one step), and a step's
+        weight in the average."""
+        self._pace = (horizon, dt)
+        self.lag = max(1, round(horizon / dt)) if dt > 0.0 else 1
+        self.written = deque(self.written, maxlen=self.lag + 1)
+        self.weight = min(1.0, dt / PREDICTIVE_TIME)
 
-    def keep(self, rows: list[list[float]], lag: int) -> None:
-        """Hold `rows` (oldest first, the last lag + 1 of them) in a ring for `lag`."""
-        rows = rows[-(lag + 1):]
-        self.lag, self.count = lag, len(rows)
-        self.ring = [c for row in rows for c in row] + [0.0] * (6 * (lag + 1 - len(rows)))
-        self.at = 0 if len(rows) == lag + 1 else 6 * len(rows)
+    def write(self, entry: tuple[float, float, float, float, float, float]) -> None:
+        self.written.append(entry)
 
-    def written(self) -> list[list[float]]:
+    def rows(self) -> list[list[float]]:
         """The writes held, oldest first."""
-        ring, n = self.ring, len(self.ring)
-        start = self.at if self.count == self.lag + 1 else 0
-        return [ring[(start + 6 * k) % n:(start + 6 * k) % n + 6] for k in range(self.count)]
+        return [list(entry) for entry in self.written]
 
-    def write(self, a0: float, a1: float, a2: float, v0: float, v1: float, v2: float) -> None:
-        ring, i = self.ring, self.at
-        ring[i], ring[i + 1], ring[i + 2], ring[i + 3], ring[i + 4], ring[i + 5] = a0, a1, a2, v0, v1, v2
-        i += 6
-        self.at = 0 if i == len(ring) else i
-        if self.count <= self.lag:
-            self.count += 1
-
-    def add(self, position: list[float], dt: float) -> None:
-        """An accepted tracker position (x, y, z)."""
-        if self.count <= self.lag:
+    def add(self, position: list[float], dt: float, horizon: float) -> None:
+        """An accepted tracker position (x, y, z), `dt` after the last step; F_ahead's `horizon`."""
+        if (horizon, dt) != self._pace:
+            self.pace(horizon, dt)
+        written = self.written
+        if len(written) <= self.lag:
             return
-        ring, i = self.ring, self.at
-        a0, a1, a2, v0, v1, v2 = ring[i:i + 6]
+        a0, a1, a2, v0, v1, v2 = written[0]
         y0, y1, y2 = position
         d0, d1, d2 = y0 - a0, y1 - a1, y2 - a2
-        step, a = self._weight
-        if dt != step:
-            a = min(1.0, dt / PREDICTIVE_TIME)
-            self._weight = (dt, a)
-        w = self.predictive
-        w0, w1, w2 = w
-        w[0], w[1], w[2] = w0 + a * (d0 * d0 - v0 - w0), w1 + a * (d1 * d1 - v1 - w1), w2 + a * (d2 * d2 - v2 - w2)
+        a = self.weight
+        w0, w1, w2 = self.predictive
+        self.predictive = [w0 + a * (d0 * d0 - v0 - w0), w1 + a * (d1 * d1 - v1 - w1), w2 + a * (d2 * d2 - v2 - w2)]
 
     def clear(self) -> None:
-        self.count = self.at = 0
+        self.written.clear()
 
 
 def projected(P: np.ndarray, H: np.ndarray) -> list[float]:

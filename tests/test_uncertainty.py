@@ -57,20 +57,20 @@ def test_the_ahead_error_compares_a_position_with_the_prediction_written_one_hor
     error = AheadError()
     error.pace(0.03, DT)  # three steps
     assert error.lag == 3
-    error.add([9.0, 9.0, 9.0], DT)  # nothing written yet: nothing learned
+    error.add([9.0, 9.0, 9.0], DT, 0.03)  # nothing written yet: nothing learned
     for k in range(4):
-        error.write(float(k), 0.0, 0.0, 0.25, 0.25, 0.25)
-    error.add([2.0, 1.0, -1.0], DT)  # against the oldest write, (0, 0, 0): d = (2, 1, -1)
+        error.write((float(k), 0.0, 0.0, 0.25, 0.25, 0.25))
+    error.add([2.0, 1.0, -1.0], DT, 0.03)  # against the oldest write, (0, 0, 0): d = (2, 1, -1)
     a = DT / PREDICTIVE_TIME
     assert error.predictive == pytest.approx([a * (4.0 - 0.25), a * 0.75, a * 0.75])
-    error.write(4.0, 0.0, 0.0, 0.25, 0.25, 0.25)  # the ring wraps: the oldest is now the write of 1
-    assert [row[0] for row in error.written()] == [1.0, 2.0, 3.0, 4.0]
+    error.write((4.0, 0.0, 0.0, 0.25, 0.25, 0.25))  # the oldest drops out: the oldest is now the write of 1
+    assert [row[0] for row in error.rows()] == [1.0, 2.0, 3.0, 4.0]
     before = list(error.predictive)
-    error.add([1.0, 0.0, 0.0], DT)  # d = (0, 0, 0)
+    error.add([1.0, 0.0, 0.0], DT, 0.03)  # d = (0, 0, 0)
     assert error.predictive == pytest.approx([w - a * (0.25 + w) for w in before])
     error.clear()
-    error.add([5.0, 5.0, 5.0], DT)  # a restarted filter's predictions start afresh
-    assert error.written() == []
+    error.add([5.0, 5.0, 5.0], DT, 0.03)  # a restarted filter's predictions start afresh
+    assert error.rows() == []
 
 
 def test_the_ahead_error_learns_the_mean_square_miss_beyond_the_covariance():
@@ -79,8 +79,8 @@ def test_the_ahead_error_learns_the_mean_square_miss_beyond_the_covariance():
     error.pace(0.05, DT)
     learned = []
     for _ in range(20000):
-        error.write(0.0, 0.0, 0.0, 0.5, 0.5, 0.5)
-        error.add(rng.normal(0.0, [1.0, 2.0, 0.5]).tolist(), DT)
+        error.write((0.0, 0.0, 0.0, 0.5, 0.5, 0.5))
+        error.add(rng.normal(0.0, [1.0, 2.0, 0.5]).tolist(), DT, 0.05)
         learned.append(list(error.predictive))
     # misses of variances 1, 4, 0.25 beyond the covariance's 0.5, averaged over the run
     assert np.mean(learned[500:], axis=0) == pytest.approx([0.5, 3.5, -0.25], abs=0.1)
