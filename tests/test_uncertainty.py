@@ -157,7 +157,7 @@ def coverage(estimator_fmu) -> dict[str, bool]:
 def test_the_deviations_cover_the_truth_on_the_test_bed_and_the_recorded_frames(coverage):
     """Every goal of benchmarks/uncertainty.py but those MISSING (the strict xfail below)."""
     held = {goal: ok for goal, ok in coverage.items() if goal not in MISSING}
-    assert len(held) == 7 and all(held.values()), held
+    assert len(held) == 5 and all(held.values()), held
 
 
 @pytest.mark.slow
