@@ -116,7 +116,15 @@ def hidden_check() -> None:
 
 
 def fmpy_record(fmu: Path) -> np.ndarray:
-    return fmpy.simulate_fmu(str(fmu), stop_time=STOP, output_interval=STEP, validate=False)
+    """fmpy's record of `fmu`, simulated in a child process: a process that has loaded and
+    unloaded hundreds of FMUs (this suite's) is no place to load a closed-loop container too."""
+    out = fmu.parent / f"{fmu.stem}.fmpy.npy"
+    script = ("import sys, fmpy, numpy; numpy.save(sys.argv[2], fmpy.simulate_fmu(sys.argv[1], "
+              f"stop_time={STOP!r}, output_interval={STEP!r}, validate=False))")
+    done = subprocess.run([sys.executable, "-c", script, str(fmu), str(out)], capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr
+    return np.load(out)
 
 
 @pytest.mark.slow
