@@ -209,10 +209,23 @@ def test_an_unknown_extra_is_refused():
     assert require("numpy", "sweep").__name__ == "numpy"  # present: the module itself
 
 
-def test_every_shim_source_is_package_data():
-    """A wheel install builds the shim too: every C source and header it compiles is shipped."""
+def test_every_c_source_is_package_data():
+    """A wheel install builds the shim and the container's guard too: every C source and header
+    a package holds (in its own folder or a data folder below it) is shipped with it."""
     import fnmatch
-    patterns = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]["fmu_common.shim"]
-    shim = ROOT / "fmu_common" / "shim"
-    sources = [p.relative_to(shim).as_posix() for p in shim.rglob("*") if p.suffix in (".c", ".h")]
-    assert sources and all(any(fnmatch.fnmatch(s, pattern) for pattern in patterns) for s in sources), sources
+    setuptools = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    packages = setuptools["packages"]
+    found = 0
+    for package in packages:
+        folder = ROOT.joinpath(*package.split("."))
+        for source in (p for p in folder.rglob("*") if p.suffix in (".c", ".h")):
+            owner = source.parent
+            while ".".join(owner.relative_to(ROOT).parts) not in packages:
+                owner = owner.parent  # the nearest package holds it (a data folder has no __init__)
+            if owner != folder:
+                continue  # a subpackage's own
+            name = source.relative_to(folder).as_posix()
+            found += 1
+            assert any(fnmatch.fnmatch(name, pattern) for pattern in setuptools["package-data"].get(package, [])), \
+                (package, name)
+    assert found
