@@ -8,6 +8,10 @@ refactoring leaves every result as it was.
 A digest is the SHA-256 of each column's float64 bytes (by column name, in sorted order),
 so a change of the CSV's formatting does not change it and a change of one bit does. The
 JSON keeps each column's values at every 500th row, to tell by how much a record moved.
+
+The bits depend on the numerical environment as well as on the code: another numpy or BLAS
+kernel moves the plant's tracker and truth columns by up to about 1e-13. Compare two trees
+in one environment: write the JSON from the base tree, then `--check` the changed one.
 """
 from __future__ import annotations
 
