@@ -15,7 +15,7 @@ from fmu_common.quaternion import exp_map, multiply
 from .innovation import InnovationMonitor
 from .layout import E_SLOT, EDOT_SLOT
 
-VIEWS = ("x", "xT", "P", "_diagonal", "_MHt", "_b", "_last", "_g", "_g_head", "_g_last", "_g_column", "_g_row",
+VIEWS = ("x", "xT", "P", "_diagonal", "_MHt", "_b", "_last", "_g", "_g_column", "_g_row",
          "_root", "_root_flat", "flat")  # AxisBlocks' derived arrays
 
 
@@ -59,7 +59,6 @@ class AxisBlocks:
         self._MHt = np.zeros((3, n + 1))  # M H^T of the last innovation
         self._b, self._last = self._MHt[:, :n], self._MHt[:, n]
         self._g = np.zeros((3, n + 1))
-        self._g_head, self._g_last = self._g[:, :n], self._g[:, n]
         self._g_column, self._g_row = self._g[:, :, None], self._g[:, None, :n]
         self._root = np.ones((3, 1))  # sqrt(S) of the update
         self.projected = [0.0, 0.0, 0.0]  # H P H^T of the last innovation
@@ -98,7 +97,7 @@ class AxisBlocks:
         (3, n + 1), with H the regressor rows (3, n), or (n,), one row for every axis; `z` (3)
         the measurement, `r` its variance, one for every axis or one per axis; `predicted`: H x
         (3), where the caller has it."""
-        MHt = np.matvec(self.M, H, out=self._MHt)  # valid until the next innovation
+        MHt = np.matvec(self.M, H, out=self._MHt)  # valid until the next innovation or update
         h0, h1, h2 = self.projected = np.vecdot(H, self._b).tolist()  # H P H^T, kept for the outputs' deviations
         r0, r1, r2 = (r, r, r) if isinstance(r, (int, float)) else r
         p0, p1, p2 = self._last.tolist() if predicted is None else predicted
@@ -117,10 +116,9 @@ class AxisBlocks:
         if MHt is not self._MHt:
             raise ValueError("AxisBlocks.update takes the M H^T of its own last innovation")
         (n0, n1, n2), (s0, s1, s2) = nu, S
-        r0, r1, r2 = math.sqrt(s0), math.sqrt(s1), math.sqrt(s2)
-        self._g_last[...] = (-n0 / r0, -n1 / r1, -n2 / r2)
-        self._root_flat[...] = (r0, r1, r2)
-        np.divide(self._b, self._root, out=self._g_head)
+        self._last[...] = (-n0, -n1, -n2)  # M H^T becomes [b; -nu]: g is its quotient by sqrt(S)
+        self._root_flat[...] = (math.sqrt(s0), math.sqrt(s1), math.sqrt(s2))
+        np.divide(self._MHt, self._root, out=self._g)
         self.M -= self._g_column * self._g_row
 
     def inflate_gain(self, slots: slice, relative_variance: float) -> None:

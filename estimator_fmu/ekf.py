@@ -55,6 +55,11 @@ COEFFICIENT_GROUPS = {Cycle.RESPIRATION: ("a", "b"), Cycle.CARDIAC: ("c", "d")} 
 RATE_LOW, RATE_HIGH = 0.02, 5.0
 
 
+def _bounded(variance: float) -> float:
+    """A learned tracker variance within NOISE_FLOOR..NOISE_CEILING."""
+    return NOISE_FLOOR if variance < NOISE_FLOOR else (NOISE_CEILING if variance > NOISE_CEILING else variance)
+
+
 class ProcessNoise(NamedTuple):
     """The process noise of one step (eq. 7's Q, by block)."""
     axes: np.ndarray          # (3, n) per-slot variances of the axis blocks [mm2, (mm/s)2]
@@ -124,7 +129,7 @@ class FourierEKF:
         self.axes = AxisBlocks(*self._initial_axes(position))
         self._process_unit = self._process_groups(self.layout)
         self._process_dt = -1.0
-        self._process: tuple[np.ndarray, list[float], float] | None = None
+        self._process: ProcessNoise | None = None
         s = self.layout.slices()
         # each cycle's (sine, cosine) coefficient slots
         self._coefficients = {cycle: (s[sine], s[cosine]) for cycle, (sine, cosine) in COEFFICIENT_GROUPS.items()}
@@ -257,11 +262,13 @@ class FourierEKF:
         `turn`: whose learned state sets q's travel noise (default: this filter's)."""
         if dt != self._process_dt:
             self._process_dt = dt
-            self._process = self._process_noise(dt)
-        process, frequency, quaternion = self._process
+            process, frequency, quaternion = self._process_noise(dt)
+            self._process = ProcessNoise(process, 0.0, frequency, quaternion)  # a still step's
+        still = self._process
         travel = abs(wire_speed) * dt if front_free else 0.0
         if not travel:
-            return ProcessNoise(process, 0.0, frequency, quaternion)
+            return still
+        process, frequency, quaternion = still.axes, still.frequencies, still.quaternion
         # Moving changes the local cardiac motion (above all its amplitude on each axis, the
         # paper's Discussion) and the orientation: more process noise.
         p = self.params
@@ -310,14 +317,14 @@ class FourierEKF:
         a = dt * self._noise_rate
         if a * self._noise_samples < 1.0:
             a = 1.0 / self._noise_samples
-        learned = []
-        for rj, sj, nj in zip(self.position_variance, S, nu):
-            g = rj / sj
-            square = nj * nj
-            clip = NOISE_CLIP * sj
-            rj += a * g * g * ((square if square < clip else clip) - sj)
-            learned.append(NOISE_FLOOR if rj < NOISE_FLOOR else (NOISE_CEILING if rj > NOISE_CEILING else rj))
-        self.position_variance = learned
+        (r0, r1, r2), (s0, s1, s2), (n0, n1, n2) = self.position_variance, S, nu
+        g0, g1, g2 = r0 / s0, r1 / s1, r2 / s2
+        q0, q1, q2 = n0 * n0, n1 * n1, n2 * n2
+        c0, c1, c2 = NOISE_CLIP * s0, NOISE_CLIP * s1, NOISE_CLIP * s2
+        r0 += a * g0 * g0 * ((q0 if q0 < c0 else c0) - s0)
+        r1 += a * g1 * g1 * ((q1 if q1 < c1 else c1) - s1)
+        r2 += a * g2 * g2 * ((q2 if q2 < c2 else c2) - s2)
+        self.position_variance = [_bounded(r0), _bounded(r1), _bounded(r2)]
 
     def position_innovation(self, z: Sequence[float], phase_variance: float = 0.0
                             ) -> tuple[list[float], list[float], np.ndarray]:

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import operator
 
 import numpy as np
 
@@ -14,7 +15,6 @@ from .cycles import CARDIAC, CYCLES, RESPIRATION
 from .disturbance import DisturbanceDetector, TurnDetector
 from .ekf import RATE_HIGH, RATE_LOW, TWO_PI, FourierEKF
 from .interface import OUTPUT_NAMES
-from .layout import E_SLOT, EDOT_SLOT
 from .parameters import EstimatorParameters
 from .phase import cycle_fraction, fundamental_peak
 from .physiology import PhaseOffset
@@ -24,6 +24,7 @@ from .stopped_readouts import StoppedReadouts
 from .synchronizer import Synchronizer, cardiac_arc, respiration_arc
 from .uncertainty import AheadError, ModelError, phase_std, picks, projected
 
+_FUNDAMENTALS = operator.itemgetter(6, 7, 11, 12)  # (s, c) of each cycle's fundamental in `picks`
 NOISE_GATE = 2.0  # the noise is learned from positions within this many times the gate
 
 # A tracker position whose |x| + |y| + |z| reaches this [mm] is no measurement: it is
@@ -148,8 +149,8 @@ class Estimator:
             for offset in self.offsets:
                 offset.moved = True
             status = max(status, Status.STEPPING)
-        x = self.ekf.axes.x.tolist()  # for the outputs' few values of it (_write_outputs)
-        fourier = self._fractions(x)
+        picked = self._picks(self.ekf.axes.flat)  # the few items of P and x that the outputs take
+        fourier = self._fractions(picked)
         omega_r, omega_c = self.ekf.frequencies.omega
         resp_rate, heart_rate = omega_r / TWO_PI, omega_c / TWO_PI
         fractions = self._physiological(inputs, fourier, (resp_rate, heart_rate), dt,
@@ -163,7 +164,7 @@ class Estimator:
         idle = bool(inputs["suction.front"]) and bool(inputs["suction.back"])
         command = self.synchronizer.command(bool(inputs["step_request"]), idle, permitted)
         self.status = status
-        if not self._write_outputs(permitted, command, fractions, x, clock is not None):
+        if not self._write_outputs(permitted, command, fractions, picked, clock is not None):
             # A NaN or inf in the state or the covariance shows in the outputs within one step.
             self._restart(position, quaternion, readouts)  # from these measurements where usable
             self.status = Status.RESTARTED
@@ -332,30 +333,28 @@ class Estimator:
         if not self.converged:
             self.converged = float(self.ekf.axes.P[:, 0, 0].max()) < CONVERGED_STD**2
 
-    def _fractions(self, x: list[list[float]] | None = None) -> tuple[float, float]:
+    def _fractions(self, picked: tuple[float, ...] | None = None) -> tuple[float, float]:
         """Cycle fractions psi_r, psi_c from the fundamentals on the phase axes (eq. 9-10); psi_r
         counts from end-expiration, which the fundamental's peak precedes or follows with an
-        unequal I:E ratio (phase.fundamental_peak)."""
-        p, ekf = self.params, self.ekf
-        phi_r, phi_c = ekf.phi
-        resp = (cycle_fraction(phi_r, *ekf.fundamental(RESPIRATION, p.phase_axis_respiration, x))
-                + self._resp_offset) % 1.0
-        cardiac = cycle_fraction(phi_c, *ekf.fundamental(CARDIAC, p.phase_axis_cardiac, x))
-        return resp, cardiac
+        unequal I:E ratio (phase.fundamental_peak). `picked`: `_picks` of the filter now, where
+        the caller has it."""
+        s_r, c_r, s_c, c_c = _FUNDAMENTALS(self._picks(self.ekf.axes.flat) if picked is None else picked)
+        phi_r, phi_c = self.ekf.phi
+        return (cycle_fraction(phi_r, s_r, c_r) + self._resp_offset) % 1.0, cycle_fraction(phi_c, s_c, c_c)
 
     def _write_outputs(self, permitted: bool, command: bool, fractions: tuple[float, float],
-                       x: list[list[float]] | None = None, clock_live: bool | None = None) -> bool:
-        """Write every output by name; returns whether they are all finite. `x`: the filter's axis
-        blocks as lists, where the caller has them; `clock_live`: `_clock_live()`, where the caller has it."""
+                       picked: tuple[float, ...] | None = None, clock_live: bool | None = None) -> bool:
+        """Write every output by name; returns whether they are all finite. `picked`: `_picks` of
+        the filter now, where the caller has it; `clock_live`: `_clock_live()`, where the caller has it."""
         out, ekf, p = self.outputs, self.ekf, self.params
-        sx, sy, sz = ekf.axes.x.tolist() if x is None else x
+        if picked is None:
+            picked = self._picks(ekf.axes.flat)
         F0, F1, F2 = ekf.readout[0]
         R0, R1, R2 = ekf.respiration()
-        E0, E1, E2 = sx[E_SLOT], sy[E_SLOT], sz[E_SLOT]
+        E0, E1, E2, V0, V1, V2 = picked[13:]
         C0, C1, C2 = F0 - E0 - R0, F1 - E1 - R1, F2 - E2 - R2
         if not self.converged:
             E0, E1, E2 = self.held_E.tolist()
-        V0, V1, V2 = sx[EDOT_SLOT], sy[EDOT_SLOT], sz[EDOT_SLOT]
         qw, qx, qy, qz = ekf.quaternion.q
         A0, A1, A2 = ahead(ekf, p.prediction_horizon)
         out["E.x"], out["E.y"], out["E.z"] = E0, E1, E2
@@ -383,10 +382,10 @@ class Estimator:
         resp_offset, cardiac_offset = self.offsets
         out["resp_phase_from_ventilator"] = resp_offset.physiological(resp_rate)
         out["cardiac_phase_from_ecg"] = live or cardiac_offset.physiological(heart_rate)
-        self._write_deviations(live, A0, A1, A2)
+        self._write_deviations(live, picked, A0, A1, A2)
         return finite
 
-    def _write_deviations(self, live: bool, A0: float, A1: float, A2: float) -> None:
+    def _write_deviations(self, live: bool, picked: tuple[float, ...], A0: float, A1: float, A2: float) -> None:
         """The outputs' standard deviations (estimator_fmu.uncertainty, eq. 1-4 there). H P H^T is
         this step's position innovation's (before its update, which takes it down by the gain's
         share, K h = h^2 / S, a few per cent: the deviation errs wide), carried over the
@@ -424,7 +423,7 @@ class Estimator:
                                                                             sqrt(V2 + u2 + (g2 if g2 > 0.0 else 0.0)))
         out["F_ahead_predictive_std.x"], out["F_ahead_predictive_std.y"], out["F_ahead_predictive_std.z"] = (
             sqrt(V0 + (w0 if w0 > 0.0 else 0.0)), sqrt(V1 + (w1 if w1 > 0.0 else 0.0)), sqrt(V2 + (w2 if w2 > 0.0 else 0.0)))
-        e0, e1, e2, ss_r, sc_r, cc_r, s_r, c_r, ss_c, sc_c, cc_c, s_c, c_c = self._picks(ekf.axes.flat)
+        e0, e1, e2, ss_r, sc_r, cc_r, s_r, c_r, ss_c, sc_c, cc_c, s_c, c_c = picked[:13]
         if self.converged:
             drift = self._drift_variance
             out["E_std.x"], out["E_std.y"], out["E_std.z"] = sqrt(e0 + drift), sqrt(e1 + drift), sqrt(e2 + drift)

@@ -66,7 +66,7 @@ from collections import deque
 
 import numpy as np
 
-from .layout import E_SLOT
+from .layout import E_SLOT, EDOT_SLOT
 
 TWO_PI = 2.0 * math.pi
 MODEL_ERROR_TIME = 5.0  # s: the averaging time of the innovations' lag-one products
@@ -174,13 +174,15 @@ def projected(P: np.ndarray, H: np.ndarray) -> list[float]:
 def picks(layout, respiration_axis: int, cardiac_axis: int) -> operator.itemgetter:
     """Reads, from the axis blocks' [P; x^T] matrix M (3, n + 1, n) as its flat items
     (`AxisBlocks.flat`), P_j[E, E] (x, y, z), then for each cycle, respiration first, its
-    fundamental's P_ss, P_sc, P_cc and (s, c) on its phase axis (eq. 1, 4): thirteen floats."""
+    fundamental's P_ss, P_sc, P_cc and (s, c) on its phase axis (eq. 1, 4), then E and Edot
+    (x, y, z each) of the state: nineteen floats, every item of M that the outputs take."""
     n = layout.block_size
     s = layout.slices()
     entries = [(axis, E_SLOT, E_SLOT) for axis in (0, 1, 2)]
     for axis, (sine, cosine) in ((respiration_axis, (s["a"].start, s["b"].start)),
                                  (cardiac_axis, (s["c"].start, s["d"].start))):
         entries += [(axis, sine, sine), (axis, sine, cosine), (axis, cosine, cosine), (axis, n, sine), (axis, n, cosine)]
+    entries += [(axis, n, slot) for slot in (E_SLOT, EDOT_SLOT) for axis in (0, 1, 2)]
     return operator.itemgetter(*((axis * (n + 1) + row) * n + column for axis, row, column in entries))
 
 
