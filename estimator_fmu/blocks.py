@@ -15,7 +15,7 @@ from fmu_common.quaternion import exp_map, multiply
 from .innovation import InnovationMonitor
 from .layout import E_SLOT, EDOT_SLOT
 
-VIEWS = ("x", "xT", "P", "_diagonal", "_MHt", "_b", "_last", "_g", "_g_column", "_g_row",
+VIEWS = ("x", "xT", "P", "_diagonal", "_edot_variance", "_MHt", "_b", "_last", "_g", "_g_column", "_g_row",
          "_root", "_root_flat", "flat")  # AxisBlocks' derived arrays
 
 
@@ -56,6 +56,7 @@ class AxisBlocks:
         self.x = self.M[:, n]   # (3, n)
         self.xT = self.x.T      # (n, 3), for products of rows with the state
         self._diagonal = np.einsum("aii->ai", self.P)
+        self._edot_variance = self._diagonal[:, EDOT_SLOT]
         self._MHt = np.zeros((3, n + 1))  # M H^T of the last innovation
         self._b, self._last = self._MHt[:, :n], self._MHt[:, n]
         self._g = np.zeros((3, n + 1))
@@ -89,7 +90,7 @@ class AxisBlocks:
             self.x[:, EDOT_SLOT] = 0.0
         self.moving = velocity is not None
         self._diagonal += process
-        self._diagonal[:, EDOT_SLOT] = process[:, EDOT_SLOT]
+        self._edot_variance[...] = process[:, EDOT_SLOT]
 
     def innovation(self, z: Sequence[float], H: np.ndarray, r: float | Sequence[float],
                    predicted: Sequence[float] | None = None) -> tuple[list[float], list[float], np.ndarray]:

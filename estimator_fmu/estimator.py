@@ -122,7 +122,7 @@ class Estimator:
         self._projected = None
         position, quaternion, readouts = _measurements(inputs)
         valid = bool(inputs.get("tracker.valid", True))
-        position_ok = valid and _usable_position(inputs)
+        position_ok = valid and _usable_position(position)
         quaternion_ok = valid and _usable_quaternion(quaternion)
         status = self._take_position(position, quaternion, readouts, dt) if position_ok else self._coast(dt)
         if quaternion_ok:
@@ -297,7 +297,7 @@ class Estimator:
     def _restart(self, position: list[float] | np.ndarray, quaternion: list[float], readouts: list[float]) -> None:
         """Start the filter afresh from measurements (kept state where a measurement is unusable)."""
         old = self.ekf
-        if not abs(position[0]) + abs(position[1]) + abs(position[2]) < POSITION_LIMIT:
+        if not _usable_position(position):
             usable_E = float(np.abs(old.E).sum()) < POSITION_LIMIT
             position = old.E if usable_E else self.held_E
             if not float(np.abs(position).sum()) < POSITION_LIMIT:
@@ -439,13 +439,14 @@ class Estimator:
 def can_start(inputs: dict) -> bool:
     """Whether the inputs hold a tracker sample to start the filter from: marked valid, a
     finite position within POSITION_LIMIT and a usable quaternion."""
+    position = [float(inputs[n]) for n in ("tracker.x", "tracker.y", "tracker.z")]
     quaternion = [float(inputs[n]) for n in ("tracker.qw", "tracker.qx", "tracker.qy", "tracker.qz")]
-    return bool(inputs.get("tracker.valid", True)) and _usable_position(inputs) and _usable_quaternion(quaternion)
+    return bool(inputs.get("tracker.valid", True)) and _usable_position(position) and _usable_quaternion(quaternion)
 
 
-def _usable_position(inputs: dict) -> bool:
+def _usable_position(position: list[float]) -> bool:
     """Finite and within POSITION_LIMIT (one chained sum: NaN and inf fail the comparison)."""
-    return abs(inputs["tracker.x"]) + abs(inputs["tracker.y"]) + abs(inputs["tracker.z"]) < POSITION_LIMIT
+    return abs(position[0]) + abs(position[1]) + abs(position[2]) < POSITION_LIMIT
 
 
 def _usable_rates(rates: list[float], fallback: list[float] | tuple[float, float]) -> list[float]:
