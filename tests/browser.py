@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import asyncio
 import json
+import os
 import shutil
+import signal
 import subprocess
 import tempfile
 import time
@@ -32,7 +34,7 @@ class Page:
             [find_chromium(), "--headless=new", "--no-sandbox", "--disable-gpu", "--no-first-run",
              "--remote-debugging-port=0", f"--user-data-dir={self._profile.name}",
              f"--window-size={width},{height}", "about:blank"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
         self._loop = asyncio.new_event_loop()
         self._id = 0
         try:
@@ -132,13 +134,29 @@ class Page:
         return Path(path)
 
     def close(self) -> None:
-        self._process.terminate()
+        # Chromium's helper processes (renderer, crash handler) outlive the main one and keep
+        # writing into the profile: end the whole process group before the profile goes.
+        self._signal_group(signal.SIGTERM)
         try:
             self._process.wait(10)
         except subprocess.TimeoutExpired:
             self._process.kill()
+            self._process.wait(10)
+        self._signal_group(signal.SIGKILL)
         self._loop.close()
-        self._profile.cleanup()
+        for _ in range(20):
+            try:
+                self._profile.cleanup()
+                return
+            except OSError:  # a helper still finishing its last write
+                time.sleep(0.1)
+        shutil.rmtree(self._profile.name, ignore_errors=True)
+
+    def _signal_group(self, sig: int) -> None:
+        try:
+            os.killpg(self._process.pid, sig)
+        except ProcessLookupError:
+            pass
 
     def __enter__(self) -> Page:
         return self
