@@ -11,7 +11,8 @@ only. `complete(container_md, inner_mds, spec)` adds what the FMUs inside declar
   exposed parameter, that container parameter; an input the container leaves unconnected keeps
   its start value and is no dependency. An unknown the inner FMU does not describe stays
   undescribed (every known, as FMI 2.0 reads an absent `dependencies`);
-* the project's `author`, `version`, `license` and `copyright` (`project_metadata`).
+* the project's `author`, `version`, `license` and `copyright`, as the FMUs carry them
+  (`fmu_common.documentation.project_metadata`).
 
 `spec` is the container's JSON description (orchestration.cosim.container.description), which
 says what each container variable is: an output `[fmu, name, exposed]`, a parameter
@@ -20,17 +21,15 @@ variable `<fmu stem, lower case>.<name>`.
 """
 from __future__ import annotations
 
-import importlib.metadata
-import re
 from pathlib import Path
 
 from lxml import etree
 
+from fmu_common.documentation import ABOUT
+from fmu_common.documentation import project_metadata as _project_metadata
+
 PARSER = etree.XMLParser(remove_blank_text=True)
 
-# The project's author and licence where the installed package's metadata gives none.
-AUTHOR = "HeartLander project"
-LICENSE = "MIT"
 DESCRIPTION = ("HeartLander's closed loop: the plant and the estimator FMUs of HeartLander.ssp "
                "connected and stepped together")
 REAL_ATTRIBUTES = ("declaredType", "unit", "displayUnit", "min", "max", "nominal")
@@ -38,22 +37,9 @@ INTEGER_ATTRIBUTES = ("min", "max")
 
 
 def project_metadata() -> dict[str, str]:
-    """author, version, license and copyright of the model description, from the package metadata."""
-    try:
-        found = importlib.metadata.metadata("heartlander")
-    except importlib.metadata.PackageNotFoundError:
-        found = {}
-    author = found.get("Author") or _name_of(found.get("Author-email")) or AUTHOR
-    licence = found.get("License-Expression") or found.get("License") or LICENSE
-    return {"author": author, "version": found.get("Version") or "0", "license": licence,
-            "copyright": f"Copyright (c) {author}"}
-
-
-def _name_of(author_email: str | None) -> str | None:
-    """'A, B <b@x>' -> 'A, B' (the names of a core-metadata Author-email field)."""
-    if not author_email:
-        return None
-    return re.sub(r"\s*<[^>]*>", "", author_email).strip() or None
+    """author, version, license and copyright of the model description: the FMUs' own."""
+    about = _project_metadata("orchestration")
+    return {key: about[key] for key in ABOUT}
 
 
 class _Fmu:
@@ -178,4 +164,4 @@ def complete(description: bytes, inner: dict[str, bytes], spec: dict) -> bytes:
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
 
 
-__all__ = ["AUTHOR", "LICENSE", "complete", "project_metadata"]
+__all__ = ["complete", "project_metadata"]
