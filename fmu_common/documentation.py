@@ -30,7 +30,8 @@ from pathlib import Path
 from xml.etree import ElementTree
 from xml.sax.saxutils import escape
 
-from .shim import HEADERS, range_text
+from .parameters import range_text
+from .shim import HEADERS
 
 DESCRIPTION = "modelDescription.xml"
 ABOUT = ("version", "author", "copyright", "license")  # the model description's attributes set here

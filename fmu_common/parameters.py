@@ -60,3 +60,17 @@ def fmi_bounds(meta: dict, kind: str) -> tuple[float | int | None, float | int |
     if kind == "Integer":
         return (None if low is None else math.ceil(low)), (None if high is None else math.floor(high))
     return (None if low is None else float(low)), (None if high is None else float(high))
+
+
+def value_text(value: float) -> str:
+    """A number as the range messages show it: the shortest text that reads back as it ("-1", "0.1")."""
+    return repr(float(value)).removesuffix(".0")
+
+
+def range_text(low: float, high: float) -> str:
+    """A declared FMI [min, max] as every message shows it (the shim's, the host runners', the
+    FMU's documentation): an open end where min is the next double above a shorter number
+    ("(0, 5]" for min = 5e-324, `fmi_bounds` of an open lower end), an infinite end for none."""
+    below = math.nextafter(low, -math.inf)
+    start = f"({value_text(below)}" if math.isfinite(low) and len(value_text(below)) < len(value_text(low)) else f"[{value_text(low)}"
+    return f"{start}, {value_text(high)}]"

@@ -94,8 +94,22 @@ def test_the_libcosim_and_ecos_runners_refuse_a_parameter_set_out_of_bounds_befo
             if info.filename == "resources/stepping.ssv":
                 data = re.sub(rb'(name="plant.operator.start_time">\s*<ssv:Real value=")[^"]*', rb"\g<1>-1", data)
             copy.writestr(info, data)
-    with pytest.raises(HostError, match=r"'stepping': plant.operator.start_time = -1.0 is outside its range \[0, 1e\+09\]"):
+    with pytest.raises(HostError, match=r"'stepping': plant.operator.start_time = -1 is outside its range \[0, 1000000000\]"):
         HOSTS[host](bad, 0.1, 0.01, "stepping")
+
+
+def test_the_runners_show_a_bound_as_the_shim_does():
+    from fmu_common.parameters import declared, fmi_bounds
+    from orchestration.cosim.host_common import bound_problem
+    from plant_fmu.parameters import PlantParameters
+
+    meta = next(meta for _, meta in declared(PlantParameters()) if meta["name"] == "cardiac.frequency")
+    low, high = fmi_bounds(meta, "Real")
+    # the shim's refusal of the same set (tests/test_parameter_bounds.py's REFUSAL)
+    assert bound_problem("cardiac.frequency", -1.0, low, high) == "cardiac.frequency = -1 is outside its range (0, 5]"
+    assert bound_problem("x", math.inf, 0.0, 1e9) == "x = inf is outside its range [0, 1000000000] (not finite)"
+    assert bound_problem("x", 0.5, 0.0, 1.0) is None
+    assert bound_problem("x", True, 2.0, 3.0) is None
 
 
 def test_libcosim_survives_non_finite_inputs_and_the_outputs_stay_finite(fmu_dir, libcosim_available):

@@ -14,7 +14,7 @@ from xml.etree import ElementTree
 import pytest
 
 from fmu_common.documentation import ABOUT, DESCRIPTION, project_metadata, with_attributes
-from fmu_common.shim import range_text
+from fmu_common.parameters import range_text
 
 ROOT = Path(__file__).resolve().parents[1]
 ENTRIES = ("documentation/index.html", "documentation/model.png", "model.png", "documentation/licenses/license.txt")

@@ -28,6 +28,7 @@ from xml.etree import ElementTree
 from ..host_env import python_env
 from ..life_cycle import c_header
 from ..namespace import carried_module
+from ..parameters import range_text
 from . import fmi3
 
 HERE = Path(__file__).resolve().parent
@@ -118,18 +119,6 @@ def model_header(description: bytes, inner: bytes = b"",
 
 def _c_double(text: str | None, missing: str) -> str:
     return missing if text is None else float(text).hex()
-
-
-def _shown(value: float) -> str:
-    return repr(value).removesuffix(".0")
-
-
-def range_text(low: float, high: float) -> str:
-    """A declared [min, max] as a message shows it: an open end where min is the next double
-    above a shorter number ("(0, 5]" for min = 5e-324), an infinite end for none."""
-    below = math.nextafter(low, -math.inf)
-    start = f"({_shown(below)}" if math.isfinite(low) and len(_shown(below)) < len(_shown(low)) else f"[{_shown(low)}"
-    return f"{start}, {_shown(high)}]"
 
 
 _BOUNDED = {"Real": "R", "Integer": "I", "Float64": "R", "Int32": "I"}  # FMI 2.0's types, FMI 3.0's

@@ -8,6 +8,8 @@ from pathlib import Path
 
 from lxml import etree
 
+from fmu_common.parameters import range_text, value_text
+
 from .ssp import FMU_FILES, NS, read_parameter_set, read_ssd
 
 
@@ -44,9 +46,19 @@ def check_parameter_bounds(ssp: Path, parameter_set: str) -> None:
             typed = {v.get("name"): v[0] for v in root.iterfind("ModelVariables/ScalarVariable")}
             for name, (_, value) in values.get(component, {}).items():
                 low, high = (float(typed[name].get(a, d)) for a, d in (("min", "-inf"), ("max", "inf")))
-                if isinstance(value, float | int) and not isinstance(value, bool) and not low <= value <= high:
-                    raise HostError(f"parameter set '{parameter_set}': {component}.{name} = {value} is outside its "
-                                    f"range [{low:g}, {high:g}]" + ("" if math.isfinite(value) else " (not finite)"))
+                problem = bound_problem(f"{component}.{name}", value, low, high)
+                if problem:
+                    raise HostError(f"parameter set '{parameter_set}': {problem}")
+
+
+def bound_problem(name: str, value: object, low: float, high: float) -> str | None:
+    """Why a number set to the variable `name` lies outside its declared [low, high], in the
+    shim's words ("x = -1 is outside its range (0, 5]"), or None (a value that is no number is
+    the host's to refuse)."""
+    if not isinstance(value, float | int) or isinstance(value, bool) or low <= value <= high:
+        return None
+    return (f"{name} = {value_text(value)} is outside its range {range_text(low, high)}"
+            + ("" if math.isfinite(value) else " (not finite)"))
 
 
 def _steps(stop: float, step: float) -> int:
