@@ -1,36 +1,55 @@
-"""Recorded heart motion: the estimator FMU against reference predictors, one frame ahead.
+"""Recorded heart motion: the estimator FMU against reference predictors on three records.
 
-On each of the four points of orchestration/runs/data/heart-phantom-stereo.csv (a beating-heart
-phantom tracked at 25 fps), scored side by side on the same frames, the last fifth of the
-record (3-D RMS against the recorded frame, mm):
-  F        the estimator FMU's F output, replayed as a still robot's tracker with default
-           settings and no rate readouts (orchestration/runs/replay.py)
-  hold     the last frame
-  AR(12)   per axis, fitted by least squares on the first four fifths
-  Fourier  a batch fit (3 respiration, 5 cardiac harmonics, both frequencies fitted) of the
-           first four fifths, extrapolated; and the whole record's residual about its own fit
-The goal on every point: F <= 0.9 x hold and F <= 1.1 x AR(12). The baselines are
-checked against the data README's (hold 0.82-1.19 mm, AR(12) 0.35-0.57 mm, Fourier residual
-0.36-0.80 mm).
+The estimator FMU runs only through FMI (fmpy), replayed as a still robot's tracker at its
+defaults (orchestration/runs/replay.py: row k's outputs have seen frames up to k - 1), on
 
-Prediction ahead: F_ahead (prediction.horizon h = 0.04, 0.1, 0.15 s) against
-  the phantom plant's truth.F at t + h, closed loop (the `stationary` scenario, after 10 s),
-  beside F itself held for h (no compensation);
-  the record h later, beside holding the last frame: at 0.04, 0.08, 0.12 and 0.16 s that is
-  a recorded frame; 0.1 and 0.15 s fall between frames, where the record is interpolated
-  linearly (which averages two frames' noise, so those two rows read somewhat low).
+  phantom  the four points of orchestration/runs/data/heart-phantom-stereo.csv (750 frames);
+  in vivo  the four points of heart-invivo-stereo-600.csv (600 frames, scored on 480-599);
+  porcine  the plant FMU's truth.F under porcine.toml's plant settings with no steps, 30 s
+           sampled at 25 fps, 0.1 mm of noise added, seeds 1-8 (orchestration/runs/plant_record.py);
 
-    python benchmarks/recorded_motion.py [--fmus DIR] [--json PATH] [--strict]
+each without readouts and with them: in vivo ecg.valid and ventilator.valid true, heart_rate
+1.695 Hz (the middle of the batch fit's 1.66-1.73 Hz), resp_rate 0.167 Hz; phantom heart_rate
+1.49 Hz (the data README's, the batch fit's 1.489 Hz) and resp_rate the median over the points
+of the whole record's batch fit; porcine the plant's own readouts, frame by frame.
 
-Exits 1 when a goal fails only with --strict. Without --fmus the FMUs are built from the
-current sources into a temporary folder.
+Scored on each record's last fifth, 3-D RMS against the recorded frame [mm], by lead L (the
+frame predicted L frames past the last frame seen): F at L = 1 (one frame ahead), F_ahead at
+prediction.horizon 0.08 and 0.16 s (L = 3 and 5: 0.12 and 0.2 s past the last frame seen),
+beside holding the last frame L frames and AR(12) fitted directly for each lead on the first
+four fifths (orchestration/analysis/predictors.py). heart_rate_est after 10 s: its mean
+relative distance to the truth (in vivo: the interval 1.66-1.73 Hz; phantom 1.49 Hz; porcine:
+truth.heart_rate frame by frame), and whether any frame after 10 s is nearer a half or a double
+of it (below 1/sqrt(2) or above sqrt(2) of the interval's middle, 1.49 Hz or the truth's
+median). The share of frames with status REJECTED. Each goal of issue 22 becomes a PASS/FAIL row.
+
+The phantom's own table: every point one frame ahead against hold, AR(12) and a batch Fourier
+fit (extrapolated, and the whole record's residual), checked against the data README (hold
+0.82-1.19 mm, AR(12) 0.35-0.57 mm, Fourier residual 0.36-0.80 mm); goal F <= 0.9 x hold and
+<= 1.1 x AR(12). Prediction ahead on the phantom: F_ahead (prediction.horizon h = 0.04-0.16 s)
+against the phantom plant's truth.F at t + h, closed loop (the `stationary` scenario, after
+10 s), beside F held for h; and the record h later, beside holding the last frame (0.1 and
+0.15 s fall between frames, where the record is interpolated linearly, which averages two
+frames' noise: those rows read somewhat low).
+
+    python benchmarks/recorded_motion.py [--fmus DIR] [--json PATH] [--jobs N] [--quick] [--strict]
+
+--quick: porcine seeds 1-2 and no closed loops, written to recorded_motion-quick.json unless
+--json says otherwise (the docs' tables read the full run's JSON). --jobs: the replays run in a
+process pool of N workers (default 2). Exits 1 when a goal fails only with --strict. Without
+--fmus the FMUs are built from the current sources into a temporary folder.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -40,7 +59,7 @@ from fmu_common.build import build_all
 from orchestration.analysis import predictors as p
 from orchestration.analysis.metrics import vectors
 from orchestration.cosim.record import Record
-from orchestration.runs import replay
+from orchestration.runs import plant_record, replay
 from orchestration.runs.recorded_motion import DATA, read
 from orchestration.runs.scenarios import Scenario
 from orchestration.runs.simulation import simulate
@@ -68,7 +87,7 @@ def score_point(estimator_fmu: Path, point: int) -> dict[str, float]:
     truth = track[split:]
     table = replay_point(estimator_fmu, point)
     F = np.column_stack([table[f"F.{a}"] for a in "xyz"])
-    fit = p.fit_fourier(t, track)
+    fit = phantom_fit(point)
     return {
         "F": p.rms3(F[split:] - truth),
         "hold": p.rms3(p.hold_one_frame(track, split) - truth),
@@ -102,54 +121,297 @@ def recorded_ahead(estimator_fmu: Path, point: int, horizon: float) -> dict[str,
             "hold": replay.ahead_error(t, track, np.roll(track, 1, axis=0), horizon, split)}
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--fmus", type=Path, help="folder of built FMUs (default: build into a temporary folder)")
-    parser.add_argument("--json", type=Path, default=Path(__file__).parent / "results" / "recorded_motion.json")
-    parser.add_argument("--strict", action="store_true", help="exit 1 when a goal fails")
-    args = parser.parse_args()
-    with tempfile.TemporaryDirectory() as scratch:
-        fmus = args.fmus or Path(scratch)
-        if args.fmus is None:
-            build_all(fmus)
-        estimator_fmu = fmus / "HeartLanderEstimator.fmu"
-        scores = {point: score_point(estimator_fmu, point) for point in range(4)}
-        plant = {h: plant_ahead(fmus, h) for h in HORIZONS}
-        recorded = {h: {point: recorded_ahead(estimator_fmu, point, h) for point in range(4)} for h in HORIZONS}
-    columns = ("F", "hold", "AR(12)", "Fourier", "Fourier residual")
-    print("one frame ahead (0.04 s) on the last fifth, 3-D RMS [mm]; Fourier residual: whole record")
-    print(f"{'point':<7}" + "".join(f"{c:>18}" for c in columns) + f"{'F / hold':>10}{'F / AR':>8}  goal")
+# --- the three records --------------------------------------------------------------------------
+
+LEADS = {1: "one frame", 3: "0.12 s", 5: "0.2 s"}  # frames past the last frame seen
+HORIZON_OF_LEAD = {3: 0.08, 5: 0.16}  # s: prediction.horizon; the replay's F is lead 1
+INVIVO_FILE = "heart-invivo-stereo-600.csv"
+INVIVO_BAND = (1.66, 1.73)  # Hz: the batch fit's heart rate over the whole recording
+INVIVO_READOUTS = {"heart_rate": 1.695, "resp_rate": 0.167}
+PHANTOM_HEART_RATE = 1.49   # Hz
+PORCINE_SEEDS = range(1, 9)
+RATE_AFTER = 10.0  # s
+OCTAVE = math.sqrt(2.0)  # a rate beyond this ratio to the truth is nearer its double (or half)
+LIMITS = {"to_hold": 1.0, "to_ar_one": 1.1, "to_ar_ahead": 1.0, "rate": 0.03, "rejected": 0.01,
+          "phantom_to_hold": MAX_TO_HOLD, "phantom_to_ar": MAX_TO_AR}
+
+
+@dataclass
+class Track:
+    """One point or seed of a record: its frames, where the scoring starts, the estimator's
+    inputs without and with readouts, and the heart rate's truth (an interval, or per frame)."""
+    record: str
+    name: str
+    z: np.ndarray
+    inputs: dict[bool, replay.ReplayInputs]
+    rate_truth: tuple[float, float] | np.ndarray
+    readouts: dict = field(default_factory=dict)
+
+    @property
+    def split(self) -> int:
+        return p.split_index(len(self.z))
+
+
+@cache
+def phantom_fit(point: int) -> p.FourierFit:
+    record = read()
+    return p.fit_fourier(record.time, record.point(point))
+
+
+def phantom_readouts() -> dict[str, float]:
+    respiration = float(np.median([phantom_fit(k).respiration_hz for k in range(4)]))
+    return {"heart_rate": PHANTOM_HEART_RATE, "resp_rate": respiration}
+
+
+def input_names(estimator_fmu: Path) -> list[str]:
+    return [v.name for v in read_model_description(str(estimator_fmu)).modelVariables if v.causality == "input"]
+
+
+def csv_tracks(estimator_fmu: Path, record: str, file: str, readouts: dict[str, float],
+               rate_truth: tuple[float, float]) -> list[Track]:
+    names, points = input_names(estimator_fmu), read(replay.DATA_DIR / file)
+    given = {"ecg.valid": True, "ventilator.valid": True, **readouts}
+    tracks = []
+    for k in range(len(points.points)):
+        inputs = {}
+        for with_readouts in (False, True):
+            scenario = Scenario(name=f"{record} point {k}", kind="replay", duration=1e9, step_size=0.04,
+                                replay={"file": file, "point": k}, inputs=given if with_readouts else {})
+            inputs[with_readouts] = replay.replay_inputs(scenario, names)
+        tracks.append(Track(record, f"point {k}", points.point(k), inputs, rate_truth, dict(given)))
+    return tracks
+
+
+def porcine_tracks(fmus: Path, seeds, pool: ProcessPoolExecutor) -> list[Track]:
+    names = input_names(fmus / "HeartLanderEstimator.fmu")
+    plant = fmus / "HeartLanderPlant.fmu"
+    tracks = []
+    for seed, sampled in zip(seeds, pool.map(plant_record.sample, [plant] * len(seeds), seeds)):
+        inputs = {w: plant_record.replay_inputs(sampled, names, w) for w in (False, True)}
+        tracks.append(Track("porcine", f"seed {seed}", sampled.z, inputs, sampled.heart_rate,
+                            {"readouts": "the plant's own, frame by frame"}))
+    return tracks
+
+
+def run_replay(estimator_fmu: Path, inputs: replay.ReplayInputs, horizon: float) -> dict[str, np.ndarray]:
+    """One replay through the FMU: F, F_ahead, heart_rate_est and whether status was REJECTED."""
+    table = replay.simulate(estimator_fmu, inputs, 0.04, {replay.HORIZON: horizon})
+    rejected = table.enumerations["status"]["REJECTED"]
+    return {"F": vectors(table, "F."), "F_ahead": vectors(table, "F_ahead."),
+            "heart_rate_est": np.array(table["heart_rate_est"]), "rejected": np.array(table["status"]) == rejected}
+
+
+def replays(estimator_fmu: Path, tracks: list[Track], pool: ProcessPoolExecutor) -> list[dict]:
+    """Per track, per readouts (False, True), per lead ahead: the replay's outputs."""
+    jobs = [(t, w, lead) for t in tracks for w in (False, True) for lead in HORIZON_OF_LEAD]
+    runs = pool.map(run_replay, [estimator_fmu] * len(jobs), [t.inputs[w] for t, w, _ in jobs],
+                    [HORIZON_OF_LEAD[lead] for *_, lead in jobs])
+    out = [{False: {}, True: {}} for _ in tracks]
+    index = {id(t): i for i, t in enumerate(tracks)}
+    for (track, with_readouts, lead), run in zip(jobs, runs):
+        out[index[id(track)]][with_readouts][lead] = run
+    return out
+
+
+def rate_scores(rate: np.ndarray, truth: tuple[float, float] | np.ndarray, dt: float = 0.04) -> dict:
+    """heart_rate_est after RATE_AFTER against the truth (module docstring)."""
+    late = slice(int(round(RATE_AFTER / dt)), None)
+    est = rate[late]
+    if isinstance(truth, tuple):
+        low, high = truth
+        error = np.where(est < low, (low - est) / low, np.where(est > high, (est - high) / high, 0.0))
+        reference = 0.5 * (low + high)
+    else:
+        error = np.abs(est / truth[late] - 1.0)
+        reference = float(np.median(truth[late]))  # an ectopic beat is no octave of the heart's rate
+    ratio = est / reference
+    return {"error": float(np.mean(error)), "min_hz": float(est.min()), "max_hz": float(est.max()),
+            "octave": bool(np.any((ratio < 1.0 / OCTAVE) | (ratio > OCTAVE)))}
+
+
+def score_track(track: Track, runs: dict) -> dict:
+    """The track's scores without and with readouts (lead by lead), and the baselines'."""
+    split, z = track.split, track.z
+    hold = {L: p.lead_rms(z, p.hold_lead(z, L), split) for L in LEADS}
+    ar = {L: p.lead_rms(z, p.ar_direct(z, L, split), split) for L in LEADS}
+    scores = {"record": track.record, "track": track.name, "frames": len(z), "scored_from": split,
+              "hold": hold, "AR(12)": ar}
+    for with_readouts, by_lead in runs.items():
+        first = next(iter(by_lead.values()))
+        if any(not np.array_equal(first["F"], run["F"]) for run in by_lead.values()):
+            raise RuntimeError(f"{track.record} {track.name}: F depends on prediction.horizon")
+        F = {1: p.lead_rms(z, p.from_replay(first["F"], 1), split)}
+        F |= {L: p.lead_rms(z, p.from_replay(run["F_ahead"], L), split) for L, run in by_lead.items()}
+        scores["readouts" if with_readouts else "no readouts"] = {
+            "F": F, "to_hold": {L: F[L] / hold[L] for L in LEADS}, "to_ar": {L: F[L] / ar[L] for L in LEADS},
+            "rate": rate_scores(first["heart_rate_est"], track.rate_truth),
+            "rejected": float(np.mean(first["rejected"]))}
+    return scores
+
+
+def select(scores: list[dict], record: str) -> list[dict]:
+    return [s for s in scores if s["record"] == record]
+
+
+def span(values) -> str:
+    values = list(values)
+    return f"{min(values):.3f}-{max(values):.3f}"
+
+
+def goals(scores: list[dict]) -> list[dict]:
+    """Each goal of issue 22 this benchmark shows: id, what, pass, measured."""
+    rows = []
+
+    def add(key, text, ok, measured):
+        rows.append({"id": key, "goal": text, "pass": bool(ok), "measured": measured})
+
+    invivo, porcine, phantom = (select(scores, r) for r in ("in vivo", "porcine", "phantom"))
+    for case, tag in (("no readouts", ""), ("readouts", "_readouts")):
+        runs = [s[case] for s in invivo]
+        to_hold, to_ar = [r["to_hold"][1] for r in runs], [r["to_ar"][1] for r in runs]
+        add(f"invivo{tag}_one_frame", f"in vivo, {case}, every point: F one frame < hold and <= 1.1 x AR(12)",
+            all(h < LIMITS["to_hold"] for h in to_hold) and all(a <= LIMITS["to_ar_one"] for a in to_ar),
+            f"x hold {span(to_hold)}, x AR(12) {span(to_ar)}")
+        for L in (3, 5):
+            to_ar = [r["to_ar"][L] for r in runs]
+            add(f"invivo{tag}_ahead_{LEADS[L].split()[0]}",
+                f"in vivo, {case}, every point: F_ahead {LEADS[L]} past the last frame <= 1.0 x AR(12) direct",
+                all(a <= LIMITS["to_ar_ahead"] for a in to_ar), f"x AR(12) {span(to_ar)}")
+    runs = [s["no readouts"] for s in porcine]
+    errors = [r["rate"]["error"] for r in runs]
+    add("porcine_rate", "porcine 25 fps, no readouts, every seed: heart_rate_est within 3 % of truth.heart_rate "
+        "after 10 s (mean relative error)", all(e <= LIMITS["rate"] for e in errors),
+        f"{100 * min(errors):.1f}-{100 * max(errors):.1f} %, {span(r['rate']['min_hz'] for r in runs)} Hz "
+        f"(lowest) to {span(r['rate']['max_hz'] for r in runs)} Hz (highest)")
+    to_ar = [r["to_ar"][1] for r in runs]
+    add("porcine_one_frame", "porcine 25 fps, no readouts, every seed: F one frame <= 1.1 x AR(12)",
+        all(a <= LIMITS["to_ar_one"] for a in to_ar), f"x AR(12) {span(to_ar)}")
+    runs = [s["no readouts"] for s in invivo]
+    errors = [r["rate"]["error"] for r in runs]
+    add("invivo_rate", "in vivo, no readouts, every point: heart_rate_est within 3 % of 1.66-1.73 Hz after 10 s "
+        "(mean relative distance)", all(e <= LIMITS["rate"] for e in errors),
+        f"{100 * min(errors):.1f}-{100 * max(errors):.1f} %, {min(r['rate']['min_hz'] for r in runs):.3f}-"
+        f"{max(r['rate']['max_hz'] for r in runs):.3f} Hz")
+    octaves = [f"{s['record']} {s['track']} ({case})" for s in scores for case in ("no readouts", "readouts")
+               if s[case]["rate"]["octave"]]
+    add("no_octave", "every record, point and seed, with and without readouts: heart_rate_est never a half or "
+        "a double of the truth after 10 s", not octaves, f"{len(octaves)} of {2 * len(scores)} runs"
+        + (f": {', '.join(octaves[:4])}{' ...' if len(octaves) > 4 else ''}" if octaves else ""))
+    for key, name, group in (("invivo_rejected", "in vivo", invivo), ("phantom_rejected", "phantom", phantom)):
+        shares = [s[case]["rejected"] for s in group for case in ("no readouts", "readouts")]
+        add(key, f"{name}, with and without readouts, every point: at most 1 % of frames REJECTED",
+            all(x <= LIMITS["rejected"] for x in shares), f"{100 * min(shares):.2f}-{100 * max(shares):.2f} %")
+    runs = [s["no readouts"] for s in phantom]
+    to_hold, to_ar = [r["to_hold"][1] for r in runs], [r["to_ar"][1] for r in runs]
+    add("phantom_one_frame", "phantom, no readouts, every point: F one frame <= 0.9 x hold and <= 1.1 x AR(12)",
+        all(h <= LIMITS["phantom_to_hold"] for h in to_hold) and all(a <= LIMITS["phantom_to_ar"] for a in to_ar),
+        f"x hold {span(to_hold)}, x AR(12) {span(to_ar)}")
+    return rows
+
+
+def records(fmus: Path, seeds, jobs: int) -> dict:
+    """Every track of the three records scored, and the goals."""
+    estimator_fmu = fmus / "HeartLanderEstimator.fmu"
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        phantom = phantom_readouts()
+        tracks = (csv_tracks(estimator_fmu, "phantom", DATA.name, phantom, (PHANTOM_HEART_RATE,) * 2)
+                  + csv_tracks(estimator_fmu, "in vivo", INVIVO_FILE, INVIVO_READOUTS, INVIVO_BAND)
+                  + porcine_tracks(fmus, list(seeds), pool))
+        outputs = replays(estimator_fmu, tracks, pool)
+    scores = [score_track(t, o) for t, o in zip(tracks, outputs)]
+    return {"tracks": scores, "goals": goals(scores), "readouts": {"phantom": phantom, "in vivo": INVIVO_READOUTS},
+            "porcine_seeds": list(seeds), "limits": LIMITS, "leads": LEADS, "horizons_s": HORIZON_OF_LEAD}
+
+
+def print_records(result: dict) -> None:
+    print("three records, last fifth, 3-D RMS [mm] by lead past the last frame seen; x: ratio to AR(12) direct")
+    head = f"{'record':<9}{'track':<9}{'readouts':<13}" + "".join(
+        f"{'F ' + LEADS[L]:>14}{'hold':>7}{'AR12':>7}{'x AR':>6}" for L in LEADS) + f"{'rate %':>8}{'octave':>7}{'rej %':>7}"
+    print(head)
+    for s in result["tracks"]:
+        for case in ("no readouts", "readouts"):
+            r = s[case]
+            cells = "".join(f"{r['F'][L]:>14.3f}{s['hold'][L]:>7.3f}{s['AR(12)'][L]:>7.3f}{r['to_ar'][L]:>6.2f}"
+                            for L in LEADS)
+            print(f"{s['record']:<9}{s['track']:<9}{case:<13}{cells}{100 * r['rate']['error']:>8.1f}"
+                  f"{'yes' if r['rate']['octave'] else 'no':>7}{100 * r['rejected']:>7.2f}")
+    print("\ngoals of issue 22")
+    for g in result["goals"]:
+        print(f"  {'PASS' if g['pass'] else 'FAIL'}  {g['goal']}: {g['measured']}")
+
+
+def phantom_table(estimator_fmu: Path, fmus: Path, closed_loops: bool) -> dict:
+    """The phantom's own table and prediction ahead (module docstring)."""
+    scores = {point: score_point(estimator_fmu, point) for point in range(4)}
     verdicts = {}
     for point, s in scores.items():
         to_hold, to_ar = s["F"] / s["hold"], s["F"] / s["AR(12)"]
         verdicts[point] = {"F_to_hold": to_hold, "F_to_ar12": to_ar,
                            "pass": to_hold <= MAX_TO_HOLD and to_ar <= MAX_TO_AR}
+    plant = {h: plant_ahead(fmus, h) for h in HORIZONS} if closed_loops else {}
+    recorded = {h: {point: recorded_ahead(estimator_fmu, point, h) for point in range(4)} for h in HORIZONS}
+    return {"scores_mm": scores, "goal": verdicts, "passed": all(v["pass"] for v in verdicts.values()),
+            "readme_ranges_mm": README, "max_to_hold": MAX_TO_HOLD, "max_to_ar12": MAX_TO_AR,
+            "frame_step_s": read().frame_step, "ahead_mm": {"plant": plant, "recorded": recorded}}
+
+
+def print_phantom(r: dict) -> None:
+    columns = ("F", "hold", "AR(12)", "Fourier", "Fourier residual")
+    print("\nphantom, one frame ahead (0.04 s) on the last fifth, 3-D RMS [mm]; Fourier residual: whole record")
+    print(f"{'point':<7}" + "".join(f"{c:>18}" for c in columns) + f"{'F / hold':>10}{'F / AR':>8}  goal")
+    for point, s in r["scores_mm"].items():
+        v = r["goal"][point]
         print(f"{point:<7}" + "".join(f"{s[c]:>18.3f}" for c in columns)
-              + f"{to_hold:>10.3f}{to_ar:>8.3f}  {'PASS' if verdicts[point]['pass'] else 'FAIL'}")
-    print("\nbaselines against the data README (range over the four points, mm):")
+              + f"{v['F_to_hold']:>10.3f}{v['F_to_ar12']:>8.3f}  {'PASS' if v['pass'] else 'FAIL'}")
     for name, (low, high) in README.items():
-        values = [s[name] for s in scores.values()]
+        values = [s[name] for s in r["scores_mm"].values()]
         print(f"  {name:<18} measured {min(values):.3f}-{max(values):.3f}   README {low:.2f}-{high:.2f}")
-    cardiac = ", ".join(f"{s['Fourier cardiac Hz']:.4f}" for s in scores.values())
-    respiration = ", ".join(f"{s['Fourier respiration Hz']:.3f}" for s in scores.values())
-    print(f"  Fourier fit frequencies: cardiac {cardiac} Hz, respiration {respiration} Hz")
-    print("\nprediction ahead, 3-D RMS [mm]: phantom plant (closed loop, after 10 s) against truth.F(t + h);"
-          "\nrecorded points 0-3 (last fifth) against the frame at t + h")
-    print(f"{'h [s]':<7}{'plant F_ahead':>14}{'plant F held':>14}" + "".join(f"{f'pt{k} F_ahead':>12}{f'pt{k} hold':>10}" for k in range(4)))
+    plant, recorded = r["ahead_mm"]["plant"], r["ahead_mm"]["recorded"]
+    print("\nphantom, prediction ahead, 3-D RMS [mm]: plant closed loop against truth.F(t + h); points 0-3 against"
+          " the frame at t + h")
     for h in HORIZONS:
         cells = "".join(f"{recorded[h][k]['F_ahead']:>12.3f}{recorded[h][k]['hold']:>10.3f}" for k in range(4))
-        label = f"{h:.2f}" + ("" if abs(h / 0.04 - round(h / 0.04)) < 1e-9 else "*")
-        print(f"{label:<7}{plant[h]['F_ahead']:>14.3f}{plant[h]['F held']:>14.3f}{cells}")
-    print("  * between recorded frames: the record interpolated linearly (two frames' noise averaged)")
-    passed = all(v["pass"] for v in verdicts.values())
-    print(f"\ngoal (every point: F <= {MAX_TO_HOLD} x hold and <= {MAX_TO_AR} x AR(12)): {'PASS' if passed else 'FAIL'}")
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps({"benchmark": "recorded_motion", "scores_mm": scores, "goal": verdicts,
-                                     "passed": passed, "readme_ranges_mm": README, "max_to_hold": MAX_TO_HOLD,
-                                     "max_to_ar12": MAX_TO_AR, "frame_step_s": read().frame_step,
-                                     "ahead_mm": {"plant": plant, "recorded": recorded}}, indent=2) + "\n")
-    print(f"wrote {args.json}")
+        closed = f"{plant[h]['F_ahead']:>14.3f}{plant[h]['F held']:>14.3f}" if plant else f"{'-':>14}{'-':>14}"
+        print(f"{h:<7.2f}{closed}{cells}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--fmus", type=Path, help="folder of built FMUs (default: build into a temporary folder)")
+    parser.add_argument("--json", type=Path, help="default benchmarks/results/recorded_motion[-quick].json")
+    parser.add_argument("--jobs", type=int, default=2, help="worker processes for the replays (default 2)")
+    parser.add_argument("--quick", action="store_true", help="porcine seeds 1-2, no closed loops")
+    parser.add_argument("--strict", action="store_true", help="exit 1 when a goal fails")
+    args = parser.parse_args(argv)
+    if args.jobs < 1:
+        parser.error(f"--jobs must be at least 1, got {args.jobs}")
+    results = Path(__file__).parent / "results"
+    path = args.json or results / ("recorded_motion-quick.json" if args.quick else "recorded_motion.json")
+    started = time.perf_counter()
+    with tempfile.TemporaryDirectory() as scratch:
+        fmus = args.fmus or Path(scratch)
+        if args.fmus is None:
+            build_all(fmus)
+        three = records(fmus, PORCINE_SEEDS[:2] if args.quick else PORCINE_SEEDS, args.jobs)
+        phantom = phantom_table(fmus / "HeartLanderEstimator.fmu", fmus, not args.quick)
+    print_records(three)
+    print_phantom(phantom)
+    passed = all(g["pass"] for g in three["goals"]) and phantom["passed"]
+    seconds = time.perf_counter() - started
+    print(f"\nall goals: {'PASS' if passed else 'FAIL'} ({seconds:.0f} s)")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"benchmark": "recorded_motion", "quick": args.quick, "passed": passed,
+                                "seconds": seconds, "records": three, **phantom}, indent=1, default=_plain) + "\n")
+    print(f"wrote {path}")
     return 1 if args.strict and not passed else 0
+
+
+def _plain(value):
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        return value.item()
+    if isinstance(value, range):
+        return list(value)
+    raise TypeError(f"not JSON: {type(value).__name__}")
 
 
 if __name__ == "__main__":

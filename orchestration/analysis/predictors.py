@@ -8,6 +8,10 @@ Fourier fit from the fitted part only):
 * Fourier: a batch least-squares fit of a constant plus Hr respiration and Hc cardiac
   harmonics, with both frequencies fitted (the cardiac one from the periodogram's peak, the
   respiration one on a grid, then both by Nelder-Mead on the residual), extrapolated in time.
+
+Leads: a prediction of frame k made from frames 0..k-L is L frames past the last frame seen
+(L = 1: one frame ahead). `hold_lead` and `ar_direct` give every row k of such a prediction,
+`from_replay` puts a replay's outputs in that layout, and `lead_rms` scores it.
 """
 from __future__ import annotations
 
@@ -120,3 +124,42 @@ def ahead_error(t: np.ndarray, track: np.ndarray, prediction: np.ndarray, horizo
     rows = rows[t[rows] + horizon <= t[-1] + 1e-9]
     target = np.column_stack([np.interp(t[rows] + horizon, t, track[:, j]) for j in range(3)])
     return rms3(prediction[rows] - target)
+
+
+def hold_lead(track: np.ndarray, lead: int) -> np.ndarray:
+    """Row k: frame k - lead (the first rows hold frame 0)."""
+    out = np.empty_like(np.asarray(track, dtype=float))
+    out[lead:] = track[:-lead]
+    out[:lead] = track[0]
+    return out
+
+
+def ar_direct(track: np.ndarray, lead: int, split: int, order: int = 12) -> np.ndarray:
+    """AR(order) fitted directly for the lead, per axis: row k is c + sum_i a_i x_(k-lead-i),
+    least squares on the targets k < split (rows before the first full history hold frame 0).
+    At lead 1 it is `ar_one_frame`."""
+    track = np.asarray(track, dtype=float)
+    n, first = len(track), lead + order - 1
+    out = np.tile(track[0], (n, 1))
+    for j, x in enumerate(track.T):
+        rows = np.column_stack([x[first - lead - i:n - lead - i] for i in range(order)] + [np.ones(n - first)])
+        fitted = np.arange(first, n) < split
+        coefficients, *_ = np.linalg.lstsq(rows[fitted], x[first:][fitted], rcond=None)
+        out[first:, j] = rows @ coefficients
+    return out
+
+
+def from_replay(outputs: np.ndarray, lead: int) -> np.ndarray:
+    """A replay's outputs as predictions by lead: replay row k has seen frames up to k - 1, so
+    an output `lead - 1` frames ahead of its row (F at lead 1, F_ahead at a horizon of lead - 1
+    frames) in row k predicts frame k + lead - 1. Row k of the result predicts frame k (NaN
+    where no row did)."""
+    outputs = np.asarray(outputs, dtype=float)
+    out = np.full_like(outputs, np.nan)
+    out[lead - 1:] = outputs[:len(outputs) - lead + 1]
+    return out
+
+
+def lead_rms(track: np.ndarray, prediction: np.ndarray, split: int) -> float:
+    """3-D RMS of the predictions of frames split..N-1 (rows in the layout of `hold_lead`)."""
+    return rms3(np.asarray(prediction)[split:] - np.asarray(track)[split:])
