@@ -19,9 +19,10 @@ prediction.horizon 0.08 and 0.16 s (L = 3 and 5: 0.12 and 0.2 s past the last fr
 beside holding the last frame L frames and AR(12) fitted directly for each lead on the first
 four fifths (orchestration/analysis/predictors.py). heart_rate_est after 10 s: its mean
 relative distance to the truth (in vivo: the interval 1.66-1.73 Hz; phantom 1.49 Hz; porcine:
-truth.heart_rate frame by frame), and whether any frame after 10 s is nearer a half or a double
-of it (below 1/sqrt(2) or above sqrt(2) of the interval's middle, 1.49 Hz or the truth's
-median). The share of frames with status REJECTED. Each goal of issue 22 becomes a PASS/FAIL row.
+truth.heart_rate frame by frame), and whether it was a half or a double: nearer a half or a
+double of the truth (the interval's middle) than the truth itself, for longer than 1 s in a row
+(longer than a beat: a rate that follows an ectopic beat one beat late is no octave error). The
+share of frames with status REJECTED. Each goal of issue 22 becomes a PASS/FAIL row.
 
 The phantom's own table: every point one frame ahead against hold, AR(12) and a batch Fourier
 fit (extrapolated, and the whole record's residual), checked against the data README (hold
@@ -132,6 +133,7 @@ PHANTOM_HEART_RATE = 1.49   # Hz
 PORCINE_SEEDS = range(1, 9)
 RATE_AFTER = 10.0  # s
 OCTAVE = math.sqrt(2.0)  # a rate beyond this ratio to the truth is nearer its double (or half)
+OCTAVE_TIME = 1.0        # s: longer than a beat
 LIMITS = {"to_hold": 1.0, "to_ar_one": 1.1, "to_ar_ahead": 1.0, "rate": 0.03, "rejected": 0.01,
           "phantom_to_hold": MAX_TO_HOLD, "phantom_to_ar": MAX_TO_AR}
 
@@ -214,19 +216,29 @@ def replays(estimator_fmu: Path, tracks: list[Track], pool: ProcessPoolExecutor)
 
 
 def rate_scores(rate: np.ndarray, truth: tuple[float, float] | np.ndarray, dt: float = 0.04) -> dict:
-    """heart_rate_est after RATE_AFTER against the truth (module docstring)."""
+    """heart_rate_est after RATE_AFTER against the truth: the mean relative error (to an interval:
+    the distance to it), and whether it was ever an octave off (`octave_frames`)."""
     late = slice(int(round(RATE_AFTER / dt)), None)
     est = rate[late]
     if isinstance(truth, tuple):
         low, high = truth
         error = np.where(est < low, (low - est) / low, np.where(est > high, (est - high) / high, 0.0))
-        reference = 0.5 * (low + high)
+        reference = np.full_like(est, 0.5 * (low + high))
     else:
-        error = np.abs(est / truth[late] - 1.0)
-        reference = float(np.median(truth[late]))  # an ectopic beat is no octave of the heart's rate
-    ratio = est / reference
+        reference = np.asarray(truth)[late]
+        error = np.abs(est / reference - 1.0)
     return {"error": float(np.mean(error)), "min_hz": float(est.min()), "max_hz": float(est.max()),
-            "octave": bool(np.any((ratio < 1.0 / OCTAVE) | (ratio > OCTAVE)))}
+            "octave": octave_frames(est / reference, dt) > 0}
+
+
+def octave_frames(ratio: np.ndarray, dt: float = 0.04) -> int:
+    """Frames in runs longer than OCTAVE_TIME whose rate is nearer a half or a double of the truth
+    than the truth itself (ratio beyond sqrt(2)): a lock on the wrong octave, where a rate one
+    beat late at an ectopic beat lasts a beat."""
+    off = (ratio < 1.0 / OCTAVE) | (ratio > OCTAVE)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], off.astype(int), [0]])))
+    lengths = edges[1::2] - edges[::2]
+    return int(np.sum(lengths[lengths * dt > OCTAVE_TIME]))
 
 
 def score_track(track: Track, runs: dict) -> dict:
@@ -281,8 +293,8 @@ def goals(scores: list[dict]) -> list[dict]:
     errors = [r["rate"]["error"] for r in runs]
     add("porcine_rate", "porcine 25 fps, no readouts, every seed: heart_rate_est within 3 % of truth.heart_rate "
         "after 10 s (mean relative error)", all(e <= LIMITS["rate"] for e in errors),
-        f"{100 * min(errors):.1f}-{100 * max(errors):.1f} %, {span(r['rate']['min_hz'] for r in runs)} Hz "
-        f"(lowest) to {span(r['rate']['max_hz'] for r in runs)} Hz (highest)")
+        f"{100 * min(errors):.1f}-{100 * max(errors):.1f} %, heart_rate_est {min(r['rate']['min_hz'] for r in runs):.3f}-"
+        f"{max(r['rate']['max_hz'] for r in runs):.3f} Hz")
     to_ar = [r["to_ar"][1] for r in runs]
     add("porcine_one_frame", "porcine 25 fps, no readouts, every seed: F one frame <= 1.1 x AR(12)",
         all(a <= LIMITS["to_ar_one"] for a in to_ar), f"x AR(12) {span(to_ar)}")
@@ -290,13 +302,17 @@ def goals(scores: list[dict]) -> list[dict]:
     errors = [r["rate"]["error"] for r in runs]
     add("invivo_rate", "in vivo, no readouts, every point: heart_rate_est within 3 % of 1.66-1.73 Hz after 10 s "
         "(mean relative distance)", all(e <= LIMITS["rate"] for e in errors),
-        f"{100 * min(errors):.1f}-{100 * max(errors):.1f} %, {min(r['rate']['min_hz'] for r in runs):.3f}-"
+        f"{100 * min(errors):.1f}-{100 * max(errors):.1f} %, heart_rate_est {min(r['rate']['min_hz'] for r in runs):.3f}-"
         f"{max(r['rate']['max_hz'] for r in runs):.3f} Hz")
-    octaves = [f"{s['record']} {s['track']} ({case})" for s in scores for case in ("no readouts", "readouts")
-               if s[case]["rate"]["octave"]]
+    octaves = {}
+    for s in scores:
+        for case in ("no readouts", "readouts"):
+            if s[case]["rate"]["octave"]:
+                octaves.setdefault(f"{s['record']} {case}", []).append(s["track"].split()[-1])
+    count = sum(len(v) for v in octaves.values())
     add("no_octave", "every record, point and seed, with and without readouts: heart_rate_est never a half or "
-        "a double of the truth after 10 s", not octaves, f"{len(octaves)} of {2 * len(scores)} runs"
-        + (f": {', '.join(octaves[:4])}{' ...' if len(octaves) > 4 else ''}" if octaves else ""))
+        "a double of the truth after 10 s", not octaves, f"{count} of {2 * len(scores)} runs"
+        + "".join(f"; {where}: {', '.join(which)}" for where, which in octaves.items()))
     for key, name, group in (("invivo_rejected", "in vivo", invivo), ("phantom_rejected", "phantom", phantom)):
         shares = [s[case]["rejected"] for s in group for case in ("no readouts", "readouts")]
         add(key, f"{name}, with and without readouts, every point: at most 1 % of frames REJECTED",
