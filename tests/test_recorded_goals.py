@@ -188,9 +188,9 @@ def test_the_porcine_track_is_the_plant_at_25_fps_with_every_event(plant_fmu, po
     assert np.array_equal(fine.truth_F[::4], porcine_seed1.truth_F)  # the same plant, read every 4th step
     assert np.array_equal(fine.heart_rate[::4], porcine_seed1.heart_rate)
     for event in plant_record.EVENTS:
-        beats = fine.readouts[event][1:]  # the first frame has no step before it
-        per_frame = beats.reshape(-1, 4).any(axis=1)[:-1]
-        assert beats.sum() > 5 and np.array_equal(porcine_seed1.readouts[event][1:], per_frame), event
+        # frame k (k >= 1) reports the plant steps that ended at its samples 4k - 3 .. 4k
+        per_frame = fine.readouts[event][1:4 * 749 + 1].reshape(749, 4).any(axis=1)
+        assert per_frame.sum() > 5 and np.array_equal(porcine_seed1.readouts[event][1:], per_frame), event
     assert 1.45 < np.median(porcine_seed1.heart_rate) < 1.55  # porcine.toml's 1.5 Hz heart
     assert plant_record.still_settings()["cardiac.frequency"] == 1.5
     assert not any(name.startswith("operator.") for name in plant_record.still_settings())
