@@ -366,7 +366,7 @@ def phantom_table(estimator_fmu: Path, fmus: Path, closed_loops: bool) -> dict:
                            "pass": to_hold <= MAX_TO_HOLD and to_ar <= MAX_TO_AR}
     plant = {h: plant_ahead(fmus, h) for h in HORIZONS} if closed_loops else {}
     recorded = {h: {point: recorded_ahead(estimator_fmu, point, h) for point in range(4)} for h in HORIZONS}
-    return {"scores_mm": scores, "goal": verdicts, "passed": all(v["pass"] for v in verdicts.values()),
+    return {"scores_mm": scores, "goal": verdicts, "phantom_passed": all(v["pass"] for v in verdicts.values()),
             "readme_ranges_mm": README, "max_to_hold": MAX_TO_HOLD, "max_to_ar12": MAX_TO_AR,
             "frame_step_s": read().frame_step, "ahead_mm": {"plant": plant, "recorded": recorded}}
 
@@ -412,7 +412,7 @@ def main(argv: list[str] | None = None) -> int:
         phantom = phantom_table(fmus / "HeartLanderEstimator.fmu", fmus, not args.quick)
     print_records(three)
     print_phantom(phantom)
-    passed = all(g["pass"] for g in three["goals"]) and phantom["passed"]
+    passed = all(g["pass"] for g in three["goals"]) and phantom["phantom_passed"]
     seconds = time.perf_counter() - started
     print(f"\nall goals: {'PASS' if passed else 'FAIL'} ({seconds:.0f} s)")
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -177,7 +177,7 @@ def recorded_motion(results: Path) -> str:
         ranges.append(f"{name} {min(values):.3f}-{max(values):.3f} mm (README {low:.2f}-{high:.2f})")
     return (_table(["point", *(f"{c} [mm]" for c in columns), "F / hold", "F / AR(12)", "goal"], rows)
             + f"\n\nGoal on every point (F <= {r['max_to_hold']:g} x hold and <= {r['max_to_ar12']:g} x AR(12)): "
-              f"{'PASS' if r['passed'] else 'FAIL'}. Baselines over the four points against the data README: "
+              f"{'PASS' if r['phantom_passed'] else 'FAIL'}. Baselines over the four points against the data README: "
             + "; ".join(ranges) + ".")
 
 
@@ -194,6 +194,45 @@ def recorded_ahead(results: Path) -> str:
                      *(f"{recorded[h][k][w]:.3f}" for k in points for w in ("F_ahead", "hold"))])
     return (_table(header, rows) + "\n\n3-D RMS [mm]. * between recorded frames: the record is interpolated "
             "linearly there, which averages two frames' noise (those rows read low).")
+
+
+def recorded_records(results: Path) -> str:
+    """benchmarks/recorded_motion.py: the three records by lead, every track, with and without readouts."""
+    r = _load(results, "recorded_motion")["records"]
+    leads = r["leads"]
+    header = ["record", "track", "readouts"]
+    for label in leads.values():
+        header += [f"F {label}", "hold", "AR(12)"]
+    header += ["rate error [%]", "octave", "REJECTED [%]"]
+    rows = []
+    for s in r["tracks"]:
+        for case in ("no readouts", "readouts"):
+            run = s[case]
+            cells = [s["record"], s["track"], case]
+            for lead in leads:
+                cells += [f"{run['F'][lead]:.3f}", f"{s['hold'][lead]:.3f}", f"{s['AR(12)'][lead]:.3f}"]
+            cells += [f"{100 * run['rate']['error']:.1f}", "**yes**" if run["rate"]["octave"] else "no",
+                      f"{100 * run['rejected']:.2f}"]
+            rows.append(cells)
+    readouts = r["readouts"]
+    return (_table(header, rows) + "\n\n3-D RMS [mm] on the last fifth of each record (in vivo: frames 480-599), by "
+            "how far past the last frame seen the prediction is; hold and AR(12) fitted directly for that lead on the "
+            "first four fifths. Readouts: in vivo heart_rate "
+            f"{readouts['in vivo']['heart_rate']:g} Hz and resp_rate {readouts['in vivo']['resp_rate']:g} Hz; phantom "
+            f"{readouts['phantom']['heart_rate']:g} Hz and {readouts['phantom']['resp_rate']:.3f} Hz (the batch fit's "
+            "respiration); porcine the plant's own. Rate error: heart_rate_est's mean relative error after 10 s (in vivo: "
+            "its distance to 1.66-1.73 Hz). Octave: nearer a half or a double of the truth than the truth itself for "
+            "over 1 s.")
+
+
+def recorded_goals(results: Path) -> str:
+    """benchmarks/recorded_motion.py: issue 22's goals, PASS/FAIL with what was measured."""
+    r = _load(results, "recorded_motion")
+    rows = [[g["goal"], "PASS" if g["pass"] else "**FAIL**", g["measured"]] for g in r["records"]["goals"]]
+    return (_table(["goal", "result", "measured"], rows, right=False)
+            + f"\n\nAll goals, the phantom's table above included: {'PASS' if r['passed'] else 'FAIL'}. "
+              f"Porcine seeds {r['records']['porcine_seeds'][0]}-{r['records']['porcine_seeds'][-1]}; the whole "
+              f"benchmark ran in {r['seconds']:.0f} s.")
 
 
 def uncertainty(results: Path) -> str:
@@ -239,7 +278,7 @@ def signals(results: Path) -> str:
 
 TABLES: dict[str, Callable[[Path], str]] = {f.__name__: f for f in (
     estimator_cost, estimator_accuracy, rate_tracking, closed_loop_speed, hosts, sweep_scaling, recorded_motion,
-    recorded_ahead, uncertainty, signals)}
+    recorded_ahead, recorded_records, recorded_goals, uncertainty, signals)}
 
 
 def _load(results: Path, name: str) -> dict:
