@@ -227,8 +227,10 @@ def rate_scores(rate: np.ndarray, truth: tuple[float, float] | np.ndarray, dt: f
     else:
         reference = np.asarray(truth)[late]
         error = np.abs(est / reference - 1.0)
+    # the truth's own mean distance from its median: what a constant rate, however well chosen, misses by
+    spread = float(np.mean(np.abs(reference / np.median(reference) - 1.0)))
     return {"error": float(np.mean(error)), "min_hz": float(est.min()), "max_hz": float(est.max()),
-            "octave": octave_frames(est / reference, dt) > 0}
+            "octave": octave_frames(est / reference, dt) > 0, "truth_spread": spread}
 
 
 def octave_frames(ratio: np.ndarray, dt: float = 0.04) -> int:
@@ -294,7 +296,8 @@ def goals(scores: list[dict]) -> list[dict]:
     add("porcine_rate", "porcine 25 fps, no readouts, every seed: heart_rate_est within 3 % of truth.heart_rate "
         "after 10 s (mean relative error)", all(e <= LIMITS["rate"] for e in errors),
         f"{100 * min(errors):.1f}-{100 * max(errors):.1f} %, heart_rate_est {min(r['rate']['min_hz'] for r in runs):.3f}-"
-        f"{max(r['rate']['max_hz'] for r in runs):.3f} Hz")
+        f"{max(r['rate']['max_hz'] for r in runs):.3f} Hz (truth.heart_rate's own mean distance from its median: "
+        f"{100 * min(r['rate']['truth_spread'] for r in runs):.1f}-{100 * max(r['rate']['truth_spread'] for r in runs):.1f} %)")
     to_ar = [r["to_ar"][1] for r in runs]
     add("porcine_one_frame", "porcine 25 fps, no readouts, every seed: F one frame <= 1.1 x AR(12)",
         all(a <= LIMITS["to_ar_one"] for a in to_ar), f"x AR(12) {span(to_ar)}")

@@ -105,7 +105,7 @@ def test_a_half_rate_held_is_an_octave_error_and_a_beat_late_is_not():
 def passing_scores() -> list[dict]:
     def run(ratio):
         return {"F": {}, "to_hold": {1: 0.5, 3: 0.5, 5: 0.5}, "to_ar": {1: ratio, 3: ratio, 5: ratio},
-                "rate": {"error": 0.01, "min_hz": 1.6, "max_hz": 1.7, "octave": False}, "rejected": 0.005}
+                "rate": {"error": 0.01, "min_hz": 1.6, "max_hz": 1.7, "octave": False, "truth_spread": 0.05}, "rejected": 0.005}
     return [{"record": record, "track": f"{record} {k}", "no readouts": run(0.8), "readouts": run(0.8)}
             for record in ("phantom", "in vivo", "porcine") for k in range(2)]
 
