@@ -44,7 +44,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import tempfile
 import time
@@ -59,6 +58,7 @@ from fmpy import read_model_description
 from fmu_common.build import build_all
 from orchestration.analysis import predictors as p
 from orchestration.analysis.metrics import vectors
+from orchestration.analysis.recorded_goals import HORIZON_OF_LEAD, LEADS, LIMITS, goals, score_track
 from orchestration.cosim.record import Record
 from orchestration.runs import plant_record, replay
 from orchestration.runs.recorded_motion import DATA, read
@@ -124,18 +124,11 @@ def recorded_ahead(estimator_fmu: Path, point: int, horizon: float) -> dict[str,
 
 # --- the three records --------------------------------------------------------------------------
 
-LEADS = {1: "one frame", 3: "0.12 s", 5: "0.2 s"}  # frames past the last frame seen
-HORIZON_OF_LEAD = {3: 0.08, 5: 0.16}  # s: prediction.horizon; the replay's F is lead 1
 INVIVO_FILE = "heart-invivo-stereo-600.csv"
 INVIVO_BAND = (1.66, 1.73)  # Hz: the batch fit's heart rate over the whole recording
 INVIVO_READOUTS = {"heart_rate": 1.695, "resp_rate": 0.167}
 PHANTOM_HEART_RATE = 1.49   # Hz
 PORCINE_SEEDS = range(1, 9)
-RATE_AFTER = 10.0  # s
-OCTAVE = math.sqrt(2.0)  # a rate beyond this ratio to the truth is nearer its double (or half)
-OCTAVE_TIME = 1.0        # s: longer than a beat
-LIMITS = {"to_hold": 1.0, "to_ar_one": 1.1, "to_ar_ahead": 1.0, "rate": 0.03, "rejected": 0.01,
-          "phantom_to_hold": MAX_TO_HOLD, "phantom_to_ar": MAX_TO_AR}
 
 
 @dataclass
@@ -148,10 +141,6 @@ class Track:
     inputs: dict[bool, replay.ReplayInputs]
     rate_truth: tuple[float, float] | np.ndarray
     readouts: dict = field(default_factory=dict)
-
-    @property
-    def split(self) -> int:
-        return p.split_index(len(self.z))
 
 
 @cache
@@ -215,119 +204,6 @@ def replays(estimator_fmu: Path, tracks: list[Track], pool: ProcessPoolExecutor)
     return out
 
 
-def rate_scores(rate: np.ndarray, truth: tuple[float, float] | np.ndarray, dt: float = 0.04) -> dict:
-    """heart_rate_est after RATE_AFTER against the truth: the mean relative error (to an interval:
-    the distance to it), and whether it was ever an octave off (`octave_frames`)."""
-    late = slice(int(round(RATE_AFTER / dt)), None)
-    est = rate[late]
-    if isinstance(truth, tuple):
-        low, high = truth
-        error = np.where(est < low, (low - est) / low, np.where(est > high, (est - high) / high, 0.0))
-        reference = np.full_like(est, 0.5 * (low + high))
-    else:
-        reference = np.asarray(truth)[late]
-        error = np.abs(est / reference - 1.0)
-    # the truth's own mean distance from its median: what a constant rate, however well chosen, misses by
-    spread = float(np.mean(np.abs(reference / np.median(reference) - 1.0)))
-    return {"error": float(np.mean(error)), "min_hz": float(est.min()), "max_hz": float(est.max()),
-            "octave": octave_frames(est / reference, dt) > 0, "truth_spread": spread}
-
-
-def octave_frames(ratio: np.ndarray, dt: float = 0.04) -> int:
-    """Frames in runs longer than OCTAVE_TIME whose rate is nearer a half or a double of the truth
-    than the truth itself (ratio beyond sqrt(2)): a lock on the wrong octave, where a rate one
-    beat late at an ectopic beat lasts a beat."""
-    off = (ratio < 1.0 / OCTAVE) | (ratio > OCTAVE)
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], off.astype(int), [0]])))
-    lengths = edges[1::2] - edges[::2]
-    return int(np.sum(lengths[lengths * dt > OCTAVE_TIME]))
-
-
-def score_track(track: Track, runs: dict) -> dict:
-    """The track's scores without and with readouts (lead by lead), and the baselines'."""
-    split, z = track.split, track.z
-    hold = {L: p.lead_rms(z, p.hold_lead(z, L), split) for L in LEADS}
-    ar = {L: p.lead_rms(z, p.ar_direct(z, L, split), split) for L in LEADS}
-    scores = {"record": track.record, "track": track.name, "frames": len(z), "scored_from": split,
-              "hold": hold, "AR(12)": ar}
-    for with_readouts, by_lead in runs.items():
-        first = next(iter(by_lead.values()))
-        if any(not np.array_equal(first["F"], run["F"]) for run in by_lead.values()):
-            raise RuntimeError(f"{track.record} {track.name}: F depends on prediction.horizon")
-        F = {1: p.lead_rms(z, p.from_replay(first["F"], 1), split)}
-        F |= {L: p.lead_rms(z, p.from_replay(run["F_ahead"], L), split) for L, run in by_lead.items()}
-        scores["readouts" if with_readouts else "no readouts"] = {
-            "F": F, "to_hold": {L: F[L] / hold[L] for L in LEADS}, "to_ar": {L: F[L] / ar[L] for L in LEADS},
-            "rate": rate_scores(first["heart_rate_est"], track.rate_truth),
-            "rejected": float(np.mean(first["rejected"]))}
-    return scores
-
-
-def select(scores: list[dict], record: str) -> list[dict]:
-    return [s for s in scores if s["record"] == record]
-
-
-def span(values) -> str:
-    values = list(values)
-    return f"{min(values):.3f}-{max(values):.3f}"
-
-
-def goals(scores: list[dict]) -> list[dict]:
-    """Each goal of issue 22 this benchmark shows: id, what, pass, measured."""
-    rows = []
-
-    def add(key, text, ok, measured):
-        rows.append({"id": key, "goal": text, "pass": bool(ok), "measured": measured})
-
-    invivo, porcine, phantom = (select(scores, r) for r in ("in vivo", "porcine", "phantom"))
-    for case, tag in (("no readouts", ""), ("readouts", "_readouts")):
-        runs = [s[case] for s in invivo]
-        to_hold, to_ar = [r["to_hold"][1] for r in runs], [r["to_ar"][1] for r in runs]
-        add(f"invivo{tag}_one_frame", f"in vivo, {case}, every point: F one frame < hold and <= 1.1 x AR(12)",
-            all(h < LIMITS["to_hold"] for h in to_hold) and all(a <= LIMITS["to_ar_one"] for a in to_ar),
-            f"x hold {span(to_hold)}, x AR(12) {span(to_ar)}")
-        for L in (3, 5):
-            to_ar = [r["to_ar"][L] for r in runs]
-            add(f"invivo{tag}_ahead_{LEADS[L].split()[0]}",
-                f"in vivo, {case}, every point: F_ahead {LEADS[L]} past the last frame <= 1.0 x AR(12) direct",
-                all(a <= LIMITS["to_ar_ahead"] for a in to_ar), f"x AR(12) {span(to_ar)}")
-    runs = [s["no readouts"] for s in porcine]
-    errors = [r["rate"]["error"] for r in runs]
-    add("porcine_rate", "porcine 25 fps, no readouts, every seed: heart_rate_est within 3 % of truth.heart_rate "
-        "after 10 s (mean relative error)", all(e <= LIMITS["rate"] for e in errors),
-        f"{100 * min(errors):.1f}-{100 * max(errors):.1f} %, heart_rate_est {min(r['rate']['min_hz'] for r in runs):.3f}-"
-        f"{max(r['rate']['max_hz'] for r in runs):.3f} Hz (truth.heart_rate's own mean distance from its median: "
-        f"{100 * min(r['rate']['truth_spread'] for r in runs):.1f}-{100 * max(r['rate']['truth_spread'] for r in runs):.1f} %)")
-    to_ar = [r["to_ar"][1] for r in runs]
-    add("porcine_one_frame", "porcine 25 fps, no readouts, every seed: F one frame <= 1.1 x AR(12)",
-        all(a <= LIMITS["to_ar_one"] for a in to_ar), f"x AR(12) {span(to_ar)}")
-    runs = [s["no readouts"] for s in invivo]
-    errors = [r["rate"]["error"] for r in runs]
-    add("invivo_rate", "in vivo, no readouts, every point: heart_rate_est within 3 % of 1.66-1.73 Hz after 10 s "
-        "(mean relative distance)", all(e <= LIMITS["rate"] for e in errors),
-        f"{100 * min(errors):.1f}-{100 * max(errors):.1f} %, heart_rate_est {min(r['rate']['min_hz'] for r in runs):.3f}-"
-        f"{max(r['rate']['max_hz'] for r in runs):.3f} Hz")
-    octaves = {}
-    for s in scores:
-        for case in ("no readouts", "readouts"):
-            if s[case]["rate"]["octave"]:
-                octaves.setdefault(f"{s['record']} {case}", []).append(s["track"].split()[-1])
-    count = sum(len(v) for v in octaves.values())
-    add("no_octave", "every record, point and seed, with and without readouts: heart_rate_est never a half or "
-        "a double of the truth after 10 s", not octaves, f"{count} of {2 * len(scores)} runs"
-        + "".join(f"; {where}: {', '.join(which)}" for where, which in octaves.items()))
-    for key, name, group in (("invivo_rejected", "in vivo", invivo), ("phantom_rejected", "phantom", phantom)):
-        shares = [s[case]["rejected"] for s in group for case in ("no readouts", "readouts")]
-        add(key, f"{name}, with and without readouts, every point: at most 1 % of frames REJECTED",
-            all(x <= LIMITS["rejected"] for x in shares), f"{100 * min(shares):.2f}-{100 * max(shares):.2f} %")
-    runs = [s["no readouts"] for s in phantom]
-    to_hold, to_ar = [r["to_hold"][1] for r in runs], [r["to_ar"][1] for r in runs]
-    add("phantom_one_frame", "phantom, no readouts, every point: F one frame <= 0.9 x hold and <= 1.1 x AR(12)",
-        all(h <= LIMITS["phantom_to_hold"] for h in to_hold) and all(a <= LIMITS["phantom_to_ar"] for a in to_ar),
-        f"x hold {span(to_hold)}, x AR(12) {span(to_ar)}")
-    return rows
-
-
 def records(fmus: Path, seeds, jobs: int) -> dict:
     """Every track of the three records scored, and the goals."""
     estimator_fmu = fmus / "HeartLanderEstimator.fmu"
@@ -337,7 +213,7 @@ def records(fmus: Path, seeds, jobs: int) -> dict:
                   + csv_tracks(estimator_fmu, "in vivo", INVIVO_FILE, INVIVO_READOUTS, INVIVO_BAND)
                   + porcine_tracks(fmus, list(seeds), pool))
         outputs = replays(estimator_fmu, tracks, pool)
-    scores = [score_track(t, o) for t, o in zip(tracks, outputs)]
+    scores = [score_track(t.record, t.name, t.z, t.rate_truth, o) for t, o in zip(tracks, outputs)]
     return {"tracks": scores, "goals": goals(scores), "readouts": {"phantom": phantom, "in vivo": INVIVO_READOUTS},
             "porcine_seeds": list(seeds), "limits": LIMITS, "leads": LEADS, "horizons_s": HORIZON_OF_LEAD}
 

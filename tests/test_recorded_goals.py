@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from orchestration.analysis import predictors as p
+from orchestration.analysis import recorded_goals as scoring
 from orchestration.runs import plant_record
 from orchestration.runs.recorded_motion import DATA, convert, read
 
@@ -81,23 +82,23 @@ def test_a_predictor_one_frame_late_scores_exactly_as_hold(lead):
 
 def test_rates_are_scored_against_an_interval_and_a_truth():
     rate = np.full(600, 1.70)
-    assert bench.rate_scores(rate, (1.66, 1.73))["error"] == 0.0
-    assert bench.rate_scores(np.full(600, 1.60), (1.66, 1.73))["error"] == pytest.approx(0.06 / 1.66)
+    assert scoring.rate_scores(rate, (1.66, 1.73))["error"] == 0.0
+    assert scoring.rate_scores(np.full(600, 1.60), (1.66, 1.73))["error"] == pytest.approx(0.06 / 1.66)
     truth = np.linspace(1.4, 1.6, 600)
-    scored = bench.rate_scores(truth * 1.02, truth)
+    scored = scoring.rate_scores(truth * 1.02, truth)
     assert scored["error"] == pytest.approx(0.02) and not scored["octave"]
 
 
 def test_a_half_rate_held_is_an_octave_error_and_a_beat_late_is_not():
     truth = np.full(750, 1.5)
-    assert bench.rate_scores(np.full(750, 0.76), truth)["octave"]      # a half, nearer 0.75 than 1.5
-    assert not bench.rate_scores(np.full(750, 1.07), truth)["octave"]  # low, but nearer 1.5 than 0.75
-    assert bench.rate_scores(np.full(750, 3.1), (1.66, 1.73))["octave"]
+    assert scoring.rate_scores(np.full(750, 0.76), truth)["octave"]      # a half, nearer 0.75 than 1.5
+    assert not scoring.rate_scores(np.full(750, 1.07), truth)["octave"]  # low, but nearer 1.5 than 0.75
+    assert scoring.rate_scores(np.full(750, 3.1), (1.66, 1.73))["octave"]
     beat_late = truth.copy()
     beat_late[400:415] = 3.0  # 0.6 s: one beat
-    assert not bench.rate_scores(beat_late, truth)["octave"]
+    assert not scoring.rate_scores(beat_late, truth)["octave"]
     beat_late[400:430] = 3.0  # 1.2 s
-    assert bench.rate_scores(beat_late, truth)["octave"]
+    assert scoring.rate_scores(beat_late, truth)["octave"]
 
 
 # --- the goals' verdicts read the scores -------------------------------------------------------
@@ -111,7 +112,7 @@ def passing_scores() -> list[dict]:
 
 
 def verdicts(scores) -> dict[str, bool]:
-    return {g["id"]: g["pass"] for g in bench.goals(scores)}
+    return {g["id"]: g["pass"] for g in scoring.goals(scores)}
 
 
 def test_every_goal_passes_on_passing_scores_and_fails_on_its_own_number():
