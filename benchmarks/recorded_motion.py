@@ -22,7 +22,7 @@ relative distance to the truth (in vivo: the interval 1.66-1.73 Hz; phantom 1.49
 truth.heart_rate frame by frame), and whether it was a half or a double: nearer a half or a
 double of the truth (the interval's middle) than the truth itself, for longer than 1 s in a row
 (longer than a beat: a rate that follows an ectopic beat one beat late is no octave error). The
-share of frames with status REJECTED. Each goal of issue 22 becomes a PASS/FAIL row.
+share of frames with status REJECTED, and a still robot's E RMS about its mean after 10 s. Each goal of issue 22 becomes a PASS/FAIL row.
 
 The phantom's own table: every point one frame ahead against hold, AR(12) and a batch Fourier
 fit (extrapolated, and the whole record's residual), checked against the data README (hold
@@ -185,11 +185,11 @@ def porcine_tracks(fmus: Path, seeds, pool: ProcessPoolExecutor) -> list[Track]:
 
 
 def run_replay(estimator_fmu: Path, inputs: replay.ReplayInputs, horizon: float) -> dict[str, np.ndarray]:
-    """One replay through the FMU: F, F_ahead, heart_rate_est and whether status was REJECTED."""
+    """One replay through the FMU: F, F_ahead, heart_rate_est, whether status was REJECTED, and E."""
     table = replay.simulate(estimator_fmu, inputs, 0.04, {replay.HORIZON: horizon})
     rejected = table.enumerations["status"]["REJECTED"]
     return {"F": vectors(table, "F."), "F_ahead": vectors(table, "F_ahead."),
-            "heart_rate_est": np.array(table["heart_rate_est"]), "rejected": np.array(table["status"]) == rejected}
+            "heart_rate_est": np.array(table["heart_rate_est"]), "rejected": np.array(table["status"]) == rejected, "E": vectors(table, "E.")}
 
 
 def replays(estimator_fmu: Path, tracks: list[Track], pool: ProcessPoolExecutor) -> list[dict]:
@@ -221,7 +221,7 @@ def records(fmus: Path, seeds, jobs: int) -> dict:
 def print_records(result: dict) -> None:
     print("three records, last fifth, 3-D RMS [mm] by lead past the last frame seen; x: ratio to AR(12) direct")
     head = f"{'record':<9}{'track':<9}{'readouts':<13}" + "".join(
-        f"{'F ' + LEADS[L]:>14}{'hold':>7}{'AR12':>7}{'x AR':>6}" for L in LEADS) + f"{'rate %':>8}{'octave':>7}{'rej %':>7}"
+        f"{'F ' + LEADS[L]:>14}{'hold':>7}{'AR12':>7}{'x AR':>6}" for L in LEADS) + f"{'rate %':>8}{'octave':>7}{'rej %':>7}{'E mm':>7}"
     print(head)
     for s in result["tracks"]:
         for case in ("no readouts", "readouts"):
@@ -229,7 +229,7 @@ def print_records(result: dict) -> None:
             cells = "".join(f"{r['F'][L]:>14.3f}{s['hold'][L]:>7.3f}{s['AR(12)'][L]:>7.3f}{r['to_ar'][L]:>6.2f}"
                             for L in LEADS)
             print(f"{s['record']:<9}{s['track']:<9}{case:<13}{cells}{100 * r['rate']['error']:>8.1f}"
-                  f"{'yes' if r['rate']['octave'] else 'no':>7}{100 * r['rejected']:>7.2f}")
+                  f"{'yes' if r['rate']['octave'] else 'no':>7}{100 * r['rejected']:>7.2f}{r['E_rms']:>7.3f}")
     print("\ngoals of issue 22")
     for g in result["goals"]:
         print(f"  {'PASS' if g['pass'] else 'FAIL'}  {g['goal']}: {g['measured']}")

@@ -203,7 +203,7 @@ def recorded_records(results: Path) -> str:
     header = ["record", "track", "readouts"]
     for label in leads.values():
         header += [f"F {label}", "hold", "AR(12)"]
-    header += ["rate error [%]", "octave", "REJECTED [%]"]
+    header += ["rate error [%]", "octave", "REJECTED [%]", "E [mm]"]
     rows = []
     for s in r["tracks"]:
         for case in ("no readouts", "readouts"):
@@ -212,7 +212,7 @@ def recorded_records(results: Path) -> str:
             for lead in leads:
                 cells += [f"{run['F'][lead]:.3f}", f"{s['hold'][lead]:.3f}", f"{s['AR(12)'][lead]:.3f}"]
             cells += [f"{100 * run['rate']['error']:.1f}", "**yes**" if run["rate"]["octave"] else "no",
-                      f"{100 * run['rejected']:.2f}"]
+                      f"{100 * run['rejected']:.2f}", f"{run['E_rms']:.3f}"]
             rows.append(cells)
     readouts = r["readouts"]
     return (_table(header, rows) + "\n\n3-D RMS [mm] on the last fifth of each record (in vivo: frames 480-599), by "

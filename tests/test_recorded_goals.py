@@ -106,7 +106,7 @@ def test_a_half_rate_held_is_an_octave_error_and_a_beat_late_is_not():
 def passing_scores() -> list[dict]:
     def run(ratio):
         return {"F": {}, "to_hold": {1: 0.5, 3: 0.5, 5: 0.5}, "to_ar": {1: ratio, 3: ratio, 5: ratio},
-                "rate": {"error": 0.01, "min_hz": 1.6, "max_hz": 1.7, "octave": False, "truth_spread": 0.05}, "rejected": 0.005}
+                "rate": {"error": 0.01, "min_hz": 1.6, "max_hz": 1.7, "octave": False, "truth_spread": 0.05}, "rejected": 0.005, "E_rms": 0.05}
     return [{"record": record, "track": f"{record} {k}", "no readouts": run(0.8), "readouts": run(0.8)}
             for record in ("phantom", "in vivo", "porcine") for k in range(2)]
 
@@ -129,6 +129,7 @@ def test_every_goal_passes_on_passing_scores_and_fails_on_its_own_number():
         ("in vivo", "readouts", ("rejected",), 0.011): "invivo_rejected",
         ("phantom", "readouts", ("rejected",), 0.011): "phantom_rejected",
         ("phantom", "no readouts", ("to_hold", 1), 0.91): "phantom_one_frame",
+        ("in vivo", "readouts", ("E_rms",), 0.11): "invivo_E",
     }
     for (record, case, path, value), goal in changes.items():
         scores = copy.deepcopy(passing_scores())
@@ -223,6 +224,7 @@ MISSED = {
     "no_octave": "9 of 32 runs: in vivo points 0-3 and porcine seeds 2, 4, 6, 7, 8, without readouts",
     "invivo_rejected": "0.00-2.33 % of frames",
     "phantom_rejected": "0.00-1.07 % of frames",
+    "invivo_E": "0.075-0.494 mm (0.494 on point 1 without readouts, 0.075-0.093 elsewhere)",
 }
 GOALS = [*MISSED, "phantom_one_frame"]
 

@@ -6,7 +6,7 @@ fifth (predictors.split_index): F at L = 1, F_ahead at the horizons of L = 3 and
 beside holding the last frame L frames and AR(12) fitted directly for the lead on the first
 four fifths. heart_rate_est after RATE_AFTER: its mean relative error to the truth (per frame,
 or the distance to an interval), and whether it was an octave off (`octave_frames`). The share
-of frames REJECTED. `goals` reads these scores of the three records (phantom, in vivo,
+of frames REJECTED; E's wander about its mean. `goals` reads these scores of the three records (phantom, in vivo,
 porcine) as the rows benchmarks/recorded_motion.py prints and tests/test_recorded_goals.py runs.
 """
 from __future__ import annotations
@@ -23,8 +23,8 @@ RATE_AFTER = 10.0  # s
 OCTAVE = math.sqrt(2.0)  # a rate beyond this ratio to the truth is nearer its double (or half)
 OCTAVE_TIME = 1.0        # s: longer than a beat
 # the goals: F one frame below hold (in vivo) and within 1.1 x AR(12), F_ahead within 1.0 x AR(12)
-# direct, the rate within 3 %, at most 1 % REJECTED; on the phantom F within 0.9 x hold and 1.1 x AR(12)
-LIMITS = {"to_hold": 1.0, "to_ar_one": 1.1, "to_ar_ahead": 1.0, "rate": 0.03, "rejected": 0.01,
+# direct, the rate within 3 %, at most 1 % REJECTED, a still robot's E within 0.10 mm RMS in vivo; on the phantom F within 0.9 x hold and 1.1 x AR(12)
+LIMITS = {"to_hold": 1.0, "to_ar_one": 1.1, "to_ar_ahead": 1.0, "rate": 0.03, "rejected": 0.01, "E_rms": 0.10,
           "phantom_to_hold": 0.9, "phantom_to_ar": 1.1}
 
 
@@ -47,6 +47,12 @@ def rate_scores(rate: np.ndarray, truth: tuple[float, float] | np.ndarray, dt: f
             "octave": octave_frames(est / reference, dt) > 0, "truth_spread": spread}
 
 
+def wander(E: np.ndarray, dt: float = 0.04) -> float:
+    """3-D RMS [mm] of a still robot's E about its mean after RATE_AFTER: how far it follows the heart."""
+    late = np.asarray(E)[int(round(RATE_AFTER / dt)):]
+    return p.rms3(late - late.mean(axis=0))
+
+
 def octave_frames(ratio: np.ndarray, dt: float = 0.04) -> int:
     """Frames in runs longer than OCTAVE_TIME whose rate is nearer a half or a double of the truth
     than the truth itself (ratio beyond sqrt(2)): a lock on the wrong octave, where a rate one
@@ -61,7 +67,7 @@ def score_track(record: str, track: str, z: np.ndarray, rate_truth: tuple[float,
                 runs: dict[bool, dict[int, dict[str, np.ndarray]]]) -> dict:
     """A track's scores without and with readouts, lead by lead, and the baselines'. `runs[readouts][L]`
     is the replay at the horizon of lead L (HORIZON_OF_LEAD): its F, F_ahead, heart_rate_est and
-    REJECTED per frame (F is the same at every horizon: the horizon feeds no state)."""
+    REJECTED per frame, and E (F is the same at every horizon: the horizon feeds no state)."""
     split = p.split_index(len(z))
     hold = {L: p.lead_rms(z, p.hold_lead(z, L), split) for L in LEADS}
     ar = {L: p.lead_rms(z, p.ar_direct(z, L, split), split) for L in LEADS}
@@ -76,7 +82,7 @@ def score_track(record: str, track: str, z: np.ndarray, rate_truth: tuple[float,
         scores["readouts" if with_readouts else "no readouts"] = {
             "F": F, "to_hold": {L: F[L] / hold[L] for L in LEADS}, "to_ar": {L: F[L] / ar[L] for L in LEADS},
             "rate": rate_scores(first["heart_rate_est"], rate_truth),
-            "rejected": float(np.mean(first["rejected"]))}
+            "rejected": float(np.mean(first["rejected"])), "E_rms": wander(first["E"])}
     return scores
 
 
@@ -137,6 +143,9 @@ def goals(scores: list[dict]) -> list[dict]:
         shares = [s[case]["rejected"] for s in group for case in ("no readouts", "readouts")]
         add(key, f"{name}, with and without readouts, every point: at most 1 % of frames REJECTED",
             all(x <= LIMITS["rejected"] for x in shares), f"{100 * min(shares):.2f}-{100 * max(shares):.2f} %")
+    wanders = [s[case]["E_rms"] for s in invivo for case in ("no readouts", "readouts")]
+    add("invivo_E", "in vivo, with and without readouts, every point: a still robot's E RMS about its mean after "
+        "10 s at most 0.10 mm", all(x <= LIMITS["E_rms"] for x in wanders), f"{span(wanders)} mm")
     runs = [s["no readouts"] for s in phantom]
     to_hold, to_ar = [r["to_hold"][1] for r in runs], [r["to_ar"][1] for r in runs]
     add("phantom_one_frame", "phantom, no readouts, every point: F one frame <= 0.9 x hold and <= 1.1 x AR(12)",
