@@ -48,7 +48,7 @@ import sys
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 
@@ -65,7 +65,7 @@ from orchestration.runs.recorded_motion import DATA, read
 from orchestration.runs.scenarios import Scenario
 from orchestration.runs.simulation import simulate
 
-MAX_TO_HOLD, MAX_TO_AR = 0.9, 1.1  # the goal
+MAX_TO_HOLD, MAX_TO_AR = LIMITS["phantom_to_hold"], LIMITS["phantom_to_ar"]  # the phantom's goal
 HORIZONS = (0.04, 0.08, 0.1, 0.12, 0.15, 0.16)  # s: the required 0.04, 0.1, 0.15 and whole frames beside
 PLANT_STEP = 0.01  # s
 README = {"hold": (0.82, 1.19), "AR(12)": (0.35, 0.57), "Fourier residual": (0.36, 0.80)}
@@ -133,14 +133,13 @@ PORCINE_SEEDS = range(1, 9)
 
 @dataclass
 class Track:
-    """One point or seed of a record: its frames, where the scoring starts, the estimator's
-    inputs without and with readouts, and the heart rate's truth (an interval, or per frame)."""
+    """One point or seed of a record: its frames, the estimator's inputs without and with
+    readouts, and the heart rate's truth (an interval, or per frame)."""
     record: str
     name: str
     z: np.ndarray
     inputs: dict[bool, replay.ReplayInputs]
     rate_truth: tuple[float, float] | np.ndarray
-    readouts: dict = field(default_factory=dict)
 
 
 @cache
@@ -169,7 +168,7 @@ def csv_tracks(estimator_fmu: Path, record: str, file: str, readouts: dict[str, 
             scenario = Scenario(name=f"{record} point {k}", kind="replay", duration=1e9, step_size=0.04,
                                 replay={"file": file, "point": k}, inputs=given if with_readouts else {})
             inputs[with_readouts] = replay.replay_inputs(scenario, names)
-        tracks.append(Track(record, f"point {k}", points.point(k), inputs, rate_truth, dict(given)))
+        tracks.append(Track(record, f"point {k}", points.point(k), inputs, rate_truth))
     return tracks
 
 
@@ -179,8 +178,7 @@ def porcine_tracks(fmus: Path, seeds, pool: ProcessPoolExecutor) -> list[Track]:
     tracks = []
     for seed, sampled in zip(seeds, pool.map(plant_record.sample, [plant] * len(seeds), seeds)):
         inputs = {w: plant_record.replay_inputs(sampled, names, w) for w in (False, True)}
-        tracks.append(Track("porcine", f"seed {seed}", sampled.z, inputs, sampled.heart_rate,
-                            {"readouts": "the plant's own, frame by frame"}))
+        tracks.append(Track("porcine", f"seed {seed}", sampled.z, inputs, sampled.heart_rate))
     return tracks
 
 
@@ -188,8 +186,8 @@ def run_replay(estimator_fmu: Path, inputs: replay.ReplayInputs, horizon: float)
     """One replay through the FMU: F, F_ahead, heart_rate_est, whether status was REJECTED, and E."""
     table = replay.simulate(estimator_fmu, inputs, 0.04, {replay.HORIZON: horizon})
     rejected = table.enumerations["status"]["REJECTED"]
-    return {"F": vectors(table, "F."), "F_ahead": vectors(table, "F_ahead."),
-            "heart_rate_est": np.array(table["heart_rate_est"]), "rejected": np.array(table["status"]) == rejected, "E": vectors(table, "E.")}
+    return {"F": vectors(table, "F."), "F_ahead": vectors(table, "F_ahead."), "E": vectors(table, "E."),
+            "heart_rate_est": np.array(table["heart_rate_est"]), "rejected": np.array(table["status"]) == rejected}
 
 
 def replays(estimator_fmu: Path, tracks: list[Track], pool: ProcessPoolExecutor) -> list[dict]:
