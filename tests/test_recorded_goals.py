@@ -15,8 +15,9 @@ import pytest
 
 from orchestration.analysis import predictors as p
 from orchestration.analysis import recorded_goals as scoring
-from orchestration.runs import plant_record
+from orchestration.runs import plant_record, replay
 from orchestration.runs.recorded_motion import DATA, convert, read
+from orchestration.runs.scenarios import Scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -78,6 +79,20 @@ def test_a_predictor_one_frame_late_scores_exactly_as_hold(lead):
     assert p.lead_rms(z, p.from_replay(last_seen, lead), 480) == p.lead_rms(z, p.hold_lead(z, lead), 480)
     oracle = np.vstack([z[lead - 1:], np.tile(z[-1], (lead - 1, 1))])  # row k: frame k + lead - 1
     assert p.lead_rms(z, p.from_replay(oracle, lead), 480) == 0.0
+
+
+def test_the_fmus_row_k_has_seen_frames_up_to_k_minus_1(estimator_fmu):
+    """The layout from_replay assumes, through FMI: a frame changed at k first shows in row k + 1."""
+    scenario = Scenario(name="point 0", kind="replay", duration=2.36, step_size=0.04,
+                        replay={"file": INVIVO.name, "point": 0})
+    inputs = replay.replay_inputs(scenario, bench.input_names(estimator_fmu))
+    changed = replay.ReplayInputs(inputs.time, dict(inputs.columns))
+    changed.columns["tracker.x"] = inputs.columns["tracker.x"].copy()
+    changed.columns["tracker.x"][40] += 1.0
+    runs = [bench.run_replay(estimator_fmu, i, 0.08) for i in (inputs, changed)]
+    for output in ("F", "F_ahead"):
+        same, moved = runs[0][output], runs[1][output]
+        assert np.array_equal(same[:41], moved[:41]) and not np.allclose(same[41], moved[41]), output
 
 
 def test_rates_are_scored_against_an_interval_and_a_truth():
