@@ -184,6 +184,15 @@ def test_the_in_vivo_baselines_are_the_data_readmes():
         assert p.lead_rms(z, p.ar_direct(z, 1, 480), 480) == pytest.approx(ar, abs=5e-4)
 
 
+def test_the_in_vivo_direct_ar_ahead_is_what_the_issue_says_of_it():
+    # issue 22: on frames 480-599, AR(12) fitted directly for 0.12 and 0.2 s is 0.75-0.9 x holding
+    # the last frame as long (measured 0.744-0.863: the issue's range, rounded)
+    record = read(INVIVO)
+    ratios = [p.lead_rms(z, p.ar_direct(z, lead, 480), 480) / p.lead_rms(z, p.hold_lead(z, lead), 480)
+              for z in record.points for lead in (3, 5)]
+    assert 0.74 <= min(ratios) and max(ratios) <= 0.90, ratios
+
+
 @pytest.fixture(scope="module")
 def porcine_seed1(plant_fmu):
     return plant_record.sample(plant_fmu, 1)
