@@ -230,7 +230,7 @@ def recorded_goals(results: Path) -> str:
     r = _load(results, "recorded_motion")
     rows = [[g["goal"], "PASS" if g["pass"] else "**FAIL**", g["measured"]] for g in r["records"]["goals"]]
     return (_table(["goal", "result", "measured"], rows, right=False)
-            + f"\n\nAll goals, the phantom's table above included: {'PASS' if r['passed'] else 'FAIL'}. "
+            + f"\n\nAll goals, the phantom's table below included: {'PASS' if r['passed'] else 'FAIL'}. "
               f"Porcine seeds {r['records']['porcine_seeds'][0]}-{r['records']['porcine_seeds'][-1]}; the whole "
               f"benchmark ran in {r['seconds']:.0f} s.")
 
