@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import copy
 import json
+import shutil
 import subprocess
 import sys
 import tomllib
@@ -283,3 +284,25 @@ def test_the_benchmark_quick_writes_its_json_and_strict_fails_on_a_goal(fmu_dir,
     bad = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "recorded_motion.py"), "--jobs", "0"],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "--jobs must be at least 1" in bad.stderr
+
+
+# --- the docs' tables read the benchmark's JSON ------------------------------------------------
+
+def test_the_docs_tables_show_each_goal_and_track_as_measured(tmp_path):
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("docs_tables", ROOT / "docs" / "tables.py")
+    tables = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tables)
+    record = json.loads((tables.RESULTS / "recorded_motion.json").read_text())
+    first = record["records"]["goals"][0]
+    assert f"| {first['goal']} | {'PASS' if first['pass'] else '**FAIL**'} | {first['measured']} |" \
+        in tables.recorded_goals(tables.RESULTS)
+    results = tmp_path / "results"
+    shutil.copytree(tables.RESULTS, results)
+    first["pass"], first["measured"] = not first["pass"], "x AR(12) 0.5-0.6"
+    record["records"]["tracks"][0]["no readouts"]["F"]["1"] = 9.876
+    (results / "recorded_motion.json").write_text(json.dumps(record))
+    assert f"| {first['goal']} | {'PASS' if first['pass'] else '**FAIL**'} | x AR(12) 0.5-0.6 |" \
+        in tables.recorded_goals(results)
+    assert "| phantom | point 0 | no readouts | 9.876 |" in tables.recorded_records(results)
+    assert tables.stale(tables.DOCS, results) == ["recorded-motion.md"]
