@@ -55,9 +55,16 @@ def test_ar_fitted_directly_for_a_lead_predicts_a_sinusoid_exactly(lead):
     assert p.lead_rms(z, p.hold_lead(z, lead), 480) > 0.1
 
 
-def test_ar_direct_at_one_frame_is_the_one_frame_ar():
-    z = noisy_track()
-    assert np.allclose(p.ar_direct(z, 1, 480)[480:], p.ar_one_frame(z, 480), rtol=0, atol=1e-9)
+@pytest.mark.parametrize("lead", [1, 3])
+def test_ar_direct_is_the_least_squares_fit_written_out(lead):
+    z, order, split = noisy_track(), 4, 480
+    for j in range(3):
+        x = z[:, j]
+        targets = range(lead + order - 1, len(x))
+        rows = np.array([[x[k - lead - i] for i in range(order)] + [1.0] for k in targets])
+        fitted = np.array([k < split for k in targets])
+        a = np.linalg.lstsq(rows[fitted], x[lead + order - 1:][fitted], rcond=None)[0]
+        assert np.allclose(p.ar_direct(z, lead, split, order)[lead + order - 1:, j], rows @ a, rtol=0, atol=1e-9)
 
 
 def test_ar_direct_is_fitted_on_the_frames_before_the_split_only():

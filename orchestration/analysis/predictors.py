@@ -38,21 +38,8 @@ def hold_one_frame(track: np.ndarray, split: int) -> np.ndarray:
     return track[split - 1:-1]
 
 
-def lagged(x: np.ndarray, order: int) -> np.ndarray:
-    """Rows [x_(k-1) .. x_(k-order), 1] for k = order..N-1."""
-    n = len(x)
-    columns = [x[order - i:n - i] for i in range(1, order + 1)]
-    return np.column_stack(columns + [np.ones(n - order)])
-
-
 def ar_one_frame(track: np.ndarray, split: int, order: int = 12) -> np.ndarray:
-    predictions = []
-    for x in np.asarray(track, dtype=float).T:
-        rows, targets = lagged(x, order), x[order:]
-        fitted = np.arange(order, len(x)) < split
-        coefficients, *_ = np.linalg.lstsq(rows[fitted], targets[fitted], rcond=None)
-        predictions.append(rows[~fitted] @ coefficients)
-    return np.column_stack(predictions)
+    return ar_direct(track, 1, split, order)[split:]
 
 
 @dataclass(frozen=True)
