@@ -6,8 +6,9 @@ fifth (predictors.split_index): F at L = 1, F_ahead at the horizons of L = 3 and
 beside holding the last frame L frames and AR(12) fitted directly for the lead on the first
 four fifths. heart_rate_est after RATE_AFTER: its mean relative error to the truth (per frame,
 or the distance to an interval), and whether it was an octave off (`octave_frames`). The share
-of frames REJECTED; E's wander about its mean. `goals` reads these scores of the three records (phantom, in vivo,
-porcine) as the rows benchmarks/recorded_motion.py prints and tests/test_recorded_goals.py runs.
+of frames REJECTED, and E's wander about its mean. `goals` reads these scores of the three
+records (phantom, in vivo, porcine) as the rows that benchmarks/recorded_motion.py prints and
+tests/test_recorded_goals.py runs.
 """
 from __future__ import annotations
 
@@ -23,10 +24,10 @@ RATE_AFTER = 10.0  # s
 OCTAVE = math.sqrt(2.0)  # a rate beyond this ratio to the truth is nearer its double (or half)
 OCTAVE_TIME = 1.0        # s: longer than a beat
 # the goals: F one frame below hold (in vivo) and within 1.1 x AR(12), F_ahead within 1.0 x AR(12)
-# direct, the rate within 3 %, at most 1 % REJECTED, a still robot's E within 0.10 mm RMS in vivo; on the phantom F within 0.9 x hold and 1.1 x AR(12)
+# direct, the rate within 3 %, at most 1 % REJECTED, a still robot's E within 0.10 mm RMS in vivo;
+# on the phantom F within 0.9 x hold and 1.1 x AR(12)
 LIMITS = {"to_hold": 1.0, "to_ar_one": 1.1, "to_ar_ahead": 1.0, "rate": 0.03, "rejected": 0.01, "E_rms": 0.10,
           "phantom_to_hold": 0.9, "phantom_to_ar": 1.1}
-
 
 
 def rate_scores(rate: np.ndarray, truth: tuple[float, float] | np.ndarray, dt: float = 0.04) -> dict:
@@ -65,9 +66,10 @@ def octave_frames(ratio: np.ndarray, dt: float = 0.04) -> int:
 
 def score_track(record: str, track: str, z: np.ndarray, rate_truth: tuple[float, float] | np.ndarray,
                 runs: dict[bool, dict[int, dict[str, np.ndarray]]]) -> dict:
-    """A track's scores without and with readouts, lead by lead, and the baselines'. `runs[readouts][L]`
-    is the replay at the horizon of lead L (HORIZON_OF_LEAD): its F, F_ahead, heart_rate_est and
-    REJECTED per frame, and E (F is the same at every horizon: the horizon feeds no state)."""
+    """A track's scores without and with readouts, lead by lead, and the baselines'.
+    `runs[readouts][L]` is the replay at the horizon of lead L (HORIZON_OF_LEAD): its F, F_ahead,
+    E, heart_rate_est and REJECTED per frame (F is the same at every horizon: the horizon feeds
+    no state)."""
     split = p.split_index(len(z))
     hold = {L: p.lead_rms(z, p.hold_lead(z, L), split) for L in LEADS}
     ar = {L: p.lead_rms(z, p.ar_direct(z, L, split), split) for L in LEADS}
