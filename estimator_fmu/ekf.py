@@ -251,7 +251,7 @@ class FourierEKF:
         rows = regressor.rows((phi_r, phi_c), (phi_r + w_r * horizon, phi_c + w_c * horizon))
         regressor.ahead[EDOT_SLOT] = horizon  # F_ahead = x . row: Edot's term, h Edot, in the same sum
         self.H = regressor.now
-        # (ROWS, 3): one row of products per axis: F, F ahead, dF/dphi_r, dF/dphi_c, R, each (x, y, z)
+        # (ROWS, 3): one row of products per axis: F, F ahead, dF/dphi_r, dF/dphi_c, R, dF_ahead/dphi_c, each (x, y, z)
         self.readout = np.dot(rows, self.axes.xT).tolist()
         self.readout_at = (horizon, phi_r, phi_c, w_r, w_c)  # what `prediction.ahead` checks
 

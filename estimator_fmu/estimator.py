@@ -22,7 +22,7 @@ from .prediction import ahead
 from .status import CONVERGED_STD, Status
 from .stopped_readouts import StoppedReadouts
 from .synchronizer import Synchronizer, cardiac_arc, respiration_arc
-from .uncertainty import AheadError, ModelError, phase_std, picks, projected
+from .uncertainty import AheadError, ModelError, phase_std, picks, projected, shrunk
 
 _FUNDAMENTALS = operator.itemgetter(6, 7, 11, 12)  # (s, c) of each cycle's fundamental in `picks`
 NOISE_GATE = 2.0  # the noise is learned from positions within this many times the gate
@@ -404,23 +404,25 @@ class Estimator:
             vc_h = vc + h * (2.0 * cc + h * wc)
         else:
             vc, vc_h = 0.0, h * h * wc
-        c0, c1, c2 = ekf.readout[3]
-        c0, c1, c2 = c0 * c0, c1 * c1, c2 * c2
-        # the model errors (eq. 2-3), negative averages as zero
-        u0, u1, u2 = self.model_error.mean
-        u0, u1, u2 = u0 if u0 > 0.0 else 0.0, u1 if u1 > 0.0 else 0.0, u2 if u2 > 0.0 else 0.0
-        out["F_std.x"], out["F_std.y"], out["F_std.z"] = (
-            sqrt(P0 + u0 + c0 * vc), sqrt(P1 + u1 + c1 * vc), sqrt(P2 + u2 + c2 * vc))
-        # F_ahead's: the model error grown over the horizon, W - r (eq. 3, 5), and the frame's (eq. 6)
-        V0, V1, V2 = P0 + c0 * vc_h, P1 + c1 * vc_h, P2 + c2 * vc_h
-        self.ahead_error.write((A0, A1, A2, V0, V1, V2))
+        (c0, c1, c2), (a0, a1, a2) = ekf.readout[3], ekf.readout[5]  # dF/dphi_c now and at F_ahead's phase
+        c0, c1, c2, a0, a1, a2 = c0 * c0, c1 * c1, c2 * c2, a0 * a0, a1 * a1, a2 * a2
         r = ekf.position_variance
         r0, r1, r2 = r if ekf.learn_noise else (r, r, r)
+        # the model errors (eq. 2-3), shrunk by their sampling noise (eq. 7)
+        k = self.model_error.sampling
+        S0, S1, S2 = P0 + r0 + c0 * vc, P1 + r1 + c1 * vc, P2 + r2 + c2 * vc
+        u0, u1, u2 = self.model_error.mean
+        u0, u1, u2 = shrunk(u0, u1, u2, k * S0 * S0, k * S1 * S1, k * S2 * S2)
+        out["F_std.x"], out["F_std.y"], out["F_std.z"] = sqrt(S0 - r0 + u0), sqrt(S1 - r1 + u1), sqrt(S2 - r2 + u2)
+        # F_ahead's: the model error grown over the horizon, W - r (eq. 3, 5, 7), and the frame's (eq. 6)
+        V0, V1, V2 = P0 + a0 * vc_h, P1 + a1 * vc_h, P2 + a2 * vc_h
+        self.ahead_error.write((A0, A1, A2, V0, V1, V2))
         w0, w1, w2 = self.ahead_error.predictive
-        g0, g1, g2 = w0 - r0, w1 - r1, w2 - r2
-        out["F_ahead_std.x"], out["F_ahead_std.y"], out["F_ahead_std.z"] = (sqrt(V0 + u0 + (g0 if g0 > 0.0 else 0.0)),
-                                                                            sqrt(V1 + u1 + (g1 if g1 > 0.0 else 0.0)),
-                                                                            sqrt(V2 + u2 + (g2 if g2 > 0.0 else 0.0)))
+        k = self.ahead_error.sampling
+        d0, d1, d2 = V0 + w0, V1 + w1, V2 + w2  # E d^2
+        g0, g1, g2 = shrunk(w0 - r0, w1 - r1, w2 - r2, k * d0 * d0, k * d1 * d1, k * d2 * d2)
+        out["F_ahead_std.x"], out["F_ahead_std.y"], out["F_ahead_std.z"] = (
+            sqrt(V0 + u0 + g0), sqrt(V1 + u1 + g1), sqrt(V2 + u2 + g2))
         out["F_ahead_predictive_std.x"], out["F_ahead_predictive_std.y"], out["F_ahead_predictive_std.z"] = (
             sqrt(V0 + (w0 if w0 > 0.0 else 0.0)), sqrt(V1 + (w1 if w1 > 0.0 else 0.0)), sqrt(V2 + (w2 if w2 > 0.0 else 0.0)))
         e0, e1, e2, ss_r, sc_r, cc_r, s_r, c_r, ss_c, sc_c, cc_c, s_c, c_c = picked[:13]

@@ -23,7 +23,7 @@ from functools import cached_property
 import numpy as np
 
 E_SLOT, EDOT_SLOT = 0, 1
-ROWS = 5  # Regressor.rows: H now and ahead, dH/dphi_r, dH/dphi_c, H on the respiration slots
+ROWS = 6  # Regressor.rows: H now and ahead, dH/dphi_r, dH/dphi_c, H on the respiration slots, dH/dphi_c ahead
 ROW_VIEWS = ("_phases_flat", "_weighted", "now", "ahead")  # Regressor's views of its work arrays
 
 
@@ -151,10 +151,11 @@ class Regressor:
         # the respiration slots alone; and the rows' phases
         self.harmonics_by_cycle = self.harmonics.T.copy()
         quarter = self.offset + 0.5 * math.pi
-        self.offsets = np.stack([self.offset, self.offset, quarter, quarter, self.offset])
+        self.offsets = np.stack([self.offset, self.offset, quarter, quarter, self.offset, quarter])
         respiration = np.zeros(n)
         respiration[layout.respiration_slots] = 1.0
-        self.weights = np.stack([self.harmonics_by_cycle[0], self.harmonics_by_cycle[1], respiration])
+        self.weights = np.stack([self.harmonics_by_cycle[0], self.harmonics_by_cycle[1], respiration,
+                                 self.harmonics_by_cycle[1]])
         self.phases = np.zeros((ROWS, 2))
         self.angles = np.zeros((ROWS, n))  # `rows`' work array
         self._views()
@@ -193,12 +194,13 @@ class Regressor:
             0  H at `now` (eq. 1-3)              2  dH/dphi_r at `now`
             1  H at `ahead`                      3  dH/dphi_c at `now`
                                                  4  H at `now` on the respiration slots (R = x . row)
+                                                 5  dH/dphi_c at `ahead`
 
         A slot's change with a cycle's phase is h cos of its angle, the sine a quarter turn on;
         each slot has one harmonic, so the angles are exact products. The rows are written into
         one work array (`_views`): the result is valid until the next call."""
         phi_r, phi_c = now
-        self._phases_flat[...] = (phi_r, phi_c, *ahead, phi_r, phi_c, phi_r, phi_c, phi_r, phi_c)
+        self._phases_flat[...] = (phi_r, phi_c, *ahead, phi_r, phi_c, phi_r, phi_c, phi_r, phi_c, *ahead)
         angle = np.dot(self.phases, self.harmonics_by_cycle, out=self.angles)
         angle += self.offsets
         np.sin(angle, out=angle)

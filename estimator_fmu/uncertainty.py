@@ -88,16 +88,18 @@ class ModelError:
         self.mean = [0.0, 0.0, 0.0]
         self.last: list[float] | None = None  # the last accepted innovation, while the next may pair with it
         self._weight = (0.0, 0.0)  # (dt, its averaging weight): computed once per step size
+        self.sampling = 0.0  # a / (2 - a) of that weight: eq. (7)
 
     def add(self, nu: list[float], S: list[float], dt: float) -> None:
         """An accepted innovation nu (x, y, z) of variances S."""
-        last, self.last = self.last, nu
-        if last is None:
-            return
         step, a = self._weight
         if dt != step:
             a = min(1.0, dt / MODEL_ERROR_TIME)
             self._weight = (dt, a)
+            self.sampling = a / (2.0 - a)
+        last, self.last = self.last, nu
+        if last is None:
+            return
         (n0, n1, n2), (l0, l1, l2), (s0, s1, s2) = nu, last, S
         m0, m1, m2 = n0 * l0, n1 * l1, n2 * l2
         s0, s1, s2 = PRODUCT_CLIP * s0, PRODUCT_CLIP * s1, PRODUCT_CLIP * s2
@@ -132,6 +134,7 @@ class AheadError:
         self.lag = 1
         self._pace = (0.0, 0.0)  # (horizon, dt) of `lag` and `weight`
         self.weight = 0.0  # of a step in the average
+        self.sampling = 0.0  # W's sampling variance per (E d^2)^2: eq. (7)
 
     def pace(self, horizon: float, dt: float) -> None:
         """The lag, in steps, of a horizon at this step size (at least one step), and a step's
@@ -139,7 +142,8 @@ class AheadError:
         self._pace = (horizon, dt)
         self.lag = max(1, round(horizon / dt)) if dt > 0.0 else 1
         self.written = deque(self.written, maxlen=self.lag + 1)
-        self.weight = min(1.0, dt / PREDICTIVE_TIME)
+        self.weight = a = min(1.0, dt / PREDICTIVE_TIME)
+        self.sampling = 2.0 * a / (2.0 - a)  # eq. (7), with var d^2 = 2 (E d^2)^2
 
     def write(self, entry: tuple[float, float, float, float, float, float]) -> None:
         self.written.append(entry)
@@ -164,6 +168,14 @@ class AheadError:
 
     def clear(self) -> None:
         self.written.clear()
+
+
+def shrunk(v0: float, v1: float, v2: float, s0: float, s1: float, s2: float) -> tuple[float, float, float]:
+    """The positive-part James-Stein estimates (eq. 7) of three variances v (x, y, z) from
+    averages whose sampling variances, were the true variance zero, are s: v - s / v where
+    v^2 > s, else zero."""
+    return (v0 - s0 / v0 if v0 > 0.0 and v0 * v0 > s0 else 0.0, v1 - s1 / v1 if v1 > 0.0 and v1 * v1 > s1 else 0.0,
+            v2 - s2 / v2 if v2 > 0.0 and v2 * v2 > s2 else 0.0)
 
 
 def projected(P: np.ndarray, H: np.ndarray) -> list[float]:
