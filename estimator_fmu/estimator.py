@@ -22,7 +22,7 @@ from .prediction import ahead
 from .status import CONVERGED_STD, Status
 from .stopped_readouts import StoppedReadouts
 from .synchronizer import Synchronizer, cardiac_arc, respiration_arc
-from .uncertainty import AheadError, ModelError, phase_std, picks, projected, shrunk
+from .uncertainty import AheadError, Coasting, ModelError, phase_std, picks, projected, shrunk
 
 _FUNDAMENTALS = operator.itemgetter(6, 7, 11, 12)  # (s, c) of each cycle's fundamental in `picks`
 NOISE_GATE = 2.0  # the noise is learned from positions within this many times the gate
@@ -82,6 +82,7 @@ class Estimator:
         self.clock_variance_ahead = 0.0  # [rad2] of the clock's phase one prediction.horizon on
         self.model_error = ModelError()  # U of the outputs' variances (estimator_fmu.uncertainty)
         self.ahead_error = AheadError()  # W of F_ahead's variances (estimator_fmu.uncertainty)
+        self.coasting = Coasting()  # the position deviations while coasting (estimator_fmu.uncertainty)
         self._picks = picks(self.ekf.layout, params.phase_axis_respiration, params.phase_axis_cardiac)
         self._drift_variance = params.uncertainty_drift * params.uncertainty_drift  # [mm2] E's, beside its covariance
         self._projected: list[float] | None = None  # H P H^T of this step's position innovation, if any
@@ -436,6 +437,8 @@ class Estimator:
         out["cardiac_phase_std"] = sqrt(clock) / TWO_PI if self.clock_runs else phase_std(ss_c, sc_c, cc_c, s_c, c_c, vc)
         out["resp_rate_std"] = sqrt(wr) / TWO_PI
         out["heart_rate_std"] = self.clock_rate_std if live and p.ecg_rr_interval else sqrt(wc) / TWO_PI
+        if self.unseen_for > 0.0 or self.coasting.start is not None:
+            self.coasting.apply(out, ekf.axes.P, self.unseen_for > 0.0)
 
 
 def can_start(inputs: dict) -> bool:

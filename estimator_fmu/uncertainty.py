@@ -207,3 +207,40 @@ def phase_std(p_ss: float, p_sc: float, p_cc: float, sine: float, cosine: float,
         return UNIFORM_STD
     variance = (cosine * cosine * p_ss - 2.0 * sine * cosine * p_sc + sine * sine * p_cc) / (norm * norm) + phase_variance
     return math.sqrt(variance) / TWO_PI if variance < UNIFORM_PHASE else UNIFORM_STD
+
+
+COASTED = tuple(f"{q}_std.{a}" for q in ("F", "F_ahead", "F_ahead_predictive", "E") for a in "xyz")  # `Coasting`'s
+
+
+class Coasting:
+    """The position deviations while the filter coasts (no valid tracker position), eq. (8).
+
+    Without positions H P H^T still swings with the phase at which H is evaluated, while what
+    is known of the heart only decays: each deviation q of COASTED is held at its variance at
+    the first step coasted, t0, and grows by its covariance's growth since,
+
+        var q(t) = var q(t0) + A_j(t) - A_j(t0),    A_j = P_j[E, E] + 1/2 sum_k P_j[k, k],   (8)
+
+    A_j being H P_j H^T averaged over the phases (each harmonic slot k's sine or cosine squares
+    to 1/2 on average, and the cross terms average out), and E's by P_j[E, E]'s own growth.
+    The prediction adds the process noise to P at every step, so each deviation grows at every
+    step. `start` holds the variances and A, P[E, E] at t0 while coasting (None otherwise)."""
+
+    def __init__(self) -> None:
+        self.start: list[float] | None = None
+
+    def apply(self, outputs: dict, P: np.ndarray, coasting: bool) -> None:
+        """Replace COASTED in `outputs` by eq. (8) while `coasting`; P: the axis blocks (3, n, n)."""
+        if not coasting:
+            self.start = None
+            return
+        d = np.diagonal(P, axis1=1, axis2=2)
+        E = d[:, E_SLOT].tolist()
+        A = (0.5 * (d.sum(axis=1) + d[:, E_SLOT] - d[:, EDOT_SLOT])).tolist()
+        if self.start is None:
+            self.start = [outputs[name] ** 2 for name in COASTED] + A + E
+            return
+        start, grown = self.start, [a - a0 for a, a0 in zip(A, self.start[12:15])]
+        grown = grown * 3 + [e - e0 for e, e0 in zip(E, start[15:18])]
+        for i, name in enumerate(COASTED):
+            outputs[name] = math.sqrt(start[i] + grown[i])

@@ -118,18 +118,28 @@ def _loop(seconds: float, plant: dict, estimator: dict | None = None, valid=lamb
     return rows
 
 
-def test_the_deviations_are_finite_and_positive_and_do_not_freeze_while_the_filter_coasts():
+def test_the_deviations_are_finite_and_positive_and_every_position_deviation_grows_while_the_filter_coasts():
     rows = _loop(14.0, {"seed": 3}, valid=lambda t: not 12.0 <= t < 13.0)
     values = np.array([r[2] for r in rows])
     assert np.all(np.isfinite(values)) and np.all(values > 0.0)
-    coasting = np.array([r[1] == Status.COASTING for r in rows])
-    assert coasting.sum() >= 99
-    index = np.nonzero(coasting)[0]
-    E = values[index[0] - 1:index[-1] + 1, :3]  # from the last update on
-    assert np.all(np.diff(E, axis=0) > 0.0), "E's deviation froze or fell while coasting"
-    # F's swing with the phase (H P H^T at the phase now) and grow by the process noise alone
-    F = values[index[0] - 1:index[-1] + 1, 3:9]
-    assert np.all(np.diff(F, axis=0) != 0.0), "a deviation of F froze while coasting"
+    index = np.nonzero([r[1] == Status.COASTING for r in rows])[0]
+    assert len(index) >= 99 and np.all(np.diff(index) == 1)
+    coasted = values[index, :12]  # E, F, F_ahead, F_ahead_predictive (x, y, z each)
+    assert np.all(np.diff(coasted, axis=0) > 0.0), "a position deviation froze or fell while coasting"
+    # the growth is the covariance's (eq. 8): F's by about its beat-averaged process noise, not a swing
+    assert np.all(coasted[-1] < 1.5 * coasted[0])
+    after = values[index[-1] + 1:index[-1] + 400, 3:6]  # positions again: F's deviation swings with the phase
+    assert np.any(np.diff(after, axis=0) < 0.0)
+
+
+def test_the_position_deviations_grow_through_an_outage_and_its_restart():
+    """An outage beyond gate.cold_start_time: coasting, then the restart on the next position."""
+    rows = _loop(14.0, {"seed": 4}, {"gate_cold_start_time": 0.5}, valid=lambda t: not 12.0 <= t < 13.0)
+    values = np.array([r[2] for r in rows])[:, :12]
+    coasting = [i for i, r in enumerate(rows) if r[1] == Status.COASTING]
+    restart = coasting[-1] + 1
+    assert rows[restart][1] == Status.RESTARTED
+    assert np.all(np.diff(values[coasting[0]:restart + 1], axis=0) > 0.0), "a deviation froze or fell"
 
 
 def test_a_restart_widens_every_position_deviation():
