@@ -79,6 +79,7 @@ def schema(core: Estimator) -> StateSchema:
         Field("ahead_error.predictive", "array", (3,)),
         Field("ahead_error.written", "array", (None, 6)),
         Field("coasting.start", "array", (18,), optional=True),
+        Field("walk_share", "array", (3,), low=0.0),
         Field("beat.lengths", "array", (WINDOW,), low=0.0),
         Field("beat.count", "int", low=0, high=WINDOW),
         Field("beat.since", "float", finite=False, low=0.0),
@@ -139,6 +140,7 @@ def state(core: Estimator) -> dict[str, object]:
         "ahead_error.predictive": np.array(core.ahead_error.predictive),
         "ahead_error.written": np.array(core.ahead_error.rows(), dtype=float).reshape(-1, 6),
         "coasting.start": None if core.coasting.start is None else np.array(core.coasting.start, dtype=float),
+        "walk_share": np.array(core.walk_share.share),
         "beat.lengths": np.array(beat.lengths + [0.0] * (WINDOW - len(beat.lengths))),
         "beat.count": len(beat.lengths), "beat.since": float(beat.since), "beat.last_length": float(beat.last_length),
         "beat.predicted": float(beat.predicted), "beat.spread": float(beat.spread),
@@ -190,6 +192,7 @@ def load(core: Estimator, values: dict[str, object]) -> None:
     core.model_error.last = None if v["model_error.last"] is None else _floats(v["model_error.last"])
     _load_ahead_error(core.ahead_error, v)
     core.coasting.start = None if v["coasting.start"] is None else _floats(v["coasting.start"])
+    core.walk_share.share = _floats(v["walk_share"])
     _load_filter(core, v)
     beat = core.beat
     beat.lengths = _floats(v["beat.lengths"])[:v["beat.count"]]

@@ -22,7 +22,7 @@ from .prediction import ahead
 from .status import CONVERGED_STD, Status
 from .stopped_readouts import StoppedReadouts
 from .synchronizer import Synchronizer, cardiac_arc, respiration_arc
-from .uncertainty import AheadError, Coasting, ModelError, phase_std, picks, projected, shrunk
+from .uncertainty import AheadError, Coasting, ModelError, WalkShare, phase_std, picks, projected, shrunk
 
 _FUNDAMENTALS = operator.itemgetter(6, 7, 11, 12)  # (s, c) of each cycle's fundamental in `picks`
 NOISE_GATE = 2.0  # the noise is learned from positions within this many times the gate
@@ -83,6 +83,7 @@ class Estimator:
         self.model_error = ModelError()  # U of the outputs' variances (estimator_fmu.uncertainty)
         self.ahead_error = AheadError()  # W of F_ahead's variances (estimator_fmu.uncertainty)
         self.coasting = Coasting()  # the position deviations while coasting (estimator_fmu.uncertainty)
+        self.walk_share = WalkShare()  # of E's variance (estimator_fmu.uncertainty)
         self._picks = picks(self.ekf.layout, params.phase_axis_respiration, params.phase_axis_cardiac)
         self._drift_variance = params.uncertainty_drift * params.uncertainty_drift  # [mm2] E's, beside its covariance
         self._projected: list[float] | None = None  # H P H^T of this step's position innovation, if any
@@ -143,6 +144,7 @@ class Estimator:
         wire_speed = _wire_speed(inputs)
         clock = self._beat_clock(inputs, dt)  # while it is live, None otherwise
         self.ekf.predict(dt, wire_speed, front_free, None if clock is None else TWO_PI * clock.phase)
+        self.walk_share.predict(dt, self.ekf)
         if front_free:
             if not self.converged:
                 self.held_E += dt * self.ekf.Edot
@@ -244,6 +246,7 @@ class Estimator:
         nu, S, MHt = ekf.position_innovation(position, self.phase_variance)
         self._projected = ekf.axes.projected
         if self.params.noise_preset == 1:  # the paper's filter: no gate, no disturbance detection
+            self.walk_share.update(MHt, S)
             ekf.update_position(nu, S, MHt)
             self.model_error.add(nu, S, dt)
             self.ahead_error.add(position, dt, self.params.prediction_horizon)
@@ -264,6 +267,7 @@ class Estimator:
                 self._absorb(inflation)
             return Status.REJECTED
         self.rejected_for = 0.0
+        self.walk_share.update(MHt, S)
         ekf.update_position(nu, S, MHt)
         self.model_error.add(nu, S, dt)
         self.ahead_error.add(position, dt, self.params.prediction_horizon)
@@ -313,6 +317,7 @@ class Estimator:
         self.clock_runs = False
         self.model_error.skip()  # the model error learned is the heart's: kept
         self.ahead_error.clear()  # the old filter's predictions are not the new one's
+        self.walk_share.clear()  # the new filter's covariance starts afresh
         self._projected = None  # the new filter's covariance: evaluated at the next outputs
         self.converged, self.rejected_for, self.unseen_for = False, 0.0, 0.0
         self.held_E = self.ekf.E.copy()
@@ -429,7 +434,10 @@ class Estimator:
         e0, e1, e2, ss_r, sc_r, cc_r, s_r, c_r, ss_c, sc_c, cc_c, s_c, c_c = picked[:13]
         if self.converged:
             drift = self._drift_variance
-            out["E_std.x"], out["E_std.y"], out["E_std.z"] = sqrt(e0 + drift), sqrt(e1 + drift), sqrt(e2 + drift)
+            a0, a1, a2 = self.walk_share.share  # the walk's share counts at half (eq. 9), at most all of P[E, E]
+            a0, a1, a2 = a0 if a0 < e0 else e0, a1 if a1 < e1 else e1, a2 if a2 < e2 else e2
+            out["E_std.x"], out["E_std.y"], out["E_std.z"] = (
+                sqrt(e0 - 0.5 * a0 + drift), sqrt(e1 - 0.5 * a1 + drift), sqrt(e2 - 0.5 * a2 + drift))
         else:  # E holds the first position: the prior of its distance from E
             out["E_std.x"] = out["E_std.y"] = out["E_std.z"] = p.init_position_std
         # the phases: the fundamentals' angles on the phase axes (eq. 4); the beat clock's own

@@ -244,3 +244,41 @@ class Coasting:
         grown = grown * 3 + [e - e0 for e, e0 in zip(E, start[15:18])]
         for i, name in enumerate(COASTED):
             outputs[name] = math.sqrt(start[i] + grown[i])
+
+
+class WalkShare:
+    """P_a of eq. (9): the share of P_j[E, E] that E's random walk (`process.position`) put there.
+
+    E's variance is the sum of what the tracker's noise leaves of it and what the walk adds
+    since; by the scalar Joseph form of E's own gain K_E,j = (P H^T)_j[E] / S_j,
+
+        P_a,j <- P_a,j + q_E,j (each prediction),   P_a,j <- (1 - K_E,j)^2 P_a,j (each update),   (9)
+
+    q_E the walk's variance per step. Whether E walks at that rate, or stands still, no
+    innovation within E's time constant (1 / K_E steps, about 14 s at the defaults) can tell:
+    the walk counts at its expected share for a rate uniform between none and q_E, P_a / 2,
+
+        var E_j = P_j[E, E] - P_a,j / 2 + s_D^2.
+
+    A restarted filter's covariance starts afresh, and its share with it (`clear`)."""
+
+    def __init__(self) -> None:
+        self.share = [0.0, 0.0, 0.0]  # P_a (x, y, z) [mm2]
+        self._walk = (-1.0, (0.0, 0.0, 0.0))  # (dt, q_E x, y, z): computed once per step size
+
+    def predict(self, dt: float, ekf) -> None:
+        step, (q0, q1, q2) = self._walk
+        if dt != step:
+            q0, q1, q2 = ekf.process_terms(dt, 0.0, False).axes[:, E_SLOT].tolist()
+            self._walk = (dt, (q0, q1, q2))
+        a0, a1, a2 = self.share
+        self.share = [a0 + q0, a1 + q1, a2 + q2]
+
+    def update(self, MHt: np.ndarray, S: list[float]) -> None:
+        """An update with the innovation's M H^T = [P H^T; H x] (3, n + 1) and variances S."""
+        (b0, b1, b2), (s0, s1, s2), (a0, a1, a2) = MHt[:, E_SLOT].tolist(), S, self.share
+        k0, k1, k2 = 1.0 - b0 / s0, 1.0 - b1 / s1, 1.0 - b2 / s2
+        self.share = [k0 * k0 * a0, k1 * k1 * a1, k2 * k2 * a2]
+
+    def clear(self) -> None:
+        self.share = [0.0, 0.0, 0.0]
