@@ -79,7 +79,7 @@ def schema(core: Estimator) -> StateSchema:
         Field("ahead_error.predictive", "array", (3,)),
         Field("ahead_error.written", "array", (None, 6)),
         Field("coasting.start", "array", (18,), optional=True),
-        Field("walk_share", "array", (3,), low=0.0),
+        Field("walk_share", "array", (6,), low=0.0),
         Field("beat.lengths", "array", (WINDOW,), low=0.0),
         Field("beat.count", "int", low=0, high=WINDOW),
         Field("beat.since", "float", finite=False, low=0.0),

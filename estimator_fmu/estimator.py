@@ -144,7 +144,6 @@ class Estimator:
         wire_speed = _wire_speed(inputs)
         clock = self._beat_clock(inputs, dt)  # while it is live, None otherwise
         self.ekf.predict(dt, wire_speed, front_free, None if clock is None else TWO_PI * clock.phase)
-        self.walk_share.predict(dt, self.ekf)
         if front_free:
             if not self.converged:
                 self.held_E += dt * self.ekf.Edot
@@ -246,7 +245,6 @@ class Estimator:
         nu, S, MHt = ekf.position_innovation(position, self.phase_variance)
         self._projected = ekf.axes.projected
         if self.params.noise_preset == 1:  # the paper's filter: no gate, no disturbance detection
-            self.walk_share.update(MHt, S)
             ekf.update_position(nu, S, MHt)
             self.model_error.add(nu, S, dt)
             self.ahead_error.add(position, dt, self.params.prediction_horizon)
@@ -267,7 +265,6 @@ class Estimator:
                 self._absorb(inflation)
             return Status.REJECTED
         self.rejected_for = 0.0
-        self.walk_share.update(MHt, S)
         ekf.update_position(nu, S, MHt)
         self.model_error.add(nu, S, dt)
         self.ahead_error.add(position, dt, self.params.prediction_horizon)
@@ -432,10 +429,9 @@ class Estimator:
         out["F_ahead_predictive_std.x"], out["F_ahead_predictive_std.y"], out["F_ahead_predictive_std.z"] = (
             sqrt(V0 + (w0 if w0 > 0.0 else 0.0)), sqrt(V1 + (w1 if w1 > 0.0 else 0.0)), sqrt(V2 + (w2 if w2 > 0.0 else 0.0)))
         e0, e1, e2, ss_r, sc_r, cc_r, s_r, c_r, ss_c, sc_c, cc_c, s_c, c_c = picked[:13]
+        a0, a1, a2 = self.walk_share.step(e0, e1, e2, ekf)  # the walk's share of P[E, E] (eq. 9)
         if self.converged:
             drift = self._drift_variance
-            a0, a1, a2 = self.walk_share.share  # the walk's share counts at half (eq. 9), at most all of P[E, E]
-            a0, a1, a2 = a0 if a0 < e0 else e0, a1 if a1 < e1 else e1, a2 if a2 < e2 else e2
             out["E_std.x"], out["E_std.y"], out["E_std.z"] = (
                 sqrt(e0 - 0.5 * a0 + drift), sqrt(e1 - 0.5 * a1 + drift), sqrt(e2 - 0.5 * a2 + drift))
         else:  # E holds the first position: the prior of its distance from E

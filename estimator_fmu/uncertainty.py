@@ -250,35 +250,42 @@ class WalkShare:
     """P_a of eq. (9): the share of P_j[E, E] that E's random walk (`process.position`) put there.
 
     E's variance is the sum of what the tracker's noise leaves of it and what the walk adds
-    since; by the scalar Joseph form of E's own gain K_E,j = (P H^T)_j[E] / S_j,
+    since. An update takes P[E, E] from P- to P+ = (1 - K) P- (E's own gain K), and the walk's
+    share, as the Joseph form takes any share of the prior, by (1 - K)^2; each prediction adds
+    the walk's variance q_E of a step. From P[E, E] of consecutive outputs, e_(k-1) = P-_k and
+    e_k = P+_k + q_E,
 
-        P_a,j <- P_a,j + q_E,j (each prediction),   P_a,j <- (1 - K_E,j)^2 P_a,j (each update),   (9)
+        P_a,k = f_k^2 P_a,(k-1) + q_E,    f_k = min(1, (e_k - q_E) / e_(k-1)),                (9)
 
-    q_E the walk's variance per step. Whether E walks at that rate, or stands still, no
-    innovation within E's time constant (1 / K_E steps, about 14 s at the defaults) can tell:
-    the walk counts at its expected share for a rate uniform between none and q_E, P_a / 2,
+    (f = 1 without an update; a widening, the disturbance detector's, is no walk). Whether E
+    walks at that rate, or stands still, no innovation within E's time constant (1 / K steps,
+    about 14 s at the defaults) can tell: the walk counts at its expected share for a rate
+    uniform between none and q_E, P_a / 2,
 
         var E_j = P_j[E, E] - P_a,j / 2 + s_D^2.
 
-    A restarted filter's covariance starts afresh, and its share with it (`clear`)."""
+    `share` holds P_a and e of the last output (x, y, z each); a restarted filter's covariance
+    starts afresh, and its share with it (`clear`)."""
 
     def __init__(self) -> None:
-        self.share = [0.0, 0.0, 0.0]  # P_a (x, y, z) [mm2]
+        self.share = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]  # P_a (x, y, z) [mm2], then e of the last output
         self._walk = (-1.0, (0.0, 0.0, 0.0))  # (dt, q_E x, y, z): computed once per step size
 
-    def predict(self, dt: float, ekf) -> None:
-        step, (q0, q1, q2) = self._walk
-        if dt != step:
+    def step(self, e0: float, e1: float, e2: float, ekf) -> tuple[float, float, float]:
+        """P_a after this output's P[E, E] (e0, e1, e2), of the filter `ekf` (eq. 9)."""
+        dt, (q0, q1, q2) = self._walk
+        if dt != ekf._process_dt:  # the still step's process noise, cached by the filter per step size
+            dt = ekf._process_dt
             q0, q1, q2 = ekf.process_terms(dt, 0.0, False).axes[:, E_SLOT].tolist()
             self._walk = (dt, (q0, q1, q2))
-        a0, a1, a2 = self.share
-        self.share = [a0 + q0, a1 + q1, a2 + q2]
-
-    def update(self, MHt: np.ndarray, S: list[float]) -> None:
-        """An update with the innovation's M H^T = [P H^T; H x] (3, n + 1) and variances S."""
-        (b0, b1, b2), (s0, s1, s2), (a0, a1, a2) = MHt[:, E_SLOT].tolist(), S, self.share
-        k0, k1, k2 = 1.0 - b0 / s0, 1.0 - b1 / s1, 1.0 - b2 / s2
-        self.share = [k0 * k0 * a0, k1 * k1 * a1, k2 * k2 * a2]
+        a0, a1, a2, p0, p1, p2 = self.share
+        f0 = (e0 - q0) / p0 if p0 > 0.0 else 1.0
+        f1 = (e1 - q1) / p1 if p1 > 0.0 else 1.0
+        f2 = (e2 - q2) / p2 if p2 > 0.0 else 1.0
+        f0, f1, f2 = f0 if f0 < 1.0 else 1.0, f1 if f1 < 1.0 else 1.0, f2 if f2 < 1.0 else 1.0
+        a0, a1, a2 = f0 * f0 * a0 + q0, f1 * f1 * a1 + q1, f2 * f2 * a2 + q2
+        self.share = [a0, a1, a2, e0, e1, e2]
+        return a0, a1, a2
 
     def clear(self) -> None:
-        self.share = [0.0, 0.0, 0.0]
+        self.share = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
