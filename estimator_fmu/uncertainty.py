@@ -275,8 +275,8 @@ class WalkShare:
         """P_a after this output's P[E, E] (e0, e1, e2), of the filter `ekf` (eq. 9)."""
         dt, (q0, q1, q2) = self._walk
         if dt != ekf._process_dt:  # the still step's process noise, cached by the filter per step size
-            dt = ekf._process_dt
-            q0, q1, q2 = ekf.process_terms(dt, 0.0, False).axes[:, E_SLOT].tolist()
+            dt = ekf._process_dt  # negative before the filter's first prediction: no walk yet
+            q0, q1, q2 = ekf.process_terms(dt, 0.0, False).axes[:, E_SLOT].tolist() if dt > 0.0 else (0.0, 0.0, 0.0)
             self._walk = (dt, (q0, q1, q2))
         a0, a1, a2, p0, p1, p2 = self.share
         f0 = (e0 - q0) / p0 if p0 > 0.0 else 1.0
