@@ -269,21 +269,27 @@ class WalkShare:
 
     def __init__(self) -> None:
         self.share = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]  # P_a (x, y, z) [mm2], then e of the last output
-        self._walk = (-1.0, (0.0, 0.0, 0.0))  # (dt, q_E x, y, z): computed once per step size
+        self._walk = (-1.0, 0.0)  # (dt, q_E): computed once per step size (the same on every axis)
 
     def step(self, e0: float, e1: float, e2: float, ekf) -> tuple[float, float, float]:
-        """P_a after this output's P[E, E] (e0, e1, e2), of the filter `ekf` (eq. 9)."""
-        dt, (q0, q1, q2) = self._walk
+        """P_a after this output's P[E, E] (e0, e1, e2), of the filter `ekf` (eq. 9). An e below
+        the last one is an update's (P+ + q_E < P-); at or above, f = 1."""
+        dt, q = self._walk
         if dt != ekf._process_dt:  # the still step's process noise, cached by the filter per step size
             dt = ekf._process_dt  # negative before the filter's first prediction: no walk yet
-            q0, q1, q2 = ekf.process_terms(dt, 0.0, False).axes[:, E_SLOT].tolist() if dt > 0.0 else (0.0, 0.0, 0.0)
-            self._walk = (dt, (q0, q1, q2))
+            q = float(ekf.process_terms(dt, 0.0, False).axes[0, E_SLOT]) if dt > 0.0 else 0.0
+            self._walk = (dt, q)
         a0, a1, a2, p0, p1, p2 = self.share
-        f0 = (e0 - q0) / p0 if p0 > 0.0 else 1.0
-        f1 = (e1 - q1) / p1 if p1 > 0.0 else 1.0
-        f2 = (e2 - q2) / p2 if p2 > 0.0 else 1.0
-        f0, f1, f2 = f0 if f0 < 1.0 else 1.0, f1 if f1 < 1.0 else 1.0, f2 if f2 < 1.0 else 1.0
-        a0, a1, a2 = f0 * f0 * a0 + q0, f1 * f1 * a1 + q1, f2 * f2 * a2 + q2
+        if e0 < p0:
+            f = (e0 - q) / p0
+            a0 *= f * f
+        if e1 < p1:
+            f = (e1 - q) / p1
+            a1 *= f * f
+        if e2 < p2:
+            f = (e2 - q) / p2
+            a2 *= f * f
+        a0, a1, a2 = a0 + q, a1 + q, a2 + q
         self.share = [a0, a1, a2, e0, e1, e2]
         return a0, a1, a2
 
