@@ -290,6 +290,8 @@ class WalkShare:
             f = (e2 - q) / p2
             a2 *= f * f
         a0, a1, a2 = a0 + q, a1 + q, a2 + q
+        if a0 > e0 or a1 > e1 or a2 > e2:  # a share is at most the whole (eq. 9 is a scalar's)
+            a0, a1, a2 = min(a0, e0), min(a1, e1), min(a2, e2)
         self.share = [a0, a1, a2, e0, e1, e2]
         return a0, a1, a2
 
