@@ -272,22 +272,22 @@ class WalkShare:
         self._walk = (-1.0, 0.0)  # (dt, q_E): computed once per step size (the same on every axis)
 
     def step(self, e0: float, e1: float, e2: float, ekf) -> tuple[float, float, float]:
-        """P_a after this output's P[E, E] (e0, e1, e2), of the filter `ekf` (eq. 9). An e below
-        the last one is an update's (P+ + q_E < P-); at or above, f = 1."""
+        """P_a after this output's P[E, E] (e0, e1, e2), of the filter `ekf` (eq. 9)."""
         dt, q = self._walk
         if dt != ekf._process_dt:  # the still step's process noise, cached by the filter per step size
             dt = ekf._process_dt  # negative before the filter's first prediction: no walk yet
             q = float(ekf.process_terms(dt, 0.0, False).axes[0, E_SLOT]) if dt > 0.0 else 0.0
             self._walk = (dt, q)
         a0, a1, a2, p0, p1, p2 = self.share
-        if e0 < p0:
-            f = (e0 - q) / p0
+        d0, d1, d2 = e0 - q, e1 - q, e2 - q  # P+ (at least zero, so that d < p has p > 0)
+        if d0 < p0:
+            f = d0 / p0
             a0 *= f * f
-        if e1 < p1:
-            f = (e1 - q) / p1
+        if d1 < p1:
+            f = d1 / p1
             a1 *= f * f
-        if e2 < p2:
-            f = (e2 - q) / p2
+        if d2 < p2:
+            f = d2 / p2
             a2 *= f * f
         a0, a1, a2 = a0 + q, a1 + q, a2 + q
         if a0 > e0 or a1 > e1 or a2 > e2:  # a share is at most the whole (eq. 9 is a scalar's)

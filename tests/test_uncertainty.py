@@ -14,7 +14,8 @@ from estimator_fmu.estimator import Estimator
 from estimator_fmu.interface import INPUT_NAMES, INPUT_STARTS, OUTPUT_NAMES
 from estimator_fmu.parameters import EstimatorParameters
 from estimator_fmu.status import Status
-from estimator_fmu.uncertainty import PREDICTIVE_TIME, UNIFORM_STD, AheadError, ModelError, phase_std, projected
+from estimator_fmu.uncertainty import (PREDICTIVE_TIME, UNIFORM_STD, AheadError, ModelError, WalkShare, phase_std,
+                                      projected, shrunk)
 from plant_fmu.parameters import PlantParameters
 from plant_fmu.plant import Plant
 
@@ -51,6 +52,60 @@ def test_a_skip_breaks_the_pairs():
     a = DT / 5.0
     assert error.mean == pytest.approx([a, -a, 9.0 * a])  # the product clipped to 9 S
     assert error.variances() == pytest.approx([a, 0.0, 9.0 * a])
+
+
+def test_a_variance_counts_by_its_evidence_beyond_its_sampling_noise():
+    assert shrunk(0.5, -0.2, 0.1, 0.04, 0.04, 0.04) == pytest.approx((0.5 - 0.04 / 0.5, 0.0, 0.0))
+    # the positive part of a null average's noise: its mean falls from 0.40 sigma to about 0.13 sigma
+    rng = np.random.default_rng(3)
+    noise = rng.normal(0.0, 1.0, 30000)
+    kept = [sum(shrunk(v, v, v, 1.0, 1.0, 1.0)) / 3 for v in noise]
+    assert np.mean(np.maximum(noise, 0.0)) == pytest.approx(0.40, abs=0.02)
+    assert np.mean(kept) == pytest.approx(0.13, abs=0.02)
+
+
+def test_the_model_errors_sampling_variance_is_its_averages():
+    error = ModelError()
+    error.add([0.0] * 3, [1.0] * 3, DT)
+    a = DT / 5.0
+    assert error.sampling == pytest.approx(a / (2 - a))
+    rng = np.random.default_rng(4)
+    means = []
+    for _ in range(40000):
+        error.add(rng.normal(0.0, 1.0, 3).tolist(), [1.0] * 3, DT)
+        means.append(error.mean[0])
+    assert np.var(means[2000::50]) == pytest.approx(error.sampling, rel=0.25)  # white innovations: var = a / (2 - a) S^2
+
+
+class _StillFilter:
+    """E alone, still, under the tracker's noise r: the scalar Kalman filter of a random walk q."""
+    _process_dt = DT
+
+    def __init__(self, q: float) -> None:
+        self.q = q
+
+    def process_terms(self, dt, wire_speed, front_free):
+        from types import SimpleNamespace
+        return SimpleNamespace(axes=np.full((3, 2), self.q))
+
+
+def test_the_walk_share_is_the_walks_part_of_a_scalar_filters_variance():
+    """A random walk q under noise r: the steady P- splits into the noise's K r / (2 - K) / (1 - K)
+    and the walk's share, q / (1 - (1 - K)^2) of the prior, which eq. (9) follows."""
+    q, r = 1e-6, 2.0
+    share, ekf, P = WalkShare(), _StillFilter(q), 100.0
+    for _ in range(200000):
+        P += q  # the prediction
+        share.step(P, P, P, ekf)
+        K = P / (P + r)
+        P *= 1.0 - K  # the update
+    P += q
+    a = share.step(P, P, P, ekf)[0]
+    K = (P - q) / (P - q + r)  # the steady gain, of P- = P
+    assert a == pytest.approx(q / (1 - (1 - K) ** 2), rel=0.01)
+    assert a / P == pytest.approx(0.5, abs=0.01)  # about half for E's small gain
+    share.clear()
+    assert share.step(P, P, P, ekf) == pytest.approx((q, q, q))
 
 
 def test_the_ahead_error_compares_a_position_with_the_prediction_written_one_horizon_earlier():
@@ -151,9 +206,6 @@ def test_a_restart_widens_every_position_deviation():
     assert after[0] == EstimatorParameters().init_position_std  # E holds the first position again
 
 
-MISSING = ("phantom E coverage", "phantom F coverage", "phantom F_ahead coverage", "phantom E NEES", "porcine E NEES")
-
-
 @pytest.fixture(scope="module")
 def coverage(estimator_fmu) -> dict[str, bool]:
     """benchmarks/uncertainty.py's verdicts, each goal by name."""
@@ -165,13 +217,6 @@ def coverage(estimator_fmu) -> dict[str, bool]:
 
 @pytest.mark.slow
 def test_the_deviations_cover_the_truth_on_the_test_bed_and_the_recorded_frames(coverage):
-    """Every goal of benchmarks/uncertainty.py but those MISSING (the strict xfail below)."""
-    held = {goal: ok for goal, ok in coverage.items() if goal not in MISSING}
-    assert len(held) == 5 and all(held.values()), held
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="phantom (stationary) E y covers 99.4 %, F z 99.0 %, F_ahead x/y/z "
-                   "98.0/98.6/99.4 %; E NEES 2.36 (phantom) and 2.47 (porcine) (docs/validation.md)")
-def test_the_missing_goals_hold(coverage):
-    assert all(coverage[goal] for goal in MISSING)
+    """Every goal of benchmarks/uncertainty.py: the coverage of E, F and F_ahead per axis and E's
+    NEES on the test bed, F_ahead's predictive coverage on the recorded tracks."""
+    assert len(coverage) == 10 and all(coverage.values()), {goal: ok for goal, ok in coverage.items() if not ok}
