@@ -14,8 +14,16 @@ from estimator_fmu.estimator import Estimator
 from estimator_fmu.interface import INPUT_NAMES, INPUT_STARTS, OUTPUT_NAMES
 from estimator_fmu.parameters import EstimatorParameters
 from estimator_fmu.status import Status
-from estimator_fmu.uncertainty import (PREDICTIVE_TIME, UNIFORM_STD, AheadError, ModelError, WalkShare, phase_std,
-                                      projected, shrunk)
+from estimator_fmu.uncertainty import (
+    PREDICTIVE_TIME,
+    UNIFORM_STD,
+    AheadError,
+    ModelError,
+    WalkShare,
+    phase_std,
+    projected,
+    shrunk,
+)
 from plant_fmu.parameters import PlantParameters
 from plant_fmu.plant import Plant
 
