@@ -2,21 +2,23 @@
 
 From the filter's covariance (block-diagonal, ekf), at the phases of the last prediction:
 
-    var E_j       = P_j[E, E] + s_D^2                                          (1)
+    var E_j       = P_j[E, E] - P_a,j / 2 + s_D^2                              (1)
     var F_j       = H P_j H^T + g_cj^2 P_phi,c + U_j                           (2)
-    var F_ahead_j = V_j + U_j + max(0, W_j - r_j),
-          V_j     = H P_j H^T + g_cj^2 P_phi,c(h),
+    var F_ahead_j = V_j + U_j + G_j,   G_j = W_j - r_j shrunk (eq. 7),
+          V_j     = H P_j H^T + g_cj(h)^2 P_phi,c(h),
                     P_phi(h) = P_phi + 2 h P_phi,w + h^2 P_w                   (3)
 
-with H the regressor row (eq. 1-3), g_c = dF/dphi_c (a row the filter evaluates with every
-prediction), the heart's phase variance and its covariance with the frequency
+with H the regressor row (eq. 1-3), g_c = dF/dphi_c and g_c(h) the same at the phase F_ahead
+predicts, one horizon on (rows the filter evaluates with every prediction: the phase error
+carried over the horizon moves F_ahead as fast as the heart moves there), P_a the share of
+E's variance that its random walk put there (`WalkShare`, eq. 9), the heart's phase variance and its covariance with the frequency
 (`blocks.FrequencyBlock`), or while the ECG times the heart the beat clock's phase variance,
 (2 pi psi sigma)^2 for a beat psi of the way through whose length has the relative spread sigma,
 and one horizon on (2 pi (psi + h f) sigma)^2 (estimator_fmu.beat_clock).
 H P H^T is the position innovation's, S - r, which the filter computes anyway (evaluated
 only in a step without one). F_ahead takes it too: a harmonic's two coefficients are about
 equally uncertain once learned, so the row one horizon on, A, gives about the same A P A^T;
-what differs, the phase carried over the horizon, is in P_phi(h). Respiration's phase is its
+what differs, the phase carried over the horizon, is in g_c(h)^2 P_phi(h). Respiration's phase is its
 coefficients' (the positions time the heart alone), and g_r^2 h^2 P_w,r is below 1e-4 mm2.
 
 U_j is the model error, learned online (`ModelError`): a heart that is not the filter's
@@ -24,6 +26,15 @@ model (content beyond the harmonics, per-axis offsets, beat-to-beat variability)
 error in F that varies slowly against the tracker's white noise. Then consecutive position
 innovations nu_k = e_k + v_k share it: E[nu_k nu_(k-1)] = E[e_k e_(k-1)] - K_F r, which is
 zero under the model and, beyond it, the variance of the error the model does not know of.
+Averaged, it is noisy: its sampling variance, were U zero, is a / (2 - a) S_j^2 for white
+innovations (a the average's weight a step, consecutive products uncorrelated), and U_j counts
+by its positive-part James-Stein estimate (`shrunk`),
+
+    U = u - s / u where u^2 > s, else 0,    s = a / (2 - a) S^2                          (7)
+
+(u the average): a model error within its own noise counts little, a large one nearly whole,
+so that on a heart the model fits U does not hold the positive half of its noise. G_j is
+W_j - r_j by eq. (7) too, with s = 2 a / (2 - a) (E d^2)^2, E d^2 = V_j + W_j (d Gaussian).
 s_D (`uncertainty.drift`) is the heart's slow drift, which the positions cannot tell from E
 (the drift moves the whole heart, E with it): no innovation shows it, so it is a prior.
 
@@ -37,8 +48,8 @@ whose mean square beyond the covariance's share is
         = var(F_ahead_j's error beyond V_j) + r_j,
 
 r_j the tracker's noise. W_j - r_j, with r_j the noise the filter learns (ekf.learn_position_noise,
-which holds the one-step model error too), is then the model error's growth over the horizon
-in eq. (3). The F_ahead_predictive_std output is the spread of the tracker position one horizon
+which holds the one-step model error too), is then the model error's growth over the horizon,
+G_j in eq. (3). The F_ahead_predictive_std output is the spread of the tracker position one horizon
 on about F_ahead, the quantity a recorded frame is compared with:
 
     var(y(t + h) - F_ahead_j) = V_j + max(0, W_j).                                       (6)
