@@ -12,6 +12,7 @@ from fmu_common.state import StateSchema
 from . import core_state
 from .beat_clock import BeatClock, ClockReading
 from .cycles import CARDIAC, CYCLES, RESPIRATION
+from .direct import DirectPredictor
 from .disturbance import DisturbanceDetector, TurnDetector
 from .ekf import RATE_HIGH, RATE_LOW, TWO_PI, FourierEKF
 from .interface import OUTPUT_NAMES
@@ -33,7 +34,8 @@ POSITION_LIMIT = 1e6
 # A drive-wire speed beyond this [mm/s] is no measurement (the robot crawls at a few mm/s): the
 # step is taken as one without wire motion, as a NaN speed is.
 DRIVE_SPEED_LIMIT = 1e4
-DEFAULT_RATES = (0.25, 1.16)  # [Hz] a restart's rates when neither readout nor estimate is usable
+DEFAULT_RATES = (0.25, 1.16)
+_BLENDED_DEVIATIONS = ("F_std.x", "F_std.y", "F_std.z", "F_ahead_std.x", "F_ahead_std.y", "F_ahead_std.z")  # [Hz] a restart's rates when neither readout nor estimate is usable
 
 
 class Estimator:
@@ -82,6 +84,8 @@ class Estimator:
         self.clock_variance_ahead = 0.0  # [rad2] of the clock's phase one prediction.horizon on
         self.model_error = ModelError()  # U of the outputs' variances (estimator_fmu.uncertainty)
         self.ahead_error = AheadError()  # W of F_ahead's variances (estimator_fmu.uncertainty)
+        self.direct = _direct_predictor(params)  # F and F_ahead blended with a direct fit, or None
+        self._taken: list[float] | None = None  # the position this step's update took
         self._picks = picks(self.ekf.layout, params.phase_axis_respiration, params.phase_axis_cardiac)
         self._drift_variance = params.uncertainty_drift * params.uncertainty_drift  # [mm2] E's, beside its covariance
         self._projected: list[float] | None = None  # H P H^T of this step's position innovation, if any
@@ -119,7 +123,7 @@ class Estimator:
         core_state.load(self, values)
 
     def _step(self, inputs: dict, dt: float) -> None:
-        self._projected = None
+        self._projected, self._taken = None, None
         position, quaternion, readouts = _measurements(inputs)
         valid = bool(inputs.get("tracker.valid", True))
         position_ok = valid and _usable_position(position)
@@ -164,7 +168,7 @@ class Estimator:
         idle = bool(inputs["suction.front"]) and bool(inputs["suction.back"])
         command = self.synchronizer.command(bool(inputs["step_request"]), idle, permitted)
         self.status = status
-        if not self._write_outputs(permitted, command, fractions, picked, clock is not None):
+        if not self._write_outputs(permitted, command, fractions, picked, clock is not None, dt):
             # A NaN or inf in the state or the covariance shows in the outputs within one step.
             self._restart(position, quaternion, readouts)  # from these measurements where usable
             self.status = Status.RESTARTED
@@ -263,6 +267,7 @@ class Estimator:
                 self._absorb(inflation)
             return Status.REJECTED
         self.rejected_for = 0.0
+        self._taken = position
         ekf.update_position(nu, S, MHt)
         self.model_error.add(nu, S, dt)
         self.ahead_error.add(position, dt, self.params.prediction_horizon)
@@ -312,6 +317,8 @@ class Estimator:
         self.clock_runs = False
         self.model_error.skip()  # the model error learned is the heart's: kept
         self.ahead_error.clear()  # the old filter's predictions are not the new one's
+        if self.direct is not None:
+            self.direct.clear()
         self._projected = None  # the new filter's covariance: evaluated at the next outputs
         self.converged, self.rejected_for, self.unseen_for = False, 0.0, 0.0
         self.held_E = self.ekf.E.copy()
@@ -343,9 +350,11 @@ class Estimator:
         return (cycle_fraction(phi_r, s_r, c_r) + self._resp_offset) % 1.0, cycle_fraction(phi_c, s_c, c_c)
 
     def _write_outputs(self, permitted: bool, command: bool, fractions: tuple[float, float],
-                       picked: tuple[float, ...] | None = None, clock_live: bool | None = None) -> bool:
+                       picked: tuple[float, ...] | None = None, clock_live: bool | None = None,
+                       dt: float = 0.0) -> bool:
         """Write every output by name; returns whether they are all finite. `picked`: `_picks` of
-        the filter now, where the caller has it; `clock_live`: `_clock_live()`, where the caller has it."""
+        the filter now, where the caller has it; `clock_live`: `_clock_live()`, where the caller has
+        it; `dt`: the step's (F and F_ahead are then the direct predictor's blend), 0 without a step."""
         out, ekf, p = self.outputs, self.ekf, self.params
         if picked is None:
             picked = self._picks(ekf.axes.flat)
@@ -357,6 +366,9 @@ class Estimator:
             E0, E1, E2 = self.held_E.tolist()
         qw, qx, qy, qz = ekf.quaternion.q
         A0, A1, A2 = ahead(ekf, p.prediction_horizon)
+        if self.direct is not None and dt > 0.0:
+            self.direct.configure(dt, p.prediction_horizon)
+            F0, F1, F2, A0, A1, A2 = self.direct.forecast(self._taken, [F0, F1, F2, A0, A1, A2], picked[13:16])
         out["E.x"], out["E.y"], out["E.z"] = E0, E1, E2
         out["F.x"], out["F.y"], out["F.z"] = F0, F1, F2
         out["R.x"], out["R.y"], out["R.z"] = R0, R1, R2
@@ -423,6 +435,9 @@ class Estimator:
                                                                             sqrt(V2 + u2 + (g2 if g2 > 0.0 else 0.0)))
         out["F_ahead_predictive_std.x"], out["F_ahead_predictive_std.y"], out["F_ahead_predictive_std.z"] = (
             sqrt(V0 + (w0 if w0 > 0.0 else 0.0)), sqrt(V1 + (w1 if w1 > 0.0 else 0.0)), sqrt(V2 + (w2 if w2 > 0.0 else 0.0)))
+        if self.direct is not None:  # F and F_ahead are the blend: their deviations scale by its misses
+            for name, scale in zip(_BLENDED_DEVIATIONS, self.direct.scales):
+                out[name] *= scale
         e0, e1, e2, ss_r, sc_r, cc_r, s_r, c_r, ss_c, sc_c, cc_c, s_c, c_c = picked[:13]
         if self.converged:
             drift = self._drift_variance
@@ -434,6 +449,16 @@ class Estimator:
         out["cardiac_phase_std"] = sqrt(clock) / TWO_PI if self.clock_runs else phase_std(ss_c, sc_c, cc_c, s_c, c_c, vc)
         out["resp_rate_std"] = sqrt(wr) / TWO_PI
         out["heart_rate_std"] = self.clock_rate_std if live and p.ecg_rr_interval else sqrt(wc) / TWO_PI
+
+
+def _direct_predictor(params: EstimatorParameters) -> DirectPredictor | None:
+    """The direct predictor of F and F_ahead (estimator_fmu.direct), where it is on: never in the
+    paper's filter (noise.preset 1)."""
+    if not params.prediction_direct or params.noise_preset == 1:
+        return None
+    return DirectPredictor(params.prediction_direct_lags, params.prediction_direct_lag_spacing,
+                           params.prediction_direct_memory, params.prediction_direct_prior,
+                           params.prediction_direct_blend_time)
 
 
 def can_start(inputs: dict) -> bool:

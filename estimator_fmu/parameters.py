@@ -113,6 +113,18 @@ class EstimatorParameters:
     prediction_horizon: float = parameter(
         "prediction.horizon", 0.15, "s", "How far ahead F_ahead predicts F (a follower's latency; beyond a couple of heartbeats the held coefficients say little); tunable: it changes no state",
         low=0.0, high=2.0, tunable=True)
+    prediction_direct: bool = parameter(
+        "prediction.direct", True, "", "Blend F and F_ahead with each one's direct predictor, learned online from the model's forecast and the recent motion (estimator_fmu.direct; not in the paper's filter, noise.preset = 1); false: the model's forecasts")
+    prediction_direct_lags: int = parameter(
+        "prediction.direct_lags", 12, "", "Lags of each tracker axis in the direct predictor's regressors", low=1, high=24)
+    prediction_direct_lag_spacing: float = parameter(
+        "prediction.direct_lag_spacing", 0.04, "s", "Time between the direct predictor's lags (rounded to whole steps); it is also fitted once per spacing", low=0.0, high=1.0, low_open=True)
+    prediction_direct_memory: float = parameter(
+        "prediction.direct_memory", 60.0, "s", "Forgetting time constant of the direct predictor's least squares", low=0.0, high=1e6, low_open=True)
+    prediction_direct_prior: float = parameter(
+        "prediction.direct_prior", 1.0, "1", "Prior variance of each of the direct predictor's weights (the model forecast's starts at 1, the others at 0)", low=0.0, high=1e6, low_open=True)
+    prediction_direct_blend_time: float = parameter(
+        "prediction.direct_blend_time", 5.0, "s", "Averaging time of the squared misses that weigh the model's and the direct forecasts in the blend", low=0.0, high=1e6, low_open=True)
 
     rate_search: bool = parameter(
         "rate_search", True, "", "While a rate readout is stopped, search that cycle's rate in the tracked motion (estimator_fmu.rate_search)")
