@@ -3,7 +3,7 @@
 Only what the filter has learned or is in the middle of: the axes' x and P, the cycles'
 phases, rates and their covariances, the quaternion and its variance, the monitors' running
 averages and the learned model error, the beat clock, the phase offsets, the synchronizer's waiting request, the rate
-searches' buffers, the status and the outputs of the last step (which the next step reads,
+searches' buffers, the direct predictor's weights and samples, the status and the outputs of the last step (which the next step reads,
 and a host reads before it). Whatever follows from the parameters (layout, regressor, process
 noise, arcs) or from this state (the regressor's rows, the predicted readout, the searches'
 Fourier basis) is rebuilt, not saved.
@@ -20,6 +20,7 @@ from fmu_common.state import Field, StateError, StateSchema
 from .beat_clock import WINDOW
 from .blocks import MAX_DIFFUSION
 from .cycles import CYCLES, Cycle
+from .direct import MIN_ERROR, WIDTH, DirectPredictor
 from .ekf import NOISE_CEILING, NOISE_FLOOR
 from .interface import OUTPUTS
 from .status import Status
@@ -106,6 +107,8 @@ def schema(core: Estimator) -> StateSchema:
                    Field(f"{prefix}.buffer", "array", (None, 4)), Field(f"{prefix}.count", "int", low=0),
                    Field(f"{prefix}.since", "int", low=0),
                    Field(f"{prefix}.template", "array", (2, 3, _template_width(core, cycle)), optional=True)]
+    if core.direct is not None:
+        fields += _direct_fields(core.direct)
     fields += [Field(f"outputs.{v.name}", _OUTPUT_KINDS[v.kind]) for v in OUTPUTS]
     return StateSchema(NAME, VERSION, tuple(fields))
 
@@ -164,6 +167,8 @@ def state(core: Estimator) -> dict[str, object]:
             f"{prefix}.since": int(search._since) if running else 0,
             f"{prefix}.template": None if template is None else np.array([template.real, template.imag]),
         })
+    if core.direct is not None:
+        values.update(_direct_state(core.direct))
     values.update({f"outputs.{name}": value for name, value in core.outputs.items()})
     return values
 
@@ -202,6 +207,8 @@ def load(core: Estimator, values: dict[str, object]) -> None:
     _load_searches(core, v)
     for name in core.outputs:
         core.outputs[name] = _output(v[f"outputs.{name}"])
+    if core.direct is not None:
+        _load_direct(core.direct, v, [core.outputs[f"F.{a}"] for a in "xyz"])
 
 
 def _check_consistent(core: Estimator, v: dict[str, object]) -> None:
@@ -213,6 +220,8 @@ def _check_consistent(core: Estimator, v: dict[str, object]) -> None:
         q = v[name]
         if q is not None and abs(float(np.sqrt(np.dot(q, q))) - 1.0) > UNIT_TOLERANCE:
             raise StateError(f"field '{name}': not a unit quaternion")
+    if core.direct is not None:
+        _check_direct(core.direct, v)
     count = v["beat.count"]
     if count and not (np.asarray(v["beat.lengths"])[:count].min() > 0.0 and v["beat.predicted"] > 0.0
                       and v["beat.spread"] > 0.0):
@@ -267,6 +276,40 @@ def _load_searches(core: Estimator, v: dict[str, object]) -> None:
         search._buffer = np.array(v[f"{prefix}.buffer"], dtype=float)
         search._count, search._since = int(v[f"{prefix}.count"]), int(v[f"{prefix}.since"])
         search.running = True
+
+
+def _direct_fields(direct: DirectPredictor) -> list[Field]:
+    """The direct predictor's (estimator_fmu.direct): weights, their covariance, the averaged
+    misses, the ring's pace and its rows (the samples, the forecasts awaiting their targets)."""
+    m = direct.beta.shape[1]
+    return [Field("direct.weights", "array", (6, m)), Field("direct.covariance", "array", (6, m, m)),
+            Field("direct.errors", "array", (3, 6), low=MIN_ERROR),
+            Field("direct.dt", "float", low=0.0), Field("direct.lead", "int", low=0),
+            Field("direct.since", "int", low=0), Field("direct.samples", "array", (None, WIDTH))]
+
+
+def _direct_state(direct: DirectPredictor) -> dict[str, object]:
+    return {"direct.weights": direct.beta.copy(), "direct.covariance": direct.P.copy(),
+            "direct.errors": direct.errors.copy(), "direct.dt": float(direct.dt), "direct.lead": int(direct.lead),
+            "direct.since": int(direct.since), "direct.samples": direct.samples()}
+
+
+def _check_direct(direct: DirectPredictor, v: dict[str, object]) -> None:
+    dt, lead, rows = v["direct.dt"], v["direct.lead"], len(v["direct.samples"])
+    if dt == 0.0 and rows == 0:
+        return
+    if not (dt > 0.0 and lead >= 1 and rows <= direct.ring_size(dt, lead)):
+        raise StateError("field 'direct.samples': more rows than the ring keeps at 'direct.dt' and 'direct.lead', "
+                         "or rows without a step")
+
+
+def _load_direct(direct: DirectPredictor, v: dict[str, object], last: list[float]) -> None:
+    direct.beta[:], direct.P[:], direct.errors[:] = v["direct.weights"], v["direct.covariance"], v["direct.errors"]
+    if v["direct.dt"] > 0.0:
+        direct.lay_out(float(v["direct.dt"]), int(v["direct.lead"]))
+        direct.load_samples(np.asarray(v["direct.samples"], dtype=float), last)
+    direct.since = int(v["direct.since"])
+    direct.refresh()
 
 
 def _floats(values: object) -> list[float]:

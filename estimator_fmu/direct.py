@@ -25,8 +25,8 @@ own misses e_b are averaged the same way (the outputs' deviations scale by e_b /
 
 The 2 leads x 3 axes are fitted at once: beta (6, m), P (6, m, m). The samples sit in a ring
 written twice (row i and i + size), so the last size rows are always one contiguous slice.
-A sample the filter did not take (rejected or missing) enters the lags as the F that predicted
-it and is no target. Per sample: one row write and one product (6, m + 5) x (m + 5); per fit,
+A sample not given (missing, or an outlier far beyond the gate: `Estimator`) enters the lags as
+the F that predicted it and is no target. Per sample: one row write and one product (6, m + 5) x (m + 5); per fit,
 about 25 numpy calls on (6, m, m).
 """
 from __future__ import annotations
@@ -37,6 +37,7 @@ import numpy as np
 # E twice (x, y, z, x, y, z: one per lead), and whether z was a sample the filter took
 Z, M, EE, SEEN, WIDTH = slice(0, 3), slice(3, 9), slice(9, 15), 15, 16
 _AXES6 = np.array([0, 1, 2, 0, 1, 2])
+MIN_ERROR = 1e-12  # mm2: the floor of an averaged squared miss (the blend's weights divide by them)
 
 
 class DirectPredictor:
@@ -56,13 +57,21 @@ class DirectPredictor:
         self._x3 = self._x[6:-1].reshape(lags, 3)
         self._phi = np.zeros((6, m))
         self._phi[:, -1] = 1.0
-        self._weights()
+        self.refresh()
 
     def configure(self, dt: float, horizon: float) -> None:
         """Lay the ring out for this step and horizon; a change empties it (what is learned stays)."""
-        step, lead = max(1, round(self.spacing / dt)), 1 + round(horizon / dt)
-        if dt == self.dt and lead == self.lead:
-            return
+        lead = 1 + round(horizon / dt)
+        if dt != self.dt or lead != self.lead:
+            self.lay_out(dt, lead)
+
+    def ring_size(self, dt: float, lead: int) -> int:
+        """The rows the ring keeps at this step and F_ahead's lead: the lags of the oldest forecast."""
+        return (self.lags - 1) * max(1, round(self.spacing / dt)) + lead + 1
+
+    def lay_out(self, dt: float, lead: int) -> None:
+        """An empty ring for this step and F_ahead's lead (in samples past the last one seen)."""
+        step = max(1, round(self.spacing / dt))
         self.dt, self.lead, self.step = dt, lead, step
         self.span = (self.lags - 1) * step
         self.size = self.span + lead + 1
@@ -74,6 +83,20 @@ class DirectPredictor:
         leads = np.array([1, lead])
         self._base = leads  # rows back of the two leads' forecasts
         self._rel = leads[:, None] + step * np.arange(self.lags - 1, -1, -1)[None, :]  # their lags, oldest first
+
+    def samples(self) -> np.ndarray:
+        """The ring's rows, oldest first (`count`, WIDTH)."""
+        if not self.count:
+            return np.zeros((0, WIDTH))
+        return self.ring[self.pos - self.count + 1:self.pos + 1].copy()
+
+    def load_samples(self, rows: np.ndarray, last: list[float]) -> None:
+        """Rows of `samples()` into the laid-out ring; `last`: the F written after the newest."""
+        count = len(rows)
+        self.count, self.pos = count, self.size + count - 1
+        self.ring[self.size:self.size + count] = rows
+        self.ring[:count] = rows
+        self._last = list(last)
 
     def clear(self) -> None:
         """A restarted filter: its forecasts and E start afresh, the weights learned are kept."""
@@ -121,17 +144,19 @@ class DirectPredictor:
         direct = np.einsum("am,am->a", beta, phi)
         blended = phi[:, 0] + self._w * (direct - phi[:, 0])
         misses = np.stack([y - phi[:, 0], y - direct, y - blended])
-        self.errors += self.rate * (misses * misses - self.errors)
+        errors = self.errors
+        errors += self.rate * (misses * misses - errors)
+        np.maximum(errors, MIN_ERROR, out=errors)
         Pphi = np.einsum("amn,an->am", P, phi)
         gain = Pphi / (self.lam + np.einsum("am,am->a", phi, Pphi))[:, None]
         beta += gain * (y - direct)[:, None]
         P -= gain[:, :, None] * Pphi[:, None, :]
         P *= 1.0 / self.lam
-        self._weights()
+        self.refresh()
 
-    def _weights(self) -> None:
-        """The blend's weights (eq. 3) folded into one product with the per-sample regressors:
-        out = m + w (beta_0 - 1)(m - E) + w beta_rest^T [lags - E, 1]."""
+    def refresh(self) -> None:
+        """The blend's weights (eq. 3) from the misses, folded into one product with the per-sample
+        regressors: out = m + w (beta_0 - 1)(m - E) + w beta_rest^T [lags - E, 1]."""
         e_model, e_direct = self.errors[0], self.errors[1]
         self._w = w = e_model / (e_model + e_direct)
         blend = np.zeros((6, self._x.size))

@@ -85,7 +85,7 @@ class Estimator:
         self.model_error = ModelError()  # U of the outputs' variances (estimator_fmu.uncertainty)
         self.ahead_error = AheadError()  # W of F_ahead's variances (estimator_fmu.uncertainty)
         self.direct = _direct_predictor(params)  # F and F_ahead blended with a direct fit, or None
-        self._taken: list[float] | None = None  # the position this step's update took
+        self._taken: list[float] | None = None  # this step's position, where the direct predictor takes it
         self._picks = picks(self.ekf.layout, params.phase_axis_respiration, params.phase_axis_cardiac)
         self._drift_variance = params.uncertainty_drift * params.uncertainty_drift  # [mm2] E's, beside its covariance
         self._projected: list[float] | None = None  # H P H^T of this step's position innovation, if any
@@ -257,6 +257,8 @@ class Estimator:
             # beyond it, an outlier or a slip says nothing of the noise
             ekf.learn_position_noise(nu, S, dt)
         if ekf.gated():
+            if ekf.mahalanobis <= NOISE_GATE * self.params.gate_position:
+                self._taken = position  # near the gate: motion the model misfits, which the direct fit may follow
             self.rejected_for += dt
             self.model_error.skip()
             # A rejected position still counts toward unmodelled motion, clipped to the gate: a

@@ -1,0 +1,125 @@
+"""The direct predictor of F and F_ahead (estimator_fmu.direct) and its place in the estimator."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from estimator_fmu.direct import DirectPredictor
+from estimator_fmu.estimator import Estimator
+from estimator_fmu.interface import INPUT_STARTS
+from estimator_fmu.parameters import EstimatorParameters
+from fmu_common.state import StateError
+
+DEFAULTS = dict(lags=12, spacing=0.04, memory=60.0, prior=1.0, blend_time=5.0)
+STILL = {"tracker.qw": 1.0, "tracker.qx": 0.0, "tracker.qy": 0.0, "tracker.qz": 0.0, "drive.vL": 0.0,
+         "drive.vR": 0.0, "suction.front": True, "suction.back": True, "step_request": False,
+         "tracker.valid": True, "ventilator.valid": False, "ecg.valid": False}
+
+
+def _motion(t: float) -> list[float]:
+    """A beat whose shape a model held at zero does not know: two lines, 1.7 and 3.1 Hz."""
+    a, b = math.sin(2 * math.pi * 1.7 * t), math.sin(2 * math.pi * 3.1 * t + 1.0)
+    return [a + 0.3 * b, 0.5 * a - 0.4 * b, 0.2 * a]
+
+
+def _run(dt: float, seconds: float, horizon: float = 0.08) -> tuple[DirectPredictor, np.ndarray, np.ndarray]:
+    """The predictor on _motion with the model's forecast fixed at E = 0: the last 10 s's
+    squared misses of the blend and of the model, per lead and axis."""
+    direct = DirectPredictor(**DEFAULTS)
+    direct.configure(dt, horizon)
+    lead = direct.lead
+    n = int(round(seconds / dt))
+    z = np.array([_motion(k * dt) for k in range(n + lead)])
+    out = np.array([direct.forecast(z[k].tolist(), [0.0] * 6, [0.0] * 3) for k in range(n)])
+    scored = slice(n - int(round(10.0 / dt)), n)
+    targets = np.concatenate([z[1:n + 1], z[lead:n + lead]], axis=1)[scored]
+    return direct, np.mean((out[scored] - targets) ** 2, axis=0), np.mean(targets ** 2, axis=0)
+
+
+def test_it_starts_as_the_model_s_forecast():
+    direct = DirectPredictor(**DEFAULTS)
+    direct.configure(0.04, 0.08)
+    model = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
+    for k in range(direct.size - 1):  # the first fit comes with the sample that fills the ring
+        assert direct.forecast([0.1 * k, 0.0, -0.1 * k], model, [0.5, 0.5, 0.5]) == pytest.approx(model, abs=1e-12)
+    assert direct.forecast([2.0, 0.0, -2.0], model, [0.5, 0.5, 0.5]) != pytest.approx(model, abs=1e-3)
+    assert direct.size == 11 + 3 + 1  # 12 lags 0.04 s apart and the lead of 0.08 + 0.04 s
+
+
+@pytest.mark.parametrize("dt", [0.04, 0.01])
+def test_it_learns_motion_the_model_misses_at_25_fps_and_100_hz(dt):
+    direct, blended, model = _run(dt, 40.0)
+    assert np.all(blended < 0.05 * model), (blended, model)
+    assert direct.step == round(0.04 / dt)  # fitted once per lag spacing: every 4th sample at 100 Hz
+    assert np.all(np.array(direct.scales) < 0.3)  # the deviations scale with the blend's misses
+
+
+def test_a_sample_not_given_enters_the_lags_as_its_prediction_and_is_no_target():
+    direct = DirectPredictor(**DEFAULTS)
+    direct.configure(0.04, 0.0)
+    for k in range(40):
+        direct.forecast(_motion(0.04 * k), [0.0] * 6, [0.0] * 3)
+    predicted = direct.forecast(_motion(0.04 * 40), [0.0] * 6, [0.0] * 3)[:3]  # F: this sample's successor
+    before = direct.beta.copy()
+    direct.forecast(None, [0.0] * 6, [0.0] * 3)
+    assert np.array_equal(direct.beta, before)  # no fit
+    rows = direct.samples()
+    assert rows[-1, :3].tolist() == predicted
+    assert rows[-1, 15] == 0.0 and rows[-2, 15] == 1.0
+
+
+def _estimator(settings: dict | None = None) -> tuple[Estimator, dict]:
+    inputs = dict(INPUT_STARTS) | STILL
+    inputs.update(zip(("tracker.x", "tracker.y", "tracker.z"), _motion(0.0)))
+    return Estimator(EstimatorParameters(**(settings or {})), inputs), inputs
+
+
+def _step(e: Estimator, inputs: dict, k: int, dt: float) -> None:
+    inputs["tracker.valid"] = k % 37 != 5  # now and then a sample missing
+    inputs.update(zip(("tracker.x", "tracker.y", "tracker.z"), _motion(k * dt)))
+    e.step(inputs, dt)
+
+
+@pytest.mark.parametrize("settings", [dict(noise_preset=1), dict(prediction_direct=False)])
+def test_the_paper_s_filter_and_a_switched_off_one_output_the_model_s_F(settings):
+    e, inputs = _estimator(settings)
+    assert e.direct is None
+    for k in range(1, 100):
+        _step(e, inputs, k, 0.04)
+        assert [e.outputs[f"F.{a}"] for a in "xyz"] == list(e.ekf.readout[0])
+
+
+def test_the_defaults_blend_F_and_F_ahead():
+    e, inputs = _estimator()
+    for k in range(1, 200):
+        _step(e, inputs, k, 0.04)
+    F = [e.outputs[f"F.{a}"] for a in "xyz"]
+    assert e.direct.count == e.direct.size and F != list(e.ekf.readout[0])
+
+
+@pytest.mark.parametrize("dt", [0.04, 0.01])
+def test_its_state_is_saved_and_a_loaded_core_steps_on_bit_identically(dt):
+    e, inputs = _estimator()
+    k = 1
+    for k in range(1, int(3.02 / dt)):  # mid-way between two fits at 100 Hz
+        _step(e, inputs, k, dt)
+    assert 0 < e.direct.since or dt == 0.04
+    fresh, _ = _estimator()
+    fresh.load_state(e.state())
+    for j in range(k + 1, k + 150):
+        _step(e, inputs, j, dt)
+        _step(fresh, dict(inputs), j, dt)
+        assert fresh.outputs == e.outputs
+    assert np.array_equal(fresh.direct.P, e.direct.P) and np.array_equal(fresh.direct.samples(), e.direct.samples())
+
+
+def test_a_state_with_more_samples_than_the_ring_keeps_is_refused():
+    e, inputs = _estimator()
+    for k in range(1, 60):
+        _step(e, inputs, k, 0.04)
+    state = e.state()
+    state["direct.samples"] = np.zeros((e.direct.size + 1, state["direct.samples"].shape[1]))
+    with pytest.raises(StateError, match="direct.samples"):
+        _estimator()[0].load_state(state)
