@@ -20,7 +20,7 @@ from fmu_common.state import Field, StateError, StateSchema
 from .beat_clock import WINDOW
 from .blocks import MAX_DIFFUSION
 from .cycles import CYCLES, Cycle
-from .direct import MIN_ERROR, WIDTH, DirectPredictor
+from .direct import MAX_SCALE, MIN_ERROR, WIDTH, DirectPredictor
 from .ekf import NOISE_CEILING, NOISE_FLOOR
 from .interface import OUTPUTS
 from .status import Status
@@ -279,36 +279,43 @@ def _load_searches(core: Estimator, v: dict[str, object]) -> None:
 
 
 def _direct_fields(direct: DirectPredictor) -> list[Field]:
-    """The direct predictor's (estimator_fmu.direct): weights, their covariance, the averaged
-    misses, the ring's pace and its rows (the samples, the forecasts awaiting their targets)."""
+    """The direct predictor's (estimator_fmu.direct): weights, their covariance c Q, the averaged
+    misses, the held correction, the ring's pace, counters and rows (the samples, the forecasts
+    awaiting their targets)."""
     m = direct.beta.shape[1]
     return [Field("direct.weights", "array", (6, m)), Field("direct.covariance", "array", (6, m, m)),
-            Field("direct.errors", "array", (3, 6), low=MIN_ERROR),
-            Field("direct.dt", "float", low=0.0), Field("direct.lead", "int", low=0),
-            Field("direct.since", "int", low=0), Field("direct.samples", "array", (None, WIDTH))]
+            Field("direct.covariance_scale", "float", low=1.0, high=MAX_SCALE),
+            Field("direct.errors", "array", (3, 6), low=MIN_ERROR), Field("direct.correction", "array", (6,)),
+            Field("direct.dt", "float", low=0.0), Field("direct.horizon", "float", low=0.0),
+            Field("direct.since", "int", low=0), Field("direct.since_blend", "int", low=0),
+            Field("direct.samples", "array", (None, WIDTH))]
 
 
 def _direct_state(direct: DirectPredictor) -> dict[str, object]:
-    return {"direct.weights": direct.beta.copy(), "direct.covariance": direct.P.copy(),
-            "direct.errors": direct.errors.copy(), "direct.dt": float(direct.dt), "direct.lead": int(direct.lead),
-            "direct.since": int(direct.since), "direct.samples": direct.samples()}
+    return {"direct.weights": direct.beta.copy(), "direct.covariance": direct.Q.copy(),
+            "direct.covariance_scale": float(direct.scale), "direct.errors": direct.errors.copy(),
+            "direct.correction": np.array(direct.correction, dtype=float),
+            "direct.dt": float(direct.dt), "direct.horizon": float(direct.horizon), "direct.since": int(direct.since),
+            "direct.since_blend": int(direct.since_blend), "direct.samples": direct.samples()}
 
 
 def _check_direct(direct: DirectPredictor, v: dict[str, object]) -> None:
-    dt, lead, rows = v["direct.dt"], v["direct.lead"], len(v["direct.samples"])
+    dt, horizon, rows = v["direct.dt"], v["direct.horizon"], len(v["direct.samples"])
     if dt == 0.0 and rows == 0:
         return
-    if not (dt > 0.0 and lead >= 1 and rows <= direct.ring_size(dt, lead)):
-        raise StateError("field 'direct.samples': more rows than the ring keeps at 'direct.dt' and 'direct.lead', "
-                         "or rows without a step")
+    if not (dt > 0.0 and rows <= direct.ring_size(dt, horizon)):
+        raise StateError("field 'direct.samples': more rows than the ring keeps at 'direct.dt' and "
+                         "'direct.horizon', or rows without a step")
 
 
 def _load_direct(direct: DirectPredictor, v: dict[str, object], last: list[float]) -> None:
-    direct.beta[:], direct.P[:], direct.errors[:] = v["direct.weights"], v["direct.covariance"], v["direct.errors"]
+    direct.beta[:], direct.Q[:], direct.errors[:] = v["direct.weights"], v["direct.covariance"], v["direct.errors"]
+    direct.scale = float(v["direct.covariance_scale"])
     if v["direct.dt"] > 0.0:
-        direct.lay_out(float(v["direct.dt"]), int(v["direct.lead"]))
+        direct.lay_out(float(v["direct.dt"]), float(v["direct.horizon"]))
         direct.load_samples(np.asarray(v["direct.samples"], dtype=float), last)
-    direct.since = int(v["direct.since"])
+    direct.since, direct.since_blend = int(v["direct.since"]), int(v["direct.since_blend"])
+    direct.correction = _floats(v["direct.correction"])
     direct.refresh()
 
 

@@ -2,7 +2,8 @@
 motion by recursive least squares (RLS), then blended with the model's own forecast.
 
 For each output lead L (F: L = 1 sample past the last one seen; F_ahead: L = 1 + h / dt, h the
-`prediction.horizon`) and each axis j, with m_k,j the model's forecast of that lead made at
+`prediction.horizon`; between samples, its target y is the two samples around it interpolated
+linearly) and each axis j, with m_k,j the model's forecast of that lead made at
 sample k and E_k the filter's E:
 
     y_k+L,j - E_k,j ~ beta_j^T phi_k,j                                                     (1)
@@ -11,10 +12,14 @@ sample k and E_k the filter's E:
 the lags z of all three axes (p = `prediction.direct_lags`, s the sample count of
 `prediction.direct_lag_spacing`, so that the lags span the same time at 25 fps and at 100 Hz):
 m = 3 p + 2 weights per lead and axis. beta starts at [1, 0, ..., 0] (the model's forecast) with
-the prior covariance P = `prediction.direct_prior` x I, and is fitted once every s samples, when
-the target y_k+L arrives, with the forgetting factor lambda = 1 - s dt / `prediction.direct_memory`:
+the prior covariance P = `prediction.direct_prior` x I, and is fitted once every
+`prediction.direct_fit_spacing` (f samples), when the target y_k+L arrives, with the
+forgetting factor lambda = 1 - f dt / `prediction.direct_memory`:
 
     g = P phi / (lambda + phi^T P phi),   beta += g (y - beta^T phi),   P <- (P - g phi^T P) / lambda   (2)
+
+P is kept as c Q, a scalar c times Q: the division by lambda is then c <- c / lambda, and
+Q <- Q - (g / c) (Q phi)^T c (one pass over Q); Q takes c back into itself when c grows large.
 
 The output is the inverse-variance blend of the model's forecast and the direct one, d = E + beta^T phi,
 
@@ -23,84 +28,110 @@ The output is the inverse-variance blend of the model's forecast and the direct 
 with e_m and e_d their squared misses averaged over `prediction.direct_blend_time`; the blend's
 own misses e_b are averaged the same way (the outputs' deviations scale by e_b / e_m).
 
-The 2 leads x 3 axes are fitted at once: beta (6, m), P (6, m, m). The samples sit in a ring
-written twice (row i and i + size), so the last size rows are always one contiguous slice.
-A sample not given (missing, or an outlier far beyond the gate: `Estimator`) enters the lags as
-the F that predicted it and is no target. Per sample: one row write and one product (6, m + 5) x (m + 5); per fit,
-about 25 numpy calls on (6, m, m).
+The 2 leads x 3 axes are fitted at once: beta (6, m), P (6, m, m). The samples, with the model's
+forecasts and E made after each, sit in a ring written twice (row i and i + size, packed into
+its buffer by `struct`: no numpy call), so that the last rows are always one contiguous slice.
+Once every lag spacing (s samples) eq. (3) is evaluated, its regressors gathered from the ring
+with one fancy index, as a fit gathers its own. Between two evaluations the blend's correction out - m is held and added to
+the model's forecasts (at 25 fps it is evaluated every sample; at 100 Hz the correction is at
+most 0.03 s old). A sample not given (missing, or an outlier far beyond the gate: `Estimator`)
+enters the lags as the F that predicted it and is no target.
 """
 from __future__ import annotations
+
+import math
+import struct
 
 import numpy as np
 
 # the ring's columns: the sample z (x, y, z), the model's forecasts m (F x, y, z, F_ahead x, y, z),
-# E twice (x, y, z, x, y, z: one per lead), and whether z was a sample the filter took
-Z, M, EE, SEEN, WIDTH = slice(0, 3), slice(3, 9), slice(9, 15), 15, 16
-_AXES6 = np.array([0, 1, 2, 0, 1, 2])
+# E (x, y, z), a one, a zero, and whether z was a sample the filter took
+Z, M, EC, ONE, ZERO, SEEN, WIDTH = 0, 3, 9, 12, 13, 14, 15
 MIN_ERROR = 1e-12  # mm2: the floor of an averaged squared miss (the blend's weights divide by them)
+MAX_SCALE = 1e100  # c beyond which Q takes it back (P = c Q)
+_ROW = struct.Struct(f"{WIDTH}d")
+_SIX = np.arange(6)
+_AXES6 = np.array([0, 1, 2, 0, 1, 2])
+
+
+def _lead(dt: float, horizon: float) -> tuple[int, float]:
+    """F_ahead's lead in samples past the last one seen (the sample at or after t + dt + h) and
+    the share of that sample in its target: a horizon between samples takes the two around it,
+    linearly."""
+    steps = horizon / dt
+    after = math.ceil(steps - 1e-9)
+    return 1 + after, min(1.0, 1.0 - (after - steps))
 
 
 class DirectPredictor:
     """The direct predictor of F and F_ahead (module docstring): `forecast` once a step."""
 
-    def __init__(self, lags: int, spacing: float, memory: float, prior: float, blend_time: float) -> None:
-        self.lags, self.spacing, self.memory, self.blend_time = lags, spacing, memory, blend_time
+    def __init__(self, lags: int, spacing: float, fit_spacing: float, memory: float, prior: float,
+                 blend_time: float) -> None:
+        self.lags, self.spacing, self.fit_spacing = lags, spacing, fit_spacing
+        self.memory, self.blend_time = memory, blend_time
         m = 3 * lags + 2
         self.beta = np.zeros((6, m))
         self.beta[:, 0] = 1.0
-        self.P = np.tile(np.eye(m) * prior, (6, 1, 1))
+        self.Q = np.tile(np.eye(m) * prior, (6, 1, 1))
+        self.scale = 1.0  # c of P = c Q
         self.errors = np.ones((3, 6))  # averaged squared misses of the model's, the direct and the blended forecasts
-        self.dt, self.lead = 0.0, 0  # the pace the ring is laid out for (`configure`)
-        self.count, self.since = 0, 0  # samples in the ring; samples since the last fit
-        self._x = np.zeros(m + 5)  # [m - E (6), lags - E (3 p), 1]
-        self._x[-1] = 1.0
-        self._x3 = self._x[6:-1].reshape(lags, 3)
-        self._phi = np.zeros((6, m))
-        self._phi[:, -1] = 1.0
-        self.refresh()
+        self.dt, self.horizon, self.lead = 0.0, 0.0, 0  # the pace the ring is laid out for (`configure`)
+        self.count, self.since, self.since_blend = 0, 0, 0  # samples in the ring; since the last fit, blend
+        self.correction = [0.0] * 6  # out - m of the last blend (eq. 3)
+        self._misses = np.empty((3, 6))
+        self.scales = [1.0] * 6
+
+    @property
+    def P(self) -> np.ndarray:
+        """RLS's covariance of the weights, (6, m, m)."""
+        return self.scale * self.Q
 
     def configure(self, dt: float, horizon: float) -> None:
         """Lay the ring out for this step and horizon; a change empties it (what is learned stays)."""
-        lead = 1 + round(horizon / dt)
-        if dt != self.dt or lead != self.lead:
-            self.lay_out(dt, lead)
+        if dt != self.dt or horizon != self.horizon:
+            self.lay_out(dt, horizon)
 
-    def ring_size(self, dt: float, lead: int) -> int:
-        """The rows the ring keeps at this step and F_ahead's lead: the lags of the oldest forecast."""
-        return (self.lags - 1) * max(1, round(self.spacing / dt)) + lead + 1
+    def ring_size(self, dt: float, horizon: float) -> int:
+        """The rows the ring keeps at this step and horizon: the lags of the oldest forecast."""
+        return (self.lags - 1) * max(1, round(self.spacing / dt)) + _lead(dt, horizon)[0] + 1
 
-    def lay_out(self, dt: float, lead: int) -> None:
-        """An empty ring for this step and F_ahead's lead (in samples past the last one seen)."""
-        step = max(1, round(self.spacing / dt))
-        self.dt, self.lead, self.step = dt, lead, step
-        self.span = (self.lags - 1) * step
-        self.size = self.span + lead + 1
-        self.ring = np.zeros((2 * self.size, WIDTH))
-        self.pos = self.size - 1  # the newest row, in the ring's second copy
-        self.count, self.since = 0, 0
-        self.lam = 1.0 - step * dt / self.memory
-        self.rate = min(1.0, step * dt / self.blend_time)
-        leads = np.array([1, lead])
-        self._base = leads  # rows back of the two leads' forecasts
-        self._rel = leads[:, None] + step * np.arange(self.lags - 1, -1, -1)[None, :]  # their lags, oldest first
+    def lay_out(self, dt: float, horizon: float) -> None:
+        """An empty ring for this step and horizon, and the index maps into it."""
+        step, every = max(1, round(self.spacing / dt)), max(1, round(self.fit_spacing / dt))
+        lead, share = _lead(dt, horizon)
+        self.dt, self.horizon, self.lead, self.step, self.every = dt, horizon, lead, step, every
+        self.span = span = (self.lags - 1) * step
+        self.size = size = span + lead + 1
+        self._buffer = bytearray(2 * size * WIDTH * 8)
+        self.ring = np.frombuffer(self._buffer, dtype=float).reshape(2 * size, WIDTH)  # a view of the buffer
+        self._flat = self.ring.reshape(-1)
+        self.pos = 2 * size - 1  # the newest row, in the ring's second copy
+        self.count, self.since, self.since_blend = 0, 0, 0
+        self.correction = [0.0] * 6
+        self.lam = 1.0 - every * dt / self.memory
+        self.rate = min(1.0, every * dt / self.blend_time)
+        self._values, self._subtracted = _gather_map(self.lags, step, (1, lead))
+        self._values_now, self._subtracted_now = _gather_map(self.lags, step, (0, 0))
+        self._share = share  # of the newest sample in F_ahead's target (the one before: the rest)
+        self.refresh()
 
     def samples(self) -> np.ndarray:
         """The ring's rows, oldest first (`count`, WIDTH)."""
-        if not self.count:
-            return np.zeros((0, WIDTH))
         return self.ring[self.pos - self.count + 1:self.pos + 1].copy()
 
     def load_samples(self, rows: np.ndarray, last: list[float]) -> None:
         """Rows of `samples()` into the laid-out ring; `last`: the F written after the newest."""
-        count = len(rows)
-        self.count, self.pos = count, self.size + count - 1
-        self.ring[self.size:self.size + count] = rows
+        count, size = len(rows), self.size
+        self.count, self.pos = count, size + count - 1
+        self.ring[size:size + count] = rows
         self.ring[:count] = rows
         self._last = list(last)
 
     def clear(self) -> None:
         """A restarted filter: its forecasts and E start afresh, the weights learned are kept."""
-        self.count, self.since = 0, 0
+        self.count, self.since, self.since_blend = 0, 0, 0
+        self.correction = [0.0] * 6
 
     def forecast(self, z: list[float] | None, model: list[float], E: list[float]) -> list[float]:
         """The sample z the filter took at this step (None: none), the model's forecasts (F x, y, z,
@@ -109,60 +140,94 @@ class DirectPredictor:
         if not seen:  # the lags take the F that predicted this sample
             z = self._last if self.count else E
         size, pos = self.size, self.pos + 1
-        if pos == 2 * self.size:
+        if pos == 2 * size:
             pos = size
         self.pos = pos
-        ring = self.ring
-        ring[pos] = (*z, *model, *E, *E, seen)
-        ring[pos - size] = ring[pos]
+        buffer, row_bytes = self._buffer, 8 * WIDTH
+        _ROW.pack_into(buffer, row_bytes * pos, *z, *model, *E, 1.0, 0.0, seen)
+        buffer[row_bytes * (pos - size):row_bytes * (pos - size + 1)] = buffer[row_bytes * pos:row_bytes * (pos + 1)]
         self.count = count = min(self.count + 1, size)
         self.since += 1
-        if seen and count == size and self.since >= self.step:
+        self.since_blend += 1
+        if seen and count == size and self.since >= self.every:
             self._fit(pos)
-        if count <= self.span:
-            out = model
-        else:
-            x = self._x
-            np.subtract(ring[pos, M], ring[pos, EE], out=x[:6])
-            np.subtract(ring[pos - self.span:pos + 1:self.step, Z], ring[pos, 9:12], out=self._x3)
-            out = (ring[pos, M] + self._blend @ x).tolist()
+        if count > self.span and self.since_blend >= self.step:
+            self._correct(pos, model)
+        c0, c1, c2, c3, c4, c5 = self.correction
+        m0, m1, m2, m3, m4, m5 = model
+        out = [m0 + c0, m1 + c1, m2 + c2, m3 + c3, m4 + c4, m5 + c5]
         self._last = out[:3]
         return out
+
+    def _correct(self, pos: int, model: list[float]) -> None:
+        """Eq. (3) now: the correction out - m = w (beta^T phi - (m - E)), held until the next."""
+        self.since_blend = 0
+        flat, at = self._flat, pos * WIDTH
+        phi = (flat[at - self._values_now] - flat[at - self._subtracted_now])[:, :-1]
+        self.correction = (self._w * ((self.beta * phi).sum(axis=1) - phi[:, 0])).tolist()
 
     def _fit(self, pos: int) -> None:
         """Eq. (2) for the forecasts made one lead before this sample, and the misses' averages."""
         self.since = 0
-        ring, phi = self.ring, self._phi
-        base = ring[pos - self._base]  # (2, WIDTH): the rows of the forecasts
-        E = base[:, EE].ravel()[[0, 1, 2, 9, 10, 11]]  # (6,): each lead's E
-        model = base[:, M].ravel()[[0, 1, 2, 9, 10, 11]]
-        lags = ring[pos - self._rel][:, :, Z] - base[:, None, 9:12]  # (2, p, 3)
-        phi[:, 1:-1] = np.repeat(lags.reshape(2, -1), 3, axis=0)
-        phi[:, 0] = model - E
-        y = ring[pos, _AXES6] - E
-        beta, P = self.beta, self.P
-        direct = np.einsum("am,am->a", beta, phi)
-        blended = phi[:, 0] + self._w * (direct - phi[:, 0])
-        misses = np.stack([y - phi[:, 0], y - direct, y - blended])
+        flat, at = self._flat, pos * WIDTH
+        values = flat[at - self._values]  # (6, m + 1): phi and y before E is subtracted
+        if self._share < 1.0:  # F_ahead's target between the newest sample and the one before
+            share = self._share
+            values[3:, -1] = share * values[3:, -1] + (1.0 - share) * flat[at - WIDTH + Z:at - WIDTH + Z + 3]
+        D = values - flat[at - self._subtracted]
+        phi, y = D[:, :-1], D[:, -1]
+        beta, Q, c = self.beta, self.Q, self.scale
+        Qphi = Q @ phi[:, :, None]  # (6, m, 1)
+        gain = Qphi * (c / (self.lam + c * (phi[:, None, :] @ Qphi)))  # g = P phi / (lambda + phi^T P phi)
+        direct = (beta * phi).sum(axis=1)
+        error = y - direct
+        self._average_misses(y, phi[:, 0], direct)
+        beta += gain[:, :, 0] * error[:, None]
+        Q -= gain * Qphi.transpose(0, 2, 1)  # P - g (P phi)^T = c (Q - g (Q phi)^T)
+        c /= self.lam
+        if c > MAX_SCALE:
+            Q *= c
+            c = 1.0
+        self.scale = c
+        self.refresh()
+
+    def _average_misses(self, y: np.ndarray, model: np.ndarray, direct: np.ndarray) -> None:
+        misses = self._misses
+        np.subtract(y, model, out=misses[0])
+        np.subtract(y, direct, out=misses[1])
+        np.subtract(misses[0], self._w * (direct - model), out=misses[2])
         errors = self.errors
         errors += self.rate * (misses * misses - errors)
         np.maximum(errors, MIN_ERROR, out=errors)
-        Pphi = np.einsum("amn,an->am", P, phi)
-        gain = Pphi / (self.lam + np.einsum("am,am->a", phi, Pphi))[:, None]
-        beta += gain * (y - direct)[:, None]
-        P -= gain[:, :, None] * Pphi[:, None, :]
-        P *= 1.0 / self.lam
-        self.refresh()
 
     def refresh(self) -> None:
-        """The blend's weights (eq. 3) from the misses, folded into one product with the per-sample
-        regressors: out = m + w (beta_0 - 1)(m - E) + w beta_rest^T [lags - E, 1]."""
+        """The blend's weights w (eq. 3) from the averaged misses, and the deviations' scales."""
         e_model, e_direct = self.errors[0], self.errors[1]
-        self._w = w = e_model / (e_model + e_direct)
-        blend = np.zeros((6, self._x.size))
-        blend[np.arange(6), np.arange(6)] = w * (self.beta[:, 0] - 1.0)
-        blend[:, 6:] = w[:, None] * self.beta[:, 1:]
-        self._blend = blend
+        self._w = e_model / (e_model + e_direct)
         # sqrt(e_b / e_m) per lead and axis (F x, y, z, F_ahead x, y, z): the blend's averaged miss
         # against the model's, by which the model's deviations scale
         self.scales = np.sqrt(self.errors[2] / e_model).tolist()
+
+
+def _gather_map(lags: int, step: int, backs: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """Offsets back from the newest row's first item in the flat ring, each (6, m + 1), of the
+    values and of the E subtracted from them that give each row's [phi (m), y] for the forecasts
+    made `backs` rows back (F's, F_ahead's); y is the newest sample."""
+    m = 3 * lags + 2
+    values = np.zeros((6, m + 1), dtype=np.intp)
+    subtracted = np.zeros((6, m + 1), dtype=np.intp)
+    for row in range(6):
+        axis, back = row % 3, backs[row // 3]
+        forecast = back * WIDTH  # the forecast's row, back from the newest
+        values[row, 0] = forecast - M - row  # m of this lead and axis
+        subtracted[row, 0] = forecast - EC - axis
+        for i in range(lags):  # oldest first
+            lag = (back + (lags - 1 - i) * step) * WIDTH
+            for a in range(3):
+                values[row, 1 + 3 * i + a] = lag - Z - a
+                subtracted[row, 1 + 3 * i + a] = forecast - EC - a
+        values[row, m - 1] = forecast - ONE
+        subtracted[row, m - 1] = forecast - ZERO
+        values[row, m] = -Z - axis  # the newest sample
+        subtracted[row, m] = forecast - EC - axis
+    return values, subtracted

@@ -459,7 +459,7 @@ def _direct_predictor(params: EstimatorParameters) -> DirectPredictor | None:
     if not params.prediction_direct or params.noise_preset == 1:
         return None
     return DirectPredictor(params.prediction_direct_lags, params.prediction_direct_lag_spacing,
-                           params.prediction_direct_memory, params.prediction_direct_prior,
+                           params.prediction_direct_fit_spacing, params.prediction_direct_memory, params.prediction_direct_prior,
                            params.prediction_direct_blend_time)
 
 

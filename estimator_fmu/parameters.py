@@ -118,7 +118,9 @@ class EstimatorParameters:
     prediction_direct_lags: int = parameter(
         "prediction.direct_lags", 12, "", "Lags of each tracker axis in the direct predictor's regressors", low=1, high=24)
     prediction_direct_lag_spacing: float = parameter(
-        "prediction.direct_lag_spacing", 0.04, "s", "Time between the direct predictor's lags (rounded to whole steps); it is also fitted once per spacing", low=0.0, high=1.0, low_open=True)
+        "prediction.direct_lag_spacing", 0.04, "s", "Time between the direct predictor's lags (rounded to whole steps), and between its blends (held in between)", low=0.0, high=1.0, low_open=True)
+    prediction_direct_fit_spacing: float = parameter(
+        "prediction.direct_fit_spacing", 0.12, "s", "Time between the direct predictor's least-squares updates (rounded to whole steps)", low=0.0, high=10.0, low_open=True)
     prediction_direct_memory: float = parameter(
         "prediction.direct_memory", 60.0, "s", "Forgetting time constant of the direct predictor's least squares", low=0.0, high=1e6, low_open=True)
     prediction_direct_prior: float = parameter(

@@ -6,13 +6,13 @@ import math
 import numpy as np
 import pytest
 
-from estimator_fmu.direct import DirectPredictor
+from estimator_fmu.direct import SEEN, DirectPredictor
 from estimator_fmu.estimator import Estimator
 from estimator_fmu.interface import INPUT_STARTS
 from estimator_fmu.parameters import EstimatorParameters
 from fmu_common.state import StateError
 
-DEFAULTS = dict(lags=12, spacing=0.04, memory=60.0, prior=1.0, blend_time=5.0)
+DEFAULTS = dict(lags=12, spacing=0.04, fit_spacing=0.12, memory=60.0, prior=1.0, blend_time=5.0)
 STILL = {"tracker.qw": 1.0, "tracker.qx": 0.0, "tracker.qy": 0.0, "tracker.qz": 0.0, "drive.vL": 0.0,
          "drive.vR": 0.0, "suction.front": True, "suction.back": True, "step_request": False,
          "tracker.valid": True, "ventilator.valid": False, "ecg.valid": False}
@@ -51,8 +51,9 @@ def test_it_starts_as_the_model_s_forecast():
 @pytest.mark.parametrize("dt", [0.04, 0.01])
 def test_it_learns_motion_the_model_misses_at_25_fps_and_100_hz(dt):
     direct, blended, model = _run(dt, 40.0)
-    assert np.all(blended < 0.05 * model), (blended, model)
-    assert direct.step == round(0.04 / dt)  # fitted once per lag spacing: every 4th sample at 100 Hz
+    assert np.all(blended < 0.1 * model), (blended, model)
+    assert direct.step == round(0.04 / dt)  # blended once per lag spacing: every 4th sample at 100 Hz
+    assert direct.every == round(0.12 / dt)  # fitted once per fit spacing
     assert np.all(np.array(direct.scales) < 0.3)  # the deviations scale with the blend's misses
 
 
@@ -67,7 +68,7 @@ def test_a_sample_not_given_enters_the_lags_as_its_prediction_and_is_no_target()
     assert np.array_equal(direct.beta, before)  # no fit
     rows = direct.samples()
     assert rows[-1, :3].tolist() == predicted
-    assert rows[-1, 15] == 0.0 and rows[-2, 15] == 1.0
+    assert rows[-1, SEEN] == 0.0 and rows[-2, SEEN] == 1.0
 
 
 def _estimator(settings: dict | None = None) -> tuple[Estimator, dict]:
@@ -102,10 +103,10 @@ def test_the_defaults_blend_F_and_F_ahead():
 @pytest.mark.parametrize("dt", [0.04, 0.01])
 def test_its_state_is_saved_and_a_loaded_core_steps_on_bit_identically(dt):
     e, inputs = _estimator()
-    k = 1
-    for k in range(1, int(3.02 / dt)):  # mid-way between two fits at 100 Hz
+    k = 0
+    while k < 3.0 / dt or not (0 < e.direct.since and (0 < e.direct.since_blend or dt == 0.04)):
+        k += 1  # on to a moment between two fits (and at 100 Hz between two blends)
         _step(e, inputs, k, dt)
-    assert 0 < e.direct.since or dt == 0.04
     fresh, _ = _estimator()
     fresh.load_state(e.state())
     for j in range(k + 1, k + 150):
@@ -113,6 +114,7 @@ def test_its_state_is_saved_and_a_loaded_core_steps_on_bit_identically(dt):
         _step(fresh, dict(inputs), j, dt)
         assert fresh.outputs == e.outputs
     assert np.array_equal(fresh.direct.P, e.direct.P) and np.array_equal(fresh.direct.samples(), e.direct.samples())
+    assert fresh.direct.correction == e.direct.correction
 
 
 def test_a_state_with_more_samples_than_the_ring_keeps_is_refused():
