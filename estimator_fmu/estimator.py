@@ -34,8 +34,8 @@ POSITION_LIMIT = 1e6
 # A drive-wire speed beyond this [mm/s] is no measurement (the robot crawls at a few mm/s): the
 # step is taken as one without wire motion, as a NaN speed is.
 DRIVE_SPEED_LIMIT = 1e4
-DEFAULT_RATES = (0.25, 1.16)
-_BLENDED_DEVIATIONS = ("F_std.x", "F_std.y", "F_std.z", "F_ahead_std.x", "F_ahead_std.y", "F_ahead_std.z")  # [Hz] a restart's rates when neither readout nor estimate is usable
+DEFAULT_RATES = (0.25, 1.16)  # [Hz] a restart's rates when neither readout nor estimate is usable
+_BLENDED_DEVIATIONS = ("F_std.x", "F_std.y", "F_std.z", "F_ahead_std.x", "F_ahead_std.y", "F_ahead_std.z")
 
 
 class Estimator:
@@ -458,9 +458,9 @@ def _direct_predictor(params: EstimatorParameters) -> DirectPredictor | None:
     paper's filter (noise.preset 1)."""
     if not params.prediction_direct or params.noise_preset == 1:
         return None
-    return DirectPredictor(params.prediction_direct_lags, params.prediction_direct_lag_spacing,
-                           params.prediction_direct_fit_spacing, params.prediction_direct_memory, params.prediction_direct_prior,
-                           params.prediction_direct_blend_time)
+    p = params
+    return DirectPredictor(p.prediction_direct_lags, p.prediction_direct_lag_spacing, p.prediction_direct_fit_spacing,
+                           p.prediction_direct_memory, p.prediction_direct_prior, p.prediction_direct_blend_time)
 
 
 def can_start(inputs: dict) -> bool:

@@ -111,7 +111,7 @@ class EstimatorParameters:
         "uncertainty.drift", 0.0, "mm", "Standard deviation of the heart's slow drift per axis, which the positions cannot tell from E: added to E_std (estimator_fmu.uncertainty)",
         low=0.0, high=50.0)
     prediction_horizon: float = parameter(
-        "prediction.horizon", 0.15, "s", "How far ahead F_ahead predicts F (a follower's latency; beyond a couple of heartbeats the held coefficients say little); tunable: it changes no state",
+        "prediction.horizon", 0.15, "s", "How far ahead F_ahead predicts F (a follower's latency; beyond a couple of heartbeats the held coefficients say little); tunable: it changes no state of the filter (the direct predictor's samples start afresh)",
         low=0.0, high=2.0, tunable=True)
     prediction_direct: bool = parameter(
         "prediction.direct", True, "", "Blend F and F_ahead with each one's direct predictor, learned online from the model's forecast and the recent motion (estimator_fmu.direct; not in the paper's filter, noise.preset = 1); false: the model's forecasts")
@@ -151,6 +151,9 @@ class EstimatorParameters:
                                    ("window.cardiac", self.window_cardiac_lower, self.window_cardiac_upper)):
             if lower > upper:
                 raise ValueError(f"parameter '{name}.lower' = {lower:g} is above '{name}.upper' = {upper:g}")
+        if self.prediction_direct_memory <= self.prediction_direct_fit_spacing:
+            raise ValueError(f"parameter 'prediction.direct_memory' = {self.prediction_direct_memory:g} must exceed "
+                             f"'prediction.direct_fit_spacing' = {self.prediction_direct_fit_spacing:g}")
         for cycle, counts, axis in ((Cycle.RESPIRATION, respiration, self.phase_axis_respiration),
                                     (Cycle.CARDIAC, cardiac, self.phase_axis_cardiac)):
             if counts[axis] < 1:

@@ -125,3 +125,26 @@ def test_a_state_with_more_samples_than_the_ring_keeps_is_refused():
     state["direct.samples"] = np.zeros((e.direct.size + 1, state["direct.samples"].shape[1]))
     with pytest.raises(StateError, match="direct.samples"):
         _estimator()[0].load_state(state)
+
+
+def test_a_memory_no_longer_than_the_fit_spacing_is_refused():
+    with pytest.raises(ValueError, match="prediction.direct_memory"):
+        EstimatorParameters(prediction_direct_memory=0.1).validate()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["in vivo", pytest.param("in vivo + readouts", marks=pytest.mark.xfail(
+    strict=True, reason="on the periodic model alone, point 1's F_ahead 0.2 s is 1.007 x AR(12) with readouts"))])
+def test_in_vivo_F_beats_hold_and_F_ahead_the_direct_AR12_on_every_point(case):
+    """Issue 22's in vivo goals on frames 480-599 (benchmarks/direct_prediction.py): F one frame
+    below hold and at most 1.1 x AR(12); F_ahead 0.12 and 0.2 s at most 1.0 x AR(12) for its lead."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import direct_prediction as bench
+
+    readouts = bench.READOUTS if "readouts" in case else None
+    for name, z in bench.tracks("in vivo"):
+        s = bench.score_track(z, {}, readouts)
+        assert s[1]["x_hold"] < 1.0 and s[1]["x_ar"] <= 1.1, (name, s[1])
+        assert s[3]["x_ar"] <= 1.0 and s[5]["x_ar"] <= 1.0, (name, s[3], s[5])
