@@ -50,6 +50,7 @@ Z, M, EC, ONE, ZERO, SEEN, WIDTH = 0, 3, 9, 12, 13, 14, 15
 MIN_ERROR = 1e-12  # mm2: the floor of an averaged squared miss (the blend's weights divide by them)
 MAX_SCALE = 1e100  # c beyond which Q takes it back (P = c Q)
 _ROW = struct.Struct(f"{WIDTH}d")
+ROW_BYTES = _ROW.size
 _SIX = np.arange(6)
 _AXES6 = np.array([0, 1, 2, 0, 1, 2])
 
@@ -81,6 +82,7 @@ class DirectPredictor:
         self.correction = [0.0] * 6  # out - m of the last blend (eq. 3)
         self._misses = np.empty((3, 6))
         self.scales = [1.0] * 6
+        self._fold, self._fold_c = _fold_maps(lags)
 
     @property
     def P(self) -> np.ndarray:
@@ -112,7 +114,7 @@ class DirectPredictor:
         self.lam = 1.0 - every * dt / self.memory
         self.rate = min(1.0, every * dt / self.blend_time)
         self._values, self._subtracted = _gather_map(self.lags, step, (1, lead))
-        self._values_now, self._subtracted_now = _gather_map(self.lags, step, (0, 0))
+        self._now = _now_map(self.lags, step)
         self._share = share  # of the newest sample in F_ahead's target (the one before: the rest)
         self.refresh()
 
@@ -143,10 +145,13 @@ class DirectPredictor:
         if pos == 2 * size:
             pos = size
         self.pos = pos
-        buffer, row_bytes = self._buffer, 8 * WIDTH
-        _ROW.pack_into(buffer, row_bytes * pos, *z, *model, *E, 1.0, 0.0, seen)
-        buffer[row_bytes * (pos - size):row_bytes * (pos - size + 1)] = buffer[row_bytes * pos:row_bytes * (pos + 1)]
-        self.count = count = min(self.count + 1, size)
+        row = (*z, *model, *E, 1.0, 0.0, seen)
+        pack, buffer = _ROW.pack_into, self._buffer
+        pack(buffer, ROW_BYTES * pos, *row)
+        pack(buffer, ROW_BYTES * (pos - size), *row)
+        count = self.count
+        if count < size:
+            self.count = count = count + 1
         self.since += 1
         self.since_blend += 1
         if seen and count == size and self.since >= self.every:
@@ -160,11 +165,10 @@ class DirectPredictor:
         return out
 
     def _correct(self, pos: int, model: list[float]) -> None:
-        """Eq. (3) now: the correction out - m = w (beta^T phi - (m - E)), held until the next."""
+        """Eq. (3) now: the correction out - m = w (beta^T phi - (m - E)), held until the next: one
+        product of the folded weights (`refresh`) with the newest sample's lags, m, E and a one."""
         self.since_blend = 0
-        flat, at = self._flat, pos * WIDTH
-        phi = (flat[at - self._values_now] - flat[at - self._subtracted_now])[:, :-1]
-        self.correction = (self._w * ((self.beta * phi).sum(axis=1) - phi[:, 0])).tolist()
+        self.correction = (self._folded @ self._flat[pos * WIDTH - self._now]).tolist()
 
     def _fit(self, pos: int) -> None:
         """Eq. (2) for the forecasts made one lead before this sample, and the misses' averages."""
@@ -201,12 +205,36 @@ class DirectPredictor:
         np.maximum(errors, MIN_ERROR, out=errors)
 
     def refresh(self) -> None:
-        """The blend's weights w (eq. 3) from the averaged misses, and the deviations' scales."""
+        """The blend's weights w (eq. 3) from the averaged misses, folded with beta into the
+        correction's matrix on [lags (3 p, oldest first), m (6), E (3), 1]:
+        out - m = c m - c E + w beta_lags^T (lags - E) + w beta_1,  c = w (beta_0 - 1)."""
         e_model, e_direct = self.errors[0], self.errors[1]
-        self._w = e_model / (e_model + e_direct)
+        self._w = w = e_model / (e_model + e_direct)
         # sqrt(e_b / e_m) per lead and axis (F x, y, z, F_ahead x, y, z): the blend's averaged miss
         # against the model's, by which the model's deviations scale
         self.scales = np.sqrt(self.errors[2] / e_model).tolist()
+        weighted = w[:, None] * self.beta
+        self._folded = weighted @ self._fold + (weighted[:, 0] - w)[:, None] * self._fold_c
+
+
+def _fold_maps(lags: int) -> tuple[np.ndarray, np.ndarray]:
+    """T (m, 3 p + 10) and C (6, 3 p + 10): the correction's matrix is (w beta) T + c C (`refresh`)."""
+    n = 3 * lags
+    fold = np.zeros((n + 2, n + 10))
+    fold[1 + np.arange(n), np.arange(n)] = 1.0  # the lags
+    fold[1 + np.arange(n), n + 6 + np.arange(n) % 3] = -1.0  # each lag's E
+    fold[-1, -1] = 1.0  # the constant
+    fold_c = np.zeros((6, n + 10))
+    fold_c[_SIX, n + _SIX] = 1.0  # c m
+    fold_c[_SIX, n + 6 + _AXES6] = -1.0  # - c E
+    return fold, fold_c
+
+
+def _now_map(lags: int, step: int) -> np.ndarray:
+    """Offsets back from the newest row's first item in the flat ring of its lags (oldest first),
+    its m (6), E (3) and one."""
+    lagged = [(lags - 1 - i) * step * WIDTH - Z - a for i in range(lags) for a in range(3)]
+    return np.array(lagged + [-M - r for r in range(6)] + [-EC - a for a in range(3)] + [-ONE], dtype=np.intp)
 
 
 def _gather_map(lags: int, step: int, backs: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:

@@ -132,7 +132,6 @@ def test_a_memory_no_longer_than_the_fit_spacing_is_refused():
         EstimatorParameters(prediction_direct_memory=0.1).validate()
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("case", ["in vivo", pytest.param("in vivo + readouts", marks=pytest.mark.xfail(
     strict=True, reason="on the periodic model alone, point 1's F_ahead 0.2 s is 1.007 x AR(12) with readouts"))])
 def test_in_vivo_F_beats_hold_and_F_ahead_the_direct_AR12_on_every_point(case):
