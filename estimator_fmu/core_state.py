@@ -20,7 +20,7 @@ from fmu_common.state import Field, StateError, StateSchema
 from .beat_clock import WINDOW
 from .blocks import MAX_DIFFUSION
 from .cycles import CYCLES, Cycle
-from .direct import MAX_SCALE, MIN_ERROR, WIDTH, DirectPredictor
+from .direct import MAX_SCALE, WIDTH, DirectPredictor
 from .ekf import NOISE_CEILING, NOISE_FLOOR
 from .interface import OUTPUTS
 from .status import Status
@@ -285,7 +285,8 @@ def _direct_fields(direct: DirectPredictor) -> list[Field]:
     m = direct.beta.shape[1]
     return [Field("direct.weights", "array", (6, m)), Field("direct.covariance", "array", (6, m, m)),
             Field("direct.covariance_scale", "float", low=1.0, high=MAX_SCALE),
-            Field("direct.errors", "array", (3, 6), low=MIN_ERROR), Field("direct.correction", "array", (6,)),
+            Field("direct.errors", "array", (4, 6)), Field("direct.noise", "array", (6,), low=0.0),
+            Field("direct.correction", "array", (6,)),
             Field("direct.dt", "float", low=0.0), Field("direct.horizon", "float", low=0.0),
             Field("direct.since", "int", low=0), Field("direct.since_blend", "int", low=0),
             Field("direct.samples", "array", (None, WIDTH))]
@@ -294,6 +295,7 @@ def _direct_fields(direct: DirectPredictor) -> list[Field]:
 def _direct_state(direct: DirectPredictor) -> dict[str, object]:
     return {"direct.weights": direct.beta.copy(), "direct.covariance": direct.Q.copy(),
             "direct.covariance_scale": float(direct.scale), "direct.errors": direct.errors.copy(),
+            "direct.noise": direct.fit_noise.copy(),
             "direct.correction": np.array(direct.correction, dtype=float),
             "direct.dt": float(direct.dt), "direct.horizon": float(direct.horizon), "direct.since": int(direct.since),
             "direct.since_blend": int(direct.since_blend), "direct.samples": direct.samples()}
@@ -310,7 +312,7 @@ def _check_direct(direct: DirectPredictor, v: dict[str, object]) -> None:
 
 def _load_direct(direct: DirectPredictor, v: dict[str, object], last: list[float]) -> None:
     direct.beta[:], direct.Q[:], direct.errors[:] = v["direct.weights"], v["direct.covariance"], v["direct.errors"]
-    direct.scale = float(v["direct.covariance_scale"])
+    direct.scale, direct.fit_noise = float(v["direct.covariance_scale"]), np.array(v["direct.noise"], dtype=float)
     if v["direct.dt"] > 0.0:
         direct.lay_out(float(v["direct.dt"]), float(v["direct.horizon"]))
         direct.load_samples(np.asarray(v["direct.samples"], dtype=float), last)

@@ -21,12 +21,19 @@ forgetting factor lambda = 1 - f dt / `prediction.direct_memory`:
 P is kept as c Q, a scalar c times Q: the division by lambda is then c <- c / lambda, and
 Q <- Q - (g / c) (Q phi)^T c (one pass over Q); Q takes c back into itself when c grows large.
 
-The output is the inverse-variance blend of the model's forecast and the direct one, d = E + beta^T phi,
+The output is the blend of the model's forecast and the direct one, d = E + beta^T phi, with the
+least mean squared miss of two correlated forecasts (Bates and Granger):
 
-    out = m + w (d - m),   w = e_m / (e_m + e_d)                                           (3)
+    out = m + w (d - m),   w = clip((e_m - c) / (e_m + e_d - 2 c), 0, 1)                   (3)
 
-with e_m and e_d their squared misses averaged over `prediction.direct_blend_time`; the blend's
-own misses e_b are averaged the same way (the outputs' deviations scale by e_b / e_m).
+with e_m and e_d their squared misses of the samples and c the product of the two misses, each
+averaged over `prediction.direct_blend_time`. The tracker's noise is in both misses alike and
+cancels from w; where the direct forecast misses more than the model's (a noisy tracker, whose
+samples the lags carry), w goes to 0. w is taken less one standard error of its estimate,
+sqrt(e_m / (n (e_m + e_d - 2 c))) from the n = 2 / (the fits' weight in the averages) samples
+they hold: the direct forecast takes over only where it is better beyond doubt. The blend's own misses e_b are averaged the same way:
+the outputs' deviations scale by (e_b - r) / (e_m - r), r the tracker's variance the filter
+learns.
 
 The 2 leads x 3 axes are fitted at once: beta (6, m), P (6, m, m). The samples, with the model's
 forecasts and E made after each, sit in a ring written twice (row i and i + size, packed into
@@ -48,6 +55,7 @@ import numpy as np
 # E (x, y, z), a one, a zero, and whether z was a sample the filter took
 Z, M, EC, ONE, ZERO, SEEN, WIDTH = 0, 3, 9, 12, 13, 14, 15
 MIN_ERROR = 1e-12  # mm2: the floor of an averaged squared miss (the blend's weights divide by them)
+SHRINK = 1.0  # standard errors taken off the blend's weight
 MAX_SCALE = 1e100  # c beyond which Q takes it back (P = c Q)
 _ROW = struct.Struct(f"{WIDTH}d")
 ROW_BYTES = _ROW.size
@@ -76,12 +84,18 @@ class DirectPredictor:
         self.beta[:, 0] = 1.0
         self.Q = np.tile(np.eye(m) * prior, (6, 1, 1))
         self.scale = 1.0  # c of P = c Q
-        self.errors = np.ones((3, 6))  # averaged squared misses of the model's, the direct and the blended forecasts
+        # averaged squared misses of the model's, the direct and the blended forecasts, and the
+        # averaged product of the model's and the direct misses: at first all alike (w = 0, the
+        # model's forecast, until the direct one has shown itself better)
+        self.errors = np.ones((4, 6))
         self.dt, self.horizon, self.lead = 0.0, 0.0, 0  # the pace the ring is laid out for (`configure`)
         self.count, self.since, self.since_blend = 0, 0, 0  # samples in the ring; since the last fit, blend
+        self.rate = 1.0  # of a fit in the misses' averages (`lay_out`)
         self.correction = [0.0] * 6  # out - m of the last blend (eq. 3)
-        self._misses = np.empty((3, 6))
+        self._misses = np.empty((4, 6))
         self.scales = [1.0] * 6
+        self.noise: list[float] | float = 0.0  # the tracker's variance per axis [mm2], the filter's (`Estimator`)
+        self.fit_noise = np.zeros(6)  # the same per lead and axis at the last fit
         self._fold, self._fold_c = _fold_maps(lags)
 
     @property
@@ -193,6 +207,7 @@ class DirectPredictor:
             Q *= c
             c = 1.0
         self.scale = c
+        self.fit_noise = np.resize(np.asarray(self.noise, dtype=float), 6)
         self.refresh()
 
     def _average_misses(self, y: np.ndarray, model: np.ndarray, direct: np.ndarray) -> None:
@@ -200,19 +215,27 @@ class DirectPredictor:
         np.subtract(y, model, out=misses[0])
         np.subtract(y, direct, out=misses[1])
         np.subtract(misses[0], self._w * (direct - model), out=misses[2])
+        np.multiply(misses[0], misses[1], out=misses[3])
+        np.multiply(misses[:3], misses[:3], out=misses[:3])
         errors = self.errors
-        errors += self.rate * (misses * misses - errors)
-        np.maximum(errors, MIN_ERROR, out=errors)
+        errors += self.rate * (misses - errors)
+        np.maximum(errors[:3], MIN_ERROR, out=errors[:3])
 
     def refresh(self) -> None:
         """The blend's weights w (eq. 3) from the averaged misses, folded with beta into the
         correction's matrix on [lags (3 p, oldest first), m (6), E (3), 1]:
         out - m = c m - c E + w beta_lags^T (lags - E) + w beta_1,  c = w (beta_0 - 1)."""
-        e_model, e_direct = self.errors[0], self.errors[1]
-        self._w = w = e_model / (e_model + e_direct)
-        # sqrt(e_b / e_m) per lead and axis (F x, y, z, F_ahead x, y, z): the blend's averaged miss
-        # against the model's, by which the model's deviations scale
-        self.scales = np.sqrt(self.errors[2] / e_model).tolist()
+        e_model, e_direct, e_blend, shared = self.errors
+        spread = np.maximum(e_model + e_direct - 2.0 * shared, MIN_ERROR)  # the mean square of their difference
+        # the weight less SHRINK standard errors of its estimate from about 2 / rate samples, so that
+        # the direct forecast takes over only where it is better beyond doubt
+        error = np.sqrt(np.maximum(e_model, MIN_ERROR) * (0.5 * self.rate) / spread)
+        self._w = w = np.clip((e_model - shared) / spread - SHRINK * error, 0.0, 1.0)
+        # sqrt((e_b - r) / (e_m - r)) per lead and axis (F x, y, z, F_ahead x, y, z): the blend's
+        # averaged error beyond the tracker's noise against the model's, by which the model's
+        # deviations scale
+        r = self.fit_noise
+        self.scales = np.sqrt(np.maximum(e_blend - r, MIN_ERROR) / np.maximum(e_model - r, MIN_ERROR)).tolist()
         weighted = w[:, None] * self.beta
         self._folded = weighted @ self._fold + (weighted[:, 0] - w)[:, None] * self._fold_c
 

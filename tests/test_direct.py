@@ -38,13 +38,16 @@ def _run(dt: float, seconds: float, horizon: float = 0.08) -> tuple[DirectPredic
     return direct, np.mean((out[scored] - targets) ** 2, axis=0), np.mean(targets ** 2, axis=0)
 
 
-def test_it_starts_as_the_model_s_forecast():
+def test_it_starts_as_the_model_s_forecast_and_fits_once_the_ring_is_full():
     direct = DirectPredictor(**DEFAULTS)
     direct.configure(0.04, 0.08)
     model = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
-    for k in range(direct.size - 1):  # the first fit comes with the sample that fills the ring
-        assert direct.forecast([0.1 * k, 0.0, -0.1 * k], model, [0.5, 0.5, 0.5]) == pytest.approx(model, abs=1e-12)
-    assert direct.forecast([2.0, 0.0, -2.0], model, [0.5, 0.5, 0.5]) != pytest.approx(model, abs=1e-3)
+    start = direct.beta.copy()
+    for k in range(direct.size):  # the first fit comes with the sample that fills the ring
+        assert np.array_equal(direct.beta, start)
+        out = direct.forecast([0.1 * k, 0.0, -0.1 * k], model, [0.5, 0.5, 0.5])
+        assert out == pytest.approx(model, abs=1e-12)  # the blend's weight starts at 0: the model's
+    assert not np.array_equal(direct.beta, start)
     assert direct.size == 11 + 3 + 1  # 12 lags 0.04 s apart and the lead of 0.08 + 0.04 s
 
 
