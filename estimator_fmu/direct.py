@@ -18,31 +18,31 @@ forgetting factor lambda = 1 - f dt / `prediction.direct_memory`:
 
     g = P phi / (lambda + phi^T P phi),   beta += g (y - beta^T phi),   P <- (P - g phi^T P) / lambda   (2)
 
-P is kept as c Q, a scalar c times Q: the division by lambda is then c <- c / lambda, and
-Q <- Q - (g / c) (Q phi)^T c (one pass over Q); Q takes c back into itself when c grows large.
+P is kept as k Q, a scalar k times Q: P - g (P phi)^T = k (Q - g (Q phi)^T), and the division
+by lambda is k <- k / lambda (one pass over Q a fit); Q takes k back when k grows large.
 
 The output is the blend of the model's forecast and the direct one, d = E + beta^T phi, with the
 least mean squared miss of two correlated forecasts (Bates and Granger):
 
-    out = m + w (d - m),   w = clip((e_m - c) / (e_m + e_d - 2 c), 0, 1)                   (3)
+    out = m + w (d - m),   w = clip((e_m - s) / (e_m + e_d - 2 s) - u, 0, 1)              (3)
 
-with e_m and e_d their squared misses of the samples and c the product of the two misses, each
+with e_m and e_d their squared misses of the samples and s the product of the two misses, each
 averaged over `prediction.direct_blend_time`. The tracker's noise is in both misses alike and
 cancels from w; where the direct forecast misses more than the model's (a noisy tracker, whose
-samples the lags carry), w goes to 0. w is taken less one standard error of its estimate,
-sqrt(e_m / (n (e_m + e_d - 2 c))) from the n = 2 / (the fits' weight in the averages) samples
-they hold: the direct forecast takes over only where it is better beyond doubt. The blend's own misses e_b are averaged the same way:
-the outputs' deviations scale by (e_b - r) / (e_m - r), r the tracker's variance the filter
-learns.
+samples the lags carry), w goes to 0. u = sqrt(e_m / (n (e_m + e_d - 2 s))) is one standard
+error of that estimate from the n = 2 / (a fit's weight in the averages) misses they hold: the
+direct forecast takes over only where it is better beyond doubt. The weights start alike (w = 0,
+the model's forecast). The blend's own misses e_b are averaged the same way: the outputs'
+deviations scale by (e_b - r) / (e_m - r), r the tracker's variance the filter learns.
 
 The 2 leads x 3 axes are fitted at once: beta (6, m), P (6, m, m). The samples, with the model's
 forecasts and E made after each, sit in a ring written twice (row i and i + size, packed into
-its buffer by `struct`: no numpy call), so that the last rows are always one contiguous slice.
-Once every lag spacing (s samples) eq. (3) is evaluated, its regressors gathered from the ring
-with one fancy index, as a fit gathers its own. Between two evaluations the blend's correction out - m is held and added to
-the model's forecasts (at 25 fps it is evaluated every sample; at 100 Hz the correction is at
-most 0.03 s old). A sample not given (missing, or an outlier far beyond the gate: `Estimator`)
-enters the lags as the F that predicted it and is no target.
+its buffer by `struct`: no numpy call), so that the rows a fit reads are at fixed offsets from
+the newest. Once every lag spacing (s samples) eq. (3) is evaluated, one fancy index and one
+product with the weights folded in (`refresh`); between, the blend's correction out - m is held
+and added to the model's forecasts (at 25 fps it is evaluated every sample; at 100 Hz the
+correction is at most 0.03 s old). A sample not given (missing, or an outlier far beyond the
+gate: `Estimator`) enters the lags as the F that predicted it and is no target.
 """
 from __future__ import annotations
 
@@ -56,7 +56,7 @@ import numpy as np
 Z, M, EC, ONE, ZERO, SEEN, WIDTH = 0, 3, 9, 12, 13, 14, 15
 MIN_ERROR = 1e-12  # mm2: the floor of an averaged squared miss (the blend's weights divide by them)
 SHRINK = 1.0  # standard errors taken off the blend's weight
-MAX_SCALE = 1e100  # c beyond which Q takes it back (P = c Q)
+MAX_SCALE = 1e100  # k beyond which Q takes it back (P = k Q)
 _ROW = struct.Struct(f"{WIDTH}d")
 ROW_BYTES = _ROW.size
 _SIX = np.arange(6)
@@ -83,7 +83,7 @@ class DirectPredictor:
         self.beta = np.zeros((6, m))
         self.beta[:, 0] = 1.0
         self.Q = np.tile(np.eye(m) * prior, (6, 1, 1))
-        self.scale = 1.0  # c of P = c Q
+        self.scale = 1.0  # k of P = k Q
         # averaged squared misses of the model's, the direct and the blended forecasts, and the
         # averaged product of the model's and the direct misses: at first all alike (w = 0, the
         # model's forecast, until the direct one has shown itself better)
