@@ -56,6 +56,7 @@ import numpy as np
 Z, M, EC, ONE, ZERO, SEEN, WIDTH = 0, 3, 9, 12, 13, 14, 15
 MIN_ERROR = 1e-12  # mm2: the floor of an averaged squared miss (the blend's weights divide by them)
 SHRINK = 1.0  # standard errors taken off the blend's weight
+DT_TOLERANCE = 1e-9  # relative: a step this close to the ring's is the same step
 MAX_SCALE = 1e100  # k beyond which Q takes it back (P = k Q)
 _ROW = struct.Struct(f"{WIDTH}d")
 ROW_BYTES = _ROW.size
@@ -105,7 +106,7 @@ class DirectPredictor:
 
     def configure(self, dt: float, horizon: float) -> None:
         """Lay the ring out for this step and horizon; a change empties it (what is learned stays)."""
-        if dt != self.dt or horizon != self.horizon:
+        if abs(dt - self.dt) > DT_TOLERANCE * dt or horizon != self.horizon:  # a host's t1 - t0 varies in its last bits
             self.lay_out(dt, horizon)
 
     def ring_size(self, dt: float, horizon: float) -> int:

@@ -150,3 +150,14 @@ def test_in_vivo_F_beats_hold_and_F_ahead_the_direct_AR12_on_every_point(case):
         s = bench.score_track(z, {}, readouts)
         assert s[1]["x_hold"] < 1.0 and s[1]["x_ar"] <= 1.1, (name, s[1])
         assert s[3]["x_ar"] <= 1.0 and s[5]["x_ar"] <= 1.0, (name, s[3], s[5])
+
+
+def test_a_step_that_differs_in_its_last_bits_keeps_the_ring_and_a_new_horizon_empties_it():
+    direct = DirectPredictor(**DEFAULTS)
+    direct.configure(0.04, 0.08)
+    for k in range(20):
+        direct.configure(0.04 * (1.0 + 1e-15 * (k % 3)), 0.08)  # as t1 - t0 of a host's clock
+        direct.forecast(_motion(0.04 * k), [0.0] * 6, [0.0] * 3)
+    assert direct.count == direct.size
+    direct.configure(0.04, 0.12)
+    assert direct.count == 0 and direct.lead == 4
