@@ -32,8 +32,9 @@ cancels from w; where the direct forecast misses more than the model's (a noisy 
 samples the lags carry), w goes to 0. u = sqrt(e_m / (n (e_m + e_d - 2 s))) is one standard
 error of that estimate from the n = 2 / (a fit's weight in the averages) misses they hold: the
 direct forecast takes over only where it is better beyond doubt. The weights start alike (w = 0,
-the model's forecast). The blend's own misses e_b are averaged the same way: the outputs'
-deviations scale by (e_b - r) / (e_m - r), r the tracker's variance the filter learns.
+the model's forecast). The blend's own misses e_b are averaged the same way: the variances the
+filter's covariance gives F and F_ahead (estimator_fmu.uncertainty) scale by (e_b - r) / (e_m - r),
+r the tracker's variance the filter learns; F_ahead's learned misses are the blend's own.
 
 The 2 leads x 3 axes are fitted at once: beta (6, m), P (6, m, m). The samples, with the model's
 forecasts and E made after each, sit in a ring written twice (row i and i + size, packed into
@@ -95,6 +96,7 @@ class DirectPredictor:
         self.correction = [0.0] * 6  # out - m of the last blend (eq. 3)
         self._misses = np.empty((4, 6))
         self.scales = [1.0] * 6
+        self.variance_scales = [1.0] * 6  # the squares of `scales`
         self.noise: list[float] | float = 0.0  # the tracker's variance per axis [mm2], the filter's (`Estimator`)
         self.fit_noise = np.zeros(6)  # the same per lead and axis at the last fit
         self._fold, self._fold_c = _fold_maps(lags)
@@ -236,7 +238,9 @@ class DirectPredictor:
         # averaged error beyond the tracker's noise against the model's, by which the model's
         # deviations scale
         r = self.fit_noise
-        self.scales = np.sqrt(np.maximum(e_blend - r, MIN_ERROR) / np.maximum(e_model - r, MIN_ERROR)).tolist()
+        ratios = np.maximum(e_blend - r, MIN_ERROR) / np.maximum(e_model - r, MIN_ERROR)
+        self.variance_scales = ratios.tolist()
+        self.scales = np.sqrt(ratios).tolist()
         weighted = w[:, None] * self.beta
         self._folded = weighted @ self._fold + (weighted[:, 0] - w)[:, None] * self._fold_c
 

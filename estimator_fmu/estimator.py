@@ -35,7 +35,6 @@ POSITION_LIMIT = 1e6
 # step is taken as one without wire motion, as a NaN speed is.
 DRIVE_SPEED_LIMIT = 1e4
 DEFAULT_RATES = (0.25, 1.16)  # [Hz] a restart's rates when neither readout nor estimate is usable
-_BLENDED_DEVIATIONS = ("F_std.x", "F_std.y", "F_std.z", "F_ahead_std.x", "F_ahead_std.y", "F_ahead_std.z")
 
 
 class Estimator:
@@ -428,6 +427,9 @@ class Estimator:
             sqrt(P0 + u0 + c0 * vc), sqrt(P1 + u1 + c1 * vc), sqrt(P2 + u2 + c2 * vc))
         # F_ahead's: the model error grown over the horizon, W - r (eq. 3, 5), and the frame's (eq. 6)
         V0, V1, V2 = P0 + c0 * vc_h, P1 + c1 * vc_h, P2 + c2 * vc_h
+        if self.direct is not None:  # F_ahead is the blend: the covariance's share scales by its error
+            _, _, _, k0, k1, k2 = self.direct.variance_scales
+            V0, V1, V2 = V0 * k0, V1 * k1, V2 * k2
         self.ahead_error.write((A0, A1, A2, V0, V1, V2))
         r = ekf.position_variance
         r0, r1, r2 = r if ekf.learn_noise else (r, r, r)
@@ -438,9 +440,9 @@ class Estimator:
                                                                             sqrt(V2 + u2 + (g2 if g2 > 0.0 else 0.0)))
         out["F_ahead_predictive_std.x"], out["F_ahead_predictive_std.y"], out["F_ahead_predictive_std.z"] = (
             sqrt(V0 + (w0 if w0 > 0.0 else 0.0)), sqrt(V1 + (w1 if w1 > 0.0 else 0.0)), sqrt(V2 + (w2 if w2 > 0.0 else 0.0)))
-        if self.direct is not None:  # F and F_ahead are the blend: their deviations scale by its misses
-            for name, scale in zip(_BLENDED_DEVIATIONS, self.direct.scales):
-                out[name] *= scale
+        if self.direct is not None:  # F is the blend: its deviation scales by the blend's error
+            k0, k1, k2 = self.direct.scales[:3]
+            out["F_std.x"], out["F_std.y"], out["F_std.z"] = out["F_std.x"] * k0, out["F_std.y"] * k1, out["F_std.z"] * k2
         e0, e1, e2, ss_r, sc_r, cc_r, s_r, c_r, ss_c, sc_c, cc_c, s_c, c_c = picked[:13]
         if self.converged:
             drift = self._drift_variance
