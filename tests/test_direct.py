@@ -10,6 +10,7 @@ from estimator_fmu.direct import SEEN, DirectPredictor
 from estimator_fmu.estimator import Estimator
 from estimator_fmu.interface import INPUT_STARTS
 from estimator_fmu.parameters import EstimatorParameters
+from estimator_fmu.prediction import ahead
 from fmu_common.state import StateError
 
 DEFAULTS = dict(lags=12, spacing=0.04, fit_spacing=0.12, memory=60.0, prior=1.0, blend_time=5.0)
@@ -95,12 +96,18 @@ def test_the_paper_s_filter_and_a_switched_off_one_output_the_model_s_F(settings
         assert [e.outputs[f"F.{a}"] for a in "xyz"] == list(e.ekf.readout[0])
 
 
-def test_the_defaults_blend_F_and_F_ahead():
+def test_the_defaults_blend_F_and_F_ahead_and_leave_E_R_C_the_filter_s():
     e, inputs = _estimator()
-    for k in range(1, 200):
+    for k in range(1, 400):
         _step(e, inputs, k, 0.04)
-    F = [e.outputs[f"F.{a}"] for a in "xyz"]
-    assert e.direct.count == e.direct.size and F != list(e.ekf.readout[0])
+    out, ekf = e.outputs, e.ekf
+    model_F, model_A = list(ekf.readout[0]), ahead(ekf, e.params.prediction_horizon)
+    blend = [m + c for m, c in zip(model_F + model_A, e.direct.correction)]
+    assert [out[f"F.{a}"] for a in "xyz"] + [out[f"F_ahead.{a}"] for a in "xyz"] == blend
+    assert blend != model_F + model_A  # the direct forecast has a weight
+    F, R = ekf.position_and_respiration()
+    assert [out[f"C.{a}"] for a in "xyz"] == list(F - ekf.E - R)
+    assert [out[f"E.{a}"] for a in "xyz"] == list(ekf.E) and [out[f"R.{a}"] for a in "xyz"] == list(R)
 
 
 @pytest.mark.parametrize("dt", [0.04, 0.01])

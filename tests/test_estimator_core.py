@@ -380,7 +380,7 @@ def _tracking(**settings) -> tuple[Estimator, Plant]:
 
 
 def test_every_vector_output_is_its_named_source_in_the_filter():
-    estimator, _ = _tracking()
+    estimator, _ = _tracking(prediction_direct=False)  # F and F_ahead the model's (tests/test_direct.py: the blend)
     out, ekf = estimator.outputs, estimator.ekf
     assert estimator.converged and list(out) == list(OUTPUT_NAMES)  # no name but the interface's written
     F, R = ekf.position_and_respiration()
