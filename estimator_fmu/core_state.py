@@ -20,7 +20,7 @@ from fmu_common.state import Field, StateError, StateSchema
 from .beat_clock import WINDOW
 from .blocks import MAX_DIFFUSION
 from .cycles import CYCLES, Cycle
-from .direct import MAX_SCALE, WIDTH, DirectPredictor
+from .direct import MAX_ROWS, MAX_SCALE, WIDTH, DirectPredictor
 from .ekf import NOISE_CEILING, NOISE_FLOOR
 from .interface import OUTPUTS
 from .status import Status
@@ -305,9 +305,9 @@ def _check_direct(direct: DirectPredictor, v: dict[str, object]) -> None:
     dt, horizon, rows = v["direct.dt"], v["direct.horizon"], len(v["direct.samples"])
     if dt == 0.0 and rows == 0:
         return
-    if not (dt > 0.0 and rows <= direct.ring_size(dt, horizon)):
+    if not (dt > 0.0 and rows <= direct.ring_size(dt, horizon) <= MAX_ROWS):
         raise StateError("field 'direct.samples': more rows than the ring keeps at 'direct.dt' and "
-                         "'direct.horizon', or rows without a step")
+                         "'direct.horizon', rows without a step, or a step too short for a ring")
 
 
 def _load_direct(direct: DirectPredictor, v: dict[str, object], last: list[float]) -> None:

@@ -57,6 +57,7 @@ import numpy as np
 Z, M, EC, ONE, ZERO, SEEN, WIDTH = 0, 3, 9, 12, 13, 14, 15
 MIN_ERROR = 1e-12  # mm2: the floor of an averaged squared miss (the blend's weights divide by them)
 SHRINK = 1.0  # standard errors taken off the blend's weight
+MAX_ROWS = 10_000  # the longest ring: 2 s of horizon at 1 kHz is 2442 rows
 DT_TOLERANCE = 1e-9  # relative: a step this close to the ring's is the same step
 MAX_SCALE = 1e100  # k beyond which Q takes it back (P = k Q)
 _ROW = struct.Struct(f"{WIDTH}d")
@@ -106,10 +107,15 @@ class DirectPredictor:
         """RLS's covariance of the weights, (6, m, m)."""
         return self.scale * self.Q
 
-    def configure(self, dt: float, horizon: float) -> None:
-        """Lay the ring out for this step and horizon; a change empties it (what is learned stays)."""
+    def configure(self, dt: float, horizon: float) -> bool:
+        """Lay the ring out for this step and horizon; a change empties it (what is learned stays).
+        False for a step too short for a ring of at most MAX_ROWS: no pace of samples (the ring
+        is kept, and the model's forecasts are the outputs)."""
         if abs(dt - self.dt) > DT_TOLERANCE * dt or horizon != self.horizon:  # a host's t1 - t0 varies in its last bits
+            if self.ring_size(dt, horizon) > MAX_ROWS:
+                return False
             self.lay_out(dt, horizon)
+        return True
 
     def ring_size(self, dt: float, horizon: float) -> int:
         """The rows the ring keeps at this step and horizon: the lags of the oldest forecast."""

@@ -367,8 +367,7 @@ class Estimator:
             E0, E1, E2 = self.held_E.tolist()
         qw, qx, qy, qz = ekf.quaternion.q
         A0, A1, A2 = ahead(ekf, p.prediction_horizon)
-        if self.direct is not None and dt > 0.0:
-            self.direct.configure(dt, p.prediction_horizon)
+        if self.direct is not None and dt > 0.0 and self.direct.configure(dt, p.prediction_horizon):
             self.direct.noise = ekf.position_variance
             F0, F1, F2, A0, A1, A2 = self.direct.forecast(self._taken, [F0, F1, F2, A0, A1, A2], picked[13:16])
         out["E.x"], out["E.y"], out["E.z"] = E0, E1, E2

@@ -168,3 +168,15 @@ def test_a_step_that_differs_in_its_last_bits_keeps_the_ring_and_a_new_horizon_e
     assert direct.count == direct.size
     direct.configure(0.04, 0.12)
     assert direct.count == 0 and direct.lead == 4
+
+
+def test_a_step_too_short_for_a_ring_leaves_it_and_outputs_the_model_s_forecasts():
+    direct = DirectPredictor(**DEFAULTS)
+    assert direct.configure(0.04, 0.08)
+    for k in range(20):
+        direct.forecast(_motion(0.04 * k), [0.0] * 6, [0.0] * 3)
+    assert not direct.configure(1e-9, 0.08)  # 4e7 samples a lag: no ring
+    assert direct.dt == 0.04 and direct.count == direct.size
+    e, inputs = _estimator()
+    _step(e, inputs, 1, 1e-9)
+    assert [e.outputs[f"F.{a}"] for a in "xyz"] == list(e.ekf.readout[0]) and e.direct.dt == 0.0
