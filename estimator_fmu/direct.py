@@ -33,8 +33,10 @@ samples the lags carry), w goes to 0. u = sqrt(e_m / (n (e_m + e_d - 2 s))) is o
 error of that estimate from the n = 2 / (a fit's weight in the averages) misses they hold: the
 direct forecast takes over only where it is better beyond doubt. The weights start alike (w = 0,
 the model's forecast). The blend's own misses e_b are averaged the same way: the variances the
-filter's covariance gives F and F_ahead (estimator_fmu.uncertainty) scale by (e_b - r) / (e_m - r),
-r the tracker's variance the filter learns; F_ahead's learned misses are the blend's own.
+filter's covariance gives F and F_ahead (estimator_fmu.uncertainty) scale by
+((e_b - r)+ + 0.1 r) / ((e_m - r)+ + 0.1 r), r the tracker's variance the filter learns (the
+0.1 r keeps the ratio near 1 where both misses are mostly the tracker's noise); F_ahead's
+learned misses are the blend's own.
 
 The 2 leads x 3 axes are fitted at once: beta (6, m), P (6, m, m). The samples, with the model's
 forecasts and E made after each, sit in a ring written twice (row i and i + size, packed into
@@ -57,6 +59,7 @@ import numpy as np
 Z, M, EC, ONE, ZERO, SEEN, WIDTH = 0, 3, 9, 12, 13, 14, 15
 MIN_ERROR = 1e-12  # mm2: the floor of an averaged squared miss (the blend's weights divide by them)
 SHRINK = 1.0  # standard errors taken off the blend's weight
+NOISE_SHARE = 0.1  # of the tracker's variance added to both errors of the deviations' ratio
 MAX_ROWS = 10_000  # the longest ring: 2 s of horizon at 1 kHz is 2442 rows
 DT_TOLERANCE = 1e-9  # relative: a step this close to the ring's is the same step
 MAX_SCALE = 1e100  # k beyond which Q takes it back (P = k Q)
@@ -244,7 +247,8 @@ class DirectPredictor:
         # averaged error beyond the tracker's noise against the model's, by which the model's
         # deviations scale
         r = self.fit_noise
-        ratios = np.maximum(e_blend - r, MIN_ERROR) / np.maximum(e_model - r, MIN_ERROR)
+        floor = NOISE_SHARE * r + MIN_ERROR  # both excesses within the noise's few per cent: alike
+        ratios = (np.maximum(e_blend - r, 0.0) + floor) / (np.maximum(e_model - r, 0.0) + floor)
         self.variance_scales = ratios.tolist()
         self.scales = np.sqrt(ratios).tolist()
         weighted = w[:, None] * self.beta
