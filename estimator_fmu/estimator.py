@@ -12,6 +12,7 @@ from fmu_common.state import StateSchema
 from . import core_state
 from .beat_clock import BeatClock, ClockReading
 from .cycles import CARDIAC, CYCLES, RESPIRATION
+from .direct import DirectPredictor
 from .disturbance import DisturbanceDetector, TurnDetector
 from .ekf import RATE_HIGH, RATE_LOW, TWO_PI, FourierEKF
 from .interface import OUTPUT_NAMES
@@ -84,6 +85,8 @@ class Estimator:
         self.ahead_error = AheadError()  # W of F_ahead's variances (estimator_fmu.uncertainty)
         self.coasting = Coasting()  # the position deviations while coasting (estimator_fmu.uncertainty)
         self.walk_share = WalkShare()  # of E's variance (estimator_fmu.uncertainty)
+        self.direct = _direct_predictor(params)  # F and F_ahead blended with a direct fit, or None
+        self._taken: list[float] | None = None  # this step's position, where the direct predictor takes it
         self._picks = picks(self.ekf.layout, params.phase_axis_respiration, params.phase_axis_cardiac)
         self._drift_variance = params.uncertainty_drift * params.uncertainty_drift  # [mm2] E's, beside its covariance
         self._projected: list[float] | None = None  # H P H^T of this step's position innovation, if any
@@ -121,7 +124,7 @@ class Estimator:
         core_state.load(self, values)
 
     def _step(self, inputs: dict, dt: float) -> None:
-        self._projected = None
+        self._projected, self._taken = None, None
         position, quaternion, readouts = _measurements(inputs)
         valid = bool(inputs.get("tracker.valid", True))
         position_ok = valid and _usable_position(position)
@@ -166,7 +169,7 @@ class Estimator:
         idle = bool(inputs["suction.front"]) and bool(inputs["suction.back"])
         command = self.synchronizer.command(bool(inputs["step_request"]), idle, permitted)
         self.status = status
-        if not self._write_outputs(permitted, command, fractions, picked, clock is not None):
+        if not self._write_outputs(permitted, command, fractions, picked, clock is not None, dt):
             # A NaN or inf in the state or the covariance shows in the outputs within one step.
             self._restart(position, quaternion, readouts)  # from these measurements where usable
             self.status = Status.RESTARTED
@@ -255,6 +258,8 @@ class Estimator:
             # beyond it, an outlier or a slip says nothing of the noise
             ekf.learn_position_noise(nu, S, dt)
         if ekf.gated():
+            if ekf.mahalanobis <= NOISE_GATE * self.params.gate_position:
+                self._taken = position  # near the gate: motion the model misfits, which the direct fit may follow
             self.rejected_for += dt
             self.model_error.skip()
             # A rejected position still counts toward unmodelled motion, clipped to the gate: a
@@ -265,6 +270,7 @@ class Estimator:
                 self._absorb(inflation)
             return Status.REJECTED
         self.rejected_for = 0.0
+        self._taken = position
         ekf.update_position(nu, S, MHt)
         self.model_error.add(nu, S, dt)
         self.ahead_error.add(position, dt, self.params.prediction_horizon)
@@ -315,6 +321,8 @@ class Estimator:
         self.model_error.skip()  # the model error learned is the heart's: kept
         self.ahead_error.clear()  # the old filter's predictions are not the new one's
         self.walk_share.clear()  # the new filter's covariance starts afresh
+        if self.direct is not None:
+            self.direct.clear()
         self._projected = None  # the new filter's covariance: evaluated at the next outputs
         self.converged, self.rejected_for, self.unseen_for = False, 0.0, 0.0
         self.held_E = self.ekf.E.copy()
@@ -346,9 +354,11 @@ class Estimator:
         return (cycle_fraction(phi_r, s_r, c_r) + self._resp_offset) % 1.0, cycle_fraction(phi_c, s_c, c_c)
 
     def _write_outputs(self, permitted: bool, command: bool, fractions: tuple[float, float],
-                       picked: tuple[float, ...] | None = None, clock_live: bool | None = None) -> bool:
+                       picked: tuple[float, ...] | None = None, clock_live: bool | None = None,
+                       dt: float = 0.0) -> bool:
         """Write every output by name; returns whether they are all finite. `picked`: `_picks` of
-        the filter now, where the caller has it; `clock_live`: `_clock_live()`, where the caller has it."""
+        the filter now, where the caller has it; `clock_live`: `_clock_live()`, where the caller has
+        it; `dt`: the step's (F and F_ahead are then the direct predictor's blend), 0 without a step."""
         out, ekf, p = self.outputs, self.ekf, self.params
         if picked is None:
             picked = self._picks(ekf.axes.flat)
@@ -360,6 +370,9 @@ class Estimator:
             E0, E1, E2 = self.held_E.tolist()
         qw, qx, qy, qz = ekf.quaternion.q
         A0, A1, A2 = ahead(ekf, p.prediction_horizon)
+        if self.direct is not None and dt > 0.0 and self.direct.configure(dt, p.prediction_horizon):
+            self.direct.noise = ekf.position_variance
+            F0, F1, F2, A0, A1, A2 = self.direct.forecast(self._taken, [F0, F1, F2, A0, A1, A2], picked[13:16])
         out["E.x"], out["E.y"], out["E.z"] = E0, E1, E2
         out["F.x"], out["F.y"], out["F.z"] = F0, F1, F2
         out["R.x"], out["R.y"], out["R.z"] = R0, R1, R2
@@ -419,6 +432,9 @@ class Estimator:
         out["F_std.x"], out["F_std.y"], out["F_std.z"] = sqrt(S0 - r0 + u0), sqrt(S1 - r1 + u1), sqrt(S2 - r2 + u2)
         # F_ahead's: the model error grown over the horizon, W - r (eq. 3, 5, 7), and the frame's (eq. 6)
         V0, V1, V2 = P0 + a0 * vc_h, P1 + a1 * vc_h, P2 + a2 * vc_h
+        if self.direct is not None:  # F_ahead is the blend: the covariance's share scales by its error
+            _, _, _, k0, k1, k2 = self.direct.variance_scales
+            V0, V1, V2 = V0 * k0, V1 * k1, V2 * k2
         self.ahead_error.write((A0, A1, A2, V0, V1, V2))
         w0, w1, w2 = self.ahead_error.predictive
         k = self.ahead_error.sampling
@@ -428,6 +444,9 @@ class Estimator:
             sqrt(V0 + u0 + g0), sqrt(V1 + u1 + g1), sqrt(V2 + u2 + g2))
         out["F_ahead_predictive_std.x"], out["F_ahead_predictive_std.y"], out["F_ahead_predictive_std.z"] = (
             sqrt(V0 + (w0 if w0 > 0.0 else 0.0)), sqrt(V1 + (w1 if w1 > 0.0 else 0.0)), sqrt(V2 + (w2 if w2 > 0.0 else 0.0)))
+        if self.direct is not None:  # F is the blend: its deviation scales by the blend's error
+            k0, k1, k2 = self.direct.scales[:3]
+            out["F_std.x"], out["F_std.y"], out["F_std.z"] = out["F_std.x"] * k0, out["F_std.y"] * k1, out["F_std.z"] * k2
         e0, e1, e2, ss_r, sc_r, cc_r, s_r, c_r, ss_c, sc_c, cc_c, s_c, c_c = picked[:13]
         a0, a1, a2 = self.walk_share.step(e0, e1, e2, ekf)  # the walk's share of P[E, E] (eq. 9)
         if self.converged:
@@ -443,6 +462,16 @@ class Estimator:
         out["heart_rate_std"] = self.clock_rate_std if live and p.ecg_rr_interval else sqrt(wc) / TWO_PI
         if self.unseen_for > 0.0 or self.coasting.start is not None:
             self.coasting.apply(out, ekf.axes.P, self.unseen_for > 0.0)
+
+
+def _direct_predictor(params: EstimatorParameters) -> DirectPredictor | None:
+    """The direct predictor of F and F_ahead (estimator_fmu.direct), where it is on: never in the
+    paper's filter (noise.preset 1)."""
+    if not params.prediction_direct or params.noise_preset == 1:
+        return None
+    p = params
+    return DirectPredictor(p.prediction_direct_lags, p.prediction_direct_lag_spacing, p.prediction_direct_fit_spacing,
+                           p.prediction_direct_memory, p.prediction_direct_prior, p.prediction_direct_blend_time)
 
 
 def can_start(inputs: dict) -> bool:
