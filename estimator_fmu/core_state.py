@@ -1,6 +1,7 @@
 """The estimator core's true state, by public dotted names (`Estimator.state`, `load_state`).
 
-Only what the filter has learned or is in the middle of: the axes' x and P, the cycles'
+Only what the filter has learned or is in the middle of: the axes' x and P (the aperiodic
+component's slots with them) and the aperiodic component's learned driving variance, the cycles'
 phases, rates and their covariances, the quaternion and its variance, the monitors' running
 averages and the learned model error, the beat clock, the phase offsets, the synchronizer's waiting request, the rate
 searches' buffers, the status and the outputs of the last step (which the next step reads,
@@ -17,6 +18,8 @@ import numpy as np
 
 from fmu_common.state import Field, StateError, StateSchema
 
+from .aperiodic import HIGH as APERIODIC_HIGH
+from .aperiodic import LOW as APERIODIC_LOW
 from .beat_clock import WINDOW
 from .blocks import MAX_DIFFUSION
 from .cycles import CYCLES, Cycle
@@ -92,6 +95,10 @@ def schema(core: Estimator) -> StateSchema:
     ]
     if ekf.learn_noise:
         fields.append(Field("ekf.position_variance", "array", (3,), low=NOISE_FLOOR, high=NOISE_CEILING))
+    if ekf.aperiodic is not None:
+        fields += [Field("ekf.aperiodic.rate", "array", (3,), low=APERIODIC_LOW, high=APERIODIC_HIGH),
+                   Field("ekf.aperiodic.last", "array", (3,)), Field("ekf.aperiodic.dt", "float", low=0.0),
+                   Field("ekf.aperiodic.pole", "array", (2,), low=0.0)]
     for cycle in CYCLES:
         prefix = f"offsets.{cycle.label}"
         fields += [Field(f"{prefix}.mean", "array", (2,), low=-1.0, high=1.0), Field(f"{prefix}.events", "int", low=0),
@@ -146,6 +153,10 @@ def state(core: Estimator) -> dict[str, object]:
     }
     if ekf.learn_noise:
         values["ekf.position_variance"] = np.array(ekf.position_variance)
+    if ekf.aperiodic is not None:
+        aperiodic = ekf.aperiodic
+        values.update({"ekf.aperiodic.rate": np.array(aperiodic.rate), "ekf.aperiodic.last": np.array(aperiodic.last),
+                       "ekf.aperiodic.dt": float(aperiodic.dt), "ekf.aperiodic.pole": np.array(aperiodic.pole)})
     for cycle, offset in zip(CYCLES, core.offsets):
         prefix = f"offsets.{cycle.label}"
         values.update({f"{prefix}.mean": np.array([offset.mean.real, offset.mean.imag]), f"{prefix}.events": int(offset.events),
@@ -245,6 +256,10 @@ def _load_filter(core: Estimator, v: dict[str, object]) -> None:
     ekf._noise_samples = int(v["ekf.noise_samples"])
     if ekf.learn_noise:
         ekf.position_variance = _floats(v["ekf.position_variance"])
+    if ekf.aperiodic is not None:
+        aperiodic = ekf.aperiodic
+        aperiodic.rate, aperiodic.last = _floats(v["ekf.aperiodic.rate"]), _floats(v["ekf.aperiodic.last"])
+        aperiodic.dt, aperiodic.pole = float(v["ekf.aperiodic.dt"]), tuple(_floats(v["ekf.aperiodic.pole"]))
     ekf.time_heart_by_motion(core.converged and not core.clock_runs)  # as the last step left it
     ekf._regress()
 

@@ -4,10 +4,12 @@ State (eq. 6): respiration and cardiac Fourier coefficients per axis, the robot'
 location E on the stationary heart and its velocity Edot, the frequencies w_r, w_c and
 the sensor quaternion q. The tracked position is (eq. 1-3)
 
-    F = E + R + C,  R_j = sum_h a_jh sin(h phi_r) + b_jh cos(h phi_r),
+    F = E + R + C (+ D),  R_j = sum_h a_jh sin(h phi_r) + b_jh cos(h phi_r),
                     C_j = sum_h c_jh sin(h phi_c) + d_jh cos(h phi_c),
 
-with the accumulated phases phi = sum_i w(i) dt (eq. 2-3). Prediction (eq. 4, 5, 7):
+with the accumulated phases phi = sum_i w(i) dt (eq. 2-3), and D_j an aperiodic component, a
+damped resonance near the heart's second harmonic (`aperiodic`: a real heart is not periodic;
+not in the paper's filter). Prediction (eq. 4, 5, 7):
 Edot = U R(q) e_x with U = (vL + vR)/2 while the front foot is free, else 0;
 E <- E + dt Edot; every other state is a random walk, except that while the front foot
 moves, q turns by the orientation change per mm that the previous step showed (the
@@ -37,6 +39,7 @@ import numpy as np
 
 from fmu_common.quaternion import conjugate, log_map, multiply
 
+from .aperiodic import AperiodicComponent
 from .blocks import AxisBlocks, FrequencyBlock, QuaternionBlock
 from .cycles import CARDIAC, CYCLES, Cycle
 from .layout import E_SLOT, EDOT_SLOT, Layout, Regressor
@@ -123,8 +126,11 @@ class FourierEKF:
                  rates_hz: np.ndarray) -> None:
         respiration, cardiac = params.harmonics()
         self.params = params
-        self.layout = Layout(respiration, cardiac)
+        self.layout = Layout(respiration, cardiac, params.aperiodic and params.noise_preset == 0)
         self.regressor = Regressor(self.layout)
+        self.aperiodic = None if self.layout.aperiodic_slot is None else AperiodicComponent(
+            self.layout.aperiodic_slot, params.aperiodic_damping, params.aperiodic_resonance, params.process_aperiodic,
+            params.aperiodic_learning_gain, params.aperiodic_time_constant)
         self.phi = [0.0, 0.0]  # accumulated phases phi_r, phi_c [rad]
         self.axes = AxisBlocks(*self._initial_axes(position))
         self._process_unit = self._process_groups(self.layout)
@@ -214,6 +220,8 @@ class FourierEKF:
         outside (the ECG's beat clock), which the cardiac harmonics then run on."""
         velocity = self.velocity(wire_speed, front_free)
         noise = self.process_terms(dt, wire_speed, front_free)
+        if self.aperiodic is not None:
+            self.aperiodic.predict(self.axes.M, self.axes._diagonal, self.frequencies.omega[CARDIAC] / TWO_PI, dt)
         self.axes.predict(dt, velocity, noise.axes)
         if noise.cardiac_gain:
             self.axes.inflate_gain(self.layout.cardiac_slots, noise.cardiac_gain)
@@ -250,6 +258,9 @@ class FourierEKF:
         regressor = self.regressor
         rows = regressor.rows((phi_r, phi_c), (phi_r + w_r * horizon, phi_c + w_c * horizon))
         regressor.ahead[EDOT_SLOT] = horizon  # F_ahead = x . row: Edot's term, h Edot, in the same sum
+        if self.aperiodic is not None:  # and D carried over the horizon by its transition
+            D = self.aperiodic.slot
+            regressor.ahead[D], regressor.ahead[D + 1] = self.aperiodic.row_ahead(horizon)
         self.H = regressor.now
         # (ROWS, 3): one row of products per axis: F, F ahead, dF/dphi_r, dF/dphi_c, R, each (x, y, z)
         self.readout = np.dot(rows, self.axes.xT).tolist()
@@ -352,6 +363,8 @@ class FourierEKF:
         """The position update (eq. 8) with `position_innovation`'s nu, S and M H^T."""
         if self.track_phase:
             nu = self._update_phases(nu, S)
+        if self.aperiodic is not None:
+            self.aperiodic.learn(nu, S)
         self.axes.update(nu, S, MHt)
 
     def _update_phases(self, nu: list[float], S: list[float]) -> tuple[float, float, float]:
@@ -443,7 +456,7 @@ class FourierEKF:
         return self.axes.x[:, EDOT_SLOT]
 
     def position_and_respiration(self) -> tuple[np.ndarray, np.ndarray]:
-        """(F, R) per axis at the phases of the last prediction: F = H s = E + R + C (eq. 1)."""
+        """(F, R) per axis at the phases of the last prediction: F = H s = E + R + C + D (eq. 1)."""
         return np.array(self.readout[0]), np.array(self.respiration())
 
     def respiration(self) -> list[float]:

@@ -279,6 +279,8 @@ class Estimator:
         """Widen E's variance (and q's: moving over the curved surface turns the robot)."""
         ekf = self.ekf
         ekf.axes.inflate_position(inflation)
+        if ekf.aperiodic is not None:  # unmodelled motion is E's: the aperiodic component takes none of it
+            ekf.aperiodic.yield_to_position(ekf.axes)
         if self._projected is not None:  # E's inflation is H P H^T's too (H_E = 1)
             i0, i1, i2 = inflation.tolist()
             v0, v1, v2 = self._projected
@@ -306,6 +308,8 @@ class Estimator:
             quaternion = old.quaternion.q if _usable_quaternion(old.quaternion.q) else [1.0, 0.0, 0.0, 0.0]
         estimates = _usable_rates([w / TWO_PI for w in old.frequencies.omega], DEFAULT_RATES)
         self.ekf = self._new_filter(position, quaternion, _usable_rates(readouts, estimates))
+        if old.aperiodic is not None:  # the aperiodic motion's level learned is the heart's: kept
+            self.ekf.aperiodic.rate = list(old.aperiodic.rate)
         self.offsets = [PhaseOffset(cycle) for cycle in CYCLES]  # the new filter's phases start afresh
         # the beat clock is the ECG's alone: the filter's restart leaves it running, and it takes
         # over the new filter's phase

@@ -9,9 +9,11 @@ The position measurement of one axis depends only on that axis's E and coefficie
 (eq. 1-3), the velocity is reset from the drive wires (eq. 5) and q and the frequencies
 are measured directly, so the filter keeps one block per axis,
 
-    s_j = [E_j, Edot_j, a_j (Hr max), b_j (Hr max), c_j (Hc max), d_j (Hc max)],
+    s_j = [E_j, Edot_j, a_j (Hr max), b_j (Hr max), c_j (Hc max), d_j (Hc max), D_j, D_prev_j],
 
-padded to a common length across axes (padded slots have zero regressor, covariance
+the last two the aperiodic component and its last value (`estimator_fmu.aperiodic`, where it
+is modelled: then F = E + R + C + D and the full state ends its axis states with D (3),
+D_prev (3) after Edot), padded to a common length across axes (padded slots have zero regressor, covariance
 and process noise, and stay zero), plus a frequency block and a quaternion block.
 """
 from __future__ import annotations
@@ -34,6 +36,7 @@ class Layout:
 
     respiration: tuple[int, int, int]  # Hr per axis
     cardiac: tuple[int, int, int]      # Hc per axis
+    aperiodic: bool = False            # D and D_prev at the end of each block
 
     @cached_property
     def hr(self) -> int:
@@ -45,7 +48,12 @@ class Layout:
 
     @cached_property
     def block_size(self) -> int:
-        return 2 + 2 * self.hr + 2 * self.hc
+        return 2 + 2 * self.hr + 2 * self.hc + (2 if self.aperiodic else 0)
+
+    @cached_property
+    def aperiodic_slot(self) -> int | None:
+        """D's slot (D_prev's is the next), None where D is not modelled."""
+        return 2 + 2 * self.hr + 2 * self.hc if self.aperiodic else None
 
     @cached_property
     def respiration_slots(self) -> slice:
@@ -53,7 +61,7 @@ class Layout:
 
     @cached_property
     def cardiac_slots(self) -> slice:
-        return slice(2 + 2 * self.hr, self.block_size)
+        return slice(2 + 2 * self.hr, 2 + 2 * self.hr + 2 * self.hc)
 
     def slices(self) -> dict[str, slice]:
         """Slots of the a, b, c, d coefficient groups inside an axis block."""
@@ -71,6 +79,8 @@ class Layout:
             for group, count in (("a", self.respiration[j]), ("b", self.respiration[j]),
                                  ("c", self.cardiac[j]), ("d", self.cardiac[j])):
                 m[j, s[group].start:s[group].start + count] = True
+        if self.aperiodic:
+            m[:, self.aperiodic_slot:] = True
         return m
 
     def harmonic_numbers(self) -> np.ndarray:
@@ -84,7 +94,7 @@ class Layout:
     # --- the full state vector of eq. (6) ------------------------------------------------------
     @property
     def state_size(self) -> int:
-        return 2 * sum(self.respiration) + 2 * sum(self.cardiac) + 3 + 3 + 2 + 4
+        return 2 * sum(self.respiration) + 2 * sum(self.cardiac) + 3 + 3 + (6 if self.aperiodic else 0) + 2 + 4
 
     def full_indices(self) -> tuple[np.ndarray, np.ndarray, int, int]:
         """(axis, slot) of each axis-block state in the full vector, and the offsets of w and q.
@@ -100,7 +110,8 @@ class Layout:
                     for k in range(counts[j]):
                         axes.append(j)
                         slots.append(s[group].start + k)
-        for slot in (E_SLOT, EDOT_SLOT):
+        extra = (self.aperiodic_slot, self.aperiodic_slot + 1) if self.aperiodic else ()
+        for slot in (E_SLOT, EDOT_SLOT, *extra):
             for j in range(3):
                 axes.append(j)
                 slots.append(slot)
@@ -145,6 +156,8 @@ class Regressor:
         self.harmonics[s["c"], 1] = self.harmonics[s["d"], 1] = h[s["c"]]
         self.offset = np.zeros(n)
         self.offset[s["b"]] = self.offset[s["d"]] = self.offset[E_SLOT] = 0.5 * math.pi
+        if layout.aperiodic:
+            self.offset[layout.aperiodic_slot] = 0.5 * math.pi  # D's regressor is 1, D_prev's 0
         # the same laid out for `rows`: by cycle, contiguous; the offsets of its five rows (no
         # broadcasting): the derivatives' rows a quarter turn on (cosines); the weights that
         # turn those cosines into dH/dphi (the harmonic numbers) and the last row into H on
@@ -177,7 +190,7 @@ class Regressor:
 
     def __call__(self, phi_r: float, phi_c: float) -> np.ndarray:
         """(3, n) regressor rows H_j at the given accumulated phases, laid out as the axis blocks:
-        [1 (E), 0 (Edot), sin(h phi_r), cos(h phi_r), sin(h phi_c), cos(h phi_c)]."""
+        [1 (E), 0 (Edot), sin(h phi_r), cos(h phi_r), sin(h phi_c), cos(h phi_c), 1 (D), 0 (D_prev)]."""
         return self.mask * self.row(phi_r, phi_c)
 
     def row(self, phi_r: float, phi_c: float) -> np.ndarray:

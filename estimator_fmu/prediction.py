@@ -3,10 +3,11 @@ model carried forward, its state unchanged.
 
 Over a horizon h the model of eq. (1)-(5) and (7) gives
 
-    F(t + h) = E + h Edot + R(phi_r + w_r h) + C(phi_c + w_c h),
+    F(t + h) = E + h Edot + R(phi_r + w_r h) + C(phi_c + w_c h) + D(t + h),
 
 the Fourier coefficients and the frequencies held (their prediction is a random walk, eq. 7)
-and Edot held (eq. 5, the drive wires' velocity now; zero while the front foot is attached).
+and Edot held (eq. 5, the drive wires' velocity now; zero while the front foot is attached);
+the aperiodic component D is carried by its transition (`aperiodic`, eq. 3 there).
 At h = 0 it is F itself. One regressor evaluation per step: cheap enough for every step.
 """
 from __future__ import annotations
@@ -29,4 +30,7 @@ def ahead(ekf, horizon: float) -> list[float]:
         return list(ekf.readout[1])
     row = ekf.regressor.row(phi_r + w_r * horizon, phi_c + w_c * horizon)
     row[EDOT_SLOT] = horizon
+    if ekf.aperiodic is not None:
+        D = ekf.aperiodic.slot
+        row[D], row[D + 1] = ekf.aperiodic.row_ahead(horizon)
     return (ekf.axes.x @ row).tolist()

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from estimator_fmu.aperiodic import coefficients, stationary_variance
 from estimator_fmu.ekf import TWO_PI, ZERO_ROTATION, FourierEKF, TurnModel
 from estimator_fmu.layout import E_SLOT, EDOT_SLOT
 from fmu_common.quaternion import exp_map
@@ -33,6 +34,8 @@ class DenseModel:
                                   if (j, s) in position]) for j in range(3)]
         self.F = np.eye(self.n)
         self.F[self.Edot, self.Edot] = 0.0  # Edot is reset from the drive wires (eq. 5)
+        slot = layout.aperiodic_slot  # D and D_prev of each axis (estimator_fmu.aperiodic), if modelled
+        self.D = None if slot is None else [(position[(j, slot)], position[(j, slot + 1)]) for j in range(3)]
         self.R = np.diag([ekf.position_variance] * 3 + [ekf.quaternion_variance] * 4 + ekf.rate_variances)
 
     def transition(self, rotation: list[float]) -> np.ndarray:
@@ -41,6 +44,20 @@ class DenseModel:
             return self.F
         F = self.F.copy()
         F[self.q:self.q + 4, self.q:self.q + 4] = right_multiplication(exp_map(rotation))
+        return F
+
+    def aperiodic(self, F: np.ndarray, P: np.ndarray, rate_hz: float, dt: float, first: bool) -> np.ndarray:
+        """F with each axis's [D, D_prev] pair's AR(2) transition; D's stationary start variance
+        written into P at the first prediction."""
+        if self.D is None:
+            return F
+        component = self.ekf.aperiodic
+        a1, a2, _, _ = coefficients(component.damping, component.resonance, rate_hz, dt)
+        F = F.copy()
+        for j, (d, p) in enumerate(self.D):
+            F[d, d], F[d, p], F[p, d], F[p, p] = a1, a2, 1.0, 0.0
+            if first:
+                P[d, d] = P[p, p] = stationary_variance(component.rate[j] * dt, a1, a2)
         return F
 
     def B(self, dt: float) -> np.ndarray:
@@ -56,6 +73,9 @@ class DenseModel:
         blocks = np.zeros((3, n, n))
         blocks[:, np.arange(n), np.arange(n)] = noise.axes
         Q = self.ekf.layout.embed(blocks, noise.frequencies, noise.quaternion)
+        if self.D is not None:
+            for j, (d, _) in enumerate(self.D):
+                Q[d, d] += self.ekf.aperiodic.rate[j] * dt
         if noise.cardiac_gain:
             for idx in self.cardiac:
                 s = x[idx]
@@ -103,11 +123,14 @@ class DenseEKF:
         self.P = ekf.covariance()
         self.phi = list(ekf.phi)
         self.turn = TurnModel()
+        self.steps = 0
 
     def predict(self, dt: float, wire_speed: float, front_free: bool) -> None:
         m = self.model
         u = m.velocity(self.x, wire_speed, front_free)
         F = m.transition(self.turn.rotation(list(self.x[m.q:m.q + 4]), wire_speed * dt if front_free else 0.0))
+        F = m.aperiodic(F, self.P, self.x[m.omega + 1] / TWO_PI, dt, self.steps == 0)
+        self.steps += 1
         self.x = F @ self.x + m.B(dt) @ u
         self.P = F @ self.P @ F.T + m.Q(self.x, dt, wire_speed, front_free, self.turn)
         omega = self.x[m.omega:m.omega + 2]
