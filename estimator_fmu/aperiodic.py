@@ -36,6 +36,8 @@ import math
 
 import numpy as np
 
+from .layout import E_SLOT
+
 TWO_PI = 2.0 * math.pi
 LOW, HIGH = 1e-6, 10.0  # mm2/s: the learned driving variance rate's bounds
 CLIP = 9.0  # a lag-one product counts up to 3 standard deviations each
@@ -125,12 +127,14 @@ class AperiodicComponent:
         self.rate = [_learned(r, step * _clip(e * last)) for r, e, last in zip(self.rate, (e0, e1, e2), (l0, l1, l2))]
 
     def yield_to_position(self, axes) -> None:
-        """A slip (unmodelled motion, `disturbance`): D and D_prev are held known for the moment
-        (their rows and columns of P zero, their values kept; q_D regrows them within a few
-        steps), so that the positions that follow move E, not a resonance that would decay
-        and leave E to catch the jump up."""
+        """A slip (unmodelled motion, `disturbance`): what D took of it moves to E, and D and
+        D_prev restart at zero, known for the moment (their rows and columns of P zero; q_D
+        regrows their variance within D's decay time), so that the jump is E's, not a
+        resonance's that would decay and leave E to catch it up."""
         D = self.slot
-        P = axes.P
+        x, P = axes.x, axes.P
+        x[:, E_SLOT] += x[:, D]
+        x[:, D:D + 2] = 0.0
         P[:, D:D + 2, :] = 0.0
         P[:, :, D:D + 2] = 0.0
 

@@ -13,6 +13,8 @@ from estimator_fmu.aperiodic import AperiodicComponent, ahead_row, coefficients,
 from estimator_fmu.estimator import Estimator
 from estimator_fmu.parameters import EstimatorParameters
 from estimator_fmu.prediction import ahead
+from plant_fmu.parameters import PlantParameters
+from plant_fmu.plant import Plant
 from research.nonperiodic import current, records, scoring
 
 APERIODIC = {"aperiodic": True}
@@ -118,3 +120,17 @@ def test_on_the_in_vivo_record_d_halves_the_one_frame_miss_and_a_still_robots_e_
 def test_d_is_not_in_the_papers_filter():
     core = Estimator(EstimatorParameters(aperiodic=True, noise_preset=1), dict(Loop({"seed": 1}).inputs()))
     assert core.ekf.aperiodic is None and core.ekf.layout.aperiodic_slot is None
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_a_slip_goes_to_e_not_to_d(seed):
+    # 8 mm in 0.1 s: D takes the first positions of the slip; once it is detected they are E's
+    plant = Plant(PlantParameters(seed=seed, slip_time=10.0, slip_distance=8.0, slip_duration=0.1))
+    estimator = Estimator(EstimatorParameters(aperiodic=True), dict(plant.outputs))
+    errors = []
+    for _ in range(1300):
+        estimator.step(dict(plant.outputs), 0.01)
+        plant.step(0.01, False)
+        errors.append(math.dist([estimator.outputs[f"E.{a}"] for a in "xyz"],
+                                [plant.outputs[f"truth.E.{a}"] for a in "xyz"]))
+    assert max(errors[1030:]) <= 1.0  # measured 0.52, 0.88 mm (with D's share left in D: 0.73, 1.37)
