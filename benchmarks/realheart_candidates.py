@@ -1,7 +1,8 @@
 """Candidate motion models for a heart that is not periodic, against each other and the goals.
 
 Every candidate (research/nonperiodic/candidates.py) and the shipped estimator core (`current`,
-replayed in process as a still robot's tracker, as the replay scenario plays the FMU) is run on
+replayed in process as a still robot's tracker, as the replay scenario plays the FMU; and
+`current+aperiodic`, the same with its aperiodic component D on) is run on
 
   in vivo   the four points of heart-invivo-stereo-600.mat, 25 fps, scored on frames 480-599
             (nothing was tuned on them), without readouts and with heart_rate 1.695 Hz and
@@ -78,11 +79,14 @@ def evaluate(track: records.Track, run: dict, reference) -> dict:
             "E_rms_mm": float(np.sqrt(np.mean(np.sum((E - E.mean(axis=0)) ** 2, axis=1))))}
 
 
-def run_current(track: records.Track, readouts: bool) -> dict:
+def run_current(track: records.Track, readouts: bool, estimator: dict | None = None) -> dict:
     given = {"ecg.valid": True, "ventilator.valid": True, **READOUTS} if readouts else None
-    out = current.replay(track.z, track.dt, given)
+    out = current.replay(track.z, track.dt, given, estimator)
     out["rejected"] = int(np.sum(out["status"] == current.REJECTED))
     return out
+
+
+SHIPPED = {"current": None, "current+aperiodic": {"aperiodic": True}}  # the shipped core, and with its D on
 
 
 def run_candidate(candidate, track: records.Track, readouts: bool) -> dict:
@@ -230,14 +234,15 @@ def main() -> int:
     parser.add_argument("--only", nargs="*", help="candidate names (and/or 'current') to run")
     parser.add_argument("--quick", action="store_true", help="porcine seeds 1-2 only")
     args = parser.parse_args()
-    names = ["current"] + [c.name for c in CANDIDATES]
+    names = list(SHIPPED) + [c.name for c in CANDIDATES]
     names = [n for n in names if not args.only or n in args.only]
     results = {}
     for name in names:
         candidate = next((c for c in CANDIDATES if c.name == name), None)
         rows, steps, started = [], 0, time.perf_counter()
         for case, track, readouts, reference in cases(args.quick):
-            run = run_current(track, readouts) if candidate is None else run_candidate(candidate, track, readouts)
+            run = run_current(track, readouts, SHIPPED[name]) if candidate is None else \
+                run_candidate(candidate, track, readouts)
             rows.append({"case": case, "track": track.name, **evaluate(track, run, reference)})
             steps += len(track.z) * (len(scoring.LEADS) if candidate is None else 1)
         results[name] = {"cases": rows, "us_per_step": 1e6 * (time.perf_counter() - started) / steps}

@@ -90,24 +90,49 @@ class AperiodicComponent:
         self.gain, self.time_constant = gain, time_constant
         self.dt = 0.0
         self.pole = (1.0, 0.0)  # (rho, theta) of the last transition
+        self.T = np.array(((1.0, 0.0), (1.0, 0.0)))  # eq. (1)'s T, its first row written each step
+        self.T_transposed = np.array(((1.0, 1.0), (0.0, 0.0)))
+        self._views()
 
-    def predict(self, M: np.ndarray, diagonal: np.ndarray, rate_hz: float, dt: float) -> None:
-        """Eq. (1) on the axis blocks' [P; x^T] (3, n + 1, n) and its diagonal's view (3, n): T on
+    def _views(self) -> None:
+        # T's items written without numpy calls: a prediction in a few calls
+        self._T = memoryview(self.T).cast("B").cast("d")
+        self._T_transposed = memoryview(self.T_transposed).cast("B").cast("d")
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        del state["_T"], state["_T_transposed"]  # views of T: rebuilt on the restored one
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._views()
+
+    def predict(self, M: np.ndarray, flat: memoryview, rate_hz: float, dt: float) -> None:
+        """Eq. (1) on the axis blocks' [P; x^T] (3, n + 1, n), `flat` its items in order: T on
         D's rows of P, then on D's columns of [P; x^T] (the state's pair with them); then q_D on
         D's variance. At the first prediction D and D_prev take their stationary variance
         (eq. 2; the step is known from then on). Before the blocks' own process noise, which
         leaves D's slots alone."""
         a1, a2, rho, theta = coefficients(self.damping, self.resonance, rate_hz, dt)
-        D = self.slot
+        D, n = self.slot, M.shape[2]
         if self.dt <= 0.0:
-            start = [stationary_variance(q * dt, a1, a2) for q in self.rate]
-            diagonal[:, D] = diagonal[:, D + 1] = start
+            for j in range(3):
+                variance = stationary_variance(self.rate[j] * dt, a1, a2)
+                M[j, D, D] = M[j, D + 1, D + 1] = variance
         self.dt, self.pole = dt, (rho, theta)
-        T = np.array(((a1, a2), (1.0, 0.0)))
-        M[:, D:D + 2, :] = T @ M[:, D:D + 2, :]
-        M[:, :, D:D + 2] = M[:, :, D:D + 2] @ T.T
+        self._T[0], self._T[1] = a1, a2
+        self._T_transposed[0], self._T_transposed[2] = a1, a2
+        rows = M[:, D:D + 2, :]
+        np.matmul(self.T, rows, out=rows)  # in and out overlap: numpy buffers the operands
+        columns = M[:, :, D:D + 2]
+        np.matmul(columns, self.T_transposed, out=columns)
         q0, q1, q2 = self.rate
-        diagonal[:, D] += (q0 * dt, q1 * dt, q2 * dt)
+        stride = (n + 1) * n
+        first = D * n + D
+        flat[first] += q0 * dt
+        flat[first + stride] += q1 * dt
+        flat[first + 2 * stride] += q2 * dt
 
     def row_ahead(self, horizon: float) -> tuple[float, float]:
         """D's and D_prev's regressor `horizon` seconds after the last prediction (eq. 3)."""
@@ -119,12 +144,18 @@ class AperiodicComponent:
     def learn(self, nu: list[float], S: list[float]) -> None:
         """Eq. (4) with an accepted sample's innovation nu and its variance S (x, y, z), dt the
         last prediction's (none before the first)."""
-        dt = self.dt
         e0, e1, e2 = nu[0] / math.sqrt(S[0]), nu[1] / math.sqrt(S[1]), nu[2] / math.sqrt(S[2])
         l0, l1, l2 = self.last
         self.last = [e0, e1, e2]
-        step = self.gain * dt / self.time_constant
-        self.rate = [_learned(r, step * _clip(e * last)) for r, e, last in zip(self.rate, (e0, e1, e2), (l0, l1, l2))]
+        step = self.gain * self.dt / self.time_constant
+        p0, p1, p2 = e0 * l0, e1 * l1, e2 * l2
+        p0 = CLIP if p0 > CLIP else (-CLIP if p0 < -CLIP else p0)
+        p1 = CLIP if p1 > CLIP else (-CLIP if p1 < -CLIP else p1)
+        p2 = CLIP if p2 > CLIP else (-CLIP if p2 < -CLIP else p2)
+        r0, r1, r2 = self.rate
+        r0, r1, r2 = r0 * math.exp(step * p0), r1 * math.exp(step * p1), r2 * math.exp(step * p2)
+        self.rate = [LOW if r0 < LOW else (HIGH if r0 > HIGH else r0), LOW if r1 < LOW else (HIGH if r1 > HIGH else r1),
+                     LOW if r2 < LOW else (HIGH if r2 > HIGH else r2)]
 
     def yield_to_position(self, axes) -> None:
         """A slip (unmodelled motion, `disturbance`): what D took of it moves to E, and D and
@@ -137,12 +168,3 @@ class AperiodicComponent:
         x[:, D:D + 2] = 0.0
         P[:, D:D + 2, :] = 0.0
         P[:, :, D:D + 2] = 0.0
-
-
-def _clip(product: float) -> float:
-    return CLIP if product > CLIP else (-CLIP if product < -CLIP else product)
-
-
-def _learned(rate: float, change: float) -> float:
-    rate *= math.exp(change)
-    return LOW if rate < LOW else (HIGH if rate > HIGH else rate)

@@ -221,7 +221,7 @@ class FourierEKF:
         velocity = self.velocity(wire_speed, front_free)
         noise = self.process_terms(dt, wire_speed, front_free)
         if self.aperiodic is not None:
-            self.aperiodic.predict(self.axes.M, self.axes._diagonal, self.frequencies.omega[CARDIAC] / TWO_PI, dt)
+            self.aperiodic.predict(self.axes.M, self.axes.flat, self.frequencies.omega[CARDIAC] / TWO_PI, dt)
         self.axes.predict(dt, velocity, noise.axes)
         if noise.cardiac_gain:
             self.axes.inflate_gain(self.layout.cardiac_slots, noise.cardiac_gain)

@@ -57,7 +57,7 @@ OUTPUTS: tuple[Variable, ...] = (
     *per_axis("E", "Robot position on the stationary heart", "mm", AXIS),
     *per_axis("F", "Estimated current position E + R + C", "mm", AXIS),
     *per_axis("R", "Reconstructed respiratory motion (eq. 2)", "mm", AXIS),
-    *per_axis("C", "Reconstructed cardiac motion (eq. 3)", "mm", AXIS),
+    *per_axis("C", "Reconstructed cardiac motion (eq. 3), with the aperiodic component D where it is modelled (F = E + R + C)", "mm", AXIS),
     *per_axis("Edot", "Robot velocity from the drive wires (eq. 5)", "mm/s", AXIS),
     *(output_variable(f"q.{c}", "Real", "1", f"Estimated orientation quaternion, {c} component") for c in QUATERNION),
     *per_axis("F_ahead", "Position F predicted prediction.horizon seconds ahead (latency compensation)", "mm", AXIS),

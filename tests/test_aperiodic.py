@@ -51,8 +51,7 @@ def test_the_transition_acts_on_the_state_and_the_covariance_of_the_pair_alone()
     M = np.concatenate((P, x[:, None, :]), axis=1)
     component = AperiodicComponent(slot, 5.6, 2.0, 0.25, 2.0, 5.0)
     component.dt = dt  # not the first prediction: the variance is P's
-    diagonal = np.einsum("aii->ai", M[:, :n])
-    component.predict(M, diagonal, 0.86, dt)
+    component.predict(M, memoryview(M).cast("B").cast("d"), 0.86, dt)
     F = np.eye(n)
     F[slot:, slot:] = _transition(0.86, dt)
     Q = np.zeros((n, n))
@@ -115,6 +114,14 @@ def test_on_the_in_vivo_record_d_halves_the_one_frame_miss_and_a_still_robots_e_
         assert miss["D"] < 0.6 * miss["periodic"], track.name  # measured 0.35-0.55 x
         E = with_d["E"][int(10.0 / track.dt):]
         assert math.sqrt(np.mean(np.sum((E - E.mean(axis=0)) ** 2, axis=1))) <= 0.05, track.name  # 0.018-0.042 mm
+        # the gate (gate.position 12) takes out the video's frame glitches, no more (without D: up to 2.3 %)
+        assert np.mean(with_d["status"] == current.REJECTED) <= 0.01, track.name  # 0-0.67 %
+
+
+def test_on_the_phantom_record_the_gate_rejects_at_most_one_frame_in_a_hundred_with_d():
+    for track in records.phantom():
+        run = current.replay(track.z, track.dt, estimator={"aperiodic": True})
+        assert np.mean(run["status"] == current.REJECTED) <= 0.01, track.name  # 0-0.27 % (without D: up to 1.07 %)
 
 
 def test_d_is_not_in_the_papers_filter():
