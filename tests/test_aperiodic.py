@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from closed_loop import closed_loop
 from test_estimator_state import STEPPING, Loop, _continues_identically, _run_until
 
 from estimator_fmu import aperiodic
@@ -13,6 +14,7 @@ from estimator_fmu.aperiodic import AperiodicComponent, ahead_row, coefficients,
 from estimator_fmu.estimator import Estimator
 from estimator_fmu.parameters import EstimatorParameters
 from estimator_fmu.prediction import ahead
+from estimator_fmu.status import Status
 from plant_fmu.parameters import PlantParameters
 from plant_fmu.plant import Plant
 from research.nonperiodic import current, records, scoring
@@ -141,3 +143,13 @@ def test_a_slip_goes_to_e_not_to_d(seed):
         errors.append(math.dist([estimator.outputs[f"E.{a}"] for a in "xyz"],
                                 [plant.outputs[f"truth.E.{a}"] for a in "xyz"]))
     assert max(errors[1030:]) <= 1.0  # measured 0.52, 0.88 mm (with D's share left in D: 0.73, 1.37)
+
+
+@pytest.mark.parametrize("noise", [0.3, 2.5])
+def test_with_d_no_false_slip_from_stereo_endoscope_to_magnetic_tracker_noise(noise):
+    for seed in (1, 2, 3, 4):
+        r = closed_loop(30.0, dict(seed=seed, tracker_position_noise_x=noise, tracker_position_noise_y=noise,
+                                   tracker_position_noise_z=noise), APERIODIC)
+        assert not np.any(r["status"] == Status.DISTURBANCE), f"false slip at {noise} mm, seed {seed}"
+        assert not np.any(r["status"] == Status.RESTARTED)
+        np.testing.assert_allclose(np.sqrt(r["estimator"].ekf.position_variance), noise, rtol=0.1)  # learned
