@@ -1,7 +1,7 @@
 """The estimator core's true state, by public dotted names (`Estimator.state`, `load_state`).
 
 Only what the filter has learned or is in the middle of: the axes' x and P (the aperiodic
-component's slots with them) and the aperiodic component's learned driving variance, the cycles'
+component's phasor with them) and the aperiodic component's learned driving variance and phase, the cycles'
 phases, rates and their covariances, the quaternion and its variance, the monitors' running
 averages and the learned model error, the beat clock, the phase offsets, the synchronizer's waiting request, the rate
 searches' buffers, the status and the outputs of the last step (which the next step reads,
@@ -20,6 +20,7 @@ from fmu_common.state import Field, StateError, StateSchema
 
 from .aperiodic import HIGH as APERIODIC_HIGH
 from .aperiodic import LOW as APERIODIC_LOW
+from .aperiodic import TWO_PI
 from .beat_clock import WINDOW
 from .blocks import MAX_DIFFUSION
 from .cycles import CYCLES, Cycle
@@ -98,7 +99,7 @@ def schema(core: Estimator) -> StateSchema:
     if ekf.aperiodic is not None:
         fields += [Field("ekf.aperiodic.rate", "array", (3,), low=APERIODIC_LOW, high=APERIODIC_HIGH),
                    Field("ekf.aperiodic.last", "array", (3,)), Field("ekf.aperiodic.dt", "float", low=0.0),
-                   Field("ekf.aperiodic.pole", "array", (2,), low=0.0)]
+                   Field("ekf.aperiodic.phase", "float", low=0.0, high=TWO_PI)]
     for cycle in CYCLES:
         prefix = f"offsets.{cycle.label}"
         fields += [Field(f"{prefix}.mean", "array", (2,), low=-1.0, high=1.0), Field(f"{prefix}.events", "int", low=0),
@@ -156,7 +157,7 @@ def state(core: Estimator) -> dict[str, object]:
     if ekf.aperiodic is not None:
         aperiodic = ekf.aperiodic
         values.update({"ekf.aperiodic.rate": np.array(aperiodic.rate), "ekf.aperiodic.last": np.array(aperiodic.last),
-                       "ekf.aperiodic.dt": float(aperiodic.dt), "ekf.aperiodic.pole": np.array(aperiodic.pole)})
+                       "ekf.aperiodic.dt": float(aperiodic.dt), "ekf.aperiodic.phase": float(aperiodic.phase)})
     for cycle, offset in zip(CYCLES, core.offsets):
         prefix = f"offsets.{cycle.label}"
         values.update({f"{prefix}.mean": np.array([offset.mean.real, offset.mean.imag]), f"{prefix}.events": int(offset.events),
@@ -259,7 +260,7 @@ def _load_filter(core: Estimator, v: dict[str, object]) -> None:
     if ekf.aperiodic is not None:
         aperiodic = ekf.aperiodic
         aperiodic.rate, aperiodic.last = _floats(v["ekf.aperiodic.rate"]), _floats(v["ekf.aperiodic.last"])
-        aperiodic.dt, aperiodic.pole = float(v["ekf.aperiodic.dt"]), tuple(_floats(v["ekf.aperiodic.pole"]))
+        aperiodic.dt, aperiodic.phase = float(v["ekf.aperiodic.dt"]), float(v["ekf.aperiodic.phase"])
     ekf.time_heart_by_motion(core.converged and not core.clock_runs)  # as the last step left it
     ekf._regress()
 

@@ -8,8 +8,8 @@ the sensor quaternion q. The tracked position is (eq. 1-3)
                     C_j = sum_h c_jh sin(h phi_c) + d_jh cos(h phi_c),
 
 with the accumulated phases phi = sum_i w(i) dt (eq. 2-3), and D_j an aperiodic component, a
-damped resonance near the heart's second harmonic (`aperiodic`: a real heart is not periodic;
-not in the paper's filter). Prediction (eq. 4, 5, 7):
+damped resonance near the heart's second harmonic carried as a phasor in the frame that turns
+with it (`aperiodic`: a real heart is not periodic; not in the paper's filter). Prediction (eq. 4, 5, 7):
 Edot = U R(q) e_x with U = (vL + vR)/2 while the front foot is free, else 0;
 E <- E + dt Edot; every other state is a random walk, except that while the front foot
 moves, q turns by the orientation change per mm that the previous step showed (the
@@ -258,9 +258,8 @@ class FourierEKF:
         regressor = self.regressor
         rows = regressor.rows((phi_r, phi_c), (phi_r + w_r * horizon, phi_c + w_c * horizon))
         regressor.ahead[EDOT_SLOT] = horizon  # F_ahead = x . row: Edot's term, h Edot, in the same sum
-        if self.aperiodic is not None:  # and D carried over the horizon by its transition
-            D = self.aperiodic.slot
-            regressor.ahead[D], regressor.ahead[D + 1] = self.aperiodic.row_ahead(horizon)
+        if self.aperiodic is not None:  # D's row, now and carried over the horizon (aperiodic, eq. 2, 7)
+            self.aperiodic.rows(regressor.now, regressor.ahead, w_c, horizon)
         self.H = regressor.now
         # (ROWS, 3): one row of products per axis: F, F ahead, dF/dphi_r, dF/dphi_c, R, each (x, y, z)
         self.readout = np.dot(rows, self.axes.xT).tolist()

@@ -9,11 +9,11 @@ The position measurement of one axis depends only on that axis's E and coefficie
 (eq. 1-3), the velocity is reset from the drive wires (eq. 5) and q and the frequencies
 are measured directly, so the filter keeps one block per axis,
 
-    s_j = [E_j, Edot_j, a_j (Hr max), b_j (Hr max), c_j (Hc max), d_j (Hc max), D_j, D_prev_j],
+    s_j = [E_j, Edot_j, a_j (Hr max), b_j (Hr max), c_j (Hc max), d_j (Hc max), p_j, q_j],
 
-the last two the aperiodic component and its last value (`estimator_fmu.aperiodic`, where it
-is modelled: then F = E + R + C + D and the full state ends its axis states with D (3),
-D_prev (3) after Edot), padded to a common length across axes (padded slots have zero regressor, covariance
+the last two the phasor of the aperiodic component D (`estimator_fmu.aperiodic`, where it
+is modelled: then F = E + R + C + D and the full state ends its axis states with p (3),
+q (3) after Edot), padded to a common length across axes (padded slots have zero regressor, covariance
 and process noise, and stay zero), plus a frequency block and a quaternion block.
 """
 from __future__ import annotations
@@ -36,7 +36,7 @@ class Layout:
 
     respiration: tuple[int, int, int]  # Hr per axis
     cardiac: tuple[int, int, int]      # Hc per axis
-    aperiodic: bool = False            # D and D_prev at the end of each block
+    aperiodic: bool = False            # D's phasor (p, q) at the end of each block
 
     @cached_property
     def hr(self) -> int:
@@ -52,7 +52,7 @@ class Layout:
 
     @cached_property
     def aperiodic_slot(self) -> int | None:
-        """D's slot (D_prev's is the next), None where D is not modelled."""
+        """The slot of D's phasor p (q's is the next), None where D is not modelled."""
         return 2 + 2 * self.hr + 2 * self.hc if self.aperiodic else None
 
     @cached_property
@@ -156,8 +156,7 @@ class Regressor:
         self.harmonics[s["c"], 1] = self.harmonics[s["d"], 1] = h[s["c"]]
         self.offset = np.zeros(n)
         self.offset[s["b"]] = self.offset[s["d"]] = self.offset[E_SLOT] = 0.5 * math.pi
-        if layout.aperiodic:
-            self.offset[layout.aperiodic_slot] = 0.5 * math.pi  # D's regressor is 1, D_prev's 0
+        # D's phasor (p, q) has the row of its own phase, not the cycles' (aperiodic.rows): 0 here
         # the same laid out for `rows`: by cycle, contiguous; the offsets of its five rows (no
         # broadcasting): the derivatives' rows a quarter turn on (cosines); the weights that
         # turn those cosines into dH/dphi (the harmonic numbers) and the last row into H on
@@ -190,7 +189,8 @@ class Regressor:
 
     def __call__(self, phi_r: float, phi_c: float) -> np.ndarray:
         """(3, n) regressor rows H_j at the given accumulated phases, laid out as the axis blocks:
-        [1 (E), 0 (Edot), sin(h phi_r), cos(h phi_r), sin(h phi_c), cos(h phi_c), 1 (D), 0 (D_prev)]."""
+        [1 (E), 0 (Edot), sin(h phi_r), cos(h phi_r), sin(h phi_c), cos(h phi_c), 0 (p), 0 (q)]
+        (D's phasor's row is its own phase's: `aperiodic.AperiodicComponent.rows`)."""
         return self.mask * self.row(phi_r, phi_c)
 
     def row(self, phi_r: float, phi_c: float) -> np.ndarray:

@@ -7,7 +7,7 @@ Over a horizon h the model of eq. (1)-(5) and (7) gives
 
 the Fourier coefficients and the frequencies held (their prediction is a random walk, eq. 7)
 and Edot held (eq. 5, the drive wires' velocity now; zero while the front foot is attached);
-the aperiodic component D is carried by its transition (`aperiodic`, eq. 3 there).
+the aperiodic component D decays from its phasor's row at the advanced phase (`aperiodic`, eq. 7 there).
 At h = 0 it is F itself. One regressor evaluation per step: cheap enough for every step.
 """
 from __future__ import annotations
@@ -32,5 +32,5 @@ def ahead(ekf, horizon: float) -> list[float]:
     row[EDOT_SLOT] = horizon
     if ekf.aperiodic is not None:
         D = ekf.aperiodic.slot
-        row[D], row[D + 1] = ekf.aperiodic.row_ahead(horizon)
+        row[D], row[D + 1] = ekf.aperiodic.row_ahead(w_c, horizon)
     return (ekf.axes.x @ row).tolist()

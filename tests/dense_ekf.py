@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimator_fmu.aperiodic import coefficients, stationary_variance
+from estimator_fmu.aperiodic import decay, kick_scale, stationary_variance, turn
 from estimator_fmu.ekf import TWO_PI, ZERO_ROTATION, FourierEKF, TurnModel
 from estimator_fmu.layout import E_SLOT, EDOT_SLOT
 from fmu_common.quaternion import exp_map
@@ -34,7 +34,7 @@ class DenseModel:
                                   if (j, s) in position]) for j in range(3)]
         self.F = np.eye(self.n)
         self.F[self.Edot, self.Edot] = 0.0  # Edot is reset from the drive wires (eq. 5)
-        slot = layout.aperiodic_slot  # D and D_prev of each axis (estimator_fmu.aperiodic), if modelled
+        slot = layout.aperiodic_slot  # D's phasor (p, q) of each axis (estimator_fmu.aperiodic), if modelled
         self.D = None if slot is None else [(position[(j, slot)], position[(j, slot + 1)]) for j in range(3)]
         self.R = np.diag([ekf.position_variance] * 3 + [ekf.quaternion_variance] * 4 + ekf.rate_variances)
 
@@ -47,18 +47,28 @@ class DenseModel:
         return F
 
     def aperiodic(self, F: np.ndarray, P: np.ndarray, rate_hz: float, dt: float, first: bool) -> np.ndarray:
-        """F with each axis's [D, D_prev] pair's AR(2) transition; D's stationary start variance
-        written into P at the first prediction."""
+        """F with each axis's phasor (p, q) decaying by rho (aperiodic, eq. 3); D's stationary
+        start variance written into P at the first prediction."""
         if self.D is None:
             return F
         component = self.ekf.aperiodic
-        a1, a2, _, _ = coefficients(component.damping, component.resonance, rate_hz, dt)
+        rho, theta = decay(component.damping, dt), turn(component.resonance, rate_hz, dt)
         F = F.copy()
-        for j, (d, p) in enumerate(self.D):
-            F[d, d], F[d, p], F[p, d], F[p, p] = a1, a2, 1.0, 0.0
+        for j, (p, q) in enumerate(self.D):
+            F[p, p] = F[q, q] = rho
             if first:
-                P[d, d] = P[p, p] = stationary_variance(component.rate[j] * dt, a1, a2)
+                P[p, p] = P[q, q] = stationary_variance(component.rate[j] * dt, rho, theta)
         return F
+
+    def aperiodic_noise(self, Q: np.ndarray, psi: float, rate_hz: float, dt: float) -> None:
+        """The phasors' driving variance along g = [cos, -sin] of the resonance's phase psi (eq. 3)."""
+        if self.D is None:
+            return
+        component = self.ekf.aperiodic
+        g = np.array([np.cos(psi), -np.sin(psi)])
+        scale = kick_scale(turn(component.resonance, rate_hz, dt)) * dt
+        for j, pair in enumerate(self.D):
+            Q[np.ix_(pair, pair)] += component.rate[j] * scale * np.outer(g, g)
 
     def B(self, dt: float) -> np.ndarray:
         """Input matrix of the world-frame velocity u (3): E += dt u, Edot = u."""
@@ -73,9 +83,6 @@ class DenseModel:
         blocks = np.zeros((3, n, n))
         blocks[:, np.arange(n), np.arange(n)] = noise.axes
         Q = self.ekf.layout.embed(blocks, noise.frequencies, noise.quaternion)
-        if self.D is not None:
-            for j, (d, _) in enumerate(self.D):
-                Q[d, d] += self.ekf.aperiodic.rate[j] * dt
         if noise.cardiac_gain:
             for idx in self.cardiac:
                 s = x[idx]
@@ -92,8 +99,11 @@ class DenseModel:
                     Q[np.ix_(idx, idx)] += rate * dt * np.outer(J, J)
         return Q
 
-    def H(self, phi: list[float]) -> np.ndarray:
+    def H(self, phi: list[float], psi: float = 0.0) -> np.ndarray:
         rows = self.ekf.regressor(*phi)
+        if self.D is not None:  # D's phasor's row, at the resonance's own phase (aperiodic, eq. 2)
+            D = self.ekf.layout.aperiodic_slot
+            rows[:, D], rows[:, D + 1] = np.sin(psi), np.cos(psi)
         H = np.zeros((9, self.n))
         for i, (a, s) in enumerate(zip(self.axes, self.slots)):
             H[a, i] = rows[a, s]
@@ -122,6 +132,7 @@ class DenseEKF:
         self.x = ekf.state_vector()
         self.P = ekf.covariance()
         self.phi = list(ekf.phi)
+        self.psi = ekf.aperiodic.phase if ekf.aperiodic is not None else 0.0  # D's phase
         self.turn = TurnModel()
         self.steps = 0
 
@@ -129,16 +140,21 @@ class DenseEKF:
         m = self.model
         u = m.velocity(self.x, wire_speed, front_free)
         F = m.transition(self.turn.rotation(list(self.x[m.q:m.q + 4]), wire_speed * dt if front_free else 0.0))
-        F = m.aperiodic(F, self.P, self.x[m.omega + 1] / TWO_PI, dt, self.steps == 0)
+        rate_hz = self.x[m.omega + 1] / TWO_PI
+        F = m.aperiodic(F, self.P, rate_hz, dt, self.steps == 0)
         self.steps += 1
         self.x = F @ self.x + m.B(dt) @ u
-        self.P = F @ self.P @ F.T + m.Q(self.x, dt, wire_speed, front_free, self.turn)
+        Q = m.Q(self.x, dt, wire_speed, front_free, self.turn)
+        m.aperiodic_noise(Q, self.psi, rate_hz, dt)
+        self.P = F @ self.P @ F.T + Q
         omega = self.x[m.omega:m.omega + 2]
         self.phi = [(phi + w * dt) % TWO_PI for phi, w in zip(self.phi, omega)]
+        if m.D is not None:
+            self.psi = (self.psi + TWO_PI * m.ekf.aperiodic.resonance * rate_hz * dt) % TWO_PI
 
     def update(self, position: np.ndarray, quaternion: np.ndarray, rates_hz: np.ndarray) -> None:
         m = self.model
-        H = m.H(self.phi)
+        H = m.H(self.phi, self.psi)
         z = m.measurement(self.x, position, quaternion, rates_hz)
         S = H @ self.P @ H.T + m.R
         K = self.P @ H.T @ np.linalg.inv(S)

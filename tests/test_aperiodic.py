@@ -10,7 +10,7 @@ from closed_loop import closed_loop
 from test_estimator_state import STEPPING, Loop, _continues_identically, _run_until
 
 from estimator_fmu import aperiodic
-from estimator_fmu.aperiodic import AperiodicComponent, ahead_row, coefficients, stationary_variance
+from estimator_fmu.aperiodic import AperiodicComponent
 from estimator_fmu.estimator import Estimator
 from estimator_fmu.parameters import EstimatorParameters
 from estimator_fmu.prediction import ahead
@@ -22,26 +22,28 @@ from research.nonperiodic import current, records, scoring
 APERIODIC = {"aperiodic": True}
 
 
-def _transition(rate_hz: float, dt: float) -> np.ndarray:
-    a1, a2, _, _ = coefficients(5.6, 2.0, rate_hz, dt)
-    return np.array([[a1, a2], [1.0, 0.0]])
-
-
-@pytest.mark.parametrize("rate_hz, dt", [(0.86, 0.04), (1.5, 0.01), (3.0, 0.04)])
-def test_the_row_ahead_is_the_transitions_power_and_the_start_its_stationary_variance(rate_hz, dt):
-    T = _transition(rate_hz, dt)
-    _, _, rho, theta = coefficients(5.6, 2.0, rate_hz, dt)
-    for steps in range(6):
-        assert np.allclose(ahead_row(rho, theta, steps), np.linalg.matrix_power(T, steps)[0], rtol=0, atol=1e-12)
-    # between whole steps the row moves smoothly from one to the next
-    a, b = np.array(ahead_row(rho, theta, 2.0)), np.array(ahead_row(rho, theta, 3.0))
-    assert np.all(np.abs(np.array(ahead_row(rho, theta, 2.5)) - 0.5 * (a + b)) < np.abs(b - a).max())
-    # eq. (2): the variance that T P T^T + diag(q, 0) keeps
+@pytest.mark.parametrize("rate_hz, dt", [(0.86, 0.04), (1.2, 0.01), (3.0, 0.01)])
+def test_the_phasor_is_the_ar2_it_stands_for(rate_hz, dt):
+    rho, theta = aperiodic.decay(5.6, dt), aperiodic.turn(2, rate_hz, dt)
+    a1, a2 = 2.0 * rho * math.cos(theta), -rho * rho
+    T = np.array([[a1, a2], [1.0, 0.0]])  # eq. (5)'s AR(2) on [D, D_prev]
+    phase = 0.7 + theta * np.arange(200)
+    h = np.stack((np.sin(phase), np.cos(phase)), axis=1)  # eq. (2)'s row along the steps
+    g = np.stack((np.cos(phase), -np.sin(phase)), axis=1)  # eq. (3)'s kick direction
+    # a unit kick u in the step from 0 to 1: D m steps on is the AR(2)'s response
+    kick = g[0] * math.sqrt(aperiodic.kick_scale(theta))
+    for m in range(1, 40):
+        assert h[m] @ (rho ** (m - 1) * kick) == pytest.approx(np.linalg.matrix_power(T, m - 1)[0, 0], abs=1e-9)
+    assert h[0] @ kick == pytest.approx(0.0, abs=1e-12)  # a kick moves D's rate, not D
+    # the covariance of the phasor: from eq. (6)'s start, h P h^T stays D's stationary variance
     q = 0.25 * dt
-    var = stationary_variance(q, T[0, 0], T[0, 1])
-    lag = T[0, 0] * var / (1.0 - T[0, 1])  # the lag-one covariance of the stationary AR(2)
-    P = np.array([[var, lag], [lag, var]])
-    assert np.allclose(T @ P @ T.T + np.diag([q, 0.0]), P, rtol=1e-12)
+    var = aperiodic.stationary_variance(q, rho, theta)
+    lag = a1 * var / (1.0 - a2)
+    assert np.allclose(T @ np.array([[var, lag], [lag, var]]) @ T.T + np.diag([q, 0.0]), [[var, lag], [lag, var]])
+    P = np.zeros((2, 2))
+    for k in range(199):
+        P = rho * rho * P + q * aperiodic.kick_scale(theta) * np.outer(g[k], g[k])
+    assert h[199] @ P @ h[199] == pytest.approx(var, rel=1e-6)
 
 
 def test_the_transition_acts_on_the_state_and_the_covariance_of_the_pair_alone():
@@ -51,20 +53,31 @@ def test_the_transition_acts_on_the_state_and_the_covariance_of_the_pair_alone()
     P = A @ A.transpose(0, 2, 1)
     x = rng.standard_normal((3, n))
     M = np.concatenate((P, x[:, None, :]), axis=1)
-    component = AperiodicComponent(slot, 5.6, 2.0, 0.25, 2.0, 5.0)
+    component = AperiodicComponent(slot, 5.6, 2, 0.25, 2.0, 5.0)
     component.dt = dt  # not the first prediction: the variance is P's
+    component.phase = 0.4  # psi at the step's start
     component.predict(M, memoryview(M).cast("B").cast("d"), 0.86, dt)
+    rho, theta = math.exp(-5.6 * dt), aperiodic.turn(2, 0.86, dt)
     F = np.eye(n)
-    F[slot:, slot:] = _transition(0.86, dt)
+    F[slot, slot] = F[slot + 1, slot + 1] = rho
     Q = np.zeros((n, n))
-    Q[slot, slot] = 0.25 * dt
+    g = np.array([math.cos(0.4), -math.sin(0.4)])
+    Q[slot:, slot:] = 0.25 * dt * aperiodic.kick_scale(theta) * np.outer(g, g)
     assert np.allclose(M[:, :n], F @ P @ F.T + Q, atol=1e-12)
     assert np.allclose(M[:, n], x @ F.T, atol=1e-12)
+    # the first prediction starts p and q at D's stationary variance
+    assert component.phase == pytest.approx(0.4 + theta)  # and psi turns at the resonance
+    fresh = AperiodicComponent(slot, 5.6, 2, 0.25, 2.0, 5.0)
+    fresh.phase = 0.4
+    M = np.zeros((3, n + 1, n))
+    fresh.predict(M, memoryview(M).cast("B").cast("d"), 0.86, dt)
+    start = aperiodic.stationary_variance(0.25 * dt, rho, theta)
+    assert np.allclose(M[:, slot:n, slot:], rho * rho * start * np.eye(2) + Q[slot:, slot:], rtol=1e-12)
 
 
 def test_the_driving_variance_grows_on_correlated_innovations_and_shrinks_on_alternating_ones():
     dt = 0.04
-    lagging, chasing = (AperiodicComponent(6, 5.6, 2.0, 0.25, 2.0, 5.0) for _ in range(2))
+    lagging, chasing = (AperiodicComponent(6, 5.6, 2, 0.25, 2.0, 5.0) for _ in range(2))
     lagging.dt = chasing.dt = dt
     for k in range(100):  # 4 s
         lagging.learn([1.0, 1.0, 1.0], [1.0, 1.0, 1.0])
@@ -91,12 +104,16 @@ def test_f_ahead_carries_d_over_the_horizon():
     loop = Loop({"seed": 2}, APERIODIC)
     _run_until(loop, 3.0)
     ekf = loop.estimator.ekf
-    slot = ekf.aperiodic.slot
-    ekf.axes.x[:, slot:slot + 2] += 1.0  # D at 1 mm and at rest: 0.12 s on it has decayed to its row's share
-    t0, t1 = ekf.aperiodic.row_ahead(0.12)
-    with_d = np.array(ahead(ekf, 0.12))
+    slot, h = ekf.aperiodic.slot, 0.12
+    ekf.axes.x[:, slot:slot + 2] += 1.0  # the phasor at (1, 1) mm: D ahead is its row there, decayed (eq. 5)
+    with_d = np.array(ahead(ekf, h))
     ekf.axes.x[:, slot:slot + 2] -= 1.0
-    assert np.allclose(with_d - np.array(ahead(ekf, 0.12)), t0 + t1) and 0.0 < t0 + t1 < 0.8
+    advanced = ekf.aperiodic.phase + 2.0 * ekf.frequencies.omega[1] * h
+    expected = math.exp(-5.6 * h) * (math.sin(advanced) + math.cos(advanced))
+    assert np.allclose(with_d - np.array(ahead(ekf, h)), expected, rtol=0, atol=1e-12)
+    # and F_ahead at the filter's own horizon is the same row's
+    horizon = loop.estimator.params.prediction_horizon
+    assert ekf.regressor.ahead[slot:slot + 2].tolist() == list(ekf.aperiodic.row_ahead(ekf.frequencies.omega[1], horizon))
 
 
 @pytest.fixture(scope="module")

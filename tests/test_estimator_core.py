@@ -121,7 +121,7 @@ PHASE_DIFFUSION = dict(process_cardiac_phase=0.3, process_respiration_phase=0.05
 def test_block_filter_is_the_dense_ekf_while_the_robot_steps(settings):
     # the textbook EKF takes w from the readouts alone: the same filter with rate_from_motion off
     # (and the learned variances held: the aperiodic component's driving variance as the noise's)
-    # the aperiodic component D modelled: its AR(2) transition is the textbook F's pair of rows
+    # the aperiodic component D modelled: its phasor's decay is the textbook F's pair of diagonal items
     settings = dict(settings, rate_from_motion=False, noise_learning=False, aperiodic=True, aperiodic_learning_gain=0.0)
     plant = Plant(PlantParameters(operator_step_interval=1.5, operator_start_time=0.5, robot_turn_angle=10.0,
                                     operator_direct=True, ecg_oracle=True))
