@@ -15,13 +15,16 @@ that turns with psi, decays without turning. Each axis block carries p and q as 
     [p, q]_k+1 = rho [p, q]_k + r_k g_k,   rho = exp(-beta dt),   g_k = [cos(psi_k), -sin(psi_k)],   (3)
 
 so D's measurement row h is one more sine and cosine beside the series', and its transition
-is the scalar rho, which does not turn: the prediction of the axis block [P; x^T] is one
-elementwise product with
+is the scalar rho, which does not turn; the driving variance goes along g (the quadrature:
+a kick moves D's rate, not D), q_D / sin(theta)^2 g g^T, theta = kappa w_c dt. The blocks
+hold the phasor in the frame that also decays, y = G [p, q] with G = rho^-m m steps after
+the last renormalization: then
 
-    S = [s s^T; s^T],   s = 1 on every slot but rho on p and q,                               (4)
+    y_k+1 = y_k + G_k+1 r_k g_k,   D = (h / G) . y,                                           (4)
 
-made once per step size, and the driving variance added along g (the quadrature: a kick
-moves D's rate, not D), q_D / sin(theta)^2 g g^T, theta = kappa w_c dt.
+y's transition is the identity (no product with P at all), its kick's variance is G^2 times
+the phasor's and its row h / G. When G passes RENORMALIZE, y's rows and columns of [P; x^T]
+are divided by G and G restarts at 1 (once in ln(RENORMALIZE) / (beta dt) steps).
 
 Spectrum: a kick r_k in the step from k to k + 1 reaches D_k+m as rho^(m-1) h_k+m . g_k r_k
 = rho^(m-1) sin(m theta) r_k, which is sin(theta) times the response of the AR(2)
@@ -63,6 +66,7 @@ from .layout import E_SLOT
 LOW, HIGH = 1e-6, 10.0  # mm2/s: the learned driving variance rate's bounds
 CLIP = 9.0  # a lag-one product counts up to 3 standard deviations each
 MIN_SINE = 1e-3  # sin(theta) at least this: a resonance that hardly turns in a step
+RENORMALIZE = 100.0  # eq. (4)'s G at most this before y goes back to the phasor itself
 TWO_PI = 2.0 * math.pi
 
 
@@ -83,7 +87,7 @@ def stationary_variance(q: float, rho: float, theta: float) -> float:
 
 
 def kick_scale(theta: float) -> float:
-    """1 / sin(theta)^2: the phasor's driving variance along g per unit q_D (eq. 3, 5)."""
+    """1 / sin(theta)^2: the phasor's driving variance along g per unit q_D (eq. 3, 5; `predict`'s own)."""
     sine = max(abs(math.sin(theta)), MIN_SINE)
     return 1.0 / (sine * sine)
 
@@ -115,57 +119,99 @@ class AperiodicComponent:
         self.gain, self.time_constant = gain, time_constant
         self.dt = 0.0  # the last prediction's step (0: none yet)
         self.phase = 0.0  # psi of eq. (2) [rad]
-        self._scale_dt = 0.0  # the step that `_scale` (eq. 4's S) was made for
+        self.growth = 1.0  # G of eq. (4)
+        self._step = (0.0, 1.0, ())  # `_new_step`'s, made for the last step size
+        self._rows = (None, None, 0.0, 1.0, None, None)  # `rows`' views of the regressor and exp(-beta h)
+        self._row = (0.0, 1.0)  # (sin psi, cos psi) of the last `rows`: h at the next step's start
 
-    def _make_scale(self, n: int, dt: float) -> None:
-        rho = decay(self.damping, dt)
-        s = np.ones(n)
-        s[self.slot:self.slot + 2] = rho
-        self._scale = np.vstack((np.outer(s, s), s))
-        self._scale_dt, self._rho = dt, rho
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state["_rows"] = (None, None, 0.0, 1.0, None, None)  # views of the regressor's rows: made anew
+        return state
 
     def predict(self, M: np.ndarray, flat: memoryview, rate_hz: float, dt: float) -> None:
-        """Eq. (3) on the axis blocks' [P; x^T] (3, n + 1, n), `flat` its items in order: the
-        product with eq. (4)'s S, then the driving variance along g at the step's start, then
-        psi's turn at the cardiac fundamental `rate_hz`. At the first prediction p and q take
-        D's stationary variance (eq. 6; the step is known from then on). Before the blocks' own
-        process noise, which leaves D's slots alone."""
-        D, n = self.slot, M.shape[2]
-        if dt != self._scale_dt:
-            self._make_scale(n, dt)
+        """Eq. (4) on the axis blocks' [P; x^T] (3, n + 1, n), `flat` its items in order: the
+        driving variance along g at the step's start, then psi's turn at the cardiac fundamental
+        `rate_hz`. At the first prediction p and q take D's stationary variance (eq. 6; the step
+        is known from then on). Before the blocks' own process noise, which leaves D's slots alone."""
+        if dt != self._step[0]:
+            self._new_step(M.shape[2], dt)
+        _, growth, (i0, i1, i2, i3, i4, i5, i6, i7, i8) = self._step
         theta = TWO_PI * self.resonance * rate_hz * dt
+        kick = math.sin(theta)
+        kick = dt / (kick * kick if kick * kick > MIN_SINE * MIN_SINE else MIN_SINE * MIN_SINE)  # kick_scale x dt
         if self.dt <= 0.0:
-            for j in range(3):
-                M[j, D, D] = M[j, D + 1, D + 1] = stationary_variance(self.rate[j] * dt, self._rho, theta)
+            self._start(M, dt, theta)
         self.dt = dt
-        M *= self._scale
-        sine, cosine = math.sin(self.phase), math.cos(self.phase)
-        scale = kick_scale(theta) * dt
-        gpp, gpq, gqq = scale * cosine * cosine, -scale * cosine * sine, scale * sine * sine
-        stride = (n + 1) * n
-        pp = D * n + D
-        pq, qp, qq = pp + 1, pp + n, pp + n + 1
-        for j, q in enumerate(self.rate):
-            at = j * stride
-            flat[pp + at] += q * gpp
-            flat[qq + at] += q * gqq
-            cross = q * gpq
-            flat[pq + at] += cross
-            flat[qp + at] += cross
-        self.phase = (self.phase + theta) % TWO_PI
+        if self.growth > RENORMALIZE:
+            self.renormalize(M)
+        G = self.growth = self.growth * growth
+        sine, cosine = self._row
+        kick *= G * G
+        gpp, gpq, gqq = kick * cosine * cosine, -kick * cosine * sine, kick * sine * sine
+        q0, q1, q2 = self.rate
+        flat[i0] += q0 * gpp
+        flat[i0 + 1] = flat[i1] = flat[i0 + 1] + q0 * gpq
+        flat[i2] += q0 * gqq
+        flat[i3] += q1 * gpp
+        flat[i3 + 1] = flat[i4] = flat[i3 + 1] + q1 * gpq
+        flat[i5] += q1 * gqq
+        flat[i6] += q2 * gpp
+        flat[i6 + 1] = flat[i7] = flat[i6 + 1] + q2 * gpq
+        flat[i8] += q2 * gqq
+        phase = self.phase + theta
+        self.phase = phase - TWO_PI if phase >= TWO_PI else phase
+
+    def _new_step(self, n: int, dt: float) -> None:
+        """What `predict` takes from the step size: (dt, 1 / rho, the items of p's and q's
+        variances in `flat`)."""
+        D, stride = self.slot, (n + 1) * n
+        items = []
+        for j in range(3):
+            pp = j * stride + D * n + D
+            items += [pp, pp + n, pp + n + 1]  # pp, qp (pq = pp + 1), qq
+        self._step = (dt, 1.0 / decay(self.damping, dt), tuple(items))
+
+    def _start(self, M: np.ndarray, dt: float, theta: float) -> None:
+        D, rho = self.slot, decay(self.damping, dt)
+        for j in range(3):
+            M[j, D, D] = M[j, D + 1, D + 1] = stationary_variance(self.rate[j] * dt, rho, theta)
+
+    def renormalize(self, M: np.ndarray) -> None:
+        """y of eq. (4) back to the phasor itself: its rows and columns of [P; x^T] over G, G = 1."""
+        D, n = self.slot, M.shape[2]
+        inverse = 1.0 / self.growth
+        M[:, :, D:D + 2] *= inverse
+        M[:, D:D + 2, :n] *= inverse
+        self.growth = 1.0
+
+    def physical(self, x: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of the blocks' x (3, n) and P (3, n, n) with the phasor itself in D's slots (eq. 4's y / G)."""
+        D, inverse = self.slot, 1.0 / self.growth
+        x, P = x.copy(), P.copy()
+        x[:, D:D + 2] *= inverse
+        P[:, :, D:D + 2] *= inverse
+        P[:, D:D + 2, :] *= inverse
+        return x, P
 
     def row_ahead(self, omega: float, horizon: float) -> tuple[float, float]:
-        """D's row (p, q) `horizon` seconds on (eq. 7), `omega` the cardiac fundamental [rad/s]."""
-        if horizon <= 0.0:
-            return math.sin(self.phase), math.cos(self.phase)
-        left, angle = math.exp(-self.damping * horizon), self.phase + self.resonance * omega * horizon
+        """y's row `horizon` seconds on (eq. 4, 7), `omega` the cardiac fundamental [rad/s]."""
+        left, angle = math.exp(-self.damping * horizon) / self.growth, self.phase + self.resonance * omega * horizon
         return left * math.sin(angle), left * math.cos(angle)
 
     def rows(self, now: np.ndarray, ahead: np.ndarray, omega: float, horizon: float) -> None:
-        """Write D's row into the regressor's rows `now` (eq. 2) and `ahead` (eq. 7)."""
-        D = self.slot
-        now[D], now[D + 1] = math.sin(self.phase), math.cos(self.phase)
-        ahead[D], ahead[D + 1] = self.row_ahead(omega, horizon)
+        """Write y's row into the regressor's rows `now` (eq. 2, 4) and `ahead` (eq. 7), each (n,)
+        and contiguous, the same arrays from one call to the next but after a restored state."""
+        if now is not self._rows[0] or horizon != self._rows[2]:
+            self._rows = (now, memoryview(now).cast("B").cast("d"), horizon, math.exp(-self.damping * horizon),
+                          ahead, memoryview(ahead).cast("B").cast("d"))
+        _, now_items, _, left, _, ahead_items = self._rows
+        phase, inverse, D = self.phase, 1.0 / self.growth, self.slot
+        sine, cosine = self._row = math.sin(phase), math.cos(phase)
+        now_items[D], now_items[D + 1] = inverse * sine, inverse * cosine
+        angle = phase + self.resonance * omega * horizon
+        left *= inverse
+        ahead_items[D], ahead_items[D + 1] = left * math.sin(angle), left * math.cos(angle)
 
     def learn(self, nu: list[float], S: list[float]) -> None:
         """Eq. (8) with an accepted sample's innovation nu and its variance S (x, y, z), dt the
@@ -188,6 +234,7 @@ class AperiodicComponent:
         restart at zero, known for the moment (q_D regrows their variance within D's decay
         time), so that the jump is E's, not a resonance's that would decay and leave E to catch
         it up. E + D, its variance and its covariances stay as they were, now all E's."""
+        self.renormalize(axes.M)
         D = self.slot
         x, P = axes.x, axes.P
         h = np.array((math.sin(self.phase), math.cos(self.phase)))

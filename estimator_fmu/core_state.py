@@ -99,7 +99,8 @@ def schema(core: Estimator) -> StateSchema:
     if ekf.aperiodic is not None:
         fields += [Field("ekf.aperiodic.rate", "array", (3,), low=APERIODIC_LOW, high=APERIODIC_HIGH),
                    Field("ekf.aperiodic.last", "array", (3,)), Field("ekf.aperiodic.dt", "float", low=0.0),
-                   Field("ekf.aperiodic.phase", "float", low=0.0, high=TWO_PI)]
+                   Field("ekf.aperiodic.phase", "float", low=0.0, high=TWO_PI),
+                   Field("ekf.aperiodic.growth", "float", low=1.0)]
     for cycle in CYCLES:
         prefix = f"offsets.{cycle.label}"
         fields += [Field(f"{prefix}.mean", "array", (2,), low=-1.0, high=1.0), Field(f"{prefix}.events", "int", low=0),
@@ -157,7 +158,8 @@ def state(core: Estimator) -> dict[str, object]:
     if ekf.aperiodic is not None:
         aperiodic = ekf.aperiodic
         values.update({"ekf.aperiodic.rate": np.array(aperiodic.rate), "ekf.aperiodic.last": np.array(aperiodic.last),
-                       "ekf.aperiodic.dt": float(aperiodic.dt), "ekf.aperiodic.phase": float(aperiodic.phase)})
+                       "ekf.aperiodic.dt": float(aperiodic.dt), "ekf.aperiodic.phase": float(aperiodic.phase),
+                       "ekf.aperiodic.growth": float(aperiodic.growth)})
     for cycle, offset in zip(CYCLES, core.offsets):
         prefix = f"offsets.{cycle.label}"
         values.update({f"{prefix}.mean": np.array([offset.mean.real, offset.mean.imag]), f"{prefix}.events": int(offset.events),
@@ -261,6 +263,7 @@ def _load_filter(core: Estimator, v: dict[str, object]) -> None:
         aperiodic = ekf.aperiodic
         aperiodic.rate, aperiodic.last = _floats(v["ekf.aperiodic.rate"]), _floats(v["ekf.aperiodic.last"])
         aperiodic.dt, aperiodic.phase = float(v["ekf.aperiodic.dt"]), float(v["ekf.aperiodic.phase"])
+        aperiodic.growth = float(v["ekf.aperiodic.growth"])
     ekf.time_heart_by_motion(core.converged and not core.clock_runs)  # as the last step left it
     ekf._regress()
 

@@ -479,8 +479,13 @@ class FourierEKF:
     def state_vector(self) -> np.ndarray:
         """The full state of eq. (6), in the order documented in `layout`."""
         axes, slots, omega, q = self.layout.full_indices()
-        return np.concatenate((self.axes.x[axes, slots], self.frequencies.omega, self.quaternion.q))
+        return np.concatenate((self._physical()[0][axes, slots], self.frequencies.omega, self.quaternion.q))
 
     def covariance(self) -> np.ndarray:
         """The full (block-diagonal) covariance of eq. (6)'s state."""
-        return self.layout.embed(self.axes.P, self.frequencies.P, self.quaternion.p)
+        return self.layout.embed(self._physical()[1], self.frequencies.P, self.quaternion.p)
+
+    def _physical(self) -> tuple[np.ndarray, np.ndarray]:
+        """The axis blocks' x and P, with the aperiodic component's phasor itself in its slots."""
+        axes = self.axes
+        return (axes.x, axes.P) if self.aperiodic is None else self.aperiodic.physical(axes.x, axes.P)

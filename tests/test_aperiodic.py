@@ -55,7 +55,8 @@ def test_the_transition_acts_on_the_state_and_the_covariance_of_the_pair_alone()
     M = np.concatenate((P, x[:, None, :]), axis=1)
     component = AperiodicComponent(slot, 5.6, 2, 0.25, 2.0, 5.0)
     component.dt = dt  # not the first prediction: the variance is P's
-    component.phase = 0.4  # psi at the step's start
+    component.phase = 0.4  # psi at the step's start, and h there (the regressor's rows)
+    component.rows(np.zeros(n), np.zeros(n), 0.0, 0.0)
     component.predict(M, memoryview(M).cast("B").cast("d"), 0.86, dt)
     rho, theta = math.exp(-5.6 * dt), aperiodic.turn(2, 0.86, dt)
     F = np.eye(n)
@@ -63,16 +64,27 @@ def test_the_transition_acts_on_the_state_and_the_covariance_of_the_pair_alone()
     Q = np.zeros((n, n))
     g = np.array([math.cos(0.4), -math.sin(0.4)])
     Q[slot:, slot:] = 0.25 * dt * aperiodic.kick_scale(theta) * np.outer(g, g)
-    assert np.allclose(M[:, :n], F @ P @ F.T + Q, atol=1e-12)
-    assert np.allclose(M[:, n], x @ F.T, atol=1e-12)
-    # the first prediction starts p and q at D's stationary variance
+    x_now, P_now = component.physical(M[:, n], M[:, :n])  # the phasor itself (eq. 4's y / G)
+    assert np.allclose(P_now, F @ P @ F.T + Q, atol=1e-12)
+    assert np.allclose(x_now, x @ F.T, atol=1e-12)
     assert component.phase == pytest.approx(0.4 + theta)  # and psi turns at the resonance
+    # y's transition is the identity: its row and kick carry the decay, and renormalizing keeps D
+    assert component.growth == pytest.approx(1.0 / rho) and np.array_equal(M[:, n, :slot], x[:, :slot])
+    for _ in range(200):
+        component.rows(np.zeros(n), np.zeros(n), 0.0, 0.0)
+        component.predict(M, memoryview(M).cast("B").cast("d"), 0.86, dt)
+    assert 1.0 <= component.growth <= aperiodic.RENORMALIZE / rho
+    before = component.physical(M[:, n], M[:, :n])
+    component.renormalize(M)
+    assert component.growth == 1.0 and np.allclose(M[:, n], before[0]) and np.allclose(M[:, :n], before[1])
+    # the first prediction starts p and q at D's stationary variance
     fresh = AperiodicComponent(slot, 5.6, 2, 0.25, 2.0, 5.0)
     fresh.phase = 0.4
+    fresh.rows(np.zeros(n), np.zeros(n), 0.0, 0.0)
     M = np.zeros((3, n + 1, n))
     fresh.predict(M, memoryview(M).cast("B").cast("d"), 0.86, dt)
     start = aperiodic.stationary_variance(0.25 * dt, rho, theta)
-    assert np.allclose(M[:, slot:n, slot:], rho * rho * start * np.eye(2) + Q[slot:, slot:], rtol=1e-12)
+    assert np.allclose(fresh.physical(M[:, n], M[:, :n])[1][:, slot:, slot:], rho * rho * start * np.eye(2) + Q[slot:, slot:], rtol=1e-12)
 
 
 def test_the_driving_variance_grows_on_correlated_innovations_and_shrinks_on_alternating_ones():
@@ -105,9 +117,10 @@ def test_f_ahead_carries_d_over_the_horizon():
     _run_until(loop, 3.0)
     ekf = loop.estimator.ekf
     slot, h = ekf.aperiodic.slot, 0.12
-    ekf.axes.x[:, slot:slot + 2] += 1.0  # the phasor at (1, 1) mm: D ahead is its row there, decayed (eq. 5)
+    G = ekf.aperiodic.growth  # the blocks hold G times the phasor (aperiodic, eq. 4)
+    ekf.axes.x[:, slot:slot + 2] += G  # the phasor at (1, 1) mm: D ahead is its row there, decayed (eq. 7)
     with_d = np.array(ahead(ekf, h))
-    ekf.axes.x[:, slot:slot + 2] -= 1.0
+    ekf.axes.x[:, slot:slot + 2] -= G
     advanced = ekf.aperiodic.phase + 2.0 * ekf.frequencies.omega[1] * h
     expected = math.exp(-5.6 * h) * (math.sin(advanced) + math.cos(advanced))
     assert np.allclose(with_d - np.array(ahead(ekf, h)), expected, rtol=0, atol=1e-12)
