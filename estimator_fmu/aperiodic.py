@@ -16,7 +16,8 @@ that turns with psi, decays without turning. Each axis block carries p and q as 
 
 so D's measurement row h is one more sine and cosine beside the series', and its transition
 is the scalar rho, which does not turn; the driving variance goes along g (the quadrature:
-a kick moves D's rate, not D), q_D / sin(theta)^2 g g^T, theta = kappa w_c dt. The blocks
+a kick moves D's rate, not D), q_D dt g g^T with q_D a variance rate [mm2/s], which keeps
+D's variance (eq. 6) the same at any sample step, as eq. (1)'s white noise does. The blocks
 hold the phasor in the frame that also decays, y = G [p, q] with G = rho^-m m steps after
 the last renormalization: then
 
@@ -26,17 +27,18 @@ y's transition is the identity (no product with P at all), its kick's variance i
 the phasor's and its row h / G. When G passes RENORMALIZE, y's rows and columns of [P; x^T]
 are divided by G and G restarts at 1 (once in ln(RENORMALIZE) / (beta dt) steps).
 
-Spectrum: a kick r_k in the step from k to k + 1 reaches D_k+m as rho^(m-1) h_k+m . g_k r_k
-= rho^(m-1) sin(m theta) r_k, which is sin(theta) times the response of the AR(2)
+Spectrum: with theta = kappa w_c dt, a kick r_k in the step from k to k + 1 reaches D_k+m
+as rho^(m-1) h_k+m . g_k r_k = rho^(m-1) sin(m theta) r_k, which is the response of the AR(2)
 
-    D_k+1 = a1 D_k + a2 D_k-1 + u_k,   a1 = 2 rho cos(theta),   a2 = -rho^2,   var u = q_D,    (5)
+    D_k+1 = a1 D_k + a2 D_k-1 + u_k,   a1 = 2 rho cos(theta),   a2 = -rho^2,                   (5)
 
-to u_k = sin(theta) r_k: with the scaling above D is that AR(2) process (the same autocovariance,
-the same spectrum q_D / (|1 - rho e^i(omega - theta)|^2 |1 - rho e^i(omega + theta)|^2)),
-resonant at kappa times the fundamental at any sample step, zero-mean and stationary, so E
-stays the robot's place. p and q start at D's stationary variance
+to u_k = sin(theta) r_k: D is that AR(2) process with var u = q_D dt sin(theta)^2 (the same
+autocovariance, the same spectrum var u / (|1 - rho e^i(omega - theta)|^2 |1 - rho e^i(omega + theta)|^2)),
+resonant at kappa times the fundamental, zero-mean and stationary, so E stays the robot's
+place. (The AR(2) with var u = q dt instead has a variance that grows as 1 / dt^2: 16 times
+at 100 Hz what it is at 25 Hz, for the same q.) p and q start at D's stationary variance
 
-    var D = q_D (1 - a2) / ((1 + a2) ((1 - a2)^2 - a1^2)),                                     (6)
+    var D = (q_D dt / 2) [1 / (1 - rho^2) - Re(e^2i theta / (1 - rho^2 e^2i theta))]  ~ q_D / (4 beta),   (6)
 
 each (then h P h^T is var D at any phase). h seconds on, D's expectation is
 
@@ -49,11 +51,15 @@ D, as they are, and D takes no part in dF/dphi_c.
 q_D,j is learned from the innovations' whiteness (Mehra's correlation test as a learning rule):
 with e_k = nu_k / sqrt(S_k) an accepted sample's normalized innovation,
 
-    log q_D,j <- log q_D,j + g (dt / tau) clip(e_k e_k-1, -9, 9),                              (8)
+    log q_D,j <- log q_D,j + g (dt / tau) (clip(e_k e_k-1, -9, 9) - c0),                       (8)
 
-g `aperiodic.learning_gain`, tau `aperiodic.time_constant`, q_D within LOW..HIGH x dt. Too
-small a q_D leaves consecutive innovations correlated (the model lags the motion), too large
-a one makes them alternate (the filter chases the noise).
+g `aperiodic.learning_gain`, tau `aperiodic.time_constant`, q_D within LOW..HIGH. Too small a
+q_D leaves consecutive innovations correlated (the model lags the motion), too large a one
+makes them alternate (the filter chases the noise). On a periodic heart the series leaves
+white innovations whatever q_D (at 100 Hz with a magnetic tracker's 0.5-2.5 mm noise D's
+share of them is small): the floor c0 = CORRELATION_FLOOR makes white innovations shrink
+q_D, so that D grows only where the innovations stay correlated (a heart that is not
+periodic) and on a periodic heart fades instead of following the tracker noise.
 """
 from __future__ import annotations
 
@@ -64,8 +70,8 @@ import numpy as np
 from .layout import E_SLOT
 
 LOW, HIGH = 1e-6, 10.0  # mm2/s: the learned driving variance rate's bounds
+CORRELATION_FLOOR = 0.1  # q_D grows only while consecutive normalized innovations correlate above this
 CLIP = 9.0  # a lag-one product counts up to 3 standard deviations each
-MIN_SINE = 1e-3  # sin(theta) at least this: a resonance that hardly turns in a step
 RENORMALIZE = 100.0  # eq. (4)'s G at most this before y goes back to the phasor itself
 TWO_PI = 2.0 * math.pi
 
@@ -81,15 +87,9 @@ def turn(resonance: float, rate_hz: float, dt: float) -> float:
 
 
 def stationary_variance(q: float, rho: float, theta: float) -> float:
-    """Eq. (6): D's stationary variance with driving variance q (eq. 5)."""
-    a1, a2 = 2.0 * rho * math.cos(theta), -rho * rho
-    return q * (1.0 - a2) / ((1.0 + a2) * ((1.0 - a2) ** 2 - a1 * a1))
-
-
-def kick_scale(theta: float) -> float:
-    """1 / sin(theta)^2: the phasor's driving variance along g per unit q_D (eq. 3, 5; `predict`'s own)."""
-    sine = max(abs(math.sin(theta)), MIN_SINE)
-    return 1.0 / (sine * sine)
+    """Eq. (6): D's stationary variance with a kick of variance q (q_D dt) per step along g (eq. 3)."""
+    ring = complex(math.cos(2.0 * theta), math.sin(2.0 * theta))
+    return 0.5 * q * (1.0 / (1.0 - rho * rho) - (ring / (1.0 - rho * rho * ring)).real)
 
 
 class AperiodicComponent:
@@ -138,8 +138,6 @@ class AperiodicComponent:
             self._new_step(M.shape[2], dt)
         _, growth, (i0, i1, i2, i3, i4, i5, i6, i7, i8) = self._step
         theta = TWO_PI * self.resonance * rate_hz * dt
-        kick = math.sin(theta)
-        kick = dt / (kick * kick if kick * kick > MIN_SINE * MIN_SINE else MIN_SINE * MIN_SINE)  # kick_scale x dt
         if self.dt <= 0.0:
             self._start(M, dt, theta)
         self.dt = dt
@@ -147,7 +145,7 @@ class AperiodicComponent:
             self.renormalize(M)
         G = self.growth = self.growth * growth
         sine, cosine = self._row
-        kick *= G * G
+        kick = G * G * dt
         gpp, gpq, gqq = kick * cosine * cosine, -kick * cosine * sine, kick * sine * sine
         q0, q1, q2 = self.rate
         flat[i0] += q0 * gpp
@@ -220,7 +218,7 @@ class AperiodicComponent:
         l0, l1, l2 = self.last
         self.last = [e0, e1, e2]
         step = self.gain * self.dt / self.time_constant
-        p0, p1, p2 = e0 * l0, e1 * l1, e2 * l2
+        p0, p1, p2 = e0 * l0 - CORRELATION_FLOOR, e1 * l1 - CORRELATION_FLOOR, e2 * l2 - CORRELATION_FLOOR
         p0 = CLIP if p0 > CLIP else (-CLIP if p0 < -CLIP else p0)
         p1 = CLIP if p1 > CLIP else (-CLIP if p1 < -CLIP else p1)
         p2 = CLIP if p2 > CLIP else (-CLIP if p2 < -CLIP else p2)

@@ -444,6 +444,8 @@ class FourierEKF:
         P[:, slots, :] = 0.0
         P[:, :, slots] = 0.0
         P[:, slots, slots] = prior
+        if self.aperiodic is not None and cycle == Cycle.CARDIAC:  # D's level too was learned at that rate
+            self.aperiodic.rate = [self.params.process_aperiodic] * 3
 
     # --- derived quantities ---------------------------------------------------------------------
     @property

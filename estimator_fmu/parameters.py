@@ -45,17 +45,17 @@ class EstimatorParameters:
     process_frequency: float = parameter(
         "process.frequency", 1e-8, "Hz2/s", "Random-walk rate of each cycle frequency", low=0.0, high=1e6)
     aperiodic: bool = parameter(
-        "aperiodic", False, "", "Model the aperiodic component D of each axis, a damped resonance beside the Fourier series (estimator_fmu.aperiodic; not in the paper's filter, noise.preset = 1): F = E + R + C + D, and the C output includes D")
+        "aperiodic", True, "", "Model the aperiodic component D of each axis, a damped resonance beside the Fourier series (estimator_fmu.aperiodic; not in the paper's filter, noise.preset = 1): F = E + R + C + D, and the C output includes D")
     aperiodic_damping: float = parameter(
         "aperiodic.damping", 5.6, "1/s", "Decay rate beta of the aperiodic component D's resonance", low=0.0, high=1e3, low_open=True)
     aperiodic_resonance: float = parameter(
         "aperiodic.resonance", 2.0, "1", "Frequency of D's resonance as a multiple of the cardiac fundamental", low=0.0, high=10.0)
     process_aperiodic: float = parameter(
-        "process.aperiodic", 0.25, "mm2/s", "Driving variance rate q_D of the aperiodic component D: the start of the learned one per axis (see aperiodic.learning_gain)", low=1e-6, high=10.0)
+        "process.aperiodic", 1.0, "mm2/s", "Driving variance rate q_D of the aperiodic component D (its variance about q_D / (4 aperiodic.damping)): the start of the learned one per axis (see aperiodic.learning_gain)", low=1e-6, high=10.0)
     aperiodic_learning_gain: float = parameter(
         "aperiodic.learning_gain", 2.0, "1", "Gain g of the learned log q_D per unit lag-one correlation of the normalized innovations and time constant; 0: q_D stays process.aperiodic", low=0.0, high=100.0)
     aperiodic_time_constant: float = parameter(
-        "aperiodic.time_constant", 5.0, "s", "Time constant tau of the learned q_D", low=0.0, high=1e6, low_open=True)
+        "aperiodic.time_constant", 1.0, "s", "Time constant tau of the learned q_D", low=0.0, high=1e6, low_open=True)
     process_quaternion: float = parameter(
         "process.quaternion", 1e-6, "1/s", "Random-walk rate of each quaternion component, robot still", low=0.0, high=1e6)
     process_quaternion_travel: float = parameter(

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimator_fmu.aperiodic import decay, kick_scale, stationary_variance, turn
+from estimator_fmu.aperiodic import decay, stationary_variance, turn
 from estimator_fmu.ekf import TWO_PI, ZERO_ROTATION, FourierEKF, TurnModel
 from estimator_fmu.layout import E_SLOT, EDOT_SLOT
 from fmu_common.quaternion import exp_map
@@ -60,15 +60,14 @@ class DenseModel:
                 P[p, p] = P[q, q] = stationary_variance(component.rate[j] * dt, rho, theta)
         return F
 
-    def aperiodic_noise(self, Q: np.ndarray, psi: float, rate_hz: float, dt: float) -> None:
+    def aperiodic_noise(self, Q: np.ndarray, psi: float, dt: float) -> None:
         """The phasors' driving variance along g = [cos, -sin] of the resonance's phase psi (eq. 3)."""
         if self.D is None:
             return
         component = self.ekf.aperiodic
         g = np.array([np.cos(psi), -np.sin(psi)])
-        scale = kick_scale(turn(component.resonance, rate_hz, dt)) * dt
         for j, pair in enumerate(self.D):
-            Q[np.ix_(pair, pair)] += component.rate[j] * scale * np.outer(g, g)
+            Q[np.ix_(pair, pair)] += component.rate[j] * dt * np.outer(g, g)
 
     def B(self, dt: float) -> np.ndarray:
         """Input matrix of the world-frame velocity u (3): E += dt u, Edot = u."""
@@ -145,7 +144,7 @@ class DenseEKF:
         self.steps += 1
         self.x = F @ self.x + m.B(dt) @ u
         Q = m.Q(self.x, dt, wire_speed, front_free, self.turn)
-        m.aperiodic_noise(Q, self.psi, rate_hz, dt)
+        m.aperiodic_noise(Q, self.psi, dt)
         self.P = F @ self.P @ F.T + Q
         omega = self.x[m.omega:m.omega + 2]
         self.phi = [(phi + w * dt) % TWO_PI for phi, w in zip(self.phi, omega)]
