@@ -1,8 +1,8 @@
 """Candidate motion models for a heart that is not periodic, against each other and the goals.
 
 Every candidate (research/nonperiodic/candidates.py) and the shipped estimator core (`current`,
-replayed in process as a still robot's tracker, as the replay scenario plays the FMU; and
-`current+aperiodic`, the same with its aperiodic component D on) is run on
+replayed in process as a still robot's tracker, as the replay scenario plays the FMU, with its
+aperiodic component D off; and `current+aperiodic`, the same as shipped, D on) is run on
 
   in vivo   the four points of heart-invivo-stereo-600.mat, 25 fps, scored on frames 480-599
             (nothing was tuned on them), without readouts and with heart_rate 1.695 Hz and
@@ -86,7 +86,7 @@ def run_current(track: records.Track, readouts: bool, estimator: dict | None = N
     return out
 
 
-SHIPPED = {"current": None, "current+aperiodic": {"aperiodic": True}}  # the shipped core, and with its D on
+SHIPPED = {"current": {"aperiodic": False}, "current+aperiodic": None}  # the shipped core with its D off, and as shipped
 
 
 def run_candidate(candidate, track: records.Track, readouts: bool) -> dict:
