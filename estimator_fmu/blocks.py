@@ -199,6 +199,7 @@ class FrequencyBlock:
         self.live = [False, False]  # the cycle's readout was used at the last update
         self.tracking = [False, False]  # the positions may time the cycle (FourierEKF.track_phase)
         self.lagging = [False, False]  # the readout reports the last cycle's rate, not the current one's
+        self.motion_measured = [False, False]  # a pitch of the motion has measured the rate (motion_rates)
 
     def predict(self, process: list[float], dt: float = 0.0, phase_process: list[float] = (0.0, 0.0)) -> None:
         """P <- A P A^T + Q with A = [[1, dt], [0, 1]]: phi moves by dt w (done by the caller)."""
@@ -289,8 +290,8 @@ class FrequencyBlock:
                 continue
             zi, ri, pww = z[i], r[i], P[i]
             nu = zi - omega[i]
-            # only where the positions measure the rate too: alone, a readout is all there is
-            if learn and self.follows_motion(i):
+            # only where the positions or the pitch measure the rate too: alone, a readout is all there is
+            if learn and (self.follows_motion(i) or self.motion_measured[i]):
                 excess = self.readout_excess[i]
                 clipped = min(25.0 * (pww + ri + excess), nu * nu)
                 self.readout_excess[i] = excess + b * (clipped - pww - ri - excess)

@@ -2,14 +2,15 @@
 
 Only what the filter has learned or is in the middle of: the axes' x and P, the cycles'
 phases, rates and their covariances, the quaternion and its variance, the monitors' running
-averages and the learned model error, the beat clock, the phase offsets, the synchronizer's waiting request, the rate
-searches' buffers, the status and the outputs of the last step (which the next step reads,
+averages and the learned model error, the beat clock, the phase offsets, the synchronizer's waiting request, the pitch
+trackers' buffers, the status and the outputs of the last step (which the next step reads,
 and a host reads before it). Whatever follows from the parameters (layout, regressor, process
-noise, arcs) or from this state (the regressor's rows, the predicted readout, the searches'
-Fourier basis) is rebuilt, not saved.
+noise, arcs) or from this state (the regressor's rows, the predicted readout, the trackers'
+grid and taper) is rebuilt, not saved.
 """
 from __future__ import annotations
 
+import copy
 from collections import deque
 from typing import TYPE_CHECKING
 
@@ -19,9 +20,10 @@ from fmu_common.state import Field, StateError, StateSchema
 
 from .beat_clock import WINDOW
 from .blocks import MAX_DIFFUSION
-from .cycles import CYCLES, Cycle
+from .cycles import CYCLES
 from .ekf import NOISE_CEILING, NOISE_FLOOR
 from .interface import OUTPUTS
+from .pitch import PitchTracker
 from .status import Status
 from .uncertainty import AheadError
 
@@ -39,7 +41,6 @@ _NONNEGATIVE = ("omega_variance", "phase_variance", "phase_noise_mean", "phase_d
 _LOW = {**dict.fromkeys(_NONNEGATIVE, 0.0), "omega": 2.0 * np.pi * 0.01}  # rad/s: half the readouts' lowest
 _HIGH = {"phase_diffusion": MAX_DIFFUSION, "omega": 2.0 * np.pi * 10.0}  # twice their highest
 _OUTPUT_KINDS = {"Real": "float", "Boolean": "bool", "Integer": "int", "Enumeration": "int"}
-MAX_WINDOW = 10_000  # samples of a rate search's window (4 periods of 0.04 Hz at 10 ms)
 UNIT_TOLERANCE = 1e-6  # how far a saved quaternion's norm may be from 1
 
 
@@ -86,9 +87,10 @@ def schema(core: Estimator) -> StateSchema:
         Field("beat.spread", "float", low=0.0),
         Field("beat.last_level", "bool"),
         Field("beat.valid", "bool"),
-        Field("searches.suspected", "array", (2,), dtype="?"),
-        Field("searches.timed", "array", (2,), dtype="?"),
-        Field("searches.E", "array", (3,), optional=True),
+        Field("ekf.frequencies.motion_measured", "array", (2,), dtype="?"),
+        Field("pitch.beat_ratio", "int", low=1, high=2),
+        Field("pitch.smoothed", "float", low=0.0),
+        Field("pitch.travel", "array", (3,)),
     ]
     if ekf.learn_noise:
         fields.append(Field("ekf.position_variance", "array", (3,), low=NOISE_FLOOR, high=NOISE_CEILING))
@@ -97,27 +99,20 @@ def schema(core: Estimator) -> StateSchema:
         fields += [Field(f"{prefix}.mean", "array", (2,), low=-1.0, high=1.0), Field(f"{prefix}.events", "int", low=0),
                    Field(f"{prefix}.since", "float", finite=False, low=0.0), Field(f"{prefix}.last_level", "bool"),
                    Field(f"{prefix}.moved", "bool")]
-    for cycle, search in zip(CYCLES, core.stopped_readouts.searches):
-        if search is None:
-            continue
-        prefix = f"searches.{cycle.label}"
-        fields += [Field(f"{prefix}.running", "bool"), Field(f"{prefix}.dt", "float", low=0.0),
-                   Field(f"{prefix}.frequency", "float", low=0.0), Field(f"{prefix}.window", "int", low=0, high=MAX_WINDOW),
-                   Field(f"{prefix}.buffer", "array", (None, 4)), Field(f"{prefix}.count", "int", low=0),
-                   Field(f"{prefix}.since", "int", low=0),
-                   Field(f"{prefix}.template", "array", (2, 3, _template_width(core, cycle)), optional=True)]
+    for cycle in CYCLES:
+        prefix = f"pitch.{cycle.label}"
+        fields += [Field(f"{prefix}.dt", "float", low=0.0), Field(f"{prefix}.buffer", "array", (None, 3)),
+                   Field(f"{prefix}.count", "int", low=0), Field(f"{prefix}.block", "array", (3,)),
+                   Field(f"{prefix}.held", "int", low=0), Field(f"{prefix}.jumps", "int", low=0),
+                   Field(f"{prefix}.recent", "array", (None,), low=0.0),
+                   Field(f"{prefix}.estimate", "array", (2,), low=0.0, optional=True)]
     fields += [Field(f"outputs.{v.name}", _OUTPUT_KINDS[v.kind]) for v in OUTPUTS]
     return StateSchema(NAME, VERSION, tuple(fields))
 
 
-def _template_width(core: Estimator, cycle: Cycle) -> int:
-    layout = core.ekf.layout
-    return layout.hr if cycle == Cycle.RESPIRATION else layout.hc
-
-
 def state(core: Estimator) -> dict[str, object]:
     """The values of `schema(core)`'s fields, copies."""
-    ekf, frequencies, turn, beat, readouts = core.ekf, core.ekf.frequencies, core.ekf.turn, core.beat, core.stopped_readouts
+    ekf, frequencies, turn, beat, rates = core.ekf, core.ekf.frequencies, core.ekf.turn, core.beat, core.motion_rates
     values: dict[str, object] = {
         "status": int(core.status), "converged": bool(core.converged), "held_E": np.array(core.held_E, dtype=float),
         "rejected_for": float(core.rejected_for), "unseen_for": float(core.unseen_for),
@@ -141,8 +136,9 @@ def state(core: Estimator) -> dict[str, object]:
         "beat.count": len(beat.lengths), "beat.since": float(beat.since), "beat.last_length": float(beat.last_length),
         "beat.predicted": float(beat.predicted), "beat.spread": float(beat.spread),
         "beat.last_level": bool(beat.last_level), "beat.valid": bool(beat.valid),
-        "searches.suspected": np.array(readouts._suspected, dtype=bool), "searches.timed": np.array(readouts.timed, dtype=bool),
-        "searches.E": None if readouts._E is None else np.array(readouts._E, dtype=float),
+        "ekf.frequencies.motion_measured": np.array(frequencies.motion_measured, dtype=bool),
+        "pitch.beat_ratio": int(rates.beat_ratio), "pitch.smoothed": float(rates.smoothed),
+        "pitch.travel": np.array(rates.travel, dtype=float),
     }
     if ekf.learn_noise:
         values["ekf.position_variance"] = np.array(ekf.position_variance)
@@ -151,19 +147,8 @@ def state(core: Estimator) -> dict[str, object]:
         values.update({f"{prefix}.mean": np.array([offset.mean.real, offset.mean.imag]), f"{prefix}.events": int(offset.events),
                        f"{prefix}.since": float(offset.since), f"{prefix}.last_level": bool(offset.last_level),
                        f"{prefix}.moved": bool(offset.moved)})
-    for cycle, search in zip(CYCLES, readouts.searches):
-        if search is None:
-            continue
-        prefix, template, running = f"searches.{cycle.label}", readouts._templates[cycle], search.running
-        values.update({
-            f"{prefix}.running": running, f"{prefix}.dt": float(search.dt),
-            f"{prefix}.frequency": float(search.frequency) if running else 0.0,
-            f"{prefix}.window": int(search.window) if running else 0,
-            f"{prefix}.buffer": search._buffer.copy() if running else np.zeros((0, 4)),
-            f"{prefix}.count": int(search._count) if running else 0,
-            f"{prefix}.since": int(search._since) if running else 0,
-            f"{prefix}.template": None if template is None else np.array([template.real, template.imag]),
-        })
+    for cycle, tracker in zip(CYCLES, rates.trackers):
+        values.update(_tracker_state(f"pitch.{cycle.label}", tracker))
     values.update({f"outputs.{name}": value for name, value in core.outputs.items()})
     return values
 
@@ -199,7 +184,7 @@ def load(core: Estimator, values: dict[str, object]) -> None:
         offset.mean, offset.events = complex(re, im), int(v[f"{prefix}.events"])
         offset.since, offset.last_level = float(v[f"{prefix}.since"]), bool(v[f"{prefix}.last_level"])
         offset.moved = bool(v[f"{prefix}.moved"])
-    _load_searches(core, v)
+    _load_pitch(core, v)
     for name in core.outputs:
         core.outputs[name] = _output(v[f"outputs.{name}"])
 
@@ -217,14 +202,17 @@ def _check_consistent(core: Estimator, v: dict[str, object]) -> None:
     if count and not (np.asarray(v["beat.lengths"])[:count].min() > 0.0 and v["beat.predicted"] > 0.0
                       and v["beat.spread"] > 0.0):
         raise StateError("field 'beat.lengths': a beat of no length, or its prediction none")
-    for cycle, search in zip(CYCLES, core.stopped_readouts.searches):
-        prefix = f"searches.{cycle.label}"
-        if search is None or not v[f"{prefix}.running"]:
-            continue
-        window, buffer = v[f"{prefix}.window"], np.asarray(v[f"{prefix}.buffer"])
-        if not (window >= 8 and buffer.shape[0] == window and v[f"{prefix}.dt"] > 0.0 and v[f"{prefix}.frequency"] > 0.0):
-            raise StateError(f"field '{prefix}.buffer': a running search needs a window of 8 samples or more, "
-                             "its buffer as long, a step and a frequency")
+    for cycle, tracker in zip(CYCLES, core.motion_rates.trackers):
+        prefix = f"pitch.{cycle.label}"
+        dt, buffer = v[f"{prefix}.dt"], np.asarray(v[f"{prefix}.buffer"])
+        if dt > 0.0:
+            tracker = copy.copy(tracker)
+            tracker.start(dt)  # a copy sized as the saved one was: its sizes follow from dt
+            if buffer.shape[0] != tracker.size or v[f"{prefix}.held"] >= tracker.stride:
+                raise StateError(f"field '{prefix}.buffer': {buffer.shape[0]} samples and a block of "
+                                 f"{v[f'{prefix}.held']}, not {tracker.size} and fewer than {tracker.stride} at dt = {dt:g} s")
+        elif buffer.shape[0]:
+            raise StateError(f"field '{prefix}.buffer': a tracker not started (dt 0) holds no samples")
 
 
 def _load_filter(core: Estimator, v: dict[str, object]) -> None:
@@ -245,28 +233,42 @@ def _load_filter(core: Estimator, v: dict[str, object]) -> None:
     ekf._noise_samples = int(v["ekf.noise_samples"])
     if ekf.learn_noise:
         ekf.position_variance = _floats(v["ekf.position_variance"])
-    ekf.time_heart_by_motion(core.converged and not core.clock_runs)  # as the last step left it
+    frequencies.motion_measured = [bool(b) for b in np.asarray(v["ekf.frequencies.motion_measured"])]
+    ekf.time_heart_by_motion(core.converged and not core.clock_runs and core._pitched())  # as the last step left it
     ekf._regress()
 
 
-def _load_searches(core: Estimator, v: dict[str, object]) -> None:
-    readouts = core.stopped_readouts
-    readouts._suspected = [bool(b) for b in np.asarray(v["searches.suspected"])]
-    readouts.timed = [bool(b) for b in np.asarray(v["searches.timed"])]
-    readouts._E = None if v["searches.E"] is None else np.array(v["searches.E"], dtype=float)
-    for cycle, search in zip(CYCLES, readouts.searches):
-        if search is None:
-            continue
-        prefix, template = f"searches.{cycle.label}", v[f"searches.{cycle.label}.template"]
-        readouts._templates[cycle] = None if template is None else template[0] + 1j * template[1]
-        search.dt = float(v[f"{prefix}.dt"])
-        if not v[f"{prefix}.running"]:
-            search.stop()
-            continue
-        search.build(float(v[f"{prefix}.frequency"]), int(v[f"{prefix}.window"]))
-        search._buffer = np.array(v[f"{prefix}.buffer"], dtype=float)
-        search._count, search._since = int(v[f"{prefix}.count"]), int(v[f"{prefix}.since"])
-        search.running = True
+def _tracker_state(prefix: str, tracker: PitchTracker) -> dict[str, object]:
+    started = tracker.dt > 0.0
+    return {
+        f"{prefix}.dt": float(tracker.dt),
+        f"{prefix}.buffer": tracker.buffer.copy() if started else np.zeros((0, 3)),
+        f"{prefix}.count": int(tracker.count) if started else 0,
+        f"{prefix}.block": np.array(tracker.block if started else [0.0] * 3, dtype=float),
+        f"{prefix}.held": int(tracker.held) if started else 0,
+        f"{prefix}.jumps": int(tracker.jumps) if started else 0,
+        f"{prefix}.recent": np.array(tracker.recent if started else [], dtype=float),
+        f"{prefix}.estimate": None if tracker.estimate is None else np.array(tracker.estimate, dtype=float),
+    }
+
+
+def _load_pitch(core: Estimator, v: dict[str, object]) -> None:
+    """The trackers (started at their saved step, `_check_consistent`) and the rates' fusion."""
+    rates = core.motion_rates
+    rates.beat_ratio, rates.smoothed = int(v["pitch.beat_ratio"]), float(v["pitch.smoothed"])
+    rates.travel = _floats(v["pitch.travel"])
+    for cycle, tracker in zip(CYCLES, rates.trackers):
+        prefix = f"pitch.{cycle.label}"
+        if v[f"{prefix}.dt"] > 0.0:
+            tracker.start(float(v[f"{prefix}.dt"]))
+            tracker.buffer = np.array(v[f"{prefix}.buffer"], dtype=float)
+            tracker.count, tracker.held, tracker.jumps = int(v[f"{prefix}.count"]), int(v[f"{prefix}.held"]), int(v[f"{prefix}.jumps"])
+            tracker.block = _floats(v[f"{prefix}.block"])
+            tracker.recent = _floats(v[f"{prefix}.recent"])
+        else:
+            tracker.dt = 0.0
+        estimate = v[f"{prefix}.estimate"]
+        tracker.estimate = None if estimate is None else tuple(_floats(estimate))
 
 
 def _floats(values: object) -> list[float]:

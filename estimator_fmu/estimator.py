@@ -11,16 +11,16 @@ from fmu_common.state import StateSchema
 
 from . import core_state
 from .beat_clock import BeatClock, ClockReading
-from .cycles import CARDIAC, CYCLES, RESPIRATION
+from .cycles import CARDIAC, CYCLES
 from .disturbance import DisturbanceDetector, TurnDetector
 from .ekf import RATE_HIGH, RATE_LOW, TWO_PI, FourierEKF
 from .interface import OUTPUT_NAMES
+from .motion_rates import MotionRates
 from .parameters import EstimatorParameters
 from .phase import cycle_fraction, fundamental_peak
 from .physiology import PhaseOffset
 from .prediction import ahead
 from .status import CONVERGED_STD, Status
-from .stopped_readouts import StoppedReadouts
 from .synchronizer import Synchronizer, cardiac_arc, respiration_arc
 from .uncertainty import AheadError, ModelError, phase_std, picks, projected
 
@@ -86,7 +86,7 @@ class Estimator:
         self._drift_variance = params.uncertainty_drift * params.uncertainty_drift  # [mm2] E's, beside its covariance
         self._projected: list[float] | None = None  # H P H^T of this step's position innovation, if any
         self.clock_runs = False  # the beat clock gives the filter's cardiac phase
-        self.stopped_readouts = StoppedReadouts(params.harmonics(), params.rate_search and params.noise_preset == 0)
+        self.motion_rates = MotionRates(params)  # the rates found in the motion, fused with the readouts
         self.converged = False
         self.held_E = self.ekf.E.copy()  # the E reported while converging
         self.rejected_for = 0.0  # time since the last accepted position [s]
@@ -130,22 +130,19 @@ class Estimator:
                 block = self.ekf.quaternion
                 block.p += self.turn_detector.check(block.q, quaternion, block.p + self.ekf.quaternion_variance, dt)
             self.ekf.update_quaternion(quaternion)
-        read = self.ekf.update_rates(
-            readouts, [bool(inputs.get("ventilator.valid", True)), bool(inputs.get("ecg.valid", True))], dt)
-        read_resp, read_cardiac = read
+        ecg_valid = bool(inputs.get("ecg.valid", True))
+        read = self.ekf.update_rates(self._fundamentals(readouts, ecg_valid),
+                                     [bool(inputs.get("ventilator.valid", True)), ecg_valid], dt)
         front_free = not inputs["suction.front"]
-        timed = self.stopped_readouts.timed  # a readout read times its cycle's waveform
-        timed[RESPIRATION] = timed[RESPIRATION] or read_resp
-        timed[CARDIAC] = timed[CARDIAC] or read_cardiac
-        if position_ok and self.converged and not (read_resp and read_cardiac and self.stopped_readouts.idle):
-            self.stopped_readouts.step(self.ekf, self.outputs, position, read, dt, counts=not front_free)
+        if position_ok:
+            self.motion_rates.step(self.ekf, position, read, dt)
         wire_speed = _wire_speed(inputs)
         clock = self._beat_clock(inputs, dt)  # while it is live, None otherwise
         self.ekf.predict(dt, wire_speed, front_free, None if clock is None else TWO_PI * clock.phase)
         if front_free:
             if not self.converged:
                 self.held_E += dt * self.ekf.Edot
-            self.stopped_readouts.moved(dt * self.ekf.Edot)
+            self.motion_rates.moved((dt * self.ekf.Edot).tolist())
             for offset in self.offsets:
                 offset.moved = True
             status = max(status, Status.STEPPING)
@@ -217,7 +214,7 @@ class Estimator:
                   readout if RATE_LOW <= readout <= RATE_HIGH else 0.0)
         live = self._clock_live()
         # until convergence the waveform is not yet known: its phase says little of the heart's
-        self.ekf.time_heart_by_motion(self.converged and not live)
+        self.ekf.time_heart_by_motion(self.converged and not live and self._pitched())
         if not live:
             self.phase_variance, self.clock_runs = 0.0, False
             return None
@@ -234,8 +231,23 @@ class Estimator:
         return clock
 
     def _clock_live(self) -> bool:
-        """Whether the beat clock gives the cardiac phase (not in the paper's filter, noise.preset 1)."""
-        return self.beat.live and self.params.beat_clock and self.params.noise_preset == 0
+        """Whether the beat clock gives the cardiac phase (not in the paper's filter, noise.preset 1),
+        which it can where the motion's period is one beat."""
+        return (self.beat.live and self.params.beat_clock and self.params.noise_preset == 0
+                and self.motion_rates.beat_ratio == 1)
+
+    def _pitched(self) -> bool:
+        """Whether the motion's rate is known, so that the positions may time the heart: a pitch
+        has come (or the search is off, the rate the readouts' or the start's)."""
+        return self.motion_rates.pitched or not self.motion_rates.enabled
+
+    def _fundamentals(self, readouts: list[float], ecg_valid: bool) -> list[float]:
+        """The readouts as the cycles' fundamentals: a heart-rate readout stands for the motion's
+        fundamental (estimator_fmu.motion_rates), which may be half of it."""
+        heart_rate = readouts[1]
+        if self.motion_rates.enabled and ecg_valid and RATE_LOW <= heart_rate <= RATE_HIGH:
+            return [readouts[0], self.motion_rates.fundamental(self.ekf, heart_rate)]
+        return readouts
 
     def _update_position(self, position: list[float], dt: float) -> Status:
         ekf = self.ekf
@@ -305,7 +317,9 @@ class Estimator:
         if not _usable_quaternion(quaternion):
             quaternion = old.quaternion.q if _usable_quaternion(old.quaternion.q) else [1.0, 0.0, 0.0, 0.0]
         estimates = _usable_rates([w / TWO_PI for w in old.frequencies.omega], DEFAULT_RATES)
+        readouts = [readouts[0], readouts[1] / self.motion_rates.beat_ratio]  # the fundamentals
         self.ekf = self._new_filter(position, quaternion, _usable_rates(readouts, estimates))
+        self.ekf.frequencies.motion_measured = list(old.frequencies.motion_measured)
         self.offsets = [PhaseOffset(cycle) for cycle in CYCLES]  # the new filter's phases start afresh
         # the beat clock is the ECG's alone: the filter's restart leaves it running, and it takes
         # over the new filter's phase
@@ -325,7 +339,7 @@ class Estimator:
         self.detector = DisturbanceDetector(p.disturbance_time_constant, p.disturbance_threshold,
                                             p.disturbance_inflation)
         self.turn_detector = TurnDetector(p.disturbance_time_constant)
-        self.stopped_readouts = StoppedReadouts(p.harmonics(), p.rate_search and p.noise_preset == 0)
+        self.motion_rates = MotionRates(p)
         self.model_error = ModelError()
         self.ahead_error = AheadError()
 
@@ -375,7 +389,8 @@ class Estimator:
         live = self._clock_live() if clock_live is None else clock_live
         # while the beat clock times the heart and the readout is a beat late (ecg.rr_interval), the
         # rate of the clock's beat: the filter's follows the readout, the last beat's
-        out["heart_rate_est"] = heart_rate = self.beat.rate() if live and p.ecg_rr_interval else omega_c / TWO_PI
+        out["heart_rate_est"] = heart_rate = (self.beat.rate() if live and p.ecg_rr_interval else
+                                              self.motion_rates.heart_rate(omega_c / TWO_PI, ekf.frequencies.live[1]))
         out["step_permitted"] = permitted
         out["step_command"] = command
         out["status"] = int(self.status)
@@ -433,7 +448,8 @@ class Estimator:
         out["resp_phase_std"] = phase_std(ss_r, sc_r, cc_r, s_r, c_r, 0.0)
         out["cardiac_phase_std"] = sqrt(clock) / TWO_PI if self.clock_runs else phase_std(ss_c, sc_c, cc_c, s_c, c_c, vc)
         out["resp_rate_std"] = sqrt(wr) / TWO_PI
-        out["heart_rate_std"] = self.clock_rate_std if live and p.ecg_rr_interval else sqrt(wc) / TWO_PI
+        out["heart_rate_std"] = (self.clock_rate_std if live and p.ecg_rr_interval else
+                                 self.motion_rates.heart_rate_std(sqrt(wc) / TWO_PI, frequencies.live[1]))
 
 
 def can_start(inputs: dict) -> bool:

@@ -115,7 +115,13 @@ class EstimatorParameters:
         low=0.0, high=2.0, tunable=True)
 
     rate_search: bool = parameter(
-        "rate_search", True, "", "While a rate readout is stopped, search that cycle's rate in the tracked motion (estimator_fmu.rate_search)")
+        "rate_search", True, "", "Search each cycle's rate in the tracked motion (a harmonic-sum pitch with an octave test, estimator_fmu.pitch) and fuse it with the readouts (estimator_fmu.motion_rates)")
+    pitch_change: float = parameter(
+        "pitch.change", 0.2, "1", "A motion pitch this far from the filter's rate (relative) resets the rate to it and the cycle's coefficients to their prior variances", low=0.01, high=1.0)
+    pitch_precision: float = parameter(
+        "pitch.precision", 0.01, "1", "Floor of a motion pitch's relative standard deviation as a measurement of the rate", low=1e-4, high=0.5)
+    pitch_heart_min_rate: float = parameter(
+        "pitch.heart_min_rate", 1.0, "Hz", "Without a heart-rate readout, a motion pitch below this is reported in heart_rate_est as a beat pair (twice the pitch)", low=0.0, high=5.0)
 
     phase_axis_respiration: int = parameter("phase_axis.respiration", 1, "", "Axis whose respiration fundamental gives the phase (0 x, 1 y, 2 z)", low=0, high=2)
     phase_axis_cardiac: int = parameter("phase_axis.cardiac", 1, "", "Axis whose cardiac fundamental gives the phase (0 x, 1 y, 2 z)", low=0, high=2)

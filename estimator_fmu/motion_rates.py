@@ -1,0 +1,156 @@
+"""Each cycle's rate from the tracked motion, fused with the rate readouts.
+
+A `pitch.PitchTracker` per cycle searches the tracked position less the robot's travel,
+y_k = z_k - T_k, every 0.5 s, with T the front foot's displacement by the drive wires alone
+(T <- T + dt Edot while the front foot is free): the tracker takes each window's mean and trend
+out, so y needs no E, and the filter's E, which a misfitting model drags with the heart, cannot
+bend the spectrum. The trackers search the heart's on 0.5-3.5 Hz over 8 s (its lines below 6 Hz, with the octave test), the
+breath's on 0.1-0.6 Hz over 20 s (lines below 1 Hz, no octave test, six agreeing searches before
+the first estimate, and only while the ventilator's readout is stopped). What the filter's
+Fourier series takes as the cardiac fundamental f_c = w_c / 2 pi is the motion's: on a heart
+whose motion repeats every two beats (a strong second harmonic, in vivo) that is half the beat
+rate.
+
+A pitch f of relative standard deviation p is fused into its cycle's (phi, w) filter
+(`blocks.FrequencyBlock`):
+
+* |f / f_w - 1| <= `pitch.change` (f_w = w / 2 pi): a measurement of w, H = [0 1], of standard
+  deviation 2 pi max(p, `pitch.precision`) f;
+* further off: w is set to 2 pi f (variance (2 pi RESET_SPREAD f)^2, the heart's phase variance
+  RESET_PHASE_VARIANCE) and the cycle's coefficients go back to their prior variances, their
+  values kept (`FourierEKF.reopen`): they were learned at a wrong rate.
+
+A heart-rate readout f_ecg stands for the fundamental f_ecg / k, with k the beats per motion
+period: k = 2 where the pitch lies within BEAT_PAIR of f_ecg / 2, else 1 (the readout chooses
+the octave: a pitch an octave from w is then not fused). A change of k resets w to f_ecg / k as
+above. The readout is a measurement of w whose variance is learned by covariance matching
+(`FrequencyBlock.update`, E[nu^2] = P_w + r) wherever the motion measures the rate too, so that
+a readout the motion contradicts loses weight.
+
+heart_rate_est: with a readout, k w_c / 2 pi; without, once a pitch has come, the pitch averaged
+in log (time constant RATE_TIME_CONSTANT: log f_s <- log f_s + (dt / tau) log(f / f_s), restarted
+at an octave jump) times the beats per period, 2 where f_s is below `pitch.heart_min_rate` (a
+beat pair: an assumption the motion alone cannot check), else 1; its standard deviation that
+rate times max(p, `pitch.precision`).
+"""
+from __future__ import annotations
+
+import math
+
+from .cycles import CARDIAC, RESPIRATION
+from .ekf import TWO_PI, FourierEKF
+from .parameters import EstimatorParameters
+from .pitch import PitchTracker, octave_apart
+
+RATE_TIME_CONSTANT = 2.0   # s: heart_rate_est's average of the pitch
+BEAT_PAIR = 0.2            # a pitch this near half the readout makes the readout a beat pair
+RESET_SPREAD = 0.02        # relative standard deviation of a rate reset to the pitch
+RESET_PHASE_VARIANCE = 0.5  # rad2: the heart's phase variance after a reset (its waveform relearned)
+
+
+def cardiac_tracker() -> PitchTracker:
+    return PitchTracker(low=0.5, high=3.5, window=8.0, min_window=4.0, top=6.0, subharmonic=0.5)
+
+
+def respiration_tracker() -> PitchTracker:
+    return PitchTracker(low=0.1, high=0.6, window=20.0, min_window=12.0, top=1.0, subharmonic=0.0, agree=6)
+
+
+class MotionRates:
+    """The rates found in the motion and their fusion with the readouts (module docstring).
+
+    Parameters
+    ----------
+    params : EstimatorParameters
+        `rate_search` (and not the paper's filter) turns the search on; `pitch.*` its settings.
+    """
+
+    def __init__(self, params: EstimatorParameters) -> None:
+        self.enabled = params.rate_search and params.noise_preset == 0
+        self.change, self.precision = params.pitch_change, params.pitch_precision
+        self.heart_min_rate = params.pitch_heart_min_rate
+        self.trackers = (respiration_tracker(), cardiac_tracker())  # by Cycle
+        self.beat_ratio = 1  # heart beats per period of the motion's fundamental (a readout's choice)
+        self.smoothed = 0.0  # [Hz] the cardiac pitch averaged in log; 0 until a pitch has come
+        self.travel = [0.0, 0.0, 0.0]  # [mm] T, the front foot's displacement by the drive wires
+
+    def fundamental(self, ekf: FourierEKF, heart_rate: float) -> float:
+        """The cardiac fundamental [Hz] that a usable heart-rate readout stands for; a change of the
+        beats per period resets the filter's rate to it."""
+        pitch = self.trackers[CARDIAC].estimate
+        ratio = 2 if pitch and abs(2.0 * pitch[0] / heart_rate - 1.0) < BEAT_PAIR else 1
+        if ratio != self.beat_ratio:
+            self.beat_ratio = ratio
+            self._reset(ekf, CARDIAC, heart_rate / ratio)
+        return heart_rate / ratio
+
+    def moved(self, displacement: list[float]) -> None:
+        """The drive wires moved the front foot by this much [mm] (T's dead reckoning)."""
+        if self.enabled:
+            travel = self.travel
+            travel[0] += displacement[0]
+            travel[1] += displacement[1]
+            travel[2] += displacement[2]
+
+    def step(self, ekf: FourierEKF, position: list[float], read: list[bool], dt: float) -> None:
+        """One tracker position z with the sample step dt [s]; `read`: each cycle's readout was
+        used this step."""
+        if not self.enabled:
+            return
+        travel = self.travel
+        y = [position[0] - travel[0], position[1] - travel[1], position[2] - travel[2]]
+        resp, cardiac = self.trackers
+        if cardiac.dt != dt:
+            cardiac.start(dt)
+            resp.start(dt)
+        if cardiac.add(y):
+            self._fuse(ekf, CARDIAC, *cardiac.estimate, read[CARDIAC])
+        if cardiac.estimate and cardiac.count % cardiac.every == 0 and cardiac.held == 0:
+            self._smooth(cardiac.estimate[0], dt * cardiac.stride * cardiac.every)
+        if resp.add(y, search=not read[RESPIRATION]):
+            self._fuse(ekf, RESPIRATION, *resp.estimate, False)
+
+    def _smooth(self, f: float, interval: float) -> None:
+        """The log average of the pitch, one search interval on (a first pitch, or an octave jump,
+        starts it afresh)."""
+        if not self.smoothed or octave_apart(f, self.smoothed):
+            self.smoothed = f
+        else:
+            self.smoothed *= math.exp(min(1.0, interval / RATE_TIME_CONSTANT) * math.log(f / self.smoothed))
+
+    def _fuse(self, ekf: FourierEKF, cycle: int, f: float, relative_std: float, read: bool) -> None:
+        now = ekf.frequencies.omega[cycle] / TWO_PI
+        if cycle == CARDIAC and read and octave_apart(f, now):
+            return  # the readout has chosen the octave
+        if abs(f / now - 1.0) > self.change:
+            self._reset(ekf, cycle, f)
+        else:
+            ekf.frequencies.measure(cycle, TWO_PI * f, (TWO_PI * max(relative_std, self.precision) * f) ** 2)
+        ekf.frequencies.motion_measured[cycle] = True
+
+    @staticmethod
+    def _reset(ekf: FourierEKF, cycle: int, f: float) -> None:
+        """w set to 2 pi f, the cycle's coefficients back to their prior variances."""
+        frequencies = ekf.frequencies
+        frequencies.reset(cycle, TWO_PI * f, (TWO_PI * RESET_SPREAD * f) ** 2)
+        if frequencies.follows_motion(cycle):
+            frequencies.phase_variance[cycle] = RESET_PHASE_VARIANCE
+        ekf.reopen(cycle)
+
+    @property
+    def pitched(self) -> bool:
+        """Whether a cardiac pitch has come."""
+        return self.trackers[CARDIAC].estimate is not None
+
+    def heart_rate(self, fundamental: float, read: bool) -> float:
+        """heart_rate_est [Hz] from the filter's cardiac fundamental and whether a readout was used."""
+        if read or not self.smoothed:
+            return self.beat_ratio * fundamental
+        return 2.0 * self.smoothed if self.smoothed < self.heart_min_rate else self.smoothed
+
+    def heart_rate_std(self, fundamental_std: float, read: bool) -> float:
+        """heart_rate_std [Hz] of `heart_rate` (the filter's fundamental's standard deviation given)."""
+        if read or not self.smoothed:
+            return self.beat_ratio * fundamental_std
+        f = self.heart_rate(0.0, False)
+        return f * max(self.trackers[CARDIAC].estimate[1], self.precision)
