@@ -172,6 +172,7 @@ def load(core: Estimator, values: dict[str, object]) -> None:
     core.model_error.mean = _floats(v["model_error.mean"])
     core.model_error.last = None if v["model_error.last"] is None else _floats(v["model_error.last"])
     _load_ahead_error(core.ahead_error, v)
+    _load_pitch(core, v)  # before the filter: whether the positions time the heart follows from it
     _load_filter(core, v)
     beat = core.beat
     beat.lengths = _floats(v["beat.lengths"])[:v["beat.count"]]
@@ -184,7 +185,6 @@ def load(core: Estimator, values: dict[str, object]) -> None:
         offset.mean, offset.events = complex(re, im), int(v[f"{prefix}.events"])
         offset.since, offset.last_level = float(v[f"{prefix}.since"]), bool(v[f"{prefix}.last_level"])
         offset.moved = bool(v[f"{prefix}.moved"])
-    _load_pitch(core, v)
     for name in core.outputs:
         core.outputs[name] = _output(v[f"outputs.{name}"])
 

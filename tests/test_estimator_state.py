@@ -99,15 +99,25 @@ def test_after_a_restart():
     _continues_identically(loop, 400)
 
 
-def test_with_a_rate_search_running_and_the_heart_timed_by_the_motion():
-    def no_ecg(inputs, t):  # the heart-rate readout and the R waves stop: the search stands in
+def test_with_the_pitch_trackers_running_and_the_heart_timed_by_the_motion():
+    def no_readouts(inputs, t):  # the readouts and the R waves stop: the motion's pitch stands in
         if t >= 2.0:
-            inputs["ecg.valid"] = inputs["ecg.r_wave_valid"] = False
-    loop = Loop({"seed": 3, "cardiac_frequency": 1.4}, fault=no_ecg)
+            inputs["ecg.valid"] = inputs["ecg.r_wave_valid"] = inputs["ventilator.valid"] = False
+    loop = Loop({"seed": 3, "cardiac_frequency": 1.4}, fault=no_readouts)
     _run_until(loop, 6.0)
-    search = loop.estimator.stopped_readouts.searches[1]
-    assert search.running and search._count > 0 and loop.estimator.ekf.frequencies.follows_motion(1)
-    _continues_identically(loop, 300)
+    rates = loop.estimator.motion_rates
+    resp, cardiac = rates.trackers
+    assert cardiac.estimate is not None and rates.smoothed > 0.0 and loop.estimator.ekf.frequencies.follows_motion(1)
+    assert cardiac.count > 0 and resp.count > 0 and cardiac.estimate is not None
+    _continues_identically(loop, 300)  # across searches (every 0.5 s) of both trackers
+
+
+def test_with_a_block_half_taken_at_100_hz():
+    loop = Loop({"seed": 3})
+    _run_until(loop, 5.02)
+    tracker = loop.estimator.motion_rates.trackers[1]
+    assert tracker.stride == 4 and 0 < tracker.held < 4 and tracker.estimate is not None
+    _continues_identically(loop, 120)
 
 
 def test_the_state_is_its_schemas_fields_with_no_cache():

@@ -1,8 +1,8 @@
 """A heart whose rate no readout ever gave: the first rate found relearns the waveform.
 
 The recorded phantom (orchestration/data/heart-phantom-stereo.csv) beats at 1.49 Hz; with no
-ECG the filter starts at 1.16 Hz and learns its coefficients at that rate until the rate
-search finds the heart (estimator_fmu.stopped_readouts). The goal on the record,
+ECG the filter starts at 1.16 Hz and learns its coefficients at that rate until the motion's
+pitch finds the heart (estimator_fmu.motion_rates). The goal on the record,
 default settings, no readouts: F one frame ahead at most 0.9 x holding the last frame and at
 most 1.1 x an AR(12) predictor on every point. benchmarks/recorded_motion.py measures it
 through the FMU; here the core runs the same frames.
@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from closed_loop import closed_loop
 
 from estimator_fmu.cycles import Cycle
 from estimator_fmu.ekf import FourierEKF
@@ -65,8 +64,22 @@ def test_reopen_sends_one_cycles_coefficients_back_to_their_prior():
     assert ekf.axes.P[0, 0, 0] == ekf.axes._diagonal[0, 0]  # AxisBlocks' view of the diagonal still holds
 
 
-def test_only_a_cycle_no_readout_has_timed_is_relearned_on_a_change():
-    # live readouts time both cycles from the start: a change found later keeps the waveform
-    assert closed_loop(2.0, dict(seed=1))["estimator"].stopped_readouts.timed == [True, True]
-    stopped = dict(seed=1, ecg_stop_time=0.0, ventilator_stop_time=0.0)
-    assert closed_loop(2.0, stopped, blind=True)["estimator"].stopped_readouts.timed == [False, False]
+def test_the_first_pitch_resets_the_rate_and_sends_the_coefficients_back_to_their_prior():
+    # no readout: the filter starts at 1.16 Hz; the phantom's pitch (1.49 Hz) is more than
+    # pitch.change away, so the rate is set to it and the waveform is relearned
+    track = read().point(0)
+    values = {**{name: INPUT_STARTS[name] for name in INPUT_NAMES}, **STILL_NO_READOUTS}
+    values.update(zip(("tracker.x", "tracker.y", "tracker.z"), track[0].tolist()))
+    estimator = Estimator(EstimatorParameters(), values)
+    slots = estimator.ekf.layout.cardiac_slots
+    prior = estimator.ekf.axes.P[:, slots, slots].copy()
+    k = 0
+    while estimator.motion_rates.trackers[Cycle.CARDIAC].estimate is None:
+        learned = estimator.ekf.axes.P[:, slots, slots].copy()
+        values.update(zip(("tracker.x", "tracker.y", "tracker.z"), track[k].tolist()))
+        estimator.step(values, 0.04)
+        k += 1
+    assert np.trace(learned, axis1=1, axis2=2).max() < 0.5 * np.trace(prior, axis1=1, axis2=2).min()
+    assert abs(estimator.ekf.frequencies.omega[Cycle.CARDIAC] / (2 * np.pi) - 1.49) < 0.03
+    # one prediction after the reset: the prior variances plus one step's random walk
+    np.testing.assert_allclose(estimator.ekf.axes.P[:, slots, slots], prior, rtol=0.02, atol=1e-3)
