@@ -200,6 +200,8 @@ class FrequencyBlock:
         self.tracking = [False, False]  # the positions may time the cycle (FourierEKF.track_phase)
         self.lagging = [False, False]  # the readout reports the last cycle's rate, not the current one's
         self.motion_measured = [False, False]  # a pitch of the motion has measured the rate (motion_rates)
+        # a readout's variance per step as its disagreement with the motion's pitch shows it (motion_rates)
+        self.motion_disagreement = [0.0, 0.0]
 
     def predict(self, process: list[float], dt: float = 0.0, phase_process: list[float] = (0.0, 0.0)) -> None:
         """P <- A P A^T + Q with A = [[1, dt], [0, 1]]: phi moves by dt w (done by the caller)."""
@@ -296,6 +298,9 @@ class FrequencyBlock:
                 clipped = min(25.0 * (pww + ri + excess), nu * nu)
                 self.readout_excess[i] = excess + b * (clipped - pww - ri - excess)
                 ri = self.readout_variance(i, ri)
+                disagreement = self.motion_disagreement[i]
+                if disagreement > ri:
+                    ri = disagreement
             monitor = self.monitors[i]
             if monitor.add([nu], [pww + ri], dt) > self.threshold:
                 P[i] = pww + monitor.mean[0] ** 2  # the rate changed

@@ -91,6 +91,9 @@ def schema(core: Estimator) -> StateSchema:
         Field("pitch.beat_ratio", "int", low=1, high=2),
         Field("pitch.smoothed", "float", low=0.0),
         Field("pitch.travel", "array", (3,)),
+        Field("pitch.readout", "float", low=0.0),
+        Field("pitch.disagreement", "float"),
+        Field("ekf.frequencies.motion_disagreement", "array", (2,), low=0.0),
     ]
     if ekf.learn_noise:
         fields.append(Field("ekf.position_variance", "array", (3,), low=NOISE_FLOOR, high=NOISE_CEILING))
@@ -139,6 +142,8 @@ def state(core: Estimator) -> dict[str, object]:
         "ekf.frequencies.motion_measured": np.array(frequencies.motion_measured, dtype=bool),
         "pitch.beat_ratio": int(rates.beat_ratio), "pitch.smoothed": float(rates.smoothed),
         "pitch.travel": np.array(rates.travel, dtype=float),
+        "pitch.readout": float(rates.readout), "pitch.disagreement": float(rates.disagreement),
+        "ekf.frequencies.motion_disagreement": np.array(frequencies.motion_disagreement, dtype=float),
     }
     if ekf.learn_noise:
         values["ekf.position_variance"] = np.array(ekf.position_variance)
@@ -234,6 +239,7 @@ def _load_filter(core: Estimator, v: dict[str, object]) -> None:
     if ekf.learn_noise:
         ekf.position_variance = _floats(v["ekf.position_variance"])
     frequencies.motion_measured = [bool(b) for b in np.asarray(v["ekf.frequencies.motion_measured"])]
+    frequencies.motion_disagreement = _floats(v["ekf.frequencies.motion_disagreement"])
     ekf.time_heart_by_motion(core.converged and not core.clock_runs and core._pitched())  # as the last step left it
     ekf._regress()
 
@@ -257,6 +263,7 @@ def _load_pitch(core: Estimator, v: dict[str, object]) -> None:
     rates = core.motion_rates
     rates.beat_ratio, rates.smoothed = int(v["pitch.beat_ratio"]), float(v["pitch.smoothed"])
     rates.travel = _floats(v["pitch.travel"])
+    rates.readout, rates.disagreement = float(v["pitch.readout"]), float(v["pitch.disagreement"])
     for cycle, tracker in zip(CYCLES, rates.trackers):
         prefix = f"pitch.{cycle.label}"
         if v[f"{prefix}.dt"] > 0.0:

@@ -320,6 +320,7 @@ class Estimator:
         readouts = [readouts[0], readouts[1] / self.motion_rates.beat_ratio]  # the fundamentals
         self.ekf = self._new_filter(position, quaternion, _usable_rates(readouts, estimates))
         self.ekf.frequencies.motion_measured = list(old.frequencies.motion_measured)
+        self.ekf.frequencies.motion_disagreement = list(old.frequencies.motion_disagreement)
         self.offsets = [PhaseOffset(cycle) for cycle in CYCLES]  # the new filter's phases start afresh
         # the beat clock is the ECG's alone: the filter's restart leaves it running, and it takes
         # over the new filter's phase

@@ -21,11 +21,20 @@ A pitch f of relative standard deviation p is fused into its cycle's (phi, w) fi
   values kept (`FourierEKF.reopen`): they were learned at a wrong rate.
 
 A heart-rate readout f_ecg stands for the fundamental f_ecg / k, with k the beats per motion
-period: k = 2 where the pitch lies within BEAT_PAIR of f_ecg / 2, else 1 (the readout chooses
-the octave: a pitch an octave from w is then not fused). A change of k resets w to f_ecg / k as
-above. The readout is a measurement of w whose variance is learned by covariance matching
-(`FrequencyBlock.update`, E[nu^2] = P_w + r) wherever the motion measures the rate too, so that
-a readout the motion contradicts loses weight.
+period: k = 2 once the pitch lies within BEAT_PAIR of f_ecg / 2, k = 1 once it lies within
+BEAT_PAIR of f_ecg (or before any pitch), else k as it was; the readout then chooses the octave:
+a pitch an octave from w is not fused. A change of k resets w to f_ecg / k as
+above. The readout is a measurement of w at every step; its variance is learned by covariance
+matching against the motion: at each pitch f (variance r_p) the difference d = f_ecg / k - f has
+E[d^2] = r + r_p for a readout of variance r, so
+
+    r <- r + (INTERVAL / READOUT_TIME_CONSTANT) (d^2 - r_p - r)   (in rad2/s2, negative kept),
+
+and the readout weighs at each step as r INTERVAL / dt (`FrequencyBlock.motion_disagreement`):
+a reading repeated every step is one reading, as informative per pitch interval as one pitch,
+at any sample rate. A readout the motion contradicts thus loses weight to the pitch; one it
+confirms keeps the nominal variance (and the one learned from the readout's own innovations,
+`FrequencyBlock.update`, whichever is larger).
 
 heart_rate_est: with a readout, k w_c / 2 pi; without, once a pitch has come, the pitch averaged
 in log (time constant RATE_TIME_CONSTANT: log f_s <- log f_s + (dt / tau) log(f / f_s), restarted
@@ -37,15 +46,17 @@ from __future__ import annotations
 
 import math
 
+from .blocks import FrequencyBlock
 from .cycles import CARDIAC, RESPIRATION
 from .ekf import TWO_PI, FourierEKF
 from .parameters import EstimatorParameters
-from .pitch import PitchTracker, octave_apart
+from .pitch import INTERVAL, PitchTracker, octave_apart
 
 RATE_TIME_CONSTANT = 2.0   # s: heart_rate_est's average of the pitch
 BEAT_PAIR = 0.2            # a pitch this near half the readout makes the readout a beat pair
 RESET_SPREAD = 0.02        # relative standard deviation of a rate reset to the pitch
 RESET_PHASE_VARIANCE = 0.5  # rad2: the heart's phase variance after a reset (its waveform relearned)
+READOUT_TIME_CONSTANT = 5.0  # s: of a readout's variance learned against the pitch
 
 
 def cardiac_tracker() -> PitchTracker:
@@ -73,15 +84,22 @@ class MotionRates:
         self.beat_ratio = 1  # heart beats per period of the motion's fundamental (a readout's choice)
         self.smoothed = 0.0  # [Hz] the cardiac pitch averaged in log; 0 until a pitch has come
         self.travel = [0.0, 0.0, 0.0]  # [mm] T, the front foot's displacement by the drive wires
+        self.disagreement = 0.0  # [rad2/s2] the heart-rate readout's variance learned against the pitch
+        self.readout = 0.0  # [Hz] the last usable heart-rate readout, as the fundamental it stands for
 
     def fundamental(self, ekf: FourierEKF, heart_rate: float) -> float:
         """The cardiac fundamental [Hz] that a usable heart-rate readout stands for; a change of the
         beats per period resets the filter's rate to it."""
         pitch = self.trackers[CARDIAC].estimate
-        ratio = 2 if pitch and abs(2.0 * pitch[0] / heart_rate - 1.0) < BEAT_PAIR else 1
+        ratio = self.beat_ratio
+        if pitch and abs(2.0 * pitch[0] / heart_rate - 1.0) < BEAT_PAIR:
+            ratio = 2
+        elif not pitch or abs(pitch[0] / heart_rate - 1.0) < BEAT_PAIR:
+            ratio = 1
         if ratio != self.beat_ratio:
             self.beat_ratio = ratio
             self._reset(ekf, CARDIAC, heart_rate / ratio)
+        self.readout = heart_rate / ratio
         return heart_rate / ratio
 
     def moved(self, displacement: list[float]) -> None:
@@ -104,11 +122,11 @@ class MotionRates:
             cardiac.start(dt)
             resp.start(dt)
         if cardiac.add(y):
-            self._fuse(ekf, CARDIAC, *cardiac.estimate, read[CARDIAC])
+            self._fuse(ekf, CARDIAC, *cardiac.estimate, read[CARDIAC], dt)
         if cardiac.estimate and cardiac.count % cardiac.every == 0 and cardiac.held == 0:
             self._smooth(cardiac.estimate[0], dt * cardiac.stride * cardiac.every)
         if resp.add(y, search=not read[RESPIRATION]):
-            self._fuse(ekf, RESPIRATION, *resp.estimate, False)
+            self._fuse(ekf, RESPIRATION, *resp.estimate, False, dt)
 
     def _smooth(self, f: float, interval: float) -> None:
         """The log average of the pitch, one search interval on (a first pitch, or an octave jump,
@@ -118,15 +136,26 @@ class MotionRates:
         else:
             self.smoothed *= math.exp(min(1.0, interval / RATE_TIME_CONSTANT) * math.log(f / self.smoothed))
 
-    def _fuse(self, ekf: FourierEKF, cycle: int, f: float, relative_std: float, read: bool) -> None:
-        now = ekf.frequencies.omega[cycle] / TWO_PI
+    def _fuse(self, ekf: FourierEKF, cycle: int, f: float, relative_std: float, read: bool, dt: float) -> None:
+        frequencies = ekf.frequencies
+        now = frequencies.omega[cycle] / TWO_PI
         if cycle == CARDIAC and read and octave_apart(f, now):
             return  # the readout has chosen the octave
+        variance = (TWO_PI * max(relative_std, self.precision) * f) ** 2
+        if read:  # the heart's (the breath's pitch is searched only while its readout is stopped)
+            self._learn_disagreement(frequencies, f, variance, dt)
         if abs(f / now - 1.0) > self.change:
             self._reset(ekf, cycle, f)
         else:
-            ekf.frequencies.measure(cycle, TWO_PI * f, (TWO_PI * max(relative_std, self.precision) * f) ** 2)
-        ekf.frequencies.motion_measured[cycle] = True
+            frequencies.measure(cycle, TWO_PI * f, variance)
+        frequencies.motion_measured[cycle] = True
+
+    def _learn_disagreement(self, frequencies: FrequencyBlock, f: float, variance: float, dt: float) -> None:
+        """The heart-rate readout's variance from its difference with a pitch f [Hz] of the given
+        variance [rad2/s2]."""
+        d = TWO_PI * (self.readout - f)
+        learned = self.disagreement = self.disagreement + INTERVAL / READOUT_TIME_CONSTANT * (d * d - variance - self.disagreement)
+        frequencies.motion_disagreement[CARDIAC] = max(0.0, learned) * INTERVAL / dt
 
     @staticmethod
     def _reset(ekf: FourierEKF, cycle: int, f: float) -> None:
