@@ -93,6 +93,7 @@ def schema(core: Estimator) -> StateSchema:
         Field("pitch.travel", "array", (3,)),
         Field("pitch.readout", "float", low=0.0),
         Field("pitch.disagreement", "float"),
+        Field("pitch.readout_jumped", "float"),
         Field("ekf.frequencies.motion_disagreement", "array", (2,), low=0.0),
     ]
     if ekf.learn_noise:
@@ -143,6 +144,7 @@ def state(core: Estimator) -> dict[str, object]:
         "pitch.beat_ratio": int(rates.beat_ratio), "pitch.smoothed": float(rates.smoothed),
         "pitch.travel": np.array(rates.travel, dtype=float),
         "pitch.readout": float(rates.readout), "pitch.disagreement": float(rates.disagreement),
+        "pitch.readout_jumped": float(rates.readout_jumped),
         "ekf.frequencies.motion_disagreement": np.array(frequencies.motion_disagreement, dtype=float),
     }
     if ekf.learn_noise:
@@ -264,6 +266,7 @@ def _load_pitch(core: Estimator, v: dict[str, object]) -> None:
     rates.beat_ratio, rates.smoothed = int(v["pitch.beat_ratio"]), float(v["pitch.smoothed"])
     rates.travel = _floats(v["pitch.travel"])
     rates.readout, rates.disagreement = float(v["pitch.readout"]), float(v["pitch.disagreement"])
+    rates.readout_jumped = float(v["pitch.readout_jumped"])
     for cycle, tracker in zip(CYCLES, rates.trackers):
         prefix = f"pitch.{cycle.label}"
         if v[f"{prefix}.dt"] > 0.0:

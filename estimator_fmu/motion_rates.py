@@ -34,7 +34,9 @@ and the readout weighs at each step as r INTERVAL / dt (`FrequencyBlock.motion_d
 a reading repeated every step is one reading, as informative per pitch interval as one pitch,
 at any sample rate. A readout the motion contradicts thus loses weight to the pitch; one it
 confirms keeps the nominal variance (and the one learned from the readout's own innovations,
-`FrequencyBlock.update`, whichever is larger).
+`FrequencyBlock.update`, whichever is larger). A readout that jumps by READOUT_JUMP from the last
+is a change of the rate that the pitch's window shows only once the window has passed: for that
+long the heart's pitch is neither fused nor compared with the readout.
 
 heart_rate_est: with a readout, k w_c / 2 pi; without, once a pitch has come, the pitch averaged
 in log (time constant RATE_TIME_CONSTANT: log f_s <- log f_s + (dt / tau) log(f / f_s), restarted
@@ -57,6 +59,7 @@ BEAT_PAIR = 0.2            # a pitch this near half the readout makes the readou
 RESET_SPREAD = 0.02        # relative standard deviation of a rate reset to the pitch
 RESET_PHASE_VARIANCE = 0.5  # rad2: the heart's phase variance after a reset (its waveform relearned)
 READOUT_TIME_CONSTANT = 5.0  # s: of a readout's variance learned against the pitch
+READOUT_JUMP = 0.1  # a readout this far (relative) from the last one is a rate change the pitch has yet to see
 
 
 def cardiac_tracker() -> PitchTracker:
@@ -86,6 +89,7 @@ class MotionRates:
         self.travel = [0.0, 0.0, 0.0]  # [mm] T, the front foot's displacement by the drive wires
         self.disagreement = 0.0  # [rad2/s2] the heart-rate readout's variance learned against the pitch
         self.readout = 0.0  # [Hz] the last usable heart-rate readout, as the fundamental it stands for
+        self.readout_jumped = 0.0  # [s] left until the pitch's window has passed a readout's jump
 
     def fundamental(self, ekf: FourierEKF, heart_rate: float) -> float:
         """The cardiac fundamental [Hz] that a usable heart-rate readout stands for; a change of the
@@ -99,8 +103,11 @@ class MotionRates:
         if ratio != self.beat_ratio:
             self.beat_ratio = ratio
             self._reset(ekf, CARDIAC, heart_rate / ratio)
-        self.readout = heart_rate / ratio
-        return heart_rate / ratio
+        fundamental = heart_rate / ratio
+        if self.readout and abs(fundamental / self.readout - 1.0) > READOUT_JUMP:
+            self.readout_jumped = self.trackers[CARDIAC].window
+        self.readout = fundamental
+        return fundamental
 
     def moved(self, displacement: list[float]) -> None:
         """The drive wires moved the front foot by this much [mm] (T's dead reckoning)."""
@@ -115,6 +122,8 @@ class MotionRates:
         used this step."""
         if not self.enabled:
             return
+        if self.readout_jumped > 0.0:
+            self.readout_jumped -= dt
         travel = self.travel
         y = [position[0] - travel[0], position[1] - travel[1], position[2] - travel[2]]
         resp, cardiac = self.trackers
@@ -139,8 +148,8 @@ class MotionRates:
     def _fuse(self, ekf: FourierEKF, cycle: int, f: float, relative_std: float, read: bool, dt: float) -> None:
         frequencies = ekf.frequencies
         now = frequencies.omega[cycle] / TWO_PI
-        if cycle == CARDIAC and read and octave_apart(f, now):
-            return  # the readout has chosen the octave
+        if cycle == CARDIAC and read and (octave_apart(f, now) or self.readout_jumped > 0.0):
+            return  # the readout has chosen the octave, or the pitch has yet to see its change
         variance = (TWO_PI * max(relative_std, self.precision) * f) ** 2
         if read:  # the heart's (the breath's pitch is searched only while its readout is stopped)
             self._learn_disagreement(frequencies, f, variance, dt)
