@@ -14,8 +14,13 @@ rate.
 A pitch f of relative standard deviation p is fused into its cycle's (phi, w) filter
 (`blocks.FrequencyBlock`):
 
-* |f / f_w - 1| <= `pitch.change` (f_w = w / 2 pi): a measurement of w, H = [0 1], of standard
-  deviation 2 pi max(p, `pitch.precision`) f;
+* |f / f_w - 1| <= `pitch.change` (f_w = w / 2 pi): a measurement of w, H = [0 1], of variance
+  r_p = (2 pi max(p, `pitch.precision`) f)^2; without a readout, one beyond CHANGE_SIGMAS standard deviations of
+  the innovation of a pitch of the floor precision (nu^2 > CHANGE_SIGMAS^2 (P_w + (2 pi
+  `pitch.precision` f)^2)) is a change of the rate: P_w is first widened by nu^2 (as a readout's
+  change is caught, `FrequencyBlock.update`) and the pitch taken at that floor precision. A wide
+  peak (the breath's, a few periods in its window) is an imprecise rate, but one that moves away
+  from w moves w;
 * further off: w is set to 2 pi f (variance (2 pi RESET_SPREAD f)^2, the heart's phase variance
   RESET_PHASE_VARIANCE) and the cycle's coefficients go back to their prior variances, their
   values kept (`FourierEKF.reopen`): they were learned at a wrong rate.
@@ -58,6 +63,7 @@ RATE_TIME_CONSTANT = 2.0   # s: heart_rate_est's average of the pitch
 BEAT_PAIR = 0.2            # a pitch this near half the readout makes the readout a beat pair
 RESET_SPREAD = 0.02        # relative standard deviation of a rate reset to the pitch
 RESET_PHASE_VARIANCE = 0.5  # rad2: the heart's phase variance after a reset (its waveform relearned)
+CHANGE_SIGMAS = 1.5  # a pitch this many standard deviations from w is a change of the rate
 READOUT_TIME_CONSTANT = 5.0  # s: of a readout's variance learned against the pitch
 READOUT_JUMP = 0.1  # a readout this far (relative) from the last one is a rate change the pitch has yet to see
 
@@ -156,6 +162,11 @@ class MotionRates:
         if abs(f / now - 1.0) > self.change:
             self._reset(ekf, cycle, f)
         else:
+            nu = TWO_PI * f - frequencies.omega[cycle]
+            floor = (TWO_PI * self.precision * f) ** 2
+            if not read and nu * nu > CHANGE_SIGMAS * CHANGE_SIGMAS * (frequencies.P[cycle] + floor):
+                frequencies.P[cycle] += nu * nu  # a change of the rate
+                variance = floor
             frequencies.measure(cycle, TWO_PI * f, variance)
         frequencies.motion_measured[cycle] = True
 
