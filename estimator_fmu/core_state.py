@@ -94,6 +94,7 @@ def schema(core: Estimator) -> StateSchema:
         Field("pitch.readout", "float", low=0.0),
         Field("pitch.disagreement", "float"),
         Field("pitch.readout_jumped", "float"),
+        Field("pitch.readout_ratio", "int", low=1, high=2),
         Field("ekf.frequencies.motion_disagreement", "array", (2,), low=0.0),
     ]
     if ekf.learn_noise:
@@ -144,7 +145,7 @@ def state(core: Estimator) -> dict[str, object]:
         "pitch.beat_ratio": int(rates.beat_ratio), "pitch.smoothed": float(rates.smoothed),
         "pitch.travel": np.array(rates.travel, dtype=float),
         "pitch.readout": float(rates.readout), "pitch.disagreement": float(rates.disagreement),
-        "pitch.readout_jumped": float(rates.readout_jumped),
+        "pitch.readout_jumped": float(rates.readout_jumped), "pitch.readout_ratio": int(rates.readout_ratio),
         "ekf.frequencies.motion_disagreement": np.array(frequencies.motion_disagreement, dtype=float),
     }
     if ekf.learn_noise:
@@ -266,7 +267,7 @@ def _load_pitch(core: Estimator, v: dict[str, object]) -> None:
     rates.beat_ratio, rates.smoothed = int(v["pitch.beat_ratio"]), float(v["pitch.smoothed"])
     rates.travel = _floats(v["pitch.travel"])
     rates.readout, rates.disagreement = float(v["pitch.readout"]), float(v["pitch.disagreement"])
-    rates.readout_jumped = float(v["pitch.readout_jumped"])
+    rates.readout_jumped, rates.readout_ratio = float(v["pitch.readout_jumped"]), int(v["pitch.readout_ratio"])
     for cycle, tracker in zip(CYCLES, rates.trackers):
         prefix = f"pitch.{cycle.label}"
         if v[f"{prefix}.dt"] > 0.0:

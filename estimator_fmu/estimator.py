@@ -135,7 +135,8 @@ class Estimator:
                                      [bool(inputs.get("ventilator.valid", True)), ecg_valid], dt)
         front_free = not inputs["suction.front"]
         if position_ok:
-            self.motion_rates.step(self.ekf, position, read, dt)
+            out = self.outputs  # R as predicted for now
+            self.motion_rates.step(self.ekf, position, (out["R.x"], out["R.y"], out["R.z"]), read, dt)
         wire_speed = _wire_speed(inputs)
         clock = self._beat_clock(inputs, dt)  # while it is live, None otherwise
         self.ekf.predict(dt, wire_speed, front_free, None if clock is None else TWO_PI * clock.phase)

@@ -1,10 +1,11 @@
 """Each cycle's rate from the tracked motion, fused with the rate readouts.
 
 A `pitch.PitchTracker` per cycle searches the tracked position less the robot's travel,
-y_k = z_k - T_k, every 0.5 s, with T the front foot's displacement by the drive wires alone
-(T <- T + dt Edot while the front foot is free): the tracker takes each window's mean and trend
-out, so y needs no E, and the filter's E, which a misfitting model drags with the heart, cannot
-bend the spectrum. The trackers search the heart's on 0.5-3.5 Hz over 8 s (its lines below 6 Hz, with the octave test), the
+y_k = z_k - T_k (the heart's tracker: less the filter's respiration R_k too, whose harmonics
+would lie among the heart's lines), every 0.5 s, with T the front foot's displacement by the
+drive wires alone (T <- T + dt Edot while the front foot is free): the tracker takes each
+window's mean and trend out, so y needs no E, and the filter's E, which a misfitting model drags
+with the heart, cannot bend the spectrum. The trackers search the heart's on 0.5-3.5 Hz over 8 s (its lines below 6 Hz, with the octave test), the
 breath's on 0.1-0.6 Hz over 20 s (lines below 1 Hz, no octave test, six agreeing searches before
 the first estimate, and only while the ventilator's readout is stopped). What the filter's
 Fourier series takes as the cardiac fundamental f_c = w_c / 2 pi is the motion's: on a heart
@@ -95,6 +96,7 @@ class MotionRates:
         self.travel = [0.0, 0.0, 0.0]  # [mm] T, the front foot's displacement by the drive wires
         self.disagreement = 0.0  # [rad2/s2] the heart-rate readout's variance learned against the pitch
         self.readout = 0.0  # [Hz] the last usable heart-rate readout, as the fundamental it stands for
+        self.readout_ratio = 1  # the beats per period the last readout was taken with
         self.readout_jumped = 0.0  # [s] left until the pitch's window has passed a readout's jump
 
     def fundamental(self, ekf: FourierEKF, heart_rate: float) -> float:
@@ -110,9 +112,9 @@ class MotionRates:
             self.beat_ratio = ratio
             self._reset(ekf, CARDIAC, heart_rate / ratio)
         fundamental = heart_rate / ratio
-        if self.readout and abs(fundamental / self.readout - 1.0) > READOUT_JUMP:
+        if self.readout and abs(heart_rate / (self.readout * self.readout_ratio) - 1.0) > READOUT_JUMP:
             self.readout_jumped = self.trackers[CARDIAC].window
-        self.readout = fundamental
+        self.readout, self.readout_ratio = fundamental, ratio
         return fundamental
 
     def moved(self, displacement: list[float]) -> None:
@@ -123,20 +125,22 @@ class MotionRates:
             travel[1] += displacement[1]
             travel[2] += displacement[2]
 
-    def step(self, ekf: FourierEKF, position: list[float], read: list[bool], dt: float) -> None:
-        """One tracker position z with the sample step dt [s]; `read`: each cycle's readout was
-        used this step."""
+    def step(self, ekf: FourierEKF, position: list[float], respiration: tuple[float, float, float],
+             read: list[bool], dt: float) -> None:
+        """One tracker position z with the sample step dt [s] and the filter's respiration R for it;
+        `read`: each cycle's readout was used this step."""
         if not self.enabled:
             return
         if self.readout_jumped > 0.0:
             self.readout_jumped -= dt
         travel = self.travel
         y = [position[0] - travel[0], position[1] - travel[1], position[2] - travel[2]]
+        r0, r1, r2 = respiration
         resp, cardiac = self.trackers
         if cardiac.dt != dt:
             cardiac.start(dt)
             resp.start(dt)
-        if cardiac.add(y):
+        if cardiac.add([y[0] - r0, y[1] - r1, y[2] - r2]):
             self._fuse(ekf, CARDIAC, *cardiac.estimate, read[CARDIAC], dt)
         if cardiac.estimate and cardiac.count % cardiac.every == 0 and cardiac.held == 0:
             self._smooth(cardiac.estimate[0], dt * cardiac.stride * cardiac.every)
