@@ -11,10 +11,10 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
-import motion_rates as bench  # noqa: E402
+import motion_rates as bench
 
-from estimator_fmu.motion_rates import MotionRates  # noqa: E402
-from estimator_fmu.parameters import EstimatorParameters  # noqa: E402
+from estimator_fmu.motion_rates import MotionRates
+from estimator_fmu.parameters import EstimatorParameters
 
 
 @pytest.mark.parametrize("point", range(4))
