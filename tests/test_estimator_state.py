@@ -154,3 +154,18 @@ def test_a_state_with_a_missing_unknown_or_bad_field_is_refused_and_the_core_is_
     with pytest.raises(StateError, match="ekf.axes.P"):
         estimator.load_state(P)
     assert _equal(estimator.state(), before)
+
+
+def test_a_pitch_trackers_state_of_another_size_is_refused_and_the_core_is_unchanged():
+    loop = Loop({"seed": 3})
+    _run_until(loop, 5.0)
+    estimator = loop.estimator
+    before = estimator.state()
+    assert before["pitch.cardiac.buffer"].shape == (200, 3) and before["pitch.cardiac.estimate"] is not None
+    for name, value in (("pitch.cardiac.buffer", np.zeros((199, 3))), ("pitch.cardiac.held", 4),
+                        ("pitch.respiration.dt", 0.05), ("pitch.beat_ratio", 3)):
+        values = estimator.state()
+        values[name] = value
+        with pytest.raises(StateError, match=name.rsplit(".", 1)[0]):
+            estimator.load_state(values)
+    assert _equal(estimator.state(), before)
