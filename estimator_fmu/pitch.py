@@ -35,9 +35,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.fft import rfft  # imported with the module: numpy loads its fft package on first use
 
 MAX_STEP = 0.04         # s: the searched sequence's step at most (block means of the samples)
-PAD_BIN = 0.005         # Hz: the padded spectrum's bin at most
+PAD_BIN = 0.02          # Hz: the padded spectrum's bin at most
 RESOLUTION = 0.005      # relative step of the candidates' grid
 INTERVAL = 0.5          # s between searches
 AGREEMENT = 0.05        # relative spread of the searches that must agree before the first estimate
@@ -84,6 +85,12 @@ class PitchTracker:
         self.top = min(self.top_line, 0.45 / step)
         self.padded = 1 << int(math.ceil(math.log2(max(self.size, 1.0 / (PAD_BIN * step)))))
         self.bin = 1.0 / (self.padded * step)
+        # each candidate's harmonics below `top`, in padded bins, once for every search
+        self._counts = np.maximum(1, np.floor(self.top / self.grid)).astype(int)
+        harmonics = np.arange(1, int(self._counts.max()) + 1)
+        self._used = harmonics[None, :] <= self._counts[:, None]
+        self._line_bins = (np.outer(self.grid, harmonics) / self.bin)[self._used]
+        self._bins = np.arange(self.padded // 2 + 1)
         self.buffer = np.zeros((self.size, 3))  # block means, a ring
         self.count = 0  # block means taken
         self.block = [0.0, 0.0, 0.0]  # the sum of the block being taken
@@ -137,22 +144,20 @@ class PitchTracker:
 
     def search(self) -> tuple[float, float]:
         """The pitch [Hz] of the window and its relative standard deviation."""
-        spectrum = np.fft.rfft(self.samples(), n=self.padded, axis=0)
+        spectrum = rfft(self.samples(), n=self.padded, axis=0)
         self._power = (spectrum.real ** 2 + spectrum.imag ** 2).sum(axis=1)
-        grid = self.grid
-        H = np.maximum(1, np.floor(self.top / grid)).astype(int)
-        lines = np.outer(grid, np.arange(1, int(H.max()) + 1))
-        used = np.arange(1, int(H.max()) + 1)[None, :] <= H[:, None]
-        power = np.zeros_like(lines)
-        power[used] = self.power(lines[used])
-        score = power.sum(axis=1) / H
+        power = np.zeros(self._used.shape)
+        power[self._used] = np.interp(self._line_bins, self._bins, self._power)
+        score = power.sum(axis=1) / self._counts
         i = int(np.argmax(score))
-        f = self._octave(float(grid[i])) if self.subharmonic > 0.0 else float(grid[i])
+        f = float(self.grid[i])
+        if self.subharmonic > 0.0:
+            f = self._octave(f)
         return self._refine(f), _half_width(score, i)
 
     def power(self, frequencies: np.ndarray) -> np.ndarray:
         """P(f) summed over the axes at any frequencies [Hz] (linear between the bins)."""
-        return np.interp(frequencies / self.bin, np.arange(len(self._power)), self._power)
+        return np.interp(frequencies / self.bin, self._bins, self._power)
 
     def _lines(self, f: float) -> tuple[float, float]:
         """Mean power of the odd and of the even harmonics of f below `top`."""
