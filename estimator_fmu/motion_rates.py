@@ -5,8 +5,8 @@ y_k = z_k - T_k (the heart's tracker: less the filter's respiration R_k too, who
 would lie among the heart's lines), every 0.5 s, with T the front foot's displacement by the
 drive wires alone (T <- T + dt Edot while the front foot is free): the tracker takes each
 window's mean and trend out, so y needs no E, and the filter's E, which a misfitting model drags
-with the heart, cannot bend the spectrum. The trackers search the heart's on 0.5-3.5 Hz over 8 s (its lines below 6 Hz, with the octave test), the
-breath's on 0.1-0.6 Hz over 20 s (lines below 1 Hz, no octave test, six agreeing searches before
+with the heart, cannot bend the spectrum. The trackers search the heart's on 0.5-3.5 Hz over
+8 s (its lines below 6 Hz, with the octave test), the breath's on 0.1-0.6 Hz over 20 s (lines below 1 Hz, no octave test, six agreeing searches before
 the first estimate, and only while the ventilator's readout is stopped). What the filter's
 Fourier series takes as the cardiac fundamental f_c = w_c / 2 pi is the motion's: on a heart
 whose motion repeats every two beats (a strong second harmonic, in vivo) that is half the beat
@@ -16,8 +16,8 @@ A pitch f of relative standard deviation p is fused into its cycle's (phi, w) fi
 (`blocks.FrequencyBlock`):
 
 * |f / f_w - 1| <= `pitch.change` (f_w = w / 2 pi): a measurement of w, H = [0 1], of variance
-  r_p = (2 pi max(p, `pitch.precision`) f)^2; without a readout, one beyond CHANGE_SIGMAS standard deviations of
-  the innovation of a pitch of the floor precision (nu^2 > CHANGE_SIGMAS^2 (P_w + (2 pi
+  r_p = (2 pi max(p, `pitch.precision`) f)^2; without a readout, one beyond CHANGE_SIGMAS
+  standard deviations of the innovation of a pitch of the floor precision (nu^2 > CHANGE_SIGMAS^2 (P_w + (2 pi
   `pitch.precision` f)^2)) is a change of the rate: P_w is first widened by nu^2 (as a readout's
   change is caught, `FrequencyBlock.update`) and the pitch taken at that floor precision. A wide
   peak (the breath's, a few periods in its window) is an imprecise rate, but one that moves away
@@ -29,8 +29,7 @@ A pitch f of relative standard deviation p is fused into its cycle's (phi, w) fi
 A heart-rate readout f_ecg stands for the fundamental f_ecg / k, with k the beats per motion
 period: k = 2 once the pitch lies within BEAT_PAIR of f_ecg / 2, k = 1 once it lies within
 BEAT_PAIR of f_ecg (or before any pitch), else k as it was; the readout then chooses the octave:
-a pitch an octave from w is not fused. A change of k resets w to f_ecg / k as
-above. The readout is a measurement of w at every step; its variance is learned by covariance
+a pitch an octave from w is not fused. A change of k resets w to f_ecg / k as above. The readout is a measurement of w at every step; its variance is learned by covariance
 matching against the motion: at each pitch f (variance r_p) the difference d = f_ecg / k - f has
 E[d^2] = r + r_p for a readout of variance r, so
 
