@@ -7,7 +7,7 @@ drive wires alone (T <- T + dt Edot while the front foot is free): the tracker t
 window's mean and trend out, so y needs no E, and the filter's E, which a misfitting model drags
 with the heart, cannot bend the spectrum. The trackers search the heart's on 0.5-3.5 Hz over
 8 s (its lines below 6 Hz, with the octave test), the breath's on 0.1-0.6 Hz over 20 s (lines below 1 Hz, no octave test, six agreeing searches before
-the first estimate, and only while the ventilator's readout is stopped). What the filter's
+the first estimate), fed only while the ventilator's readout is stopped. What the filter's
 Fourier series takes as the cardiac fundamental f_c = w_c / 2 pi is the motion's: on a heart
 whose motion repeats every two beats (a strong second harmonic, in vivo) that is half the beat
 rate.
@@ -143,7 +143,7 @@ class MotionRates:
             self._fuse(ekf, CARDIAC, *cardiac.estimate, read[CARDIAC], dt)
         if cardiac.estimate and cardiac.count % cardiac.every == 0 and cardiac.held == 0:
             self._smooth(cardiac.estimate[0], dt * cardiac.stride * cardiac.every)
-        if resp.add(y, search=not read[RESPIRATION]):
+        if not read[RESPIRATION] and resp.add(y):
             self._fuse(ekf, RESPIRATION, *resp.estimate, False, dt)
 
     def _smooth(self, f: float, interval: float) -> None:

@@ -38,7 +38,7 @@ import numpy as np
 from numpy.fft import rfft  # imported with the module: numpy loads its fft package on first use
 
 MAX_STEP = 0.04         # s: the searched sequence's step at most (block means of the samples)
-PAD_BIN = 0.02          # Hz: the padded spectrum's bin at most
+PAD_BIN = 0.04          # Hz: the padded spectrum's bin at most
 RESOLUTION = 0.005      # relative step of the candidates' grid
 INTERVAL = 0.5          # s between searches
 AGREEMENT = 0.05        # relative spread of the searches that must agree before the first estimate
@@ -85,11 +85,15 @@ class PitchTracker:
         self.top = min(self.top_line, 0.45 / step)
         self.padded = 1 << int(math.ceil(math.log2(max(self.size, 1.0 / (PAD_BIN * step)))))
         self.bin = 1.0 / (self.padded * step)
-        # each candidate's harmonics below `top`, in padded bins, once for every search
+        # each candidate's harmonics below `top` as linear interpolation weights between the
+        # padded bins, once for every search: a score is then two gathers and a bincount
         self._counts = np.maximum(1, np.floor(self.top / self.grid)).astype(int)
         harmonics = np.arange(1, int(self._counts.max()) + 1)
-        self._used = harmonics[None, :] <= self._counts[:, None]
-        self._line_bins = (np.outer(self.grid, harmonics) / self.bin)[self._used]
+        used = harmonics[None, :] <= self._counts[:, None]
+        at = (np.outer(self.grid, harmonics) / self.bin)[used]
+        self._low_bin = at.astype(int)
+        self._above = at - self._low_bin
+        self._candidate = np.nonzero(used)[0]
         self._bins = np.arange(self.padded // 2 + 1)
         self.buffer = np.zeros((self.size, 3))  # block means, a ring
         self.count = 0  # block means taken
@@ -135,20 +139,27 @@ class PitchTracker:
     def samples(self) -> np.ndarray:
         """The window's block means, oldest first, less each axis's mean and trend, tapered."""
         m = min(self.count, self.size)
-        y = np.roll(self.buffer, -(self.count % self.size), axis=0) if self.count >= self.size else self.buffer[:m]
-        t = np.arange(m) - 0.5 * (m - 1)
-        y = y - y.mean(axis=0) - np.outer(t, t @ y / (t @ t))  # the least-squares line out
-        if self._taper is None or len(self._taper) != m:
-            self._taper = np.hanning(m)[:, None]
-        return y * self._taper
+        if self.count >= self.size:
+            start = self.count % self.size
+            y = np.concatenate((self.buffer[start:], self.buffer[:start]))
+        else:
+            y = self.buffer[:m].copy()
+        if self._taper is None or len(self._taper) != m:  # rebuilt while the window fills
+            t = np.arange(m) - 0.5 * (m - 1)
+            self._taper, self._slope = np.hanning(m)[:, None], (t / (t @ t), t[:, None])
+        weights, t = self._slope
+        y -= y.mean(axis=0)
+        y -= t * (weights @ y)  # the least-squares line out
+        y *= self._taper
+        return y
 
     def search(self) -> tuple[float, float]:
         """The pitch [Hz] of the window and its relative standard deviation."""
-        spectrum = rfft(self.samples(), n=self.padded, axis=0)
-        self._power = (spectrum.real ** 2 + spectrum.imag ** 2).sum(axis=1)
-        power = np.zeros(self._used.shape)
-        power[self._used] = np.interp(self._line_bins, self._bins, self._power)
-        score = power.sum(axis=1) / self._counts
+        spectrum = rfft(self.samples(), n=self.padded, axis=0).view(float)  # (bins, re im x 3)
+        P = self._power = np.einsum("ij,ij->i", spectrum, spectrum)
+        low, above = P[self._low_bin], P[self._low_bin + 1]
+        lines = low + self._above * (above - low)
+        score = np.bincount(self._candidate, lines, len(self.grid)) / self._counts
         i = int(np.argmax(score))
         f = float(self.grid[i])
         if self.subharmonic > 0.0:
@@ -160,10 +171,16 @@ class PitchTracker:
         return np.interp(frequencies / self.bin, self._bins, self._power)
 
     def _lines(self, f: float) -> tuple[float, float]:
-        """Mean power of the odd and of the even harmonics of f below `top`."""
-        h = np.arange(1, max(2, int(self.top / f)) + 1)
-        P = self.power(h * f)
-        return float(P[h % 2 == 1].mean()), float(P[h % 2 == 0].mean())
+        """Mean power of the odd and of the even harmonics of f below `top` (a few lines: read one
+        by one, linear between the bins)."""
+        item, sums, counts = self._power.item, [0.0, 0.0], [0, 0]
+        for h in range(1, max(2, int(self.top / f)) + 1):
+            x = h * f / self.bin
+            i = int(x)
+            low = item(i)
+            sums[h % 2] += low + (x - i) * (item(i + 1) - low)
+            counts[h % 2] += 1
+        return sums[1] / counts[1], sums[0] / counts[0]
 
     def _octave(self, f: float) -> float:
         for _ in range(2):  # at most an octave each way
