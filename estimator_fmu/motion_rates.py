@@ -132,18 +132,19 @@ class MotionRates:
             return
         if self.readout_jumped > 0.0:
             self.readout_jumped -= dt
-        travel = self.travel
-        y = [position[0] - travel[0], position[1] - travel[1], position[2] - travel[2]]
-        r0, r1, r2 = respiration
+        (t0, t1, t2), (r0, r1, r2) = self.travel, respiration
+        z0, z1, z2 = position[0] - t0, position[1] - t1, position[2] - t2
         resp, cardiac = self.trackers
         if cardiac.dt != dt:
             cardiac.start(dt)
             resp.start(dt)
-        if cardiac.add([y[0] - r0, y[1] - r1, y[2] - r2]):
-            self._fuse(ekf, CARDIAC, *cardiac.estimate, read[CARDIAC], dt)
-        if cardiac.estimate and cardiac.count % cardiac.every == 0 and cardiac.held == 0:
-            self._smooth(cardiac.estimate[0], dt * cardiac.stride * cardiac.every)
-        if not read[RESPIRATION] and resp.add(y):
+        taken = cardiac.add([z0 - r0, z1 - r1, z2 - r2])
+        if taken is not None:  # searched
+            if taken:
+                self._fuse(ekf, CARDIAC, *cardiac.estimate, read[CARDIAC], dt)
+            if cardiac.estimate:
+                self._smooth(cardiac.estimate[0], dt * cardiac.stride * cardiac.every)
+        if not read[RESPIRATION] and resp.add([z0, z1, z2]):
             self._fuse(ekf, RESPIRATION, *resp.estimate, False, dt)
 
     def _smooth(self, f: float, interval: float) -> None:

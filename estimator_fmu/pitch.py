@@ -104,22 +104,23 @@ class PitchTracker:
         self.estimate = None
         self._taper: np.ndarray | None = None
 
-    def add(self, y: list[float], search: bool = True) -> bool:
-        """The next sample (three axes); returns whether a new estimate was taken. `search`: whether a
-        due search is made (else the samples are only kept)."""
+    def add(self, y: list[float], search: bool = True) -> bool | None:
+        """The next sample (three axes); returns None where no search was made, else whether the
+        search's pitch became the estimate. `search`: whether a due search is made (else the
+        samples are only kept)."""
         block = self.block
         block[0] += y[0]
         block[1] += y[1]
         block[2] += y[2]
         self.held += 1
         if self.held < self.stride:
-            return False
+            return None
         scale = 1.0 / self.held
         self.buffer[self.count % self.size] = (block[0] * scale, block[1] * scale, block[2] * scale)
         self.block, self.held = [0.0, 0.0, 0.0], 0
         self.count += 1
         if not search or self.count < self.minimum or self.count % self.every:
-            return False
+            return None
         return self._take(self.search())
 
     def _take(self, found: tuple[float, float]) -> bool:
