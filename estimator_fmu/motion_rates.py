@@ -47,7 +47,9 @@ heart_rate_est: with a readout, k w_c / 2 pi; without, once a pitch has come, th
 in log (time constant RATE_TIME_CONSTANT: log f_s <- log f_s + (dt / tau) log(f / f_s), restarted
 at an octave jump) times the beats per period, 2 where f_s is below `pitch.heart_min_rate` (a
 beat pair: an assumption the motion alone cannot check), else 1; its standard deviation that
-rate times max(p, `pitch.precision`).
+rate times max(2 p, `pitch.precision`), the peak's half-width at half its height: the spread of
+the rates of the window's beats, which a heart that varies from beat to beat widens (p, a
+quarter of the peak's full width, is the precision of the window's mean rate).
 """
 from __future__ import annotations
 
@@ -206,4 +208,4 @@ class MotionRates:
         if read or not self.smoothed:
             return self.beat_ratio * fundamental_std
         f = self.heart_rate(0.0, False)
-        return f * max(self.trackers[CARDIAC].estimate[1], self.precision)
+        return f * max(2.0 * self.trackers[CARDIAC].estimate[1], self.precision)

@@ -61,12 +61,29 @@ def test_a_pitch_below_the_heart_min_rate_is_reported_as_a_beat_pair():
     assert rates.heart_rate(0.85, read=True) == pytest.approx(1.7)  # with a readout: k w
 
 
-def test_heart_rate_std_is_the_pitch_precision_of_heart_rate_est():
+def test_heart_rate_std_is_the_pitch_peaks_half_width():
     rates = MotionRates(EstimatorParameters())
     tracker = rates.trackers[1]
     tracker.estimate, rates.smoothed = (0.86, 0.04), 0.86
-    assert rates.heart_rate_std(0.001, read=False) == pytest.approx(1.72 * 0.04)
+    assert rates.heart_rate_std(0.001, read=False) == pytest.approx(1.72 * 0.08)  # the peak's half-width
     tracker.estimate = (0.86, 0.001)
     assert rates.heart_rate_std(0.001, read=False) == pytest.approx(1.72 * 0.01)  # the floor, pitch.precision
     rates.beat_ratio = 2
     assert rates.heart_rate_std(0.003, read=True) == pytest.approx(0.006)
+
+
+def test_heart_rate_std_without_readouts_covers_the_porcine_hearts_beats():
+    """Against the beat-to-beat truth after 10 s: most samples within 2 standard deviations."""
+    from research.nonperiodic.records import porcine
+    track = porcine(range(1, 2), 0.04)[0]
+    inputs = {**{n: bench.INPUT_STARTS[n] for n in bench.INPUT_NAMES}, **bench.STILL_NO_READOUTS}
+    inputs.update(zip(("tracker.x", "tracker.y", "tracker.z"), track.z[0].tolist()))
+    estimator = bench.Estimator(bench.parameters(), inputs)
+    z = []
+    for k in range(len(track.z) - 1):
+        inputs.update(zip(("tracker.x", "tracker.y", "tracker.z"), track.z[k].tolist()))
+        estimator.step(inputs, 0.04)
+        if k >= 250:
+            out = estimator.outputs
+            z.append(abs(out["heart_rate_est"] - track.heart_rate[k + 1]) / out["heart_rate_std"])
+    assert np.mean(np.array(z) <= 2.0) >= 0.85
