@@ -7,7 +7,8 @@ drive wires alone (T <- T + dt Edot while the front foot is free): the tracker t
 window's mean and trend out, so y needs no E, and the filter's E, which a misfitting model drags
 with the heart, cannot bend the spectrum. The trackers search the heart's on 0.5-3.5 Hz over
 8 s (its lines below 6 Hz, with the octave test), the breath's on 0.1-0.6 Hz over 20 s (lines below 1 Hz, no octave test, six agreeing searches before
-the first estimate), fed only while the ventilator's readout is stopped. What the filter's
+the first estimate; searched only while the ventilator's readout is stopped, its window kept
+throughout so that it is full when the readout stops). What the filter's
 Fourier series takes as the cardiac fundamental f_c = w_c / 2 pi is the motion's: on a heart
 whose motion repeats every two beats (a strong second harmonic, in vivo) that is half the beat
 rate.
@@ -75,7 +76,8 @@ def cardiac_tracker() -> PitchTracker:
 
 
 def respiration_tracker() -> PitchTracker:
-    return PitchTracker(low=0.1, high=0.6, window=20.0, min_window=12.0, top=1.0, subharmonic=0.0, agree=6)
+    return PitchTracker(low=0.1, high=0.6, window=20.0, min_window=12.0, top=1.0, subharmonic=0.0, agree=6,
+                        pad_bin=0.005)
 
 
 class MotionRates:
@@ -146,7 +148,7 @@ class MotionRates:
                 self._fuse(ekf, CARDIAC, *cardiac.estimate, read[CARDIAC], dt)
             if cardiac.estimate:
                 self._smooth(cardiac.estimate[0], dt * cardiac.stride * cardiac.every)
-        if not read[RESPIRATION] and resp.add([z0, z1, z2]):
+        if resp.add([z0, z1, z2], search=not read[RESPIRATION]):
             self._fuse(ekf, RESPIRATION, *resp.estimate, False, dt)
 
     def _smooth(self, f: float, interval: float) -> None:

@@ -5,7 +5,7 @@ The samples y_k (the tracked position less E, three axes) are averaged in blocks
 samples, so that the searched sequence has a step ds = stride dt of at most MAX_STEP at any
 sample rate (at 100 Hz four samples a block; the lines searched lie far below its Nyquist rate).
 Every INTERVAL, over the last `window` seconds (at least `min_window`), each axis less its mean
-and linear trend and Hann tapered (w_k), one zero-padded FFT (bins of at most PAD_BIN) gives
+and linear trend and Hann tapered (w_k), one zero-padded FFT (bins of at most `pad_bin`) gives
 
     P(f) = sum_j |sum_k w_k y_jk e^(-2 pi i f k ds)|^2,
 
@@ -38,7 +38,6 @@ import numpy as np
 from numpy.fft import rfft  # imported with the module: numpy loads its fft package on first use
 
 MAX_STEP = 0.04         # s: the searched sequence's step at most (block means of the samples)
-PAD_BIN = 0.04          # Hz: the padded spectrum's bin at most
 RESOLUTION = 0.005      # relative step of the candidates' grid
 INTERVAL = 0.5          # s between searches
 AGREEMENT = 0.05        # relative spread of the searches that must agree before the first estimate
@@ -63,12 +62,15 @@ class PitchTracker:
         The octave test's power ratio; 0: no octave test.
     agree : int
         Searches that must agree before the first estimate.
+    pad_bin : float
+        The padded spectrum's bin at most [Hz]: a small share of the lowest candidate, as the
+        peak is read between the bins.
     """
 
     def __init__(self, low: float, high: float, window: float, min_window: float, top: float,
-                 subharmonic: float, agree: int = 1) -> None:
+                 subharmonic: float, agree: int = 1, pad_bin: float = 0.04) -> None:
         self.low, self.high, self.window, self.min_window = low, high, window, min_window
-        self.top_line, self.subharmonic, self.agree = top, subharmonic, agree
+        self.top_line, self.subharmonic, self.agree, self.pad_bin = top, subharmonic, agree, pad_bin
         n = int(math.ceil(math.log(high / low) / RESOLUTION))
         self.grid = low * np.exp(RESOLUTION * np.arange(n + 1))
         self.dt = 0.0  # the sample step; 0 until `start`
@@ -83,7 +85,7 @@ class PitchTracker:
         self.minimum = min(self.size, max(MIN_SIZE, int(round(self.min_window / step))))
         self.every = max(1, int(round(INTERVAL / step)))
         self.top = min(self.top_line, 0.45 / step)
-        self.padded = 1 << int(math.ceil(math.log2(max(self.size, 1.0 / (PAD_BIN * step)))))
+        self.padded = 1 << int(math.ceil(math.log2(max(self.size, 1.0 / (self.pad_bin * step)))))
         self.bin = 1.0 / (self.padded * step)
         # each candidate's harmonics below `top` as linear interpolation weights between the
         # padded bins, once for every search: a score is then two gathers and a bincount
