@@ -87,3 +87,20 @@ def test_heart_rate_std_without_readouts_covers_the_porcine_hearts_beats():
             out = estimator.outputs
             z.append(abs(out["heart_rate_est"] - track.heart_rate[k + 1]) / out["heart_rate_std"])
     assert np.mean(np.array(z) <= 2.0) >= 0.85
+
+
+def test_the_in_vivo_series_fundamental_is_the_motions():
+    """The filter's cardiac fundamental follows the motion's 0.86 Hz pitch, not the 1.72 Hz line."""
+    record = bench.read(bench.INVIVO)
+    track = record.point(1)
+    inputs = {**{n: bench.INPUT_STARTS[n] for n in bench.INPUT_NAMES}, **bench.STILL_NO_READOUTS}
+    inputs.update(zip(("tracker.x", "tracker.y", "tracker.z"), track[0].tolist()))
+    estimator = bench.Estimator(bench.parameters(), inputs)
+    fundamentals = []
+    for k in range(len(track) - 1):
+        inputs.update(zip(("tracker.x", "tracker.y", "tracker.z"), track[k].tolist()))
+        estimator.step(inputs, record.frame_step)
+        if k >= 250:
+            fundamentals.append(estimator.ekf.frequencies.omega[1] / (2 * np.pi))
+    assert 0.74 <= min(fundamentals) and max(fundamentals) <= 0.97
+    assert estimator.motion_rates.smoothed < 1.0 < estimator.outputs["heart_rate_est"]
