@@ -68,6 +68,7 @@ RESET_SPREAD = 0.02        # relative standard deviation of a rate reset to the 
 RESET_PHASE_VARIANCE = 0.5  # rad2: the heart's phase variance after a reset (its waveform relearned)
 CHANGE_SIGMAS = 1.5  # a pitch this many standard deviations from w is a change of the rate
 READOUT_TIME_CONSTANT = 5.0  # s: of a readout's variance learned against the pitch
+STEP_TOLERANCE = 1e-6  # relative: a sample step this near the trackers' is theirs
 READOUT_JUMP = 0.1  # a readout this far (relative) from the last one is a rate change the pitch has yet to see
 
 
@@ -139,7 +140,7 @@ class MotionRates:
         (t0, t1, t2), (r0, r1, r2) = self.travel, respiration
         z0, z1, z2 = position[0] - t0, position[1] - t1, position[2] - t2
         resp, cardiac = self.trackers
-        if cardiac.dt != dt:
+        if abs(dt - cardiac.dt) > STEP_TOLERANCE * dt:  # a host's steps differ by rounding: the same step
             cardiac.start(dt)
             resp.start(dt)
         taken = cardiac.add([z0 - r0, z1 - r1, z2 - r2])

@@ -104,3 +104,13 @@ def test_the_in_vivo_series_fundamental_is_the_motions():
             fundamentals.append(estimator.ekf.frequencies.omega[1] / (2 * np.pi))
     assert 0.74 <= min(fundamentals) and max(fundamentals) <= 0.97
     assert estimator.motion_rates.smoothed < 1.0 < estimator.outputs["heart_rate_est"]
+
+
+def test_a_step_that_differs_by_rounding_keeps_the_trackers():
+    from estimator_fmu.ekf import FourierEKF
+    rates = MotionRates(EstimatorParameters())
+    ekf = FourierEKF(EstimatorParameters(), np.zeros(3), [1.0, 0.0, 0.0, 0.0], [0.25, 1.16])
+    for k in range(10):
+        rates.step(ekf, [0.1 * k, 0.0, 0.0], (0.0, 0.0, 0.0), [False, False], 0.01 + (1e-17 if k % 2 else -1e-17) + 1e-15 * k)
+    cardiac = rates.trackers[1]
+    assert cardiac.count == 2 and cardiac.held == 2  # ten samples in blocks of four, none forgotten
