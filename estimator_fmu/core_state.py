@@ -180,7 +180,7 @@ def load(core: Estimator, values: dict[str, object]) -> None:
     core.model_error.mean = _floats(v["model_error.mean"])
     core.model_error.last = None if v["model_error.last"] is None else _floats(v["model_error.last"])
     _load_ahead_error(core.ahead_error, v)
-    _load_pitch(core, v)  # before the filter: whether the positions time the heart follows from it
+    _load_pitch(core, v)
     _load_filter(core, v)
     beat = core.beat
     beat.lengths = _floats(v["beat.lengths"])[:v["beat.count"]]
@@ -243,7 +243,7 @@ def _load_filter(core: Estimator, v: dict[str, object]) -> None:
         ekf.position_variance = _floats(v["ekf.position_variance"])
     frequencies.motion_measured = [bool(b) for b in np.asarray(v["ekf.frequencies.motion_measured"])]
     frequencies.motion_disagreement = _floats(v["ekf.frequencies.motion_disagreement"])
-    ekf.time_heart_by_motion(core.converged and not core.clock_runs and core._pitched())  # as the last step left it
+    ekf.time_heart_by_motion(core.converged and not core.clock_runs)  # as the last step left it
     ekf._regress()
 
 

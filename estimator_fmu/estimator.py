@@ -215,7 +215,7 @@ class Estimator:
                   readout if RATE_LOW <= readout <= RATE_HIGH else 0.0)
         live = self._clock_live()
         # until convergence the waveform is not yet known: its phase says little of the heart's
-        self.ekf.time_heart_by_motion(self.converged and not live and self._pitched())
+        self.ekf.time_heart_by_motion(self.converged and not live)
         if not live:
             self.phase_variance, self.clock_runs = 0.0, False
             return None
@@ -236,11 +236,6 @@ class Estimator:
         which it can where the motion's period is one beat."""
         return (self.beat.live and self.params.beat_clock and self.params.noise_preset == 0
                 and self.motion_rates.beat_ratio == 1)
-
-    def _pitched(self) -> bool:
-        """Whether the motion's rate is known, so that the positions may time the heart: a pitch
-        has come (or the search is off, the rate the readouts' or the start's)."""
-        return self.motion_rates.pitched or not self.motion_rates.enabled
 
     def _fundamentals(self, readouts: list[float], ecg_valid: bool) -> list[float]:
         """The readouts as the cycles' fundamentals: a heart-rate readout stands for the motion's
