@@ -44,6 +44,8 @@ AGREEMENT = 0.05        # relative spread of the searches that must agree before
 PERSIST = 4             # searches in a row an octave jump must be found in (2 s)
 OCTAVE = 1.6            # a ratio of two rates beyond this is an octave apart
 MIN_SIZE = 16           # samples of the shortest window
+CHANGE = 0.06           # relative: a short window's pitch this far from the estimate is a change
+FINE = np.exp(np.linspace(-2 * RESOLUTION, 2 * RESOLUTION, 17))  # the refining grid, relative
 
 
 class PitchTracker:
@@ -68,11 +70,12 @@ class PitchTracker:
     """
 
     def __init__(self, low: float, high: float, window: float, min_window: float, top: float,
-                 subharmonic: float, agree: int = 1, pad_bin: float = 0.04) -> None:
-        self.low, self.high, self.window, self.min_window = low, high, window, min_window
+                 subharmonic: float, agree: int = 1, pad_bin: float = 0.04, short: float = 0.0) -> None:
+        self.low, self.high, self.window, self.min_window, self.short = low, high, window, min_window, short
         self.top_line, self.subharmonic, self.agree, self.pad_bin = top, subharmonic, agree, pad_bin
         n = int(math.ceil(math.log(high / low) / RESOLUTION))
         self.grid = low * np.exp(RESOLUTION * np.arange(n + 1))
+        self.grid_list = self.grid.tolist()
         self.dt = 0.0  # the sample step; 0 until `start`
         self.estimate: tuple[float, float] | None = None  # (Hz, relative standard deviation)
 
@@ -87,24 +90,57 @@ class PitchTracker:
         self.top = min(self.top_line, 0.45 / step)
         self.padded = 1 << int(math.ceil(math.log2(max(self.size, 1.0 / (self.pad_bin * step)))))
         self.bin = 1.0 / (self.padded * step)
-        # each candidate's harmonics below `top` as linear interpolation weights between the
-        # padded bins, once for every search: a score is then two gathers and a bincount
-        self._counts = np.maximum(1, np.floor(self.top / self.grid)).astype(int)
-        harmonics = np.arange(1, int(self._counts.max()) + 1)
-        used = harmonics[None, :] <= self._counts[:, None]
-        at = (np.outer(self.grid, harmonics) / self.bin)[used]
-        self._low_bin = at.astype(int)
-        self._above = at - self._low_bin
-        self._candidate = np.nonzero(used)[0]
-        self._bins = np.arange(self.padded // 2 + 1)
-        self.buffer = np.zeros((self.size, 3))  # block means, a ring
+        # the bins any line read lies between: the octave test reads up to twice the highest candidate
+        self._nbins = min(self.padded // 2 + 1, int(max(self.top, 2.0 * self.high) / self.bin) + 3)
+        self._bins = np.arange(self._nbins)
+        self._scores = self._scoring()
+        self._detrend: dict[int, tuple] = {}  # by window length: its taper and trend's projection
+        self._refining: dict[int, np.ndarray] = {}  # by harmonic count: the fine grid's lines over f
+        self._ring = np.zeros((3, 2 * self.size))  # block means by axis, a ring written twice: a window is a view
         self.count = 0  # block means taken
+        self.origin = 0  # the block the window starts at the earliest (a change restarts it)
         self.block = [0.0, 0.0, 0.0]  # the sum of the block being taken
         self.held = 0  # samples in it
         self.jumps = 0  # searches in a row that found an octave away from the estimate
         self.recent: list[float] = []  # the last searches' pitches, while the first estimate waits
+        self.suspect = 0.0  # [Hz] the short window's pitch that found a change, awaiting confirmation
+        self.changed = False  # the last search found a change (its window restarted)
         self.estimate = None
-        self._taper: np.ndarray | None = None
+        self.short_size = max(MIN_SIZE, int(round(self.short / step))) if self.short else 0
+
+    def _scoring(self) -> np.ndarray:
+        """S(f) as one matrix over the bins below `top`: each candidate's harmonics as linear
+        interpolation weights between the padded bins, over their count."""
+        counts = np.maximum(1, np.floor(self.top / self.grid)).astype(int)
+        harmonics = np.arange(1, int(counts.max()) + 1)
+        used = harmonics[None, :] <= counts[:, None]
+        at = (np.outer(self.grid, harmonics) / self.bin)[used]
+        low, candidate = at.astype(int), np.nonzero(used)[0]
+        weights = np.zeros((len(self.grid), int(low.max()) + 2))
+        np.add.at(weights, (candidate, low), (1.0 - (at - low)) / counts[candidate])
+        np.add.at(weights, (candidate, low + 1), (at - low) / counts[candidate])
+        return weights
+
+    def _detrending(self, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """For m block means: the taper w, and A, B with y A B the mean and linear trend of y."""
+        found = self._detrend.get(m)
+        if found is None:
+            t = np.arange(m) - 0.5 * (m - 1)
+            taper = np.hanning(m)
+            A = np.column_stack((np.full(m, 1.0 / m), t / (t @ t)))
+            found = self._detrend[m] = (taper, A, np.vstack((np.ones(m), t)) * taper)
+        return found
+
+    @property
+    def buffer(self) -> np.ndarray:
+        """The block means' ring (`size` rows, the next written at count % size)."""
+        return self._ring[:, :self.size].T
+
+    @buffer.setter
+    def buffer(self, values: np.ndarray) -> None:
+        ring, values = self._ring, np.asarray(values, dtype=float).T
+        ring[:, :self.size] = values
+        ring[:, self.size:] = values
 
     def add(self, y: list[float], search: bool = True) -> bool | None:
         """The next sample (three axes); returns None where no search was made, else whether the
@@ -117,13 +153,44 @@ class PitchTracker:
         self.held += 1
         if self.held < self.stride:
             return None
-        scale = 1.0 / self.held
-        self.buffer[self.count % self.size] = (block[0] * scale, block[1] * scale, block[2] * scale)
+        return self.take_block(search)
+
+    def take_block(self, search: bool = True) -> bool | None:
+        """The block's mean into the window (`add` once `held` reaches `stride`), and a search if due."""
+        block, scale = self.block, 1.0 / self.held
+        x, y, z = self._ring
+        at, again = self.count % self.size, self.count % self.size + self.size
+        x[at] = x[again] = block[0] * scale
+        y[at] = y[again] = block[1] * scale
+        z[at] = z[again] = block[2] * scale
         self.block, self.held = [0.0, 0.0, 0.0], 0
         self.count += 1
         if not search or self.count < self.minimum or self.count % self.every:
             return None
+        self.changed = False
+        if self.short_size and self.estimate is not None and self.count - self.origin > self.short_size:
+            changed = self._changed()
+            self.changed = changed is not None
+            if self.changed:
+                self.origin = self.count - self.short_size
+                self.jumps, self.estimate = 0, changed
+                return True
         return self._take(self.search())
+
+    def _changed(self) -> tuple[float, float] | None:
+        """The short window's pitch where it has found a change in two searches in a row: a pitch
+        off the estimate by more than CHANGE (within an octave of it), the two within AGREEMENT."""
+        score = self._score(self._power(self.short_size))
+        i = int(np.argmax(score))
+        f, now = self.grid_list[i], self.estimate[0]
+        if octave_apart(f, now) or abs(f / now - 1.0) <= CHANGE:
+            self.suspect = 0.0
+            return None
+        suspect, self.suspect = self.suspect, f
+        if not suspect or abs(f / suspect - 1.0) > AGREEMENT:
+            return None
+        self.suspect = 0.0
+        return self._refine(f), _half_width(score, i)
 
     def _take(self, found: tuple[float, float]) -> bool:
         """Whether the search's pitch becomes the estimate (the agreement and the octave persistence)."""
@@ -139,44 +206,40 @@ class PitchTracker:
         self.estimate = found
         return True
 
-    def samples(self) -> np.ndarray:
-        """The window's block means, oldest first, less each axis's mean and trend, tapered."""
-        m = min(self.count, self.size)
-        if self.count >= self.size:
-            start = self.count % self.size
-            y = np.concatenate((self.buffer[start:], self.buffer[:start]))
-        else:
-            y = self.buffer[:m].copy()
-        if self._taper is None or len(self._taper) != m:  # rebuilt while the window fills
-            t = np.arange(m) - 0.5 * (m - 1)
-            self._taper, self._slope = np.hanning(m)[:, None], (t / (t @ t), t[:, None])
-        weights, t = self._slope
-        y -= y.mean(axis=0)
-        y -= t * (weights @ y)  # the least-squares line out
-        y *= self._taper
-        return y
+    def _power(self, m: int) -> np.ndarray:
+        """P at the read bins of the last m block means."""
+        start = (self.count - m) % self.size
+        window = self._ring[:, start:start + m]
+        taper, A, B = self._detrending(m)
+        y = window * taper
+        y -= (window @ A) @ B  # the mean and least-squares line out, tapered
+        spectrum = rfft(y, n=self.padded)[:, :self._nbins].view(float)  # 3 axes, (re, im) by bin
+        P = np.einsum("ij,ij->j", spectrum, spectrum)
+        self._P = P = P[0::2] + P[1::2]
+        return P
+
+    def _score(self, P: np.ndarray) -> np.ndarray:
+        scores = self._scores
+        return scores @ P[:scores.shape[1]]
 
     def search(self) -> tuple[float, float]:
         """The pitch [Hz] of the window and its relative standard deviation."""
-        spectrum = rfft(self.samples(), n=self.padded, axis=0).view(float)  # (bins, re im x 3)
-        P = self._power = np.einsum("ij,ij->i", spectrum, spectrum)
-        low, above = P[self._low_bin], P[self._low_bin + 1]
-        lines = low + self._above * (above - low)
-        score = np.bincount(self._candidate, lines, len(self.grid)) / self._counts
+        score = self._score(self._power(min(self.count - self.origin, self.size)))
         i = int(np.argmax(score))
-        f = float(self.grid[i])
+        f = self.grid_list[i]
         if self.subharmonic > 0.0:
             f = self._octave(f)
         return self._refine(f), _half_width(score, i)
 
     def power(self, frequencies: np.ndarray) -> np.ndarray:
-        """P(f) summed over the axes at any frequencies [Hz] (linear between the bins)."""
-        return np.interp(frequencies / self.bin, self._bins, self._power)
+        """P(f) summed over the axes at any frequencies [Hz] below the read bins (linear between
+        them), of the last search's window."""
+        return np.interp(frequencies / self.bin, self._bins, self._P)
 
     def _lines(self, f: float) -> tuple[float, float]:
         """Mean power of the odd and of the even harmonics of f below `top` (a few lines: read one
         by one, linear between the bins)."""
-        item, sums, counts = self._power.item, [0.0, 0.0], [0, 0]
+        item, sums, counts = self._P.item, [0.0, 0.0], [0, 0]
         for h in range(1, max(2, int(self.top / f)) + 1):
             x = h * f / self.bin
             i = int(x)
@@ -188,11 +251,11 @@ class PitchTracker:
     def _octave(self, f: float) -> float:
         for _ in range(2):  # at most an octave each way
             half_odd, half_even = self._lines(0.5 * f)  # the half's even lines are f's own
-            if half_odd > self.subharmonic * half_even and 0.5 * f >= self.grid[0]:
+            if half_odd > self.subharmonic * half_even and 0.5 * f >= self.grid_list[0]:
                 f *= 0.5
                 continue
             odd, even = self._lines(f)
-            if odd < self.subharmonic * even and 2.0 * f <= self.grid[-1]:
+            if odd < self.subharmonic * even and 2.0 * f <= self.grid_list[-1]:
                 f *= 2.0
                 continue
             break
@@ -200,20 +263,23 @@ class PitchTracker:
 
     def _refine(self, f: float) -> float:
         """The harmonic sum's peak near f on a fine grid (its harmonics weighed by their power)."""
-        fine = f * np.exp(np.linspace(-2 * RESOLUTION, 2 * RESOLUTION, 17))
-        h = np.arange(1, max(1, int(self.top / f)) + 1)
-        score = self.power(np.outer(fine, h).ravel()).reshape(len(fine), len(h)).sum(axis=1)
-        return float(fine[int(np.argmax(score))])
+        count = max(1, int(self.top / f))
+        lines = self._refining.get(count)
+        if lines is None:
+            lines = self._refining[count] = np.outer(FINE, np.arange(1, count + 1)).ravel() / self.bin
+        score = np.interp(f * lines, self._bins, self._P).reshape(len(FINE), count).sum(axis=1)
+        return f * FINE.item(int(np.argmax(score)))
 
 
 def _half_width(score: np.ndarray, i: int) -> float:
     """Relative standard deviation of the pitch: the score's peak half-width, at least a grid step."""
-    half = 0.5 * score[i]
+    item, last = score.item, len(score) - 1
+    half = 0.5 * item(i)
     lo = i
-    while lo > 0 and score[lo] > half:
+    while lo > 0 and item(lo) > half:
         lo -= 1
     hi = i
-    while hi < len(score) - 1 and score[hi] > half:
+    while hi < last and item(hi) > half:
         hi += 1
     return max(RESOLUTION, 0.25 * (hi - lo) * RESOLUTION)
 
