@@ -109,7 +109,6 @@ def schema(core: Estimator) -> StateSchema:
         fields += [Field(f"{prefix}.dt", "float", low=0.0), Field(f"{prefix}.buffer", "array", (None, 3)),
                    Field(f"{prefix}.count", "int", low=0), Field(f"{prefix}.block", "array", (3,)),
                    Field(f"{prefix}.held", "int", low=0), Field(f"{prefix}.jumps", "int", low=0),
-                   Field(f"{prefix}.origin", "int", low=0), Field(f"{prefix}.suspect", "float", low=0.0),
                    Field(f"{prefix}.recent", "array", (None,), low=0.0),
                    Field(f"{prefix}.estimate", "array", (2,), low=0.0, optional=True)]
     fields += [Field(f"outputs.{v.name}", _OUTPUT_KINDS[v.kind]) for v in OUTPUTS]
@@ -257,8 +256,6 @@ def _tracker_state(prefix: str, tracker: PitchTracker) -> dict[str, object]:
         f"{prefix}.block": np.array(tracker.block if started else [0.0] * 3, dtype=float),
         f"{prefix}.held": int(tracker.held) if started else 0,
         f"{prefix}.jumps": int(tracker.jumps) if started else 0,
-        f"{prefix}.origin": int(tracker.origin) if started else 0,
-        f"{prefix}.suspect": float(tracker.suspect) if started else 0.0,
         f"{prefix}.recent": np.array(tracker.recent if started else [], dtype=float),
         f"{prefix}.estimate": None if tracker.estimate is None else np.array(tracker.estimate, dtype=float),
     }
@@ -278,7 +275,6 @@ def _load_pitch(core: Estimator, v: dict[str, object]) -> None:
             tracker.buffer = np.array(v[f"{prefix}.buffer"], dtype=float)
             tracker.count, tracker.held, tracker.jumps = int(v[f"{prefix}.count"]), int(v[f"{prefix}.held"]), int(v[f"{prefix}.jumps"])
             tracker.block = _floats(v[f"{prefix}.block"])
-            tracker.origin, tracker.suspect = int(v[f"{prefix}.origin"]), float(v[f"{prefix}.suspect"])
             tracker.recent = _floats(v[f"{prefix}.recent"])
         else:
             tracker.dt = 0.0

@@ -384,10 +384,7 @@ class Estimator:
         out["cardiac_phase"] = cardiac
         out["resp_rate_est"] = resp_rate = omega_r / TWO_PI
         live = self._clock_live() if clock_live is None else clock_live
-        # while the beat clock times the heart and the readout is a beat late (ecg.rr_interval), the
-        # rate of the clock's beat: the filter's follows the readout, the last beat's
-        out["heart_rate_est"] = heart_rate = (self.beat.rate() if live and p.ecg_rr_interval else
-                                              self.motion_rates.heart_rate(omega_c / TWO_PI, ekf.frequencies.live[1]))
+        out["heart_rate_est"] = heart_rate = self._heart_rate(live, omega_c)
         out["step_permitted"] = permitted
         out["step_command"] = command
         out["status"] = int(self.status)
@@ -396,6 +393,20 @@ class Estimator:
         out["cardiac_phase_from_ecg"] = live or cardiac_offset.physiological(heart_rate)
         self._write_deviations(live, picked, A0, A1, A2)
         return finite
+
+    def _heart_rate(self, live: bool, omega_c: float) -> float:
+        """heart_rate_est [Hz]. While the beat clock times the heart: with a readout a beat late
+        (ecg.rr_interval), the rate of the clock's beat (the filter's follows the readout, the last
+        beat's); with the readout stopped, that of the clock's predicted beat (the motion's pitch
+        sees a change of the rate only once its window has; the beat's own rate, 1 / the time
+        since its R wave once that outlasts the prediction, jitters with the R waves' sampling).
+        Else the readout's or the motion's (`MotionRates.heart_rate`)."""
+        read = self.ekf.frequencies.live[CARDIAC]
+        if live and self.params.ecg_rr_interval:
+            return self.beat.rate()
+        if live and not read:
+            return 1.0 / self.beat.predicted
+        return self.motion_rates.heart_rate(omega_c / TWO_PI, read)
 
     def _write_deviations(self, live: bool, picked: tuple[float, ...], A0: float, A1: float, A2: float) -> None:
         """The outputs' standard deviations (estimator_fmu.uncertainty, eq. 1-4 there). H P H^T is
@@ -445,7 +456,7 @@ class Estimator:
         out["resp_phase_std"] = phase_std(ss_r, sc_r, cc_r, s_r, c_r, 0.0)
         out["cardiac_phase_std"] = sqrt(clock) / TWO_PI if self.clock_runs else phase_std(ss_c, sc_c, cc_c, s_c, c_c, vc)
         out["resp_rate_std"] = sqrt(wr) / TWO_PI
-        out["heart_rate_std"] = (self.clock_rate_std if live and p.ecg_rr_interval else
+        out["heart_rate_std"] = (self.clock_rate_std if live and (p.ecg_rr_interval or not frequencies.live[1]) else
                                  self.motion_rates.heart_rate_std(sqrt(wc) / TWO_PI, frequencies.live[1]))
 
 

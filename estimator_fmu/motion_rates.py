@@ -73,7 +73,7 @@ READOUT_JUMP = 0.1  # a readout this far (relative) from the last one is a rate 
 
 
 def cardiac_tracker() -> PitchTracker:
-    return PitchTracker(low=0.5, high=3.5, window=8.0, min_window=4.0, top=6.0, subharmonic=0.5, short=0.0)
+    return PitchTracker(low=0.5, high=3.5, window=8.0, min_window=4.0, top=6.0, subharmonic=0.5)
 
 
 def respiration_tracker() -> PitchTracker:
@@ -145,8 +145,6 @@ class MotionRates:
             resp.start(dt)
         taken = cardiac.add([z0 - r0, z1 - r1, z2 - r2])
         if taken is not None:  # searched
-            if cardiac.changed:
-                self.smoothed = 0.0  # the average starts afresh at the new rate
             if taken:
                 self._fuse(ekf, CARDIAC, *cardiac.estimate, read[CARDIAC], dt)
             if cardiac.estimate:

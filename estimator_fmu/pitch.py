@@ -44,7 +44,6 @@ AGREEMENT = 0.05        # relative spread of the searches that must agree before
 PERSIST = 4             # searches in a row an octave jump must be found in (2 s)
 OCTAVE = 1.6            # a ratio of two rates beyond this is an octave apart
 MIN_SIZE = 16           # samples of the shortest window
-CHANGE = 0.06           # relative: a short window's pitch this far from the estimate is a change
 FINE = np.exp(np.linspace(-2 * RESOLUTION, 2 * RESOLUTION, 17))  # the refining grid, relative
 
 
@@ -70,8 +69,8 @@ class PitchTracker:
     """
 
     def __init__(self, low: float, high: float, window: float, min_window: float, top: float,
-                 subharmonic: float, agree: int = 1, pad_bin: float = 0.04, short: float = 0.0) -> None:
-        self.low, self.high, self.window, self.min_window, self.short = low, high, window, min_window, short
+                 subharmonic: float, agree: int = 1, pad_bin: float = 0.04) -> None:
+        self.low, self.high, self.window, self.min_window = low, high, window, min_window
         self.top_line, self.subharmonic, self.agree, self.pad_bin = top, subharmonic, agree, pad_bin
         n = int(math.ceil(math.log(high / low) / RESOLUTION))
         self.grid = low * np.exp(RESOLUTION * np.arange(n + 1))
@@ -98,15 +97,11 @@ class PitchTracker:
         self._refining: dict[int, np.ndarray] = {}  # by harmonic count: the fine grid's lines over f
         self._ring = np.zeros((3, 2 * self.size))  # block means by axis, a ring written twice: a window is a view
         self.count = 0  # block means taken
-        self.origin = 0  # the block the window starts at the earliest (a change restarts it)
         self.block = [0.0, 0.0, 0.0]  # the sum of the block being taken
         self.held = 0  # samples in it
         self.jumps = 0  # searches in a row that found an octave away from the estimate
         self.recent: list[float] = []  # the last searches' pitches, while the first estimate waits
-        self.suspect = 0.0  # [Hz] the short window's pitch that found a change, awaiting confirmation
-        self.changed = False  # the last search found a change (its window restarted)
         self.estimate = None
-        self.short_size = max(MIN_SIZE, int(round(self.short / step))) if self.short else 0
 
     def _scoring(self) -> np.ndarray:
         """S(f) as one matrix over the bins below `top`: each candidate's harmonics as linear
@@ -167,30 +162,7 @@ class PitchTracker:
         self.count += 1
         if not search or self.count < self.minimum or self.count % self.every:
             return None
-        self.changed = False
-        if self.short_size and self.estimate is not None and self.count - self.origin > self.short_size:
-            changed = self._changed()
-            self.changed = changed is not None
-            if self.changed:
-                self.origin = self.count - self.short_size
-                self.jumps, self.estimate = 0, changed
-                return True
         return self._take(self.search())
-
-    def _changed(self) -> tuple[float, float] | None:
-        """The short window's pitch where it has found a change in two searches in a row: a pitch
-        off the estimate by more than CHANGE (within an octave of it), the two within AGREEMENT."""
-        score = self._score(self._power(self.short_size))
-        i = int(np.argmax(score))
-        f, now = self.grid_list[i], self.estimate[0]
-        if octave_apart(f, now) or abs(f / now - 1.0) <= CHANGE:
-            self.suspect = 0.0
-            return None
-        suspect, self.suspect = self.suspect, f
-        if not suspect or abs(f / suspect - 1.0) > AGREEMENT:
-            return None
-        self.suspect = 0.0
-        return self._refine(f), _half_width(score, i)
 
     def _take(self, found: tuple[float, float]) -> bool:
         """Whether the search's pitch becomes the estimate (the agreement and the octave persistence)."""
@@ -224,7 +196,7 @@ class PitchTracker:
 
     def search(self) -> tuple[float, float]:
         """The pitch [Hz] of the window and its relative standard deviation."""
-        score = self._score(self._power(min(self.count - self.origin, self.size)))
+        score = self._score(self._power(min(self.count, self.size)))
         i = int(np.argmax(score))
         f = self.grid_list[i]
         if self.subharmonic > 0.0:

@@ -84,7 +84,6 @@ def test_stopped_readouts_hold_their_value_and_the_rates_are_kept(fmu_dir):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the motion's pitch sees a step once its 8 s window has: about 8 s to 2 %")
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_a_20_percent_heart_rate_step_with_the_ecg_stopped_is_followed_within_2_percent_in_5_s(fmu_dir, seed):
     plant = {"seed": seed, "ecg.stop_time": 10.0, "cardiac.step_time": 15.0, "cardiac.step_factor": 1.2}
