@@ -137,19 +137,35 @@ class MotionRates:
             return
         if self.readout_jumped > 0.0:
             self.readout_jumped -= dt
-        (t0, t1, t2), (r0, r1, r2) = self.travel, respiration
-        z0, z1, z2 = position[0] - t0, position[1] - t1, position[2] - t2
         resp, cardiac = self.trackers
         if abs(dt - cardiac.dt) > STEP_TOLERANCE * dt:  # a host's steps differ by rounding: the same step
             cardiac.start(dt)
             resp.start(dt)
-        taken = cardiac.add([z0 - r0, z1 - r1, z2 - r2])
+        (t0, t1, t2), (r0, r1, r2) = self.travel, respiration
+        z0, z1, z2 = position[0] - t0, position[1] - t1, position[2] - t2
+        # both trackers' blocks taken here (`PitchTracker.add`, inline): they share the stride
+        block = resp.block
+        block[0] += z0
+        block[1] += z1
+        block[2] += z2
+        block = cardiac.block
+        block[0] += z0 - r0
+        block[1] += z1 - r1
+        block[2] += z2 - r2
+        cardiac.held = resp.held = held = cardiac.held + 1
+        if held >= cardiac.stride:
+            self._take_blocks(ekf, read, dt)
+
+    def _take_blocks(self, ekf: FourierEKF, read: list[bool], dt: float) -> None:
+        """The trackers' blocks into their windows, their searches where due, and the pitches found."""
+        resp, cardiac = self.trackers
+        taken = cardiac.take_block()
         if taken is not None:  # searched
             if taken:
                 self._fuse(ekf, CARDIAC, *cardiac.estimate, read[CARDIAC], dt)
             if cardiac.estimate:
                 self._smooth(cardiac.estimate[0], dt * cardiac.stride * cardiac.every)
-        if resp.add([z0, z1, z2], search=not read[RESPIRATION]):
+        if resp.take_block(search=not read[RESPIRATION]):
             self._fuse(ekf, RESPIRATION, *resp.estimate, False, dt)
 
     def _smooth(self, f: float, interval: float) -> None:

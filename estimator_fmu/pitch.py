@@ -33,6 +33,7 @@ many searches within AGREEMENT of each other.
 from __future__ import annotations
 
 import math
+from array import array
 
 import numpy as np
 from numpy.fft import rfft  # imported with the module: numpy loads its fft package on first use
@@ -95,7 +96,10 @@ class PitchTracker:
         self._scores = self._scoring()
         self._detrend: dict[int, tuple] = {}  # by window length: its taper and trend's projection
         self._refining: dict[int, np.ndarray] = {}  # by harmonic count: the fine grid's lines over f
-        self._ring = np.zeros((3, 2 * self.size))  # block means by axis, a ring written twice: a window is a view
+        # block means by axis, a ring written twice (any window is one slice), kept in an array of
+        # doubles that a block is written to without numpy and that numpy reads in place
+        self._store = array("d", bytes(8 * 6 * self.size))
+        self._ring = np.frombuffer(self._store).reshape(3, 2 * self.size)
         self.count = 0  # block means taken
         self.block = [0.0, 0.0, 0.0]  # the sum of the block being taken
         self.held = 0  # samples in it
@@ -129,13 +133,13 @@ class PitchTracker:
     @property
     def buffer(self) -> np.ndarray:
         """The block means' ring (`size` rows, the next written at count % size)."""
-        return self._ring[:, :self.size].T
+        return self._ring[:, :self.size].T.copy()
 
     @buffer.setter
     def buffer(self, values: np.ndarray) -> None:
-        ring, values = self._ring, np.asarray(values, dtype=float).T
-        ring[:, :self.size] = values
-        ring[:, self.size:] = values
+        values = np.asarray(values, dtype=float).T
+        self._ring[:, :self.size] = values
+        self._ring[:, self.size:] = values
 
     def add(self, y: list[float], search: bool = True) -> bool | None:
         """The next sample (three axes); returns None where no search was made, else whether the
@@ -153,11 +157,13 @@ class PitchTracker:
     def take_block(self, search: bool = True) -> bool | None:
         """The block's mean into the window (`add` once `held` reaches `stride`), and a search if due."""
         block, scale = self.block, 1.0 / self.held
-        x, y, z = self._ring
-        at, again = self.count % self.size, self.count % self.size + self.size
-        x[at] = x[again] = block[0] * scale
-        y[at] = y[again] = block[1] * scale
-        z[at] = z[again] = block[2] * scale
+        store, size = self._store, self.size
+        at = self.count % size
+        store[at] = store[at + size] = block[0] * scale
+        at += 2 * size
+        store[at] = store[at + size] = block[1] * scale
+        at += 2 * size
+        store[at] = store[at + size] = block[2] * scale
         self.block, self.held = [0.0, 0.0, 0.0], 0
         self.count += 1
         if not search or self.count < self.minimum or self.count % self.every:
