@@ -268,6 +268,7 @@ def _load_pitch(core: Estimator, v: dict[str, object]) -> None:
     rates.travel = _floats(v["pitch.travel"])
     rates.readout, rates.disagreement = float(v["pitch.readout"]), float(v["pitch.disagreement"])
     rates.readout_jumped, rates.readout_ratio = float(v["pitch.readout_jumped"]), int(v["pitch.readout_ratio"])
+    rates._read_rate, rates._read_pitch = 0.0, None  # the next readout is taken afresh
     for cycle, tracker in zip(CYCLES, rates.trackers):
         prefix = f"pitch.{cycle.label}"
         if v[f"{prefix}.dt"] > 0.0:

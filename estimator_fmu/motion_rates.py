@@ -102,11 +102,15 @@ class MotionRates:
         self.readout = 0.0  # [Hz] the last usable heart-rate readout, as the fundamental it stands for
         self.readout_ratio = 1  # the beats per period the last readout was taken with
         self.readout_jumped = 0.0  # [s] left until the pitch's window has passed a readout's jump
+        self._read_rate, self._read_pitch = 0.0, None  # the readout and the pitch `fundamental` last took
 
     def fundamental(self, ekf: FourierEKF, heart_rate: float) -> float:
         """The cardiac fundamental [Hz] that a usable heart-rate readout stands for; a change of the
         beats per period resets the filter's rate to it."""
         pitch = self.trackers[CARDIAC].estimate
+        if heart_rate == self._read_rate and pitch is self._read_pitch:
+            return self.readout  # as at the last step: the same readout of the same pitch
+        self._read_rate, self._read_pitch = heart_rate, pitch
         ratio = self.beat_ratio
         if pitch and abs(2.0 * pitch[0] / heart_rate - 1.0) < BEAT_PAIR:
             ratio = 2

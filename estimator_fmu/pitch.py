@@ -100,6 +100,7 @@ class PitchTracker:
         # doubles that a block is written to without numpy and that numpy reads in place
         self._store = array("d", bytes(8 * 6 * self.size))
         self._ring = np.frombuffer(self._store).reshape(3, 2 * self.size)
+        self._padded = np.zeros((3, self.padded))  # the searched window, zero-padded (beyond a shorter one too)
         self.count = 0  # block means taken
         self.block = [0.0, 0.0, 0.0]  # the sum of the block being taken
         self.held = 0  # samples in it
@@ -189,9 +190,11 @@ class PitchTracker:
         start = (self.count - m) % self.size
         window = self._ring[:, start:start + m]
         taper, A, B = self._detrending(m)
-        y = window * taper
-        y -= (window @ A) @ B  # the mean and least-squares line out, tapered
-        spectrum = rfft(y, n=self.padded)[:, :self._nbins].view(float)  # 3 axes, (re, im) by bin
+        padded = self._padded
+        y = padded[:, :m]
+        np.multiply(window, taper, out=y)
+        y -= (window @ A) @ B  # the mean and least-squares line out, tapered; zeros beyond
+        spectrum = rfft(padded)[:, :self._nbins].view(float)  # 3 axes, (re, im) by bin
         P = np.einsum("ij,ij->j", spectrum, spectrum)
         self._P = P = P[0::2] + P[1::2]
         return P
@@ -203,7 +206,7 @@ class PitchTracker:
     def search(self) -> tuple[float, float]:
         """The pitch [Hz] of the window and its relative standard deviation."""
         score = self._score(self._power(min(self.count, self.size)))
-        i = int(np.argmax(score))
+        i = int(score.argmax())
         f = self.grid_list[i]
         if self.subharmonic > 0.0:
             f = self._octave(f)
@@ -246,19 +249,16 @@ class PitchTracker:
         if lines is None:
             lines = self._refining[count] = np.outer(FINE, np.arange(1, count + 1)).ravel() / self.bin
         score = np.interp(f * lines, self._bins, self._P).reshape(len(FINE), count).sum(axis=1)
-        return f * FINE.item(int(np.argmax(score)))
+        return f * FINE.item(int(score.argmax()))
 
 
 def _half_width(score: np.ndarray, i: int) -> float:
-    """Relative standard deviation of the pitch: the score's peak half-width, at least a grid step."""
-    item, last = score.item, len(score) - 1
-    half = 0.5 * item(i)
-    lo = i
-    while lo > 0 and item(lo) > half:
-        lo -= 1
-    hi = i
-    while hi < last and item(hi) > half:
-        hi += 1
+    """Relative standard deviation of the pitch: the score's peak half-width (from the last grid
+    point at or below half the peak's score before it to the first after it, or the grid's ends),
+    at least a grid step."""
+    low = (score <= 0.5 * score.item(i)).tolist()
+    lo = i - low[i::-1].index(True) if True in low[:i + 1] else 0
+    hi = i + low[i:].index(True) if True in low[i:] else len(low) - 1
     return max(RESOLUTION, 0.25 * (hi - lo) * RESOLUTION)
 
 
