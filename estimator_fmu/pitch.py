@@ -116,7 +116,9 @@ class PitchTracker:
         used = harmonics[None, :] <= counts[:, None]
         at = (np.outer(self.grid, harmonics) / self.bin)[used]
         low, candidate = at.astype(int), np.nonzero(used)[0]
-        weights = np.zeros((len(self.grid), int(low.max()) + 2))
+        read = low + 1 < self._nbins  # all of them but at sample steps far too long for a heart
+        at, low, candidate = at[read], low[read], candidate[read]
+        weights = np.zeros((len(self.grid), int(low.max(initial=0)) + 2))
         np.add.at(weights, (candidate, low), (1.0 - (at - low)) / counts[candidate])
         np.add.at(weights, (candidate, low + 1), (at - low) / counts[candidate])
         return weights
