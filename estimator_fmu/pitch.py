@@ -214,11 +214,6 @@ class PitchTracker:
             f = self._octave(f)
         return self._refine(f), _half_width(score, i)
 
-    def power(self, frequencies: np.ndarray) -> np.ndarray:
-        """P(f) summed over the axes at any frequencies [Hz] below the read bins (linear between
-        them), of the last search's window."""
-        return np.interp(frequencies / self.bin, self._bins, self._P)
-
     def _lines(self, f: float) -> tuple[float, float]:
         """Mean power of the odd and of the even harmonics of f below `top` (a few lines: read one
         by one, linear between the bins)."""
