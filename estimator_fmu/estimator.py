@@ -499,7 +499,7 @@ class Estimator:
         out["heart_rate_std"] = (self.clock_rate_std if live and (p.ecg_rr_interval or not frequencies.live[1]) else
                                  self.motion_rates.heart_rate_std(sqrt(wc) / TWO_PI, frequencies.live[1]))
         if self.unseen_for > 0.0 or self.coasting.start is not None:
-            self.coasting.apply(out, ekf.axes.P, self.unseen_for > 0.0)
+            self.coasting.apply(out, ekf.axes.P, self.unseen_for > 0.0, ekf.aperiodic)
 
 
 def _direct_predictor(params: EstimatorParameters) -> DirectPredictor | None:

@@ -247,14 +247,21 @@ class Coasting:
     def __init__(self) -> None:
         self.start: list[float] | None = None
 
-    def apply(self, outputs: dict, P: np.ndarray, coasting: bool) -> None:
-        """Replace COASTED in `outputs` by eq. (8) while `coasting`; P: the axis blocks (3, n, n)."""
+    def apply(self, outputs: dict, P: np.ndarray, coasting: bool, aperiodic=None) -> None:
+        """Replace COASTED in `outputs` by eq. (8) while `coasting`; P: the axis blocks (3, n, n);
+        `aperiodic`: the blocks' aperiodic component (estimator_fmu.aperiodic), if any, whose
+        phasor's slots hold it times its growth G: its share of A is (P_pp + P_qq) / (2 G^2)."""
         if not coasting:
             self.start = None
             return
         d = np.diagonal(P, axis1=1, axis2=2)
         E = d[:, E_SLOT].tolist()
-        A = (0.5 * (d.sum(axis=1) + d[:, E_SLOT] - d[:, EDOT_SLOT])).tolist()
+        if aperiodic is None:
+            A = (0.5 * (d.sum(axis=1) + d[:, E_SLOT] - d[:, EDOT_SLOT])).tolist()
+        else:
+            D, G = aperiodic.slot, aperiodic.growth
+            harmonics = d[:, :D].sum(axis=1) + d[:, E_SLOT] - d[:, EDOT_SLOT]
+            A = (0.5 * (harmonics + d[:, D:D + 2].sum(axis=1) / (G * G))).tolist()
         if self.start is None:
             self.start = [outputs[name] ** 2 for name in COASTED] + A + E
             return
