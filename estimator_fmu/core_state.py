@@ -84,7 +84,7 @@ def schema(core: Estimator) -> StateSchema:
         Field("model_error.last", "array", (3,), optional=True),
         Field("ahead_error.predictive", "array", (3,)),
         Field("ahead_error.written", "array", (None, 6)),
-        Field("coasting.start", "array", (18,), optional=True),
+        Field("coasting.start", "array", (21,), optional=True),
         Field("walk_share", "array", (6,), low=0.0),
         Field("beat.lengths", "array", (WINDOW,), low=0.0),
         Field("beat.count", "int", low=0, high=WINDOW),

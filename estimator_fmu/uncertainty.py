@@ -242,7 +242,7 @@ class Coasting:
     A_j being H P_j H^T averaged over the phases (each harmonic slot k's sine or cosine squares
     to 1/2 on average, and the cross terms average out), and E's by P_j[E, E]'s own growth.
     The prediction adds the process noise to P at every step, so each deviation grows at every
-    step. `start` holds the variances and A, P[E, E] at t0 while coasting (None otherwise)."""
+    step. `start` holds the variances, A, P[E, E] and D's share at t0 while coasting (None otherwise)."""
 
     def __init__(self) -> None:
         self.start: list[float] | None = None
@@ -257,15 +257,18 @@ class Coasting:
         d = np.diagonal(P, axis1=1, axis2=2)
         E = d[:, E_SLOT].tolist()
         if aperiodic is None:
-            A = (0.5 * (d.sum(axis=1) + d[:, E_SLOT] - d[:, EDOT_SLOT])).tolist()
+            A, D_share = (0.5 * (d.sum(axis=1) + d[:, E_SLOT] - d[:, EDOT_SLOT])).tolist(), [0.0, 0.0, 0.0]
         else:
             D, G = aperiodic.slot, aperiodic.growth
-            harmonics = d[:, :D].sum(axis=1) + d[:, E_SLOT] - d[:, EDOT_SLOT]
-            A = (0.5 * (harmonics + d[:, D:D + 2].sum(axis=1) / (G * G))).tolist()
+            A = (0.5 * (d[:, :D].sum(axis=1) + d[:, E_SLOT] - d[:, EDOT_SLOT])).tolist()
+            D_share = (0.5 * d[:, D:D + 2].sum(axis=1) / (G * G)).tolist()
         if self.start is None:
-            self.start = [outputs[name] ** 2 for name in COASTED] + A + E
+            self.start = [outputs[name] ** 2 for name in COASTED] + A + E + D_share
             return
-        start, grown = self.start, [a - a0 for a, a0 in zip(A, self.start[12:15])]
+        # D's variance tends to its stationary one, from below or, where its driving variance was
+        # learned down since, from above: it counts where it grows
+        start = self.start
+        grown = [a - a0 + (v - v0 if v > v0 else 0.0) for a, a0, v, v0 in zip(A, start[12:15], D_share, start[18:21])]
         grown = grown * 3 + [e - e0 for e, e0 in zip(E, start[15:18])]
         for i, name in enumerate(COASTED):
             outputs[name] = math.sqrt(start[i] + grown[i])
