@@ -146,8 +146,10 @@ def invivo() -> list:
 
 def test_on_the_in_vivo_record_d_cuts_the_one_frame_miss_by_a_third_or_more_and_a_still_robots_e_stays(invivo):
     for track in invivo:
-        periodic = current.replay(track.z, track.dt, estimator={"aperiodic": False})
-        with_d = current.replay(track.z, track.dt, estimator={"aperiodic": True})
+        # the model's own forecast: the direct predictor (estimator_fmu.direct), which blends in the
+        # recent motion, would narrow the gap it measures
+        periodic = current.replay(track.z, track.dt, estimator={"aperiodic": False, "prediction.direct": False})
+        with_d = current.replay(track.z, track.dt, estimator={"aperiodic": True, "prediction.direct": False})
         miss = {name: scoring.score(track.z, run["predictions"], track.split)[1]
                 for name, run in (("periodic", periodic), ("D", with_d))}
         assert miss["D"] < 0.7 * miss["periodic"], track.name  # measured 0.52-0.65 x
