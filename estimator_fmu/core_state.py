@@ -20,7 +20,7 @@ from fmu_common.state import Field, StateError, StateSchema
 from .beat_clock import WINDOW
 from .blocks import MAX_DIFFUSION
 from .cycles import CYCLES, Cycle
-from .direct import MAX_ROWS, MAX_SCALE, WIDTH, DirectPredictor
+from .direct import BATCH_FITS, MAX_ROWS, PRIOR_FLOOR, WIDTH, DirectPredictor
 from .ekf import NOISE_CEILING, NOISE_FLOOR
 from .interface import OUTPUTS
 from .status import Status
@@ -279,46 +279,54 @@ def _load_searches(core: Estimator, v: dict[str, object]) -> None:
 
 
 def _direct_fields(direct: DirectPredictor) -> list[Field]:
-    """The direct predictor's (estimator_fmu.direct): weights, their covariance c Q, the averaged
-    misses, the held correction, the ring's pace, counters and rows (the samples, the forecasts
-    awaiting their targets)."""
-    m = direct.beta.shape[1]
-    return [Field("direct.weights", "array", (6, m)), Field("direct.covariance", "array", (6, m, m)),
-            Field("direct.covariance_scale", "float", low=1.0, high=MAX_SCALE),
+    """The direct predictor's (estimator_fmu.direct): weights, normal equations and the prior's
+    weight, the averaged misses, the held correction, the ring's pace, counters and rows (the
+    samples, the forecasts awaiting their targets) and the fits not yet taken."""
+    n = direct.beta.shape[1]
+    return [Field("direct.weights", "array", (2, n, 3)), Field("direct.normal", "array", (2, n + 3, n + 3)),
+            Field("direct.prior_weight", "float", low=PRIOR_FLOOR, high=1.0),
             Field("direct.errors", "array", (4, 6)), Field("direct.noise", "array", (6,), low=0.0),
             Field("direct.correction", "array", (6,)),
             Field("direct.dt", "float", low=0.0), Field("direct.horizon", "float", low=0.0),
             Field("direct.since", "int", low=0), Field("direct.since_blend", "int", low=0),
-            Field("direct.samples", "array", (None, WIDTH))]
+            Field("direct.samples", "array", (None, WIDTH)),
+            Field("direct.pending", "array", (None,), dtype="i8", low=0)]
 
 
 def _direct_state(direct: DirectPredictor) -> dict[str, object]:
-    return {"direct.weights": direct.beta.copy(), "direct.covariance": direct.Q.copy(),
-            "direct.covariance_scale": float(direct.scale), "direct.errors": direct.errors.copy(),
+    return {"direct.weights": direct.beta.copy(), "direct.normal": direct.normal.copy(),
+            "direct.prior_weight": float(direct.prior_weight), "direct.errors": direct.errors.copy(),
             "direct.noise": direct.fit_noise.copy(),
             "direct.correction": np.array(direct.correction, dtype=float),
             "direct.dt": float(direct.dt), "direct.horizon": float(direct.horizon), "direct.since": int(direct.since),
-            "direct.since_blend": int(direct.since_blend), "direct.samples": direct.samples()}
+            "direct.since_blend": int(direct.since_blend), "direct.samples": direct.samples(),
+            "direct.pending": np.array(direct.pending_backs(), dtype=np.int64)}
 
 
 def _check_direct(direct: DirectPredictor, v: dict[str, object]) -> None:
     dt, horizon, rows = v["direct.dt"], v["direct.horizon"], len(v["direct.samples"])
-    if dt == 0.0 and rows == 0:
+    pending = v["direct.pending"]
+    if dt == 0.0 and rows == 0 and len(pending) == 0:
         return
     if not (dt > 0.0 and rows <= direct.ring_size(dt, horizon) <= MAX_ROWS):
         raise StateError("field 'direct.samples': more rows than the ring keeps at 'direct.dt' and "
                          "'direct.horizon', rows without a step, or a step too short for a ring")
+    if len(pending) > BATCH_FITS or np.any(np.diff(pending) >= 0) or np.any(pending > rows - direct.fit_rows(dt, horizon)):
+        raise StateError("field 'direct.pending': more fits than a batch, not newest last, or a fit "
+                         "whose rows 'direct.samples' does not hold")
 
 
 def _load_direct(direct: DirectPredictor, v: dict[str, object], last: list[float]) -> None:
-    direct.beta[:], direct.Q[:], direct.errors[:] = v["direct.weights"], v["direct.covariance"], v["direct.errors"]
-    direct.scale, direct.fit_noise = float(v["direct.covariance_scale"]), np.array(v["direct.noise"], dtype=float)
+    direct.beta, direct.normal = np.array(v["direct.weights"], dtype=float), np.array(v["direct.normal"], dtype=float)
+    direct.errors = np.array(v["direct.errors"], dtype=float)
+    direct.prior_weight, direct.fit_noise = float(v["direct.prior_weight"]), np.array(v["direct.noise"], dtype=float)
     if v["direct.dt"] > 0.0:
-        direct.lay_out(float(v["direct.dt"]), float(v["direct.horizon"]))
-        direct.load_samples(np.asarray(v["direct.samples"], dtype=float), last)
+        direct.lay_out(float(v["direct.dt"]), float(v["direct.horizon"]))  # with the weights loaded: w G as saved
+        direct.load_samples(np.asarray(v["direct.samples"], dtype=float), last,
+                            [int(back) for back in v["direct.pending"]])
     direct.since, direct.since_blend = int(v["direct.since"]), int(v["direct.since_blend"])
     direct.correction = _floats(v["direct.correction"])
-    direct.refresh()
+    direct.fold()
 
 
 def _floats(values: object) -> list[float]:

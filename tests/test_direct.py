@@ -117,13 +117,15 @@ def test_its_state_is_saved_and_a_loaded_core_steps_on_bit_identically(dt):
     while k < 3.0 / dt or not (0 < e.direct.since and (0 < e.direct.since_blend or dt == 0.04)):
         k += 1  # on to a moment between two fits (and at 100 Hz between two blends)
         _step(e, inputs, k, dt)
+    assert e.direct.pending  # fits noted, not yet taken
     fresh, _ = _estimator()
     fresh.load_state(e.state())
+    assert fresh.direct.pending_backs() == e.direct.pending_backs()
     for j in range(k + 1, k + 150):
         _step(e, inputs, j, dt)
         _step(fresh, dict(inputs), j, dt)
         assert fresh.outputs == e.outputs
-    assert np.array_equal(fresh.direct.P, e.direct.P) and np.array_equal(fresh.direct.samples(), e.direct.samples())
+    assert np.array_equal(fresh.direct.normal, e.direct.normal) and np.array_equal(fresh.direct.samples(), e.direct.samples())
     assert fresh.direct.correction == e.direct.correction
 
 
@@ -165,7 +167,7 @@ def test_a_step_that_differs_in_its_last_bits_keeps_the_ring_and_a_new_horizon_e
     for k in range(20):
         direct.configure(0.04 * (1.0 + 1e-15 * (k % 3)), 0.08)  # as t1 - t0 of a host's clock
         direct.forecast(_motion(0.04 * k), [0.0] * 6, [0.0] * 3)
-    assert direct.count == direct.size
+    assert direct.count == 20  # the ring keeps its samples
     direct.configure(0.04, 0.12)
     assert direct.count == 0 and direct.lead == 4
 
@@ -176,7 +178,7 @@ def test_a_step_too_short_for_a_ring_leaves_it_and_outputs_the_model_s_forecasts
     for k in range(20):
         direct.forecast(_motion(0.04 * k), [0.0] * 6, [0.0] * 3)
     assert not direct.configure(1e-9, 0.08)  # 4e7 samples a lag: no ring
-    assert direct.dt == 0.04 and direct.count == direct.size
+    assert direct.dt == 0.04 and direct.count == 20
     e, inputs = _estimator()
     _step(e, inputs, 1, 1e-9)
     assert [e.outputs[f"F.{a}"] for a in "xyz"] == list(e.ekf.readout[0]) and e.direct.dt == 0.0
