@@ -147,7 +147,7 @@ class DirectPredictor:
         step, every = max(1, round(self.spacing / dt)), max(1, round(self.fit_spacing / dt))
         lead, share = _lead(dt, horizon)
         self.dt, self.horizon, self.lead, self.step, self.every = dt, horizon, lead, step, every
-        self.span = span = (self.lags - 1) * step
+        self.span = (self.lags - 1) * step
         self.size = self.fit_rows(dt, horizon)
         self.rows = rows = self.ring_size(dt, horizon)
         self._buffer = bytearray(rows * WIDTH * 8)
@@ -288,21 +288,20 @@ class DirectPredictor:
 
     def refresh(self) -> None:
         """The blend's weights w (eq. 4) and the deviations' scales from the averaged misses, and
-        the correction's matrix w G."""
-        e_model, e_direct, e_blend, shared = self.errors
-        spread = np.maximum(e_model + e_direct - 2.0 * shared, MIN_ERROR)  # the mean square of their difference
-        # the weight less SHRINK standard errors of its estimate from about 2 / rate samples, so that
-        # the direct forecast takes over only where it is better beyond doubt
-        error = np.sqrt(np.maximum(e_model, MIN_ERROR) * (0.5 * self.rate) / spread)
-        self._w = w = np.clip((e_model - shared) / spread - SHRINK * error, 0.0, 1.0)
-        # sqrt((e_b - r) / (e_m - r)) per lead and axis (F x, y, z, F_ahead x, y, z): the blend's
-        # averaged error beyond the tracker's noise against the model's, by which the model's
-        # deviations scale
-        r = self.fit_noise
-        floor = NOISE_SHARE * r + MIN_ERROR  # both excesses within the noise's few per cent: alike
-        ratios = (np.maximum(e_blend - r, 0.0) + floor) / (np.maximum(e_model - r, 0.0) + floor)
-        self.variance_scales = ratios.tolist()
-        self.scales = np.sqrt(ratios).tolist()
+        the correction's matrix w G (float arithmetic on the 6 leads and axes: fewer numpy calls)."""
+        half_rate, weights, ratios = 0.5 * self.rate, [], []
+        for em, ed, eb, s, r in zip(*self.errors.tolist(), self.fit_noise.tolist()):
+            spread = max(em + ed - 2.0 * s, MIN_ERROR)  # the mean square of their difference
+            # the weight less SHRINK standard errors of its estimate from about 2 / rate samples, so
+            # that the direct forecast takes over only where it is better beyond doubt
+            w = (em - s) / spread - SHRINK * math.sqrt(max(em, MIN_ERROR) * half_rate / spread)
+            weights.append(0.0 if w < 0.0 else 1.0 if w > 1.0 else w)
+            # (e_b - r) / (e_m - r): the blend's averaged error beyond the tracker's noise against
+            # the model's, by which the model's variances scale
+            floor = NOISE_SHARE * r + MIN_ERROR  # both excesses within the noise's few per cent: alike
+            ratios.append((max(eb - r, 0.0) + floor) / (max(em - r, 0.0) + floor))
+        self.variance_scales, self.scales = ratios, [math.sqrt(x) for x in ratios]
+        self._w = w = np.array(weights)
         self._wG = w[:, None] * self._G
 
 
