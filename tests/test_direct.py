@@ -134,8 +134,19 @@ def test_a_state_with_more_samples_than_the_ring_keeps_is_refused():
     for k in range(1, 60):
         _step(e, inputs, k, 0.04)
     state = e.state()
-    state["direct.samples"] = np.zeros((e.direct.size + 1, state["direct.samples"].shape[1]))
+    state["direct.samples"] = np.zeros((e.direct.rows + 1, state["direct.samples"].shape[1]))
     with pytest.raises(StateError, match="direct.samples"):
+        _estimator()[0].load_state(state)
+
+
+def test_a_state_with_a_pending_fit_whose_rows_are_not_saved_is_refused():
+    e, inputs = _estimator()
+    for k in range(1, 60):
+        _step(e, inputs, k, 0.04)
+    state = e.state()
+    state["direct.samples"] = state["direct.samples"][-e.direct.size:]  # the newest fit's rows alone
+    state["direct.pending"] = np.array([e.direct.size], dtype=np.int64)  # one row older than those
+    with pytest.raises(StateError, match="direct.pending"):
         _estimator()[0].load_state(state)
 
 
