@@ -27,7 +27,7 @@ the minimum of sum_k lambda^(K-k) |y_k - E_k - beta^T phi_k|^2 + a / prior |beta
 what recursive least squares (RLS) from the prior with this forgetting gives. A fit only notes
 its sample; BATCH_FITS fits (at the first fit, one) are taken at once, eqs. (2)-(4) and the
 misses' averages over the batch's psi (one gather, a few batched products and one solve), so
-that beta, w and the deviations' scales change once a batch (about 1 s at the defaults).
+that beta, w and the deviations' scales change once a batch (1.68 s at the defaults).
 
 The output is the blend of the model's forecast and the direct one, d = E + beta^T phi, with the
 least mean squared miss of two correlated forecasts (Bates and Granger), per lead and axis:
