@@ -117,13 +117,15 @@ def test_its_state_is_saved_and_a_loaded_core_steps_on_bit_identically(dt):
     while k < 3.0 / dt or not (0 < e.direct.since and (0 < e.direct.since_blend or dt == 0.04)):
         k += 1  # on to a moment between two fits (and at 100 Hz between two blends)
         _step(e, inputs, k, dt)
+    assert e.direct.pending  # fits noted, not yet taken
     fresh, _ = _estimator()
     fresh.load_state(e.state())
+    assert fresh.direct.pending_backs() == e.direct.pending_backs()
     for j in range(k + 1, k + 150):
         _step(e, inputs, j, dt)
         _step(fresh, dict(inputs), j, dt)
         assert fresh.outputs == e.outputs
-    assert np.array_equal(fresh.direct.P, e.direct.P) and np.array_equal(fresh.direct.samples(), e.direct.samples())
+    assert np.array_equal(fresh.direct.normal, e.direct.normal) and np.array_equal(fresh.direct.samples(), e.direct.samples())
     assert fresh.direct.correction == e.direct.correction
 
 
@@ -132,8 +134,19 @@ def test_a_state_with_more_samples_than_the_ring_keeps_is_refused():
     for k in range(1, 60):
         _step(e, inputs, k, 0.04)
     state = e.state()
-    state["direct.samples"] = np.zeros((e.direct.size + 1, state["direct.samples"].shape[1]))
+    state["direct.samples"] = np.zeros((e.direct.rows + 1, state["direct.samples"].shape[1]))
     with pytest.raises(StateError, match="direct.samples"):
+        _estimator()[0].load_state(state)
+
+
+def test_a_state_with_a_pending_fit_whose_rows_are_not_saved_is_refused():
+    e, inputs = _estimator()
+    for k in range(1, 60):
+        _step(e, inputs, k, 0.04)
+    state = e.state()
+    state["direct.samples"] = state["direct.samples"][-e.direct.size:]  # the newest fit's rows alone
+    state["direct.pending"] = np.array([e.direct.size], dtype=np.int64)  # one row older than those
+    with pytest.raises(StateError, match="direct.pending"):
         _estimator()[0].load_state(state)
 
 
@@ -143,7 +156,7 @@ def test_a_memory_no_longer_than_the_fit_spacing_is_refused():
 
 
 @pytest.mark.parametrize("case", ["in vivo", pytest.param("in vivo + readouts", marks=pytest.mark.xfail(
-    strict=True, reason="on the periodic model alone, point 1's F_ahead 0.2 s is above 1.0 x AR(12) with readouts (1.02)"))])
+    strict=True, reason="on the periodic model alone, point 1's F_ahead 0.2 s is above 1.0 x AR(12) with readouts (1.01)"))])
 def test_in_vivo_F_beats_hold_and_F_ahead_the_direct_AR12_on_every_point(case):
     """Issue 22's in vivo goals on frames 480-599 (benchmarks/direct_prediction.py): F one frame
     below hold and at most 1.1 x AR(12); F_ahead 0.12 and 0.2 s at most 1.0 x AR(12) for its lead."""
@@ -165,7 +178,7 @@ def test_a_step_that_differs_in_its_last_bits_keeps_the_ring_and_a_new_horizon_e
     for k in range(20):
         direct.configure(0.04 * (1.0 + 1e-15 * (k % 3)), 0.08)  # as t1 - t0 of a host's clock
         direct.forecast(_motion(0.04 * k), [0.0] * 6, [0.0] * 3)
-    assert direct.count == direct.size
+    assert direct.count == 20  # the ring keeps its samples
     direct.configure(0.04, 0.12)
     assert direct.count == 0 and direct.lead == 4
 
@@ -176,7 +189,7 @@ def test_a_step_too_short_for_a_ring_leaves_it_and_outputs_the_model_s_forecasts
     for k in range(20):
         direct.forecast(_motion(0.04 * k), [0.0] * 6, [0.0] * 3)
     assert not direct.configure(1e-9, 0.08)  # 4e7 samples a lag: no ring
-    assert direct.dt == 0.04 and direct.count == direct.size
+    assert direct.dt == 0.04 and direct.count == 20
     e, inputs = _estimator()
     _step(e, inputs, 1, 1e-9)
     assert [e.outputs[f"F.{a}"] for a in "xyz"] == list(e.ekf.readout[0]) and e.direct.dt == 0.0
