@@ -189,7 +189,9 @@ class MotionRates:
         if read:  # the heart's (the breath's pitch is searched only while its readout is stopped)
             self._learn_disagreement(frequencies, f, variance, dt)
         if abs(f / now - 1.0) > self.change:
-            self._reset(ekf, cycle, f)
+            # the waveform learned at a rate this far off is kept, as the phase that timed it: it
+            # is relearned only where it was learned before any pitch, or an octave away
+            self._reset(ekf, cycle, f, reopen=octave_apart(f, now) or not frequencies.motion_measured[cycle])
         else:
             nu = TWO_PI * f - frequencies.omega[cycle]
             floor = (TWO_PI * self.precision * f) ** 2
@@ -207,13 +209,14 @@ class MotionRates:
         frequencies.motion_disagreement[CARDIAC] = max(0.0, learned) * INTERVAL / dt
 
     @staticmethod
-    def _reset(ekf: FourierEKF, cycle: int, f: float) -> None:
-        """w set to 2 pi f, the cycle's coefficients back to their prior variances."""
+    def _reset(ekf: FourierEKF, cycle: int, f: float, reopen: bool = True) -> None:
+        """w set to 2 pi f and, where `reopen`, the cycle's coefficients back to their prior variances."""
         frequencies = ekf.frequencies
         frequencies.reset(cycle, TWO_PI * f, (TWO_PI * RESET_SPREAD * f) ** 2)
         if frequencies.follows_motion(cycle):
             frequencies.phase_variance[cycle] = RESET_PHASE_VARIANCE
-        ekf.reopen(cycle)
+        if reopen:
+            ekf.reopen(cycle)
 
     @property
     def pitched(self) -> bool:

@@ -155,8 +155,7 @@ def test_a_memory_no_longer_than_the_fit_spacing_is_refused():
         EstimatorParameters(prediction_direct_memory=0.1).validate()
 
 
-@pytest.mark.parametrize("case", ["in vivo", pytest.param("in vivo + readouts", marks=pytest.mark.xfail(
-    strict=True, reason="on the periodic model alone, point 1's F_ahead 0.2 s is above 1.0 x AR(12) with readouts (1.01)"))])
+@pytest.mark.parametrize("case", ["in vivo", "in vivo + readouts"])
 def test_in_vivo_F_beats_hold_and_F_ahead_the_direct_AR12_on_every_point(case):
     """Issue 22's in vivo goals on frames 480-599 (benchmarks/direct_prediction.py): F one frame
     below hold and at most 1.1 x AR(12); F_ahead 0.12 and 0.2 s at most 1.0 x AR(12) for its lead."""
