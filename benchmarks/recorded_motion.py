@@ -182,19 +182,21 @@ def porcine_tracks(fmus: Path, seeds, pool: ProcessPoolExecutor) -> list[Track]:
     return tracks
 
 
-def run_replay(estimator_fmu: Path, inputs: replay.ReplayInputs, horizon: float) -> dict[str, np.ndarray]:
-    """One replay through the FMU: F, F_ahead, heart_rate_est, whether status was REJECTED, and E."""
-    table = replay.simulate(estimator_fmu, inputs, 0.04, {replay.HORIZON: horizon})
+def run_replay(estimator_fmu: Path, inputs: replay.ReplayInputs, horizon: float | None) -> dict[str, np.ndarray]:
+    """One replay through the FMU (at its default prediction.horizon where `horizon` is None): F,
+    F_ahead, heart_rate_est, whether status was REJECTED, and E."""
+    table = replay.simulate(estimator_fmu, inputs, 0.04, {} if horizon is None else {replay.HORIZON: horizon})
     rejected = table.enumerations["status"]["REJECTED"]
     return {"F": vectors(table, "F."), "F_ahead": vectors(table, "F_ahead."), "E": vectors(table, "E."),
             "heart_rate_est": np.array(table["heart_rate_est"]), "rejected": np.array(table["status"]) == rejected}
 
 
 def replays(estimator_fmu: Path, tracks: list[Track], pool: ProcessPoolExecutor) -> list[dict]:
-    """Per track, per readouts (False, True), per lead ahead: the replay's outputs."""
-    jobs = [(t, w, lead) for t in tracks for w in (False, True) for lead in HORIZON_OF_LEAD]
+    """Per track, per readouts (False, True), per lead: the replay's outputs (lead 1, F: at the
+    FMU's defaults)."""
+    jobs = [(t, w, lead) for t in tracks for w in (False, True) for lead in (1, *HORIZON_OF_LEAD)]
     runs = pool.map(run_replay, [estimator_fmu] * len(jobs), [t.inputs[w] for t, w, _ in jobs],
-                    [HORIZON_OF_LEAD[lead] for *_, lead in jobs])
+                    [HORIZON_OF_LEAD.get(lead) for *_, lead in jobs])
     out = [{False: {}, True: {}} for _ in tracks]
     index = {id(t): i for i, t in enumerate(tracks)}
     for (track, with_readouts, lead), run in zip(jobs, runs):

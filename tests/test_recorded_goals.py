@@ -242,23 +242,16 @@ def test_a_porcine_replay_carries_the_plants_readouts_or_none(estimator_fmu, por
 
 # --- the goals, through the estimator FMU ------------------------------------------------------
 
-# Goals today's estimator misses, with what the benchmark measured on it (benchmarks/recorded_motion.py).
+# Goals the estimator misses, with what the benchmark measured (benchmarks/recorded_motion.py).
 MISSED = {
-    "invivo_one_frame": "x hold 1.854-2.782, x AR(12) 1.945-3.053",
-    "invivo_ahead_0.12": "x AR(12) 1.317-1.944",
-    "invivo_ahead_0.2": "x AR(12) 1.137-1.594",
-    "invivo_readouts_one_frame": "x hold 2.056-2.556, x AR(12) 2.139-2.804",
-    "invivo_readouts_ahead_0.12": "x AR(12) 1.475-1.621",
-    "invivo_readouts_ahead_0.2": "x AR(12) 1.255-1.357",
-    "porcine_rate": "14.4-23.8 % from truth.heart_rate, heart_rate_est 1.072-1.572 Hz (1.16 Hz start)",
-    "porcine_one_frame": "x AR(12) 1.635-2.945",
-    "invivo_rate": "43.9-54.4 % from 1.66-1.73 Hz, 0.697-1.160 Hz (half the rate)",
-    "no_octave": "9 of 32 runs: in vivo points 0-3 and porcine seeds 2, 4, 6, 7, 8, without readouts",
-    "invivo_rejected": "0.00-2.33 % of frames",
-    "phantom_rejected": "0.00-1.07 % of frames",
-    "invivo_E": "0.075-0.494 mm (0.494 on point 1 without readouts, 0.075-0.093 elsewhere)",
+    "porcine_rate": "4.9-10.0 % from truth.heart_rate per frame, heart_rate_est 1.387-1.605 Hz: the truth's own "
+                    "beat-to-beat spread about its median is 4.7-8.4 % (its mean is within 0.3-2.3 %)",
+    "porcine_one_frame": "x AR(12) 0.493-1.143 (one seed of eight above 1.1)",
 }
-GOALS = [*MISSED, "phantom_one_frame"]
+PASSING = ["invivo_one_frame", "invivo_ahead_0.12", "invivo_ahead_0.2", "invivo_readouts_one_frame",
+           "invivo_readouts_ahead_0.12", "invivo_readouts_ahead_0.2", "invivo_rate", "no_octave", "invivo_rejected",
+           "phantom_rejected", "invivo_E", "phantom_one_frame"]
+GOALS = [*MISSED, *PASSING]
 
 
 @pytest.fixture(scope="module")

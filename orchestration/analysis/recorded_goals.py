@@ -67,24 +67,25 @@ def octave_frames(ratio: np.ndarray, dt: float = 0.04) -> int:
 def score_track(record: str, track: str, z: np.ndarray, rate_truth: tuple[float, float] | np.ndarray,
                 runs: dict[bool, dict[int, dict[str, np.ndarray]]]) -> dict:
     """A track's scores without and with readouts, lead by lead, and the baselines'.
-    `runs[readouts][L]` is the replay at the horizon of lead L (HORIZON_OF_LEAD): its F, F_ahead,
-    E, heart_rate_est and REJECTED per frame (F is the same at every horizon: the horizon feeds
-    no state)."""
+    `runs[readouts][L]` is the replay at the horizon of lead L (HORIZON_OF_LEAD; lead 1: the
+    estimator's default horizon): its F, F_ahead, E, heart_rate_est and REJECTED per frame. F,
+    the rate, REJECTED and E are scored at the defaults (lead 1's run): the direct predictor fits
+    F's and F_ahead's leads together (estimator_fmu.direct), so F moves a little with the
+    horizon (`F_spread`, the largest difference of F between the runs [mm])."""
     split = p.split_index(len(z))
     hold = {L: p.lead_rms(z, p.hold_lead(z, L), split) for L in LEADS}
     ar = {L: p.lead_rms(z, p.ar_direct(z, L, split), split) for L in LEADS}
     scores = {"record": record, "track": track, "frames": len(z), "scored_from": split,
               "hold": hold, "AR(12)": ar}
     for with_readouts, by_lead in runs.items():
-        first = next(iter(by_lead.values()))
-        if any(not np.array_equal(first["F"], run["F"]) for run in by_lead.values()):
-            raise RuntimeError(f"{record} {track}: F depends on prediction.horizon")
+        first = by_lead[1] if 1 in by_lead else next(iter(by_lead.values()))
+        spread = max(float(np.max(np.abs(first["F"] - run["F"]))) for run in by_lead.values())
         F = {1: p.lead_rms(z, p.from_replay(first["F"], 1), split)}
-        F |= {L: p.lead_rms(z, p.from_replay(run["F_ahead"], L), split) for L, run in by_lead.items()}
+        F |= {L: p.lead_rms(z, p.from_replay(run["F_ahead"], L), split) for L, run in by_lead.items() if L != 1}
         scores["readouts" if with_readouts else "no readouts"] = {
             "F": F, "to_hold": {L: F[L] / hold[L] for L in LEADS}, "to_ar": {L: F[L] / ar[L] for L in LEADS},
             "rate": rate_scores(first["heart_rate_est"], rate_truth),
-            "rejected": float(np.mean(first["rejected"])), "E_rms": wander(first["E"])}
+            "rejected": float(np.mean(first["rejected"])), "E_rms": wander(first["E"]), "F_spread": spread}
     return scores
 
 
