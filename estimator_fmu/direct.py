@@ -63,7 +63,6 @@ import math
 import struct
 
 import numpy as np
-from scipy.linalg.lapack import dposv
 
 # the ring's columns: the sample z (x, y, z), the model's forecasts m (F x, y, z, F_ahead x, y, z),
 # E (x, y, z), a one, a zero, and whether z was a sample the filter took
@@ -279,12 +278,8 @@ class DirectPredictor:
         """Eq. (3), and the blend's matrices (`fold`)."""
         normal, n, a = self.normal, self.beta.shape[1], self.prior_weight
         left, right = normal[:, :n, :n] + a * self._eye, normal[:, :n, n:] + (a / self.prior) * self._start
-        beta = np.empty_like(right)
-        for lead in range(2):  # by Cholesky (LAPACK's dposv: half numpy's LU solve); its transpose is itself, in Fortran order
-            _, beta[lead], failed = dposv(left[lead].T, right[lead])
-            if failed:  # not positive definite in floating point
-                beta[lead] = np.linalg.solve(left[lead], right[lead])
-        self.beta = beta
+        # numpy's LU solve of both leads at once (a standalone FMU carries numpy, not scipy)
+        self.beta = np.linalg.solve(left, right)
         self.fold()
 
     def fold(self) -> None:
