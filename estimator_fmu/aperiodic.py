@@ -239,6 +239,7 @@ class AperiodicComponent:
         x[:, E_SLOT] += x[:, D:D + 2] @ h
         P[:, E_SLOT, :] += h @ P[:, D:D + 2, :]
         P[:, :, E_SLOT] += P[:, :, D:D + 2] @ h
+        P[:, E_SLOT, :] = P[:, :, E_SLOT]  # T P T^T is symmetric: the row as the column, to the last bit
         x[:, D:D + 2] = 0.0
         P[:, D:D + 2, :] = 0.0
         P[:, :, D:D + 2] = 0.0

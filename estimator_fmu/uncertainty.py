@@ -135,6 +135,9 @@ class ModelError:
         return [u0 if u0 > 0.0 else 0.0, u1 if u1 > 0.0 else 0.0, u2 if u2 > 0.0 else 0.0]
 
 
+MAX_MISS = 1e12  # [mm2] beyond any squared miss of F_ahead: W beyond it is no learning
+
+
 class AheadError:
     """W of eq. (5)-(6): the mean square of F_ahead's misses of the tracker positions it
     predicted, beyond its variance from the covariance alone.
@@ -182,7 +185,9 @@ class AheadError:
         d0, d1, d2 = y0 - a0, y1 - a1, y2 - a2
         a = self.weight
         w0, w1, w2 = self.predictive
-        self.predictive = [w0 + a * (d0 * d0 - v0 - w0), w1 + a * (d1 * d1 - v1 - w1), w2 + a * (d2 * d2 - v2 - w2)]
+        w0, w1, w2 = w0 + a * (d0 * d0 - v0 - w0), w1 + a * (d1 * d1 - v1 - w1), w2 + a * (d2 * d2 - v2 - w2)
+        if abs(w0) + abs(w1) + abs(w2) < MAX_MISS:  # else a write no filter made (an overflow): not learned
+            self.predictive = [w0, w1, w2]
 
     def clear(self) -> None:
         self.written.clear()
