@@ -22,7 +22,7 @@ from .prediction import ahead
 from .status import CONVERGED_STD, Status
 from .stopped_readouts import StoppedReadouts
 from .synchronizer import Synchronizer, cardiac_arc, respiration_arc
-from .uncertainty import AheadError, ModelError, phase_std, picks, projected
+from .uncertainty import AheadError, Coasting, ModelError, WalkShare, phase_std, picks, projected, shrunk
 
 _FUNDAMENTALS = operator.itemgetter(6, 7, 11, 12)  # (s, c) of each cycle's fundamental in `picks`
 NOISE_GATE = 2.0  # the noise is learned from positions within this many times the gate
@@ -82,6 +82,8 @@ class Estimator:
         self.clock_variance_ahead = 0.0  # [rad2] of the clock's phase one prediction.horizon on
         self.model_error = ModelError()  # U of the outputs' variances (estimator_fmu.uncertainty)
         self.ahead_error = AheadError()  # W of F_ahead's variances (estimator_fmu.uncertainty)
+        self.coasting = Coasting()  # the position deviations while coasting (estimator_fmu.uncertainty)
+        self.walk_share = WalkShare()  # of E's variance (estimator_fmu.uncertainty)
         self._picks = picks(self.ekf.layout, params.phase_axis_respiration, params.phase_axis_cardiac)
         self._drift_variance = params.uncertainty_drift * params.uncertainty_drift  # [mm2] E's, beside its covariance
         self._projected: list[float] | None = None  # H P H^T of this step's position innovation, if any
@@ -312,6 +314,7 @@ class Estimator:
         self.clock_runs = False
         self.model_error.skip()  # the model error learned is the heart's: kept
         self.ahead_error.clear()  # the old filter's predictions are not the new one's
+        self.walk_share.clear()  # the new filter's covariance starts afresh
         self._projected = None  # the new filter's covariance: evaluated at the next outputs
         self.converged, self.rejected_for, self.unseen_for = False, 0.0, 0.0
         self.held_E = self.ekf.E.copy()
@@ -404,29 +407,33 @@ class Estimator:
             vc_h = vc + h * (2.0 * cc + h * wc)
         else:
             vc, vc_h = 0.0, h * h * wc
-        c0, c1, c2 = ekf.readout[3]
-        c0, c1, c2 = c0 * c0, c1 * c1, c2 * c2
-        # the model errors (eq. 2-3), negative averages as zero
-        u0, u1, u2 = self.model_error.mean
-        u0, u1, u2 = u0 if u0 > 0.0 else 0.0, u1 if u1 > 0.0 else 0.0, u2 if u2 > 0.0 else 0.0
-        out["F_std.x"], out["F_std.y"], out["F_std.z"] = (
-            sqrt(P0 + u0 + c0 * vc), sqrt(P1 + u1 + c1 * vc), sqrt(P2 + u2 + c2 * vc))
-        # F_ahead's: the model error grown over the horizon, W - r (eq. 3, 5), and the frame's (eq. 6)
-        V0, V1, V2 = P0 + c0 * vc_h, P1 + c1 * vc_h, P2 + c2 * vc_h
-        self.ahead_error.write((A0, A1, A2, V0, V1, V2))
+        (c0, c1, c2), (a0, a1, a2) = ekf.readout[3], ekf.readout[5]  # dF/dphi_c now and at F_ahead's phase
+        c0, c1, c2, a0, a1, a2 = c0 * c0, c1 * c1, c2 * c2, a0 * a0, a1 * a1, a2 * a2
         r = ekf.position_variance
         r0, r1, r2 = r if ekf.learn_noise else (r, r, r)
+        # the model errors (eq. 2-3), shrunk by their sampling noise (eq. 7)
+        k = self.model_error.sampling
+        S0, S1, S2 = P0 + r0 + c0 * vc, P1 + r1 + c1 * vc, P2 + r2 + c2 * vc
+        u0, u1, u2 = self.model_error.mean
+        u0, u1, u2 = shrunk(u0, u1, u2, k * S0 * S0, k * S1 * S1, k * S2 * S2)
+        out["F_std.x"], out["F_std.y"], out["F_std.z"] = sqrt(S0 - r0 + u0), sqrt(S1 - r1 + u1), sqrt(S2 - r2 + u2)
+        # F_ahead's: the model error grown over the horizon, W - r (eq. 3, 5, 7), and the frame's (eq. 6)
+        V0, V1, V2 = P0 + a0 * vc_h, P1 + a1 * vc_h, P2 + a2 * vc_h
+        self.ahead_error.write((A0, A1, A2, V0, V1, V2))
         w0, w1, w2 = self.ahead_error.predictive
-        g0, g1, g2 = w0 - r0, w1 - r1, w2 - r2
-        out["F_ahead_std.x"], out["F_ahead_std.y"], out["F_ahead_std.z"] = (sqrt(V0 + u0 + (g0 if g0 > 0.0 else 0.0)),
-                                                                            sqrt(V1 + u1 + (g1 if g1 > 0.0 else 0.0)),
-                                                                            sqrt(V2 + u2 + (g2 if g2 > 0.0 else 0.0)))
+        k = self.ahead_error.sampling
+        d0, d1, d2 = V0 + w0, V1 + w1, V2 + w2  # E d^2
+        g0, g1, g2 = shrunk(w0 - r0, w1 - r1, w2 - r2, k * d0 * d0, k * d1 * d1, k * d2 * d2)
+        out["F_ahead_std.x"], out["F_ahead_std.y"], out["F_ahead_std.z"] = (
+            sqrt(V0 + u0 + g0), sqrt(V1 + u1 + g1), sqrt(V2 + u2 + g2))
         out["F_ahead_predictive_std.x"], out["F_ahead_predictive_std.y"], out["F_ahead_predictive_std.z"] = (
             sqrt(V0 + (w0 if w0 > 0.0 else 0.0)), sqrt(V1 + (w1 if w1 > 0.0 else 0.0)), sqrt(V2 + (w2 if w2 > 0.0 else 0.0)))
         e0, e1, e2, ss_r, sc_r, cc_r, s_r, c_r, ss_c, sc_c, cc_c, s_c, c_c = picked[:13]
+        a0, a1, a2 = self.walk_share.step(e0, e1, e2, ekf)  # the walk's share of P[E, E] (eq. 9)
         if self.converged:
             drift = self._drift_variance
-            out["E_std.x"], out["E_std.y"], out["E_std.z"] = sqrt(e0 + drift), sqrt(e1 + drift), sqrt(e2 + drift)
+            out["E_std.x"], out["E_std.y"], out["E_std.z"] = (
+                sqrt(e0 - 0.5 * a0 + drift), sqrt(e1 - 0.5 * a1 + drift), sqrt(e2 - 0.5 * a2 + drift))
         else:  # E holds the first position: the prior of its distance from E
             out["E_std.x"] = out["E_std.y"] = out["E_std.z"] = p.init_position_std
         # the phases: the fundamentals' angles on the phase axes (eq. 4); the beat clock's own
@@ -434,6 +441,8 @@ class Estimator:
         out["cardiac_phase_std"] = sqrt(clock) / TWO_PI if self.clock_runs else phase_std(ss_c, sc_c, cc_c, s_c, c_c, vc)
         out["resp_rate_std"] = sqrt(wr) / TWO_PI
         out["heart_rate_std"] = self.clock_rate_std if live and p.ecg_rr_interval else sqrt(wc) / TWO_PI
+        if self.unseen_for > 0.0 or self.coasting.start is not None:
+            self.coasting.apply(out, ekf.axes.P, self.unseen_for > 0.0)
 
 
 def can_start(inputs: dict) -> bool:

@@ -2,21 +2,23 @@
 
 From the filter's covariance (block-diagonal, ekf), at the phases of the last prediction:
 
-    var E_j       = P_j[E, E] + s_D^2                                          (1)
+    var E_j       = P_j[E, E] - P_a,j / 2 + s_D^2                              (1)
     var F_j       = H P_j H^T + g_cj^2 P_phi,c + U_j                           (2)
-    var F_ahead_j = V_j + U_j + max(0, W_j - r_j),
-          V_j     = H P_j H^T + g_cj^2 P_phi,c(h),
+    var F_ahead_j = V_j + U_j + G_j,   G_j = W_j - r_j shrunk (eq. 7),
+          V_j     = H P_j H^T + g_cj(h)^2 P_phi,c(h),
                     P_phi(h) = P_phi + 2 h P_phi,w + h^2 P_w                   (3)
 
-with H the regressor row (eq. 1-3), g_c = dF/dphi_c (a row the filter evaluates with every
-prediction), the heart's phase variance and its covariance with the frequency
+with H the regressor row (eq. 1-3), g_c = dF/dphi_c and g_c(h) the same at the phase F_ahead
+predicts, one horizon on (rows the filter evaluates with every prediction: the phase error
+carried over the horizon moves F_ahead as fast as the heart moves there), P_a the share of
+E's variance that its random walk put there (`WalkShare`, eq. 9), the heart's phase variance and its covariance with the frequency
 (`blocks.FrequencyBlock`), or while the ECG times the heart the beat clock's phase variance,
 (2 pi psi sigma)^2 for a beat psi of the way through whose length has the relative spread sigma,
 and one horizon on (2 pi (psi + h f) sigma)^2 (estimator_fmu.beat_clock).
 H P H^T is the position innovation's, S - r, which the filter computes anyway (evaluated
 only in a step without one). F_ahead takes it too: a harmonic's two coefficients are about
 equally uncertain once learned, so the row one horizon on, A, gives about the same A P A^T;
-what differs, the phase carried over the horizon, is in P_phi(h). Respiration's phase is its
+what differs, the phase carried over the horizon, is in g_c(h)^2 P_phi(h). Respiration's phase is its
 coefficients' (the positions time the heart alone), and g_r^2 h^2 P_w,r is below 1e-4 mm2.
 
 U_j is the model error, learned online (`ModelError`): a heart that is not the filter's
@@ -24,6 +26,15 @@ model (content beyond the harmonics, per-axis offsets, beat-to-beat variability)
 error in F that varies slowly against the tracker's white noise. Then consecutive position
 innovations nu_k = e_k + v_k share it: E[nu_k nu_(k-1)] = E[e_k e_(k-1)] - K_F r, which is
 zero under the model and, beyond it, the variance of the error the model does not know of.
+Averaged, it is noisy: its sampling variance, were U zero, is a / (2 - a) S_j^2 for white
+innovations (a the average's weight a step, consecutive products uncorrelated), and U_j counts
+by its positive-part James-Stein estimate (`shrunk`),
+
+    U = u - s / u where u^2 > s, else 0,    s = a / (2 - a) S^2                          (7)
+
+(u the average): a model error within its own noise counts little, a large one nearly whole,
+so that on a heart the model fits U does not hold the positive half of its noise. G_j is
+W_j - r_j by eq. (7) too, with s = 2 a / (2 - a) (E d^2)^2, E d^2 = V_j + W_j (d Gaussian).
 s_D (`uncertainty.drift`) is the heart's slow drift, which the positions cannot tell from E
 (the drift moves the whole heart, E with it): no innovation shows it, so it is a prior.
 
@@ -37,8 +48,8 @@ whose mean square beyond the covariance's share is
         = var(F_ahead_j's error beyond V_j) + r_j,
 
 r_j the tracker's noise. W_j - r_j, with r_j the noise the filter learns (ekf.learn_position_noise,
-which holds the one-step model error too), is then the model error's growth over the horizon
-in eq. (3). The F_ahead_predictive_std output is the spread of the tracker position one horizon
+which holds the one-step model error too), is then the model error's growth over the horizon,
+G_j in eq. (3). The F_ahead_predictive_std output is the spread of the tracker position one horizon
 on about F_ahead, the quantity a recorded frame is compared with:
 
     var(y(t + h) - F_ahead_j) = V_j + max(0, W_j).                                       (6)
@@ -88,16 +99,18 @@ class ModelError:
         self.mean = [0.0, 0.0, 0.0]
         self.last: list[float] | None = None  # the last accepted innovation, while the next may pair with it
         self._weight = (0.0, 0.0)  # (dt, its averaging weight): computed once per step size
+        self.sampling = 0.0  # a / (2 - a) of that weight: eq. (7)
 
     def add(self, nu: list[float], S: list[float], dt: float) -> None:
         """An accepted innovation nu (x, y, z) of variances S."""
-        last, self.last = self.last, nu
-        if last is None:
-            return
         step, a = self._weight
         if dt != step:
             a = min(1.0, dt / MODEL_ERROR_TIME)
             self._weight = (dt, a)
+            self.sampling = a / (2.0 - a)
+        last, self.last = self.last, nu
+        if last is None:
+            return
         (n0, n1, n2), (l0, l1, l2), (s0, s1, s2) = nu, last, S
         m0, m1, m2 = n0 * l0, n1 * l1, n2 * l2
         s0, s1, s2 = PRODUCT_CLIP * s0, PRODUCT_CLIP * s1, PRODUCT_CLIP * s2
@@ -132,6 +145,7 @@ class AheadError:
         self.lag = 1
         self._pace = (0.0, 0.0)  # (horizon, dt) of `lag` and `weight`
         self.weight = 0.0  # of a step in the average
+        self.sampling = 0.0  # W's sampling variance per (E d^2)^2: eq. (7)
 
     def pace(self, horizon: float, dt: float) -> None:
         """The lag, in steps, of a horizon at this step size (at least one step), and a step's
@@ -139,7 +153,8 @@ class AheadError:
         self._pace = (horizon, dt)
         self.lag = max(1, round(horizon / dt)) if dt > 0.0 else 1
         self.written = deque(self.written, maxlen=self.lag + 1)
-        self.weight = min(1.0, dt / PREDICTIVE_TIME)
+        self.weight = a = min(1.0, dt / PREDICTIVE_TIME)
+        self.sampling = 2.0 * a / (2.0 - a)  # eq. (7), with var d^2 = 2 (E d^2)^2
 
     def write(self, entry: tuple[float, float, float, float, float, float]) -> None:
         self.written.append(entry)
@@ -164,6 +179,14 @@ class AheadError:
 
     def clear(self) -> None:
         self.written.clear()
+
+
+def shrunk(v0: float, v1: float, v2: float, s0: float, s1: float, s2: float) -> tuple[float, float, float]:
+    """The positive-part James-Stein estimates (eq. 7) of three variances v (x, y, z) from
+    averages whose sampling variances, were the true variance zero, are s: v - s / v where
+    v^2 > s, else zero."""
+    return (v0 - s0 / v0 if v0 > 0.0 and v0 * v0 > s0 else 0.0, v1 - s1 / v1 if v1 > 0.0 and v1 * v1 > s1 else 0.0,
+            v2 - s2 / v2 if v2 > 0.0 and v2 * v2 > s2 else 0.0)
 
 
 def projected(P: np.ndarray, H: np.ndarray) -> list[float]:
@@ -195,3 +218,93 @@ def phase_std(p_ss: float, p_sc: float, p_cc: float, sine: float, cosine: float,
         return UNIFORM_STD
     variance = (cosine * cosine * p_ss - 2.0 * sine * cosine * p_sc + sine * sine * p_cc) / (norm * norm) + phase_variance
     return math.sqrt(variance) / TWO_PI if variance < UNIFORM_PHASE else UNIFORM_STD
+
+
+COASTED = tuple(f"{q}_std.{a}" for q in ("F", "F_ahead", "F_ahead_predictive", "E") for a in "xyz")  # `Coasting`'s
+
+
+class Coasting:
+    """The position deviations while the filter coasts (no valid tracker position), eq. (8).
+
+    Without positions H P H^T still swings with the phase at which H is evaluated, while what
+    is known of the heart only decays: each deviation q of COASTED is held at its variance at
+    the first step coasted, t0, and grows by its covariance's growth since,
+
+        var q(t) = var q(t0) + A_j(t) - A_j(t0),    A_j = P_j[E, E] + 1/2 sum_k P_j[k, k],   (8)
+
+    A_j being H P_j H^T averaged over the phases (each harmonic slot k's sine or cosine squares
+    to 1/2 on average, and the cross terms average out), and E's by P_j[E, E]'s own growth.
+    The prediction adds the process noise to P at every step, so each deviation grows at every
+    step. `start` holds the variances and A, P[E, E] at t0 while coasting (None otherwise)."""
+
+    def __init__(self) -> None:
+        self.start: list[float] | None = None
+
+    def apply(self, outputs: dict, P: np.ndarray, coasting: bool) -> None:
+        """Replace COASTED in `outputs` by eq. (8) while `coasting`; P: the axis blocks (3, n, n)."""
+        if not coasting:
+            self.start = None
+            return
+        d = np.diagonal(P, axis1=1, axis2=2)
+        E = d[:, E_SLOT].tolist()
+        A = (0.5 * (d.sum(axis=1) + d[:, E_SLOT] - d[:, EDOT_SLOT])).tolist()
+        if self.start is None:
+            self.start = [outputs[name] ** 2 for name in COASTED] + A + E
+            return
+        start, grown = self.start, [a - a0 for a, a0 in zip(A, self.start[12:15])]
+        grown = grown * 3 + [e - e0 for e, e0 in zip(E, start[15:18])]
+        for i, name in enumerate(COASTED):
+            outputs[name] = math.sqrt(start[i] + grown[i])
+
+
+class WalkShare:
+    """P_a of eq. (9): the share of P_j[E, E] that E's random walk (`process.position`) put there.
+
+    E's variance is the sum of what the tracker's noise leaves of it and what the walk adds
+    since. An update takes P[E, E] from P- to P+ = (1 - K) P- (E's own gain K), and the walk's
+    share, as the Joseph form takes any share of the prior, by (1 - K)^2; each prediction adds
+    the walk's variance q_E of a step. From P[E, E] of consecutive outputs, e_(k-1) = P-_k and
+    e_k = P+_k + q_E,
+
+        P_a,k = f_k^2 P_a,(k-1) + q_E,    f_k = min(1, (e_k - q_E) / e_(k-1)),                (9)
+
+    (f = 1 without an update; a widening, the disturbance detector's, is no walk). Whether E
+    walks at that rate, or stands still, no innovation within E's time constant (1 / K steps,
+    about 14 s at the defaults) can tell: the walk counts at its expected share for a rate
+    uniform between none and q_E, P_a / 2,
+
+        var E_j = P_j[E, E] - P_a,j / 2 + s_D^2.
+
+    `share` holds P_a and e of the last output (x, y, z each); a restarted filter's covariance
+    starts afresh, and its share with it (`clear`)."""
+
+    def __init__(self) -> None:
+        self.share = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]  # P_a (x, y, z) [mm2], then e of the last output
+        self._walk = (-1.0, 0.0)  # (dt, q_E): computed once per step size (the same on every axis)
+
+    def step(self, e0: float, e1: float, e2: float, ekf) -> tuple[float, float, float]:
+        """P_a after this output's P[E, E] (e0, e1, e2), of the filter `ekf` (eq. 9)."""
+        dt, q = self._walk
+        if dt != ekf._process_dt:  # the still step's process noise, cached by the filter per step size
+            dt = ekf._process_dt  # negative before the filter's first prediction: no walk yet
+            q = float(ekf.process_terms(dt, 0.0, False).axes[0, E_SLOT]) if dt > 0.0 else 0.0
+            self._walk = (dt, q)
+        a0, a1, a2, p0, p1, p2 = self.share
+        d0, d1, d2 = e0 - q, e1 - q, e2 - q  # P+ (at least zero, so that d < p has p > 0)
+        if d0 < p0:
+            f = d0 / p0
+            a0 *= f * f
+        if d1 < p1:
+            f = d1 / p1
+            a1 *= f * f
+        if d2 < p2:
+            f = d2 / p2
+            a2 *= f * f
+        a0, a1, a2 = a0 + q, a1 + q, a2 + q
+        if a0 > e0 or a1 > e1 or a2 > e2:  # a share is at most the whole (eq. 9 is a scalar's)
+            a0, a1, a2 = min(a0, e0), min(a1, e1), min(a2, e2)
+        self.share = [a0, a1, a2, e0, e1, e2]
+        return a0, a1, a2
+
+    def clear(self) -> None:
+        self.share = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
