@@ -292,4 +292,4 @@ def _load_ahead_error(ahead: AheadError, v: dict) -> None:
     ahead.predictive = _floats(v["ahead_error.predictive"])
     rows = [tuple(float(c) for c in row) for row in v["ahead_error.written"]]
     ahead.written = deque(rows, maxlen=len(rows) + 1)
-    ahead.lag, ahead._pace = max(1, len(rows) - 1), (0.0, 0.0)
+    ahead.lag, ahead.paced = max(1, len(rows) - 1), (0.0, 0.0)

@@ -122,6 +122,7 @@ class Estimator:
 
     def _step(self, inputs: dict, dt: float) -> None:
         self._projected = None
+        self._pace(dt)
         position, quaternion, readouts = _measurements(inputs)
         valid = bool(inputs.get("tracker.valid", True))
         position_ok = valid and _usable_position(position)
@@ -171,6 +172,15 @@ class Estimator:
             self._restart(position, quaternion, readouts)  # from these measurements where usable
             self.status = Status.RESTARTED
             self._write_outputs(False, False, self._fractions())
+
+    def _pace(self, dt: float) -> None:
+        """The uncertainty averages' weights for this step size and horizon, before anything this
+        step writes: what a loaded state lacks until then (its caches), whether or not the step
+        accepts a position."""
+        ahead, horizon = self.ahead_error, self.params.prediction_horizon
+        if (horizon, dt) != ahead.paced:
+            ahead.pace(horizon, dt)
+        self.model_error.pace(dt)
 
     def _take_position(self, position: list[float], quaternion: list[float], readouts: list[float],
                        dt: float) -> Status:

@@ -101,13 +101,20 @@ class ModelError:
         self._weight = (0.0, 0.0)  # (dt, its averaging weight): computed once per step size
         self.sampling = 0.0  # a / (2 - a) of that weight: eq. (7)
 
-    def add(self, nu: list[float], S: list[float], dt: float) -> None:
-        """An accepted innovation nu (x, y, z) of variances S."""
-        step, a = self._weight
-        if dt != step:
+    def pace(self, dt: float) -> None:
+        """The averaging weight of a step of dt, and its sampling factor (eq. 7): computed when
+        the step size changes, and at a loaded state's first step, whatever that step takes."""
+        if dt != self._weight[0]:
             a = min(1.0, dt / MODEL_ERROR_TIME)
             self._weight = (dt, a)
             self.sampling = a / (2.0 - a)
+
+    def add(self, nu: list[float], S: list[float], dt: float) -> None:
+        """An accepted innovation nu (x, y, z) of variances S, `dt` after the last step."""
+        step, a = self._weight
+        if dt != step:  # where the caller has not paced this step
+            self.pace(dt)
+            a = self._weight[1]
         last, self.last = self.last, nu
         if last is None:
             return
@@ -143,14 +150,14 @@ class AheadError:
         self.predictive = [0.0, 0.0, 0.0]  # W (x, y, z) [mm2]
         self.written: deque = deque(maxlen=2)  # (F_ahead x, y, z, V x, y, z) of the last lag + 1 writes
         self.lag = 1
-        self._pace = (0.0, 0.0)  # (horizon, dt) of `lag` and `weight`
+        self.paced = (0.0, 0.0)  # (horizon, dt) of `lag` and `weight`
         self.weight = 0.0  # of a step in the average
         self.sampling = 0.0  # W's sampling variance per (E d^2)^2: eq. (7)
 
     def pace(self, horizon: float, dt: float) -> None:
         """The lag, in steps, of a horizon at this step size (at least one step), and a step's
         weight in the average."""
-        self._pace = (horizon, dt)
+        self.paced = (horizon, dt)
         self.lag = max(1, round(horizon / dt)) if dt > 0.0 else 1
         self.written = deque(self.written, maxlen=self.lag + 1)
         self.weight = a = min(1.0, dt / PREDICTIVE_TIME)
@@ -165,7 +172,7 @@ class AheadError:
 
     def add(self, position: list[float], dt: float, horizon: float) -> None:
         """An accepted tracker position (x, y, z), `dt` after the last step; F_ahead's `horizon`."""
-        if (horizon, dt) != self._pace:
+        if (horizon, dt) != self.paced:  # where the caller has not paced this step
             self.pace(horizon, dt)
         written = self.written
         if len(written) <= self.lag:

@@ -228,3 +228,27 @@ def test_the_deviations_cover_the_truth_on_the_test_bed_and_the_recorded_frames(
     """Every goal of benchmarks/uncertainty.py: the coverage of E, F and F_ahead per axis and E's
     NEES on the test bed, F_ahead's predictive coverage on the recorded tracks."""
     assert len(coverage) == 10 and all(coverage.values()), {goal: ok for goal, ok in coverage.items() if not ok}
+
+
+def test_a_loaded_core_whose_first_step_rejects_its_position_writes_the_same_deviations():
+    from estimator_fmu.estimator import Estimator
+    from estimator_fmu.parameters import EstimatorParameters
+
+    def inputs(k: int, jump: float = 0.0) -> dict:
+        t = k * DT
+        x = 3.0 * math.sin(2 * math.pi * 1.2 * t) + jump
+        return {"tracker.x": x, "tracker.y": 0.5 * x, "tracker.z": 0.0, "tracker.qw": 1.0, "tracker.qx": 0.0,
+                "tracker.qy": 0.0, "tracker.qz": 0.0, "tracker.valid": True, "drive.vL": 0.0, "drive.vR": 0.0,
+                "suction.front": True, "suction.back": True, "step_request": False, "resp_rate": 0.25,
+                "heart_rate": 1.2, "ventilator.valid": True, "ecg.valid": True}
+
+    core = Estimator(EstimatorParameters(), inputs(0))
+    for k in range(1, 1500):
+        core.step(inputs(k), DT)
+    fresh = Estimator(EstimatorParameters(), inputs(0))
+    fresh.load_state(core.state())
+    for k in range(1500, 1510):  # an outlier first: the gate rejects it in both
+        step_inputs = inputs(k, jump=80.0 if k == 1500 else 0.0)
+        core.step(step_inputs, DT)
+        fresh.step(dict(step_inputs), DT)
+        assert fresh.outputs == core.outputs, k
