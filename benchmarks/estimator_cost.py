@@ -58,7 +58,7 @@ def record_inputs(steps: int) -> list[tuple]:
 
 
 # The textbook EKF's model: w from the readouts alone, the nominal tracker variance.
-TEXTBOOK = dict(rate_from_motion=False, noise_learning=False)
+TEXTBOOK = dict(rate_from_motion=False, noise_learning=False, aperiodic=False)  # the paper's model: no aperiodic component
 
 
 def new_block(inputs, **settings) -> FourierEKF:
