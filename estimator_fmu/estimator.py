@@ -178,9 +178,7 @@ class Estimator:
         """The uncertainty averages' weights for this step size and horizon, before anything this
         step writes: what a loaded state lacks until then (its caches), whether or not the step
         accepts a position."""
-        ahead, horizon = self.ahead_error, self.params.prediction_horizon
-        if (horizon, dt) != ahead.paced:
-            ahead.pace(horizon, dt)
+        self.ahead_error.pace(self.params.prediction_horizon, dt)
         self.model_error.pace(dt)
 
     def _take_position(self, position: list[float], quaternion: list[float], readouts: list[float],

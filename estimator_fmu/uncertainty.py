@@ -74,10 +74,14 @@ from __future__ import annotations
 import math
 import operator
 from collections import deque
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .layout import E_SLOT, EDOT_SLOT
+
+if TYPE_CHECKING:
+    from .aperiodic import AperiodicComponent
 
 TWO_PI = 2.0 * math.pi
 MODEL_ERROR_TIME = 5.0  # s: the averaging time of the innovations' lag-one products
@@ -159,7 +163,9 @@ class AheadError:
 
     def pace(self, horizon: float, dt: float) -> None:
         """The lag, in steps, of a horizon at this step size (at least one step), and a step's
-        weight in the average."""
+        weight in the average: computed when either changes, as `ModelError.pace`."""
+        if (horizon, dt) == self.paced:
+            return
         self.paced = (horizon, dt)
         self.lag = max(1, round(horizon / dt)) if dt > 0.0 else 1
         self.written = deque(self.written, maxlen=self.lag + 1)
@@ -175,8 +181,7 @@ class AheadError:
 
     def add(self, position: list[float], dt: float, horizon: float) -> None:
         """An accepted tracker position (x, y, z), `dt` after the last step; F_ahead's `horizon`."""
-        if (horizon, dt) != self.paced:  # where the caller has not paced this step
-            self.pace(horizon, dt)
+        self.pace(horizon, dt)  # where the caller has not paced this step
         written = self.written
         if len(written) <= self.lag:
             return
@@ -252,7 +257,7 @@ class Coasting:
     def __init__(self) -> None:
         self.start: list[float] | None = None
 
-    def apply(self, outputs: dict, P: np.ndarray, coasting: bool, aperiodic=None) -> None:
+    def apply(self, outputs: dict, P: np.ndarray, coasting: bool, aperiodic: AperiodicComponent | None = None) -> None:
         """Replace COASTED in `outputs` by eq. (8) while `coasting`; P: the axis blocks (3, n, n);
         `aperiodic`: the blocks' aperiodic component (estimator_fmu.aperiodic), if any, whose
         phasor's slots hold it times its growth G: its share of A is (P_pp + P_qq) / (2 G^2)."""

@@ -98,6 +98,13 @@ def span(values) -> str:
     return f"{min(values):.3f}-{max(values):.3f}"
 
 
+def rate_span(runs: list[dict]) -> str:
+    """The rate scores of runs as a goal row shows them: the errors' and the estimates' ranges."""
+    errors = [r["rate"]["error"] for r in runs]
+    return (f"{100 * min(errors):.1f}-{100 * max(errors):.1f} %, heart_rate_est "
+            f"{min(r['rate']['min_hz'] for r in runs):.3f}-{max(r['rate']['max_hz'] for r in runs):.3f} Hz")
+
+
 def goals(scores: list[dict]) -> list[dict]:
     """Each goal of issue 22 this benchmark shows: id, what, pass, measured."""
     rows = []
@@ -121,8 +128,7 @@ def goals(scores: list[dict]) -> list[dict]:
     errors = [r["rate"]["error"] for r in runs]
     add("porcine_rate", "porcine 25 fps, no readouts, every seed: heart_rate_est within 3 % of truth.heart_rate "
         "after 10 s (mean relative error)", all(e <= LIMITS["rate"] for e in errors),
-        f"{100 * min(errors):.1f}-{100 * max(errors):.1f} %, heart_rate_est {min(r['rate']['min_hz'] for r in runs):.3f}-"
-        f"{max(r['rate']['max_hz'] for r in runs):.3f} Hz (truth.heart_rate's own mean distance from its median: "
+        f"{rate_span(runs)} (truth.heart_rate's own mean distance from its median: "
         f"{100 * min(r['rate']['truth_spread'] for r in runs):.1f}-{100 * max(r['rate']['truth_spread'] for r in runs):.1f} %)")
     to_ar = [r["to_ar"][1] for r in runs]
     add("porcine_one_frame", "porcine 25 fps, no readouts, every seed: F one frame <= 1.1 x AR(12)",
@@ -131,8 +137,7 @@ def goals(scores: list[dict]) -> list[dict]:
     errors = [r["rate"]["error"] for r in runs]
     add("invivo_rate", "in vivo, no readouts, every point: heart_rate_est within 3 % of 1.66-1.73 Hz after 10 s "
         "(mean relative distance)", all(e <= LIMITS["rate"] for e in errors),
-        f"{100 * min(errors):.1f}-{100 * max(errors):.1f} %, heart_rate_est {min(r['rate']['min_hz'] for r in runs):.3f}-"
-        f"{max(r['rate']['max_hz'] for r in runs):.3f} Hz")
+        rate_span(runs))
     octaves = {}
     for s in scores:
         for case in ("no readouts", "readouts"):
